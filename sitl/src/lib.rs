@@ -1,0 +1,1 @@
+//! windhover-sitl: a scripted fake autopilot (placeholder until its own issue).

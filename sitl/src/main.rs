@@ -1,0 +1,3 @@
+fn main() {
+    eprintln!("windhover-sitl: not yet implemented");
+}

@@ -1,0 +1,1 @@
+//! windhover library.
