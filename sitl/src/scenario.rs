@@ -1,0 +1,917 @@
+//! Scenario files: the vehicle, the air, the autopilot and the script of faults.
+//!
+//! A scenario is TOML; every table and key is optional and falls back to
+//! [`Scenario::default`] (a 2 kg ArduPilot quad-X hovering at 20 m in GUIDED,
+//! in a 6 m/s wind from 240 deg with light turbulence). Unknown keys are
+//! errors, and every error names the file, the line and the reason, so a typo
+//! never silently becomes a default.
+//!
+//! Conventions (the project's METHOD.md section 4): directions in degrees
+//! clockwise from true north, wind given by where it blows FROM; motor
+//! azimuths in degrees clockwise from the nose; NED frame.
+
+use std::path::Path;
+
+use serde::Deserialize;
+use thiserror::Error;
+
+/// Why a scenario could not be loaded.
+#[derive(Debug, Error)]
+pub enum ScenarioError {
+    /// The file could not be read.
+    #[error("{origin}: cannot read scenario: {source}")]
+    Io {
+        /// Path of the file.
+        origin: String,
+        /// The underlying I/O error.
+        source: std::io::Error,
+    },
+    /// The text is not valid TOML or does not fit the scenario schema.
+    #[error("{origin}:{line}:{column}: {reason}")]
+    Parse {
+        /// File name (or other origin label) of the text.
+        origin: String,
+        /// 1-based line of the offending text (0 when unknown).
+        line: usize,
+        /// 1-based column (0 when unknown).
+        column: usize,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The scenario parsed but a value is out of range or inconsistent.
+    #[error("{origin}: {reason}")]
+    Invalid {
+        /// File name (or other origin label).
+        origin: String,
+        /// What is wrong, naming the table and key.
+        reason: String,
+    },
+}
+
+/// A complete simulation scenario.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Scenario {
+    /// Airframe, propulsion and battery.
+    pub vehicle: VehicleConfig,
+    /// Mean wind, its profile, turbulence and gusts.
+    pub wind: WindConfig,
+    /// Air temperature and pressure.
+    pub atmosphere: AtmosphereConfig,
+    /// Sensor noise and errors.
+    pub sensors: SensorConfig,
+    /// Where and how the vehicle starts.
+    pub start: StartConfig,
+    /// Autopilot flavour and MAVLink identity.
+    pub autopilot: AutopilotConfig,
+    /// Scripted faults, `[[fault]]` tables.
+    #[serde(rename = "fault")]
+    pub faults: Vec<Fault>,
+    /// Seed, speed-up and duration.
+    pub run: RunConfig,
+}
+
+/// `[vehicle]`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct VehicleConfig {
+    /// Take-off mass, kg.
+    pub mass_kg: f64,
+    /// Distance from the centre to each motor, m.
+    pub arm_m: f64,
+    /// Motor layout: a preset name or an explicit list.
+    pub motors: MotorsSpec,
+    /// Reference drag area C_D*A of the body for horizontal flow, m^2.
+    pub cd_area_m2: f64,
+    /// Relative harmonics of C_D*A against the body-relative airflow angle.
+    pub cd_area_harmonics: Vec<Harmonic>,
+    /// Drag area for vertical flow, m^2.
+    pub cd_area_vertical_m2: f64,
+    /// Linear rotor (momentum) drag, N per m/s of in-plane airspeed.
+    pub linear_drag: f64,
+    /// Height of the body's centre of pressure above the centre of mass, m.
+    pub cop_above_cg_m: f64,
+    /// Height of the rotor plane (where rotor drag acts) above the CG, m.
+    pub rotor_above_cg_m: f64,
+    /// Principal moments of inertia [Ixx, Iyy, Izz], kg m^2 (default: from mass and arm).
+    pub inertia_kg_m2: Option<[f64; 3]>,
+    /// Propeller diameter, m.
+    pub prop_diameter_m: f64,
+    /// Rotor figure of merit (ideal induced power / shaft power in hover).
+    pub figure_of_merit: f64,
+    /// Motor and ESC efficiency (shaft power / electrical power).
+    pub motor_efficiency: f64,
+    /// Total maximum thrust / weight.
+    pub thrust_to_weight: f64,
+    /// First-order time constant of a motor's thrust, s.
+    pub motor_time_constant_s: f64,
+    /// Reaction torque per unit thrust, N m per N.
+    pub torque_per_thrust_m: f64,
+    /// Rotor speed at full thrust, rpm.
+    pub max_rpm: f64,
+    /// Battery cells in series (LiPo).
+    pub battery_cells: u32,
+    /// Battery capacity, mAh.
+    pub battery_capacity_mah: f64,
+    /// Battery internal resistance, ohm (sag = R * I).
+    pub battery_internal_resistance_ohm: f64,
+    /// State of charge at start, 0..1.
+    pub battery_initial_charge: f64,
+}
+
+/// A motor layout: a preset name or an explicit list.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum MotorsSpec {
+    /// "quad-x-ardupilot" | "quad-x-px4" | "hexa-x" | "octo-x".
+    Preset(String),
+    /// Motors in output order (M1 first).
+    List(Vec<MotorSpec>),
+}
+
+/// One motor of an explicit layout.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MotorSpec {
+    /// Azimuth clockwise from the nose, deg.
+    pub azimuth_deg: f64,
+    /// Spin direction seen from above.
+    pub spin: Spin,
+}
+
+/// Propeller spin direction seen from above.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum Spin {
+    /// Clockwise: its reaction torque yaws the body counter-clockwise.
+    Cw,
+    /// Counter-clockwise: its reaction torque yaws the body clockwise.
+    Ccw,
+}
+
+/// One harmonic of C_D*A(psi) = cd_area_m2 * (1 + sum(cos*cos(k psi) + sin*sin(k psi))).
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Harmonic {
+    /// k, the order (2 = a body longer than it is wide).
+    pub order: u32,
+    /// Relative cosine amplitude.
+    #[serde(default)]
+    pub cos: f64,
+    /// Relative sine amplitude.
+    #[serde(default)]
+    pub sin: f64,
+}
+
+/// `[wind]`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct WindConfig {
+    /// Mean wind speed, m/s (at `power_law.ref_alt_m` when a power law is given).
+    pub speed_mps: f64,
+    /// Direction the wind blows from, deg.
+    pub from_deg: f64,
+    /// A profile by altitude above the start point; linearly interpolated, held beyond the ends.
+    #[serde(rename = "layer")]
+    pub layers: Vec<WindLayer>,
+    /// A power-law profile, speed = speed_mps * (alt / ref_alt_m)^exponent.
+    pub power_law: Option<PowerLaw>,
+    /// Standard deviation of horizontal turbulence, m/s (0 = none).
+    pub turbulence_sd_mps: f64,
+    /// Standard deviation of vertical turbulence, m/s (default: half the horizontal).
+    pub turbulence_vertical_sd_mps: Option<f64>,
+    /// Dryden length scale of horizontal turbulence, m.
+    pub turbulence_length_m: f64,
+    /// Dryden length scale of vertical turbulence, m.
+    pub turbulence_vertical_length_m: f64,
+    /// Discrete (1 - cosine) gusts.
+    pub gusts: Vec<Gust>,
+}
+
+/// One `[[wind.layer]]`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct WindLayer {
+    /// Altitude above the start point, m.
+    pub alt_m: f64,
+    /// Mean speed, m/s.
+    pub speed_mps: f64,
+    /// Direction the wind blows from, deg.
+    pub from_deg: f64,
+}
+
+/// `[wind.power_law]`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PowerLaw {
+    /// Altitude at which `wind.speed_mps` holds, m.
+    pub ref_alt_m: f64,
+    /// Hellmann exponent (about 0.14 over open land).
+    pub exponent: f64,
+}
+
+/// One `[[wind.gusts]]`: a 1 - cos gust added to the mean wind.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Gust {
+    /// Start, simulated seconds.
+    pub at_s: f64,
+    /// Length, s.
+    pub duration_s: f64,
+    /// Peak extra speed, m/s.
+    pub speed_mps: f64,
+    /// Direction the gust blows from (default: the mean wind's).
+    pub from_deg: Option<f64>,
+}
+
+/// `[atmosphere]`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct AtmosphereConfig {
+    /// Air temperature minus the ISA temperature at the same altitude, K.
+    pub temperature_offset_c: f64,
+    /// Sea-level pressure, Pa.
+    pub sea_level_pressure_pa: f64,
+}
+
+/// `[sensors]`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorConfig {
+    /// Attitude estimate noise (roll, pitch, yaw), deg, 1 sigma.
+    pub attitude_noise_deg: f64,
+    /// Attitude estimate bias (roll, pitch), deg, 1 sigma of the seeded draw.
+    pub attitude_bias_deg: f64,
+    /// Compass heading error, deg (added to the estimated heading).
+    pub heading_error_deg: f64,
+    /// GNSS horizontal position noise, m, 1 sigma (vertical is twice this).
+    pub gnss_position_noise_m: f64,
+    /// GNSS velocity noise, m/s, 1 sigma.
+    pub gnss_velocity_noise_mps: f64,
+    /// Barometer noise, Pa, 1 sigma.
+    pub baro_noise_pa: f64,
+    /// How much warmer the autopilot board (and its baro) is than the air, K.
+    pub board_temperature_offset_c: f64,
+    /// ESC current noise, A, 1 sigma (plus 1 % of reading).
+    pub esc_current_noise_a: f64,
+    /// ESC voltage noise, V, 1 sigma.
+    pub esc_voltage_noise_v: f64,
+    /// ESC rpm noise, rpm, 1 sigma.
+    pub esc_rpm_noise: f64,
+}
+
+/// `[start]`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct StartConfig {
+    /// Latitude of the start (home) point, deg.
+    pub lat_deg: f64,
+    /// Longitude of the start (home) point, deg.
+    pub lon_deg: f64,
+    /// Ground altitude of the start point above mean sea level, m.
+    pub alt_m_msl: f64,
+    /// Start armed and hovering at this height above the start point; omitted
+    /// in a `[start]` table = on the ground, disarmed.
+    #[serde(default)]
+    pub airborne_alt_m: Option<f64>,
+    /// Initial heading, deg.
+    pub heading_deg: f64,
+    /// Flight mode at start by name (default GUIDED for ArduPilot, HOLD for PX4
+    /// when airborne; STABILIZE / POSCTL... on the ground it is LOITER / HOLD).
+    pub mode: Option<String>,
+}
+
+/// `[autopilot]`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct AutopilotConfig {
+    /// Which autopilot to imitate.
+    pub flavour: Flavour,
+    /// "real" ESC current, or "constant" as ArduPilot's own SITL fakes it.
+    pub esc_current: EscCurrent,
+    /// MAVLink 2 signing key, 64 hex digits (32 bytes); omitted = unsigned.
+    pub signing_key_hex: Option<String>,
+    /// Our MAVLink system id.
+    pub system_id: u8,
+    /// Our MAVLink component id.
+    pub component_id: u8,
+    /// Seconds after boot until the position estimate is ready (arming allowed).
+    pub position_ready_s: f64,
+}
+
+/// Autopilot flavour.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Flavour {
+    /// ArduCopter.
+    #[default]
+    Ardupilot,
+    /// PX4 multicopter.
+    Px4,
+}
+
+/// How ESCs report current.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum EscCurrent {
+    /// Each ESC reports its motor's real current.
+    #[default]
+    Real,
+    /// Constant voltage and current on every ESC (only rpm moves), like ArduPilot's SITL.
+    Constant,
+}
+
+/// One `[[fault]]`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Fault {
+    /// When it starts, simulated seconds.
+    pub at_s: f64,
+    /// What happens.
+    pub kind: FaultKind,
+    /// How long it lasts, s (link_drop: required; others: default forever,
+    /// gps_glitch: default 5 s).
+    pub duration_s: Option<f64>,
+    /// mode_change: the mode to switch to, by name ("LOITER", "HOLD", ...).
+    pub mode: Option<String>,
+    /// deny_command: the command, by name ("MAV_CMD_CONDITION_YAW" or
+    /// "CONDITION_YAW") or number ("115").
+    pub command: Option<String>,
+    /// corrupt_bytes: probability that each outgoing byte is damaged.
+    pub rate: Option<f64>,
+    /// gps_glitch: northward jump of the reported position, m (default 15).
+    pub north_m: Option<f64>,
+    /// gps_glitch: eastward jump of the reported position, m (default 0).
+    pub east_m: Option<f64>,
+}
+
+/// Kinds of scripted fault.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum FaultKind {
+    /// No MAVLink in either direction for `duration_s`.
+    LinkDrop,
+    /// The mode switches as if a pilot moved the mode switch.
+    ModeChange,
+    /// The named command is answered with MAV_RESULT_DENIED.
+    DenyCommand,
+    /// ESC telemetry stops.
+    EscTelemetryOff,
+    /// Outgoing bytes are damaged at `rate`.
+    CorruptBytes,
+    /// The GNSS position jumps.
+    GpsGlitch,
+}
+
+/// `[run]`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunConfig {
+    /// Seed of every random process; same seed + inputs = same run.
+    pub seed: u64,
+    /// Simulated seconds per wall-clock second (server only).
+    pub speedup: f64,
+    /// Stop after this many simulated seconds (server only; omitted = run until stopped).
+    pub duration_s: Option<f64>,
+}
+
+impl Default for VehicleConfig {
+    fn default() -> Self {
+        Self {
+            mass_kg: 2.0,
+            arm_m: 0.25,
+            motors: MotorsSpec::Preset("quad-x-ardupilot".to_owned()),
+            cd_area_m2: 0.05,
+            cd_area_harmonics: vec![Harmonic {
+                order: 2,
+                cos: 0.15,
+                sin: 0.0,
+            }],
+            cd_area_vertical_m2: 0.12,
+            linear_drag: 0.3,
+            cop_above_cg_m: 0.05,
+            rotor_above_cg_m: 0.04,
+            inertia_kg_m2: None,
+            prop_diameter_m: 0.254,
+            figure_of_merit: 0.65,
+            motor_efficiency: 0.8,
+            thrust_to_weight: 2.0,
+            motor_time_constant_s: 0.05,
+            torque_per_thrust_m: 0.016,
+            max_rpm: 9000.0,
+            battery_cells: 4,
+            battery_capacity_mah: 5000.0,
+            battery_internal_resistance_ohm: 0.02,
+            battery_initial_charge: 0.95,
+        }
+    }
+}
+
+impl Default for MotorsSpec {
+    fn default() -> Self {
+        Self::Preset("quad-x-ardupilot".to_owned())
+    }
+}
+
+impl Default for WindConfig {
+    fn default() -> Self {
+        Self {
+            speed_mps: 6.0,
+            from_deg: 240.0,
+            layers: Vec::new(),
+            power_law: None,
+            turbulence_sd_mps: 0.3,
+            turbulence_vertical_sd_mps: None,
+            turbulence_length_m: 50.0,
+            turbulence_vertical_length_m: 20.0,
+            gusts: Vec::new(),
+        }
+    }
+}
+
+impl Default for AtmosphereConfig {
+    fn default() -> Self {
+        Self {
+            temperature_offset_c: 0.0,
+            sea_level_pressure_pa: 101_325.0,
+        }
+    }
+}
+
+impl Default for SensorConfig {
+    fn default() -> Self {
+        Self {
+            attitude_noise_deg: 0.05,
+            attitude_bias_deg: 0.1,
+            heading_error_deg: 0.5,
+            gnss_position_noise_m: 0.3,
+            gnss_velocity_noise_mps: 0.05,
+            baro_noise_pa: 3.0,
+            board_temperature_offset_c: 10.0,
+            esc_current_noise_a: 0.05,
+            esc_voltage_noise_v: 0.02,
+            esc_rpm_noise: 10.0,
+        }
+    }
+}
+
+impl Default for StartConfig {
+    fn default() -> Self {
+        Self {
+            // Tomsk, where the source paper was written.
+            lat_deg: 56.4699,
+            lon_deg: 84.9483,
+            alt_m_msl: 120.0,
+            airborne_alt_m: Some(20.0),
+            heading_deg: 0.0,
+            mode: None,
+        }
+    }
+}
+
+impl Default for AutopilotConfig {
+    fn default() -> Self {
+        Self {
+            flavour: Flavour::Ardupilot,
+            esc_current: EscCurrent::Real,
+            signing_key_hex: None,
+            system_id: 1,
+            component_id: 1,
+            position_ready_s: 8.0,
+        }
+    }
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        Self {
+            seed: 1,
+            speedup: 1.0,
+            duration_s: None,
+        }
+    }
+}
+
+impl Default for Scenario {
+    fn default() -> Self {
+        Self {
+            vehicle: VehicleConfig::default(),
+            wind: WindConfig::default(),
+            atmosphere: AtmosphereConfig::default(),
+            sensors: SensorConfig::default(),
+            start: StartConfig::default(),
+            autopilot: AutopilotConfig::default(),
+            faults: Vec::new(),
+            run: RunConfig::default(),
+        }
+    }
+}
+
+impl Scenario {
+    /// Parses a scenario from TOML text; `origin` names it in errors (usually the path).
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Scenario, ScenarioError> {
+        let scenario: Scenario = toml::from_str(text).map_err(|e| {
+            let (line, column) = e
+                .span()
+                .map(|span| line_col(text, span.start))
+                .unwrap_or((0, 0));
+            ScenarioError::Parse {
+                origin: origin.to_owned(),
+                line,
+                column,
+                reason: e.message().trim().to_owned(),
+            }
+        })?;
+        scenario.validate().map_err(|reason| ScenarioError::Invalid {
+            origin: origin.to_owned(),
+            reason,
+        })?;
+        Ok(scenario)
+    }
+
+    /// Reads and parses a scenario file.
+    pub fn load(path: impl AsRef<Path>) -> Result<Scenario, ScenarioError> {
+        let path = path.as_ref();
+        let origin = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+            origin: origin.clone(),
+            source,
+        })?;
+        Self::from_toml_str(&text, &origin)
+    }
+
+    /// Checks ranges and cross-field rules; the message names the table and key.
+    pub fn validate(&self) -> Result<(), String> {
+        let v = &self.vehicle;
+        positive("vehicle.mass_kg", v.mass_kg)?;
+        positive("vehicle.arm_m", v.arm_m)?;
+        non_negative("vehicle.cd_area_m2", v.cd_area_m2)?;
+        non_negative("vehicle.cd_area_vertical_m2", v.cd_area_vertical_m2)?;
+        non_negative("vehicle.linear_drag", v.linear_drag)?;
+        finite("vehicle.cop_above_cg_m", v.cop_above_cg_m)?;
+        finite("vehicle.rotor_above_cg_m", v.rotor_above_cg_m)?;
+        positive("vehicle.prop_diameter_m", v.prop_diameter_m)?;
+        in_range("vehicle.figure_of_merit", v.figure_of_merit, 0.05, 1.0)?;
+        in_range("vehicle.motor_efficiency", v.motor_efficiency, 0.05, 1.0)?;
+        in_range("vehicle.thrust_to_weight", v.thrust_to_weight, 1.05, 20.0)?;
+        in_range("vehicle.motor_time_constant_s", v.motor_time_constant_s, 0.0, 1.0)?;
+        non_negative("vehicle.torque_per_thrust_m", v.torque_per_thrust_m)?;
+        positive("vehicle.max_rpm", v.max_rpm)?;
+        if v.battery_cells == 0 || v.battery_cells > 24 {
+            return Err(format!(
+                "vehicle.battery_cells must be 1..24, got {}",
+                v.battery_cells
+            ));
+        }
+        positive("vehicle.battery_capacity_mah", v.battery_capacity_mah)?;
+        non_negative(
+            "vehicle.battery_internal_resistance_ohm",
+            v.battery_internal_resistance_ohm,
+        )?;
+        in_range(
+            "vehicle.battery_initial_charge",
+            v.battery_initial_charge,
+            0.0,
+            1.0,
+        )?;
+        if let Some(i) = v.inertia_kg_m2 {
+            for (k, x) in i.iter().enumerate() {
+                positive(&format!("vehicle.inertia_kg_m2[{k}]"), *x)?;
+            }
+        }
+        let mut relative_sum = 0.0;
+        for (k, h) in v.cd_area_harmonics.iter().enumerate() {
+            if h.order == 0 || h.order > 16 {
+                return Err(format!(
+                    "vehicle.cd_area_harmonics[{k}].order must be 1..16, got {}",
+                    h.order
+                ));
+            }
+            finite(&format!("vehicle.cd_area_harmonics[{k}].cos"), h.cos)?;
+            finite(&format!("vehicle.cd_area_harmonics[{k}].sin"), h.sin)?;
+            relative_sum += h.cos.hypot(h.sin);
+        }
+        if relative_sum >= 0.9 {
+            return Err(format!(
+                "vehicle.cd_area_harmonics: amplitudes sum to {relative_sum:.2}; they must stay below 0.9 so the drag area stays positive"
+            ));
+        }
+        crate::physics::airframe::Layout::from_spec(&v.motors)?;
+
+        let w = &self.wind;
+        non_negative("wind.speed_mps", w.speed_mps)?;
+        finite("wind.from_deg", w.from_deg)?;
+        non_negative("wind.turbulence_sd_mps", w.turbulence_sd_mps)?;
+        if let Some(sd) = w.turbulence_vertical_sd_mps {
+            non_negative("wind.turbulence_vertical_sd_mps", sd)?;
+        }
+        positive("wind.turbulence_length_m", w.turbulence_length_m)?;
+        positive(
+            "wind.turbulence_vertical_length_m",
+            w.turbulence_vertical_length_m,
+        )?;
+        for (k, l) in w.layers.iter().enumerate() {
+            finite(&format!("wind.layer[{k}].alt_m"), l.alt_m)?;
+            non_negative(&format!("wind.layer[{k}].speed_mps"), l.speed_mps)?;
+            finite(&format!("wind.layer[{k}].from_deg"), l.from_deg)?;
+            if k > 0 && l.alt_m <= w.layers[k - 1].alt_m {
+                return Err(format!(
+                    "wind.layer[{k}].alt_m ({}) must be above the previous layer's ({})",
+                    l.alt_m,
+                    w.layers[k - 1].alt_m
+                ));
+            }
+        }
+        if let Some(p) = &w.power_law {
+            if !w.layers.is_empty() {
+                return Err("wind: give either [[wind.layer]] or [wind.power_law], not both".into());
+            }
+            positive("wind.power_law.ref_alt_m", p.ref_alt_m)?;
+            in_range("wind.power_law.exponent", p.exponent, 0.0, 1.0)?;
+        }
+        for (k, g) in w.gusts.iter().enumerate() {
+            non_negative(&format!("wind.gusts[{k}].at_s"), g.at_s)?;
+            positive(&format!("wind.gusts[{k}].duration_s"), g.duration_s)?;
+            finite(&format!("wind.gusts[{k}].speed_mps"), g.speed_mps)?;
+        }
+
+        finite(
+            "atmosphere.temperature_offset_c",
+            self.atmosphere.temperature_offset_c,
+        )?;
+        in_range(
+            "atmosphere.sea_level_pressure_pa",
+            self.atmosphere.sea_level_pressure_pa,
+            50_000.0,
+            120_000.0,
+        )?;
+
+        let s = &self.sensors;
+        for (name, x) in [
+            ("sensors.attitude_noise_deg", s.attitude_noise_deg),
+            ("sensors.attitude_bias_deg", s.attitude_bias_deg),
+            ("sensors.gnss_position_noise_m", s.gnss_position_noise_m),
+            ("sensors.gnss_velocity_noise_mps", s.gnss_velocity_noise_mps),
+            ("sensors.baro_noise_pa", s.baro_noise_pa),
+            ("sensors.esc_current_noise_a", s.esc_current_noise_a),
+            ("sensors.esc_voltage_noise_v", s.esc_voltage_noise_v),
+            ("sensors.esc_rpm_noise", s.esc_rpm_noise),
+        ] {
+            non_negative(name, x)?;
+        }
+        finite("sensors.heading_error_deg", s.heading_error_deg)?;
+        finite(
+            "sensors.board_temperature_offset_c",
+            s.board_temperature_offset_c,
+        )?;
+
+        let st = &self.start;
+        in_range("start.lat_deg", st.lat_deg, -89.0, 89.0)?;
+        in_range("start.lon_deg", st.lon_deg, -180.0, 180.0)?;
+        in_range("start.alt_m_msl", st.alt_m_msl, -400.0, 8000.0)?;
+        finite("start.heading_deg", st.heading_deg)?;
+        if let Some(a) = st.airborne_alt_m {
+            in_range("start.airborne_alt_m", a, 0.5, 3000.0)?;
+        }
+        if let Some(m) = &st.mode {
+            crate::modes::Mode::from_name(self.autopilot.flavour, m)
+                .ok_or_else(|| format!("start.mode: unknown {:?} mode {m:?}", self.autopilot.flavour))?;
+        }
+
+        if let Some(key) = &self.autopilot.signing_key_hex {
+            parse_key_hex(key).map_err(|e| format!("autopilot.signing_key_hex: {e}"))?;
+        }
+        non_negative("autopilot.position_ready_s", self.autopilot.position_ready_s)?;
+        if self.autopilot.system_id == 0 {
+            return Err("autopilot.system_id must be 1..255".into());
+        }
+
+        for (k, f) in self.faults.iter().enumerate() {
+            let at = format!("[[fault]] #{} (at_s = {}, kind = {:?})", k + 1, f.at_s, f.kind);
+            non_negative(&format!("{at}: at_s"), f.at_s)?;
+            if let Some(d) = f.duration_s {
+                positive(&format!("{at}: duration_s"), d)?;
+            }
+            let unexpected = |key: &str, present: bool| {
+                if present {
+                    Err(format!("{at}: key `{key}` does not apply to this kind"))
+                } else {
+                    Ok(())
+                }
+            };
+            match f.kind {
+                FaultKind::LinkDrop => {
+                    if f.duration_s.is_none() {
+                        return Err(format!("{at}: link_drop needs duration_s"));
+                    }
+                }
+                FaultKind::ModeChange => {
+                    let m = f
+                        .mode
+                        .as_deref()
+                        .ok_or_else(|| format!("{at}: mode_change needs mode"))?;
+                    crate::modes::Mode::from_name(self.autopilot.flavour, m).ok_or_else(|| {
+                        format!("{at}: unknown {:?} mode {m:?}", self.autopilot.flavour)
+                    })?;
+                }
+                FaultKind::DenyCommand => {
+                    let c = f
+                        .command
+                        .as_deref()
+                        .ok_or_else(|| format!("{at}: deny_command needs command"))?;
+                    if c.trim().is_empty() {
+                        return Err(format!("{at}: command is empty"));
+                    }
+                }
+                FaultKind::CorruptBytes => {
+                    let r = f
+                        .rate
+                        .ok_or_else(|| format!("{at}: corrupt_bytes needs rate"))?;
+                    in_range(&format!("{at}: rate"), r, 0.0, 1.0)?;
+                }
+                FaultKind::EscTelemetryOff => {}
+                FaultKind::GpsGlitch => {
+                    finite(&format!("{at}: north_m"), f.north_m.unwrap_or(0.0))?;
+                    finite(&format!("{at}: east_m"), f.east_m.unwrap_or(0.0))?;
+                }
+            }
+            unexpected("mode", f.mode.is_some() && f.kind != FaultKind::ModeChange)?;
+            unexpected(
+                "command",
+                f.command.is_some() && f.kind != FaultKind::DenyCommand,
+            )?;
+            unexpected("rate", f.rate.is_some() && f.kind != FaultKind::CorruptBytes)?;
+            unexpected(
+                "north_m/east_m",
+                (f.north_m.is_some() || f.east_m.is_some()) && f.kind != FaultKind::GpsGlitch,
+            )?;
+        }
+
+        positive("run.speedup", self.run.speedup)?;
+        if let Some(d) = self.run.duration_s {
+            positive("run.duration_s", d)?;
+        }
+        Ok(())
+    }
+}
+
+/// Parses a 32-byte MAVLink signing key from 64 hex digits.
+pub fn parse_key_hex(text: &str) -> Result<[u8; 32], String> {
+    let text = text.trim();
+    if text.len() != 64 {
+        return Err(format!("expected 64 hex digits, got {}", text.len()));
+    }
+    let mut key = [0u8; 32];
+    for (i, byte) in key.iter_mut().enumerate() {
+        let pair = text
+            .get(2 * i..2 * i + 2)
+            .ok_or_else(|| "not ASCII hex".to_owned())?;
+        *byte = u8::from_str_radix(pair, 16).map_err(|_| format!("bad hex digits {pair:?}"))?;
+    }
+    Ok(key)
+}
+
+/// 1-based line and column of a byte offset.
+fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let before = text.get(..offset.min(text.len())).unwrap_or(text);
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, column)
+}
+
+fn finite(name: &str, x: f64) -> Result<(), String> {
+    if x.is_finite() {
+        Ok(())
+    } else {
+        Err(format!("{name} must be a finite number, got {x}"))
+    }
+}
+
+fn positive(name: &str, x: f64) -> Result<(), String> {
+    if x.is_finite() && x > 0.0 {
+        Ok(())
+    } else {
+        Err(format!("{name} must be > 0, got {x}"))
+    }
+}
+
+fn non_negative(name: &str, x: f64) -> Result<(), String> {
+    if x.is_finite() && x >= 0.0 {
+        Ok(())
+    } else {
+        Err(format!("{name} must be >= 0, got {x}"))
+    }
+}
+
+fn in_range(name: &str, x: f64, lo: f64, hi: f64) -> Result<(), String> {
+    if x.is_finite() && (lo..=hi).contains(&x) {
+        Ok(())
+    } else {
+        Err(format!("{name} must be in {lo}..={hi}, got {x}"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_text_is_the_default() {
+        let s = Scenario::from_toml_str("", "empty.toml").unwrap();
+        assert_eq!(s, Scenario::default());
+        assert_eq!(s.start.airborne_alt_m, Some(20.0));
+    }
+
+    #[test]
+    fn start_table_without_airborne_alt_means_on_the_ground() {
+        let s = Scenario::from_toml_str("[start]\nlat_deg = 50.0\n", "g.toml").unwrap();
+        assert_eq!(s.start.airborne_alt_m, None);
+        assert_eq!(s.start.lat_deg, 50.0);
+    }
+
+    #[test]
+    fn unknown_key_names_file_line_and_key() {
+        let text = "[vehicle]\nmass_kg = 2.0\nmas_kg = 3.0\n";
+        let err = Scenario::from_toml_str(text, "bad.toml").unwrap_err();
+        let msg = err.to_string();
+        assert!(msg.starts_with("bad.toml:3:"), "{msg}");
+        assert!(msg.contains("mas_kg"), "{msg}");
+    }
+
+    #[test]
+    fn wrong_type_names_the_line() {
+        let text = "[wind]\nspeed_mps = \"fast\"\n";
+        let err = Scenario::from_toml_str(text, "w.toml").unwrap_err();
+        assert!(err.to_string().starts_with("w.toml:2:"), "{err}");
+    }
+
+    #[test]
+    fn faults_parse_and_validate() {
+        let text = r#"
+[[fault]]
+at_s = 10
+kind = "link_drop"
+duration_s = 2
+
+[[fault]]
+at_s = 20
+kind = "mode_change"
+mode = "LOITER"
+
+[[fault]]
+at_s = 30
+kind = "deny_command"
+command = "CONDITION_YAW"
+"#;
+        let s = Scenario::from_toml_str(text, "f.toml").unwrap();
+        assert_eq!(s.faults.len(), 3);
+        assert_eq!(s.faults[1].kind, FaultKind::ModeChange);
+
+        let bad = "[[fault]]\nat_s = 1\nkind = \"mode_change\"\nmode = \"LOITR\"\n";
+        let err = Scenario::from_toml_str(bad, "f.toml").unwrap_err();
+        assert!(err.to_string().contains("LOITR"), "{err}");
+
+        let bad_kind = "[[fault]]\nat_s = 1\nkind = \"explode\"\n";
+        let err = Scenario::from_toml_str(bad_kind, "f.toml").unwrap_err();
+        assert!(err.to_string().starts_with("f.toml:3:"), "{err}");
+    }
+
+    #[test]
+    fn explicit_motor_list_and_layers() {
+        let text = r#"
+[vehicle]
+motors = [ { azimuth_deg = 0, spin = "cw" }, { azimuth_deg = 120, spin = "ccw" }, { azimuth_deg = 240, spin = "cw" } ]
+
+[[wind.layer]]
+alt_m = 0
+speed_mps = 2
+from_deg = 200
+[[wind.layer]]
+alt_m = 50
+speed_mps = 8
+from_deg = 250
+"#;
+        let s = Scenario::from_toml_str(text, "m.toml").unwrap();
+        assert!(matches!(s.vehicle.motors, MotorsSpec::List(ref l) if l.len() == 3));
+        assert_eq!(s.wind.layers.len(), 2);
+    }
+
+    #[test]
+    fn out_of_range_values_are_rejected() {
+        let err = Scenario::from_toml_str("[vehicle]\nmass_kg = -1\n", "r.toml").unwrap_err();
+        assert!(err.to_string().contains("vehicle.mass_kg"), "{err}");
+        let err =
+            Scenario::from_toml_str("[vehicle]\nmotors = \"tri-y\"\n", "r.toml").unwrap_err();
+        assert!(err.to_string().contains("tri-y"), "{err}");
+        let err = Scenario::from_toml_str("[autopilot]\nsigning_key_hex = \"abc\"\n", "r.toml")
+            .unwrap_err();
+        assert!(err.to_string().contains("signing_key_hex"), "{err}");
+    }
+
+    #[test]
+    fn key_hex_round_trip() {
+        let key = parse_key_hex(&"0f".repeat(32)).unwrap();
+        assert!(key.iter().all(|b| *b == 0x0f));
+        assert!(parse_key_hex(&"zz".repeat(32)).is_err());
+    }
+}
