@@ -311,7 +311,10 @@ impl Airframe {
     pub fn from_toml(raw: AirframeToml, path: &Path, text: &str) -> Result<Airframe, ConfigError> {
         let err = |key: &str, reason: String| ConfigError::at_offset(path, text, find_key(text, key), reason);
         if !(raw.mass_kg.is_finite() && raw.mass_kg > 0.05 && raw.mass_kg < 1000.0) {
-            return Err(err("mass_kg", format!("mass_kg {} must be between 0.05 and 1000 kg", raw.mass_kg)));
+            return Err(err(
+                "mass_kg",
+                format!("mass_kg {} must be between 0.05 and 1000 kg", raw.mass_kg),
+            ));
         }
         let motors = match raw.motors {
             MotorsSpec::Preset(name) => motor_preset(&name).ok_or_else(|| {
@@ -349,7 +352,10 @@ impl Airframe {
         }
         let tie_tolerance = raw.direction.tie_tolerance.unwrap_or(0.15);
         if !(0.0..0.5).contains(&tie_tolerance) {
-            return Err(err("tie_tolerance", format!("tie_tolerance {tie_tolerance} must be in 0..0.5")));
+            return Err(err(
+                "tie_tolerance",
+                format!("tie_tolerance {tie_tolerance} must be in 0..0.5"),
+            ));
         }
         Ok(Airframe {
             name: raw.name.unwrap_or_else(|| path.display().to_string()),
@@ -404,23 +410,34 @@ fn drag_params(d: DragRaw, mass_kg: f64) -> Result<DragParams, (&'static str, St
         return Err(("bcoef_y_kg_m2", "bcoef_y_kg_m2 goes with bcoef_kg_m2".into()));
     }
     let linear_coeff = match (d.linear_coeff, d.mcoef_per_s) {
-        (Some(_), Some(_)) => return Err(("mcoef_per_s", "give linear_coeff or mcoef_per_s, not both".into())),
+        (Some(_), Some(_)) => {
+            return Err(("mcoef_per_s", "give linear_coeff or mcoef_per_s, not both".into()))
+        }
         (Some(k), None) => k,
         // The autopilots' momentum-drag coefficient is specific force per m/s.
         (None, Some(mu)) => mu * mass_kg,
         (None, None) => 0.0,
     };
     if !(linear_coeff.is_finite() && linear_coeff >= 0.0) {
-        return Err(("linear_coeff", format!("linear drag {linear_coeff} N/(m/s) must be >= 0")));
+        return Err((
+            "linear_coeff",
+            format!("linear drag {linear_coeff} N/(m/s) must be >= 0"),
+        ));
     }
     for h in &harmonics {
         if h.order == 0 || !h.cos.is_finite() || !h.sin.is_finite() {
-            return Err(("harmonics", "each harmonic needs order >= 1 and finite cos, sin".into()));
+            return Err((
+                "harmonics",
+                "each harmonic needs order >= 1 and finite cos, sin".into(),
+            ));
         }
     }
     let total: f64 = harmonics.iter().map(|h| h.cos.hypot(h.sin)).sum();
     if total >= 0.9 {
-        return Err(("harmonics", format!("harmonic amplitudes sum to {total:.2}; must stay below 0.9")));
+        return Err((
+            "harmonics",
+            format!("harmonic amplitudes sum to {total:.2}; must stay below 0.9"),
+        ));
     }
     Ok(DragParams {
         cd_area_m2,
@@ -439,7 +456,8 @@ mod tests {
 
     #[test]
     fn preset_and_drag() {
-        let a = parse("mass_kg = 2.0\nmotors = \"quad-x-ardupilot\"\n[speed.drag]\ncd_area_m2 = 0.05\n").unwrap();
+        let a =
+            parse("mass_kg = 2.0\nmotors = \"quad-x-ardupilot\"\n[speed.drag]\ncd_area_m2 = 0.05\n").unwrap();
         assert_eq!(a.motors.len(), 4);
         assert_eq!(a.motors[1].azimuth_deg, 225.0);
         assert_eq!(a.drag.unwrap().cd_area_m2, 0.05);

@@ -73,9 +73,10 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             direction,
         } => {
             let airframe = Airframe::load(&airframe)?;
-            let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-            let steps =
-                samples::parse_csv(&text, airframe.motors.len()).with_context(|| format!("{}", path.display()))?;
+            let text =
+                std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+            let steps = samples::parse_csv(&text, airframe.motors.len())
+                .with_context(|| format!("{}", path.display()))?;
             let mut opts = Options::from_airframe(&airframe);
             if let Some(s) = speed_model {
                 opts.speed_model = match s {
@@ -90,7 +91,8 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                     DirectionArg::Tilt => DirectionMethod::Tilt,
                 };
             }
-            let est = estimator::estimate(&airframe, &steps, opts).with_context(|| format!("{}", path.display()))?;
+            let est = estimator::estimate(&airframe, &steps, opts)
+                .with_context(|| format!("{}", path.display()))?;
             println!("{}", serde_json::to_string_pretty(&est)?);
             Ok(ExitCode::SUCCESS)
         }

@@ -94,7 +94,8 @@ pub fn parse_csv(text: &str, motor_count: usize) -> Result<Vec<StepSample>, Samp
         if !seen.insert(c.as_str()) {
             return Err(SamplesError::DuplicateColumn(c.clone()));
         }
-        let known = REQUIRED.contains(&c.as_str()) || OPTIONAL.contains(&c.as_str()) || power_names.contains(c);
+        let known =
+            REQUIRED.contains(&c.as_str()) || OPTIONAL.contains(&c.as_str()) || power_names.contains(c);
         if !known {
             unknown.push(c.clone());
         }
@@ -178,7 +179,13 @@ pub fn to_csv(samples: &[StepSample]) -> String {
         let _ = write!(out, ",{name}");
     }
     out.push('\n');
-    let fmt = |v: f64| if v.is_finite() { format!("{v}") } else { String::new() };
+    let fmt = |v: f64| {
+        if v.is_finite() {
+            format!("{v}")
+        } else {
+            String::new()
+        }
+    };
     for s in samples {
         let _ = write!(
             out,

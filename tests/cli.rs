@@ -77,7 +77,15 @@ fn estimate_prints_the_documented_json() {
     let from = v["from_deg"].as_f64().unwrap();
     assert!((from - 45.0).abs() < 1.0, "{from}");
     assert_eq!(v["steps"].as_array().unwrap().len(), 16);
-    for key in ["heading_deg", "tilt_deg", "beta_deg", "theta_deg", "power_from_deg", "tilt_from_deg", "speed_mps"] {
+    for key in [
+        "heading_deg",
+        "tilt_deg",
+        "beta_deg",
+        "theta_deg",
+        "power_from_deg",
+        "tilt_from_deg",
+        "speed_mps",
+    ] {
         assert!(v["steps"][0].get(key).is_some(), "steps[0] missing {key}");
     }
     for key in ["speed_mps", "from_deg", "from_deg_circular"] {
@@ -85,7 +93,14 @@ fn estimate_prints_the_documented_json() {
     }
     // The override reaches the estimator.
     let out = bin()
-        .args(["estimate", "--speed-model", "paper", "--direction", "table", "--airframe"])
+        .args([
+            "estimate",
+            "--speed-model",
+            "paper",
+            "--direction",
+            "table",
+            "--airframe",
+        ])
         .arg(root().join("config/airframes/quad-ardupilot.toml"))
         .arg(&csv)
         .output()
@@ -116,8 +131,17 @@ fn a_bad_airframe_names_file_and_line() {
     let d = tempdir("badair");
     let csv = write_turn(&d, None);
     let air = d.join("air.toml");
-    std::fs::write(&air, "mass_kg = 2.0\nmotors = \"quad-x-ardupilot\"\ncd_area = 0.05\n").unwrap();
-    let out = bin().args(["estimate", "--airframe"]).arg(&air).arg(&csv).output().unwrap();
+    std::fs::write(
+        &air,
+        "mass_kg = 2.0\nmotors = \"quad-x-ardupilot\"\ncd_area = 0.05\n",
+    )
+    .unwrap();
+    let out = bin()
+        .args(["estimate", "--airframe"])
+        .arg(&air)
+        .arg(&csv)
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("air.toml:3:"), "{err}");

@@ -41,7 +41,10 @@ fn groups(ranking: &str) -> Vec<Vec<u8>> {
     ranking
         .split('>')
         .map(|g| {
-            let mut v: Vec<u8> = g.split('=').map(|w| w.trim().trim_start_matches('W').parse().unwrap()).collect();
+            let mut v: Vec<u8> = g
+                .split('=')
+                .map(|w| w.trim().trim_start_matches('W').parse().unwrap())
+                .collect();
             v.sort();
             v
         })
@@ -64,7 +67,11 @@ fn check_table(motors: &[Motor], harder: HarderSide) {
     for (k, (beta, ranking)) in PAPER_TABLE.iter().enumerate() {
         // Geometry predicts the paper's row...
         let scores = predicted_scores(motors, harder, *beta);
-        assert_eq!(groups(&ranking_string(&scores, 1e-9)), groups(ranking), "row {beta}: prediction");
+        assert_eq!(
+            groups(&ranking_string(&scores, 1e-9)),
+            groups(ranking),
+            "row {beta}: prediction"
+        );
         // ...and powers ranked as the paper says pick that row back.
         let found = table_sector(motors, harder, &powers_for(ranking, 4), 0.15, None);
         assert_eq!(found, Some((k, *beta)), "row {beta} ({ranking})");
@@ -105,7 +112,10 @@ fn near_ties_within_tolerance_read_as_ties() {
     let motors = motor_preset("quad-x-ardupilot").unwrap();
     // Row N with 3 % of the spread between the "equal" motors.
     let p = [100.0, 120.3, 100.0, 119.7];
-    assert_eq!(table_sector(&motors, HarderSide::Downwind, &p, 0.15, None), Some((0, 0.0)));
+    assert_eq!(
+        table_sector(&motors, HarderSide::Downwind, &p, 0.15, None),
+        Some((0, 0.0))
+    );
 }
 
 fn airframe(text: &str) -> Airframe {
@@ -136,7 +146,11 @@ struct Truth {
 impl Truth {
     fn attitude(&self, heading_deg: f64) -> (f64, f64) {
         let psi = (self.from_deg - heading_deg).to_radians();
-        let rel: f64 = self.harmonics.iter().map(|(n, c, s)| c * (n * psi).cos() + s * (n * psi).sin()).sum();
+        let rel: f64 = self
+            .harmonics
+            .iter()
+            .map(|(n, c, s)| c * (n * psi).cos() + s * (n * psi).sin())
+            .sum();
         let cda = self.cd_area * (1.0 + rel);
         let drag = 0.5 * self.rho * cda * self.speed.powi(2) + self.linear * self.speed;
         let to = (self.from_deg + 180.0).to_radians();
@@ -178,7 +192,9 @@ impl Truth {
 }
 
 fn turn(n: usize, first: f64) -> Vec<f64> {
-    (0..n).map(|i| (first + i as f64 * 360.0 / n as f64) % 360.0).collect()
+    (0..n)
+        .map(|i| (first + i as f64 * 360.0 / n as f64) % 360.0)
+        .collect()
 }
 
 fn drag_tilt() -> Options {
@@ -224,8 +240,16 @@ fn heading_dependent_windage_is_removed() {
     };
     for n in [4, 16] {
         let e = estimate(&a, &truth.samples(&turn(n, 10.0), 3.0), drag_tilt()).unwrap();
-        assert!((e.speed_mps - 7.0).abs() < 0.02 * 7.0, "{n} steps: {}", e.speed_mps);
-        assert!(wrap_180(e.from_deg - 100.0).abs() < 0.5, "{n} steps: {}", e.from_deg);
+        assert!(
+            (e.speed_mps - 7.0).abs() < 0.02 * 7.0,
+            "{n} steps: {}",
+            e.speed_mps
+        );
+        assert!(
+            wrap_180(e.from_deg - 100.0).abs() < 0.5,
+            "{n} steps: {}",
+            e.from_deg
+        );
     }
 }
 
@@ -323,7 +347,10 @@ fn table_direction_with_physical_powers() {
     let mut s = truth.samples(&turn(16, 0.0), 3.0);
     for x in &mut s {
         let downwind = from + 180.0 - x.heading_deg;
-        x.power = motors.iter().map(|m| 100.0 + 4.0 * (m.azimuth_deg - downwind).to_radians().cos()).collect();
+        x.power = motors
+            .iter()
+            .map(|m| 100.0 + 4.0 * (m.azimuth_deg - downwind).to_radians().cos())
+            .collect();
     }
     for method in [DirectionMethod::Table, DirectionMethod::PowerVector] {
         let e = estimate(
@@ -337,7 +364,11 @@ fn table_direction_with_physical_powers() {
         .unwrap();
         assert_eq!(e.direction_method, method.as_str());
         // Sectors are 22.5 deg wide; over a turn the error averages down.
-        assert!(wrap_180(e.from_deg - from).abs() < 6.0, "{method:?}: {}", e.from_deg);
+        assert!(
+            wrap_180(e.from_deg - from).abs() < 6.0,
+            "{method:?}: {}",
+            e.from_deg
+        );
     }
 }
 
@@ -417,7 +448,10 @@ fn eq14_as_written_fails_across_north_and_circular_does_not() {
     let mut s = truth.samples(&turn(16, 11.0), 3.0);
     for x in &mut s {
         let downwind = 180.0 - x.heading_deg;
-        x.power = motors.iter().map(|m| 100.0 + 4.0 * (m.azimuth_deg - downwind).to_radians().cos()).collect();
+        x.power = motors
+            .iter()
+            .map(|m| 100.0 + 4.0 * (m.azimuth_deg - downwind).to_radians().cos())
+            .collect();
     }
     let e = estimate(&a, &s, drag_tilt()).unwrap();
     let circ = e.paper.from_deg_circular.unwrap();

@@ -49,7 +49,9 @@ fn plausible_temperature(t: f64) -> bool {
 
 /// Density for one sample, kg/m^3, per the airframe's choice.
 pub fn density(choice: AirDensity, s: &StepSample) -> f64 {
-    let alt = s.alt_m_msl.filter(|a| a.is_finite() && (-500.0..11_000.0).contains(a));
+    let alt = s
+        .alt_m_msl
+        .filter(|a| a.is_finite() && (-500.0..11_000.0).contains(a));
     let pressure = s.pressure_pa.filter(|&p| plausible_pressure(p));
     match choice {
         AirDensity::Fixed(rho) => rho,

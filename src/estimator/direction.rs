@@ -65,7 +65,11 @@ pub fn ranking_string(values: &[f64], tolerance: f64) -> String {
     for (k, &i) in idx.iter().enumerate() {
         if k > 0 {
             let prev = values[idx[k - 1]];
-            out.push_str(if prev - values[i] > tolerance { " > " } else { " = " });
+            out.push_str(if prev - values[i] > tolerance {
+                " > "
+            } else {
+                " = "
+            });
         }
         out.push_str(&format!("W{}", i + 1));
     }

@@ -157,7 +157,9 @@ impl Estimate {
 }
 
 fn usable(s: &StepSample) -> bool {
-    [s.heading_deg, s.roll_deg, s.pitch_deg].iter().all(|v| v.is_finite())
+    [s.heading_deg, s.roll_deg, s.pitch_deg]
+        .iter()
+        .all(|v| v.is_finite())
         && s.roll_deg.abs() <= MAX_TILT_DEG
         && s.pitch_deg.abs() <= MAX_TILT_DEG
 }
@@ -177,7 +179,11 @@ fn sample_sd(values: &[f64]) -> f64 {
 }
 
 /// Estimate the wind from one turn's steps.
-pub fn estimate(airframe: &Airframe, samples: &[StepSample], opts: Options) -> Result<Estimate, EstimateError> {
+pub fn estimate(
+    airframe: &Airframe,
+    samples: &[StepSample],
+    opts: Options,
+) -> Result<Estimate, EstimateError> {
     let steps: Vec<&StepSample> = samples.iter().filter(|s| usable(s)).collect();
     if steps.len() < 2 {
         return Err(EstimateError::TooFewSteps {
@@ -211,8 +217,14 @@ pub fn estimate(airframe: &Airframe, samples: &[StepSample], opts: Options) -> R
         let pv = power_vector_beta(&airframe.motors, airframe.harder_side, &s.power);
         power_from.push(pv.map(|b| wrap_360(b + s.heading_deg)));
         table_beta.push(
-            table_sector(&airframe.motors, airframe.harder_side, &s.power, airframe.tie_tolerance, pv)
-                .map(|(_, b)| b),
+            table_sector(
+                &airframe.motors,
+                airframe.harder_side,
+                &s.power,
+                airframe.tie_tolerance,
+                pv,
+            )
+            .map(|(_, b)| b),
         );
     }
     let mean_rho = rho.iter().sum::<f64>() / m as f64;
@@ -234,7 +246,8 @@ pub fn estimate(airframe: &Airframe, samples: &[StepSample], opts: Options) -> R
             } else {
                 (0.0, 0.0)
             };
-            let psi_rel = (ue.atan2(un) - steps[i].heading_deg.to_radians()).rem_euclid(std::f64::consts::TAU);
+            let psi_rel =
+                (ue.atan2(un) - steps[i].heading_deg.to_radians()).rem_euclid(std::f64::consts::TAU);
             let v_air = invert_drag(force, rho[i], d.cd_area_at(psi_rel), d.linear_coeff);
             // The force this air speed would put on the heading-averaged
             // body: removes the heading-dependent windage before averaging.
@@ -252,7 +265,11 @@ pub fn estimate(airframe: &Airframe, samples: &[StepSample], opts: Options) -> R
         f0e /= m as f64;
         let f0 = f0n.hypot(f0e);
         let v = invert_drag(f0, mean_rho, d.cd_area_m2, d.linear_coeff);
-        let (un, ue) = if f0 > 0.0 { (f0n / f0, f0e / f0) } else { (0.0, 0.0) };
+        let (un, ue) = if f0 > 0.0 {
+            (f0n / f0, f0e / f0)
+        } else {
+            (0.0, 0.0)
+        };
         let wind = [-v * un + mean_drift[0], -v * ue + mean_drift[1]];
         (wind, step_wind)
     });
@@ -264,7 +281,10 @@ pub fn estimate(airframe: &Airframe, samples: &[StepSample], opts: Options) -> R
         None => {
             let n = tilt_ne.iter().map(|t| t[0]).sum::<f64>();
             let e = tilt_ne.iter().map(|t| t[1]).sum::<f64>();
-            ([-n, -e], tilt_ne.iter().map(|t| from_of_vector(-t[0], -t[1])).collect())
+            (
+                [-n, -e],
+                tilt_ne.iter().map(|t| from_of_vector(-t[0], -t[1])).collect(),
+            )
         }
     };
     let tilt_from = if tilt_wind_dir[0] == 0.0 && tilt_wind_dir[1] == 0.0 {
@@ -295,7 +315,9 @@ pub fn estimate(airframe: &Airframe, samples: &[StepSample], opts: Options) -> R
 
     // Headline speed.
     let (speed, step_speeds): (f64, Vec<f64>) = match (opts.speed_model, &drag) {
-        (SpeedModel::Drag, Some((w, sw))) => (w[0].hypot(w[1]), sw.iter().map(|v| v[0].hypot(v[1])).collect()),
+        (SpeedModel::Drag, Some((w, sw))) => {
+            (w[0].hypot(w[1]), sw.iter().map(|v| v[0].hypot(v[1])).collect())
+        }
         // Checked above: drag without calibration already returned an error.
         (SpeedModel::Drag, None) => return Err(EstimateError::NoDragCalibration),
         (SpeedModel::Paper, _) => (paper_speed, paper_steps.clone()),
@@ -316,7 +338,11 @@ pub fn estimate(airframe: &Airframe, samples: &[StepSample], opts: Options) -> R
                 format!(
                     "{} needs motor power on at least half the steps; {} of {} had it: used tilt",
                     requested.as_str(),
-                    if requested == DirectionMethod::Table { theta.len() } else { power_list.len() },
+                    if requested == DirectionMethod::Table {
+                        theta.len()
+                    } else {
+                        power_list.len()
+                    },
                     m
                 )
             });
