@@ -7,8 +7,51 @@ use anyhow::Context as _;
 use clap::{Parser, Subcommand, ValueEnum};
 
 use windhover::airframe::{Airframe, DirectionMethod, SpeedModel};
+use windhover::config::DaemonConfig;
+use windhover::daemon::{DaemonError, RunMode};
 use windhover::estimator::{self, Options};
 use windhover::samples;
+
+fn load_config(path: &std::path::Path, link: Option<String>) -> anyhow::Result<DaemonConfig> {
+    let mut cfg = DaemonConfig::load(path)?;
+    if let Some(l) = link {
+        mavlink::ConnectionAddress::parse_address(&l).with_context(|| format!("--link {l}"))?;
+        cfg.link.address = l;
+    }
+    Ok(cfg)
+}
+
+fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    // One worker: the daemon's work is light and a Pi's cores are better
+    // left to the rest of the payload.
+    Ok(tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?)
+}
+
+/// Resolves on SIGINT or SIGTERM (systemd stops services with SIGTERM).
+async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {}
+                    _ = term.recv() => {}
+                }
+            }
+            Err(_) => {
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+    tracing::info!("signal received: handing back and stopping");
+}
 
 /// Turns a multicopter into a wind sensor.
 #[derive(Debug, Parser)]
@@ -47,6 +90,32 @@ enum DirectionArg {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Run the daemon: wait for triggers, measure, publish, record.
+    Run {
+        /// Daemon config TOML.
+        #[arg(long)]
+        config: PathBuf,
+        /// Override [link] address.
+        #[arg(long)]
+        link: Option<String>,
+    },
+    /// Connect, measure once at the current point, print the result line.
+    Measure {
+        /// Daemon config TOML.
+        #[arg(long)]
+        config: PathBuf,
+        /// Override [link] address.
+        #[arg(long)]
+        link: Option<String>,
+    },
+    /// Check a daemon config (and the airframe it names) without flying.
+    CheckConfig {
+        /// Daemon config TOML (or an airframe TOML with --airframe).
+        file: PathBuf,
+        /// The file is an airframe, not a daemon config.
+        #[arg(long)]
+        airframe: bool,
+    },
     /// Estimate the wind from one turn's step samples (CSV); prints JSON.
     Estimate {
         /// Airframe TOML.
@@ -66,6 +135,59 @@ enum Command {
 /// Run the chosen subcommand.
 pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
+        Command::Run { config, link } => {
+            let cfg = load_config(&config, link)?;
+            let rt = runtime()?;
+            rt.block_on(windhover::daemon::run(&cfg, RunMode::Daemon, shutdown_signal()))?;
+            tracing::info!("stopped");
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Measure { config, link } => {
+            let cfg = load_config(&config, link)?;
+            let rt = runtime()?;
+            match rt.block_on(windhover::daemon::run(
+                &cfg,
+                RunMode::MeasureOnce,
+                shutdown_signal(),
+            )) {
+                Ok(records) => {
+                    for r in records {
+                        println!("{}", serde_json::to_string(&r)?);
+                    }
+                    Ok(ExitCode::SUCCESS)
+                }
+                Err(DaemonError::Aborted { reason, record }) => {
+                    println!("{}", serde_json::to_string(&record)?);
+                    eprintln!("windhover: measurement aborted: {reason}");
+                    Ok(ExitCode::from(1))
+                }
+                Err(e) => Err(e.into()),
+            }
+        }
+        Command::CheckConfig { file, airframe } => {
+            if airframe {
+                let a = Airframe::load(&file)?;
+                println!(
+                    "{}: ok ({} motors, speed model {}, direction {})",
+                    file.display(),
+                    a.motors.len(),
+                    a.speed_model.as_str(),
+                    a.direction_method.as_str()
+                );
+            } else {
+                let c = DaemonConfig::load(&file)?;
+                windhover::signing::check(&c.link).map_err(|e| anyhow::anyhow!(e))?;
+                println!(
+                    "{}: ok (link {}, {} motors, {} steps, results {})",
+                    file.display(),
+                    c.link.address,
+                    c.airframe.motors.len(),
+                    c.manoeuvre.steps,
+                    c.output.results.display()
+                );
+            }
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Estimate {
             airframe,
             samples: path,

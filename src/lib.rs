@@ -6,6 +6,15 @@
 //! I/O, no clock.
 
 pub mod airframe;
+pub mod config;
+pub mod daemon;
 pub mod estimator;
+pub mod manoeuvre;
+pub mod outbound;
+pub mod point;
+pub mod results;
 pub mod samples;
+pub mod signing;
+pub mod telemetry;
+pub mod tlog;
 pub mod toml_error;

@@ -62,7 +62,7 @@ pub enum EstimateError {
 }
 
 /// One step as the estimator saw it.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct StepResult {
     /// Heading, degrees clockwise from north.
     pub heading_deg: f64,

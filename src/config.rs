@@ -1,0 +1,371 @@
+//! The daemon's configuration file (one per vehicle).
+//!
+//! Parsed into typed values with unknown keys refused; a bad file stops
+//! startup with the file, line and reason. Never falls back to defaults
+//! silently: every default is documented in the README's table.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::airframe::{Airframe, AirframeToml};
+use crate::manoeuvre::{ManoeuvreConfig, Safety};
+use crate::toml_error::{find_key, ConfigError};
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LinkToml {
+    address: String,
+    system_id: Option<u8>,
+    #[serde(default = "default_component")]
+    component_id: u8,
+    target_system: Option<u8>,
+    signing_key_file: Option<PathBuf>,
+    #[serde(default)]
+    require_signing: bool,
+    signing_timestamp_file: Option<PathBuf>,
+}
+
+fn default_component() -> u8 {
+    191
+}
+
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct ManoeuvreToml {
+    steps: Option<usize>,
+    first_heading_deg: Option<f64>,
+    yaw_rate_dps: Option<f64>,
+    heading_tolerance_deg: Option<f64>,
+    settle_s: Option<f64>,
+    dwell_s: Option<f64>,
+    step_timeout_s: Option<f64>,
+}
+
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct ControlToml {
+    take_control: Option<bool>,
+    restore_mode: Option<bool>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TriggerToml {
+    #[serde(default)]
+    on_start: bool,
+    #[serde(default = "yes")]
+    mavlink_command: bool,
+    #[serde(default)]
+    profile_alts_m: Vec<f64>,
+}
+
+impl Default for TriggerToml {
+    fn default() -> Self {
+        TriggerToml {
+            on_start: false,
+            mavlink_command: true,
+            profile_alts_m: Vec::new(),
+        }
+    }
+}
+
+fn yes() -> bool {
+    true
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct OutputToml {
+    #[serde(default = "default_results")]
+    results: PathBuf,
+    #[serde(default = "yes")]
+    publish_wind: bool,
+    #[serde(default = "yes")]
+    publish_wind_cov: bool,
+    tlog: Option<PathBuf>,
+}
+
+impl Default for OutputToml {
+    fn default() -> Self {
+        OutputToml {
+            results: default_results(),
+            publish_wind: true,
+            publish_wind_cov: true,
+            tlog: None,
+        }
+    }
+}
+
+fn default_results() -> PathBuf {
+    PathBuf::from("/var/lib/windhover/results.jsonl")
+}
+
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct SafetyToml {
+    max_tilt_deg: Option<f64>,
+    max_drift_m: Option<f64>,
+    min_battery_pct: Option<f64>,
+    min_alt_m: Option<f64>,
+    max_alt_m: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DaemonToml {
+    link: LinkToml,
+    airframe: toml::Table,
+    #[serde(default)]
+    manoeuvre: ManoeuvreToml,
+    #[serde(default)]
+    control: ControlToml,
+    #[serde(default)]
+    trigger: TriggerToml,
+    #[serde(default)]
+    output: OutputToml,
+    #[serde(default)]
+    safety: SafetyToml,
+}
+
+/// MAVLink link settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinkConfig {
+    /// mavlink address: serial:DEV:BAUD, udpin:, udpout:, tcpin:, tcpout:.
+    pub address: String,
+    /// Our system id (None: the autopilot's).
+    pub system_id: Option<u8>,
+    /// Our component id (191: onboard computer).
+    pub component_id: u8,
+    /// The autopilot to talk to (None: the first heard).
+    pub target_system: Option<u8>,
+    /// MAVLink 2 signing key file (32 bytes raw, or 64 hex digits).
+    pub signing_key_file: Option<PathBuf>,
+    /// Refuse unsigned incoming frames.
+    pub require_signing: bool,
+    /// Where the last signing timestamp is kept across restarts.
+    pub signing_timestamp_file: Option<PathBuf>,
+}
+
+/// Triggers.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TriggerConfig {
+    /// Measure once as soon as the preconditions hold.
+    pub on_start: bool,
+    /// Accept MAV_CMD_USER_1 from a GCS.
+    pub mavlink_command: bool,
+    /// Heights above take-off for a profile.
+    pub profile_alts_m: Vec<f64>,
+}
+
+/// Outputs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OutputConfig {
+    /// Results file (JSON lines).
+    pub results: PathBuf,
+    /// Send WIND after each point.
+    pub publish_wind: bool,
+    /// Send WIND_COV after each point.
+    pub publish_wind_cov: bool,
+    /// Record the link to this telemetry log.
+    pub tlog: Option<PathBuf>,
+}
+
+/// The whole daemon configuration, validated.
+#[derive(Debug, Clone)]
+pub struct DaemonConfig {
+    /// Link.
+    pub link: LinkConfig,
+    /// The vehicle.
+    pub airframe: Airframe,
+    /// How to fly.
+    pub manoeuvre: ManoeuvreConfig,
+    /// Triggers.
+    pub trigger: TriggerConfig,
+    /// Outputs.
+    pub output: OutputConfig,
+}
+
+fn check_range(path: &Path, text: &str, key: &str, v: f64, lo: f64, hi: f64) -> Result<f64, ConfigError> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(v)
+    } else {
+        Err(ConfigError::at_offset(
+            path,
+            text,
+            find_key(text, key),
+            format!("{key} = {v} is outside {lo}..{hi}"),
+        ))
+    }
+}
+
+impl DaemonConfig {
+    /// Load and validate a daemon config; relative paths are taken from the
+    /// config file's folder.
+    pub fn load(path: &Path) -> Result<DaemonConfig, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        DaemonConfig::from_text(path, &text, path.parent().unwrap_or(Path::new(".")), None)
+    }
+
+    /// Parse a config from text. `path` names it in errors, `base` is where
+    /// relative paths start, and `airframe_text` (for embedded configs)
+    /// stands in for the file that `[airframe] file` names.
+    pub fn from_text(
+        path: &Path,
+        text: &str,
+        base: &Path,
+        airframe_text: Option<&str>,
+    ) -> Result<DaemonConfig, ConfigError> {
+        let raw: DaemonToml = crate::toml_error::parse_toml(path, text)?;
+        let text = text.to_string();
+        let rel = |p: &Path| {
+            if p.is_absolute() {
+                p.to_path_buf()
+            } else {
+                base.join(p)
+            }
+        };
+        mavlink::ConnectionAddress::parse_address(&raw.link.address).map_err(|e| {
+            ConfigError::at_offset(
+                path,
+                &text,
+                find_key(&text, "address"),
+                format!("link address: {e}"),
+            )
+        })?;
+
+        // [airframe] is either `file = "..."` or the airframe tables inline.
+        let airframe = if let Some(file) = raw.airframe.get("file") {
+            if raw.airframe.len() != 1 {
+                return Err(ConfigError::at_offset(
+                    path,
+                    &text,
+                    text.find("[airframe]"),
+                    "[airframe] has `file` and other keys: give one or the other",
+                ));
+            }
+            let Some(f) = file.as_str() else {
+                return Err(ConfigError::at_offset(
+                    path,
+                    &text,
+                    find_key(&text, "file"),
+                    "file must be a string",
+                ));
+            };
+            match airframe_text {
+                Some(t) => Airframe::from_str(Path::new(f), t)?,
+                None => Airframe::load(&rel(Path::new(f)))?,
+            }
+        } else {
+            let at = text.find("[airframe]");
+            let table: AirframeToml =
+                toml::Value::Table(raw.airframe.clone())
+                    .try_into()
+                    .map_err(|e: toml::de::Error| {
+                        ConfigError::at_offset(path, &text, at, format!("[airframe]: {}", e.message().trim()))
+                    })?;
+            Airframe::from_toml(table, path, &text)?
+        };
+
+        let m = raw.manoeuvre;
+        let d = ManoeuvreConfig::default();
+        let steps = m.steps.unwrap_or(d.steps);
+        if !(2..=72).contains(&steps) {
+            return Err(ConfigError::at_offset(
+                path,
+                &text,
+                find_key(&text, "steps"),
+                format!("steps = {steps}: need 2 to 72"),
+            ));
+        }
+        let f = |key: &str, v: Option<f64>, def: f64, lo: f64, hi: f64| {
+            check_range(path, &text, key, v.unwrap_or(def), lo, hi)
+        };
+        let s = raw.safety;
+        let ds = Safety::default();
+        let safety = Safety {
+            max_tilt_deg: f("max_tilt_deg", s.max_tilt_deg, ds.max_tilt_deg, 5.0, 45.0)?,
+            max_drift_m: f("max_drift_m", s.max_drift_m, ds.max_drift_m, 0.5, 100.0)?,
+            min_battery_pct: f(
+                "min_battery_pct",
+                s.min_battery_pct,
+                ds.min_battery_pct,
+                0.0,
+                100.0,
+            )?,
+            min_alt_m: f("min_alt_m", s.min_alt_m, ds.min_alt_m, 0.0, 10_000.0)?,
+            max_alt_m: f("max_alt_m", s.max_alt_m, ds.max_alt_m, 1.0, 10_000.0)?,
+        };
+        if safety.min_alt_m >= safety.max_alt_m {
+            return Err(ConfigError::at_offset(
+                path,
+                &text,
+                find_key(&text, "min_alt_m"),
+                "min_alt_m must be below max_alt_m",
+            ));
+        }
+        let manoeuvre = ManoeuvreConfig {
+            steps,
+            first_heading_deg: f(
+                "first_heading_deg",
+                m.first_heading_deg,
+                d.first_heading_deg,
+                0.0,
+                360.0,
+            )?,
+            yaw_rate_dps: f("yaw_rate_dps", m.yaw_rate_dps, d.yaw_rate_dps, 1.0, 180.0)?,
+            heading_tolerance_deg: f(
+                "heading_tolerance_deg",
+                m.heading_tolerance_deg,
+                d.heading_tolerance_deg,
+                0.2,
+                20.0,
+            )?,
+            settle_s: f("settle_s", m.settle_s, d.settle_s, 0.0, 60.0)?,
+            dwell_s: f("dwell_s", m.dwell_s, d.dwell_s, 0.2, 120.0)?,
+            step_timeout_s: f("step_timeout_s", m.step_timeout_s, d.step_timeout_s, 1.0, 300.0)?,
+            take_control: raw.control.take_control.unwrap_or(d.take_control),
+            restore_mode: raw.control.restore_mode.unwrap_or(d.restore_mode),
+            motor_count: airframe.motors.len(),
+            safety,
+            ..d
+        };
+        for a in &raw.trigger.profile_alts_m {
+            if !(a.is_finite() && *a >= manoeuvre.safety.min_alt_m && *a <= manoeuvre.safety.max_alt_m) {
+                return Err(ConfigError::at_offset(
+                    path,
+                    &text,
+                    find_key(&text, "profile_alts_m"),
+                    format!("profile height {a} m is outside min_alt_m..max_alt_m"),
+                ));
+            }
+        }
+        Ok(DaemonConfig {
+            link: LinkConfig {
+                address: raw.link.address,
+                system_id: raw.link.system_id,
+                component_id: raw.link.component_id,
+                target_system: raw.link.target_system,
+                signing_key_file: raw.link.signing_key_file.as_deref().map(rel),
+                require_signing: raw.link.require_signing,
+                signing_timestamp_file: raw.link.signing_timestamp_file.as_deref().map(rel),
+            },
+            airframe,
+            manoeuvre,
+            trigger: TriggerConfig {
+                on_start: raw.trigger.on_start,
+                mavlink_command: raw.trigger.mavlink_command,
+                profile_alts_m: raw.trigger.profile_alts_m,
+            },
+            output: OutputConfig {
+                results: rel(&raw.output.results),
+                publish_wind: raw.output.publish_wind,
+                publish_wind_cov: raw.output.publish_wind_cov,
+                tlog: raw.output.tlog.as_deref().map(rel),
+            },
+        })
+    }
+}

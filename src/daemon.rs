@@ -1,0 +1,498 @@
+//! The tokio driver: one loop around the pure manoeuvre.
+//!
+//! MAVLink in (a reader task feeding a channel) -> `telemetry` -> the
+//! manoeuvre -> `outbound` and the results file out. Owns the link (connect,
+//! reconnect, 1 Hz HEARTBEAT, autopilot discovery, link-loss detection),
+//! the wall clock (only for link timing; the measurement runs on the
+//! vehicle's clock) and the results writer.
+
+use std::future::Future;
+use std::sync::Arc;
+use std::time::Duration;
+
+use mavlink::dialects::ardupilotmega::{self as apm, MavCmd, MavMessage, MavResult};
+use mavlink::{AsyncMavConnection, MavHeader};
+use tokio::sync::mpsc;
+use tokio::time::Instant;
+
+use crate::config::DaemonConfig;
+use crate::estimator::Options;
+use crate::manoeuvre::{Command, Event, Manoeuvre, Rejection, Severity, Trigger};
+use crate::outbound::{self, Target};
+use crate::point::{self, Record};
+use crate::results::{utc_now, ResultsWriter};
+use crate::telemetry::{self, Flavour, Telemetry};
+
+/// How long without an autopilot HEARTBEAT before the link counts as lost.
+pub const LINK_TIMEOUT: Duration = Duration::from_secs(3);
+
+/// What `run` is for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RunMode {
+    /// Serve triggers until a signal.
+    Daemon,
+    /// Measure once at the current point, then return.
+    MeasureOnce,
+}
+
+/// Why the daemon stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum DaemonError {
+    /// The measurement was aborted; the record (status "aborted: ...") was written.
+    #[error("measurement aborted: {reason}")]
+    Aborted {
+        /// Why.
+        reason: String,
+        /// What was recorded.
+        record: Box<Record>,
+    },
+    /// `measure` could not start: the preconditions did not hold.
+    #[error("cannot measure: {0}")]
+    Refused(String),
+    /// Stopped by a signal before the measurement finished.
+    #[error("interrupted before the measurement finished")]
+    Interrupted,
+    /// The signing key could not be used.
+    #[error("signing: {0}")]
+    Signing(String),
+}
+
+/// The vehicle's clock, from time_boot_ms, kept monotonic.
+#[derive(Debug, Default)]
+struct VehicleClock {
+    now_ms: u64,
+    seen: bool,
+}
+
+impl VehicleClock {
+    /// Observe a timestamp; true when the vehicle has rebooted (time jumped back).
+    fn observe(&mut self, t_ms: u64) -> bool {
+        let rebooted = self.seen && t_ms + 10_000 < self.now_ms;
+        if rebooted || t_ms > self.now_ms || !self.seen {
+            self.now_ms = t_ms;
+        }
+        self.seen = true;
+        rebooted
+    }
+}
+
+type Conn = mavlink::AsyncConnection<MavMessage>;
+
+struct Link {
+    conn: Arc<Conn>,
+    rx: mpsc::Receiver<(MavHeader, MavMessage)>,
+    reader: tokio::task::JoinHandle<()>,
+}
+
+async fn connect(cfg: &DaemonConfig) -> std::io::Result<Link> {
+    let mut conn = mavlink::connect_async::<MavMessage>(&cfg.link.address).await?;
+    conn.set_protocol_version(mavlink::MavlinkVersion::V2);
+    // ArduPilot answers MAVLink 1 on links configured so; accept both.
+    conn.set_allow_recv_any_version(true);
+    crate::signing::apply(&mut conn, &cfg.link).map_err(std::io::Error::other)?;
+    let conn = Arc::new(conn);
+    let (tx, rx) = mpsc::channel(4096);
+    let c = conn.clone();
+    let reader = tokio::spawn(async move {
+        loop {
+            match c.recv().await {
+                Ok(m) => {
+                    if tx.send(m).await.is_err() {
+                        break;
+                    }
+                }
+                Err(mavlink::error::MessageReadError::Io(e)) => {
+                    tracing::warn!("link read: {e}");
+                    break;
+                }
+                // A corrupt frame: skip it, the reader resynchronises.
+                Err(e) => tracing::debug!("skipping bad frame: {e}"),
+            }
+        }
+    });
+    Ok(Link { conn, rx, reader })
+}
+
+struct Driver<'a> {
+    cfg: &'a DaemonConfig,
+    mode: RunMode,
+    manoeuvre: Manoeuvre,
+    clock: VehicleClock,
+    target: Option<(Target, Flavour)>,
+    last_autopilot_hb: Option<Instant>,
+    link_lost: bool,
+    writer: ResultsWriter,
+    records: Vec<Record>,
+    trigger_pending: Option<Trigger>,
+    refused_since: Option<(Instant, String)>,
+    finished: bool,
+    outbox: Vec<MavMessage>,
+}
+
+impl<'a> Driver<'a> {
+    fn system_id(&self) -> u8 {
+        self.cfg
+            .link
+            .system_id
+            .or(self.target.map(|(t, _)| t.system))
+            .unwrap_or(1)
+    }
+
+    fn header(&self) -> MavHeader {
+        MavHeader {
+            system_id: u32::from(self.system_id()),
+            component_id: self.cfg.link.component_id,
+            sequence: 0,
+        }
+    }
+
+    fn handle_message(&mut self, h: MavHeader, msg: MavMessage) {
+        // A GCS asking us (our system and component) to measure.
+        if let MavMessage::COMMAND_LONG(c) = &msg {
+            if c.target_system == self.system_id() && c.target_component == self.cfg.link.component_id {
+                self.handle_gcs_command(c);
+                return;
+            }
+        }
+        if let MavMessage::HEARTBEAT(hb) = &msg {
+            if self.target.is_none() {
+                if let Some(Telemetry::Heartbeat(t)) = telemetry::from_mavlink(&msg) {
+                    let wanted = self
+                        .cfg
+                        .link
+                        .target_system
+                        .is_none_or(|s| u32::from(s) == h.system_id);
+                    if wanted {
+                        let target = Target {
+                            system: u8::try_from(h.system_id).unwrap_or(0),
+                            component: h.component_id,
+                        };
+                        tracing::info!(
+                            "autopilot {:?} at system {} component {} ({:?})",
+                            t.flavour,
+                            h.system_id,
+                            h.component_id,
+                            hb.mavtype
+                        );
+                        self.target = Some((target, t.flavour));
+                        self.request_streams();
+                    }
+                }
+            }
+        }
+        let Some((target, _)) = self.target else { return };
+        if h.system_id != u32::from(target.system) || h.component_id != target.component {
+            return;
+        }
+        if let Some(t) = telemetry::vehicle_time_ms(&msg) {
+            if self.clock.observe(t) {
+                tracing::warn!("vehicle clock went back: autopilot rebooted");
+                let now = self.clock.now_ms;
+                self.manoeuvre.handle_link_lost(now);
+            }
+        }
+        let Some(tel) = telemetry::from_mavlink(&msg) else {
+            return;
+        };
+        if let Telemetry::Heartbeat(_) = tel {
+            self.last_autopilot_hb = Some(Instant::now());
+            if self.link_lost {
+                self.link_lost = false;
+                tracing::info!("link to the autopilot is back");
+                self.manoeuvre.handle_link_restored();
+                self.request_streams();
+            }
+        }
+        if let Telemetry::Rejected(what) = tel {
+            tracing::debug!("rejected {what}: values out of range");
+        }
+        let now = self.clock.now_ms;
+        self.manoeuvre.handle_telemetry(now, &tel);
+        if matches!(tel, Telemetry::Heartbeat(_)) {
+            self.try_trigger();
+        }
+    }
+
+    fn handle_gcs_command(&mut self, c: &apm::COMMAND_LONG_DATA) {
+        let result = if c.command != MavCmd::MAV_CMD_USER_1 {
+            MavResult::MAV_RESULT_UNSUPPORTED
+        } else if !self.cfg.trigger.mavlink_command {
+            self.status(Severity::Warning, "windhover: MAVLink trigger is disabled");
+            MavResult::MAV_RESULT_DENIED
+        } else {
+            // param1: 0 = one point here, 1 = the configured profile.
+            let trigger = if c.param1 >= 0.5 {
+                Trigger::Profile(self.cfg.trigger.profile_alts_m.clone())
+            } else {
+                Trigger::Measure
+            };
+            let now = self.clock.now_ms;
+            match self.manoeuvre.handle_trigger(now, trigger) {
+                Ok(()) => MavResult::MAV_RESULT_ACCEPTED,
+                Err(r) => {
+                    let (res, why) = match r {
+                        Rejection::Temporarily(w) => (MavResult::MAV_RESULT_TEMPORARILY_REJECTED, w),
+                        Rejection::Denied(w) => (MavResult::MAV_RESULT_DENIED, w),
+                    };
+                    self.status(Severity::Warning, &format!("windhover: {why}"));
+                    res
+                }
+            }
+        };
+        self.outbox.push(outbound::command_ack(c.command, result));
+    }
+
+    fn try_trigger(&mut self) {
+        let Some(trigger) = self.trigger_pending.clone() else {
+            return;
+        };
+        if !self.manoeuvre.is_idle() {
+            return;
+        }
+        let now = self.clock.now_ms;
+        match self.manoeuvre.handle_trigger(now, trigger) {
+            Ok(()) => {
+                self.trigger_pending = None;
+                self.refused_since = None;
+            }
+            Err(r) => {
+                let why = r.to_string();
+                if self.refused_since.as_ref().is_none_or(|(_, w)| *w != why) {
+                    tracing::info!("waiting to measure: {why}");
+                    self.refused_since = Some((Instant::now(), why));
+                }
+            }
+        }
+    }
+
+    fn request_streams(&mut self) {
+        let Some((t, flavour)) = self.target else { return };
+        for (id, hz) in outbound::stream_requests(flavour) {
+            self.outbox.push(outbound::set_message_interval(t, id, hz));
+        }
+    }
+
+    fn status(&mut self, sev: Severity, text: &str) {
+        match sev {
+            Severity::Info => tracing::info!("{text}"),
+            Severity::Warning => tracing::warn!("{text}"),
+        }
+        self.outbox.push(outbound::statustext(sev, text));
+    }
+
+    /// Turn the manoeuvre's outputs into messages and records.
+    fn drain(&mut self) {
+        while let Some(cmd) = self.manoeuvre.poll_command() {
+            let Some((t, flavour)) = self.target else { continue };
+            tracing::debug!("command {cmd:?}");
+            let time_boot_ms = (self.clock.now_ms & 0xffff_ffff) as u32;
+            self.outbox.push(outbound::encode(&cmd, flavour, t, time_boot_ms));
+            if let Command::SetMode(m) = cmd {
+                tracing::info!("asking for mode {}", m.name(flavour));
+            }
+        }
+        while let Some(ev) = self.manoeuvre.poll_event() {
+            match ev {
+                Event::Status(sev, text) => self.status(sev, &text),
+                Event::Point(p) => self.publish(&p),
+                Event::Finished => self.finished = true,
+            }
+        }
+    }
+
+    fn publish(&mut self, p: &crate::manoeuvre::PointData) {
+        let af = &self.cfg.airframe;
+        let (mut record, samples) = point::evaluate(af, p, Options::from_airframe(af), utc_now());
+        if let Err(e) = self.writer.write(&mut record, &samples) {
+            // Never lose a point: the journal gets it whole.
+            let line = serde_json::to_string(&record).unwrap_or_default();
+            tracing::error!("could not write results ({e}); record: {line}");
+        }
+        if let (Some(speed), Some(from)) = (record.speed_mps, record.from_deg) {
+            if record.status == "ok" {
+                let out = &self.cfg.output;
+                if out.publish_wind {
+                    self.outbox.push(outbound::wind(from, speed));
+                }
+                if out.publish_wind_cov {
+                    self.outbox.push(outbound::wind_cov(
+                        p.ended_ms * 1000,
+                        record.wind_n_mps.unwrap_or(0.0),
+                        record.wind_e_mps.unwrap_or(0.0),
+                        record.var_horiz.unwrap_or(f64::NAN),
+                        record.alt_m_msl,
+                    ));
+                }
+                let text = format!(
+                    "WIND {speed:.1} m/s from {from:.0} deg (+-{:.1}, +-{:.0})",
+                    record.speed_se_mps.unwrap_or(f64::NAN),
+                    record.from_se_deg.unwrap_or(f64::NAN)
+                );
+                self.status(Severity::Info, &text);
+            }
+        }
+        tracing::info!(
+            "point {} at {:.1} m: {} speed {:?} from {:?} (paper {:?})",
+            record.point_index,
+            record.alt_m_rel,
+            record.status,
+            record.speed_mps,
+            record.from_deg,
+            record.paper.speed_mps
+        );
+        self.records.push(record);
+    }
+
+    fn check_link(&mut self) {
+        let lost = self.last_autopilot_hb.is_some_and(|t| t.elapsed() > LINK_TIMEOUT);
+        if lost && !self.link_lost {
+            self.link_lost = true;
+            tracing::warn!(
+                "no autopilot HEARTBEAT for {} s: link lost",
+                LINK_TIMEOUT.as_secs()
+            );
+            let now = self.clock.now_ms;
+            self.manoeuvre.handle_link_lost(now);
+        }
+    }
+
+    async fn flush(&mut self, conn: &Conn) {
+        let header = self.header();
+        for m in std::mem::take(&mut self.outbox) {
+            if let Err(e) = conn.send(&header, &m).await {
+                tracing::warn!("send failed: {e}");
+            }
+        }
+    }
+}
+
+/// Run the daemon until `shutdown` resolves (or, for `MeasureOnce`, until
+/// the point is done). Returns the records written.
+pub async fn run(
+    cfg: &DaemonConfig,
+    mode: RunMode,
+    shutdown: impl Future<Output = ()>,
+) -> Result<Vec<Record>, DaemonError> {
+    crate::signing::check(&cfg.link).map_err(DaemonError::Signing)?;
+    let mut d = Driver {
+        cfg,
+        mode,
+        manoeuvre: Manoeuvre::new(cfg.manoeuvre.clone()),
+        clock: VehicleClock::default(),
+        target: None,
+        last_autopilot_hb: None,
+        link_lost: false,
+        writer: ResultsWriter::new(&cfg.output.results),
+        records: Vec::new(),
+        trigger_pending: match mode {
+            RunMode::MeasureOnce => Some(Trigger::Measure),
+            RunMode::Daemon if cfg.trigger.on_start => Some(if cfg.trigger.profile_alts_m.is_empty() {
+                Trigger::Measure
+            } else {
+                Trigger::Profile(cfg.trigger.profile_alts_m.clone())
+            }),
+            RunMode::Daemon => None,
+        },
+        refused_since: None,
+        finished: false,
+        outbox: Vec::new(),
+    };
+    tokio::pin!(shutdown);
+    let mut tlog = match &cfg.output.tlog {
+        Some(p) => crate::tlog::TlogWriter::create(p).await.ok(),
+        None => None,
+    };
+    'reconnect: loop {
+        let mut link = tokio::select! {
+            _ = &mut shutdown => return finish(d, true),
+            l = connect(cfg) => match l {
+                Ok(l) => l,
+                Err(e) => {
+                    tracing::warn!("connecting {}: {e}; retrying", cfg.link.address);
+                    tokio::select! {
+                        _ = &mut shutdown => return finish(d, true),
+                        _ = tokio::time::sleep(Duration::from_secs(2)) => continue 'reconnect,
+                    }
+                }
+            },
+        };
+        tracing::info!("link {} open", cfg.link.address);
+        let mut beat = tokio::time::interval(Duration::from_secs(1));
+        beat.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        loop {
+            tokio::select! {
+                _ = &mut shutdown => {
+                    let now = d.clock.now_ms;
+                    d.manoeuvre.handle_shutdown(now);
+                    d.drain();
+                    d.flush(&link.conn).await;
+                    // Give the restore command a moment to be answered.
+                    let until = Instant::now() + Duration::from_secs(2);
+                    while let Ok(Some((h, m))) = tokio::time::timeout_at(until, link.rx.recv()).await {
+                        d.handle_message(h, m);
+                        d.drain();
+                        d.flush(&link.conn).await;
+                    }
+                    link.reader.abort();
+                    return finish(d, true);
+                }
+                m = link.rx.recv() => match m {
+                    Some((h, m)) => {
+                        if let Some(t) = tlog.as_mut() {
+                            t.record(&h, &m).await;
+                        }
+                        d.handle_message(h, m);
+                    }
+                    None => {
+                        tracing::warn!("link closed; reconnecting");
+                        let now = d.clock.now_ms;
+                        d.manoeuvre.handle_link_lost(now);
+                        d.drain();
+                        d.target = None;
+                        tokio::time::sleep(Duration::from_secs(1)).await;
+                        continue 'reconnect;
+                    }
+                },
+                _ = beat.tick() => {
+                    d.outbox.push(outbound::heartbeat());
+                    d.check_link();
+                    if let Some((since, why)) = &d.refused_since {
+                        if d.mode == RunMode::MeasureOnce && since.elapsed() > Duration::from_secs(20) {
+                            return Err(DaemonError::Refused(why.clone()));
+                        }
+                    }
+                }
+            }
+            d.drain();
+            d.flush(&link.conn).await;
+            if d.finished && d.mode == RunMode::MeasureOnce {
+                // Let the restore command go out and be answered.
+                let until = Instant::now() + Duration::from_millis(500);
+                while let Ok(Some((h, m))) = tokio::time::timeout_at(until, link.rx.recv()).await {
+                    d.handle_message(h, m);
+                    d.drain();
+                    d.flush(&link.conn).await;
+                }
+                link.reader.abort();
+                return finish(d, false);
+            }
+        }
+    }
+}
+
+fn finish(d: Driver<'_>, interrupted: bool) -> Result<Vec<Record>, DaemonError> {
+    if d.mode == RunMode::MeasureOnce {
+        match d.records.last() {
+            None if interrupted => return Err(DaemonError::Interrupted),
+            None => return Err(DaemonError::Interrupted),
+            Some(r) if r.status != "ok" => {
+                return Err(DaemonError::Aborted {
+                    reason: r.status.trim_start_matches("aborted: ").to_string(),
+                    record: Box::new(r.clone()),
+                })
+            }
+            Some(_) => {}
+        }
+    }
+    Ok(d.records)
+}

@@ -1,0 +1,1058 @@
+//! The measurement manoeuvre: a pure state machine.
+//!
+//! Inputs are `handle_*(now_ms, ..)` with `now_ms` the vehicle's own clock
+//! (time_boot_ms), so it runs unchanged against a simulator faster than real
+//! time; outputs are `poll_command()` (what to send the autopilot) and
+//! `poll_event()` (status texts and finished points). No I/O, no clock
+//! reads, no MAVLink structs: `telemetry` and `flavour` translate.
+//!
+//! Safety rules it enforces: the pilot always wins (a mode change it did
+//! not ask for stops all commanding at once, for good, until a new
+//! trigger); it never arms or takes off; on link loss it stops commanding;
+//! a command that is refused or unanswered is retried a bounded number of
+//! times, then the point is aborted with the reason.
+
+use std::collections::VecDeque;
+
+use crate::estimator::circular::wrap_180;
+use crate::samples::StepSample;
+use crate::telemetry::{AckResult, Attitude, EscReading, Flavour, FlightMode, Position, Telemetry};
+
+/// MAV_CMD ids the manoeuvre matches acknowledgements against.
+pub mod cmd_id {
+    /// MAV_CMD_CONDITION_YAW.
+    pub const CONDITION_YAW: u32 = 115;
+    /// MAV_CMD_DO_SET_MODE.
+    pub const DO_SET_MODE: u32 = 176;
+    /// MAV_CMD_DO_REPOSITION.
+    pub const DO_REPOSITION: u32 = 192;
+}
+
+/// Safety limits.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Safety {
+    /// Abort when roll or pitch exceeds this, degrees.
+    pub max_tilt_deg: f64,
+    /// Abort when the vehicle drifts this far from the point, m.
+    pub max_drift_m: f64,
+    /// Abort below this battery charge, percent.
+    pub min_battery_pct: f64,
+    /// Lowest height above take-off to measure at, m.
+    pub min_alt_m: f64,
+    /// Highest height above take-off to measure at, m.
+    pub max_alt_m: f64,
+}
+
+impl Default for Safety {
+    fn default() -> Self {
+        Safety {
+            max_tilt_deg: 30.0,
+            max_drift_m: 8.0,
+            min_battery_pct: 25.0,
+            min_alt_m: 3.0,
+            max_alt_m: 120.0,
+        }
+    }
+}
+
+/// How to fly one measurement.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ManoeuvreConfig {
+    /// Yaw steps in a full turn (16, 4, or any N >= 2).
+    pub steps: usize,
+    /// Heading of the first step, degrees.
+    pub first_heading_deg: f64,
+    /// Yaw rate to ask for, deg/s.
+    pub yaw_rate_dps: f64,
+    /// A heading counts as reached within this, degrees.
+    pub heading_tolerance_deg: f64,
+    /// Wait after reaching a heading before sampling, s.
+    pub settle_s: f64,
+    /// Sampling time per step, s.
+    pub dwell_s: f64,
+    /// Give up on a heading after this, s.
+    pub step_timeout_s: f64,
+    /// May the daemon switch the vehicle to GUIDED / HOLD itself.
+    pub take_control: bool,
+    /// Put the previous mode back afterwards.
+    pub restore_mode: bool,
+    /// Number of motors (ESC indices 0..n are sampled).
+    pub motor_count: usize,
+    /// Safety limits.
+    pub safety: Safety,
+    /// Wait this long for a COMMAND_ACK before resending, s.
+    pub ack_timeout_s: f64,
+    /// Sends of one command before giving up.
+    pub max_attempts: u32,
+    /// Give up climbing to a profile height after this, s.
+    pub climb_timeout_s: f64,
+    /// ESC data older than this at the end of a dwell counts as stale, s.
+    pub esc_stale_s: f64,
+}
+
+impl Default for ManoeuvreConfig {
+    fn default() -> Self {
+        ManoeuvreConfig {
+            steps: 16,
+            first_heading_deg: 0.0,
+            yaw_rate_dps: 30.0,
+            heading_tolerance_deg: 2.0,
+            settle_s: 1.0,
+            dwell_s: 2.0,
+            step_timeout_s: 15.0,
+            take_control: false,
+            restore_mode: true,
+            motor_count: 4,
+            safety: Safety::default(),
+            ack_timeout_s: 1.5,
+            max_attempts: 3,
+            climb_timeout_s: 90.0,
+            esc_stale_s: 1.0,
+        }
+    }
+}
+
+/// What the daemon asks of the autopilot; `flavour` encodes it.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Command {
+    /// Change flight mode.
+    SetMode(FlightMode),
+    /// Turn to an absolute heading.
+    Yaw {
+        /// Degrees clockwise from north, [0, 360).
+        heading_deg: f64,
+        /// deg/s.
+        rate_dps: f64,
+        /// Turn clockwise (else the shortest way).
+        clockwise: bool,
+    },
+    /// Fly to a point (profile climbs), holding latitude and longitude.
+    GoTo {
+        /// Degrees.
+        lat_deg: f64,
+        /// Degrees.
+        lon_deg: f64,
+        /// Height above take-off, m.
+        alt_rel_m: f64,
+        /// The same height above mean sea level, m.
+        alt_msl_m: f64,
+    },
+}
+
+impl Command {
+    /// The MAV_CMD whose COMMAND_ACK answers this command (None: no ACK
+    /// comes, as for ArduPilot's SET_POSITION_TARGET_GLOBAL_INT).
+    pub fn ack_id(&self, f: Flavour) -> Option<u32> {
+        match (self, f) {
+            (Command::SetMode(_), _) => Some(cmd_id::DO_SET_MODE),
+            (Command::Yaw { .. }, Flavour::ArduPilot) => Some(cmd_id::CONDITION_YAW),
+            (Command::Yaw { .. }, Flavour::Px4) => Some(cmd_id::DO_REPOSITION),
+            (Command::GoTo { .. }, Flavour::ArduPilot) => None,
+            (Command::GoTo { .. }, Flavour::Px4) => Some(cmd_id::DO_REPOSITION),
+        }
+    }
+}
+
+/// STATUSTEXT severity.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Severity {
+    /// Progress.
+    Info,
+    /// Something went wrong but the vehicle is safe.
+    Warning,
+}
+
+/// The averaged telemetry of one step, with every power signal kept so
+/// the point's evaluation can pick the one that carries information.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CollectedStep {
+    /// The sample, `power` left empty (filled when the signal is chosen).
+    pub sample: StepSample,
+    /// Mean V*I per motor, W (NaN where no data).
+    pub esc_power_w: Vec<f64>,
+    /// Mean rpm per motor.
+    pub esc_rpm: Vec<f64>,
+    /// Mean output PWM per motor, us.
+    pub servo_pwm: Vec<f64>,
+    /// Largest distance from the point during the dwell, m.
+    pub max_drift_m: f64,
+    /// ATTITUDE messages averaged.
+    pub attitude_count: u32,
+    /// ESC data was missing or stale at the end of the dwell.
+    pub esc_stale: bool,
+}
+
+/// How a point ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PointStatus {
+    /// All steps collected.
+    Complete,
+    /// Stopped early; the reason in words.
+    Aborted(String),
+}
+
+/// A finished (or aborted) point, ready for the estimator.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PointData {
+    /// How it ended.
+    pub status: PointStatus,
+    /// Steps collected, in order.
+    pub steps: Vec<CollectedStep>,
+    /// Steps planned.
+    pub steps_planned: usize,
+    /// Vehicle time at start and end, ms.
+    pub started_ms: u64,
+    /// Vehicle time at the end, ms.
+    pub ended_ms: u64,
+    /// Where: the anchor latitude, degrees.
+    pub lat_deg: f64,
+    /// Anchor longitude, degrees.
+    pub lon_deg: f64,
+    /// Mean altitude above mean sea level during the point, m.
+    pub alt_msl_m: f64,
+    /// Mean height above take-off, m.
+    pub alt_rel_m: f64,
+    /// Index in a profile (0 for a single point).
+    pub index: usize,
+    /// Messages rejected (non-finite or out of range) during the point.
+    pub rejected_messages: u32,
+}
+
+/// Events for the driver.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Event {
+    /// A STATUSTEXT to send (and log).
+    Status(Severity, String),
+    /// A point ended.
+    Point(Box<PointData>),
+    /// The job (one point or a whole profile) is over; the daemon is idle.
+    Finished,
+}
+
+/// What started a job.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Trigger {
+    /// One point here.
+    Measure,
+    /// Climb to each height above take-off in turn and measure there.
+    Profile(Vec<f64>),
+}
+
+/// Why a trigger was not taken; maps to COMMAND_ACK.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Rejection {
+    /// Busy or not ready yet: try later (MAV_RESULT_TEMPORARILY_REJECTED).
+    #[error("{0}")]
+    Temporarily(String),
+    /// Not allowed in this state (MAV_RESULT_DENIED).
+    #[error("{0}")]
+    Denied(String),
+}
+
+#[derive(Debug, Clone, Default)]
+struct Vehicle {
+    flavour: Option<Flavour>,
+    mode: Option<FlightMode>,
+    armed: bool,
+    attitude: Option<(u64, Attitude)>,
+    position: Option<(u64, Position)>,
+    gps_fix: Option<u8>,
+    battery_pct: Option<f64>,
+}
+
+#[derive(Debug, Clone, Default)]
+struct Accumulator {
+    n_att: u32,
+    roll: f64,
+    pitch: f64,
+    yaw_s: f64,
+    yaw_c: f64,
+    esc_n: Vec<u32>,
+    esc_p: Vec<f64>,
+    esc_rpm: Vec<f64>,
+    esc_last_ms: Option<u64>,
+    servo_n: u32,
+    servo: Vec<f64>,
+    p_n: u32,
+    p: f64,
+    t: f64,
+    v_n: u32,
+    v: [f64; 2],
+    alt_msl: f64,
+    alt_rel: f64,
+    max_drift: f64,
+}
+
+#[derive(Debug, Clone)]
+enum Stage {
+    Approach { since: u64 },
+    Settle { since: u64 },
+    Dwell { since: u64, acc: Box<Accumulator> },
+}
+
+#[derive(Debug, Clone)]
+enum Phase {
+    Idle,
+    TakingControl { since: u64 },
+    Climbing { since: u64, target_rel: f64 },
+    Turning { step: usize, stage: Stage },
+}
+
+#[derive(Debug, Clone)]
+struct Pending {
+    command: Command,
+    ack_id: Option<u32>,
+    sent_at: u64,
+    attempts: u32,
+    acked: bool,
+}
+
+#[derive(Debug, Clone)]
+struct Job {
+    trigger: Trigger,
+    point_index: usize,
+    previous_mode: Option<FlightMode>,
+    took_control: bool,
+    anchor: (f64, f64),
+    home_msl_offset: f64,
+    point_started: u64,
+    steps: Vec<CollectedStep>,
+    rejected: u32,
+}
+
+/// The manoeuvre.
+#[derive(Debug)]
+pub struct Manoeuvre {
+    cfg: ManoeuvreConfig,
+    vehicle: Vehicle,
+    phase: Phase,
+    job: Option<Job>,
+    pending: Option<Pending>,
+    restoring: Option<(FlightMode, u64)>,
+    commands: VecDeque<Command>,
+    events: VecDeque<Event>,
+    link_up: bool,
+}
+
+const POSITION_FRESH_MS: u64 = 3000;
+
+fn distance_m(a: (f64, f64), b: (f64, f64)) -> f64 {
+    // Equirectangular: exact enough over metres.
+    let r = 6_371_000.0;
+    let dlat = (b.0 - a.0).to_radians();
+    let dlon = (b.1 - a.1).to_radians() * ((a.0 + b.0) * 0.5).to_radians().cos();
+    r * dlat.hypot(dlon)
+}
+
+impl Manoeuvre {
+    /// A new, idle manoeuvre.
+    pub fn new(cfg: ManoeuvreConfig) -> Manoeuvre {
+        Manoeuvre {
+            cfg,
+            vehicle: Vehicle::default(),
+            phase: Phase::Idle,
+            job: None,
+            pending: None,
+            restoring: None,
+            commands: VecDeque::new(),
+            events: VecDeque::new(),
+            link_up: true,
+        }
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &ManoeuvreConfig {
+        &self.cfg
+    }
+
+    /// No job running.
+    pub fn is_idle(&self) -> bool {
+        self.job.is_none()
+    }
+
+    /// Next command to send, if any.
+    #[must_use]
+    pub fn poll_command(&mut self) -> Option<Command> {
+        self.commands.pop_front()
+    }
+
+    /// Next event, if any.
+    #[must_use]
+    pub fn poll_event(&mut self) -> Option<Event> {
+        self.events.pop_front()
+    }
+
+    fn status(&mut self, sev: Severity, text: String) {
+        self.events.push_back(Event::Status(sev, text));
+    }
+
+    fn flavour(&self) -> Flavour {
+        self.vehicle.flavour.unwrap_or(Flavour::ArduPilot)
+    }
+
+    fn mode_name(&self, m: FlightMode) -> String {
+        m.name(self.flavour())
+    }
+
+    /// Whether the vehicle could be measured now; the reason if not.
+    pub fn preconditions(&self, now: u64) -> Result<(), Rejection> {
+        let v = &self.vehicle;
+        let Some(flavour) = v.flavour else {
+            return Err(Rejection::Temporarily("no autopilot heard yet".into()));
+        };
+        if !self.link_up {
+            return Err(Rejection::Temporarily("link to the autopilot lost".into()));
+        }
+        if !v.armed {
+            return Err(Rejection::Denied(
+                "vehicle not armed (windhover never arms)".into(),
+            ));
+        }
+        let pos = match v.position {
+            Some((t, p)) if now.saturating_sub(t) <= POSITION_FRESH_MS => p,
+            _ => return Err(Rejection::Temporarily("no position estimate".into())),
+        };
+        if let Some(fix) = v.gps_fix {
+            if fix < 3 {
+                return Err(Rejection::Temporarily(format!("GNSS fix type {fix}, need 3D")));
+            }
+        }
+        if v.attitude.is_none() {
+            return Err(Rejection::Temporarily("no attitude yet".into()));
+        }
+        let s = &self.cfg.safety;
+        if pos.alt_rel_m < s.min_alt_m {
+            return Err(Rejection::Denied(format!(
+                "height {:.1} m below min_alt_m {:.1} (not airborne?)",
+                pos.alt_rel_m, s.min_alt_m
+            )));
+        }
+        if pos.alt_rel_m > s.max_alt_m {
+            return Err(Rejection::Denied(format!(
+                "height {:.1} m above max_alt_m",
+                pos.alt_rel_m
+            )));
+        }
+        if let Some(b) = v.battery_pct {
+            if b < s.min_battery_pct {
+                return Err(Rejection::Denied(format!(
+                    "battery {b:.0}% below {:.0}%",
+                    s.min_battery_pct
+                )));
+            }
+        }
+        let measuring = FlightMode::measuring(flavour);
+        if v.mode != Some(measuring) && !self.cfg.take_control {
+            return Err(Rejection::Denied(format!(
+                "mode {} is not {} and take_control is off",
+                v.mode.map_or("unknown".into(), |m| self.mode_name(m)),
+                self.mode_name(measuring)
+            )));
+        }
+        Ok(())
+    }
+
+    /// A request to measure. Err says why not (for COMMAND_ACK and STATUSTEXT).
+    pub fn handle_trigger(&mut self, now: u64, trigger: Trigger) -> Result<(), Rejection> {
+        if self.job.is_some() {
+            return Err(Rejection::Temporarily("a measurement is already running".into()));
+        }
+        self.preconditions(now)?;
+        if let Trigger::Profile(alts) = &trigger {
+            let s = &self.cfg.safety;
+            if alts.is_empty() {
+                return Err(Rejection::Denied("empty profile".into()));
+            }
+            if let Some(a) = alts
+                .iter()
+                .find(|a| !(a.is_finite() && **a >= s.min_alt_m && **a <= s.max_alt_m))
+            {
+                return Err(Rejection::Denied(format!(
+                    "profile height {a} m outside min_alt_m..max_alt_m"
+                )));
+            }
+        }
+        let (_, pos) = self
+            .vehicle
+            .position
+            .ok_or_else(|| Rejection::Temporarily("no position".into()))?;
+        let flavour = self.flavour();
+        let measuring = FlightMode::measuring(flavour);
+        let took_control = self.vehicle.mode != Some(measuring);
+        self.job = Some(Job {
+            trigger: trigger.clone(),
+            point_index: 0,
+            previous_mode: self.vehicle.mode,
+            took_control,
+            anchor: (pos.lat_deg, pos.lon_deg),
+            home_msl_offset: pos.alt_msl_m - pos.alt_rel_m,
+            point_started: now,
+            steps: Vec::new(),
+            rejected: 0,
+        });
+        self.restoring = None;
+        if took_control {
+            self.status(
+                Severity::Info,
+                format!("windhover: taking control ({})", self.mode_name(measuring)),
+            );
+            self.send(now, Command::SetMode(measuring));
+            self.phase = Phase::TakingControl { since: now };
+        } else {
+            self.start_point(now);
+        }
+        Ok(())
+    }
+
+    /// Stop everything: the daemon is shutting down. Hands the vehicle back
+    /// (restores the mode it found if it changed it and `restore_mode`), or
+    /// leaves it holding.
+    pub fn handle_shutdown(&mut self, now: u64) {
+        if self.job.is_some() {
+            self.abort(now, "daemon shutting down".into(), true);
+        }
+    }
+
+    /// The link to the autopilot is gone (no HEARTBEAT for 3 s).
+    pub fn handle_link_lost(&mut self, now: u64) {
+        self.link_up = false;
+        self.commands.clear();
+        self.pending = None;
+        self.restoring = None;
+        if self.job.is_some() {
+            // Nothing can be commanded; keep what was measured.
+            self.abort(now, "link to the autopilot lost".into(), false);
+        }
+    }
+
+    /// The link is back; preconditions are checked afresh by the next trigger.
+    pub fn handle_link_restored(&mut self) {
+        self.link_up = true;
+    }
+
+    /// A message from the autopilot.
+    pub fn handle_telemetry(&mut self, now: u64, t: &Telemetry) {
+        match t {
+            Telemetry::Heartbeat(h) => {
+                self.link_up = true;
+                let before = self.vehicle.mode;
+                self.vehicle.flavour = Some(h.flavour);
+                self.vehicle.armed = h.armed;
+                self.vehicle.mode = Some(h.mode);
+                if before != Some(h.mode) {
+                    self.on_mode(now, h.mode);
+                }
+                if self.job.is_some() && !h.armed {
+                    self.abort(now, "vehicle disarmed".into(), false);
+                }
+            }
+            Telemetry::Attitude(a) => {
+                self.vehicle.attitude = Some((now, *a));
+                if let Phase::Turning {
+                    stage: Stage::Dwell { acc, .. },
+                    ..
+                } = &mut self.phase
+                {
+                    acc.n_att += 1;
+                    acc.roll += a.roll_deg;
+                    acc.pitch += a.pitch_deg;
+                    let y = a.yaw_deg.to_radians();
+                    acc.yaw_s += y.sin();
+                    acc.yaw_c += y.cos();
+                }
+                if self.job.is_some() {
+                    let tilt = a.roll_deg.abs().max(a.pitch_deg.abs());
+                    if tilt > self.cfg.safety.max_tilt_deg {
+                        self.abort(now, format!("tilt {tilt:.0} deg > max_tilt_deg"), true);
+                    }
+                }
+            }
+            Telemetry::Position(p) => {
+                self.vehicle.position = Some((now, *p));
+                if let Some(job) = &self.job {
+                    let drift = distance_m(job.anchor, (p.lat_deg, p.lon_deg));
+                    let s = &self.cfg.safety;
+                    let in_turn = matches!(self.phase, Phase::Turning { .. });
+                    if let Phase::Turning {
+                        stage: Stage::Dwell { acc, .. },
+                        ..
+                    } = &mut self.phase
+                    {
+                        acc.v_n += 1;
+                        acc.v[0] += p.vel_ned_mps[0];
+                        acc.v[1] += p.vel_ned_mps[1];
+                        acc.alt_msl += p.alt_msl_m;
+                        acc.alt_rel += p.alt_rel_m;
+                        acc.max_drift = acc.max_drift.max(drift);
+                    }
+                    if in_turn && drift > s.max_drift_m {
+                        self.abort(now, format!("drifted {drift:.1} m > max_drift_m"), true);
+                    } else if p.alt_rel_m < s.min_alt_m - 1.0 || p.alt_rel_m > s.max_alt_m + 1.0 {
+                        self.abort(now, format!("height {:.1} m outside limits", p.alt_rel_m), true);
+                    }
+                }
+            }
+            Telemetry::Pressure {
+                pressure_pa,
+                temperature_c,
+            } => {
+                if let Phase::Turning {
+                    stage: Stage::Dwell { acc, .. },
+                    ..
+                } = &mut self.phase
+                {
+                    acc.p_n += 1;
+                    acc.p += pressure_pa;
+                    acc.t += temperature_c;
+                }
+            }
+            Telemetry::Esc(readings) => self.on_esc(now, readings),
+            Telemetry::Servo(pwm) => {
+                let n = self.cfg.motor_count;
+                if let Phase::Turning {
+                    stage: Stage::Dwell { acc, .. },
+                    ..
+                } = &mut self.phase
+                {
+                    if pwm.len() >= n {
+                        acc.servo.resize(n, 0.0);
+                        for (s, v) in acc.servo.iter_mut().zip(pwm) {
+                            *s += v;
+                        }
+                        acc.servo_n += 1;
+                    }
+                }
+            }
+            Telemetry::Battery { remaining_pct } => {
+                self.vehicle.battery_pct = Some(*remaining_pct);
+                if self.job.is_some() && *remaining_pct < self.cfg.safety.min_battery_pct {
+                    self.abort(
+                        now,
+                        format!("battery {remaining_pct:.0}% < min_battery_pct"),
+                        true,
+                    );
+                }
+            }
+            Telemetry::GpsFix(f) => self.vehicle.gps_fix = Some(*f),
+            Telemetry::Ack { command, result } => self.on_ack(now, *command, *result),
+            Telemetry::Rejected(_) => {
+                if let Some(job) = &mut self.job {
+                    job.rejected += 1;
+                }
+            }
+        }
+        self.tick(now);
+    }
+
+    fn on_esc(&mut self, now: u64, readings: &[EscReading]) {
+        let n = self.cfg.motor_count;
+        if let Phase::Turning {
+            stage: Stage::Dwell { acc, .. },
+            ..
+        } = &mut self.phase
+        {
+            acc.esc_n.resize(n, 0);
+            acc.esc_p.resize(n, 0.0);
+            acc.esc_rpm.resize(n, 0.0);
+            for r in readings.iter().filter(|r| r.index < n) {
+                acc.esc_n[r.index] += 1;
+                acc.esc_p[r.index] += r.voltage_v * r.current_a;
+                acc.esc_rpm[r.index] += r.rpm;
+            }
+            if readings.iter().any(|r| r.index < n) {
+                acc.esc_last_ms = Some(now);
+            }
+        }
+    }
+
+    fn on_mode(&mut self, now: u64, mode: FlightMode) {
+        if let Some((target, _)) = self.restoring {
+            if mode == target {
+                self.restoring = None;
+                self.pending = None;
+            }
+        }
+        let Some(job) = &self.job else { return };
+        let measuring = FlightMode::measuring(self.flavour());
+        match self.phase {
+            Phase::TakingControl { .. } if mode == measuring => {
+                self.pending = None;
+                self.status(Severity::Info, format!("windhover: in {}", self.mode_name(mode)));
+                self.start_point(now);
+            }
+            Phase::TakingControl { .. } => {}
+            _ if mode != measuring => {
+                // The pilot (or a failsafe, or a GCS) took over: stop at once
+                // and never touch the vehicle again until a new trigger.
+                let _ = job;
+                let name = self.mode_name(mode);
+                self.abort(now, format!("mode changed to {name}: pilot has control"), false);
+            }
+            _ => {}
+        }
+    }
+
+    fn on_ack(&mut self, now: u64, command: u32, result: AckResult) {
+        let Some(p) = &mut self.pending else { return };
+        if p.ack_id != Some(command) {
+            return;
+        }
+        match result {
+            AckResult::Accepted => p.acked = true,
+            AckResult::TemporarilyRejected => {
+                // Resend at the next tick, counted as an attempt.
+                p.sent_at = 0;
+            }
+            AckResult::Refused(why) => {
+                if p.attempts >= self.cfg.max_attempts {
+                    let what = describe(&p.command);
+                    self.pending = None;
+                    if self.restoring.take().is_some() {
+                        self.status(Severity::Warning, format!("windhover: restore mode {why}"));
+                        return;
+                    }
+                    self.abort(
+                        now,
+                        format!("{what} {why} after {} attempts", self.cfg.max_attempts),
+                        true,
+                    );
+                } else {
+                    p.sent_at = 0;
+                }
+            }
+        }
+    }
+
+    fn send(&mut self, now: u64, command: Command) {
+        let ack_id = command.ack_id(self.flavour());
+        self.commands.push_back(command.clone());
+        self.pending = Some(Pending {
+            command,
+            ack_id,
+            sent_at: now,
+            attempts: 1,
+            acked: ack_id.is_none(),
+        });
+    }
+
+    fn ms(s: f64) -> u64 {
+        (s.max(0.0) * 1000.0).round() as u64
+    }
+
+    fn start_point(&mut self, now: u64) {
+        let Some(job) = &mut self.job else { return };
+        job.point_started = now;
+        job.steps.clear();
+        job.rejected = 0;
+        let target = match &job.trigger {
+            Trigger::Profile(alts) => alts.get(job.point_index).copied(),
+            Trigger::Measure => None,
+        };
+        match target {
+            Some(alt) => {
+                let cmd = Command::GoTo {
+                    lat_deg: job.anchor.0,
+                    lon_deg: job.anchor.1,
+                    alt_rel_m: alt,
+                    alt_msl_m: alt + job.home_msl_offset,
+                };
+                let text = format!("windhover: climbing to {alt:.0} m");
+                self.status(Severity::Info, text);
+                self.send(now, cmd);
+                self.phase = Phase::Climbing {
+                    since: now,
+                    target_rel: alt,
+                };
+            }
+            None => self.start_turn(now),
+        }
+    }
+
+    fn start_turn(&mut self, now: u64) {
+        if let (Some(job), Some((_, p))) = (&mut self.job, self.vehicle.position) {
+            // The point is where the turn starts.
+            if matches!(job.trigger, Trigger::Measure) {
+                job.anchor = (p.lat_deg, p.lon_deg);
+            }
+        }
+        let n = self.cfg.steps;
+        self.status(Severity::Info, format!("windhover: turn of {n} steps"));
+        self.command_step(now, 0);
+    }
+
+    fn heading_of(&self, step: usize) -> f64 {
+        (self.cfg.first_heading_deg + step as f64 * 360.0 / self.cfg.steps as f64).rem_euclid(360.0)
+    }
+
+    fn command_step(&mut self, now: u64, step: usize) {
+        let heading = self.heading_of(step);
+        let cmd = Command::Yaw {
+            heading_deg: heading,
+            rate_dps: self.cfg.yaw_rate_dps,
+            // The paper turns clockwise; the first heading goes the short way.
+            clockwise: step > 0,
+        };
+        self.send(now, cmd);
+        self.phase = Phase::Turning {
+            step,
+            stage: Stage::Approach { since: now },
+        };
+    }
+
+    /// Time passes (vehicle clock): resends, timeouts, stage changes.
+    pub fn tick(&mut self, now: u64) {
+        self.tick_pending(now);
+        let Some(job) = &self.job else { return };
+        let _ = job;
+        match self.phase.clone() {
+            Phase::Idle => {}
+            Phase::TakingControl { since } => {
+                if now.saturating_sub(since)
+                    > Self::ms(self.cfg.ack_timeout_s) * u64::from(self.cfg.max_attempts + 1)
+                {
+                    self.abort(now, "mode change not seen in HEARTBEAT".into(), true);
+                }
+            }
+            Phase::Climbing { since, target_rel } => {
+                let Some((_, p)) = self.vehicle.position else {
+                    return;
+                };
+                let reached = (p.alt_rel_m - target_rel).abs() < 0.5 && p.vel_ned_mps[2].abs() < 0.3;
+                if reached {
+                    self.pending = None;
+                    self.start_turn(now);
+                } else if now.saturating_sub(since) > Self::ms(self.cfg.climb_timeout_s) {
+                    self.abort(now, format!("height {target_rel:.0} m not reached"), true);
+                }
+            }
+            Phase::Turning { step, stage } => self.tick_turn(now, step, stage),
+        }
+    }
+
+    fn tick_pending(&mut self, now: u64) {
+        let timeout = Self::ms(self.cfg.ack_timeout_s);
+        let Some(p) = &mut self.pending else { return };
+        if p.acked || now.saturating_sub(p.sent_at) < timeout {
+            return;
+        }
+        if p.attempts >= self.cfg.max_attempts {
+            let what = describe(&p.command);
+            self.pending = None;
+            if self.restoring.take().is_some() {
+                self.status(Severity::Warning, format!("windhover: no answer to {what}"));
+                return;
+            }
+            let n = self.cfg.max_attempts;
+            self.abort(now, format!("no answer to {what} after {n} attempts"), true);
+            return;
+        }
+        p.attempts += 1;
+        p.sent_at = now;
+        self.commands.push_back(p.command.clone());
+    }
+
+    fn tick_turn(&mut self, now: u64, step: usize, stage: Stage) {
+        let Some((_, att)) = self.vehicle.attitude else {
+            return;
+        };
+        let target = self.heading_of(step);
+        let err = wrap_180(att.yaw_deg - target).abs();
+        let tol = self.cfg.heading_tolerance_deg;
+        let steady = att.rates_dps[2].abs() < (0.2 * self.cfg.yaw_rate_dps).max(3.0);
+        match stage {
+            Stage::Approach { since } => {
+                let acked = self.pending.as_ref().is_none_or(|p| p.acked);
+                if acked && err <= tol && steady {
+                    self.phase = Phase::Turning {
+                        step,
+                        stage: Stage::Settle { since: now },
+                    };
+                } else if now.saturating_sub(since) > Self::ms(self.cfg.step_timeout_s) {
+                    self.abort(
+                        now,
+                        format!("heading {target:.1} not reached (off by {err:.1} deg)"),
+                        true,
+                    );
+                }
+            }
+            Stage::Settle { since } => {
+                if err > 2.0 * tol {
+                    self.phase = Phase::Turning {
+                        step,
+                        stage: Stage::Approach { since },
+                    };
+                } else if now.saturating_sub(since) >= Self::ms(self.cfg.settle_s) {
+                    self.phase = Phase::Turning {
+                        step,
+                        stage: Stage::Dwell {
+                            since: now,
+                            acc: Box::default(),
+                        },
+                    };
+                }
+            }
+            Stage::Dwell { since, acc } => {
+                if now.saturating_sub(since) >= Self::ms(self.cfg.dwell_s) {
+                    self.finish_step(now, &acc);
+                    let next = step + 1;
+                    if next < self.cfg.steps {
+                        if next % 4 == 0 || self.cfg.steps <= 4 {
+                            let text = format!("windhover: step {next}/{} done", self.cfg.steps);
+                            self.status(Severity::Info, text);
+                        }
+                        self.command_step(now, next);
+                    } else {
+                        self.finish_point(now);
+                    }
+                }
+            }
+        }
+    }
+
+    fn finish_step(&mut self, now: u64, acc: &Accumulator) {
+        let n = self.cfg.motor_count;
+        let mean = |sum: f64, k: u32| if k > 0 { sum / f64::from(k) } else { f64::NAN };
+        let esc_fresh = acc
+            .esc_last_ms
+            .is_some_and(|t| now.saturating_sub(t) <= Self::ms(self.cfg.esc_stale_s));
+        let per_motor = |sums: &Vec<f64>| -> Vec<f64> {
+            (0..n)
+                .map(|i| {
+                    let k = acc.esc_n.get(i).copied().unwrap_or(0);
+                    if esc_fresh {
+                        mean(sums.get(i).copied().unwrap_or(0.0), k)
+                    } else {
+                        f64::NAN
+                    }
+                })
+                .collect()
+        };
+        let servo: Vec<f64> = (0..n)
+            .map(|i| mean(acc.servo.get(i).copied().unwrap_or(0.0), acc.servo_n))
+            .collect();
+        let heading = if acc.n_att > 0 {
+            acc.yaw_s.atan2(acc.yaw_c).to_degrees().rem_euclid(360.0)
+        } else {
+            f64::NAN
+        };
+        let step = CollectedStep {
+            sample: StepSample {
+                t_s: now as f64 / 1000.0,
+                heading_deg: heading,
+                roll_deg: mean(acc.roll, acc.n_att),
+                pitch_deg: mean(acc.pitch, acc.n_att),
+                power: Vec::new(),
+                pressure_pa: (acc.p_n > 0).then(|| acc.p / f64::from(acc.p_n)),
+                temperature_c: (acc.p_n > 0).then(|| acc.t / f64::from(acc.p_n)),
+                vn_mps: (acc.v_n > 0).then(|| acc.v[0] / f64::from(acc.v_n)),
+                ve_mps: (acc.v_n > 0).then(|| acc.v[1] / f64::from(acc.v_n)),
+                alt_m_msl: (acc.v_n > 0).then(|| acc.alt_msl / f64::from(acc.v_n)),
+            },
+            esc_power_w: per_motor(&acc.esc_p),
+            esc_rpm: per_motor(&acc.esc_rpm),
+            servo_pwm: servo,
+            max_drift_m: acc.max_drift,
+            attitude_count: acc.n_att,
+            esc_stale: !esc_fresh,
+        };
+        if let Some(job) = &mut self.job {
+            job.steps.push(step);
+        }
+    }
+
+    fn emit_point(&mut self, now: u64, status: PointStatus) {
+        let planned = self.cfg.steps;
+        let Some(job) = &mut self.job else { return };
+        let steps = std::mem::take(&mut job.steps);
+        let alts: Vec<(f64, f64)> = steps
+            .iter()
+            .filter_map(|s| s.sample.alt_m_msl.map(|a| (a, a - job.home_msl_offset)))
+            .collect();
+        let (alt_msl, alt_rel) = if alts.is_empty() {
+            self.vehicle
+                .position
+                .map_or((f64::NAN, f64::NAN), |(_, p)| (p.alt_msl_m, p.alt_rel_m))
+        } else {
+            let k = alts.len() as f64;
+            (
+                alts.iter().map(|a| a.0).sum::<f64>() / k,
+                alts.iter().map(|a| a.1).sum::<f64>() / k,
+            )
+        };
+        let point = PointData {
+            status,
+            steps,
+            steps_planned: planned,
+            started_ms: job.point_started,
+            ended_ms: now,
+            lat_deg: job.anchor.0,
+            lon_deg: job.anchor.1,
+            alt_msl_m: alt_msl,
+            alt_rel_m: alt_rel,
+            index: job.point_index,
+            rejected_messages: job.rejected,
+        };
+        self.events.push_back(Event::Point(Box::new(point)));
+    }
+
+    fn finish_point(&mut self, now: u64) {
+        self.emit_point(now, PointStatus::Complete);
+        let more = match &mut self.job {
+            Some(job) => {
+                job.point_index += 1;
+                matches!(&job.trigger, Trigger::Profile(a) if job.point_index < a.len())
+            }
+            None => false,
+        };
+        if more {
+            self.start_point(now);
+        } else {
+            self.hand_back(now);
+        }
+    }
+
+    /// End the job: restore the mode if we changed it (and may), else leave it holding.
+    fn hand_back(&mut self, now: u64) {
+        let Some(job) = self.job.take() else { return };
+        self.phase = Phase::Idle;
+        self.pending = None;
+        if job.took_control && self.cfg.restore_mode {
+            if let Some(prev) = job.previous_mode {
+                let name = self.mode_name(prev);
+                self.status(Severity::Info, format!("windhover: restoring {name}"));
+                self.send(now, Command::SetMode(prev));
+                self.restoring = Some((prev, now));
+            }
+        }
+        self.events.push_back(Event::Finished);
+    }
+
+    /// Stop the point. `may_command`: whether a mode restore may still be
+    /// sent (false when the pilot took over or the link is gone).
+    fn abort(&mut self, now: u64, reason: String, may_command: bool) {
+        if self.job.is_none() {
+            return;
+        }
+        // Whatever was queued is no longer wanted.
+        self.commands.clear();
+        self.pending = None;
+        self.status(Severity::Warning, format!("windhover: aborted: {reason}"));
+        self.emit_point(now, PointStatus::Aborted(reason));
+        if may_command {
+            self.hand_back(now);
+        } else {
+            self.job = None;
+            self.phase = Phase::Idle;
+            self.restoring = None;
+            self.events.push_back(Event::Finished);
+        }
+    }
+}
+
+fn describe(c: &Command) -> String {
+    match c {
+        Command::SetMode(m) => format!("mode change ({})", m.0),
+        Command::Yaw { heading_deg, .. } => format!("yaw to {heading_deg:.1}"),
+        Command::GoTo { alt_rel_m, .. } => format!("go to {alt_rel_m:.0} m"),
+    }
+}

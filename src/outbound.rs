@@ -1,0 +1,232 @@
+//! What windhover says on the link, as MAVLink messages.
+//!
+//! Encodes the manoeuvre's abstract commands for the autopilot's flavour,
+//! our own HEARTBEAT, stream requests, STATUSTEXT, WIND and WIND_COV. Pure.
+
+use apm::{MavCmd, MavMessage};
+use mavlink::dialects::ardupilotmega as apm;
+
+use crate::estimator::circular::wrap_180;
+use crate::manoeuvre::{Command, Severity};
+use crate::telemetry::{px4_main_sub, Flavour};
+
+/// Who we talk to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Target {
+    /// The autopilot's system id.
+    pub system: u8,
+    /// The autopilot's component id.
+    pub component: u8,
+}
+
+fn command_long(t: Target, command: MavCmd, p: [f32; 7]) -> MavMessage {
+    MavMessage::COMMAND_LONG(apm::COMMAND_LONG_DATA {
+        param1: p[0],
+        param2: p[1],
+        param3: p[2],
+        param4: p[3],
+        param5: p[4],
+        param6: p[5],
+        param7: p[6],
+        command,
+        target_system: t.system,
+        target_component: t.component,
+        confirmation: 0,
+    })
+}
+
+/// Encode a manoeuvre command for this autopilot.
+pub fn encode(cmd: &Command, flavour: Flavour, t: Target, time_boot_ms: u32) -> MavMessage {
+    match (cmd, flavour) {
+        (Command::SetMode(m), Flavour::ArduPilot) => command_long(
+            t,
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            // param1 1 = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, param2 = copter mode.
+            [1.0, m.0 as f32, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        (Command::SetMode(m), Flavour::Px4) => {
+            let (main, sub) = px4_main_sub(m.0);
+            command_long(
+                t,
+                MavCmd::MAV_CMD_DO_SET_MODE,
+                [1.0, f32::from(main), f32::from(sub), 0.0, 0.0, 0.0, 0.0],
+            )
+        }
+        (
+            Command::Yaw {
+                heading_deg,
+                rate_dps,
+                clockwise,
+            },
+            Flavour::ArduPilot,
+        ) => command_long(
+            t,
+            MavCmd::MAV_CMD_CONDITION_YAW,
+            // angle, rate, direction (1 cw, 0 shortest), 0 = absolute.
+            [
+                *heading_deg as f32,
+                *rate_dps as f32,
+                if *clockwise { 1.0 } else { 0.0 },
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+            ],
+        ),
+        (Command::Yaw { heading_deg, .. }, Flavour::Px4) => command_long(
+            t,
+            MavCmd::MAV_CMD_DO_REPOSITION,
+            // Ground speed default, no flags, yaw (deg), NaN position = stay here.
+            [-1.0, 0.0, 0.0, *heading_deg as f32, f32::NAN, f32::NAN, f32::NAN],
+        ),
+        (
+            Command::GoTo {
+                lat_deg,
+                lon_deg,
+                alt_rel_m,
+                ..
+            },
+            Flavour::ArduPilot,
+        ) => {
+            use apm::PositionTargetTypemask as M;
+            // Position only: ignore velocity, acceleration, yaw and yaw rate,
+            // so the heading stays where the turn left it.
+            let mask = M::POSITION_TARGET_TYPEMASK_VX_IGNORE
+                | M::POSITION_TARGET_TYPEMASK_VY_IGNORE
+                | M::POSITION_TARGET_TYPEMASK_VZ_IGNORE
+                | M::POSITION_TARGET_TYPEMASK_AX_IGNORE
+                | M::POSITION_TARGET_TYPEMASK_AY_IGNORE
+                | M::POSITION_TARGET_TYPEMASK_AZ_IGNORE
+                | M::POSITION_TARGET_TYPEMASK_YAW_IGNORE
+                | M::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE;
+            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(apm::SET_POSITION_TARGET_GLOBAL_INT_DATA {
+                time_boot_ms,
+                lat_int: (lat_deg * 1e7).round() as i32,
+                lon_int: (lon_deg * 1e7).round() as i32,
+                alt: *alt_rel_m as f32,
+                type_mask: mask,
+                target_system: t.system,
+                target_component: t.component,
+                coordinate_frame: apm::MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                ..Default::default()
+            })
+        }
+        (
+            Command::GoTo {
+                lat_deg,
+                lon_deg,
+                alt_msl_m,
+                ..
+            },
+            Flavour::Px4,
+        ) => command_long(
+            t,
+            MavCmd::MAV_CMD_DO_REPOSITION,
+            // PX4 takes COMMAND_LONG lat/lon as float degrees and AMSL altitude.
+            [
+                -1.0,
+                0.0,
+                0.0,
+                f32::NAN,
+                *lat_deg as f32,
+                *lon_deg as f32,
+                *alt_msl_m as f32,
+            ],
+        ),
+    }
+}
+
+/// Our 1 Hz HEARTBEAT: an onboard computer, not an autopilot.
+pub fn heartbeat() -> MavMessage {
+    MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: apm::MavType::MAV_TYPE_ONBOARD_CONTROLLER,
+        autopilot: apm::MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: apm::MavModeFlag::empty(),
+        system_status: apm::MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    })
+}
+
+/// Message ids and rates (Hz) the measurement needs.
+pub fn stream_requests(flavour: Flavour) -> Vec<(u32, f32)> {
+    let esc = match flavour {
+        Flavour::ArduPilot => 11, // ESC_TELEMETRY_1_TO_4
+        Flavour::Px4 => 291,      // ESC_STATUS
+    };
+    let mut v = vec![
+        (30, 25.0),  // ATTITUDE
+        (33, 10.0),  // GLOBAL_POSITION_INT
+        (29, 5.0),   // SCALED_PRESSURE
+        (esc, 10.0), // ESC telemetry
+        (36, 10.0),  // SERVO_OUTPUT_RAW
+        (24, 2.0),   // GPS_RAW_INT
+        (147, 1.0),  // BATTERY_STATUS
+    ];
+    if flavour == Flavour::ArduPilot {
+        v.push((11031, 10.0)); // ESC_TELEMETRY_5_TO_8 for hexa/octo
+    }
+    v
+}
+
+/// MAV_CMD_SET_MESSAGE_INTERVAL for one stream.
+pub fn set_message_interval(t: Target, message_id: u32, hz: f32) -> MavMessage {
+    command_long(
+        t,
+        MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+        [message_id as f32, 1.0e6 / hz, 0.0, 0.0, 0.0, 0.0, 0.0],
+    )
+}
+
+/// A STATUSTEXT (cut to the 50 characters MAVLink allows).
+pub fn statustext(severity: Severity, text: &str) -> MavMessage {
+    let sev = match severity {
+        Severity::Info => apm::MavSeverity::MAV_SEVERITY_INFO,
+        Severity::Warning => apm::MavSeverity::MAV_SEVERITY_WARNING,
+    };
+    let mut cut = String::new();
+    for ch in text.chars() {
+        if cut.len() + ch.len_utf8() > 50 {
+            break;
+        }
+        cut.push(ch);
+    }
+    MavMessage::STATUSTEXT(apm::STATUSTEXT_DATA {
+        severity: sev,
+        text: cut.as_str().into(),
+    })
+}
+
+/// WIND (168): direction the wind comes from in -180..180 as ArduPilot
+/// sends it, horizontal speed, no vertical speed.
+pub fn wind(from_deg: f64, speed_mps: f64) -> MavMessage {
+    MavMessage::WIND(apm::WIND_DATA {
+        direction: wrap_180(from_deg) as f32,
+        speed: speed_mps as f32,
+        speed_z: 0.0,
+    })
+}
+
+/// WIND_COV (231): the air's motion north/east, its variance and the
+/// altitude it was measured at.
+pub fn wind_cov(time_usec: u64, wind_n: f64, wind_e: f64, var_horiz: f64, alt_msl: f64) -> MavMessage {
+    MavMessage::WIND_COV(apm::WIND_COV_DATA {
+        time_usec,
+        wind_x: wind_n as f32,
+        wind_y: wind_e as f32,
+        wind_z: 0.0,
+        var_horiz: var_horiz as f32,
+        var_vert: f32::NAN,
+        wind_alt: alt_msl as f32,
+        horiz_accuracy: var_horiz.sqrt() as f32,
+        vert_accuracy: f32::NAN,
+    })
+}
+
+/// COMMAND_ACK to a GCS command addressed to us.
+pub fn command_ack(command: MavCmd, result: apm::MavResult) -> MavMessage {
+    MavMessage::COMMAND_ACK(apm::COMMAND_ACK_DATA {
+        command,
+        result,
+    })
+}

@@ -1,0 +1,235 @@
+//! From a finished point's telemetry to the results record.
+//!
+//! Chooses the power signal that actually carries information, runs the
+//! estimator, and shapes the line the results file, `windhover measure`
+//! and `windhover replay` print. Pure.
+
+use serde::{Deserialize, Serialize};
+
+use crate::airframe::{Airframe, PowerSource};
+use crate::estimator::{self, Estimate, Options, StepResult};
+use crate::manoeuvre::{CollectedStep, PointData, PointStatus};
+use crate::samples::StepSample;
+
+/// The paper's numbers in a record.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PaperSummary {
+    /// Eq. 12, m/s.
+    pub speed_mps: Option<f64>,
+    /// Eq. 14 as written, degrees.
+    pub from_deg: Option<f64>,
+    /// Circular mean of the same theta_i.
+    pub from_deg_circular: Option<f64>,
+}
+
+/// One line of the results file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Record {
+    /// When the point ended, UTC, RFC 3339.
+    pub time_utc: String,
+    /// Latitude of the point, degrees.
+    pub lat_deg: f64,
+    /// Longitude, degrees.
+    pub lon_deg: f64,
+    /// Altitude above mean sea level, m.
+    pub alt_m_msl: f64,
+    /// Height above take-off, m.
+    pub alt_m_rel: f64,
+    /// Wind speed, m/s (None when the point could not be estimated).
+    pub speed_mps: Option<f64>,
+    /// Where the wind comes from, degrees clockwise from north.
+    pub from_deg: Option<f64>,
+    /// Air motion north, m/s.
+    pub wind_n_mps: Option<f64>,
+    /// Air motion east, m/s.
+    pub wind_e_mps: Option<f64>,
+    /// Spread of per-step speeds, m/s.
+    pub speed_sd_mps: Option<f64>,
+    /// Circular spread of per-step directions, degrees.
+    pub from_sd_deg: Option<f64>,
+    /// Standard error of the speed, m/s.
+    pub speed_se_mps: Option<f64>,
+    /// Standard error of the direction, degrees.
+    pub from_se_deg: Option<f64>,
+    /// Speed model used.
+    pub speed_model: String,
+    /// Direction method used (after any fallback).
+    pub direction_method: String,
+    /// Why the configured direction method was not used.
+    #[serde(default)]
+    pub direction_fallback: Option<String>,
+    /// The power signal used ("esc_power", "esc_rpm", "servo_pwm" or "none").
+    pub power_signal: String,
+    /// Why the configured power signal was not used.
+    #[serde(default)]
+    pub power_fallback: Option<String>,
+    /// Per-step results.
+    pub steps: Vec<StepResult>,
+    /// Steps planned for the turn.
+    pub steps_planned: usize,
+    /// Vehicle-clock duration of the point, s.
+    pub duration_s: f64,
+    /// The paper's formulas on the same samples.
+    pub paper: PaperSummary,
+    /// Other direction methods on the same samples, degrees.
+    #[serde(default)]
+    pub by_method: Option<serde_json::Value>,
+    /// Telemetry messages rejected during the point.
+    pub rejected_messages: u32,
+    /// "ok" or "aborted: reason".
+    pub status: String,
+    /// Index of the point in a profile.
+    pub point_index: usize,
+    /// The per-step samples file beside the results (estimate format).
+    #[serde(default)]
+    pub samples_file: Option<String>,
+    /// Horizontal variance of the wind vector, m^2/s^2 (for WIND_COV).
+    pub var_horiz: Option<f64>,
+}
+
+const FALLBACK_ORDER: [PowerSource; 3] = [PowerSource::EscPower, PowerSource::EscRpm, PowerSource::ServoPwm];
+
+fn values(step: &CollectedStep, s: PowerSource) -> &[f64] {
+    match s {
+        PowerSource::EscPower => &step.esc_power_w,
+        PowerSource::EscRpm => &step.esc_rpm,
+        PowerSource::ServoPwm => &step.servo_pwm,
+    }
+}
+
+/// Does a signal carry information? It must be present on at least half
+/// the steps, differ between motors, and change from step to step: ESC
+/// current that is constant or identical across motors (ArduPilot's own
+/// simulator fakes it so) does not.
+pub fn informative(steps: &[CollectedStep], motors: usize, s: PowerSource) -> Result<(), String> {
+    let rows: Vec<&[f64]> = steps
+        .iter()
+        .map(|st| values(st, s))
+        .filter(|v| v.len() == motors && v.iter().all(|x| x.is_finite()))
+        .collect();
+    if rows.len() * 2 < steps.len() || rows.is_empty() {
+        return Err(format!(
+            "{} missing on {} of {} steps",
+            s.as_str(),
+            steps.len() - rows.len(),
+            steps.len()
+        ));
+    }
+    let differs = rows
+        .iter()
+        .filter(|r| {
+            let max = r.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let min = r.iter().copied().fold(f64::INFINITY, f64::min);
+            let mean = r.iter().sum::<f64>() / r.len() as f64;
+            max - min > 1e-4 * mean.abs().max(1e-9)
+        })
+        .count();
+    if differs * 2 < rows.len() {
+        return Err(format!("{} identical across motors", s.as_str()));
+    }
+    let first = rows[0];
+    if rows.iter().all(|r| r == &first) {
+        return Err(format!("{} constant over the turn", s.as_str()));
+    }
+    Ok(())
+}
+
+/// Pick the power signal: the airframe's, else the next informative one in
+/// the order esc_power, esc_rpm, servo_pwm; None means tilt only.
+pub fn choose_power(airframe: &Airframe, steps: &[CollectedStep]) -> (Option<PowerSource>, Option<String>) {
+    let start = FALLBACK_ORDER
+        .iter()
+        .position(|s| *s == airframe.power_source)
+        .unwrap_or(0);
+    let mut reasons = Vec::new();
+    for s in &FALLBACK_ORDER[start..] {
+        match informative(steps, airframe.motors.len(), *s) {
+            Ok(()) => {
+                let why = (!reasons.is_empty()).then(|| reasons.join("; "));
+                return (Some(*s), why);
+            }
+            Err(e) => reasons.push(e),
+        }
+    }
+    (None, Some(reasons.join("; ")))
+}
+
+/// The step samples with the chosen power signal filled in.
+pub fn samples_with_power(
+    steps: &[CollectedStep],
+    source: Option<PowerSource>,
+    motors: usize,
+) -> Vec<StepSample> {
+    steps
+        .iter()
+        .map(|st| {
+            let mut s = st.sample.clone();
+            s.power = match source {
+                Some(src) => values(st, src).to_vec(),
+                None => vec![f64::NAN; motors],
+            };
+            s
+        })
+        .collect()
+}
+
+/// Evaluate a point. `time_utc` is supplied by the caller (this module reads no clock).
+pub fn evaluate(
+    airframe: &Airframe,
+    point: &PointData,
+    opts: Options,
+    time_utc: String,
+) -> (Record, Vec<StepSample>) {
+    let (source, power_fallback) = choose_power(airframe, &point.steps);
+    let samples = samples_with_power(&point.steps, source, airframe.motors.len());
+    let mut af = airframe.clone();
+    if let Some(s) = source {
+        af.power_source = s;
+    }
+    let est: Result<Estimate, _> = estimator::estimate(&af, &samples, opts);
+    let mut status = match &point.status {
+        PointStatus::Complete => "ok".to_string(),
+        PointStatus::Aborted(r) => format!("aborted: {r}"),
+    };
+    if let (Err(e), PointStatus::Complete) = (&est, &point.status) {
+        status = format!("aborted: cannot estimate: {e}");
+    }
+    let e = est.as_ref().ok();
+    let record = Record {
+        time_utc,
+        lat_deg: point.lat_deg,
+        lon_deg: point.lon_deg,
+        alt_m_msl: point.alt_msl_m,
+        alt_m_rel: point.alt_rel_m,
+        speed_mps: e.map(|e| e.speed_mps),
+        from_deg: e.map(|e| e.from_deg),
+        wind_n_mps: e.map(|e| e.wind_n_mps),
+        wind_e_mps: e.map(|e| e.wind_e_mps),
+        speed_sd_mps: e.map(|e| e.speed_sd_mps),
+        from_sd_deg: e.map(|e| e.from_sd_deg),
+        speed_se_mps: e.map(|e| e.speed_se_mps),
+        from_se_deg: e.map(|e| e.from_se_deg),
+        speed_model: opts.speed_model.as_str().into(),
+        direction_method: e
+            .map_or(opts.direction_method.as_str(), |e| e.direction_method)
+            .into(),
+        direction_fallback: e.and_then(|e| e.direction_fallback.clone()),
+        power_signal: source.map_or("none", PowerSource::as_str).into(),
+        power_fallback,
+        steps: e.map(|e| e.steps.clone()).unwrap_or_default(),
+        steps_planned: point.steps_planned,
+        duration_s: point.ended_ms.saturating_sub(point.started_ms) as f64 / 1000.0,
+        paper: PaperSummary {
+            speed_mps: e.map(|e| e.paper.speed_mps),
+            from_deg: e.and_then(|e| e.paper.from_deg),
+            from_deg_circular: e.and_then(|e| e.paper.from_deg_circular),
+        },
+        by_method: e.and_then(|e| serde_json::to_value(&e.by_method).ok()),
+        rejected_messages: point.rejected_messages,
+        status,
+        point_index: point.index,
+        samples_file: None,
+        var_horiz: e.map(Estimate::horizontal_variance),
+    };
+    (record, samples)
+}

@@ -1,0 +1,368 @@
+//! The manoeuvre state machine against a scripted vehicle: no sockets, no
+//! sleeps, vehicle time only. The physics-level tests against the real
+//! simulator are in tests/sitl_*.rs; these pin the safety rules.
+
+use windhover::manoeuvre::{Command, Event, Manoeuvre, ManoeuvreConfig, PointStatus, Rejection, Trigger};
+use windhover::telemetry::{
+    AckResult, Attitude, EscReading, Flavour, FlightMode, Heartbeat, Position, Telemetry,
+};
+
+const GUIDED: u32 = 4;
+const LOITER: u32 = 5;
+
+/// A well-behaved vehicle: turns toward commanded headings at 30 deg/s,
+/// answers every command, changes mode when asked.
+struct Fake {
+    t: u64,
+    yaw: f64,
+    target_yaw: f64,
+    mode: u32,
+    armed: bool,
+    battery: f64,
+    alt: f64,
+    /// Answer for yaw commands.
+    yaw_answer: Option<AckResult>,
+    sent: Vec<Command>,
+    events: Vec<Event>,
+}
+
+impl Fake {
+    fn new(mode: u32) -> Fake {
+        Fake {
+            t: 10_000,
+            yaw: 0.0,
+            target_yaw: 0.0,
+            mode,
+            armed: true,
+            battery: 80.0,
+            alt: 20.0,
+            yaw_answer: Some(AckResult::Accepted),
+            sent: Vec::new(),
+            events: Vec::new(),
+        }
+    }
+
+    fn feed(&mut self, m: &mut Manoeuvre, t: Telemetry) {
+        m.handle_telemetry(self.t, &t);
+        self.drain(m);
+    }
+
+    fn drain(&mut self, m: &mut Manoeuvre) {
+        while let Some(c) = m.poll_command() {
+            self.sent.push(c.clone());
+            match c {
+                Command::Yaw { heading_deg, .. } => {
+                    if let Some(a) = self.yaw_answer {
+                        if a == AckResult::Accepted {
+                            self.target_yaw = heading_deg;
+                        }
+                        m.handle_telemetry(
+                            self.t,
+                            &Telemetry::Ack {
+                                command: 115,
+                                result: a,
+                            },
+                        );
+                    }
+                }
+                Command::SetMode(FlightMode(n)) => {
+                    self.mode = n;
+                    m.handle_telemetry(
+                        self.t,
+                        &Telemetry::Ack {
+                            command: 176,
+                            result: AckResult::Accepted,
+                        },
+                    );
+                }
+                Command::GoTo { alt_rel_m, .. } => self.alt = alt_rel_m,
+            }
+        }
+        while let Some(e) = m.poll_event() {
+            self.events.push(e);
+        }
+    }
+
+    fn heartbeat(&self) -> Telemetry {
+        Telemetry::Heartbeat(Heartbeat {
+            flavour: Flavour::ArduPilot,
+            mode: FlightMode(self.mode),
+            armed: self.armed,
+        })
+    }
+
+    /// Advance `ms` of vehicle time in 20 ms ticks.
+    fn run(&mut self, m: &mut Manoeuvre, ms: u64) {
+        let end = self.t + ms;
+        while self.t < end {
+            self.t += 20;
+            let err = windhover::estimator::circular::wrap_180(self.target_yaw - self.yaw);
+            let stepmax = 30.0 * 0.02;
+            let rate = if err.abs() > stepmax {
+                30.0 * err.signum()
+            } else {
+                0.0
+            };
+            self.yaw = if err.abs() > stepmax {
+                self.yaw + stepmax * err.signum()
+            } else {
+                self.target_yaw
+            };
+            self.yaw = self.yaw.rem_euclid(360.0);
+            if self.t % 1000 == 0 {
+                let hb = self.heartbeat();
+                self.feed(m, hb);
+                self.feed(
+                    m,
+                    Telemetry::Battery {
+                        remaining_pct: self.battery,
+                    },
+                );
+            }
+            if self.t % 40 == 0 {
+                self.feed(
+                    m,
+                    Telemetry::Attitude(Attitude {
+                        roll_deg: 2.0,
+                        pitch_deg: -3.0,
+                        yaw_deg: self.yaw,
+                        rates_dps: [0.0, 0.0, rate],
+                    }),
+                );
+            }
+            if self.t % 100 == 0 {
+                self.feed(
+                    m,
+                    Telemetry::Position(Position {
+                        lat_deg: 56.0,
+                        lon_deg: 85.0,
+                        alt_msl_m: 150.0 + self.alt,
+                        alt_rel_m: self.alt,
+                        vel_ned_mps: [0.0, 0.0, 0.0],
+                    }),
+                );
+                let readings = (0..4)
+                    .map(|i| EscReading {
+                        index: i,
+                        voltage_v: 16.0,
+                        current_a: 10.0 + i as f64,
+                        rpm: 5000.0,
+                    })
+                    .collect();
+                self.feed(m, Telemetry::Esc(readings));
+            }
+        }
+    }
+
+    fn points(&self) -> Vec<&windhover::manoeuvre::PointData> {
+        self.events
+            .iter()
+            .filter_map(|e| match e {
+                Event::Point(p) => Some(p.as_ref()),
+                _ => None,
+            })
+            .collect()
+    }
+}
+
+fn cfg(steps: usize, take_control: bool) -> ManoeuvreConfig {
+    ManoeuvreConfig {
+        steps,
+        take_control,
+        ..ManoeuvreConfig::default()
+    }
+}
+
+fn ready(mode: u32, c: ManoeuvreConfig) -> (Fake, Manoeuvre) {
+    let mut f = Fake::new(mode);
+    let mut m = Manoeuvre::new(c);
+    f.run(&mut m, 2000);
+    (f, m)
+}
+
+#[test]
+fn a_four_step_point_in_guided() {
+    let (mut f, mut m) = ready(GUIDED, cfg(4, false));
+    m.handle_trigger(f.t, Trigger::Measure).unwrap();
+    f.drain(&mut m);
+    f.run(&mut m, 60_000);
+    let yaws: Vec<f64> = f
+        .sent
+        .iter()
+        .filter_map(|c| match c {
+            Command::Yaw { heading_deg, .. } => Some(*heading_deg),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(yaws, vec![0.0, 90.0, 180.0, 270.0]);
+    assert!(
+        !f.sent.iter().any(|c| matches!(c, Command::SetMode(_))),
+        "{:?}",
+        f.sent
+    );
+    let p = f.points();
+    assert_eq!(p.len(), 1);
+    assert_eq!(p[0].status, PointStatus::Complete);
+    assert_eq!(p[0].steps.len(), 4);
+    for (s, h) in p[0].steps.iter().zip([0.0, 90.0, 180.0, 270.0]) {
+        assert!(windhover::estimator::circular::wrap_180(s.sample.heading_deg - h).abs() < 2.0);
+        assert!((s.sample.roll_deg - 2.0).abs() < 1e-9);
+        assert!((s.esc_power_w[3] - 16.0 * 13.0).abs() < 1e-9);
+        assert!(s.attitude_count >= 40, "{}", s.attitude_count);
+    }
+    assert!(m.is_idle());
+}
+
+#[test]
+fn without_take_control_a_wrong_mode_is_denied() {
+    let (f, mut m) = ready(LOITER, cfg(4, false));
+    let e = m.handle_trigger(f.t, Trigger::Measure).unwrap_err();
+    assert!(matches!(e, Rejection::Denied(_)), "{e:?}");
+    assert!(m.poll_command().is_none());
+}
+
+#[test]
+fn never_arms_a_disarmed_vehicle() {
+    let mut f = Fake::new(GUIDED);
+    f.armed = false;
+    let mut m = Manoeuvre::new(cfg(4, true));
+    f.run(&mut m, 2000);
+    let e = m.handle_trigger(f.t, Trigger::Measure).unwrap_err();
+    assert!(e.to_string().contains("not armed"), "{e}");
+    f.run(&mut m, 5000);
+    assert!(f.sent.is_empty(), "{:?}", f.sent);
+}
+
+#[test]
+fn take_control_then_restore_the_previous_mode() {
+    let (mut f, mut m) = ready(LOITER, cfg(4, true));
+    m.handle_trigger(f.t, Trigger::Measure).unwrap();
+    f.drain(&mut m);
+    f.run(&mut m, 60_000);
+    assert_eq!(f.sent.first(), Some(&Command::SetMode(FlightMode(GUIDED))));
+    assert_eq!(f.sent.last(), Some(&Command::SetMode(FlightMode(LOITER))));
+    assert_eq!(f.mode, LOITER);
+    assert_eq!(f.points()[0].status, PointStatus::Complete);
+}
+
+#[test]
+fn a_pilot_mode_change_stops_all_commanding_at_once() {
+    let (mut f, mut m) = ready(LOITER, cfg(16, true));
+    m.handle_trigger(f.t, Trigger::Measure).unwrap();
+    f.drain(&mut m);
+    f.run(&mut m, 12_000);
+    let before = f.sent.len();
+    assert!(before >= 2);
+    // The pilot flips to LOITER.
+    f.mode = LOITER;
+    let hb = f.heartbeat();
+    f.feed(&mut m, hb);
+    let after_change = f.sent.len();
+    f.run(&mut m, 60_000);
+    assert_eq!(
+        f.sent.len(),
+        after_change,
+        "commands after the pilot took over: {:?}",
+        &f.sent[after_change..]
+    );
+    assert_eq!(after_change, before, "nothing sent in answer to the mode change");
+    let p = f.points();
+    assert_eq!(p.len(), 1);
+    match &p[0].status {
+        PointStatus::Aborted(r) => assert!(r.contains("LOITER"), "{r}"),
+        s => panic!("{s:?}"),
+    }
+    assert!(!p[0].steps.is_empty(), "partial samples kept");
+    assert!(m.is_idle());
+    // Back in GUIDED, the daemon still does nothing without a new trigger.
+    f.mode = GUIDED;
+    f.run(&mut m, 10_000);
+    assert_eq!(f.sent.len(), after_change);
+}
+
+#[test]
+fn a_denied_yaw_is_retried_then_aborted_with_the_reason() {
+    let (mut f, mut m) = ready(GUIDED, cfg(4, false));
+    f.yaw_answer = Some(AckResult::Refused("denied"));
+    m.handle_trigger(f.t, Trigger::Measure).unwrap();
+    f.drain(&mut m);
+    f.run(&mut m, 20_000);
+    let yaws = f.sent.iter().filter(|c| matches!(c, Command::Yaw { .. })).count();
+    assert_eq!(yaws, 3);
+    match &f.points()[0].status {
+        PointStatus::Aborted(r) => assert!(r.contains("denied after 3 attempts"), "{r}"),
+        s => panic!("{s:?}"),
+    }
+}
+
+#[test]
+fn an_unanswered_yaw_is_resent_then_aborted() {
+    let (mut f, mut m) = ready(GUIDED, cfg(4, false));
+    f.yaw_answer = None;
+    m.handle_trigger(f.t, Trigger::Measure).unwrap();
+    f.drain(&mut m);
+    f.run(&mut m, 20_000);
+    assert_eq!(f.sent.len(), 3, "{:?}", f.sent);
+    match &f.points()[0].status {
+        PointStatus::Aborted(r) => assert!(r.contains("no answer"), "{r}"),
+        s => panic!("{s:?}"),
+    }
+}
+
+#[test]
+fn link_loss_stops_commanding_and_keeps_partial_data() {
+    let (mut f, mut m) = ready(GUIDED, cfg(16, false));
+    m.handle_trigger(f.t, Trigger::Measure).unwrap();
+    f.drain(&mut m);
+    f.run(&mut m, 15_000);
+    m.handle_link_lost(f.t);
+    f.drain(&mut m);
+    let n = f.sent.len();
+    f.run(&mut m, 20_000);
+    assert_eq!(f.sent.len(), n);
+    let p = f.points();
+    assert!(matches!(&p[0].status, PointStatus::Aborted(r) if r.contains("link")));
+    assert!(!p[0].steps.is_empty());
+}
+
+#[test]
+fn low_battery_aborts_and_hands_back() {
+    let (mut f, mut m) = ready(LOITER, cfg(16, true));
+    m.handle_trigger(f.t, Trigger::Measure).unwrap();
+    f.drain(&mut m);
+    f.run(&mut m, 10_000);
+    f.battery = 10.0;
+    f.run(&mut m, 3_000);
+    assert!(matches!(&f.points()[0].status, PointStatus::Aborted(r) if r.contains("battery")));
+    assert_eq!(f.sent.last(), Some(&Command::SetMode(FlightMode(LOITER))));
+}
+
+#[test]
+fn a_profile_climbs_to_each_height() {
+    let (mut f, mut m) = ready(GUIDED, cfg(4, false));
+    m.handle_trigger(f.t, Trigger::Profile(vec![10.0, 30.0, 50.0]))
+        .unwrap();
+    f.drain(&mut m);
+    f.run(&mut m, 200_000);
+    let p = f.points();
+    assert_eq!(p.len(), 3);
+    for (pt, alt) in p.iter().zip([10.0, 30.0, 50.0]) {
+        assert_eq!(pt.status, PointStatus::Complete);
+        assert!((pt.alt_rel_m - alt).abs() < 0.1, "{} vs {alt}", pt.alt_rel_m);
+    }
+    let gotos = f
+        .sent
+        .iter()
+        .filter(|c| matches!(c, Command::GoTo { .. }))
+        .count();
+    assert_eq!(gotos, 3);
+}
+
+#[test]
+fn busy_is_temporarily_rejected() {
+    let (mut f, mut m) = ready(GUIDED, cfg(4, false));
+    m.handle_trigger(f.t, Trigger::Measure).unwrap();
+    f.drain(&mut m);
+    let e = m.handle_trigger(f.t, Trigger::Measure).unwrap_err();
+    assert!(matches!(e, Rejection::Temporarily(_)));
+}
