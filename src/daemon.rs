@@ -113,24 +113,54 @@ async fn connect(cfg: &DaemonConfig) -> std::io::Result<Link> {
     Ok(Link { conn, rx, reader })
 }
 
-struct Driver<'a> {
-    cfg: &'a DaemonConfig,
+/// The daemon's link logic without the I/O: MAVLink messages in, MAVLink
+/// messages and records out. `link_now` is any monotonic clock (the wall
+/// clock in the daemon, simulated time in tests and benchmarks); it only
+/// times the link (HEARTBEAT loss), never the measurement.
+pub struct Core {
+    cfg: DaemonConfig,
     mode: RunMode,
     manoeuvre: Manoeuvre,
     clock: VehicleClock,
     target: Option<(Target, Flavour)>,
-    last_autopilot_hb: Option<Instant>,
+    last_autopilot_hb: Option<Duration>,
     link_lost: bool,
-    writer: ResultsWriter,
-    records: Vec<Record>,
     trigger_pending: Option<Trigger>,
-    refused_since: Option<(Instant, String)>,
+    refused_since: Option<(Duration, String)>,
     finished: bool,
-    outbox: Vec<MavMessage>,
+    outbox: std::collections::VecDeque<MavMessage>,
+    records: std::collections::VecDeque<(Record, Vec<crate::samples::StepSample>)>,
 }
 
-impl<'a> Driver<'a> {
-    fn system_id(&self) -> u8 {
+impl Core {
+    /// A core for this configuration.
+    pub fn new(cfg: &DaemonConfig, mode: RunMode) -> Core {
+        Core {
+            cfg: cfg.clone(),
+            mode,
+            manoeuvre: Manoeuvre::new(cfg.manoeuvre.clone()),
+            clock: VehicleClock::default(),
+            target: None,
+            last_autopilot_hb: None,
+            link_lost: false,
+            trigger_pending: match mode {
+                RunMode::MeasureOnce => Some(Trigger::Measure),
+                RunMode::Daemon if cfg.trigger.on_start => Some(if cfg.trigger.profile_alts_m.is_empty() {
+                    Trigger::Measure
+                } else {
+                    Trigger::Profile(cfg.trigger.profile_alts_m.clone())
+                }),
+                RunMode::Daemon => None,
+            },
+            refused_since: None,
+            finished: false,
+            outbox: std::collections::VecDeque::new(),
+            records: std::collections::VecDeque::new(),
+        }
+    }
+
+    /// Our system id: configured, else the autopilot's, else 1 until one is heard.
+    pub fn system_id(&self) -> u8 {
         self.cfg
             .link
             .system_id
@@ -138,7 +168,8 @@ impl<'a> Driver<'a> {
             .unwrap_or(1)
     }
 
-    fn header(&self) -> MavHeader {
+    /// The header for what we send.
+    pub fn header(&self) -> MavHeader {
         MavHeader {
             system_id: u32::from(self.system_id()),
             component_id: self.cfg.link.component_id,
@@ -146,7 +177,79 @@ impl<'a> Driver<'a> {
         }
     }
 
-    fn handle_message(&mut self, h: MavHeader, msg: MavMessage) {
+    /// The autopilot found, with its flavour.
+    pub fn autopilot(&self) -> Option<(Target, Flavour)> {
+        self.target
+    }
+
+    /// The vehicle's clock, ms since its boot.
+    pub fn vehicle_time_ms(&self) -> u64 {
+        self.clock.now_ms
+    }
+
+    /// The job is over (for `MeasureOnce`).
+    pub fn is_finished(&self) -> bool {
+        self.finished
+    }
+
+    /// Why a pending trigger is not taken, and since when.
+    pub fn refused(&self) -> Option<(Duration, &str)> {
+        self.refused_since.as_ref().map(|(t, w)| (*t, w.as_str()))
+    }
+
+    /// Next message to send.
+    #[must_use]
+    pub fn poll_transmit(&mut self) -> Option<MavMessage> {
+        self.outbox.pop_front()
+    }
+
+    /// Next finished point, with its samples (to write beside the results).
+    #[must_use]
+    pub fn poll_record(&mut self) -> Option<(Record, Vec<crate::samples::StepSample>)> {
+        self.records.pop_front()
+    }
+
+    /// A message arrived.
+    pub fn handle_message(&mut self, link_now: Duration, h: MavHeader, msg: MavMessage) {
+        self.on_message(link_now, h, msg);
+        self.drain();
+    }
+
+    /// Once a second: our HEARTBEAT, and the link-loss check.
+    pub fn handle_tick(&mut self, link_now: Duration) {
+        self.outbox.push_back(outbound::heartbeat());
+        let lost = self
+            .last_autopilot_hb
+            .is_some_and(|t| link_now.saturating_sub(t) > LINK_TIMEOUT);
+        if lost && !self.link_lost {
+            self.link_lost = true;
+            tracing::warn!(
+                "no autopilot HEARTBEAT for {} s: link lost",
+                LINK_TIMEOUT.as_secs()
+            );
+            let now = self.clock.now_ms;
+            self.manoeuvre.handle_link_lost(now);
+        }
+        self.drain();
+    }
+
+    /// The transport closed (TCP reset, serial unplugged).
+    pub fn handle_disconnect(&mut self) {
+        let now = self.clock.now_ms;
+        self.manoeuvre.handle_link_lost(now);
+        self.link_lost = true;
+        self.target = None;
+        self.drain();
+    }
+
+    /// Stopping: hand the vehicle back.
+    pub fn handle_shutdown(&mut self) {
+        let now = self.clock.now_ms;
+        self.manoeuvre.handle_shutdown(now);
+        self.drain();
+    }
+
+    fn on_message(&mut self, link_now: Duration, h: MavHeader, msg: MavMessage) {
         // A GCS asking us (our system and component) to measure.
         if let MavMessage::COMMAND_LONG(c) = &msg {
             if c.target_system == self.system_id() && c.target_component == self.cfg.link.component_id {
@@ -162,9 +265,9 @@ impl<'a> Driver<'a> {
                         .link
                         .target_system
                         .is_none_or(|s| u32::from(s) == h.system_id);
-                    if wanted {
+                    if let (true, Ok(system)) = (wanted, u8::try_from(h.system_id)) {
                         let target = Target {
-                            system: u8::try_from(h.system_id).unwrap_or(0),
+                            system,
                             component: h.component_id,
                         };
                         tracing::info!(
@@ -175,6 +278,8 @@ impl<'a> Driver<'a> {
                             hb.mavtype
                         );
                         self.target = Some((target, t.flavour));
+                        self.link_lost = false;
+                        self.manoeuvre.handle_link_restored();
                         self.request_streams();
                     }
                 }
@@ -189,13 +294,14 @@ impl<'a> Driver<'a> {
                 tracing::warn!("vehicle clock went back: autopilot rebooted");
                 let now = self.clock.now_ms;
                 self.manoeuvre.handle_link_lost(now);
+                self.manoeuvre.handle_link_restored();
             }
         }
         let Some(tel) = telemetry::from_mavlink(&msg) else {
             return;
         };
         if let Telemetry::Heartbeat(_) = tel {
-            self.last_autopilot_hb = Some(Instant::now());
+            self.last_autopilot_hb = Some(link_now);
             if self.link_lost {
                 self.link_lost = false;
                 tracing::info!("link to the autopilot is back");
@@ -209,7 +315,7 @@ impl<'a> Driver<'a> {
         let now = self.clock.now_ms;
         self.manoeuvre.handle_telemetry(now, &tel);
         if matches!(tel, Telemetry::Heartbeat(_)) {
-            self.try_trigger();
+            self.try_trigger(link_now);
         }
     }
 
@@ -228,7 +334,10 @@ impl<'a> Driver<'a> {
             };
             let now = self.clock.now_ms;
             match self.manoeuvre.handle_trigger(now, trigger) {
-                Ok(()) => MavResult::MAV_RESULT_ACCEPTED,
+                Ok(()) => {
+                    self.finished = false;
+                    MavResult::MAV_RESULT_ACCEPTED
+                }
                 Err(r) => {
                     let (res, why) = match r {
                         Rejection::Temporarily(w) => (MavResult::MAV_RESULT_TEMPORARILY_REJECTED, w),
@@ -239,10 +348,10 @@ impl<'a> Driver<'a> {
                 }
             }
         };
-        self.outbox.push(outbound::command_ack(c.command, result));
+        self.outbox.push_back(outbound::command_ack(c.command, result));
     }
 
-    fn try_trigger(&mut self) {
+    fn try_trigger(&mut self, link_now: Duration) {
         let Some(trigger) = self.trigger_pending.clone() else {
             return;
         };
@@ -259,7 +368,7 @@ impl<'a> Driver<'a> {
                 let why = r.to_string();
                 if self.refused_since.as_ref().is_none_or(|(_, w)| *w != why) {
                     tracing::info!("waiting to measure: {why}");
-                    self.refused_since = Some((Instant::now(), why));
+                    self.refused_since = Some((link_now, why));
                 }
             }
         }
@@ -268,7 +377,7 @@ impl<'a> Driver<'a> {
     fn request_streams(&mut self) {
         let Some((t, flavour)) = self.target else { return };
         for (id, hz) in outbound::stream_requests(flavour) {
-            self.outbox.push(outbound::set_message_interval(t, id, hz));
+            self.outbox.push_back(outbound::set_message_interval(t, id, hz));
         }
     }
 
@@ -277,7 +386,7 @@ impl<'a> Driver<'a> {
             Severity::Info => tracing::info!("{text}"),
             Severity::Warning => tracing::warn!("{text}"),
         }
-        self.outbox.push(outbound::statustext(sev, text));
+        self.outbox.push_back(outbound::statustext(sev, text));
     }
 
     /// Turn the manoeuvre's outputs into messages and records.
@@ -286,7 +395,8 @@ impl<'a> Driver<'a> {
             let Some((t, flavour)) = self.target else { continue };
             tracing::debug!("command {cmd:?}");
             let time_boot_ms = (self.clock.now_ms & 0xffff_ffff) as u32;
-            self.outbox.push(outbound::encode(&cmd, flavour, t, time_boot_ms));
+            self.outbox
+                .push_back(outbound::encode(&cmd, flavour, t, time_boot_ms));
             if let Command::SetMode(m) = cmd {
                 tracing::info!("asking for mode {}", m.name(flavour));
             }
@@ -302,20 +412,14 @@ impl<'a> Driver<'a> {
 
     fn publish(&mut self, p: &crate::manoeuvre::PointData) {
         let af = &self.cfg.airframe;
-        let (mut record, samples) = point::evaluate(af, p, Options::from_airframe(af), utc_now());
-        if let Err(e) = self.writer.write(&mut record, &samples) {
-            // Never lose a point: the journal gets it whole.
-            let line = serde_json::to_string(&record).unwrap_or_default();
-            tracing::error!("could not write results ({e}); record: {line}");
-        }
+        let (record, samples) = point::evaluate(af, p, Options::from_airframe(af), utc_now());
         if let (Some(speed), Some(from)) = (record.speed_mps, record.from_deg) {
             if record.status == "ok" {
-                let out = &self.cfg.output;
-                if out.publish_wind {
-                    self.outbox.push(outbound::wind(from, speed));
+                if self.cfg.output.publish_wind {
+                    self.outbox.push_back(outbound::wind(from, speed));
                 }
-                if out.publish_wind_cov {
-                    self.outbox.push(outbound::wind_cov(
+                if self.cfg.output.publish_wind_cov {
+                    self.outbox.push_back(outbound::wind_cov(
                         p.ended_ms * 1000,
                         record.wind_n_mps.unwrap_or(0.0),
                         record.wind_e_mps.unwrap_or(0.0),
@@ -340,29 +444,7 @@ impl<'a> Driver<'a> {
             record.from_deg,
             record.paper.speed_mps
         );
-        self.records.push(record);
-    }
-
-    fn check_link(&mut self) {
-        let lost = self.last_autopilot_hb.is_some_and(|t| t.elapsed() > LINK_TIMEOUT);
-        if lost && !self.link_lost {
-            self.link_lost = true;
-            tracing::warn!(
-                "no autopilot HEARTBEAT for {} s: link lost",
-                LINK_TIMEOUT.as_secs()
-            );
-            let now = self.clock.now_ms;
-            self.manoeuvre.handle_link_lost(now);
-        }
-    }
-
-    async fn flush(&mut self, conn: &Conn) {
-        let header = self.header();
-        for m in std::mem::take(&mut self.outbox) {
-            if let Err(e) = conn.send(&header, &m).await {
-                tracing::warn!("send failed: {e}");
-            }
-        }
+        self.records.push_back((record, samples));
     }
 }
 
@@ -374,43 +456,32 @@ pub async fn run(
     shutdown: impl Future<Output = ()>,
 ) -> Result<Vec<Record>, DaemonError> {
     crate::signing::check(&cfg.link).map_err(DaemonError::Signing)?;
-    let mut d = Driver {
-        cfg,
-        mode,
-        manoeuvre: Manoeuvre::new(cfg.manoeuvre.clone()),
-        clock: VehicleClock::default(),
-        target: None,
-        last_autopilot_hb: None,
-        link_lost: false,
+    let mut shell = Shell {
+        core: Core::new(cfg, mode),
         writer: ResultsWriter::new(&cfg.output.results),
         records: Vec::new(),
-        trigger_pending: match mode {
-            RunMode::MeasureOnce => Some(Trigger::Measure),
-            RunMode::Daemon if cfg.trigger.on_start => Some(if cfg.trigger.profile_alts_m.is_empty() {
-                Trigger::Measure
-            } else {
-                Trigger::Profile(cfg.trigger.profile_alts_m.clone())
-            }),
-            RunMode::Daemon => None,
-        },
-        refused_since: None,
-        finished: false,
-        outbox: Vec::new(),
+        epoch: Instant::now(),
     };
     tokio::pin!(shutdown);
     let mut tlog = match &cfg.output.tlog {
-        Some(p) => crate::tlog::TlogWriter::create(p).await.ok(),
+        Some(p) => match crate::tlog::TlogWriter::create(p).await {
+            Ok(t) => Some(t),
+            Err(e) => {
+                tracing::error!("tlog {}: {e}; not recording the link", p.display());
+                None
+            }
+        },
         None => None,
     };
     'reconnect: loop {
         let mut link = tokio::select! {
-            _ = &mut shutdown => return finish(d, true),
+            _ = &mut shutdown => return shell.finish(true),
             l = connect(cfg) => match l {
                 Ok(l) => l,
                 Err(e) => {
                     tracing::warn!("connecting {}: {e}; retrying", cfg.link.address);
                     tokio::select! {
-                        _ = &mut shutdown => return finish(d, true),
+                        _ = &mut shutdown => return shell.finish(true),
                         _ = tokio::time::sleep(Duration::from_secs(2)) => continue 'reconnect,
                     }
                 }
@@ -422,77 +493,104 @@ pub async fn run(
         loop {
             tokio::select! {
                 _ = &mut shutdown => {
-                    let now = d.clock.now_ms;
-                    d.manoeuvre.handle_shutdown(now);
-                    d.drain();
-                    d.flush(&link.conn).await;
+                    shell.core.handle_shutdown();
+                    shell.flush(&link.conn).await;
                     // Give the restore command a moment to be answered.
-                    let until = Instant::now() + Duration::from_secs(2);
-                    while let Ok(Some((h, m))) = tokio::time::timeout_at(until, link.rx.recv()).await {
-                        d.handle_message(h, m);
-                        d.drain();
-                        d.flush(&link.conn).await;
-                    }
+                    shell.linger(&mut link, Duration::from_secs(2)).await;
                     link.reader.abort();
-                    return finish(d, true);
+                    return shell.finish(true);
                 }
                 m = link.rx.recv() => match m {
                     Some((h, m)) => {
                         if let Some(t) = tlog.as_mut() {
                             t.record(&h, &m).await;
                         }
-                        d.handle_message(h, m);
+                        let now = shell.epoch.elapsed();
+                        shell.core.handle_message(now, h, m);
                     }
                     None => {
                         tracing::warn!("link closed; reconnecting");
-                        let now = d.clock.now_ms;
-                        d.manoeuvre.handle_link_lost(now);
-                        d.drain();
-                        d.target = None;
+                        shell.core.handle_disconnect();
+                        shell.store();
                         tokio::time::sleep(Duration::from_secs(1)).await;
                         continue 'reconnect;
                     }
                 },
                 _ = beat.tick() => {
-                    d.outbox.push(outbound::heartbeat());
-                    d.check_link();
-                    if let Some((since, why)) = &d.refused_since {
-                        if d.mode == RunMode::MeasureOnce && since.elapsed() > Duration::from_secs(20) {
-                            return Err(DaemonError::Refused(why.clone()));
+                    let now = shell.epoch.elapsed();
+                    shell.core.handle_tick(now);
+                    if let Some((since, why)) = shell.core.refused() {
+                        if mode == RunMode::MeasureOnce && now.saturating_sub(since) > Duration::from_secs(20) {
+                            return Err(DaemonError::Refused(why.to_string()));
                         }
                     }
                 }
             }
-            d.drain();
-            d.flush(&link.conn).await;
-            if d.finished && d.mode == RunMode::MeasureOnce {
+            shell.flush(&link.conn).await;
+            if shell.core.is_finished() && mode == RunMode::MeasureOnce {
                 // Let the restore command go out and be answered.
-                let until = Instant::now() + Duration::from_millis(500);
-                while let Ok(Some((h, m))) = tokio::time::timeout_at(until, link.rx.recv()).await {
-                    d.handle_message(h, m);
-                    d.drain();
-                    d.flush(&link.conn).await;
-                }
+                shell.linger(&mut link, Duration::from_millis(500)).await;
                 link.reader.abort();
-                return finish(d, false);
+                return shell.finish(false);
             }
         }
     }
 }
 
-fn finish(d: Driver<'_>, interrupted: bool) -> Result<Vec<Record>, DaemonError> {
-    if d.mode == RunMode::MeasureOnce {
-        match d.records.last() {
-            None if interrupted => return Err(DaemonError::Interrupted),
-            None => return Err(DaemonError::Interrupted),
-            Some(r) if r.status != "ok" => {
-                return Err(DaemonError::Aborted {
-                    reason: r.status.trim_start_matches("aborted: ").to_string(),
-                    record: Box::new(r.clone()),
-                })
+/// The I/O around a [`Core`]: sends what it says, writes what it records.
+struct Shell {
+    core: Core,
+    writer: ResultsWriter,
+    records: Vec<Record>,
+    epoch: Instant,
+}
+
+impl Shell {
+    fn store(&mut self) {
+        while let Some((mut record, samples)) = self.core.poll_record() {
+            if let Err(e) = self.writer.write(&mut record, &samples) {
+                // Never lose a point: the journal gets it whole.
+                let line = serde_json::to_string(&record).unwrap_or_default();
+                tracing::error!("could not write results ({e}); record: {line}");
             }
-            Some(_) => {}
+            self.records.push(record);
         }
     }
-    Ok(d.records)
+
+    async fn flush(&mut self, conn: &Conn) {
+        self.store();
+        let header = self.core.header();
+        while let Some(m) = self.core.poll_transmit() {
+            if let Err(e) = conn.send(&header, &m).await {
+                tracing::warn!("send failed: {e}");
+            }
+        }
+    }
+
+    async fn linger(&mut self, link: &mut Link, d: Duration) {
+        let until = Instant::now() + d;
+        while let Ok(Some((h, m))) = tokio::time::timeout_at(until, link.rx.recv()).await {
+            let now = self.epoch.elapsed();
+            self.core.handle_message(now, h, m);
+            self.flush(&link.conn).await;
+        }
+    }
+
+    fn finish(mut self, interrupted: bool) -> Result<Vec<Record>, DaemonError> {
+        self.store();
+        if self.core.mode == RunMode::MeasureOnce {
+            match self.records.last() {
+                None if interrupted => return Err(DaemonError::Interrupted),
+                None => return Err(DaemonError::Interrupted),
+                Some(r) if r.status != "ok" => {
+                    return Err(DaemonError::Aborted {
+                        reason: r.status.trim_start_matches("aborted: ").to_string(),
+                        record: Box::new(r.clone()),
+                    })
+                }
+                Some(_) => {}
+            }
+        }
+        Ok(self.records)
+    }
 }

@@ -225,8 +225,5 @@ pub fn wind_cov(time_usec: u64, wind_n: f64, wind_e: f64, var_horiz: f64, alt_ms
 
 /// COMMAND_ACK to a GCS command addressed to us.
 pub fn command_ack(command: MavCmd, result: apm::MavResult) -> MavMessage {
-    MavMessage::COMMAND_ACK(apm::COMMAND_ACK_DATA {
-        command,
-        result,
-    })
+    MavMessage::COMMAND_ACK(apm::COMMAND_ACK_DATA { command, result })
 }
