@@ -1,1 +1,32 @@
-//! windhover-sitl: a scripted fake autopilot (placeholder until its own issue).
+//! windhover-sitl: a scripted fake autopilot, vehicle and atmosphere that
+//! speaks MAVLink like ArduCopter and PX4, for testing the windhover daemon
+//! without hardware.
+//!
+//! It shares no code with windhover (only the `mavlink` crate): its physics
+//! is written from first principles so that passing against it means
+//! something. Layers, from the inside out:
+//!
+//! - [`scenario`]: the TOML scenario, validated with file/line errors;
+//! - [`atmosphere`]: ISA air, wind profile, Dryden turbulence, gusts;
+//! - [`physics`]: rigid body, rotors, drag, power, battery, the cascade controller;
+//! - [`sensors`]: what the autopilot believes (noise, bias, glitches);
+//! - [`Sim`] (`sim`, `autopilot`, `telemetry`): modes, commands and
+//!   streams on a simulated clock, MAVLink messages in and out, no I/O;
+//! - [`server`]: the sockets (udpin, tcpin, udpout), signing, faults on the wire;
+//! - [`truth`]: ground truth for tests and the `--truth` file.
+
+pub mod atmosphere;
+mod autopilot;
+pub mod modes;
+pub mod physics;
+pub mod scenario;
+pub mod sensors;
+pub mod server;
+mod sim;
+pub mod telemetry;
+pub mod truth;
+
+pub use scenario::{Scenario, ScenarioError};
+pub use server::{bind, RunSummary, Server, SitlError, StopReason};
+pub use sim::{Sim, PHYSICS_HZ};
+pub use truth::{TruthEvent, TruthState};

@@ -48,8 +48,8 @@ pub enum ScenarioError {
     },
 }
 
-/// A complete simulation scenario.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
+/// A complete simulation scenario; `Default` is the documented default scenario.
+#[derive(Debug, Clone, Default, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct Scenario {
     /// Airframe, propulsion and battery.
@@ -492,29 +492,11 @@ impl Default for RunConfig {
     }
 }
 
-impl Default for Scenario {
-    fn default() -> Self {
-        Self {
-            vehicle: VehicleConfig::default(),
-            wind: WindConfig::default(),
-            atmosphere: AtmosphereConfig::default(),
-            sensors: SensorConfig::default(),
-            start: StartConfig::default(),
-            autopilot: AutopilotConfig::default(),
-            faults: Vec::new(),
-            run: RunConfig::default(),
-        }
-    }
-}
-
 impl Scenario {
     /// Parses a scenario from TOML text; `origin` names it in errors (usually the path).
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Scenario, ScenarioError> {
         let scenario: Scenario = toml::from_str(text).map_err(|e| {
-            let (line, column) = e
-                .span()
-                .map(|span| line_col(text, span.start))
-                .unwrap_or((0, 0));
+            let (line, column) = e.span().map(|span| line_col(text, span.start)).unwrap_or((0, 0));
             ScenarioError::Parse {
                 origin: origin.to_owned(),
                 line,
@@ -660,10 +642,7 @@ impl Scenario {
             non_negative(name, x)?;
         }
         finite("sensors.heading_error_deg", s.heading_error_deg)?;
-        finite(
-            "sensors.board_temperature_offset_c",
-            s.board_temperature_offset_c,
-        )?;
+        finite("sensors.board_temperature_offset_c", s.board_temperature_offset_c)?;
 
         let st = &self.start;
         in_range("start.lat_deg", st.lat_deg, -89.0, 89.0)?;
@@ -710,9 +689,8 @@ impl Scenario {
                         .mode
                         .as_deref()
                         .ok_or_else(|| format!("{at}: mode_change needs mode"))?;
-                    crate::modes::Mode::from_name(self.autopilot.flavour, m).ok_or_else(|| {
-                        format!("{at}: unknown {:?} mode {m:?}", self.autopilot.flavour)
-                    })?;
+                    crate::modes::Mode::from_name(self.autopilot.flavour, m)
+                        .ok_or_else(|| format!("{at}: unknown {:?} mode {m:?}", self.autopilot.flavour))?;
                 }
                 FaultKind::DenyCommand => {
                     let c = f
@@ -724,9 +702,7 @@ impl Scenario {
                     }
                 }
                 FaultKind::CorruptBytes => {
-                    let r = f
-                        .rate
-                        .ok_or_else(|| format!("{at}: corrupt_bytes needs rate"))?;
+                    let r = f.rate.ok_or_else(|| format!("{at}: corrupt_bytes needs rate"))?;
                     in_range(&format!("{at}: rate"), r, 0.0, 1.0)?;
                 }
                 FaultKind::EscTelemetryOff => {}
@@ -736,10 +712,7 @@ impl Scenario {
                 }
             }
             unexpected("mode", f.mode.is_some() && f.kind != FaultKind::ModeChange)?;
-            unexpected(
-                "command",
-                f.command.is_some() && f.kind != FaultKind::DenyCommand,
-            )?;
+            unexpected("command", f.command.is_some() && f.kind != FaultKind::DenyCommand)?;
             unexpected("rate", f.rate.is_some() && f.kind != FaultKind::CorruptBytes)?;
             unexpected(
                 "north_m/east_m",
@@ -880,7 +853,7 @@ command = "CONDITION_YAW"
     fn explicit_motor_list_and_layers() {
         let text = r#"
 [vehicle]
-motors = [ { azimuth_deg = 0, spin = "cw" }, { azimuth_deg = 120, spin = "ccw" }, { azimuth_deg = 240, spin = "cw" } ]
+motors = [ { azimuth_deg = 0, spin = "cw" }, { azimuth_deg = 60, spin = "ccw" }, { azimuth_deg = 120, spin = "cw" }, { azimuth_deg = 180, spin = "ccw" }, { azimuth_deg = 240, spin = "cw" }, { azimuth_deg = 300, spin = "ccw" } ]
 
 [[wind.layer]]
 alt_m = 0
@@ -892,7 +865,7 @@ speed_mps = 8
 from_deg = 250
 "#;
         let s = Scenario::from_toml_str(text, "m.toml").unwrap();
-        assert!(matches!(s.vehicle.motors, MotorsSpec::List(ref l) if l.len() == 3));
+        assert!(matches!(s.vehicle.motors, MotorsSpec::List(ref l) if l.len() == 6));
         assert_eq!(s.wind.layers.len(), 2);
     }
 
@@ -900,11 +873,9 @@ from_deg = 250
     fn out_of_range_values_are_rejected() {
         let err = Scenario::from_toml_str("[vehicle]\nmass_kg = -1\n", "r.toml").unwrap_err();
         assert!(err.to_string().contains("vehicle.mass_kg"), "{err}");
-        let err =
-            Scenario::from_toml_str("[vehicle]\nmotors = \"tri-y\"\n", "r.toml").unwrap_err();
+        let err = Scenario::from_toml_str("[vehicle]\nmotors = \"tri-y\"\n", "r.toml").unwrap_err();
         assert!(err.to_string().contains("tri-y"), "{err}");
-        let err = Scenario::from_toml_str("[autopilot]\nsigning_key_hex = \"abc\"\n", "r.toml")
-            .unwrap_err();
+        let err = Scenario::from_toml_str("[autopilot]\nsigning_key_hex = \"abc\"\n", "r.toml").unwrap_err();
         assert!(err.to_string().contains("signing_key_hex"), "{err}");
     }
 

@@ -1,0 +1,470 @@
+//! The autopilot's MAVLink behaviour: which messages it accepts, how it
+//! answers commands, and what each command does to the flight.
+//!
+//! Follows ArduCopter (GCS_MAVLink_Copter.cpp, mode_guided.cpp, autoyaw) and
+//! PX4 (commander, navigator) as observed from outside; written anew here.
+
+use mavlink::dialects::ardupilotmega::*;
+use mavlink::MavHeader;
+use nalgebra::Vector3;
+use serde_json::{json, Value};
+
+use crate::modes::{Behaviour, Mode};
+use crate::scenario::Flavour;
+use crate::sim::{wrap_pi, Sim};
+use crate::telemetry::id;
+use crate::truth::TruthEvent;
+
+/// MAV_CMD_COMPONENT_ARM_DISARM param2 that forces a disarm in flight.
+const FORCE_DISARM: f32 = 21196.0;
+/// How long a guided velocity or yaw-rate demand lasts without a refresh, s.
+const SETPOINT_TIMEOUT_S: f64 = 3.0;
+/// PX4 MPC_YAWRAUTO_MAX, deg/s.
+const PX4_YAW_RATE_DPS: f64 = 45.0;
+
+/// The position part of a COMMAND_INT (x, y as degE7, z, frame).
+#[derive(Debug, Clone, Copy)]
+struct IntPosition {
+    x: i32,
+    y: i32,
+    z: f32,
+}
+
+fn num(x: f32) -> Value {
+    serde_json::Number::from_f64(f64::from(x)).map_or(Value::Null, Value::Number)
+}
+
+impl Sim {
+    /// Handles one message from the companion or a GCS.
+    // SET_MODE and the older frame names are deprecated but still sent by
+    // ground stations, and both autopilots still accept them.
+    #[allow(deprecated)]
+    pub fn handle_message(&mut self, header: MavHeader, msg: MavMessage) {
+        if self.link_down() {
+            return;
+        }
+        let us_sys = self.scenario.autopilot.system_id;
+        let us_comp = self.scenario.autopilot.component_id;
+        let from_us = header.system_id == u32::from(us_sys) && header.component_id == us_comp;
+        let for_us = |sys: u8, comp: u8| (sys == 0 || sys == us_sys) && (comp == 0 || comp == us_comp);
+        match msg {
+            MavMessage::HEARTBEAT(_) if !from_us => {
+                self.heard_heartbeat = true;
+            }
+            MavMessage::COMMAND_LONG(c) if for_us(c.target_system, c.target_component) => {
+                let p = [
+                    c.param1, c.param2, c.param3, c.param4, c.param5, c.param6, c.param7,
+                ];
+                self.command(header, c.command, p, None);
+            }
+            MavMessage::COMMAND_INT(c) if for_us(c.target_system, c.target_component) => {
+                let p = [
+                    c.param1, c.param2, c.param3, c.param4, c.x as f32, c.y as f32, c.z,
+                ];
+                let pos = IntPosition {
+                    x: c.x,
+                    y: c.y,
+                    z: c.z,
+                };
+                self.command(header, c.command, p, Some(pos));
+            }
+            MavMessage::SET_MODE(m) if m.target_system == us_sys || m.target_system == 0 => {
+                let custom = m
+                    .base_mode
+                    .contains(MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED);
+                let result = match Mode::from_custom_mode(self.flavour, m.custom_mode) {
+                    Some(mode) if custom => self.set_mode(mode).is_ok(),
+                    _ => false,
+                };
+                self.record(
+                    header,
+                    "SET_MODE",
+                    json!({ "base_mode": m.base_mode.bits(), "custom_mode": m.custom_mode }),
+                    if result { "APPLIED" } else { "IGNORED" },
+                );
+            }
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(s) if for_us(s.target_system, s.target_component) => {
+                let applied = self.position_target_local(&s);
+                self.record(
+                    header,
+                    "SET_POSITION_TARGET_LOCAL_NED",
+                    json!({
+                        "frame": format!("{:?}", s.coordinate_frame), "type_mask": s.type_mask.bits(),
+                        "x": num(s.x), "y": num(s.y), "z": num(s.z),
+                        "vx": num(s.vx), "vy": num(s.vy), "vz": num(s.vz),
+                        "yaw": num(s.yaw), "yaw_rate": num(s.yaw_rate),
+                    }),
+                    if applied { "APPLIED" } else { "IGNORED" },
+                );
+            }
+            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(s) if for_us(s.target_system, s.target_component) => {
+                let applied = self.position_target_global(&s);
+                self.record(
+                    header,
+                    "SET_POSITION_TARGET_GLOBAL_INT",
+                    json!({
+                        "frame": format!("{:?}", s.coordinate_frame), "type_mask": s.type_mask.bits(),
+                        "lat_int": s.lat_int, "lon_int": s.lon_int, "alt": num(s.alt),
+                        "vx": num(s.vx), "vy": num(s.vy), "vz": num(s.vz),
+                        "yaw": num(s.yaw), "yaw_rate": num(s.yaw_rate),
+                    }),
+                    if applied { "APPLIED" } else { "IGNORED" },
+                );
+            }
+            _ => {}
+        }
+    }
+
+    fn record(&mut self, header: MavHeader, command: &str, params: Value, result: &str) {
+        self.events.push(TruthEvent {
+            t_s: self.time_s(),
+            from_system: header.system_id,
+            from_component: header.component_id,
+            command: command.to_owned(),
+            params,
+            result: result.to_owned(),
+        });
+    }
+
+    /// Runs a COMMAND_LONG / COMMAND_INT and answers it with COMMAND_ACK.
+    fn command(&mut self, header: MavHeader, cmd: MavCmd, p: [f32; 7], int_pos: Option<IntPosition>) {
+        let name = format!("{cmd:?}");
+        let (result, after) = if self.command_denied(&name, cmd as u32) {
+            (MavResult::MAV_RESULT_DENIED, Vec::new())
+        } else {
+            self.execute(cmd, p, int_pos)
+        };
+        // The workspace builds mavlink without MAVLink 2 extension fields, so
+        // the ACK cannot carry target_system/component; it goes back on the
+        // link the command came from, which is how the sender receives it.
+        #[allow(clippy::needless_update)] // see telemetry.rs
+        let ack = COMMAND_ACK_DATA {
+            command: cmd,
+            result,
+            ..Default::default()
+        };
+        self.send(MavMessage::COMMAND_ACK(ack));
+        for m in after {
+            self.send(m);
+        }
+        let params = Value::Array(p.iter().map(|x| num(*x)).collect());
+        self.record(header, &name, params, &format!("{result:?}"));
+    }
+
+    /// The effect of a command and the messages to send after its ACK.
+    // REQUEST_AUTOPILOT_CAPABILITIES is deprecated but still sent by GCSs.
+    #[allow(deprecated)]
+    fn execute(
+        &mut self,
+        cmd: MavCmd,
+        p: [f32; 7],
+        int_pos: Option<IntPosition>,
+    ) -> (MavResult, Vec<MavMessage>) {
+        use MavResult::*;
+        let px4 = self.flavour == Flavour::Px4;
+        let refused = if px4 {
+            MAV_RESULT_TEMPORARILY_REJECTED
+        } else {
+            MAV_RESULT_FAILED
+        };
+        let r = match cmd {
+            MavCmd::MAV_CMD_DO_SET_MODE => {
+                if (p[0].max(0.0) as u32) & 1 == 0 {
+                    // Only custom modes: there is no mapping from MAV_MODE.
+                    MAV_RESULT_UNSUPPORTED
+                } else {
+                    match Mode::from_set_mode_params(self.flavour, p[1], p[2]) {
+                        Some(m) => match self.set_mode(m) {
+                            Ok(()) => MAV_RESULT_ACCEPTED,
+                            Err(_) => refused,
+                        },
+                        None => refused,
+                    }
+                }
+            }
+            MavCmd::MAV_CMD_CONDITION_YAW if !px4 => self.condition_yaw(p),
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => self.arm_disarm(p),
+            MavCmd::MAV_CMD_NAV_TAKEOFF => self.takeoff(p),
+            MavCmd::MAV_CMD_NAV_LAND => self.mode_by_name("LAND", refused),
+            MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => self.mode_by_name("RTL", refused),
+            MavCmd::MAV_CMD_DO_REPOSITION => self.reposition(p, int_pos),
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
+                let msg_id = if p[0].is_finite() && p[0] >= 0.0 {
+                    p[0] as u32
+                } else {
+                    u32::MAX
+                };
+                let now = self.time_s();
+                if self.streams.set_interval(msg_id, p[1], now) {
+                    MAV_RESULT_ACCEPTED
+                } else {
+                    // ArduPilot: no such stream -> DENIED.
+                    MAV_RESULT_DENIED
+                }
+            }
+            MavCmd::MAV_CMD_REQUEST_MESSAGE => {
+                let msg_id = if p[0].is_finite() && p[0] >= 0.0 {
+                    p[0] as u32
+                } else {
+                    u32::MAX
+                };
+                let msgs = self.build_messages(msg_id);
+                if msgs.is_empty() {
+                    return (MAV_RESULT_FAILED, Vec::new());
+                }
+                return (MAV_RESULT_ACCEPTED, msgs);
+            }
+            MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => {
+                return (MAV_RESULT_ACCEPTED, self.build_messages(id::AUTOPILOT_VERSION));
+            }
+            _ => MAV_RESULT_UNSUPPORTED,
+        };
+        (r, Vec::new())
+    }
+
+    fn mode_by_name(&mut self, name: &str, refused: MavResult) -> MavResult {
+        match Mode::from_name(self.flavour, name).map(|m| self.set_mode(m)) {
+            Some(Ok(())) => MavResult::MAV_RESULT_ACCEPTED,
+            _ => refused,
+        }
+    }
+
+    /// MAV_CMD_CONDITION_YAW as ArduCopter: param1 angle 0..360, param2 rate
+    /// (0 = default), param3 direction (-1 ccw, 0 shortest, 1 cw), param4
+    /// 0 absolute / 1 relative. Accepted in every mode, acted on in GUIDED.
+    fn condition_yaw(&mut self, p: [f32; 7]) -> MavResult {
+        let (angle, rate, dir, relative) = (p[0], p[1], p[2], p[3]);
+        if !(angle.is_finite() && (0.0..=360.0).contains(&angle) && (relative == 0.0 || relative == 1.0)) {
+            return MavResult::MAV_RESULT_FAILED;
+        }
+        if self.mode.behaviour != Behaviour::Guided {
+            return MavResult::MAV_RESULT_ACCEPTED;
+        }
+        let dir = if dir.is_finite() { (dir as i8).signum() } else { 0 };
+        let angle = f64::from(angle);
+        let offset_deg = if relative == 1.0 {
+            // Relative turns go clockwise unless told otherwise.
+            if dir == 0 {
+                angle
+            } else {
+                angle * f64::from(dir)
+            }
+        } else {
+            let mut off = wrap_pi(angle.to_radians() - self.yaw.sp_rad).to_degrees();
+            if dir < 0 && off > 0.0 {
+                off -= 360.0;
+            } else if dir > 0 && off < 0.0 {
+                off += 360.0;
+            }
+            off
+        };
+        // A new command replaces the one in progress, from the current setpoint.
+        self.yaw.turn_by(offset_deg.to_radians(), f64::from(rate));
+        MavResult::MAV_RESULT_ACCEPTED
+    }
+
+    fn arm_disarm(&mut self, p: [f32; 7]) -> MavResult {
+        if p[0] == 1.0 {
+            match self.arm() {
+                Ok(()) => MavResult::MAV_RESULT_ACCEPTED,
+                Err(why) => {
+                    let text = match self.flavour {
+                        Flavour::Ardupilot => format!("Arm: {why}"),
+                        Flavour::Px4 => format!("Arming denied: {why}"),
+                    };
+                    self.queue_statustext(MavSeverity::MAV_SEVERITY_CRITICAL, &text);
+                    MavResult::MAV_RESULT_FAILED
+                }
+            }
+        } else if p[0] == 0.0 {
+            if !self.body.on_ground && p[1] != FORCE_DISARM {
+                self.queue_statustext(MavSeverity::MAV_SEVERITY_CRITICAL, "Disarm: vehicle is flying");
+                return MavResult::MAV_RESULT_FAILED;
+            }
+            self.disarm("Disarming motors");
+            MavResult::MAV_RESULT_ACCEPTED
+        } else {
+            MavResult::MAV_RESULT_FAILED
+        }
+    }
+
+    /// NAV_TAKEOFF: ArduCopter takes param7 as height above home and only in
+    /// GUIDED; PX4 takes param7 as AMSL altitude (NaN = MIS_TAKEOFF_ALT) and
+    /// switches to AUTO.TAKEOFF. Both need the vehicle armed and on the ground.
+    fn takeoff(&mut self, p: [f32; 7]) -> MavResult {
+        if !self.armed || !self.body.on_ground {
+            return MavResult::MAV_RESULT_FAILED;
+        }
+        match self.flavour {
+            Flavour::Ardupilot => {
+                if self.mode.behaviour != Behaviour::Guided || !(p[6].is_finite() && p[6] > 0.0) {
+                    return MavResult::MAV_RESULT_FAILED;
+                }
+                self.start_takeoff(f64::from(p[6]));
+            }
+            Flavour::Px4 => {
+                let Some(m) = Mode::from_name(self.flavour, "TAKEOFF") else {
+                    return MavResult::MAV_RESULT_FAILED;
+                };
+                if self.set_mode(m).is_err() {
+                    return MavResult::MAV_RESULT_TEMPORARILY_REJECTED;
+                }
+                let height = if p[6].is_finite() {
+                    (f64::from(p[6]) - self.scenario.start.alt_m_msl).max(1.0)
+                } else {
+                    2.5
+                };
+                self.start_takeoff(height);
+            }
+        }
+        MavResult::MAV_RESULT_ACCEPTED
+    }
+
+    /// MAV_CMD_DO_REPOSITION. PX4 flies to param5/6/7 (NaN = stay) and turns
+    /// to param4, in radians as PX4's navigator implements it (the MAVLink
+    /// spec said degrees until 2025 and now says radians); it acts in HOLD, or
+    /// switches to HOLD when bit 1 of param2 asks. ArduCopter ignores the yaw
+    /// and acts in GUIDED (or switches to it on request).
+    fn reposition(&mut self, p: [f32; 7], int_pos: Option<IntPosition>) -> MavResult {
+        let change_mode = p[1].is_finite() && (p[1] as u32) & 1 == 1;
+        let (hold_name, wanted) = match self.flavour {
+            Flavour::Px4 => ("HOLD", Behaviour::PositionHold),
+            Flavour::Ardupilot => ("GUIDED", Behaviour::Guided),
+        };
+        if change_mode {
+            if let Some(m) = Mode::from_name(self.flavour, hold_name) {
+                if self.set_mode(m).is_err() {
+                    return MavResult::MAV_RESULT_TEMPORARILY_REJECTED;
+                }
+            }
+        }
+        let in_mode = self.mode.name == hold_name;
+        if !in_mode {
+            return match self.flavour {
+                // PX4 acknowledges and its navigator does nothing outside HOLD.
+                Flavour::Px4 => MavResult::MAV_RESULT_ACCEPTED,
+                Flavour::Ardupilot => MavResult::MAV_RESULT_DENIED,
+            };
+        }
+        debug_assert_eq!(self.mode.behaviour, wanted);
+        let (lat, lon, alt) = match int_pos {
+            Some(ip) => {
+                let missing = |v: i32| v == i32::MAX;
+                (
+                    (!missing(ip.x)).then(|| f64::from(ip.x) * 1e-7),
+                    (!missing(ip.y)).then(|| f64::from(ip.y) * 1e-7),
+                    ip.z.is_finite().then(|| f64::from(ip.z)),
+                )
+            }
+            None => (
+                p[4].is_finite().then(|| f64::from(p[4])),
+                p[5].is_finite().then(|| f64::from(p[5])),
+                p[6].is_finite().then(|| f64::from(p[6])),
+            ),
+        };
+        if let (Some(lat), Some(lon)) = (lat, lon) {
+            let (n, e) = self.geo_to_ne(lat, lon);
+            self.guidance.target.x = n;
+            self.guidance.target.y = e;
+        }
+        if let Some(alt) = alt {
+            self.guidance.target.z = -(alt - self.scenario.start.alt_m_msl);
+        }
+        if self.flavour == Flavour::Px4 && p[3].is_finite() {
+            self.yaw.turn_to(f64::from(p[3]), PX4_YAW_RATE_DPS);
+        }
+        MavResult::MAV_RESULT_ACCEPTED
+    }
+
+    /// Can the companion steer with SET_POSITION_TARGET_* now?
+    fn accepts_setpoints(&self) -> bool {
+        self.mode.behaviour == Behaviour::Guided && self.armed
+    }
+
+    fn apply_setpoint(
+        &mut self,
+        mask: PositionTargetTypemask,
+        pos: Option<Vector3<f64>>,
+        vel: Vector3<f64>,
+        yaw: f32,
+        yaw_rate: f32,
+    ) {
+        let t = self.time_s();
+        let pos_ignored = mask.intersects(
+            PositionTargetTypemask::POSITION_TARGET_TYPEMASK_X_IGNORE
+                | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_Y_IGNORE
+                | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_Z_IGNORE,
+        );
+        let vel_ignored = mask.intersects(
+            PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VX_IGNORE
+                | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VY_IGNORE
+                | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_VZ_IGNORE,
+        );
+        match pos {
+            Some(p) if !pos_ignored && p.iter().all(|x| x.is_finite()) => {
+                self.guidance.target = p;
+                self.guidance.velocity = None;
+            }
+            _ if !vel_ignored && vel.iter().all(|x| x.is_finite()) => {
+                self.guidance.velocity = Some((vel, t + SETPOINT_TIMEOUT_S));
+            }
+            _ => {}
+        }
+        if !mask.contains(PositionTargetTypemask::POSITION_TARGET_TYPEMASK_YAW_IGNORE) && yaw.is_finite() {
+            self.yaw.turn_to(f64::from(yaw), 0.0);
+        } else if !mask.contains(PositionTargetTypemask::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)
+            && yaw_rate.is_finite()
+        {
+            self.yaw.rate_cmd = Some((f64::from(yaw_rate), t + SETPOINT_TIMEOUT_S));
+        }
+    }
+
+    // The BODY_NED frames are deprecated but still used by companions.
+    #[allow(deprecated)]
+    fn position_target_local(&mut self, s: &SET_POSITION_TARGET_LOCAL_NED_DATA) -> bool {
+        if !self.accepts_setpoints() {
+            return false;
+        }
+        let raw = Vector3::new(f64::from(s.x), f64::from(s.y), f64::from(s.z));
+        let vel_raw = Vector3::new(f64::from(s.vx), f64::from(s.vy), f64::from(s.vz));
+        let (_, _, yaw) = self.est.att.euler_angles();
+        let rot = nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), yaw);
+        let (pos, vel) = match s.coordinate_frame {
+            MavFrame::MAV_FRAME_LOCAL_NED => (raw, vel_raw),
+            MavFrame::MAV_FRAME_LOCAL_OFFSET_NED => (self.est.pos + raw, vel_raw),
+            MavFrame::MAV_FRAME_BODY_OFFSET_NED => (self.est.pos + rot * raw, rot * vel_raw),
+            MavFrame::MAV_FRAME_BODY_NED => (self.est.pos + rot * raw, rot * vel_raw),
+            _ => return false,
+        };
+        self.apply_setpoint(s.type_mask, Some(pos), vel, s.yaw, s.yaw_rate);
+        true
+    }
+
+    // The *_INT frame names are deprecated synonyms still in use.
+    #[allow(deprecated)]
+    fn position_target_global(&mut self, s: &SET_POSITION_TARGET_GLOBAL_INT_DATA) -> bool {
+        if !self.accepts_setpoints() {
+            return false;
+        }
+        let down = match s.coordinate_frame {
+            MavFrame::MAV_FRAME_GLOBAL_INT | MavFrame::MAV_FRAME_GLOBAL => {
+                -(f64::from(s.alt) - self.scenario.start.alt_m_msl)
+            }
+            MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+            | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT
+            | MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT_INT
+            | MavFrame::MAV_FRAME_GLOBAL_TERRAIN_ALT => -f64::from(s.alt),
+            _ => return false,
+        };
+        let (n, e) = self.geo_to_ne(f64::from(s.lat_int) * 1e-7, f64::from(s.lon_int) * 1e-7);
+        let vel = Vector3::new(f64::from(s.vx), f64::from(s.vy), f64::from(s.vz));
+        self.apply_setpoint(
+            s.type_mask,
+            Some(Vector3::new(n, e, down)),
+            vel,
+            s.yaw,
+            s.yaw_rate,
+        );
+        true
+    }
+}

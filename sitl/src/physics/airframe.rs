@@ -1,0 +1,307 @@
+//! The airframe: motor geometry as each autopilot numbers it, mass
+//! properties, drag coefficients and the thrust allocation.
+
+use nalgebra::{Matrix4, Vector3, Vector4};
+
+use crate::atmosphere::G;
+use crate::scenario::{Harmonic, MotorSpec, MotorsSpec, Spin, VehicleConfig};
+
+/// A motor layout, M1 first.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Layout {
+    /// Azimuths (deg clockwise from the nose) and spin directions.
+    pub motors: Vec<MotorSpec>,
+}
+
+fn m(azimuth_deg: f64, spin: Spin) -> MotorSpec {
+    MotorSpec { azimuth_deg, spin }
+}
+
+impl Layout {
+    /// Resolves a preset name or explicit list.
+    ///
+    /// Presets follow ArduPilot's AP_MotorsMatrix (angles converted to
+    /// 0..360 clockwise from the nose). PX4's default quad-x airframe numbers
+    /// its motors the same way (1 front-right CCW, 2 rear-left CCW,
+    /// 3 front-left CW, 4 rear-right CW), so the two quad presets coincide.
+    pub fn from_spec(spec: &MotorsSpec) -> Result<Layout, String> {
+        use Spin::{Ccw, Cw};
+        let motors = match spec {
+            MotorsSpec::Preset(name) => match name.as_str() {
+                "quad-x-ardupilot" | "quad-x-px4" | "quad-x" => {
+                    vec![m(45.0, Ccw), m(225.0, Ccw), m(315.0, Cw), m(135.0, Cw)]
+                }
+                "hexa-x" => vec![
+                    m(90.0, Cw),
+                    m(270.0, Ccw),
+                    m(330.0, Cw),
+                    m(150.0, Ccw),
+                    m(30.0, Ccw),
+                    m(210.0, Cw),
+                ],
+                "octo-x" => vec![
+                    m(22.5, Cw),
+                    m(202.5, Cw),
+                    m(67.5, Ccw),
+                    m(157.5, Ccw),
+                    m(337.5, Ccw),
+                    m(247.5, Ccw),
+                    m(292.5, Cw),
+                    m(112.5, Cw),
+                ],
+                other => {
+                    return Err(format!(
+                        "vehicle.motors: unknown preset {other:?} (expected \"quad-x-ardupilot\", \"quad-x-px4\", \"hexa-x\", \"octo-x\" or a list)"
+                    ))
+                }
+            },
+            MotorsSpec::List(list) => list.clone(),
+        };
+        if motors.len() < 3 || motors.len() > 12 {
+            return Err(format!("vehicle.motors: need 3..12 motors, got {}", motors.len()));
+        }
+        if motors.iter().any(|m| !m.azimuth_deg.is_finite()) {
+            return Err("vehicle.motors: azimuth_deg must be finite".into());
+        }
+        let layout = Layout { motors };
+        // Reject layouts that cannot produce all four controls: the
+        // allocation's Gram matrix must be well away from singular (a
+        // tolerance, because sin(180 deg) is not exactly zero in floating point).
+        let gram = allocation_gram(&layout.positions(1.0), &layout.yaw_signs(), 0.016);
+        if gram.symmetric_eigenvalues().min() < 1e-6 {
+            return Err(
+                "vehicle.motors: this layout cannot control roll, pitch, yaw and thrust independently"
+                    .to_owned(),
+            );
+        }
+        Ok(layout)
+    }
+
+    fn positions(&self, arm_m: f64) -> Vec<Vector3<f64>> {
+        self.motors
+            .iter()
+            .map(|m| {
+                let a = m.azimuth_deg.to_radians();
+                Vector3::new(arm_m * a.cos(), arm_m * a.sin(), 0.0)
+            })
+            .collect()
+    }
+
+    fn yaw_signs(&self) -> Vec<f64> {
+        self.motors
+            .iter()
+            .map(|m| match m.spin {
+                Spin::Ccw => 1.0,
+                Spin::Cw => -1.0,
+            })
+            .collect()
+    }
+}
+
+/// One rotor in the body frame.
+#[derive(Debug, Clone)]
+pub struct Rotor {
+    /// Hub position, body FRD, m.
+    pub pos_b: Vector3<f64>,
+    /// +1 if its reaction torque yaws the body clockwise (a CCW rotor), else -1.
+    pub yaw_sign: f64,
+    /// Azimuth from the nose, deg.
+    pub azimuth_deg: f64,
+}
+
+/// Everything fixed about the vehicle.
+#[derive(Debug, Clone)]
+pub struct Airframe {
+    /// Mass, kg.
+    pub mass_kg: f64,
+    /// Principal moments of inertia, kg m^2.
+    pub inertia: Vector3<f64>,
+    /// Rotors, M1 first.
+    pub motors: Vec<Rotor>,
+    /// Maximum thrust of one rotor, N.
+    pub max_thrust_n: f64,
+    /// Motor lag time constant, s.
+    pub motor_tau_s: f64,
+    /// Reaction torque per thrust, m.
+    pub torque_per_thrust_m: f64,
+    /// Reference drag area, m^2.
+    pub cd_area_m2: f64,
+    /// Harmonics of the drag area.
+    pub harmonics: Vec<Harmonic>,
+    /// Vertical drag area, m^2.
+    pub cd_area_vertical_m2: f64,
+    /// Linear rotor drag, N/(m/s).
+    pub linear_drag: f64,
+    /// Centre of pressure height above the CG, m.
+    pub cop_above_cg_m: f64,
+    /// Rotor plane height above the CG, m.
+    pub rotor_above_cg_m: f64,
+    /// Allocation: per motor, thrust per unit of (collective, roll, pitch, yaw moment).
+    allocation: Vec<Vector4<f64>>,
+}
+
+fn allocation_gram(pos: &[Vector3<f64>], yaw: &[f64], kq: f64) -> Matrix4<f64> {
+    let mut g = Matrix4::zeros();
+    for (p, s) in pos.iter().zip(yaw) {
+        let col = Vector4::new(1.0, -p.y, p.x, kq * s);
+        g += col * col.transpose();
+    }
+    g
+}
+
+impl Airframe {
+    /// Builds the airframe from `[vehicle]` (already validated).
+    pub fn new(cfg: &VehicleConfig) -> Result<Self, String> {
+        let layout = Layout::from_spec(&cfg.motors)?;
+        let pos = layout.positions(cfg.arm_m);
+        let yaw = layout.yaw_signs();
+        let n = pos.len() as f64;
+        let inertia = match cfg.inertia_kg_m2 {
+            Some(i) => Vector3::new(i[0], i[1], i[2]),
+            None => {
+                // About 60 % of the mass sits in motors and arms, spread
+                // evenly round the circle of radius arm_m; the rest is a
+                // compact core.
+                let ring = 0.6 * cfg.mass_kg * cfg.arm_m * cfg.arm_m;
+                let core = 0.002 * cfg.mass_kg;
+                Vector3::new(0.5 * ring + core, 0.5 * ring + core, ring + 2.0 * core)
+            }
+        };
+        let kq = cfg.torque_per_thrust_m;
+        let gram = allocation_gram(&pos, &yaw, kq.max(1e-4));
+        let inv = gram
+            .try_inverse()
+            .ok_or_else(|| "vehicle.motors: layout cannot be controlled".to_owned())?;
+        let allocation = pos
+            .iter()
+            .zip(&yaw)
+            .map(|(p, s)| inv * Vector4::new(1.0, -p.y, p.x, kq.max(1e-4) * s))
+            .collect();
+        let motors = pos
+            .iter()
+            .zip(&yaw)
+            .zip(&layout.motors)
+            .map(|((p, s), spec)| Rotor {
+                pos_b: Vector3::new(p.x, p.y, -cfg.rotor_above_cg_m),
+                yaw_sign: *s,
+                azimuth_deg: spec.azimuth_deg.rem_euclid(360.0),
+            })
+            .collect();
+        Ok(Self {
+            mass_kg: cfg.mass_kg,
+            inertia,
+            motors,
+            max_thrust_n: cfg.thrust_to_weight * cfg.mass_kg * G / n,
+            motor_tau_s: cfg.motor_time_constant_s,
+            torque_per_thrust_m: kq,
+            cd_area_m2: cfg.cd_area_m2,
+            harmonics: cfg.cd_area_harmonics.clone(),
+            cd_area_vertical_m2: cfg.cd_area_vertical_m2,
+            linear_drag: cfg.linear_drag,
+            cop_above_cg_m: cfg.cop_above_cg_m,
+            rotor_above_cg_m: cfg.rotor_above_cg_m,
+            allocation,
+        })
+    }
+
+    /// Drag area at body-relative flow angle `psi` (rad from the nose) and its derivative.
+    pub fn cd_area(&self, psi: f64) -> (f64, f64) {
+        let mut rel = 1.0;
+        let mut d_rel = 0.0;
+        for h in &self.harmonics {
+            let k = f64::from(h.order);
+            let (s, c) = (k * psi).sin_cos();
+            rel += h.cos * c + h.sin * s;
+            d_rel += k * (-h.cos * s + h.sin * c);
+        }
+        (self.cd_area_m2 * rel, self.cd_area_m2 * d_rel)
+    }
+
+    /// Hover thrust per rotor, N.
+    pub fn hover_thrust_each_n(&self) -> f64 {
+        self.mass_kg * G / self.motors.len() as f64
+    }
+
+    /// Per-rotor thrusts for a collective thrust (N) and body moments (N m),
+    /// within [min_n, max_thrust_n]. When saturated, yaw gives way first
+    /// (as ArduPilot and PX4 mixers do), then everything is clipped.
+    pub fn mix(&self, collective_n: f64, moment_b: &Vector3<f64>, min_n: f64, out: &mut [f64]) {
+        let rp = Vector4::new(collective_n, moment_b.x, moment_b.y, 0.0);
+        let yaw = Vector4::new(0.0, 0.0, 0.0, moment_b.z);
+        let mut scale: f64 = 1.0;
+        for a in &self.allocation {
+            let base = a.dot(&rp);
+            let dy = a.dot(&yaw);
+            if dy.abs() < 1e-12 {
+                continue;
+            }
+            let limit = if dy > 0.0 {
+                self.max_thrust_n - base
+            } else {
+                min_n - base
+            };
+            scale = scale.min((limit / dy).max(0.0));
+        }
+        for (o, a) in out.iter_mut().zip(&self.allocation) {
+            *o = (a.dot(&rp) + scale * a.dot(&yaw)).clamp(min_n, self.max_thrust_n);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mixing_reproduces_the_demand() {
+        let af = Airframe::new(&VehicleConfig::default()).unwrap();
+        let mut t = vec![0.0; 4];
+        let want = Vector3::new(0.1, -0.2, 0.05);
+        af.mix(20.0, &want, 0.0, &mut t);
+        let mut got = Vector3::zeros();
+        let mut total = 0.0;
+        for (m, t) in af.motors.iter().zip(&t) {
+            total += t;
+            got.x -= m.pos_b.y * t;
+            got.y += m.pos_b.x * t;
+            got.z += m.yaw_sign * af.torque_per_thrust_m * t;
+        }
+        assert!((total - 20.0).abs() < 1e-9);
+        assert!((got - want).norm() < 1e-9, "{got:?}");
+    }
+
+    #[test]
+    fn presets_have_the_documented_numbering() {
+        let quad = Layout::from_spec(&MotorsSpec::Preset("quad-x-ardupilot".into())).unwrap();
+        let az: Vec<f64> = quad.motors.iter().map(|m| m.azimuth_deg).collect();
+        assert_eq!(az, vec![45.0, 225.0, 315.0, 135.0]);
+        assert_eq!(quad.motors[0].spin, Spin::Ccw);
+        assert_eq!(quad.motors[2].spin, Spin::Cw);
+        for name in ["hexa-x", "octo-x"] {
+            let l = Layout::from_spec(&MotorsSpec::Preset(name.into())).unwrap();
+            let cw = l.motors.iter().filter(|m| m.spin == Spin::Cw).count();
+            assert_eq!(2 * cw, l.motors.len(), "{name} must balance yaw");
+        }
+        // Four motors in a line cannot roll.
+        let line = MotorsSpec::List(vec![
+            m(0.0, Spin::Cw),
+            m(0.0, Spin::Ccw),
+            m(180.0, Spin::Cw),
+            m(180.0, Spin::Ccw),
+        ]);
+        assert!(Layout::from_spec(&line).is_err());
+    }
+
+    #[test]
+    fn yaw_yields_under_saturation() {
+        let af = Airframe::new(&VehicleConfig::default()).unwrap();
+        let mut t = vec![0.0; 4];
+        af.mix(
+            4.0 * af.max_thrust_n * 0.95,
+            &Vector3::new(0.0, 0.0, 5.0),
+            0.0,
+            &mut t,
+        );
+        assert!(t.iter().all(|x| *x <= af.max_thrust_n + 1e-12));
+    }
+}

@@ -1,0 +1,192 @@
+//! The autopilot's inner loops: position -> velocity -> tilt -> body rates ->
+//! motor mixing, written from the textbook cascade (as ArduCopter's and
+//! PX4's multicopter controllers are structured), not copied from either.
+//!
+//! The controller sees only the navigation estimate, never the truth, so
+//! sensor errors become real position drift and heading error.
+
+use nalgebra::{UnitQuaternion, Vector3};
+
+use super::airframe::Airframe;
+use crate::atmosphere::G;
+
+/// The navigation estimate the controller flies on.
+#[derive(Debug, Clone)]
+pub struct Estimate {
+    /// Position, NED from home, m.
+    pub pos: Vector3<f64>,
+    /// Velocity, NED, m/s.
+    pub vel: Vector3<f64>,
+    /// Attitude, body to NED.
+    pub att: UnitQuaternion<f64>,
+    /// Body rates, rad/s.
+    pub rates: Vector3<f64>,
+}
+
+/// Horizontal demand.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Horizontal {
+    /// Hold or fly to a point (north, east), m.
+    Position(f64, f64),
+    /// Fly at a velocity (north, east), m/s.
+    Velocity(f64, f64),
+    /// Keep the attitude level and let the wind do what it will.
+    Level,
+}
+
+/// Vertical demand.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Vertical {
+    /// Hold a down position, m (negative = above home).
+    Position(f64),
+    /// Climb (negative) or descend (positive) at this down velocity, m/s.
+    Velocity(f64),
+}
+
+/// What the flight mode asks of the cascade for one step.
+#[derive(Debug, Clone, Copy)]
+pub struct Setpoint {
+    /// Horizontal demand.
+    pub horizontal: Horizontal,
+    /// Vertical demand.
+    pub vertical: Vertical,
+    /// Heading setpoint, rad.
+    pub yaw_rad: f64,
+    /// Feed-forward yaw rate of the heading slew, rad/s.
+    pub yaw_rate_ff: f64,
+    /// Horizontal speed limit, m/s.
+    pub max_speed_xy: f64,
+}
+
+// Gains, in the spirit of ArduCopter's defaults (PSC_POSXY_P 1, PSC_VELXY_P 2,
+// I 1; ATC_ANG_*_P 4.5; rate loops tuned for a 2 kg quad with 50 ms motors).
+const POS_XY_P: f64 = 1.0;
+const VEL_XY_P: f64 = 2.0;
+const VEL_XY_I: f64 = 1.0;
+const VEL_XY_I_MAX: f64 = 6.0;
+const POS_Z_P: f64 = 1.0;
+const VEL_Z_P: f64 = 4.0;
+const VEL_Z_I: f64 = 2.0;
+const VEL_Z_I_MAX: f64 = 4.0;
+const CLIMB_MAX: f64 = 2.5;
+const DESCENT_MAX: f64 = 1.5;
+const TILT_MAX_RAD: f64 = 35.0 * std::f64::consts::PI / 180.0;
+const ANG_RP_P: f64 = 6.0;
+const ANG_Y_P: f64 = 4.0;
+const RATE_RP_P: f64 = 20.0;
+const RATE_RP_I: f64 = 10.0;
+const RATE_Y_P: f64 = 8.0;
+const RATE_Y_I: f64 = 4.0;
+const RATE_I_MAX: f64 = 8.0;
+const RATE_RP_MAX: f64 = 3.0;
+const RATE_Y_MAX: f64 = 2.0;
+/// Lowest thrust of a spinning rotor while flying, as a fraction of its maximum.
+pub const MIN_THRUST_FRACTION: f64 = 0.02;
+
+/// The cascade's memory (integrators).
+#[derive(Debug, Clone, Default)]
+pub struct Controller {
+    vel_i: Vector3<f64>,
+    rate_i: Vector3<f64>,
+    /// Last collective thrust command, N.
+    pub collective_n: f64,
+    /// Last body moment command, N m.
+    pub moment_b: Vector3<f64>,
+}
+
+impl Controller {
+    /// Forgets the integrators (on the ground, disarmed).
+    pub fn reset(&mut self) {
+        *self = Self::default();
+    }
+
+    /// Runs the cascade once and writes per-rotor thrust commands to `out`.
+    pub fn update(&mut self, dt: f64, est: &Estimate, sp: &Setpoint, af: &Airframe, out: &mut [f64]) {
+        // Position -> velocity.
+        let v_xy_sp = match sp.horizontal {
+            Horizontal::Position(n, e) => {
+                let v = Vector3::new(POS_XY_P * (n - est.pos.x), POS_XY_P * (e - est.pos.y), 0.0);
+                let s = v.norm();
+                if s > sp.max_speed_xy {
+                    v * (sp.max_speed_xy / s)
+                } else {
+                    v
+                }
+            }
+            Horizontal::Velocity(n, e) => Vector3::new(n, e, 0.0),
+            Horizontal::Level => Vector3::zeros(),
+        };
+        let vz_sp = match sp.vertical {
+            Vertical::Position(d) => POS_Z_P * (d - est.pos.z),
+            Vertical::Velocity(vd) => vd,
+        }
+        .clamp(-CLIMB_MAX, DESCENT_MAX);
+
+        // Velocity -> acceleration (PI; the integrator carries the wind's force).
+        let mut accel = Vector3::zeros();
+        if sp.horizontal != Horizontal::Level {
+            for i in 0..2 {
+                let err = v_xy_sp[i] - est.vel[i];
+                self.vel_i[i] = (self.vel_i[i] + VEL_XY_I * err * dt).clamp(-VEL_XY_I_MAX, VEL_XY_I_MAX);
+                accel[i] = VEL_XY_P * err + self.vel_i[i];
+            }
+        } else {
+            self.vel_i.x = 0.0;
+            self.vel_i.y = 0.0;
+        }
+        let err_z = vz_sp - est.vel.z;
+        self.vel_i.z = (self.vel_i.z + VEL_Z_I * err_z * dt).clamp(-VEL_Z_I_MAX, VEL_Z_I_MAX);
+        accel.z = (VEL_Z_P * err_z + self.vel_i.z).clamp(-0.8 * G, 0.8 * G);
+        let a_xy_max = G * TILT_MAX_RAD.tan();
+        let a_xy = accel.x.hypot(accel.y);
+        if a_xy > a_xy_max {
+            accel.x *= a_xy_max / a_xy;
+            accel.y *= a_xy_max / a_xy;
+        }
+
+        // Acceleration -> thrust vector -> attitude.
+        let mut force = (accel - Vector3::new(0.0, 0.0, G)) * af.mass_kg;
+        force.z = force.z.min(-0.1 * af.mass_kg * G);
+        let z_d = -force.normalize();
+        // Desired roll and pitch for the thrust direction at the commanded
+        // heading, as ZYX Euler angles so the heading is exactly the Euler yaw
+        // the autopilot reports: R = Rz(yaw) Ry(pitch) Rx(roll) maps e_z to
+        // (cos(roll) sin(pitch), -sin(roll), cos(roll) cos(pitch)) in the heading frame.
+        let (sy, cy) = sp.yaw_rad.sin_cos();
+        let v = Vector3::new(cy * z_d.x + sy * z_d.y, -sy * z_d.x + cy * z_d.y, z_d.z);
+        let roll_d = (-v.y).clamp(-1.0, 1.0).asin();
+        let pitch_d = v.x.atan2(v.z);
+        let q_d = UnitQuaternion::from_euler_angles(roll_d, pitch_d, sp.yaw_rad);
+        let z_b = est.att.transform_vector(&Vector3::z());
+        self.collective_n = (-force.dot(&z_b)).max(0.0);
+
+        // Attitude -> rates (small-angle error vector of the error quaternion).
+        let mut q_err = est.att.inverse() * q_d;
+        if q_err.w < 0.0 {
+            q_err = UnitQuaternion::new_unchecked(-q_err.into_inner());
+        }
+        let e = q_err.imag() * 2.0;
+        let rate_sp = Vector3::new(
+            (ANG_RP_P * e.x).clamp(-RATE_RP_MAX, RATE_RP_MAX),
+            (ANG_RP_P * e.y).clamp(-RATE_RP_MAX, RATE_RP_MAX),
+            (ANG_Y_P * e.z + sp.yaw_rate_ff).clamp(-RATE_Y_MAX, RATE_Y_MAX),
+        );
+
+        // Rates -> moments (PI plus the gyroscopic term).
+        let err = rate_sp - est.rates;
+        let kp = Vector3::new(RATE_RP_P, RATE_RP_P, RATE_Y_P);
+        let ki = Vector3::new(RATE_RP_I, RATE_RP_I, RATE_Y_I);
+        for i in 0..3 {
+            self.rate_i[i] = (self.rate_i[i] + ki[i] * err[i] * dt).clamp(-RATE_I_MAX, RATE_I_MAX);
+        }
+        let alpha = kp.component_mul(&err) + self.rate_i;
+        let iw = af.inertia.component_mul(&est.rates);
+        self.moment_b = af.inertia.component_mul(&alpha) + est.rates.cross(&iw);
+        af.mix(
+            self.collective_n,
+            &self.moment_b,
+            MIN_THRUST_FRACTION * af.max_thrust_n,
+            out,
+        );
+    }
+}
