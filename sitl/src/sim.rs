@@ -39,16 +39,24 @@ const RTL_ALT_M: f64 = 15.0;
 /// PX4 MIS_TAKEOFF_ALT, m.
 const PX4_TAKEOFF_ALT_M: f64 = 2.5;
 
+/// Yaw acceleration limit of the heading setpoint, deg/s^2 (well inside
+/// what the rotors' reaction torque can give a 2 kg quad; ArduCopter shapes
+/// its yaw the same way with ATC_ACCEL_Y_MAX).
+const YAW_ACCEL_DPS2: f64 = 90.0;
+
 /// A heading slew in progress: the heading setpoint moves towards its goal
-/// at a limited rate, in the commanded direction, as ArduCopter's auto-yaw does.
+/// at a limited rate and acceleration, in the commanded direction, as
+/// ArduCopter's auto-yaw does; the vehicle's attitude loop follows it.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct YawSlew {
     /// Current heading setpoint, rad.
     pub sp_rad: f64,
     /// What is left to turn, rad (signed, may exceed pi for a forced direction).
     pub remaining_rad: f64,
-    /// Slew rate, rad/s.
+    /// Rate limit of this turn, rad/s.
     pub rate_rad_s: f64,
+    /// Current rate of the setpoint, rad/s.
+    pub rate_now: f64,
     /// Continuous yaw rate demand (rad/s) from a rate setpoint, with its expiry time.
     pub rate_cmd: Option<(f64, f64)>,
 }
@@ -59,32 +67,47 @@ impl YawSlew {
             sp_rad: yaw_rad,
             remaining_rad: 0.0,
             rate_rad_s: DEFAULT_YAW_RATE_DPS.to_radians(),
+            rate_now: 0.0,
             rate_cmd: None,
         }
     }
 
-    /// Advances the setpoint; returns the feed-forward rate, rad/s.
-    fn step(&mut self, dt: f64, t_s: f64) -> f64 {
+    /// Advances the setpoint; returns its rate (rad/s) and acceleration
+    /// (rad/s^2), the feed-forwards of the attitude loop.
+    fn step(&mut self, dt: f64, t_s: f64) -> (f64, f64) {
+        let accel = YAW_ACCEL_DPS2.to_radians();
+        let dv = accel * dt;
+        let before = self.rate_now;
         if let Some((rate, until)) = self.rate_cmd {
             if t_s < until {
-                self.sp_rad = wrap_pi(self.sp_rad + rate * dt);
-                return rate;
+                self.rate_now += (rate - self.rate_now).clamp(-dv, dv);
+                self.sp_rad = wrap_pi(self.sp_rad + self.rate_now * dt);
+                return (self.rate_now, (self.rate_now - before) / dt);
             }
             self.rate_cmd = None;
-        }
-        if self.remaining_rad == 0.0 {
-            return 0.0;
-        }
-        let d = self.remaining_rad.signum() * (self.rate_rad_s * dt).min(self.remaining_rad.abs());
-        self.remaining_rad -= d;
-        if self.remaining_rad.abs() < 1e-12 {
             self.remaining_rad = 0.0;
         }
-        self.sp_rad = wrap_pi(self.sp_rad + d);
-        d / dt
+        let d = self.remaining_rad;
+        // Square-root profile: the fastest rate from which the setpoint can
+        // still stop at the goal within the acceleration limit.
+        let want = d.signum() * self.rate_rad_s.min((2.0 * accel * d.abs()).sqrt());
+        self.rate_now += (want - self.rate_now).clamp(-dv, dv);
+        let mut step = self.rate_now * dt;
+        if (d >= 0.0 && step > d) || (d <= 0.0 && step < d) {
+            step = d;
+        }
+        self.remaining_rad -= step;
+        self.sp_rad = wrap_pi(self.sp_rad + step);
+        if self.remaining_rad.abs() < 1e-9 && self.rate_now.abs() <= dv {
+            self.remaining_rad = 0.0;
+            self.rate_now = 0.0;
+        }
+        let rate = step / dt;
+        (rate, (rate - before) / dt)
     }
 
-    /// Turns by `offset_rad` (signed) at `rate_dps` (0 = default).
+    /// Turns by `offset_rad` (signed) at `rate_dps` (0 = default); replaces
+    /// any turn in progress, keeping the current rate so the motion is smooth.
     pub fn turn_by(&mut self, offset_rad: f64, rate_dps: f64) {
         self.rate_cmd = None;
         self.remaining_rad = offset_rad;
@@ -102,10 +125,7 @@ impl YawSlew {
 
     /// Holds the given heading from now on.
     pub fn hold(&mut self, heading_rad: f64) {
-        *self = Self {
-            sp_rad: wrap_pi(heading_rad),
-            ..Self::new(heading_rad)
-        };
+        *self = Self::new(wrap_pi(heading_rad));
     }
 }
 
@@ -398,7 +418,7 @@ impl Sim {
                 Vector3::new(self.est.pos.x, self.est.pos.y, self.guidance.target.z.min(0.0));
             return;
         }
-        let yaw_ff = self.yaw.step(dt, t);
+        let (yaw_ff, yaw_accel_ff) = self.yaw.step(dt, t);
         let g = &mut self.guidance;
         let pos = self.est.pos;
         let (horizontal, vertical, max_speed) = match self.mode.behaviour {
@@ -455,6 +475,7 @@ impl Sim {
             vertical,
             yaw_rad: self.yaw.sp_rad,
             yaw_rate_ff: yaw_ff,
+            yaw_accel_ff,
             max_speed_xy: max_speed,
         };
         self.ctrl

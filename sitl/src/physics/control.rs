@@ -54,6 +54,8 @@ pub struct Setpoint {
     pub yaw_rad: f64,
     /// Feed-forward yaw rate of the heading slew, rad/s.
     pub yaw_rate_ff: f64,
+    /// Feed-forward yaw acceleration of the heading slew, rad/s^2.
+    pub yaw_accel_ff: f64,
     /// Horizontal speed limit, m/s.
     pub max_speed_xy: f64,
 }
@@ -179,7 +181,7 @@ impl Controller {
         for i in 0..3 {
             self.rate_i[i] = (self.rate_i[i] + ki[i] * err[i] * dt).clamp(-RATE_I_MAX, RATE_I_MAX);
         }
-        let alpha = kp.component_mul(&err) + self.rate_i;
+        let alpha = kp.component_mul(&err) + self.rate_i + Vector3::new(0.0, 0.0, sp.yaw_accel_ff);
         let iw = af.inertia.component_mul(&est.rates);
         self.moment_b = af.inertia.component_mul(&alpha) + est.rates.cross(&iw);
         af.mix(

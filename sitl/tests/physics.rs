@@ -1,0 +1,359 @@
+//! Physics against first-principles expectations, in the sim's own variables.
+
+use mavlink::dialects::ardupilotmega::{MavCmd, MavMessage, COMMAND_LONG_DATA};
+use mavlink::MavHeader;
+use nalgebra::{UnitQuaternion, Vector3};
+use windhover_sitl::atmosphere::{Dryden, G};
+use windhover_sitl::scenario::WindConfig;
+use windhover_sitl::{Scenario, Sim, TruthState};
+
+const GCS: MavHeader = MavHeader {
+    system_id: 255,
+    component_id: 190,
+    sequence: 0,
+};
+
+/// A scenario without turbulence or sensor errors, so steady states are exact.
+fn quiet(wind_mps: f64, from_deg: f64) -> Scenario {
+    let mut s = Scenario::default();
+    s.wind.speed_mps = wind_mps;
+    s.wind.from_deg = from_deg;
+    s.wind.turbulence_sd_mps = 0.0;
+    let z = &mut s.sensors;
+    z.attitude_noise_deg = 0.0;
+    z.attitude_bias_deg = 0.0;
+    z.heading_error_deg = 0.0;
+    z.gnss_position_noise_m = 0.0;
+    z.gnss_velocity_noise_mps = 0.0;
+    s
+}
+
+/// Runs for `seconds`, draining messages, and returns the truth every 0.1 s.
+fn run(sim: &mut Sim, seconds: f64) -> Vec<TruthState> {
+    let mut out = Vec::new();
+    for _ in 0..(seconds * 10.0).round() as usize {
+        sim.step(0.1);
+        while sim.poll_outgoing().is_some() {}
+        out.push(sim.truth());
+    }
+    out
+}
+
+fn mean(xs: impl Iterator<Item = f64>) -> f64 {
+    let v: Vec<f64> = xs.collect();
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+fn angle_diff_deg(a: f64, b: f64) -> f64 {
+    (a - b + 540.0).rem_euclid(360.0) - 180.0
+}
+
+/// Direction the thrust axis leans towards (deg from north) and tilt (deg).
+fn lean(t: &TruthState) -> (f64, f64) {
+    let q = UnitQuaternion::from_euler_angles(
+        t.roll_deg.to_radians(),
+        t.pitch_deg.to_radians(),
+        t.yaw_deg.to_radians(),
+    );
+    // The thrust axis points up along -z of the body; NED z is down.
+    let up = -(q * Vector3::z());
+    (
+        up.y.atan2(up.x).to_degrees().rem_euclid(360.0),
+        (-up.z).clamp(-1.0, 1.0).acos().to_degrees(),
+    )
+}
+
+#[test]
+fn hover_thrust_equals_weight() {
+    let s = quiet(0.0, 0.0);
+    let weight = s.vehicle.mass_kg * G;
+    let mut sim = Sim::new(s).unwrap();
+    let tr = run(&mut sim, 20.0);
+    let last = tr.last().unwrap();
+    let thrust: f64 = last.motor_thrust_n.iter().sum();
+    assert!(
+        (thrust - weight).abs() / weight < 1e-3,
+        "thrust {thrust} N vs weight {weight} N"
+    );
+    assert!(last.tilt_deg < 0.01, "tilt {}", last.tilt_deg);
+    assert!((last.alt_m_rel - 20.0).abs() < 0.01, "alt {}", last.alt_m_rel);
+    // All four rotors share the load equally in calm air.
+    for t in &last.motor_thrust_n {
+        assert!(
+            (t - weight / 4.0).abs() < 1e-3 * weight,
+            "{:?}",
+            last.motor_thrust_n
+        );
+    }
+}
+
+/// m g tan(alpha) = 1/2 rho CdA V^2 + k V for a round body (no harmonics).
+/// The balance neglects terms of order tilt^2 (drag is computed in the
+/// tilted body frame and the vertical drag area sees part of the flow), so
+/// the tolerance is 3 %.
+#[test]
+fn steady_tilt_matches_the_force_balance() {
+    for wind in [3.0, 6.0, 10.0] {
+        let mut s = quiet(wind, 240.0);
+        s.vehicle.cd_area_harmonics.clear();
+        let (m, cda, k) = (s.vehicle.mass_kg, s.vehicle.cd_area_m2, s.vehicle.linear_drag);
+        let mut sim = Sim::new(s).unwrap();
+        let tr = run(&mut sim, 40.0);
+        let t = tr.last().unwrap();
+        let v = (t.wind_n_mps - t.vn_mps).hypot(t.wind_e_mps - t.ve_mps);
+        let expect = (0.5 * t.air_density_kg_m3 * cda * v * v + k * v) / (m * G);
+        let got = t.tilt_deg.to_radians().tan();
+        assert!(
+            (got - expect).abs() / expect < 0.03,
+            "wind {wind}: tan(tilt) {got:.4} vs balance {expect:.4}"
+        );
+        // And it leans into the wind.
+        let (dir, _) = lean(t);
+        assert!(angle_diff_deg(dir, 240.0).abs() < 0.5, "lean towards {dir}");
+    }
+}
+
+/// With the default centre of pressure above the CG, wind pitches the
+/// vehicle away from it; holding the tilt takes more thrust (and power) on
+/// the downwind side. Wind from 240 deg at heading 0: downwind is 60 deg, so
+/// M1 (45) > M4 (135) > M3 (315) > M2 (225) by closeness to 60 deg.
+#[test]
+fn downwind_motors_draw_more_power_with_the_defaults() {
+    let mut sim = Sim::new(Scenario::default()).unwrap();
+    let tr = run(&mut sim, 60.0);
+    let p: Vec<f64> = (0..4)
+        .map(|i| mean(tr[200..].iter().map(|t| t.motor_power_w[i])))
+        .collect();
+    assert!(
+        p[0] > p[3] && p[3] > p[2] && p[2] > p[1],
+        "mean power per motor {p:?}"
+    );
+    assert!(
+        (p[0] - p[1]) / p[1] > 0.05,
+        "downwind/upwind power difference too small: {p:?}"
+    );
+}
+
+/// The paper's table (METHOD.md section 3) ranks motors by closeness to the
+/// downwind direction; its rows without ties must come out of the physics.
+#[test]
+fn power_ranking_follows_the_papers_table() {
+    // (relative wind from, ranking strongest first, motor numbers)
+    let rows: [(f64, [usize; 4]); 8] = [
+        (22.5, [2, 4, 3, 1]),
+        (67.5, [2, 3, 4, 1]),
+        (112.5, [3, 2, 1, 4]),
+        (157.5, [3, 1, 2, 4]),
+        (202.5, [1, 3, 4, 2]),
+        (247.5, [1, 4, 3, 2]),
+        (292.5, [4, 1, 2, 3]),
+        (337.5, [4, 2, 1, 3]),
+    ];
+    for (from, want) in rows {
+        let mut sim = Sim::new(quiet(6.0, from)).unwrap();
+        let t = run(&mut sim, 15.0).pop().unwrap();
+        let mut order: Vec<usize> = (0..4).collect();
+        order.sort_by(|a, b| t.motor_power_w[*b].total_cmp(&t.motor_power_w[*a]));
+        let got: Vec<usize> = order.iter().map(|i| i + 1).collect();
+        assert_eq!(got, want, "wind from {from}: power {:?}", t.motor_power_w);
+    }
+}
+
+/// A body whose drag differs along its axes leans off the wind and tilts
+/// more or less as its aspect to the wind changes; a round body does not.
+#[test]
+fn windage_changes_lean_direction_and_tilt_with_heading() {
+    let spread = |harmonics: bool| {
+        let (mut dev_max, mut tilts) = (0.0f64, Vec::new());
+        for k in 0..8 {
+            let mut s = quiet(6.0, 240.0);
+            if !harmonics {
+                s.vehicle.cd_area_harmonics.clear();
+            }
+            s.start.heading_deg = 45.0 * f64::from(k);
+            let mut sim = Sim::new(s).unwrap();
+            let t = run(&mut sim, 15.0).pop().unwrap();
+            let (dir, tilt) = lean(&t);
+            dev_max = dev_max.max(angle_diff_deg(dir, 240.0).abs());
+            tilts.push(tilt);
+        }
+        let m = mean(tilts.iter().copied());
+        let var = tilts.iter().map(|t| (t - m).abs() / m).fold(0.0, f64::max);
+        (dev_max, var)
+    };
+    let (dev, var) = spread(true);
+    assert!((1.0..=6.0).contains(&dev), "lean direction wobble {dev:.2} deg");
+    assert!((0.02..=0.08).contains(&var), "tilt wobble {:.1} %", 100.0 * var);
+    let (dev, var) = spread(false);
+    assert!(
+        dev < 0.3 && var < 0.005,
+        "round body: {dev:.2} deg, {:.2} %",
+        100.0 * var
+    );
+}
+
+fn yaw_command(angle: f32, rate: f32, dir: f32, relative: f32) -> MavMessage {
+    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        command: MavCmd::MAV_CMD_CONDITION_YAW,
+        param1: angle,
+        param2: rate,
+        param3: dir,
+        param4: relative,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    })
+}
+
+/// A 90 deg step at the default 60 deg/s: no more than 2 deg overshoot,
+/// within 1 deg by 90/60 + 2.5 s and staying there.
+#[test]
+fn yaw_step_response_is_bounded() {
+    let mut s = quiet(6.0, 240.0);
+    s.wind.turbulence_sd_mps = 0.3;
+    let mut sim = Sim::new(s).unwrap();
+    run(&mut sim, 5.0);
+    let t0 = sim.time_s();
+    sim.handle_message(GCS, yaw_command(90.0, 0.0, 0.0, 0.0));
+    let tr = run(&mut sim, 10.0);
+    let overshoot = tr
+        .iter()
+        .map(|t| angle_diff_deg(t.yaw_deg, 90.0))
+        .fold(f64::MIN, f64::max);
+    assert!(overshoot < 2.0, "overshoot {overshoot:.2} deg");
+    let settle = 90.0 / 60.0 + 2.5;
+    for t in tr.iter().filter(|t| t.t_s - t0 >= settle) {
+        assert!(
+            angle_diff_deg(t.yaw_deg, 90.0).abs() < 1.0,
+            "t {:.1}: yaw {:.2}",
+            t.t_s - t0,
+            t.yaw_deg
+        );
+    }
+    // The slew runs at the commanded rate: half way after 0.75 s, not sooner.
+    let mid = tr.iter().find(|t| t.t_s - t0 >= 0.75).unwrap();
+    assert!(
+        (20.0..60.0).contains(&mid.yaw_deg),
+        "yaw after 0.75 s {:.1}",
+        mid.yaw_deg
+    );
+}
+
+/// Relative turns with a forced direction go the long way when told to.
+#[test]
+fn relative_counter_clockwise_turn() {
+    let mut sim = Sim::new(quiet(0.0, 0.0)).unwrap();
+    run(&mut sim, 1.0);
+    // 270 deg counter-clockwise from north ends at 90 deg, passing 270 and 180.
+    sim.handle_message(GCS, yaw_command(270.0, 90.0, -1.0, 1.0));
+    let tr = run(&mut sim, 6.0);
+    assert!(
+        tr.iter().any(|t| (angle_diff_deg(t.yaw_deg, 180.0)).abs() < 5.0),
+        "never passed 180"
+    );
+    assert!(angle_diff_deg(tr.last().unwrap().yaw_deg, 90.0).abs() < 1.0);
+}
+
+/// Autocorrelation of the Dryden processes, the Fourier pair of their
+/// spectra: longitudinal exp(-tau V/L), transverse (1 - tau V/(2L)) exp(-tau V/L).
+/// 20 000 s of samples; tolerances 10 % on variance and 0.05 on correlation.
+#[test]
+fn dryden_turbulence_matches_its_spectrum() {
+    let cfg = WindConfig {
+        turbulence_sd_mps: 1.5,
+        turbulence_vertical_sd_mps: Some(0.8),
+        turbulence_length_m: 50.0,
+        turbulence_vertical_length_m: 20.0,
+        ..Default::default()
+    };
+    let mean_wind = Vector3::new(-6.0, 0.0, 0.0); // from the north
+    let dt = 0.05;
+    let n = 400_000;
+    let mut d = Dryden::new(&cfg, 7);
+    let mut u = Vec::with_capacity(n);
+    let mut v = Vec::with_capacity(n);
+    let mut w = Vec::with_capacity(n);
+    for _ in 0..n {
+        let x = d.step(dt, &mean_wind);
+        u.push(x.x);
+        v.push(x.y);
+        w.push(x.z);
+    }
+    let acf = |x: &[f64], lag: usize| {
+        let m = x.iter().sum::<f64>() / x.len() as f64;
+        let c0: f64 = x.iter().map(|a| (a - m) * (a - m)).sum::<f64>() / x.len() as f64;
+        let c: f64 =
+            x.windows(lag + 1).map(|p| (p[0] - m) * (p[lag] - m)).sum::<f64>() / (x.len() - lag) as f64;
+        (c0, c / c0)
+    };
+    let t_h = 50.0 / 6.0;
+    let t_w = 20.0 / 6.0;
+    let lag = |t: f64| (t / dt).round() as usize;
+    let (var_u, r_u) = acf(&u, lag(t_h));
+    assert!((var_u / 2.25 - 1.0).abs() < 0.1, "var u {var_u}");
+    assert!((r_u - (-1f64).exp()).abs() < 0.05, "rho_u(T) {r_u}");
+    let (var_v, r_v) = acf(&v, lag(t_h));
+    assert!((var_v / 2.25 - 1.0).abs() < 0.1, "var v {var_v}");
+    assert!((r_v - 0.5 * (-1f64).exp()).abs() < 0.05, "rho_v(T) {r_v}");
+    let (_, r_v2) = acf(&v, lag(2.0 * t_h));
+    assert!(r_v2.abs() < 0.05, "rho_v(2T) {r_v2}");
+    let (var_w, r_w) = acf(&w, lag(t_w));
+    assert!((var_w / 0.64 - 1.0).abs() < 0.1, "var w {var_w}");
+    assert!((r_w - 0.5 * (-1f64).exp()).abs() < 0.05, "rho_w(T) {r_w}");
+}
+
+#[test]
+fn runs_repeat_exactly_for_a_seed() {
+    let go = |seed: u64| {
+        let mut s = Scenario::default();
+        s.run.seed = seed;
+        let mut sim = Sim::new(s).unwrap();
+        sim.handle_message(GCS, yaw_command(45.0, 0.0, 0.0, 0.0));
+        let mut msgs = Vec::new();
+        for _ in 0..200 {
+            sim.step(0.1);
+            while let Some((h, m)) = sim.poll_outgoing() {
+                msgs.push(format!("{h:?}{m:?}"));
+            }
+        }
+        (sim.truth(), msgs)
+    };
+    let (a, ma) = go(1);
+    let (b, mb) = go(1);
+    assert_eq!(a, b);
+    assert_eq!(ma, mb);
+    let (c, _) = go(2);
+    assert_ne!(a.north_m, c.north_m);
+}
+
+#[test]
+fn layered_wind_is_felt_at_each_height() {
+    let text = r#"
+[wind]
+turbulence_sd_mps = 0.0
+[[wind.layer]]
+alt_m = 10
+speed_mps = 2
+from_deg = 180
+[[wind.layer]]
+alt_m = 30
+speed_mps = 8
+from_deg = 270
+[start]
+airborne_alt_m = 20
+"#;
+    let s = Scenario::from_toml_str(text, "layers.toml").unwrap();
+    let mut sim = Sim::new(s).unwrap();
+    let t = run(&mut sim, 5.0).pop().unwrap();
+    // Interpolated between the layers' vectors (2 m/s north-going at 10 m,
+    // 8 m/s east-going at 30 m) at the height the vehicle really is.
+    let f = (t.alt_m_rel - 10.0) / 20.0;
+    assert!((f - 0.5).abs() < 0.05, "height {}", t.alt_m_rel);
+    let (n, e) = (2.0 * (1.0 - f), 8.0 * f);
+    assert!(
+        (t.wind_n_mps - n).abs() < 1e-3 && (t.wind_e_mps - e).abs() < 1e-3,
+        "{} {}",
+        t.wind_n_mps,
+        t.wind_e_mps
+    );
+}
