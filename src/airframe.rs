@@ -309,6 +309,21 @@ impl Airframe {
 
     /// Validate a parsed table; `text` is the source, to point errors at lines.
     pub fn from_toml(raw: AirframeToml, path: &Path, text: &str) -> Result<Airframe, ConfigError> {
+        Airframe::from_toml_checked(raw, path, text, true)
+    }
+
+    /// An airframe that may lack its drag calibration (the input to `windhover calibrate`).
+    pub fn from_str_uncalibrated(path: &Path, text: &str) -> Result<Airframe, ConfigError> {
+        let raw: AirframeToml = parse_toml(path, text)?;
+        Airframe::from_toml_checked(raw, path, text, false)
+    }
+
+    fn from_toml_checked(
+        raw: AirframeToml,
+        path: &Path,
+        text: &str,
+        require_drag: bool,
+    ) -> Result<Airframe, ConfigError> {
         let err = |key: &str, reason: String| ConfigError::at_offset(path, text, find_key(text, key), reason);
         if !(raw.mass_kg.is_finite() && raw.mass_kg > 0.05 && raw.mass_kg < 1000.0) {
             return Err(err(
@@ -344,7 +359,7 @@ impl Airframe {
             None => None,
             Some(d) => Some(drag_params(d, raw.mass_kg).map_err(|(k, r)| err(k, r))?),
         };
-        if speed_model == SpeedModel::Drag && drag.is_none() {
+        if require_drag && speed_model == SpeedModel::Drag && drag.is_none() {
             return Err(err(
                 "model",
                 "the drag speed model needs [speed.drag] with cd_area_m2 or bcoef_kg_m2 (or set speed.model = \"paper\")".into(),

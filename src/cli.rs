@@ -108,6 +108,23 @@ enum Command {
         #[arg(long)]
         link: Option<String>,
     },
+    /// Fly one measurement against the bundled simulator and print the result.
+    #[cfg(feature = "demo")]
+    Demo(crate::demo::DemoArgs),
+    /// Fit the drag model from turns with a known reference wind; prints the airframe TOML.
+    Calibrate {
+        /// Airframe TOML (its [speed.drag] may be missing).
+        #[arg(long)]
+        airframe: PathBuf,
+        /// Reference CSV: file,speed_mps,from_deg (one row per turn file).
+        #[arg(long)]
+        reference: PathBuf,
+        /// Highest harmonic order of CdA(heading) to fit (0 = none).
+        #[arg(long, default_value_t = 2)]
+        harmonics: u32,
+        /// Turn samples CSVs (the `estimate` format).
+        turns: Vec<PathBuf>,
+    },
     /// Check a daemon config (and the airframe it names) without flying.
     CheckConfig {
         /// Daemon config TOML (or an airframe TOML with --airframe).
@@ -164,6 +181,14 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                 Err(e) => Err(e.into()),
             }
         }
+        #[cfg(feature = "demo")]
+        Command::Demo(args) => crate::demo::run(args),
+        Command::Calibrate {
+            airframe,
+            reference,
+            harmonics,
+            turns,
+        } => calibrate(&airframe, &reference, harmonics, &turns),
         Command::CheckConfig { file, airframe } => {
             if airframe {
                 let a = Airframe::load(&file)?;
@@ -219,4 +244,76 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
     }
+}
+
+fn calibrate(
+    airframe: &std::path::Path,
+    reference: &std::path::Path,
+    orders: u32,
+    turns: &[PathBuf],
+) -> anyhow::Result<ExitCode> {
+    use windhover::calibrate::{airframe_toml_with, calibrate, parse_reference, RefTurn};
+    let af_text =
+        std::fs::read_to_string(airframe).with_context(|| format!("reading {}", airframe.display()))?;
+    let af = Airframe::from_str_uncalibrated(airframe, &af_text)?;
+    let ref_text =
+        std::fs::read_to_string(reference).with_context(|| format!("reading {}", reference.display()))?;
+    let refs = parse_reference(&ref_text).map_err(|e| anyhow::anyhow!("{}: {e}", reference.display()))?;
+    let mut set = Vec::new();
+    for t in turns {
+        let name = t
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or_default()
+            .to_string();
+        let Some((_, speed, from)) = refs
+            .iter()
+            .find(|(f, _, _)| f == &name || std::path::Path::new(f) == t.as_path())
+        else {
+            anyhow::bail!("{}: no row for {name} in {}", t.display(), reference.display());
+        };
+        let text = std::fs::read_to_string(t).with_context(|| format!("reading {}", t.display()))?;
+        let steps = samples::parse_csv(&text, af.motors.len()).with_context(|| t.display().to_string())?;
+        set.push(RefTurn {
+            name,
+            steps,
+            speed_mps: *speed,
+            from_deg: *from,
+        });
+    }
+    let cal = calibrate(&af, &set, orders)?;
+    let rms = |v: &[windhover::calibrate::Residual]| {
+        let e: Vec<f64> = v
+            .iter()
+            .map(|r| r.speed_mps - r.ref_speed_mps)
+            .filter(|x| x.is_finite())
+            .collect();
+        (e.iter().map(|x| x * x).sum::<f64>() / e.len().max(1) as f64).sqrt()
+    };
+    eprintln!("turn                      ref m/s   fit m/s  dir err   loo m/s  loo dir");
+    for (r, l) in cal
+        .residuals
+        .iter()
+        .zip(cal.leave_one_out.iter().map(Some).chain(std::iter::repeat(None)))
+    {
+        eprintln!(
+            "{:<24} {:>8.2} {:>9.2} {:>8.1} {:>9} {:>8}",
+            r.name,
+            r.ref_speed_mps,
+            r.speed_mps,
+            r.from_error_deg,
+            l.map_or("-".into(), |l| format!("{:.2}", l.speed_mps)),
+            l.map_or("-".into(), |l| format!("{:.1}", l.from_error_deg)),
+        );
+    }
+    eprintln!(
+        "speed RMS error: {:.3} m/s on the fit, {:.3} m/s leave-one-out ({} turns)",
+        rms(&cal.residuals),
+        rms(&cal.leave_one_out),
+        set.len()
+    );
+    let out = airframe_toml_with(&af_text, &cal.drag).map_err(|e| anyhow::anyhow!(e))?;
+    println!("# calibrated by `windhover calibrate` from {} turns", set.len());
+    print!("{out}");
+    Ok(ExitCode::SUCCESS)
 }

@@ -6,6 +6,7 @@
 //! I/O, no clock.
 
 pub mod airframe;
+pub mod calibrate;
 pub mod config;
 pub mod daemon;
 pub mod estimator;

@@ -2,6 +2,8 @@
 //! hands over to the library; nothing else lives here.
 
 mod cli;
+#[cfg(feature = "demo")]
+mod demo;
 
 use clap::Parser;
 

@@ -76,8 +76,18 @@ pub fn encode(cmd: &Command, flavour: Flavour, t: Target, time_boot_ms: u32) -> 
         (Command::Yaw { heading_deg, .. }, Flavour::Px4) => command_long(
             t,
             MavCmd::MAV_CMD_DO_REPOSITION,
-            // Ground speed default, no flags, yaw (deg), NaN position = stay here.
-            [-1.0, 0.0, 0.0, *heading_deg as f32, f32::NAN, f32::NAN, f32::NAN],
+            // Ground speed default, no flags, yaw, NaN position = stay here.
+            // PX4's navigator copies param4 into the position setpoint's yaw
+            // unconverted (rep->current.yaw = cmd.param4), which is radians.
+            [
+                -1.0,
+                0.0,
+                0.0,
+                wrap_180(*heading_deg).to_radians() as f32,
+                f32::NAN,
+                f32::NAN,
+                f32::NAN,
+            ],
         ),
         (
             Command::GoTo {
@@ -151,8 +161,8 @@ pub fn heartbeat() -> MavMessage {
 /// Message ids and rates (Hz) the measurement needs.
 pub fn stream_requests(flavour: Flavour) -> Vec<(u32, f32)> {
     let esc = match flavour {
-        Flavour::ArduPilot => 11, // ESC_TELEMETRY_1_TO_4
-        Flavour::Px4 => 291,      // ESC_STATUS
+        Flavour::ArduPilot => 11030, // ESC_TELEMETRY_1_TO_4
+        Flavour::Px4 => 291,         // ESC_STATUS
     };
     let mut v = vec![
         (30, 25.0),  // ATTITUDE

@@ -69,6 +69,9 @@ pub struct Record {
     pub steps_planned: usize,
     /// Vehicle-clock duration of the point, s.
     pub duration_s: f64,
+    /// Vehicle clock (time since its boot) at the end of the point, s.
+    #[serde(default)]
+    pub vehicle_time_s: f64,
     /// The paper's formulas on the same samples.
     pub paper: PaperSummary,
     /// Other direction methods on the same samples, degrees.
@@ -219,6 +222,7 @@ pub fn evaluate(
         steps: e.map(|e| e.steps.clone()).unwrap_or_default(),
         steps_planned: point.steps_planned,
         duration_s: point.ended_ms.saturating_sub(point.started_ms) as f64 / 1000.0,
+        vehicle_time_s: point.ended_ms as f64 / 1000.0,
         paper: PaperSummary {
             speed_mps: e.map(|e| e.paper.speed_mps),
             from_deg: e.and_then(|e| e.paper.from_deg),
