@@ -357,3 +357,19 @@ airborne_alt_m = 20
         t.wind_e_mps
     );
 }
+
+#[test]
+fn example_scenarios_load_and_fly() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            let s = Scenario::load(&path).unwrap_or_else(|e| panic!("{e}"));
+            let mut sim = Sim::new(s).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            run(&mut sim, 2.0);
+            n += 1;
+        }
+    }
+    assert!(n >= 4, "only {n} example scenarios");
+}
