@@ -168,6 +168,16 @@ async fn demo(args: DemoArgs) -> anyhow::Result<ExitCode> {
     );
     if let Some((ts, tf)) = truth {
         eprintln!("  simulator truth:       {ts:5.2} m/s from {tf:5.1} deg   (mean over the turn)");
+        // A reference row for `windhover calibrate`, beside the step CSVs.
+        if let Some(file) = record.samples_file.as_deref().and_then(|f| Path::new(f).file_name()) {
+            let ref_path = results_dir.join("reference.csv");
+            let mut text = std::fs::read_to_string(&ref_path).unwrap_or_default();
+            if text.is_empty() {
+                text.push_str("file,speed_mps,from_deg\n");
+            }
+            text.push_str(&format!("{},{ts:.4},{tf:.3}\n", file.to_string_lossy()));
+            std::fs::write(&ref_path, text).with_context(|| ref_path.display().to_string())?;
+        }
     }
     eprintln!("  results: {}", cfg.output.results.display());
     Ok(ExitCode::SUCCESS)
