@@ -19,6 +19,8 @@ use crate::truth::TruthEvent;
 const FORCE_DISARM: f32 = 21196.0;
 /// How long a guided velocity or yaw-rate demand lasts without a refresh, s.
 const SETPOINT_TIMEOUT_S: f64 = 3.0;
+/// Highest take-off we fly, m: a bad command must not send the vehicle to space.
+const MAX_TAKEOFF_M: f64 = 3000.0;
 /// PX4 MPC_YAWRAUTO_MAX, deg/s.
 const PX4_YAW_RATE_DPS: f64 = 45.0;
 
@@ -300,7 +302,7 @@ impl Sim {
                 if self.mode.behaviour != Behaviour::Guided || !(p[6].is_finite() && p[6] > 0.0) {
                     return MavResult::MAV_RESULT_FAILED;
                 }
-                self.start_takeoff(f64::from(p[6]));
+                self.start_takeoff(f64::from(p[6]).min(MAX_TAKEOFF_M));
             }
             Flavour::Px4 => {
                 let Some(m) = Mode::from_name(self.flavour, "TAKEOFF") else {
@@ -310,7 +312,7 @@ impl Sim {
                     return MavResult::MAV_RESULT_TEMPORARILY_REJECTED;
                 }
                 let height = if p[6].is_finite() {
-                    (f64::from(p[6]) - self.scenario.start.alt_m_msl).max(1.0)
+                    (f64::from(p[6]) - self.scenario.start.alt_m_msl).clamp(1.0, MAX_TAKEOFF_M)
                 } else {
                     2.5
                 };

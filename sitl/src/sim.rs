@@ -414,8 +414,7 @@ impl Sim {
             self.ctrl.reset();
             let (_, _, yaw) = self.est.att.euler_angles();
             self.yaw.hold(yaw);
-            self.guidance.target =
-                Vector3::new(self.est.pos.x, self.est.pos.y, self.guidance.target.z.min(0.0));
+            self.guidance.target = Vector3::new(self.est.pos.x, self.est.pos.y, 0.0);
             return;
         }
         let (yaw_ff, yaw_accel_ff) = self.yaw.step(dt, t);

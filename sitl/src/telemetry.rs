@@ -470,10 +470,16 @@ impl Sim {
     /// Per-ESC voltage (V), current (A) and rpm as the ESC reports them.
     fn esc_reading(&mut self, i: usize) -> (f64, f64, f64) {
         let s = self.scenario.sensors.clone();
+        let constant = self.scenario.autopilot.esc_current == EscCurrent::Constant;
+        if self.motor_rpm[i] <= 0.0 {
+            // A stopped motor reads zero, without noise.
+            let v = if constant { 16.0 } else { self.battery.voltage_v };
+            return (v, 0.0, 0.0);
+        }
         let rpm = (self.motor_rpm[i] + self.report_noise.normal(s.esc_rpm_noise)).max(0.0);
-        if self.scenario.autopilot.esc_current == EscCurrent::Constant {
+        if constant {
             // ArduPilot's SITL ESC telemetry: fixed voltage and current on every ESC.
-            return (16.0, 1.0, if self.armed { rpm } else { 0.0 });
+            return (16.0, 1.0, rpm);
         }
         let v = self.battery.voltage_v + self.report_noise.normal(s.esc_voltage_noise_v);
         let a = self.motor_power_w[i] / self.battery.voltage_v.max(1.0);
