@@ -72,12 +72,13 @@ async fn main() -> anyhow::Result<()> {
     let server = bind(scenario, &link)
         .await
         .with_context(|| format!("binding {link}"))?;
+    let shutdown = shutdown_signal()?;
     println!("LISTENING {}", server.local_addr());
     use std::io::Write;
     std::io::stdout().flush().context("flushing stdout")?;
     tracing::info!("windhover-sitl on {link} ({})", server.local_addr());
     let summary = server
-        .run(args.truth, shutdown_signal())
+        .run(args.truth, shutdown)
         .await
         .context("running the simulation")?;
     tracing::info!(
@@ -91,26 +92,26 @@ async fn main() -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Completes on SIGINT or SIGTERM (systemd stops services with SIGTERM).
-async fn shutdown_signal() {
+/// A future that completes on SIGINT or SIGTERM (systemd stops services
+/// with SIGTERM). The handlers are installed here, before it is polled, so
+/// a signal that arrives right after `LISTENING` is printed is not lost.
+fn shutdown_signal() -> anyhow::Result<impl std::future::Future<Output = ()>> {
     #[cfg(unix)]
     {
         use tokio::signal::unix::{signal, SignalKind};
-        match signal(SignalKind::terminate()) {
-            Ok(mut term) => {
-                tokio::select! {
-                    _ = tokio::signal::ctrl_c() => {}
-                    _ = term.recv() => {}
-                }
+        let mut term = signal(SignalKind::terminate()).context("installing the SIGTERM handler")?;
+        let mut int = signal(SignalKind::interrupt()).context("installing the SIGINT handler")?;
+        Ok(async move {
+            tokio::select! {
+                _ = term.recv() => {}
+                _ = int.recv() => {}
             }
-            Err(e) => {
-                tracing::warn!("cannot watch SIGTERM ({e}); only Ctrl-C stops");
-                let _ = tokio::signal::ctrl_c().await;
-            }
-        }
+        })
     }
     #[cfg(not(unix))]
     {
-        let _ = tokio::signal::ctrl_c().await;
+        Ok(async {
+            let _ = tokio::signal::ctrl_c().await;
+        })
     }
 }

@@ -182,6 +182,10 @@ fn windage_changes_lean_direction_and_tilt_with_heading() {
         (dev_max, var)
     };
     let (dev, var) = spread(true);
+    eprintln!(
+        "windage: lean wobble {dev:.2} deg, tilt wobble {:.1} %",
+        100.0 * var
+    );
     assert!((1.0..=6.0).contains(&dev), "lean direction wobble {dev:.2} deg");
     assert!((0.02..=0.08).contains(&var), "tilt wobble {:.1} %", 100.0 * var);
     let (dev, var) = spread(false);
