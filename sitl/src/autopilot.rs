@@ -85,6 +85,19 @@ impl Sim {
                     if result { "APPLIED" } else { "IGNORED" },
                 );
             }
+            MavMessage::REQUEST_DATA_STREAM(r) if for_us(r.target_system, r.target_component) => {
+                let applied = self.flavour == Flavour::Ardupilot && self.request_data_stream(&r);
+                self.record(
+                    header,
+                    "REQUEST_DATA_STREAM",
+                    json!({
+                        "req_stream_id": format!("{:?}", r.req_stream_id),
+                        "req_message_rate": r.req_message_rate,
+                        "start_stop": r.start_stop,
+                    }),
+                    if applied { "APPLIED" } else { "IGNORED" },
+                );
+            }
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(s) if for_us(s.target_system, s.target_component) => {
                 let applied = self.position_target_local(&s);
                 self.record(
@@ -376,6 +389,50 @@ impl Sim {
             self.yaw.turn_to(f64::from(p[3]), PX4_YAW_RATE_DPS);
         }
         MavResult::MAV_RESULT_ACCEPTED
+    }
+
+    /// The legacy stream groups ground stations still ask ArduPilot for,
+    /// mapped as ArduCopter groups its messages (GCS_Mavlink.cpp STREAM_*).
+    #[allow(deprecated)]
+    fn request_data_stream(&mut self, r: &REQUEST_DATA_STREAM_DATA) -> bool {
+        use MavDataStream::*;
+        let group: &[u32] = match r.req_stream_id {
+            MAV_DATA_STREAM_RAW_SENSORS => &[id::SCALED_PRESSURE],
+            MAV_DATA_STREAM_EXTENDED_STATUS => &[id::SYS_STATUS, id::GPS_RAW_INT],
+            MAV_DATA_STREAM_RC_CHANNELS => &[id::SERVO_OUTPUT_RAW],
+            MAV_DATA_STREAM_POSITION => &[id::GLOBAL_POSITION_INT, id::LOCAL_POSITION_NED],
+            MAV_DATA_STREAM_EXTRA1 => &[id::ATTITUDE],
+            MAV_DATA_STREAM_EXTRA3 => &[
+                id::BATTERY_STATUS,
+                id::EKF_STATUS_REPORT,
+                id::WIND,
+                id::ESC_TELEMETRY_1_TO_4,
+            ],
+            MAV_DATA_STREAM_ALL => &[
+                id::SCALED_PRESSURE,
+                id::SYS_STATUS,
+                id::GPS_RAW_INT,
+                id::SERVO_OUTPUT_RAW,
+                id::GLOBAL_POSITION_INT,
+                id::LOCAL_POSITION_NED,
+                id::ATTITUDE,
+                id::BATTERY_STATUS,
+                id::EKF_STATUS_REPORT,
+                id::WIND,
+                id::ESC_TELEMETRY_1_TO_4,
+            ],
+            _ => return false,
+        };
+        let interval_us = if r.start_stop == 0 || r.req_message_rate == 0 {
+            -1.0
+        } else {
+            1e6 / f32::from(r.req_message_rate)
+        };
+        let now = self.time_s();
+        for msg_id in group {
+            self.streams.set_interval(*msg_id, interval_us, now);
+        }
+        true
     }
 
     /// Can the companion steer with SET_POSITION_TARGET_* now?

@@ -31,9 +31,9 @@ use crate::truth::TruthLine;
 pub const TRUTH_PERIOD_S: f64 = 0.1;
 /// Wall-clock period of the run loop.
 const TICK: Duration = Duration::from_millis(5);
-/// Most simulated time advanced in one tick, s; keeps the loop responsive
-/// when the machine cannot keep up with the requested speed-up.
-const MAX_SIM_PER_TICK_S: f64 = 1.0;
+/// Most wall-clock time one tick may catch up on (in ticks); keeps the loop
+/// responsive to input when the machine cannot keep up with the speed-up.
+const MAX_CATCH_UP_TICKS: f64 = 20.0;
 
 /// Errors of the server.
 #[derive(Debug, Error)]
@@ -374,7 +374,7 @@ impl Server {
                 _ = ticker.tick() => {
                     let wall = start.elapsed().as_secs_f64();
                     let mut target = start_sim + wall * speedup;
-                    target = target.min(sim.time_s() + MAX_SIM_PER_TICK_S);
+                    target = target.min(sim.time_s() + MAX_CATCH_UP_TICKS * TICK.as_secs_f64() * speedup);
                     if let Some(d) = duration {
                         target = target.min(d);
                     }

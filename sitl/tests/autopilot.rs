@@ -645,3 +645,32 @@ fn hexa_and_octo_fly_and_report_all_escs() {
         assert!((t.alt_m_rel - 20.0).abs() < 1.0, "{preset} alt {}", t.alt_m_rel);
     }
 }
+
+#[test]
+#[allow(deprecated)] // REQUEST_DATA_STREAM: superseded, still sent by ground stations
+fn legacy_request_data_stream_sets_group_rates() {
+    let mut sim = Sim::new(Scenario::default()).unwrap();
+    sim.handle_message(
+        GCS,
+        MavMessage::REQUEST_DATA_STREAM(REQUEST_DATA_STREAM_DATA {
+            req_message_rate: 10,
+            target_system: 1,
+            target_component: 1,
+            req_stream_id: MavDataStream::MAV_DATA_STREAM_EXTRA1,
+            start_stop: 1,
+        }),
+    );
+    assert!((sim.message_interval_s(30).unwrap() - 0.1).abs() < 1e-9);
+    sim.handle_message(
+        GCS,
+        MavMessage::REQUEST_DATA_STREAM(REQUEST_DATA_STREAM_DATA {
+            req_message_rate: 5,
+            target_system: 1,
+            target_component: 1,
+            req_stream_id: MavDataStream::MAV_DATA_STREAM_POSITION,
+            start_stop: 0,
+        }),
+    );
+    assert_eq!(sim.message_interval_s(33), None);
+    assert_eq!(sim.take_truth_events().len(), 2);
+}
