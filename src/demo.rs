@@ -169,7 +169,11 @@ async fn demo(args: DemoArgs) -> anyhow::Result<ExitCode> {
     if let Some((ts, tf)) = truth {
         eprintln!("  simulator truth:       {ts:5.2} m/s from {tf:5.1} deg   (mean over the turn)");
         // A reference row for `windhover calibrate`, beside the step CSVs.
-        if let Some(file) = record.samples_file.as_deref().and_then(|f| Path::new(f).file_name()) {
+        if let Some(file) = record
+            .samples_file
+            .as_deref()
+            .and_then(|f| Path::new(f).file_name())
+        {
             let ref_path = results_dir.join("reference.csv");
             let mut text = std::fs::read_to_string(&ref_path).unwrap_or_default();
             if text.is_empty() {

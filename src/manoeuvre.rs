@@ -769,6 +769,10 @@ impl Manoeuvre {
     }
 
     fn start_turn(&mut self, now: u64) {
+        if let Some(job) = &mut self.job {
+            // The point's duration is the turn's: a climb before it is travel.
+            job.point_started = now;
+        }
         if let (Some(job), Some((_, p))) = (&mut self.job, self.vehicle.position) {
             // The point is where the turn starts.
             if matches!(job.trigger, Trigger::Measure) {

@@ -157,3 +157,147 @@ motors = "quad-x-ardupilot"
 "#
     )
 }
+
+/// A simulator serving a real socket in a background runtime.
+pub struct SimServer {
+    pub addr: std::net::SocketAddr,
+    pub truth: std::path::PathBuf,
+    stop: Option<tokio::sync::oneshot::Sender<()>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl SimServer {
+    /// Bind `listen` ("udpin:127.0.0.1:0" or "tcpin:127.0.0.1:0") and run.
+    pub fn start(scenario: Scenario, listen: &str, dir: &Path) -> SimServer {
+        let truth = dir.join("truth.jsonl");
+        let (addr_tx, addr_rx) = std::sync::mpsc::channel();
+        let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+        let listen = listen.to_string();
+        let truth_path = truth.clone();
+        let thread = std::thread::spawn(move || {
+            let rt = tokio::runtime::Builder::new_current_thread()
+                .enable_all()
+                .build()
+                .unwrap();
+            rt.block_on(async move {
+                let server = windhover_sitl::bind(scenario, &listen).await.unwrap();
+                addr_tx.send(server.local_addr()).unwrap();
+                let _ = server
+                    .run(Some(truth_path), async {
+                        let _ = stop_rx.await;
+                    })
+                    .await;
+            });
+        });
+        let addr = addr_rx
+            .recv_timeout(Duration::from_secs(10))
+            .expect("simulator did not bind");
+        SimServer {
+            addr,
+            truth,
+            stop: Some(stop_tx),
+            thread: Some(thread),
+        }
+    }
+
+    /// Mean true wind (speed, from) between simulated times.
+    pub fn mean_truth(&self, from_s: f64, to_s: f64) -> (f64, f64) {
+        let text = std::fs::read_to_string(&self.truth).unwrap_or_default();
+        let (mut n, mut e, mut k) = (0.0, 0.0, 0.0);
+        for l in text.lines() {
+            let Ok(v) = serde_json::from_str::<serde_json::Value>(l) else {
+                continue;
+            };
+            let (Some(t), Some(wn), Some(we)) = (
+                v["t_s"].as_f64(),
+                v["wind_n_mps"].as_f64(),
+                v["wind_e_mps"].as_f64(),
+            ) else {
+                continue;
+            };
+            if t >= from_s && t <= to_s {
+                n += wn;
+                e += we;
+                k += 1.0;
+            }
+        }
+        assert!(k > 0.0, "no truth between {from_s} and {to_s}");
+        speed_from(n / k, e / k)
+    }
+}
+
+impl Drop for SimServer {
+    fn drop(&mut self) {
+        if let Some(s) = self.stop.take() {
+            let _ = s.send(());
+        }
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// A fresh temporary folder for one test.
+pub fn temp_dir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("windhover-test-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Write a daemon config (with the calibrated simulator airframe) into `dir`.
+pub fn write_daemon_config(dir: &Path, link: &str, steps: usize, extra: &str) -> std::path::PathBuf {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    std::fs::copy(
+        root.join("config/airframes/sitl-quad.toml"),
+        dir.join("airframe.toml"),
+    )
+    .unwrap();
+    let text = format!(
+        r#"
+[link]
+address = "{link}"
+[airframe]
+file = "airframe.toml"
+[manoeuvre]
+steps = {steps}
+yaw_rate_dps = 45.0
+settle_s = 1.0
+dwell_s = 1.5
+[control]
+take_control = true
+[output]
+results = "results.jsonl"
+{extra}
+"#
+    );
+    let p = dir.join("windhover.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// Run a command, killing it after `limit`; (exit code, stdout, stderr).
+pub fn run_with_limit(mut cmd: std::process::Command, limit: Duration) -> (Option<i32>, String, String) {
+    use std::io::Read;
+    let mut child = cmd
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let deadline = std::time::Instant::now() + limit;
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break Some(s);
+        }
+        if std::time::Instant::now() > deadline {
+            let _ = child.kill();
+            let _ = child.wait();
+            break None;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let (mut out, mut err) = (String::new(), String::new());
+    child.stdout.take().unwrap().read_to_string(&mut out).unwrap();
+    child.stderr.take().unwrap().read_to_string(&mut err).unwrap();
+    (status.and_then(|s| s.code()), out, err)
+}
