@@ -11,7 +11,7 @@ use serde_json::{json, Value};
 
 use crate::modes::{Behaviour, Mode};
 use crate::scenario::Flavour;
-use crate::sim::{wrap_pi, Sim};
+use crate::sim::{wrap_pi, Sim, PX4_TAKEOFF_ALT_M};
 use crate::telemetry::id;
 use crate::truth::TruthEvent;
 
@@ -24,7 +24,7 @@ const MAX_TAKEOFF_M: f64 = 3000.0;
 /// PX4 MPC_YAWRAUTO_MAX, deg/s.
 const PX4_YAW_RATE_DPS: f64 = 45.0;
 
-/// The position part of a COMMAND_INT (x, y as degE7, z, frame).
+/// The position part of a COMMAND_INT: x, y as degE7 (INT32_MAX = unset), z.
 #[derive(Debug, Clone, Copy)]
 struct IntPosition {
     x: i32,
@@ -32,6 +32,25 @@ struct IntPosition {
     z: f32,
 }
 
+/// How a message without an ACK (setpoints, SET_MODE) was taken, for the truth log.
+fn outcome(applied: bool) -> &'static str {
+    if applied {
+        "APPLIED"
+    } else {
+        "IGNORED"
+    }
+}
+
+/// A message id carried in a float parameter; nonsense maps to an id nobody has.
+fn message_id(p: f32) -> u32 {
+    if p.is_finite() && p >= 0.0 {
+        p as u32
+    } else {
+        u32::MAX
+    }
+}
+
+/// A float as JSON; NaN and infinities become null.
 fn num(x: f32) -> Value {
     serde_json::Number::from_f64(f64::from(x)).map_or(Value::Null, Value::Number)
 }
@@ -82,7 +101,7 @@ impl Sim {
                     header,
                     "SET_MODE",
                     json!({ "base_mode": m.base_mode.bits(), "custom_mode": m.custom_mode }),
-                    if result { "APPLIED" } else { "IGNORED" },
+                    outcome(result),
                 );
             }
             MavMessage::REQUEST_DATA_STREAM(r) if for_us(r.target_system, r.target_component) => {
@@ -95,7 +114,7 @@ impl Sim {
                         "req_message_rate": r.req_message_rate,
                         "start_stop": r.start_stop,
                     }),
-                    if applied { "APPLIED" } else { "IGNORED" },
+                    outcome(applied),
                 );
             }
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(s) if for_us(s.target_system, s.target_component) => {
@@ -109,7 +128,7 @@ impl Sim {
                         "vx": num(s.vx), "vy": num(s.vy), "vz": num(s.vz),
                         "yaw": num(s.yaw), "yaw_rate": num(s.yaw_rate),
                     }),
-                    if applied { "APPLIED" } else { "IGNORED" },
+                    outcome(applied),
                 );
             }
             MavMessage::SET_POSITION_TARGET_GLOBAL_INT(s) if for_us(s.target_system, s.target_component) => {
@@ -123,7 +142,7 @@ impl Sim {
                         "vx": num(s.vx), "vy": num(s.vy), "vz": num(s.vz),
                         "yaw": num(s.yaw), "yaw_rate": num(s.yaw_rate),
                     }),
-                    if applied { "APPLIED" } else { "IGNORED" },
+                    outcome(applied),
                 );
             }
             _ => {}
@@ -204,13 +223,8 @@ impl Sim {
             MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => self.mode_by_name("RTL", refused),
             MavCmd::MAV_CMD_DO_REPOSITION => self.reposition(p, int_pos),
             MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
-                let msg_id = if p[0].is_finite() && p[0] >= 0.0 {
-                    p[0] as u32
-                } else {
-                    u32::MAX
-                };
                 let now = self.time_s();
-                if self.streams.set_interval(msg_id, p[1], now) {
+                if self.streams.set_interval(message_id(p[0]), p[1], now) {
                     MAV_RESULT_ACCEPTED
                 } else {
                     // ArduPilot: no such stream -> DENIED.
@@ -218,12 +232,7 @@ impl Sim {
                 }
             }
             MavCmd::MAV_CMD_REQUEST_MESSAGE => {
-                let msg_id = if p[0].is_finite() && p[0] >= 0.0 {
-                    p[0] as u32
-                } else {
-                    u32::MAX
-                };
-                let msgs = self.build_messages(msg_id);
+                let msgs = self.build_messages(message_id(p[0]));
                 if msgs.is_empty() {
                     return (MAV_RESULT_FAILED, Vec::new());
                 }
@@ -327,7 +336,7 @@ impl Sim {
                 let height = if p[6].is_finite() {
                     (f64::from(p[6]) - self.scenario.start.alt_m_msl).clamp(1.0, MAX_TAKEOFF_M)
                 } else {
-                    2.5
+                    PX4_TAKEOFF_ALT_M
                 };
                 self.start_takeoff(height);
             }
@@ -342,9 +351,9 @@ impl Sim {
     /// and acts in GUIDED (or switches to it on request).
     fn reposition(&mut self, p: [f32; 7], int_pos: Option<IntPosition>) -> MavResult {
         let change_mode = p[1].is_finite() && (p[1] as u32) & 1 == 1;
-        let (hold_name, wanted) = match self.flavour {
-            Flavour::Px4 => ("HOLD", Behaviour::PositionHold),
-            Flavour::Ardupilot => ("GUIDED", Behaviour::Guided),
+        let hold_name = match self.flavour {
+            Flavour::Px4 => "HOLD",
+            Flavour::Ardupilot => "GUIDED",
         };
         if change_mode {
             if let Some(m) = Mode::from_name(self.flavour, hold_name) {
@@ -353,15 +362,13 @@ impl Sim {
                 }
             }
         }
-        let in_mode = self.mode.name == hold_name;
-        if !in_mode {
+        if self.mode.name != hold_name {
             return match self.flavour {
                 // PX4 acknowledges and its navigator does nothing outside HOLD.
                 Flavour::Px4 => MavResult::MAV_RESULT_ACCEPTED,
                 Flavour::Ardupilot => MavResult::MAV_RESULT_DENIED,
             };
         }
-        debug_assert_eq!(self.mode.behaviour, wanted);
         let (lat, lon, alt) = match int_pos {
             Some(ip) => {
                 let missing = |v: i32| v == i32::MAX;

@@ -37,7 +37,7 @@ const AUTO_DISARM_S: f64 = 10.0;
 /// ArduCopter RTL_ALT, m.
 const RTL_ALT_M: f64 = 15.0;
 /// PX4 MIS_TAKEOFF_ALT, m.
-const PX4_TAKEOFF_ALT_M: f64 = 2.5;
+pub(crate) const PX4_TAKEOFF_ALT_M: f64 = 2.5;
 
 /// Yaw acceleration limit of the heading setpoint, deg/s^2 (well inside
 /// what the rotors' reaction torque can give a 2 kg quad; ArduCopter shapes
@@ -222,13 +222,12 @@ impl Sim {
         let yaw = scenario.start.heading_deg.to_radians();
         let pos = Vector3::new(0.0, 0.0, -airborne.unwrap_or(0.0));
         let hover = af.hover_thrust_each_n();
-        let mut body = Body::new(
+        let body = Body::new(
             pos,
             yaw,
             af.motors.len(),
             if airborne.is_some() { hover } else { 0.0 },
         );
-        body.on_ground = airborne.is_none();
         let mode = match &scenario.start.mode {
             Some(name) => Mode::from_name(flavour, name)
                 .ok_or_else(|| invalid(format!("start.mode: unknown mode {name:?}")))?,
@@ -244,8 +243,7 @@ impl Sim {
         };
         let profile = WindProfile::new(&scenario.wind);
         let wind_mean_ned = profile.mean_at(-pos.z);
-        // Distinct streams per random process, derived from the one seed.
-        let mut sensors = Sensors::new(&scenario.sensors, seed.wrapping_mul(0x9E37_79B9).wrapping_add(2));
+        let mut sensors = Sensors::new(&scenario.sensors, sub_seed(seed, 2));
         let est = sensors.estimate(0.0, &body);
         let air = atmosphere::isa(&scenario.atmosphere, scenario.start.alt_m_msl - pos.z);
         let power = PowerModel::new(&scenario.vehicle, af.max_thrust_n);
@@ -253,9 +251,9 @@ impl Sim {
         let mut sim = Sim {
             flavour,
             power,
-            battery: crate::physics::power::Battery::new(&scenario.vehicle),
-            turbulence: Dryden::new(&scenario.wind, seed.wrapping_mul(0x9E37_79B9).wrapping_add(1)),
-            report_noise: ReportNoise::new(seed.wrapping_mul(0x9E37_79B9).wrapping_add(3)),
+            battery: Battery::new(&scenario.vehicle),
+            turbulence: Dryden::new(&scenario.wind, sub_seed(seed, 1)),
+            report_noise: ReportNoise::new(sub_seed(seed, 3)),
             sensors,
             est,
             ctrl: Controller::default(),
@@ -736,6 +734,12 @@ impl Sim {
         self.body
             .aero_loads(&self.af, self.air.density_kg_m3, &self.wind_ned)
     }
+}
+
+/// A distinct seed per random process, derived from the scenario's one seed,
+/// so that one process drawing more numbers never shifts another.
+fn sub_seed(seed: u64, process: u64) -> u64 {
+    seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(process)
 }
 
 /// ArduCopter lands at LAND_SPEED_HIGH (1.5 m/s) above 10 m, LAND_SPEED (0.5 m/s) below.
