@@ -35,6 +35,8 @@ pub struct Pair {
     next_truth: f64,
     /// Drop everything the daemon sends while this returns true (fault injection).
     pub drop_uplink: Box<dyn FnMut(f64) -> bool>,
+    /// Everything the daemon sent, with the simulated time.
+    pub sent: Vec<(f64, mavlink::dialects::ardupilotmega::MavMessage)>,
 }
 
 impl Pair {
@@ -47,6 +49,7 @@ impl Pair {
             next_tick: 0.0,
             next_truth: 0.0,
             drop_uplink: Box::new(|_| false),
+            sent: Vec::new(),
         }
     }
 
@@ -91,6 +94,7 @@ impl Pair {
         }
         let header = self.core.header();
         while let Some(m) = self.core.poll_transmit() {
+            self.sent.push((t, m.clone()));
             if !(self.drop_uplink)(t) {
                 self.sim.handle_message(header, m);
             }
@@ -98,6 +102,32 @@ impl Pair {
         while let Some(r) = self.core.poll_record() {
             self.records.push(r);
         }
+    }
+
+    /// A GCS (system 255) message delivered to the daemon as if routed by the autopilot.
+    pub fn from_gcs(&mut self, msg: mavlink::dialects::ardupilotmega::MavMessage) {
+        let h = mavlink::MavHeader {
+            system_id: 255,
+            component_id: 190,
+            sequence: 0,
+        };
+        let now = self.link_now();
+        self.core.handle_message(now, h, msg);
+    }
+
+    /// COMMAND_ACKs the daemon sent for `command`.
+    pub fn acks(
+        &self,
+        command: mavlink::dialects::ardupilotmega::MavCmd,
+    ) -> Vec<mavlink::dialects::ardupilotmega::MavResult> {
+        use mavlink::dialects::ardupilotmega::MavMessage;
+        self.sent
+            .iter()
+            .filter_map(|(_, m)| match m {
+                MavMessage::COMMAND_ACK(a) if a.command == command => Some(a.result),
+                _ => None,
+            })
+            .collect()
     }
 
     /// Mean true wind (north, east) over simulated times [from_s, to_s].
