@@ -165,7 +165,13 @@ fn sat_i16(x: f64) -> i16 {
 #[allow(clippy::needless_update)]
 impl Sim {
     pub(crate) fn time_boot_ms(&self) -> u32 {
-        (self.time_s() * 1000.0) as u32
+        // Round: the step count times 2.5 ms is not exact in binary, and
+        // truncating would make a 250 ms stream read 249 ms now and then.
+        (self.time_s() * 1000.0).round() as u32
+    }
+
+    pub(crate) fn time_usec(&self) -> u64 {
+        (self.time_s() * 1e6).round() as u64
     }
 
     /// Sends the periodic messages that are due.
@@ -321,7 +327,7 @@ impl Sim {
         let (lat, lon) = self.ned_to_geo(&p);
         let v = self.est.vel;
         MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
-            time_usec: (self.time_s() * 1e6) as u64,
+            time_usec: self.time_usec(),
             lat: (lat * 1e7).round() as i32,
             lon: (lon * 1e7).round() as i32,
             alt: ((self.scenario.start.alt_m_msl - p.z) * 1000.0).round() as i32,
@@ -409,7 +415,8 @@ impl Sim {
         let n = self.af.motors.len();
         let ch = |i: usize| if i < n { self.pwm(i) } else { 0 };
         MavMessage::SERVO_OUTPUT_RAW(SERVO_OUTPUT_RAW_DATA {
-            time_usec: (self.time_s() * 1e6) as u32,
+            // SERVO_OUTPUT_RAW's time_usec is 32 bits and wraps, as on real autopilots.
+            time_usec: self.time_usec() as u32,
             servo1_raw: ch(0),
             servo2_raw: ch(1),
             servo3_raw: ch(2),
@@ -501,7 +508,8 @@ impl Sim {
             d.current[k] = sat_u16(a * 100.0);
             d.rpm[k] = sat_u16(rpm);
             d.totalcurrent[k] = sat_u16(self.battery.consumed_mah / n as f64);
-            d.count[k] = (self.time_s() * 10.0) as u16;
+            // Packets received from the ESC, at 10 Hz, wrapping as the field does.
+            d.count[k] = ((self.time_s() * 10.0) as u64 % 65_536) as u16;
             d.temperature[k] = 35;
         }
         if block == 0 {
@@ -520,7 +528,7 @@ impl Sim {
 
     fn esc_status(&mut self, block: usize) -> MavMessage {
         let mut d = ESC_STATUS_DATA {
-            time_usec: (self.time_s() * 1e6) as u64,
+            time_usec: self.time_usec(),
             index: (4 * block) as u8,
             ..Default::default()
         };
