@@ -41,6 +41,8 @@ pub mod id {
     pub const ESC_TELEMETRY_1_TO_4: u32 = 11030;
     /// ESC_TELEMETRY_5_TO_8 (ArduPilot).
     pub const ESC_TELEMETRY_5_TO_8: u32 = 11031;
+    /// ESC_TELEMETRY_9_TO_12 (ArduPilot).
+    pub const ESC_TELEMETRY_9_TO_12: u32 = 11032;
 }
 
 /// One periodic message.
@@ -78,6 +80,7 @@ fn defaults(flavour: Flavour) -> &'static [(u32, f64)] {
             (EKF_STATUS_REPORT, 1.0),
             (ESC_TELEMETRY_1_TO_4, 0.0),
             (ESC_TELEMETRY_5_TO_8, 0.0),
+            (ESC_TELEMETRY_9_TO_12, 0.0),
         ],
         // Like PX4's "normal" MAVLink mode, trimmed to what we model.
         Flavour::Px4 => &[
@@ -207,7 +210,10 @@ impl Sim {
     /// Builds message `id` from the current estimate; empty if we cannot.
     pub(crate) fn build_messages(&mut self, msg_id: u32) -> Vec<MavMessage> {
         use id::*;
-        let esc = matches!(msg_id, ESC_TELEMETRY_1_TO_4 | ESC_TELEMETRY_5_TO_8 | ESC_STATUS);
+        let esc = matches!(
+            msg_id,
+            ESC_TELEMETRY_1_TO_4 | ESC_TELEMETRY_5_TO_8 | ESC_TELEMETRY_9_TO_12 | ESC_STATUS
+        );
         if esc && self.esc_telemetry_off() {
             return Vec::new();
         }
@@ -239,6 +245,9 @@ impl Sim {
             (Flavour::Ardupilot, ESC_TELEMETRY_5_TO_8) if self.af.motors.len() > 4 => {
                 vec![self.esc_telemetry(1)]
             }
+            (Flavour::Ardupilot, ESC_TELEMETRY_9_TO_12) if self.af.motors.len() > 8 => {
+                vec![self.esc_telemetry(2)]
+            }
             (Flavour::Px4, ESC_STATUS) => (0..self.af.motors.len().div_ceil(4))
                 .map(|b| self.esc_status(b))
                 .collect(),
@@ -267,6 +276,8 @@ impl Sim {
         let mavtype = match n {
             6 => MavType::MAV_TYPE_HEXAROTOR,
             8 => MavType::MAV_TYPE_OCTOROTOR,
+            10 => MavType::MAV_TYPE_DECAROTOR,
+            12 => MavType::MAV_TYPE_DODECAROTOR,
             _ => MavType::MAV_TYPE_QUADROTOR,
         };
         let mut base =
@@ -512,17 +523,25 @@ impl Sim {
             d.count[k] = ((self.time_s() * 10.0) as u64 % 65_536) as u16;
             d.temperature[k] = 35;
         }
-        if block == 0 {
-            MavMessage::ESC_TELEMETRY_1_TO_4(d)
-        } else {
-            MavMessage::ESC_TELEMETRY_5_TO_8(ESC_TELEMETRY_5_TO_8_DATA {
+        // The three messages share one layout; only the block differs.
+        match block {
+            0 => MavMessage::ESC_TELEMETRY_1_TO_4(d),
+            1 => MavMessage::ESC_TELEMETRY_5_TO_8(ESC_TELEMETRY_5_TO_8_DATA {
                 voltage: d.voltage,
                 current: d.current,
                 totalcurrent: d.totalcurrent,
                 rpm: d.rpm,
                 count: d.count,
                 temperature: d.temperature,
-            })
+            }),
+            _ => MavMessage::ESC_TELEMETRY_9_TO_12(ESC_TELEMETRY_9_TO_12_DATA {
+                voltage: d.voltage,
+                current: d.current,
+                totalcurrent: d.totalcurrent,
+                rpm: d.rpm,
+                count: d.count,
+                temperature: d.temperature,
+            }),
         }
     }
 

@@ -674,3 +674,39 @@ fn legacy_request_data_stream_sets_group_rates() {
     assert_eq!(sim.message_interval_s(33), None);
     assert_eq!(sim.take_truth_events().len(), 2);
 }
+
+#[test]
+fn twelve_motors_report_in_three_esc_blocks() {
+    let mut s = Scenario::default();
+    let motors = (0..12)
+        .map(|k| windhover_sitl::scenario::MotorSpec {
+            azimuth_deg: 15.0 + 30.0 * f64::from(k),
+            spin: if k % 2 == 0 {
+                windhover_sitl::scenario::Spin::Cw
+            } else {
+                windhover_sitl::scenario::Spin::Ccw
+            },
+        })
+        .collect();
+    s.vehicle.motors = windhover_sitl::scenario::MotorsSpec::List(motors);
+    s.vehicle.mass_kg = 6.0;
+    let mut sim = Sim::new(s).unwrap();
+    ack_of(
+        &mut sim,
+        cmd(
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            [11030.0, 200_000.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+    );
+    let msgs = run(&mut sim, 5.0);
+    let blocks = |id: u32| {
+        msgs.iter()
+            .filter(|m| mavlink::Message::message_id(*m) == id)
+            .count()
+    };
+    assert!(blocks(11030) >= 20 && blocks(11031) == blocks(11030) && blocks(11032) == blocks(11030));
+    assert!(msgs
+        .iter()
+        .any(|m| matches!(m, MavMessage::ESC_TELEMETRY_9_TO_12(e) if e.rpm.iter().all(|r| *r > 1000))));
+    assert!((sim.truth().alt_m_rel - 20.0).abs() < 1.0);
+}
