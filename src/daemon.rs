@@ -461,6 +461,21 @@ pub async fn run(
         writer: ResultsWriter::new(&cfg.output.results),
         records: Vec::new(),
         epoch: Instant::now(),
+        signer: match &cfg.link.signing_key_file {
+            Some(p) => Some(crate::signing::Signer::new(
+                crate::signing::load_key(p).map_err(DaemonError::Signing)?,
+                0,
+                Some(cfg.link.signing_timestamp_file.clone().unwrap_or_else(|| {
+                    cfg.output
+                        .results
+                        .parent()
+                        .unwrap_or(std::path::Path::new("."))
+                        .join("signing-timestamp")
+                })),
+            )),
+            None => None,
+        },
+        sequence: 0,
     };
     tokio::pin!(shutdown);
     let mut tlog = match &cfg.output.tlog {
@@ -543,6 +558,8 @@ struct Shell {
     writer: ResultsWriter,
     records: Vec<Record>,
     epoch: Instant,
+    signer: Option<crate::signing::Signer>,
+    sequence: u8,
 }
 
 impl Shell {
@@ -559,9 +576,18 @@ impl Shell {
 
     async fn flush(&mut self, conn: &Conn) {
         self.store();
-        let header = self.core.header();
+        let mut header = self.core.header();
         while let Some(m) = self.core.poll_transmit() {
-            if let Err(e) = conn.send(&header, &m).await {
+            let sent = match &mut self.signer {
+                Some(signer) => {
+                    header.sequence = self.sequence;
+                    self.sequence = self.sequence.wrapping_add(1);
+                    let raw = signer.sign(header, &m);
+                    conn.send_raw(&mavlink::MAVLinkMessageRaw::V2(raw)).await
+                }
+                None => conn.send(&header, &m).await,
+            };
+            if let Err(e) = sent {
                 tracing::warn!("send failed: {e}");
             }
         }
