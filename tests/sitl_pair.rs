@@ -58,10 +58,10 @@ fn a_gcs_trigger_is_acknowledged_and_measured() {
     let mut pair = Pair::new(&cfg, RunMode::Daemon, Scenario::default());
     pair.run_for(5.0);
     assert!(pair.records.is_empty(), "the daemon measured without being asked");
-    pair.from_gcs(user_1(0.0));
+    pair.deliver_from_gcs(user_1(0.0));
     pair.run_for(1.0);
     // Busy: a second trigger is temporarily rejected, with a reason.
-    pair.from_gcs(user_1(0.0));
+    pair.deliver_from_gcs(user_1(0.0));
     pair.run_for(0.5);
     assert_eq!(
         pair.acks(MavCmd::MAV_CMD_USER_1),
@@ -74,7 +74,7 @@ fn a_gcs_trigger_is_acknowledged_and_measured() {
     assert_eq!(pair.records[0].0.status, "ok");
     // Unknown commands to our component are answered too.
     use mavlink::dialects::ardupilotmega as apm;
-    pair.from_gcs(apm::MavMessage::COMMAND_LONG(apm::COMMAND_LONG_DATA {
+    pair.deliver_from_gcs(apm::MavMessage::COMMAND_LONG(apm::COMMAND_LONG_DATA {
         command: MavCmd::MAV_CMD_DO_SET_SERVO,
         target_system: 1,
         target_component: 191,
@@ -94,7 +94,7 @@ fn a_disabled_mavlink_trigger_is_denied() {
     let cfg = daemon_config(&text, &sim_airframe("cd_area_m2 = 0.05"));
     let mut pair = Pair::new(&cfg, RunMode::Daemon, Scenario::default());
     pair.run_for(3.0);
-    pair.from_gcs(user_1(0.0));
+    pair.deliver_from_gcs(user_1(0.0));
     pair.run_for(30.0);
     assert_eq!(
         pair.acks(MavCmd::MAV_CMD_USER_1),

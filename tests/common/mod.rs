@@ -105,7 +105,7 @@ impl Pair {
     }
 
     /// A GCS (system 255) message delivered to the daemon as if routed by the autopilot.
-    pub fn from_gcs(&mut self, msg: mavlink::dialects::ardupilotmega::MavMessage) {
+    pub fn deliver_from_gcs(&mut self, msg: mavlink::dialects::ardupilotmega::MavMessage) {
         let h = mavlink::MavHeader {
             system_id: 255,
             component_id: 190,
