@@ -91,6 +91,11 @@ pub struct VehicleConfig {
     pub linear_drag: f64,
     /// Height of the body's centre of pressure above the centre of mass, m.
     pub cop_above_cg_m: f64,
+    /// Distance of the centre of pressure behind the CG along the body x
+    /// axis, m: the body weathervanes into the wind and the yaw loop must
+    /// hold it with differential CW/CCW thrust (0 = a symmetric frame, as the
+    /// paper's power table assumes).
+    pub cop_behind_cg_m: f64,
     /// Height of the rotor plane (where rotor drag acts) above the CG, m.
     pub rotor_above_cg_m: f64,
     /// Principal moments of inertia [Ixx, Iyy, Izz], kg m^2 (default: from mass and arm).
@@ -390,6 +395,7 @@ impl Default for VehicleConfig {
             cd_area_vertical_m2: 0.12,
             linear_drag: 0.3,
             cop_above_cg_m: 0.05,
+            cop_behind_cg_m: 0.0,
             rotor_above_cg_m: 0.04,
             inertia_kg_m2: None,
             prop_diameter_m: 0.254,
@@ -531,6 +537,7 @@ impl Scenario {
         non_negative("vehicle.cd_area_vertical_m2", v.cd_area_vertical_m2)?;
         non_negative("vehicle.linear_drag", v.linear_drag)?;
         finite("vehicle.cop_above_cg_m", v.cop_above_cg_m)?;
+        finite("vehicle.cop_behind_cg_m", v.cop_behind_cg_m)?;
         finite("vehicle.rotor_above_cg_m", v.rotor_above_cg_m)?;
         positive("vehicle.prop_diameter_m", v.prop_diameter_m)?;
         in_range("vehicle.figure_of_merit", v.figure_of_merit, 0.05, 1.0)?;

@@ -377,3 +377,30 @@ fn example_scenarios_load_and_fly() {
     }
     assert!(n >= 4, "only {n} example scenarios");
 }
+
+/// A centre of pressure behind the CG makes the body weathervane; holding
+/// the heading takes a yaw moment, i.e. CW and CCW rotors working unequally,
+/// which is why the default (a symmetric frame) leaves it at zero.
+#[test]
+fn weathervane_moment_loads_one_spin_direction() {
+    let pair_gap = |behind: f64| {
+        let mut s = quiet(8.0, 270.0);
+        s.vehicle.cop_behind_cg_m = behind;
+        let mut sim = Sim::new(s).unwrap();
+        let t = run(&mut sim, 15.0).pop().unwrap();
+        let p = &t.motor_thrust_n;
+        // M1, M2 spin CCW; M3, M4 spin CW.
+        ((p[0] + p[1]) - (p[2] + p[3]), t.yaw_deg)
+    };
+    let (gap0, yaw0) = pair_gap(0.0);
+    let (gap, yaw) = pair_gap(0.02);
+    assert!(gap0.abs() < 1e-3, "symmetric frame: CCW-CW thrust gap {gap0}");
+    // Wind from the left (270 at heading 0) pushes the tail right and the
+    // nose left (counter-clockwise); holding it needs a clockwise moment,
+    // which CCW rotors give.
+    assert!(gap > 0.05, "CCW-CW thrust gap {gap}");
+    assert!(
+        angle_diff_deg(yaw0, 0.0).abs() < 0.1 && angle_diff_deg(yaw, 0.0).abs() < 0.5,
+        "{yaw0} {yaw}"
+    );
+}

@@ -134,6 +134,8 @@ pub struct Airframe {
     pub linear_drag: f64,
     /// Centre of pressure height above the CG, m.
     pub cop_above_cg_m: f64,
+    /// Centre of pressure behind the CG, m.
+    pub cop_behind_cg_m: f64,
     /// Rotor plane height above the CG, m.
     pub rotor_above_cg_m: f64,
     /// Allocation: per motor, thrust per unit of (collective, roll, pitch, yaw moment).
@@ -199,6 +201,7 @@ impl Airframe {
             cd_area_vertical_m2: cfg.cd_area_vertical_m2,
             linear_drag: cfg.linear_drag,
             cop_above_cg_m: cfg.cop_above_cg_m,
+            cop_behind_cg_m: cfg.cop_behind_cg_m,
             rotor_above_cg_m: cfg.rotor_above_cg_m,
             allocation,
         })

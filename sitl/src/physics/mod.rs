@@ -83,7 +83,7 @@ impl Body {
         }
         body_drag_b.z = -0.5 * rho * speed * af.cd_area_vertical_m2 * v_rel_b.z;
         let rotor_drag_b = Vector3::new(-af.linear_drag * v_rel_b.x, -af.linear_drag * v_rel_b.y, 0.0);
-        let r_cop = Vector3::new(0.0, 0.0, -af.cop_above_cg_m);
+        let r_cop = Vector3::new(-af.cop_behind_cg_m, 0.0, -af.cop_above_cg_m);
         let r_rotor = Vector3::new(0.0, 0.0, -af.rotor_above_cg_m);
         let aero_moment_b = r_cop.cross(&body_drag_b) + r_rotor.cross(&rotor_drag_b);
         Loads {
