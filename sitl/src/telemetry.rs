@@ -505,15 +505,22 @@ impl Sim {
         (v.max(0.0), a.max(0.0), rpm)
     }
 
+    /// Readings of the (up to four) ESCs of block `block`: (slot, V, A, rpm).
+    fn esc_block(&mut self, block: usize) -> Vec<(usize, f64, f64, f64)> {
+        let n = self.af.motors.len();
+        (0..4)
+            .filter(|k| 4 * block + k < n)
+            .map(|k| {
+                let (v, a, rpm) = self.esc_reading(4 * block + k);
+                (k, v, a, rpm)
+            })
+            .collect()
+    }
+
     fn esc_telemetry(&mut self, block: usize) -> MavMessage {
         let mut d = ESC_TELEMETRY_1_TO_4_DATA::default();
         let n = self.af.motors.len();
-        for k in 0..4 {
-            let i = 4 * block + k;
-            if i >= n {
-                break;
-            }
-            let (v, a, rpm) = self.esc_reading(i);
+        for (k, v, a, rpm) in self.esc_block(block) {
             // ESC_TELEMETRY: voltage in cV, current in cA, whole rpm.
             d.voltage[k] = sat_u16(v * 100.0);
             d.current[k] = sat_u16(a * 100.0);
@@ -551,13 +558,7 @@ impl Sim {
             index: (4 * block) as u8,
             ..Default::default()
         };
-        let n = self.af.motors.len();
-        for k in 0..4 {
-            let i = 4 * block + k;
-            if i >= n {
-                break;
-            }
-            let (v, a, rpm) = self.esc_reading(i);
+        for (k, v, a, rpm) in self.esc_block(block) {
             // Real ESCs report in steps; keep the same resolution as ESC_TELEMETRY.
             d.voltage[k] = ((v * 100.0).round() / 100.0) as f32;
             d.current[k] = ((a * 100.0).round() / 100.0) as f32;

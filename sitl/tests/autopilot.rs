@@ -1,38 +1,11 @@
 //! The autopilot's MAVLink behaviour, driven in memory on simulated time.
 
+mod common;
+
+use common::{cmd, heartbeat, GCS};
+
 use mavlink::dialects::ardupilotmega::*;
-use mavlink::MavHeader;
 use windhover_sitl::{Scenario, Sim};
-
-const GCS: MavHeader = MavHeader {
-    system_id: 255,
-    component_id: 190,
-    sequence: 0,
-};
-
-fn cmd(command: MavCmd, p: [f32; 7]) -> MavMessage {
-    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-        command,
-        param1: p[0],
-        param2: p[1],
-        param3: p[2],
-        param4: p[3],
-        param5: p[4],
-        param6: p[5],
-        param7: p[6],
-        target_system: 1,
-        target_component: 1,
-        confirmation: 0,
-    })
-}
-
-fn heartbeat() -> MavMessage {
-    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-        mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
-        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
-        ..Default::default()
-    })
-}
 
 fn drain(sim: &mut Sim) -> Vec<MavMessage> {
     std::iter::from_fn(|| sim.poll_outgoing().map(|(_, m)| m)).collect()

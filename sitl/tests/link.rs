@@ -2,6 +2,10 @@
 //! the companion. Simulated time runs 50x faster than the wall clock, so
 //! each test takes well under a second of waiting.
 
+mod common;
+
+use common::{cmd, heartbeat};
+
 use std::net::SocketAddr;
 use std::time::Duration;
 
@@ -119,30 +123,6 @@ impl Companion {
         })
         .await
     }
-}
-
-fn cmd(command: MavCmd, p: [f32; 7]) -> MavMessage {
-    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-        command,
-        param1: p[0],
-        param2: p[1],
-        param3: p[2],
-        param4: p[3],
-        param5: p[4],
-        param6: p[5],
-        param7: p[6],
-        target_system: 1,
-        target_component: 1,
-        confirmation: 0,
-    })
-}
-
-fn heartbeat() -> MavMessage {
-    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-        mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
-        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
-        ..Default::default()
-    })
 }
 
 fn yaw_deg(m: &MavMessage) -> Option<f64> {

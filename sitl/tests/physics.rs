@@ -1,17 +1,13 @@
 //! Physics against first-principles expectations, in the sim's own variables.
 
-use mavlink::dialects::ardupilotmega::{MavCmd, MavMessage, COMMAND_LONG_DATA};
-use mavlink::MavHeader;
+mod common;
+
+use common::{cmd, GCS};
+use mavlink::dialects::ardupilotmega::{MavCmd, MavMessage};
 use nalgebra::{UnitQuaternion, Vector3};
 use windhover_sitl::atmosphere::{Dryden, G};
 use windhover_sitl::scenario::WindConfig;
 use windhover_sitl::{Scenario, Sim, TruthState};
-
-const GCS: MavHeader = MavHeader {
-    system_id: 255,
-    component_id: 190,
-    sequence: 0,
-};
 
 /// A scenario without turbulence or sensor errors, so steady states are exact.
 fn quiet(wind_mps: f64, from_deg: f64) -> Scenario {
@@ -197,16 +193,10 @@ fn windage_changes_lean_direction_and_tilt_with_heading() {
 }
 
 fn yaw_command(angle: f32, rate: f32, dir: f32, relative: f32) -> MavMessage {
-    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-        command: MavCmd::MAV_CMD_CONDITION_YAW,
-        param1: angle,
-        param2: rate,
-        param3: dir,
-        param4: relative,
-        target_system: 1,
-        target_component: 1,
-        ..Default::default()
-    })
+    cmd(
+        MavCmd::MAV_CMD_CONDITION_YAW,
+        [angle, rate, dir, relative, 0.0, 0.0, 0.0],
+    )
 }
 
 /// A 90 deg step at the default 60 deg/s: no more than 2 deg overshoot,

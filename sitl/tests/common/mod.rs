@@ -1,0 +1,39 @@
+//! Helpers the test files share: the companion's identity and message builders.
+
+#![allow(dead_code)] // each test file uses a different subset
+
+use mavlink::dialects::ardupilotmega::*;
+use mavlink::MavHeader;
+
+/// The companion / GCS we play.
+pub const GCS: MavHeader = MavHeader {
+    system_id: 255,
+    component_id: 190,
+    sequence: 0,
+};
+
+/// A COMMAND_LONG to sysid 1, compid 1.
+pub fn cmd(command: MavCmd, p: [f32; 7]) -> MavMessage {
+    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        command,
+        param1: p[0],
+        param2: p[1],
+        param3: p[2],
+        param4: p[3],
+        param5: p[4],
+        param6: p[5],
+        param7: p[6],
+        target_system: 1,
+        target_component: 1,
+        confirmation: 0,
+    })
+}
+
+/// The companion's heartbeat.
+pub fn heartbeat() -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        ..Default::default()
+    })
+}
