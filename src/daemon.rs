@@ -26,6 +26,12 @@ use crate::telemetry::{self, Flavour, Telemetry};
 /// How long without an autopilot HEARTBEAT before the link counts as lost.
 pub const LINK_TIMEOUT: Duration = Duration::from_secs(3);
 
+/// How long the vehicle-time streams may be silent during a point.
+pub const STREAM_TIMEOUT: Duration = Duration::from_secs(2);
+
+/// How long `measure` waits for an autopilot before giving up.
+pub const MEASURE_DISCOVERY_TIMEOUT: Duration = Duration::from_secs(30);
+
 /// What `run` is for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum RunMode {
@@ -124,6 +130,7 @@ pub struct Core {
     clock: VehicleClock,
     target: Option<(Target, Flavour)>,
     last_autopilot_hb: Option<Duration>,
+    last_vehicle_time: Option<Duration>,
     link_lost: bool,
     trigger_pending: Option<Trigger>,
     refused_since: Option<(Duration, String)>,
@@ -142,6 +149,7 @@ impl Core {
             clock: VehicleClock::default(),
             target: None,
             last_autopilot_hb: None,
+            last_vehicle_time: None,
             link_lost: false,
             trigger_pending: match mode {
                 RunMode::MeasureOnce => Some(Trigger::Measure),
@@ -230,6 +238,19 @@ impl Core {
             let now = self.clock.now_ms;
             self.manoeuvre.handle_link_lost(now);
         }
+        // HEARTBEATs without ATTITUDE/position: the vehicle clock has stopped,
+        // so the manoeuvre cannot time anything; stop it from here.
+        let stale = self
+            .last_vehicle_time
+            .is_some_and(|t| link_now.saturating_sub(t) > STREAM_TIMEOUT);
+        // Only while HEARTBEATs still come: total silence is link loss, below.
+        let hb_recent = self
+            .last_autopilot_hb
+            .is_some_and(|t| link_now.saturating_sub(t) < Duration::from_millis(1500));
+        if stale && hb_recent && !self.link_lost && !self.manoeuvre.is_idle() {
+            let now = self.clock.now_ms;
+            self.manoeuvre.handle_stale(now, "ATTITUDE and position streams");
+        }
         self.drain();
     }
 
@@ -290,6 +311,7 @@ impl Core {
             return;
         }
         if let Some(t) = telemetry::vehicle_time_ms(&msg) {
+            self.last_vehicle_time = Some(link_now);
             if self.clock.observe(t) {
                 tracing::warn!("vehicle clock went back: autopilot rebooted");
                 let now = self.clock.now_ms;
@@ -534,6 +556,12 @@ pub async fn run(
                 _ = beat.tick() => {
                     let now = shell.epoch.elapsed();
                     shell.core.handle_tick(now);
+                    if mode == RunMode::MeasureOnce
+                        && shell.core.autopilot().is_none()
+                        && now > MEASURE_DISCOVERY_TIMEOUT
+                    {
+                        return Err(DaemonError::Refused(format!("no autopilot heard on {}", cfg.link.address)));
+                    }
                     if let Some((since, why)) = shell.core.refused() {
                         if mode == RunMode::MeasureOnce && now.saturating_sub(since) > Duration::from_secs(20) {
                             return Err(DaemonError::Refused(why.to_string()));

@@ -525,6 +525,14 @@ impl Manoeuvre {
         }
     }
 
+    /// The telemetry the measurement needs stopped while the link is up
+    /// (HEARTBEATs still come): abort and hand back.
+    pub fn handle_stale(&mut self, now: u64, what: &str) {
+        if self.job.is_some() {
+            self.abort(now, format!("{what} stale"), true);
+        }
+    }
+
     /// The link is back; preconditions are checked afresh by the next trigger.
     pub fn handle_link_restored(&mut self) {
         self.link_up = true;

@@ -35,6 +35,8 @@ pub struct Pair {
     next_truth: f64,
     /// Drop everything the daemon sends while this returns true (fault injection).
     pub drop_uplink: Box<dyn FnMut(f64) -> bool>,
+    /// Drop (true) or alter what the simulator sends before the daemon sees it.
+    pub downlink: Box<dyn FnMut(f64, &mut mavlink::dialects::ardupilotmega::MavMessage) -> bool>,
     /// Everything the daemon sent, with the simulated time.
     pub sent: Vec<(f64, mavlink::dialects::ardupilotmega::MavMessage)>,
 }
@@ -49,6 +51,7 @@ impl Pair {
             next_tick: 0.0,
             next_truth: 0.0,
             drop_uplink: Box::new(|_| false),
+            downlink: Box::new(|_, _| false),
             sent: Vec::new(),
         }
     }
@@ -85,8 +88,10 @@ impl Pair {
             self.next_truth += 0.1;
         }
         let now = self.link_now();
-        while let Some((h, m)) = self.sim.poll_outgoing() {
-            self.core.handle_message(now, h, m);
+        while let Some((h, mut m)) = self.sim.poll_outgoing() {
+            if !(self.downlink)(t, &mut m) {
+                self.core.handle_message(now, h, m);
+            }
         }
         if t >= self.next_tick {
             self.core.handle_tick(now);

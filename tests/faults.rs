@@ -1,0 +1,218 @@
+//! Faults, injected through the simulator's `[[fault]]` entries or by the
+//! in-memory link, and what the daemon does about each. The README's fault
+//! table points here.
+
+mod common;
+
+use common::*;
+use mavlink::dialects::ardupilotmega::MavMessage;
+use windhover::daemon::RunMode;
+use windhover_sitl::Scenario;
+
+const CALIBRATED: &str = include_str!("../config/airframes/sitl-quad.toml");
+
+fn scenario_with(faults: &str, extra: &str) -> Scenario {
+    let text = format!("[run]\nseed = 5\n{extra}\n{faults}");
+    Scenario::from_toml_str(&text, "test scenario").unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn pair(steps: usize, mode: RunMode, scenario: Scenario) -> Pair {
+    Pair::new(&daemon_config(&base_config(steps), CALIBRATED), mode, scenario)
+}
+
+/// Index in `sent` of the daemon's "aborted" STATUSTEXT.
+fn abort_index(p: &Pair) -> usize {
+    p.sent
+        .iter()
+        .position(|(_, m)| matches!(m, MavMessage::STATUSTEXT(s) if s.text.to_str().unwrap_or("").contains("aborted")))
+        .expect("no abort STATUSTEXT")
+}
+
+/// Commands that move the vehicle or change its mode (stream-rate requests
+/// after a reconnect are not control).
+fn commands_after(p: &Pair, i: usize) -> Vec<String> {
+    use mavlink::dialects::ardupilotmega::MavCmd;
+    p.sent[i..]
+        .iter()
+        .filter(|(_, m)| match m {
+            MavMessage::COMMAND_LONG(c) => c.command != MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(_) => true,
+            _ => false,
+        })
+        .map(|(t, m)| format!("{t:.2}: {m:?}"))
+        .collect()
+}
+
+#[test]
+fn pilot_mode_change_stops_commanding_at_once() {
+    let s = scenario_with(
+        "[[fault]]\nat_s = 25.0\nkind = \"mode_change\"\nmode = \"LOITER\"\n",
+        "",
+    );
+    let mut p = pair(16, RunMode::MeasureOnce, s);
+    assert!(p.run_until(120.0, |p| !p.records.is_empty()));
+    let r = &p.records[0].0;
+    assert!(r.status.contains("LOITER"), "{}", r.status);
+    assert!(
+        !p.records[0].1.is_empty() && p.records[0].1.len() < 16,
+        "partial samples kept"
+    );
+    let i = abort_index(&p);
+    // Seen within one HEARTBEAT period of the switch.
+    assert!(p.sent[i].0 < 25.0 + 1.2, "abort at {}", p.sent[i].0);
+    p.run_for(30.0);
+    let after = commands_after(&p, i);
+    assert!(after.is_empty(), "commands after the pilot took over: {after:?}");
+    assert_eq!(p.sim.truth().mode, "LOITER");
+}
+
+#[test]
+fn link_loss_mid_turn_aborts_and_keeps_partial_data() {
+    let s = scenario_with(
+        "[[fault]]\nat_s = 20.0\nkind = \"link_drop\"\nduration_s = 6.0\n",
+        "",
+    );
+    let mut p = pair(16, RunMode::Daemon, s);
+    p.run_for(3.0);
+    p.deliver_from_gcs(user_1());
+    assert!(p.run_until(60.0, |p| !p.records.is_empty()));
+    let r = &p.records[0].0;
+    assert!(r.status.contains("link"), "{}", r.status);
+    assert!(!p.records[0].1.is_empty(), "partial samples kept");
+    let i = abort_index(&p);
+    // Nothing is commanded after the loss, even when the link is back.
+    p.run_for(20.0);
+    assert!(commands_after(&p, i).is_empty(), "{:?}", commands_after(&p, i));
+    // A new trigger after the link returns checks afresh and measures.
+    p.deliver_from_gcs(user_1());
+    assert!(p.run_until(120.0, |p| p.records.len() == 2));
+    assert_eq!(p.records[1].0.status, "ok");
+}
+
+fn user_1() -> MavMessage {
+    use mavlink::dialects::ardupilotmega as apm;
+    MavMessage::COMMAND_LONG(apm::COMMAND_LONG_DATA {
+        command: apm::MavCmd::MAV_CMD_USER_1,
+        target_system: 1,
+        target_component: 191,
+        ..Default::default()
+    })
+}
+
+#[test]
+fn a_denied_yaw_is_retried_then_aborted_and_the_mode_restored() {
+    let s = scenario_with(
+        "[[fault]]\nat_s = 0.0\nkind = \"deny_command\"\ncommand = \"CONDITION_YAW\"\n",
+        "[start]\nlat_deg = 56.0\nlon_deg = 85.0\nalt_m_msl = 100.0\nairborne_alt_m = 20.0\nmode = \"LOITER\"\n",
+    );
+    let mut p = pair(4, RunMode::MeasureOnce, s);
+    assert!(p.run_until(60.0, |p| !p.records.is_empty()));
+    let r = &p.records[0].0;
+    assert!(r.status.contains("denied after 3 attempts"), "{}", r.status);
+    let yaws = p
+        .sent
+        .iter()
+        .filter(|(_, m)| matches!(m, MavMessage::COMMAND_LONG(c) if c.command == mavlink::dialects::ardupilotmega::MavCmd::MAV_CMD_CONDITION_YAW))
+        .count();
+    assert_eq!(yaws, 3);
+    p.run_for(5.0);
+    assert_eq!(p.sim.truth().mode, "LOITER", "handed back to the mode it found");
+}
+
+#[test]
+fn esc_telemetry_off_falls_back_and_says_so() {
+    let s = scenario_with("[[fault]]\nat_s = 0.0\nkind = \"esc_telemetry_off\"\n", "");
+    let mut p = pair(4, RunMode::MeasureOnce, s);
+    assert!(p.run_until(60.0, |p| !p.records.is_empty()));
+    let r = &p.records[0].0;
+    assert_eq!(r.status, "ok");
+    assert_eq!(r.power_signal, "servo_pwm");
+    assert!(
+        r.power_fallback
+            .as_deref()
+            .unwrap_or("")
+            .contains("esc_power missing"),
+        "{:?}",
+        r.power_fallback
+    );
+}
+
+#[test]
+fn constant_esc_current_like_ardupilot_sitl_falls_back_to_rpm() {
+    let s = scenario_with("", "[autopilot]\nesc_current = \"constant\"\n");
+    let mut p = pair(4, RunMode::MeasureOnce, s);
+    assert!(p.run_until(60.0, |p| !p.records.is_empty()));
+    let r = &p.records[0].0;
+    assert_eq!(r.status, "ok");
+    assert_eq!(r.power_signal, "esc_rpm", "{:?}", r.power_fallback);
+}
+
+#[test]
+fn a_gps_glitch_beyond_max_drift_aborts() {
+    let s = scenario_with(
+        "[[fault]]\nat_s = 12.0\nkind = \"gps_glitch\"\nnorth_m = 20.0\n",
+        "",
+    );
+    let mut p = pair(16, RunMode::MeasureOnce, s);
+    assert!(p.run_until(60.0, |p| !p.records.is_empty()));
+    assert!(
+        p.records[0].0.status.contains("drifted"),
+        "{}",
+        p.records[0].0.status
+    );
+}
+
+#[test]
+fn stale_attitude_aborts_and_hands_back() {
+    let s = scenario_with("", "");
+    let mut p = pair(16, RunMode::MeasureOnce, s);
+    // From t = 15 s only HEARTBEATs reach the daemon.
+    p.downlink = Box::new(|t, m| t > 15.0 && !matches!(m, MavMessage::HEARTBEAT(_)));
+    assert!(p.run_until(60.0, |p| !p.records.is_empty()));
+    assert!(
+        p.records[0].0.status.contains("stale"),
+        "{}",
+        p.records[0].0.status
+    );
+}
+
+#[test]
+fn nan_telemetry_is_rejected_per_message_and_counted() {
+    let s = scenario_with("", "");
+    let mut p = pair(4, RunMode::MeasureOnce, s);
+    let mut k = 0u32;
+    p.downlink = Box::new(move |_, m| {
+        if let MavMessage::ATTITUDE(a) = m {
+            k += 1;
+            if k % 10 == 0 {
+                a.roll = f32::NAN;
+            }
+            if k % 17 == 0 {
+                a.yawspeed = f32::INFINITY;
+            }
+        }
+        false
+    });
+    assert!(p.run_until(60.0, |p| !p.records.is_empty()));
+    let r = &p.records[0].0;
+    assert_eq!(r.status, "ok");
+    assert!(r.rejected_messages > 10, "{}", r.rejected_messages);
+    assert!(r.speed_mps.unwrap().is_finite());
+}
+
+#[test]
+fn a_vehicle_on_the_ground_is_never_armed() {
+    let s = scenario_with("", "[start]\nlat_deg = 56.0\nlon_deg = 85.0\nalt_m_msl = 100.0\n");
+    let mut p = pair(4, RunMode::MeasureOnce, s);
+    p.run_for(20.0);
+    assert!(p.records.is_empty());
+    let (_, why) = p.core.refused().expect("the trigger is refused");
+    assert!(why.contains("not armed"), "{why}");
+    let cmds: Vec<_> = p
+        .sent
+        .iter()
+        .filter(|(_, m)| matches!(m, MavMessage::COMMAND_LONG(c) if c.command != mavlink::dialects::ardupilotmega::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL))
+        .collect();
+    assert!(cmds.is_empty(), "{cmds:?}");
+    assert!(!p.sim.truth().armed);
+}
