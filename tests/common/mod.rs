@@ -24,6 +24,9 @@ pub fn daemon_config(text: &str, airframe: &str) -> DaemonConfig {
     .unwrap_or_else(|e| panic!("{e}"))
 }
 
+/// A filter on what the simulator sends: true drops the message.
+pub type Downlink = dyn FnMut(f64, &mut mavlink::dialects::ardupilotmega::MavMessage) -> bool;
+
 /// Core + Sim, stepped together.
 pub struct Pair {
     pub core: Core,
@@ -36,7 +39,7 @@ pub struct Pair {
     /// Drop everything the daemon sends while this returns true (fault injection).
     pub drop_uplink: Box<dyn FnMut(f64) -> bool>,
     /// Drop (true) or alter what the simulator sends before the daemon sees it.
-    pub downlink: Box<dyn FnMut(f64, &mut mavlink::dialects::ardupilotmega::MavMessage) -> bool>,
+    pub downlink: Box<Downlink>,
     /// Everything the daemon sent, with the simulated time.
     pub sent: Vec<(f64, mavlink::dialects::ardupilotmega::MavMessage)>,
 }
