@@ -31,9 +31,10 @@ use crate::truth::TruthLine;
 pub const TRUTH_PERIOD_S: f64 = 0.1;
 /// Wall-clock period of the run loop.
 const TICK: Duration = Duration::from_millis(5);
-/// Most wall-clock time one tick may catch up on (in ticks); keeps the loop
-/// responsive to input when the machine cannot keep up with the speed-up.
-const MAX_CATCH_UP_TICKS: f64 = 20.0;
+/// Most wall-clock time one tick may spend stepping; keeps the loop
+/// responsive to input when the machine cannot keep up with the speed-up
+/// (the simulation then runs slower than asked, never skips).
+const MAX_STEPPING: Duration = Duration::from_millis(20);
 
 /// Errors of the server.
 #[derive(Debug, Error)]
@@ -301,6 +302,7 @@ impl Server {
         let dt = 1.0 / PHYSICS_HZ;
         let mut next_truth = sim.time_s();
         let start_sim = sim.time_s();
+        let mut dropped_s = 0.0;
         let start = tokio::time::Instant::now();
         let mut ticker = tokio::time::interval(TICK);
         ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
@@ -372,13 +374,21 @@ impl Server {
                     }
                 }
                 _ = ticker.tick() => {
+                    let tick_start = tokio::time::Instant::now();
                     let wall = start.elapsed().as_secs_f64();
-                    let mut target = start_sim + wall * speedup;
-                    target = target.min(sim.time_s() + MAX_CATCH_UP_TICKS * TICK.as_secs_f64() * speedup);
+                    let mut target = start_sim + wall * speedup - dropped_s;
+                    // Behind by more than a quarter second of wall clock (a
+                    // slow machine, a stall): let the backlog go rather than
+                    // race through it faster than the asked speed-up.
+                    let backlog = target - sim.time_s() - 0.25 * speedup;
+                    if backlog > 0.0 {
+                        dropped_s += backlog;
+                        target -= backlog;
+                    }
                     if let Some(d) = duration {
                         target = target.min(d);
                     }
-                    loop {
+                    while tick_start.elapsed() < MAX_STEPPING {
                         let now = sim.time_s();
                         if now + 0.5 * dt >= next_truth {
                             if let Some(out) = truth_out.as_mut() {
