@@ -69,7 +69,9 @@ impl Body {
         let vh = v_rel_b.x.hypot(v_rel_b.y);
         let mut body_drag_b = Vector3::zeros();
         if vh > 1e-9 {
-            // psi: direction of the body's motion through the air, from the nose.
+            // psi: direction of the body's motion through the air, clockwise
+            // from the nose; for a vehicle holding position that is where the
+            // wind comes from, relative to the nose.
             let psi = v_rel_b.y.atan2(v_rel_b.x);
             let (cda, dcda) = af.cd_area(psi);
             let u = Vector3::new(v_rel_b.x / vh, v_rel_b.y / vh, 0.0);
