@@ -1,0 +1,1145 @@
+//! `windhover replay`: find the measurement turns in a telemetry log
+//! (.tlog) and estimate each as the daemon would have.
+//!
+//! A .tlog is a sequence of `[8-byte big-endian microsecond Unix
+//! timestamp][one MAVLink v1 or v2 frame]`, as MAVProxy, QGroundControl,
+//! Mission Planner and the daemon's own `[output] tlog` write them.
+//! [`TlogReader`] reads one and survives damage: a frame with a bad CRC,
+//! garbage, or a truncated last frame is skipped and counted, and the reader
+//! resynchronises on the next frame whose CRC checks out.
+//!
+//! # Finding the turns
+//!
+//! The step samples always come from the telemetry itself, so a log without
+//! any windhover markers (a pilot flying the turn by hand, or a log of the
+//! companion's own link, which holds what the autopilot sent but not the
+//! STATUSTEXT the daemon sent) replays the same way:
+//!
+//! 1. **Heading plateaus** from ATTITUDE: a run of samples whose heading
+//!    stays within [`HEADING_TOL_DEG`] of the run's circular mean and whose
+//!    yaw rate stays below [`MAX_YAW_RATE_DPS`], lasting at least
+//!    [`MIN_PLATEAU_S`]. Neighbouring plateaus split by a brief wobble are
+//!    merged.
+//! 2. **Turns**: a run of plateaus whose headings advance by roughly equal
+//!    steps of 360/N deg (N in 4..=36, either direction; each step within
+//!    max(3 deg, a quarter of a step) of 360/N), each following the last
+//!    within [`MAX_TRANSITION_S`], N of them covering a full circle, while
+//!    the horizontal position stays within [`MAX_DRIFT_M`] of where the turn
+//!    started. A run longer than N (consecutive turns of a profile, or a
+//!    hover before the first step at a heading one step short of it) is cut
+//!    into whole turns; where that leaves a choice, the turns starting
+//!    nearest north win (the paper and the daemon start at north).
+//! 3. **Windows**: the first and last plateau of a turn also hold whatever
+//!    hover came before and after it, so they are cut to the median length
+//!    of the turn's other plateaus (the first keeps its end, the last its
+//!    start). Then each plateau's first [`SETTLE_S`] is dropped and the rest
+//!    averaged into a [`CollectedStep`]: roll and pitch arithmetically,
+//!    heading circularly, ESC power (V*I per motor, from ESC_TELEMETRY_x_TO_y
+//!    or ESC_STATUS), rpm, SERVO_OUTPUT_RAW pwm, SCALED_PRESSURE pressure
+//!    and temperature, GLOBAL_POSITION_INT velocity and altitude; NaN or
+//!    None where a signal is missing.
+//!
+//! When the daemon's own STATUSTEXT markers are in the log ("windhover:
+//! turn of N steps", then "WIND ... m/s from ..." or "windhover: aborted:
+//! reason"), they delimit the turns instead of step 2: each turn is the
+//! plateaus inside [start marker, end marker], clipped to it, with N and the
+//! outcome (complete or aborted, and why) from the markers. A turn whose
+//! plateaus do not match its markers (a different count, or steps that are
+//! not 360/N apart) is reported as aborted with the reason. When markers are
+//! present, only marked turns are reported.
+//!
+//! Time is the vehicle's own `time_boot_ms` (via
+//! [`telemetry::vehicle_time_ms`]); messages that carry no time get the last
+//! vehicle time plus the tlog time since. A vehicle clock that jumps back
+//! (a reboot, or two logs joined) continues the time line instead of
+//! rewinding it. A log whose vehicle clock does not run (zero) falls back to
+//! the tlog timestamps. A record's `time_utc` is the tlog timestamp of the
+//! turn's end.
+//!
+//! Only the vehicle's messages count: the system and component of the first
+//! ArduPilot or PX4 vehicle HEARTBEAT (or, with none, of the first
+//! ATTITUDE). Markers are accepted from any component (the daemon's is 191).
+//!
+//! Pure: bytes in, records out; no I/O, no clock.
+
+use mavlink::dialects::ardupilotmega::MavMessage;
+use mavlink::{MavHeader, MavlinkVersion, Message};
+
+use crate::airframe::Airframe;
+use crate::estimator::circular::wrap_180;
+use crate::estimator::Options;
+use crate::manoeuvre::{CollectedStep, PointData, PointStatus};
+use crate::point::{self, Record};
+use crate::results::rfc3339;
+use crate::samples::StepSample;
+use crate::telemetry::{self, Telemetry};
+
+/// A heading sample belongs to a plateau within this of its mean, degrees.
+pub const HEADING_TOL_DEG: f64 = 2.0;
+/// A plateau's yaw rate stays below this, deg/s.
+pub const MAX_YAW_RATE_DPS: f64 = 5.0;
+/// Shortest plateau: [`SETTLE_S`] dropped plus at least 0.5 s averaged, s.
+pub const MIN_PLATEAU_S: f64 = 1.5;
+/// Dropped from the start of each plateau (the vehicle settling), s.
+pub const SETTLE_S: f64 = 1.0;
+/// Longest time from one plateau's end to the next one's start in a turn, s.
+pub const MAX_TRANSITION_S: f64 = 30.0;
+/// Largest horizontal distance from where the turn started, m.
+pub const MAX_DRIFT_M: f64 = 10.0;
+/// Fewest and most steps in a turn.
+pub const STEPS_RANGE: std::ops::RangeInclusive<usize> = 4..=36;
+/// ESC data older than this at a window's end counts as stale (as the daemon), s.
+const ESC_STALE_S: f64 = 1.0;
+/// A gap in ATTITUDE longer than this ends a plateau, s.
+const MAX_ATTITUDE_GAP_S: f64 = 1.0;
+/// Plateaus this close in time and heading are one (a wobble split them).
+const MERGE_GAP_S: f64 = 1.5;
+/// A vehicle clock going back more than this is a reboot (or a joined log), ms.
+const CLOCK_BACK_MS: u64 = 1000;
+/// The daemon's component id, MAV_COMP_ID_ONBOARD_COMPUTER (informational).
+pub const DAEMON_COMPONENT_ID: u8 = 191;
+
+const TS_LEN: usize = 8;
+const STX_V1: u8 = 0xFE;
+const STX_V2: u8 = 0xFD;
+const IFLAG_SIGNED: u8 = 0x01;
+const SIGNATURE_LEN: usize = 13;
+
+/// The turns found in a log.
+#[derive(Debug, Clone)]
+pub struct Replay {
+    /// One results record per turn, in time order (what the daemon would print).
+    pub records: Vec<Record>,
+    /// `samples[i]`: turn i's step samples with the chosen power signal
+    /// filled (the `windhover estimate` CSV rows, see [`crate::samples::to_csv`]).
+    pub samples: Vec<Vec<StepSample>>,
+    /// MAVLink frames read intact.
+    pub frames: usize,
+    /// Damaged stretches skipped: a frame with a bad CRC, an unknown or
+    /// unparsable message, a run of garbage, or a truncated last frame
+    /// (each stretch counted once).
+    pub bad_frames: usize,
+}
+
+/// Why a log gives no turns.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ReplayError {
+    /// Not one intact MAVLink frame: empty, or not a tlog.
+    #[error("no MAVLink frames in {bytes} bytes ({bad_frames} damaged stretches): not a .tlog?")]
+    NoFrames {
+        /// Size of the input.
+        bytes: usize,
+        /// Damaged stretches skipped.
+        bad_frames: usize,
+    },
+    /// Frames, but no ATTITUDE from a vehicle: headings are needed to find turns.
+    #[error("{frames} MAVLink frames but no ATTITUDE from a vehicle: cannot find turns")]
+    NoAttitude {
+        /// Intact frames.
+        frames: usize,
+    },
+    /// Attitude, but no hold-and-turn segment.
+    #[error(
+        "no turn found in {frames} frames ({bad_frames} damaged stretches skipped): {plateaus} heading \
+         plateaus, none forming {min}-{max} equal steps round a full circle",
+        min = STEPS_RANGE.start(),
+        max = STEPS_RANGE.end()
+    )]
+    NoTurns {
+        /// Intact frames.
+        frames: usize,
+        /// Damaged stretches skipped.
+        bad_frames: usize,
+        /// Heading plateaus found.
+        plateaus: usize,
+    },
+}
+
+/// One frame of a tlog.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TlogFrame {
+    /// The tlog's timestamp, microseconds since the Unix epoch.
+    pub timestamp_us: u64,
+    /// MAVLink 1 or 2.
+    pub version: MavlinkVersion,
+    /// Sender and sequence.
+    pub header: MavHeader,
+    /// The message.
+    pub message: MavMessage,
+}
+
+/// Reads the frames of a tlog, skipping damage (see [`Replay::bad_frames`]).
+#[derive(Debug, Clone)]
+pub struct TlogReader<'a> {
+    bytes: &'a [u8],
+    pos: usize,
+    bad_frames: usize,
+    resyncing: bool,
+    last_us: Option<u64>,
+}
+
+/// Read a tlog's frames.
+pub fn read_tlog(bytes: &[u8]) -> TlogReader<'_> {
+    TlogReader {
+        bytes,
+        pos: 0,
+        bad_frames: 0,
+        resyncing: false,
+        last_us: None,
+    }
+}
+
+impl TlogReader<'_> {
+    /// Damaged stretches skipped so far.
+    pub fn bad_frames(&self) -> usize {
+        self.bad_frames
+    }
+
+    fn damaged(&mut self) {
+        if !self.resyncing {
+            self.bad_frames += 1;
+            self.resyncing = true;
+        }
+    }
+
+    /// Does an intact frame follow at `at` (or the log end there)? A
+    /// resynchronisation candidate with an odd timestamp (another log
+    /// appended after damage) counts when the next frame confirms it.
+    fn confirmed(&self, at: usize) -> bool {
+        match self.bytes.get(at..) {
+            Some([]) => true,
+            Some(rest) if rest.len() > TS_LEN => parse_frame(&rest[TS_LEN..]).is_some(),
+            _ => false,
+        }
+    }
+
+    /// While resynchronising, a candidate's timestamp must be near the last
+    /// good one (a CRC match in garbage is rare; this makes it rarer).
+    fn plausible(&self, us: u64) -> bool {
+        match self.last_us {
+            Some(last) if self.resyncing => {
+                us.saturating_add(3_600_000_000) >= last && us <= last.saturating_add(86_400_000_000)
+            }
+            _ => true,
+        }
+    }
+}
+
+impl Iterator for TlogReader<'_> {
+    type Item = TlogFrame;
+
+    fn next(&mut self) -> Option<TlogFrame> {
+        while self.pos < self.bytes.len() {
+            let rest = &self.bytes[self.pos..];
+            if rest.len() <= TS_LEN {
+                self.damaged();
+                self.pos = self.bytes.len();
+                break;
+            }
+            let mut ts = [0u8; TS_LEN];
+            ts.copy_from_slice(&rest[..TS_LEN]);
+            let us = u64::from_be_bytes(ts);
+            if let Some((len, version, header, message)) = parse_frame(&rest[TS_LEN..]) {
+                if self.plausible(us) || self.confirmed(self.pos + TS_LEN + len) {
+                    self.pos += TS_LEN + len;
+                    self.resyncing = false;
+                    self.last_us = Some(us);
+                    return Some(TlogFrame {
+                        timestamp_us: us,
+                        version,
+                        header,
+                        message,
+                    });
+                }
+            }
+            self.damaged();
+            self.pos += 1;
+        }
+        None
+    }
+}
+
+/// One MAVLink frame at the start of `buf`: (its length, version, header,
+/// message), or None if it is truncated, fails its CRC or does not parse.
+fn parse_frame(buf: &[u8]) -> Option<(usize, MavlinkVersion, MavHeader, MavMessage)> {
+    match *buf.first()? {
+        STX_V1 => {
+            let len = usize::from(*buf.get(1)?);
+            let total = 6 + len + 2;
+            let frame = buf.get(..total)?;
+            let id = u32::from(frame[5]);
+            let crc = u16::from_le_bytes([frame[6 + len], frame[7 + len]]);
+            if crc != mavlink::calculate_crc(&frame[1..6 + len], MavMessage::extra_crc(id)) {
+                return None;
+            }
+            let msg = MavMessage::parse(MavlinkVersion::V1, id, &frame[6..6 + len]).ok()?;
+            let header = MavHeader {
+                system_id: u32::from(frame[3]),
+                component_id: frame[4],
+                sequence: frame[2],
+            };
+            Some((total, MavlinkVersion::V1, header, msg))
+        }
+        STX_V2 => {
+            let len = usize::from(*buf.get(1)?);
+            let incompat = *buf.get(2)?;
+            if incompat & !IFLAG_SIGNED != 0 {
+                // An incompatibility flag we do not know: MAVLink says drop.
+                return None;
+            }
+            let signature = if incompat & IFLAG_SIGNED != 0 {
+                SIGNATURE_LEN
+            } else {
+                0
+            };
+            let total = 10 + len + 2 + signature;
+            let frame = buf.get(..total)?;
+            let id = u32::from_le_bytes([frame[7], frame[8], frame[9], 0]);
+            let crc = u16::from_le_bytes([frame[10 + len], frame[11 + len]]);
+            if crc != mavlink::calculate_crc(&frame[1..10 + len], MavMessage::extra_crc(id)) {
+                return None;
+            }
+            let msg = MavMessage::parse(MavlinkVersion::V2, id, &frame[10..10 + len]).ok()?;
+            let header = MavHeader {
+                system_id: u32::from(frame[5]),
+                component_id: frame[6],
+                sequence: frame[4],
+            };
+            Some((total, MavlinkVersion::V2, header, msg))
+        }
+        _ => None,
+    }
+}
+
+/// What the daemon's STATUSTEXT says.
+#[derive(Debug, Clone, PartialEq)]
+enum MarkerKind {
+    /// "windhover: turn of N steps".
+    TurnStart(usize),
+    /// "WIND ... m/s from ...": the point succeeded.
+    Wind,
+    /// "windhover: aborted: reason".
+    Aborted(String),
+}
+
+fn marker(text: &str) -> Option<MarkerKind> {
+    let text = text.trim_end_matches('\0').trim();
+    if let Some(n) = text
+        .strip_prefix("windhover: turn of ")
+        .and_then(|r| r.strip_suffix(" steps"))
+    {
+        // The manoeuvre turns in two steps or more.
+        return n
+            .trim()
+            .parse()
+            .ok()
+            .filter(|n| *n >= 2)
+            .map(MarkerKind::TurnStart);
+    }
+    if let Some(reason) = text.strip_prefix("windhover: aborted: ") {
+        return Some(MarkerKind::Aborted(reason.to_string()));
+    }
+    if text.starts_with("WIND ") && text.contains(" m/s from ") {
+        return Some(MarkerKind::Wind);
+    }
+    // "windhover: step k/N done" and the rest add nothing the plateaus do not show.
+    None
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Att {
+    t: f64,
+    us: u64,
+    roll: f64,
+    pitch: f64,
+    yaw: f64,
+    yaw_rate: f64,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Pos {
+    t: f64,
+    lat: f64,
+    lon: f64,
+    alt_msl: f64,
+    alt_rel: f64,
+    vn: f64,
+    ve: f64,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Press {
+    t: f64,
+    p: f64,
+    temp: f64,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Esc {
+    t: f64,
+    index: usize,
+    power: f64,
+    rpm: f64,
+}
+
+#[derive(Debug, Clone)]
+struct Servo {
+    t: f64,
+    pwm: Vec<f64>,
+}
+
+#[derive(Debug, Clone)]
+struct Marker {
+    t: f64,
+    kind: MarkerKind,
+}
+
+/// Everything the replay uses, on one time line (ms).
+#[derive(Debug, Default)]
+struct Log {
+    att: Vec<Att>,
+    pos: Vec<Pos>,
+    press: Vec<Press>,
+    esc: Vec<Esc>,
+    servo: Vec<Servo>,
+    markers: Vec<Marker>,
+    rejected: Vec<f64>,
+    frames: usize,
+    bad_frames: usize,
+}
+
+impl Log {
+    /// Keep what a vehicle message says, at time line `t` (ms) and tlog time `us`.
+    fn ingest(&mut self, t: f64, us: u64, msg: &MavMessage) {
+        match telemetry::from_mavlink(msg) {
+            Some(Telemetry::Attitude(a)) => self.att.push(Att {
+                t,
+                us,
+                roll: a.roll_deg,
+                pitch: a.pitch_deg,
+                yaw: a.yaw_deg,
+                yaw_rate: a.rates_dps[2],
+            }),
+            Some(Telemetry::Position(p)) => self.pos.push(Pos {
+                t,
+                lat: p.lat_deg,
+                lon: p.lon_deg,
+                alt_msl: p.alt_msl_m,
+                alt_rel: p.alt_rel_m,
+                vn: p.vel_ned_mps[0],
+                ve: p.vel_ned_mps[1],
+            }),
+            Some(Telemetry::Pressure {
+                pressure_pa,
+                temperature_c,
+            }) => self.press.push(Press {
+                t,
+                p: pressure_pa,
+                temp: temperature_c,
+            }),
+            Some(Telemetry::Esc(readings)) => {
+                for r in readings {
+                    self.esc.push(Esc {
+                        t,
+                        index: r.index,
+                        power: r.voltage_v * r.current_a,
+                        rpm: r.rpm,
+                    });
+                }
+            }
+            Some(Telemetry::Servo(pwm)) => self.servo.push(Servo { t, pwm }),
+            Some(Telemetry::Rejected(_)) => self.rejected.push(t),
+            _ => {}
+        }
+    }
+
+    /// Sort every series by time, and drop repeated markers (a log that
+    /// holds the daemon's text twice, from two links).
+    fn finish(&mut self) {
+        let by_t = |a: f64, b: f64| a.total_cmp(&b);
+        self.att.sort_by(|a, b| by_t(a.t, b.t));
+        self.pos.sort_by(|a, b| by_t(a.t, b.t));
+        self.press.sort_by(|a, b| by_t(a.t, b.t));
+        self.esc.sort_by(|a, b| by_t(a.t, b.t));
+        self.servo.sort_by(|a, b| by_t(a.t, b.t));
+        self.markers.sort_by(|a, b| by_t(a.t, b.t));
+        self.rejected.sort_by(|a, b| by_t(*a, *b));
+        self.markers.dedup_by(|later, earlier| {
+            later.kind == earlier.kind && later.t - earlier.t < DUPLICATE_MARKER_MS
+        });
+    }
+}
+
+/// The same marker again within this is a copy, ms.
+const DUPLICATE_MARKER_MS: f64 = 500.0;
+
+/// The time line: vehicle time, continued across reboots, with the tlog
+/// clock filling in for messages that carry no time.
+#[derive(Debug, Default)]
+struct Clock {
+    offset_ms: f64,
+    last_vehicle_ms: Option<u64>,
+    last_t: f64,
+    last_us: u64,
+    first_us: Option<u64>,
+}
+
+impl Clock {
+    fn observe(&mut self, vehicle_ms: Option<u64>, us: u64) -> f64 {
+        let first = *self.first_us.get_or_insert(us);
+        match (vehicle_ms, self.last_vehicle_ms) {
+            (Some(v), last) => {
+                if last.is_some_and(|l| v.saturating_add(CLOCK_BACK_MS) < l) {
+                    // Rebooted (or another log follows): carry on from here.
+                    let gap = (us.saturating_sub(self.last_us) as f64 / 1000.0).clamp(1.0, 60_000.0);
+                    self.offset_ms = self.last_t + gap - v as f64;
+                }
+                let t = (v as f64 + self.offset_ms).max(self.last_t);
+                self.last_vehicle_ms = Some(v);
+                self.last_t = t;
+                self.last_us = us;
+                t
+            }
+            (None, Some(_)) => {
+                let since = us.saturating_sub(self.last_us) as f64 / 1000.0;
+                self.last_t + since.min(1000.0)
+            }
+            (None, None) => us.saturating_sub(first) as f64 / 1000.0,
+        }
+    }
+}
+
+/// The vehicle's system and component: the first vehicle HEARTBEAT's, else the first ATTITUDE's.
+fn find_vehicle(bytes: &[u8]) -> Option<(u32, u8)> {
+    let mut first_attitude = None;
+    for f in read_tlog(bytes) {
+        match &f.message {
+            MavMessage::HEARTBEAT(_) => {
+                if let Some(Telemetry::Heartbeat(_)) = telemetry::from_mavlink(&f.message) {
+                    return Some((f.header.system_id, f.header.component_id));
+                }
+            }
+            MavMessage::ATTITUDE(_) if first_attitude.is_none() => {
+                first_attitude = Some((f.header.system_id, f.header.component_id));
+            }
+            _ => {}
+        }
+    }
+    first_attitude
+}
+
+fn collect(bytes: &[u8]) -> Log {
+    let vehicle = find_vehicle(bytes);
+    let mut log = Log::default();
+    let mut clock = Clock::default();
+    let mut reader = read_tlog(bytes);
+    for f in reader.by_ref() {
+        log.frames += 1;
+        let from_vehicle = vehicle == Some((f.header.system_id, f.header.component_id));
+        if let MavMessage::STATUSTEXT(s) = &f.message {
+            if let Some(kind) = s.text.to_str().ok().and_then(marker) {
+                let t = clock.observe(None, f.timestamp_us);
+                log.markers.push(Marker { t, kind });
+            }
+            continue;
+        }
+        if !from_vehicle {
+            continue;
+        }
+        let t = clock.observe(telemetry::vehicle_time_ms(&f.message), f.timestamp_us);
+        log.ingest(t, f.timestamp_us, &f.message);
+    }
+    log.bad_frames = reader.bad_frames();
+    if let (Some(a), Some(b)) = (log.att.first(), log.att.last()) {
+        // A vehicle clock that does not run: use the tlog's.
+        let vehicle_span = b.t - a.t;
+        let tlog_span = b.us.saturating_sub(a.us) as f64 / 1000.0;
+        if tlog_span > 10_000.0 && vehicle_span < 0.1 * tlog_span {
+            retime_from_tlog(bytes, vehicle, &mut log);
+        }
+    }
+    log.finish();
+    log
+}
+
+/// Collect again with every message timed by the tlog alone.
+fn retime_from_tlog(bytes: &[u8], vehicle: Option<(u32, u8)>, log: &mut Log) {
+    let mut fresh = Log {
+        frames: log.frames,
+        bad_frames: log.bad_frames,
+        ..Log::default()
+    };
+    let Some(first) = read_tlog(bytes).next().map(|f| f.timestamp_us) else {
+        return;
+    };
+    for f in read_tlog(bytes) {
+        let t = f.timestamp_us.saturating_sub(first) as f64 / 1000.0;
+        let from_vehicle = vehicle == Some((f.header.system_id, f.header.component_id));
+        if let MavMessage::STATUSTEXT(s) = &f.message {
+            if let Some(kind) = s.text.to_str().ok().and_then(marker) {
+                fresh.markers.push(Marker { t, kind });
+            }
+            continue;
+        }
+        if !from_vehicle {
+            continue;
+        }
+        fresh.ingest(t, f.timestamp_us, &f.message);
+    }
+    *log = fresh;
+}
+
+/// A run of ATTITUDE samples at one steady heading.
+#[derive(Debug, Clone, Copy)]
+struct Plateau {
+    /// First and last attitude index (inclusive).
+    i0: usize,
+    i1: usize,
+    /// Times of those samples, ms.
+    t0: f64,
+    t1: f64,
+    /// Circular mean heading, degrees [0, 360).
+    heading: f64,
+}
+
+impl Plateau {
+    fn duration_ms(&self) -> f64 {
+        self.t1 - self.t0
+    }
+}
+
+fn circular_mean_deg(s: f64, c: f64) -> f64 {
+    s.atan2(c).to_degrees().rem_euclid(360.0)
+}
+
+fn plateaus(att: &[Att]) -> Vec<Plateau> {
+    struct Run {
+        i0: usize,
+        s: f64,
+        c: f64,
+    }
+    let close = |run: &Run, i1: usize, out: &mut Vec<Plateau>| {
+        let p = Plateau {
+            i0: run.i0,
+            i1,
+            t0: att[run.i0].t,
+            t1: att[i1].t,
+            heading: circular_mean_deg(run.s, run.c),
+        };
+        if p.duration_ms() >= MIN_PLATEAU_S * 1000.0 {
+            out.push(p);
+        }
+    };
+    let mut raw = Vec::new();
+    let mut run: Option<Run> = None;
+    for (i, a) in att.iter().enumerate() {
+        let steady = a.yaw_rate.abs() <= MAX_YAW_RATE_DPS;
+        let y = a.yaw.to_radians();
+        if let Some(r) = &mut run {
+            let mean = circular_mean_deg(r.s, r.c);
+            let gap = i.checked_sub(1).map_or(0.0, |p| a.t - att[p].t);
+            if steady && wrap_180(a.yaw - mean).abs() <= HEADING_TOL_DEG && gap <= MAX_ATTITUDE_GAP_S * 1000.0
+            {
+                r.s += y.sin();
+                r.c += y.cos();
+                continue;
+            }
+            close(r, i - 1, &mut raw);
+            run = None;
+        }
+        if steady {
+            run = Some(Run {
+                i0: i,
+                s: y.sin(),
+                c: y.cos(),
+            });
+        }
+    }
+    if let Some(r) = &run {
+        close(r, att.len() - 1, &mut raw);
+    }
+    // Merge neighbours a wobble split.
+    let mut out: Vec<Plateau> = Vec::with_capacity(raw.len());
+    for p in raw {
+        if let Some(last) = out.last_mut() {
+            if p.t0 - last.t1 <= MERGE_GAP_S * 1000.0
+                && wrap_180(p.heading - last.heading).abs() <= 2.0 * HEADING_TOL_DEG
+            {
+                let (s, c) = att[last.i0..=p.i1].iter().fold((0.0, 0.0), |(s, c), a| {
+                    (s + a.yaw.to_radians().sin(), c + a.yaw.to_radians().cos())
+                });
+                last.i1 = p.i1;
+                last.t1 = p.t1;
+                last.heading = circular_mean_deg(s, c);
+                continue;
+            }
+        }
+        out.push(p);
+    }
+    out
+}
+
+/// Tolerance on one step of a turn of `step_deg`.
+fn step_tol(step_deg: f64) -> f64 {
+    (0.25 * step_deg.abs()).max(3.0)
+}
+
+fn increment(a: &Plateau, b: &Plateau) -> f64 {
+    wrap_180(b.heading - a.heading)
+}
+
+/// Do these plateaus step round a full circle in `n` equal steps?
+fn full_circle(ps: &[Plateau], n: usize) -> Result<(), String> {
+    if ps.len() != n {
+        return Err(format!("{} heading plateaus, not {n}", ps.len()));
+    }
+    let step = 360.0 / n as f64;
+    let incs: Vec<f64> = ps.windows(2).map(|w| increment(&w[0], &w[1])).collect();
+    let sign = incs.first().map_or(1.0, |d| d.signum());
+    for (k, d) in incs.iter().enumerate() {
+        if (d * sign - step).abs() > step_tol(step) {
+            return Err(format!(
+                "step {} turns {d:.1} deg, not {}{step:.1}",
+                k + 2,
+                if sign < 0.0 { "-" } else { "" }
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// A turn: its plateaus and their averaging windows (ms).
+#[derive(Debug, Clone)]
+struct Turn {
+    plateaus: Vec<Plateau>,
+    /// Per plateau, the averaging window [from, to].
+    windows: Vec<(f64, f64)>,
+    started: f64,
+    ended: f64,
+    planned: usize,
+    status: PointStatus,
+}
+
+fn median(mut v: Vec<f64>) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let m = v.len() / 2;
+    Some(if v.len() % 2 == 1 {
+        v[m]
+    } else {
+        0.5 * (v[m - 1] + v[m])
+    })
+}
+
+/// Windows for an unmarked turn: the outer plateaus cut to the median
+/// length of the others, then the settling dropped.
+fn unmarked_windows(ps: &[Plateau]) -> Vec<(f64, f64)> {
+    let inner: Vec<f64> = ps
+        .iter()
+        .skip(1)
+        .take(ps.len().saturating_sub(2))
+        .map(Plateau::duration_ms)
+        .collect();
+    let typical = median(inner).unwrap_or(f64::INFINITY);
+    let last = ps.len().saturating_sub(1);
+    ps.iter()
+        .enumerate()
+        .map(|(k, p)| {
+            let (mut a, mut b) = (p.t0, p.t1);
+            if k == 0 {
+                a = a.max(b - typical);
+            }
+            if k == last {
+                b = b.min(a + typical);
+            }
+            (a + SETTLE_S * 1000.0, b)
+        })
+        .collect()
+}
+
+fn distance_m(a: (f64, f64), b: (f64, f64)) -> f64 {
+    // Equirectangular: exact enough over metres.
+    let r = 6_371_000.0;
+    let dlat = (b.0 - a.0).to_radians();
+    let dlon = (b.1 - a.1).to_radians() * ((a.0 + b.0) * 0.5).to_radians().cos();
+    r * dlat.hypot(dlon)
+}
+
+/// Samples of a time-sorted slice inside [a, b].
+fn within<T>(v: &[T], t: impl Fn(&T) -> f64, a: f64, b: f64) -> &[T] {
+    let lo = v.partition_point(|x| t(x) < a);
+    let hi = v.partition_point(|x| t(x) <= b);
+    &v[lo..hi.max(lo)]
+}
+
+/// The position where a turn starts (the first at or after `t`, else the last before).
+fn anchor(log: &Log, t: f64) -> Option<&Pos> {
+    let i = log.pos.partition_point(|p| p.t < t);
+    log.pos
+        .get(i)
+        .or_else(|| i.checked_sub(1).and_then(|j| log.pos.get(j)))
+}
+
+/// Does the vehicle stay near where the turn started?
+fn held_position(log: &Log, started: f64, ended: f64) -> bool {
+    let Some(a) = anchor(log, started) else {
+        // No positions at all: nothing to check against.
+        return true;
+    };
+    within(&log.pos, |p| p.t, started, ended)
+        .iter()
+        .all(|p| distance_m((a.lat, a.lon), (p.lat, p.lon)) <= MAX_DRIFT_M)
+}
+
+/// Turns found by headings alone.
+fn unmarked_turns(log: &Log, ps: &[Plateau]) -> Vec<Turn> {
+    let mut turns = Vec::new();
+    let min_step = 360.0 / *STEPS_RANGE.end() as f64;
+    let max_step = 360.0 / *STEPS_RANGE.start() as f64;
+    let mut i = 0;
+    while i + 1 < ps.len() {
+        let d1 = increment(&ps[i], &ps[i + 1]);
+        let gap_ok = |a: &Plateau, b: &Plateau| b.t0 - a.t1 <= MAX_TRANSITION_S * 1000.0;
+        if d1.abs() < min_step - 3.0
+            || d1.abs() > max_step + step_tol(max_step)
+            || !gap_ok(&ps[i], &ps[i + 1])
+        {
+            i += 1;
+            continue;
+        }
+        let mut j = i + 1;
+        while j + 1 < ps.len() {
+            let d = increment(&ps[j], &ps[j + 1]);
+            if d.signum() != d1.signum() || (d - d1).abs() > step_tol(d1) || !gap_ok(&ps[j], &ps[j + 1]) {
+                break;
+            }
+            j += 1;
+        }
+        let run = &ps[i..=j];
+        let incs: Vec<f64> = run.windows(2).map(|w| increment(&w[0], &w[1]).abs()).collect();
+        let mean_inc = incs.iter().sum::<f64>() / incs.len() as f64;
+        let n = (360.0 / mean_inc).round() as usize;
+        if !STEPS_RANGE.contains(&n) || run.len() < n {
+            i += 1;
+            continue;
+        }
+        // Whole turns in the run; the offset whose turns start nearest north.
+        let whole = run.len() / n;
+        let spare = run.len() - whole * n;
+        let offset = (0..=spare)
+            .min_by(|&a, &b| {
+                let north = |o: usize| -> f64 {
+                    (0..whole)
+                        .map(|k| wrap_180(run[o + k * n].heading).abs())
+                        .sum::<f64>()
+                };
+                north(a).total_cmp(&north(b))
+            })
+            .unwrap_or(0);
+        let mut found = false;
+        for k in 0..whole {
+            let slice = &run[offset + k * n..offset + (k + 1) * n];
+            if full_circle(slice, n).is_err() {
+                continue;
+            }
+            let windows = unmarked_windows(slice);
+            let (started, ended) = (
+                slice[0].t0.max(windows[0].0 - SETTLE_S * 1000.0),
+                windows[n - 1].1,
+            );
+            if !held_position(log, started, ended) {
+                continue;
+            }
+            found = true;
+            turns.push(Turn {
+                plateaus: slice.to_vec(),
+                windows,
+                started,
+                ended,
+                planned: n,
+                status: PointStatus::Complete,
+            });
+        }
+        i = if found { i + offset + whole * n } else { i + 1 };
+    }
+    turns
+}
+
+/// How a marked turn ended.
+enum End {
+    /// "WIND ...".
+    Wind,
+    /// "windhover: aborted: reason".
+    Aborted(String),
+    /// No end marker; why.
+    Missing(&'static str),
+}
+
+/// Turns the daemon's markers delimit.
+fn marked_turns(log: &Log, ps: &[Plateau]) -> Vec<Turn> {
+    let mut turns = Vec::new();
+    let log_end = log.att.last().map_or(0.0, |a| a.t);
+    for (k, m) in log.markers.iter().enumerate() {
+        let MarkerKind::TurnStart(n) = m.kind else {
+            continue;
+        };
+        let start = m.t;
+        // The next marker ends the turn; MarkerKind::TurnStart(_) there means no end marker came.
+        let (end, outcome) = match log.markers.get(k + 1) {
+            Some(Marker {
+                t,
+                kind: MarkerKind::Wind,
+            }) => (*t, End::Wind),
+            Some(Marker {
+                t,
+                kind: MarkerKind::Aborted(r),
+            }) => (*t, End::Aborted(r.clone())),
+            Some(Marker {
+                t,
+                kind: MarkerKind::TurnStart(_),
+            }) => (*t, End::Missing("no end marker before the next turn")),
+            None => (log_end, End::Missing("the log ends before the turn's end marker")),
+        };
+        let inside: Vec<Plateau> = ps
+            .iter()
+            .filter_map(|p| {
+                let (a, b) = (p.t0.max(start), p.t1.min(end));
+                (b - a >= MIN_PLATEAU_S * 1000.0).then_some(Plateau { t0: a, t1: b, ..*p })
+            })
+            .collect();
+        let windows: Vec<(f64, f64)> = inside.iter().map(|p| (p.t0 + SETTLE_S * 1000.0, p.t1)).collect();
+        let check = full_circle(&inside, n);
+        let status = match (outcome, check) {
+            // No WIND text also when the estimate failed; evaluate says so then.
+            (End::Wind | End::Missing(_), Ok(())) => PointStatus::Complete,
+            (End::Wind, Err(why)) => {
+                PointStatus::Aborted(format!("replay: markers say {n} steps, but {why}"))
+            }
+            (End::Missing(why), Err(_)) => PointStatus::Aborted(why.to_string()),
+            (End::Aborted(reason), _) => PointStatus::Aborted(reason),
+        };
+        turns.push(Turn {
+            ended: windows.last().map_or(end, |w| w.1.max(w.0)),
+            plateaus: inside,
+            windows,
+            started: start,
+            planned: n,
+            status,
+        });
+    }
+    turns
+}
+
+/// The averages of one window; (step, mean height above take-off).
+fn collect_step(
+    log: &Log,
+    p: &Plateau,
+    (a, b): (f64, f64),
+    motors: usize,
+    anchor: Option<(f64, f64)>,
+) -> (CollectedStep, Option<f64>) {
+    let att: Vec<&Att> = log.att[p.i0..=p.i1]
+        .iter()
+        .filter(|x| x.t >= a && x.t <= b)
+        .collect();
+    let k = att.len() as f64;
+    let mean = |sum: f64, n: f64| if n > 0.0 { sum / n } else { f64::NAN };
+    let (s, c) = att.iter().fold((0.0, 0.0), |(s, c), x| {
+        (s + x.yaw.to_radians().sin(), c + x.yaw.to_radians().cos())
+    });
+    let heading = if att.is_empty() {
+        f64::NAN
+    } else {
+        circular_mean_deg(s, c)
+    };
+    let pos = within(&log.pos, |x| x.t, a, b);
+    let np = pos.len() as f64;
+    let some_mean = |f: fn(&Pos) -> f64| (np > 0.0).then(|| pos.iter().map(f).sum::<f64>() / np);
+    let press = within(&log.press, |x| x.t, a, b);
+    let npr = press.len() as f64;
+    let esc = within(&log.esc, |x| x.t, a, b);
+    let mut n_esc = vec![0.0; motors];
+    let mut p_esc = vec![0.0; motors];
+    let mut r_esc = vec![0.0; motors];
+    let mut last_esc: Option<f64> = None;
+    for e in esc.iter().filter(|e| e.index < motors) {
+        n_esc[e.index] += 1.0;
+        p_esc[e.index] += e.power;
+        r_esc[e.index] += e.rpm;
+        last_esc = Some(last_esc.map_or(e.t, |l: f64| l.max(e.t)));
+    }
+    let fresh = last_esc.is_some_and(|l| b - l <= ESC_STALE_S * 1000.0);
+    let per_motor = |sums: &[f64]| -> Vec<f64> {
+        (0..motors)
+            .map(|i| if fresh { mean(sums[i], n_esc[i]) } else { f64::NAN })
+            .collect()
+    };
+    let servo: Vec<&Servo> = within(&log.servo, |x| x.t, a, b)
+        .iter()
+        .filter(|s| s.pwm.len() >= motors)
+        .collect();
+    let ns = servo.len() as f64;
+    let servo_pwm: Vec<f64> = (0..motors)
+        .map(|i| mean(servo.iter().map(|s| s.pwm[i]).sum(), ns))
+        .collect();
+    let max_drift_m = match anchor {
+        Some(an) => pos
+            .iter()
+            .map(|x| distance_m(an, (x.lat, x.lon)))
+            .fold(0.0, f64::max),
+        None => f64::NAN,
+    };
+    let step = CollectedStep {
+        sample: StepSample {
+            t_s: b / 1000.0,
+            heading_deg: heading,
+            roll_deg: mean(att.iter().map(|x| x.roll).sum(), k),
+            pitch_deg: mean(att.iter().map(|x| x.pitch).sum(), k),
+            power: Vec::new(),
+            pressure_pa: (npr > 0.0).then(|| press.iter().map(|x| x.p).sum::<f64>() / npr),
+            temperature_c: (npr > 0.0).then(|| press.iter().map(|x| x.temp).sum::<f64>() / npr),
+            vn_mps: some_mean(|x| x.vn),
+            ve_mps: some_mean(|x| x.ve),
+            alt_m_msl: some_mean(|x| x.alt_msl),
+        },
+        esc_power_w: per_motor(&p_esc),
+        esc_rpm: per_motor(&r_esc),
+        servo_pwm,
+        max_drift_m,
+        attitude_count: att.len() as u32,
+        esc_stale: !fresh,
+    };
+    (step, some_mean(|x| x.alt_rel))
+}
+
+/// The tlog time (us) of the last attitude sample at or before `t`.
+fn tlog_us_at(log: &Log, t: f64) -> u64 {
+    let i = log.att.partition_point(|a| a.t <= t);
+    i.checked_sub(1)
+        .and_then(|j| log.att.get(j))
+        .or(log.att.first())
+        .map_or(0, |a| a.us)
+}
+
+fn evaluate_turn(
+    log: &Log,
+    turn: &Turn,
+    index: usize,
+    airframe: &Airframe,
+    opts: Options,
+) -> (Record, Vec<StepSample>) {
+    let motors = airframe.motors.len();
+    let an = anchor(log, turn.started).map(|p| (p.lat, p.lon));
+    let mut steps = Vec::with_capacity(turn.plateaus.len());
+    let mut rel = Vec::new();
+    for (p, w) in turn.plateaus.iter().zip(&turn.windows) {
+        let (step, alt_rel) = collect_step(log, p, *w, motors, an);
+        steps.push(step);
+        rel.extend(alt_rel);
+    }
+    let msl: Vec<f64> = steps.iter().filter_map(|s| s.sample.alt_m_msl).collect();
+    let mean_or = |v: &[f64], fallback: f64| {
+        if v.is_empty() {
+            fallback
+        } else {
+            v.iter().sum::<f64>() / v.len() as f64
+        }
+    };
+    let near = anchor(log, turn.started);
+    let rejected = within(&log.rejected, |t| *t, turn.started, turn.ended).len();
+    let point = PointData {
+        status: turn.status.clone(),
+        steps,
+        steps_planned: turn.planned,
+        started_ms: turn.started.max(0.0).round() as u64,
+        ended_ms: turn.ended.max(0.0).round() as u64,
+        lat_deg: an.map_or(f64::NAN, |a| a.0),
+        lon_deg: an.map_or(f64::NAN, |a| a.1),
+        alt_msl_m: mean_or(&msl, near.map_or(f64::NAN, |p| p.alt_msl)),
+        alt_rel_m: mean_or(&rel, near.map_or(f64::NAN, |p| p.alt_rel)),
+        index,
+        rejected_messages: u32::try_from(rejected).unwrap_or(u32::MAX),
+    };
+    let us = tlog_us_at(log, turn.ended);
+    let secs = i64::try_from(us / 1_000_000).unwrap_or(i64::MAX);
+    // Always < 1000.
+    let millis = ((us % 1_000_000) / 1000) as u32;
+    point::evaluate(airframe, &point, opts, rfc3339(secs, millis))
+}
+
+/// Find the turns in a tlog and estimate each (see the module docs).
+pub fn replay(bytes: &[u8], airframe: &Airframe, opts: Options) -> Result<Replay, ReplayError> {
+    let log = collect(bytes);
+    if log.frames == 0 {
+        return Err(ReplayError::NoFrames {
+            bytes: bytes.len(),
+            bad_frames: log.bad_frames,
+        });
+    }
+    if log.att.is_empty() {
+        return Err(ReplayError::NoAttitude { frames: log.frames });
+    }
+    let ps = plateaus(&log.att);
+    let marked = log
+        .markers
+        .iter()
+        .any(|m| matches!(m.kind, MarkerKind::TurnStart(_)));
+    let turns = if marked {
+        marked_turns(&log, &ps)
+    } else {
+        unmarked_turns(&log, &ps)
+    };
+    if turns.is_empty() {
+        return Err(ReplayError::NoTurns {
+            frames: log.frames,
+            bad_frames: log.bad_frames,
+            plateaus: ps.len(),
+        });
+    }
+    let mut records = Vec::with_capacity(turns.len());
+    let mut samples = Vec::with_capacity(turns.len());
+    for (index, turn) in turns.iter().enumerate() {
+        let (record, s) = evaluate_turn(&log, turn, index, airframe, opts);
+        records.push(record);
+        samples.push(s);
+    }
+    Ok(Replay {
+        records,
+        samples,
+        frames: log.frames,
+        bad_frames: log.bad_frames,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn markers_are_recognised() {
+        assert_eq!(
+            marker("windhover: turn of 16 steps"),
+            Some(MarkerKind::TurnStart(16))
+        );
+        assert_eq!(
+            marker("WIND 6.1 m/s from 240 deg (+-0.2, +-3)"),
+            Some(MarkerKind::Wind)
+        );
+        assert_eq!(
+            marker("windhover: aborted: tilt 31 deg > max_tilt_deg"),
+            Some(MarkerKind::Aborted("tilt 31 deg > max_tilt_deg".into()))
+        );
+        assert_eq!(marker("windhover: step 4/16 done"), None);
+        assert_eq!(marker("PreArm: GPS"), None);
+    }
+
+    #[test]
+    fn garbage_is_counted_not_fatal() {
+        let mut r = read_tlog(&[0xFD; 100]);
+        assert!(r.next().is_none());
+        assert_eq!(r.bad_frames(), 1);
+        assert!(read_tlog(&[]).next().is_none());
+    }
+}
