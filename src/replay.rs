@@ -18,8 +18,9 @@
 //! 1. **Heading plateaus** from ATTITUDE: a run of samples whose heading
 //!    stays within [`HEADING_TOL_DEG`] of the run's circular mean and whose
 //!    yaw rate stays below [`MAX_YAW_RATE_DPS`], lasting at least
-//!    [`MIN_PLATEAU_S`]. Neighbouring plateaus split by a brief wobble are
-//!    merged.
+//!    [`MIN_PLATEAU_S`]; samples that do not fit for less than 0.5 s
+//!    (noise) do not end it, and neighbouring plateaus split by a longer
+//!    wobble are merged.
 //! 2. **Turns**: a run of plateaus whose headings advance by roughly equal
 //!    steps of 360/N deg (N in 4..=36, either direction; each step within
 //!    max(3 deg, a quarter of a step) of 360/N), each following the last
@@ -49,8 +50,9 @@
 //! present, only marked turns are reported.
 //!
 //! Time is the vehicle's own `time_boot_ms` (via
-//! [`telemetry::vehicle_time_ms`]); messages that carry no time get the last
-//! vehicle time plus the tlog time since. A vehicle clock that jumps back
+//! [`telemetry::vehicle_time_ms`]) as ATTITUDE carries it; every other
+//! message gets the last ATTITUDE time plus the tlog time since (at most
+//! 1 s), so one time base rules even where message types disagree. A vehicle clock that jumps back
 //! (a reboot, or two logs joined) continues the time line instead of
 //! rewinding it. A log whose vehicle clock does not run (zero) falls back to
 //! the tlog timestamps. A record's `time_utc` is the tlog timestamp of the
@@ -90,6 +92,8 @@ pub const MAX_DRIFT_M: f64 = 10.0;
 pub const STEPS_RANGE: std::ops::RangeInclusive<usize> = 4..=36;
 /// ESC data older than this at a window's end counts as stale (as the daemon), s.
 const ESC_STALE_S: f64 = 1.0;
+/// Samples off the plateau's heading (noise) for up to this long do not end it, s.
+const OUTLIER_S: f64 = 0.5;
 /// A gap in ATTITUDE longer than this ends a plateau, s.
 const MAX_ATTITUDE_GAP_S: f64 = 1.0;
 /// Plateaus this close in time and heading are one (a wobble split them).
@@ -546,7 +550,14 @@ fn collect(bytes: &[u8]) -> Log {
         if !from_vehicle {
             continue;
         }
-        let t = clock.observe(telemetry::vehicle_time_ms(&f.message), f.timestamp_us);
+        // One clock for everything: ATTITUDE's (the series the turns are
+        // found in); a second message type on another time base would
+        // otherwise look like a reboot at every sample.
+        let vehicle_ms = match f.message {
+            MavMessage::ATTITUDE(_) => telemetry::vehicle_time_ms(&f.message),
+            _ => None,
+        };
+        let t = clock.observe(vehicle_ms, f.timestamp_us);
         log.ingest(t, f.timestamp_us, &f.message);
     }
     log.bad_frames = reader.bad_frames();
@@ -615,15 +626,17 @@ fn circular_mean_deg(s: f64, c: f64) -> f64 {
 fn plateaus(att: &[Att]) -> Vec<Plateau> {
     struct Run {
         i0: usize,
+        /// The last sample that fitted.
+        last_in: usize,
         s: f64,
         c: f64,
     }
-    let close = |run: &Run, i1: usize, out: &mut Vec<Plateau>| {
+    let close = |run: &Run, out: &mut Vec<Plateau>| {
         let p = Plateau {
             i0: run.i0,
-            i1,
+            i1: run.last_in,
             t0: att[run.i0].t,
-            t1: att[i1].t,
+            t1: att[run.last_in].t,
             heading: circular_mean_deg(run.s, run.c),
         };
         if p.duration_ms() >= MIN_PLATEAU_S * 1000.0 {
@@ -636,27 +649,34 @@ fn plateaus(att: &[Att]) -> Vec<Plateau> {
         let steady = a.yaw_rate.abs() <= MAX_YAW_RATE_DPS;
         let y = a.yaw.to_radians();
         if let Some(r) = &mut run {
-            let mean = circular_mean_deg(r.s, r.c);
             let gap = i.checked_sub(1).map_or(0.0, |p| a.t - att[p].t);
-            if steady && wrap_180(a.yaw - mean).abs() <= HEADING_TOL_DEG && gap <= MAX_ATTITUDE_GAP_S * 1000.0
-            {
-                r.s += y.sin();
-                r.c += y.cos();
-                continue;
+            let fits = steady && wrap_180(a.yaw - circular_mean_deg(r.s, r.c)).abs() <= HEADING_TOL_DEG;
+            if gap <= MAX_ATTITUDE_GAP_S * 1000.0 {
+                if fits {
+                    r.s += y.sin();
+                    r.c += y.cos();
+                    r.last_in = i;
+                    continue;
+                }
+                if a.t - att[r.last_in].t <= OUTLIER_S * 1000.0 {
+                    // A noisy sample (or a short run of them) does not end it.
+                    continue;
+                }
             }
-            close(r, i - 1, &mut raw);
+            close(r, &mut raw);
             run = None;
         }
         if steady {
             run = Some(Run {
                 i0: i,
+                last_in: i,
                 s: y.sin(),
                 c: y.cos(),
             });
         }
     }
     if let Some(r) = &run {
-        close(r, att.len() - 1, &mut raw);
+        close(r, &mut raw);
     }
     // Merge neighbours a wobble split.
     let mut out: Vec<Plateau> = Vec::with_capacity(raw.len());

@@ -380,3 +380,129 @@ fn px4_sixteen_steps_from_another_heading() {
         assert_close(got, want, label);
     }
 }
+
+#[test]
+fn a_vehicle_clock_that_does_not_run_falls_back_to_the_tlog_clock() {
+    let bytes = without_daemon(&std::fs::read(fixture()).unwrap());
+    let mut zeroed = Vec::new();
+    for mut f in read_tlog(&bytes) {
+        match &mut f.message {
+            MavMessage::ATTITUDE(m) => m.time_boot_ms = 0,
+            MavMessage::GLOBAL_POSITION_INT(m) => m.time_boot_ms = 0,
+            MavMessage::SCALED_PRESSURE(m) => m.time_boot_ms = 0,
+            _ => {}
+        }
+        push_frame(&mut zeroed, f.timestamp_us, f.header, &f.message);
+    }
+    let out = run_replay(&zeroed).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(out.records.len(), 1);
+    assert_eq!(out.records[0].steps.len(), 4);
+    assert_close(&out.records[0], &expected(), "tlog clock");
+}
+
+#[test]
+fn many_joined_logs_give_one_record_each() {
+    let one = std::fs::read(fixture()).unwrap();
+    let many: Vec<u8> = std::iter::repeat_n(one.as_slice(), 20)
+        .flatten()
+        .copied()
+        .collect();
+    let t = std::time::Instant::now();
+    let out = run_replay(&many).unwrap_or_else(|e| panic!("{e}"));
+    eprintln!("{} bytes in {:?}", many.len(), t.elapsed());
+    assert_eq!(out.records.len(), 20);
+    assert!(out.records.iter().all(|r| r.status == "ok"));
+    assert!(out
+        .records
+        .windows(2)
+        .all(|w| w[0].vehicle_time_s < w[1].vehicle_time_s));
+}
+
+/// A turn flown without the daemon: a GCS logging at ArduPilot's default
+/// stream rates (ATTITUDE 4 Hz, no ESC telemetry) while someone yaws the
+/// vehicle counter-clockwise in 8 steps of 45 deg with CONDITION_YAW.
+fn record_manual_ccw_turn() -> (Vec<u8>, Sim) {
+    use mavlink::dialects::ardupilotmega::{MavCmd, COMMAND_LONG_DATA};
+    let mut sim = Sim::new(Scenario::default()).unwrap();
+    let gcs = MavHeader {
+        system_id: 255,
+        component_id: 190,
+        sequence: 0,
+    };
+    let mut tlog = Vec::new();
+    let headings: Vec<f64> = (0..8).map(|k| (360.0 - 45.0 * f64::from(k)) % 360.0).collect();
+    let (first_s, dwell_s) = (10.0, 7.0);
+    let mut next = 0;
+    while sim.time_s() < first_s + dwell_s * 8.0 + 5.0 {
+        sim.step(0.01);
+        let t = sim.time_s();
+        let us = EPOCH_US + (t * 1e6).round() as u64;
+        while let Some((h, m)) = sim.poll_outgoing() {
+            push_frame(&mut tlog, us, h, &m);
+        }
+        if next < headings.len() && t >= first_s + dwell_s * next as f64 {
+            let cmd = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+                target_system: 1,
+                target_component: 1,
+                command: MavCmd::MAV_CMD_CONDITION_YAW,
+                param1: headings[next] as f32,
+                param2: 30.0,
+                param3: if next == 0 { 0.0 } else { -1.0 },
+                param4: 0.0,
+                ..Default::default()
+            });
+            push_frame(&mut tlog, us, gcs, &cmd);
+            sim.handle_message(gcs, cmd);
+            next += 1;
+        }
+    }
+    (tlog, sim)
+}
+
+#[test]
+fn a_hand_flown_counter_clockwise_turn_at_default_rates() {
+    let (tlog, _sim) = record_manual_ccw_turn();
+    let out = run_replay(&tlog).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(out.records.len(), 1, "{:#?}", out.records);
+    let r = &out.records[0];
+    eprintln!("{}", serde_json::to_string_pretty(r).unwrap());
+    assert_eq!(r.status, "ok");
+    assert_eq!(r.steps.len(), 8);
+    let headings: Vec<f64> = out.samples[0].iter().map(|s| s.heading_deg).collect();
+    for (k, h) in headings.iter().enumerate() {
+        let want = (360.0 - 45.0 * k as f64) % 360.0;
+        assert!(
+            angle_diff(*h, want).abs() < 3.0,
+            "step {k}: heading {h:.1}, want {want}"
+        );
+    }
+    // The simulator's default wind, 6 m/s from 240, with turbulence.
+    let (speed, from) = (r.speed_mps.unwrap(), r.from_deg.unwrap());
+    assert!((speed - 6.0).abs() < 1.0, "speed {speed:.2}");
+    assert!(angle_diff(from, 240.0).abs() < 12.0, "from {from:.1}");
+}
+
+#[test]
+fn rough_air_sixteen_steps() {
+    let scenario = Scenario::from_toml_str(
+        "[wind]\nspeed_mps = 9.0\nfrom_deg = 300.0\nturbulence_sd_mps = 1.2\n[sensors]\nattitude_noise_deg = 1.0\n",
+        "rough.toml",
+    )
+    .unwrap();
+    let rec = record(&base_config(16), scenario, RunMode::MeasureOnce, 400.0, |c, n| {
+        c.is_finished() && n > 0
+    });
+    let (want, _) = &rec.records[0];
+    assert_eq!(want.status, "ok");
+    for (label, bytes) in [
+        ("rough markers", rec.tlog.clone()),
+        ("rough headings", without_daemon(&rec.tlog)),
+    ] {
+        let out = run_replay(&bytes).unwrap_or_else(|e| panic!("{label}: {e}"));
+        assert_eq!(out.records.len(), 1, "{label}: {:#?}", out.records);
+        let got = &out.records[0];
+        assert_eq!(got.status, "ok", "{label}");
+        assert_eq!(got.steps.len(), 16, "{label}");
+        assert_close(got, want, label);
+    }
+}
