@@ -52,11 +52,20 @@
 //! Time is the vehicle's own `time_boot_ms` (via
 //! [`telemetry::vehicle_time_ms`]) as ATTITUDE carries it; every other
 //! message gets the last ATTITUDE time plus the tlog time since (at most
-//! 1 s), so one time base rules even where message types disagree. A vehicle clock that jumps back
-//! (a reboot, or two logs joined) continues the time line instead of
-//! rewinding it. A log whose vehicle clock does not run (zero) falls back to
-//! the tlog timestamps. A record's `time_utc` is the tlog timestamp of the
-//! turn's end.
+//! 1 s), so one time base rules even where message types disagree. A
+//! vehicle clock that jumps back (a reboot, or two logs joined) continues
+//! the time line instead of rewinding it. A log whose vehicle clock does not
+//! run (zero) falls back to the tlog timestamps.
+//!
+//! # The records
+//!
+//! Each turn becomes a [`PointData`] (lat/lon where the turn started,
+//! altitudes averaged over the steps' windows) evaluated by
+//! [`point::evaluate`], exactly as the daemon evaluates its points: the
+//! same power-signal choice, estimator and record. `time_utc` is the tlog
+//! timestamp of the turn's end; `vehicle_time_s` and `duration_s` are on
+//! the time line above; `point_index` counts the turns in the log from 0;
+//! `samples_file` is left for the caller to fill.
 //!
 //! Only the vehicle's messages count: the system and component of the first
 //! ArduPilot or PX4 vehicle HEARTBEAT (or, with none, of the first
