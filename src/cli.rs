@@ -125,6 +125,34 @@ enum Command {
         /// Turn samples CSVs (the `estimate` format).
         turns: Vec<PathBuf>,
     },
+    /// Find the hover-and-turn segments in a telemetry log (.tlog) and estimate each; JSON lines.
+    Replay {
+        /// Airframe TOML.
+        #[arg(long)]
+        airframe: PathBuf,
+        /// Also write each turn's step samples here (the `estimate` CSV format).
+        #[arg(long)]
+        samples_dir: Option<PathBuf>,
+        /// Override the airframe's speed model.
+        #[arg(long, value_enum)]
+        speed_model: Option<SpeedArg>,
+        /// Override the airframe's direction method.
+        #[arg(long, value_enum)]
+        direction: Option<DirectionArg>,
+        /// The log.
+        tlog: PathBuf,
+    },
+    /// The vertical profile as a picture (SVG), or the results as CSV for spreadsheets.
+    Report {
+        /// Results file (JSON lines).
+        results: PathBuf,
+        /// Output file (SVG; CSV with --csv); default stdout.
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+        /// Write CSV instead of SVG.
+        #[arg(long)]
+        csv: bool,
+    },
     /// Check a daemon config (and the airframe it names) without flying.
     CheckConfig {
         /// Daemon config TOML (or an airframe TOML with --airframe).
@@ -189,6 +217,58 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             harmonics,
             turns,
         } => calibrate(&airframe, &reference, harmonics, &turns),
+        Command::Replay {
+            airframe,
+            samples_dir,
+            speed_model,
+            direction,
+            tlog,
+        } => {
+            let af = Airframe::load(&airframe)?;
+            let opts = options(&af, speed_model, direction);
+            let bytes = std::fs::read(&tlog).with_context(|| format!("reading {}", tlog.display()))?;
+            let mut out =
+                windhover::replay::replay(&bytes, &af, opts).with_context(|| tlog.display().to_string())?;
+            if out.bad_frames > 0 {
+                tracing::warn!("{}: {} damaged stretches skipped", tlog.display(), out.bad_frames);
+            }
+            if let Some(dir) = &samples_dir {
+                std::fs::create_dir_all(dir).with_context(|| dir.display().to_string())?;
+            }
+            let stem = tlog
+                .file_stem()
+                .and_then(|s| s.to_str())
+                .unwrap_or("turn")
+                .to_string();
+            for (i, (rec, samples)) in out.records.iter_mut().zip(&out.samples).enumerate() {
+                if let Some(dir) = &samples_dir {
+                    let p = dir.join(format!("{stem}-turn{i}.csv"));
+                    std::fs::write(&p, samples::to_csv(samples)).with_context(|| p.display().to_string())?;
+                    rec.samples_file = Some(p.display().to_string());
+                }
+                println!("{}", serde_json::to_string(rec)?);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Report { results, output, csv } => {
+            let text = std::fs::read_to_string(&results)
+                .with_context(|| format!("reading {}", results.display()))?;
+            let (records, bad) = windhover::results::read_records(&text);
+            if bad > 0 {
+                tracing::warn!("{}: {bad} unreadable line(s) skipped", results.display());
+            }
+            let body = if csv {
+                windhover::report::to_csv(&records)
+            } else {
+                let samples = windhover::report::load_samples(&results, &records);
+                windhover::report::render_svg_with_samples(&records, &samples)?
+            };
+            match output {
+                Some(p) => std::fs::write(&p, body).with_context(|| p.display().to_string())?,
+                None => print!("{body}"),
+            }
+            Ok(ExitCode::SUCCESS)
+        }
         Command::CheckConfig { file, airframe } => {
             if airframe {
                 let a = Airframe::load(&file)?;
@@ -224,20 +304,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                 std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
             let steps = samples::parse_csv(&text, airframe.motors.len())
                 .with_context(|| format!("{}", path.display()))?;
-            let mut opts = Options::from_airframe(&airframe);
-            if let Some(s) = speed_model {
-                opts.speed_model = match s {
-                    SpeedArg::Paper => SpeedModel::Paper,
-                    SpeedArg::Drag => SpeedModel::Drag,
-                };
-            }
-            if let Some(d) = direction {
-                opts.direction_method = match d {
-                    DirectionArg::Table => DirectionMethod::Table,
-                    DirectionArg::PowerVector => DirectionMethod::PowerVector,
-                    DirectionArg::Tilt => DirectionMethod::Tilt,
-                };
-            }
+            let opts = options(&airframe, speed_model, direction);
             let est = estimator::estimate(&airframe, &steps, opts)
                 .with_context(|| format!("{}", path.display()))?;
             println!("{}", serde_json::to_string_pretty(&est)?);
@@ -316,4 +383,23 @@ fn calibrate(
     println!("# calibrated by `windhover calibrate` from {} turns", set.len());
     print!("{out}");
     Ok(ExitCode::SUCCESS)
+}
+
+/// The airframe's estimator options with the command line's overrides.
+fn options(af: &Airframe, speed: Option<SpeedArg>, direction: Option<DirectionArg>) -> Options {
+    let mut opts = Options::from_airframe(af);
+    if let Some(s) = speed {
+        opts.speed_model = match s {
+            SpeedArg::Paper => SpeedModel::Paper,
+            SpeedArg::Drag => SpeedModel::Drag,
+        };
+    }
+    if let Some(d) = direction {
+        opts.direction_method = match d {
+            DirectionArg::Table => DirectionMethod::Table,
+            DirectionArg::PowerVector => DirectionMethod::PowerVector,
+            DirectionArg::Tilt => DirectionMethod::Tilt,
+        };
+    }
+    opts
 }

@@ -648,3 +648,23 @@ impl Shell {
         Ok(self.records)
     }
 }
+
+/// Feed raw link bytes to a core, parsed exactly as the connection's reader
+/// parses them (MAVLink 1 and 2, resynchronising after garbage). Returns
+/// (messages handled, frames rejected). Used by the fuzz target and the
+/// robustness tests; the daemon itself reads through `mavlink::connect_async`.
+pub fn feed_bytes(core: &mut Core, link_now: Duration, bytes: &[u8]) -> (usize, usize) {
+    let mut reader = mavlink::MavlinkReader::new(bytes);
+    let (mut ok, mut bad) = (0, 0);
+    loop {
+        match reader.read_any_message::<MavMessage>() {
+            Ok((h, m)) => {
+                ok += 1;
+                core.handle_message(link_now, h, m);
+            }
+            Err(mavlink::error::MessageReadError::Io(_)) => break,
+            Err(_) => bad += 1,
+        }
+    }
+    (ok, bad)
+}

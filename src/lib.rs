@@ -13,6 +13,8 @@ pub mod estimator;
 pub mod manoeuvre;
 pub mod outbound;
 pub mod point;
+pub mod replay;
+pub mod report;
 pub mod results;
 pub mod samples;
 pub mod signing;
