@@ -499,7 +499,6 @@ pub async fn run(
         },
         sequence: 0,
     };
-    tokio::pin!(shutdown);
     let mut tlog = match &cfg.output.tlog {
         Some(p) => match crate::tlog::TlogWriter::create(p).await {
             Ok(t) => Some(t),
@@ -510,6 +509,22 @@ pub async fn run(
         },
         None => None,
     };
+    let result = drive(cfg, mode, shutdown, &mut shell, tlog.as_mut()).await;
+    if let Some(t) = tlog.as_mut() {
+        t.flush().await;
+    }
+    result
+}
+
+/// The connect / read / tick loop of [`run`].
+async fn drive(
+    cfg: &DaemonConfig,
+    mode: RunMode,
+    shutdown: impl Future<Output = ()>,
+    shell: &mut Shell,
+    mut tlog: Option<&mut crate::tlog::TlogWriter>,
+) -> Result<Vec<Record>, DaemonError> {
+    tokio::pin!(shutdown);
     'reconnect: loop {
         let mut link = tokio::select! {
             _ = &mut shutdown => return shell.finish(true),
@@ -630,7 +645,7 @@ impl Shell {
         }
     }
 
-    fn finish(mut self, interrupted: bool) -> Result<Vec<Record>, DaemonError> {
+    fn finish(&mut self, interrupted: bool) -> Result<Vec<Record>, DaemonError> {
         self.store();
         if self.core.mode == RunMode::MeasureOnce {
             match self.records.last() {
@@ -645,7 +660,7 @@ impl Shell {
                 Some(_) => {}
             }
         }
-        Ok(self.records)
+        Ok(std::mem::take(&mut self.records))
     }
 }
 

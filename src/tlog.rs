@@ -31,6 +31,13 @@ impl TlogWriter {
         })
     }
 
+    /// Push buffered frames to the file (at shutdown; `record` does it every 200 frames).
+    pub async fn flush(&mut self) {
+        if let Err(e) = self.file.flush().await {
+            tracing::warn!("tlog flush: {e}");
+        }
+    }
+
     /// Record one message with the current wall time.
     pub async fn record(&mut self, header: &MavHeader, msg: &MavMessage) {
         let us = std::time::SystemTime::now()

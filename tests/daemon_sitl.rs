@@ -24,7 +24,14 @@ fn scenario(flavour: Flavour, speed: f64, from: f64, seed: u64) -> Scenario {
 }
 
 fn measure(dir: &std::path::Path, link: &str, steps: usize) -> (Option<i32>, String, String) {
+    // Every test also records the link, as `[output] tlog` does on a vehicle.
     let cfg = write_daemon_config(dir, link, steps, "");
+    let text = std::fs::read_to_string(&cfg).unwrap();
+    std::fs::write(
+        &cfg,
+        text.replace("[output]\n", "[output]\ntlog = \"link.tlog\"\n"),
+    )
+    .unwrap();
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_windhover"));
     cmd.args(["measure", "--config"]).arg(&cfg);
     run_with_limit(cmd, Duration::from_secs(120))
@@ -82,6 +89,25 @@ fn sixteen_steps_ardupilot_over_udp() {
     assert!(est.status.success(), "{}", String::from_utf8_lossy(&est.stderr));
     let v: serde_json::Value = serde_json::from_slice(&est.stdout).unwrap();
     assert!((v["speed_mps"].as_f64().unwrap() - r.speed_mps.unwrap()).abs() < 1e-6);
+    // The daemon's own tlog replays to the same point.
+    let rep = Command::new(env!("CARGO_BIN_EXE_windhover"))
+        .args(["replay", "--airframe"])
+        .arg(dir.join("airframe.toml"))
+        .arg("--samples-dir")
+        .arg(dir.join("replayed"))
+        .arg(dir.join("link.tlog"))
+        .output()
+        .unwrap();
+    assert!(rep.status.success(), "{}", String::from_utf8_lossy(&rep.stderr));
+    let lines: Vec<Record> = String::from_utf8_lossy(&rep.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 1, "{lines:?}");
+    assert_eq!(lines[0].steps.len(), 16);
+    assert!((lines[0].speed_mps.unwrap() - r.speed_mps.unwrap()).abs() < 0.3);
+    assert!(angle_diff(lines[0].from_deg.unwrap(), r.from_deg.unwrap()).abs() < 5.0);
+    assert!(std::path::Path::new(lines[0].samples_file.as_ref().unwrap()).exists());
 }
 
 #[test]
