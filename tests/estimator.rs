@@ -144,6 +144,19 @@ struct Truth {
 }
 
 impl Truth {
+    /// The test airframe's body (CdA 0.05, k 0.25, 2 kg, round) at sea-level-ish density.
+    fn steady(speed: f64, from_deg: f64) -> Truth {
+        Truth {
+            speed,
+            from_deg,
+            rho: 1.2,
+            cd_area: 0.05,
+            linear: 0.25,
+            mass: 2.0,
+            harmonics: vec![],
+        }
+    }
+
     fn attitude(&self, heading_deg: f64) -> (f64, f64) {
         let psi = (self.from_deg - heading_deg).to_radians();
         let rel: f64 = self
@@ -209,15 +222,7 @@ fn paper_speed_scales_with_step_time() {
     // Eq. 11 integrates the "acceleration" over the step: twice the dwell,
     // twice the speed. This is the paper's formula, kept on purpose.
     let a = quad_drag("");
-    let truth = Truth {
-        speed: 6.0,
-        from_deg: 240.0,
-        rho: 1.2,
-        cd_area: 0.05,
-        linear: 0.25,
-        mass: 2.0,
-        harmonics: vec![],
-    };
+    let truth = Truth::steady(6.0, 240.0);
     let one = estimate(&a, &truth.samples(&turn(16, 0.0), 3.0), drag_tilt()).unwrap();
     let two = estimate(&a, &truth.samples(&turn(16, 0.0), 6.0), drag_tilt()).unwrap();
     assert!(one.paper.speed_mps > 0.0);
@@ -256,15 +261,7 @@ fn heading_dependent_windage_is_removed() {
 #[test]
 fn drift_correction_adds_ground_velocity() {
     let a = quad_drag("");
-    let truth = Truth {
-        speed: 5.0,
-        from_deg: 0.0,
-        rho: 1.2,
-        cd_area: 0.05,
-        linear: 0.25,
-        mass: 2.0,
-        harmonics: vec![],
-    };
+    let truth = Truth::steady(5.0, 0.0);
     let mut s = truth.samples(&turn(16, 0.0), 3.0);
     // The vehicle drifts south at 1 m/s while its tilt says 5 m/s
     // air-relative from the north: the air moves south at 6 m/s.
@@ -280,15 +277,7 @@ fn drift_correction_adds_ground_velocity() {
 #[test]
 fn power_direction_falls_back_to_tilt_without_esc_data() {
     let a = quad_drag("");
-    let truth = Truth {
-        speed: 5.0,
-        from_deg: 30.0,
-        rho: 1.2,
-        cd_area: 0.05,
-        linear: 0.25,
-        mass: 2.0,
-        harmonics: vec![],
-    };
+    let truth = Truth::steady(5.0, 30.0);
     let mut s = truth.samples(&turn(4, 0.0), 3.0);
     for x in &mut s {
         x.power = vec![f64::NAN; 4];
@@ -310,15 +299,7 @@ fn power_direction_falls_back_to_tilt_without_esc_data() {
 #[test]
 fn nan_steps_are_rejected_and_counted() {
     let a = quad_drag("");
-    let truth = Truth {
-        speed: 5.0,
-        from_deg: 30.0,
-        rho: 1.2,
-        cd_area: 0.05,
-        linear: 0.25,
-        mass: 2.0,
-        harmonics: vec![],
-    };
+    let truth = Truth::steady(5.0, 30.0);
     let mut s = truth.samples(&turn(16, 0.0), 3.0);
     s[3].roll_deg = f64::NAN;
     s[7].pitch_deg = f64::INFINITY;
@@ -335,15 +316,7 @@ fn table_direction_with_physical_powers() {
     let a = quad_drag("");
     let motors = motor_preset("quad-x-ardupilot").unwrap();
     let from = 250.0;
-    let truth = Truth {
-        speed: 6.0,
-        from_deg: from,
-        rho: 1.2,
-        cd_area: 0.05,
-        linear: 0.25,
-        mass: 2.0,
-        harmonics: vec![],
-    };
+    let truth = Truth::steady(6.0, from);
     let mut s = truth.samples(&turn(16, 0.0), 3.0);
     for x in &mut s {
         let downwind = from + 180.0 - x.heading_deg;
@@ -436,15 +409,7 @@ fn eq14_as_written_fails_across_north_and_circular_does_not() {
     // A wind from the north: the table's theta_i fall either side of 0.
     let a = quad_drag("");
     let motors = motor_preset("quad-x-ardupilot").unwrap();
-    let truth = Truth {
-        speed: 6.0,
-        from_deg: 0.0,
-        rho: 1.2,
-        cd_area: 0.05,
-        linear: 0.25,
-        mass: 2.0,
-        harmonics: vec![],
-    };
+    let truth = Truth::steady(6.0, 0.0);
     let mut s = truth.samples(&turn(16, 11.0), 3.0);
     for x in &mut s {
         let downwind = 180.0 - x.heading_deg;
