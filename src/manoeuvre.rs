@@ -674,25 +674,32 @@ impl Manoeuvre {
     }
 
     fn on_mode(&mut self, now: u64, mode: FlightMode) {
+        let measuring = FlightMode::measuring(self.flavour());
         if let Some((target, _)) = self.restoring {
             if mode == target {
                 self.restoring = None;
                 self.pending = None;
+            } else if mode != measuring {
+                // Someone else chose a mode before our restore landed: theirs stands.
+                self.restoring = None;
+                self.pending = None;
+                self.commands.clear();
             }
         }
         let Some(job) = &self.job else { return };
-        let measuring = FlightMode::measuring(self.flavour());
+        let previous = job.previous_mode;
         match self.phase {
             Phase::TakingControl { .. } if mode == measuring => {
                 self.pending = None;
                 self.status(Severity::Info, format!("windhover: in {}", self.mode_name(mode)));
                 self.start_point(now);
             }
-            Phase::TakingControl { .. } => {}
+            // A mode that is neither ours nor the one we found: the pilot
+            // acted while we were asking for control.
+            Phase::TakingControl { .. } if Some(mode) == previous => {}
             _ if mode != measuring => {
                 // The pilot (or a failsafe, or a GCS) took over: stop at once
                 // and never touch the vehicle again until a new trigger.
-                let _ = job;
                 let name = self.mode_name(mode);
                 self.abort(now, format!("mode changed to {name}: pilot has control"), false);
             }

@@ -22,6 +22,8 @@ struct Fake {
     alt: f64,
     /// Answer for yaw commands.
     yaw_answer: Option<AckResult>,
+    /// Change mode when asked (else ACK and stay).
+    obey_mode: bool,
     sent: Vec<Command>,
     events: Vec<Event>,
 }
@@ -37,6 +39,7 @@ impl Fake {
             battery: 80.0,
             alt: 20.0,
             yaw_answer: Some(AckResult::Accepted),
+            obey_mode: true,
             sent: Vec::new(),
             events: Vec::new(),
         }
@@ -66,7 +69,9 @@ impl Fake {
                     }
                 }
                 Command::SetMode(FlightMode(n)) => {
-                    self.mode = n;
+                    if self.obey_mode {
+                        self.mode = n;
+                    }
                     m.handle_telemetry(
                         self.t,
                         &Telemetry::Ack {
@@ -365,4 +370,20 @@ fn busy_is_temporarily_rejected() {
     f.drain(&mut m);
     let e = m.handle_trigger(f.t, Trigger::Measure).unwrap_err();
     assert!(matches!(e, Rejection::Temporarily(_)));
+}
+
+#[test]
+fn a_pilot_acting_during_take_control_is_not_overridden() {
+    let (mut f, mut m) = ready(LOITER, cfg(4, true));
+    f.obey_mode = false;
+    m.handle_trigger(f.t, Trigger::Measure).unwrap();
+    f.drain(&mut m);
+    assert_eq!(f.sent, vec![Command::SetMode(FlightMode(GUIDED))]);
+    // Before GUIDED lands, the pilot picks POSHOLD (16).
+    f.mode = 16;
+    let hb = f.heartbeat();
+    f.feed(&mut m, hb);
+    f.run(&mut m, 20_000);
+    assert_eq!(f.sent.len(), 1, "nothing after the pilot's choice: {:?}", f.sent);
+    assert!(matches!(&f.points()[0].status, PointStatus::Aborted(r) if r.contains("POSHOLD")));
 }
