@@ -152,6 +152,13 @@ fn a_bad_airframe_names_file_and_line() {
 fn example_airframes_load() {
     for f in std::fs::read_dir(root().join("config/airframes")).unwrap() {
         let p = f.unwrap().path();
-        windhover::airframe::Airframe::load(&p).unwrap_or_else(|e| panic!("{e}"));
+        let text = std::fs::read_to_string(&p).unwrap();
+        // The input of `windhover calibrate` has no drag numbers yet, by design.
+        let loaded = if p.to_string_lossy().contains("uncalibrated") {
+            windhover::airframe::Airframe::from_str_uncalibrated(&p, &text)
+        } else {
+            windhover::airframe::Airframe::load(&p)
+        };
+        loaded.unwrap_or_else(|e| panic!("{e}"));
     }
 }
