@@ -95,10 +95,11 @@ impl Default for ManoeuvreConfig {
         ManoeuvreConfig {
             steps: 16,
             first_heading_deg: 0.0,
-            yaw_rate_dps: 30.0,
+            // A 16-step point in under a minute of flight (README, measured).
+            yaw_rate_dps: 45.0,
             heading_tolerance_deg: 2.0,
             settle_s: 1.0,
-            dwell_s: 2.0,
+            dwell_s: 1.5,
             step_timeout_s: 15.0,
             take_control: false,
             restore_mode: true,
