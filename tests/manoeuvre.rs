@@ -213,7 +213,8 @@ fn a_four_step_point_in_guided() {
         assert!(windhover::estimator::circular::wrap_180(s.sample.heading_deg - h).abs() < 2.0);
         assert!((s.sample.roll_deg - 2.0).abs() < 1e-9);
         assert!((s.esc_power_w[3] - 16.0 * 13.0).abs() < 1e-9);
-        assert!(s.attitude_count >= 40, "{}", s.attitude_count);
+        // 1.5 s of dwell at 25 Hz.
+        assert!(s.attitude_count >= 36, "{}", s.attitude_count);
     }
     assert!(m.is_idle());
 }
