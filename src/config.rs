@@ -199,6 +199,59 @@ fn check_range(path: &Path, text: &str, key: &str, v: f64, lo: f64, hi: f64) -> 
     }
 }
 
+/// A link address the connection will understand: mavlink's own parser
+/// only splits off the protocol, so "udpout:nohostport" would pass it and
+/// fail at every connect instead of at startup.
+fn check_address(a: &str) -> Result<(), String> {
+    const FORMS: &str =
+        "serial:DEVICE:BAUD, udpin:ADDR:PORT, udpout:HOST:PORT, tcpin:ADDR:PORT or tcpout:HOST:PORT";
+    let Some((proto, rest)) = a.split_once(':') else {
+        return Err(format!("need one of {FORMS}"));
+    };
+    match proto {
+        "serial" => match rest.rsplit_once(':') {
+            Some((dev, baud)) if !dev.is_empty() && baud.parse::<u32>().is_ok_and(|b| b > 0) => Ok(()),
+            _ => Err("need serial:DEVICE:BAUD, e.g. serial:/dev/serial0:921600".into()),
+        },
+        "udpin" | "udpout" | "udpbcast" | "tcpin" | "tcpout" => match rest.rsplit_once(':') {
+            Some((host, port)) if !host.is_empty() && port.parse::<u16>().is_ok() => Ok(()),
+            _ => Err(format!("need {proto}:HOST:PORT, e.g. {proto}:127.0.0.1:14550")),
+        },
+        "file" if !rest.is_empty() => Ok(()),
+        _ => Err(format!("unknown protocol `{proto}`: need one of {FORMS}")),
+    }
+}
+
+/// serde's type errors say what was wrong but not where in words
+/// (`invalid type: string "many", expected usize`): put the key of the
+/// line in front.
+fn name_the_key(e: ConfigError, text: &str) -> ConfigError {
+    match e {
+        ConfigError::Invalid { location, reason }
+            if reason.starts_with("invalid type")
+                || reason.starts_with("invalid value")
+                || reason.starts_with("invalid length") =>
+        {
+            let key = location
+                .line_col
+                .and_then(|(l, _)| text.lines().nth(l - 1))
+                .and_then(|line| line.split_once('='))
+                .map(|(k, _)| k.trim())
+                .filter(|k| {
+                    !k.is_empty()
+                        && k.chars()
+                            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+                });
+            let reason = match key {
+                Some(k) => format!("{k}: {reason}"),
+                None => reason,
+            };
+            ConfigError::Invalid { location, reason }
+        }
+        e => e,
+    }
+}
+
 impl DaemonConfig {
     /// Load and validate a daemon config; relative paths are taken from the
     /// config file's folder.
@@ -219,7 +272,7 @@ impl DaemonConfig {
         base: &Path,
         airframe_text: Option<&str>,
     ) -> Result<DaemonConfig, ConfigError> {
-        let raw: DaemonToml = crate::toml_error::parse_toml(path, text)?;
+        let raw: DaemonToml = crate::toml_error::parse_toml(path, text).map_err(|e| name_the_key(e, text))?;
         let text = text.to_string();
         let rel = |p: &Path| {
             if p.is_absolute() {
@@ -228,14 +281,20 @@ impl DaemonConfig {
                 base.join(p)
             }
         };
-        mavlink::ConnectionAddress::parse_address(&raw.link.address).map_err(|e| {
-            ConfigError::at_offset(
-                path,
-                &text,
-                find_key(&text, "address"),
-                format!("link address: {e}"),
-            )
-        })?;
+        check_address(&raw.link.address)
+            .and_then(|()| {
+                mavlink::ConnectionAddress::parse_address(&raw.link.address)
+                    .map(drop)
+                    .map_err(|e| e.to_string())
+            })
+            .map_err(|why| {
+                ConfigError::at_offset(
+                    path,
+                    &text,
+                    find_key(&text, "address"),
+                    format!("link address {:?}: {why}", raw.link.address),
+                )
+            })?;
 
         // [airframe] is either `file = "..."` or the airframe tables inline.
         let airframe = if let Some(file) = raw.airframe.get("file") {
@@ -257,7 +316,16 @@ impl DaemonConfig {
             };
             match airframe_text {
                 Some(t) => Airframe::from_str(Path::new(f), t)?,
-                None => Airframe::load(&rel(Path::new(f)))?,
+                None => Airframe::load(&rel(Path::new(f))).map_err(|e| match e {
+                    // A file that is not there is this file's mistake: name our line.
+                    ConfigError::Read { path: af, source } => ConfigError::at_offset(
+                        path,
+                        &text,
+                        find_key(&text, "file"),
+                        format!("[airframe] file {}: cannot read: {source}", af.display()),
+                    ),
+                    e => e,
+                })?,
             }
         } else {
             let at = text.find("[airframe]");
@@ -303,8 +371,12 @@ impl DaemonConfig {
             return Err(ConfigError::at_offset(
                 path,
                 &text,
-                find_key(&text, "min_alt_m"),
-                "min_alt_m must be below max_alt_m",
+                // The key that is there (a default min_alt_m has no line).
+                find_key(&text, "min_alt_m").or_else(|| find_key(&text, "max_alt_m")),
+                format!(
+                    "min_alt_m = {} must be below max_alt_m = {}",
+                    safety.min_alt_m, safety.max_alt_m
+                ),
             ));
         }
         let manoeuvre = ManoeuvreConfig {

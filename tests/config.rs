@@ -1,0 +1,436 @@
+//! Every wrong key, type or range in a daemon config stops startup with
+//! the file, the line and the reason; `windhover check-config FILE` checks
+//! a file without flying (exit 0 and "ok", or exit 2 and the error).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use windhover::config::DaemonConfig;
+use windhover::toml_error::ConfigError;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("windhover-config-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A good config, every table present, one key a line.
+const GOOD: &str = r#"# a daemon config for the tests
+[link]
+address = "udpout:127.0.0.1:14550"
+component_id = 191
+
+[airframe]
+file = "airframe.toml"
+
+[manoeuvre]
+steps = 16
+first_heading_deg = 0.0
+yaw_rate_dps = 30.0
+heading_tolerance_deg = 2.0
+settle_s = 1.5
+dwell_s = 2.0
+step_timeout_s = 15.0
+
+[control]
+take_control = true
+restore_mode = true
+
+[trigger]
+on_start = false
+mavlink_command = true
+profile_alts_m = [10.0, 30.0, 50.0]
+
+[output]
+results = "results.jsonl"
+
+[safety]
+max_tilt_deg = 30.0
+max_drift_m = 8.0
+min_battery_pct = 30.0
+min_alt_m = 5.0
+max_alt_m = 120.0
+"#;
+
+/// `GOOD` with the line starting `old` replaced by `new` (which may be
+/// several lines, or empty to delete).
+fn edit(old: &str, new: &str) -> String {
+    let mut hit = 0;
+    let out: Vec<String> = GOOD
+        .lines()
+        .map(|l| {
+            if l.starts_with(old) {
+                hit += 1;
+                new.to_string()
+            } else {
+                l.to_string()
+            }
+        })
+        .collect();
+    assert_eq!(hit, 1, "`{old}` is not one line of GOOD");
+    out.join("\n") + "\n"
+}
+
+/// `GOOD` with `line` added right after the `[table]` header.
+fn add_to(table: &str, line: &str) -> String {
+    let header = format!("[{table}]");
+    assert!(GOOD.contains(&header), "{header}");
+    GOOD.replacen(&header, &format!("{header}\n{line}"), 1)
+}
+
+/// 1-based line of the first line of `text` starting with `start`.
+fn line_of(text: &str, start: &str) -> usize {
+    text.lines()
+        .position(|l| l.trim_start().starts_with(start))
+        .unwrap_or_else(|| panic!("no line `{start}` in:\n{text}"))
+        + 1
+}
+
+/// Write `text` as windhover.toml (with the simulator airframe beside
+/// it) and load it as the daemon does.
+fn load(name: &str, text: &str) -> (PathBuf, Result<DaemonConfig, ConfigError>) {
+    let dir = temp_dir(name);
+    std::fs::copy(
+        root().join("config/airframes/sitl-quad.toml"),
+        dir.join("airframe.toml"),
+    )
+    .unwrap();
+    let p = dir.join("windhover.toml");
+    std::fs::write(&p, text).unwrap();
+    let r = DaemonConfig::load(&p);
+    (p, r)
+}
+
+/// The load fails naming `file`, the line of `at` in `text`, and a reason
+/// that contains every one of `reason`.
+fn assert_error(name: &str, text: &str, at: &str, reason: &[&str]) -> String {
+    let (path, r) = load(name, text);
+    let e = match r {
+        Ok(_) => panic!("{name}: accepted:\n{text}"),
+        Err(e) => e,
+    };
+    let msg = e.to_string();
+    let line = line_of(text, at);
+    assert_eq!(e.line(), Some(line), "{name}: wrong line in `{msg}`");
+    let prefix = format!("{}:{line}:", path.display());
+    assert!(
+        msg.starts_with(&prefix),
+        "{name}: `{msg}` does not start with `{prefix}`"
+    );
+    for r in reason {
+        assert!(msg.contains(r), "{name}: `{msg}` does not say `{r}`");
+    }
+    eprintln!("{name}: {msg}");
+    msg
+}
+
+#[test]
+fn the_good_config_loads() {
+    let (_, r) = load("good", GOOD);
+    let c = r.unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(c.manoeuvre.steps, 16);
+    assert_eq!(c.airframe.motors.len(), 4);
+    assert_eq!(c.trigger.profile_alts_m, vec![10.0, 30.0, 50.0]);
+    // Relative paths start at the config's folder.
+    assert!(c.output.results.ends_with("results.jsonl"));
+    assert!(c.output.results.is_absolute());
+}
+
+#[test]
+fn unknown_keys_name_their_line_in_every_table() {
+    for (table, key) in [
+        ("link", "baud = 57600"),
+        ("manoeuvre", "dwel_s = 2.0"),
+        ("safety", "max_tilt = 30.0"),
+        ("control", "takecontrol = true"),
+        ("trigger", "on_boot = true"),
+        ("output", "result = \"x.jsonl\""),
+    ] {
+        let text = add_to(table, key);
+        let name = key.split(' ').next().unwrap();
+        let msg = assert_error(
+            &format!("unknown-{table}"),
+            &text,
+            key,
+            &["unknown field", &format!("`{name}`")],
+        );
+        // The reason lists what would have been right.
+        assert!(msg.contains("expected"), "{msg}");
+    }
+    // An unknown table too.
+    assert_error(
+        "unknown-table",
+        &format!("{GOOD}[wind]\nspeed = 3\n"),
+        "[wind]",
+        &["unknown field", "`wind`"],
+    );
+}
+
+#[test]
+fn wrong_types_name_the_line_and_the_key() {
+    for (old, new, key, want) in [
+        ("steps = 16", "steps = \"many\"", "steps", "expected usize"),
+        ("dwell_s = 2.0", "dwell_s = \"long\"", "dwell_s", "expected f64"),
+        (
+            "take_control = true",
+            "take_control = \"yes\"",
+            "take_control",
+            "expected a boolean",
+        ),
+        ("component_id = 191", "component_id = 300", "component_id", "u8"),
+        (
+            "profile_alts_m = [10.0, 30.0, 50.0]",
+            "profile_alts_m = 10.0",
+            "profile_alts_m",
+            "expected a sequence",
+        ),
+    ] {
+        let text = edit(old, new);
+        assert_error(&format!("type-{key}"), &text, new, &[want, key]);
+    }
+}
+
+#[test]
+fn out_of_range_values_name_the_line_and_the_limits() {
+    for (old, new, want) in [
+        ("steps = 16", "steps = 1", "steps = 1: need 2 to 72"),
+        ("steps = 16", "steps = 73", "need 2 to 72"),
+        (
+            "dwell_s = 2.0",
+            "dwell_s = -1",
+            "dwell_s = -1 is outside 0.2..120",
+        ),
+        (
+            "max_tilt_deg = 30.0",
+            "max_tilt_deg = 80",
+            "max_tilt_deg = 80 is outside 5..45",
+        ),
+        ("yaw_rate_dps = 30.0", "yaw_rate_dps = 0.0", "yaw_rate_dps"),
+        (
+            "min_battery_pct = 30.0",
+            "min_battery_pct = 101",
+            "min_battery_pct",
+        ),
+        ("max_drift_m = 8.0", "max_drift_m = nan", "max_drift_m = NaN"),
+        ("settle_s = 1.5", "settle_s = inf", "settle_s = inf"),
+    ] {
+        let text = edit(old, new);
+        assert_error(&format!("range-{new}"), &text, new, &[want]);
+    }
+}
+
+#[test]
+fn height_limits_and_profile_heights() {
+    // min_alt_m at or above max_alt_m.
+    let text = edit("min_alt_m = 5.0", "min_alt_m = 120.0");
+    assert_error("min-eq-max", &text, "min_alt_m", &["must be below max_alt_m"]);
+    let text = edit("max_alt_m = 120.0", "max_alt_m = 4.0");
+    let text = text.replace("profile_alts_m = [10.0, 30.0, 50.0]\n", "");
+    assert_error("max-below-min", &text, "min_alt_m", &["must be below max_alt_m"]);
+    // Only max_alt_m given, below the default min_alt_m (3 m): the error
+    // points at the key that is there.
+    let text = edit("min_alt_m = 5.0", "")
+        .replace("max_alt_m = 120.0", "max_alt_m = 2.0")
+        .replace("profile_alts_m = [10.0, 30.0, 50.0]\n", "");
+    assert_error("max-below-default-min", &text, "max_alt_m", &["below max_alt_m"]);
+    // A profile height outside the limits, above and below.
+    for bad in ["[10.0, 130.0]", "[2.0, 30.0]", "[10.0, nan]"] {
+        let new = format!("profile_alts_m = {bad}");
+        let text = edit("profile_alts_m", &new);
+        assert_error(
+            &format!("profile-{bad}"),
+            &text,
+            &new,
+            &["profile height", "outside min_alt_m..max_alt_m"],
+        );
+    }
+}
+
+#[test]
+fn a_bad_link_address_names_the_line() {
+    for (bad, why) in [
+        ("bogus:127.0.0.1:14550", "unknown protocol `bogus`"),
+        ("udpout:nohostport", "need udpout:HOST:PORT"),
+        ("tcpout:127.0.0.1:http", "need tcpout:HOST:PORT"),
+        ("udpin::14550", "need udpin:HOST:PORT"),
+        ("serial:/dev/ttyUSB0", "need serial:DEVICE:BAUD"),
+        ("serial:/dev/ttyUSB0:fast", "need serial:DEVICE:BAUD"),
+        ("", "need one of serial:DEVICE:BAUD"),
+    ] {
+        let new = format!("address = \"{bad}\"");
+        let text = edit("address =", &new);
+        assert_error(
+            &format!("address-{}", bad.replace('/', "_")),
+            &text,
+            &new,
+            &[&format!("link address \"{bad}\""), why],
+        );
+    }
+    // Every documented form passes.
+    for good in [
+        "serial:/dev/serial0:921600",
+        "udpout:127.0.0.1:14550",
+        "udpin:0.0.0.0:14540",
+        "tcpout:localhost:5760",
+        "tcpin:0.0.0.0:5760",
+    ] {
+        let text = edit("address =", &format!("address = \"{good}\""));
+        let (_, r) = load("address-good", &text);
+        assert_eq!(
+            r.map(|c| c.link.address).map_err(|e| e.to_string()),
+            Ok(good.to_string())
+        );
+    }
+    // And a missing one says it is required, in the [link] table.
+    let text = edit("address =", "");
+    let (path, r) = load("address-missing", &text);
+    let msg = r.expect_err("accepted without an address").to_string();
+    assert!(msg.starts_with(&path.display().to_string()), "{msg}");
+    assert!(msg.contains("missing field `address`"), "{msg}");
+}
+
+#[test]
+fn airframe_file_and_inline_keys_together_is_an_error() {
+    let text = add_to("airframe", "mass_kg = 2.0");
+    assert_error(
+        "airframe-both",
+        &text,
+        "[airframe]",
+        &["[airframe] has `file` and other keys"],
+    );
+    // `file` that is not a string.
+    let text = edit("file = ", "file = 3");
+    assert_error(
+        "airframe-file-type",
+        &text,
+        "file = 3",
+        &["file must be a string"],
+    );
+}
+
+#[test]
+fn inline_airframe_errors_name_the_daemon_config() {
+    let text = edit(
+        "file = ",
+        "mass_kg = 2.0\nmotors = \"quad-x-ardupilot\"\nmass_g = 3",
+    );
+    assert_error("airframe-inline-unknown", &text, "[airframe]", &["mass_g"]);
+}
+
+#[test]
+fn a_missing_airframe_file_names_the_config_line_and_the_file() {
+    let text = edit("file = ", "file = \"airframes/nowhere.toml\"");
+    let msg = assert_error(
+        "airframe-missing",
+        &text,
+        "file = ",
+        &["airframes/nowhere.toml", "cannot read"],
+    );
+    // The path tried is the one relative to the config's folder.
+    assert!(msg.contains("windhover-config-airframe-missing"), "{msg}");
+}
+
+#[test]
+fn a_bad_airframe_file_names_the_airframe_file_and_its_line() {
+    let dir = temp_dir("airframe-bad");
+    let p = dir.join("windhover.toml");
+    std::fs::write(&p, GOOD).unwrap();
+    let af = "mass_kg = 2.0\nmotors = \"quad-x-ardupilot\"\nwingspan_m = 1.0\n";
+    std::fs::write(dir.join("airframe.toml"), af).unwrap();
+    let msg = DaemonConfig::load(&p).expect_err("accepted").to_string();
+    let want = format!("{}:3:", dir.join("airframe.toml").display());
+    assert!(msg.contains(&want), "`{msg}` does not name `{want}`");
+    assert!(msg.contains("wingspan_m"), "{msg}");
+}
+
+#[test]
+fn syntax_errors_and_duplicate_keys_name_the_line() {
+    let text = edit("dwell_s = 2.0", "dwell_s = 2.0.0");
+    assert_error("syntax", &text, "dwell_s", &[]);
+    let text = edit("dwell_s = 2.0", "dwell_s = 2.0\ndwell_s = 3.0");
+    let (path, r) = load("duplicate", &text);
+    let e = r.expect_err("a duplicate key was accepted");
+    let msg = e.to_string();
+    assert!(msg.starts_with(&format!("{}:", path.display())), "{msg}");
+    assert!(
+        e.line() == Some(line_of(&text, "dwell_s")) || e.line() == Some(line_of(&text, "dwell_s") + 1),
+        "{msg}"
+    );
+}
+
+#[test]
+fn from_text_names_the_given_path() {
+    let airframe = std::fs::read_to_string(root().join("config/airframes/sitl-quad.toml")).unwrap();
+    let text = edit("steps = 16", "steps = 1");
+    let e = DaemonConfig::from_text(Path::new("embedded.toml"), &text, Path::new("."), Some(&airframe))
+        .expect_err("accepted");
+    assert_eq!(
+        e.to_string(),
+        format!(
+            "embedded.toml:{}:1: steps = 1: need 2 to 72",
+            line_of(&text, "steps")
+        )
+    );
+}
+
+fn check_config(file: &Path) -> (Option<i32>, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_windhover"))
+        .arg("check-config")
+        .arg(file)
+        .output()
+        .unwrap();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn check_config_accepts_the_shipped_examples() {
+    for (name, steps) in [("ardupilot.toml", 16), ("px4.toml", 4)] {
+        let p = root().join("config").join(name);
+        let (code, out, err) = check_config(&p);
+        assert_eq!(code, Some(0), "{name}: stderr:\n{err}");
+        assert!(out.contains(": ok ("), "{out}");
+        assert!(out.contains(&format!("{steps} steps")), "{out}");
+        assert!(out.contains("4 motors"), "{out}");
+    }
+    // Also from another working directory: airframes are relative to the
+    // config's folder, not to where it is run.
+    let out = Command::new(env!("CARGO_BIN_EXE_windhover"))
+        .arg("check-config")
+        .arg(root().join("config/ardupilot.toml"))
+        .current_dir(std::env::temp_dir())
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
+#[test]
+fn check_config_rejects_a_bad_file_with_exit_2_and_the_location() {
+    let text = add_to("manoeuvre", "dwel_s = 2.0");
+    let (path, r) = load("cli-bad", &text);
+    assert!(r.is_err());
+    let (code, out, err) = check_config(&path);
+    assert_eq!(code, Some(2), "stdout:\n{out}\nstderr:\n{err}");
+    assert!(out.is_empty(), "{out}");
+    let want = format!("{}:{}:", path.display(), line_of(&text, "dwel_s"));
+    assert!(err.contains(&want), "`{err}` does not name `{want}`");
+    assert!(err.contains("unknown field `dwel_s`"), "{err}");
+    // A file that is not there.
+    let (code, _, err) = check_config(&path.with_file_name("absent.toml"));
+    assert_eq!(code, Some(2));
+    assert!(err.contains("absent.toml: cannot read"), "{err}");
+    // A good file in the same folder passes.
+    let good = path.with_file_name("good.toml");
+    std::fs::write(&good, GOOD).unwrap();
+    let (code, out, err) = check_config(&good);
+    assert_eq!(code, Some(0), "{err}");
+    assert!(out.contains("ok"), "{out}");
+}
