@@ -15,6 +15,7 @@ use windhover::samples;
 fn load_config(path: &std::path::Path, link: Option<String>) -> anyhow::Result<DaemonConfig> {
     let mut cfg = DaemonConfig::load(path)?;
     if let Some(l) = link {
+        windhover::config::check_address(&l).map_err(|e| anyhow::anyhow!("--link: {e}"))?;
         mavlink::ConnectionAddress::parse_address(&l).with_context(|| format!("--link {l}"))?;
         cfg.link.address = l;
     }

@@ -202,7 +202,8 @@ fn check_range(path: &Path, text: &str, key: &str, v: f64, lo: f64, hi: f64) -> 
 /// A link address the connection will understand: mavlink's own parser
 /// only splits off the protocol, so "udpout:nohostport" would pass it and
 /// fail at every connect instead of at startup.
-fn check_address(a: &str) -> Result<(), String> {
+/// Check a link address string the way the config does (also for `--link`).
+pub fn check_address(a: &str) -> Result<(), String> {
     const FORMS: &str =
         "serial:DEVICE:BAUD, udpin:ADDR:PORT, udpout:HOST:PORT, tcpin:ADDR:PORT or tcpout:HOST:PORT";
     let Some((proto, rest)) = a.split_once(':') else {

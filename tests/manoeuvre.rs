@@ -24,6 +24,8 @@ struct Fake {
     yaw_answer: Option<AckResult>,
     /// Change mode when asked (else ACK and stay).
     obey_mode: bool,
+    /// Roll reported, degrees.
+    roll: f64,
     sent: Vec<Command>,
     events: Vec<Event>,
 }
@@ -40,6 +42,7 @@ impl Fake {
             alt: 20.0,
             yaw_answer: Some(AckResult::Accepted),
             obey_mode: true,
+            roll: 2.0,
             sent: Vec::new(),
             events: Vec::new(),
         }
@@ -128,7 +131,7 @@ impl Fake {
                 self.feed(
                     m,
                     Telemetry::Attitude(Attitude {
-                        roll_deg: 2.0,
+                        roll_deg: self.roll,
                         pitch_deg: -3.0,
                         yaw_deg: self.yaw,
                         rates_dps: [0.0, 0.0, rate],
@@ -387,4 +390,36 @@ fn a_pilot_acting_during_take_control_is_not_overridden() {
     f.run(&mut m, 20_000);
     assert_eq!(f.sent.len(), 1, "nothing after the pilot's choice: {:?}", f.sent);
     assert!(matches!(&f.points()[0].status, PointStatus::Aborted(r) if r.contains("POSHOLD")));
+}
+
+#[test]
+fn tilt_beyond_the_limit_aborts_and_hands_back() {
+    let (mut f, mut m) = ready(LOITER, cfg(16, true));
+    m.handle_trigger(f.t, Trigger::Measure).unwrap();
+    f.drain(&mut m);
+    f.run(&mut m, 8_000);
+    f.roll = 35.0;
+    f.run(&mut m, 2_000);
+    assert!(
+        matches!(&f.points()[0].status, PointStatus::Aborted(r) if r.contains("tilt")),
+        "{:?}",
+        f.points()
+    );
+    assert_eq!(f.sent.last(), Some(&Command::SetMode(FlightMode(LOITER))));
+}
+
+#[test]
+fn height_outside_the_limits_aborts_and_hands_back() {
+    let (mut f, mut m) = ready(LOITER, cfg(16, true));
+    m.handle_trigger(f.t, Trigger::Measure).unwrap();
+    f.drain(&mut m);
+    f.run(&mut m, 8_000);
+    f.alt = 1.0; // below min_alt_m (3 m) less its 1 m margin
+    f.run(&mut m, 2_000);
+    assert!(
+        matches!(&f.points()[0].status, PointStatus::Aborted(r) if r.contains("outside limits")),
+        "{:?}",
+        f.points()
+    );
+    assert_eq!(f.sent.last(), Some(&Command::SetMode(FlightMode(LOITER))));
 }

@@ -95,3 +95,52 @@ fn a_world_readable_key_stops_startup() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("chmod 600"));
 }
+
+#[test]
+fn require_signing_ignores_an_unsigned_autopilot() {
+    let dir = temp_dir("requiresign");
+    let key = dir.join("signing.key");
+    std::fs::write(&key, KEY_HEX).unwrap();
+    std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o600)).unwrap();
+    let mut s = Scenario::default();
+    s.run.speedup = 15.0;
+    let sim = SimServer::start(s, "udpin:127.0.0.1:0", &dir);
+    let cfg = write_daemon_config(
+        &dir,
+        &format!("udpout:{}", sim.addr),
+        4,
+        "[trigger]\non_start = true\n",
+    );
+    let text = std::fs::read_to_string(&cfg).unwrap();
+    std::fs::write(
+        &cfg,
+        text.replacen(
+            "[link]\n",
+            "[link]\nsigning_key_file = \"signing.key\"\nrequire_signing = true\n",
+            1,
+        ),
+    )
+    .unwrap();
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_windhover"))
+        .args(["run", "--config"])
+        .arg(&cfg)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_secs(4));
+    let _ = Command::new("kill")
+        .arg("-TERM")
+        .arg(child.id().to_string())
+        .status();
+    let status = child.wait().unwrap();
+    assert!(status.success());
+    // The unsigned autopilot was never taken for one: not a single command
+    // (not even a stream request) reached it, and nothing was measured.
+    let truth = std::fs::read_to_string(&sim.truth).unwrap_or_default();
+    let commands = truth
+        .lines()
+        .filter(|l| l.contains("\"kind\":\"command\""))
+        .count();
+    assert_eq!(commands, 0);
+    assert!(!dir.join("results.jsonl").exists());
+}
