@@ -510,9 +510,10 @@ mod tests {
     }
 
     #[test]
-    fn wrong_type_names_its_line() {
+    fn wrong_type_names_its_line_and_key() {
         let e = parse("mass_kg = \"heavy\"\nmotors = \"quad-x-px4\"\n").unwrap_err();
         assert_eq!(e.line(), Some(1), "{e}");
+        assert!(e.to_string().contains("mass_kg: invalid type"), "{e}");
     }
 
     #[test]

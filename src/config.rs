@@ -223,36 +223,6 @@ pub fn check_address(a: &str) -> Result<(), String> {
     }
 }
 
-/// serde's type errors say what was wrong but not where in words
-/// (`invalid type: string "many", expected usize`): put the key of the
-/// line in front.
-fn name_the_key(e: ConfigError, text: &str) -> ConfigError {
-    match e {
-        ConfigError::Invalid { location, reason }
-            if reason.starts_with("invalid type")
-                || reason.starts_with("invalid value")
-                || reason.starts_with("invalid length") =>
-        {
-            let key = location
-                .line_col
-                .and_then(|(l, _)| text.lines().nth(l - 1))
-                .and_then(|line| line.split_once('='))
-                .map(|(k, _)| k.trim())
-                .filter(|k| {
-                    !k.is_empty()
-                        && k.chars()
-                            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
-                });
-            let reason = match key {
-                Some(k) => format!("{k}: {reason}"),
-                None => reason,
-            };
-            ConfigError::Invalid { location, reason }
-        }
-        e => e,
-    }
-}
-
 impl DaemonConfig {
     /// Load and validate a daemon config; relative paths are taken from the
     /// config file's folder.
@@ -273,7 +243,7 @@ impl DaemonConfig {
         base: &Path,
         airframe_text: Option<&str>,
     ) -> Result<DaemonConfig, ConfigError> {
-        let raw: DaemonToml = crate::toml_error::parse_toml(path, text).map_err(|e| name_the_key(e, text))?;
+        let raw: DaemonToml = crate::toml_error::parse_toml(path, text)?;
         let text = text.to_string();
         let rel = |p: &Path| {
             if p.is_absolute() {

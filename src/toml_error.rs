@@ -91,8 +91,41 @@ pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
 pub fn parse_toml<T: serde::de::DeserializeOwned>(path: &Path, text: &str) -> Result<T, ConfigError> {
     toml::from_str::<T>(text).map_err(|e| {
         let reason = e.message().trim().to_string();
-        ConfigError::at_offset(path, text, e.span().map(|s| s.start), reason)
+        name_the_key(
+            ConfigError::at_offset(path, text, e.span().map(|s| s.start), reason),
+            text,
+        )
     })
+}
+
+/// serde's type errors say what was wrong but not where in words
+/// (`invalid type: string "many", expected usize`): put the key of the
+/// line in front.
+fn name_the_key(e: ConfigError, text: &str) -> ConfigError {
+    match e {
+        ConfigError::Invalid { location, reason }
+            if reason.starts_with("invalid type")
+                || reason.starts_with("invalid value")
+                || reason.starts_with("invalid length") =>
+        {
+            let key = location
+                .line_col
+                .and_then(|(l, _)| text.lines().nth(l - 1))
+                .and_then(|line| line.split_once('='))
+                .map(|(k, _)| k.trim())
+                .filter(|k| {
+                    !k.is_empty()
+                        && k.chars()
+                            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+                });
+            let reason = match key {
+                Some(k) => format!("{k}: {reason}"),
+                None => reason,
+            };
+            ConfigError::Invalid { location, reason }
+        }
+        e => e,
+    }
 }
 
 /// Read and parse a TOML file.
