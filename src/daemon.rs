@@ -498,8 +498,9 @@ pub async fn run(
             None => None,
         },
         sequence: 0,
+        tlog: None,
     };
-    let mut tlog = match &cfg.output.tlog {
+    shell.tlog = match &cfg.output.tlog {
         Some(p) => match crate::tlog::TlogWriter::create(p).await {
             Ok(t) => Some(t),
             Err(e) => {
@@ -509,8 +510,8 @@ pub async fn run(
         },
         None => None,
     };
-    let result = drive(cfg, mode, shutdown, &mut shell, tlog.as_mut()).await;
-    if let Some(t) = tlog.as_mut() {
+    let result = drive(cfg, mode, shutdown, &mut shell).await;
+    if let Some(t) = shell.tlog.as_mut() {
         t.flush().await;
     }
     result
@@ -522,7 +523,6 @@ async fn drive(
     mode: RunMode,
     shutdown: impl Future<Output = ()>,
     shell: &mut Shell,
-    mut tlog: Option<&mut crate::tlog::TlogWriter>,
 ) -> Result<Vec<Record>, DaemonError> {
     tokio::pin!(shutdown);
     'reconnect: loop {
@@ -554,7 +554,7 @@ async fn drive(
                 }
                 m = link.rx.recv() => match m {
                     Some((h, m)) => {
-                        if let Some(t) = tlog.as_mut() {
+                        if let Some(t) = shell.tlog.as_mut() {
                             t.record(&h, &m).await;
                         }
                         let now = shell.epoch.elapsed();
@@ -603,6 +603,8 @@ struct Shell {
     epoch: Instant,
     signer: Option<crate::signing::Signer>,
     sequence: u8,
+    /// The link recorded both ways, as a GCS would log it.
+    tlog: Option<crate::tlog::TlogWriter>,
 }
 
 impl Shell {
@@ -632,6 +634,9 @@ impl Shell {
             };
             if let Err(e) = sent {
                 tracing::warn!("send failed: {e}");
+            }
+            if let Some(t) = self.tlog.as_mut() {
+                t.record(&header, &m).await;
             }
         }
     }
