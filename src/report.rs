@@ -16,6 +16,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
+use crate::estimator::circular::wrap_180;
 use crate::point::Record;
 use crate::samples::{parse_csv, StepSample};
 
@@ -332,16 +333,6 @@ fn speed_panel(
     Ok(())
 }
 
-/// Degrees into (-180, 180].
-fn wrap180(d: f64) -> f64 {
-    let w = d.rem_euclid(360.0);
-    if w > 180.0 {
-        w - 360.0
-    } else {
-        w
-    }
-}
-
 /// Circular mean of directions, degrees (None for an empty set or a null
 /// resultant).
 fn circular_mean(dirs: impl Iterator<Item = f64>) -> Option<f64> {
@@ -362,13 +353,13 @@ fn direction_range(ok: &[Numbered]) -> (f64, f64, f64) {
     let mut hi = f64::NEG_INFINITY;
     for (_, r) in ok {
         if let Some(d) = r.from_deg {
-            let u = centre + wrap180(d - centre);
+            let u = centre + wrap_180(d - centre);
             let e = r.from_se_deg.filter(|e| e.is_finite()).unwrap_or(0.0);
             lo = lo.min(u - e);
             hi = hi.max(u + e);
         }
         if let Some(p) = r.paper.from_deg.filter(|p| p.is_finite()) {
-            let u = centre + wrap180(p - centre);
+            let u = centre + wrap_180(p - centre);
             lo = lo.min(u);
             hi = hi.max(u);
         }
@@ -407,7 +398,7 @@ fn direction_panel(
     (ylo, yhi): (f64, f64),
 ) -> Result<(), ReportError> {
     let (centre, xlo, xhi) = direction_range(ok);
-    let unwrap = |d: f64| centre + wrap180(d - centre);
+    let unwrap = |d: f64| centre + wrap_180(d - centre);
     let mut chart = ChartBuilder::on(area)
         .caption("Wind direction (from)", (FONT, CAPTION))
         .margin(14)
