@@ -29,6 +29,9 @@ pub const LINK_TIMEOUT: Duration = Duration::from_secs(3);
 /// How long the vehicle-time streams may be silent during a point.
 pub const STREAM_TIMEOUT: Duration = Duration::from_secs(2);
 
+/// Reopen the transport after this long without an autopilot HEARTBEAT.
+pub const REOPEN_AFTER: Duration = Duration::from_secs(10);
+
 /// How long `measure` waits for an autopilot before giving up.
 pub const MEASURE_DISCOVERY_TIMEOUT: Duration = Duration::from_secs(30);
 
@@ -195,6 +198,11 @@ impl Core {
         self.clock.now_ms
     }
 
+    /// How long since the autopilot's last HEARTBEAT (None before the first).
+    pub fn silent_for(&self, link_now: Duration) -> Option<Duration> {
+        self.last_autopilot_hb.map(|t| link_now.saturating_sub(t))
+    }
+
     /// The job is over (for `MeasureOnce`).
     pub fn is_finished(&self) -> bool {
         self.finished
@@ -260,6 +268,9 @@ impl Core {
         self.manoeuvre.handle_link_lost(now);
         self.link_lost = true;
         self.target = None;
+        // The new transport starts its own count; the autopilot is found afresh.
+        self.last_autopilot_hb = None;
+        self.last_vehicle_time = None;
         self.drain();
     }
 
@@ -581,6 +592,15 @@ async fn drive(
                         if mode == RunMode::MeasureOnce && now.saturating_sub(since) > Duration::from_secs(20) {
                             return Err(DaemonError::Refused(why.to_string()));
                         }
+                    }
+                    // A transport that stays open but silent (a TCP peer that
+                    // hung, a serial adapter re-enumerated): open it afresh.
+                    if shell.core.silent_for(now).is_some_and(|d| d > REOPEN_AFTER) {
+                        tracing::warn!("link silent for {} s: reopening {}", REOPEN_AFTER.as_secs(), cfg.link.address);
+                        shell.core.handle_disconnect();
+                        shell.store();
+                        link.reader.abort();
+                        continue 'reconnect;
                     }
                 }
             }
