@@ -444,14 +444,7 @@ fn main() {
     let airframe_text = airframe_toml_with(UNCALIBRATED, &cal.drag).unwrap_or_else(|e| panic!("{e}"));
     let af =
         Airframe::from_str(Path::new("calibrated.toml"), &airframe_text).unwrap_or_else(|e| panic!("{e}"));
-    let rms = |v: &[windhover::calibrate::Residual]| {
-        let e: Vec<f64> = v
-            .iter()
-            .map(|r| r.speed_mps - r.ref_speed_mps)
-            .filter(|x| x.is_finite())
-            .collect();
-        (e.iter().map(|x| x * x).sum::<f64>() / e.len().max(1) as f64).sqrt()
-    };
+    let rms = windhover::calibrate::speed_rms;
     println!(
         "## Calibration: `windhover::calibrate::calibrate` (harmonics up to order {CAL_ORDERS}) on {} separate 16-step turns, light turbulence",
         turns.len()

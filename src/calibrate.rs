@@ -47,6 +47,16 @@ pub enum CalibrateError {
     Degenerate(String),
 }
 
+/// Root-mean-square speed error of a set of residuals, m/s (non-finite ones skipped).
+pub fn speed_rms(residuals: &[Residual]) -> f64 {
+    let e: Vec<f64> = residuals
+        .iter()
+        .map(|r| r.speed_mps - r.ref_speed_mps)
+        .filter(|x| x.is_finite())
+        .collect();
+    (e.iter().map(|x| x * x).sum::<f64>() / e.len().max(1) as f64).sqrt()
+}
+
 /// How one turn fares under a calibration.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct Residual {

@@ -350,14 +350,7 @@ fn calibrate(
         });
     }
     let cal = calibrate(&af, &set, orders)?;
-    let rms = |v: &[windhover::calibrate::Residual]| {
-        let e: Vec<f64> = v
-            .iter()
-            .map(|r| r.speed_mps - r.ref_speed_mps)
-            .filter(|x| x.is_finite())
-            .collect();
-        (e.iter().map(|x| x * x).sum::<f64>() / e.len().max(1) as f64).sqrt()
-    };
+    let rms = windhover::calibrate::speed_rms;
     eprintln!("turn                      ref m/s   fit m/s  dir err   loo m/s  loo dir");
     for (r, l) in cal
         .residuals

@@ -35,6 +35,22 @@ fn plot_err<E: std::fmt::Display>(e: E) -> ReportError {
     ReportError::Plot(e.to_string())
 }
 
+/// The legend box every profile panel uses: upper left, on a near-white ground.
+fn draw_legend<'a, DB, CT>(chart: &mut ChartContext<'a, DB, CT>) -> Result<(), ReportError>
+where
+    DB: DrawingBackend + 'a,
+    CT: plotters::coord::CoordTranslate,
+{
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .label_font((FONT, LABEL))
+        .background_style(WHITE.mix(0.9))
+        .border_style(RIM)
+        .draw()
+        .map_err(plot_err)
+}
+
 /// Stroke colours that identify elements in the SVG, for tools and tests
 /// that inspect it (each is used for nothing else).
 pub mod marks {
@@ -322,15 +338,7 @@ fn speed_panel(
         .map_err(plot_err)?
         .label("paper, eq. 12")
         .legend(|(x, y)| Cross::new((x + 10, y), 6, PAPER.stroke_width(2)));
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .label_font((FONT, LABEL))
-        .background_style(WHITE.mix(0.9))
-        .border_style(RIM)
-        .draw()
-        .map_err(plot_err)?;
-    Ok(())
+    draw_legend(&mut chart)
 }
 
 /// Circular mean of directions, degrees (None for an empty set or a null
@@ -476,15 +484,7 @@ fn direction_panel(
         .map_err(plot_err)?
         .label("paper, eq. 14 as written")
         .legend(|(x, y)| Cross::new((x + 10, y), 6, PAPER.stroke_width(2)));
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .label_font((FONT, LABEL))
-        .background_style(WHITE.mix(0.9))
-        .border_style(RIM)
-        .draw()
-        .map_err(plot_err)?;
-    Ok(())
+    draw_legend(&mut chart)
 }
 
 /// A wind barb's glyphs for a speed in m/s, rounded to the nearest 2.5 m/s:
