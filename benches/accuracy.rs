@@ -163,6 +163,7 @@ dwell_s = 1.5
 step_timeout_s = 15.0
 [control]
 take_control = true
+allow_unsigned_take_control = true
 restore_mode = true
 [output]
 results = "/nonexistent/never-written.jsonl"

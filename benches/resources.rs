@@ -362,6 +362,7 @@ settle_s = 1.0
 dwell_s = 1.5
 [control]
 take_control = true
+allow_unsigned_take_control = true
 [trigger]
 on_start = true
 [output]

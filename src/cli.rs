@@ -291,6 +291,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                     c.manoeuvre.steps,
                     c.output.results.display()
                 );
+                println!("control: {}", c.control_summary());
             }
             Ok(ExitCode::SUCCESS)
         }

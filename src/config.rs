@@ -47,6 +47,8 @@ struct ManoeuvreToml {
 struct ControlToml {
     take_control: Option<bool>,
     restore_mode: Option<bool>,
+    #[serde(default)]
+    allow_unsigned_take_control: bool,
 }
 
 #[derive(Debug, Deserialize)]
@@ -58,6 +60,8 @@ struct TriggerToml {
     mavlink_command: bool,
     #[serde(default)]
     profile_alts_m: Vec<f64>,
+    #[serde(default = "default_allowed_systems")]
+    allowed_systems: Vec<u8>,
 }
 
 impl Default for TriggerToml {
@@ -66,8 +70,14 @@ impl Default for TriggerToml {
             on_start: false,
             mavlink_command: true,
             profile_alts_m: Vec::new(),
+            allowed_systems: default_allowed_systems(),
         }
     }
+}
+
+/// The ground station's usual system id.
+fn default_allowed_systems() -> Vec<u8> {
+    vec![255]
 }
 
 fn yes() -> bool {
@@ -156,6 +166,8 @@ pub struct TriggerConfig {
     pub mavlink_command: bool,
     /// Heights above take-off for a profile.
     pub profile_alts_m: Vec<f64>,
+    /// Systems whose MAV_CMD_USER_1 we obey (besides the autopilot's own).
+    pub allowed_systems: Vec<u8>,
 }
 
 /// Outputs.
@@ -184,6 +196,42 @@ pub struct DaemonConfig {
     pub trigger: TriggerConfig,
     /// Outputs.
     pub output: OutputConfig,
+    /// `[control] allow_unsigned_take_control`: the operator accepted that
+    /// an unauthenticated command may switch the vehicle's mode.
+    pub allow_unsigned_take_control: bool,
+}
+
+impl DaemonConfig {
+    /// The link authenticates its peer (MAVLink 2 signing with a key).
+    pub fn is_signed(&self) -> bool {
+        self.link.signing_key_file.is_some()
+    }
+
+    /// One sentence for `check-config`: who may command the daemon, and what
+    /// a command can make it do.
+    pub fn control_summary(&self) -> String {
+        let who = if self.is_signed() {
+            let req = if self.link.require_signing {
+                "unsigned frames are dropped"
+            } else {
+                "unsigned frames are read but their commands ignored"
+            };
+            format!("signed link ({req}); commands from systems {:?} and the autopilot", self.trigger.allowed_systems)
+        } else {
+            format!(
+                "UNSIGNED link: anyone who can reach it can pose as systems {:?} or the autopilot",
+                self.trigger.allowed_systems
+            )
+        };
+        let what = match (self.manoeuvre.take_control, self.is_signed()) {
+            (true, true) => "a trigger may switch the mode itself (take_control)",
+            (true, false) => {
+                "a trigger may switch the mode itself (take_control, accepted unsigned by allow_unsigned_take_control)"
+            }
+            (false, _) => "a trigger only turns the vehicle in the mode the pilot chose (take_control off)",
+        };
+        format!("{who}; {what}")
+    }
 }
 
 fn check_range(path: &Path, text: &str, key: &str, v: f64, lo: f64, hi: f64) -> Result<f64, ConfigError> {
@@ -214,7 +262,10 @@ pub fn check_address(a: &str) -> Result<(), String> {
             Some((dev, baud)) if !dev.is_empty() && baud.parse::<u32>().is_ok_and(|b| b > 0) => Ok(()),
             _ => Err("need serial:DEVICE:BAUD, e.g. serial:/dev/serial0:921600".into()),
         },
-        "udpin" | "udpout" | "udpbcast" | "tcpin" | "tcpout" => match rest.rsplit_once(':') {
+        "udpbcast" => Err(
+            "udpbcast would obey anyone on the network: use udpout:HOST:PORT to the autopilot's address".into(),
+        ),
+        "udpin" | "udpout" | "tcpin" | "tcpout" => match rest.rsplit_once(':') {
             Some((host, port)) if !host.is_empty() && port.parse::<u16>().is_ok() => Ok(()),
             _ => Err(format!("need {proto}:HOST:PORT, e.g. {proto}:127.0.0.1:14550")),
         },
@@ -386,7 +437,19 @@ impl DaemonConfig {
                 ));
             }
         }
+        let signed = raw.link.signing_key_file.is_some();
+        if manoeuvre.take_control && !signed && !raw.control.allow_unsigned_take_control {
+            return Err(ConfigError::at_offset(
+                path,
+                &text,
+                find_key(&text, "take_control"),
+                "take_control = true on an unsigned link lets anyone who can send to it switch the \
+                 vehicle's mode: set [link] signing_key_file, or accept that with [control] \
+                 allow_unsigned_take_control = true",
+            ));
+        }
         Ok(DaemonConfig {
+            allow_unsigned_take_control: raw.control.allow_unsigned_take_control,
             link: LinkConfig {
                 address: raw.link.address,
                 system_id: raw.link.system_id,
@@ -402,6 +465,7 @@ impl DaemonConfig {
                 on_start: raw.trigger.on_start,
                 mavlink_command: raw.trigger.mavlink_command,
                 profile_alts_m: raw.trigger.profile_alts_m,
+                allowed_systems: raw.trigger.allowed_systems,
             },
             output: OutputConfig {
                 results: rel(&raw.output.results),

@@ -7,16 +7,15 @@
 //! vehicle's clock) and the results writer.
 
 use std::future::Future;
-use std::sync::Arc;
 use std::time::Duration;
 
 use mavlink::dialects::ardupilotmega::{self as apm, MavCmd, MavMessage, MavResult};
-use mavlink::{AsyncMavConnection, MavHeader};
-use tokio::sync::mpsc;
+use mavlink::MavHeader;
 use tokio::time::Instant;
 
 use crate::config::DaemonConfig;
 use crate::estimator::Options;
+use crate::link::{Frame, Link};
 use crate::manoeuvre::{Command, Event, Manoeuvre, Rejection, Severity, Trigger};
 use crate::outbound::{self, Target};
 use crate::point::{self, Record};
@@ -85,43 +84,6 @@ impl VehicleClock {
     }
 }
 
-type Conn = mavlink::AsyncConnection<MavMessage>;
-
-struct Link {
-    conn: Arc<Conn>,
-    rx: mpsc::Receiver<(MavHeader, MavMessage)>,
-    reader: tokio::task::JoinHandle<()>,
-}
-
-async fn connect(cfg: &DaemonConfig) -> std::io::Result<Link> {
-    let mut conn = mavlink::connect_async::<MavMessage>(&cfg.link.address).await?;
-    conn.set_protocol_version(mavlink::MavlinkVersion::V2);
-    // ArduPilot answers MAVLink 1 on links configured so; accept both.
-    conn.set_allow_recv_any_version(true);
-    crate::signing::apply(&mut conn, &cfg.link).map_err(std::io::Error::other)?;
-    let conn = Arc::new(conn);
-    let (tx, rx) = mpsc::channel(4096);
-    let c = conn.clone();
-    let reader = tokio::spawn(async move {
-        loop {
-            match c.recv().await {
-                Ok(m) => {
-                    if tx.send(m).await.is_err() {
-                        break;
-                    }
-                }
-                Err(mavlink::error::MessageReadError::Io(e)) => {
-                    tracing::warn!("link read: {e}");
-                    break;
-                }
-                // A corrupt frame: skip it, the reader resynchronises.
-                Err(e) => tracing::debug!("skipping bad frame: {e}"),
-            }
-        }
-    });
-    Ok(Link { conn, rx, reader })
-}
-
 /// The daemon's link logic without the I/O: MAVLink messages in, MAVLink
 /// messages and records out. `link_now` is any monotonic clock (the wall
 /// clock in the daemon, simulated time in tests and benchmarks); it only
@@ -140,6 +102,7 @@ pub struct Core {
     finished: bool,
     outbox: std::collections::VecDeque<MavMessage>,
     records: std::collections::VecDeque<(Record, Vec<crate::samples::StepSample>)>,
+    refused_triggers: u64,
 }
 
 impl Core {
@@ -167,6 +130,7 @@ impl Core {
             finished: false,
             outbox: std::collections::VecDeque::new(),
             records: std::collections::VecDeque::new(),
+            refused_triggers: 0,
         }
     }
 
@@ -225,10 +189,28 @@ impl Core {
         self.records.pop_front()
     }
 
-    /// A message arrived.
+    /// A message arrived (unsigned, as far as the core is told).
     pub fn handle_message(&mut self, link_now: Duration, h: MavHeader, msg: MavMessage) {
-        self.on_message(link_now, h, msg);
+        self.handle_frame(
+            link_now,
+            Frame {
+                header: h,
+                msg,
+                signed: false,
+            },
+        );
+    }
+
+    /// A frame arrived, with whether its signature was verified.
+    pub fn handle_frame(&mut self, link_now: Duration, frame: Frame) {
+        self.on_message(link_now, frame.header, frame.msg, frame.signed);
         self.drain();
+    }
+
+    /// Triggers refused because they came unsigned on a signed link, or from
+    /// a system not in `[trigger] allowed_systems`.
+    pub fn refused_triggers(&self) -> u64 {
+        self.refused_triggers
     }
 
     /// Once a second: our HEARTBEAT, and the link-loss check.
@@ -281,11 +263,13 @@ impl Core {
         self.drain();
     }
 
-    fn on_message(&mut self, link_now: Duration, h: MavHeader, msg: MavMessage) {
+    fn on_message(&mut self, link_now: Duration, h: MavHeader, msg: MavMessage, signed: bool) {
         // A GCS asking us (our system and component) to measure.
         if let MavMessage::COMMAND_LONG(c) = &msg {
             if c.target_system == self.system_id() && c.target_component == self.cfg.link.component_id {
-                self.handle_gcs_command(c);
+                if self.authorised(&h, c, signed) {
+                    self.handle_gcs_command(c);
+                }
                 return;
             }
         }
@@ -350,6 +334,39 @@ impl Core {
         if matches!(tel, Telemetry::Heartbeat(_)) {
             self.try_trigger(link_now);
         }
+    }
+
+    /// May this sender command us? Signing first (an unsigned frame on a
+    /// signed link is ignored: anyone could have sent it, so it gets no
+    /// answer either), then the system allowlist (DENIED, with the reason).
+    fn authorised(&mut self, h: &MavHeader, c: &apm::COMMAND_LONG_DATA, signed: bool) -> bool {
+        let who = format!("system {} component {}", h.system_id, h.component_id);
+        if self.cfg.link.signing_key_file.is_some() && !signed {
+            self.refused_triggers += 1;
+            tracing::warn!("ignoring unsigned {:?} from {who}: the link is signed", c.command);
+            return false;
+        }
+        let autopilot = self.target.is_some_and(|(t, _)| u32::from(t.system) == h.system_id);
+        let listed = self
+            .cfg
+            .trigger
+            .allowed_systems
+            .iter()
+            .any(|s| u32::from(*s) == h.system_id);
+        if autopilot || listed {
+            tracing::info!("{:?} (param1 {}) from {who}", c.command, c.param1);
+            return true;
+        }
+        self.refused_triggers += 1;
+        let why = format!(
+            "windhover: command from system {} refused: not in allowed_systems",
+            h.system_id
+        );
+        tracing::warn!("{:?} from {who} refused: not in [trigger] allowed_systems", c.command);
+        self.outbox.push_back(outbound::statustext(Severity::Warning, &why));
+        self.outbox
+            .push_back(outbound::command_ack(c.command, MavResult::MAV_RESULT_DENIED));
+        false
     }
 
     fn handle_gcs_command(&mut self, c: &apm::COMMAND_LONG_DATA) {
@@ -539,7 +556,7 @@ async fn drive(
     'reconnect: loop {
         let mut link = tokio::select! {
             _ = &mut shutdown => return shell.finish(true),
-            l = connect(cfg) => match l {
+            l = crate::link::open(&cfg.link) => match l {
                 Ok(l) => l,
                 Err(e) => {
                     tracing::warn!("connecting {}: {e}; retrying", cfg.link.address);
@@ -557,19 +574,19 @@ async fn drive(
             tokio::select! {
                 _ = &mut shutdown => {
                     shell.core.handle_shutdown();
-                    shell.flush(&link.conn).await;
+                    shell.flush(&link).await;
                     // Give the restore command a moment to be answered.
                     shell.linger(&mut link, Duration::from_secs(2)).await;
-                    link.reader.abort();
+                    shell.report_drops(&link);
                     return shell.finish(true);
                 }
                 m = link.rx.recv() => match m {
-                    Some((h, m)) => {
+                    Some(frame) => {
                         if let Some(t) = shell.tlog.as_mut() {
-                            t.record(&h, &m).await;
+                            t.record(&frame.header, &frame.msg).await;
                         }
                         let now = shell.epoch.elapsed();
-                        shell.core.handle_message(now, h, m);
+                        shell.core.handle_frame(now, frame);
                     }
                     None => {
                         tracing::warn!("link closed; reconnecting");
@@ -599,16 +616,16 @@ async fn drive(
                         tracing::warn!("link silent for {} s: reopening {}", REOPEN_AFTER.as_secs(), cfg.link.address);
                         shell.core.handle_disconnect();
                         shell.store();
-                        link.reader.abort();
+                        shell.report_drops(&link);
                         continue 'reconnect;
                     }
                 }
             }
-            shell.flush(&link.conn).await;
+            shell.flush(&link).await;
             if shell.core.is_finished() && mode == RunMode::MeasureOnce {
                 // Let the restore command go out and be answered.
                 shell.linger(&mut link, Duration::from_millis(500)).await;
-                link.reader.abort();
+                shell.report_drops(&link);
                 return shell.finish(false);
             }
         }
@@ -639,7 +656,15 @@ impl Shell {
         }
     }
 
-    async fn flush(&mut self, conn: &Conn) {
+    /// Say what the link refused before it goes.
+    fn report_drops(&self, link: &Link) {
+        let n = link.stats().dropped();
+        if n > 0 {
+            tracing::warn!("link {}: {n} datagrams dropped from other sources", self.core.cfg.link.address);
+        }
+    }
+
+    async fn flush(&mut self, link: &Link) {
         self.store();
         let mut header = self.core.header();
         while let Some(m) = self.core.poll_transmit() {
@@ -648,9 +673,9 @@ impl Shell {
                     header.sequence = self.sequence;
                     self.sequence = self.sequence.wrapping_add(1);
                     let raw = signer.sign(header, &m);
-                    conn.send_raw(&mavlink::MAVLinkMessageRaw::V2(raw)).await
+                    link.send_raw(&raw).await
                 }
-                None => conn.send(&header, &m).await,
+                None => link.send(&header, &m).await,
             };
             if let Err(e) = sent {
                 tracing::warn!("send failed: {e}");
@@ -663,10 +688,10 @@ impl Shell {
 
     async fn linger(&mut self, link: &mut Link, d: Duration) {
         let until = Instant::now() + d;
-        while let Ok(Some((h, m))) = tokio::time::timeout_at(until, link.rx.recv()).await {
+        while let Ok(Some(frame)) = tokio::time::timeout_at(until, link.rx.recv()).await {
             let now = self.epoch.elapsed();
-            self.core.handle_message(now, h, m);
-            self.flush(&link.conn).await;
+            self.core.handle_frame(now, frame);
+            self.flush(link).await;
         }
     }
 

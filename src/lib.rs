@@ -10,6 +10,7 @@ pub mod calibrate;
 pub mod config;
 pub mod daemon;
 pub mod estimator;
+pub mod link;
 pub mod manoeuvre;
 pub mod outbound;
 pub mod point;

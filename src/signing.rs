@@ -49,28 +49,6 @@ pub fn check(link: &LinkConfig) -> Result<(), String> {
     }
 }
 
-/// Set up verification of incoming frames on a connection, if configured.
-/// Outgoing frames are signed by a [`Signer`] instead of the connection, so
-/// that the timestamp can be persisted (the connection's own signer starts
-/// from the system clock, which on a Pi without a real-time clock can be
-/// behind the last timestamp the autopilot accepted).
-pub fn apply<M: mavlink::Message + Sync + Send>(
-    conn: &mut mavlink::AsyncConnection<M>,
-    link: &LinkConfig,
-) -> Result<(), String> {
-    use mavlink::AsyncMavConnection;
-    if let Some(p) = &link.signing_key_file {
-        let key = load_key(p)?;
-        conn.setup_signing(Some(mavlink::SigningConfig::new(
-            key,
-            0,
-            false,
-            !link.require_signing,
-        )));
-    }
-    Ok(())
-}
-
 /// Units of the MAVLink signing timestamp: 10 us since 2015-01-01 00:00 UTC.
 fn clock_timestamp() -> u64 {
     let now = std::time::SystemTime::now()

@@ -39,6 +39,7 @@ step_timeout_s = 15.0
 
 [control]
 take_control = true
+allow_unsigned_take_control = true
 restore_mode = true
 
 [trigger]

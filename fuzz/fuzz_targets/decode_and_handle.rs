@@ -31,6 +31,7 @@ dwell_s = 0.2
 step_timeout_s = 1.0
 [control]
 take_control = true
+allow_unsigned_take_control = true
 [trigger]
 on_start = true
 profile_alts_m = [10.0, 20.0]

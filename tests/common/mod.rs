@@ -177,6 +177,7 @@ settle_s = 1.5
 dwell_s = 3.0
 [control]
 take_control = true
+allow_unsigned_take_control = true
 [output]
 results = "/nonexistent/never-written.jsonl"
 "#
@@ -304,6 +305,7 @@ settle_s = 1.0
 dwell_s = 1.5
 [control]
 take_control = true
+allow_unsigned_take_control = true
 [output]
 results = "results.jsonl"
 {extra}
