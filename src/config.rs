@@ -216,7 +216,10 @@ impl DaemonConfig {
             } else {
                 "unsigned frames are read but their commands ignored"
             };
-            format!("signed link ({req}); commands from systems {:?} and the autopilot", self.trigger.allowed_systems)
+            format!(
+                "signed link ({req}); commands from systems {:?} and the autopilot",
+                self.trigger.allowed_systems
+            )
         } else {
             format!(
                 "UNSIGNED link: anyone who can reach it can pose as systems {:?} or the autopilot",
@@ -263,7 +266,8 @@ pub fn check_address(a: &str) -> Result<(), String> {
             _ => Err("need serial:DEVICE:BAUD, e.g. serial:/dev/serial0:921600".into()),
         },
         "udpbcast" => Err(
-            "udpbcast would obey anyone on the network: use udpout:HOST:PORT to the autopilot's address".into(),
+            "udpbcast would obey anyone on the network: use udpout:HOST:PORT to the autopilot's address"
+                .into(),
         ),
         "udpin" | "udpout" | "tcpin" | "tcpout" => match rest.rsplit_once(':') {
             Some((host, port)) if !host.is_empty() && port.parse::<u16>().is_ok() => Ok(()),

@@ -346,7 +346,9 @@ impl Core {
             tracing::warn!("ignoring unsigned {:?} from {who}: the link is signed", c.command);
             return false;
         }
-        let autopilot = self.target.is_some_and(|(t, _)| u32::from(t.system) == h.system_id);
+        let autopilot = self
+            .target
+            .is_some_and(|(t, _)| u32::from(t.system) == h.system_id);
         let listed = self
             .cfg
             .trigger
@@ -358,12 +360,14 @@ impl Core {
             return true;
         }
         self.refused_triggers += 1;
-        let why = format!(
-            "windhover: command from system {} refused: not in allowed_systems",
-            h.system_id
+        // Fits one STATUSTEXT (50 characters).
+        let why = format!("windhover: system {} not in allowed_systems", h.system_id);
+        tracing::warn!(
+            "{:?} from {who} refused: not in [trigger] allowed_systems",
+            c.command
         );
-        tracing::warn!("{:?} from {who} refused: not in [trigger] allowed_systems", c.command);
-        self.outbox.push_back(outbound::statustext(Severity::Warning, &why));
+        self.outbox
+            .push_back(outbound::statustext(Severity::Warning, &why));
         self.outbox
             .push_back(outbound::command_ack(c.command, MavResult::MAV_RESULT_DENIED));
         false
@@ -660,7 +664,10 @@ impl Shell {
     fn report_drops(&self, link: &Link) {
         let n = link.stats().dropped();
         if n > 0 {
-            tracing::warn!("link {}: {n} datagrams dropped from other sources", self.core.cfg.link.address);
+            tracing::warn!(
+                "link {}: {n} datagrams dropped from other sources",
+                self.core.cfg.link.address
+            );
         }
     }
 

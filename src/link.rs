@@ -98,7 +98,7 @@ struct Udp {
 
 enum Transport {
     /// The mavlink crate's TCP or serial connection.
-    Stream(Conn),
+    Stream(Box<Conn>),
     /// Our UDP socket.
     Udp(Udp),
 }
@@ -127,7 +127,12 @@ fn verification(cfg: &LinkConfig) -> Result<Option<mavlink::SigningConfig>, Link
     match &cfg.signing_key_file {
         Some(p) => {
             let key = crate::signing::load_key(p).map_err(LinkError::Signing)?;
-            Ok(Some(mavlink::SigningConfig::new(key, 0, false, !cfg.require_signing)))
+            Ok(Some(mavlink::SigningConfig::new(
+                key,
+                0,
+                false,
+                !cfg.require_signing,
+            )))
         }
         None => Ok(None),
     }
@@ -238,7 +243,7 @@ pub async fn open(cfg: &LinkConfig) -> Result<Link, LinkError> {
             conn.set_allow_recv_any_version(true);
             let verifying = verify.is_some();
             conn.setup_signing(verify);
-            let transport = Arc::new(Transport::Stream(conn));
+            let transport = Arc::new(Transport::Stream(Box::new(conn)));
             let reader = tokio::spawn(read_stream(transport.clone(), tx, verifying));
             Ok(Link {
                 transport,
@@ -273,7 +278,12 @@ async fn read_stream(t: Arc<Transport>, tx: mpsc::Sender<Frame>, verifying: bool
     }
 }
 
-async fn read_udp(t: Arc<Transport>, tx: mpsc::Sender<Frame>, stats: Arc<LinkStats>, signing: Option<SigningData>) {
+async fn read_udp(
+    t: Arc<Transport>,
+    tx: mpsc::Sender<Frame>,
+    stats: Arc<LinkStats>,
+    signing: Option<SigningData>,
+) {
     let Transport::Udp(udp) = &*t else { return };
     let mut buf = vec![0u8; 65_536];
     loop {
