@@ -1,0 +1,403 @@
+//! windhover against the real autopilots' own simulators: ArduCopter SITL
+//! and PX4 SIH, prebuilt in `../shared/firmware/`. A small ground station
+//! here sets the wind, arms and takes off (the daemon never does), then the
+//! `windhover` binary measures over the autopilot's companion link exactly
+//! as on a vehicle, and the answer is compared with the wind the firmware
+//! was told to blow.
+//!
+//! Where the folder is missing the tests skip with a message; CI sets
+//! WINDHOVER_REQUIRE_FIRMWARE=1 so that there they fail instead.
+//! PX4 may broadcast, so its test re-runs itself inside a private network
+//! namespace (`unshare -n`, loopback only).
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use common::*;
+use mavlink::dialects::ardupilotmega::{self as apm, MavCmd, MavMessage};
+use mavlink::{MavConnection, MavHeader};
+use windhover::point::Record;
+
+fn firmware_dir() -> Option<PathBuf> {
+    let d = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/firmware");
+    if d.join("ardupilot/start.sh").exists() && d.join("px4/start.sh").exists() {
+        return Some(d);
+    }
+    if std::env::var_os("WINDHOVER_REQUIRE_FIRMWARE").is_some() {
+        panic!("WINDHOVER_REQUIRE_FIRMWARE is set but {} has no firmware", d.display());
+    }
+    eprintln!("skipped: no real firmware at {} (../shared/firmware)", d.display());
+    None
+}
+
+/// A started simulator process, stopped on drop.
+struct Firmware {
+    pid: String,
+    log: PathBuf,
+}
+
+impl Drop for Firmware {
+    fn drop(&mut self) {
+        let _ = Command::new("kill").arg(&self.pid).status();
+        std::thread::sleep(Duration::from_millis(300));
+        let _ = Command::new("kill").args(["-9", &self.pid]).status();
+    }
+}
+
+impl Firmware {
+    fn start(script: &Path, args: &[&str], dir: &Path, env: &[(String, String)]) -> Firmware {
+        let out = Command::new(script)
+            .args(args)
+            .current_dir(dir)
+            .envs(env.iter().cloned())
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}: {}", script.display(), String::from_utf8_lossy(&out.stderr));
+        let pid = String::from_utf8_lossy(&out.stdout).trim().to_string();
+        let log = std::fs::read_dir(dir)
+            .unwrap()
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .find(|p| p.extension().is_some_and(|x| x == "log"))
+            .unwrap_or_else(|| dir.join("firmware.log"));
+        Firmware { pid, log }
+    }
+
+    fn log_tail(&self) -> String {
+        let t = std::fs::read_to_string(&self.log).unwrap_or_default();
+        t.lines().rev().take(30).collect::<Vec<_>>().into_iter().rev().collect::<Vec<_>>().join("\n")
+    }
+}
+
+type Conn = Box<dyn MavConnection<MavMessage> + Send + Sync>;
+
+/// The ground station: system 255, as the operator's would be.
+struct Gcs {
+    conn: Conn,
+    target: u8,
+    alt_rel_m: f64,
+    armed: bool,
+    custom_mode: u32,
+    beat: Instant,
+}
+
+impl Gcs {
+    fn connect(address: &str, limit: Duration) -> Gcs {
+        let end = Instant::now() + limit;
+        let conn = loop {
+            match mavlink::connect::<MavMessage>(address) {
+                Ok(c) => break c,
+                Err(e) if Instant::now() < end => {
+                    let _ = e;
+                    std::thread::sleep(Duration::from_millis(300));
+                }
+                Err(e) => panic!("connecting {address}: {e}"),
+            }
+        };
+        let mut g = Gcs {
+            conn: Box::new(conn),
+            target: 1,
+            alt_rel_m: 0.0,
+            armed: false,
+            custom_mode: 0,
+            beat: Instant::now() - Duration::from_secs(5),
+        };
+        g.conn.set_protocol_version(mavlink::MavlinkVersion::V2);
+        g.conn.set_allow_recv_any_version(true);
+        g
+    }
+
+    fn send(&mut self, m: &MavMessage) {
+        let h = MavHeader {
+            system_id: 255,
+            component_id: 190,
+            sequence: 0,
+        };
+        let _ = self.conn.send(&h, m);
+    }
+
+    /// Read one message (keeping our HEARTBEAT going).
+    fn pump(&mut self) -> Option<MavMessage> {
+        if self.beat.elapsed() > Duration::from_secs(1) {
+            self.beat = Instant::now();
+            self.send(&MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA {
+                mavtype: apm::MavType::MAV_TYPE_GCS,
+                autopilot: apm::MavAutopilot::MAV_AUTOPILOT_INVALID,
+                ..Default::default()
+            }));
+        }
+        let (h, m) = self.conn.recv().ok()?;
+        match &m {
+            MavMessage::HEARTBEAT(hb) if hb.autopilot != apm::MavAutopilot::MAV_AUTOPILOT_INVALID && h.component_id == 1 => {
+                self.target = h.system_id as u8;
+                self.armed = hb.base_mode.contains(apm::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
+                self.custom_mode = hb.custom_mode;
+            }
+            MavMessage::GLOBAL_POSITION_INT(p) => self.alt_rel_m = f64::from(p.relative_alt) / 1000.0,
+            _ => {}
+        }
+        Some(m)
+    }
+
+    fn wait(&mut self, limit: Duration, mut done: impl FnMut(&mut Gcs, &MavMessage) -> bool) -> bool {
+        let end = Instant::now() + limit;
+        while Instant::now() < end {
+            if let Some(m) = self.pump() {
+                if done(self, &m) {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
+    fn command(&mut self, command: MavCmd, p: [f32; 7]) {
+        let m = MavMessage::COMMAND_LONG(apm::COMMAND_LONG_DATA {
+            target_system: self.target,
+            target_component: 1,
+            command,
+            param1: p[0],
+            param2: p[1],
+            param3: p[2],
+            param4: p[3],
+            param5: p[4],
+            param6: p[5],
+            param7: p[6],
+            confirmation: 0,
+        });
+        self.send(&m);
+    }
+
+    fn set_param(&mut self, name: &str, value: f32) {
+        let mut id = [0u8; 16];
+        id[..name.len()].copy_from_slice(name.as_bytes());
+        for _ in 0..5 {
+            let m = MavMessage::PARAM_SET(apm::PARAM_SET_DATA {
+                target_system: self.target,
+                target_component: 1,
+                param_id: id.into(),
+                param_value: value,
+                param_type: apm::MavParamType::MAV_PARAM_TYPE_REAL32,
+            });
+            self.send(&m);
+            let ok = self.wait(Duration::from_secs(2), |_, m| match m {
+                MavMessage::PARAM_VALUE(v) => {
+                    let got = String::from_utf8_lossy(&v.param_id.to_vec()).trim_end_matches('\0').to_string();
+                    got == name && (v.param_value - value).abs() <= 1e-3 * value.abs().max(1.0)
+                }
+                _ => false,
+            });
+            if ok {
+                return;
+            }
+        }
+        panic!("the autopilot did not take {name} = {value}");
+    }
+}
+
+/// Run `windhover measure` over `link` with `airframe`; the record.
+/// `extra` goes into `[manoeuvre]` (a table header in it starts another).
+fn measure(dir: &Path, link: &str, airframe: &str, steps: usize, extra: &str) -> (Option<Record>, String) {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    std::fs::copy(root.join("config/airframes").join(airframe), dir.join("airframe.toml")).unwrap();
+    let text = format!(
+        r#"
+[link]
+address = "{link}"
+[airframe]
+file = "airframe.toml"
+[manoeuvre]
+steps = {steps}
+{extra}
+[output]
+results = "results.jsonl"
+tlog = "link.tlog"
+"#
+    );
+    let cfg = dir.join("windhover.toml");
+    std::fs::write(&cfg, text).unwrap();
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_windhover"));
+    cmd.args(["measure", "--config"]).arg(&cfg).env("RUST_LOG", "info");
+    let (_, out, err) = run_with_limit(cmd, Duration::from_secs(300));
+    let rec = out.lines().rev().find_map(|l| serde_json::from_str::<Record>(l).ok());
+    (rec, err)
+}
+
+fn report(what: &str, r: &Record, truth_speed: f64, truth_from: f64) -> (f64, f64) {
+    let (s, f) = (r.speed_mps.unwrap_or(f64::NAN), r.from_deg.unwrap_or(f64::NAN));
+    let (ds, df) = (s - truth_speed, angle_diff(f, truth_from));
+    eprintln!(
+        "{what}: {} {s:.2} m/s from {f:.1} deg (truth {truth_speed:.2} from {truth_from:.1}: {ds:+.2} m/s, {df:+.1} deg), \
+         {:.1} s of flight, paper {:.2} m/s",
+        r.status,
+        r.duration_s,
+        r.paper.speed_mps.unwrap_or(f64::NAN)
+    );
+    (ds, df)
+}
+
+/// A flying vehicle: the firmware, its GCS link kept alive between points.
+struct Session {
+    dir: PathBuf,
+    gcs: Option<Gcs>,
+    pump: Option<(std::thread::JoinHandle<Gcs>, Arc<AtomicBool>)>,
+    sim: Firmware,
+    link: String,
+    airframe: &'static str,
+    points: usize,
+}
+
+impl Session {
+    fn gcs(&mut self) -> &mut Gcs {
+        if let Some((h, stop)) = self.pump.take() {
+            stop.store(true, Ordering::Relaxed);
+            self.gcs = Some(h.join().unwrap());
+        }
+        self.gcs.as_mut().unwrap()
+    }
+
+    /// Keep the GCS link alive in the background (HEARTBEATs, reading).
+    fn release(&mut self) {
+        if let Some(mut g) = self.gcs.take() {
+            let stop = Arc::new(AtomicBool::new(false));
+            let s = stop.clone();
+            let h = std::thread::spawn(move || {
+                while !s.load(Ordering::Relaxed) {
+                    g.pump();
+                }
+                g
+            });
+            self.pump = Some((h, stop));
+        }
+    }
+
+    /// One `windhover measure` point; (record or None, daemon log).
+    fn measure(&mut self, steps: usize, extra: &str) -> (Option<Record>, String) {
+        self.release();
+        let d = self.dir.join(format!("p{}", self.points));
+        self.points += 1;
+        std::fs::create_dir_all(&d).unwrap();
+        measure(&d, &self.link, self.airframe, steps, extra)
+    }
+}
+
+/// ArduCopter SITL, quad X: set the wind, arm in GUIDED, take off to 20 m.
+fn ardupilot_session(name: &str, wind: f64, from: f64) -> Option<Session> {
+    let fw = firmware_dir()?;
+    let dir = temp_dir(name);
+    let sim = Firmware::start(&fw.join("ardupilot/start.sh"), &["x", "5"], &dir, &[]);
+    let mut gcs = Gcs::connect("tcpout:127.0.0.1:5760", Duration::from_secs(30));
+    assert!(
+        gcs.wait(Duration::from_secs(60), |_, m| matches!(m, MavMessage::HEARTBEAT(_))),
+        "no HEARTBEAT from ArduCopter:\n{}",
+        sim.log_tail()
+    );
+    for (k, v) in [
+        ("SIM_WIND_T", 1.0),
+        ("SIM_WIND_TURB", 0.0),
+        ("SIM_WIND_SPD", wind as f32),
+        ("SIM_WIND_DIR", from as f32),
+        ("SIM_ESC_TELEM", 1.0),
+        ("SIM_VIB_MOT_MAX", 250.0),
+        ("SIM_VIB_MOT_MULT", 0.0),
+        ("SIM_BATT_CAP_AH", 50.0),
+        ("BATT_CAPACITY", 50_000.0),
+    ] {
+        gcs.set_param(k, v);
+    }
+    // Its GCS port streams nothing until asked (MAVProxy would ask).
+    gcs.command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, [33.0, 200_000.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    // GUIDED, then arm as soon as the EKF lets us, then take off to 20 m.
+    let armed = gcs.wait(Duration::from_secs(120), |g, m| {
+        if matches!(m, MavMessage::HEARTBEAT(_)) && !g.armed {
+            g.command(MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 4.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+            g.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        }
+        g.armed && g.custom_mode == 4
+    });
+    assert!(armed, "ArduCopter did not arm in GUIDED:\n{}", sim.log_tail());
+    // Ask again on every HEARTBEAT until it climbs (a lost or early command
+    // would leave it to disarm on the ground).
+    let up = gcs.wait(Duration::from_secs(90), |g, m| {
+        if matches!(m, MavMessage::HEARTBEAT(_)) && g.alt_rel_m < 1.0 {
+            g.command(MavCmd::MAV_CMD_NAV_TAKEOFF, [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 20.0]);
+        }
+        g.alt_rel_m > 18.5
+    });
+    assert!(up, "no take-off (at {:.1} m):\n{}", gcs.alt_rel_m, sim.log_tail());
+    Some(Session {
+        dir,
+        gcs: Some(gcs),
+        pump: None,
+        sim,
+        link: "tcpout:127.0.0.1:5763".into(),
+        airframe: "ardupilot-sitl-quad.toml",
+        points: 0,
+    })
+}
+
+/// Set ArduCopter's simulated wind (and let the vehicle lean into it).
+fn ardupilot_wind(s: &mut Session, wind: f64, from: f64) {
+    let g = s.gcs();
+    g.set_param("SIM_WIND_SPD", wind as f32);
+    g.set_param("SIM_WIND_DIR", from as f32);
+    g.wait(Duration::from_secs(2), |_, _| false);
+}
+
+fn ok_within(what: &str, r: &Option<Record>, err: &str, speed: f64, from: f64, tol: (f64, f64)) -> (f64, f64) {
+    let r = r.as_ref().unwrap_or_else(|| panic!("{what}: no record:\n{err}"));
+    let (ds, df) = report(what, r, speed, from);
+    assert_eq!(r.status, "ok", "{what}:\n{err}");
+    assert!(ds.abs() <= tol.0, "{what}: speed off by {ds:+.2} m/s");
+    assert!(df.abs() <= tol.1, "{what}: direction off by {df:+.1} deg");
+    (ds, df)
+}
+
+/// The issue's failure: in 10-12 m/s ArduCopter holds a steady heading
+/// offset of 2-4 deg from the CONDITION_YAW target, and a point that waited
+/// for 2 deg aborted at its first step.
+#[test]
+fn ardupilot_sitl_strong_wind_sixteen_steps() {
+    let extra = std::env::var("FW_EXTRA").unwrap_or_default().replace("\\n", "\n");
+    let Some(mut s) = ardupilot_session("fw-ap-strong", 10.0, 240.0) else {
+        return;
+    };
+    let (r, err) = s.measure(16, &extra);
+    ok_within("ArduCopter SITL 10 m/s from 240, 16 steps", &r, &err, 10.0, 240.0, (0.5, 5.0));
+    ardupilot_wind(&mut s, 12.0, 100.0);
+    let (r, err) = s.measure(16, &extra);
+    ok_within("ArduCopter SITL 12 m/s from 100, 16 steps", &r, &err, 12.0, 100.0, (0.6, 5.0));
+}
+
+/// Not a test: flies turns at several winds and writes the step CSVs and a
+/// reference CSV for `windhover calibrate` (how
+/// config/airframes/ardupilot-sitl-quad.toml can be refitted):
+/// `cargo test --test firmware -- --ignored --nocapture fly_ardupilot_calibration_turns`
+#[test]
+#[ignore]
+fn fly_ardupilot_calibration_turns() {
+    let extra = std::env::var("FW_EXTRA").unwrap_or_default().replace("\\n", "\n");
+    let Some(mut s) = ardupilot_session("fw-ap-cal", 3.0, 0.0) else {
+        return;
+    };
+    let mut reference = String::from("file,speed_mps,from_deg\n");
+    for (i, (w, f)) in [(3.0, 0.0), (6.0, 135.0), (9.0, 270.0), (12.0, 45.0), (5.0, 315.0), (8.0, 200.0)]
+        .into_iter()
+        .enumerate()
+    {
+        ardupilot_wind(&mut s, w, f);
+        let (r, err) = s.measure(16, &extra);
+        let r = r.unwrap_or_else(|| panic!("no record:\n{err}"));
+        report(&format!("calibration turn {i}"), &r, w, f);
+        if let Some(csv) = &r.samples_file {
+            reference.push_str(&format!("{csv},{w},{f}\n"));
+        }
+    }
+    let out = s.dir.join("reference.csv");
+    std::fs::write(&out, reference).unwrap();
+    eprintln!("reference: {}", out.display());
+}
