@@ -96,6 +96,20 @@ pub struct VehicleConfig {
     /// hold it with differential CW/CCW thrust (0 = a symmetric frame, as the
     /// paper's power table assumes).
     pub cop_behind_cg_m: f64,
+    /// How far upstream of the yaw axis the windage side force acts, m.
+    /// The side force of a body whose drag area changes with the flow
+    /// angle (the `-1/2 dCdA/dpsi` term) acts nearer the end the air
+    /// arrives at, as on any bluff or slender body; because that point
+    /// moves with the flow, the yaw moment it gives repeats every 180 deg
+    /// of heading (Munk's moment of a body longer than it is wide). 0 = none.
+    pub side_force_upstream_m: f64,
+    /// Yaw moment of the rotors' wake interaction, N m per m/s of airspeed.
+    /// In edgewise flow the downwind rotor of a diagonal works in the
+    /// upwind rotor's wake and needs more torque for its thrust; along the
+    /// diagonal of the counter-clockwise pair that loads the CCW rotors,
+    /// along the other the CW ones: a yaw moment with a 180 deg period in
+    /// heading. 0 = none.
+    pub rotor_wake_yaw_nm_per_mps: f64,
     /// Height of the rotor plane (where rotor drag acts) above the CG, m.
     pub rotor_above_cg_m: f64,
     /// Principal moments of inertia [Ixx, Iyy, Izz], kg m^2 (default: from mass and arm).
@@ -396,6 +410,11 @@ impl Default for VehicleConfig {
             linear_drag: 0.3,
             cop_above_cg_m: 0.05,
             cop_behind_cg_m: 0.0,
+            // With the yaw loops in physics/control.rs these two leave the
+            // heading offsets measured against ArduCopter's own SITL: about
+            // 0.4 deg at 3 m/s, 2.4 deg at 9 m/s, 4 deg at 12 m/s.
+            side_force_upstream_m: 0.022,
+            rotor_wake_yaw_nm_per_mps: 3.3e-4,
             rotor_above_cg_m: 0.04,
             inertia_kg_m2: None,
             prop_diameter_m: 0.254,
@@ -538,6 +557,8 @@ impl Scenario {
         non_negative("vehicle.linear_drag", v.linear_drag)?;
         finite("vehicle.cop_above_cg_m", v.cop_above_cg_m)?;
         finite("vehicle.cop_behind_cg_m", v.cop_behind_cg_m)?;
+        finite("vehicle.side_force_upstream_m", v.side_force_upstream_m)?;
+        finite("vehicle.rotor_wake_yaw_nm_per_mps", v.rotor_wake_yaw_nm_per_mps)?;
         finite("vehicle.rotor_above_cg_m", v.rotor_above_cg_m)?;
         positive("vehicle.prop_diameter_m", v.prop_diameter_m)?;
         in_range("vehicle.figure_of_merit", v.figure_of_merit, 0.05, 1.0)?;

@@ -15,7 +15,7 @@ use nalgebra::Vector3;
 use crate::atmosphere::{self, AirState, Dryden, WindProfile};
 use crate::modes::{Behaviour, Mode};
 use crate::physics::airframe::Airframe;
-use crate::physics::control::{Controller, Estimate, Horizontal, Setpoint, Vertical};
+use crate::physics::control::{Controller, Estimate, Horizontal, Setpoint, Vertical, YawTuning};
 use crate::physics::power::{Battery, PowerModel};
 use crate::physics::Body;
 use crate::scenario::{Fault, FaultKind, Flavour, Scenario, ScenarioError};
@@ -256,7 +256,10 @@ impl Sim {
             report_noise: ReportNoise::new(sub_seed(seed, 3)),
             sensors,
             est,
-            ctrl: Controller::default(),
+            ctrl: Controller::new(match flavour {
+                Flavour::Ardupilot => YawTuning::ARDUPILOT,
+                Flavour::Px4 => YawTuning::PX4,
+            }),
             steps: 0,
             dt: 1.0 / PHYSICS_HZ,
             pending_s: 0.0,

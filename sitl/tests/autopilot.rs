@@ -145,8 +145,10 @@ fn condition_yaw_params_are_checked_and_acted_on_only_in_guided() {
         })
         .collect();
     let last = f64::from(*att.last().unwrap()).to_degrees().rem_euclid(360.0);
-    // ATTITUDE reports the autopilot's estimate, which the loop drives to the target.
-    assert!((last - 200.0).abs() < 1.0, "reported heading {last}");
+    // ATTITUDE reports the autopilot's estimate, which the loop drives to the
+    // target, less the steady offset the windage yaw moment leaves in 6 m/s
+    // (`physics::the_yaw_loop_leaves_a_wind_dependent_heading_offset`).
+    assert!((last - 200.0).abs() < 2.0, "reported heading {last}");
     // ATTITUDE.yaw is -pi..pi.
     assert!(att
         .iter()
@@ -435,7 +437,8 @@ fn px4_set_mode_esc_status_and_reposition_yaw() {
     assert!(esc[0].rpm.iter().all(|r| (3000..9000).contains(r)) && esc[0].current.iter().all(|c| *c > 1.0));
     assert!(esc.iter().all(|e| !msgs.is_empty() && e.index == 0));
     let t = sim.truth();
-    assert!((t.yaw_deg - 90.0).abs() < 1.0, "yaw {}", t.yaw_deg);
+    // Within the windage offset (about 1.5 deg for PX4 in 6 m/s).
+    assert!((t.yaw_deg - 90.0).abs() < 2.0, "yaw {}", t.yaw_deg);
     // NaN position = stay where you are.
     assert!((t.north_m - before.north_m).abs() < 0.5 && (t.east_m - before.east_m).abs() < 0.5);
     assert!(!msgs

@@ -6,7 +6,7 @@ use common::{cmd, GCS};
 use mavlink::dialects::ardupilotmega::{MavCmd, MavMessage};
 use nalgebra::{UnitQuaternion, Vector3};
 use windhover_sitl::atmosphere::{Dryden, G};
-use windhover_sitl::scenario::WindConfig;
+use windhover_sitl::scenario::{Flavour, WindConfig};
 use windhover_sitl::{Scenario, Sim, TruthState};
 
 /// A scenario without turbulence or sensor errors, so steady states are exact.
@@ -200,7 +200,7 @@ fn yaw_command(angle: f32, rate: f32, dir: f32, relative: f32) -> MavMessage {
 }
 
 /// A 90 deg step at the default 60 deg/s: no more than 2 deg overshoot,
-/// within 1 deg by 90/60 + 2.5 s and staying there.
+/// within 1 deg of its steady heading by 90/60 + 3.5 s and staying there.
 #[test]
 fn yaw_step_response_is_bounded() {
     let mut s = quiet(6.0, 240.0);
@@ -215,11 +215,18 @@ fn yaw_step_response_is_bounded() {
         .map(|t| angle_diff_deg(t.yaw_deg, 90.0))
         .fold(f64::MIN, f64::max);
     assert!(overshoot < 2.0, "overshoot {overshoot:.2} deg");
-    let settle = 90.0 / 60.0 + 2.5;
+    // It settles on the steady heading the windage yaw moment leaves (about
+    // 1.3 deg off in 6 m/s from 150 deg off the nose), and stays there.
+    let steady = 90.0 + mean(tr[80..].iter().map(|t| angle_diff_deg(t.yaw_deg, 90.0)));
+    assert!(
+        angle_diff_deg(steady, 90.0).abs() < 2.0,
+        "steady heading {steady:.2}"
+    );
+    let settle = 90.0 / 60.0 + 3.5;
     for t in tr.iter().filter(|t| t.t_s - t0 >= settle) {
         assert!(
-            angle_diff_deg(t.yaw_deg, 90.0).abs() < 1.0,
-            "t {:.1}: yaw {:.2}",
+            angle_diff_deg(t.yaw_deg, steady).abs() < 1.0,
+            "t {:.1}: yaw {:.2}, steady {steady:.2}",
             t.t_s - t0,
             t.yaw_deg
         );
@@ -389,8 +396,52 @@ fn weathervane_moment_loads_one_spin_direction() {
     // nose left (counter-clockwise); holding it needs a clockwise moment,
     // which CCW rotors give.
     assert!(gap > 0.05, "CCW-CW thrust gap {gap}");
-    assert!(
-        angle_diff_deg(yaw0, 0.0).abs() < 0.1 && angle_diff_deg(yaw, 0.0).abs() < 0.5,
-        "{yaw0} {yaw}"
-    );
+    // The soft yaw loop gives way a little: the nose turns towards the wind
+    // (left, negative) by the moment over the loop's stiffness, about 8 deg
+    // for 2 cm in 8 m/s; with the wind abeam the 180 deg-period windage
+    // moments are zero, so the symmetric frame holds its heading.
+    assert!(angle_diff_deg(yaw0, 0.0).abs() < 0.1, "{yaw0}");
+    assert!((-12.0..-4.0).contains(&angle_diff_deg(yaw, 0.0)), "{yaw}");
+}
+
+/// The heading the yaw loop holds against the windage yaw moment, minus
+/// the commanded heading, after 20 s in steady wind `wind_mps` coming from
+/// `rel_deg` clockwise of the nose.
+fn heading_offset(flavour: Flavour, wind_mps: f64, rel_deg: f64) -> f64 {
+    let mut s = quiet(wind_mps, 30.0 + rel_deg);
+    s.start.heading_deg = 30.0;
+    s.autopilot.flavour = flavour;
+    let mut sim = Sim::new(s).unwrap();
+    let tr = run(&mut sim, 20.0);
+    mean(tr[150..].iter().map(|t| angle_diff_deg(t.yaw_deg, 30.0)))
+}
+
+/// ArduCopter holds a steady offset from its heading target that grows with
+/// the wind (measured against its own SITL: about 0.4 deg at 3 m/s, 2.4 deg
+/// at 9 m/s, 4 deg at 11-12 m/s) and repeats every 180 deg of heading: the
+/// windage yaw moment against a yaw loop whose integrator cannot carry it
+/// all. PX4's is of the same order, a little smaller.
+#[test]
+fn the_yaw_loop_leaves_a_wind_dependent_heading_offset() {
+    for (flavour, scale) in [(Flavour::Ardupilot, 1.0), (Flavour::Px4, 0.75)] {
+        for (v, want) in [(3.0, 0.4), (9.0, 2.4), (12.0, 4.0)] {
+            let got = heading_offset(flavour, v, 45.0).abs();
+            eprintln!("{flavour:?} {v} m/s: offset {got:.2} deg");
+            let want = want * scale;
+            assert!(
+                (got - want).abs() < 0.25 * want + 0.1,
+                "{flavour:?} {v} m/s: offset {got:.2} deg, want about {want}"
+            );
+        }
+        // 180 deg period: the same from behind, the other sign across,
+        // none with the wind on the nose or abeam.
+        let a = heading_offset(flavour, 9.0, 45.0);
+        let b = heading_offset(flavour, 9.0, 225.0);
+        let c = heading_offset(flavour, 9.0, 135.0);
+        let d = heading_offset(flavour, 9.0, 90.0);
+        eprintln!("{flavour:?} 9 m/s at 45/225/135/90: {a:.2} {b:.2} {c:.2} {d:.2}");
+        assert!((a - b).abs() < 0.2 * a.abs(), "{a} {b}");
+        assert!((a + c).abs() < 0.2 * a.abs(), "{a} {c}");
+        assert!(d.abs() < 0.3, "abeam {d}");
+    }
 }

@@ -136,6 +136,10 @@ pub struct Airframe {
     pub cop_above_cg_m: f64,
     /// Centre of pressure behind the CG, m.
     pub cop_behind_cg_m: f64,
+    /// Windage side force's point of action upstream of the yaw axis, m.
+    pub side_force_upstream_m: f64,
+    /// Rotor wake-interaction yaw moment, N m per m/s.
+    pub rotor_wake_yaw_nm_per_mps: f64,
     /// Rotor plane height above the CG, m.
     pub rotor_above_cg_m: f64,
     /// Allocation: per motor, thrust per unit of (collective, roll, pitch, yaw moment).
@@ -202,6 +206,8 @@ impl Airframe {
             linear_drag: cfg.linear_drag,
             cop_above_cg_m: cfg.cop_above_cg_m,
             cop_behind_cg_m: cfg.cop_behind_cg_m,
+            side_force_upstream_m: cfg.side_force_upstream_m,
+            rotor_wake_yaw_nm_per_mps: cfg.rotor_wake_yaw_nm_per_mps,
             rotor_above_cg_m: cfg.rotor_above_cg_m,
             allocation,
         })

@@ -74,20 +74,82 @@ const CLIMB_MAX: f64 = 2.5;
 const DESCENT_MAX: f64 = 1.5;
 const TILT_MAX_RAD: f64 = 35.0 * std::f64::consts::PI / 180.0;
 const ANG_RP_P: f64 = 6.0;
-const ANG_Y_P: f64 = 4.0;
 const RATE_RP_P: f64 = 20.0;
 const RATE_RP_I: f64 = 10.0;
-const RATE_Y_P: f64 = 8.0;
-const RATE_Y_I: f64 = 4.0;
 const RATE_I_MAX: f64 = 8.0;
 const RATE_RP_MAX: f64 = 3.0;
 const RATE_Y_MAX: f64 = 2.0;
 /// Lowest thrust of a spinning rotor while flying, as a fraction of its maximum.
 pub const MIN_THRUST_FRACTION: f64 = 0.02;
 
+/// The heading loop: angle P -> yaw rate PI with a leaking, clamped
+/// integrator.
+///
+/// Yaw authority on a multicopter is small (only the difference of the
+/// rotors' reaction torques), and both autopilots tune the yaw rate loop
+/// soft, with an integrator that is slow and bounded, so it never winds up
+/// against the much larger roll/pitch demands. We model that as an
+/// integrator that leaks at `i_leak_per_s`: against a steady yaw moment M
+/// it settles at `rate_i / i_leak_per_s` times the rate error, so the
+/// proportional path must carry part of M, and that takes a heading error
+/// `M / (Izz ang_p (rate_p + rate_i / i_leak_per_s))`. With the windage yaw
+/// moments of `physics::Body::aero_loads` this reproduces the offsets seen
+/// against the real ArduCopter SITL (0.4 deg at 3 m/s, 2.4 deg at 9 m/s,
+/// 4 deg at 12 m/s, changing sign every 90 deg of heading relative to the
+/// wind). A slewed heading change is flown by the feed-forward terms, so
+/// the soft loop does not slow the steps themselves.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct YawTuning {
+    /// Heading error -> yaw rate, 1/s.
+    pub ang_p: f64,
+    /// Yaw rate error -> yaw acceleration, 1/s.
+    pub rate_p: f64,
+    /// Integral gain of the rate loop, 1/s^2.
+    pub rate_i: f64,
+    /// The integrator's leak, 1/s.
+    pub i_leak_per_s: f64,
+    /// Largest integrator contribution, rad/s^2.
+    pub i_max: f64,
+}
+
+impl YawTuning {
+    /// ArduCopter-like: the integrator a tenth of the proportional gain
+    /// (its ATC_RAT_YAW_I / ATC_RAT_YAW_P), stiffness Izz * 3.0 N m/rad.
+    pub const ARDUPILOT: YawTuning = YawTuning {
+        ang_p: 0.8,
+        rate_p: 3.0,
+        rate_i: 0.3,
+        i_leak_per_s: 0.4,
+        i_max: 1.0,
+    };
+    /// PX4-like: a relatively stronger integrator (MC_YAWRATE_I /
+    /// MC_YAWRATE_P is 0.5), a third stiffer, so about three quarters of
+    /// ArduCopter's offsets.
+    pub const PX4: YawTuning = YawTuning {
+        ang_p: 0.9,
+        rate_p: 3.5,
+        rate_i: 0.8,
+        i_leak_per_s: 0.85,
+        i_max: 1.0,
+    };
+
+    /// Steady heading error per unit yaw moment, rad per N m, for yaw inertia `izz`.
+    pub fn compliance(&self, izz: f64) -> f64 {
+        1.0 / (izz * self.ang_p * (self.rate_p + self.rate_i / self.i_leak_per_s))
+    }
+}
+
+impl Default for YawTuning {
+    fn default() -> Self {
+        YawTuning::ARDUPILOT
+    }
+}
+
 /// The cascade's memory (integrators).
 #[derive(Debug, Clone, Default)]
 pub struct Controller {
+    /// The heading loop's tuning (kept across resets).
+    pub yaw: YawTuning,
     vel_i: Vector3<f64>,
     rate_i: Vector3<f64>,
     /// Last collective thrust command, N.
@@ -99,7 +161,15 @@ pub struct Controller {
 impl Controller {
     /// Forgets the integrators (on the ground, disarmed).
     pub fn reset(&mut self) {
-        *self = Self::default();
+        *self = Self::new(self.yaw);
+    }
+
+    /// A controller with this heading loop.
+    pub fn new(yaw: YawTuning) -> Self {
+        Self {
+            yaw,
+            ..Self::default()
+        }
     }
 
     /// Runs the cascade once and writes per-rotor thrust commands to `out`.
@@ -171,15 +241,19 @@ impl Controller {
         let rate_sp = Vector3::new(
             (ANG_RP_P * e.x).clamp(-RATE_RP_MAX, RATE_RP_MAX),
             (ANG_RP_P * e.y).clamp(-RATE_RP_MAX, RATE_RP_MAX),
-            (ANG_Y_P * e.z + sp.yaw_rate_ff).clamp(-RATE_Y_MAX, RATE_Y_MAX),
+            (self.yaw.ang_p * e.z + sp.yaw_rate_ff).clamp(-RATE_Y_MAX, RATE_Y_MAX),
         );
 
-        // Rates -> moments (PI plus the gyroscopic term).
+        // Rates -> moments (PI plus the gyroscopic term; yaw's integrator leaks).
         let err = rate_sp - est.rates;
-        let kp = Vector3::new(RATE_RP_P, RATE_RP_P, RATE_Y_P);
-        let ki = Vector3::new(RATE_RP_I, RATE_RP_I, RATE_Y_I);
+        let y = self.yaw;
+        let kp = Vector3::new(RATE_RP_P, RATE_RP_P, y.rate_p);
+        let ki = Vector3::new(RATE_RP_I, RATE_RP_I, y.rate_i);
+        let leak = [0.0, 0.0, y.i_leak_per_s];
+        let i_max = [RATE_I_MAX, RATE_I_MAX, y.i_max];
         for i in 0..3 {
-            self.rate_i[i] = (self.rate_i[i] + ki[i] * err[i] * dt).clamp(-RATE_I_MAX, RATE_I_MAX);
+            let i_dot = ki[i] * err[i] - leak[i] * self.rate_i[i];
+            self.rate_i[i] = (self.rate_i[i] + i_dot * dt).clamp(-i_max[i], i_max[i]);
         }
         let alpha = kp.component_mul(&err) + self.rate_i + Vector3::new(0.0, 0.0, sp.yaw_accel_ff);
         let iw = af.inertia.component_mul(&est.rates);

@@ -68,6 +68,7 @@ impl Body {
         let speed = v_rel_b.norm();
         let vh = v_rel_b.x.hypot(v_rel_b.y);
         let mut body_drag_b = Vector3::zeros();
+        let mut yaw_moment = 0.0;
         if vh > 1e-9 {
             // psi: direction of the body's motion through the air, clockwise
             // from the nose; for a vehicle holding position that is where the
@@ -82,12 +83,29 @@ impl Body {
             // force leans off the flow direction as real frames do.
             let q = 0.5 * rho * speed * vh;
             body_drag_b = -(u * cda + perp * (0.5 * dcda)) * q;
+            // The side force acts `side_force_upstream_m` along u (towards
+            // where the air comes from), a point that turns with the flow:
+            // u x (-perp 1/2 dCdA q) = -1/2 dCdA q about z, so reversing
+            // the flow keeps the moment (180 deg period in heading).
+            yaw_moment -= af.side_force_upstream_m * 0.5 * dcda * q;
+            // Wake interaction of the rotors: each rotor's extra torque
+            // goes with cos 2(psi - azimuth) (largest when the flow runs
+            // along its diagonal), its sign with its spin; a CCW rotor's
+            // reaction yaws the body clockwise (+z), as in `step`.
+            let n = af.motors.len() as f64;
+            let wake: f64 = af
+                .motors
+                .iter()
+                .map(|m| m.yaw_sign * (2.0 * (psi - m.azimuth_deg.to_radians())).cos())
+                .sum();
+            yaw_moment += af.rotor_wake_yaw_nm_per_mps * vh * wake / n;
         }
         body_drag_b.z = -0.5 * rho * speed * af.cd_area_vertical_m2 * v_rel_b.z;
         let rotor_drag_b = Vector3::new(-af.linear_drag * v_rel_b.x, -af.linear_drag * v_rel_b.y, 0.0);
         let r_cop = Vector3::new(-af.cop_behind_cg_m, 0.0, -af.cop_above_cg_m);
         let r_rotor = Vector3::new(0.0, 0.0, -af.rotor_above_cg_m);
-        let aero_moment_b = r_cop.cross(&body_drag_b) + r_rotor.cross(&rotor_drag_b);
+        let mut aero_moment_b = r_cop.cross(&body_drag_b) + r_rotor.cross(&rotor_drag_b);
+        aero_moment_b.z += yaw_moment;
         Loads {
             body_drag_b,
             rotor_drag_b,
