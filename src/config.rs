@@ -37,6 +37,7 @@ struct ManoeuvreToml {
     first_heading_deg: Option<f64>,
     yaw_rate_dps: Option<f64>,
     heading_tolerance_deg: Option<f64>,
+    heading_bound_deg: Option<f64>,
     settle_s: Option<f64>,
     dwell_s: Option<f64>,
     step_timeout_s: Option<f64>,
@@ -106,6 +107,7 @@ fn default_results() -> PathBuf {
 struct SafetyToml {
     max_tilt_deg: Option<f64>,
     max_drift_m: Option<f64>,
+    abort_drift_m: Option<f64>,
     min_battery_pct: Option<f64>,
     min_alt_m: Option<f64>,
     max_alt_m: Option<f64>,
@@ -328,6 +330,7 @@ impl DaemonConfig {
         let safety = Safety {
             max_tilt_deg: f("max_tilt_deg", s.max_tilt_deg, ds.max_tilt_deg, 5.0, 45.0)?,
             max_drift_m: f("max_drift_m", s.max_drift_m, ds.max_drift_m, 0.5, 100.0)?,
+            abort_drift_m: f("abort_drift_m", s.abort_drift_m, ds.abort_drift_m, 0.5, 200.0)?,
             min_battery_pct: f(
                 "min_battery_pct",
                 s.min_battery_pct,
@@ -338,6 +341,17 @@ impl DaemonConfig {
             min_alt_m: f("min_alt_m", s.min_alt_m, ds.min_alt_m, 0.0, 10_000.0)?,
             max_alt_m: f("max_alt_m", s.max_alt_m, ds.max_alt_m, 1.0, 10_000.0)?,
         };
+        if safety.abort_drift_m < safety.max_drift_m {
+            return Err(ConfigError::at_offset(
+                path,
+                &text,
+                find_key(&text, "abort_drift_m").or_else(|| find_key(&text, "max_drift_m")),
+                format!(
+                    "abort_drift_m = {} must not be below max_drift_m = {}",
+                    safety.abort_drift_m, safety.max_drift_m
+                ),
+            ));
+        }
         if safety.min_alt_m >= safety.max_alt_m {
             return Err(ConfigError::at_offset(
                 path,
@@ -366,6 +380,13 @@ impl DaemonConfig {
                 d.heading_tolerance_deg,
                 0.2,
                 20.0,
+            )?,
+            heading_bound_deg: f(
+                "heading_bound_deg",
+                m.heading_bound_deg,
+                d.heading_bound_deg,
+                1.0,
+                45.0,
             )?,
             settle_s: f("settle_s", m.settle_s, d.settle_s, 0.0, 60.0)?,
             dwell_s: f("dwell_s", m.dwell_s, d.dwell_s, 0.2, 120.0)?,

@@ -33,8 +33,13 @@ pub mod cmd_id {
 pub struct Safety {
     /// Abort when roll or pitch exceeds this, degrees.
     pub max_tilt_deg: f64,
-    /// Abort when the vehicle drifts this far from the point, m.
+    /// Samples are taken only within this of the point, m: beyond it the
+    /// step pauses until the vehicle is back (and settles again).
     pub max_drift_m: f64,
+    /// Abort at once beyond this, m (a glitch or a vehicle that cannot
+    /// hold its point); staying beyond `max_drift_m` for the step timeout
+    /// aborts too.
+    pub abort_drift_m: f64,
     /// Abort below this battery charge, percent.
     pub min_battery_pct: f64,
     /// Lowest height above take-off to measure at, m.
@@ -48,6 +53,7 @@ impl Default for Safety {
         Safety {
             max_tilt_deg: 30.0,
             max_drift_m: 8.0,
+            abort_drift_m: 16.0,
             min_battery_pct: 25.0,
             min_alt_m: 3.0,
             max_alt_m: 120.0,
@@ -64,8 +70,14 @@ pub struct ManoeuvreConfig {
     pub first_heading_deg: f64,
     /// Yaw rate to ask for, deg/s.
     pub yaw_rate_dps: f64,
-    /// A heading counts as reached within this, degrees.
+    /// A heading counts as stopped when it stays within this of where it
+    /// was when the settle began, over the whole settle time, degrees.
     pub heading_tolerance_deg: f64,
+    /// A stopped heading must be within this of the target, degrees. The
+    /// autopilots hold a steady offset that grows with the wind (ArduCopter
+    /// about 2.4 deg at 9 m/s, 4 deg at 12 m/s); the estimator uses the
+    /// measured heading, so a steady offset costs nothing.
+    pub heading_bound_deg: f64,
     /// Wait after reaching a heading before sampling, s.
     pub settle_s: f64,
     /// Sampling time per step, s.
@@ -98,6 +110,7 @@ impl Default for ManoeuvreConfig {
             // A 16-step point in under a minute of flight (README, measured).
             yaw_rate_dps: 45.0,
             heading_tolerance_deg: 2.0,
+            heading_bound_deg: 15.0,
             settle_s: 1.0,
             dwell_s: 1.5,
             step_timeout_s: 15.0,
@@ -177,6 +190,9 @@ pub struct CollectedStep {
     pub servo_pwm: Vec<f64>,
     /// Largest distance from the point during the dwell, m.
     pub max_drift_m: f64,
+    /// Measured mean heading minus the commanded one, degrees (NaN
+    /// without attitude data).
+    pub heading_offset_deg: f64,
     /// ATTITUDE messages averaged.
     pub attitude_count: u32,
     /// ESC data was missing or stale at the end of the dwell.
@@ -286,9 +302,22 @@ struct Accumulator {
 
 #[derive(Debug, Clone)]
 enum Stage {
-    Approach { since: u64 },
-    Settle { since: u64 },
-    Dwell { since: u64, acc: Box<Accumulator> },
+    /// Turning towards the target; `since` is when the step was commanded
+    /// (or the vehicle came back within `max_drift_m`).
+    Approach {
+        since: u64,
+    },
+    /// Stopped near the target: the heading must stay within the tolerance
+    /// of `ref_deg` for the settle time. `approach` is the Approach's `since`.
+    Settle {
+        since: u64,
+        approach: u64,
+        ref_deg: f64,
+    },
+    Dwell {
+        since: u64,
+        acc: Box<Accumulator>,
+    },
 }
 
 #[derive(Debug, Clone)]
@@ -333,6 +362,8 @@ pub struct Manoeuvre {
     commands: VecDeque<Command>,
     events: VecDeque<Event>,
     link_up: bool,
+    /// Since when the vehicle has been beyond `max_drift_m` during a turn.
+    drifted_since: Option<u64>,
 }
 
 const POSITION_FRESH_MS: u64 = 3000;
@@ -358,6 +389,7 @@ impl Manoeuvre {
             commands: VecDeque::new(),
             events: VecDeque::new(),
             link_up: true,
+            drifted_since: None,
         }
     }
 
@@ -492,6 +524,7 @@ impl Manoeuvre {
             rejected: 0,
         });
         self.restoring = None;
+        self.drifted_since = None;
         if took_control {
             self.status(
                 Severity::Info,
@@ -580,7 +613,7 @@ impl Manoeuvre {
                 self.vehicle.position = Some((now, *p));
                 if let Some(job) = &self.job {
                     let drift = distance_m(job.anchor, (p.lat_deg, p.lon_deg));
-                    let s = &self.cfg.safety;
+                    let s = self.cfg.safety.clone();
                     let in_turn = matches!(self.phase, Phase::Turning { .. });
                     if let Phase::Turning {
                         stage: Stage::Dwell { acc, .. },
@@ -594,10 +627,16 @@ impl Manoeuvre {
                         acc.alt_rel += p.alt_rel_m;
                         acc.max_drift = acc.max_drift.max(drift);
                     }
-                    if in_turn && drift > s.max_drift_m {
-                        self.abort(now, format!("drifted {drift:.1} m > max_drift_m"), true);
-                    } else if p.alt_rel_m < s.min_alt_m - 1.0 || p.alt_rel_m > s.max_alt_m + 1.0 {
+                    if drift <= s.max_drift_m && self.drifted_since.take().is_some() {
+                        let text = format!("windhover: back within {:.0} m, resuming", s.max_drift_m);
+                        self.status(Severity::Info, text);
+                    }
+                    if p.alt_rel_m < s.min_alt_m - 1.0 || p.alt_rel_m > s.max_alt_m + 1.0 {
                         self.abort(now, format!("height {:.1} m outside limits", p.alt_rel_m), true);
+                    } else if in_turn && drift > s.abort_drift_m {
+                        self.abort(now, format!("drifted {drift:.1} m > abort_drift_m"), true);
+                    } else if in_turn && drift > s.max_drift_m {
+                        self.on_drifted(now, drift);
                     }
                 }
             }
@@ -651,6 +690,41 @@ impl Manoeuvre {
             }
         }
         self.tick(now);
+    }
+
+    /// Beyond `max_drift_m`: pause the step (what was sampled of its dwell
+    /// is dropped, and it settles again once back), or abort if it has been
+    /// out for the step timeout. A gust the autopilot corrects is no reason
+    /// to lose the point; samples taken while it flies back are (its tilt
+    /// then accelerates it, it does not only balance the wind).
+    fn on_drifted(&mut self, now: u64, drift: f64) {
+        let max = self.cfg.safety.max_drift_m;
+        match self.drifted_since {
+            None => {
+                self.drifted_since = Some(now);
+                let text = format!("windhover: drifted {drift:.1} m > {max:.0} m, pausing");
+                self.status(Severity::Warning, text);
+            }
+            Some(t) if now.saturating_sub(t) > Self::ms(self.cfg.step_timeout_s) => {
+                let secs = self.cfg.step_timeout_s;
+                self.abort(
+                    now,
+                    format!("drifted {drift:.1} m > max_drift_m for {secs:.0} s"),
+                    true,
+                );
+                return;
+            }
+            Some(_) => {}
+        }
+        if let Phase::Turning { step, stage } = &self.phase {
+            if !matches!(stage, Stage::Approach { .. }) {
+                let step = *step;
+                self.phase = Phase::Turning {
+                    step,
+                    stage: Stage::Approach { since: now },
+                };
+            }
+        }
     }
 
     fn on_esc(&mut self, now: u64, readings: &[EscReading]) {
@@ -876,31 +950,58 @@ impl Manoeuvre {
             return;
         };
         let target = self.heading_of(step);
-        let err = wrap_180(att.yaw_deg - target).abs();
+        let off = wrap_180(att.yaw_deg - target);
+        let err = off.abs();
         let tol = self.cfg.heading_tolerance_deg;
+        let bound = self.cfg.heading_bound_deg;
         let steady = att.rates_dps[2].abs() < (0.2 * self.cfg.yaw_rate_dps).max(3.0);
+        if self.drifted_since.is_some() {
+            // Paused until the vehicle is back (on_drifted aborts if it stays
+            // out); the step's clock restarts then.
+            self.phase = Phase::Turning {
+                step,
+                stage: Stage::Approach { since: now },
+            };
+            return;
+        }
+        let timed_out = |since: u64| now.saturating_sub(since) > Self::ms(self.cfg.step_timeout_s);
         match stage {
             Stage::Approach { since } => {
                 let acked = self.pending.as_ref().is_none_or(|p| p.acked);
-                if acked && err <= tol && steady {
+                if acked && err <= bound && steady {
                     self.phase = Phase::Turning {
                         step,
-                        stage: Stage::Settle { since: now },
+                        stage: Stage::Settle {
+                            since: now,
+                            approach: since,
+                            ref_deg: att.yaw_deg,
+                        },
                     };
-                } else if now.saturating_sub(since) > Self::ms(self.cfg.step_timeout_s) {
-                    self.abort(
-                        now,
-                        format!("heading {target:.1} not reached (off by {err:.1} deg)"),
-                        true,
-                    );
+                } else if timed_out(since) {
+                    self.abort_step(now, target, off, bound);
                 }
             }
-            Stage::Settle { since } => {
-                if err > 2.0 * tol {
-                    self.phase = Phase::Turning {
-                        step,
-                        stage: Stage::Approach { since },
-                    };
+            Stage::Settle {
+                since,
+                approach,
+                ref_deg,
+            } => {
+                // Stopped means: slow, and still where the settle began. A
+                // heading that creeps (or is knocked off) starts it afresh.
+                let moved = wrap_180(att.yaw_deg - ref_deg).abs() > tol;
+                if moved || !steady || err > bound {
+                    if timed_out(approach) {
+                        self.abort_step(now, target, off, bound);
+                    } else {
+                        self.phase = Phase::Turning {
+                            step,
+                            stage: Stage::Settle {
+                                since: now,
+                                approach,
+                                ref_deg: att.yaw_deg,
+                            },
+                        };
+                    }
                 } else if now.saturating_sub(since) >= Self::ms(self.cfg.settle_s) {
                     self.phase = Phase::Turning {
                         step,
@@ -913,7 +1014,7 @@ impl Manoeuvre {
             }
             Stage::Dwell { since, acc } => {
                 if now.saturating_sub(since) >= Self::ms(self.cfg.dwell_s) {
-                    self.finish_step(now, &acc);
+                    self.finish_step(now, step, &acc);
                     let next = step + 1;
                     if next < self.cfg.steps {
                         if next % 4 == 0 || self.cfg.steps <= 4 {
@@ -929,7 +1030,18 @@ impl Manoeuvre {
         }
     }
 
-    fn finish_step(&mut self, now: u64, acc: &Accumulator) {
+    /// The step timed out: far off, or never stopped moving.
+    fn abort_step(&mut self, now: u64, target: f64, off: f64, bound: f64) {
+        let reason = if off.abs() > bound {
+            format!("heading {target:.1} not reached (off by {off:+.1} deg > heading_bound_deg)")
+        } else {
+            let tol = self.cfg.heading_tolerance_deg;
+            format!("heading {target:.1} never steady within {tol:.1} deg (off by {off:+.1} deg)")
+        };
+        self.abort(now, reason, true);
+    }
+
+    fn finish_step(&mut self, now: u64, step_index: usize, acc: &Accumulator) {
         let n = self.cfg.motor_count;
         let mean = |sum: f64, k: u32| if k > 0 { sum / f64::from(k) } else { f64::NAN };
         let esc_fresh = acc
@@ -972,6 +1084,7 @@ impl Manoeuvre {
             esc_rpm: per_motor(&acc.esc_rpm),
             servo_pwm: servo,
             max_drift_m: acc.max_drift,
+            heading_offset_deg: wrap_180(heading - self.heading_of(step_index)),
             attitude_count: acc.n_att,
             esc_stale: !esc_fresh,
         };

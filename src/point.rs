@@ -65,6 +65,11 @@ pub struct Record {
     pub power_fallback: Option<String>,
     /// Per-step results.
     pub steps: Vec<StepResult>,
+    /// Per collected step, the measured mean heading minus the commanded
+    /// one, degrees (the autopilot's steady offset; null without attitude;
+    /// left out where the target is not known, as in a replayed log).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub heading_offsets_deg: Vec<Option<f64>>,
     /// Steps planned for the turn.
     pub steps_planned: usize,
     /// Vehicle-clock duration of the point, s.
@@ -220,6 +225,15 @@ pub fn evaluate(
         power_signal: source.map_or("none", PowerSource::as_str).into(),
         power_fallback,
         steps: e.map(|e| e.steps.clone()).unwrap_or_default(),
+        heading_offsets_deg: if point.steps.iter().any(|s| s.heading_offset_deg.is_finite()) {
+            point
+                .steps
+                .iter()
+                .map(|s| s.heading_offset_deg.is_finite().then_some(s.heading_offset_deg))
+                .collect()
+        } else {
+            Vec::new()
+        },
         steps_planned: point.steps_planned,
         duration_s: point.ended_ms.saturating_sub(point.started_ms) as f64 / 1000.0,
         vehicle_time_s: point.ended_ms as f64 / 1000.0,

@@ -1037,6 +1037,8 @@ fn collect_step(
         esc_rpm: per_motor(&r_esc),
         servo_pwm,
         max_drift_m,
+        // A log does not say what heading was asked for.
+        heading_offset_deg: f64::NAN,
         attitude_count: att.len() as u32,
         esc_stale: !fresh,
     };

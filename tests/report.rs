@@ -48,6 +48,7 @@ fn record(index: usize, alt: f64, speed: f64, from: f64) -> Record {
         power_signal: "esc_power".into(),
         power_fallback: None,
         steps,
+        heading_offsets_deg: Vec::new(),
         steps_planned: 16,
         duration_s: 60.0,
         vehicle_time_s: 300.0 + 70.0 * index as f64,

@@ -1,0 +1,116 @@
+//! Strong wind (issue 14): ArduCopter and PX4 hold a steady heading offset
+//! from the yaw target that grows with the wind (the simulator reproduces
+//! it: `sitl/tests/physics.rs`), and gusts push the vehicle off its point
+//! for a while. Neither is a reason to throw a point away: the estimator
+//! uses the measured heading, and the dwell waits for the vehicle to come
+//! back. In memory on simulated time, then the binary over a real socket.
+
+mod common;
+
+use common::*;
+use windhover::daemon::RunMode;
+use windhover::point::Record;
+use windhover_sitl::scenario::Flavour;
+use windhover_sitl::Scenario;
+
+const AIRFRAME: &str = include_str!("../config/airframes/sitl-quad.toml");
+
+fn strong(flavour: Flavour, speed: f64, from: f64, turbulence: f64, seed: u64) -> Scenario {
+    let mut s = Scenario::default();
+    s.autopilot.flavour = flavour;
+    s.wind.speed_mps = speed;
+    s.wind.from_deg = from;
+    s.wind.turbulence_sd_mps = turbulence;
+    s.run.seed = seed;
+    s
+}
+
+/// The default manoeuvre (heading_tolerance_deg 2, step_timeout_s 15) as
+/// `config/ardupilot.toml` flies it.
+fn config_text() -> String {
+    r#"
+[link]
+address = "udpout:127.0.0.1:14550"
+[airframe]
+file = "airframe.toml"
+[manoeuvre]
+steps = 16
+yaw_rate_dps = 45.0
+settle_s = 1.0
+dwell_s = 1.5
+[control]
+take_control = true
+[output]
+results = "/nonexistent/never-written.jsonl"
+"#
+    .to_string()
+}
+
+fn fly(flavour: Flavour, speed: f64, from: f64, turbulence: f64, seed: u64) -> (Pair, Record) {
+    let cfg = daemon_config(&config_text(), AIRFRAME);
+    let mut pair = Pair::new(
+        &cfg,
+        RunMode::MeasureOnce,
+        strong(flavour, speed, from, turbulence, seed),
+    );
+    assert!(
+        pair.run_until(400.0, |p| !p.records.is_empty()),
+        "no record after 400 s simulated"
+    );
+    let r = pair.records[0].0.clone();
+    (pair, r)
+}
+
+fn check(pair: &Pair, r: &Record, what: &str) {
+    assert_eq!(r.status, "ok", "{what}: {r:?}");
+    assert_eq!(r.steps.len(), 16, "{what}");
+    let t_end = r.vehicle_time_s;
+    let (n, e) = pair.mean_true_wind(t_end - r.duration_s, t_end);
+    let (ts, tf) = speed_from(n, e);
+    let (s, f) = (r.speed_mps.unwrap(), r.from_deg.unwrap());
+    eprintln!(
+        "{what}: {s:.2} m/s from {f:.1} (truth {ts:.2} from {tf:.1}), {:.1} s",
+        r.duration_s
+    );
+    assert!((s - ts).abs() <= 0.3, "{what}: speed {s} vs truth {ts}");
+    assert!(
+        angle_diff(f, tf).abs() <= 5.0,
+        "{what}: direction {f} vs truth {tf}"
+    );
+    // The offset is recorded per step.
+    assert_eq!(r.heading_offsets_deg.len(), 16, "{what}");
+    let offs: Vec<f64> = r.heading_offsets_deg.iter().map(|o| o.unwrap()).collect();
+    let worst = offs.iter().fold(0.0_f64, |a, o| a.max(o.abs()));
+    eprintln!("{what}: heading offsets {offs:.1?}, worst {worst:.1} deg");
+}
+
+/// Status texts the daemon sent.
+fn texts(pair: &Pair) -> Vec<String> {
+    use mavlink::dialects::ardupilotmega::MavMessage;
+    pair.sent
+        .iter()
+        .filter_map(|(_, m)| match m {
+            MavMessage::STATUSTEXT(t) => Some(t.text.to_str().unwrap_or("").to_string()),
+            _ => None,
+        })
+        .collect()
+}
+
+/// 11 m/s from 225: at the first heading (0) the wind is 45 deg off the
+/// nose, where the windage yaw moment is largest, and the autopilot holds
+/// the heading 3-4 deg (ArduPilot) / 2.5-3 deg (PX4) short of the target.
+/// Before issue 14 a step waited for the heading within 2 deg and the
+/// ArduPilot point aborted at the fifth step (heading 90, where the offset
+/// is largest again): `heading 90.0 not reached (off by 3.3 deg)`.
+#[test]
+fn a_steady_heading_offset_in_11_mps_does_not_abort_the_point() {
+    for (flavour, seed) in [(Flavour::Ardupilot, 41), (Flavour::Px4, 42)] {
+        let (pair, r) = fly(flavour, 11.0, 225.0, 0.3, seed);
+        check(&pair, &r, &format!("{flavour:?}"));
+        let worst = r
+            .heading_offsets_deg
+            .iter()
+            .fold(0.0_f64, |a, o| a.max(o.unwrap().abs()));
+        assert!(worst > 2.0 && worst < 6.0, "{flavour:?}: worst offset {worst}");
+    }
+}
