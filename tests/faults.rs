@@ -148,7 +148,7 @@ fn constant_esc_current_like_ardupilot_sitl_falls_back_to_rpm() {
 }
 
 #[test]
-fn a_gps_glitch_beyond_max_drift_aborts() {
+fn a_gps_glitch_beyond_abort_drift_aborts() {
     let s = scenario_with(
         "[[fault]]\nat_s = 12.0\nkind = \"gps_glitch\"\nnorth_m = 20.0\n",
         "",
@@ -156,10 +156,36 @@ fn a_gps_glitch_beyond_max_drift_aborts() {
     let mut p = pair(16, RunMode::MeasureOnce, s);
     assert!(p.run_until(60.0, |p| !p.records.is_empty()));
     assert!(
-        p.records[0].0.status.contains("drifted"),
+        p.records[0].0.status.contains("> abort_drift_m"),
         "{}",
         p.records[0].0.status
     );
+}
+
+/// A jump beyond max_drift_m (8) but within abort_drift_m (16): the
+/// autopilot flies back to where it thinks the point is, the step pauses
+/// meanwhile, and the point completes with no sample taken out there.
+#[test]
+fn a_gps_glitch_within_abort_drift_pauses_the_step_and_completes() {
+    let s = scenario_with(
+        "[[fault]]\nat_s = 12.0\nkind = \"gps_glitch\"\nnorth_m = 11.0\nduration_s = 4.0\n",
+        "",
+    );
+    let mut p = pair(16, RunMode::MeasureOnce, s);
+    assert!(p.run_until(200.0, |p| !p.records.is_empty()));
+    let r = &p.records[0].0;
+    assert_eq!(r.status, "ok");
+    assert_eq!(r.steps.len(), 16);
+    let texts: Vec<String> = p
+        .sent
+        .iter()
+        .filter_map(|(_, m)| match m {
+            MavMessage::STATUSTEXT(s) => Some(s.text.to_str().unwrap_or("").to_string()),
+            _ => None,
+        })
+        .collect();
+    assert!(texts.iter().any(|t| t.contains("pausing")), "{texts:?}");
+    assert!(texts.iter().any(|t| t.contains("resuming")), "{texts:?}");
 }
 
 #[test]

@@ -26,6 +26,12 @@ struct Fake {
     obey_mode: bool,
     /// Roll reported, degrees.
     roll: f64,
+    /// The heading held is the target plus this (an autopilot's steady offset).
+    yaw_offset: f64,
+    /// A wobble of this amplitude (deg, 2 s period) on top: never steady.
+    yaw_wobble: f64,
+    /// Reported position this far north of the start, m.
+    north_m: f64,
     sent: Vec<Command>,
     events: Vec<Event>,
 }
@@ -43,6 +49,9 @@ impl Fake {
             yaw_answer: Some(AckResult::Accepted),
             obey_mode: true,
             roll: 2.0,
+            yaw_offset: 0.0,
+            yaw_wobble: 0.0,
+            north_m: 0.0,
             sent: Vec::new(),
             events: Vec::new(),
         }
@@ -128,12 +137,14 @@ impl Fake {
                 );
             }
             if self.t % 40 == 0 {
+                let w = 2.0 * std::f64::consts::PI * self.t as f64 / 2000.0;
+                let yaw = self.yaw + self.yaw_offset + self.yaw_wobble * w.sin();
                 self.feed(
                     m,
                     Telemetry::Attitude(Attitude {
                         roll_deg: self.roll,
                         pitch_deg: -3.0,
-                        yaw_deg: self.yaw,
+                        yaw_deg: yaw.rem_euclid(360.0),
                         rates_dps: [0.0, 0.0, rate],
                     }),
                 );
@@ -142,7 +153,7 @@ impl Fake {
                 self.feed(
                     m,
                     Telemetry::Position(Position {
-                        lat_deg: 56.0,
+                        lat_deg: 56.0 + self.north_m / 111_195.0,
                         lon_deg: 85.0,
                         alt_msl_m: 150.0 + self.alt,
                         alt_rel_m: self.alt,
@@ -420,6 +431,138 @@ fn height_outside_the_limits_aborts_and_hands_back() {
         matches!(&f.points()[0].status, PointStatus::Aborted(r) if r.contains("outside limits")),
         "{:?}",
         f.points()
+    );
+    assert_eq!(f.sent.last(), Some(&Command::SetMode(FlightMode(LOITER))));
+}
+
+fn status_texts(f: &Fake) -> Vec<&str> {
+    f.events
+        .iter()
+        .filter_map(|e| match e {
+            Event::Status(_, t) => Some(t.as_str()),
+            _ => None,
+        })
+        .collect()
+}
+
+/// An autopilot that holds its heading 5 deg off the target (ArduCopter
+/// does, in strong wind) still gives a complete point; the offset is kept
+/// per step.
+#[test]
+fn a_steady_heading_offset_is_accepted_and_recorded() {
+    let (mut f, mut m) = ready(GUIDED, cfg(4, false));
+    f.yaw_offset = 5.0;
+    m.handle_trigger(f.t, Trigger::Measure).unwrap();
+    f.drain(&mut m);
+    f.run(&mut m, 60_000);
+    let p = f.points();
+    assert_eq!(p.len(), 1);
+    assert_eq!(p[0].status, PointStatus::Complete);
+    for s in &p[0].steps {
+        assert!(
+            (s.heading_offset_deg - 5.0).abs() < 1e-6,
+            "{}",
+            s.heading_offset_deg
+        );
+    }
+}
+
+/// Far off (beyond heading_bound_deg, 15): aborted at the step timeout.
+#[test]
+fn a_heading_far_off_aborts_at_the_step_timeout() {
+    let (mut f, mut m) = ready(GUIDED, cfg(4, false));
+    f.yaw_offset = 20.0;
+    m.handle_trigger(f.t, Trigger::Measure).unwrap();
+    f.drain(&mut m);
+    f.run(&mut m, 14_000);
+    assert!(f.points().is_empty(), "aborted before the step timeout");
+    f.run(&mut m, 2_000);
+    let p = f.points();
+    assert!(
+        matches!(&p[0].status, PointStatus::Aborted(r) if r.contains("not reached (off by +20.0")),
+        "{:?}",
+        p[0].status
+    );
+}
+
+/// A heading that keeps moving (6 deg wobble, rate reported as zero) never
+/// settles: aborted at the step timeout though it is near the target.
+#[test]
+fn a_heading_that_never_stops_aborts_at_the_step_timeout() {
+    let (mut f, mut m) = ready(GUIDED, cfg(4, false));
+    f.yaw_wobble = 3.0;
+    m.handle_trigger(f.t, Trigger::Measure).unwrap();
+    f.drain(&mut m);
+    f.run(&mut m, 17_000);
+    let p = f.points();
+    assert!(
+        matches!(&p[0].status, PointStatus::Aborted(r) if r.contains("never steady")),
+        "{:?}",
+        p[0].status
+    );
+    assert!(p[0].steps.is_empty());
+}
+
+/// A gust carries the vehicle 10 m off (beyond max_drift_m 8, within
+/// abort_drift_m 16) for 3 s: the step pauses, its samples from out there
+/// are dropped, and the point completes once the vehicle is back.
+#[test]
+fn drift_pauses_the_step_until_the_vehicle_is_back() {
+    let (mut f, mut m) = ready(GUIDED, cfg(4, false));
+    m.handle_trigger(f.t, Trigger::Measure).unwrap();
+    f.drain(&mut m);
+    f.run(&mut m, 6_000);
+    f.north_m = 10.0;
+    f.run(&mut m, 3_000);
+    assert!(f.points().is_empty(), "aborted on a gust");
+    f.north_m = 0.0;
+    f.run(&mut m, 60_000);
+    let p = f.points();
+    assert_eq!(p[0].status, PointStatus::Complete);
+    assert_eq!(p[0].steps.len(), 4);
+    assert!(p[0].steps.iter().all(|s| s.max_drift_m < 8.0));
+    let t = status_texts(&f);
+    assert!(
+        t.iter().any(|t| t.contains("drifted 10.0 m > 8 m, pausing")),
+        "{t:?}"
+    );
+    assert!(t.iter().any(|t| t.contains("resuming")), "{t:?}");
+}
+
+/// Out beyond max_drift_m for the step timeout: aborted, mode handed back.
+#[test]
+fn drift_that_stays_out_aborts_and_hands_back() {
+    let (mut f, mut m) = ready(LOITER, cfg(4, true));
+    m.handle_trigger(f.t, Trigger::Measure).unwrap();
+    f.drain(&mut m);
+    f.run(&mut m, 6_000);
+    f.north_m = 10.0;
+    f.run(&mut m, 14_000);
+    assert!(f.points().is_empty(), "aborted before the step timeout");
+    f.run(&mut m, 2_000);
+    let p = f.points();
+    assert!(
+        matches!(&p[0].status, PointStatus::Aborted(r) if r.contains("max_drift_m for 15 s")),
+        "{:?}",
+        p[0].status
+    );
+    assert_eq!(f.sent.last(), Some(&Command::SetMode(FlightMode(LOITER))));
+}
+
+/// Beyond abort_drift_m (16): aborted at once.
+#[test]
+fn drift_beyond_abort_drift_m_aborts_at_once() {
+    let (mut f, mut m) = ready(LOITER, cfg(4, true));
+    m.handle_trigger(f.t, Trigger::Measure).unwrap();
+    f.drain(&mut m);
+    f.run(&mut m, 6_000);
+    f.north_m = 20.0;
+    f.run(&mut m, 200);
+    let p = f.points();
+    assert!(
+        matches!(&p[0].status, PointStatus::Aborted(r) if r.contains("> abort_drift_m")),
+        "{:?}",
+        p[0].status
     );
     assert_eq!(f.sent.last(), Some(&Command::SetMode(FlightMode(LOITER))));
 }
