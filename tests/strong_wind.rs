@@ -62,6 +62,10 @@ fn fly(flavour: Flavour, speed: f64, from: f64, turbulence: f64, seed: u64) -> (
 }
 
 fn check(pair: &Pair, r: &Record, what: &str) {
+    check_within(pair, r, what, 0.3);
+}
+
+fn check_within(pair: &Pair, r: &Record, what: &str, speed_tol: f64) {
     assert_eq!(r.status, "ok", "{what}: {r:?}");
     assert_eq!(r.steps.len(), 16, "{what}");
     let t_end = r.vehicle_time_s;
@@ -72,7 +76,7 @@ fn check(pair: &Pair, r: &Record, what: &str) {
         "{what}: {s:.2} m/s from {f:.1} (truth {ts:.2} from {tf:.1}), {:.1} s",
         r.duration_s
     );
-    assert!((s - ts).abs() <= 0.3, "{what}: speed {s} vs truth {ts}");
+    assert!((s - ts).abs() <= speed_tol, "{what}: speed {s} vs truth {ts}");
     assert!(
         angle_diff(f, tf).abs() <= 5.0,
         "{what}: direction {f} vs truth {tf}"
@@ -112,5 +116,88 @@ fn a_steady_heading_offset_in_11_mps_does_not_abort_the_point() {
             .iter()
             .fold(0.0_f64, |a, o| a.max(o.unwrap().abs()));
         assert!(worst > 2.0 && worst < 6.0, "{flavour:?}: worst offset {worst}");
+    }
+}
+
+/// The `windhover measure` binary against the simulator over loopback UDP,
+/// simulated time at 15x: (exit code, the record, stderr).
+fn measure_over_udp(sim: &SimServer, dir: &std::path::Path) -> (Option<i32>, Option<Record>, String) {
+    let cfg = write_daemon_config(dir, &format!("udpout:{}", sim.addr), 16, "");
+    let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_windhover"));
+    cmd.args(["measure", "--config"]).arg(&cfg);
+    let (code, out, err) = run_with_limit(cmd, std::time::Duration::from_secs(150));
+    (code, serde_json::from_str(out.trim()).ok(), err)
+}
+
+/// The acceptance of issue 14: 16 steps in 10-12 m/s over a real socket
+/// end `ok` within 0.3 m/s and 5 deg of the truth, for both flavours.
+#[test]
+fn strong_wind_over_udp_both_flavours() {
+    for (flavour, speed, from, seed) in [
+        (Flavour::Ardupilot, 11.5, 200.0, 61),
+        (Flavour::Px4, 11.0, 315.0, 62),
+        (Flavour::Ardupilot, 10.0, 60.0, 63),
+    ] {
+        let what = format!("{flavour:?} {speed} m/s from {from}");
+        let dir = temp_dir(&format!("strong-{seed}"));
+        let mut s = strong(flavour, speed, from, 0.3, seed);
+        s.run.speedup = 15.0;
+        let sim = SimServer::start(s, "udpin:127.0.0.1:0", &dir);
+        let (code, r, err) = measure_over_udp(&sim, &dir);
+        let r = r.unwrap_or_else(|| panic!("{what}: no record; stderr:\n{err}"));
+        assert_eq!(code, Some(0), "{what}: {}\nstderr:\n{err}", r.status);
+        assert_eq!(r.status, "ok", "{what}");
+        assert_eq!(r.steps.len(), 16, "{what}");
+        let (ts, tf) = sim.mean_truth(r.vehicle_time_s - r.duration_s, r.vehicle_time_s);
+        let (sp, f) = (r.speed_mps.unwrap(), r.from_deg.unwrap());
+        let worst = r
+            .heading_offsets_deg
+            .iter()
+            .fold(0.0_f64, |a, o| a.max(o.unwrap_or(0.0).abs()));
+        eprintln!(
+            "{what}: {sp:.2} m/s from {f:.1} (truth {ts:.2} from {tf:.1}), {:.1} s, worst heading offset {worst:.1} deg",
+            r.duration_s
+        );
+        assert!((sp - ts).abs() <= 0.3, "{what}: speed {sp} vs truth {ts}");
+        assert!(
+            angle_diff(f, tf).abs() <= 5.0,
+            "{what}: direction {f} vs truth {tf}"
+        );
+        assert!(
+            worst > 1.5,
+            "{what}: the offset the issue is about did not show ({worst})"
+        );
+    }
+}
+
+/// 11.5 m/s, turbulence 0.8 m/s and a 1 - cos gust of 9 m/s more over 6 s:
+/// the gust carries the vehicle past max_drift_m (8) until the autopilot
+/// brings it back. The step pauses rather than aborting the point (before
+/// issue 14: `aborted: drifted 8.1 m > max_drift_m`), and the point still
+/// measures the wind.
+#[test]
+fn a_gust_that_pushes_the_vehicle_off_pauses_the_step() {
+    for (flavour, seed, gust) in [(Flavour::Ardupilot, 71, 9.0), (Flavour::Px4, 72, 11.0)] {
+        // Gusts to 20 m/s lean the vehicle past the default 30 deg tilt
+        // limit, which is right; a vehicle flown in such wind has it raised.
+        let text = config_text() + "[safety]\nmax_tilt_deg = 40.0\n";
+        let cfg = daemon_config(&text, AIRFRAME);
+        let mut s = strong(flavour, 11.5, 250.0, 0.8, seed);
+        s.wind.gusts = vec![windhover_sitl::scenario::Gust {
+            at_s: 30.0,
+            duration_s: 6.0,
+            speed_mps: gust,
+            from_deg: None,
+        }];
+        let mut pair = Pair::new(&cfg, RunMode::MeasureOnce, s);
+        assert!(pair.run_until(400.0, |p| !p.records.is_empty()));
+        let r = pair.records[0].0.clone();
+        let t = texts(&pair);
+        eprintln!("{flavour:?}: {} {t:?}", r.status);
+        // The truth is the mean over the whole turn, gust included; the
+        // paused step skipped the gust, so the speed may read a little low.
+        check_within(&pair, &r, &format!("{flavour:?} gust"), 0.5);
+        assert!(t.iter().any(|t| t.contains("pausing")), "{flavour:?}: {t:?}");
+        assert!(t.iter().any(|t| t.contains("resuming")), "{flavour:?}: {t:?}");
     }
 }
