@@ -222,6 +222,15 @@ fn out_of_range_values_name_the_line_and_the_limits() {
         let text = edit(old, new);
         assert_error(&format!("range-{new}"), &text, new, &[want]);
     }
+    let text = edit("max_drift_m = 8.0", "max_drift_m = 8.0\nabort_drift_m = 4.0");
+    let want = "abort_drift_m = 4 must not be below max_drift_m = 8";
+    assert_error("abort-below-max-drift", &text, "abort_drift_m", &[want]);
+    let text = edit(
+        "heading_tolerance_deg = 2.0",
+        "heading_tolerance_deg = 2.0\nheading_bound_deg = 90",
+    );
+    let want = "heading_bound_deg = 90 is outside 1..45";
+    assert_error("heading-bound", &text, "heading_bound_deg", &[want]);
 }
 
 #[test]
