@@ -23,15 +23,24 @@ use mavlink::dialects::ardupilotmega::{self as apm, MavCmd, MavMessage};
 use mavlink::{MavConnection, MavHeader};
 use windhover::point::Record;
 
+/// One firmware at a time: they bind fixed ports.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn firmware_dir() -> Option<PathBuf> {
     let d = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/firmware");
     if d.join("ardupilot/start.sh").exists() && d.join("px4/start.sh").exists() {
         return Some(d);
     }
     if std::env::var_os("WINDHOVER_REQUIRE_FIRMWARE").is_some() {
-        panic!("WINDHOVER_REQUIRE_FIRMWARE is set but {} has no firmware", d.display());
+        panic!(
+            "WINDHOVER_REQUIRE_FIRMWARE is set but {} has no firmware",
+            d.display()
+        );
     }
-    eprintln!("skipped: no real firmware at {} (../shared/firmware)", d.display());
+    eprintln!(
+        "skipped: no real firmware at {} (../shared/firmware)",
+        d.display()
+    );
     None
 }
 
@@ -57,7 +66,12 @@ impl Firmware {
             .envs(env.iter().cloned())
             .output()
             .unwrap();
-        assert!(out.status.success(), "{}: {}", script.display(), String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{}: {}",
+            script.display(),
+            String::from_utf8_lossy(&out.stderr)
+        );
         let pid = String::from_utf8_lossy(&out.stdout).trim().to_string();
         let log = std::fs::read_dir(dir)
             .unwrap()
@@ -69,7 +83,14 @@ impl Firmware {
 
     fn log_tail(&self) -> String {
         let t = std::fs::read_to_string(&self.log).unwrap_or_default();
-        t.lines().rev().take(30).collect::<Vec<_>>().into_iter().rev().collect::<Vec<_>>().join("\n")
+        t.lines()
+            .rev()
+            .take(30)
+            .collect::<Vec<_>>()
+            .into_iter()
+            .rev()
+            .collect::<Vec<_>>()
+            .join("\n")
     }
 }
 
@@ -132,9 +153,13 @@ impl Gcs {
         }
         let (h, m) = self.conn.recv().ok()?;
         match &m {
-            MavMessage::HEARTBEAT(hb) if hb.autopilot != apm::MavAutopilot::MAV_AUTOPILOT_INVALID && h.component_id == 1 => {
+            MavMessage::HEARTBEAT(hb)
+                if hb.autopilot != apm::MavAutopilot::MAV_AUTOPILOT_INVALID && h.component_id == 1 =>
+            {
                 self.target = h.system_id as u8;
-                self.armed = hb.base_mode.contains(apm::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
+                self.armed = hb
+                    .base_mode
+                    .contains(apm::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
                 self.custom_mode = hb.custom_mode;
             }
             MavMessage::GLOBAL_POSITION_INT(p) => self.alt_rel_m = f64::from(p.relative_alt) / 1000.0,
@@ -186,7 +211,9 @@ impl Gcs {
             self.send(&m);
             let ok = self.wait(Duration::from_secs(2), |_, m| match m {
                 MavMessage::PARAM_VALUE(v) => {
-                    let got = String::from_utf8_lossy(&v.param_id.to_vec()).trim_end_matches('\0').to_string();
+                    let got = String::from_utf8_lossy(&v.param_id.to_vec())
+                        .trim_end_matches('\0')
+                        .to_string();
                     got == name && (v.param_value - value).abs() <= 1e-3 * value.abs().max(1.0)
                 }
                 _ => false,
@@ -203,7 +230,11 @@ impl Gcs {
 /// `extra` goes into `[manoeuvre]` (a table header in it starts another).
 fn measure(dir: &Path, link: &str, airframe: &str, steps: usize, extra: &str) -> (Option<Record>, String) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    std::fs::copy(root.join("config/airframes").join(airframe), dir.join("airframe.toml")).unwrap();
+    std::fs::copy(
+        root.join("config/airframes").join(airframe),
+        dir.join("airframe.toml"),
+    )
+    .unwrap();
     let text = format!(
         r#"
 [link]
@@ -221,9 +252,14 @@ tlog = "link.tlog"
     let cfg = dir.join("windhover.toml");
     std::fs::write(&cfg, text).unwrap();
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_windhover"));
-    cmd.args(["measure", "--config"]).arg(&cfg).env("RUST_LOG", "info");
+    cmd.args(["measure", "--config"])
+        .arg(&cfg)
+        .env("RUST_LOG", "info");
     let (_, out, err) = run_with_limit(cmd, Duration::from_secs(300));
-    let rec = out.lines().rev().find_map(|l| serde_json::from_str::<Record>(l).ok());
+    let rec = out
+        .lines()
+        .rev()
+        .find_map(|l| serde_json::from_str::<Record>(l).ok());
     (rec, err)
 }
 
@@ -286,13 +322,16 @@ impl Session {
 }
 
 /// ArduCopter SITL, quad X: set the wind, arm in GUIDED, take off to 20 m.
-fn ardupilot_session(name: &str, wind: f64, from: f64) -> Option<Session> {
+fn ardupilot_session(name: &str, wind: f64, from: f64, params: &[(&str, f32)]) -> Option<Session> {
     let fw = firmware_dir()?;
     let dir = temp_dir(name);
     let sim = Firmware::start(&fw.join("ardupilot/start.sh"), &["x", "5"], &dir, &[]);
     let mut gcs = Gcs::connect("tcpout:127.0.0.1:5760", Duration::from_secs(30));
     assert!(
-        gcs.wait(Duration::from_secs(60), |_, m| matches!(m, MavMessage::HEARTBEAT(_))),
+        gcs.wait(Duration::from_secs(60), |_, m| matches!(
+            m,
+            MavMessage::HEARTBEAT(_)
+        )),
         "no HEARTBEAT from ArduCopter:\n{}",
         sim.log_tail()
     );
@@ -306,16 +345,25 @@ fn ardupilot_session(name: &str, wind: f64, from: f64) -> Option<Session> {
         ("SIM_VIB_MOT_MULT", 0.0),
         ("SIM_BATT_CAP_AH", 50.0),
         ("BATT_CAPACITY", 50_000.0),
-    ] {
+    ]
+    .into_iter()
+    .chain(params.iter().copied())
+    {
         gcs.set_param(k, v);
     }
     // Its GCS port streams nothing until asked (MAVProxy would ask).
-    gcs.command(MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, [33.0, 200_000.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    gcs.command(
+        MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+        [33.0, 200_000.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    );
     // GUIDED, then arm as soon as the EKF lets us, then take off to 20 m.
     let armed = gcs.wait(Duration::from_secs(120), |g, m| {
         if matches!(m, MavMessage::HEARTBEAT(_)) && !g.armed {
             g.command(MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 4.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
-            g.command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+            g.command(
+                MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            );
         }
         g.armed && g.custom_mode == 4
     });
@@ -341,14 +389,22 @@ fn ardupilot_session(name: &str, wind: f64, from: f64) -> Option<Session> {
 }
 
 /// Set ArduCopter's simulated wind (and let the vehicle lean into it).
-fn ardupilot_wind(s: &mut Session, wind: f64, from: f64) {
+fn ardupilot_wind(s: &mut Session, wind: f64, from: f64, turbulence: f64) {
     let g = s.gcs();
     g.set_param("SIM_WIND_SPD", wind as f32);
     g.set_param("SIM_WIND_DIR", from as f32);
+    g.set_param("SIM_WIND_TURB", turbulence as f32);
     g.wait(Duration::from_secs(2), |_, _| false);
 }
 
-fn ok_within(what: &str, r: &Option<Record>, err: &str, speed: f64, from: f64, tol: (f64, f64)) -> (f64, f64) {
+fn ok_within(
+    what: &str,
+    r: &Option<Record>,
+    err: &str,
+    speed: f64,
+    from: f64,
+    tol: (f64, f64),
+) -> (f64, f64) {
     let r = r.as_ref().unwrap_or_else(|| panic!("{what}: no record:\n{err}"));
     let (ds, df) = report(what, r, speed, from);
     assert_eq!(r.status, "ok", "{what}:\n{err}");
@@ -362,15 +418,34 @@ fn ok_within(what: &str, r: &Option<Record>, err: &str, speed: f64, from: f64, t
 /// for 2 deg aborted at its first step.
 #[test]
 fn ardupilot_sitl_strong_wind_sixteen_steps() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let extra = std::env::var("FW_EXTRA").unwrap_or_default().replace("\\n", "\n");
-    let Some(mut s) = ardupilot_session("fw-ap-strong", 10.0, 240.0) else {
+    // 30 deg of lean (ArduCopter's default ANGLE_MAX) holds about 10 m/s on
+    // this 3 kg frame; an operator measuring stronger wind allows more.
+    let Some(mut s) = ardupilot_session("fw-ap-strong", 10.0, 240.0, &[("ANGLE_MAX", 4500.0)]) else {
         return;
     };
-    let (r, err) = s.measure(16, &extra);
-    ok_within("ArduCopter SITL 10 m/s from 240, 16 steps", &r, &err, 10.0, 240.0, (0.5, 5.0));
-    ardupilot_wind(&mut s, 12.0, 100.0);
-    let (r, err) = s.measure(16, &extra);
-    ok_within("ArduCopter SITL 12 m/s from 100, 16 steps", &r, &err, 12.0, 100.0, (0.6, 5.0));
+    let tilt = "[safety]\nmax_tilt_deg = 40.0";
+    let (r, err) = s.measure(16, &format!("{extra}\n{tilt}"));
+    ok_within(
+        "ArduCopter SITL 10 m/s from 240, 16 steps",
+        &r,
+        &err,
+        10.0,
+        240.0,
+        (0.3, 5.0),
+    );
+    // The issue's gusty case: the point used to abort on drift after 3 steps.
+    ardupilot_wind(&mut s, 11.5, 100.0, 0.8);
+    let (r, err) = s.measure(16, &format!("{extra}\n{tilt}"));
+    ok_within(
+        "ArduCopter SITL 11.5 m/s from 100, turbulence 0.8, 16 steps",
+        &r,
+        &err,
+        11.5,
+        100.0,
+        (0.5, 5.0),
+    );
 }
 
 /// Not a test: flies turns at several winds and writes the step CSVs and a
@@ -380,24 +455,39 @@ fn ardupilot_sitl_strong_wind_sixteen_steps() {
 #[test]
 #[ignore]
 fn fly_ardupilot_calibration_turns() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let extra = std::env::var("FW_EXTRA").unwrap_or_default().replace("\\n", "\n");
-    let Some(mut s) = ardupilot_session("fw-ap-cal", 3.0, 0.0) else {
+    let Some(mut s) = ardupilot_session("fw-ap-cal", 3.0, 0.0, &[]) else {
         return;
     };
     let mut reference = String::from("file,speed_mps,from_deg\n");
-    for (i, (w, f)) in [(3.0, 0.0), (6.0, 135.0), (9.0, 270.0), (12.0, 45.0), (5.0, 315.0), (8.0, 200.0)]
-        .into_iter()
-        .enumerate()
+    for (i, (w, f)) in [
+        (3.0, 0.0),
+        (6.0, 135.0),
+        (9.0, 270.0),
+        (12.0, 45.0),
+        (5.0, 315.0),
+        (8.0, 200.0),
+    ]
+    .into_iter()
+    .enumerate()
     {
-        ardupilot_wind(&mut s, w, f);
+        ardupilot_wind(&mut s, w, f, 0.0);
         let (r, err) = s.measure(16, &extra);
         let r = r.unwrap_or_else(|| panic!("no record:\n{err}"));
         report(&format!("calibration turn {i}"), &r, w, f);
-        if let Some(csv) = &r.samples_file {
-            reference.push_str(&format!("{csv},{w},{f}\n"));
+        match &r.samples_file {
+            Some(csv) if r.status == "ok" => {
+                let p = s.dir.join(format!("p{i}")).join(csv);
+                reference.push_str(&format!("{},{w},{f}\n", p.display()));
+            }
+            _ => {}
         }
     }
     let out = s.dir.join("reference.csv");
     std::fs::write(&out, reference).unwrap();
-    eprintln!("reference: {}", out.display());
+    eprintln!(
+        "reference: {} (windhover calibrate --airframe A --reference it, the files in it)",
+        out.display()
+    );
 }
