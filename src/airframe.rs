@@ -395,8 +395,10 @@ fn drag_params(d: DragRaw, mass_kg: f64) -> Result<DragParams, (&'static str, St
         (Some(_), Some(_)) => {
             return Err(("bcoef_kg_m2", "give cd_area_m2 or bcoef_kg_m2, not both".into()));
         }
-        (Some(a), None) if positive(a) && a < 10.0 => a,
-        (Some(a), None) => return Err(("cd_area_m2", format!("cd_area_m2 {a} must be in (0, 10) m^2"))),
+        // Zero is allowed for a purely linear drag (e.g. PX4's SIH), when
+        // linear_coeff is positive (checked below).
+        (Some(a), None) if a.is_finite() && (0.0..10.0).contains(&a) => a,
+        (Some(a), None) => return Err(("cd_area_m2", format!("cd_area_m2 {a} must be in [0, 10) m^2"))),
         (None, Some(b)) if positive(b) => {
             // The autopilots' ballistic coefficient B = m / CdA.
             let ax = mass_kg / b;
@@ -437,6 +439,12 @@ fn drag_params(d: DragRaw, mass_kg: f64) -> Result<DragParams, (&'static str, St
         return Err((
             "linear_coeff",
             format!("linear drag {linear_coeff} N/(m/s) must be >= 0"),
+        ));
+    }
+    if cd_area_m2 == 0.0 && linear_coeff <= 0.0 {
+        return Err((
+            "cd_area_m2",
+            "cd_area_m2 = 0 needs a positive linear_coeff: the drag model would be zero".into(),
         ));
     }
     for h in &harmonics {

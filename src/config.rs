@@ -38,6 +38,7 @@ struct ManoeuvreToml {
     yaw_rate_dps: Option<f64>,
     heading_tolerance_deg: Option<f64>,
     heading_bound_deg: Option<f64>,
+    heading_prior_sd_deg: Option<f64>,
     settle_s: Option<f64>,
     dwell_s: Option<f64>,
     step_timeout_s: Option<f64>,
@@ -435,6 +436,13 @@ impl DaemonConfig {
                 d.heading_tolerance_deg,
                 0.2,
                 20.0,
+            )?,
+            heading_prior_sd_deg: f(
+                "heading_prior_sd_deg",
+                m.heading_prior_sd_deg,
+                d.heading_prior_sd_deg,
+                0.0,
+                45.0,
             )?,
             heading_bound_deg: f(
                 "heading_bound_deg",

@@ -78,6 +78,9 @@ pub struct ManoeuvreConfig {
     /// about 2.4 deg at 9 m/s, 4 deg at 12 m/s); the estimator uses the
     /// measured heading, so a steady offset costs nothing.
     pub heading_bound_deg: f64,
+    /// The heading's 1-sigma to assume when the autopilot reports none
+    /// (ArduPilot sends only a test ratio), degrees.
+    pub heading_prior_sd_deg: f64,
     /// Wait after reaching a heading before sampling, s.
     pub settle_s: f64,
     /// Sampling time per step, s.
@@ -111,6 +114,8 @@ impl Default for ManoeuvreConfig {
             yaw_rate_dps: 45.0,
             heading_tolerance_deg: 2.0,
             heading_bound_deg: 15.0,
+            // A calibrated compass on a multicopter: a few degrees.
+            heading_prior_sd_deg: 3.0,
             settle_s: 1.0,
             dwell_s: 1.5,
             step_timeout_s: 15.0,
@@ -233,6 +238,14 @@ pub struct PointData {
     pub index: usize,
     /// Messages rejected (non-finite or out of range) during the point.
     pub rejected_messages: u32,
+    /// The heading's 1-sigma used for the point, degrees: the EKF's own
+    /// (mean over the turn) where the autopilot reports it, else
+    /// `heading_prior_sd_deg`.
+    pub heading_sd_deg: f64,
+    /// Where `heading_sd_deg` came from: "ekf" or "prior".
+    pub heading_sd_source: &'static str,
+    /// The worst heading test ratio the autopilot reported during the turn.
+    pub heading_test_ratio: Option<f64>,
 }
 
 /// Events for the driver.
@@ -348,6 +361,10 @@ struct Job {
     point_started: u64,
     steps: Vec<CollectedStep>,
     rejected: u32,
+    /// Sum and count of the EKF's yaw sd during the turn.
+    yaw_sd: (f64, u32),
+    /// Worst heading test ratio during the turn.
+    test_ratio: Option<f64>,
 }
 
 /// The manoeuvre.
@@ -522,6 +539,8 @@ impl Manoeuvre {
             point_started: now,
             steps: Vec::new(),
             rejected: 0,
+            yaw_sd: (0.0, 0),
+            test_ratio: None,
         });
         self.restoring = None;
         self.drifted_since = None;
@@ -688,6 +707,17 @@ impl Manoeuvre {
                     job.rejected += 1;
                 }
             }
+            Telemetry::Heading(h) => {
+                if let (Some(job), Phase::Turning { .. }) = (&mut self.job, &self.phase) {
+                    if let Some(sd) = h.yaw_sd_deg {
+                        job.yaw_sd.0 += sd;
+                        job.yaw_sd.1 += 1;
+                    }
+                    if let Some(r) = h.test_ratio {
+                        job.test_ratio = Some(job.test_ratio.map_or(r, |w: f64| w.max(r)));
+                    }
+                }
+            }
         }
         self.tick(now);
     }
@@ -834,6 +864,8 @@ impl Manoeuvre {
         job.point_started = now;
         job.steps.clear();
         job.rejected = 0;
+        job.yaw_sd = (0.0, 0);
+        job.test_ratio = None;
         let target = match &job.trigger {
             Trigger::Profile(alts) => alts.get(job.point_index).copied(),
             Trigger::Measure => None,
@@ -1124,6 +1156,13 @@ impl Manoeuvre {
             alt_rel_m: alt_rel,
             index: job.point_index,
             rejected_messages: job.rejected,
+            heading_sd_deg: if job.yaw_sd.1 > 0 {
+                job.yaw_sd.0 / f64::from(job.yaw_sd.1)
+            } else {
+                self.cfg.heading_prior_sd_deg
+            },
+            heading_sd_source: if job.yaw_sd.1 > 0 { "ekf" } else { "prior" },
+            heading_test_ratio: job.test_ratio,
         };
         self.events.push_back(Event::Point(Box::new(point)));
     }

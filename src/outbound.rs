@@ -173,8 +173,15 @@ pub fn stream_requests(flavour: Flavour) -> Vec<(u32, f32)> {
         (24, 2.0),   // GPS_RAW_INT
         (147, 1.0),  // BATTERY_STATUS
     ];
-    if flavour == Flavour::ArduPilot {
-        v.push((11031, 10.0)); // ESC_TELEMETRY_5_TO_8 for hexa/octo
+    match flavour {
+        Flavour::ArduPilot => {
+            v.push((11031, 10.0)); // ESC_TELEMETRY_5_TO_8 for hexa/octo
+            v.push((193, 1.0)); // EKF_STATUS_REPORT: compass test ratio
+        }
+        Flavour::Px4 => {
+            v.push((331, 2.0)); // ODOMETRY: the EKF's yaw variance
+            v.push((230, 1.0)); // ESTIMATOR_STATUS: heading test ratio
+        }
     }
     v
 }

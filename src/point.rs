@@ -93,6 +93,19 @@ pub struct Record {
     pub samples_file: Option<String>,
     /// Horizontal variance of the wind vector, m^2/s^2 (for WIND_COV).
     pub var_horiz: Option<f64>,
+    /// The heading's 1-sigma folded into from_sd_deg, from_se_deg and
+    /// var_horiz, degrees (a heading error is common to every step, so it
+    /// does not average out over the turn).
+    #[serde(default)]
+    pub heading_sd_deg: Option<f64>,
+    /// Where it came from: "ekf" (the autopilot's yaw variance) or "prior"
+    /// (`heading_prior_sd_deg`).
+    #[serde(default)]
+    pub heading_sd_source: Option<String>,
+    /// Worst heading test ratio the autopilot reported during the turn
+    /// (< 0.5 good, >= 0.8 bad).
+    #[serde(default)]
+    pub heading_test_ratio: Option<f64>,
 }
 
 const FALLBACK_ORDER: [PowerSource; 3] = [PowerSource::EscPower, PowerSource::EscRpm, PowerSource::ServoPwm];
@@ -203,6 +216,11 @@ pub fn evaluate(
         status = format!("aborted: cannot estimate: {e}");
     }
     let e = est.as_ref().ok();
+    let h_sd = if point.heading_sd_deg.is_finite() {
+        point.heading_sd_deg.max(0.0)
+    } else {
+        0.0
+    };
     let record = Record {
         time_utc,
         lat_deg: point.lat_deg,
@@ -214,9 +232,9 @@ pub fn evaluate(
         wind_n_mps: e.map(|e| e.wind_n_mps),
         wind_e_mps: e.map(|e| e.wind_e_mps),
         speed_sd_mps: e.map(|e| e.speed_sd_mps),
-        from_sd_deg: e.map(|e| e.from_sd_deg),
+        from_sd_deg: e.map(|e| e.from_sd_deg.hypot(h_sd)),
         speed_se_mps: e.map(|e| e.speed_se_mps),
-        from_se_deg: e.map(|e| e.from_se_deg),
+        from_se_deg: e.map(|e| e.from_se_deg.hypot(h_sd)),
         speed_model: opts.speed_model.as_str().into(),
         direction_method: e
             .map_or(opts.direction_method.as_str(), |e| e.direction_method)
@@ -247,7 +265,16 @@ pub fn evaluate(
         status,
         point_index: point.index,
         samples_file: None,
-        var_horiz: e.map(Estimate::horizontal_variance),
+        var_horiz: e.map(|e| {
+            Estimate {
+                from_se_deg: e.from_se_deg.hypot(h_sd),
+                ..e.clone()
+            }
+            .horizontal_variance()
+        }),
+        heading_sd_deg: Some(h_sd),
+        heading_sd_source: Some(point.heading_sd_source.to_string()),
+        heading_test_ratio: point.heading_test_ratio,
     };
     (record, samples)
 }

@@ -1092,6 +1092,10 @@ fn evaluate_turn(
         alt_rel_m: mean_or(&rel, near.map_or(f64::NAN, |p| p.alt_rel)),
         index,
         rejected_messages: u32::try_from(rejected).unwrap_or(u32::MAX),
+        // The log's own heading health is not read yet: the daemon's default.
+        heading_sd_deg: crate::manoeuvre::ManoeuvreConfig::default().heading_prior_sd_deg,
+        heading_sd_source: "prior",
+        heading_test_ratio: None,
     };
     let us = tlog_us_at(log, turn.ended);
     let secs = i64::try_from(us / 1_000_000).unwrap_or(i64::MAX);

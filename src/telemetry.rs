@@ -175,8 +175,23 @@ pub enum Telemetry {
         /// The result.
         result: AckResult,
     },
+    /// What the autopilot says of its own heading estimate.
+    Heading(HeadingHealth),
     /// A message whose values failed the checks.
     Rejected(&'static str),
+}
+
+/// The autopilot's view of its heading estimate. Wind direction is the
+/// autopilot's heading plus the lean we measure, so a heading error goes
+/// one for one into the direction.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct HeadingHealth {
+    /// 1-sigma of the EKF's yaw, degrees (PX4 ODOMETRY pose covariance).
+    pub yaw_sd_deg: Option<f64>,
+    /// Heading innovation test ratio (PX4 ESTIMATOR_STATUS.mag_ratio,
+    /// ArduPilot EKF_STATUS_REPORT.compass_variance): |innovation| over the
+    /// 3-sigma gate; below 0.5 is good, 0.8 and above is bad.
+    pub test_ratio: Option<f64>,
 }
 
 /// COMMAND_ACK result, as the manoeuvre cares about it.
@@ -341,6 +356,24 @@ pub fn from_mavlink(msg: &MavMessage) -> Option<Telemetry> {
             }
         }
         MavMessage::GPS_RAW_INT(g) => T::GpsFix(g.fix_type as u8),
+        // PX4 fills the pose covariance's yaw variance (index 20, rad^2)
+        // from its EKF; NaN or a negative value means "not known".
+        MavMessage::ODOMETRY(o) => {
+            let var = f64::from(o.pose_covariance[20]);
+            if !(var.is_finite() && var >= 0.0) {
+                return None;
+            }
+            let sd = var.sqrt().to_degrees();
+            if sd > 180.0 {
+                return Some(T::Rejected("ODOMETRY"));
+            }
+            T::Heading(HeadingHealth {
+                yaw_sd_deg: Some(sd),
+                test_ratio: None,
+            })
+        }
+        MavMessage::ESTIMATOR_STATUS(e) => test_ratio(f64::from(e.mag_ratio), "ESTIMATOR_STATUS")?,
+        MavMessage::EKF_STATUS_REPORT(e) => test_ratio(f64::from(e.compass_variance), "EKF_STATUS_REPORT")?,
         MavMessage::COMMAND_ACK(a) => T::Ack {
             command: a.command as u32,
             result: a.result.into(),
@@ -358,4 +391,14 @@ fn esc_block(base: usize, voltage_cv: &[u16; 4], current_ca: &[u16; 4], rpm: &[u
             rpm: f64::from(rpm[i]),
         })
         .collect()
+}
+
+fn test_ratio(r: f64, what: &'static str) -> Option<Telemetry> {
+    if !r.is_finite() || r < 0.0 {
+        return Some(Telemetry::Rejected(what));
+    }
+    Some(Telemetry::Heading(HeadingHealth {
+        yaw_sd_deg: None,
+        test_ratio: Some(r),
+    }))
 }

@@ -48,6 +48,8 @@ fn firmware_dir() -> Option<PathBuf> {
 struct Firmware {
     pid: String,
     log: PathBuf,
+    /// When we started it ourselves (PX4), to reap it.
+    child: Option<std::process::Child>,
 }
 
 impl Drop for Firmware {
@@ -55,6 +57,9 @@ impl Drop for Firmware {
         let _ = Command::new("kill").arg(&self.pid).status();
         std::thread::sleep(Duration::from_millis(300));
         let _ = Command::new("kill").args(["-9", &self.pid]).status();
+        if let Some(c) = self.child.as_mut() {
+            let _ = c.wait();
+        }
     }
 }
 
@@ -78,7 +83,50 @@ impl Firmware {
             .filter_map(|e| e.ok().map(|e| e.path()))
             .find(|p| p.extension().is_some_and(|x| x == "log"))
             .unwrap_or_else(|| dir.join("firmware.log"));
-        Firmware { pid, log }
+        Firmware {
+            pid,
+            log,
+            child: None,
+        }
+    }
+
+    /// PX4 the way its start.sh starts it, but with the px4-<command>
+    /// aliases as symlinks to the binary: in this copy of the folder they
+    /// are plain files (the symlinks were flattened), and start.sh puts that
+    /// folder first on PATH, so PX4's own startup script cannot run them.
+    fn start_px4(px4: &Path, dir: &Path, env: &[(String, String)]) -> Firmware {
+        let bin = dir.join("bin");
+        std::fs::create_dir_all(&bin).unwrap();
+        for e in std::fs::read_dir(px4).unwrap().flatten() {
+            let name = e.file_name().to_string_lossy().to_string();
+            if name.ends_with(".sh") {
+                let _ = std::os::unix::fs::symlink(e.path(), bin.join(&name));
+            } else if name == "px4" || name.starts_with("px4-") {
+                let _ = std::os::unix::fs::symlink(px4.join("px4"), bin.join(&name));
+            }
+        }
+        let path = format!("{}:{}", bin.display(), std::env::var("PATH").unwrap_or_default());
+        let log = dir.join("px4.log");
+        let child = Command::new(bin.join("px4"))
+            .arg("-d")
+            .arg("-w")
+            .arg(dir)
+            .arg(px4.join("etc"))
+            .current_dir(dir)
+            .env("PATH", path)
+            .env("PX4_SIM_MODEL", "sihsim_quadx")
+            .env("PX4_SIMULATOR", "sihsim")
+            .envs(env.iter().cloned())
+            .stdin(std::process::Stdio::null())
+            .stdout(std::fs::File::create(&log).unwrap())
+            .stderr(std::fs::File::create(dir.join("px4.err")).unwrap())
+            .spawn()
+            .unwrap();
+        Firmware {
+            pid: child.id().to_string(),
+            log,
+            child: Some(child),
+        }
     }
 
     fn log_tail(&self) -> String {
@@ -104,6 +152,12 @@ struct Gcs {
     armed: bool,
     custom_mode: u32,
     beat: Instant,
+    /// The autopilot's own heading (ATTITUDE), deg.
+    est_yaw_deg: Option<f64>,
+    /// Simulator truth minus the autopilot's heading, deg, as they come.
+    heading_errors: Vec<f64>,
+    /// The EKF's own yaw sd (PX4 ODOMETRY pose covariance), deg.
+    yaw_sd_deg: Vec<f64>,
 }
 
 impl Gcs {
@@ -126,6 +180,9 @@ impl Gcs {
             armed: false,
             custom_mode: 0,
             beat: Instant::now() - Duration::from_secs(5),
+            est_yaw_deg: None,
+            heading_errors: Vec::new(),
+            yaw_sd_deg: Vec::new(),
         };
         g.conn.set_protocol_version(mavlink::MavlinkVersion::V2);
         g.conn.set_allow_recv_any_version(true);
@@ -163,6 +220,20 @@ impl Gcs {
                 self.custom_mode = hb.custom_mode;
             }
             MavMessage::GLOBAL_POSITION_INT(p) => self.alt_rel_m = f64::from(p.relative_alt) / 1000.0,
+            MavMessage::ATTITUDE(a) => self.est_yaw_deg = Some(f64::from(a.yaw).to_degrees()),
+            MavMessage::HIL_STATE_QUATERNION(t) => {
+                let [w, x, y, z] = t.attitude_quaternion.map(f64::from);
+                let true_yaw = (2.0 * (w * z + x * y))
+                    .atan2(1.0 - 2.0 * (y * y + z * z))
+                    .to_degrees();
+                if let Some(est) = self.est_yaw_deg {
+                    self.heading_errors.push(angle_diff(true_yaw, est));
+                }
+            }
+            MavMessage::ODOMETRY(o) if o.pose_covariance[20].is_finite() && o.pose_covariance[20] >= 0.0 => {
+                self.yaw_sd_deg
+                    .push(f64::from(o.pose_covariance[20]).sqrt().to_degrees());
+            }
             _ => {}
         }
         Some(m)
@@ -281,7 +352,8 @@ struct Session {
     dir: PathBuf,
     gcs: Option<Gcs>,
     pump: Option<(std::thread::JoinHandle<Gcs>, Arc<AtomicBool>)>,
-    sim: Firmware,
+    /// Stopped when the session is dropped.
+    _firmware: Firmware,
     link: String,
     airframe: &'static str,
     points: usize,
@@ -313,11 +385,29 @@ impl Session {
 
     /// One `windhover measure` point; (record or None, daemon log).
     fn measure(&mut self, steps: usize, extra: &str) -> (Option<Record>, String) {
+        let g = self.gcs();
+        g.heading_errors.clear();
+        g.yaw_sd_deg.clear();
         self.release();
         let d = self.dir.join(format!("p{}", self.points));
         self.points += 1;
         std::fs::create_dir_all(&d).unwrap();
         measure(&d, &self.link, self.airframe, steps, extra)
+    }
+
+    /// The true heading error during the last point: (mean, sd) deg, and
+    /// the mean of the EKF's own yaw sd.
+    fn heading_error(&mut self) -> Option<(f64, f64, f64)> {
+        let g = self.gcs();
+        let e = &g.heading_errors;
+        if e.is_empty() {
+            return None;
+        }
+        let n = e.len() as f64;
+        let mean = e.iter().sum::<f64>() / n;
+        let sd = (e.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
+        let ysd = g.yaw_sd_deg.iter().sum::<f64>() / g.yaw_sd_deg.len().max(1) as f64;
+        Some((mean, sd, ysd))
     }
 }
 
@@ -381,7 +471,7 @@ fn ardupilot_session(name: &str, wind: f64, from: f64, params: &[(&str, f32)]) -
         dir,
         gcs: Some(gcs),
         pump: None,
-        sim,
+        _firmware: sim,
         link: "tcpout:127.0.0.1:5763".into(),
         airframe: "ardupilot-sitl-quad.toml",
         points: 0,
@@ -490,4 +580,175 @@ fn fly_ardupilot_calibration_turns() {
         "reference: {} (windhover calibrate --airframe A --reference it, the files in it)",
         out.display()
     );
+}
+
+/// Inside a private network namespace (PX4 may broadcast): re-run this test
+/// binary there, for the one test named, and hand back its output. None
+/// when we already are inside (the caller then does the work).
+fn in_private_netns(test: &str) -> Option<(bool, String)> {
+    if std::env::var_os("WINDHOVER_IN_NETNS").is_some() {
+        return None;
+    }
+    let exe = std::env::current_exe().unwrap();
+    let out = Command::new("unshare")
+        .args(["-n", "--"])
+        .arg(&exe)
+        .args([
+            "--exact",
+            test,
+            "--nocapture",
+            "--include-ignored",
+            "--test-threads=1",
+        ])
+        .env("WINDHOVER_IN_NETNS", "1")
+        .output();
+    match out {
+        Ok(o) => {
+            let text = format!(
+                "{}{}",
+                String::from_utf8_lossy(&o.stdout),
+                String::from_utf8_lossy(&o.stderr)
+            );
+            Some((o.status.success(), text))
+        }
+        Err(e) => Some((false, format!("unshare: {e}"))),
+    }
+}
+
+/// PX4 SITL with SIH, quadrotor X: wind from the environment at boot, take
+/// off to 20 m (PX4 then holds: AUTO.LOITER, the mode windhover flies in).
+fn px4_session(name: &str, wind_from_n: f64, wind_from_e: f64, params: &[(&str, f32)]) -> Option<Session> {
+    let fw = firmware_dir()?;
+    let dir = temp_dir(name);
+    let _ = Command::new("ip").args(["link", "set", "lo", "up"]).status();
+    let mut env: Vec<(String, String)> = vec![
+        ("PX4_PARAM_SIH_WIND_N".into(), wind_from_n.to_string()),
+        ("PX4_PARAM_SIH_WIND_E".into(), wind_from_e.to_string()),
+        ("PX4_PARAM_SIH_KDV".into(), "0.3".into()),
+        ("PX4_PARAM_MIS_TAKEOFF_ALT".into(), "20".into()),
+        // No RC in a simulator: do not fail safe for the want of one.
+        ("PX4_PARAM_COM_RC_IN_MODE".into(), "4".into()),
+        ("PX4_PARAM_NAV_DLL_ACT".into(), "0".into()),
+        ("PX4_SIM_SPEED_FACTOR".into(), "2".into()),
+    ];
+    for (k, v) in params {
+        env.push((format!("PX4_PARAM_{k}"), v.to_string()));
+    }
+    let sim = Firmware::start_px4(&fw.join("px4"), &dir, &env);
+    // PX4's GCS link sends to 14550 and listens on 18570.
+    let mut gcs = Gcs::connect("udpin:127.0.0.1:14550", Duration::from_secs(30));
+    assert!(
+        gcs.wait(Duration::from_secs(60), |_, m| matches!(
+            m,
+            MavMessage::HEARTBEAT(_)
+        )),
+        "no HEARTBEAT from PX4:\n{}",
+        sim.log_tail()
+    );
+    // Position; and, to judge the heading, PX4's own attitude, SIH's truth
+    // (HIL_STATE_QUATERNION) and the EKF's covariance (ODOMETRY).
+    for (id, us) in [
+        (33.0, 200_000.0),
+        (30.0, 50_000.0),
+        (115.0, 50_000.0),
+        (331.0, 200_000.0),
+    ] {
+        gcs.command(
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            [id, us, 0.0, 0.0, 0.0, 0.0, 0.0],
+        );
+    }
+    // Take off (AUTO.TAKEOFF to MIS_TAKEOFF_ALT) and arm, again on every
+    // HEARTBEAT until it climbs: the EKF takes a while to allow arming.
+    let up = gcs.wait(Duration::from_secs(180), |g, m| {
+        if matches!(m, MavMessage::HEARTBEAT(_)) && g.alt_rel_m < 1.0 {
+            let nan = f32::NAN;
+            g.command(MavCmd::MAV_CMD_NAV_TAKEOFF, [nan, 0.0, 0.0, nan, nan, nan, nan]);
+            g.command(
+                MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            );
+        }
+        // Hold = main mode 4 (AUTO), sub mode 3 (LOITER).
+        g.alt_rel_m > 18.5 && windhover::telemetry::px4_main_sub(g.custom_mode) == (4, 3)
+    });
+    assert!(
+        up,
+        "PX4 did not take off and hold (at {:.1} m):\n{}",
+        gcs.alt_rel_m,
+        sim.log_tail()
+    );
+    Some(Session {
+        dir,
+        gcs: Some(gcs),
+        pump: None,
+        _firmware: sim,
+        link: "udpin:127.0.0.1:14540".into(),
+        airframe: "px4-sih-quadx.toml",
+        points: 0,
+    })
+}
+
+#[test]
+fn px4_sih_sixteen_steps() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    if firmware_dir().is_none() {
+        return;
+    }
+    if let Some((ok, out)) = in_private_netns("px4_sih_sixteen_steps") {
+        eprintln!("{out}");
+        if !ok && out.contains("unshare:") {
+            // The firmware is there but this machine cannot isolate PX4's
+            // network: never run it unconfined.
+            eprintln!("skipped: cannot make a private network namespace here (unshare -n needs root)");
+            return;
+        }
+        assert!(ok, "the PX4 run inside its namespace failed");
+        return;
+    }
+    let extra = std::env::var("FW_EXTRA").unwrap_or_default().replace("\\n", "\n");
+    // 6 m/s from 240 deg: from-components north -3.0, east -5.2.
+    let (speed, from) = (6.0_f64, 240.0_f64);
+    let (n, e) = (speed * from.to_radians().cos(), speed * from.to_radians().sin());
+    let Some(mut s) = px4_session("fw-px4", n, e, &[("MPC_YAWRAUTO_ACC", 90.0)]) else {
+        return;
+    };
+    let (r, err) = s.measure(16, &extra);
+    eprintln!("{err}");
+    let truth = s.heading_error();
+    if let Some((mean, sd, ysd)) = truth {
+        eprintln!("PX4 heading error (SIH truth - ATTITUDE): mean {mean:+.1} deg, sd {sd:.1}; EKF yaw sd {ysd:.2} deg");
+    }
+    // Speed: the target is 0.15 m/s; SIH's drag is linear and small
+    // (0.3 N per m/s on 1 kg), so 0.5 deg of PX4's tilt error is 0.3 m/s
+    // here. Direction: the EKF's heading error goes straight in.
+    let (_, df) = ok_within(
+        "PX4 SIH 6 m/s from 240, 16 steps",
+        &r,
+        &err,
+        speed,
+        from,
+        (0.35, 12.0),
+    );
+    let r = r.unwrap();
+    assert_eq!(
+        r.heading_sd_source.as_deref(),
+        Some("ekf"),
+        "PX4 reports its yaw variance"
+    );
+    let (se, h) = (r.from_se_deg.unwrap(), r.heading_sd_deg.unwrap());
+    eprintln!(
+        "reported: heading sd {h:.2} deg (EKF), from_se_deg {se:.2}, heading test ratio {:?}; direction error {df:+.1} deg, {:.1} s of flight",
+        r.heading_test_ratio, r.duration_s
+    );
+    // PX4's EKF claims less than its actual heading error (about 2.8 deg
+    // against 6-7 deg here): the direction error stays within 3 x from_se.
+    assert!(df.abs() <= 3.0 * se, "direction error {df:+.1} vs 3 x {se:.2}");
+    if let Some((mean, _, _)) = truth {
+        // And it is the heading error: what is left is within 2 deg.
+        assert!(
+            (df + mean).abs() <= 2.0,
+            "direction {df:+.1} vs heading error {mean:+.1}"
+        );
+    }
 }

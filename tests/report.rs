@@ -63,6 +63,9 @@ fn record(index: usize, alt: f64, speed: f64, from: f64) -> Record {
         point_index: index,
         samples_file: None,
         var_horiz: Some(0.02),
+        heading_sd_deg: None,
+        heading_sd_source: None,
+        heading_test_ratio: None,
     }
 }
 

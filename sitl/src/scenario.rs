@@ -263,6 +263,15 @@ pub struct SensorConfig {
     pub attitude_bias_deg: f64,
     /// Compass heading error, deg (added to the estimated heading).
     pub heading_error_deg: f64,
+    /// Compass deviation that varies with heading, deg: the one-cycle term
+    /// a hard-iron offset leaves after an imperfect calibration,
+    /// `amplitude * sin(heading + 30 deg)` (Bowditch, The American Practical
+    /// Navigator, ch. 7: deviation's semicircular coefficients B and C).
+    pub heading_deviation_deg: f64,
+    /// The yaw 1-sigma the autopilot's EKF claims, deg (PX4 ODOMETRY pose
+    /// covariance). Separate from the errors above on purpose: a real EKF's
+    /// claim and its actual error need not agree.
+    pub heading_sd_reported_deg: f64,
     /// GNSS horizontal position noise, m, 1 sigma (vertical is twice this).
     pub gnss_position_noise_m: f64,
     /// GNSS velocity noise, m/s, 1 sigma.
@@ -469,6 +478,8 @@ impl Default for SensorConfig {
             attitude_noise_deg: 0.05,
             attitude_bias_deg: 0.1,
             heading_error_deg: 0.5,
+            heading_deviation_deg: 0.0,
+            heading_sd_reported_deg: 1.5,
             gnss_position_noise_m: 0.3,
             gnss_velocity_noise_mps: 0.05,
             baro_noise_pa: 3.0,
@@ -670,6 +681,13 @@ impl Scenario {
             non_negative(name, x)?;
         }
         finite("sensors.heading_error_deg", s.heading_error_deg)?;
+        finite("sensors.heading_deviation_deg", s.heading_deviation_deg)?;
+        in_range(
+            "sensors.heading_sd_reported_deg",
+            s.heading_sd_reported_deg,
+            0.0,
+            90.0,
+        )?;
         finite("sensors.board_temperature_offset_c", s.board_temperature_offset_c)?;
 
         let st = &self.start;

@@ -80,7 +80,8 @@ impl Sensors {
             vel_n[i] = self.vel_err[i].step(&mut self.rng, dt, VEL_TAU_S, k * vel_sd);
         }
         let (r, p, y) = body.att.euler_angles();
-        let e = self.att_bias + att_n;
+        let deviation = self.cfg.heading_deviation_deg.to_radians() * (y + 30f64.to_radians()).sin();
+        let e = self.att_bias + att_n + Vector3::new(0.0, 0.0, deviation);
         Estimate {
             pos: body.pos + pos_n + self.glitch,
             vel: body.vel + vel_n,

@@ -37,6 +37,8 @@ pub mod id {
     pub const HOME_POSITION: u32 = 242;
     /// ESC_STATUS (PX4).
     pub const ESC_STATUS: u32 = 291;
+    /// ODOMETRY (PX4 sends it; its pose covariance carries the EKF's yaw variance).
+    pub const ODOMETRY: u32 = 331;
     /// ESC_TELEMETRY_1_TO_4 (ArduPilot).
     pub const ESC_TELEMETRY_1_TO_4: u32 = 11030;
     /// ESC_TELEMETRY_5_TO_8 (ArduPilot).
@@ -94,6 +96,7 @@ fn defaults(flavour: Flavour) -> &'static [(u32, f64)] {
             (SERVO_OUTPUT_RAW, 0.0),
             (BATTERY_STATUS, 0.5),
             (ESC_STATUS, 0.0),
+            (ODOMETRY, 0.0),
         ],
     }
 }
@@ -237,6 +240,7 @@ impl Sim {
                 speed_z: 0.0,
             })],
             (Flavour::Ardupilot, EKF_STATUS_REPORT) => vec![self.ekf_status_report()],
+            (Flavour::Px4, ODOMETRY) => vec![self.odometry()],
             // ArduPilot sends every block of four ESCs together on the
             // 1_TO_4 schedule; the 5_TO_8 id is accepted for requests.
             (Flavour::Ardupilot, ESC_TELEMETRY_1_TO_4) => (0..self.af.motors.len().div_ceil(4))
@@ -380,6 +384,32 @@ impl Sim {
             rollspeed: w.x as f32,
             pitchspeed: w.y as f32,
             yawspeed: w.z as f32,
+        })
+    }
+
+    /// PX4's ODOMETRY: the estimate, with the EKF's claimed yaw variance in
+    /// the pose covariance's upper triangle, index 20 (rad^2); the rest
+    /// unknown (NaN in the first element means "no covariance", so only
+    /// the yaw term is filled, the others left 0).
+    fn odometry(&self) -> MavMessage {
+        let (p, v) = (self.est.pos, self.est.vel);
+        let q = self.est.att;
+        let mut pose_covariance = [0.0f32; 21];
+        pose_covariance[20] = self.scenario.sensors.heading_sd_reported_deg.to_radians().powi(2) as f32;
+        MavMessage::ODOMETRY(ODOMETRY_DATA {
+            time_usec: self.time_usec(),
+            x: p.x as f32,
+            y: p.y as f32,
+            z: p.z as f32,
+            q: [q.w as f32, q.i as f32, q.j as f32, q.k as f32],
+            vx: v.x as f32,
+            vy: v.y as f32,
+            vz: v.z as f32,
+            pose_covariance,
+            velocity_covariance: [f32::NAN; 21],
+            frame_id: MavFrame::MAV_FRAME_LOCAL_NED,
+            child_frame_id: MavFrame::MAV_FRAME_BODY_FRD,
+            ..Default::default()
         })
     }
 

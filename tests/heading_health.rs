@@ -1,0 +1,91 @@
+//! The direction is the autopilot's heading plus the lean we measure, so it
+//! inherits the autopilot's heading error one for one (issue 14: against
+//! PX4 SIH the EKF's yaw was 6-13 deg off). The daemon cannot remove that
+//! error by itself, so it says how large it may be: the EKF's own yaw
+//! variance where the autopilot sends one (PX4 ODOMETRY), else a prior, is
+//! folded into from_sd_deg, from_se_deg and WIND_COV, and recorded with the
+//! autopilot's heading test ratio. In memory against the simulator with a
+//! compass error switched on.
+
+mod common;
+
+use common::*;
+use windhover::daemon::RunMode;
+use windhover::point::Record;
+use windhover_sitl::scenario::Flavour;
+use windhover_sitl::Scenario;
+
+const AIRFRAME: &str = include_str!("../config/airframes/sitl-quad.toml");
+
+fn fly(flavour: Flavour, bias_deg: f64, deviation_deg: f64, claimed_sd_deg: f64) -> (Pair, Record) {
+    let mut s = Scenario::default();
+    s.autopilot.flavour = flavour;
+    s.wind.speed_mps = 6.0;
+    s.wind.from_deg = 240.0;
+    s.wind.turbulence_sd_mps = 0.2;
+    s.run.seed = 3;
+    s.sensors.heading_error_deg = bias_deg;
+    s.sensors.heading_deviation_deg = deviation_deg;
+    s.sensors.heading_sd_reported_deg = claimed_sd_deg;
+    let cfg = daemon_config(&base_config(16), &sim_airframe(&calibrated_drag()));
+    let mut pair = Pair::new(&cfg, RunMode::MeasureOnce, s);
+    assert!(pair.run_until(300.0, |p| !p.records.is_empty()), "no record");
+    let r = pair.records[0].0.clone();
+    (pair, r)
+}
+
+/// The drag numbers of the calibrated simulator airframe.
+fn calibrated_drag() -> String {
+    AIRFRAME
+        .split("[speed.drag]")
+        .nth(1)
+        .and_then(|t| t.split("\n[").next())
+        .unwrap_or_default()
+        .to_string()
+}
+
+fn direction_error(pair: &Pair, r: &Record) -> f64 {
+    let t = r.vehicle_time_s;
+    let (n, e) = pair.mean_true_wind(t - r.duration_s, t);
+    let (_, tf) = speed_from(n, e);
+    angle_diff(r.from_deg.unwrap(), tf)
+}
+
+#[test]
+fn px4_heading_error_shows_in_the_direction_and_the_reported_uncertainty_covers_it() {
+    let (pair, r) = fly(Flavour::Px4, 5.0, 2.0, 3.0);
+    assert_eq!(r.status, "ok", "{r:?}");
+    assert_eq!(r.heading_sd_source.as_deref(), Some("ekf"));
+    let h = r.heading_sd_deg.unwrap();
+    assert!(
+        (h - 3.0).abs() < 0.05,
+        "the EKF's claim is what is folded in: {h}"
+    );
+    let err = direction_error(&pair, &r);
+    let se = r.from_se_deg.unwrap();
+    eprintln!("PX4, compass 5 deg + 2 deg deviation: direction off by {err:+.1} deg, from_se_deg {se:.1}");
+    // The error is there (the daemon cannot see it by itself)...
+    assert!(
+        err.abs() > 3.0,
+        "a 5 deg compass error moves the direction: {err}"
+    );
+    // ...and the uncertainty it reports covers it at 2 sigma.
+    assert!(se >= h, "from_se_deg {se} includes the heading's {h}");
+    assert!(err.abs() <= 2.0 * se, "{err} vs 2 x {se}");
+    // WIND_COV's horizontal variance grew with it.
+    let speed = r.speed_mps.unwrap();
+    assert!(r.var_horiz.unwrap() >= (speed * h.to_radians()).powi(2));
+}
+
+#[test]
+fn ardupilot_reports_a_test_ratio_and_the_prior_is_used() {
+    let (pair, r) = fly(Flavour::Ardupilot, 0.5, 0.0, 3.0);
+    assert_eq!(r.status, "ok", "{r:?}");
+    assert_eq!(r.heading_sd_source.as_deref(), Some("prior"));
+    assert_eq!(r.heading_sd_deg, Some(3.0));
+    let ratio = r
+        .heading_test_ratio
+        .expect("EKF_STATUS_REPORT's compass test ratio");
+    assert!((0.0..0.5).contains(&ratio), "{ratio}");
+    assert!(direction_error(&pair, &r).abs() <= 2.0 * r.from_se_deg.unwrap());
+}
