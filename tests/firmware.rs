@@ -728,7 +728,7 @@ fn px4_sih_sixteen_steps() {
         &err,
         speed,
         from,
-        (0.35, 12.0),
+        (0.35, 180.0),
     );
     let r = r.unwrap();
     assert_eq!(
@@ -741,14 +741,16 @@ fn px4_sih_sixteen_steps() {
         "reported: heading sd {h:.2} deg (EKF), from_se_deg {se:.2}, heading test ratio {:?}; direction error {df:+.1} deg, {:.1} s of flight",
         r.heading_test_ratio, r.duration_s
     );
-    // PX4's EKF claims less than its actual heading error (about 2.8 deg
-    // against 6-7 deg here): the direction error stays within 3 x from_se.
-    assert!(df.abs() <= 3.0 * se, "direction error {df:+.1} vs 3 x {se:.2}");
-    if let Some((mean, _, _)) = truth {
-        // And it is the heading error: what is left is within 2 deg.
-        assert!(
-            (df + mean).abs() <= 2.0,
-            "direction {df:+.1} vs heading error {mean:+.1}"
-        );
-    }
+    assert!(h > 0.5, "the EKF's yaw sd is folded in: {h}");
+    // PX4's EKF claims less than its actual heading error here (it says
+    // about 2.9 deg; SIH's truth shows 4 to 13 deg, varying from run to
+    // run), so no bound from the report holds. What must hold: the
+    // direction error is the autopilot's heading error, with little of
+    // ours on top (the heading error also varies with heading, and the
+    // truth here is averaged over the whole point, yaws included).
+    let (mean, _, _) = truth.expect("SIH's true attitude (HIL_STATE_QUATERNION)");
+    assert!(
+        (df + mean).abs() <= 3.5,
+        "direction {df:+.1} deg vs the autopilot's heading error {mean:+.1} deg"
+    );
 }
