@@ -300,12 +300,6 @@ impl Gcs {
 /// Run `windhover measure` over `link` with `airframe`; the record.
 /// `extra` goes into `[manoeuvre]` (a table header in it starts another).
 fn measure(dir: &Path, link: &str, airframe: &str, steps: usize, extra: &str) -> (Option<Record>, String) {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    std::fs::copy(
-        root.join("config/airframes").join(airframe),
-        dir.join("airframe.toml"),
-    )
-    .unwrap();
     let text = format!(
         r#"
 [link]
@@ -320,8 +314,7 @@ results = "results.jsonl"
 tlog = "link.tlog"
 "#
     );
-    let cfg = dir.join("windhover.toml");
-    std::fs::write(&cfg, text).unwrap();
+    let cfg = write_config_files(dir, airframe, &text);
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_windhover"));
     cmd.args(["measure", "--config"])
         .arg(&cfg)

@@ -284,14 +284,22 @@ pub fn temp_dir(name: &str) -> std::path::PathBuf {
     d
 }
 
-/// Write a daemon config (with the calibrated simulator airframe) into `dir`.
-pub fn write_daemon_config(dir: &Path, link: &str, steps: usize, extra: &str) -> std::path::PathBuf {
+/// Copy `config/airframes/<airframe>` into `dir` as `airframe.toml` and
+/// write `text` (which names it) beside it as `windhover.toml`.
+pub fn write_config_files(dir: &Path, airframe: &str, text: &str) -> std::path::PathBuf {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     std::fs::copy(
-        root.join("config/airframes/sitl-quad.toml"),
+        root.join("config/airframes").join(airframe),
         dir.join("airframe.toml"),
     )
     .unwrap();
+    let p = dir.join("windhover.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// Write a daemon config (with the calibrated simulator airframe) into `dir`.
+pub fn write_daemon_config(dir: &Path, link: &str, steps: usize, extra: &str) -> std::path::PathBuf {
     let text = format!(
         r#"
 [link]
@@ -311,9 +319,7 @@ results = "results.jsonl"
 {extra}
 "#
     );
-    let p = dir.join("windhover.toml");
-    std::fs::write(&p, text).unwrap();
-    p
+    write_config_files(dir, "sitl-quad.toml", &text)
 }
 
 /// Run a command, killing it after `limit`; (exit code, stdout, stderr).
