@@ -44,7 +44,10 @@ const WINDS: [f64; 7] = [0.0, 2.0, 4.0, 6.0, 9.0, 12.0, 15.0];
 /// Wind directions of the matrix: 8 directions 45 deg apart, offset 10 deg
 /// from the 16-step headings' grid so that no direction is specially aligned.
 const DIRECTION_OFFSET_DEG: f64 = 10.0;
-const STEP_COUNTS: [usize; 2] = [16, 4];
+/// 16: the paper's full turn; 4: the paper's short turn (on a quad it
+/// samples the arms' 90 deg windage at one phase, so the 4th harmonic lands
+/// in the mean); 5 and 6: short turns that do not alias a quad's symmetry.
+const STEP_COUNTS: [usize; 4] = [16, 4, 5, 6];
 /// Calibration turns: (speed m/s, from deg, seed), light turbulence, 16
 /// steps. None of these speeds, directions or seeds is in the matrix.
 const CALIBRATION: [(f64, f64, u64); 8] = [
@@ -57,8 +60,9 @@ const CALIBRATION: [(f64, f64, u64); 8] = [
     (11.0, 70.0, 107),
     (13.0, 340.0, 108),
 ];
-/// Harmonic orders fitted (the `windhover calibrate` default).
-const CAL_ORDERS: u32 = 2;
+/// Harmonic orders fitted: up to the quad's 4-fold arm windage, which the
+/// 16-step calibration turns resolve and the short turns then correct with.
+const CAL_ORDERS: u32 = 4;
 /// Simulated seconds allowed for one point before it counts as not flown.
 const POINT_LIMIT_S: f64 = 400.0;
 
@@ -499,8 +503,15 @@ fn main() {
     }
     let cfg16 = daemon_config(16, &airframe_text);
     let cfg4 = daemon_config(4, &airframe_text);
+    let cfg5 = daemon_config(5, &airframe_text);
+    let cfg6 = daemon_config(6, &airframe_text);
     let outcomes: Vec<Outcome> = run_parallel(&cases, |c| {
-        let cfg = if c.steps == 16 { &cfg16 } else { &cfg4 };
+        let cfg = match c.steps {
+            16 => &cfg16,
+            4 => &cfg4,
+            5 => &cfg5,
+            _ => &cfg6,
+        };
         let flown = fly(cfg, scenario(c.speed, c.from, TURBULENCE[c.turb].1, c.seed));
         match flown {
             Ok(f) => {
@@ -562,9 +573,13 @@ fn main() {
     };
     let t16 = stats(slice(16), 1);
     let t4 = stats(slice(4), 1);
+    let t5 = stats(slice(5), 1);
+    let t6 = stats(slice(6), 1);
     let verdict = |ok: bool| if ok { "PASS" } else { "FAIL" };
     let d16 = t16.dir_rmse().unwrap_or(f64::NAN);
     let d4 = t4.dir_rmse().unwrap_or(f64::NAN);
+    let d5 = t5.dir_rmse().unwrap_or(f64::NAN);
+    let d6 = t6.dir_rmse().unwrap_or(f64::NAN);
     println!("## Targets: drag + tilt, 2 to 12 m/s, light turbulence (0.3 m/s)");
     println!("| quantity | measured | target | verdict |\n|---|---:|---:|---|");
     println!(
@@ -585,6 +600,28 @@ fn main() {
         "| 4-step direction RMSE | {d4:.2} deg | <= 7.5 deg (1.5 x) | {} |",
         verdict(d4 <= 7.5)
     );
+    println!(
+        "| 5-step speed RMSE (quad short turn) | {:.3} m/s | <= 1.5 x 16-step = {:.3} | {} |",
+        t5.speed_rmse(),
+        1.5 * t16.speed_rmse(),
+        verdict(t5.speed_rmse() <= 1.5 * t16.speed_rmse() && t5.failed == 0)
+    );
+    println!(
+        "| 5-step direction RMSE (quad short turn) | {d5:.2} deg | <= 1.5 x 16-step = {:.2} | {} |",
+        1.5 * d16,
+        verdict(d5 <= 1.5 * d16)
+    );
+    println!(
+        "| 6-step speed RMSE | {:.3} m/s | <= 1.5 x 16-step = {:.3} | {} |",
+        t6.speed_rmse(),
+        1.5 * t16.speed_rmse(),
+        verdict(t6.speed_rmse() <= 1.5 * t16.speed_rmse() && t6.failed == 0)
+    );
+    println!(
+        "| 6-step direction RMSE | {d6:.2} deg | <= 1.5 x 16-step = {:.2} | {} |",
+        1.5 * d16,
+        verdict(d6 <= 1.5 * d16)
+    );
     let max16 = slice(16)
         .filter(|o| o.evals.is_ok())
         .map(|o| o.duration_s)
@@ -599,9 +636,27 @@ fn main() {
         t4.median_duration()
     );
     println!(
+        "| 5-step flight time per point | median {:.1} s | - | - |",
+        t5.median_duration()
+    );
+    println!(
         "| 4-step / 16-step, measured (information) | speed x {:.2}, direction x {:.2} | - | - |",
         t4.speed_rmse() / t16.speed_rmse(),
         d4 / d16
+    );
+    println!(
+        "| 5-step / 16-step, measured (information) | speed x {:.2}, direction x {:.2} | - | - |",
+        t5.speed_rmse() / t16.speed_rmse(),
+        d5 / d16
+    );
+    println!(
+        "| 6-step flight time per point | median {:.1} s | - | - |",
+        t6.median_duration()
+    );
+    println!(
+        "| 6-step / 16-step, measured (information) | speed x {:.2}, direction x {:.2} | - | - |",
+        t6.speed_rmse() / t16.speed_rmse(),
+        d6 / d16
     );
     println!(
         "({} 16-step and {} 4-step points in the slice; failed = aborted or not estimated)",

@@ -292,6 +292,15 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                     c.output.results.display()
                 );
                 println!("control: {}", c.control_summary());
+                if let Some(k) = windhover::point::aliased_order(c.manoeuvre.steps, c.airframe.motors.len()) {
+                    println!(
+                        "turn: {} steps on a {}-arm frame sample its arms' windage at one phase \
+                         (harmonic {k} lands in the mean); {} steps avoid it",
+                        c.manoeuvre.steps,
+                        c.airframe.motors.len(),
+                        c.manoeuvre.steps + 1
+                    );
+                }
             }
             Ok(ExitCode::SUCCESS)
         }

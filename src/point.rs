@@ -106,6 +106,10 @@ pub struct Record {
     /// (< 0.5 good, >= 0.8 bad).
     #[serde(default)]
     pub heading_test_ratio: Option<f64>,
+    /// The harmonic order of the frame's windage that this turn's step
+    /// count lands in its mean (e.g. 4 for a 4-step turn on a quad), if any.
+    #[serde(default)]
+    pub aliased_order: Option<usize>,
 }
 
 const FALLBACK_ORDER: [PowerSource; 3] = [PowerSource::EscPower, PowerSource::EscRpm, PowerSource::ServoPwm];
@@ -194,6 +198,15 @@ pub fn samples_with_power(
         .collect()
 }
 
+/// With N equally spaced headings, every heading harmonic whose order is a
+/// multiple of N lands in the turn's mean. A frame of M arms spaced evenly
+/// has windage harmonics of order M, 2M, ...; so a turn whose step count
+/// divides M samples the arms' windage at one phase (4 steps on a quad, 2,
+/// 3 or 6 on a hexa). Returns that order.
+pub fn aliased_order(steps: usize, motors: usize) -> Option<usize> {
+    (motors >= 3 && steps >= 1 && motors % steps == 0).then_some(motors)
+}
+
 /// Evaluate a point. `time_utc` is supplied by the caller (this module reads no clock).
 pub fn evaluate(
     airframe: &Airframe,
@@ -275,6 +288,7 @@ pub fn evaluate(
         heading_sd_deg: Some(h_sd),
         heading_sd_source: Some(point.heading_sd_source.to_string()),
         heading_test_ratio: point.heading_test_ratio,
+        aliased_order: aliased_order(point.steps_planned, airframe.motors.len()),
     };
     (record, samples)
 }

@@ -89,3 +89,24 @@ fn ardupilot_reports_a_test_ratio_and_the_prior_is_used() {
     assert!((0.0..0.5).contains(&ratio), "{ratio}");
     assert!(direction_error(&pair, &r).abs() <= 2.0 * r.from_se_deg.unwrap());
 }
+
+#[test]
+fn a_turn_that_divides_the_frames_symmetry_is_labelled() {
+    use windhover::point::aliased_order;
+    assert_eq!(aliased_order(4, 4), Some(4), "the paper's 4-step turn on a quad");
+    assert_eq!(aliased_order(5, 4), None);
+    assert_eq!(aliased_order(16, 4), None);
+    assert_eq!(aliased_order(4, 6), None, "4 steps on a hexa");
+    assert_eq!(aliased_order(3, 6), Some(6));
+    assert_eq!(aliased_order(4, 8), Some(8));
+    let dir = temp_dir("alias");
+    let cfg = write_daemon_config(&dir, "udpout:127.0.0.1:14550", 4, "");
+    let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_windhover"));
+    cmd.arg("check-config").arg(&cfg);
+    let (code, out, err) = run_with_limit(cmd, std::time::Duration::from_secs(20));
+    assert_eq!(code, Some(0), "{err}");
+    assert!(
+        out.contains("harmonic 4 lands in the mean") && out.contains("5 steps avoid it"),
+        "{out}"
+    );
+}

@@ -96,6 +96,11 @@ pub struct VehicleConfig {
     /// hold it with differential CW/CCW thrust (0 = a symmetric frame, as the
     /// paper's power table assumes).
     pub cop_behind_cg_m: f64,
+    /// Drag area of one arm across its length (C_D of a cylinder, about 1.1,
+    /// times its width and length), m^2. Arms feel only the flow across
+    /// them (the cross-flow principle), so a quad's four arms give its
+    /// windage a 90 deg period and a hexa's six a 60 deg one.
+    pub arm_cd_area_m2: f64,
     /// How far upstream of the yaw axis the windage side force acts, m.
     /// The side force of a body whose drag area changes with the flow
     /// angle (the `-1/2 dCdA/dpsi` term) acts nearer the end the air
@@ -422,6 +427,11 @@ impl Default for VehicleConfig {
             // With the yaw loops in physics/control.rs these two leave the
             // heading offsets measured against ArduCopter's own SITL: about
             // 0.4 deg at 3 m/s, 2.4 deg at 9 m/s, 4 deg at 12 m/s.
+            // A 2 kg quad's arm: a 20 mm tube with its wiring over 0.25 m,
+            // C_D 1.1 of a cylinder, and a little for the motor pod. (Twice
+            // this, closer to ArduCopter SITL's 4th harmonic, cannot hold
+            // position at 15 m/s.)
+            arm_cd_area_m2: 0.006,
             side_force_upstream_m: 0.022,
             rotor_wake_yaw_nm_per_mps: 3.3e-4,
             rotor_above_cg_m: 0.04,
@@ -569,6 +579,7 @@ impl Scenario {
         finite("vehicle.cop_above_cg_m", v.cop_above_cg_m)?;
         finite("vehicle.cop_behind_cg_m", v.cop_behind_cg_m)?;
         finite("vehicle.side_force_upstream_m", v.side_force_upstream_m)?;
+        in_range("vehicle.arm_cd_area_m2", v.arm_cd_area_m2, 0.0, 1.0)?;
         finite("vehicle.rotor_wake_yaw_nm_per_mps", v.rotor_wake_yaw_nm_per_mps)?;
         finite("vehicle.rotor_above_cg_m", v.rotor_above_cg_m)?;
         positive("vehicle.prop_diameter_m", v.prop_diameter_m)?;

@@ -92,6 +92,8 @@ fn steady_tilt_matches_the_force_balance() {
     for wind in [3.0, 6.0, 10.0] {
         let mut s = quiet(wind, 240.0);
         s.vehicle.cd_area_harmonics.clear();
+        // The arms' cross-flow drag has its own test (arm_windage_...).
+        s.vehicle.arm_cd_area_m2 = 0.0;
         let (m, cda, k) = (s.vehicle.mass_kg, s.vehicle.cd_area_m2, s.vehicle.linear_drag);
         let mut sim = Sim::new(s).unwrap();
         let tr = run(&mut sim, 40.0);
@@ -165,6 +167,7 @@ fn windage_changes_lean_direction_and_tilt_with_heading() {
             let mut s = quiet(6.0, 240.0);
             if !harmonics {
                 s.vehicle.cd_area_harmonics.clear();
+                s.vehicle.arm_cd_area_m2 = 0.0;
             }
             s.start.heading_deg = 45.0 * f64::from(k);
             let mut sim = Sim::new(s).unwrap();
@@ -443,5 +446,43 @@ fn the_yaw_loop_leaves_a_wind_dependent_heading_offset() {
         assert!((a - b).abs() < 0.2 * a.abs(), "{a} {b}");
         assert!((a + c).abs() < 0.2 * a.abs(), "{a} {c}");
         assert!(d.abs() < 0.3, "abeam {d}");
+    }
+}
+
+/// Tilt (deg) and lean off the wind (deg) in steady hover at `heading`.
+fn lean_at(mut s: Scenario, heading: f64) -> (f64, f64) {
+    s.start.heading_deg = heading;
+    let mut sim = Sim::new(s).unwrap();
+    let t = run(&mut sim, 15.0).pop().unwrap();
+    let (dir, tilt) = lean(&t);
+    (tilt, angle_diff_deg(dir, 240.0))
+}
+
+#[test]
+fn arm_windage_has_the_frames_symmetry() {
+    // Only the arms make the body's drag depend on the flow angle here.
+    let frame = |motors: &str| {
+        let mut s = quiet(9.0, 240.0);
+        s.vehicle.cd_area_harmonics.clear();
+        s.vehicle.motors = windhover_sitl::scenario::MotorsSpec::Preset(motors.into());
+        s
+    };
+    for (motors, period) in [("quad-x-ardupilot", 90.0), ("hexa-x", 60.0)] {
+        let s = frame(motors);
+        let (t0, d0) = lean_at(s.clone(), 240.0);
+        let (t1, d1) = lean_at(s.clone(), 240.0 + period);
+        let (th, dh) = lean_at(s.clone(), 240.0 + period / 2.0);
+        let (tq, dq) = lean_at(s.clone(), 240.0 + period / 4.0);
+        eprintln!(
+            "{motors}: tilt {t0:.3} / {t1:.3} one period on, {th:.3} half a period on; lean off the wind {d0:+.2} / {d1:+.2} / {dh:+.2}, quarter period {dq:+.2} deg, tilt {tq:.3}"
+        );
+        // Periodic with the frame's symmetry...
+        assert!((t0 - t1).abs() < 0.03 && (d0 - d1).abs() < 0.15, "{motors}");
+        // ...and not constant within a period: the tilt changes and, off
+        // the symmetry axes, the force leans off the flow.
+        // (Three arm axes average out more than two.)
+        let (dt, dd) = if period == 90.0 { (0.25, 0.6) } else { (0.03, 0.1) };
+        assert!((t0 - th).abs() > dt, "{motors}: tilt {t0} vs {th}");
+        assert!((dq - d0).abs() > dd, "{motors}: lean {dq} vs {d0}");
     }
 }

@@ -138,6 +138,10 @@ pub struct Airframe {
     pub cop_behind_cg_m: f64,
     /// Windage side force's point of action upstream of the yaw axis, m.
     pub side_force_upstream_m: f64,
+    /// Cross-flow drag area of each arm, m^2.
+    pub arm_cd_area_m2: f64,
+    /// Arm length (centre to motor), m.
+    pub arm_m: f64,
     /// Rotor wake-interaction yaw moment, N m per m/s.
     pub rotor_wake_yaw_nm_per_mps: f64,
     /// Rotor plane height above the CG, m.
@@ -207,6 +211,8 @@ impl Airframe {
             cop_above_cg_m: cfg.cop_above_cg_m,
             cop_behind_cg_m: cfg.cop_behind_cg_m,
             side_force_upstream_m: cfg.side_force_upstream_m,
+            arm_cd_area_m2: cfg.arm_cd_area_m2,
+            arm_m: cfg.arm_m,
             rotor_wake_yaw_nm_per_mps: cfg.rotor_wake_yaw_nm_per_mps,
             rotor_above_cg_m: cfg.rotor_above_cg_m,
             allocation,

@@ -100,12 +100,32 @@ impl Body {
                 .sum();
             yaw_moment += af.rotor_wake_yaw_nm_per_mps * vh * wake / n;
         }
+        // The arms, as slender cylinders from the centre to each motor: by
+        // the cross-flow (independence) principle (Hoerner, Fluid-Dynamic
+        // Drag, 1965, ch. 3: drag of inclined cylinders) each feels only
+        // the flow across it, F = -1/2 rho CdA |v_n| v_n with v_n = v -
+        // (v.a) a, acting at mid-arm. Summed over a quad's arms the force's
+        // size and its lean off the flow both change with a 90 deg period
+        // (a hexa: 60 deg); no finite set of drag-area harmonics along the
+        // flow is this.
+        let mut arm_moment_z = 0.0;
+        if af.arm_cd_area_m2 > 0.0 {
+            let w = Vector3::new(v_rel_b.x, v_rel_b.y, 0.0);
+            for m in &af.motors {
+                let (s, c) = m.azimuth_deg.to_radians().sin_cos();
+                let a = Vector3::new(c, s, 0.0);
+                let v_n = w - a * w.dot(&a);
+                let f = -v_n * (0.5 * rho * af.arm_cd_area_m2 * v_n.norm());
+                body_drag_b += f;
+                arm_moment_z += (a * (0.5 * af.arm_m)).cross(&f).z;
+            }
+        }
         body_drag_b.z = -0.5 * rho * speed * af.cd_area_vertical_m2 * v_rel_b.z;
         let rotor_drag_b = Vector3::new(-af.linear_drag * v_rel_b.x, -af.linear_drag * v_rel_b.y, 0.0);
         let r_cop = Vector3::new(-af.cop_behind_cg_m, 0.0, -af.cop_above_cg_m);
         let r_rotor = Vector3::new(0.0, 0.0, -af.rotor_above_cg_m);
         let mut aero_moment_b = r_cop.cross(&body_drag_b) + r_rotor.cross(&rotor_drag_b);
-        aero_moment_b.z += yaw_moment;
+        aero_moment_b.z += yaw_moment + arm_moment_z;
         Loads {
             body_drag_b,
             rotor_drag_b,
