@@ -171,7 +171,10 @@ fn a_gps_glitch_within_abort_drift_pauses_the_step_and_completes() {
         "[[fault]]\nat_s = 12.0\nkind = \"gps_glitch\"\nnorth_m = 11.0\nduration_s = 4.0\n",
         "",
     );
-    let mut p = pair(16, RunMode::MeasureOnce, s);
+    // Flying back 11 m into the wind leans the simulated quad past the
+    // default 30 deg; this test is about the pause, so allow 40.
+    let text = format!("{}[safety]\nmax_tilt_deg = 40.0\n", base_config(16));
+    let mut p = Pair::new(&daemon_config(&text, CALIBRATED), RunMode::MeasureOnce, s);
     assert!(p.run_until(200.0, |p| !p.records.is_empty()));
     let r = &p.records[0].0;
     assert_eq!(r.status, "ok");

@@ -8,9 +8,12 @@ use windhover_sitl::Scenario;
 
 #[test]
 fn a_sixteen_step_point_in_memory() {
+    // The calibrated airframe, not the simulator's own body coefficients:
+    // its arms' cross-flow drag is not in them, so handing the estimator
+    // the simulator's numbers would be both cheating and wrong.
     let cfg = daemon_config(
         &base_config(16),
-        &sim_airframe("cd_area_m2 = 0.05\nlinear_coeff = 0.3"),
+        include_str!("../config/airframes/sitl-quad.toml"),
     );
     let mut pair = Pair::new(&cfg, RunMode::MeasureOnce, Scenario::default());
     let done = pair.run_until(300.0, |p| !p.records.is_empty());
