@@ -150,7 +150,19 @@ fn angle_diff(a: f64, b: f64) -> f64 {
     (a - b + 540.0).rem_euclid(360.0) - 180.0
 }
 
+/// Dwell per step: the paper's 1.5 s for 16 and 4 steps; the short turns
+/// that avoid the quad's symmetry (5, 6) spend the time saved on longer
+/// dwells, 3 s, and still take half the 16-step turn's time.
+fn dwell_for(steps: usize) -> f64 {
+    if steps == 5 || steps == 6 {
+        3.0
+    } else {
+        1.5
+    }
+}
+
 fn daemon_text(steps: usize) -> String {
+    let dwell = dwell_for(steps);
     format!(
         r#"
 [link]
@@ -163,7 +175,7 @@ first_heading_deg = 0.0
 yaw_rate_dps = 45.0
 heading_tolerance_deg = 2.0
 settle_s = 1.0
-dwell_s = 1.5
+dwell_s = {dwell}
 step_timeout_s = 15.0
 [control]
 take_control = true

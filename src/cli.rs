@@ -295,7 +295,8 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                 if let Some(k) = windhover::point::aliased_order(c.manoeuvre.steps, c.airframe.motors.len()) {
                     println!(
                         "turn: {} steps on a {}-arm frame sample its arms' windage at one phase \
-                         (harmonic {k} lands in the mean); {} steps avoid it",
+                         (harmonic {k} lands in the mean); {} steps avoid it (a quad's short turn: \
+                         steps = 5, dwell_s = 3.0)",
                         c.manoeuvre.steps,
                         c.airframe.motors.len(),
                         c.manoeuvre.steps + 1

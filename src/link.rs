@@ -321,7 +321,9 @@ async fn read_udp(
 
 /// Every frame in one datagram, through the crate's parser.
 fn parse_datagram(bytes: &[u8], signing: Option<&SigningData>) -> Vec<Frame> {
-    let mut reader = mavlink::MavlinkReader::new(bytes);
+    // Sized to the datagram: the default read-ahead is 16 KB, zeroed anew
+    // for every datagram otherwise.
+    let mut reader = mavlink::MavlinkReader::with_capacity(bytes.len(), bytes);
     let mut out = Vec::new();
     loop {
         match reader.read_any_raw_message_signed::<MavMessage>(signing) {

@@ -403,7 +403,7 @@ fn check_config(file: &Path) -> (Option<i32>, String, String) {
 
 #[test]
 fn check_config_accepts_the_shipped_examples() {
-    for (name, steps) in [("ardupilot.toml", 16), ("px4.toml", 4)] {
+    for (name, steps) in [("ardupilot.toml", 16), ("px4.toml", 5)] {
         let p = root().join("config").join(name);
         let (code, out, err) = check_config(&p);
         assert_eq!(code, Some(0), "{name}: stderr:\n{err}");
