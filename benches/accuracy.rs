@@ -612,28 +612,21 @@ fn main() {
         "| 4-step direction RMSE | {d4:.2} deg | <= 7.5 deg (1.5 x) | {} |",
         verdict(d4 <= 7.5)
     );
-    println!(
-        "| 5-step speed RMSE (quad short turn) | {:.3} m/s | <= 1.5 x 16-step = {:.3} | {} |",
-        t5.speed_rmse(),
-        1.5 * t16.speed_rmse(),
-        verdict(t5.speed_rmse() <= 1.5 * t16.speed_rmse() && t5.failed == 0)
-    );
-    println!(
-        "| 5-step direction RMSE (quad short turn) | {d5:.2} deg | <= 1.5 x 16-step = {:.2} | {} |",
-        1.5 * d16,
-        verdict(d5 <= 1.5 * d16)
-    );
-    println!(
-        "| 6-step speed RMSE | {:.3} m/s | <= 1.5 x 16-step = {:.3} | {} |",
-        t6.speed_rmse(),
-        1.5 * t16.speed_rmse(),
-        verdict(t6.speed_rmse() <= 1.5 * t16.speed_rmse() && t6.failed == 0)
-    );
-    println!(
-        "| 6-step direction RMSE | {d6:.2} deg | <= 1.5 x 16-step = {:.2} | {} |",
-        1.5 * d16,
-        verdict(d6 <= 1.5 * d16)
-    );
+    // The short turns that do not alias the quad's 4-fold windage, against
+    // 1.5 x the 16-step turn measured on the same points.
+    for (steps, t, d, label) in [(5, &t5, d5, " (quad short turn)"), (6, &t6, d6, "")] {
+        println!(
+            "| {steps}-step speed RMSE{label} | {:.3} m/s | <= 1.5 x 16-step = {:.3} | {} |",
+            t.speed_rmse(),
+            1.5 * t16.speed_rmse(),
+            verdict(t.speed_rmse() <= 1.5 * t16.speed_rmse() && t.failed == 0)
+        );
+        println!(
+            "| {steps}-step direction RMSE{label} | {d:.2} deg | <= 1.5 x 16-step = {:.2} | {} |",
+            1.5 * d16,
+            verdict(d <= 1.5 * d16)
+        );
+    }
     let max16 = slice(16)
         .filter(|o| o.evals.is_ok())
         .map(|o| o.duration_s)
