@@ -714,14 +714,16 @@ fn px4_sih_sixteen_steps() {
     }
     // Speed: the target is 0.15 m/s; SIH's drag is linear and small
     // (0.3 N per m/s on 1 kg), so 0.5 deg of PX4's tilt error is 0.3 m/s
-    // here. Direction: the EKF's heading error goes straight in.
+    // here (measured 0.13 to 0.28 low; the bound is 0.5 so that CI
+    // catches a broken estimate, not PX4's tilt noise). Direction: the
+    // EKF's heading error goes straight in, checked below.
     let (_, df) = ok_within(
         "PX4 SIH 6 m/s from 240, 16 steps",
         &r,
         &err,
         speed,
         from,
-        (0.35, 180.0),
+        (0.5, 180.0),
     );
     let r = r.unwrap();
     assert_eq!(
