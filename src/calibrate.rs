@@ -81,7 +81,7 @@ pub struct Calibration {
     pub leave_one_out: Vec<Residual>,
 }
 
-fn rows(af: &Airframe, turns: &[&RefTurn], orders: u32) -> (Vec<Vec<f64>>, Vec<f64>) {
+fn rows(af: &Airframe, turns: &[&RefTurn], orders: &[u32]) -> (Vec<Vec<f64>>, Vec<f64>) {
     let weight = af.mass_kg * G;
     let (mut a, mut b) = (Vec::new(), Vec::new());
     for t in turns {
@@ -107,7 +107,7 @@ fn rows(af: &Airframe, turns: &[&RefTurn], orders: u32) -> (Vec<Vec<f64>>, Vec<f
                 (upwind[1].atan2(upwind[0]) - s.heading_deg.to_radians()).rem_euclid(std::f64::consts::TAU);
             let q = 0.5 * density::density(af.air_density, s) * v * v;
             let mut row = vec![q, v];
-            for n in 1..=orders {
+            for &n in orders {
                 let n = f64::from(n);
                 row.push(q * (n * psi).cos());
                 row.push(q * (n * psi).sin());
@@ -129,8 +129,14 @@ fn solve(a: &[Vec<f64>], b: &[f64], cols: &[usize]) -> Option<Vec<f64>> {
 
 /// Fit the drag model (harmonics up to `orders`) from reference turns.
 pub fn fit(af: &Airframe, turns: &[&RefTurn], orders: u32) -> Result<DragParams, CalibrateError> {
+    fit_orders(af, turns, &(1..=orders).collect::<Vec<_>>())
+}
+
+/// Fit the drag model with exactly these harmonic orders (e.g. 1, 2 and a
+/// quad's 4: the arms' windage, without the 3rd that nothing causes).
+pub fn fit_orders(af: &Airframe, turns: &[&RefTurn], orders: &[u32]) -> Result<DragParams, CalibrateError> {
     let (a, b) = rows(af, turns, orders);
-    let unknowns = 2 + 2 * orders as usize;
+    let unknowns = 2 + 2 * orders.len();
     if a.len() < unknowns + 2 {
         return Err(CalibrateError::TooFewSteps {
             equations: a.len(),
@@ -152,9 +158,11 @@ pub fn fit(af: &Airframe, turns: &[&RefTurn], orders: u32) -> Result<DragParams,
     if !(a0.is_finite() && a0 > 0.0) {
         return Err(CalibrateError::Degenerate(format!("CdA {a0} <= 0")));
     }
-    let harmonics = (1..=orders)
-        .map(|n| {
-            let i = 2 * n as usize;
+    let harmonics = orders
+        .iter()
+        .enumerate()
+        .map(|(k, &n)| {
+            let i = 2 + 2 * k;
             Harmonic {
                 order: n,
                 cos: x[i] / a0,
@@ -194,8 +202,34 @@ fn residual(af: &Airframe, drag: &DragParams, t: &RefTurn) -> Residual {
 
 /// Fit on all turns, report residuals and leave-one-out errors.
 pub fn calibrate(af: &Airframe, turns: &[RefTurn], orders: u32) -> Result<Calibration, CalibrateError> {
+    calibrate_orders(af, turns, &(1..=orders).collect::<Vec<_>>())
+}
+
+/// The harmonic orders to fit by default: 1 and 2 (an asymmetric body,
+/// and one longer than it is wide), plus the frame's arm symmetry (4 for a
+/// quad, 6 for a hexa, 8 for an octo) when every turn has enough steps to
+/// tell it from the mean (more than twice the order: 16 steps resolve a
+/// quad's 4th harmonic, 5 do not).
+pub fn default_orders(af: &Airframe, turns: &[RefTurn]) -> Vec<u32> {
+    let mut v = vec![1, 2];
+    let arms = af.motors.len();
+    let min_steps = turns.iter().map(|t| t.steps.len()).min().unwrap_or(0);
+    if arms >= 3 && min_steps > 2 * arms {
+        if let Ok(n) = u32::try_from(arms) {
+            v.push(n);
+        }
+    }
+    v
+}
+
+/// [`calibrate`] with exactly these harmonic orders.
+pub fn calibrate_orders(
+    af: &Airframe,
+    turns: &[RefTurn],
+    orders: &[u32],
+) -> Result<Calibration, CalibrateError> {
     let refs: Vec<&RefTurn> = turns.iter().collect();
-    let drag = fit(af, &refs, orders)?;
+    let drag = fit_orders(af, &refs, orders)?;
     let residuals = turns.iter().map(|t| residual(af, &drag, t)).collect();
     let leave_one_out = (0..turns.len())
         .filter_map(|j| {
@@ -205,7 +239,9 @@ pub fn calibrate(af: &Airframe, turns: &[RefTurn], orders: u32) -> Result<Calibr
                 .filter(|(i, _)| *i != j)
                 .map(|(_, t)| t)
                 .collect();
-            fit(af, &others, orders).ok().map(|d| residual(af, &d, &turns[j]))
+            fit_orders(af, &others, orders)
+                .ok()
+                .map(|d| residual(af, &d, &turns[j]))
         })
         .collect();
     Ok(Calibration {

@@ -120,9 +120,11 @@ enum Command {
         /// Reference CSV: file,speed_mps,from_deg (one row per turn file).
         #[arg(long)]
         reference: PathBuf,
-        /// Highest harmonic order of CdA(heading) to fit (0 = none).
-        #[arg(long, default_value_t = 2)]
-        harmonics: u32,
+        /// Highest harmonic order of CdA(heading) to fit (0 = none); default:
+        /// orders 1, 2 and the frame's arm count (4 on a quad) when every
+        /// turn has more than twice that many steps.
+        #[arg(long)]
+        harmonics: Option<u32>,
         /// Turn samples CSVs (the `estimate` format).
         turns: Vec<PathBuf>,
     },
@@ -328,10 +330,10 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
 fn calibrate(
     airframe: &std::path::Path,
     reference: &std::path::Path,
-    orders: u32,
+    orders: Option<u32>,
     turns: &[PathBuf],
 ) -> anyhow::Result<ExitCode> {
-    use windhover::calibrate::{airframe_toml_with, calibrate, parse_reference, RefTurn};
+    use windhover::calibrate::{airframe_toml_with, parse_reference, RefTurn};
     let af_text =
         std::fs::read_to_string(airframe).with_context(|| format!("reading {}", airframe.display()))?;
     let af = Airframe::from_str_uncalibrated(airframe, &af_text)?;
@@ -360,7 +362,12 @@ fn calibrate(
             from_deg: *from,
         });
     }
-    let cal = calibrate(&af, &set, orders)?;
+    let orders: Vec<u32> = match orders {
+        Some(n) => (1..=n).collect(),
+        None => windhover::calibrate::default_orders(&af, &set),
+    };
+    eprintln!("fitting harmonic orders {orders:?}");
+    let cal = windhover::calibrate::calibrate_orders(&af, &set, &orders)?;
     let rms = windhover::calibrate::speed_rms;
     eprintln!("turn                      ref m/s   fit m/s  dir err   loo m/s  loo dir");
     for (r, l) in cal

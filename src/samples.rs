@@ -9,7 +9,7 @@
 use std::fmt::Write as _;
 
 /// The averaged telemetry of one yaw step.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize)]
 pub struct StepSample {
     /// Time of the step (end of its dwell), s, on any monotonic clock.
     pub t_s: f64,

@@ -110,3 +110,27 @@ fn a_turn_that_divides_the_frames_symmetry_is_labelled() {
         "{out}"
     );
 }
+
+#[test]
+fn calibration_fits_the_arms_harmonic_only_when_the_turns_resolve_it() {
+    use windhover::airframe::Airframe;
+    use windhover::calibrate::{default_orders, RefTurn};
+    use windhover::samples::StepSample;
+    let af = Airframe::from_str_uncalibrated(
+        std::path::Path::new("quad.toml"),
+        include_str!("../config/airframes/sitl-quad-uncalibrated.toml"),
+    )
+    .unwrap();
+    let turn = |n: usize| RefTurn {
+        name: format!("{n}"),
+        steps: vec![StepSample::default(); n],
+        speed_mps: 5.0,
+        from_deg: 0.0,
+    };
+    assert_eq!(default_orders(&af, &[turn(16), turn(16)]), vec![1, 2, 4]);
+    assert_eq!(
+        default_orders(&af, &[turn(16), turn(5)]),
+        vec![1, 2],
+        "a 5-step turn cannot resolve order 4"
+    );
+}
