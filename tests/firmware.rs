@@ -699,7 +699,13 @@ fn px4_sih_sixteen_steps() {
         assert!(ok, "the PX4 run inside its namespace failed");
         return;
     }
-    let extra = std::env::var("FW_EXTRA").unwrap_or_default().replace("\\n", "\n");
+    // PX4 in Hold smooths each yaw (MPC_YAWRAUTO_ACC, set to 90 below) and
+    // then rings for a while; with the stopped-heading rule a short settle
+    // and a 1 s dwell bring the 16-step point under 60 s (measured 57.4 to
+    // 58.0 s in four runs).
+    let extra = std::env::var("FW_EXTRA")
+        .map(|e| e.replace("\\n", "\n"))
+        .unwrap_or_else(|_| "settle_s = 0.5\ndwell_s = 1.0".into());
     // 6 m/s from 240 deg: from-components north -3.0, east -5.2.
     let (speed, from) = (6.0_f64, 240.0_f64);
     let (n, e) = (speed * from.to_radians().cos(), speed * from.to_radians().sin());
@@ -714,16 +720,17 @@ fn px4_sih_sixteen_steps() {
     }
     // Speed: the target is 0.15 m/s; SIH's drag is linear and small
     // (0.3 N per m/s on 1 kg), so 0.5 deg of PX4's tilt error is 0.3 m/s
-    // here (measured 0.13 to 0.28 low; the bound is 0.5 so that CI
-    // catches a broken estimate, not PX4's tilt noise). Direction: the
-    // EKF's heading error goes straight in, checked below.
+    // here (measured 0.02 to 0.28 off in four runs with the settings above,
+    // worst when PX4's heading was worst, 10 deg; 0.13 to 0.28 low with
+    // settle 1 s and dwell 1.5 s; the bound leaves CI room for that). Direction: the EKF's heading error goes
+    // straight in, checked below.
     let (_, df) = ok_within(
         "PX4 SIH 6 m/s from 240, 16 steps",
         &r,
         &err,
         speed,
         from,
-        (0.5, 180.0),
+        (0.45, 180.0),
     );
     let r = r.unwrap();
     assert_eq!(
@@ -737,6 +744,12 @@ fn px4_sih_sixteen_steps() {
         r.heading_test_ratio, r.duration_s
     );
     assert!(h > 0.5, "the EKF's yaw sd is folded in: {h}");
+    // Under a minute (57-58 s measured; 75-86 s before the PX4 settings).
+    assert!(
+        r.duration_s < 62.0,
+        "a 16-step PX4 point took {:.1} s",
+        r.duration_s
+    );
     // PX4's EKF claims less than its actual heading error here (it says
     // about 2.9 deg; SIH's truth shows 4 to 13 deg, varying from run to
     // run), so no bound from the report holds. What must hold: the
