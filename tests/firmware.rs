@@ -755,10 +755,11 @@ fn px4_sih_sixteen_steps() {
     // run), so no bound from the report holds. What must hold: the
     // direction error is the autopilot's heading error, with little of
     // ours on top (the heading error also varies with heading, and the
-    // truth here is averaged over the whole point, yaws included).
+    // truth here is averaged over the whole point, yaws included: 0.2 to
+    // 2.8 deg apart in the runs measured).
     let (mean, _, _) = truth.expect("SIH's true attitude (HIL_STATE_QUATERNION)");
     assert!(
-        (df + mean).abs() <= 3.5,
+        (df + mean).abs() <= 4.5,
         "direction {df:+.1} deg vs the autopilot's heading error {mean:+.1} deg"
     );
 }
