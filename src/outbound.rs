@@ -19,7 +19,8 @@ pub struct Target {
     pub component: u8,
 }
 
-fn command_long(t: Target, command: MavCmd, p: [f32; 7]) -> MavMessage {
+/// A COMMAND_LONG to `t` with params 1-7 (first transmission).
+pub fn command_long(t: Target, command: MavCmd, p: [f32; 7]) -> MavMessage {
     MavMessage::COMMAND_LONG(apm::COMMAND_LONG_DATA {
         param1: p[0],
         param2: p[1],

@@ -252,19 +252,11 @@ impl Gcs {
     }
 
     fn command(&mut self, command: MavCmd, p: [f32; 7]) {
-        let m = MavMessage::COMMAND_LONG(apm::COMMAND_LONG_DATA {
-            target_system: self.target,
-            target_component: 1,
-            command,
-            param1: p[0],
-            param2: p[1],
-            param3: p[2],
-            param4: p[3],
-            param5: p[4],
-            param6: p[5],
-            param7: p[6],
-            confirmation: 0,
-        });
+        let to = windhover::outbound::Target {
+            system: self.target,
+            component: 1,
+        };
+        let m = windhover::outbound::command_long(to, command, p);
         self.send(&m);
     }
 

@@ -423,37 +423,27 @@ fn on_a_signed_link_unsigned_triggers_are_ignored() {
         component_id: 190,
         sequence: 0,
     };
-    let t = Duration::from_secs(1);
-    core.handle_frame(
-        t,
-        Frame {
-            header: gcs,
-            msg: trigger(),
-            signed: false,
-        },
-    );
-    let mut sent = Vec::new();
-    while let Some(m) = core.poll_transmit() {
-        sent.push(m);
-    }
+    // One trigger from the GCS, signed or not; what the core sent back.
+    let mut trigger_as = |signed: bool| {
+        core.handle_frame(
+            Duration::from_secs(1),
+            Frame {
+                header: gcs,
+                msg: trigger(),
+                signed,
+            },
+        );
+        let sent: Vec<MavMessage> = std::iter::from_fn(|| core.poll_transmit()).collect();
+        (sent, core.refused_triggers())
+    };
+    let (sent, refused) = trigger_as(false);
     assert!(!sent.iter().any(|m| is_ack(m, None)), "no answer: {sent:?}");
-    assert_eq!(core.refused_triggers(), 1);
+    assert_eq!(refused, 1);
     // The same trigger, signed, is answered (not armed here: DENIED for that
     // reason, which proves it got past the signature check).
-    core.handle_frame(
-        t,
-        Frame {
-            header: gcs,
-            msg: trigger(),
-            signed: true,
-        },
-    );
-    let mut sent = Vec::new();
-    while let Some(m) = core.poll_transmit() {
-        sent.push(m);
-    }
+    let (sent, refused) = trigger_as(true);
     assert!(sent.iter().any(|m| is_ack(m, None)), "{sent:?}");
-    assert_eq!(core.refused_triggers(), 1);
+    assert_eq!(refused, 1);
 }
 
 #[test]

@@ -28,23 +28,12 @@ fn strong(flavour: Flavour, speed: f64, from: f64, turbulence: f64, seed: u64) -
 /// The default manoeuvre (heading_tolerance_deg 2, step_timeout_s 15) as
 /// `config/ardupilot.toml` flies it.
 fn config_text() -> String {
-    r#"
-[link]
-address = "udpout:127.0.0.1:14550"
-[airframe]
-file = "airframe.toml"
-[manoeuvre]
-steps = 16
-yaw_rate_dps = 45.0
-settle_s = 1.0
-dwell_s = 1.5
-[control]
-take_control = true
-allow_unsigned_take_control = true
-[output]
-results = "/nonexistent/never-written.jsonl"
-"#
-    .to_string()
+    daemon_text(
+        "udpout:127.0.0.1:14550",
+        16,
+        "/nonexistent/never-written.jsonl",
+        "",
+    )
 }
 
 fn fly(flavour: Flavour, speed: f64, from: f64, turbulence: f64, seed: u64) -> (Pair, Record) {

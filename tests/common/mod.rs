@@ -298,9 +298,11 @@ pub fn write_config_files(dir: &Path, airframe: &str, text: &str) -> std::path::
     p
 }
 
-/// Write a daemon config (with the calibrated simulator airframe) into `dir`.
-pub fn write_daemon_config(dir: &Path, link: &str, steps: usize, extra: &str) -> std::path::PathBuf {
-    let text = format!(
+/// The daemon config the real-socket tests fly (the default manoeuvre
+/// timing, take_control on an unsigned loopback link), naming
+/// `airframe.toml`; `extra` is appended.
+pub fn daemon_text(link: &str, steps: usize, results: &str, extra: &str) -> String {
+    format!(
         r#"
 [link]
 address = "{link}"
@@ -315,10 +317,15 @@ dwell_s = 1.5
 take_control = true
 allow_unsigned_take_control = true
 [output]
-results = "results.jsonl"
+results = "{results}"
 {extra}
 "#
-    );
+    )
+}
+
+/// Write a daemon config (with the calibrated simulator airframe) into `dir`.
+pub fn write_daemon_config(dir: &Path, link: &str, steps: usize, extra: &str) -> std::path::PathBuf {
+    let text = daemon_text(link, steps, "results.jsonl", extra);
     write_config_files(dir, "sitl-quad.toml", &text)
 }
 
