@@ -117,6 +117,30 @@ pub struct VehicleConfig {
     pub rotor_wake_yaw_nm_per_mps: f64,
     /// Height of the rotor plane (where rotor drag acts) above the CG, m.
     pub rotor_above_cg_m: f64,
+    /// The central body as a box: areas seen from the front, the side and
+    /// above [A_x, A_y, A_z], m^2. Its drag is taken along each body axis
+    /// (Hoerner's independence principle for a bluff box), so a body longer
+    /// than it is wide leans the force off the flow and, as the vehicle
+    /// tilts into the wind, the top area turns into the flow: the drag is
+    /// not a constant C_D A times v^2.
+    pub body_area_m2: [f64; 3],
+    /// Drag coefficient of the box (sharp-edged: independent of Reynolds number).
+    pub body_cd: f64,
+    /// Landing gear: C_D A across the flow of the legs (vertical cylinders
+    /// in the body frame, cross-flow principle), m^2 at Re = 10^4.
+    pub leg_cd_area_m2: f64,
+    /// Where the legs' drag acts below the CG, m.
+    pub legs_below_cg_m: f64,
+    /// Width of arms and legs, m: their Reynolds number, hence their C_D.
+    pub part_width_m: f64,
+    /// Propeller solidity (blade area / disc area).
+    pub prop_solidity: f64,
+    /// Flapping of a fixed-pitch propeller relative to an articulated rotor's.
+    pub flapping_factor: f64,
+    /// Induced power factor kappa of the rotors.
+    pub induced_power_factor: f64,
+    /// Which aerodynamic effects are on (all by default).
+    pub effects: EffectsConfig,
     /// Principal moments of inertia [Ixx, Iyy, Izz], kg m^2 (default: from mass and arm).
     pub inertia_kg_m2: Option<[f64; 3]>,
     /// Propeller diameter, m.
@@ -141,6 +165,53 @@ pub struct VehicleConfig {
     pub battery_internal_resistance_ohm: f64,
     /// State of charge at start, 0..1.
     pub battery_initial_charge: f64,
+}
+
+/// `[vehicle.effects]`: each aerodynamic effect can be switched off to test
+/// the others alone.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct EffectsConfig {
+    /// Blade-element rotor thrust and power with Glauert inflow: thrust per
+    /// rpm and power change with the air through the disc (translational lift).
+    pub inflow: bool,
+    /// Downwind rotors take in the upwind rotors' wash (with `inflow`).
+    pub wake_interference: bool,
+    /// The rotors' profile-drag H-force.
+    pub h_force: bool,
+    /// Blade flapping leans each rotor's thrust back from the flow.
+    pub flapping: bool,
+    /// The body's drag follows its attitude (tilting turns the top area into the flow).
+    pub tilt_area: bool,
+    /// Arms' and legs' C_D follows their Reynolds number.
+    pub reynolds: bool,
+}
+
+impl Default for EffectsConfig {
+    fn default() -> Self {
+        Self {
+            inflow: true,
+            wake_interference: true,
+            h_force: true,
+            flapping: true,
+            tilt_area: true,
+            reynolds: true,
+        }
+    }
+}
+
+impl EffectsConfig {
+    /// Every effect off: the simple body the scenario's legacy keys describe.
+    pub fn none() -> Self {
+        Self {
+            inflow: false,
+            wake_interference: false,
+            h_force: false,
+            flapping: false,
+            tilt_area: false,
+            reynolds: false,
+        }
+    }
 }
 
 /// A motor layout: a preset name or an explicit list.
@@ -414,14 +485,13 @@ impl Default for VehicleConfig {
             mass_kg: 2.0,
             arm_m: 0.25,
             motors: MotorsSpec::Preset("quad-x-ardupilot".to_owned()),
-            cd_area_m2: 0.05,
-            cd_area_harmonics: vec![Harmonic {
-                order: 2,
-                cos: 0.15,
-                sin: 0.0,
-            }],
-            cd_area_vertical_m2: 0.12,
-            linear_drag: 0.3,
+            // The default is an X500-class 2 kg quad built from parts (box
+            // body, arms, legs, rotors); the legacy single-formula drag
+            // (C_D A harmonics, vertical area, linear drag) is off.
+            cd_area_m2: 0.0,
+            cd_area_harmonics: Vec::new(),
+            cd_area_vertical_m2: 0.0,
+            linear_drag: 0.0,
             cop_above_cg_m: 0.05,
             cop_behind_cg_m: 0.0,
             // With the yaw loops in physics/control.rs these two leave the
@@ -432,9 +502,24 @@ impl Default for VehicleConfig {
             // this, closer to ArduCopter SITL's 4th harmonic, cannot hold
             // position at 15 m/s.)
             arm_cd_area_m2: 0.006,
-            side_force_upstream_m: 0.022,
-            rotor_wake_yaw_nm_per_mps: 3.3e-4,
+            side_force_upstream_m: 0.033,
+            // The rotor model's own torque differences leave less heading
+            // offset than ArduCopter's SITL shows at low speed; this lumped
+            // term makes up the rest (sign: it loads the CW pair along the
+            // CCW diagonal).
+            rotor_wake_yaw_nm_per_mps: -3.3e-4,
             rotor_above_cg_m: 0.04,
+            // A 180 x 140 x 120 mm body with its battery and GNSS mast.
+            body_area_m2: [0.026, 0.034, 0.05],
+            body_cd: 1.05,
+            // Two 20 mm legs, 0.2 m tall, and their skid.
+            leg_cd_area_m2: 0.009,
+            legs_below_cg_m: 0.12,
+            part_width_m: 0.02,
+            prop_solidity: 0.1,
+            flapping_factor: 1.0,
+            induced_power_factor: 1.15,
+            effects: EffectsConfig::default(),
             inertia_kg_m2: None,
             prop_diameter_m: 0.254,
             figure_of_merit: 0.65,
@@ -583,6 +668,22 @@ impl Scenario {
         finite("vehicle.rotor_wake_yaw_nm_per_mps", v.rotor_wake_yaw_nm_per_mps)?;
         finite("vehicle.rotor_above_cg_m", v.rotor_above_cg_m)?;
         positive("vehicle.prop_diameter_m", v.prop_diameter_m)?;
+        for (k, a) in v.body_area_m2.iter().enumerate() {
+            in_range(&format!("vehicle.body_area_m2[{k}]"), *a, 0.0, 10.0)?;
+        }
+        in_range("vehicle.body_cd", v.body_cd, 0.0, 3.0)?;
+        in_range("vehicle.leg_cd_area_m2", v.leg_cd_area_m2, 0.0, 1.0)?;
+        finite("vehicle.legs_below_cg_m", v.legs_below_cg_m)?;
+        in_range("vehicle.part_width_m", v.part_width_m, 0.001, 0.5)?;
+        in_range("vehicle.prop_solidity", v.prop_solidity, 0.02, 0.5)?;
+        in_range("vehicle.flapping_factor", v.flapping_factor, 0.0, 1.5)?;
+        in_range("vehicle.induced_power_factor", v.induced_power_factor, 1.0, 1.6)?;
+        if v.figure_of_merit * v.induced_power_factor >= 1.0 {
+            return Err(format!(
+                "vehicle.figure_of_merit {} with induced_power_factor {} leaves no profile power (their product must be below 1)",
+                v.figure_of_merit, v.induced_power_factor
+            ));
+        }
         in_range("vehicle.figure_of_merit", v.figure_of_merit, 0.05, 1.0)?;
         in_range("vehicle.motor_efficiency", v.motor_efficiency, 0.05, 1.0)?;
         in_range("vehicle.thrust_to_weight", v.thrust_to_weight, 1.05, 20.0)?;

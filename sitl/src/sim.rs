@@ -222,12 +222,7 @@ impl Sim {
         let yaw = scenario.start.heading_deg.to_radians();
         let pos = Vector3::new(0.0, 0.0, -airborne.unwrap_or(0.0));
         let hover = af.hover_thrust_each_n();
-        let body = Body::new(
-            pos,
-            yaw,
-            af.motors.len(),
-            if airborne.is_some() { hover } else { 0.0 },
-        );
+        let body = Body::new(pos, yaw, &af, if airborne.is_some() { hover } else { 0.0 });
         let mode = match &scenario.start.mode {
             Some(name) => Mode::from_name(flavour, name)
                 .ok_or_else(|| invalid(format!("start.mode: unknown mode {name:?}")))?,
@@ -246,7 +241,7 @@ impl Sim {
         let mut sensors = Sensors::new(&scenario.sensors, sub_seed(seed, 2));
         let est = sensors.estimate(0.0, &body);
         let air = atmosphere::isa(&scenario.atmosphere, scenario.start.alt_m_msl - pos.z);
-        let power = PowerModel::new(&scenario.vehicle, af.max_thrust_n);
+        let power = PowerModel::new(&scenario.vehicle);
         let n = af.motors.len();
         let mut sim = Sim {
             flavour,
@@ -358,18 +353,12 @@ impl Sim {
     }
 
     fn update_power(&mut self, dt: f64) {
-        let v_rel_b = self
-            .body
-            .att
-            .inverse_transform_vector(&(self.body.vel - self.wind_ned));
-        let v_edge = v_rel_b.x.hypot(v_rel_b.y);
-        let rho = self.air.density_kg_m3;
         let mut total = 0.0;
-        for (i, t) in self.body.thrust_n.iter().enumerate() {
-            let p = self.power.rotor(*t, rho, v_edge);
-            self.motor_power_w[i] = p.electrical_w;
-            self.motor_rpm[i] = p.rpm;
-            total += p.electrical_w;
+        for i in 0..self.motor_power_w.len() {
+            let p = self.power.electrical_w(self.body.shaft_w[i]);
+            self.motor_power_w[i] = p;
+            self.motor_rpm[i] = self.body.omega[i] * 60.0 / std::f64::consts::TAU;
+            total += p;
         }
         if dt > 0.0 {
             self.battery.step(total, dt);
@@ -692,6 +681,7 @@ impl Sim {
             pitch_deg: pitch.to_degrees(),
             yaw_deg: yaw.to_degrees().rem_euclid(360.0) % 360.0,
             tilt_deg: self.body.tilt_rad().to_degrees(),
+            thrust_tilt_deg: self.body.rotor_force_tilt_rad().to_degrees(),
             motor_power_w: self.motor_power_w.clone(),
             motor_thrust_n: self.body.thrust_n.clone(),
             motor_rpm: self.motor_rpm.clone(),

@@ -50,8 +50,11 @@ pub struct TruthState {
     pub pitch_deg: f64,
     /// True heading, deg clockwise from north, [0, 360).
     pub yaw_deg: f64,
-    /// Angle of the thrust axis from the vertical, deg.
+    /// Angle of the body's thrust axis (body -z) from the vertical, deg.
     pub tilt_deg: f64,
+    /// Angle of the rotors' total force from the vertical, deg: differs from
+    /// `tilt_deg` by the flapping lean and the H-force.
+    pub thrust_tilt_deg: f64,
     /// Electrical power of each motor, W (M1 first).
     pub motor_power_w: Vec<f64>,
     /// Thrust of each rotor, N.

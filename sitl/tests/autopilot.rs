@@ -587,7 +587,9 @@ fn guided_setpoints_move_the_vehicle() {
         t.east_m,
         t.alt_m_rel
     );
-    assert!((t.yaw_deg - 180.0).abs() < 2.0, "yaw {}", t.yaw_deg);
+    // The soft yaw loop leaves the windage's heading offset (about 2.5 deg
+    // in the default 6 m/s, 60 deg off the nose, with turbulence).
+    assert!((t.yaw_deg - 180.0).abs() < 3.5, "yaw {}", t.yaw_deg);
     let ev = sim.take_truth_events();
     assert!(ev
         .iter()

@@ -6,7 +6,7 @@ use common::{cmd, GCS};
 use mavlink::dialects::ardupilotmega::{MavCmd, MavMessage};
 use nalgebra::{UnitQuaternion, Vector3};
 use windhover_sitl::atmosphere::{Dryden, G};
-use windhover_sitl::scenario::{Flavour, WindConfig};
+use windhover_sitl::scenario::{EffectsConfig, Flavour, WindConfig};
 use windhover_sitl::{Scenario, Sim, TruthState};
 
 /// A scenario without turbulence or sensor errors, so steady states are exact.
@@ -83,21 +83,51 @@ fn hover_thrust_equals_weight() {
     }
 }
 
-/// m g tan(alpha) = 1/2 rho CdA V^2 + k V for a round body (no harmonics).
-/// The balance neglects terms of order tilt^2 (drag is computed in the
-/// tilted body frame and the vertical drag area sees part of the flow), so
-/// the tolerance is 3 %.
+/// Only the legacy single-formula body, every effect off.
+fn legacy(mut s: Scenario) -> Scenario {
+    let v = &mut s.vehicle;
+    v.effects = EffectsConfig::none();
+    v.body_area_m2 = [0.0; 3];
+    v.leg_cd_area_m2 = 0.0;
+    v.arm_cd_area_m2 = 0.0;
+    v.cd_area_m2 = 0.05;
+    v.cd_area_vertical_m2 = 0.12;
+    v.linear_drag = 0.3;
+    s
+}
+
+/// Nothing but the rotors: no body, arms or legs, no lumped yaw terms.
+fn rotors_only(mut s: Scenario) -> Scenario {
+    let v = &mut s.vehicle;
+    v.body_area_m2 = [0.0; 3];
+    v.leg_cd_area_m2 = 0.0;
+    v.arm_cd_area_m2 = 0.0;
+    v.rotor_wake_yaw_nm_per_mps = 0.0;
+    v.side_force_upstream_m = 0.0;
+    s
+}
+
+/// Horizontal aerodynamic force the tilt carries, m g tan(tilt), over
+/// 1/2 rho v^2 (an effective C_D A) and over v (an effective linear
+/// coefficient), after `secs` of steady wind.
+fn effective(s: Scenario, secs: f64) -> (f64, f64, TruthState) {
+    let m = s.vehicle.mass_kg;
+    let mut sim = Sim::new(s).unwrap();
+    let t = run(&mut sim, secs).pop().unwrap();
+    let v = (t.wind_n_mps - t.vn_mps).hypot(t.wind_e_mps - t.ve_mps);
+    let f = m * G * t.tilt_deg.to_radians().tan();
+    (f / (0.5 * t.air_density_kg_m3 * v * v), f / v, t)
+}
+
+/// The legacy body: m g tan(alpha) = 1/2 rho CdA V^2 + k V. The balance
+/// neglects terms of order tilt^2 (drag is computed in the tilted body
+/// frame and the vertical drag area sees part of the flow), so 3 %.
 #[test]
-fn steady_tilt_matches_the_force_balance() {
+fn legacy_body_tilt_matches_its_force_balance() {
     for wind in [3.0, 6.0, 10.0] {
-        let mut s = quiet(wind, 240.0);
-        s.vehicle.cd_area_harmonics.clear();
-        // The arms' cross-flow drag has its own test (arm_windage_...).
-        s.vehicle.arm_cd_area_m2 = 0.0;
+        let s = legacy(quiet(wind, 240.0));
         let (m, cda, k) = (s.vehicle.mass_kg, s.vehicle.cd_area_m2, s.vehicle.linear_drag);
-        let mut sim = Sim::new(s).unwrap();
-        let tr = run(&mut sim, 40.0);
-        let t = tr.last().unwrap();
+        let (_, _, t) = effective(s, 40.0);
         let v = (t.wind_n_mps - t.vn_mps).hypot(t.wind_e_mps - t.ve_mps);
         let expect = (0.5 * t.air_density_kg_m3 * cda * v * v + k * v) / (m * G);
         let got = t.tilt_deg.to_radians().tan();
@@ -105,16 +135,176 @@ fn steady_tilt_matches_the_force_balance() {
             (got - expect).abs() / expect < 0.03,
             "wind {wind}: tan(tilt) {got:.4} vs balance {expect:.4}"
         );
-        // And it leans into the wind.
-        let (dir, _) = lean(t);
+        let (dir, _) = lean(&t);
         assert!(angle_diff_deg(dir, 240.0).abs() < 0.5, "lean towards {dir}");
     }
 }
 
-/// With the default centre of pressure above the CG, wind pitches the
-/// vehicle away from it; holding the tilt takes more thrust (and power) on
-/// the downwind side. Wind from 240 deg at heading 0: downwind is 60 deg, so
-/// M1 (45) > M4 (135) > M3 (315) > M2 (225) by closeness to 60 deg.
+/// Rotor drag (H-force and flapping) is linear in airspeed, but its
+/// coefficient goes with rotor speed: a heavier vehicle on the same
+/// propellers spins them faster and has more; thinner air takes more rpm
+/// for the thrust but the force per rpm falls with density, and the net is less.
+#[test]
+fn rotor_drag_coefficient_changes_with_mass_and_density() {
+    let k = |mass: f64, alt_msl: f64| {
+        let mut s = rotors_only(quiet(4.0, 0.0));
+        // The same propellers and motors: the same maximum thrust.
+        let max_thrust = s.vehicle.thrust_to_weight * s.vehicle.mass_kg;
+        s.vehicle.thrust_to_weight = max_thrust / mass;
+        s.vehicle.mass_kg = mass;
+        s.start.alt_m_msl = alt_msl;
+        effective(s, 20.0).1
+    };
+    let base = k(2.0, 0.0);
+    let heavy = k(3.0, 0.0);
+    let high = k(2.0, 3000.0);
+    eprintln!("rotor drag: {base:.4} N/(m/s) at 2 kg, {heavy:.4} at 3 kg, {high:.4} at 3000 m");
+    assert!((0.05..0.5).contains(&base), "{base}");
+    assert!(heavy > 1.1 * base, "{heavy} vs {base}");
+    assert!(high < 0.95 * base, "{high} vs {base}");
+    // Linear in speed: the same coefficient at 8 m/s within a few percent.
+    let (_, k8, _) = effective(rotors_only(quiet(8.0, 0.0)), 20.0);
+    assert!((k8 / base - 1.0).abs() < 0.1, "{k8} vs {base}");
+}
+
+/// Flapping leans each rotor's thrust back from the flow: the body tilts
+/// further into the wind than the force on it points, by a fraction of a
+/// degree per m/s; without flapping (and without the H-force, which is
+/// in-plane too) the two agree.
+#[test]
+fn flapping_leans_the_thrust_off_the_body_axis() {
+    let lean_gap = |flapping: bool| {
+        let mut s = rotors_only(quiet(6.0, 0.0));
+        s.vehicle.effects.flapping = flapping;
+        s.vehicle.effects.h_force = false;
+        let (_, _, t) = effective(s, 20.0);
+        t.tilt_deg - t.thrust_tilt_deg
+    };
+    let on = lean_gap(true);
+    let off = lean_gap(false);
+    eprintln!("tilt minus thrust tilt at 6 m/s: {on:.3} deg with flapping, {off:.4} without");
+    assert!((0.05 * 6.0..0.8 * 6.0).contains(&on), "{on}");
+    assert!(off.abs() < 0.01, "{off}");
+}
+
+/// Translational lift (momentum theory with Glauert's inflow): at moderate
+/// wind the same thrust takes less power and fewer rpm than in hover; on
+/// the static thrust curve rpm can only grow with the thrust the tilt needs.
+#[test]
+fn translational_lift_lowers_power_and_rpm_at_moderate_wind() {
+    let at = |wind: f64, inflow: bool| {
+        let mut s = quiet(wind, 0.0);
+        s.vehicle.effects.inflow = inflow;
+        let mut sim = Sim::new(s).unwrap();
+        let t = run(&mut sim, 20.0).pop().unwrap();
+        (
+            t.motor_power_w.iter().sum::<f64>(),
+            mean(t.motor_rpm.iter().copied()),
+        )
+    };
+    let (p0, r0) = at(0.0, true);
+    let (p6, r6) = at(6.0, true);
+    eprintln!("inflow: hover {p0:.1} W {r0:.0} rpm, 6 m/s {p6:.1} W {r6:.0} rpm");
+    assert!(p6 < 0.92 * p0, "{p6} vs {p0}");
+    assert!(r6 < 0.99 * r0, "{r6} vs {r0}");
+    let (_, s0) = at(0.0, false);
+    let (_, s6) = at(6.0, false);
+    eprintln!("static curve: hover {s0:.0} rpm, 6 m/s {s6:.0} rpm");
+    assert!(s6 >= 0.999 * s0, "static curve: {s6} vs {s0}");
+}
+
+/// Downwind rotors take in the upwind rotors' wash and need more power for
+/// their thrust: with the wind on the nose the rear pair works harder even
+/// when nothing pitches the vehicle (no body, rotor plane at the CG).
+#[test]
+fn wake_interference_loads_the_downwind_rotors() {
+    let rear_minus_front = |wake: bool| {
+        let mut s = rotors_only(quiet(9.0, 0.0));
+        s.vehicle.rotor_above_cg_m = 0.0;
+        s.vehicle.effects.wake_interference = wake;
+        let mut sim = Sim::new(s).unwrap();
+        let t = run(&mut sim, 20.0).pop().unwrap();
+        let p = &t.motor_power_w;
+        // M1 (45) and M3 (315) are in front, M2 (225) and M4 (135) behind.
+        ((p[1] + p[3]) - (p[0] + p[2])) / p.iter().sum::<f64>()
+    };
+    let on = rear_minus_front(true);
+    let off = rear_minus_front(false);
+    eprintln!("rear minus front power share at 9 m/s: {on:.4} with wake interference, {off:.4} without");
+    assert!(on > 0.02, "{on}");
+    assert!(off.abs() < 0.005, "{off}");
+}
+
+/// The body's drag follows its attitude: as the tilt grows with the wind
+/// the top area turns into the flow, so the effective C_D A is not a
+/// constant; taken level, it is.
+#[test]
+fn tilting_turns_the_top_area_into_the_flow() {
+    let ratio = |tilt_area: bool| {
+        let cda = |wind: f64| {
+            let mut s = quiet(wind, 0.0);
+            let v = &mut s.vehicle;
+            v.effects = EffectsConfig::none();
+            v.effects.tilt_area = tilt_area;
+            v.body_area_m2 = [0.03, 0.03, 0.08];
+            v.leg_cd_area_m2 = 0.0;
+            v.arm_cd_area_m2 = 0.0;
+            effective(s, 20.0).0
+        };
+        cda(12.0) / cda(4.0)
+    };
+    let on = ratio(true);
+    let off = ratio(false);
+    eprintln!("effective CdA 12 m/s over 4 m/s: {on:.4} with tilt_area, {off:.4} without");
+    // A light body tilts only 8 deg at 12 m/s, so the effect is small:
+    // the front area falls with cos^3 of the tilt, the top area rises with sin^3.
+    assert!((on - 1.0).abs() > 0.005, "{on}");
+    assert!((off - 1.0).abs() < 0.001, "{off}");
+}
+
+/// Arms' drag coefficient follows their Reynolds number (White's cylinder
+/// correlation): higher at low speed.
+#[test]
+fn reynolds_number_changes_the_arms_drag_coefficient() {
+    let ratio = |reynolds: bool| {
+        let cda = |wind: f64| {
+            let mut s = quiet(wind, 0.0);
+            let v = &mut s.vehicle;
+            v.effects = EffectsConfig::none();
+            v.effects.reynolds = reynolds;
+            v.body_area_m2 = [0.0; 3];
+            v.leg_cd_area_m2 = 0.0;
+            v.arm_cd_area_m2 = 0.02;
+            effective(s, 20.0).0
+        };
+        cda(3.0) / cda(10.0)
+    };
+    let on = ratio(true);
+    let off = ratio(false);
+    eprintln!("arms' effective CdA 3 m/s over 10 m/s: {on:.4} with reynolds, {off:.4} without");
+    assert!(on > 1.015, "{on}");
+    assert!((off - 1.0).abs() < 0.005, "{off}");
+}
+
+/// Unit vector sum of motor azimuths weighted by power: where the harder
+/// working side is, deg clockwise from the nose.
+fn power_vector_deg(t: &TruthState, azimuths: &[f64]) -> f64 {
+    let mean_p = mean(t.motor_power_w.iter().copied());
+    let (mut x, mut y) = (0.0, 0.0);
+    for (p, a) in t.motor_power_w.iter().zip(azimuths) {
+        x += (p - mean_p) * a.to_radians().cos();
+        y += (p - mean_p) * a.to_radians().sin();
+    }
+    y.atan2(x).to_degrees().rem_euclid(360.0)
+}
+
+const QUAD: [f64; 4] = [45.0, 225.0, 315.0, 135.0];
+
+/// The paper's observation (METHOD.md section 3), an outcome of the
+/// physics rather than an input: with the defaults the motors on the
+/// downwind side draw more power. Nothing sets which side: the drag of
+/// the body above the CG and of the rotors, the legs below it and the
+/// wash of the upwind rotors each push one way.
 #[test]
 fn downwind_motors_draw_more_power_with_the_defaults() {
     let mut sim = Sim::new(Scenario::default()).unwrap();
@@ -122,18 +312,19 @@ fn downwind_motors_draw_more_power_with_the_defaults() {
     let p: Vec<f64> = (0..4)
         .map(|i| mean(tr[200..].iter().map(|t| t.motor_power_w[i])))
         .collect();
-    assert!(
-        p[0] > p[3] && p[3] > p[2] && p[2] > p[1],
-        "mean power per motor {p:?}"
-    );
-    assert!(
-        (p[0] - p[1]) / p[1] > 0.05,
-        "downwind/upwind power difference too small: {p:?}"
-    );
+    // Wind from 240 at heading 0: downwind is 60 deg, nearest M1 (45).
+    let max = p.iter().copied().fold(f64::MIN, f64::max);
+    let min = p.iter().copied().fold(f64::MAX, f64::min);
+    assert_eq!(max, p[0], "mean power per motor {p:?}");
+    assert!((max - min) / min > 0.05, "power difference too small: {p:?}");
+    let dir = power_vector_deg(tr.last().unwrap(), &QUAD);
+    assert!(angle_diff_deg(dir, 60.0).abs() < 25.0, "power vector towards {dir}");
 }
 
-/// The paper's table (METHOD.md section 3) ranks motors by closeness to the
-/// downwind direction; its rows without ties must come out of the physics.
+/// The paper's table ranks motors by closeness to the downwind direction.
+/// On a yaw-symmetric frame (a square box, no lumped yaw moments) its rows without
+/// ties come out of the physics exactly; with the defaults, yaw moments
+/// load one spin direction, and the power vector still points downwind.
 #[test]
 fn power_ranking_follows_the_papers_table() {
     // (relative wind from, ranking strongest first, motor numbers)
@@ -148,12 +339,26 @@ fn power_ranking_follows_the_papers_table() {
         (337.5, [4, 2, 1, 3]),
     ];
     for (from, want) in rows {
-        let mut sim = Sim::new(quiet(6.0, from)).unwrap();
+        let mut s = quiet(6.0, from);
+        s.vehicle.body_area_m2 = [0.03, 0.03, 0.05];
+        s.vehicle.side_force_upstream_m = 0.0;
+        s.vehicle.rotor_wake_yaw_nm_per_mps = 0.0;
+        let mut sim = Sim::new(s).unwrap();
         let t = run(&mut sim, 15.0).pop().unwrap();
         let mut order: Vec<usize> = (0..4).collect();
         order.sort_by(|a, b| t.motor_power_w[*b].total_cmp(&t.motor_power_w[*a]));
         let got: Vec<usize> = order.iter().map(|i| i + 1).collect();
         assert_eq!(got, want, "wind from {from}: power {:?}", t.motor_power_w);
+
+        let mut sim = Sim::new(quiet(6.0, from)).unwrap();
+        let t = run(&mut sim, 15.0).pop().unwrap();
+        let dir = power_vector_deg(&t, &QUAD);
+        let downwind = (from + 180.0).rem_euclid(360.0);
+        assert!(
+            angle_diff_deg(dir, downwind).abs() < 30.0,
+            "defaults, wind from {from}: power vector towards {dir}, power {:?}",
+            t.motor_power_w
+        );
     }
 }
 
@@ -161,12 +366,14 @@ fn power_ranking_follows_the_papers_table() {
 /// more or less as its aspect to the wind changes; a round body does not.
 #[test]
 fn windage_changes_lean_direction_and_tilt_with_heading() {
-    let spread = |harmonics: bool| {
+    let spread = |shaped: bool| {
         let (mut dev_max, mut tilts) = (0.0f64, Vec::new());
         for k in 0..8 {
             let mut s = quiet(6.0, 240.0);
-            if !harmonics {
-                s.vehicle.cd_area_harmonics.clear();
+            if !shaped {
+                // Round: only the legs (vertical cylinders) and the top area.
+                s.vehicle.body_area_m2 = [0.0, 0.0, 0.05];
+                s.vehicle.leg_cd_area_m2 = 0.04;
                 s.vehicle.arm_cd_area_m2 = 0.0;
             }
             s.start.heading_deg = 45.0 * f64::from(k);
@@ -186,7 +393,7 @@ fn windage_changes_lean_direction_and_tilt_with_heading() {
         100.0 * var
     );
     assert!((1.0..=6.0).contains(&dev), "lean direction wobble {dev:.2} deg");
-    assert!((0.02..=0.08).contains(&var), "tilt wobble {:.1} %", 100.0 * var);
+    assert!((0.02..=0.10).contains(&var), "tilt wobble {:.1} %", 100.0 * var);
     let (dev, var) = spread(false);
     assert!(
         dev < 0.3 && var < 0.005,
@@ -463,7 +670,10 @@ fn arm_windage_has_the_frames_symmetry() {
     // Only the arms make the body's drag depend on the flow angle here.
     let frame = |motors: &str| {
         let mut s = quiet(9.0, 240.0);
-        s.vehicle.cd_area_harmonics.clear();
+        // No box sides (a square box's drag has a 90 deg period of its
+        // own): only the arms depend on the flow angle.
+        s.vehicle.body_area_m2 = [0.0, 0.0, 0.05];
+        s.vehicle.leg_cd_area_m2 = 0.03;
         s.vehicle.motors = windhover_sitl::scenario::MotorsSpec::Preset(motors.into());
         s
     };
@@ -476,8 +686,10 @@ fn arm_windage_has_the_frames_symmetry() {
         eprintln!(
             "{motors}: tilt {t0:.3} / {t1:.3} one period on, {th:.3} half a period on; lean off the wind {d0:+.2} / {d1:+.2} / {dh:+.2}, quarter period {dq:+.2} deg, tilt {tq:.3}"
         );
-        // Periodic with the frame's symmetry...
-        assert!((t0 - t1).abs() < 0.03 && (d0 - d1).abs() < 0.15, "{motors}");
+        // Periodic with the frame's symmetry... (a hexa's spin directions
+        // repeat only every 120 deg, so its yaw moments, and the heading
+        // offset they leave, do not: 0.3 deg.)
+        assert!((t0 - t1).abs() < 0.03 && (d0 - d1).abs() < 0.3, "{motors}");
         // ...and not constant within a period: the tilt changes and, off
         // the symmetry axes, the force leans off the flow.
         // (Three arm axes average out more than two.)

@@ -4,7 +4,8 @@
 use nalgebra::{Matrix4, Vector3, Vector4};
 
 use crate::atmosphere::G;
-use crate::scenario::{Harmonic, MotorSpec, MotorsSpec, Spin, VehicleConfig};
+use crate::physics::rotor::{RotorAero, RotorEffects};
+use crate::scenario::{EffectsConfig, Harmonic, MotorSpec, MotorsSpec, Spin, VehicleConfig};
 
 /// A motor layout, M1 first.
 #[derive(Debug, Clone, PartialEq)]
@@ -146,6 +147,20 @@ pub struct Airframe {
     pub rotor_wake_yaw_nm_per_mps: f64,
     /// Rotor plane height above the CG, m.
     pub rotor_above_cg_m: f64,
+    /// The rotors' aerodynamics (all rotors alike).
+    pub rotor: RotorAero,
+    /// Box body areas [front, side, top], m^2.
+    pub body_area_m2: [f64; 3],
+    /// Box drag coefficient.
+    pub body_cd: f64,
+    /// Legs' C_D A across the flow at Re 10^4, m^2.
+    pub leg_cd_area_m2: f64,
+    /// Legs' point of action below the CG, m.
+    pub legs_below_cg_m: f64,
+    /// Arm and leg width, m.
+    pub part_width_m: f64,
+    /// Which effects are modelled.
+    pub effects: EffectsConfig,
     /// Allocation: per motor, thrust per unit of (collective, roll, pitch, yaw moment).
     allocation: Vec<Vector4<f64>>,
 }
@@ -197,11 +212,35 @@ impl Airframe {
                 azimuth_deg: spec.azimuth_deg.rem_euclid(360.0),
             })
             .collect();
+        let max_thrust_n = cfg.thrust_to_weight * cfg.mass_kg * G / n;
+        let e = cfg.effects;
+        let rotor = RotorAero::new(
+            cfg.prop_diameter_m,
+            max_thrust_n,
+            cfg.max_rpm,
+            cfg.prop_solidity,
+            cfg.figure_of_merit,
+            cfg.mass_kg * G / n,
+            cfg.induced_power_factor,
+            cfg.flapping_factor,
+            RotorEffects {
+                inflow: e.inflow,
+                h_force: e.h_force,
+                flapping: e.flapping,
+            },
+        );
         Ok(Self {
+            rotor,
+            body_area_m2: cfg.body_area_m2,
+            body_cd: cfg.body_cd,
+            leg_cd_area_m2: cfg.leg_cd_area_m2,
+            legs_below_cg_m: cfg.legs_below_cg_m,
+            part_width_m: cfg.part_width_m,
+            effects: e,
             mass_kg: cfg.mass_kg,
             inertia,
             motors,
-            max_thrust_n: cfg.thrust_to_weight * cfg.mass_kg * G / n,
+            max_thrust_n,
             motor_tau_s: cfg.motor_time_constant_s,
             torque_per_thrust_m: kq,
             cd_area_m2: cfg.cd_area_m2,

@@ -1,59 +1,29 @@
-//! Electrical side of propulsion: rotor power by momentum theory, rpm, and a
-//! LiPo battery that sags under load.
+//! Electrical side of propulsion: motor efficiency, and a LiPo battery that
+//! sags under load.
 
 use crate::scenario::VehicleConfig;
 
-/// Power of one rotor.
-#[derive(Debug, Clone, Copy)]
-pub struct RotorPower {
-    /// Electrical power drawn by motor + ESC, W.
-    pub electrical_w: f64,
-    /// Rotor speed, rpm.
-    pub rpm: f64,
-}
-
-/// Converts thrust to power.
+/// Motor and ESC: shaft power to electrical power, and the rotor speed
+/// that full throttle reaches.
 #[derive(Debug, Clone)]
 pub struct PowerModel {
-    disk_area_m2: f64,
-    figure_of_merit: f64,
     efficiency: f64,
-    max_thrust_n: f64,
     max_rpm: f64,
 }
 
 impl PowerModel {
-    /// From `[vehicle]` and the per-rotor maximum thrust.
-    pub fn new(cfg: &VehicleConfig, max_thrust_n: f64) -> Self {
-        let r = 0.5 * cfg.prop_diameter_m;
+    /// From `[vehicle]`.
+    pub fn new(cfg: &VehicleConfig) -> Self {
         Self {
-            disk_area_m2: std::f64::consts::PI * r * r,
-            figure_of_merit: cfg.figure_of_merit,
             efficiency: cfg.motor_efficiency,
-            max_thrust_n,
             max_rpm: cfg.max_rpm,
         }
     }
 
-    /// Power for thrust `t_n` in air of density `rho` with edgewise
-    /// (in-plane) airspeed `v_edge_mps`.
-    ///
-    /// Momentum theory: the hover induced velocity is v_h = sqrt(T/(2 rho A));
-    /// with edgewise flow V, Glauert's v_i = v_h^2 / sqrt(V^2 + v_i^2) has the
-    /// closed form v_i^2 = (sqrt(V^4 + 4 v_h^4) - V^2) / 2. Induced power
-    /// T v_i over the figure of merit is the shaft power (in hover this is
-    /// T^1.5 / sqrt(2 rho A) / FM), over the motor efficiency the electrical power.
-    pub fn rotor(&self, t_n: f64, rho: f64, v_edge_mps: f64) -> RotorPower {
-        let t = t_n.max(0.0);
-        let vh2 = t / (2.0 * rho * self.disk_area_m2);
-        let v2 = v_edge_mps * v_edge_mps;
-        let vi2 = 0.5 * ((v2 * v2 + 4.0 * vh2 * vh2).sqrt() - v2);
-        let induced_w = t * vi2.max(0.0).sqrt();
-        RotorPower {
-            electrical_w: induced_w / self.figure_of_merit / self.efficiency,
-            // Static thrust grows with the square of rotor speed.
-            rpm: self.max_rpm * (t / self.max_thrust_n).min(1.0).sqrt(),
-        }
+    /// Electrical power drawn by motor and ESC for `shaft_w` at the shaft
+    /// (the rotor's shaft power is in `physics::rotor`).
+    pub fn electrical_w(&self, shaft_w: f64) -> f64 {
+        shaft_w.max(0.0) / self.efficiency
     }
 
     /// Rotor speed at full thrust, rpm.
@@ -134,20 +104,6 @@ impl Battery {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn hover_power_is_momentum_theory() {
-        let cfg = VehicleConfig::default();
-        let pm = PowerModel::new(&cfg, 10.0);
-        let t: f64 = 4.9;
-        let rho = 1.225;
-        let a = std::f64::consts::PI * 0.127 * 0.127;
-        let expect = t.powf(1.5) / (2.0 * rho * a).sqrt() / 0.65 / 0.8;
-        let got = pm.rotor(t, rho, 0.0).electrical_w;
-        assert!((got - expect).abs() < 1e-9, "{got} vs {expect}");
-        // Edgewise flow relieves induced power (translational lift).
-        assert!(pm.rotor(t, rho, 6.0).electrical_w < got);
-    }
 
     #[test]
     fn battery_sags_under_load() {
