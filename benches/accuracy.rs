@@ -1,6 +1,7 @@
-//! Accuracy and time per point, side by side (issue 7).
+//! Accuracy, honest uncertainty and time per point on a zoo of airframes.
 //!
-//! `cargo bench --bench accuracy` (add `-- --quick` for a short check).
+//! `cargo bench --bench accuracy` (add `-- --quick` for a short check;
+//! `-- --write-airframes DIR` also writes each calibrated airframe TOML).
 //!
 //! The daemon's sans-IO core (`windhover::daemon::Core`) flies against the
 //! simulator's vehicle (`windhover_sitl::Sim`) in memory, on simulated time,
@@ -10,13 +11,21 @@
 //! into the simulator. No sockets, no wall clock: every number printed is a
 //! function of the seeds below and nothing else.
 //!
-//! 1. Calibration flights (winds, directions and seeds that are not in the
-//!    test matrix) -> `windhover::calibrate::calibrate`, the function
-//!    `windhover calibrate` runs, with the simulator's mean true wind over
-//!    each turn as the reference. The simulator's own drag parameters are
-//!    never read.
-//! 2. The test matrix, flown with the calibrated airframe; each point's step
-//!    samples are re-estimated with each estimator combination.
+//! The simulator's aerodynamics are not the estimator's model: rotors by
+//! blade-element momentum theory (inflow, H-force, flapping, wake
+//! interference), a body of parts (box, arms, legs) whose drag is not
+//! quadratic-plus-linear (sitl/README.md). Nothing here reads the
+//! simulator's parameters. Per airframe (`sitl/scenarios/zoo/`):
+//!
+//! 1. the uncalibrated guess, `config/airframes/NAME-uncalibrated.toml`
+//!    (tape measure and spec sheet);
+//! 2. calibration flights (winds, directions and seeds not in the test
+//!    matrix) -> `windhover::calibrate::calibrate_orders` with the default
+//!    orders, the function `windhover calibrate` runs, against the
+//!    simulator's mean true wind over each turn as the reference;
+//! 3. the test matrix, flown with the calibrated airframe; each point's
+//!    step samples are re-estimated with both airframes and each estimator
+//!    combination.
 //!
 //! Truth for a point is the mean true wind at the vehicle over the turn,
 //! [vehicle_time_s - duration_s, vehicle_time_s] on the simulator's clock,
@@ -28,7 +37,7 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use windhover::airframe::{Airframe, DirectionMethod, SpeedModel};
-use windhover::calibrate::{airframe_toml_with, calibrate, RefTurn};
+use windhover::calibrate::{airframe_toml_with, calibrate_spec, default_orders, speed_rms, Calibration, FitSpec, RefTurn};
 use windhover::config::DaemonConfig;
 use windhover::daemon::{Core, RunMode};
 use windhover::estimator::{estimate, Options};
@@ -36,21 +45,52 @@ use windhover::point::Record;
 use windhover::samples::StepSample;
 use windhover_sitl::{Scenario, Sim};
 
-const UNCALIBRATED: &str = include_str!("../config/airframes/sitl-quad-uncalibrated.toml");
+/// One airframe of the zoo: its simulator scenario and the user's guess.
+struct Zoo {
+    name: &'static str,
+    scenario: &'static str,
+    uncalibrated: &'static str,
+}
+
+const ZOO: [Zoo; 4] = [
+    Zoo {
+        name: "quad-5inch",
+        scenario: include_str!("../sitl/scenarios/zoo/quad-5inch.toml"),
+        uncalibrated: include_str!("../config/airframes/quad-5inch-uncalibrated.toml"),
+    },
+    Zoo {
+        name: "x500-ardupilot",
+        scenario: include_str!("../sitl/scenarios/zoo/x500-ardupilot.toml"),
+        uncalibrated: include_str!("../config/airframes/x500-ardupilot-uncalibrated.toml"),
+    },
+    Zoo {
+        name: "x500-px4",
+        scenario: include_str!("../sitl/scenarios/zoo/x500-px4.toml"),
+        uncalibrated: include_str!("../config/airframes/x500-px4-uncalibrated.toml"),
+    },
+    Zoo {
+        name: "hexa-6kg",
+        scenario: include_str!("../sitl/scenarios/zoo/hexa-6kg.toml"),
+        uncalibrated: include_str!("../config/airframes/hexa-6kg-uncalibrated.toml"),
+    },
+];
 
 /// Turbulence levels of the matrix: (name, horizontal sd in m/s).
 const TURBULENCE: [(&str, f64); 3] = [("none", 0.0), ("light", 0.3), ("moderate", 0.8)];
 const WINDS: [f64; 7] = [0.0, 2.0, 4.0, 6.0, 9.0, 12.0, 15.0];
-/// Wind directions of the matrix: 8 directions 45 deg apart, offset 10 deg
-/// from the 16-step headings' grid so that no direction is specially aligned.
+/// Wind directions of the matrix: 45 deg apart, offset 10 deg from the
+/// 16-step headings' grid so that no direction is specially aligned.
 const DIRECTION_OFFSET_DEG: f64 = 10.0;
 /// 16: the paper's full turn; 4: the paper's short turn (on a quad it
 /// samples the arms' 90 deg windage at one phase, so the 4th harmonic lands
-/// in the mean); 5 and 6: short turns that do not alias a quad's symmetry.
-const STEP_COUNTS: [usize; 4] = [16, 4, 5, 6];
+/// in the mean); 5: a short turn that aliases neither a quad nor a hexa.
+const STEP_COUNTS: [usize; 3] = [16, 4, 5];
 /// Calibration turns: (speed m/s, from deg, seed), light turbulence, 16
-/// steps. None of these speeds, directions or seeds is in the matrix.
-const CALIBRATION: [(f64, f64, u64); 8] = [
+/// steps. None of these speeds, directions or seeds is in the matrix. Two
+/// turns per speed: at the slow end one turn's error is mostly the
+/// position loop chasing its GNSS wander, and a fit that follows one turn
+/// there is off by 0.2 m/s for the next.
+const CALIBRATION: [(f64, f64, u64); 16] = [
     (1.5, 200.0, 101),
     (3.0, 300.0, 102),
     (5.0, 20.0, 103),
@@ -59,10 +99,15 @@ const CALIBRATION: [(f64, f64, u64); 8] = [
     (10.0, 160.0, 106),
     (11.0, 70.0, 107),
     (13.0, 340.0, 108),
+    (2.5, 65.0, 109),
+    (3.5, 155.0, 110),
+    (4.5, 245.0, 111),
+    (5.5, 335.0, 112),
+    (6.5, 200.0, 113),
+    (8.5, 20.0, 114),
+    (9.5, 290.0, 115),
+    (12.0, 110.0, 116),
 ];
-/// Harmonic orders fitted: up to the quad's 4-fold arm windage, which the
-/// 16-step calibration turns resolve and the short turns then correct with.
-const CAL_ORDERS: u32 = 4;
 /// Simulated seconds allowed for one point before it counts as not flown.
 const POINT_LIMIT_S: f64 = 400.0;
 
@@ -83,6 +128,12 @@ const COMBOS: [Combo; 4] = [
     Combo::DragPowerVector,
     Combo::DragTable,
 ];
+/// Index of the daemon's own answer (calibrated airframe, drag + tilt) in
+/// an outcome's evaluations; the other airframes' blocks follow: the fit
+/// with the tilt term, then the uncalibrated guess.
+const OWN: usize = 1;
+const TILT: usize = COMBOS.len();
+const UNCAL: usize = 2 * COMBOS.len();
 
 impl Combo {
     fn name(self) -> &'static str {
@@ -110,6 +161,7 @@ impl Combo {
 
 #[derive(Clone, Copy, Debug)]
 struct Case {
+    zoo: usize,
     speed: f64,
     from: f64,
     turb: usize,
@@ -123,6 +175,8 @@ struct Flown {
     samples: Vec<StepSample>,
     /// Mean true wind over the turn: (speed, from).
     truth: (f64, f64),
+    /// Mean true wind over the turn: (north, east) components, where the air goes.
+    truth_ne: (f64, f64),
 }
 
 /// Errors of one combination on one point.
@@ -135,10 +189,23 @@ struct Eval {
     fallback: bool,
 }
 
+/// How the error of the daemon's own answer compares with the uncertainty
+/// it reported: errors in units of the reported standard error.
+#[derive(Clone, Copy)]
+struct Coverage {
+    /// |speed error| / speed_se_mps.
+    speed: f64,
+    /// |direction error| / from_se_deg (None in calm air).
+    dir: Option<f64>,
+    /// |wind vector error| / WIND_COV horiz_accuracy (sqrt(var_horiz)).
+    horiz: f64,
+}
+
 struct Outcome {
     case: Case,
     /// None: aborted or no record; the reason.
     evals: Result<Vec<Option<Eval>>, String>,
+    coverage: Option<Coverage>,
     duration_s: f64,
 }
 
@@ -150,9 +217,9 @@ fn angle_diff(a: f64, b: f64) -> f64 {
     (a - b + 540.0).rem_euclid(360.0) - 180.0
 }
 
-/// Dwell per step: the paper's 1.5 s for 16 and 4 steps; the short turns
-/// that avoid the quad's symmetry (5, 6) spend the time saved on longer
-/// dwells, 3 s, and still take half the 16-step turn's time.
+/// Dwell per step: the paper's 1.5 s for 16 and 4 steps; the short turn
+/// that avoids the frames' symmetry spends the time saved on longer
+/// dwells, 3 s, and still takes half the 16-step turn's time.
 fn dwell_for(steps: usize) -> f64 {
     if steps == 5 || steps == 6 {
         3.0
@@ -201,8 +268,8 @@ fn daemon_config(steps: usize, airframe_text: &str) -> DaemonConfig {
     .unwrap_or_else(|e| panic!("daemon config: {e}"))
 }
 
-fn scenario(speed: f64, from: f64, turb_sd: f64, seed: u64) -> Scenario {
-    let mut s = Scenario::default();
+fn scenario(base: &Scenario, speed: f64, from: f64, turb_sd: f64, seed: u64) -> Scenario {
+    let mut s = base.clone();
     s.wind.speed_mps = speed;
     s.wind.from_deg = from;
     s.wind.turbulence_sd_mps = turb_sd;
@@ -252,30 +319,51 @@ fn fly(cfg: &DaemonConfig, scenario: Scenario) -> Result<Flown, String> {
                 record,
                 samples,
                 truth: speed_from(n, e),
+                truth_ne: (n, e),
             });
         }
     }
     Err(format!("no record after {POINT_LIMIT_S} s"))
 }
 
-fn evaluate(af: &Airframe, f: &Flown) -> Vec<Option<Eval>> {
+/// Every combination with each airframe in turn.
+fn evaluate(airframes: &[&Airframe], f: &Flown) -> Vec<Option<Eval>> {
     let (ts, tf) = f.truth;
-    COMBOS
+    airframes
         .iter()
-        .map(|&c| {
-            let est = estimate(af, &f.samples, c.options()).ok()?;
-            let (from, fallback) = match c {
-                // Eq. 14 as written: the arithmetic mean of the theta_i.
-                Combo::Paper => (est.paper.from_deg, est.paper.from_deg.is_none()),
-                _ => (Some(est.from_deg), est.direction_fallback.is_some()),
-            };
-            Some(Eval {
-                speed_err: est.speed_mps - ts,
-                dir_err: from.map(|d| angle_diff(d, tf)),
-                fallback,
+        .flat_map(|af| {
+            COMBOS.iter().map(move |&c| {
+                let est = estimate(af, &f.samples, c.options()).ok()?;
+                let (from, fallback) = match c {
+                    // Eq. 14 as written: the arithmetic mean of the theta_i.
+                    Combo::Paper => (est.paper.from_deg, est.paper.from_deg.is_none()),
+                    _ => (Some(est.from_deg), est.direction_fallback.is_some()),
+                };
+                Some(Eval {
+                    speed_err: est.speed_mps - ts,
+                    dir_err: from.map(|d| angle_diff(d, tf)),
+                    fallback,
+                })
             })
         })
         .collect()
+}
+
+/// The daemon's reported uncertainty against its actual error.
+fn coverage(f: &Flown) -> Option<Coverage> {
+    let r = &f.record;
+    let (speed, from) = (r.speed_mps?, r.from_deg?);
+    let (n, e) = (r.wind_n_mps?, r.wind_e_mps?);
+    let speed_se = r.speed_se_mps?;
+    let horiz = r.var_horiz?.sqrt();
+    let dir = (f.truth.0 > 0.5)
+        .then(|| r.from_se_deg.map(|se| angle_diff(from, f.truth.1).abs() / se))
+        .flatten();
+    Some(Coverage {
+        speed: (speed - f.truth.0).abs() / speed_se,
+        dir,
+        horiz: (n - f.truth_ne.0).hypot(e - f.truth_ne.1) / horiz,
+    })
 }
 
 /// Run `cases` on two threads; results in case order (deterministic).
@@ -407,30 +495,93 @@ fn stats<'a>(outcomes: impl Iterator<Item = &'a Outcome>, combo: usize) -> Stats
     s
 }
 
-fn main() {
-    let quick = std::env::args().any(|a| a == "--quick");
-    let wall = Instant::now();
-    let seeds: u64 = if quick { 1 } else { 8 };
-    let directions: Vec<f64> = if quick {
-        (0..4)
-            .map(|k| DIRECTION_OFFSET_DEG + 90.0 * f64::from(k))
-            .collect()
-    } else {
-        (0..8)
-            .map(|k| DIRECTION_OFFSET_DEG + 45.0 * f64::from(k))
-            .collect()
+/// One airframe's calibration.
+struct Calibrated {
+    uncal: Airframe,
+    /// Quadratic plus linear (`windhover calibrate`'s default): what the daemon flies with.
+    cal: Airframe,
+    /// With the tilt term (`windhover calibrate --tilt-term`).
+    tilted: Airframe,
+    fit: Calibration,
+    fit_tilt: Calibration,
+    orders: Vec<u32>,
+    text: String,
+    base: Scenario,
+}
+
+impl Calibrated {
+    fn airframes(&self) -> [&Airframe; 3] {
+        [&self.cal, &self.tilted, &self.uncal]
+    }
+}
+
+fn calibrate_zoo(z: &Zoo) -> Calibrated {
+    let base = Scenario::from_toml_str(z.scenario, z.name).unwrap_or_else(|e| panic!("{}: {e}", z.name));
+    let cfg = daemon_config(16, z.uncalibrated);
+    let flown = run_parallel(&CALIBRATION, |&(speed, from, seed)| {
+        fly(&cfg, scenario(&base, speed, from, TURBULENCE[1].1, seed))
+    });
+    let mut turns = Vec::new();
+    for ((speed, from, seed), f) in CALIBRATION.iter().zip(flown) {
+        let f = f.unwrap_or_else(|e| panic!("{}: calibration flight {speed} m/s from {from} seed {seed}: {e}", z.name));
+        turns.push(RefTurn {
+            name: format!("cal-{speed}-{from}-{seed}"),
+            steps: f.samples,
+            speed_mps: f.truth.0,
+            from_deg: f.truth.1,
+        });
+    }
+    let path = format!("{}-uncalibrated.toml", z.name);
+    let uncal = Airframe::from_str(Path::new(&path), z.uncalibrated).unwrap_or_else(|e| panic!("{e}"));
+    let orders = default_orders(&uncal, &turns);
+    let fit_with = |tilt: bool| {
+        let spec = FitSpec {
+            orders: orders.clone(),
+            tilt,
+        };
+        let fit = calibrate_spec(&uncal, &turns, &spec).unwrap_or_else(|e| panic!("{}: calibrate: {e}", z.name));
+        let text = airframe_toml_with(z.uncalibrated, &fit.drag).unwrap_or_else(|e| panic!("{e}"));
+        let af = Airframe::from_str(Path::new("calibrated.toml"), &text).unwrap_or_else(|e| panic!("{e}"));
+        (fit, text, af)
     };
+    let (fit, text, cal) = fit_with(false);
+    let (fit_tilt, _, tilted) = fit_with(true);
+    Calibrated {
+        uncal,
+        cal,
+        tilted,
+        fit,
+        fit_tilt,
+        orders,
+        text,
+        base,
+    }
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let quick = args.iter().any(|a| a == "--quick");
+    let write_dir = args
+        .iter()
+        .position(|a| a == "--write-airframes")
+        .and_then(|i| args.get(i + 1).cloned());
+    let wall = Instant::now();
+    let seeds: u64 = if quick { 1 } else { 3 };
+    let step = if quick { 90.0 } else { 45.0 };
+    let directions: Vec<f64> = (0..(360.0 / step) as u32)
+        .map(|k| DIRECTION_OFFSET_DEG + step * f64::from(k))
+        .collect();
     println!(
         "# windhover accuracy bench: `cargo bench --bench accuracy{}`",
         if quick { " -- --quick" } else { "" }
     );
     println!(
         "Daemon core + simulator in memory on simulated time (deterministic). Manoeuvre: yaw_rate 45 deg/s, \
-         settle 1.0 s, dwell 1.5 s, tolerance 2 deg; [safety] max_tilt_deg = 40 (for the 15 m/s cases)."
+         settle 1.0 s, dwell 1.5 s (3 s for 5 steps), tolerance 2 deg; [safety] max_tilt_deg = 40."
     );
     println!(
         "Turbulence (Dryden, horizontal sd): none = 0, light = 0.3 m/s, moderate = 0.8 m/s. \
-         Directions: {} deg. Seeds per cell: {seeds}.",
+         Directions: {} deg. Seeds per cell: {seeds}. Airframes: sitl/scenarios/zoo/, every aerodynamic effect on.",
         directions
             .iter()
             .map(|d| format!("{d:.0}"))
@@ -439,32 +590,10 @@ fn main() {
     );
     println!();
 
-    // 1. Calibration flights.
-    let placeholder = format!("{UNCALIBRATED}\n[speed.drag]\ncd_area_m2 = 0.1\n");
-    let cal_cfg = daemon_config(16, &placeholder);
-    let cal_flown = run_parallel(&CALIBRATION, |&(speed, from, seed)| {
-        fly(&cal_cfg, scenario(speed, from, TURBULENCE[1].1, seed))
-    });
-    let mut turns = Vec::new();
-    for ((speed, from, seed), f) in CALIBRATION.iter().zip(cal_flown) {
-        let f = f.unwrap_or_else(|e| panic!("calibration flight {speed} m/s from {from} seed {seed}: {e}"));
-        turns.push(RefTurn {
-            name: format!("cal-{speed}-{from}-{seed}"),
-            steps: f.samples,
-            speed_mps: f.truth.0,
-            from_deg: f.truth.1,
-        });
-    }
-    let uncal = Airframe::from_str_uncalibrated(Path::new("sitl-quad-uncalibrated.toml"), UNCALIBRATED)
-        .unwrap_or_else(|e| panic!("{e}"));
-    let cal = calibrate(&uncal, &turns, CAL_ORDERS).unwrap_or_else(|e| panic!("calibrate: {e}"));
-    let airframe_text = airframe_toml_with(UNCALIBRATED, &cal.drag).unwrap_or_else(|e| panic!("{e}"));
-    let af =
-        Airframe::from_str(Path::new("calibrated.toml"), &airframe_text).unwrap_or_else(|e| panic!("{e}"));
-    let rms = windhover::calibrate::speed_rms;
+    // 1. Calibration flights, per airframe.
+    let zoo: Vec<Calibrated> = ZOO.iter().map(calibrate_zoo).collect();
     println!(
-        "## Calibration: `windhover::calibrate::calibrate` (harmonics up to order {CAL_ORDERS}) on {} separate 16-step turns, light turbulence",
-        turns.len()
+        "## Calibration: `windhover::calibrate::calibrate_spec` (default orders, with and without the tilt term) on 16 separate 16-step turns per airframe, light turbulence"
     );
     println!(
         "turns (m/s from deg, seed): {}",
@@ -474,62 +603,97 @@ fn main() {
             .collect::<Vec<_>>()
             .join(", ")
     );
-    println!(
-        "cd_area_m2 = {:.6}, linear_coeff = {:.5}, harmonics: {}",
-        cal.drag.cd_area_m2,
-        cal.drag.linear_coeff,
-        cal.drag
-            .harmonics
-            .iter()
-            .map(|h| format!("order {} cos {:+.5} sin {:+.5}", h.order, h.cos, h.sin))
-            .collect::<Vec<_>>()
-            .join("; ")
-    );
-    println!(
-        "speed RMS error: {:.3} m/s on the fit, {:.3} m/s leave-one-out",
-        rms(&cal.residuals),
-        rms(&cal.leave_one_out)
-    );
+    println!("| airframe | model | orders | cd_area_m2 | linear_coeff | tilt_coeff | harmonics (order: cos, sin) | fit RMS m/s | leave-one-out RMS m/s |");
+    println!("|---|---|---|---:|---:|---:|---|---:|---:|");
+    for (z, c) in ZOO.iter().zip(&zoo) {
+        let g = c.uncal.drag.as_ref().expect("the guess has drag");
+        println!(
+            "| {} | uncalibrated guess | - | {:.4} | {:.3} | 0 | - | - | - |",
+            z.name, g.cd_area_m2, g.linear_coeff
+        );
+        for (label, fit) in [("quadratic + linear", &c.fit), ("+ tilt term", &c.fit_tilt)] {
+            let d = &fit.drag;
+            println!(
+                "| {} | {label} | {:?} | {:.5} | {:.4} | {:+.3} | {} | {:.3} | {:.3} |",
+                z.name,
+                c.orders,
+                d.cd_area_m2,
+                d.linear_coeff,
+                d.tilt_coeff,
+                d.harmonics
+                    .iter()
+                    .map(|h| format!("{}: {:+.3}, {:+.3}", h.order, h.cos, h.sin))
+                    .collect::<Vec<_>>()
+                    .join("; "),
+                speed_rms(&fit.residuals),
+                speed_rms(&fit.leave_one_out),
+            );
+        }
+        if let Some(dir) = &write_dir {
+            let path = Path::new(dir).join(format!("{}.toml", z.name));
+            let text = format!(
+                "# Calibrated by `cargo bench --bench accuracy -- --write-airframes {dir}`:\n\
+                 # windhover::calibrate::calibrate_spec (what `windhover calibrate` runs), orders {:?},\n\
+                 # on 16 separate 16-step turns in the simulator (sitl/scenarios/zoo/{}.toml,\n\
+                 # light turbulence), the mean true wind over each turn as the reference.\n\
+                 # Speed RMS {:.3} m/s on the fit, {:.3} m/s leave-one-out.\n{}",
+                c.orders,
+                z.name,
+                speed_rms(&c.fit.residuals),
+                speed_rms(&c.fit.leave_one_out),
+                c.text
+            );
+            std::fs::write(&path, text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        }
+    }
     println!();
 
     // 2. The matrix.
     let mut cases = Vec::new();
-    for (turb, _) in TURBULENCE.iter().enumerate() {
-        for &steps in &STEP_COUNTS {
-            for &speed in &WINDS {
-                for &from in &directions {
-                    for _ in 0..seeds {
-                        // A seed of its own for every point (turbulence and sensor noise).
-                        let seed = 10_000 + cases.len() as u64;
-                        cases.push(Case {
-                            speed,
-                            from,
-                            turb,
-                            steps,
-                            seed,
-                        });
+    for zi in 0..ZOO.len() {
+        for (turb, _) in TURBULENCE.iter().enumerate() {
+            for &steps in &STEP_COUNTS {
+                for &speed in &WINDS {
+                    for &from in &directions {
+                        for _ in 0..seeds {
+                            // A seed of its own for every point (turbulence and sensor noise).
+                            let seed = 10_000 + cases.len() as u64;
+                            cases.push(Case {
+                                zoo: zi,
+                                speed,
+                                from,
+                                turb,
+                                steps,
+                                seed,
+                            });
+                        }
                     }
                 }
             }
         }
     }
-    let cfg16 = daemon_config(16, &airframe_text);
-    let cfg4 = daemon_config(4, &airframe_text);
-    let cfg5 = daemon_config(5, &airframe_text);
-    let cfg6 = daemon_config(6, &airframe_text);
+    let cfgs: Vec<Vec<DaemonConfig>> = zoo
+        .iter()
+        .map(|c| STEP_COUNTS.iter().map(|&n| daemon_config(n, &c.text)).collect())
+        .collect();
+    let cfg_for = |c: &Case| {
+        let k = STEP_COUNTS.iter().position(|&n| n == c.steps).expect("a matrix step count");
+        &cfgs[c.zoo][k]
+    };
+    let fly_case = |c: &Case| {
+        let z = &zoo[c.zoo];
+        fly(
+            cfg_for(c),
+            scenario(&z.base, c.speed, c.from, TURBULENCE[c.turb].1, c.seed),
+        )
+    };
     let outcomes: Vec<Outcome> = run_parallel(&cases, |c| {
-        let cfg = match c.steps {
-            16 => &cfg16,
-            4 => &cfg4,
-            5 => &cfg5,
-            _ => &cfg6,
-        };
-        let flown = fly(cfg, scenario(c.speed, c.from, TURBULENCE[c.turb].1, c.seed));
-        match flown {
+        let z = &zoo[c.zoo];
+        match fly_case(c) {
             Ok(f) => {
-                let evals = evaluate(&af, &f);
+                let evals = evaluate(&z.airframes(), &f);
                 // The daemon's own answer is drag + tilt on the same samples.
-                if let (Some(s), Some(e)) = (f.record.speed_mps, evals[1]) {
+                if let (Some(s), Some(e)) = (f.record.speed_mps, evals[OWN]) {
                     let own = e.speed_err + f.truth.0;
                     assert!(
                         (s - own).abs() < 1e-9,
@@ -539,37 +703,22 @@ fn main() {
                 Outcome {
                     case: *c,
                     duration_s: f.record.duration_s,
+                    coverage: coverage(&f),
                     evals: Ok(evals),
                 }
             }
             Err(why) => Outcome {
                 case: *c,
                 duration_s: f64::NAN,
+                coverage: None,
                 evals: Err(why),
             },
         }
     });
     // Determinism: the first case flown again gives the same numbers to the bit.
-    let again = fly(
-        &cfg16,
-        scenario(
-            cases[0].speed,
-            cases[0].from,
-            TURBULENCE[cases[0].turb].1,
-            cases[0].seed,
-        ),
-    )
-    .map(|f| {
-        evaluate(&af, &f)
-            .iter()
-            .map(|e| e.map(|e| e.speed_err.to_bits()))
-            .collect::<Vec<_>>()
-    });
-    let first = outcomes[0].evals.as_ref().map(|v| {
-        v.iter()
-            .map(|e| e.map(|e| e.speed_err.to_bits()))
-            .collect::<Vec<_>>()
-    });
+    let bits = |evals: &[Option<Eval>]| evals.iter().map(|e| e.map(|e| e.speed_err.to_bits())).collect::<Vec<_>>();
+    let again = fly_case(&cases[0]).map(|f| bits(&evaluate(&zoo[0].airframes(), &f)));
+    let first = outcomes[0].evals.as_ref().map(|v| bits(v));
     assert_eq!(again.ok(), first.ok(), "the same seed flew a different point");
     let flown_s: f64 = outcomes
         .iter()
@@ -577,134 +726,156 @@ fn main() {
         .map(|o| o.duration_s)
         .sum();
 
-    // Target slice.
-    let slice = |steps: usize| {
+    let cell = |zi: usize, steps: usize, turb: usize| {
         outcomes.iter().filter(move |o| {
-            o.case.steps == steps && o.case.turb == 1 && (2.0..=12.0).contains(&o.case.speed)
+            o.case.zoo == zi && o.case.steps == steps && o.case.turb == turb && (2.0..=12.0).contains(&o.case.speed)
         })
     };
-    let t16 = stats(slice(16), 1);
-    let t4 = stats(slice(4), 1);
-    let t5 = stats(slice(5), 1);
-    let t6 = stats(slice(6), 1);
     let verdict = |ok: bool| if ok { "PASS" } else { "FAIL" };
-    let d16 = t16.dir_rmse().unwrap_or(f64::NAN);
-    let d4 = t4.dir_rmse().unwrap_or(f64::NAN);
-    let d5 = t5.dir_rmse().unwrap_or(f64::NAN);
-    let d6 = t6.dir_rmse().unwrap_or(f64::NAN);
-    println!("## Targets: drag + tilt, 2 to 12 m/s, light turbulence (0.3 m/s)");
-    println!("| quantity | measured | target | verdict |\n|---|---:|---:|---|");
-    println!(
-        "| 16-step speed RMSE | {:.3} m/s | <= 0.25 m/s | {} |",
-        t16.speed_rmse(),
-        verdict(t16.speed_rmse() <= 0.25 && t16.failed == 0)
-    );
-    println!(
-        "| 16-step direction RMSE | {d16:.2} deg | <= 5 deg | {} |",
-        verdict(d16 <= 5.0)
-    );
-    println!(
-        "| 4-step speed RMSE | {:.3} m/s | <= 0.375 m/s (1.5 x) | {} |",
-        t4.speed_rmse(),
-        verdict(t4.speed_rmse() <= 0.375 && t4.failed == 0)
-    );
-    println!(
-        "| 4-step direction RMSE | {d4:.2} deg | <= 7.5 deg (1.5 x) | {} |",
-        verdict(d4 <= 7.5)
-    );
-    // The short turns that do not alias the quad's 4-fold windage, against
-    // 1.5 x the 16-step turn measured on the same points.
-    for (steps, t, d, label) in [(5, &t5, d5, " (quad short turn)"), (6, &t6, d6, "")] {
+
+    // Targets.
+    println!("## Targets: calibrated airframe, drag + tilt, 2 to 12 m/s, light turbulence (0.3 m/s)");
+    println!("| airframe | 16-step speed RMSE (<= 0.20) | 16-step dir RMSE (<= 3 deg) | 4-step speed (<= 1.5 x 16) | 4-step dir (<= 1.5 x 16) | 5-step speed / dir (x of 16) | 16-step time median / max s | 4-step median s |");
+    println!("|---|---|---|---|---|---|---|---|");
+    for (zi, z) in ZOO.iter().enumerate() {
+        let t16 = stats(cell(zi, 16, 1), OWN);
+        let t4 = stats(cell(zi, 4, 1), OWN);
+        let t5 = stats(cell(zi, 5, 1), OWN);
+        let (s16, d16) = (t16.speed_rmse(), t16.dir_rmse().unwrap_or(f64::NAN));
+        let (s4, d4) = (t4.speed_rmse(), t4.dir_rmse().unwrap_or(f64::NAN));
+        let (s5, d5) = (t5.speed_rmse(), t5.dir_rmse().unwrap_or(f64::NAN));
+        let max16 = cell(zi, 16, 1)
+            .filter(|o| o.evals.is_ok())
+            .map(|o| o.duration_s)
+            .fold(0.0, f64::max);
         println!(
-            "| {steps}-step speed RMSE{label} | {:.3} m/s | <= 1.5 x 16-step = {:.3} | {} |",
-            t.speed_rmse(),
-            1.5 * t16.speed_rmse(),
-            verdict(t.speed_rmse() <= 1.5 * t16.speed_rmse() && t.failed == 0)
-        );
-        println!(
-            "| {steps}-step direction RMSE{label} | {d:.2} deg | <= 1.5 x 16-step = {:.2} | {} |",
-            1.5 * d16,
-            verdict(d <= 1.5 * d16)
+            "| {} | {s16:.3} {} | {d16:.2} {} | {s4:.3} (x {:.2}) {} | {d4:.2} (x {:.2}) {} | x {:.2} / x {:.2} | {:.1} / {max16:.1} | {:.1} |",
+            z.name,
+            verdict(s16 <= 0.20 && t16.failed == 0),
+            verdict(d16 <= 3.0),
+            s4 / s16,
+            verdict(s4 <= 1.5 * s16 && t4.failed == 0),
+            d4 / d16,
+            verdict(d4 <= 1.5 * d16),
+            s5 / s16,
+            d5 / d16,
+            t16.median_duration(),
+            t4.median_duration(),
         );
     }
-    let max16 = slice(16)
-        .filter(|o| o.evals.is_ok())
-        .map(|o| o.duration_s)
-        .fold(0.0, f64::max);
-    println!(
-        "| 16-step flight time per point | median {:.1} s, max {max16:.1} s | < 60 s | {} |",
-        t16.median_duration(),
-        verdict(max16 < 60.0)
-    );
-    println!(
-        "| 4-step flight time per point | median {:.1} s | - | - |",
-        t4.median_duration()
-    );
-    println!(
-        "| 5-step flight time per point | median {:.1} s | - | - |",
-        t5.median_duration()
-    );
-    println!(
-        "| 4-step / 16-step, measured (information) | speed x {:.2}, direction x {:.2} | - | - |",
-        t4.speed_rmse() / t16.speed_rmse(),
-        d4 / d16
-    );
-    println!(
-        "| 5-step / 16-step, measured (information) | speed x {:.2}, direction x {:.2} | - | - |",
-        t5.speed_rmse() / t16.speed_rmse(),
-        d5 / d16
-    );
-    println!(
-        "| 6-step flight time per point | median {:.1} s | - | - |",
-        t6.median_duration()
-    );
-    println!(
-        "| 6-step / 16-step, measured (information) | speed x {:.2}, direction x {:.2} | - | - |",
-        t6.speed_rmse() / t16.speed_rmse(),
-        d6 / d16
-    );
-    println!(
-        "({} 16-step and {} 4-step points in the slice; failed = aborted or not estimated)",
-        t16.points, t4.points
-    );
     println!();
 
-    // Summary by turbulence and step count, 2..12 m/s.
-    println!("## All estimator combinations, 2 to 12 m/s, by step count and turbulence");
-    println!("{}", header("steps, turbulence, estimator"));
-    for &steps in &STEP_COUNTS {
-        for (ti, (tname, _)) in TURBULENCE.iter().enumerate() {
-            for (ci, c) in COMBOS.iter().enumerate() {
-                let s = stats(
-                    outcomes.iter().filter(|o| {
-                        o.case.steps == steps && o.case.turb == ti && (2.0..=12.0).contains(&o.case.speed)
-                    }),
-                    ci,
-                );
-                println!("{}", s.row(&format!("{steps}, {tname}, {}", c.name())));
+    // Uncalibrated guess and calibrated airframe, side by side.
+    println!("## Uncalibrated guess vs calibrated airframe: drag + tilt, 2 to 12 m/s, light turbulence");
+    println!("{}", header("airframe, steps, airframe file"));
+    for (zi, z) in ZOO.iter().enumerate() {
+        for &steps in &STEP_COUNTS {
+            for (label, k) in [
+                ("uncalibrated guess", UNCAL + OWN),
+                ("calibrated, quadratic + linear", OWN),
+                ("calibrated, + tilt term", TILT + OWN),
+            ] {
+                println!("{}", stats(cell(zi, steps, 1), k).row(&format!("{}, {steps}, {label}", z.name)));
             }
         }
     }
     println!();
 
-    // Full tables: per step count and turbulence, by wind speed.
-    for &steps in &STEP_COUNTS {
-        for (ti, (tname, sd)) in TURBULENCE.iter().enumerate() {
-            println!("## {steps}-step turns, turbulence {tname} ({sd} m/s), by wind speed");
-            println!("{}", header("wind m/s, estimator"));
-            for &w in &WINDS {
-                for (ci, c) in COMBOS.iter().enumerate() {
+    // Bias against wind speed: model error shows here.
+    println!("## Speed bias (mean error, m/s) by wind speed: drag + tilt, 16 steps, light turbulence");
+    println!(
+        "| airframe, airframe file | {} |",
+        WINDS.iter().map(|w| format!("{w:.0} m/s")).collect::<Vec<_>>().join(" | ")
+    );
+    println!("|---|{}", "---:|".repeat(WINDS.len()));
+    for (zi, z) in ZOO.iter().enumerate() {
+        for (label, k) in [
+            ("uncalibrated guess", UNCAL + OWN),
+            ("quadratic + linear", OWN),
+            ("+ tilt term", TILT + OWN),
+        ] {
+            let cols: Vec<String> = WINDS
+                .iter()
+                .map(|&w| {
                     let s = stats(
                         outcomes
                             .iter()
-                            .filter(|o| o.case.steps == steps && o.case.turb == ti && o.case.speed == w),
-                        ci,
+                            .filter(|o| o.case.zoo == zi && o.case.steps == 16 && o.case.turb == 1 && o.case.speed == w),
+                        k,
                     );
-                    println!("{}", s.row(&format!("{w:.0}, {}", c.name())));
+                    format!("{:+.3}", s.speed_sum / s.speed_n.max(1) as f64)
+                })
+                .collect();
+            println!("| {}, {label} | {} |", z.name, cols.join(" | "));
+        }
+    }
+    println!();
+
+    // Honest uncertainty.
+    println!("## Reported uncertainty against the error: share of points whose error is within 1 and 2 reported standard errors");
+    println!("Calibrated airframe, the daemon's own answer, 2 to 12 m/s, all turbulence levels. Honest: about 68 % / 95 % for speed and direction; for the wind vector against WIND_COV horiz_accuracy (sqrt(var_horiz), a 2-D error) 63 % / 98 %.");
+    println!("| airframe | steps | points | speed within 1 / 2 speed_se | direction within 1 / 2 from_se | vector within 1 / 2 horiz_accuracy |");
+    println!("|---|---:|---:|---|---|---|");
+    for (zi, z) in ZOO.iter().enumerate() {
+        for &steps in &STEP_COUNTS {
+            let cov: Vec<Coverage> = outcomes
+                .iter()
+                .filter(|o| o.case.zoo == zi && o.case.steps == steps && (2.0..=12.0).contains(&o.case.speed))
+                .filter_map(|o| o.coverage)
+                .collect();
+            let share = |xs: &[f64], k: f64| {
+                100.0 * xs.iter().filter(|x| **x <= k).count() as f64 / xs.len().max(1) as f64
+            };
+            let sp: Vec<f64> = cov.iter().map(|c| c.speed).collect();
+            let di: Vec<f64> = cov.iter().filter_map(|c| c.dir).collect();
+            let ho: Vec<f64> = cov.iter().map(|c| c.horiz).collect();
+            println!(
+                "| {} | {steps} | {} | {:.0} % / {:.0} % | {:.0} % / {:.0} % | {:.0} % / {:.0} % |",
+                z.name,
+                cov.len(),
+                share(&sp, 1.0),
+                share(&sp, 2.0),
+                share(&di, 1.0),
+                share(&di, 2.0),
+                share(&ho, 1.0),
+                share(&ho, 2.0),
+            );
+        }
+    }
+    println!();
+
+    // All combinations, calibrated airframe.
+    println!("## All estimator combinations (calibrated airframe), 2 to 12 m/s, by airframe, step count and turbulence");
+    println!("{}", header("airframe, steps, turbulence, estimator"));
+    for (zi, z) in ZOO.iter().enumerate() {
+        for &steps in &STEP_COUNTS {
+            for (ti, (tname, _)) in TURBULENCE.iter().enumerate() {
+                for (ci, c) in COMBOS.iter().enumerate() {
+                    println!("{}", stats(cell(zi, steps, ti), ci).row(&format!("{}, {steps}, {tname}, {}", z.name, c.name())));
                 }
             }
-            println!();
         }
+    }
+    println!();
+
+    // By wind speed, the daemon's answer.
+    for (zi, z) in ZOO.iter().enumerate() {
+        println!("## {}: drag + tilt (calibrated) by wind speed", z.name);
+        println!("{}", header("steps, turbulence, wind m/s"));
+        for &steps in &STEP_COUNTS {
+            for (ti, (tname, _)) in TURBULENCE.iter().enumerate() {
+                for &w in &WINDS {
+                    let s = stats(
+                        outcomes.iter().filter(|o| {
+                            o.case.zoo == zi && o.case.steps == steps && o.case.turb == ti && o.case.speed == w
+                        }),
+                        OWN,
+                    );
+                    println!("{}", s.row(&format!("{steps}, {tname}, {w:.0}")));
+                }
+            }
+        }
+        println!();
     }
 
     let fallbacks: usize = (0..COMBOS.len())
@@ -714,8 +885,8 @@ fn main() {
     let mut failures: Vec<(String, usize, usize, String)> = Vec::new();
     for o in &outcomes {
         let key = format!(
-            "{} m/s, {} steps, turbulence {}",
-            o.case.speed, o.case.steps, TURBULENCE[o.case.turb].0
+            "{}, {} m/s, {} steps, turbulence {}",
+            ZOO[o.case.zoo].name, o.case.speed, o.case.steps, TURBULENCE[o.case.turb].0
         );
         if failures.last().is_none_or(|f| f.0 != key) {
             failures.push((key, 0, 0, String::new()));
@@ -733,10 +904,8 @@ fn main() {
     println!("Notes:");
     println!("- direction RMSE and 'within 5 deg' skip the 0 m/s rows: direction is undefined in calm air.");
     println!("- 'both' = within 0.5 m/s and 5 deg, over the points with wind.");
-    println!(
-        "- the drag + tilt numbers are the daemon's own answers (checked equal to the re-estimate on every point)."
-    );
-    println!("- direction fallbacks to tilt (no usable power data): {fallbacks}");
+    println!("- the calibrated drag + tilt numbers are the daemon's own answers (checked equal to the re-estimate on every point).");
+    println!("- direction fallbacks to tilt (no usable power data), calibrated airframe: {fallbacks}");
     println!("- determinism: the first point flown again gave bit-identical estimates.");
     println!(
         "- points not flown to the end: {}",

@@ -150,6 +150,8 @@ struct DragRaw {
     bcoef_kg_m2: Option<f64>,
     bcoef_y_kg_m2: Option<f64>,
     mcoef_per_s: Option<f64>,
+    tilt_coeff: Option<f64>,
+    model_sd_mps: Option<f64>,
     #[serde(default)]
     harmonics: Vec<Harmonic>,
 }
@@ -246,11 +248,29 @@ pub struct DragParams {
     pub cd_area_m2: f64,
     /// Linear (rotor momentum) drag, N per m/s.
     pub linear_coeff: f64,
+    /// Tilt term gamma: the drag area is C_D A (1 + gamma tan^2 alpha) at
+    /// tilt alpha (0 = the quadratic-plus-linear model). A real body's
+    /// projected area changes with the tilt the wind causes (its front
+    /// turns away from the flow, its top into it), so the force is not
+    /// quadratic in speed; the tilt is measured at every step, so this
+    /// costs one coefficient. `windhover calibrate --tilt-term` fits it.
+    pub tilt_coeff: f64,
+    /// How far the calibrated model is off for one turn, m/s (1 sd): its
+    /// leave-one-out speed error, written by `windhover calibrate`. Added
+    /// in quadrature to the turn's own scatter in `speed_se_mps`, so the
+    /// reported uncertainty includes the model's error, not only noise.
+    pub model_sd_mps: f64,
     /// Heading-dependent terms of CdA, relative to `cd_area_m2`.
     pub harmonics: Vec<Harmonic>,
 }
 
 impl DragParams {
+    /// The tilt term's factor on the drag area at tilt tan(alpha) (floored
+    /// at 0.2 for tilts beyond any the calibration saw).
+    pub fn tilt_factor(&self, tan_alpha: f64) -> f64 {
+        (1.0 + self.tilt_coeff * tan_alpha * tan_alpha).max(0.2)
+    }
+
     /// CdA for air arriving from `psi_rad` clockwise from the nose.
     pub fn cd_area_at(&self, psi_rad: f64) -> f64 {
         let rel: f64 = self
@@ -462,9 +482,26 @@ fn drag_params(d: DragRaw, mass_kg: f64) -> Result<DragParams, (&'static str, St
             format!("harmonic amplitudes sum to {total:.2}; must stay below 0.9"),
         ));
     }
+    let tilt_coeff = d.tilt_coeff.unwrap_or(0.0);
+    // Above -1.4 the drag area stays positive up to 40 deg of tilt.
+    if !(tilt_coeff.is_finite() && (-1.4..=3.0).contains(&tilt_coeff)) {
+        return Err((
+            "tilt_coeff",
+            format!("tilt_coeff {tilt_coeff} must be in -1.4..3 (the drag area must stay positive)"),
+        ));
+    }
+    let model_sd_mps = d.model_sd_mps.unwrap_or(0.0);
+    if !(model_sd_mps.is_finite() && (0.0..5.0).contains(&model_sd_mps)) {
+        return Err((
+            "model_sd_mps",
+            format!("model_sd_mps {model_sd_mps} must be in [0, 5) m/s"),
+        ));
+    }
     Ok(DragParams {
         cd_area_m2,
         linear_coeff,
+        tilt_coeff,
+        model_sd_mps,
         harmonics,
     })
 }

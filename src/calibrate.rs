@@ -68,6 +68,8 @@ pub struct Residual {
     pub speed_mps: f64,
     /// Estimated minus reference direction, degrees.
     pub from_error_deg: f64,
+    /// The turn's own standard error of speed (its step scatter), m/s.
+    pub speed_se_mps: f64,
 }
 
 /// The calibration and its checks.
@@ -81,9 +83,28 @@ pub struct Calibration {
     pub leave_one_out: Vec<Residual>,
 }
 
-fn rows(af: &Airframe, turns: &[&RefTurn], orders: &[u32]) -> (Vec<Vec<f64>>, Vec<f64>) {
+/// Steps in slower air than this are left out of the fit: there the tilt
+/// the position loop needs to chase its own GNSS wander (a few tenths of a
+/// degree) is as large as the drag's, and in speed space such steps would
+/// carry the most weight. Measured in the accuracy bench: with them in, k
+/// came out 20 % high and turns at 2 to 6 m/s read 0.2-0.3 m/s low.
+pub const MIN_AIR_SPEED_MPS: f64 = 2.0;
+
+/// What a calibration fits beside C_D A and k.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FitSpec {
+    /// Harmonic orders of C_D A against the flow angle.
+    pub orders: Vec<u32>,
+    /// Also fit the tilt term of the drag area (`tilt_coeff`).
+    pub tilt: bool,
+}
+
+/// One equation per usable step: force along the flow = sum of terms.
+/// Columns: q, v, [q tan^2(alpha)], then q cos(n psi), q sin(n psi) per order; beside
+/// each row its density and reference air speed.
+fn rows(af: &Airframe, turns: &[&RefTurn], spec: &FitSpec) -> (Vec<Vec<f64>>, Vec<f64>, Vec<(f64, f64)>) {
     let weight = af.mass_kg * G;
-    let (mut a, mut b) = (Vec::new(), Vec::new());
+    let (mut a, mut b, mut rv) = (Vec::new(), Vec::new(), Vec::new());
     for t in turns {
         let to = (t.from_deg + 180.0).to_radians();
         let w = [t.speed_mps * to.cos(), t.speed_mps * to.sin()];
@@ -97,7 +118,7 @@ fn rows(af: &Airframe, turns: &[&RefTurn], orders: &[u32]) -> (Vec<Vec<f64>>, Ve
             let vg = [s.vn_mps.unwrap_or(0.0), s.ve_mps.unwrap_or(0.0)];
             let u = [w[0] - vg[0], w[1] - vg[1]];
             let v = u[0].hypot(u[1]);
-            if v < 0.3 {
+            if v < MIN_AIR_SPEED_MPS {
                 continue;
             }
             let upwind = [-u[0] / v, -u[1] / v];
@@ -105,26 +126,50 @@ fn rows(af: &Airframe, turns: &[&RefTurn], orders: &[u32]) -> (Vec<Vec<f64>>, Ve
             let force = weight * (tilt[0] * upwind[0] + tilt[1] * upwind[1]);
             let psi =
                 (upwind[1].atan2(upwind[0]) - s.heading_deg.to_radians()).rem_euclid(std::f64::consts::TAU);
-            let q = 0.5 * density::density(af.air_density, s) * v * v;
+            let rho = density::density(af.air_density, s);
+            let q = 0.5 * rho * v * v;
             let mut row = vec![q, v];
-            for &n in orders {
+            if spec.tilt {
+                let t2 = tilt[0] * tilt[0] + tilt[1] * tilt[1];
+                row.push(q * t2);
+            }
+            for &n in &spec.orders {
                 let n = f64::from(n);
                 row.push(q * (n * psi).cos());
                 row.push(q * (n * psi).sin());
             }
             a.push(row);
             b.push(force);
+            rv.push((rho, v));
         }
     }
-    (a, b)
+    (a, b, rv)
 }
 
-fn solve(a: &[Vec<f64>], b: &[f64], cols: &[usize]) -> Option<Vec<f64>> {
-    let m = DMatrix::from_fn(a.len(), cols.len(), |i, j| a[i][cols[j]]);
-    let y = DVector::from_column_slice(b);
+fn solve(a: &[Vec<f64>], b: &[f64], cols: &[usize], w: &[f64]) -> Option<Vec<f64>> {
+    let m = DMatrix::from_fn(a.len(), cols.len(), |i, j| w[i] * a[i][cols[j]]);
+    let y = DVector::from_iterator(b.len(), b.iter().zip(w).map(|(b, w)| b * w));
     let svd = m.svd(true, true);
     let x = svd.solve(&y, 1e-12).ok()?;
     Some(x.iter().copied().collect())
+}
+
+/// Solve with the columns in `cols`, returning all coefficients (zeros for
+/// the columns left out); drops the linear term while it comes
+/// out negative (unphysical: the force must grow with speed).
+fn solve_physical(a: &[Vec<f64>], b: &[f64], w: &[f64], unknowns: usize, signed: &[usize]) -> Option<Vec<f64>> {
+    let mut cols: Vec<usize> = (0..unknowns).collect();
+    loop {
+        let y = solve(a, b, &cols, w)?;
+        let mut x = vec![0.0; unknowns];
+        for (c, v) in cols.iter().zip(&y) {
+            x[*c] = *v;
+        }
+        match signed.iter().find(|&&c| cols.contains(&c) && x[c] < 0.0) {
+            Some(&neg) => cols.retain(|&c| c != neg),
+            None => return Some(x),
+        }
+    }
 }
 
 /// Fit the drag model (harmonics up to `orders`) from reference turns.
@@ -135,34 +180,51 @@ pub fn fit(af: &Airframe, turns: &[&RefTurn], orders: u32) -> Result<DragParams,
 /// Fit the drag model with exactly these harmonic orders (e.g. 1, 2 and a
 /// quad's 4: the arms' windage, without the 3rd that nothing causes).
 pub fn fit_orders(af: &Airframe, turns: &[&RefTurn], orders: &[u32]) -> Result<DragParams, CalibrateError> {
-    let (a, b) = rows(af, turns, orders);
-    let unknowns = 2 + 2 * orders.len();
+    fit_spec(
+        af,
+        turns,
+        &FitSpec {
+            orders: orders.to_vec(),
+            tilt: false,
+        },
+    )
+}
+
+/// Fit the drag model as `spec` says.
+///
+/// Least squares in speed, not force: a first fit in force gives dF/dv at
+/// each step, and the refit divides each equation by it, so every step's
+/// residual counts in m/s. (In force, the fast turns' larger forces would
+/// outweigh the slow ones and leave the slow end biased.)
+pub fn fit_spec(af: &Airframe, turns: &[&RefTurn], spec: &FitSpec) -> Result<DragParams, CalibrateError> {
+    let (a, b, rv) = rows(af, turns, spec);
+    let extra = usize::from(spec.tilt);
+    let unknowns = 2 + extra + 2 * spec.orders.len();
     if a.len() < unknowns + 2 {
         return Err(CalibrateError::TooFewSteps {
             equations: a.len(),
             unknowns,
         });
     }
-    let all: Vec<usize> = (0..unknowns).collect();
-    let mut x = solve(&a, &b, &all).ok_or_else(|| CalibrateError::Degenerate("no solution".into()))?;
-    if x[1] < 0.0 {
-        // Negative linear drag is unphysical: refit with k = 0.
-        let no_k: Vec<usize> = all.iter().copied().filter(|&c| c != 1).collect();
-        let y = solve(&a, &b, &no_k).ok_or_else(|| CalibrateError::Degenerate("no solution".into()))?;
-        x = std::iter::once(y[0])
-            .chain(std::iter::once(0.0))
-            .chain(y[1..].iter().copied())
-            .collect();
+    let signed: Vec<usize> = vec![1];
+    let degenerate = || CalibrateError::Degenerate("no solution".into());
+    let ones = vec![1.0; a.len()];
+    let mut x = solve_physical(&a, &b, &ones, unknowns, &signed).ok_or_else(degenerate)?;
+    let slope = |x: &[f64], (rho, v): (f64, f64)| rho * x[0] * v + x[1];
+    if x[0] > 0.0 {
+        let w: Vec<f64> = rv.iter().map(|&r| 1.0 / slope(&x, r).max(1e-3)).collect();
+        x = solve_physical(&a, &b, &w, unknowns, &signed).ok_or_else(degenerate)?;
     }
     let a0 = x[0];
     if !(a0.is_finite() && a0 > 0.0) {
         return Err(CalibrateError::Degenerate(format!("CdA {a0} <= 0")));
     }
-    let harmonics = orders
+    let harmonics = spec
+        .orders
         .iter()
         .enumerate()
         .map(|(k, &n)| {
-            let i = 2 + 2 * k;
+            let i = 2 + extra + 2 * k;
             Harmonic {
                 order: n,
                 cos: x[i] / a0,
@@ -177,6 +239,8 @@ pub fn fit_orders(af: &Airframe, turns: &[&RefTurn], orders: &[u32]) -> Result<D
     Ok(DragParams {
         cd_area_m2: a0,
         linear_coeff: x[1],
+        tilt_coeff: if spec.tilt { (x[2] / a0).clamp(-1.4, 3.0) } else { 0.0 },
+        model_sd_mps: 0.0,
         harmonics,
     })
 }
@@ -188,15 +252,20 @@ fn residual(af: &Airframe, drag: &DragParams, t: &RefTurn) -> Residual {
         speed_model: crate::airframe::SpeedModel::Drag,
         direction_method: crate::airframe::DirectionMethod::Tilt,
     };
-    let (speed, err) = match estimate(&a, &t.steps, opts) {
-        Ok(e) => (e.speed_mps, wrap_180(e.from_deg - t.from_deg)),
-        Err(_) => (f64::NAN, f64::NAN),
+    // The turn's own scatter, without any model error term.
+    if let Some(d) = a.drag.as_mut() {
+        d.model_sd_mps = 0.0;
+    }
+    let (speed, err, se) = match estimate(&a, &t.steps, opts) {
+        Ok(e) => (e.speed_mps, wrap_180(e.from_deg - t.from_deg), e.speed_se_mps),
+        Err(_) => (f64::NAN, f64::NAN, f64::NAN),
     };
     Residual {
         name: t.name.clone(),
         ref_speed_mps: t.speed_mps,
         speed_mps: speed,
         from_error_deg: err,
+        speed_se_mps: se,
     }
 }
 
@@ -206,17 +275,18 @@ pub fn calibrate(af: &Airframe, turns: &[RefTurn], orders: u32) -> Result<Calibr
 }
 
 /// The harmonic orders to fit by default: 1 and 2 (an asymmetric body,
-/// and one longer than it is wide), plus the frame's arm symmetry (4 for a
-/// quad, 6 for a hexa, 8 for an octo) when every turn has enough steps to
-/// tell it from the mean (more than twice the order: 16 steps resolve a
-/// quad's 4th harmonic, 5 do not).
+/// and one longer than it is wide), 4 (a box-shaped body: its drag along
+/// each axis sums to a 90 deg pattern) and the frame's arm symmetry (4 for
+/// a quad, 6 for a hexa, 8 for an octo), each when every turn has enough
+/// steps to tell it from the mean (more than twice the order: 16 steps
+/// resolve a quad's 4th harmonic, 5 do not).
 pub fn default_orders(af: &Airframe, turns: &[RefTurn]) -> Vec<u32> {
     let mut v = vec![1, 2];
-    let arms = af.motors.len();
     let min_steps = turns.iter().map(|t| t.steps.len()).min().unwrap_or(0);
-    if arms >= 3 && min_steps > 2 * arms {
-        if let Ok(n) = u32::try_from(arms) {
-            v.push(n);
+    let arms = u32::try_from(af.motors.len()).unwrap_or(0);
+    for order in [4, arms] {
+        if order >= 3 && min_steps > 2 * order as usize && !v.contains(&order) {
+            v.push(order);
         }
     }
     v
@@ -228,8 +298,20 @@ pub fn calibrate_orders(
     turns: &[RefTurn],
     orders: &[u32],
 ) -> Result<Calibration, CalibrateError> {
+    calibrate_spec(
+        af,
+        turns,
+        &FitSpec {
+            orders: orders.to_vec(),
+            tilt: false,
+        },
+    )
+}
+
+/// [`calibrate`] as `spec` says.
+pub fn calibrate_spec(af: &Airframe, turns: &[RefTurn], spec: &FitSpec) -> Result<Calibration, CalibrateError> {
     let refs: Vec<&RefTurn> = turns.iter().collect();
-    let drag = fit_orders(af, &refs, orders)?;
+    let drag = fit_spec(af, &refs, spec)?;
     let residuals = turns.iter().map(|t| residual(af, &drag, t)).collect();
     let leave_one_out = (0..turns.len())
         .filter_map(|j| {
@@ -239,11 +321,24 @@ pub fn calibrate_orders(
                 .filter(|(i, _)| *i != j)
                 .map(|(_, t)| t)
                 .collect();
-            fit_orders(af, &others, orders)
+            fit_spec(af, &others, spec)
                 .ok()
                 .map(|d| residual(af, &d, &turns[j]))
         })
+        .collect::<Vec<_>>();
+    // The model's own error for one turn: the leave-one-out error less
+    // what the turns' scatter already explains (both in quadrature).
+    let mut drag = drag;
+    let loo = speed_rms(&leave_one_out);
+    let se2: Vec<f64> = leave_one_out
+        .iter()
+        .map(|r| r.speed_se_mps * r.speed_se_mps)
+        .filter(|x| x.is_finite())
         .collect();
+    let mean_se2 = se2.iter().sum::<f64>() / se2.len().max(1) as f64;
+    if loo.is_finite() {
+        drag.model_sd_mps = (loo * loo - mean_se2).max(0.0).sqrt();
+    }
     Ok(Calibration {
         drag,
         residuals,
@@ -293,6 +388,18 @@ pub fn airframe_toml_with(original: &str, drag: &DragParams) -> Result<String, S
         "linear_coeff".into(),
         toml::Value::Float(round(drag.linear_coeff, 5)),
     );
+    if drag.model_sd_mps > 0.0 {
+        d.insert(
+            "model_sd_mps".into(),
+            toml::Value::Float(round(drag.model_sd_mps, 3)),
+        );
+    }
+    if drag.tilt_coeff != 0.0 {
+        d.insert(
+            "tilt_coeff".into(),
+            toml::Value::Float(round(drag.tilt_coeff, 4)),
+        );
+    }
     let hs: Vec<toml::Value> = drag
         .harmonics
         .iter()

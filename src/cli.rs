@@ -121,10 +121,14 @@ enum Command {
         #[arg(long)]
         reference: PathBuf,
         /// Highest harmonic order of CdA(heading) to fit (0 = none); default:
-        /// orders 1, 2 and the frame's arm count (4 on a quad) when every
+        /// orders 1, 2, 4 and the frame's arm count (6 on a hexa) when every
         /// turn has more than twice that many steps.
         #[arg(long)]
         harmonics: Option<u32>,
+        /// Also fit the drag area's tilt term (`tilt_coeff`: C_D A grows or
+        /// shrinks with tan^2 of the tilt).
+        #[arg(long)]
+        tilt_term: bool,
         /// Turn samples CSVs (the `estimate` format).
         turns: Vec<PathBuf>,
     },
@@ -218,8 +222,9 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             airframe,
             reference,
             harmonics,
+            tilt_term,
             turns,
-        } => calibrate(&airframe, &reference, harmonics, &turns),
+        } => calibrate(&airframe, &reference, harmonics, tilt_term, &turns),
         Command::Replay {
             airframe,
             samples_dir,
@@ -331,9 +336,10 @@ fn calibrate(
     airframe: &std::path::Path,
     reference: &std::path::Path,
     orders: Option<u32>,
+    tilt: bool,
     turns: &[PathBuf],
 ) -> anyhow::Result<ExitCode> {
-    use windhover::calibrate::{airframe_toml_with, parse_reference, RefTurn};
+    use windhover::calibrate::{airframe_toml_with, parse_reference, FitSpec, RefTurn};
     let af_text =
         std::fs::read_to_string(airframe).with_context(|| format!("reading {}", airframe.display()))?;
     let af = Airframe::from_str_uncalibrated(airframe, &af_text)?;
@@ -366,8 +372,11 @@ fn calibrate(
         Some(n) => (1..=n).collect(),
         None => windhover::calibrate::default_orders(&af, &set),
     };
-    eprintln!("fitting harmonic orders {orders:?}");
-    let cal = windhover::calibrate::calibrate_orders(&af, &set, &orders)?;
+    eprintln!(
+        "fitting harmonic orders {orders:?}{}",
+        if tilt { " and the tilt term" } else { "" }
+    );
+    let cal = windhover::calibrate::calibrate_spec(&af, &set, &FitSpec { orders, tilt })?;
     let rms = windhover::calibrate::speed_rms;
     eprintln!("turn                      ref m/s   fit m/s  dir err   loo m/s  loo dir");
     for (r, l) in cal
@@ -386,10 +395,11 @@ fn calibrate(
         );
     }
     eprintln!(
-        "speed RMS error: {:.3} m/s on the fit, {:.3} m/s leave-one-out ({} turns)",
+        "speed RMS error: {:.3} m/s on the fit, {:.3} m/s leave-one-out ({} turns); model error beyond the turns' scatter {:.3} m/s (model_sd_mps)",
         rms(&cal.residuals),
         rms(&cal.leave_one_out),
-        set.len()
+        set.len(),
+        cal.drag.model_sd_mps
     );
     let out = airframe_toml_with(&af_text, &cal.drag).map_err(|e| anyhow::anyhow!(e))?;
     println!("# calibrated by `windhover calibrate` from {} turns", set.len());

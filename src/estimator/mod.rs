@@ -248,10 +248,10 @@ pub fn estimate(
             };
             let psi_rel =
                 (ue.atan2(un) - steps[i].heading_deg.to_radians()).rem_euclid(std::f64::consts::TAU);
-            let v_air = invert_drag(force, rho[i], d.cd_area_at(psi_rel), d.linear_coeff);
+            let v_air = invert_drag(force, rho[i], d.cd_area_at(psi_rel) * d.tilt_factor(tan_alpha[i]), d.linear_coeff);
             // The force this air speed would put on the heading-averaged
             // body: removes the heading-dependent windage before averaging.
-            let f0 = drag_force(v_air, rho[i], d.cd_area_m2, d.linear_coeff);
+            let f0 = drag_force(v_air, rho[i], d.cd_area_m2 * d.tilt_factor(tan_alpha[i]), d.linear_coeff);
             f0n += f0 * un;
             f0e += f0 * ue;
             step_wind.push([-v_air * un + drift[i][0], -v_air * ue + drift[i][1]]);
@@ -264,7 +264,7 @@ pub fn estimate(
         f0n /= m as f64;
         f0e /= m as f64;
         let f0 = f0n.hypot(f0e);
-        let v = invert_drag(f0, mean_rho, d.cd_area_m2, d.linear_coeff);
+        let v = invert_drag(f0, mean_rho, d.cd_area_m2 * d.tilt_factor(f0 / weight_n), d.linear_coeff);
         let (un, ue) = if f0 > 0.0 {
             (f0n / f0, f0e / f0)
         } else {
@@ -352,6 +352,11 @@ pub fn estimate(
     let to = (from + 180.0).to_radians();
     let speed_sd = sample_sd(&step_speeds);
     let root_m = (m as f64).sqrt();
+    // A standard deviation from m steps is itself uncertain: the 68.3 %
+    // quantile of Student's t with m - 1 degrees of freedom (1 + 0.6/nu
+    // matches it within 1 % from nu = 3: 1.197 there, 1.031 at 15) keeps
+    // a 4-step turn's "1 sigma" a 68 % interval.
+    let t68 = 1.0 + 0.6 / (m as f64 - 1.0).max(1.0);
 
     let step_results = (0..m)
         .map(|i| StepResult {
@@ -371,8 +376,16 @@ pub fn estimate(
         from_deg: from,
         speed_sd_mps: speed_sd,
         from_sd_deg: from_sd,
-        speed_se_mps: speed_sd / root_m,
-        from_se_deg: from_sd / root_m,
+        speed_se_mps: {
+            // The turn's own scatter, and (drag model) the calibration's
+            // error for one turn, which no number of steps averages away.
+            let model = match (opts.speed_model, &airframe.drag) {
+                (SpeedModel::Drag, Some(d)) => d.model_sd_mps,
+                _ => 0.0,
+            };
+            ((t68 * speed_sd / root_m).powi(2) + model * model).sqrt()
+        },
+        from_se_deg: t68 * from_sd / root_m,
         wind_n_mps: speed * to.cos(),
         wind_e_mps: speed * to.sin(),
         speed_model: opts.speed_model.as_str(),
