@@ -85,8 +85,10 @@ use crate::results::rfc3339;
 use crate::samples::StepSample;
 use crate::telemetry::{self, Telemetry};
 
-/// A heading sample belongs to a plateau within this of its mean, degrees.
-pub const HEADING_TOL_DEG: f64 = 2.0;
+/// A heading sample belongs to a plateau within this of its mean, degrees
+/// (3: in rough air, 1.2 m/s turbulence at 9 m/s, the windage yaw moment
+/// wobbles the heading by more than 2 deg within a step).
+pub const HEADING_TOL_DEG: f64 = 3.0;
 /// A plateau's yaw rate stays below this, deg/s.
 pub const MAX_YAW_RATE_DPS: f64 = 5.0;
 /// Shortest plateau: [`SETTLE_S`] dropped plus at least 0.5 s averaged, s.
@@ -710,7 +712,7 @@ fn plateaus(att: &[Att]) -> Vec<Plateau> {
 
 /// Tolerance on one step of a turn of `step_deg`.
 fn step_tol(step_deg: f64) -> f64 {
-    (0.25 * step_deg.abs()).max(3.0)
+    (0.35 * step_deg.abs()).max(3.0)
 }
 
 fn increment(a: &Plateau, b: &Plateau) -> f64 {
@@ -838,12 +840,18 @@ fn unmarked_turns(log: &Log, ps: &[Plateau]) -> Vec<Turn> {
             i += 1;
             continue;
         }
+        // Extend the run while each step is near the mean step so far (not
+        // the first one: in strong wind a step's heading offset differs
+        // from the next by several degrees).
         let mut j = i + 1;
+        let mut sum = d1;
         while j + 1 < ps.len() {
             let d = increment(&ps[j], &ps[j + 1]);
-            if d.signum() != d1.signum() || (d - d1).abs() > step_tol(d1) || !gap_ok(&ps[j], &ps[j + 1]) {
+            let mean = sum / (j - i) as f64;
+            if d.signum() != d1.signum() || (d - mean).abs() > step_tol(mean) || !gap_ok(&ps[j], &ps[j + 1]) {
                 break;
             }
+            sum += d;
             j += 1;
         }
         let run = &ps[i..=j];

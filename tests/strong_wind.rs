@@ -167,8 +167,8 @@ fn strong_wind_over_udp_both_flavours() {
 /// measures the wind.
 #[test]
 fn a_gust_that_pushes_the_vehicle_off_pauses_the_step() {
-    for (flavour, seed, gust) in [(Flavour::Ardupilot, 71, 9.0), (Flavour::Px4, 72, 11.0)] {
-        // Gusts to 20 m/s lean the vehicle past the default 30 deg tilt
+    for (flavour, seed, gust) in [(Flavour::Ardupilot, 71, 11.0), (Flavour::Px4, 72, 14.0)] {
+        // Gusts to 22-25 m/s lean the vehicle past the default 30 deg tilt
         // limit, which is right; a vehicle flown in such wind has it raised.
         let text = config_text() + "[safety]\nmax_tilt_deg = 40.0\n";
         let cfg = daemon_config(&text, AIRFRAME);
@@ -184,9 +184,19 @@ fn a_gust_that_pushes_the_vehicle_off_pauses_the_step() {
         let r = pair.records[0].0.clone();
         let t = texts(&pair);
         eprintln!("{flavour:?}: {} {t:?}", r.status);
-        // The truth is the mean over the whole turn, gust included; the
-        // paused step skipped the gust, so the speed may read a little low.
-        check_within(&pair, &r, &format!("{flavour:?} gust"), 0.5);
+        // The paused step skipped the gust, so the speed is checked against
+        // the mean true wind outside it (the whole turn's mean, gust
+        // included, is 0.7 m/s higher).
+        let t_end = r.vehicle_time_s;
+        let t0 = t_end - r.duration_s;
+        let (n1, e1) = pair.mean_true_wind(t0, 30.0);
+        let (n2, e2) = pair.mean_true_wind(36.0, t_end);
+        let (w1, w2) = (30.0 - t0, t_end - 36.0);
+        let (ts, _) = speed_from((n1 * w1 + n2 * w2) / (w1 + w2), (e1 * w1 + e2 * w2) / (w1 + w2));
+        let s = r.speed_mps.unwrap();
+        eprintln!("{flavour:?} gust: {s:.2} m/s, truth outside the gust {ts:.2}");
+        assert!((s - ts).abs() <= 0.4, "{flavour:?} gust: {s} vs {ts}");
+        check_within(&pair, &r, &format!("{flavour:?} gust"), 1.0);
         assert!(t.iter().any(|t| t.contains("pausing")), "{flavour:?}: {t:?}");
         assert!(t.iter().any(|t| t.contains("resuming")), "{flavour:?}: {t:?}");
     }
