@@ -37,7 +37,9 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use windhover::airframe::{Airframe, DirectionMethod, SpeedModel};
-use windhover::calibrate::{airframe_toml_with, calibrate_spec, default_orders, speed_rms, Calibration, FitSpec, RefTurn};
+use windhover::calibrate::{
+    airframe_toml_with, calibrate_spec, default_orders, speed_rms, Calibration, FitSpec, RefTurn,
+};
 use windhover::config::DaemonConfig;
 use windhover::daemon::{Core, RunMode};
 use windhover::estimator::{estimate, Options};
@@ -523,7 +525,12 @@ fn calibrate_zoo(z: &Zoo) -> Calibrated {
     });
     let mut turns = Vec::new();
     for ((speed, from, seed), f) in CALIBRATION.iter().zip(flown) {
-        let f = f.unwrap_or_else(|e| panic!("{}: calibration flight {speed} m/s from {from} seed {seed}: {e}", z.name));
+        let f = f.unwrap_or_else(|e| {
+            panic!(
+                "{}: calibration flight {speed} m/s from {from} seed {seed}: {e}",
+                z.name
+            )
+        });
         turns.push(RefTurn {
             name: format!("cal-{speed}-{from}-{seed}"),
             steps: f.samples,
@@ -539,7 +546,8 @@ fn calibrate_zoo(z: &Zoo) -> Calibrated {
             orders: orders.clone(),
             tilt,
         };
-        let fit = calibrate_spec(&uncal, &turns, &spec).unwrap_or_else(|e| panic!("{}: calibrate: {e}", z.name));
+        let fit =
+            calibrate_spec(&uncal, &turns, &spec).unwrap_or_else(|e| panic!("{}: calibrate: {e}", z.name));
         let text = airframe_toml_with(z.uncalibrated, &fit.drag).unwrap_or_else(|e| panic!("{e}"));
         let af = Airframe::from_str(Path::new("calibrated.toml"), &text).unwrap_or_else(|e| panic!("{e}"));
         (fit, text, af)
@@ -677,7 +685,10 @@ fn main() {
         .map(|c| STEP_COUNTS.iter().map(|&n| daemon_config(n, &c.text)).collect())
         .collect();
     let cfg_for = |c: &Case| {
-        let k = STEP_COUNTS.iter().position(|&n| n == c.steps).expect("a matrix step count");
+        let k = STEP_COUNTS
+            .iter()
+            .position(|&n| n == c.steps)
+            .expect("a matrix step count");
         &cfgs[c.zoo][k]
     };
     let fly_case = |c: &Case| {
@@ -716,7 +727,12 @@ fn main() {
         }
     });
     // Determinism: the first case flown again gives the same numbers to the bit.
-    let bits = |evals: &[Option<Eval>]| evals.iter().map(|e| e.map(|e| e.speed_err.to_bits())).collect::<Vec<_>>();
+    let bits = |evals: &[Option<Eval>]| {
+        evals
+            .iter()
+            .map(|e| e.map(|e| e.speed_err.to_bits()))
+            .collect::<Vec<_>>()
+    };
     let again = fly_case(&cases[0]).map(|f| bits(&evaluate(&zoo[0].airframes(), &f)));
     let first = outcomes[0].evals.as_ref().map(|v| bits(v));
     assert_eq!(again.ok(), first.ok(), "the same seed flew a different point");
@@ -728,7 +744,10 @@ fn main() {
 
     let cell = |zi: usize, steps: usize, turb: usize| {
         outcomes.iter().filter(move |o| {
-            o.case.zoo == zi && o.case.steps == steps && o.case.turb == turb && (2.0..=12.0).contains(&o.case.speed)
+            o.case.zoo == zi
+                && o.case.steps == steps
+                && o.case.turb == turb
+                && (2.0..=12.0).contains(&o.case.speed)
         })
     };
     let verdict = |ok: bool| if ok { "PASS" } else { "FAIL" };
@@ -775,7 +794,10 @@ fn main() {
                 ("calibrated, quadratic + linear", OWN),
                 ("calibrated, + tilt term", TILT + OWN),
             ] {
-                println!("{}", stats(cell(zi, steps, 1), k).row(&format!("{}, {steps}, {label}", z.name)));
+                println!(
+                    "{}",
+                    stats(cell(zi, steps, 1), k).row(&format!("{}, {steps}, {label}", z.name))
+                );
             }
         }
     }
@@ -785,7 +807,11 @@ fn main() {
     println!("## Speed bias (mean error, m/s) by wind speed: drag + tilt, 16 steps, light turbulence");
     println!(
         "| airframe, airframe file | {} |",
-        WINDS.iter().map(|w| format!("{w:.0} m/s")).collect::<Vec<_>>().join(" | ")
+        WINDS
+            .iter()
+            .map(|w| format!("{w:.0} m/s"))
+            .collect::<Vec<_>>()
+            .join(" | ")
     );
     println!("|---|{}", "---:|".repeat(WINDS.len()));
     for (zi, z) in ZOO.iter().enumerate() {
@@ -798,9 +824,9 @@ fn main() {
                 .iter()
                 .map(|&w| {
                     let s = stats(
-                        outcomes
-                            .iter()
-                            .filter(|o| o.case.zoo == zi && o.case.steps == 16 && o.case.turb == 1 && o.case.speed == w),
+                        outcomes.iter().filter(|o| {
+                            o.case.zoo == zi && o.case.steps == 16 && o.case.turb == 1 && o.case.speed == w
+                        }),
                         k,
                     );
                     format!("{:+.3}", s.speed_sum / s.speed_n.max(1) as f64)
@@ -851,7 +877,14 @@ fn main() {
         for &steps in &STEP_COUNTS {
             for (ti, (tname, _)) in TURBULENCE.iter().enumerate() {
                 for (ci, c) in COMBOS.iter().enumerate() {
-                    println!("{}", stats(cell(zi, steps, ti), ci).row(&format!("{}, {steps}, {tname}, {}", z.name, c.name())));
+                    println!(
+                        "{}",
+                        stats(cell(zi, steps, ti), ci).row(&format!(
+                            "{}, {steps}, {tname}, {}",
+                            z.name,
+                            c.name()
+                        ))
+                    );
                 }
             }
         }
@@ -867,7 +900,10 @@ fn main() {
                 for &w in &WINDS {
                     let s = stats(
                         outcomes.iter().filter(|o| {
-                            o.case.zoo == zi && o.case.steps == steps && o.case.turb == ti && o.case.speed == w
+                            o.case.zoo == zi
+                                && o.case.steps == steps
+                                && o.case.turb == ti
+                                && o.case.speed == w
                         }),
                         OWN,
                     );

@@ -102,7 +102,10 @@ pub struct FitSpec {
 /// One equation per usable step: force along the flow = sum of terms.
 /// Columns: q, v, [q tan^2(alpha)], then q cos(n psi), q sin(n psi) per order; beside
 /// each row its density and reference air speed.
-fn rows(af: &Airframe, turns: &[&RefTurn], spec: &FitSpec) -> (Vec<Vec<f64>>, Vec<f64>, Vec<(f64, f64)>) {
+/// The fit's equations: rows, right-hand sides, and (density, air speed) per row.
+type Equations = (Vec<Vec<f64>>, Vec<f64>, Vec<(f64, f64)>);
+
+fn rows(af: &Airframe, turns: &[&RefTurn], spec: &FitSpec) -> Equations {
     let weight = af.mass_kg * G;
     let (mut a, mut b, mut rv) = (Vec::new(), Vec::new(), Vec::new());
     for t in turns {
@@ -157,7 +160,13 @@ fn solve(a: &[Vec<f64>], b: &[f64], cols: &[usize], w: &[f64]) -> Option<Vec<f64
 /// Solve with the columns in `cols`, returning all coefficients (zeros for
 /// the columns left out); drops the linear term while it comes
 /// out negative (unphysical: the force must grow with speed).
-fn solve_physical(a: &[Vec<f64>], b: &[f64], w: &[f64], unknowns: usize, signed: &[usize]) -> Option<Vec<f64>> {
+fn solve_physical(
+    a: &[Vec<f64>],
+    b: &[f64],
+    w: &[f64],
+    unknowns: usize,
+    signed: &[usize],
+) -> Option<Vec<f64>> {
     let mut cols: Vec<usize> = (0..unknowns).collect();
     loop {
         let y = solve(a, b, &cols, w)?;
@@ -239,7 +248,11 @@ pub fn fit_spec(af: &Airframe, turns: &[&RefTurn], spec: &FitSpec) -> Result<Dra
     Ok(DragParams {
         cd_area_m2: a0,
         linear_coeff: x[1],
-        tilt_coeff: if spec.tilt { (x[2] / a0).clamp(-1.4, 3.0) } else { 0.0 },
+        tilt_coeff: if spec.tilt {
+            (x[2] / a0).clamp(-1.4, 3.0)
+        } else {
+            0.0
+        },
         model_sd_mps: 0.0,
         harmonics,
     })
@@ -309,7 +322,11 @@ pub fn calibrate_orders(
 }
 
 /// [`calibrate`] as `spec` says.
-pub fn calibrate_spec(af: &Airframe, turns: &[RefTurn], spec: &FitSpec) -> Result<Calibration, CalibrateError> {
+pub fn calibrate_spec(
+    af: &Airframe,
+    turns: &[RefTurn],
+    spec: &FitSpec,
+) -> Result<Calibration, CalibrateError> {
     let refs: Vec<&RefTurn> = turns.iter().collect();
     let drag = fit_spec(af, &refs, spec)?;
     let residuals = turns.iter().map(|t| residual(af, &drag, t)).collect();
@@ -395,10 +412,7 @@ pub fn airframe_toml_with(original: &str, drag: &DragParams) -> Result<String, S
         );
     }
     if drag.tilt_coeff != 0.0 {
-        d.insert(
-            "tilt_coeff".into(),
-            toml::Value::Float(round(drag.tilt_coeff, 4)),
-        );
+        d.insert("tilt_coeff".into(), toml::Value::Float(round(drag.tilt_coeff, 4)));
     }
     let hs: Vec<toml::Value> = drag
         .harmonics

@@ -27,21 +27,11 @@ fn fly(flavour: Flavour, bias_deg: f64, deviation_deg: f64, claimed_sd_deg: f64)
     s.sensors.heading_error_deg = bias_deg;
     s.sensors.heading_deviation_deg = deviation_deg;
     s.sensors.heading_sd_reported_deg = claimed_sd_deg;
-    let cfg = daemon_config(&base_config(16), &sim_airframe(&calibrated_drag()));
+    let cfg = daemon_config(&base_config(16), AIRFRAME);
     let mut pair = Pair::new(&cfg, RunMode::MeasureOnce, s);
     assert!(pair.run_until(300.0, |p| !p.records.is_empty()), "no record");
     let r = pair.records[0].0.clone();
     (pair, r)
-}
-
-/// The drag numbers of the calibrated simulator airframe.
-fn calibrated_drag() -> String {
-    AIRFRAME
-        .split("[speed.drag]")
-        .nth(1)
-        .and_then(|t| t.split("\n[").next())
-        .unwrap_or_default()
-        .to_string()
 }
 
 fn direction_error(pair: &Pair, r: &Record) -> f64 {

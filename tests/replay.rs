@@ -117,13 +117,9 @@ fn record_one_point() -> Recording {
     // the hover before the turn is a plateau of its own.
     let mut scenario = Scenario::default();
     scenario.start.heading_deg = 30.0;
-    record(
-        &base_config(4),
-        scenario,
-        RunMode::MeasureOnce,
-        200.0,
-        |c, n| c.is_finished() && n > 0,
-    )
+    record(&base_config(4), scenario, RunMode::MeasureOnce, 200.0, |c, n| {
+        c.is_finished() && n > 0
+    })
 }
 
 fn record_profile() -> Recording {
@@ -318,7 +314,11 @@ fn a_log_joined_to_itself_gives_two_turns() {
         push_frame(&mut b, f.timestamp_us - 7_200_000_000, f.header, &f.message);
         b
     }));
-    for (label, bytes) in [("joined", two.clone()), ("joined, headings only", without_daemon(&two)), ("joined at damage", damaged)] {
+    for (label, bytes) in [
+        ("joined", two.clone()),
+        ("joined, headings only", without_daemon(&two)),
+        ("joined at damage", damaged),
+    ] {
         let out = run_replay(&bytes).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(out.records.len(), 2, "{label}: {:#?}", out.records);
         assert_eq!(out.records[0].speed_mps, out.records[1].speed_mps, "{label}");

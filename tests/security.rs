@@ -367,7 +367,7 @@ fn udp_links_bind_what_the_address_implies_and_count_strangers() {
         .unwrap();
     rt.block_on(async {
         let peer = tokio::net::UdpSocket::bind("127.0.0.1:0").await.unwrap();
-        let mut cfg = common::daemon_config(&base_config(4), &sim_airframe("cd_area_m2 = 0.05")).link;
+        let mut cfg = common::daemon_config(&base_config(4), common::GUESS_AIRFRAME).link;
         cfg.address = format!("udpout:{}", peer.local_addr().unwrap());
         let mut link = windhover::link::open(&cfg).await.unwrap();
         let local = link.local_addr().unwrap();
@@ -416,7 +416,7 @@ fn on_a_signed_link_unsigned_triggers_are_ignored() {
     use windhover::daemon::{Core, RunMode};
     use windhover::link::Frame;
     let text = base_config(4).replace("[link]\n", "[link]\nsigning_key_file = \"key\"\n");
-    let cfg = common::daemon_config(&text, &sim_airframe("cd_area_m2 = 0.05"));
+    let cfg = common::daemon_config(&text, common::GUESS_AIRFRAME);
     let mut core = Core::new(&cfg, RunMode::Daemon);
     let gcs = MavHeader {
         system_id: 255,

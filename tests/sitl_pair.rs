@@ -54,10 +54,7 @@ fn user_1(param1: f32) -> mavlink::dialects::ardupilotmega::MavMessage {
 #[test]
 fn a_gcs_trigger_is_acknowledged_and_measured() {
     use mavlink::dialects::ardupilotmega::{MavCmd, MavResult};
-    let cfg = daemon_config(
-        &base_config(4),
-        &sim_airframe("cd_area_m2 = 0.05\nlinear_coeff = 0.3"),
-    );
+    let cfg = daemon_config(&base_config(4), GUESS_AIRFRAME);
     let mut pair = Pair::new(&cfg, RunMode::Daemon, Scenario::default());
     pair.run_for(5.0);
     assert!(pair.records.is_empty(), "the daemon measured without being asked");
@@ -94,7 +91,7 @@ fn a_gcs_trigger_is_acknowledged_and_measured() {
 fn a_disabled_mavlink_trigger_is_denied() {
     use mavlink::dialects::ardupilotmega::{MavCmd, MavResult};
     let text = base_config(4) + "[trigger]\nmavlink_command = false\n";
-    let cfg = daemon_config(&text, &sim_airframe("cd_area_m2 = 0.05"));
+    let cfg = daemon_config(&text, GUESS_AIRFRAME);
     let mut pair = Pair::new(&cfg, RunMode::Daemon, Scenario::default());
     pair.run_for(3.0);
     pair.deliver_from_gcs(user_1(0.0));

@@ -318,7 +318,10 @@ fn downwind_motors_draw_more_power_with_the_defaults() {
     assert_eq!(max, p[0], "mean power per motor {p:?}");
     assert!((max - min) / min > 0.05, "power difference too small: {p:?}");
     let dir = power_vector_deg(tr.last().unwrap(), &QUAD);
-    assert!(angle_diff_deg(dir, 60.0).abs() < 25.0, "power vector towards {dir}");
+    assert!(
+        angle_diff_deg(dir, 60.0).abs() < 25.0,
+        "power vector towards {dir}"
+    );
 }
 
 /// The paper's table ranks motors by closeness to the downwind direction.

@@ -248,10 +248,20 @@ pub fn estimate(
             };
             let psi_rel =
                 (ue.atan2(un) - steps[i].heading_deg.to_radians()).rem_euclid(std::f64::consts::TAU);
-            let v_air = invert_drag(force, rho[i], d.cd_area_at(psi_rel) * d.tilt_factor(tan_alpha[i]), d.linear_coeff);
+            let v_air = invert_drag(
+                force,
+                rho[i],
+                d.cd_area_at(psi_rel) * d.tilt_factor(tan_alpha[i]),
+                d.linear_coeff,
+            );
             // The force this air speed would put on the heading-averaged
             // body: removes the heading-dependent windage before averaging.
-            let f0 = drag_force(v_air, rho[i], d.cd_area_m2 * d.tilt_factor(tan_alpha[i]), d.linear_coeff);
+            let f0 = drag_force(
+                v_air,
+                rho[i],
+                d.cd_area_m2 * d.tilt_factor(tan_alpha[i]),
+                d.linear_coeff,
+            );
             f0n += f0 * un;
             f0e += f0 * ue;
             step_wind.push([-v_air * un + drift[i][0], -v_air * ue + drift[i][1]]);
@@ -264,7 +274,12 @@ pub fn estimate(
         f0n /= m as f64;
         f0e /= m as f64;
         let f0 = f0n.hypot(f0e);
-        let v = invert_drag(f0, mean_rho, d.cd_area_m2 * d.tilt_factor(f0 / weight_n), d.linear_coeff);
+        let v = invert_drag(
+            f0,
+            mean_rho,
+            d.cd_area_m2 * d.tilt_factor(f0 / weight_n),
+            d.linear_coeff,
+        );
         let (un, ue) = if f0 > 0.0 {
             (f0n / f0, f0e / f0)
         } else {

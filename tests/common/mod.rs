@@ -186,16 +186,11 @@ results = "/nonexistent/never-written.jsonl"
 
 /// An airframe for the simulator's default vehicle: the mass is weighed,
 /// the drag numbers are whatever the caller calibrated.
-pub fn sim_airframe(drag: &str) -> String {
-    format!(
-        r#"
-mass_kg = 2.0
-motors = "quad-x-ardupilot"
-[speed.drag]
-{drag}
-"#
-    )
-}
+/// The uncalibrated guess for the simulator's default vehicle (tape
+/// measure and spec sheet, `config/airframes/x500-ardupilot-uncalibrated.toml`):
+/// for tests of commands and safety, where the estimate's accuracy is not
+/// the point. No test hands the estimator the simulator's own parameters.
+pub const GUESS_AIRFRAME: &str = include_str!("../../config/airframes/x500-ardupilot-uncalibrated.toml");
 
 /// A simulator serving a real socket in a background runtime.
 pub struct SimServer {

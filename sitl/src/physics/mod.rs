@@ -274,7 +274,12 @@ impl Body {
     /// Evaluates every rotor at its present speed; returns the total rotor
     /// force and moment about the CG (body frame) and updates thrust, power
     /// and inflow state.
-    fn rotor_forces(&mut self, af: &Airframe, rho: f64, wind_ned: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    fn rotor_forces(
+        &mut self,
+        af: &Airframe,
+        rho: f64,
+        wind_ned: &Vector3<f64>,
+    ) -> (Vector3<f64>, Vector3<f64>) {
         let v_rel_b = self.att.inverse_transform_vector(&(self.vel - wind_ned));
         let mut extra = [0.0; 12];
         let n = af.motors.len().min(12);

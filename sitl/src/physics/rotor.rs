@@ -294,7 +294,12 @@ mod tests {
         let (mut l0, mut l1) = (f64::NAN, f64::NAN);
         let hover = p.evaluate(&flow(w, Vector3::zeros()), &mut l0);
         let edge = p.evaluate(&flow(w, Vector3::new(6.0, 0.0, 0.0)), &mut l1);
-        assert!(edge.thrust_n > 1.05 * hover.thrust_n, "{} vs {}", edge.thrust_n, hover.thrust_n);
+        assert!(
+            edge.thrust_n > 1.05 * hover.thrust_n,
+            "{} vs {}",
+            edge.thrust_n,
+            hover.thrust_n
+        );
         // Same thrust in edgewise flow needs less power.
         let mut w2 = w;
         let mut l2 = f64::NAN;
@@ -304,7 +309,12 @@ mod tests {
         }
         let same_t = p.evaluate(&flow(w2, Vector3::new(6.0, 0.0, 0.0)), &mut l2);
         assert!((same_t.thrust_n - hover.thrust_n).abs() < 1e-3);
-        assert!(same_t.shaft_w < 0.9 * hover.shaft_w, "{} vs {}", same_t.shaft_w, hover.shaft_w);
+        assert!(
+            same_t.shaft_w < 0.9 * hover.shaft_w,
+            "{} vs {}",
+            same_t.shaft_w,
+            hover.shaft_w
+        );
     }
 
     #[test]
@@ -332,7 +342,10 @@ mod tests {
         assert!(drag(1.2 * w, 1.0) > 1.1 * d1);
         // The flapping lean: a fraction of a degree per m/s.
         let mut l = f64::NAN;
-        let a1 = p.evaluate(&flow(w, Vector3::new(1.0, 0.0, 0.0)), &mut l).flap_rad.to_degrees();
+        let a1 = p
+            .evaluate(&flow(w, Vector3::new(1.0, 0.0, 0.0)), &mut l)
+            .flap_rad
+            .to_degrees();
         assert!((0.05..1.0).contains(&a1), "{a1} deg per m/s");
         // Each effect can be switched off.
         let none = prop(RotorEffects {
@@ -341,6 +354,11 @@ mod tests {
             flapping: false,
         });
         let mut l = f64::NAN;
-        assert_eq!(none.evaluate(&flow(w, Vector3::new(5.0, 0.0, 0.0)), &mut l).force_b.x, 0.0);
+        assert_eq!(
+            none.evaluate(&flow(w, Vector3::new(5.0, 0.0, 0.0)), &mut l)
+                .force_b
+                .x,
+            0.0
+        );
     }
 }
