@@ -112,14 +112,25 @@ enum Command {
     /// Fly one measurement against the bundled simulator and print the result.
     #[cfg(feature = "demo")]
     Demo(crate::demo::DemoArgs),
-    /// Fit the drag model from turns with a known reference wind; prints the airframe TOML.
+    /// Fit the drag model from turns with a known reference wind (or, with
+    /// --self, from pattern segments at known ground velocities, wind
+    /// unknown); prints the airframe TOML.
     Calibrate {
-        /// Airframe TOML (its [speed.drag] may be missing).
+        /// Airframe TOML (its [speed.drag] may be missing; with --self it is the starting guess).
         #[arg(long)]
         airframe: PathBuf,
         /// Reference CSV: file,speed_mps,from_deg (one row per turn file).
+        #[arg(long, required_unless_present = "self_cal")]
+        reference: Option<PathBuf>,
+        /// Self-calibration: the files are pattern segments (one row per
+        /// steady leg, the `estimate` format); fits the wind, the drag model
+        /// and the compass bias together, no reference needed.
+        #[arg(long = "self")]
+        self_cal: bool,
+        /// With --self: write the autopilots' drag parameters (EK3_DRAG_*,
+        /// EKF2_*COEF*) as NAME VALUE lines to this file.
         #[arg(long)]
-        reference: PathBuf,
+        params: Option<PathBuf>,
         /// Highest harmonic order of CdA(heading) to fit (0 = none); default:
         /// orders 1, 2, 4 and the frame's arm count (6 on a hexa) when every
         /// turn has more than twice that many steps.
@@ -220,11 +231,23 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Demo(args) => crate::demo::run(args),
         Command::Calibrate {
             airframe,
+            self_cal: true,
+            params,
+            turns,
+            ..
+        } => self_calibrate(&airframe, params.as_deref(), &turns),
+        Command::Calibrate {
+            airframe,
             reference,
             harmonics,
             tilt_term,
             turns,
-        } => calibrate(&airframe, &reference, harmonics, tilt_term, &turns),
+            ..
+        } => {
+            let reference =
+                reference.ok_or_else(|| anyhow::anyhow!("calibrate needs --reference (or --self)"))?;
+            calibrate(&airframe, &reference, harmonics, tilt_term, &turns)
+        }
         Command::Replay {
             airframe,
             samples_dir,
@@ -330,6 +353,73 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
     }
+}
+
+/// `windhover calibrate --self`: wind and drag from pattern segments.
+fn self_calibrate(
+    airframe: &std::path::Path,
+    params: Option<&std::path::Path>,
+    files: &[PathBuf],
+) -> anyhow::Result<ExitCode> {
+    use windhover::calibrate::airframe_toml_with;
+    use windhover::selfcal::{autopilot_params, rms, self_calibrate, SelfCalSpec};
+    let af_text =
+        std::fs::read_to_string(airframe).with_context(|| format!("reading {}", airframe.display()))?;
+    let af = windhover::airframe::Airframe::from_str_uncalibrated(airframe, &af_text)?;
+    let mut segments = Vec::new();
+    for f in files {
+        let text = std::fs::read_to_string(f).with_context(|| format!("reading {}", f.display()))?;
+        segments.extend(samples::parse_csv(&text, af.motors.len()).with_context(|| f.display().to_string())?);
+    }
+    let cal = self_calibrate(&af, &segments, &SelfCalSpec::default())?;
+    eprintln!(
+        "wind during the pattern: {:.2} m/s from {:.1} deg (north {:+.2} +- {:.2}, east {:+.2} +- {:.2} m/s, where the air goes)",
+        cal.wind_speed_mps, cal.wind_from_deg, cal.wind_n.value, cal.wind_n.se, cal.wind_e.value, cal.wind_e.se
+    );
+    eprintln!(
+        "cd_area_m2 {:.5} +- {:.5}, linear_coeff {:.4} +- {:.4}{}",
+        cal.cd_area.value,
+        cal.cd_area.se,
+        cal.linear.value,
+        cal.linear.se,
+        cal.heading_bias_deg.map_or(String::new(), |b| format!(
+            ", heading bias (true - reported) {:+.2} +- {:.2} deg",
+            b.value, b.se
+        ))
+    );
+    eprintln!("segment   air speed (wind)  from tilt   loo from tilt");
+    for (i, (r, l)) in cal
+        .residuals
+        .iter()
+        .zip(cal.leave_one_out.iter().map(Some).chain(std::iter::repeat(None)))
+        .enumerate()
+    {
+        eprintln!(
+            "{i:>7} {:>12.2} {:>12.2} {:>12}",
+            r.0,
+            r.1,
+            l.map_or("-".into(), |l| format!("{:.2}", l.1))
+        );
+    }
+    eprintln!(
+        "{} segments; speed RMS {:.3} m/s on the fit, {:.3} m/s leave-one-out; normalised residual RMS {:.2}",
+        cal.segments,
+        rms(&cal.residuals),
+        rms(&cal.leave_one_out),
+        cal.normalised_rms
+    );
+    if let Some(p) = params {
+        std::fs::write(p, autopilot_params(af.mass_kg, &cal.drag))
+            .with_context(|| format!("writing {}", p.display()))?;
+        eprintln!("autopilot parameters: {}", p.display());
+    }
+    let out = airframe_toml_with(&af_text, &cal.drag).map_err(|e| anyhow::anyhow!(e))?;
+    println!(
+        "# self-calibrated by `windhover calibrate --self` from {} segments",
+        cal.segments
+    );
+    print!("{out}");
+    Ok(ExitCode::SUCCESS)
 }
 
 fn calibrate(

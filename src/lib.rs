@@ -13,11 +13,14 @@ pub mod estimator;
 pub mod link;
 pub mod manoeuvre;
 pub mod outbound;
+#[cfg(feature = "demo")]
+pub mod pattern_sim;
 pub mod point;
 pub mod replay;
 pub mod report;
 pub mod results;
 pub mod samples;
+pub mod selfcal;
 pub mod signing;
 pub mod telemetry;
 pub mod tlog;

@@ -1,0 +1,132 @@
+//! A self-calibration pattern flown against the bundled simulator in
+//! memory, by a minimal ground-station loop: GUIDED velocity targets with a
+//! heading, refreshed every second as ArduPilot needs, and the reported
+//! attitude and velocity averaged over each leg's steady part. For the
+//! tests and the accuracy bench, until the daemon flies the pattern itself
+//! (issue 11); it reads only what the autopilot reports, never the
+//! simulator's parameters (the truth it returns is for judging).
+
+use mavlink::dialects::ardupilotmega::{
+    MavFrame, MavMessage, PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA,
+};
+use mavlink::MavHeader;
+use windhover_sitl::Sim;
+
+use crate::samples::StepSample;
+
+fn velocity(vn: f32, ve: f32, yaw_deg: f32) -> MavMessage {
+    MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
+        vx: vn,
+        vy: ve,
+        vz: 0.0,
+        yaw: yaw_deg.to_radians(),
+        type_mask: PositionTargetTypemask::POSITION_TARGET_TYPEMASK_X_IGNORE
+            | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_Y_IGNORE
+            | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_Z_IGNORE
+            | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AX_IGNORE
+            | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AY_IGNORE
+            | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AZ_IGNORE
+            | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE,
+        target_system: 1,
+        target_component: 1,
+        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+        ..Default::default()
+    })
+}
+
+const GCS: MavHeader = MavHeader {
+    system_id: 255,
+    component_id: 190,
+    sequence: 0,
+};
+
+/// Reported telemetry accumulated over a leg's steady part.
+#[derive(Default)]
+struct Acc {
+    n: f64,
+    roll: f64,
+    pitch: f64,
+    hs: f64,
+    hc: f64,
+    vn: f64,
+    ve: f64,
+    k: f64,
+}
+
+/// A leg: ground velocity north, east (m/s), heading (deg), seconds.
+pub type Leg = (f64, f64, f64, f64);
+
+/// Fly `legs` from a hover, each averaged after its first 5 s; returns one
+/// segment per leg, and the mean true wind over the pattern (north, east:
+/// where the air goes).
+pub fn fly_pattern(sim: &mut Sim, legs: &[Leg]) -> (Vec<StepSample>, (f64, f64)) {
+    let mut segments = Vec::new();
+    let (mut tn, mut te, mut tk) = (0.0, 0.0, 0.0);
+    for &(vn, ve, yaw, secs) in legs {
+        let start = sim.time_s();
+        let mut acc = Acc::default();
+        let mut last_cmd = f64::NEG_INFINITY;
+        let mut v_now = (0.0, 0.0);
+        while sim.time_s() < start + secs {
+            let t = sim.time_s();
+            if t - last_cmd >= 1.0 {
+                sim.handle_message(GCS, velocity(vn as f32, ve as f32, yaw as f32));
+                last_cmd = t;
+            }
+            sim.step(0.02);
+            let steady = sim.time_s() > start + 5.0;
+            while let Some((_, m)) = sim.poll_outgoing() {
+                match m {
+                    MavMessage::ATTITUDE(a) if steady => {
+                        acc.roll += f64::from(a.roll).to_degrees();
+                        acc.pitch += f64::from(a.pitch).to_degrees();
+                        let y = f64::from(a.yaw);
+                        acc.hs += y.sin();
+                        acc.hc += y.cos();
+                        acc.n += 1.0;
+                        acc.vn += v_now.0;
+                        acc.ve += v_now.1;
+                        acc.k += 1.0;
+                    }
+                    MavMessage::LOCAL_POSITION_NED(p) => v_now = (f64::from(p.vx), f64::from(p.vy)),
+                    _ => {}
+                }
+            }
+            let tr = sim.truth();
+            tn += tr.wind_n_mps;
+            te += tr.wind_e_mps;
+            tk += 1.0;
+        }
+        segments.push(StepSample {
+            t_s: sim.time_s(),
+            heading_deg: acc.hs.atan2(acc.hc).to_degrees().rem_euclid(360.0),
+            roll_deg: acc.roll / acc.n,
+            pitch_deg: acc.pitch / acc.n,
+            power: vec![f64::NAN; 4],
+            pressure_pa: None,
+            temperature_c: None,
+            vn_mps: Some(acc.vn / acc.k),
+            ve_mps: Some(acc.ve / acc.k),
+            alt_m_msl: Some(sim.scenario().start.alt_m_msl + 20.0),
+        });
+    }
+    (segments, (tn / tk, te / tk))
+}
+
+/// Three axes 120 deg apart, out and back at 2 and 4 m/s, 12 s a leg, the
+/// nose turned 90 deg from leg to leg, and a hover at each end: 168 s.
+pub fn pattern() -> Vec<Leg> {
+    let mut legs = vec![(0.0, 0.0, 0.0, 12.0)];
+    let mut heading = 0.0;
+    for speed in [2.5, 5.0] {
+        for axis in [0.0_f64, 120.0, 240.0] {
+            let (s, c) = axis.to_radians().sin_cos();
+            heading += 90.0;
+            legs.push((speed * c, speed * s, heading % 360.0, 12.0));
+            heading += 90.0;
+            legs.push((-speed * c, -speed * s, heading % 360.0, 12.0));
+        }
+    }
+    legs.push((0.0, 0.0, 90.0, 12.0));
+    legs
+}

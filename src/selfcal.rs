@@ -1,0 +1,536 @@
+//! Self-calibration: the drag model and the wind together, from flight at
+//! known ground velocities, without a reference anemometer.
+//!
+//! In a steady wind `w` (where the air goes, NE), a vehicle flying at ground
+//! velocity `g` moves through the air at `g - w`; the air relative to the
+//! vehicle moves at `u = w - g`, and the drag it puts on the vehicle points
+//! along `u`. Holding a steady velocity the thrust's horizontal part
+//! balances that drag, so the tilt vector (where the thrust leans, as
+//! [`tilt_vector_ne`] gives it) is `-D(|u|, psi) u_hat / (m g)` (METHOD.md
+//! section 2, the force balance, with the drag model of `calibrate`). One
+//! hover alone cannot tell C_D A from the wind speed: every (C_D A, |w|)
+//! pair on one curve explains it. Several segments at different known
+//! ground velocities change `u` by known amounts, and then the wind, C_D A,
+//! k, the heading harmonics and a heading bias are all fixed by the tilts.
+//!
+//! The fit is nonlinear least squares (Levenberg-Marquardt, the
+//! `levenberg-marquardt` crate on nalgebra): residuals are the measured
+//! minus the predicted tilt vector of every segment, each component scaled
+//! by the segment's own standard error; the parameter covariance is
+//! `s^2 (J^T J)^-1` at the solution. The heading bias is observable because
+//! the ground velocity comes from GNSS in the true frame while the tilt's
+//! direction comes in the autopilot's heading frame (issue 14).
+
+use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
+use nalgebra::{DMatrix, DVector, Dyn, Owned};
+
+use crate::airframe::{Airframe, DragParams, Harmonic};
+use crate::estimator::density;
+use crate::estimator::direction::tilt_vector_ne;
+use crate::estimator::speed::G;
+use crate::samples::StepSample;
+
+/// Why a self-calibration cannot be trusted.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum SelfCalError {
+    /// Not enough usable segments.
+    #[error("{usable} usable segments (of {total}); need at least {need}: fly a longer pattern")]
+    TooFewSegments {
+        /// Segments with finite attitude and ground velocity.
+        usable: usize,
+        /// Segments given.
+        total: usize,
+        /// Needed for the parameters asked for.
+        need: usize,
+    },
+    /// The ground velocities do not spread enough to separate drag from wind.
+    #[error("ground speeds spread {spread:.1} m/s in {directions} directions; need {need_spread} m/s in 3 or more: fly legs at two speeds in several directions")]
+    NotSpread {
+        /// Largest minus smallest ground speed, m/s.
+        spread: f64,
+        /// Distinct directions of travel (45 deg bins).
+        directions: usize,
+        /// Required spread, m/s.
+        need_spread: f64,
+    },
+    /// The solver did not converge.
+    #[error("the fit did not converge: {0}")]
+    NoConvergence(String),
+    /// Converged, but some parameter is not determined by the data.
+    #[error("{0} is not determined by this pattern (standard error {1:.3} against value {2:.3})")]
+    Unobservable(&'static str, f64, f64),
+    /// The wind changed during the pattern more than the noise allows.
+    #[error("the fit leaves {0:.1} standard errors RMS per segment: the wind changed during the pattern, or the vehicle was not steady")]
+    PoorFit(f64),
+}
+
+/// What to fit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SelfCalSpec {
+    /// Harmonic orders of C_D A against the flow angle.
+    pub orders: Vec<u32>,
+    /// Fit a heading bias of the autopilot's frame.
+    pub heading_bias: bool,
+    /// Fit a wind changing linearly in time.
+    pub wind_drift: bool,
+}
+
+impl Default for SelfCalSpec {
+    fn default() -> Self {
+        Self {
+            orders: vec![2],
+            heading_bias: true,
+            wind_drift: false,
+        }
+    }
+}
+
+/// A parameter and its standard error.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Estimate {
+    /// Fitted value.
+    pub value: f64,
+    /// Standard error (from the covariance, scaled by the fit's residual).
+    pub se: f64,
+}
+
+/// The outcome.
+#[derive(Debug, Clone)]
+pub struct SelfCalibration {
+    /// The drag model (with `model_sd_mps` from the leave-one-out errors).
+    pub drag: DragParams,
+    /// Wind north component (where the air goes), m/s.
+    pub wind_n: Estimate,
+    /// Wind east component, m/s.
+    pub wind_e: Estimate,
+    /// Wind speed, m/s, and where it blows from, deg.
+    pub wind_speed_mps: f64,
+    /// Direction the wind comes from, deg.
+    pub wind_from_deg: f64,
+    /// C_D A, m^2.
+    pub cd_area: Estimate,
+    /// Linear coefficient k, N/(m/s).
+    pub linear: Estimate,
+    /// Heading bias (true minus reported heading), deg, when fitted.
+    pub heading_bias_deg: Option<Estimate>,
+    /// Per segment: air speed from the fitted wind, and the one its tilt gives with the fit, m/s.
+    pub residuals: Vec<(f64, f64)>,
+    /// Per segment left out in turn: the same with a fit from the others.
+    pub leave_one_out: Vec<(f64, f64)>,
+    /// RMS of the normalised residuals (about 1 when the noise model is right).
+    pub normalised_rms: f64,
+    /// Segments used.
+    pub segments: usize,
+}
+
+/// Ground speeds must spread at least this much, m/s.
+pub const MIN_SPEED_SPREAD_MPS: f64 = 2.0;
+
+/// One segment's data, prepared.
+#[derive(Debug, Clone, Copy)]
+struct Seg {
+    t: f64,
+    tilt: [f64; 2],
+    heading_rad: f64,
+    ground: [f64; 2],
+    rho: f64,
+    /// Standard error of each tilt component (from the sample's scatter, or a floor).
+    sigma: f64,
+}
+
+/// A segment's tilt standard error: 0.25 deg of tilt, what light
+/// turbulence and the position loop leave on a 7 s average (the
+/// covariance is scaled by the fit's own residual in any case).
+const SIGMA_FLOOR: f64 = 0.004_4;
+
+fn prepare(af: &Airframe, segs: &[StepSample]) -> Vec<Seg> {
+    segs.iter()
+        .filter_map(|s| {
+            let (vn, ve) = (s.vn_mps?, s.ve_mps?);
+            if ![s.roll_deg, s.pitch_deg, s.heading_deg, vn, ve, s.t_s]
+                .iter()
+                .all(|v| v.is_finite())
+            {
+                return None;
+            }
+            Some(Seg {
+                t: s.t_s,
+                tilt: tilt_vector_ne(s.roll_deg, s.pitch_deg, s.heading_deg),
+                heading_rad: s.heading_deg.to_radians(),
+                ground: [vn, ve],
+                rho: density::density(af.air_density, s),
+                sigma: SIGMA_FLOOR,
+            })
+        })
+        .collect()
+}
+
+/// Parameter layout: [wn, we, (dwn, dwe), cda, k, (a_n, b_n)..., tx, ty, (bias)]:
+/// tx, ty is a constant tilt offset in the body frame (an attitude
+/// estimate's roll and pitch bias, or a centre of gravity off the thrust
+/// axis), which the turns of a measurement average out but a pattern at
+/// one heading would read as wind; the pattern varies the heading, so it
+/// is fitted.
+#[derive(Debug, Clone)]
+struct Layout {
+    drift: bool,
+    orders: Vec<u32>,
+    bias: bool,
+}
+
+impl Layout {
+    fn len(&self) -> usize {
+        2 + 2 * usize::from(self.drift) + 2 + 2 * self.orders.len() + 2 + usize::from(self.bias)
+    }
+    fn offset(&self) -> usize {
+        self.cda() + 2 + 2 * self.orders.len()
+    }
+    fn cda(&self) -> usize {
+        2 + 2 * usize::from(self.drift)
+    }
+    fn bias(&self) -> Option<usize> {
+        self.bias.then(|| self.len() - 1)
+    }
+}
+
+/// The model's predicted tilt vector for one segment.
+fn predict(l: &Layout, p: &DVector<f64>, s: &Seg, t0: f64, weight_n: f64) -> [f64; 2] {
+    let (mut wn, mut we) = (p[0], p[1]);
+    if l.drift {
+        wn += p[2] * (s.t - t0);
+        we += p[3] * (s.t - t0);
+    }
+    let c = l.cda();
+    let (cda, k) = (p[c], p[c + 1]);
+    let bias = l.bias().map_or(0.0, |i| p[i]);
+    let u = [wn - s.ground[0], we - s.ground[1]];
+    let v = u[0].hypot(u[1]);
+    if v < 1e-6 {
+        return [0.0, 0.0];
+    }
+    // psi: where the air comes from, clockwise from the (true) nose.
+    let from = (-u[1]).atan2(-u[0]);
+    let psi = from - (s.heading_rad + bias);
+    let mut rel = 1.0;
+    for (j, &n) in l.orders.iter().enumerate() {
+        let n = f64::from(n);
+        rel += p[c + 2 + 2 * j] * (n * psi).cos() + p[c + 3 + 2 * j] * (n * psi).sin();
+    }
+    let d = 0.5 * s.rho * cda * rel * v * v + k * v;
+    // True-frame tilt, then into the autopilot's frame (rotated by -bias).
+    let tn = -d * u[0] / v / weight_n;
+    let te = -d * u[1] / v / weight_n;
+    let (sb, cb) = bias.sin_cos();
+    let (ox, oy) = (p[l.offset()], p[l.offset() + 1]);
+    // The body-frame offset rotated by the reported heading (x forward,
+    // y right; north, east as tilt_vector_ne).
+    let (sh, ch) = s.heading_rad.sin_cos();
+    [
+        cb * tn + sb * te + ch * ox - sh * oy,
+        -sb * tn + cb * te + sh * ox + ch * oy,
+    ]
+}
+
+struct Problem<'a> {
+    layout: &'a Layout,
+    segs: &'a [Seg],
+    t0: f64,
+    weight_n: f64,
+    p: DVector<f64>,
+}
+
+impl Problem<'_> {
+    fn residual_vec(&self, p: &DVector<f64>) -> DVector<f64> {
+        let mut r = DVector::zeros(2 * self.segs.len());
+        for (i, s) in self.segs.iter().enumerate() {
+            let pred = predict(self.layout, p, s, self.t0, self.weight_n);
+            r[2 * i] = (s.tilt[0] - pred[0]) / s.sigma;
+            r[2 * i + 1] = (s.tilt[1] - pred[1]) / s.sigma;
+        }
+        r
+    }
+}
+
+impl LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_> {
+    type ResidualStorage = Owned<f64, Dyn>;
+    type JacobianStorage = Owned<f64, Dyn, Dyn>;
+    type ParameterStorage = Owned<f64, Dyn>;
+
+    fn set_params(&mut self, x: &DVector<f64>) {
+        self.p.copy_from(x);
+    }
+
+    fn params(&self) -> DVector<f64> {
+        self.p.clone()
+    }
+
+    fn residuals(&self) -> Option<DVector<f64>> {
+        let r = self.residual_vec(&self.p);
+        r.iter().all(|v| v.is_finite()).then_some(r)
+    }
+
+    fn jacobian(&self) -> Option<DMatrix<f64>> {
+        // Central differences: the model is smooth and cheap.
+        let n = self.p.len();
+        let m = 2 * self.segs.len();
+        let mut j = DMatrix::zeros(m, n);
+        for c in 0..n {
+            let h = 1e-6 * self.p[c].abs().max(1e-3);
+            let mut a = self.p.clone();
+            let mut b = self.p.clone();
+            a[c] += h;
+            b[c] -= h;
+            let col = (self.residual_vec(&a) - self.residual_vec(&b)) / (2.0 * h);
+            j.set_column(c, &col);
+        }
+        j.iter().all(|v| v.is_finite()).then_some(j)
+    }
+}
+
+/// Distinct directions of travel among segments faster than 0.5 m/s, in 45 deg bins.
+fn directions(segs: &[Seg]) -> usize {
+    let mut bins = [false; 8];
+    for s in segs {
+        if s.ground[0].hypot(s.ground[1]) > 0.5 {
+            let a = s.ground[1].atan2(s.ground[0]).to_degrees().rem_euclid(360.0);
+            bins[((a / 45.0).round() as usize) % 8] = true;
+        }
+    }
+    bins.iter().filter(|b| **b).count()
+}
+
+struct Fit {
+    p: DVector<f64>,
+    cov: DMatrix<f64>,
+    normalised_rms: f64,
+}
+
+fn solve(layout: &Layout, segs: &[Seg], af: &Airframe) -> Result<Fit, SelfCalError> {
+    let weight_n = af.mass_kg * G;
+    let t0 = segs.iter().map(|s| s.t).fold(f64::INFINITY, f64::min);
+    // Start: the wind is the mean ground velocity's opposite plus what a
+    // mid-sized drag model makes of the mean tilt; C_D A and k from the
+    // airframe's guess when it has one.
+    let (cda0, k0) = af
+        .drag
+        .as_ref()
+        .map_or((0.05 * af.mass_kg / 2.0, 0.1 * af.mass_kg), |d| {
+            (d.cd_area_m2.max(1e-3), d.linear_coeff)
+        });
+    let mut p = DVector::zeros(layout.len());
+    let mean_tilt = segs
+        .iter()
+        .fold([0.0, 0.0], |a, s| [a[0] + s.tilt[0], a[1] + s.tilt[1]]);
+    let n = segs.len() as f64;
+    let (mtn, mte) = (mean_tilt[0] / n, mean_tilt[1] / n);
+    let mg = [
+        segs.iter().map(|s| s.ground[0]).sum::<f64>() / n,
+        segs.iter().map(|s| s.ground[1]).sum::<f64>() / n,
+    ];
+    let f = weight_n * mtn.hypot(mte);
+    let v0 = crate::estimator::speed::invert_drag(f, 1.2, cda0, k0);
+    if f > 0.0 {
+        // Tilt leans into the wind: the air goes the other way.
+        p[0] = mg[0] - v0 * mtn * weight_n / f;
+        p[1] = mg[1] - v0 * mte * weight_n / f;
+    }
+    let c = layout.cda();
+    p[c] = cda0;
+    p[c + 1] = k0;
+    let problem = Problem {
+        layout,
+        segs,
+        t0,
+        weight_n,
+        p,
+    };
+    let (problem, report) = LevenbergMarquardt::new().with_patience(200).minimize(problem);
+    if !report.termination.was_successful() {
+        return Err(SelfCalError::NoConvergence(format!("{:?}", report.termination)));
+    }
+    let r = problem
+        .residuals()
+        .ok_or_else(|| SelfCalError::NoConvergence("non-finite residuals".into()))?;
+    let j = problem
+        .jacobian()
+        .ok_or_else(|| SelfCalError::NoConvergence("non-finite Jacobian".into()))?;
+    let dof = (r.len() as f64 - layout.len() as f64).max(1.0);
+    let s2 = r.norm_squared() / dof;
+    let jtj = j.transpose() * &j;
+    let cov = jtj.clone().try_inverse().ok_or(SelfCalError::Unobservable(
+        "the parameter set",
+        f64::INFINITY,
+        0.0,
+    ))? * s2.max(1.0);
+    Ok(Fit {
+        p: problem.p,
+        cov,
+        normalised_rms: (r.norm_squared() / r.len() as f64).sqrt(),
+    })
+}
+
+/// Air speed the fit gives a segment from its ground velocity, and the one
+/// its tilt gives through the fitted drag model along the same flow.
+fn speeds(layout: &Layout, p: &DVector<f64>, s: &Seg, t0: f64, weight_n: f64) -> (f64, f64) {
+    let (mut wn, mut we) = (p[0], p[1]);
+    if layout.drift {
+        wn += p[2] * (s.t - t0);
+        we += p[3] * (s.t - t0);
+    }
+    let u = [wn - s.ground[0], we - s.ground[1]];
+    let v = u[0].hypot(u[1]);
+    let c = layout.cda();
+    let bias = layout.bias().map_or(0.0, |i| p[i]);
+    let psi = (-u[1]).atan2(-u[0]) - (s.heading_rad + bias);
+    let mut rel = 1.0;
+    for (j, &n) in layout.orders.iter().enumerate() {
+        let n = f64::from(n);
+        rel += p[c + 2 + 2 * j] * (n * psi).cos() + p[c + 3 + 2 * j] * (n * psi).sin();
+    }
+    let force = weight_n * s.tilt[0].hypot(s.tilt[1]);
+    let from_tilt =
+        crate::estimator::speed::invert_drag(force, s.rho, (p[c] * rel).max(1e-6), p[c + 1].max(0.0));
+    (v, from_tilt)
+}
+
+/// Fit drag and wind from pattern segments (one [`StepSample`] per steady
+/// segment: its mean attitude, ground velocity and air data).
+pub fn self_calibrate(
+    af: &Airframe,
+    segments: &[StepSample],
+    spec: &SelfCalSpec,
+) -> Result<SelfCalibration, SelfCalError> {
+    let segs = prepare(af, segments);
+    let layout = Layout {
+        drift: spec.wind_drift,
+        orders: spec.orders.clone(),
+        bias: spec.heading_bias,
+    };
+    let need = layout.len().div_ceil(2) + 3;
+    if segs.len() < need {
+        return Err(SelfCalError::TooFewSegments {
+            usable: segs.len(),
+            total: segments.len(),
+            need,
+        });
+    }
+    let gs: Vec<f64> = segs.iter().map(|s| s.ground[0].hypot(s.ground[1])).collect();
+    let spread = gs.iter().copied().fold(f64::MIN, f64::max) - gs.iter().copied().fold(f64::MAX, f64::min);
+    let dirs = directions(&segs);
+    if spread < MIN_SPEED_SPREAD_MPS || dirs < 3 {
+        return Err(SelfCalError::NotSpread {
+            spread,
+            directions: dirs,
+            need_spread: MIN_SPEED_SPREAD_MPS,
+        });
+    }
+    let fit = solve(&layout, &segs, af)?;
+    let se = |i: usize| fit.cov[(i, i)].max(0.0).sqrt();
+    let c = layout.cda();
+    let (cda, k) = (fit.p[c], fit.p[c + 1]);
+    if !(cda.is_finite() && cda > 0.0 && se(c) < 0.5 * cda) {
+        return Err(SelfCalError::Unobservable("C_D A", se(c), cda));
+    }
+    if fit.normalised_rms > 4.0 {
+        return Err(SelfCalError::PoorFit(fit.normalised_rms));
+    }
+    let weight_n = af.mass_kg * G;
+    let t0 = segs.iter().map(|s| s.t).fold(f64::INFINITY, f64::min);
+    let residuals: Vec<(f64, f64)> = segs
+        .iter()
+        .map(|s| speeds(&layout, &fit.p, s, t0, weight_n))
+        .collect();
+    let leave_one_out: Vec<(f64, f64)> = (0..segs.len())
+        .filter_map(|j| {
+            let others: Vec<Seg> = segs
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| *i != j)
+                .map(|(_, s)| *s)
+                .collect();
+            solve(&layout, &others, af)
+                .ok()
+                .map(|f| speeds(&layout, &f.p, &segs[j], t0, weight_n))
+        })
+        .collect();
+    // The model's error for one measured turn: the fit's own uncertainty
+    // of C_D A and k propagated to the air speed at 6 m/s (dv = -(dF/dp) dp
+    // / (dF/dv)); the leave-one-out figures are per segment, noisier than a
+    // turn of 16 steps, and are reported, not used here.
+    let model_sd = {
+        let (v, rho) = (6.0, 1.2);
+        let g = [0.5 * rho * v * v, v];
+        let var = g[0] * g[0] * fit.cov[(c, c)]
+            + 2.0 * g[0] * g[1] * fit.cov[(c, c + 1)]
+            + g[1] * g[1] * fit.cov[(c + 1, c + 1)];
+        var.max(0.0).sqrt() / (rho * cda * v + k.max(0.0))
+    };
+    let harmonics = spec
+        .orders
+        .iter()
+        .enumerate()
+        .map(|(j, &n)| Harmonic {
+            order: n,
+            cos: fit.p[c + 2 + 2 * j],
+            sin: fit.p[c + 3 + 2 * j],
+        })
+        .collect();
+    let (wn, we) = (fit.p[0], fit.p[1]);
+    Ok(SelfCalibration {
+        drag: DragParams {
+            cd_area_m2: cda,
+            linear_coeff: k.max(0.0),
+            tilt_coeff: 0.0,
+            model_sd_mps: if model_sd.is_finite() {
+                model_sd.min(4.9)
+            } else {
+                0.0
+            },
+            harmonics,
+        },
+        wind_n: Estimate { value: wn, se: se(0) },
+        wind_e: Estimate { value: we, se: se(1) },
+        wind_speed_mps: wn.hypot(we),
+        wind_from_deg: (-we).atan2(-wn).to_degrees().rem_euclid(360.0),
+        cd_area: Estimate {
+            value: cda,
+            se: se(c),
+        },
+        linear: Estimate {
+            value: k,
+            se: se(c + 1),
+        },
+        heading_bias_deg: layout.bias().map(|i| Estimate {
+            value: fit.p[i].to_degrees(),
+            se: se(i).to_degrees(),
+        }),
+        residuals,
+        leave_one_out,
+        normalised_rms: fit.normalised_rms,
+        segments: segs.len(),
+    })
+}
+
+/// RMS of (reference, estimate) speed differences.
+pub fn rms(pairs: &[(f64, f64)]) -> f64 {
+    let e: Vec<f64> = pairs
+        .iter()
+        .map(|(a, b)| b - a)
+        .filter(|x| x.is_finite())
+        .collect();
+    (e.iter().map(|x| x * x).sum::<f64>() / e.len().max(1) as f64).sqrt()
+}
+
+/// The autopilots' own drag parameters for this model, as `NAME VALUE`
+/// lines a ground station loads: ballistic coefficients B = m / C_D A along
+/// the body's x and y axes, and the momentum-drag coefficient mu = k / m.
+pub fn autopilot_params(mass_kg: f64, drag: &DragParams) -> String {
+    let cda_at = |psi: f64| drag.cd_area_at(psi);
+    let bx = mass_kg / cda_at(0.0).max(1e-6);
+    let by = mass_kg / cda_at(std::f64::consts::FRAC_PI_2).max(1e-6);
+    let mu = drag.linear_coeff / mass_kg;
+    format!(
+        "# ArduPilot (EKF3)\nEK3_DRAG_BCOEF_X {bx:.2}\nEK3_DRAG_BCOEF_Y {by:.2}\nEK3_DRAG_MCOEF {mu:.3}\n\
+         # PX4 (EKF2)\nEKF2_BCOEF_X {bx:.2}\nEKF2_BCOEF_Y {by:.2}\nEKF2_MCOEF {mu:.3}\n"
+    )
+}

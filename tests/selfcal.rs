@@ -1,0 +1,131 @@
+//! Self-calibration (issue 11), the method: legs at known ground velocities
+//! flown against the simulator in memory, the fit of wind and drag from
+//! the telemetry alone, then turns in other winds measured with the result.
+//!
+//! The pattern is flown by `windhover::pattern_sim` (a minimal
+//! ground-station loop; the simulator's parameters are never read).
+
+mod common;
+
+use common::*;
+use windhover::airframe::Airframe;
+use windhover::daemon::RunMode;
+use windhover::pattern_sim::{fly_pattern, pattern};
+use windhover::selfcal::{self_calibrate, SelfCalError, SelfCalSpec};
+use windhover_sitl::{Scenario, Sim};
+
+const GUESS: &str = include_str!("../config/airframes/x500-ardupilot-uncalibrated.toml");
+const ZOO_X500: &str = include_str!("../sitl/scenarios/zoo/x500-ardupilot.toml");
+
+fn zoo(speed: f64, from: f64, seed: u64) -> Scenario {
+    let mut s = Scenario::from_toml_str(ZOO_X500, "x500-ardupilot.toml").unwrap();
+    s.wind.speed_mps = speed;
+    s.wind.from_deg = from;
+    s.wind.turbulence_sd_mps = 0.3;
+    s.run.seed = seed;
+    s
+}
+
+fn guess() -> Airframe {
+    Airframe::from_str(std::path::Path::new("guess.toml"), GUESS).unwrap()
+}
+
+#[test]
+fn the_pattern_finds_the_wind_and_a_drag_model_that_measures_other_winds() {
+    let mut sim = Sim::new(zoo(6.0, 240.0, 5)).unwrap();
+    let (segs, (wn, we)) = fly_pattern(&mut sim, &pattern());
+    let af = guess();
+    let cal = self_calibrate(&af, &segs, &SelfCalSpec::default()).unwrap_or_else(|e| panic!("{e}"));
+    let (ts, tf) = speed_from(wn, we);
+    eprintln!(
+        "self-calibration: wind {:.2} m/s from {:.1} (truth {ts:.2} from {tf:.1}); CdA {:.4} +- {:.4}, k {:.3} +- {:.3}, heading bias {:?}; normalised RMS {:.2}; leave-one-out {:.3} m/s; {} segments, {:.0} s",
+        cal.wind_speed_mps,
+        cal.wind_from_deg,
+        cal.cd_area.value,
+        cal.cd_area.se,
+        cal.linear.value,
+        cal.linear.se,
+        cal.heading_bias_deg,
+        cal.normalised_rms,
+        windhover::selfcal::rms(&cal.leave_one_out),
+        cal.segments,
+        sim.time_s(),
+    );
+    assert!(
+        (cal.wind_speed_mps - ts).abs() < 0.4,
+        "wind speed {} vs {ts}",
+        cal.wind_speed_mps
+    );
+    assert!(
+        angle_diff(cal.wind_from_deg, tf).abs() < 5.0,
+        "wind from {} vs {tf}",
+        cal.wind_from_deg
+    );
+    // The standard errors are the fit's, not decoration.
+    assert!(cal.cd_area.se > 0.0 && cal.cd_area.se < 0.3 * cal.cd_area.value);
+
+    // Now measure 16-step turns in other winds with the self-calibrated airframe.
+    let text = windhover::calibrate::airframe_toml_with(GUESS, &cal.drag).unwrap();
+    let cfg = daemon_config(&base_config(16), &text);
+    for (speed, from, seed) in [(3.0, 30.0, 11), (9.0, 120.0, 12)] {
+        let mut pair = Pair::new(&cfg, RunMode::MeasureOnce, zoo(speed, from, seed));
+        assert!(pair.run_until(300.0, |p| !p.records.is_empty()));
+        let r = &pair.records[0].0;
+        let t = r.vehicle_time_s;
+        let (n, e) = pair.mean_true_wind(t - r.duration_s, t);
+        let (ts, tf) = speed_from(n, e);
+        let (s, f) = (r.speed_mps.unwrap(), r.from_deg.unwrap());
+        eprintln!("measured with it: {s:.2} m/s from {f:.1} (truth {ts:.2} from {tf:.1})");
+        assert!((s - ts).abs() < 0.4, "{s} vs {ts}");
+        assert!(angle_diff(f, tf).abs() < 5.0, "{f} vs {tf}");
+    }
+}
+
+#[test]
+fn a_compass_bias_is_found_by_the_pattern() {
+    let mut s = zoo(6.0, 240.0, 6);
+    s.sensors.heading_error_deg = 5.0;
+    let mut sim = Sim::new(s).unwrap();
+    let (segs, _) = fly_pattern(&mut sim, &pattern());
+    let cal = self_calibrate(&guess(), &segs, &SelfCalSpec::default()).unwrap_or_else(|e| panic!("{e}"));
+    let b = cal.heading_bias_deg.expect("fitted");
+    eprintln!(
+        "heading bias {:.2} +- {:.2} deg (simulated compass error 5 deg)",
+        b.value, b.se
+    );
+    // The simulator's reported heading is the true one plus the error, so
+    // true minus reported is -5 deg: within two of the standard errors the
+    // fit reports, and those small enough to correct a compass with.
+    assert!((b.value + 5.0).abs() <= 2.0 * b.se, "{b:?}");
+    assert!(b.se < 2.5, "{b:?}");
+}
+
+#[test]
+fn a_hover_alone_is_refused() {
+    let mut sim = Sim::new(zoo(6.0, 240.0, 7)).unwrap();
+    let (segs, _) = fly_pattern(&mut sim, &[(0.0, 0.0, 0.0, 10.0); 8]);
+    let e = self_calibrate(&guess(), &segs, &SelfCalSpec::default()).unwrap_err();
+    assert!(matches!(e, SelfCalError::NotSpread { .. }), "{e}");
+    let e = self_calibrate(&guess(), &segs[..2], &SelfCalSpec::default()).unwrap_err();
+    assert!(matches!(e, SelfCalError::TooFewSegments { .. }), "{e}");
+}
+
+#[test]
+fn autopilot_parameters_follow_the_conversion() {
+    let af = Airframe::from_str(
+        std::path::Path::new("x500-ardupilot.toml"),
+        include_str!("../config/airframes/x500-ardupilot.toml"),
+    )
+    .unwrap();
+    let d = af.drag.clone().unwrap();
+    let text = windhover::selfcal::autopilot_params(af.mass_kg, &d);
+    let value = |name: &str| -> f64 {
+        text.lines()
+            .find_map(|l| l.strip_prefix(name).map(|v| v.trim().parse::<f64>().unwrap()))
+            .unwrap_or_else(|| panic!("{name} missing:\n{text}"))
+    };
+    // CdA = m / B, k = m * mu.
+    assert!((af.mass_kg / value("EK3_DRAG_BCOEF_X ") - d.cd_area_at(0.0)).abs() < 1e-3);
+    assert!((af.mass_kg * value("EKF2_MCOEF ") - d.linear_coeff).abs() < 2e-3);
+    assert_eq!(value("EK3_DRAG_BCOEF_Y "), value("EKF2_BCOEF_Y "));
+}
