@@ -129,3 +129,52 @@ fn autopilot_parameters_follow_the_conversion() {
     assert!((af.mass_kg * value("EKF2_MCOEF ") - d.linear_coeff).abs() < 2e-3);
     assert_eq!(value("EK3_DRAG_BCOEF_Y "), value("EKF2_BCOEF_Y "));
 }
+
+#[test]
+fn calibrate_self_on_the_command_line_writes_the_airframe_and_the_autopilot_parameters() {
+    let mut sim = Sim::new(zoo(6.0, 240.0, 8)).unwrap();
+    let (segs, _) = fly_pattern(&mut sim, &pattern());
+    let dir = temp_dir("selfcal-cli");
+    let csv = dir.join("pattern.csv");
+    std::fs::write(&csv, windhover::samples::to_csv(&segs)).unwrap();
+    let guess = dir.join("guess.toml");
+    std::fs::write(&guess, GUESS).unwrap();
+    let params = dir.join("drag.param");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_windhover"))
+        .args(["calibrate", "--self", "--airframe"])
+        .arg(&guess)
+        .arg("--params")
+        .arg(&params)
+        .arg(&csv)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("wind during the pattern"), "{stderr}");
+    assert!(stderr.contains("leave-one-out"), "{stderr}");
+    let toml = String::from_utf8(out.stdout).unwrap();
+    let af =
+        Airframe::from_str(std::path::Path::new("out.toml"), &toml).unwrap_or_else(|e| panic!("{e}\n{toml}"));
+    assert!(af.drag.unwrap().model_sd_mps > 0.0);
+    let p = std::fs::read_to_string(&params).unwrap();
+    for name in [
+        "EK3_DRAG_BCOEF_X",
+        "EK3_DRAG_BCOEF_Y",
+        "EK3_DRAG_MCOEF",
+        "EKF2_BCOEF_X",
+        "EKF2_BCOEF_Y",
+        "EKF2_MCOEF",
+    ] {
+        assert!(p.lines().any(|l| l.starts_with(name)), "{name} missing:\n{p}");
+    }
+    // A hover alone is refused with the reason, not a number.
+    std::fs::write(&csv, windhover::samples::to_csv(&segs[..1])).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_windhover"))
+        .args(["calibrate", "--self", "--airframe"])
+        .arg(&guess)
+        .arg(&csv)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("usable segments"));
+}
