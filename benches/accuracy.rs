@@ -43,8 +43,10 @@ use windhover::calibrate::{
 use windhover::config::DaemonConfig;
 use windhover::daemon::{Core, RunMode};
 use windhover::estimator::{estimate, Options};
+use windhover::pattern_sim::{fly_pattern, pattern};
 use windhover::point::Record;
 use windhover::samples::StepSample;
+use windhover::selfcal::{self_calibrate, SelfCalSpec, SelfCalibration};
 use windhover_sitl::{Scenario, Sim};
 
 /// One airframe of the zoo: its simulator scenario and the user's guess.
@@ -136,6 +138,17 @@ const COMBOS: [Combo; 4] = [
 const OWN: usize = 1;
 const TILT: usize = COMBOS.len();
 const UNCAL: usize = 2 * COMBOS.len();
+/// Self-calibrated airframes, one per SELF_CAL wind, then the EKF-style one.
+const SELF: usize = 3 * COMBOS.len();
+const EKF: usize = (3 + SELF_CAL.len()) * COMBOS.len();
+/// Self-calibration flights: (wind m/s, from deg, seed), light turbulence,
+/// the pattern of `windhover::pattern_sim` (168 s). Not in the matrix.
+const SELF_CAL: [(f64, f64, u64); 4] = [
+    (0.0, 0.0, 201),
+    (3.0, 200.0, 202),
+    (6.0, 75.0, 203),
+    (9.0, 310.0, 204),
+];
 
 impl Combo {
     fn name(self) -> &'static str {
@@ -329,13 +342,13 @@ fn fly(cfg: &DaemonConfig, scenario: Scenario) -> Result<Flown, String> {
 }
 
 /// Every combination with each airframe in turn.
-fn evaluate(airframes: &[&Airframe], f: &Flown) -> Vec<Option<Eval>> {
+fn evaluate(airframes: &[Option<&Airframe>], f: &Flown) -> Vec<Option<Eval>> {
     let (ts, tf) = f.truth;
     airframes
         .iter()
         .flat_map(|af| {
             COMBOS.iter().map(move |&c| {
-                let est = estimate(af, &f.samples, c.options()).ok()?;
+                let est = estimate((*af)?, &f.samples, c.options()).ok()?;
                 let (from, fallback) = match c {
                     // Eq. 14 as written: the arithmetic mean of the theta_i.
                     Combo::Paper => (est.paper.from_deg, est.paper.from_deg.is_none()),
@@ -509,12 +522,64 @@ struct Calibrated {
     orders: Vec<u32>,
     text: String,
     base: Scenario,
+    /// Per SELF_CAL wind: the self-calibrated airframe and the fit, or why
+    /// it was refused; and the true wind (speed, from).
+    selfcal: SelfCals,
+    /// The autopilots' form (BCOEF_X/_Y, MCOEF) of the 6 m/s self-calibration.
+    ekf: Option<Airframe>,
 }
 
 impl Calibrated {
-    fn airframes(&self) -> [&Airframe; 3] {
-        [&self.cal, &self.tilted, &self.uncal]
+    /// Every airframe evaluated, in block order (None: a refused self-calibration).
+    fn airframes(&self) -> Vec<Option<&Airframe>> {
+        let mut v = vec![Some(&self.cal), Some(&self.tilted), Some(&self.uncal)];
+        v.extend(self.selfcal.iter().map(|s| s.0.as_ref().ok().map(|(a, _)| a)));
+        v.push(self.ekf.as_ref());
+        v
     }
+}
+
+/// Self-calibrate `z` in each SELF_CAL wind; and the EKF-style airframe.
+type SelfCals = Vec<(Result<(Airframe, SelfCalibration), String>, (f64, f64))>;
+
+fn self_calibrate_zoo(z: &Zoo, base: &Scenario, uncal: &Airframe) -> (SelfCals, Option<Airframe>) {
+    let flown = run_parallel(&SELF_CAL, |&(speed, from, seed)| {
+        let mut sim =
+            Sim::new(scenario(base, speed, from, TURBULENCE[1].1, seed)).unwrap_or_else(|e| panic!("{e}"));
+        fly_pattern(&mut sim, &pattern())
+    });
+    let mut out = Vec::new();
+    for (segs, (n, e)) in flown {
+        let sc = self_calibrate(uncal, &segs, &SelfCalSpec::default())
+            .map_err(|e| e.to_string())
+            .map(|sc| {
+                let text = airframe_toml_with(z.uncalibrated, &sc.drag).unwrap_or_else(|e| panic!("{e}"));
+                let af = Airframe::from_str(Path::new("self.toml"), &text).unwrap_or_else(|e| panic!("{e}"));
+                (af, sc)
+            });
+        out.push((sc, speed_from(n, e)));
+    }
+    // The autopilots' drag model with the 6 m/s self-calibration's values:
+    // ballistic coefficients along x and y, and the momentum coefficient.
+    let Ok((_, six)) = &out[2].0 else {
+        return (out, None);
+    };
+    let six = &six.drag;
+    let m = uncal.mass_kg;
+    let bx = m / six.cd_area_at(0.0);
+    let by = m / six.cd_area_at(std::f64::consts::FRAC_PI_2);
+    let mu = six.linear_coeff / m;
+    let head: String = z
+        .uncalibrated
+        .split("[speed.drag]")
+        .next()
+        .unwrap_or_default()
+        .to_string();
+    let ekf_text =
+        format!("{head}[speed.drag]\nbcoef_kg_m2 = {bx}\nbcoef_y_kg_m2 = {by}\nmcoef_per_s = {mu}\n");
+    let ekf =
+        Airframe::from_str(Path::new("ekf.toml"), &ekf_text).unwrap_or_else(|e| panic!("{e}\n{ekf_text}"));
+    (out, Some(ekf))
 }
 
 fn calibrate_zoo(z: &Zoo) -> Calibrated {
@@ -554,7 +619,10 @@ fn calibrate_zoo(z: &Zoo) -> Calibrated {
     };
     let (fit, text, cal) = fit_with(false);
     let (fit_tilt, _, tilted) = fit_with(true);
+    let (selfcal, ekf) = self_calibrate_zoo(z, &base, &uncal);
     Calibrated {
+        selfcal,
+        ekf,
         uncal,
         cal,
         tilted,
@@ -798,6 +866,82 @@ fn main() {
                     "{}",
                     stats(cell(zi, steps, 1), k).row(&format!("{}, {steps}, {label}", z.name))
                 );
+            }
+        }
+    }
+    println!();
+
+    // Self-calibration.
+    println!("## Self-calibration: one pattern (168 s: 3 axes out and back at 2.5 and 5 m/s, the nose turned 90 deg a leg) in a wind it does not know, light turbulence");
+    println!("| airframe | wind flown | wind found | compass bias found (true - reported) | cd_area_m2 +- se | linear_coeff +- se | segment leave-one-out m/s |");
+    println!("|---|---|---|---|---|---|---:|");
+    for (z, c) in ZOO.iter().zip(&zoo) {
+        for (sc, (ts, tf)) in &c.selfcal {
+            let sc = match sc {
+                Ok((_, sc)) => sc,
+                Err(why) => {
+                    println!(
+                        "| {} | {ts:.2} m/s from {tf:.0} | refused: {why} | - | - | - | - |",
+                        z.name
+                    );
+                    continue;
+                }
+            };
+            println!(
+                "| {} | {ts:.2} m/s from {tf:.0} | {:.2} m/s from {:.0} | {} | {:.4} +- {:.4} | {:.3} +- {:.3} | {:.3} |",
+                z.name,
+                sc.wind_speed_mps,
+                sc.wind_from_deg,
+                sc.heading_bias_deg.map_or("-".into(), |b| format!("{:+.1} +- {:.1} deg", b.value, b.se)),
+                sc.cd_area.value,
+                sc.cd_area.se,
+                sc.linear.value,
+                sc.linear.se,
+                windhover::selfcal::rms(&sc.leave_one_out),
+            );
+        }
+    }
+    println!();
+    println!("## Self-calibrated against anemometer-calibrated, on the same points: drag + tilt, 2 to 12 m/s, light turbulence");
+    println!("Targets (16 steps): speed RMSE <= 0.25 m/s and <= 1.3 x the anemometer-calibrated airframe's; direction RMSE <= 3 deg.");
+    println!("{}", header("airframe, steps, airframe"));
+    for (zi, z) in ZOO.iter().enumerate() {
+        for &steps in &STEP_COUNTS {
+            let anemometer = stats(cell(zi, steps, 1), OWN);
+            let mut rows: Vec<(String, usize)> = vec![("uncalibrated guess".into(), UNCAL + OWN)];
+            let c = &zoo[zi];
+            for (k, (speed, _, _)) in SELF_CAL.iter().enumerate() {
+                if let Err(why) = &c.selfcal[k].0 {
+                    println!("| {}, {steps}, self-calibrated in {speed:.0} m/s: refused ({why}) | - | - | - | - | - | - | - | - | - |", z.name);
+                    continue;
+                }
+                rows.push((
+                    format!("self-calibrated in {speed:.0} m/s"),
+                    SELF + k * COMBOS.len() + OWN,
+                ));
+            }
+            if c.ekf.is_some() {
+                rows.push((
+                    "EKF form (BCOEF_X/_Y, MCOEF) of the 6 m/s self-calibration".into(),
+                    EKF + OWN,
+                ));
+            }
+            rows.push(("anemometer-calibrated".into(), OWN));
+            for (label, k) in rows {
+                let st = stats(cell(zi, steps, 1), k);
+                let mark = if steps == 16 && label.starts_with("self") {
+                    let ok = st.speed_rmse() <= 0.25
+                        && st.speed_rmse() <= 1.3 * anemometer.speed_rmse()
+                        && st.dir_rmse().unwrap_or(f64::NAN) <= 3.0;
+                    if ok {
+                        " PASS"
+                    } else {
+                        " FAIL"
+                    }
+                } else {
+                    ""
+                };
+                println!("{}", st.row(&format!("{}, {steps}, {label}{mark}", z.name)));
             }
         }
     }

@@ -34,6 +34,18 @@ fn velocity(vn: f32, ve: f32, yaw_deg: f32) -> MavMessage {
     })
 }
 
+fn heartbeat() -> MavMessage {
+    use mavlink::dialects::ardupilotmega::{MavAutopilot, MavModeFlag, MavState, MavType, HEARTBEAT_DATA};
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: MavType::MAV_TYPE_GCS,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    })
+}
+
 const GCS: MavHeader = MavHeader {
     system_id: 255,
     component_id: 190,
@@ -60,6 +72,24 @@ pub type Leg = (f64, f64, f64, f64);
 /// segment per leg, and the mean true wind over the pattern (north, east:
 /// where the air goes).
 pub fn fly_pattern(sim: &mut Sim, legs: &[Leg]) -> (Vec<StepSample>, (f64, f64)) {
+    if sim.scenario().autopilot.flavour == windhover_sitl::scenario::Flavour::Px4 {
+        // PX4 follows setpoints in OFFBOARD (main mode 6), entered once
+        // they are streaming.
+        sim.handle_message(GCS, heartbeat());
+        sim.handle_message(GCS, velocity(0.0, 0.0, 0.0));
+        sim.step(0.1);
+        sim.handle_message(
+            GCS,
+            MavMessage::COMMAND_LONG(mavlink::dialects::ardupilotmega::COMMAND_LONG_DATA {
+                command: mavlink::dialects::ardupilotmega::MavCmd::MAV_CMD_DO_SET_MODE,
+                param1: 1.0,
+                param2: 6.0,
+                target_system: 1,
+                target_component: 1,
+                ..Default::default()
+            }),
+        );
+    }
     let mut segments = Vec::new();
     let (mut tn, mut te, mut tk) = (0.0, 0.0, 0.0);
     for &(vn, ve, yaw, secs) in legs {
@@ -70,6 +100,9 @@ pub fn fly_pattern(sim: &mut Sim, legs: &[Leg]) -> (Vec<StepSample>, (f64, f64))
         while sim.time_s() < start + secs {
             let t = sim.time_s();
             if t - last_cmd >= 1.0 {
+                // A ground station's heartbeat (PX4 is silent until it hears
+                // one) and the setpoint, refreshed.
+                sim.handle_message(GCS, heartbeat());
                 sim.handle_message(GCS, velocity(vn as f32, ve as f32, yaw as f32));
                 last_cmd = t;
             }
@@ -89,6 +122,10 @@ pub fn fly_pattern(sim: &mut Sim, legs: &[Leg]) -> (Vec<StepSample>, (f64, f64))
                         acc.k += 1.0;
                     }
                     MavMessage::LOCAL_POSITION_NED(p) => v_now = (f64::from(p.vx), f64::from(p.vy)),
+                    // PX4 streams GLOBAL_POSITION_INT by default (cm/s).
+                    MavMessage::GLOBAL_POSITION_INT(p) => {
+                        v_now = (f64::from(p.vx) / 100.0, f64::from(p.vy) / 100.0)
+                    }
                     _ => {}
                 }
             }
@@ -114,16 +151,17 @@ pub fn fly_pattern(sim: &mut Sim, legs: &[Leg]) -> (Vec<StepSample>, (f64, f64))
 }
 
 /// Three axes 120 deg apart, out and back at 2 and 4 m/s, 12 s a leg, the
-/// nose turned 90 deg from leg to leg, and a hover at each end: 168 s.
+/// nose turned 135 deg from leg to leg (eight headings 45 deg apart, so a
+/// quad's 90 deg windage does not alias), and a hover at each end: 168 s.
 pub fn pattern() -> Vec<Leg> {
     let mut legs = vec![(0.0, 0.0, 0.0, 12.0)];
     let mut heading = 0.0;
     for speed in [2.5, 5.0] {
         for axis in [0.0_f64, 120.0, 240.0] {
             let (s, c) = axis.to_radians().sin_cos();
-            heading += 90.0;
+            heading += 135.0;
             legs.push((speed * c, speed * s, heading % 360.0, 12.0));
-            heading += 90.0;
+            heading += 135.0;
             legs.push((-speed * c, -speed * s, heading % 360.0, 12.0));
         }
     }

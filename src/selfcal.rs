@@ -78,7 +78,7 @@ pub struct SelfCalSpec {
 impl Default for SelfCalSpec {
     fn default() -> Self {
         Self {
-            orders: vec![2],
+            orders: vec![2, 4],
             heading_bias: true,
             wind_drift: false,
         }
