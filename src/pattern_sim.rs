@@ -55,6 +55,9 @@ const GCS: MavHeader = MavHeader {
 /// Reported telemetry accumulated over a leg's steady part.
 #[derive(Default)]
 struct Acc {
+    /// (time, velocity) at the first and last steady sample.
+    first: Option<(f64, (f64, f64))>,
+    last: Option<(f64, (f64, f64))>,
     n: f64,
     roll: f64,
     pitch: f64,
@@ -120,6 +123,11 @@ pub fn fly_pattern(sim: &mut Sim, legs: &[Leg]) -> (Vec<StepSample>, (f64, f64))
                         acc.vn += v_now.0;
                         acc.ve += v_now.1;
                         acc.k += 1.0;
+                        let t = sim.time_s();
+                        if acc.first.is_none() {
+                            acc.first = Some((t, v_now));
+                        }
+                        acc.last = Some((t, v_now));
                     }
                     MavMessage::LOCAL_POSITION_NED(p) => v_now = (f64::from(p.vx), f64::from(p.vy)),
                     // PX4 streams GLOBAL_POSITION_INT by default (cm/s).
@@ -134,11 +142,32 @@ pub fn fly_pattern(sim: &mut Sim, legs: &[Leg]) -> (Vec<StepSample>, (f64, f64))
             te += tr.wind_e_mps;
             tk += 1.0;
         }
+        // A leg still gaining speed: its tilt is the drag's plus m a. The
+        // thrust leans by a/g more than the drag needs (m a = T_h + F), so
+        // take the mean acceleration over the averaging window out of the
+        // tilt and back to roll and pitch (exactly: body forward = -tan
+        // pitch, right = tan roll / cos pitch).
+        let heading = acc.hs.atan2(acc.hc).to_degrees().rem_euclid(360.0);
+        let (mut roll, mut pitch) = (acc.roll / acc.n, acc.pitch / acc.n);
+        if let (Some((t0, v0)), Some((t1, v1))) = (acc.first, acc.last) {
+            if t1 - t0 > 1.0 {
+                let g = 9.806_65;
+                let a = ((v1.0 - v0.0) / (t1 - t0), (v1.1 - v0.1) / (t1 - t0));
+                let [n, e] = crate::estimator::direction::tilt_vector_ne(roll, pitch, heading);
+                let (n, e) = (n - a.0 / g, e - a.1 / g);
+                let (sh, ch) = heading.to_radians().sin_cos();
+                let fwd = n * ch + e * sh;
+                let right = -n * sh + e * ch;
+                let p = (-fwd).atan();
+                pitch = p.to_degrees();
+                roll = (right * p.cos()).atan().to_degrees();
+            }
+        }
         segments.push(StepSample {
             t_s: sim.time_s(),
-            heading_deg: acc.hs.atan2(acc.hc).to_degrees().rem_euclid(360.0),
-            roll_deg: acc.roll / acc.n,
-            pitch_deg: acc.pitch / acc.n,
+            heading_deg: heading,
+            roll_deg: roll,
+            pitch_deg: pitch,
             power: vec![f64::NAN; 4],
             pressure_pa: None,
             temperature_c: None,

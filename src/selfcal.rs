@@ -212,14 +212,27 @@ fn predict(l: &Layout, p: &DVector<f64>, s: &Seg, t0: f64, weight_n: f64) -> [f6
     let from = (-u[1]).atan2(-u[0]);
     let psi = from - (s.heading_rad + bias);
     let mut rel = 1.0;
+    let mut d_rel = 0.0;
     for (j, &n) in l.orders.iter().enumerate() {
         let n = f64::from(n);
-        rel += p[c + 2 + 2 * j] * (n * psi).cos() + p[c + 3 + 2 * j] * (n * psi).sin();
+        let (a, b) = (p[c + 2 + 2 * j], p[c + 3 + 2 * j]);
+        rel += a * (n * psi).cos() + b * (n * psi).sin();
+        d_rel += n * (-a * (n * psi).sin() + b * (n * psi).cos());
     }
-    let d = 0.5 * s.rho * cda * rel * v * v + k * v;
+    let q = 0.5 * s.rho * v * v;
+    let d = q * cda * rel + k * v;
+    // A drag area that changes with the flow angle goes with a side force,
+    // -1/2 dCdA/dpsi q, towards decreasing psi (for the 2nd harmonic
+    // exactly a body with different drag areas along x and y): the force
+    // leans off the flow, which a 16-step turn averages out but a pattern
+    // at a few headings does not. Along the air's motion u / v and across
+    // it, (u_e, -u_n) / v being the direction of increasing psi's opposite.
+    let side = -0.5 * q * cda * d_rel;
+    let fn_ = d * u[0] / v + side * (-u[1] / v);
+    let fe = d * u[1] / v + side * (u[0] / v);
     // True-frame tilt, then into the autopilot's frame (rotated by -bias).
-    let tn = -d * u[0] / v / weight_n;
-    let te = -d * u[1] / v / weight_n;
+    let tn = -fn_ / weight_n;
+    let te = -fe / weight_n;
     let (sb, cb) = bias.sin_cos();
     let (ox, oy) = (p[l.offset()], p[l.offset() + 1]);
     // The body-frame offset rotated by the reported heading (x forward,
