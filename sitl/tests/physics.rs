@@ -238,20 +238,29 @@ fn wake_interference_loads_the_downwind_rotors() {
 /// The body's drag follows its attitude: as the tilt grows with the wind
 /// the top area turns into the flow, so the effective C_D A is not a
 /// constant; taken level, it is.
+/// Effective C_D A at `fast` over that at `slow` for a body of one part
+/// (every effect off but those `setup` turns on).
+fn part_cda_ratio(fast: f64, slow: f64, setup: impl Fn(&mut windhover_sitl::scenario::VehicleConfig)) -> f64 {
+    let cda = |wind: f64| {
+        let mut s = quiet(wind, 0.0);
+        let v = &mut s.vehicle;
+        v.effects = EffectsConfig::none();
+        v.body_area_m2 = [0.0; 3];
+        v.leg_cd_area_m2 = 0.0;
+        v.arm_cd_area_m2 = 0.0;
+        setup(v);
+        effective(s, 20.0).0
+    };
+    cda(fast) / cda(slow)
+}
+
 #[test]
 fn tilting_turns_the_top_area_into_the_flow() {
     let ratio = |tilt_area: bool| {
-        let cda = |wind: f64| {
-            let mut s = quiet(wind, 0.0);
-            let v = &mut s.vehicle;
-            v.effects = EffectsConfig::none();
+        part_cda_ratio(12.0, 4.0, |v| {
             v.effects.tilt_area = tilt_area;
             v.body_area_m2 = [0.03, 0.03, 0.08];
-            v.leg_cd_area_m2 = 0.0;
-            v.arm_cd_area_m2 = 0.0;
-            effective(s, 20.0).0
-        };
-        cda(12.0) / cda(4.0)
+        })
     };
     let on = ratio(true);
     let off = ratio(false);
@@ -267,17 +276,10 @@ fn tilting_turns_the_top_area_into_the_flow() {
 #[test]
 fn reynolds_number_changes_the_arms_drag_coefficient() {
     let ratio = |reynolds: bool| {
-        let cda = |wind: f64| {
-            let mut s = quiet(wind, 0.0);
-            let v = &mut s.vehicle;
-            v.effects = EffectsConfig::none();
+        part_cda_ratio(3.0, 10.0, |v| {
             v.effects.reynolds = reynolds;
-            v.body_area_m2 = [0.0; 3];
-            v.leg_cd_area_m2 = 0.0;
             v.arm_cd_area_m2 = 0.02;
-            effective(s, 20.0).0
-        };
-        cda(3.0) / cda(10.0)
+        })
     };
     let on = ratio(true);
     let off = ratio(false);
