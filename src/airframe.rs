@@ -175,6 +175,7 @@ struct SpeedRaw {
 struct DirectionRaw {
     method: Option<DirectionMethod>,
     tie_tolerance: Option<f64>,
+    heading_correction_deg: Option<f64>,
 }
 
 /// The airframe table as written in TOML (also embedded in the daemon config).
@@ -312,6 +313,9 @@ pub struct Airframe {
     /// Table method: two motors count as equal when their powers differ by
     /// less than this fraction of the spread between the strongest and the weakest.
     pub tie_tolerance: f64,
+    /// Added to every reported heading (true minus reported, deg): a compass
+    /// bias found by `calibrate --self`, or measured otherwise. 0 = none.
+    pub heading_correction_deg: f64,
 }
 
 impl Airframe {
@@ -385,6 +389,13 @@ impl Airframe {
                 "the drag speed model needs [speed.drag] with cd_area_m2 or bcoef_kg_m2 (or set speed.model = \"paper\")".into(),
             ));
         }
+        let heading_correction_deg = raw.direction.heading_correction_deg.unwrap_or(0.0);
+        if !(heading_correction_deg.is_finite() && heading_correction_deg.abs() <= 45.0) {
+            return Err(err(
+                "heading_correction_deg",
+                format!("heading_correction_deg {heading_correction_deg} must be within +-45 deg"),
+            ));
+        }
         let tie_tolerance = raw.direction.tie_tolerance.unwrap_or(0.15);
         if !(0.0..0.5).contains(&tie_tolerance) {
             return Err(err(
@@ -403,6 +414,7 @@ impl Airframe {
             drag,
             direction_method: raw.direction.method.unwrap_or_default(),
             tie_tolerance,
+            heading_correction_deg,
         })
     }
 }

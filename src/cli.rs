@@ -361,7 +361,6 @@ fn self_calibrate(
     params: Option<&std::path::Path>,
     files: &[PathBuf],
 ) -> anyhow::Result<ExitCode> {
-    use windhover::calibrate::airframe_toml_with;
     use windhover::selfcal::{autopilot_params, rms, self_calibrate, SelfCalSpec};
     let af_text =
         std::fs::read_to_string(airframe).with_context(|| format!("reading {}", airframe.display()))?;
@@ -413,7 +412,7 @@ fn self_calibrate(
             .with_context(|| format!("writing {}", p.display()))?;
         eprintln!("autopilot parameters: {}", p.display());
     }
-    let out = airframe_toml_with(&af_text, &cal.drag).map_err(|e| anyhow::anyhow!(e))?;
+    let out = windhover::selfcal::airframe_toml(&af_text, &cal).map_err(|e| anyhow::anyhow!(e))?;
     println!(
         "# self-calibrated by `windhover calibrate --self` from {} segments",
         cal.segments

@@ -547,3 +547,27 @@ pub fn autopilot_params(mass_kg: f64, drag: &DragParams) -> String {
          # PX4 (EKF2)\nEKF2_BCOEF_X {bx:.2}\nEKF2_BCOEF_Y {by:.2}\nEKF2_MCOEF {mu:.3}\n"
     )
 }
+
+/// The airframe file with the self-calibration in it: `[speed.drag]` as
+/// `calibrate` writes it, and the compass bias as
+/// `[direction] heading_correction_deg` when it was fitted.
+pub fn airframe_toml(original: &str, cal: &SelfCalibration) -> Result<String, String> {
+    let text = crate::calibrate::airframe_toml_with(original, &cal.drag)?;
+    let Some(b) = cal.heading_bias_deg else {
+        return Ok(text);
+    };
+    let mut doc: toml::Table = toml::from_str(&text).map_err(|e| e.to_string())?;
+    let dir = doc
+        .entry("direction")
+        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+    match dir {
+        toml::Value::Table(t) => {
+            t.insert(
+                "heading_correction_deg".into(),
+                toml::Value::Float((b.value * 100.0).round() / 100.0),
+            );
+        }
+        _ => return Err("`direction` in the airframe is not a table".into()),
+    }
+    toml::to_string(&doc).map_err(|e| e.to_string())
+}

@@ -110,6 +110,30 @@ fn a_compass_bias_is_found_by_the_pattern() {
     // fit reports, and those small enough to correct a compass with.
     assert!((b.value + 5.0).abs() <= 2.0 * b.se, "{b:?}");
     assert!(b.se < 2.5, "{b:?}");
+
+    // Later points, with the same compass: the airframe carries the
+    // correction, and the direction error falls.
+    let with = windhover::selfcal::airframe_toml(GUESS, &cal).unwrap();
+    assert!(with.contains("heading_correction_deg"), "{with}");
+    let without = windhover::calibrate::airframe_toml_with(GUESS, &cal.drag).unwrap();
+    let error = |airframe: &str| {
+        let mut s = zoo(7.0, 150.0, 16);
+        s.sensors.heading_error_deg = 5.0;
+        let cfg = daemon_config(&base_config(16), airframe);
+        let mut pair = Pair::new(&cfg, RunMode::MeasureOnce, s);
+        assert!(pair.run_until(300.0, |p| !p.records.is_empty()));
+        let r = &pair.records[0].0;
+        let t = r.vehicle_time_s;
+        let (n, e) = pair.mean_true_wind(t - r.duration_s, t);
+        angle_diff(r.from_deg.unwrap(), speed_from(n, e).1)
+    };
+    let (corrected, raw) = (error(&with), error(&without));
+    eprintln!("direction error with the correction {corrected:+.1} deg, without {raw:+.1} deg");
+    assert!(
+        raw.abs() > 3.0,
+        "the compass error shows without the correction: {raw}"
+    );
+    assert!(corrected.abs() < raw.abs() - 1.5, "{corrected} vs {raw}");
 }
 
 #[test]

@@ -184,6 +184,21 @@ pub fn estimate(
     samples: &[StepSample],
     opts: Options,
 ) -> Result<Estimate, EstimateError> {
+    // A known compass bias (true minus reported) corrects every heading
+    // before anything is derived from it.
+    let corrected: Vec<StepSample>;
+    let samples = if airframe.heading_correction_deg != 0.0 {
+        corrected = samples
+            .iter()
+            .map(|s| StepSample {
+                heading_deg: wrap_360(s.heading_deg + airframe.heading_correction_deg),
+                ..s.clone()
+            })
+            .collect();
+        &corrected[..]
+    } else {
+        samples
+    };
     let steps: Vec<&StepSample> = samples.iter().filter(|s| usable(s)).collect();
     if steps.len() < 2 {
         return Err(EstimateError::TooFewSteps {
