@@ -123,8 +123,9 @@ enum Command {
         #[arg(long, required_unless_present = "self_cal")]
         reference: Option<PathBuf>,
         /// Self-calibration: the files are pattern segments (one row per
-        /// steady leg, the `estimate` format); fits the wind, the drag model
-        /// and the compass bias together, no reference needed.
+        /// steady leg, the `estimate` format) or .tlog flight logs whose
+        /// steady legs are found; fits the wind, the drag model and the
+        /// compass bias together, no reference needed.
         #[arg(long = "self")]
         self_cal: bool,
         /// With --self: write the autopilots' drag parameters (EK3_DRAG_*,
@@ -367,6 +368,15 @@ fn self_calibrate(
     let af = windhover::airframe::Airframe::from_str_uncalibrated(airframe, &af_text)?;
     let mut segments = Vec::new();
     for f in files {
+        if f.extension().is_some_and(|e| e.eq_ignore_ascii_case("tlog")) {
+            // A flight log: its steady legs are the segments.
+            let bytes = std::fs::read(f).with_context(|| format!("reading {}", f.display()))?;
+            let legs =
+                windhover::replay::pattern_segments(&bytes).with_context(|| f.display().to_string())?;
+            eprintln!("{}: {} steady legs", f.display(), legs.len());
+            segments.extend(legs);
+            continue;
+        }
         let text = std::fs::read_to_string(f).with_context(|| format!("reading {}", f.display()))?;
         segments.extend(samples::parse_csv(&text, af.motors.len()).with_context(|| f.display().to_string())?);
     }

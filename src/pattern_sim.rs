@@ -46,6 +46,9 @@ fn heartbeat() -> MavMessage {
     })
 }
 
+/// Wall-clock origin of the tlog's timestamps (2026-06-01).
+const EPOCH_US: u64 = 1_780_315_200_000_000;
+
 const GCS: MavHeader = MavHeader {
     system_id: 255,
     component_id: 190,
@@ -75,6 +78,23 @@ pub type Leg = (f64, f64, f64, f64);
 /// segment per leg, and the mean true wind over the pattern (north, east:
 /// where the air goes).
 pub fn fly_pattern(sim: &mut Sim, legs: &[Leg]) -> (Vec<StepSample>, (f64, f64)) {
+    fly_pattern_logged(sim, legs, None)
+}
+
+/// [`fly_pattern`], also writing every frame both ways to `tlog` (the
+/// .tlog format: 8-byte big-endian microseconds, then the MAVLink frame).
+pub fn fly_pattern_logged(
+    sim: &mut Sim,
+    legs: &[Leg],
+    mut tlog: Option<&mut Vec<u8>>,
+) -> (Vec<StepSample>, (f64, f64)) {
+    let mut log = |sim: &Sim, header: MavHeader, msg: &MavMessage| {
+        if let Some(out) = tlog.as_deref_mut() {
+            let us = EPOCH_US + (sim.time_s() * 1e6).round() as u64;
+            out.extend_from_slice(&us.to_be_bytes());
+            let _ = mavlink::write_v2_msg(out, header, msg);
+        }
+    };
     if sim.scenario().autopilot.flavour == windhover_sitl::scenario::Flavour::Px4 {
         // PX4 follows setpoints in OFFBOARD (main mode 6), entered once
         // they are streaming.
@@ -105,13 +125,16 @@ pub fn fly_pattern(sim: &mut Sim, legs: &[Leg]) -> (Vec<StepSample>, (f64, f64))
             if t - last_cmd >= 1.0 {
                 // A ground station's heartbeat (PX4 is silent until it hears
                 // one) and the setpoint, refreshed.
-                sim.handle_message(GCS, heartbeat());
-                sim.handle_message(GCS, velocity(vn as f32, ve as f32, yaw as f32));
+                for m in [heartbeat(), velocity(vn as f32, ve as f32, yaw as f32)] {
+                    log(sim, GCS, &m);
+                    sim.handle_message(GCS, m);
+                }
                 last_cmd = t;
             }
             sim.step(0.02);
             let steady = sim.time_s() > start + 5.0;
-            while let Some((_, m)) = sim.poll_outgoing() {
+            while let Some((h, m)) = sim.poll_outgoing() {
+                log(sim, h, &m);
                 match m {
                     MavMessage::ATTITUDE(a) if steady => {
                         acc.roll += f64::from(a.roll).to_degrees();
@@ -142,25 +165,12 @@ pub fn fly_pattern(sim: &mut Sim, legs: &[Leg]) -> (Vec<StepSample>, (f64, f64))
             te += tr.wind_e_mps;
             tk += 1.0;
         }
-        // A leg still gaining speed: its tilt is the drag's plus m a. The
-        // thrust leans by a/g more than the drag needs (m a = T_h + F), so
-        // take the mean acceleration over the averaging window out of the
-        // tilt and back to roll and pitch (exactly: body forward = -tan
-        // pitch, right = tan roll / cos pitch).
         let heading = acc.hs.atan2(acc.hc).to_degrees().rem_euclid(360.0);
         let (mut roll, mut pitch) = (acc.roll / acc.n, acc.pitch / acc.n);
         if let (Some((t0, v0)), Some((t1, v1))) = (acc.first, acc.last) {
             if t1 - t0 > 1.0 {
-                let g = 9.806_65;
                 let a = ((v1.0 - v0.0) / (t1 - t0), (v1.1 - v0.1) / (t1 - t0));
-                let [n, e] = crate::estimator::direction::tilt_vector_ne(roll, pitch, heading);
-                let (n, e) = (n - a.0 / g, e - a.1 / g);
-                let (sh, ch) = heading.to_radians().sin_cos();
-                let fwd = n * ch + e * sh;
-                let right = -n * sh + e * ch;
-                let p = (-fwd).atan();
-                pitch = p.to_degrees();
-                roll = (right * p.cos()).atan().to_degrees();
+                (roll, pitch) = crate::selfcal::without_acceleration(roll, pitch, heading, a);
             }
         }
         segments.push(StepSample {

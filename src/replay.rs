@@ -1156,6 +1156,120 @@ pub fn replay(bytes: &[u8], airframe: &Airframe, opts: Options) -> Result<Replay
     })
 }
 
+/// Steady legs for self-calibration: a ground velocity that stays within
+/// this of its mean, m/s...
+const LEG_VELOCITY_TOL_MPS: f64 = 0.4;
+/// ...and a heading within this, deg, for at least...
+const LEG_HEADING_TOL_DEG: f64 = 5.0;
+/// ...this long, s, of which the first [`LEG_SETTLE_S`] are dropped.
+const LEG_MIN_S: f64 = 6.0;
+/// Dropped from the start of each steady leg, s.
+const LEG_SETTLE_S: f64 = 2.0;
+
+/// The steady legs in a log, one [`StepSample`] each (mean attitude,
+/// heading, ground velocity and air data, its acceleration taken out of
+/// the tilt): the input of `windhover calibrate --self`, from a pattern
+/// flown by hand (legs at steady speeds in several directions, in Position
+/// mode or Loiter) or by a ground station.
+pub fn pattern_segments(bytes: &[u8]) -> Result<Vec<StepSample>, ReplayError> {
+    let log = collect(bytes);
+    if log.frames == 0 {
+        return Err(ReplayError::NoFrames {
+            bytes: bytes.len(),
+            bad_frames: log.bad_frames,
+        });
+    }
+    if log.att.is_empty() {
+        return Err(ReplayError::NoAttitude { frames: log.frames });
+    }
+    let pos = &log.pos;
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < pos.len() {
+        // Grow [i, j] while the velocity stays near the window's mean.
+        let (mut sn, mut se) = (0.0, 0.0);
+        let mut j = i;
+        while j < pos.len() {
+            let k = (j - i + 1) as f64;
+            let (mn, me) = ((sn + pos[j].vn) / k, (se + pos[j].ve) / k);
+            let ok = pos[i..=j].iter().all(|p| {
+                (p.vn - mn).abs() <= LEG_VELOCITY_TOL_MPS && (p.ve - me).abs() <= LEG_VELOCITY_TOL_MPS
+            });
+            if !ok || (j > i && pos[j].t - pos[j - 1].t > 2000.0) {
+                break;
+            }
+            sn += pos[j].vn;
+            se += pos[j].ve;
+            j += 1;
+        }
+        let last = j.saturating_sub(1).max(i);
+        let (t0, t1) = (pos[i].t + LEG_SETTLE_S * 1000.0, pos[last].t);
+        // A steady velocity whose heading still moves (the nose turning at
+        // the start of a leg) is no leg yet: look again from the next sample.
+        match (t1 - pos[i].t >= LEG_MIN_S * 1000.0)
+            .then(|| leg_sample(&log, t0, t1))
+            .flatten()
+        {
+            Some(s) => {
+                out.push(s);
+                i = last + 1;
+            }
+            None => i += 1,
+        }
+    }
+    Ok(out)
+}
+
+/// One steady leg's means over [t0, t1] (ms), or None if the heading moved.
+fn leg_sample(log: &Log, t0: f64, t1: f64) -> Option<StepSample> {
+    let att: Vec<&Att> = log.att.iter().filter(|a| a.t >= t0 && a.t <= t1).collect();
+    let pos: Vec<&Pos> = log.pos.iter().filter(|p| p.t >= t0 && p.t <= t1).collect();
+    if att.len() < 5 || pos.len() < 2 {
+        return None;
+    }
+    let (s, c) = att.iter().fold((0.0, 0.0), |(s, c), a| {
+        (s + a.yaw.to_radians().sin(), c + a.yaw.to_radians().cos())
+    });
+    let heading = circular_mean_deg(s, c);
+    if att
+        .iter()
+        .any(|a| wrap_180(a.yaw - heading).abs() > LEG_HEADING_TOL_DEG)
+    {
+        return None;
+    }
+    let n = att.len() as f64;
+    let roll = att.iter().map(|a| a.roll).sum::<f64>() / n;
+    let pitch = att.iter().map(|a| a.pitch).sum::<f64>() / n;
+    let k = pos.len() as f64;
+    let vn = pos.iter().map(|p| p.vn).sum::<f64>() / k;
+    let ve = pos.iter().map(|p| p.ve).sum::<f64>() / k;
+    let alt = pos.iter().map(|p| p.alt_msl).sum::<f64>() / k;
+    let (first, last) = (pos[0], pos[pos.len() - 1]);
+    let dt = (last.t - first.t) / 1000.0;
+    let (roll, pitch) = if dt > 1.0 {
+        let a = ((last.vn - first.vn) / dt, (last.ve - first.ve) / dt);
+        crate::selfcal::without_acceleration(roll, pitch, heading, a)
+    } else {
+        (roll, pitch)
+    };
+    let press: Vec<&Press> = log.press.iter().filter(|p| p.t >= t0 && p.t <= t1).collect();
+    let mean = |f: fn(&Press) -> f64| {
+        (!press.is_empty()).then(|| press.iter().map(|p| f(p)).sum::<f64>() / press.len() as f64)
+    };
+    Some(StepSample {
+        t_s: t1 / 1000.0,
+        heading_deg: heading,
+        roll_deg: roll,
+        pitch_deg: pitch,
+        power: Vec::new(),
+        pressure_pa: mean(|p| p.p),
+        temperature_c: mean(|p| p.temp),
+        vn_mps: Some(vn),
+        ve_mps: Some(ve),
+        alt_m_msl: alt.is_finite().then_some(alt),
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -571,3 +571,23 @@ pub fn airframe_toml(original: &str, cal: &SelfCalibration) -> Result<String, St
     }
     toml::to_string(&doc).map_err(|e| e.to_string())
 }
+
+/// A leg still gaining speed: its tilt is the drag's plus m a (the thrust
+/// leans by a/g more than the drag needs: m a = T_h + F). Takes the mean
+/// acceleration (north, east, m/s^2) out of a mean attitude and returns
+/// the roll and pitch (deg) of the drag's share, exactly: in the body
+/// frame forward = -tan(pitch), right = tan(roll) / cos(pitch).
+pub fn without_acceleration(
+    roll_deg: f64,
+    pitch_deg: f64,
+    heading_deg: f64,
+    accel_ne: (f64, f64),
+) -> (f64, f64) {
+    let [n, e] = tilt_vector_ne(roll_deg, pitch_deg, heading_deg);
+    let (n, e) = (n - accel_ne.0 / G, e - accel_ne.1 / G);
+    let (sh, ch) = heading_deg.to_radians().sin_cos();
+    let fwd = n * ch + e * sh;
+    let right = -n * sh + e * ch;
+    let pitch = (-fwd).atan();
+    ((right * pitch.cos()).atan().to_degrees(), pitch.to_degrees())
+}

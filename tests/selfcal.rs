@@ -214,3 +214,53 @@ fn calibrate_self_on_the_command_line_writes_the_airframe_and_the_autopilot_para
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("usable segments"));
 }
+
+#[test]
+fn the_legs_of_a_logged_pattern_are_found_again_in_its_tlog() {
+    let mut sim = Sim::new(zoo(6.0, 240.0, 9)).unwrap();
+    let mut tlog = Vec::new();
+    let (flown, _) = windhover::pattern_sim::fly_pattern_logged(&mut sim, &pattern(), Some(&mut tlog));
+    let found = windhover::replay::pattern_segments(&tlog).unwrap();
+    eprintln!("{} legs flown, {} found in the tlog", flown.len(), found.len());
+    // Every leg flown is found (legs of the same velocity back to back,
+    // the two hovers, may merge), at the same ground velocity.
+    assert!(
+        found.len() >= flown.len() - 1 && found.len() <= flown.len(),
+        "{}",
+        found.len()
+    );
+    for f in &flown {
+        let (vn, ve) = (f.vn_mps.unwrap(), f.ve_mps.unwrap());
+        assert!(
+            found
+                .iter()
+                .any(|g| (g.vn_mps.unwrap() - vn).abs() < 0.3 && (g.ve_mps.unwrap() - ve).abs() < 0.3),
+            "leg at {vn:.2}, {ve:.2} not found"
+        );
+    }
+    // And the self-calibration from the log agrees with the one from the legs.
+    let a = self_calibrate(&guess(), &flown, &SelfCalSpec::default()).unwrap();
+    let b = self_calibrate(&guess(), &found, &SelfCalSpec::default()).unwrap();
+    eprintln!(
+        "wind from the legs {:.2} from {:.1}, from the tlog {:.2} from {:.1}",
+        a.wind_speed_mps, a.wind_from_deg, b.wind_speed_mps, b.wind_from_deg
+    );
+    assert!((a.wind_speed_mps - b.wind_speed_mps).abs() < 0.3);
+    assert!(angle_diff(a.wind_from_deg, b.wind_from_deg).abs() < 3.0);
+
+    // The same from the command line, given the tlog itself.
+    let dir = temp_dir("selfcal-tlog");
+    let path = dir.join("pattern.tlog");
+    std::fs::write(&path, &tlog).unwrap();
+    let guess_path = dir.join("guess.toml");
+    std::fs::write(&guess_path, GUESS).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_windhover"))
+        .args(["calibrate", "--self", "--airframe"])
+        .arg(&guess_path)
+        .arg(&path)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("14 steady legs"), "{stderr}");
+}
