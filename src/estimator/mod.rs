@@ -415,7 +415,27 @@ pub fn estimate(
             };
             ((t68 * speed_sd / root_m).powi(2) + model * model).sqrt()
         },
-        from_se_deg: t68 * from_sd / root_m,
+        from_se_deg: {
+            // Harmonics of the windage whose order the step count divides
+            // land at one phase on every step (4 steps on a quad's 90 deg
+            // windage): the lean they give the force off the flow, about
+            // 1/2 n a_n rad for a drag-area harmonic of relative amplitude
+            // a_n, is the same at every step, so no scatter shows it; add
+            // its RMS over the unknown phase.
+            let aliased = match (opts.speed_model, &airframe.drag) {
+                (SpeedModel::Drag, Some(d)) if m >= 2 => d
+                    .harmonics
+                    .iter()
+                    .filter(|h| h.order as usize % m == 0)
+                    .map(|h| {
+                        let lean = 0.5 * f64::from(h.order) * h.cos.hypot(h.sin);
+                        (lean / std::f64::consts::SQRT_2).to_degrees()
+                    })
+                    .fold(0.0_f64, |a, x| a.hypot(x)),
+                _ => 0.0,
+            };
+            (t68 * from_sd / root_m).hypot(aliased)
+        },
         wind_n_mps: speed * to.cos(),
         wind_e_mps: speed * to.sin(),
         speed_model: opts.speed_model.as_str(),
