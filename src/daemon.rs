@@ -380,13 +380,34 @@ impl Core {
             self.status(Severity::Warning, "windhover: MAVLink trigger is disabled");
             MavResult::MAV_RESULT_DENIED
         } else {
-            // param1: 0 = one point here, 1 = the configured profile.
-            let trigger = if c.param1 >= 0.5 {
-                Trigger::Profile(self.cfg.trigger.profile_alts_m.clone())
+            // param1: 0 = one point here, 1 = the configured profile,
+            // 2 = the self-calibration pattern (not flown by the daemon
+            // yet); anything else is refused, never guessed at.
+            let p1 = c.param1;
+            let trigger = if p1.is_finite() && (-0.5..0.5).contains(&p1) {
+                Ok(Trigger::Measure)
+            } else if p1.is_finite() && (0.5..1.5).contains(&p1) {
+                Ok(Trigger::Profile(self.cfg.trigger.profile_alts_m.clone()))
+            } else if p1.is_finite() && (1.5..2.5).contains(&p1) {
+                Err(
+                    "self-calibration flight (param1 2) is not built yet: fly legs and run calibrate --self"
+                        .to_owned(),
+                )
             } else {
-                Trigger::Measure
+                Err(format!(
+                    "MAV_CMD_USER_1 param1 {p1} is not 0 (measure), 1 (profile) or 2 (self-calibrate)"
+                ))
             };
             let now = self.clock.now_ms;
+            let trigger = match trigger {
+                Ok(t) => t,
+                Err(why) => {
+                    self.status(Severity::Warning, &format!("windhover: {why}"));
+                    self.outbox
+                        .push_back(outbound::command_ack(c.command, MavResult::MAV_RESULT_DENIED));
+                    return;
+                }
+            };
             match self.manoeuvre.handle_trigger(now, trigger) {
                 Ok(()) => {
                     self.finished = false;

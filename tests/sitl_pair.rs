@@ -88,6 +88,24 @@ fn a_gcs_trigger_is_acknowledged_and_measured() {
 }
 
 #[test]
+fn an_unknown_or_unbuilt_trigger_is_denied_not_guessed() {
+    use mavlink::dialects::ardupilotmega::{MavCmd, MavResult};
+    let cfg = daemon_config(&base_config(4), GUESS_AIRFRAME);
+    let mut pair = Pair::new(&cfg, RunMode::Daemon, Scenario::default());
+    pair.run_for(3.0);
+    for p1 in [2.0, 7.0, -3.0, f32::NAN] {
+        pair.deliver_from_gcs(user_1(p1));
+        pair.run_for(0.5);
+    }
+    pair.run_for(30.0);
+    assert_eq!(
+        pair.acks(MavCmd::MAV_CMD_USER_1),
+        vec![MavResult::MAV_RESULT_DENIED; 4]
+    );
+    assert!(pair.records.is_empty(), "nothing was measured");
+}
+
+#[test]
 fn a_disabled_mavlink_trigger_is_denied() {
     use mavlink::dialects::ardupilotmega::{MavCmd, MavResult};
     let text = base_config(4) + "[trigger]\nmavlink_command = false\n";
