@@ -853,19 +853,21 @@ fn main() {
     println!();
 
     // Uncalibrated guess and calibrated airframe, side by side.
-    println!("## Uncalibrated guess vs calibrated airframe: drag + tilt, 2 to 12 m/s, light turbulence");
-    println!("{}", header("airframe, steps, airframe file"));
+    println!("## Uncalibrated guess vs calibrated airframe: drag + tilt, 2 to 12 m/s, by turbulence");
+    println!("{}", header("airframe, steps, turbulence, airframe file"));
     for (zi, z) in ZOO.iter().enumerate() {
         for &steps in &STEP_COUNTS {
-            for (label, k) in [
-                ("uncalibrated guess", UNCAL + OWN),
-                ("calibrated, quadratic + linear", OWN),
-                ("calibrated, + tilt term", TILT + OWN),
-            ] {
-                println!(
-                    "{}",
-                    stats(cell(zi, steps, 1), k).row(&format!("{}, {steps}, {label}", z.name))
-                );
+            for (ti, (tname, _)) in TURBULENCE.iter().enumerate() {
+                for (label, k) in [
+                    ("uncalibrated guess", UNCAL + OWN),
+                    ("calibrated, quadratic + linear", OWN),
+                    ("calibrated, + tilt term", TILT + OWN),
+                ] {
+                    println!(
+                        "{}",
+                        stats(cell(zi, steps, ti), k).row(&format!("{}, {steps}, {tname}, {label}", z.name))
+                    );
+                }
             }
         }
     }
