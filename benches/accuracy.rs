@@ -564,11 +564,7 @@ fn self_calibrate_zoo(z: &Zoo, base: &Scenario, uncal: &Airframe) -> (SelfCals, 
     let Ok((_, six)) = &out[2].0 else {
         return (out, None);
     };
-    let six = &six.drag;
-    let m = uncal.mass_kg;
-    let bx = m / six.cd_area_at(0.0);
-    let by = m / six.cd_area_at(std::f64::consts::FRAC_PI_2);
-    let mu = six.linear_coeff / m;
+    let (bx, by, mu) = windhover::selfcal::autopilot_coefficients(uncal.mass_kg, &six.drag);
     let head: String = z
         .uncalibrated
         .split("[speed.drag]")

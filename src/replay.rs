@@ -1112,8 +1112,8 @@ fn evaluate_turn(
     point::evaluate(airframe, &point, opts, rfc3339(secs, millis))
 }
 
-/// Find the turns in a tlog and estimate each (see the module docs).
-pub fn replay(bytes: &[u8], airframe: &Airframe, opts: Options) -> Result<Replay, ReplayError> {
+/// The log's telemetry, or why there is none worth reading.
+fn collect_checked(bytes: &[u8]) -> Result<Log, ReplayError> {
     let log = collect(bytes);
     if log.frames == 0 {
         return Err(ReplayError::NoFrames {
@@ -1124,6 +1124,12 @@ pub fn replay(bytes: &[u8], airframe: &Airframe, opts: Options) -> Result<Replay
     if log.att.is_empty() {
         return Err(ReplayError::NoAttitude { frames: log.frames });
     }
+    Ok(log)
+}
+
+/// Find the turns in a tlog and estimate each (see the module docs).
+pub fn replay(bytes: &[u8], airframe: &Airframe, opts: Options) -> Result<Replay, ReplayError> {
+    let log = collect_checked(bytes)?;
     let ps = plateaus(&log.att);
     let marked = log
         .markers
@@ -1172,16 +1178,7 @@ const LEG_SETTLE_S: f64 = 2.0;
 /// flown by hand (legs at steady speeds in several directions, in Position
 /// mode or Loiter) or by a ground station.
 pub fn pattern_segments(bytes: &[u8]) -> Result<Vec<StepSample>, ReplayError> {
-    let log = collect(bytes);
-    if log.frames == 0 {
-        return Err(ReplayError::NoFrames {
-            bytes: bytes.len(),
-            bad_frames: log.bad_frames,
-        });
-    }
-    if log.att.is_empty() {
-        return Err(ReplayError::NoAttitude { frames: log.frames });
-    }
+    let log = collect_checked(bytes)?;
     let pos = &log.pos;
     let mut out = Vec::new();
     let mut i = 0;

@@ -538,14 +538,20 @@ pub fn rms(pairs: &[(f64, f64)]) -> f64 {
 /// lines a ground station loads: ballistic coefficients B = m / C_D A along
 /// the body's x and y axes, and the momentum-drag coefficient mu = k / m.
 pub fn autopilot_params(mass_kg: f64, drag: &DragParams) -> String {
-    let cda_at = |psi: f64| drag.cd_area_at(psi);
-    let bx = mass_kg / cda_at(0.0).max(1e-6);
-    let by = mass_kg / cda_at(std::f64::consts::FRAC_PI_2).max(1e-6);
-    let mu = drag.linear_coeff / mass_kg;
+    let (bx, by, mu) = autopilot_coefficients(mass_kg, drag);
     format!(
         "# ArduPilot (EKF3)\nEK3_DRAG_BCOEF_X {bx:.2}\nEK3_DRAG_BCOEF_Y {by:.2}\nEK3_DRAG_MCOEF {mu:.3}\n\
          # PX4 (EKF2)\nEKF2_BCOEF_X {bx:.2}\nEKF2_BCOEF_Y {by:.2}\nEKF2_MCOEF {mu:.3}\n"
     )
+}
+
+/// The autopilots' coefficients of this drag model: (B_x, B_y, mu), with
+/// B = m / C_D A for flow along the body's x and y axes (kg/m^2) and
+/// mu = k / m (1/s).
+pub fn autopilot_coefficients(mass_kg: f64, drag: &DragParams) -> (f64, f64, f64) {
+    let bx = mass_kg / drag.cd_area_at(0.0).max(1e-6);
+    let by = mass_kg / drag.cd_area_at(std::f64::consts::FRAC_PI_2).max(1e-6);
+    (bx, by, drag.linear_coeff / mass_kg)
 }
 
 /// The airframe file with the self-calibration in it: `[speed.drag]` as

@@ -173,22 +173,12 @@ fn calibrate_self_on_the_command_line_writes_the_airframe_and_the_autopilot_para
     let dir = temp_dir("selfcal-cli");
     let csv = dir.join("pattern.csv");
     std::fs::write(&csv, windhover::samples::to_csv(&segs)).unwrap();
-    let guess = dir.join("guess.toml");
-    std::fs::write(&guess, GUESS).unwrap();
     let params = dir.join("drag.param");
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_windhover"))
-        .args(["calibrate", "--self", "--airframe"])
-        .arg(&guess)
-        .arg("--params")
-        .arg(&params)
-        .arg(&csv)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{stderr}");
+    let (ok, toml, stderr) =
+        calibrate_self(&dir, &["--params".as_ref(), params.as_os_str(), csv.as_os_str()]);
+    assert!(ok, "{stderr}");
     assert!(stderr.contains("wind during the pattern"), "{stderr}");
     assert!(stderr.contains("leave-one-out"), "{stderr}");
-    let toml = String::from_utf8(out.stdout).unwrap();
     let af =
         Airframe::from_str(std::path::Path::new("out.toml"), &toml).unwrap_or_else(|e| panic!("{e}\n{toml}"));
     assert!(af.drag.unwrap().model_sd_mps > 0.0);
@@ -205,14 +195,9 @@ fn calibrate_self_on_the_command_line_writes_the_airframe_and_the_autopilot_para
     }
     // A hover alone is refused with the reason, not a number.
     std::fs::write(&csv, windhover::samples::to_csv(&segs[..1])).unwrap();
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_windhover"))
-        .args(["calibrate", "--self", "--airframe"])
-        .arg(&guess)
-        .arg(&csv)
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("usable segments"));
+    let (ok, _, stderr) = calibrate_self(&dir, &[csv.as_os_str()]);
+    assert!(!ok);
+    assert!(stderr.contains("usable segments"), "{stderr}");
 }
 
 #[test]
@@ -252,15 +237,25 @@ fn the_legs_of_a_logged_pattern_are_found_again_in_its_tlog() {
     let dir = temp_dir("selfcal-tlog");
     let path = dir.join("pattern.tlog");
     std::fs::write(&path, &tlog).unwrap();
-    let guess_path = dir.join("guess.toml");
-    std::fs::write(&guess_path, GUESS).unwrap();
+    let (ok, _, stderr) = calibrate_self(&dir, &[path.as_os_str()]);
+    assert!(ok, "{stderr}");
+    assert!(stderr.contains("14 steady legs"), "{stderr}");
+}
+
+/// `windhover calibrate --self --airframe <the guess, written to dir> ARGS`:
+/// (success, stdout, stderr).
+fn calibrate_self(dir: &std::path::Path, args: &[&std::ffi::OsStr]) -> (bool, String, String) {
+    let guess = dir.join("guess.toml");
+    std::fs::write(&guess, GUESS).unwrap();
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_windhover"))
         .args(["calibrate", "--self", "--airframe"])
-        .arg(&guess_path)
-        .arg(&path)
+        .arg(&guess)
+        .args(args)
         .output()
         .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{stderr}");
-    assert!(stderr.contains("14 steady legs"), "{stderr}");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
 }
