@@ -109,6 +109,21 @@ enum Command {
         #[arg(long)]
         link: Option<String>,
     },
+    /// Fly the self-calibration pattern around the current position, fit
+    /// the airframe and the wind together, write the calibrated airframe.
+    SelfCalibrate {
+        /// Daemon config TOML.
+        #[arg(long)]
+        config: PathBuf,
+        /// Override [link] address.
+        #[arg(long)]
+        link: Option<String>,
+        /// Write the calibrated airframe here (default: [calibration]
+        /// output, else beside the results); the autopilots' parameters go
+        /// beside it as .parm.
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
     /// Fly one measurement against the bundled simulator and print the result.
     #[cfg(feature = "demo")]
     Demo(crate::demo::DemoArgs),
@@ -226,6 +241,49 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                     Ok(ExitCode::from(1))
                 }
                 Err(e) => Err(e.into()),
+            }
+        }
+        Command::SelfCalibrate { config, link, output } => {
+            let mut cfg = load_config(&config, link)?;
+            if output.is_some() {
+                cfg.calibration_output = output;
+            }
+            let rt = runtime()?;
+            let c = rt.block_on(windhover::daemon::self_calibrate(&cfg, shutdown_signal()))?;
+            eprintln!(
+                "pattern: {} of {} legs, {:.0} s, farthest {:.1} m from the start",
+                c.pattern.segments.len(),
+                c.pattern.legs_planned,
+                c.pattern.ended_ms.saturating_sub(c.pattern.started_ms) as f64 / 1000.0,
+                c.pattern.max_radius_m
+            );
+            if let Some(p) = &c.samples_file {
+                eprintln!(
+                    "segments: {} (redo offline: windhover calibrate --self)",
+                    p.display()
+                );
+            }
+            match &c.fit {
+                Ok(cal) => {
+                    print_selfcal(cal);
+                    for (what, p) in [
+                        ("airframe", &c.airframe_file),
+                        ("autopilot parameters", &c.params_file),
+                    ] {
+                        if let Some(p) = p {
+                            eprintln!("{what}: {}", p.display());
+                        }
+                    }
+                    if c.airframe_file.is_none() {
+                        // Not written: the text goes to stdout rather than nowhere.
+                        print!("{}", c.airframe_toml.as_deref().unwrap_or_default());
+                    }
+                    Ok(ExitCode::SUCCESS)
+                }
+                Err(why) => {
+                    eprintln!("windhover: self-calibration failed: {why}");
+                    Ok(ExitCode::from(1))
+                }
             }
         }
         #[cfg(feature = "demo")]
@@ -362,7 +420,7 @@ fn self_calibrate(
     params: Option<&std::path::Path>,
     files: &[PathBuf],
 ) -> anyhow::Result<ExitCode> {
-    use windhover::selfcal::{autopilot_params, rms, self_calibrate, SelfCalSpec};
+    use windhover::selfcal::{autopilot_params, self_calibrate, SelfCalSpec};
     let af_text =
         std::fs::read_to_string(airframe).with_context(|| format!("reading {}", airframe.display()))?;
     let af = windhover::airframe::Airframe::from_str_uncalibrated(airframe, &af_text)?;
@@ -381,6 +439,25 @@ fn self_calibrate(
         segments.extend(samples::parse_csv(&text, af.motors.len()).with_context(|| f.display().to_string())?);
     }
     let cal = self_calibrate(&af, &segments, &SelfCalSpec::default())?;
+    print_selfcal(&cal);
+    if let Some(p) = params {
+        std::fs::write(p, autopilot_params(af.mass_kg, &cal.drag))
+            .with_context(|| format!("writing {}", p.display()))?;
+        eprintln!("autopilot parameters: {}", p.display());
+    }
+    let out = windhover::selfcal::airframe_toml(&af_text, &cal).map_err(|e| anyhow::anyhow!(e))?;
+    println!(
+        "# self-calibrated by `windhover calibrate --self` from {} segments",
+        cal.segments
+    );
+    print!("{out}");
+    Ok(ExitCode::SUCCESS)
+}
+
+/// What a self-calibration found, on stderr: the wind, the parameters with
+/// their standard errors, the residuals and the leave-one-out figure.
+fn print_selfcal(cal: &windhover::selfcal::SelfCalibration) {
+    use windhover::selfcal::rms;
     eprintln!(
         "wind during the pattern: {:.2} m/s from {:.1} deg (north {:+.2} +- {:.2}, east {:+.2} +- {:.2} m/s, where the air goes)",
         cal.wind_speed_mps, cal.wind_from_deg, cal.wind_n.value, cal.wind_n.se, cal.wind_e.value, cal.wind_e.se
@@ -417,18 +494,6 @@ fn self_calibrate(
         rms(&cal.leave_one_out),
         cal.normalised_rms
     );
-    if let Some(p) = params {
-        std::fs::write(p, autopilot_params(af.mass_kg, &cal.drag))
-            .with_context(|| format!("writing {}", p.display()))?;
-        eprintln!("autopilot parameters: {}", p.display());
-    }
-    let out = windhover::selfcal::airframe_toml(&af_text, &cal).map_err(|e| anyhow::anyhow!(e))?;
-    println!(
-        "# self-calibrated by `windhover calibrate --self` from {} segments",
-        cal.segments
-    );
-    print!("{out}");
-    Ok(ExitCode::SUCCESS)
 }
 
 fn calibrate(

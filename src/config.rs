@@ -10,6 +10,7 @@ use serde::Deserialize;
 
 use crate::airframe::{Airframe, AirframeToml};
 use crate::manoeuvre::{ManoeuvreConfig, Safety};
+use crate::pattern::PatternConfig;
 use crate::toml_error::{find_key, ConfigError};
 
 #[derive(Debug, Deserialize)]
@@ -124,6 +125,19 @@ struct SafetyToml {
     max_alt_m: Option<f64>,
 }
 
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct CalibrationToml {
+    speeds_mps: Option<Vec<f64>>,
+    axes: Option<usize>,
+    leg_s: Option<f64>,
+    leg_settle_s: Option<f64>,
+    max_radius_m: Option<f64>,
+    max_ground_speed_mps: Option<f64>,
+    max_height_error_m: Option<f64>,
+    output: Option<PathBuf>,
+}
+
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct DaemonToml {
@@ -139,6 +153,8 @@ struct DaemonToml {
     output: OutputToml,
     #[serde(default)]
     safety: SafetyToml,
+    #[serde(default)]
+    calibration: CalibrationToml,
 }
 
 /// MAVLink link settings.
@@ -202,6 +218,12 @@ pub struct DaemonConfig {
     /// `[control] allow_unsigned_take_control`: the operator accepted that
     /// an unauthenticated command may switch the vehicle's mode.
     pub allow_unsigned_take_control: bool,
+    /// The airframe as TOML text (the file `[airframe] file` names, or the
+    /// inline tables): self-calibration writes its result into a copy.
+    pub airframe_source: String,
+    /// `[calibration] output`: where a self-calibrated airframe goes (None:
+    /// beside the results, named by the time).
+    pub calibration_output: Option<PathBuf>,
 }
 
 impl DaemonConfig {
@@ -238,6 +260,58 @@ impl DaemonConfig {
         };
         format!("{who}; {what}")
     }
+}
+
+/// `[calibration]`: the self-calibration pattern, checked to fit its own limits.
+fn calibration(path: &Path, text: &str, c: &CalibrationToml) -> Result<PatternConfig, ConfigError> {
+    let d = PatternConfig::default();
+    let f = |key: &str, v: Option<f64>, def: f64, lo: f64, hi: f64| {
+        check_range(path, text, key, v.unwrap_or(def), lo, hi)
+    };
+    let speeds = c.speeds_mps.clone().unwrap_or(d.speeds_mps.clone());
+    for v in &speeds {
+        check_range(path, text, "speeds_mps", *v, 0.5, 15.0)?;
+    }
+    let axes = c.axes.unwrap_or(d.axes);
+    if !(2..=8).contains(&axes) {
+        return Err(ConfigError::at_offset(
+            path,
+            text,
+            find_key(text, "axes"),
+            format!("axes = {axes}: need 2 to 8"),
+        ));
+    }
+    let p = PatternConfig {
+        speeds_mps: speeds,
+        axes,
+        leg_s: f("leg_s", c.leg_s, d.leg_s, 4.0, 60.0)?,
+        leg_settle_s: f("leg_settle_s", c.leg_settle_s, d.leg_settle_s, 0.0, 30.0)?,
+        max_radius_m: f("max_radius_m", c.max_radius_m, d.max_radius_m, 5.0, 1000.0)?,
+        max_ground_speed_mps: f(
+            "max_ground_speed_mps",
+            c.max_ground_speed_mps,
+            d.max_ground_speed_mps,
+            0.5,
+            15.0,
+        )?,
+        max_height_error_m: f(
+            "max_height_error_m",
+            c.max_height_error_m,
+            d.max_height_error_m,
+            0.5,
+            20.0,
+        )?,
+        ..d
+    };
+    crate::pattern::check(&p).map_err(|why| {
+        ConfigError::at_offset(
+            path,
+            text,
+            text.find("[calibration]"),
+            format!("[calibration]: {why}"),
+        )
+    })?;
+    Ok(p)
 }
 
 fn check_range(path: &Path, text: &str, key: &str, v: f64, lo: f64, hi: f64) -> Result<f64, ConfigError> {
@@ -326,7 +400,7 @@ impl DaemonConfig {
             })?;
 
         // [airframe] is either `file = "..."` or the airframe tables inline.
-        let airframe = if let Some(file) = raw.airframe.get("file") {
+        let (airframe, airframe_source) = if let Some(file) = raw.airframe.get("file") {
             if raw.airframe.len() != 1 {
                 return Err(ConfigError::at_offset(
                     path,
@@ -344,17 +418,21 @@ impl DaemonConfig {
                 ));
             };
             match airframe_text {
-                Some(t) => Airframe::from_str(Path::new(f), t)?,
-                None => Airframe::load(&rel(Path::new(f))).map_err(|e| match e {
-                    // A file that is not there is this file's mistake: name our line.
-                    ConfigError::Read { path: af, source } => ConfigError::at_offset(
-                        path,
-                        &text,
-                        find_key(&text, "file"),
-                        format!("[airframe] file {}: cannot read: {source}", af.display()),
-                    ),
-                    e => e,
-                })?,
+                Some(t) => (Airframe::from_str(Path::new(f), t)?, t.to_string()),
+                None => (
+                    Airframe::load(&rel(Path::new(f))).map_err(|e| match e {
+                        // A file that is not there is this file's mistake: name our line.
+                        ConfigError::Read { path: af, source } => ConfigError::at_offset(
+                            path,
+                            &text,
+                            find_key(&text, "file"),
+                            format!("[airframe] file {}: cannot read: {source}", af.display()),
+                        ),
+                        e => e,
+                    })?,
+                    // Read once more for its text: it was just read whole.
+                    std::fs::read_to_string(rel(Path::new(f))).unwrap_or_default(),
+                ),
             }
         } else {
             let at = text.find("[airframe]");
@@ -364,7 +442,10 @@ impl DaemonConfig {
                     .map_err(|e: toml::de::Error| {
                         ConfigError::at_offset(path, &text, at, format!("[airframe]: {}", e.message().trim()))
                     })?;
-            Airframe::from_toml(table, path, &text)?
+            (
+                Airframe::from_toml(table, path, &text)?,
+                toml::to_string(&raw.airframe).unwrap_or_default(),
+            )
         };
 
         let m = raw.manoeuvre;
@@ -458,6 +539,7 @@ impl DaemonConfig {
             restore_mode: raw.control.restore_mode.unwrap_or(d.restore_mode),
             motor_count: airframe.motors.len(),
             safety,
+            pattern: calibration(path, &text, &raw.calibration)?,
             ..d
         };
         for a in &raw.trigger.profile_alts_m {
@@ -483,6 +565,8 @@ impl DaemonConfig {
         }
         Ok(DaemonConfig {
             allow_unsigned_take_control: raw.control.allow_unsigned_take_control,
+            airframe_source,
+            calibration_output: raw.calibration.output.as_deref().map(rel),
             link: LinkConfig {
                 address: raw.link.address,
                 system_id: raw.link.system_id,

@@ -41,6 +41,25 @@ pub enum RunMode {
     Daemon,
     /// Measure once at the current point, then return.
     MeasureOnce,
+    /// Fly the self-calibration pattern once, then return.
+    SelfCalibrateOnce,
+}
+
+/// A self-calibration flight's outcome.
+#[derive(Debug, Clone)]
+pub struct CalibrationOutcome {
+    /// What was flown and recorded.
+    pub pattern: crate::pattern::PatternData,
+    /// The fit, or why there is none (the pattern aborted, or the fit refused).
+    pub fit: Result<crate::selfcal::SelfCalibration, String>,
+    /// The calibrated airframe TOML, when the fit succeeded.
+    pub airframe_toml: Option<String>,
+    /// Where the segments were written (beside the results).
+    pub samples_file: Option<std::path::PathBuf>,
+    /// Where the calibrated airframe was written.
+    pub airframe_file: Option<std::path::PathBuf>,
+    /// Where the autopilots' drag parameters were written.
+    pub params_file: Option<std::path::PathBuf>,
 }
 
 /// Why the daemon stopped with an error.
@@ -102,6 +121,7 @@ pub struct Core {
     finished: bool,
     outbox: std::collections::VecDeque<MavMessage>,
     records: std::collections::VecDeque<(Record, Vec<crate::samples::StepSample>)>,
+    calibrations: std::collections::VecDeque<CalibrationOutcome>,
     refused_triggers: u64,
 }
 
@@ -119,6 +139,7 @@ impl Core {
             link_lost: false,
             trigger_pending: match mode {
                 RunMode::MeasureOnce => Some(Trigger::Measure),
+                RunMode::SelfCalibrateOnce => Some(Trigger::SelfCalibrate),
                 RunMode::Daemon if cfg.trigger.on_start => Some(if cfg.trigger.profile_alts_m.is_empty() {
                     Trigger::Measure
                 } else {
@@ -130,6 +151,7 @@ impl Core {
             finished: false,
             outbox: std::collections::VecDeque::new(),
             records: std::collections::VecDeque::new(),
+            calibrations: std::collections::VecDeque::new(),
             refused_triggers: 0,
         }
     }
@@ -187,6 +209,12 @@ impl Core {
     #[must_use]
     pub fn poll_record(&mut self) -> Option<(Record, Vec<crate::samples::StepSample>)> {
         self.records.pop_front()
+    }
+
+    /// Next finished self-calibration flight.
+    #[must_use]
+    pub fn poll_calibration(&mut self) -> Option<CalibrationOutcome> {
+        self.calibrations.pop_front()
     }
 
     /// A message arrived (unsigned, as far as the core is told).
@@ -381,18 +409,15 @@ impl Core {
             MavResult::MAV_RESULT_DENIED
         } else {
             // param1: 0 = one point here, 1 = the configured profile,
-            // 2 = the self-calibration pattern (not flown by the daemon
-            // yet); anything else is refused, never guessed at.
+            // 2 = the self-calibration pattern; anything else is refused,
+            // never guessed at.
             let p1 = c.param1;
             let trigger = if p1.is_finite() && (-0.5..0.5).contains(&p1) {
                 Ok(Trigger::Measure)
             } else if p1.is_finite() && (0.5..1.5).contains(&p1) {
                 Ok(Trigger::Profile(self.cfg.trigger.profile_alts_m.clone()))
             } else if p1.is_finite() && (1.5..2.5).contains(&p1) {
-                Err(
-                    "self-calibration flight (param1 2) is not built yet: fly legs and run calibrate --self"
-                        .to_owned(),
-                )
+                Ok(Trigger::SelfCalibrate)
             } else {
                 Err(format!(
                     "MAV_CMD_USER_1 param1 {p1} is not 0 (measure), 1 (profile) or 2 (self-calibrate)"
@@ -480,9 +505,50 @@ impl Core {
             match ev {
                 Event::Status(sev, text) => self.status(sev, &text),
                 Event::Point(p) => self.publish(&p),
+                Event::Pattern(p) => self.fit_pattern(*p),
                 Event::Finished => self.finished = true,
             }
         }
+    }
+
+    /// Fit the airframe to a flown pattern and say what came out.
+    fn fit_pattern(&mut self, p: crate::pattern::PatternData) {
+        use crate::manoeuvre::PointStatus;
+        use crate::selfcal::{airframe_toml, self_calibrate, SelfCalSpec};
+        let fit = match &p.status {
+            PointStatus::Aborted(why) => Err(format!("pattern aborted: {why}")),
+            PointStatus::Complete => self_calibrate(&self.cfg.airframe, &p.segments, &SelfCalSpec::default())
+                .map_err(|e| e.to_string()),
+        };
+        let toml = match &fit {
+            Ok(cal) => {
+                let text = format!(
+                    "windhover: self-cal wind {:.1} m/s from {:.0}, CdA {:.3}",
+                    cal.wind_speed_mps, cal.wind_from_deg, cal.cd_area.value
+                );
+                self.status(Severity::Info, &text);
+                match airframe_toml(&self.cfg.airframe_source, cal) {
+                    Ok(t) => Some(t),
+                    Err(e) => {
+                        tracing::error!("writing the calibrated airframe: {e}");
+                        None
+                    }
+                }
+            }
+            Err(why) => {
+                self.status(Severity::Warning, "windhover: self-cal: no fit (see log)");
+                tracing::warn!("self-calibration: {why}");
+                None
+            }
+        };
+        self.calibrations.push_back(CalibrationOutcome {
+            pattern: p,
+            fit,
+            airframe_toml: toml,
+            samples_file: None,
+            airframe_file: None,
+            params_file: None,
+        });
     }
 
     fn publish(&mut self, p: &crate::manoeuvre::PointData) {
@@ -530,44 +596,69 @@ pub async fn run(
     mode: RunMode,
     shutdown: impl Future<Output = ()>,
 ) -> Result<Vec<Record>, DaemonError> {
-    crate::signing::check(&cfg.link).map_err(DaemonError::Signing)?;
-    let mut shell = Shell {
-        core: Core::new(cfg, mode),
-        writer: ResultsWriter::new(&cfg.output.results),
-        records: Vec::new(),
-        epoch: Instant::now(),
-        signer: match &cfg.link.signing_key_file {
-            Some(p) => Some(crate::signing::Signer::new(
-                crate::signing::load_key(p).map_err(DaemonError::Signing)?,
-                0,
-                Some(cfg.link.signing_timestamp_file.clone().unwrap_or_else(|| {
-                    cfg.output
-                        .results
-                        .parent()
-                        .unwrap_or(std::path::Path::new("."))
-                        .join("signing-timestamp")
-                })),
-            )),
-            None => None,
-        },
-        sequence: 0,
-        tlog: None,
-    };
-    shell.tlog = match &cfg.output.tlog {
-        Some(p) => match crate::tlog::TlogWriter::create(p).await {
-            Ok(t) => Some(t),
-            Err(e) => {
-                tracing::error!("tlog {}: {e}; not recording the link", p.display());
-                None
-            }
-        },
-        None => None,
-    };
+    let mut shell = Shell::open(cfg, mode).await?;
     let result = drive(cfg, mode, shutdown, &mut shell).await;
     if let Some(t) = shell.tlog.as_mut() {
         t.flush().await;
     }
     result
+}
+
+/// Fly the self-calibration pattern once (`windhover self-calibrate`) and
+/// return what came of it; the samples, the airframe and the autopilots'
+/// parameters are written as [`CalibrationOutcome`] says.
+pub async fn self_calibrate(
+    cfg: &DaemonConfig,
+    shutdown: impl Future<Output = ()>,
+) -> Result<CalibrationOutcome, DaemonError> {
+    let mode = RunMode::SelfCalibrateOnce;
+    let mut shell = Shell::open(cfg, mode).await?;
+    let result = drive(cfg, mode, shutdown, &mut shell).await;
+    if let Some(t) = shell.tlog.as_mut() {
+        t.flush().await;
+    }
+    result?;
+    shell.calibrations.pop().ok_or(DaemonError::Interrupted)
+}
+
+impl Shell {
+    async fn open(cfg: &DaemonConfig, mode: RunMode) -> Result<Shell, DaemonError> {
+        crate::signing::check(&cfg.link).map_err(DaemonError::Signing)?;
+        let mut shell = Shell {
+            core: Core::new(cfg, mode),
+            writer: ResultsWriter::new(&cfg.output.results),
+            records: Vec::new(),
+            epoch: Instant::now(),
+            signer: match &cfg.link.signing_key_file {
+                Some(p) => Some(crate::signing::Signer::new(
+                    crate::signing::load_key(p).map_err(DaemonError::Signing)?,
+                    0,
+                    Some(cfg.link.signing_timestamp_file.clone().unwrap_or_else(|| {
+                        cfg.output
+                            .results
+                            .parent()
+                            .unwrap_or(std::path::Path::new("."))
+                            .join("signing-timestamp")
+                    })),
+                )),
+                None => None,
+            },
+            sequence: 0,
+            tlog: None,
+            calibrations: Vec::new(),
+        };
+        shell.tlog = match &cfg.output.tlog {
+            Some(p) => match crate::tlog::TlogWriter::create(p).await {
+                Ok(t) => Some(t),
+                Err(e) => {
+                    tracing::error!("tlog {}: {e}; not recording the link", p.display());
+                    None
+                }
+            },
+            None => None,
+        };
+        Ok(shell)
+    }
 }
 
 /// The connect / read / tick loop of [`run`].
@@ -624,14 +715,14 @@ async fn drive(
                 _ = beat.tick() => {
                     let now = shell.epoch.elapsed();
                     shell.core.handle_tick(now);
-                    if mode == RunMode::MeasureOnce
+                    if mode != RunMode::Daemon
                         && shell.core.autopilot().is_none()
                         && now > MEASURE_DISCOVERY_TIMEOUT
                     {
                         return Err(DaemonError::Refused(format!("no autopilot heard on {}", cfg.link.address)));
                     }
                     if let Some((since, why)) = shell.core.refused() {
-                        if mode == RunMode::MeasureOnce && now.saturating_sub(since) > Duration::from_secs(20) {
+                        if mode != RunMode::Daemon && now.saturating_sub(since) > Duration::from_secs(20) {
                             return Err(DaemonError::Refused(why.to_string()));
                         }
                     }
@@ -647,7 +738,7 @@ async fn drive(
                 }
             }
             shell.flush(&link).await;
-            if shell.core.is_finished() && mode == RunMode::MeasureOnce {
+            if shell.core.is_finished() && mode != RunMode::Daemon {
                 // Let the restore command go out and be answered.
                 shell.linger(&mut link, Duration::from_millis(500)).await;
                 shell.report_drops(&link);
@@ -667,6 +758,8 @@ struct Shell {
     sequence: u8,
     /// The link recorded both ways, as a GCS would log it.
     tlog: Option<crate::tlog::TlogWriter>,
+    /// Self-calibration flights finished, their files written.
+    calibrations: Vec<CalibrationOutcome>,
 }
 
 impl Shell {
@@ -678,6 +771,10 @@ impl Shell {
                 tracing::error!("could not write results ({e}); record: {line}");
             }
             self.records.push(record);
+        }
+        while let Some(mut c) = self.core.poll_calibration() {
+            write_calibration(&self.core.cfg, self.writer.path(), &mut c);
+            self.calibrations.push(c);
         }
     }
 
@@ -725,6 +822,9 @@ impl Shell {
 
     fn finish(&mut self, interrupted: bool) -> Result<Vec<Record>, DaemonError> {
         self.store();
+        if self.core.mode == RunMode::SelfCalibrateOnce && self.calibrations.is_empty() {
+            return Err(DaemonError::Interrupted);
+        }
         if self.core.mode == RunMode::MeasureOnce {
             match self.records.last() {
                 None if interrupted => return Err(DaemonError::Interrupted),
@@ -739,6 +839,61 @@ impl Shell {
             }
         }
         Ok(std::mem::take(&mut self.records))
+    }
+}
+
+/// Write a self-calibration's files: the segments beside the results
+/// (always, so the fit can be redone offline, aborted or not), and when the
+/// fit succeeded the airframe (`[calibration] output`, else beside the
+/// results) and the autopilots' parameters beside it (`.parm`). A write
+/// that fails is logged with what it would have written: nothing is lost.
+fn write_calibration(cfg: &DaemonConfig, results: &std::path::Path, c: &mut CalibrationOutcome) {
+    let dir = results
+        .parent()
+        .map_or_else(|| std::path::PathBuf::from("."), std::path::Path::to_path_buf);
+    let stamp = utc_now().replace(':', "").replace('.', "_");
+    let write = |path: &std::path::Path, text: &str| -> bool {
+        let r = path
+            .parent()
+            .map_or(Ok(()), std::fs::create_dir_all)
+            .and_then(|()| std::fs::write(path, text));
+        match r {
+            Ok(()) => {
+                tracing::info!("wrote {}", path.display());
+                true
+            }
+            Err(e) => {
+                tracing::error!("could not write {} ({e}); it was:\n{text}", path.display());
+                false
+            }
+        }
+    };
+    if !c.pattern.segments.is_empty() {
+        let p = dir.join(format!("selfcal-{stamp}.csv"));
+        if write(&p, &crate::samples::to_csv(&c.pattern.segments)) {
+            c.samples_file = Some(p);
+        }
+    }
+    let (Some(text), Ok(cal)) = (&c.airframe_toml, &c.fit) else {
+        return;
+    };
+    let path = cfg
+        .calibration_output
+        .clone()
+        .unwrap_or_else(|| dir.join(format!("airframe-selfcal-{stamp}.toml")));
+    let body = format!(
+        "# self-calibrated in flight by windhover from {} legs; wind {:.2} m/s from {:.1} deg\n{text}",
+        cal.segments, cal.wind_speed_mps, cal.wind_from_deg
+    );
+    if write(&path, &body) {
+        c.airframe_file = Some(path.clone());
+    }
+    let parm = path.with_extension("parm");
+    if write(
+        &parm,
+        &crate::selfcal::autopilot_params(cfg.airframe.mass_kg, &cal.drag),
+    ) {
+        c.params_file = Some(parm);
     }
 }
 

@@ -13,6 +13,7 @@ pub mod estimator;
 pub mod link;
 pub mod manoeuvre;
 pub mod outbound;
+pub mod pattern;
 #[cfg(feature = "demo")]
 pub mod pattern_sim;
 pub mod point;

@@ -15,6 +15,7 @@
 use std::collections::VecDeque;
 
 use crate::estimator::circular::wrap_180;
+use crate::pattern::{self, LegAccumulator, PatternConfig, PatternData};
 use crate::samples::StepSample;
 use crate::telemetry::{AckResult, Attitude, EscReading, Flavour, FlightMode, Position, Telemetry};
 
@@ -103,6 +104,8 @@ pub struct ManoeuvreConfig {
     pub climb_timeout_s: f64,
     /// ESC data older than this at the end of a dwell counts as stale, s.
     pub esc_stale_s: f64,
+    /// The self-calibration pattern and its limits.
+    pub pattern: PatternConfig,
 }
 
 impl Default for ManoeuvreConfig {
@@ -127,6 +130,7 @@ impl Default for ManoeuvreConfig {
             max_attempts: 3,
             climb_timeout_s: 90.0,
             esc_stale_s: 1.0,
+            pattern: PatternConfig::default(),
         }
     }
 }
@@ -156,6 +160,18 @@ pub enum Command {
         /// The same height above mean sea level, m.
         alt_msl_m: f64,
     },
+    /// Fly at a ground velocity with a heading (the self-calibration
+    /// pattern); refreshed by the manoeuvre, never acknowledged.
+    Velocity {
+        /// North, m/s.
+        vn_mps: f64,
+        /// East, m/s.
+        ve_mps: f64,
+        /// Down, m/s.
+        vd_mps: f64,
+        /// Degrees clockwise from north.
+        heading_deg: f64,
+    },
 }
 
 impl Command {
@@ -168,6 +184,7 @@ impl Command {
             (Command::Yaw { .. }, Flavour::Px4) => Some(cmd_id::DO_REPOSITION),
             (Command::GoTo { .. }, Flavour::ArduPilot) => None,
             (Command::GoTo { .. }, Flavour::Px4) => Some(cmd_id::DO_REPOSITION),
+            (Command::Velocity { .. }, _) => None,
         }
     }
 }
@@ -255,6 +272,8 @@ pub enum Event {
     Status(Severity, String),
     /// A point ended.
     Point(Box<PointData>),
+    /// A self-calibration pattern ended.
+    Pattern(Box<PatternData>),
     /// The job (one point or a whole profile) is over; the daemon is idle.
     Finished,
 }
@@ -266,6 +285,8 @@ pub enum Trigger {
     Measure,
     /// Climb to each height above take-off in turn and measure there.
     Profile(Vec<f64>),
+    /// Fly the self-calibration pattern around the current position.
+    SelfCalibrate,
 }
 
 /// Why a trigger was not taken; maps to COMMAND_ACK.
@@ -336,9 +357,42 @@ enum Stage {
 #[derive(Debug, Clone)]
 enum Phase {
     Idle,
-    TakingControl { since: u64 },
-    Climbing { since: u64, target_rel: f64 },
-    Turning { step: usize, stage: Stage },
+    /// PX4 enters OFFBOARD only once setpoints are streaming: stream them
+    /// for a moment before asking.
+    Priming {
+        since: u64,
+    },
+    TakingControl {
+        since: u64,
+    },
+    Climbing {
+        since: u64,
+        target_rel: f64,
+    },
+    Turning {
+        step: usize,
+        stage: Stage,
+    },
+    /// Flying pattern leg `leg`, begun at `since`.
+    Pattern {
+        leg: usize,
+        since: u64,
+        acc: Box<LegAccumulator>,
+    },
+    /// Legs done: flying back to the pattern's start.
+    Returning {
+        since: u64,
+    },
+}
+
+/// A self-calibration pattern in flight.
+#[derive(Debug, Clone)]
+struct PatternRun {
+    legs: Vec<pattern::Leg>,
+    centre: (f64, f64),
+    alt_rel: f64,
+    segments: Vec<StepSample>,
+    max_radius: f64,
 }
 
 #[derive(Debug, Clone)]
@@ -353,6 +407,15 @@ struct Pending {
 #[derive(Debug, Clone)]
 struct Job {
     trigger: Trigger,
+    /// The mode the job flies in.
+    mode: FlightMode,
+    /// Set while the job is the self-calibration pattern.
+    pattern: Option<PatternRun>,
+    /// When the last pattern setpoint went out (vehicle time).
+    last_setpoint: Option<u64>,
+    /// The horizontal velocity last asked for, north and east, m/s: the
+    /// next one moves from it at most `pattern::RAMP_MPS2`.
+    sp_vel: (f64, f64),
     point_index: usize,
     previous_mode: Option<FlightMode>,
     took_control: bool,
@@ -375,7 +438,8 @@ pub struct Manoeuvre {
     phase: Phase,
     job: Option<Job>,
     pending: Option<Pending>,
-    restoring: Option<(FlightMode, u64)>,
+    /// A mode restore in flight: (the mode asked for, the mode we flew in).
+    restoring: Option<(FlightMode, FlightMode)>,
     commands: VecDeque<Command>,
     events: VecDeque<Event>,
     link_up: bool,
@@ -446,10 +510,26 @@ impl Manoeuvre {
 
     /// Whether the vehicle could be measured now; the reason if not.
     pub fn preconditions(&self, now: u64) -> Result<(), Rejection> {
+        self.preconditions_for(now, &Trigger::Measure)
+    }
+
+    /// The mode a job flies in: GUIDED on ArduPilot; on PX4 HOLD to
+    /// measure, OFFBOARD for the pattern (PX4 follows velocity setpoints
+    /// only there).
+    fn mode_for(&self, trigger: &Trigger) -> FlightMode {
+        let f = self.flavour();
+        match trigger {
+            Trigger::SelfCalibrate => FlightMode::pattern(f),
+            _ => FlightMode::measuring(f),
+        }
+    }
+
+    /// Whether `trigger` could start now; the reason if not.
+    pub fn preconditions_for(&self, now: u64, trigger: &Trigger) -> Result<(), Rejection> {
         let v = &self.vehicle;
-        let Some(flavour) = v.flavour else {
+        if v.flavour.is_none() {
             return Err(Rejection::Temporarily("no autopilot heard yet".into()));
-        };
+        }
         if !self.link_up {
             return Err(Rejection::Temporarily("link to the autopilot lost".into()));
         }
@@ -491,7 +571,7 @@ impl Manoeuvre {
                 )));
             }
         }
-        let measuring = FlightMode::measuring(flavour);
+        let measuring = self.mode_for(trigger);
         if v.mode != Some(measuring) && !self.cfg.take_control {
             return Err(Rejection::Denied(format!(
                 "mode {} is not {} and take_control is off",
@@ -507,7 +587,10 @@ impl Manoeuvre {
         if self.job.is_some() {
             return Err(Rejection::Temporarily("a measurement is already running".into()));
         }
-        self.preconditions(now)?;
+        if matches!(trigger, Trigger::SelfCalibrate) {
+            pattern::check(&self.cfg.pattern).map_err(Rejection::Denied)?;
+        }
+        self.preconditions_for(now, &trigger)?;
         if let Trigger::Profile(alts) = &trigger {
             let s = &self.cfg.safety;
             if alts.is_empty() {
@@ -527,9 +610,13 @@ impl Manoeuvre {
             .position
             .ok_or_else(|| Rejection::Temporarily("no position".into()))?;
         let flavour = self.flavour();
-        let measuring = FlightMode::measuring(flavour);
+        let measuring = self.mode_for(&trigger);
         let took_control = self.vehicle.mode != Some(measuring);
         self.job = Some(Job {
+            mode: measuring,
+            pattern: None,
+            last_setpoint: None,
+            sp_vel: (0.0, 0.0),
             trigger: trigger.clone(),
             point_index: 0,
             previous_mode: self.vehicle.mode,
@@ -549,8 +636,13 @@ impl Manoeuvre {
                 Severity::Info,
                 format!("windhover: taking control ({})", self.mode_name(measuring)),
             );
-            self.send(now, Command::SetMode(measuring));
-            self.phase = Phase::TakingControl { since: now };
+            if matches!(trigger, Trigger::SelfCalibrate) && flavour == Flavour::Px4 {
+                self.phase = Phase::Priming { since: now };
+                self.stream_setpoint(now);
+            } else {
+                self.send(now, Command::SetMode(measuring));
+                self.phase = Phase::TakingControl { since: now };
+            }
         } else {
             self.start_point(now);
         }
@@ -621,12 +713,22 @@ impl Manoeuvre {
                     acc.yaw_s += y.sin();
                     acc.yaw_c += y.cos();
                 }
+                let settle = Self::ms(self.cfg.pattern.leg_settle_s);
+                if let Phase::Pattern { since, acc, .. } = &mut self.phase {
+                    if now.saturating_sub(*since) >= settle {
+                        acc.attitude(a);
+                    }
+                }
                 if self.job.is_some() {
                     let tilt = a.roll_deg.abs().max(a.pitch_deg.abs());
                     if tilt > self.cfg.safety.max_tilt_deg {
                         self.abort(now, format!("tilt {tilt:.0} deg > max_tilt_deg"), true);
                     }
                 }
+            }
+            Telemetry::Position(p) if self.job.as_ref().is_some_and(|j| j.pattern.is_some()) => {
+                self.vehicle.position = Some((now, *p));
+                self.on_pattern_position(now, p);
             }
             Telemetry::Position(p) => {
                 self.vehicle.position = Some((now, *p));
@@ -779,12 +881,11 @@ impl Manoeuvre {
     }
 
     fn on_mode(&mut self, now: u64, mode: FlightMode) {
-        let measuring = FlightMode::measuring(self.flavour());
-        if let Some((target, _)) = self.restoring {
+        if let Some((target, ours)) = self.restoring {
             if mode == target {
                 self.restoring = None;
                 self.pending = None;
-            } else if mode != measuring {
+            } else if mode != ours {
                 // Someone else chose a mode before our restore landed: theirs stands.
                 self.restoring = None;
                 self.pending = None;
@@ -793,6 +894,7 @@ impl Manoeuvre {
         }
         let Some(job) = &self.job else { return };
         let previous = job.previous_mode;
+        let measuring = job.mode;
         match self.phase {
             Phase::TakingControl { .. } if mode == measuring => {
                 self.pending = None;
@@ -801,7 +903,7 @@ impl Manoeuvre {
             }
             // A mode that is neither ours nor the one we found: the pilot
             // acted while we were asking for control.
-            Phase::TakingControl { .. } if Some(mode) == previous => {}
+            Phase::TakingControl { .. } | Phase::Priming { .. } if Some(mode) == previous => {}
             _ if mode != measuring => {
                 // The pilot (or a failsafe, or a GCS) took over: stop at once
                 // and never touch the vehicle again until a new trigger.
@@ -869,6 +971,10 @@ impl Manoeuvre {
         let target = match &job.trigger {
             Trigger::Profile(alts) => alts.get(job.point_index).copied(),
             Trigger::Measure => None,
+            Trigger::SelfCalibrate => {
+                self.start_pattern(now);
+                return;
+            }
         };
         match target {
             Some(alt) => {
@@ -930,8 +1036,21 @@ impl Manoeuvre {
         self.tick_pending(now);
         let Some(job) = &self.job else { return };
         let _ = job;
+        self.stream_setpoint(now);
         match self.phase.clone() {
             Phase::Idle => {}
+            Phase::Priming { since } => {
+                if now.saturating_sub(since) >= 500 {
+                    let mode = self
+                        .job
+                        .as_ref()
+                        .map_or(FlightMode::pattern(self.flavour()), |j| j.mode);
+                    self.send(now, Command::SetMode(mode));
+                    self.phase = Phase::TakingControl { since: now };
+                }
+            }
+            Phase::Pattern { leg, since, acc } => self.tick_pattern(now, leg, since, &acc),
+            Phase::Returning { since } => self.tick_return(now, since),
             Phase::TakingControl { since } => {
                 if now.saturating_sub(since)
                     > Self::ms(self.cfg.ack_timeout_s) * u64::from(self.cfg.max_attempts + 1)
@@ -1193,8 +1312,18 @@ impl Manoeuvre {
                 let name = self.mode_name(prev);
                 self.status(Severity::Info, format!("windhover: restoring {name}"));
                 self.send(now, Command::SetMode(prev));
-                self.restoring = Some((prev, now));
+                self.restoring = Some((prev, job.mode));
             }
+        } else if job.pattern.is_some()
+            && self.flavour() == Flavour::Px4
+            && self.vehicle.mode == Some(job.mode)
+        {
+            // Left in OFFBOARD without setpoints, PX4 would fall into its
+            // failsafe after COM_OF_LOSS_T; hand it to HOLD instead.
+            let hold = FlightMode::measuring(Flavour::Px4);
+            self.status(Severity::Info, format!("windhover: {}", self.mode_name(hold)));
+            self.send(now, Command::SetMode(hold));
+            self.restoring = Some((hold, job.mode));
         }
         self.events.push_back(Event::Finished);
     }
@@ -1209,7 +1338,23 @@ impl Manoeuvre {
         self.commands.clear();
         self.pending = None;
         self.status(Severity::Warning, format!("windhover: aborted: {reason}"));
-        self.emit_point(now, PointStatus::Aborted(reason));
+        let is_pattern = self.job.as_ref().is_some_and(|j| j.pattern.is_some());
+        if is_pattern {
+            self.emit_pattern(now, PointStatus::Aborted(reason));
+            if may_command {
+                // Stop first: a velocity target would otherwise carry the
+                // vehicle on (ArduPilot keeps one for 3 s).
+                let heading = self.vehicle.attitude.map_or(0.0, |(_, a)| a.yaw_deg);
+                self.commands.push_back(Command::Velocity {
+                    vn_mps: 0.0,
+                    ve_mps: 0.0,
+                    vd_mps: 0.0,
+                    heading_deg: heading,
+                });
+            }
+        } else {
+            self.emit_point(now, PointStatus::Aborted(reason));
+        }
         if may_command {
             self.hand_back(now);
         } else {
@@ -1226,5 +1371,260 @@ fn describe(c: &Command) -> String {
         Command::SetMode(m) => format!("mode change ({})", m.0),
         Command::Yaw { heading_deg, .. } => format!("yaw to {heading_deg:.1}"),
         Command::GoTo { alt_rel_m, .. } => format!("go to {alt_rel_m:.0} m"),
+        Command::Velocity { vn_mps, ve_mps, .. } => format!("velocity {vn_mps:.1} N {ve_mps:.1} E"),
+    }
+}
+
+/// The self-calibration pattern (see `pattern`): legs at set ground
+/// velocities, setpoints streamed on the vehicle's clock, the limits
+/// checked on every position report.
+impl Manoeuvre {
+    fn start_pattern(&mut self, now: u64) {
+        let Some((_, p)) = self.vehicle.position else {
+            self.abort(now, "no position to centre the pattern on".into(), true);
+            return;
+        };
+        let legs = pattern::plan(&self.cfg.pattern);
+        let secs = pattern::duration_s(&self.cfg.pattern);
+        let n = legs.len();
+        if let Some(job) = &mut self.job {
+            job.point_started = now;
+            job.anchor = (p.lat_deg, p.lon_deg);
+            job.pattern = Some(PatternRun {
+                legs,
+                centre: (p.lat_deg, p.lon_deg),
+                alt_rel: p.alt_rel_m,
+                segments: Vec::new(),
+                max_radius: 0.0,
+            });
+        }
+        self.status(
+            Severity::Info,
+            format!("windhover: self-cal pattern, {n} legs, {secs:.0} s"),
+        );
+        self.phase = Phase::Pattern {
+            leg: 0,
+            since: now,
+            acc: Box::default(),
+        };
+        self.stream_setpoint(now);
+    }
+
+    /// What the pattern wants now, as a velocity setpoint.
+    fn pattern_setpoint(&self) -> Option<Command> {
+        let job = self.job.as_ref()?;
+        let heading_now = self.vehicle.attitude.map_or(0.0, |(_, a)| a.yaw_deg);
+        let hold = |heading_deg| Command::Velocity {
+            vn_mps: 0.0,
+            ve_mps: 0.0,
+            vd_mps: 0.0,
+            heading_deg,
+        };
+        let run = job.pattern.as_ref();
+        let vd = match (run, self.vehicle.position) {
+            (Some(r), Some((_, p))) => pattern::height_hold_vd(p.alt_rel_m, r.alt_rel),
+            _ => 0.0,
+        };
+        match (&self.phase, run) {
+            (Phase::Priming { .. } | Phase::TakingControl { .. }, _)
+                if matches!(job.trigger, Trigger::SelfCalibrate) && self.flavour() == Flavour::Px4 =>
+            {
+                Some(hold(heading_now))
+            }
+            (Phase::Pattern { leg, .. }, Some(r)) => {
+                let l = r.legs.get(*leg)?;
+                Some(Command::Velocity {
+                    vn_mps: l.vn_mps,
+                    ve_mps: l.ve_mps,
+                    vd_mps: vd,
+                    heading_deg: l.heading_deg,
+                })
+            }
+            (Phase::Returning { .. }, Some(r)) => {
+                let (_, p) = self.vehicle.position?;
+                let off = pattern::offset_ne_m(r.centre, (p.lat_deg, p.lon_deg));
+                let (vn, ve) = pattern::return_velocity(off);
+                let heading = r.legs.last().map_or(heading_now, |l| l.heading_deg);
+                Some(Command::Velocity {
+                    vn_mps: vn,
+                    ve_mps: ve,
+                    vd_mps: vd,
+                    heading_deg: heading,
+                })
+            }
+            _ => None,
+        }
+    }
+
+    /// Refresh the setpoint when its period has passed (or a leg began).
+    fn stream_setpoint(&mut self, now: u64) {
+        let period = Self::ms(self.cfg.pattern.setpoint_period_s);
+        let Some(job) = &self.job else { return };
+        if !matches!(job.trigger, Trigger::SelfCalibrate) || !self.link_up {
+            return;
+        }
+        if job.last_setpoint.is_some_and(|t| now.saturating_sub(t) < period) {
+            return;
+        }
+        let Some(Command::Velocity {
+            vn_mps,
+            ve_mps,
+            vd_mps,
+            heading_deg,
+        }) = self.pattern_setpoint()
+        else {
+            return;
+        };
+        let Some(job) = &mut self.job else { return };
+        // Velocity steps ramped: a leg reversing at 5 m/s asked as a step
+        // tilts the vehicle to its limit (PX4's OFFBOARD passes velocity
+        // setpoints to its controller unshaped).
+        let dt = job.last_setpoint.map_or(self.cfg.pattern.setpoint_period_s, |t| {
+            (now.saturating_sub(t) as f64 / 1000.0).min(1.0)
+        });
+        let (dn, de) = (vn_mps - job.sp_vel.0, ve_mps - job.sp_vel.1);
+        let d = dn.hypot(de);
+        let step = pattern::RAMP_MPS2 * dt;
+        job.sp_vel = if d <= step {
+            (vn_mps, ve_mps)
+        } else {
+            (job.sp_vel.0 + dn / d * step, job.sp_vel.1 + de / d * step)
+        };
+        job.last_setpoint = Some(now);
+        self.commands.push_back(Command::Velocity {
+            vn_mps: job.sp_vel.0,
+            ve_mps: job.sp_vel.1,
+            vd_mps,
+            heading_deg,
+        });
+    }
+
+    fn on_pattern_position(&mut self, now: u64, p: &Position) {
+        let settle = Self::ms(self.cfg.pattern.leg_settle_s);
+        let lim = self.cfg.pattern.clone();
+        let s = self.cfg.safety.clone();
+        let flying = matches!(self.phase, Phase::Pattern { .. } | Phase::Returning { .. });
+        if let Phase::Pattern { since, acc, .. } = &mut self.phase {
+            if now.saturating_sub(*since) >= settle {
+                acc.position(now, p);
+            }
+        }
+        let Some(run) = self.job.as_mut().and_then(|j| j.pattern.as_mut()) else {
+            return;
+        };
+        let off = pattern::offset_ne_m(run.centre, (p.lat_deg, p.lon_deg));
+        let r = off.0.hypot(off.1);
+        run.max_radius = run.max_radius.max(r);
+        let height_err = p.alt_rel_m - run.alt_rel;
+        let vel = (p.vel_ned_mps[0], p.vel_ned_mps[1]);
+        let speed = vel.0.hypot(vel.1);
+        let stop_at = pattern::stopping_distance_m(off, vel);
+        if p.alt_rel_m < s.min_alt_m - 1.0 || p.alt_rel_m > s.max_alt_m + 1.0 {
+            self.abort(now, format!("height {:.1} m outside limits", p.alt_rel_m), true);
+        } else if !flying {
+        } else if r > lim.max_radius_m {
+            self.abort(now, format!("{r:.0} m from the start > max_radius_m"), true);
+        } else if stop_at > lim.max_radius_m && stop_at > r {
+            self.abort(now, format!("would stop {stop_at:.0} m out > max_radius_m"), true);
+        } else if speed > lim.max_ground_speed_mps + 2.0 {
+            self.abort(
+                now,
+                format!("ground speed {speed:.1} m/s > max_ground_speed_mps"),
+                true,
+            );
+        } else if height_err.abs() > lim.max_height_error_m {
+            self.abort(
+                now,
+                format!("height off by {height_err:+.1} m > max_height_error_m"),
+                true,
+            );
+        }
+    }
+
+    fn tick_pattern(&mut self, now: u64, leg: usize, since: u64, acc: &LegAccumulator) {
+        let n = self.cfg.motor_count;
+        let Some(job) = self.job.as_mut() else { return };
+        // A fresh setpoint goes out at once for the next leg.
+        let last_setpoint = &mut job.last_setpoint;
+        let Some(run) = job.pattern.as_mut() else { return };
+        let Some(l) = run.legs.get(leg).copied() else {
+            return;
+        };
+        if now.saturating_sub(since) < Self::ms(l.secs) {
+            return;
+        }
+        let Some(seg) = acc.segment(now, n) else {
+            let reason = format!(
+                "pattern leg {}: too little attitude or position to average",
+                leg + 1
+            );
+            self.abort(now, reason, true);
+            return;
+        };
+        run.segments.push(seg);
+        let total = run.legs.len();
+        *last_setpoint = None;
+        if leg + 1 < total {
+            if (leg + 1) % 4 == 0 {
+                self.status(Severity::Info, format!("windhover: leg {}/{total} done", leg + 1));
+            }
+            self.phase = Phase::Pattern {
+                leg: leg + 1,
+                since: now,
+                acc: Box::default(),
+            };
+        } else {
+            self.status(Severity::Info, "windhover: pattern flown, returning".into());
+            self.phase = Phase::Returning { since: now };
+        }
+        self.stream_setpoint(now);
+    }
+
+    fn tick_return(&mut self, now: u64, since: u64) {
+        let Some(run) = self.job.as_ref().and_then(|j| j.pattern.as_ref()) else {
+            return;
+        };
+        let Some((_, p)) = self.vehicle.position else {
+            return;
+        };
+        let off = pattern::offset_ne_m(run.centre, (p.lat_deg, p.lon_deg));
+        let speed = p.vel_ned_mps[0].hypot(p.vel_ned_mps[1]);
+        let back = off.0.hypot(off.1) < 1.5 && speed < 0.5;
+        let timed_out = now.saturating_sub(since) > Self::ms(self.cfg.pattern.return_timeout_s);
+        if !(back || timed_out) {
+            return;
+        }
+        if timed_out {
+            let d = off.0.hypot(off.1);
+            self.status(
+                Severity::Warning,
+                format!("windhover: {d:.0} m short of the start"),
+            );
+        }
+        let heading = self.vehicle.attitude.map_or(0.0, |(_, a)| a.yaw_deg);
+        self.commands.push_back(Command::Velocity {
+            vn_mps: 0.0,
+            ve_mps: 0.0,
+            vd_mps: 0.0,
+            heading_deg: heading,
+        });
+        self.emit_pattern(now, PointStatus::Complete);
+        self.hand_back(now);
+    }
+
+    fn emit_pattern(&mut self, now: u64, status: PointStatus) {
+        let Some(job) = &mut self.job else { return };
+        let Some(run) = &mut job.pattern else { return };
+        let data = PatternData {
+            status,
+            segments: std::mem::take(&mut run.segments),
+            legs_planned: run.legs.len(),
+            started_ms: job.point_started,
+            ended_ms: now,
+            centre: run.centre,
+            alt_rel_m: run.alt_rel,
+            max_radius_m: run.max_radius,
+        };
+        self.events.push_back(Event::Pattern(Box::new(data)));
     }
 }

@@ -144,6 +144,39 @@ pub fn encode(cmd: &Command, flavour: Flavour, t: Target, time_boot_ms: u32) -> 
                 *alt_msl_m as f32,
             ],
         ),
+        (
+            Command::Velocity {
+                vn_mps,
+                ve_mps,
+                vd_mps,
+                heading_deg,
+            },
+            _,
+        ) => {
+            use apm::PositionTargetTypemask as M;
+            // Velocity and yaw, in the local NED frame: what ArduCopter's
+            // GUIDED (mode_guided.cpp, velocity control) and PX4's OFFBOARD
+            // both take. Yaw in radians.
+            let mask = M::POSITION_TARGET_TYPEMASK_X_IGNORE
+                | M::POSITION_TARGET_TYPEMASK_Y_IGNORE
+                | M::POSITION_TARGET_TYPEMASK_Z_IGNORE
+                | M::POSITION_TARGET_TYPEMASK_AX_IGNORE
+                | M::POSITION_TARGET_TYPEMASK_AY_IGNORE
+                | M::POSITION_TARGET_TYPEMASK_AZ_IGNORE
+                | M::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE;
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(apm::SET_POSITION_TARGET_LOCAL_NED_DATA {
+                time_boot_ms,
+                vx: *vn_mps as f32,
+                vy: *ve_mps as f32,
+                vz: *vd_mps as f32,
+                yaw: wrap_180(*heading_deg).to_radians() as f32,
+                type_mask: mask,
+                target_system: t.system,
+                target_component: t.component,
+                coordinate_frame: apm::MavFrame::MAV_FRAME_LOCAL_NED,
+                ..Default::default()
+            })
+        }
     }
 }
 

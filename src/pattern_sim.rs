@@ -1,10 +1,11 @@
 //! A self-calibration pattern flown against the bundled simulator in
-//! memory, by a minimal ground-station loop: GUIDED velocity targets with a
-//! heading, refreshed every second as ArduPilot needs, and the reported
-//! attitude and velocity averaged over each leg's steady part. For the
-//! tests and the accuracy bench, until the daemon flies the pattern itself
-//! (issue 11); it reads only what the autopilot reports, never the
-//! simulator's parameters (the truth it returns is for judging).
+//! memory by a minimal ground-station loop (GUIDED / OFFBOARD velocity
+//! targets with a heading, streamed at 5 Hz), each leg averaged by the
+//! daemon's own `pattern::LegAccumulator`. For the accuracy bench and the
+//! fit's tests, where any leg list is wanted and a pattern must be flown
+//! many times fast; the daemon's own flight is `Trigger::SelfCalibrate`.
+//! It reads only what the autopilot reports, never the simulator's
+//! parameters (the truth it returns is for judging).
 
 use mavlink::dialects::ardupilotmega::{
     MavFrame, MavMessage, PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA,
@@ -12,7 +13,10 @@ use mavlink::dialects::ardupilotmega::{
 use mavlink::MavHeader;
 use windhover_sitl::Sim;
 
+pub use crate::pattern::Leg;
+use crate::pattern::{plan, LegAccumulator, PatternConfig};
 use crate::samples::StepSample;
+use crate::telemetry::Telemetry;
 
 fn velocity(vn: f32, ve: f32, yaw_deg: f32) -> MavMessage {
     MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
@@ -55,25 +59,6 @@ const GCS: MavHeader = MavHeader {
     sequence: 0,
 };
 
-/// Reported telemetry accumulated over a leg's steady part.
-#[derive(Default)]
-struct Acc {
-    /// (time, velocity) at the first and last steady sample.
-    first: Option<(f64, (f64, f64))>,
-    last: Option<(f64, (f64, f64))>,
-    n: f64,
-    roll: f64,
-    pitch: f64,
-    hs: f64,
-    hc: f64,
-    vn: f64,
-    ve: f64,
-    k: f64,
-}
-
-/// A leg: ground velocity north, east (m/s), heading (deg), seconds.
-pub type Leg = (f64, f64, f64, f64);
-
 /// Fly `legs` from a hover, each averaged after its first 5 s; returns one
 /// segment per leg, and the mean true wind over the pattern (north, east:
 /// where the air goes).
@@ -95,12 +80,16 @@ pub fn fly_pattern_logged(
             let _ = mavlink::write_v2_msg(out, header, msg);
         }
     };
+    let settle = PatternConfig::default().leg_settle_s;
+    // A ground station's setpoint stream, 5 Hz: ArduPilot keeps a velocity
+    // target 3 s, PX4 leaves OFFBOARD when setpoints come slower than 2 Hz.
+    let period = PatternConfig::default().setpoint_period_s;
     if sim.scenario().autopilot.flavour == windhover_sitl::scenario::Flavour::Px4 {
-        // PX4 follows setpoints in OFFBOARD (main mode 6), entered once
-        // they are streaming.
+        // PX4 enters OFFBOARD (main mode 6) only once setpoints are streaming.
         sim.handle_message(GCS, heartbeat());
         sim.handle_message(GCS, velocity(0.0, 0.0, 0.0));
         sim.step(0.1);
+        sim.handle_message(GCS, velocity(0.0, 0.0, 0.0));
         sim.handle_message(
             GCS,
             MavMessage::COMMAND_LONG(mavlink::dialects::ardupilotmega::COMMAND_LONG_DATA {
@@ -115,48 +104,33 @@ pub fn fly_pattern_logged(
     }
     let mut segments = Vec::new();
     let (mut tn, mut te, mut tk) = (0.0, 0.0, 0.0);
-    for &(vn, ve, yaw, secs) in legs {
+    let mut last_hb = f64::NEG_INFINITY;
+    for leg in legs {
         let start = sim.time_s();
-        let mut acc = Acc::default();
+        let mut acc = LegAccumulator::default();
         let mut last_cmd = f64::NEG_INFINITY;
-        let mut v_now = (0.0, 0.0);
-        while sim.time_s() < start + secs {
+        while sim.time_s() < start + leg.secs {
             let t = sim.time_s();
-            if t - last_cmd >= 1.0 {
-                // A ground station's heartbeat (PX4 is silent until it hears
-                // one) and the setpoint, refreshed.
-                for m in [heartbeat(), velocity(vn as f32, ve as f32, yaw as f32)] {
-                    log(sim, GCS, &m);
-                    sim.handle_message(GCS, m);
-                }
+            if t - last_hb >= 1.0 {
+                // PX4 is silent until it hears a ground station.
+                log(sim, GCS, &heartbeat());
+                sim.handle_message(GCS, heartbeat());
+                last_hb = t;
+            }
+            if t - last_cmd >= period - 1e-9 {
+                let m = velocity(leg.vn_mps as f32, leg.ve_mps as f32, leg.heading_deg as f32);
+                log(sim, GCS, &m);
+                sim.handle_message(GCS, m);
                 last_cmd = t;
             }
             sim.step(0.02);
-            let steady = sim.time_s() > start + 5.0;
+            let steady = sim.time_s() > start + settle;
+            let now_ms = (sim.time_s() * 1000.0).round() as u64;
             while let Some((h, m)) = sim.poll_outgoing() {
                 log(sim, h, &m);
-                match m {
-                    MavMessage::ATTITUDE(a) if steady => {
-                        acc.roll += f64::from(a.roll).to_degrees();
-                        acc.pitch += f64::from(a.pitch).to_degrees();
-                        let y = f64::from(a.yaw);
-                        acc.hs += y.sin();
-                        acc.hc += y.cos();
-                        acc.n += 1.0;
-                        acc.vn += v_now.0;
-                        acc.ve += v_now.1;
-                        acc.k += 1.0;
-                        let t = sim.time_s();
-                        if acc.first.is_none() {
-                            acc.first = Some((t, v_now));
-                        }
-                        acc.last = Some((t, v_now));
-                    }
-                    MavMessage::LOCAL_POSITION_NED(p) => v_now = (f64::from(p.vx), f64::from(p.vy)),
-                    // PX4 streams GLOBAL_POSITION_INT by default (cm/s).
-                    MavMessage::GLOBAL_POSITION_INT(p) => {
-                        v_now = (f64::from(p.vx) / 100.0, f64::from(p.vy) / 100.0)
-                    }
+                match crate::telemetry::from_mavlink(&m) {
+                    Some(Telemetry::Attitude(a)) if steady => acc.attitude(&a),
+                    Some(Telemetry::Position(p)) if steady => acc.position(now_ms, &p),
                     _ => {}
                 }
             }
@@ -165,45 +139,15 @@ pub fn fly_pattern_logged(
             te += tr.wind_e_mps;
             tk += 1.0;
         }
-        let heading = acc.hs.atan2(acc.hc).to_degrees().rem_euclid(360.0);
-        let (mut roll, mut pitch) = (acc.roll / acc.n, acc.pitch / acc.n);
-        if let (Some((t0, v0)), Some((t1, v1))) = (acc.first, acc.last) {
-            if t1 - t0 > 1.0 {
-                let a = ((v1.0 - v0.0) / (t1 - t0), (v1.1 - v0.1) / (t1 - t0));
-                (roll, pitch) = crate::selfcal::without_acceleration(roll, pitch, heading, a);
-            }
+        let now_ms = (sim.time_s() * 1000.0).round() as u64;
+        if let Some(seg) = acc.segment(now_ms, 4) {
+            segments.push(seg);
         }
-        segments.push(StepSample {
-            t_s: sim.time_s(),
-            heading_deg: heading,
-            roll_deg: roll,
-            pitch_deg: pitch,
-            power: vec![f64::NAN; 4],
-            pressure_pa: None,
-            temperature_c: None,
-            vn_mps: Some(acc.vn / acc.k),
-            ve_mps: Some(acc.ve / acc.k),
-            alt_m_msl: Some(sim.scenario().start.alt_m_msl + 20.0),
-        });
     }
     (segments, (tn / tk, te / tk))
 }
 
-/// Three axes 120 deg apart, out and back at 2 and 4 m/s, 12 s a leg, the
-/// nose turned 135 deg from leg to leg (eight headings 45 deg apart, so a
-/// quad's 90 deg windage does not alias), and a hover at each end: 168 s.
+/// The daemon's default pattern (`pattern::plan`): 14 legs, 168 s.
 pub fn pattern() -> Vec<Leg> {
-    let mut legs = vec![(0.0, 0.0, 0.0, 12.0)];
-    let mut heading = 0.0;
-    for speed in [2.5, 5.0] {
-        for axis in [0.0_f64, 120.0, 240.0] {
-            let (s, c) = axis.to_radians().sin_cos();
-            heading += 135.0;
-            legs.push((speed * c, speed * s, heading % 360.0, 12.0));
-            heading += 135.0;
-            legs.push((-speed * c, -speed * s, heading % 360.0, 12.0));
-        }
-    }
-    legs.push((0.0, 0.0, 90.0, 12.0));
-    legs
+    plan(&PatternConfig::default())
 }

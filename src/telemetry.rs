@@ -42,6 +42,15 @@ impl FlightMode {
         }
     }
 
+    /// The mode the self-calibration pattern flies in: GUIDED on
+    /// ArduCopter (velocity targets), OFFBOARD on PX4 (main mode 6).
+    pub fn pattern(f: Flavour) -> FlightMode {
+        match f {
+            Flavour::ArduPilot => FlightMode(4),
+            Flavour::Px4 => FlightMode(px4_custom_mode(6, 0)),
+        }
+    }
+
     /// A readable name, for STATUSTEXT and results.
     pub fn name(self, f: Flavour) -> String {
         match f {

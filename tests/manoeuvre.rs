@@ -32,6 +32,20 @@ struct Fake {
     yaw_wobble: f64,
     /// Reported position this far north of the start, m.
     north_m: f64,
+    /// ... and this far east, m.
+    east_m: f64,
+    /// Ground velocity north, east, m/s (follows a velocity command at 3 m/s^2).
+    vel: [f64; 2],
+    /// The velocity command being flown (None: hold, brake at 3 m/s^2).
+    cmd_vel: Option<[f64; 2]>,
+    /// Flies this times the commanded velocity (a badly tuned autopilot).
+    vel_gain: f64,
+    /// Climbs at this rate whatever it is told, m/s.
+    climb_mps: f64,
+    /// Every command with the vehicle time it was sent at.
+    sent_at: Vec<(u64, Command)>,
+    /// Farthest distance from the start reached, m.
+    max_dist_m: f64,
     sent: Vec<Command>,
     events: Vec<Event>,
 }
@@ -52,6 +66,13 @@ impl Fake {
             yaw_offset: 0.0,
             yaw_wobble: 0.0,
             north_m: 0.0,
+            east_m: 0.0,
+            vel: [0.0; 2],
+            cmd_vel: None,
+            vel_gain: 1.0,
+            climb_mps: 0.0,
+            sent_at: Vec::new(),
+            max_dist_m: 0.0,
             sent: Vec::new(),
             events: Vec::new(),
         }
@@ -65,6 +86,7 @@ impl Fake {
     fn drain(&mut self, m: &mut Manoeuvre) {
         while let Some(c) = m.poll_command() {
             self.sent.push(c.clone());
+            self.sent_at.push((self.t, c.clone()));
             match c {
                 Command::Yaw { heading_deg, .. } => {
                     if let Some(a) = self.yaw_answer {
@@ -93,6 +115,18 @@ impl Fake {
                     );
                 }
                 Command::GoTo { alt_rel_m, .. } => self.alt = alt_rel_m,
+                Command::Velocity {
+                    vn_mps,
+                    ve_mps,
+                    heading_deg,
+                    ..
+                } => {
+                    // Followed in GUIDED only, as ArduCopter does.
+                    if self.mode == GUIDED {
+                        self.cmd_vel = Some([vn_mps * self.vel_gain, ve_mps * self.vel_gain]);
+                        self.target_yaw = heading_deg;
+                    }
+                }
             }
         }
         while let Some(e) = m.poll_event() {
@@ -126,6 +160,18 @@ impl Fake {
                 self.target_yaw
             };
             self.yaw = self.yaw.rem_euclid(360.0);
+            if self.mode != GUIDED {
+                // Any other mode holds: a velocity target is dropped.
+                self.cmd_vel = None;
+            }
+            let want = self.cmd_vel.unwrap_or([0.0, 0.0]);
+            for (v, w) in self.vel.iter_mut().zip(want) {
+                *v += (w - *v).clamp(-3.0 * 0.02, 3.0 * 0.02);
+            }
+            self.north_m += self.vel[0] * 0.02;
+            self.east_m += self.vel[1] * 0.02;
+            self.alt += self.climb_mps * 0.02;
+            self.max_dist_m = self.max_dist_m.max(self.north_m.hypot(self.east_m));
             if self.t % 1000 == 0 {
                 let hb = self.heartbeat();
                 self.feed(m, hb);
@@ -154,10 +200,10 @@ impl Fake {
                     m,
                     Telemetry::Position(Position {
                         lat_deg: 56.0 + self.north_m / 111_195.0,
-                        lon_deg: 85.0,
+                        lon_deg: 85.0 + self.east_m / (111_195.0 * 56.0_f64.to_radians().cos()),
                         alt_msl_m: 150.0 + self.alt,
                         alt_rel_m: self.alt,
-                        vel_ned_mps: [0.0, 0.0, 0.0],
+                        vel_ned_mps: [self.vel[0], self.vel[1], -self.climb_mps],
                     }),
                 );
                 let readings = (0..4)
@@ -565,4 +611,235 @@ fn drift_beyond_abort_drift_m_aborts_at_once() {
         p[0].status
     );
     assert_eq!(f.sent.last(), Some(&Command::SetMode(FlightMode(LOITER))));
+}
+
+// ---- The self-calibration pattern (issue 11): its limits, each by test.
+
+fn patterns(f: &Fake) -> Vec<&windhover::pattern::PatternData> {
+    f.events
+        .iter()
+        .filter_map(|e| match e {
+            Event::Pattern(p) => Some(p.as_ref()),
+            _ => None,
+        })
+        .collect()
+}
+
+fn aborted_because(f: &Fake, what: &str) {
+    let p = patterns(f);
+    assert_eq!(p.len(), 1, "{:?}", status_texts(f));
+    assert!(
+        matches!(&p[0].status, PointStatus::Aborted(r) if r.contains(what)),
+        "{:?}",
+        p[0].status
+    );
+}
+
+/// Commands sent after the first `n`.
+fn sent_since(f: &Fake, n: usize) -> Vec<&Command> {
+    f.sent_at[n..].iter().map(|(_, c)| c).collect()
+}
+
+#[test]
+fn the_pattern_is_flown_within_its_limits_and_hands_back() {
+    let (mut f, mut m) = ready(LOITER, cfg(16, true));
+    m.handle_trigger(f.t, Trigger::SelfCalibrate).unwrap();
+    f.drain(&mut m);
+    f.run(&mut m, 200_000);
+    let p = patterns(&f);
+    assert_eq!(p.len(), 1, "{:?}", status_texts(&f));
+    assert_eq!(p[0].status, PointStatus::Complete, "{:?}", status_texts(&f));
+    assert_eq!(p[0].segments.len(), 14);
+    // Every leg's mean ground velocity is the one planned.
+    for (seg, leg) in p[0]
+        .segments
+        .iter()
+        .zip(windhover::pattern::plan(&m.config().pattern))
+    {
+        let (vn, ve) = (seg.vn_mps.unwrap(), seg.ve_mps.unwrap());
+        assert!(
+            (vn - leg.vn_mps).hypot(ve - leg.ve_mps) < 0.2,
+            "{vn} {ve} vs {leg:?}"
+        );
+    }
+    let limit = m.config().pattern.max_radius_m;
+    assert!(
+        f.max_dist_m < limit && p[0].max_radius_m < limit,
+        "{}",
+        f.max_dist_m
+    );
+    // Back where it started, stopped, in the mode it was found in.
+    assert!(f.north_m.hypot(f.east_m) < 1.6, "{} {}", f.north_m, f.east_m);
+    assert_eq!(f.mode, LOITER);
+    assert!(m.is_idle());
+    // Setpoints were never more than a period apart while flying legs.
+    let times: Vec<u64> = f
+        .sent_at
+        .iter()
+        .filter(|(_, c)| matches!(c, Command::Velocity { .. }))
+        .map(|(t, _)| *t)
+        .collect();
+    let gap = times.windows(2).map(|w| w[1] - w[0]).max().unwrap();
+    assert!(gap <= 220, "setpoint gap {gap} ms");
+}
+
+#[test]
+fn a_pattern_that_cannot_keep_max_radius_is_refused() {
+    let mut c = cfg(16, true);
+    c.pattern.max_radius_m = 40.0;
+    let (f, mut m) = ready(LOITER, c);
+    let e = m.handle_trigger(f.t, Trigger::SelfCalibrate).unwrap_err();
+    assert!(
+        matches!(&e, Rejection::Denied(w) if w.contains("max_radius_m")),
+        "{e:?}"
+    );
+    assert!(f.sent.is_empty());
+}
+
+/// An autopilot that flies faster than asked carries the vehicle out:
+/// the pattern stops while the stop still lands inside max_radius_m.
+#[test]
+fn the_vehicle_never_leaves_max_radius() {
+    let (mut f, mut m) = ready(LOITER, cfg(16, true));
+    f.vel_gain = 1.3;
+    m.handle_trigger(f.t, Trigger::SelfCalibrate).unwrap();
+    f.drain(&mut m);
+    f.run(&mut m, 200_000);
+    aborted_because(&f, "max_radius_m");
+    assert!(f.max_dist_m < m.config().pattern.max_radius_m, "{}", f.max_dist_m);
+    assert_eq!(f.mode, LOITER);
+}
+
+#[test]
+fn too_fast_over_the_ground_aborts() {
+    let (mut f, mut m) = ready(LOITER, cfg(16, true));
+    f.vel_gain = 2.0;
+    m.handle_trigger(f.t, Trigger::SelfCalibrate).unwrap();
+    f.drain(&mut m);
+    f.run(&mut m, 200_000);
+    aborted_because(&f, "max_ground_speed_mps");
+    assert_eq!(f.mode, LOITER);
+}
+
+#[test]
+fn height_not_held_aborts() {
+    let (mut f, mut m) = ready(LOITER, cfg(16, true));
+    f.climb_mps = 0.4;
+    m.handle_trigger(f.t, Trigger::SelfCalibrate).unwrap();
+    f.drain(&mut m);
+    f.run(&mut m, 30_000);
+    aborted_because(&f, "max_height_error_m");
+    // Stopped first, then handed back.
+    let n = f.sent.len();
+    assert!(matches!(
+        f.sent[n - 2],
+        Command::Velocity { vn_mps, ve_mps, .. } if vn_mps == 0.0 && ve_mps == 0.0
+    ));
+    assert_eq!(f.sent[n - 1], Command::SetMode(FlightMode(LOITER)));
+}
+
+#[test]
+fn tilt_aborts_the_pattern() {
+    let (mut f, mut m) = ready(LOITER, cfg(16, true));
+    m.handle_trigger(f.t, Trigger::SelfCalibrate).unwrap();
+    f.drain(&mut m);
+    f.run(&mut m, 20_000);
+    f.roll = 40.0;
+    f.run(&mut m, 500);
+    aborted_because(&f, "max_tilt_deg");
+}
+
+/// The pilot switches mode mid-pattern: nothing more is sent, not even a stop.
+#[test]
+fn the_pilot_wins_during_the_pattern() {
+    let (mut f, mut m) = ready(LOITER, cfg(16, true));
+    m.handle_trigger(f.t, Trigger::SelfCalibrate).unwrap();
+    f.drain(&mut m);
+    f.run(&mut m, 40_000);
+    f.mode = LOITER;
+    let n = f.sent_at.len();
+    // The HEARTBEAT that shows it.
+    let hb = f.heartbeat();
+    f.feed(&mut m, hb);
+    f.run(&mut m, 30_000);
+    aborted_because(&f, "pilot has control");
+    assert!(sent_since(&f, n).is_empty(), "{:?}", sent_since(&f, n));
+}
+
+/// Link lost: stop commanding at once; the segments flown are kept.
+#[test]
+fn link_loss_stops_commanding_and_keeps_the_legs() {
+    let (mut f, mut m) = ready(LOITER, cfg(16, true));
+    m.handle_trigger(f.t, Trigger::SelfCalibrate).unwrap();
+    f.drain(&mut m);
+    f.run(&mut m, 40_000);
+    let n = f.sent_at.len();
+    m.handle_link_lost(f.t);
+    f.drain(&mut m);
+    // Telemetry still trickles in (a one-way link): no command goes out.
+    f.run(&mut m, 5_000);
+    aborted_because(&f, "link to the autopilot lost");
+    assert!(patterns(&f)[0].segments.len() >= 3);
+    assert!(sent_since(&f, n).is_empty(), "{:?}", sent_since(&f, n));
+}
+
+/// PX4 engages OFFBOARD only with setpoints already streaming: the
+/// daemon streams for half a second before it asks.
+#[test]
+fn px4_streams_setpoints_before_asking_for_offboard() {
+    let mut m = Manoeuvre::new(cfg(16, true));
+    let hold = windhover::telemetry::px4_custom_mode(4, 3);
+    let t0 = 10_000;
+    let feed = |m: &mut Manoeuvre, t: u64| {
+        m.handle_telemetry(
+            t,
+            &Telemetry::Heartbeat(Heartbeat {
+                flavour: Flavour::Px4,
+                mode: FlightMode(hold),
+                armed: true,
+            }),
+        );
+        m.handle_telemetry(
+            t,
+            &Telemetry::Attitude(Attitude {
+                roll_deg: 0.0,
+                pitch_deg: 0.0,
+                yaw_deg: 30.0,
+                rates_dps: [0.0; 3],
+            }),
+        );
+        m.handle_telemetry(
+            t,
+            &Telemetry::Position(Position {
+                lat_deg: 56.0,
+                lon_deg: 85.0,
+                alt_msl_m: 170.0,
+                alt_rel_m: 20.0,
+                vel_ned_mps: [0.0; 3],
+            }),
+        );
+    };
+    feed(&mut m, t0);
+    m.handle_trigger(t0, Trigger::SelfCalibrate).unwrap();
+    let mut sent = Vec::new();
+    for k in 0..50 {
+        let t = t0 + k * 20;
+        feed(&mut m, t);
+        while let Some(c) = m.poll_command() {
+            sent.push((t, c));
+        }
+    }
+    let first_mode = sent
+        .iter()
+        .position(|(_, c)| matches!(c, Command::SetMode(_)))
+        .expect("asks for OFFBOARD");
+    assert_eq!(
+        sent[first_mode].1,
+        Command::SetMode(FlightMode(windhover::telemetry::px4_custom_mode(6, 0)))
+    );
+    assert!(sent[first_mode].0 >= t0 + 500);
+    assert!(first_mode >= 3, "setpoints first: {sent:?}");
+    assert!(sent[..first_mode]
+        .iter()
+        .all(|(_, c)| matches!(c, Command::Velocity { vn_mps, .. } if *vn_mps == 0.0)));
 }

@@ -139,7 +139,15 @@ fn a_compass_bias_is_found_by_the_pattern() {
 #[test]
 fn a_hover_alone_is_refused() {
     let mut sim = Sim::new(zoo(6.0, 240.0, 7)).unwrap();
-    let (segs, _) = fly_pattern(&mut sim, &[(0.0, 0.0, 0.0, 10.0); 12]);
+    let (segs, _) = fly_pattern(
+        &mut sim,
+        &[windhover::pattern::Leg {
+            vn_mps: 0.0,
+            ve_mps: 0.0,
+            heading_deg: 0.0,
+            secs: 10.0,
+        }; 12],
+    );
     let e = self_calibrate(&guess(), &segs, &SelfCalSpec::default()).unwrap_err();
     assert!(matches!(e, SelfCalError::NotSpread { .. }), "{e}");
     let e = self_calibrate(&guess(), &segs[..2], &SelfCalSpec::default()).unwrap_err();

@@ -34,23 +34,6 @@ fn a_sixteen_step_point_in_memory() {
     assert_eq!(again.records[0].0.speed_mps, r.speed_mps);
 }
 
-fn user_1(param1: f32) -> mavlink::dialects::ardupilotmega::MavMessage {
-    use mavlink::dialects::ardupilotmega as apm;
-    apm::MavMessage::COMMAND_LONG(apm::COMMAND_LONG_DATA {
-        param1,
-        param2: 0.0,
-        param3: 0.0,
-        param4: 0.0,
-        param5: 0.0,
-        param6: 0.0,
-        param7: 0.0,
-        command: apm::MavCmd::MAV_CMD_USER_1,
-        target_system: 1,
-        target_component: 191,
-        confirmation: 0,
-    })
-}
-
 #[test]
 fn a_gcs_trigger_is_acknowledged_and_measured() {
     use mavlink::dialects::ardupilotmega::{MavCmd, MavResult};
@@ -88,12 +71,12 @@ fn a_gcs_trigger_is_acknowledged_and_measured() {
 }
 
 #[test]
-fn an_unknown_or_unbuilt_trigger_is_denied_not_guessed() {
+fn an_unknown_trigger_is_denied_not_guessed() {
     use mavlink::dialects::ardupilotmega::{MavCmd, MavResult};
     let cfg = daemon_config(&base_config(4), GUESS_AIRFRAME);
     let mut pair = Pair::new(&cfg, RunMode::Daemon, Scenario::default());
     pair.run_for(3.0);
-    for p1 in [2.0, 7.0, -3.0, f32::NAN] {
+    for p1 in [7.0, -3.0, 2.6, f32::NAN] {
         pair.deliver_from_gcs(user_1(p1));
         pair.run_for(0.5);
     }

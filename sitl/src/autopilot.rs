@@ -488,6 +488,8 @@ impl Sim {
     // The BODY_NED frames are deprecated but still used by companions.
     #[allow(deprecated)]
     fn position_target_local(&mut self, s: &SET_POSITION_TARGET_LOCAL_NED_DATA) -> bool {
+        // PX4 takes any setpoint as the offboard signal, in whatever mode.
+        self.guidance.last_setpoint_s = Some(self.time_s());
         if !self.accepts_setpoints() {
             return false;
         }
@@ -509,6 +511,7 @@ impl Sim {
     // The *_INT frame names are deprecated synonyms still in use.
     #[allow(deprecated)]
     fn position_target_global(&mut self, s: &SET_POSITION_TARGET_GLOBAL_INT_DATA) -> bool {
+        self.guidance.last_setpoint_s = Some(self.time_s());
         if !self.accepts_setpoints() {
             return false;
         }

@@ -38,6 +38,12 @@ const AUTO_DISARM_S: f64 = 10.0;
 const RTL_ALT_M: f64 = 15.0;
 /// PX4 MIS_TAKEOFF_ALT, m.
 pub(crate) const PX4_TAKEOFF_ALT_M: f64 = 2.5;
+/// PX4 counts the offboard signal as present while setpoints come faster
+/// than 2 Hz (commander: offboard_control_mode older than 0.5 s is lost)...
+pub(crate) const PX4_OFFBOARD_FRESH_S: f64 = 0.5;
+/// ...and leaves OFFBOARD when it has been lost for COM_OF_LOSS_T (1 s by
+/// default), into its offboard-loss action (Hold without RC).
+pub(crate) const PX4_OFFBOARD_LOSS_S: f64 = 1.0;
 
 /// Yaw acceleration limit of the heading setpoint, deg/s^2 (well inside
 /// what the rotors' reaction torque can give a 2 kg quad; ArduCopter shapes
@@ -148,6 +154,8 @@ pub(crate) struct Guidance {
     pub velocity: Option<(Vector3<f64>, f64)>,
     /// RTL: has the climb finished.
     pub rtl_climbed: bool,
+    /// When the last SET_POSITION_TARGET_* arrived (PX4's offboard signal), s.
+    pub last_setpoint_s: Option<f64>,
 }
 
 /// A scripted fault and whether it has started.
@@ -272,6 +280,7 @@ impl Sim {
                 target: pos,
                 velocity: None,
                 rtl_climbed: false,
+                last_setpoint_s: None,
             },
             yaw: YawSlew::new(yaw),
             streams: Streams::new(flavour),
@@ -382,6 +391,21 @@ impl Sim {
         if !self.body.on_ground {
             self.takeoff_pending = false;
         }
+        if self.flavour == Flavour::Px4
+            && self.mode.behaviour == Behaviour::Guided
+            && self
+                .guidance
+                .last_setpoint_s
+                .is_none_or(|ts| t - ts > PX4_OFFBOARD_FRESH_S + PX4_OFFBOARD_LOSS_S)
+        {
+            if let Some(hold) = Mode::from_name(self.flavour, "HOLD") {
+                let _ = self.set_mode(hold);
+                self.queue_statustext(
+                    mavlink::dialects::ardupilotmega::MavSeverity::MAV_SEVERITY_WARNING,
+                    "Failsafe activated: no offboard",
+                );
+            }
+        }
         if let Some((_, until)) = self.guidance.velocity {
             if t >= until {
                 self.guidance.velocity = None;
@@ -479,6 +503,17 @@ impl Sim {
         }
         if mode.behaviour == Behaviour::Takeoff && !self.armed {
             return Err("not armed");
+        }
+        if self.flavour == Flavour::Px4
+            && mode.behaviour == Behaviour::Guided
+            && mode != self.mode
+            && self
+                .guidance
+                .last_setpoint_s
+                .is_none_or(|t| self.time_s() - t > PX4_OFFBOARD_FRESH_S)
+        {
+            // PX4 engages OFFBOARD only with setpoints already streaming.
+            return Err("offboard signal not present");
         }
         let (_, _, yaw) = self.est.att.euler_angles();
         if mode != self.mode {

@@ -42,6 +42,8 @@ pub struct Pair {
     pub downlink: Box<Downlink>,
     /// Everything the daemon sent, with the simulated time.
     pub sent: Vec<(f64, mavlink::dialects::ardupilotmega::MavMessage)>,
+    /// Self-calibration flights finished.
+    pub calibrations: Vec<windhover::daemon::CalibrationOutcome>,
 }
 
 impl Pair {
@@ -56,6 +58,7 @@ impl Pair {
             drop_uplink: Box::new(|_| false),
             downlink: Box::new(|_, _| false),
             sent: Vec::new(),
+            calibrations: Vec::new(),
         }
     }
 
@@ -110,6 +113,9 @@ impl Pair {
         while let Some(r) = self.core.poll_record() {
             self.records.push(r);
         }
+        while let Some(c) = self.core.poll_calibration() {
+            self.calibrations.push(c);
+        }
     }
 
     /// A GCS (system 255) message delivered to the daemon as if routed by the autopilot.
@@ -151,6 +157,19 @@ impl Pair {
             sel.iter().map(|s| s.wind_e_mps).sum::<f64>() / n,
         )
     }
+}
+
+/// MAV_CMD_USER_1 to the daemon (system 1, component 191) with `param1`:
+/// 0 measure, 1 profile, 2 self-calibrate.
+pub fn user_1(param1: f32) -> mavlink::dialects::ardupilotmega::MavMessage {
+    use mavlink::dialects::ardupilotmega as apm;
+    apm::MavMessage::COMMAND_LONG(apm::COMMAND_LONG_DATA {
+        param1,
+        command: apm::MavCmd::MAV_CMD_USER_1,
+        target_system: 1,
+        target_component: 191,
+        ..Default::default()
+    })
 }
 
 /// Speed and from-direction of an air-motion vector.

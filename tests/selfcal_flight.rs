@@ -1,0 +1,195 @@
+//! The daemon flies the self-calibration pattern itself (issue 11): the
+//! core and the simulator in memory for both autopilot flavours, then the
+//! `windhover self-calibrate` binary over real sockets.
+
+mod common;
+
+use std::process::Command;
+use std::time::Duration;
+
+use common::*;
+use windhover::daemon::{CalibrationOutcome, RunMode};
+use windhover::manoeuvre::PointStatus;
+use windhover_sitl::scenario::Flavour;
+use windhover_sitl::Scenario;
+
+fn scenario(flavour: Flavour, speed: f64, from: f64, seed: u64) -> Scenario {
+    let mut s = Scenario::default();
+    s.autopilot.flavour = flavour;
+    s.wind.speed_mps = speed;
+    s.wind.from_deg = from;
+    s.wind.turbulence_sd_mps = 0.3;
+    s.run.seed = seed;
+    s
+}
+
+/// The fitted wind against the truth over the pattern's time.
+fn check_wind(pair: &Pair, c: &CalibrationOutcome) {
+    let cal = c.fit.as_ref().unwrap_or_else(|e| panic!("no fit: {e}"));
+    let (t0, t1) = (
+        c.pattern.started_ms as f64 / 1000.0,
+        c.pattern.ended_ms as f64 / 1000.0,
+    );
+    let (n, e) = pair.mean_true_wind(t0, t1);
+    let (ts, tf) = speed_from(n, e);
+    eprintln!(
+        "self-cal wind {:.2} m/s from {:.1}; truth {ts:.2} from {tf:.1}; CdA {:.4} +- {:.4}",
+        cal.wind_speed_mps, cal.wind_from_deg, cal.cd_area.value, cal.cd_area.se
+    );
+    assert!(
+        (cal.wind_speed_mps - ts).abs() < 0.5,
+        "{} vs {ts}",
+        cal.wind_speed_mps
+    );
+    assert!(
+        angle_diff(cal.wind_from_deg, tf).abs() < 6.0,
+        "{} vs {tf}",
+        cal.wind_from_deg
+    );
+    // What it writes is an airframe the daemon loads.
+    let text = c.airframe_toml.as_deref().expect("airframe text");
+    windhover::airframe::Airframe::from_str(std::path::Path::new("selfcal.toml"), text)
+        .unwrap_or_else(|e| panic!("{e}\n{text}"));
+}
+
+#[test]
+fn a_gcs_trigger_flies_the_pattern_on_ardupilot() {
+    use mavlink::dialects::ardupilotmega::{MavCmd, MavResult};
+    let cfg = daemon_config(&base_config(16), GUESS_AIRFRAME);
+    let mut sc = scenario(Flavour::Ardupilot, 6.0, 240.0, 3);
+    sc.start.mode = Some("LOITER".into());
+    let mut pair = Pair::new(&cfg, RunMode::Daemon, sc);
+    pair.run_for(5.0);
+    pair.deliver_from_gcs(user_1(2.0));
+    assert!(pair.run_until(240.0, |p| !p.calibrations.is_empty()));
+    assert_eq!(
+        pair.acks(MavCmd::MAV_CMD_USER_1),
+        vec![MavResult::MAV_RESULT_ACCEPTED]
+    );
+    let c = pair.calibrations[0].clone();
+    assert_eq!(c.pattern.status, PointStatus::Complete);
+    assert_eq!(c.pattern.segments.len(), 14);
+    let secs = (c.pattern.ended_ms - c.pattern.started_ms) as f64 / 1000.0;
+    assert!(secs <= 180.0, "pattern took {secs} s");
+    check_wind(&pair, &c);
+    // Handed back where it started, in the mode it was found in.
+    pair.run_for(3.0);
+    let t = pair.sim.truth();
+    assert!(t.north_m.hypot(t.east_m) < 3.0, "{} {}", t.north_m, t.east_m);
+    assert_eq!(t.mode, "LOITER");
+    assert!(pair.records.is_empty(), "no wind point is recorded for a pattern");
+}
+
+#[test]
+fn px4_flies_the_pattern_in_offboard_and_is_handed_back_to_hold() {
+    let cfg = daemon_config(&base_config(16), GUESS_AIRFRAME);
+    let mut pair = Pair::new(
+        &cfg,
+        RunMode::SelfCalibrateOnce,
+        scenario(Flavour::Px4, 4.0, 100.0, 5),
+    );
+    assert!(pair.run_until(260.0, |p| !p.calibrations.is_empty()));
+    let c = pair.calibrations[0].clone();
+    assert_eq!(c.pattern.status, PointStatus::Complete, "{:?}", c.pattern.status);
+    check_wind(&pair, &c);
+    pair.run_for(3.0);
+    assert_eq!(pair.sim.truth().mode, "HOLD");
+    // It never fell out of OFFBOARD into PX4's failsafe mid-pattern.
+    let texts: Vec<String> = pair
+        .sent
+        .iter()
+        .filter_map(|(_, m)| match m {
+            mavlink::dialects::ardupilotmega::MavMessage::STATUSTEXT(s) => {
+                Some(s.text.to_str().unwrap_or("").to_string())
+            }
+            _ => None,
+        })
+        .collect();
+    assert!(!texts.iter().any(|t| t.contains("aborted")), "{texts:?}");
+}
+
+/// Without setpoints PX4 leaves OFFBOARD: the daemon going silent (its
+/// uplink cut) puts the vehicle in HOLD, and the daemon sees the mode
+/// change as the autopilot taking over.
+#[test]
+fn px4_holds_when_the_setpoints_stop() {
+    let cfg = daemon_config(&base_config(16), GUESS_AIRFRAME);
+    let mut pair = Pair::new(
+        &cfg,
+        RunMode::SelfCalibrateOnce,
+        scenario(Flavour::Px4, 4.0, 100.0, 6),
+    );
+    pair.drop_uplink = Box::new(|t| t > 60.0);
+    assert!(pair.run_until(120.0, |p| !p.calibrations.is_empty()));
+    let c = &pair.calibrations[0];
+    assert!(
+        matches!(&c.pattern.status, PointStatus::Aborted(r) if r.contains("HOLD")),
+        "{:?}",
+        c.pattern.status
+    );
+    assert!(!c.pattern.segments.is_empty(), "legs flown are kept");
+    assert_eq!(pair.sim.truth().mode, "HOLD");
+}
+
+fn self_calibrate(flavour: Flavour, link_kind: &str, name: &str) {
+    let dir = temp_dir(name);
+    let mut sc = scenario(flavour, 5.0, 200.0, 8);
+    sc.run.speedup = 15.0;
+    let sim = SimServer::start(sc, &format!("{link_kind}in:127.0.0.1:0"), &dir);
+    let text = daemon_text(&format!("{link_kind}out:{}", sim.addr), 16, "results.jsonl", "");
+    let cfg = write_config_files(&dir, "x500-ardupilot-uncalibrated.toml", &text);
+    let out = dir.join("calibrated.toml");
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_windhover"));
+    cmd.args(["self-calibrate", "--config"])
+        .arg(&cfg)
+        .arg("-o")
+        .arg(&out);
+    let (code, _stdout, err) = run_with_limit(cmd, Duration::from_secs(120));
+    assert_eq!(code, Some(0), "stderr:\n{err}");
+    // The airframe, the autopilots' parameters and the raw segments.
+    let af = windhover::airframe::Airframe::load(&out).unwrap_or_else(|e| panic!("{e}"));
+    assert!(af.drag.is_some());
+    let parm = std::fs::read_to_string(out.with_extension("parm")).unwrap();
+    assert!(
+        parm.contains("EK3_DRAG_BCOEF_X") && parm.contains("EKF2_MCOEF"),
+        "{parm}"
+    );
+    let csv = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(Result::ok)
+        .find(|e| e.file_name().to_string_lossy().starts_with("selfcal-"))
+        .expect("segments beside the results");
+    let segs = windhover::samples::parse_csv(&std::fs::read_to_string(csv.path()).unwrap(), 4).unwrap();
+    assert_eq!(segs.len(), 14);
+    // stderr says what was found, and it is the truth's wind.
+    for what in ["wind during the pattern", "cd_area_m2", "leave-one-out"] {
+        assert!(err.contains(what), "no {what:?} in:\n{err}");
+    }
+    let line = err
+        .lines()
+        .find(|l| l.starts_with("wind during the pattern"))
+        .unwrap();
+    let speed: f64 = line
+        .split_whitespace()
+        .nth(4)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("{line}"));
+    let text = std::fs::read_to_string(&sim.truth).unwrap();
+    let last = text
+        .lines()
+        .rev()
+        .find_map(|l| serde_json::from_str::<serde_json::Value>(l).ok());
+    let t_end = last.and_then(|v| v["t_s"].as_f64()).unwrap();
+    let (ts, _) = sim.mean_truth(t_end - 190.0, t_end);
+    assert!((speed - ts).abs() < 0.6, "{speed} vs truth {ts}");
+}
+
+#[test]
+fn self_calibrate_over_udp_against_ardupilot_flavour() {
+    self_calibrate(Flavour::Ardupilot, "udp", "selfcal-ap");
+}
+
+#[test]
+fn self_calibrate_over_tcp_against_px4_flavour() {
+    self_calibrate(Flavour::Px4, "tcp", "selfcal-px4");
+}
