@@ -438,12 +438,43 @@ pub fn self_calibrate(
         });
     }
     let fit = solve(&layout, &segs, af)?;
+    // Harmonics scale C_D A: where it is near zero they are not determined
+    // and come out as noise too large for an airframe to carry (the
+    // airframe refuses amplitudes summing to 0.9). Then fit without them.
+    let c = layout.cda();
+    let amplitude: f64 = (0..spec.orders.len())
+        .map(|j| fit.p[c + 2 + 2 * j].hypot(fit.p[c + 3 + 2 * j]))
+        .sum();
+    if amplitude >= 0.9 {
+        let plain = SelfCalSpec {
+            orders: Vec::new(),
+            ..spec.clone()
+        };
+        return self_calibrate(af, segments, &plain);
+    }
     let se = |i: usize| fit.cov[(i, i)].max(0.0).sqrt();
     let c = layout.cda();
     let (cda, k) = (fit.p[c], fit.p[c + 1]);
-    if !(cda.is_finite() && cda > 0.0 && se(c) < 0.5 * cda) {
+    // What must be determined is the drag itself, not how it splits into
+    // its quadratic and linear parts: a frame whose drag is nearly linear
+    // (rotor drag dominating, as PX4 SIH's is by construction) has a C_D A
+    // near zero, and that is an answer. So: the drag force at 6 m/s of air
+    // to within a quarter, and C_D A not negative beyond its error.
+    let (v_ref, rho_ref) = (6.0, 1.2);
+    let g = [0.5 * rho_ref * v_ref * v_ref, v_ref];
+    let f_ref = g[0] * cda + g[1] * k;
+    let f_se = (g[0] * g[0] * fit.cov[(c, c)]
+        + 2.0 * g[0] * g[1] * fit.cov[(c, c + 1)]
+        + g[1] * g[1] * fit.cov[(c + 1, c + 1)])
+        .max(0.0)
+        .sqrt();
+    if !(f_ref.is_finite() && f_ref > 0.0 && f_se < 0.25 * f_ref) {
+        return Err(SelfCalError::Unobservable("the drag at 6 m/s", f_se, f_ref));
+    }
+    if !(cda.is_finite() && cda > -2.0 * se(c)) {
         return Err(SelfCalError::Unobservable("C_D A", se(c), cda));
     }
+    let cda = cda.max(0.0);
     if fit.normalised_rms > 4.0 {
         return Err(SelfCalError::PoorFit(fit.normalised_rms));
     }
@@ -470,14 +501,7 @@ pub fn self_calibrate(
     // of C_D A and k propagated to the air speed at 6 m/s (dv = -(dF/dp) dp
     // / (dF/dv)); the leave-one-out figures are per segment, noisier than a
     // turn of 16 steps, and are reported, not used here.
-    let model_sd = {
-        let (v, rho) = (6.0, 1.2);
-        let g = [0.5 * rho * v * v, v];
-        let var = g[0] * g[0] * fit.cov[(c, c)]
-            + 2.0 * g[0] * g[1] * fit.cov[(c, c + 1)]
-            + g[1] * g[1] * fit.cov[(c + 1, c + 1)];
-        var.max(0.0).sqrt() / (rho * cda * v + k.max(0.0))
-    };
+    let model_sd = f_se / (rho_ref * cda * v_ref + k.max(0.0)).max(1e-6);
     let harmonics = spec
         .orders
         .iter()

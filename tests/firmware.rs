@@ -292,6 +292,24 @@ impl Gcs {
 /// Run `windhover measure` over `link` with `airframe`; the record.
 /// `extra` goes into `[manoeuvre]` (a table header in it starts another).
 fn measure(dir: &Path, link: &str, airframe: &str, steps: usize, extra: &str) -> (Option<Record>, String) {
+    let (_, out, err) = run_windhover(dir, link, airframe, steps, extra, &["measure"]);
+    let rec = out
+        .lines()
+        .rev()
+        .find_map(|l| serde_json::from_str::<Record>(l).ok());
+    (rec, err)
+}
+
+/// Run `windhover SUBCOMMAND.. --config` with a config written into `dir`;
+/// (exit code, stdout, stderr).
+fn run_windhover(
+    dir: &Path,
+    link: &str,
+    airframe: &str,
+    steps: usize,
+    extra: &str,
+    subcommand: &[&str],
+) -> (Option<i32>, String, String) {
     let text = format!(
         r#"
 [link]
@@ -308,15 +326,11 @@ tlog = "link.tlog"
     );
     let cfg = write_config_files(dir, airframe, &text);
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_windhover"));
-    cmd.args(["measure", "--config"])
+    cmd.args(subcommand)
+        .arg("--config")
         .arg(&cfg)
         .env("RUST_LOG", "info");
-    let (_, out, err) = run_with_limit(cmd, Duration::from_secs(300));
-    let rec = out
-        .lines()
-        .rev()
-        .find_map(|l| serde_json::from_str::<Record>(l).ok());
-    (rec, err)
+    run_with_limit(cmd, Duration::from_secs(400))
 }
 
 fn report(what: &str, r: &Record, truth_speed: f64, truth_from: f64) -> (f64, f64) {
@@ -378,6 +392,34 @@ impl Session {
         self.points += 1;
         std::fs::create_dir_all(&d).unwrap();
         measure(&d, &self.link, self.airframe, steps, extra)
+    }
+
+    /// `windhover self-calibrate`: the wind it found (speed, from) and its log.
+    fn self_calibrate(&mut self, extra: &str) -> (Option<(f64, f64)>, String) {
+        self.gcs();
+        self.release();
+        let d = self.dir.join(format!("p{}", self.points));
+        self.points += 1;
+        std::fs::create_dir_all(&d).unwrap();
+        let out = d.join("calibrated.toml");
+        let out = out.to_string_lossy();
+        let sub = ["self-calibrate", "-o", out.as_ref()];
+        let (code, _, err) = run_windhover(&d, &self.link, self.airframe, 16, extra, &sub);
+        if code != Some(0) {
+            return (None, err);
+        }
+        let af = windhover::airframe::Airframe::load(&d.join("calibrated.toml"));
+        assert!(af.is_ok(), "the calibrated airframe loads: {af:?}");
+        // "wind during the pattern: S m/s from F deg (..."
+        let found = err.lines().find_map(|l| {
+            let w: Vec<&str> = l
+                .split("wind during the pattern: ")
+                .nth(1)?
+                .split_whitespace()
+                .collect();
+            Some((w.first()?.parse().ok()?, w.get(3)?.parse().ok()?))
+        });
+        (found, err)
     }
 
     /// The true heading error during the last point: (mean, sd) deg, and
@@ -753,5 +795,62 @@ fn px4_sih_sixteen_steps() {
     assert!(
         (df + mean).abs() <= 4.5,
         "direction {df:+.1} deg vs the autopilot's heading error {mean:+.1} deg"
+    );
+}
+
+/// The daemon flies its self-calibration pattern on real ArduCopter
+/// (GUIDED velocity targets) and finds the wind the firmware blows.
+#[test]
+fn ardupilot_sitl_self_calibration_pattern() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let Some(mut s) = ardupilot_session("fw-ap-selfcal", 5.0, 200.0, &[]) else {
+        return;
+    };
+    let (found, err) = s.self_calibrate("");
+    let (speed, from) = found.unwrap_or_else(|| panic!("self-calibrate failed:\n{err}"));
+    eprintln!("ArduCopter SITL self-calibration: wind {speed:.2} m/s from {from:.1} (truth 5.00 from 200.0)");
+    assert!((speed - 5.0).abs() < 0.6, "{speed}\n{err}");
+    assert!(angle_diff(from, 200.0).abs() < 8.0, "{from}\n{err}");
+    // Left holding in GUIDED, the mode it was found in.
+    let g = s.gcs();
+    g.wait(Duration::from_secs(3), |_, _| false);
+    assert_eq!(g.custom_mode, 4, "still GUIDED");
+}
+
+/// The same on PX4 SIH: OFFBOARD with streamed setpoints, then HOLD.
+#[test]
+fn px4_sih_self_calibration_pattern() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    if firmware_dir().is_none() {
+        return;
+    }
+    if let Some((ok, out)) = in_private_netns("px4_sih_self_calibration_pattern") {
+        eprintln!("{out}");
+        if !ok && out.contains("unshare:") {
+            eprintln!("skipped: cannot make a private network namespace here (unshare -n needs root)");
+            return;
+        }
+        assert!(ok, "the PX4 run inside its namespace failed");
+        return;
+    }
+    let (speed, from) = (5.0_f64, 200.0_f64);
+    let (n, e) = (speed * from.to_radians().cos(), speed * from.to_radians().sin());
+    let Some(mut s) = px4_session("fw-px4-selfcal", n, e, &[]) else {
+        return;
+    };
+    let control = "[control]\ntake_control = true\nallow_unsigned_take_control = true";
+    let (found, err) = s.self_calibrate(control);
+    eprintln!("{err}");
+    let (fs, ff) = found.unwrap_or_else(|| panic!("self-calibrate failed"));
+    eprintln!("PX4 SIH self-calibration: wind {fs:.2} m/s from {ff:.1} (truth {speed:.2} from {from:.1})");
+    assert!((fs - speed).abs() < 0.6, "{fs}");
+    // PX4's heading error goes into the direction (see px4_sih_sixteen_steps).
+    assert!(angle_diff(ff, from).abs() < 15.0, "{ff}");
+    let g = s.gcs();
+    g.wait(Duration::from_secs(3), |_, _| false);
+    assert_eq!(
+        windhover::telemetry::px4_main_sub(g.custom_mode),
+        (4, 3),
+        "handed back to HOLD"
     );
 }
