@@ -41,12 +41,12 @@ use windhover::calibrate::{
     airframe_toml_with, calibrate_spec, default_orders, speed_rms, Calibration, FitSpec, RefTurn,
 };
 use windhover::config::DaemonConfig;
+use windhover::daemon::CalibrationOutcome;
 use windhover::daemon::{Core, RunMode};
 use windhover::estimator::{estimate, Options};
-use windhover::pattern_sim::{fly_pattern, pattern};
 use windhover::point::Record;
 use windhover::samples::StepSample;
-use windhover::selfcal::{self_calibrate, SelfCalSpec, SelfCalibration};
+use windhover::selfcal::SelfCalibration;
 use windhover_sitl::{Scenario, Sim};
 
 /// One airframe of the zoo: its simulator scenario and the user's guess.
@@ -292,44 +292,79 @@ fn scenario(base: &Scenario, speed: f64, from: f64, turb_sd: f64, seed: u64) -> 
     s
 }
 
-/// Fly one point: the core and the simulator coupled in memory (tests/common `Pair`).
-fn fly(cfg: &DaemonConfig, scenario: Scenario) -> Result<Flown, String> {
-    let mut core = Core::new(cfg, RunMode::MeasureOnce);
-    let mut sim = Sim::new(scenario).map_err(|e| e.to_string())?;
-    let mut truth: Vec<(f64, f64, f64)> = Vec::new();
-    let (mut next_tick, mut next_truth) = (0.0, 0.0);
-    while sim.time_s() < POINT_LIMIT_S {
+/// The core and the simulator coupled in memory (tests/common `Pair`).
+struct Coupled {
+    core: Core,
+    sim: Sim,
+    /// (time, wind north, wind east) every 0.1 s.
+    truth: Vec<(f64, f64, f64)>,
+    next_tick: f64,
+    next_truth: f64,
+}
+
+impl Coupled {
+    fn new(cfg: &DaemonConfig, mode: RunMode, scenario: Scenario) -> Result<Coupled, String> {
+        Ok(Coupled {
+            core: Core::new(cfg, mode),
+            sim: Sim::new(scenario).map_err(|e| e.to_string())?,
+            truth: Vec::new(),
+            next_tick: 0.0,
+            next_truth: 0.0,
+        })
+    }
+
+    fn step(&mut self) {
+        let (core, sim) = (&mut self.core, &mut self.sim);
         sim.step(0.01);
         let t = sim.time_s();
-        if t >= next_truth {
+        if t >= self.next_truth {
             let s = sim.truth();
-            truth.push((s.t_s, s.wind_n_mps, s.wind_e_mps));
-            next_truth += 0.1;
+            self.truth.push((s.t_s, s.wind_n_mps, s.wind_e_mps));
+            self.next_truth += 0.1;
         }
         let now = Duration::from_secs_f64(t);
         while let Some((h, m)) = sim.poll_outgoing() {
             core.handle_message(now, h, m);
         }
-        if t >= next_tick {
+        if t >= self.next_tick {
             core.handle_tick(now);
-            next_tick += 1.0;
+            self.next_tick += 1.0;
         }
         let header = core.header();
         while let Some(m) = core.poll_transmit() {
             sim.handle_message(header, m);
         }
-        if let Some((record, samples)) = core.poll_record() {
+    }
+
+    /// Mean true wind (north, east) over simulated times [from_s, to_s].
+    fn mean_truth(&self, from_s: f64, to_s: f64) -> Result<(f64, f64), String> {
+        let sel: Vec<_> = self
+            .truth
+            .iter()
+            .filter(|s| s.0 >= from_s && s.0 <= to_s)
+            .collect();
+        if sel.is_empty() {
+            return Err(format!("no truth in [{from_s}, {to_s}]"));
+        }
+        let k = sel.len() as f64;
+        Ok((
+            sel.iter().map(|s| s.1).sum::<f64>() / k,
+            sel.iter().map(|s| s.2).sum::<f64>() / k,
+        ))
+    }
+}
+
+/// Fly one point.
+fn fly(cfg: &DaemonConfig, scenario: Scenario) -> Result<Flown, String> {
+    let mut c = Coupled::new(cfg, RunMode::MeasureOnce, scenario)?;
+    while c.sim.time_s() < POINT_LIMIT_S {
+        c.step();
+        if let Some((record, samples)) = c.core.poll_record() {
             if record.status != "ok" {
                 return Err(record.status);
             }
             let (from_s, to_s) = (record.vehicle_time_s - record.duration_s, record.vehicle_time_s);
-            let sel: Vec<_> = truth.iter().filter(|s| s.0 >= from_s && s.0 <= to_s).collect();
-            if sel.is_empty() {
-                return Err(format!("no truth in [{from_s}, {to_s}]"));
-            }
-            let k = sel.len() as f64;
-            let n = sel.iter().map(|s| s.1).sum::<f64>() / k;
-            let e = sel.iter().map(|s| s.2).sum::<f64>() / k;
+            let (n, e) = c.mean_truth(from_s, to_s)?;
             return Ok(Flown {
                 record,
                 samples,
@@ -339,6 +374,24 @@ fn fly(cfg: &DaemonConfig, scenario: Scenario) -> Result<Flown, String> {
         }
     }
     Err(format!("no record after {POINT_LIMIT_S} s"))
+}
+
+/// The daemon flies its self-calibration pattern (`windhover
+/// self-calibrate`) and fits it; with the mean true wind over the pattern.
+fn fly_pattern(cfg: &DaemonConfig, scenario: Scenario) -> Result<(CalibrationOutcome, (f64, f64)), String> {
+    let mut c = Coupled::new(cfg, RunMode::SelfCalibrateOnce, scenario)?;
+    while c.sim.time_s() < POINT_LIMIT_S + 300.0 {
+        c.step();
+        if let Some(out) = c.core.poll_calibration() {
+            let (t0, t1) = (
+                out.pattern.started_ms as f64 / 1000.0,
+                out.pattern.ended_ms as f64 / 1000.0,
+            );
+            let truth = c.mean_truth(t0, t1)?;
+            return Ok((out, truth));
+        }
+    }
+    Err("no pattern finished".into())
 }
 
 /// Every combination with each airframe in turn.
@@ -543,20 +596,20 @@ impl Calibrated {
 type SelfCals = Vec<(Result<(Airframe, SelfCalibration), String>, (f64, f64))>;
 
 fn self_calibrate_zoo(z: &Zoo, base: &Scenario, uncal: &Airframe) -> (SelfCals, Option<Airframe>) {
+    let cfg = daemon_config(16, z.uncalibrated);
     let flown = run_parallel(&SELF_CAL, |&(speed, from, seed)| {
-        let mut sim =
-            Sim::new(scenario(base, speed, from, TURBULENCE[1].1, seed)).unwrap_or_else(|e| panic!("{e}"));
-        fly_pattern(&mut sim, &pattern())
+        fly_pattern(&cfg, scenario(base, speed, from, TURBULENCE[1].1, seed))
+            .unwrap_or_else(|e| panic!("{}: pattern {speed} m/s from {from}: {e}", z.name))
     });
     let mut out = Vec::new();
-    for (segs, (n, e)) in flown {
-        let sc = self_calibrate(uncal, &segs, &SelfCalSpec::default())
-            .map_err(|e| e.to_string())
-            .map(|sc| {
-                let text = airframe_toml_with(z.uncalibrated, &sc.drag).unwrap_or_else(|e| panic!("{e}"));
-                let af = Airframe::from_str(Path::new("self.toml"), &text).unwrap_or_else(|e| panic!("{e}"));
-                (af, sc)
-            });
+    for (o, (n, e)) in flown {
+        // The drag model the daemon fitted, on the uncalibrated airframe
+        // (its heading correction, when fitted, is judged apart).
+        let sc = o.fit.map(|sc| {
+            let text = airframe_toml_with(z.uncalibrated, &sc.drag).unwrap_or_else(|e| panic!("{e}"));
+            let af = Airframe::from_str(Path::new("self.toml"), &text).unwrap_or_else(|e| panic!("{e}"));
+            (af, sc)
+        });
         out.push((sc, speed_from(n, e)));
     }
     // The autopilots' drag model with the 6 m/s self-calibration's values:
@@ -870,7 +923,7 @@ fn main() {
     println!();
 
     // Self-calibration.
-    println!("## Self-calibration: one pattern (168 s: 3 axes out and back at 2.5 and 5 m/s, the nose turned 90 deg a leg) in a wind it does not know, light turbulence");
+    println!("## Self-calibration: one pattern (168 s: 3 axes out and back at 2.5 and 5 m/s, the nose turned 135 deg a leg, flown by the daemon as `windhover self-calibrate` flies it) in a wind it does not know, light turbulence");
     println!("| airframe | wind flown | wind found | compass bias found (true - reported) | cd_area_m2 +- se | linear_coeff +- se | segment leave-one-out m/s |");
     println!("|---|---|---|---|---|---|---:|");
     for (z, c) in ZOO.iter().zip(&zoo) {

@@ -458,9 +458,11 @@ pub fn self_calibrate(
     // What must be determined is the drag itself, not how it splits into
     // its quadratic and linear parts: a frame whose drag is nearly linear
     // (rotor drag dominating, as PX4 SIH's is by construction) has a C_D A
-    // near zero, and that is an answer. So: the drag force at 6 m/s of air
-    // to within a quarter, and C_D A not negative beyond its error.
-    let (v_ref, rho_ref) = (6.0, 1.2);
+    // near zero, and that is an answer. So: the drag force at 10 m/s of
+    // air (where a pattern flown in calm air must extrapolate to measure
+    // the upper half of the range) to within a quarter, and C_D A not
+    // negative beyond its error.
+    let (v_ref, rho_ref) = (10.0, 1.2);
     let g = [0.5 * rho_ref * v_ref * v_ref, v_ref];
     let f_ref = g[0] * cda + g[1] * k;
     let f_se = (g[0] * g[0] * fit.cov[(c, c)]
@@ -469,7 +471,7 @@ pub fn self_calibrate(
         .max(0.0)
         .sqrt();
     if !(f_ref.is_finite() && f_ref > 0.0 && f_se < 0.25 * f_ref) {
-        return Err(SelfCalError::Unobservable("the drag at 6 m/s", f_se, f_ref));
+        return Err(SelfCalError::Unobservable("the drag at 10 m/s", f_se, f_ref));
     }
     if !(cda.is_finite() && cda > -2.0 * se(c)) {
         return Err(SelfCalError::Unobservable("C_D A", se(c), cda));
@@ -498,7 +500,7 @@ pub fn self_calibrate(
         })
         .collect();
     // The model's error for one measured turn: the fit's own uncertainty
-    // of C_D A and k propagated to the air speed at 6 m/s (dv = -(dF/dp) dp
+    // of C_D A and k propagated to the air speed at 10 m/s (dv = -(dF/dp) dp
     // / (dF/dv)); the leave-one-out figures are per segment, noisier than a
     // turn of 16 steps, and are reported, not used here.
     let model_sd = f_se / (rho_ref * cda * v_ref + k.max(0.0)).max(1e-6);
