@@ -444,3 +444,23 @@ fn check_config_rejects_a_bad_file_with_exit_2_and_the_location() {
     assert_eq!(code, Some(0), "{err}");
     assert!(out.contains("ok"), "{out}");
 }
+
+/// `[calibration]`: its keys checked like the others, and a pattern that
+/// cannot keep its own limits refused at load, at the table's line.
+#[test]
+fn calibration_limits_are_checked_at_load() {
+    let with = |body: &str| format!("{GOOD}\n[calibration]\n{body}\n");
+    let ok = with("speeds_mps = [2.0, 4.0]\nmax_radius_m = 70.0");
+    let (_, r) = load("cal-ok", &ok);
+    let c = r.unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(c.manoeuvre.pattern.speeds_mps, vec![2.0, 4.0]);
+    let small = with("max_radius_m = 40.0");
+    assert_error("cal-radius", &small, "[calibration]", &["max_radius_m", "reaches"]);
+    let fast = with("speeds_mps = [3.0, 8.0]");
+    assert_error("cal-speed", &fast, "[calibration]", &["max_ground_speed_mps"]);
+    let typo = with("max_radius = 90.0");
+    let (_, r) = load("cal-typo", &typo);
+    assert!(r.unwrap_err().to_string().contains("max_radius"));
+    let nan = with("max_height_error_m = nan");
+    assert_error("cal-nan", &nan, "max_height_error_m", &["outside"]);
+}
