@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use crate::airframe::{Airframe, AirframeToml};
-use crate::manoeuvre::{ManoeuvreConfig, Safety};
+use crate::manoeuvre::{ManoeuvreConfig, Safety, TurnMode};
 use crate::pattern::PatternConfig;
 use crate::toml_error::{find_key, ConfigError};
 
@@ -43,6 +43,9 @@ struct ManoeuvreToml {
     settle_s: Option<f64>,
     dwell_s: Option<f64>,
     step_timeout_s: Option<f64>,
+    mode: Option<String>,
+    turns: Option<usize>,
+    alternate: Option<bool>,
 }
 
 #[derive(Debug, Deserialize, Default)]
@@ -540,6 +543,30 @@ impl DaemonConfig {
             motor_count: airframe.motors.len(),
             safety,
             pattern: calibration(path, &text, &raw.calibration)?,
+            mode: match m.mode.as_deref() {
+                None | Some("steps") => TurnMode::Steps,
+                Some("continuous") => TurnMode::Continuous,
+                Some(other) => {
+                    return Err(ConfigError::at_offset(
+                        path,
+                        &text,
+                        find_key(&text, "mode"),
+                        format!("mode = {other:?}: \"steps\" or \"continuous\""),
+                    ))
+                }
+            },
+            turns: match m.turns.unwrap_or(d.turns) {
+                t @ 1..=10 => t,
+                t => {
+                    return Err(ConfigError::at_offset(
+                        path,
+                        &text,
+                        find_key(&text, "turns"),
+                        format!("turns = {t}: need 1 to 10"),
+                    ))
+                }
+            },
+            alternate: m.alternate.unwrap_or(d.alternate),
             ..d
         };
         for a in &raw.trigger.profile_alts_m {

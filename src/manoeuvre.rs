@@ -106,6 +106,23 @@ pub struct ManoeuvreConfig {
     pub esc_stale_s: f64,
     /// The self-calibration pattern and its limits.
     pub pattern: PatternConfig,
+    /// Stepped (the paper's) or continuous rotation.
+    pub mode: TurnMode,
+    /// Continuous: full turns per point.
+    pub turns: usize,
+    /// Continuous: reverse the direction from turn to turn, so the
+    /// attitude loop's lag (the tilt trailing the heading) cancels.
+    pub alternate: bool,
+}
+
+/// How the vehicle turns through a point.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TurnMode {
+    /// Stop at each of `steps` headings and sample (the paper's method).
+    Steps,
+    /// Yaw at `yaw_rate_dps` through `turns` full turns, sampling all the
+    /// way; samples are binned into `steps` heading bins.
+    Continuous,
 }
 
 impl Default for ManoeuvreConfig {
@@ -131,6 +148,9 @@ impl Default for ManoeuvreConfig {
             climb_timeout_s: 90.0,
             esc_stale_s: 1.0,
             pattern: PatternConfig::default(),
+            mode: TurnMode::Steps,
+            turns: 2,
+            alternate: true,
         }
     }
 }
@@ -263,6 +283,8 @@ pub struct PointData {
     pub heading_sd_source: &'static str,
     /// The worst heading test ratio the autopilot reported during the turn.
     pub heading_test_ratio: Option<f64>,
+    /// Flown as a continuous turn (its steps are heading bins).
+    pub continuous: bool,
 }
 
 /// Events for the driver.
@@ -332,6 +354,8 @@ struct Accumulator {
     alt_msl: f64,
     alt_rel: f64,
     max_drift: f64,
+    /// Vehicle time of the last ATTITUDE taken.
+    last_att_ms: Option<u64>,
 }
 
 #[derive(Debug, Clone)]
@@ -373,6 +397,8 @@ enum Phase {
         step: usize,
         stage: Stage,
     },
+    /// Turning continuously (`TurnMode::Continuous`).
+    Spinning(Box<Spin>),
     /// Flying pattern leg `leg`, begun at `since`.
     Pattern {
         leg: usize,
@@ -383,6 +409,27 @@ enum Phase {
     Returning {
         since: u64,
     },
+}
+
+/// A continuous turn in progress: samples go into heading bins, one per
+/// step of the stepped turn, so the point's evaluation is the same.
+#[derive(Debug, Clone)]
+struct Spin {
+    /// Turns completed.
+    turn: usize,
+    clockwise: bool,
+    /// The heading last commanded, degrees.
+    target_deg: f64,
+    /// Heading swept at a steady rate in this turn, degrees.
+    swept_deg: f64,
+    last_yaw: Option<f64>,
+    /// The rate is steady: samples are taken.
+    sampling: bool,
+    /// The bin of the current heading.
+    bin: usize,
+    bins: Vec<Accumulator>,
+    /// When this turn began.
+    since: u64,
 }
 
 /// A self-calibration pattern in flight.
@@ -701,11 +748,9 @@ impl Manoeuvre {
             }
             Telemetry::Attitude(a) => {
                 self.vehicle.attitude = Some((now, *a));
-                if let Phase::Turning {
-                    stage: Stage::Dwell { acc, .. },
-                    ..
-                } = &mut self.phase
-                {
+                self.spin_observe(now, a);
+                if let Some(acc) = self.sampling() {
+                    acc.last_att_ms = Some(now);
                     acc.n_att += 1;
                     acc.roll += a.roll_deg;
                     acc.pitch += a.pitch_deg;
@@ -735,12 +780,8 @@ impl Manoeuvre {
                 if let Some(job) = &self.job {
                     let drift = distance_m(job.anchor, (p.lat_deg, p.lon_deg));
                     let s = self.cfg.safety.clone();
-                    let in_turn = matches!(self.phase, Phase::Turning { .. });
-                    if let Phase::Turning {
-                        stage: Stage::Dwell { acc, .. },
-                        ..
-                    } = &mut self.phase
-                    {
+                    let in_turn = matches!(self.phase, Phase::Turning { .. } | Phase::Spinning(_));
+                    if let Some(acc) = self.sampling() {
                         acc.v_n += 1;
                         acc.v[0] += p.vel_ned_mps[0];
                         acc.v[1] += p.vel_ned_mps[1];
@@ -765,11 +806,7 @@ impl Manoeuvre {
                 pressure_pa,
                 temperature_c,
             } => {
-                if let Phase::Turning {
-                    stage: Stage::Dwell { acc, .. },
-                    ..
-                } = &mut self.phase
-                {
+                if let Some(acc) = self.sampling() {
                     acc.p_n += 1;
                     acc.p += pressure_pa;
                     acc.t += temperature_c;
@@ -778,11 +815,7 @@ impl Manoeuvre {
             Telemetry::Esc(readings) => self.on_esc(now, readings),
             Telemetry::Servo(pwm) => {
                 let n = self.cfg.motor_count;
-                if let Phase::Turning {
-                    stage: Stage::Dwell { acc, .. },
-                    ..
-                } = &mut self.phase
-                {
+                if let Some(acc) = self.sampling() {
                     if pwm.len() >= n {
                         acc.servo.resize(n, 0.0);
                         for (s, v) in acc.servo.iter_mut().zip(pwm) {
@@ -861,11 +894,7 @@ impl Manoeuvre {
 
     fn on_esc(&mut self, now: u64, readings: &[EscReading]) {
         let n = self.cfg.motor_count;
-        if let Phase::Turning {
-            stage: Stage::Dwell { acc, .. },
-            ..
-        } = &mut self.phase
-        {
+        if let Some(acc) = self.sampling() {
             acc.esc_n.resize(n, 0);
             acc.esc_p.resize(n, 0.0);
             acc.esc_rpm.resize(n, 0.0);
@@ -1008,6 +1037,27 @@ impl Manoeuvre {
             }
         }
         let n = self.cfg.steps;
+        if self.cfg.mode == TurnMode::Continuous {
+            let (k, r) = (self.cfg.turns, self.cfg.yaw_rate_dps);
+            self.status(
+                Severity::Info,
+                format!("windhover: continuous turn, {k} x 360 at {r:.0} deg/s"),
+            );
+            let yaw = self.vehicle.attitude.map_or(0.0, |(_, a)| a.yaw_deg);
+            self.phase = Phase::Spinning(Box::new(Spin {
+                turn: 0,
+                clockwise: true,
+                target_deg: yaw,
+                swept_deg: 0.0,
+                last_yaw: None,
+                sampling: false,
+                bin: 0,
+                bins: vec![Accumulator::default(); n],
+                since: now,
+            }));
+            self.command_spin(now, yaw);
+            return;
+        }
         self.status(Severity::Info, format!("windhover: turn of {n} steps"));
         self.command_step(now, 0);
     }
@@ -1071,6 +1121,19 @@ impl Manoeuvre {
                 }
             }
             Phase::Turning { step, stage } => self.tick_turn(now, step, stage),
+            Phase::Spinning(sp) => {
+                // A full turn takes 360 / rate; allow three, plus a step's timeout.
+                let limit = Self::ms(3.0 * 360.0 / self.cfg.yaw_rate_dps + self.cfg.step_timeout_s);
+                if now.saturating_sub(sp.since) > limit && self.drifted_since.is_none() {
+                    let r = self.cfg.yaw_rate_dps;
+                    let swept = sp.swept_deg;
+                    self.abort(
+                        now,
+                        format!("turn never steady at {r:.0} deg/s ({swept:.0} deg swept)"),
+                        true,
+                    );
+                }
+            }
         }
     }
 
@@ -1282,6 +1345,7 @@ impl Manoeuvre {
             },
             heading_sd_source: if job.yaw_sd.1 > 0 { "ekf" } else { "prior" },
             heading_test_ratio: job.test_ratio,
+            continuous: self.cfg.mode == TurnMode::Continuous,
         };
         self.events.push_back(Event::Point(Box::new(point)));
     }
@@ -1353,6 +1417,10 @@ impl Manoeuvre {
                 });
             }
         } else {
+            // A continuous turn keeps the bins it had filled.
+            if let Phase::Spinning(sp) = std::mem::replace(&mut self.phase, Phase::Idle) {
+                self.bins_to_steps(now, &sp, false);
+            }
             self.emit_point(now, PointStatus::Aborted(reason));
         }
         if may_command {
@@ -1626,5 +1694,123 @@ impl Manoeuvre {
             max_radius_m: run.max_radius,
         };
         self.events.push_back(Event::Pattern(Box::new(data)));
+    }
+}
+
+/// The continuous turn (`TurnMode::Continuous`, issue 12).
+impl Manoeuvre {
+    /// Where samples go now: the dwell's accumulator, or the current
+    /// heading bin of a continuous turn while its rate is steady and the
+    /// vehicle within `max_drift_m`.
+    fn sampling(&mut self) -> Option<&mut Accumulator> {
+        match &mut self.phase {
+            Phase::Turning {
+                stage: Stage::Dwell { acc, .. },
+                ..
+            } => Some(acc),
+            Phase::Spinning(sp) if sp.sampling && self.drifted_since.is_none() => sp.bins.get_mut(sp.bin),
+            _ => None,
+        }
+    }
+
+    /// The bin of a heading: bin i is centred on the stepped turn's step i.
+    fn bin_of(&self, yaw_deg: f64) -> usize {
+        let n = self.cfg.steps;
+        let width = 360.0 / n as f64;
+        let rel = (yaw_deg - self.cfg.first_heading_deg).rem_euclid(360.0);
+        ((rel / width).round() as usize) % n
+    }
+
+    /// Keep the turn going: aim 120 deg ahead, so the autopilot never
+    /// slows for a target (ArduCopter CONDITION_YAW slews at the rate asked;
+    /// PX4's HOLD at its MPC_YAWRAUTO_MAX).
+    fn command_spin(&mut self, now: u64, yaw_deg: f64) {
+        let Phase::Spinning(sp) = &mut self.phase else { return };
+        let dir = if sp.clockwise { 1.0 } else { -1.0 };
+        sp.target_deg = (yaw_deg + dir * 120.0).rem_euclid(360.0);
+        let cmd = Command::Yaw {
+            heading_deg: sp.target_deg,
+            rate_dps: self.cfg.yaw_rate_dps,
+            clockwise: sp.clockwise,
+        };
+        self.send(now, cmd);
+    }
+
+    /// An ATTITUDE during a continuous turn: steady or not, which bin, how
+    /// far swept; re-aim, reverse or finish.
+    fn spin_observe(&mut self, now: u64, a: &Attitude) {
+        let rate = self.cfg.yaw_rate_dps;
+        let turns = self.cfg.turns;
+        let alternate = self.cfg.alternate;
+        let bin = self.bin_of(a.yaw_deg);
+        let Phase::Spinning(sp) = &mut self.phase else { return };
+        let dir = if sp.clockwise { 1.0 } else { -1.0 };
+        // Steady: turning the right way at half to twice the rate asked
+        // (PX4 turns at its own MPC_YAWRAUTO_MAX, whatever is asked).
+        let r = dir * a.rates_dps[2];
+        let steady = r >= 0.5 * rate && r <= 2.0 * rate;
+        if steady {
+            if let Some(last) = sp.last_yaw {
+                sp.swept_deg += (dir * wrap_180(a.yaw_deg - last)).max(0.0);
+            }
+            sp.last_yaw = Some(a.yaw_deg);
+        } else {
+            sp.last_yaw = None;
+        }
+        sp.sampling = steady;
+        sp.bin = bin;
+        let ahead = dir * wrap_180(sp.target_deg - a.yaw_deg);
+        if sp.swept_deg >= 360.0 {
+            sp.turn += 1;
+            if sp.turn >= turns {
+                self.finish_spin(now, a.yaw_deg);
+                return;
+            }
+            if alternate {
+                sp.clockwise = !sp.clockwise;
+            }
+            sp.swept_deg = 0.0;
+            sp.last_yaw = None;
+            sp.sampling = false;
+            sp.since = now;
+            let k = sp.turn;
+            self.status(Severity::Info, format!("windhover: turn {k}/{turns} done"));
+            self.command_spin(now, a.yaw_deg);
+        } else if ahead < 60.0 && self.pending.as_ref().is_none_or(|p| p.acked) {
+            self.command_spin(now, a.yaw_deg);
+        }
+    }
+
+    /// The turns are done: stop where the vehicle is and evaluate the bins
+    /// as the steps of a point.
+    fn finish_spin(&mut self, now: u64, yaw_deg: f64) {
+        let Phase::Spinning(sp) = std::mem::replace(&mut self.phase, Phase::Idle) else {
+            return;
+        };
+        // Stop the turn: the heading it is at, the short way.
+        self.send(
+            now,
+            Command::Yaw {
+                heading_deg: yaw_deg,
+                rate_dps: self.cfg.yaw_rate_dps,
+                clockwise: false,
+            },
+        );
+        self.bins_to_steps(now, &sp, true);
+        self.pending = None;
+        self.finish_point(now);
+    }
+
+    /// The bins as the point's steps (`all`: empty ones too, as NaN steps
+    /// the evaluation reports; else only those with samples).
+    fn bins_to_steps(&mut self, now: u64, sp: &Spin, all: bool) {
+        for (i, acc) in sp.bins.iter().enumerate() {
+            if !all && acc.n_att == 0 {
+                continue;
+            }
+            // Each bin's ESC data is judged fresh against its own samples.
+            let at = acc.last_att_ms.unwrap_or(now);
+            self.finish_step(at, i, acc);
+        }
     }
 }

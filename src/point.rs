@@ -110,6 +110,14 @@ pub struct Record {
     /// count lands in its mean (e.g. 4 for a 4-step turn on a quad), if any.
     #[serde(default)]
     pub aliased_order: Option<usize>,
+    /// How the turn was flown: "steps" (stop at each heading) or
+    /// "continuous" (heading bins of a constant-rate turn).
+    #[serde(default = "steps_mode")]
+    pub turn_mode: String,
+}
+
+fn steps_mode() -> String {
+    "steps".into()
 }
 
 const FALLBACK_ORDER: [PowerSource; 3] = [PowerSource::EscPower, PowerSource::EscRpm, PowerSource::ServoPwm];
@@ -289,6 +297,7 @@ pub fn evaluate(
         heading_sd_source: Some(point.heading_sd_source.to_string()),
         heading_test_ratio: point.heading_test_ratio,
         aliased_order: aliased_order(point.steps_planned, airframe.motors.len()),
+        turn_mode: if point.continuous { "continuous" } else { "steps" }.into(),
     };
     (record, samples)
 }

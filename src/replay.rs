@@ -1104,6 +1104,8 @@ fn evaluate_turn(
         heading_sd_deg: crate::manoeuvre::ManoeuvreConfig::default().heading_prior_sd_deg,
         heading_sd_source: "prior",
         heading_test_ratio: None,
+        // Replay finds stepped turns (a continuous turn is issue 12's next part).
+        continuous: false,
     };
     let us = tlog_us_at(log, turn.ended);
     let secs = i64::try_from(us / 1_000_000).unwrap_or(i64::MAX);

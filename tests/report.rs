@@ -67,6 +67,7 @@ fn record(index: usize, alt: f64, speed: f64, from: f64) -> Record {
         heading_sd_source: None,
         heading_test_ratio: None,
         aliased_order: None,
+        turn_mode: "steps".into(),
     }
 }
 
