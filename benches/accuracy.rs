@@ -683,6 +683,228 @@ fn calibrate_zoo(z: &Zoo) -> Calibrated {
     }
 }
 
+/// A turn's timing: label, steps, mode, turns, yaw rate, settle, dwell.
+type Variant = (&'static str, usize, &'static str, usize, f64, f64, f64);
+
+/// Candidate turns for the trade-off table (x500-ardupilot, light
+/// turbulence): today's stepped defaults and shorter ones, and continuous
+/// turns of several lengths.
+const VARIANTS: [Variant; 11] = [
+    (
+        "16 steps, settle 1.0 s, dwell 1.5 s (today)",
+        16,
+        "steps",
+        1,
+        45.0,
+        1.0,
+        1.5,
+    ),
+    (
+        "16 steps, settle 0.5 s, dwell 1.25 s",
+        16,
+        "steps",
+        1,
+        45.0,
+        0.5,
+        1.25,
+    ),
+    (
+        "16 steps, settle 0.5 s, dwell 1.0 s",
+        16,
+        "steps",
+        1,
+        45.0,
+        0.5,
+        1.0,
+    ),
+    (
+        "4 steps, settle 1.0 s, dwell 1.5 s (today)",
+        4,
+        "steps",
+        1,
+        45.0,
+        1.0,
+        1.5,
+    ),
+    (
+        "4 steps, settle 0.5 s, dwell 1.5 s",
+        4,
+        "steps",
+        1,
+        45.0,
+        0.5,
+        1.5,
+    ),
+    (
+        "4 steps, settle 0.5 s, dwell 1.25 s",
+        4,
+        "steps",
+        1,
+        45.0,
+        0.5,
+        1.25,
+    ),
+    (
+        "continuous, 1 turn at 30 deg/s",
+        16,
+        "continuous",
+        1,
+        30.0,
+        0.0,
+        0.0,
+    ),
+    (
+        "continuous, 2 turns at 45 deg/s (cw, ccw)",
+        16,
+        "continuous",
+        2,
+        45.0,
+        0.0,
+        0.0,
+    ),
+    (
+        "continuous, 2 turns at 30 deg/s (cw, ccw)",
+        16,
+        "continuous",
+        2,
+        30.0,
+        0.0,
+        0.0,
+    ),
+    (
+        "continuous, 2 turns at 20 deg/s (cw, ccw)",
+        16,
+        "continuous",
+        2,
+        20.0,
+        0.0,
+        0.0,
+    ),
+    (
+        "continuous, 4 turns at 45 deg/s",
+        16,
+        "continuous",
+        4,
+        45.0,
+        0.0,
+        0.0,
+    ),
+];
+
+/// The continuous turn the side-by-side table flies (the daemon's default
+/// for `mode = "continuous"`: 2 turns at 45 deg/s).
+const CONTINUOUS: usize = 7;
+
+fn variant_config(v: &Variant, airframe_text: &str) -> DaemonConfig {
+    let (_, steps, mode, turns, rate, settle, dwell) = *v;
+    let mut text = daemon_text(steps)
+        .replace("yaw_rate_dps = 45.0", &format!("yaw_rate_dps = {rate:.1}"))
+        .replace("settle_s = 1.0\n", &format!("settle_s = {settle:.2}\n"));
+    text = text.replace(
+        &format!("dwell_s = {}\n", dwell_for(steps)),
+        &format!(
+            "dwell_s = {:.2}\nmode = \"{mode}\"\nturns = {turns}\n",
+            dwell.max(0.2)
+        ),
+    );
+    DaemonConfig::from_text(
+        Path::new("bench-variant.toml"),
+        &text,
+        Path::new("."),
+        Some(airframe_text),
+    )
+    .unwrap_or_else(|e| panic!("variant config: {e}\n{text}"))
+}
+
+/// The continuous turn beside the 16-step one on the same points (every
+/// airframe, light and moderate turbulence, 2 to 12 m/s), and the
+/// trade-off of accuracy against flight time per point. Returns how many
+/// points it flew.
+fn continuous_and_tradeoff(zoo: &[Calibrated], cases: &[Case], stepped: &[Outcome]) -> usize {
+    let same = |c: &Case| c.steps == 16 && c.turb >= 1 && (2.0..=12.0).contains(&c.speed);
+    let picked: Vec<Case> = cases.iter().filter(|c| same(c)).copied().collect();
+    let cont_cfgs: Vec<DaemonConfig> = zoo
+        .iter()
+        .map(|z| variant_config(&VARIANTS[CONTINUOUS], &z.text))
+        .collect();
+    let flown = |cfg: &DaemonConfig, c: &Case| -> Outcome {
+        let z = &zoo[c.zoo];
+        match fly(
+            cfg,
+            scenario(&z.base, c.speed, c.from, TURBULENCE[c.turb].1, c.seed),
+        ) {
+            Ok(f) => Outcome {
+                case: *c,
+                duration_s: f.record.duration_s,
+                coverage: coverage(&f),
+                evals: Ok(evaluate(&z.airframes(), &f)),
+            },
+            Err(why) => Outcome {
+                case: *c,
+                duration_s: f64::NAN,
+                coverage: None,
+                evals: Err(why),
+            },
+        }
+    };
+    let cont: Vec<Outcome> = run_parallel(&picked, |c| flown(&cont_cfgs[c.zoo], c));
+    println!(
+        "## Continuous rotation ({}) against the 16-step turn, on the same points: calibrated airframe, drag + tilt, 2 to 12 m/s",
+        VARIANTS[CONTINUOUS].0
+    );
+    println!("Targets: continuous speed and direction RMSE within 1.1 x the 16-step turn's, in <= 25 s of flight per point.");
+    println!("{}", header("airframe, turbulence, turn"));
+    for (zi, z) in ZOO.iter().enumerate() {
+        for ti in 1..TURBULENCE.len() {
+            let sel = |o: &&Outcome| o.case.zoo == zi && o.case.turb == ti && same(&o.case);
+            let st = stats(stepped.iter().filter(sel), OWN);
+            let ct = stats(cont.iter().filter(sel), OWN);
+            let ok = ct.speed_rmse() <= 1.1 * st.speed_rmse()
+                && ct.dir_rmse().unwrap_or(f64::NAN) <= 1.1 * st.dir_rmse().unwrap_or(f64::NAN)
+                && ct.median_duration() <= 25.0
+                && ct.failed == 0;
+            let tname = TURBULENCE[ti].0;
+            println!("{}", st.row(&format!("{}, {tname}, 16 steps", z.name)));
+            println!(
+                "{}",
+                ct.row(&format!(
+                    "{}, {tname}, continuous {}",
+                    z.name,
+                    if ok { "PASS" } else { "FAIL" }
+                ))
+            );
+        }
+    }
+    println!();
+    // The trade-off: one airframe, light turbulence, every candidate turn.
+    let zi = ZOO.iter().position(|z| z.name == "x500-ardupilot").unwrap_or(0);
+    let light: Vec<Case> = picked
+        .iter()
+        .filter(|c| c.zoo == zi && c.turb == 1)
+        .copied()
+        .collect();
+    let jobs: Vec<(usize, Case)> = (0..VARIANTS.len())
+        .flat_map(|v| light.iter().map(move |c| (v, *c)))
+        .collect();
+    let cfgs: Vec<DaemonConfig> = VARIANTS
+        .iter()
+        .map(|v| variant_config(v, &zoo[zi].text))
+        .collect();
+    let out: Vec<(usize, Outcome)> = run_parallel(&jobs, |(v, c)| (*v, flown(&cfgs[*v], c)));
+    println!(
+        "## Accuracy against flight time per point: {}, calibrated, drag + tilt, light turbulence, 2 to 12 m/s, the same {} points for every turn",
+        ZOO[zi].name,
+        light.len()
+    );
+    println!("{}", header("turn"));
+    for (vi, v) in VARIANTS.iter().enumerate() {
+        let st = stats(out.iter().filter(|(k, _)| *k == vi).map(|(_, o)| o), OWN);
+        println!("{}", st.row(v.0));
+    }
+    println!();
+    cont.len() + out.len()
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let quick = args.iter().any(|a| a == "--quick");
@@ -1109,6 +1331,9 @@ fn main() {
         println!();
     }
 
+    // Continuous rotation against the stepped turn, on the same points.
+    let tradeoff_outcomes = continuous_and_tradeoff(&zoo, &cases, &outcomes);
+
     let fallbacks: usize = (0..COMBOS.len())
         .map(|ci| stats(outcomes.iter(), ci).fallbacks)
         .sum();
@@ -1147,7 +1372,7 @@ fn main() {
     }
     println!(
         "- {} points, {:.0} s of simulated flight in the turns, {:.1} s wall here",
-        outcomes.len(),
+        outcomes.len() + tradeoff_outcomes,
         flown_s,
         wall.elapsed().as_secs_f64()
     );

@@ -136,8 +136,11 @@ impl Default for ManoeuvreConfig {
             heading_bound_deg: 15.0,
             // A calibrated compass on a multicopter: a few degrees.
             heading_prior_sd_deg: 3.0,
-            settle_s: 1.0,
-            dwell_s: 1.5,
+            // From the accuracy bench's trade-off table (README): against
+            // 1.0 s and 1.5 s a 16-step point takes 43 s instead of 55, as
+            // accurate (0.148 m/s and 3.3 deg against 0.154 and 3.9).
+            settle_s: 0.5,
+            dwell_s: 1.25,
             step_timeout_s: 15.0,
             take_control: false,
             restore_mode: true,
@@ -1725,7 +1728,9 @@ impl Manoeuvre {
     /// slows for a target (ArduCopter CONDITION_YAW slews at the rate asked;
     /// PX4's HOLD at its MPC_YAWRAUTO_MAX).
     fn command_spin(&mut self, now: u64, yaw_deg: f64) {
-        let Phase::Spinning(sp) = &mut self.phase else { return };
+        let Phase::Spinning(sp) = &mut self.phase else {
+            return;
+        };
         let dir = if sp.clockwise { 1.0 } else { -1.0 };
         sp.target_deg = (yaw_deg + dir * 120.0).rem_euclid(360.0);
         let cmd = Command::Yaw {
@@ -1743,7 +1748,9 @@ impl Manoeuvre {
         let turns = self.cfg.turns;
         let alternate = self.cfg.alternate;
         let bin = self.bin_of(a.yaw_deg);
-        let Phase::Spinning(sp) = &mut self.phase else { return };
+        let Phase::Spinning(sp) = &mut self.phase else {
+            return;
+        };
         let dir = if sp.clockwise { 1.0 } else { -1.0 };
         // Steady: turning the right way at half to twice the rate asked
         // (PX4 turns at its own MPC_YAWRAUTO_MAX, whatever is asked).

@@ -437,7 +437,19 @@ pub fn self_calibrate(
             need_spread: MIN_SPEED_SPREAD_MPS,
         });
     }
-    let fit = solve(&layout, &segs, af)?;
+    let fit = match solve(&layout, &segs, af) {
+        Ok(f) => f,
+        // Harmonics that the data cannot fix (a drag area near zero) can
+        // keep the solver wandering: try the plain model before giving up.
+        Err(SelfCalError::NoConvergence(_)) if !spec.orders.is_empty() => {
+            let plain = SelfCalSpec {
+                orders: Vec::new(),
+                ..spec.clone()
+            };
+            return self_calibrate(af, segments, &plain);
+        }
+        Err(e) => return Err(e),
+    };
     // Harmonics scale C_D A: where it is near zero they are not determined
     // and come out as noise too large for an airframe to carry (the
     // airframe refuses amplitudes summing to 0.9). Then fit without them.

@@ -455,7 +455,12 @@ fn calibration_limits_are_checked_at_load() {
     let c = r.unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(c.manoeuvre.pattern.speeds_mps, vec![2.0, 4.0]);
     let small = with("max_radius_m = 40.0");
-    assert_error("cal-radius", &small, "[calibration]", &["max_radius_m", "reaches"]);
+    assert_error(
+        "cal-radius",
+        &small,
+        "[calibration]",
+        &["max_radius_m", "reaches"],
+    );
     let fast = with("speeds_mps = [3.0, 8.0]");
     assert_error("cal-speed", &fast, "[calibration]", &["max_ground_speed_mps"]);
     let typo = with("max_radius = 90.0");

@@ -11,7 +11,10 @@ use windhover_sitl::scenario::Flavour;
 use windhover_sitl::Scenario;
 
 fn config(extra: &str) -> String {
-    base_config(16).replace("[manoeuvre]\n", &format!("[manoeuvre]\nmode = \"continuous\"\nyaw_rate_dps = 40.0\n{extra}"))
+    base_config(16).replace(
+        "[manoeuvre]\n",
+        &format!("[manoeuvre]\nmode = \"continuous\"\nyaw_rate_dps = 40.0\n{extra}"),
+    )
 }
 
 fn scenario(flavour: Flavour, speed: f64, from: f64, seed: u64) -> Scenario {
@@ -59,24 +62,28 @@ fn continuous_turn_on_px4() {
 }
 
 /// The binary over a real socket: `measure` with `mode = "continuous"`.
-fn measure_over_socket(flavour: Flavour, link_kind: &str, name: &str, fault: Option<&str>) -> (Option<i32>, String, String, SimServer) {
+fn measure_over_socket(
+    flavour: Flavour,
+    link_kind: &str,
+    name: &str,
+    fault: Option<&str>,
+) -> (Option<i32>, String, String, SimServer) {
     let dir = temp_dir(name);
     let mut sc = scenario(flavour, 6.0, 240.0, 31);
     sc.run.speedup = 15.0;
     if let Some(f) = fault {
-        let fl = if flavour == Flavour::Px4 { "px4" } else { "ardupilot" };
+        let fl = if flavour == Flavour::Px4 {
+            "px4"
+        } else {
+            "ardupilot"
+        };
         let text = format!("[autopilot]\nflavour = \"{fl}\"\n{f}");
         let faults = Scenario::from_toml_str(&text, name).unwrap_or_else(|e| panic!("{e}"));
         sc.faults = faults.faults;
     }
     let sim = SimServer::start(sc, &format!("{link_kind}in:127.0.0.1:0"), &dir);
-    let text = daemon_text(
-        &format!("{link_kind}out:{}", sim.addr),
-        16,
-        "results.jsonl",
-        "",
-    )
-    .replace("[manoeuvre]\n", "[manoeuvre]\nmode = \"continuous\"\n");
+    let text = daemon_text(&format!("{link_kind}out:{}", sim.addr), 16, "results.jsonl", "")
+        .replace("[manoeuvre]\n", "[manoeuvre]\nmode = \"continuous\"\n");
     let cfg = write_config_files(&dir, "sitl-quad.toml", &text);
     let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_windhover"));
     cmd.args(["measure", "--config"]).arg(&cfg);
@@ -86,7 +93,10 @@ fn measure_over_socket(flavour: Flavour, link_kind: &str, name: &str, fault: Opt
 
 #[test]
 fn continuous_over_udp_ardupilot_and_tcp_px4() {
-    for (flavour, kind, name) in [(Flavour::Ardupilot, "udp", "cont-ap"), (Flavour::Px4, "tcp", "cont-px4")] {
+    for (flavour, kind, name) in [
+        (Flavour::Ardupilot, "udp", "cont-ap"),
+        (Flavour::Px4, "tcp", "cont-px4"),
+    ] {
         let (code, out, err, sim) = measure_over_socket(flavour, kind, name, None);
         assert_eq!(code, Some(0), "{flavour:?} stderr:\n{err}");
         let r: windhover::point::Record = serde_json::from_str(out.trim()).unwrap();
@@ -94,7 +104,10 @@ fn continuous_over_udp_ardupilot_and_tcp_px4() {
         assert_eq!(r.steps.len(), 16);
         let (ts, tf) = sim.mean_truth(r.vehicle_time_s - r.duration_s, r.vehicle_time_s);
         let (s, f) = (r.speed_mps.unwrap(), r.from_deg.unwrap());
-        eprintln!("{flavour:?} over {kind}: {s:.2} m/s from {f:.1} (truth {ts:.2} from {tf:.1}), {:.1} s", r.duration_s);
+        eprintln!(
+            "{flavour:?} over {kind}: {s:.2} m/s from {f:.1} (truth {ts:.2} from {tf:.1}), {:.1} s",
+            r.duration_s
+        );
         assert!((s - ts).abs() < 0.4, "{s} vs {ts}");
         assert!(angle_diff(f, tf).abs() < 6.0, "{f} vs {tf}");
         assert!(r.duration_s <= 25.0);
@@ -105,12 +118,19 @@ fn continuous_over_udp_ardupilot_and_tcp_px4() {
 /// bins it had, and nothing more is commanded.
 #[test]
 fn the_pilot_takes_over_mid_turn() {
-    for (flavour, mode, name) in [(Flavour::Ardupilot, "LOITER", "cont-pilot-ap"), (Flavour::Px4, "POSCTL", "cont-pilot-px4")] {
+    for (flavour, mode, name) in [
+        (Flavour::Ardupilot, "LOITER", "cont-pilot-ap"),
+        (Flavour::Px4, "POSCTL", "cont-pilot-px4"),
+    ] {
         let fault = format!("[[fault]]\nat_s = 12.0\nkind = \"mode_change\"\nmode = \"{mode}\"\n");
         let (code, out, err, _sim) = measure_over_socket(flavour, "udp", name, Some(&fault));
         assert_eq!(code, Some(1), "{flavour:?} stderr:\n{err}");
         let r: windhover::point::Record = serde_json::from_str(out.trim()).unwrap();
-        assert!(r.status.contains(mode) && r.status.contains("pilot"), "{}", r.status);
+        assert!(
+            r.status.contains(mode) && r.status.contains("pilot"),
+            "{}",
+            r.status
+        );
         assert!(!r.steps.is_empty(), "partial bins kept");
     }
 }

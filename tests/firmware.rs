@@ -815,6 +815,20 @@ fn ardupilot_sitl_self_calibration_pattern() {
     let g = s.gcs();
     g.wait(Duration::from_secs(3), |_, _| false);
     assert_eq!(g.custom_mode, 4, "still GUIDED");
+    // The same vehicle measures with a continuous turn (issue 12):
+    // CONDITION_YAW aimed 120 deg ahead at the rate asked.
+    let (r, err) = s.measure(16, "mode = \"continuous\"");
+    ok_within(
+        "ArduCopter SITL 5 m/s from 200, continuous",
+        &r,
+        &err,
+        5.0,
+        200.0,
+        (0.3, 5.0),
+    );
+    let r = r.unwrap();
+    assert_eq!(r.turn_mode, "continuous");
+    assert!(r.duration_s <= 25.0, "{:.1} s", r.duration_s);
 }
 
 /// The same on PX4 SIH: OFFBOARD with streamed setpoints, then HOLD.
@@ -853,4 +867,20 @@ fn px4_sih_self_calibration_pattern() {
         (4, 3),
         "handed back to HOLD"
     );
+    // A continuous turn in HOLD: DO_REPOSITION yaw 120 deg ahead, turned
+    // at PX4's own MPC_YAWRAUTO_MAX. Direction: PX4's heading error goes
+    // straight in (px4_sih_sixteen_steps), so only the speed is bounded.
+    let (r, err) = s.measure(16, "mode = \"continuous\"");
+    eprintln!("{err}");
+    ok_within(
+        "PX4 SIH 5 m/s from 200, continuous",
+        &r,
+        &err,
+        speed,
+        from,
+        (0.45, 180.0),
+    );
+    let r = r.unwrap();
+    assert_eq!(r.turn_mode, "continuous");
+    assert!(r.duration_s <= 25.0, "{:.1} s", r.duration_s);
 }
