@@ -855,7 +855,7 @@ fn continuous_and_tradeoff(zoo: &[Calibrated], cases: &[Case], stepped: &[Outcom
     println!("Targets: continuous speed and direction RMSE within 1.1 x the 16-step turn's, in <= 25 s of flight per point.");
     println!("{}", header("airframe, turbulence, turn"));
     for (zi, z) in ZOO.iter().enumerate() {
-        for ti in 1..TURBULENCE.len() {
+        for (ti, (tname, _)) in TURBULENCE.iter().enumerate().skip(1) {
             let sel = |o: &&Outcome| o.case.zoo == zi && o.case.turb == ti && same(&o.case);
             let st = stats(stepped.iter().filter(sel), OWN);
             let ct = stats(cont.iter().filter(sel), OWN);
@@ -863,7 +863,6 @@ fn continuous_and_tradeoff(zoo: &[Calibrated], cases: &[Case], stepped: &[Outcom
                 && ct.dir_rmse().unwrap_or(f64::NAN) <= 1.1 * st.dir_rmse().unwrap_or(f64::NAN)
                 && ct.median_duration() <= 25.0
                 && ct.failed == 0;
-            let tname = TURBULENCE[ti].0;
             println!("{}", st.row(&format!("{}, {tname}, 16 steps", z.name)));
             println!(
                 "{}",
