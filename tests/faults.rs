@@ -74,7 +74,7 @@ fn link_loss_mid_turn_aborts_and_keeps_partial_data() {
     );
     let mut p = pair(16, RunMode::Daemon, s);
     p.run_for(3.0);
-    p.deliver_from_gcs(user_1());
+    p.deliver_from_gcs(user_1(0.0));
     assert!(p.run_until(60.0, |p| !p.records.is_empty()));
     let r = &p.records[0].0;
     assert!(r.status.contains("link"), "{}", r.status);
@@ -84,19 +84,9 @@ fn link_loss_mid_turn_aborts_and_keeps_partial_data() {
     p.run_for(20.0);
     assert!(commands_after(&p, i).is_empty(), "{:?}", commands_after(&p, i));
     // A new trigger after the link returns checks afresh and measures.
-    p.deliver_from_gcs(user_1());
+    p.deliver_from_gcs(user_1(0.0));
     assert!(p.run_until(120.0, |p| p.records.len() == 2));
     assert_eq!(p.records[1].0.status, "ok");
-}
-
-fn user_1() -> MavMessage {
-    use mavlink::dialects::ardupilotmega as apm;
-    MavMessage::COMMAND_LONG(apm::COMMAND_LONG_DATA {
-        command: apm::MavCmd::MAV_CMD_USER_1,
-        target_system: 1,
-        target_component: 191,
-        ..Default::default()
-    })
 }
 
 #[test]

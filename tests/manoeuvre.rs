@@ -273,8 +273,9 @@ fn a_four_step_point_in_guided() {
         assert!(windhover::estimator::circular::wrap_180(s.sample.heading_deg - h).abs() < 2.0);
         assert!((s.sample.roll_deg - 2.0).abs() < 1e-9);
         assert!((s.esc_power_w[3] - 16.0 * 13.0).abs() < 1e-9);
-        // 1.5 s of dwell at 25 Hz.
-        assert!(s.attitude_count >= 36, "{}", s.attitude_count);
+        // The whole dwell at 25 Hz.
+        let want = (m.config().dwell_s * 25.0 * 0.95) as u32;
+        assert!(s.attitude_count >= want, "{} < {want}", s.attitude_count);
     }
     assert!(m.is_idle());
 }
@@ -535,7 +536,15 @@ fn a_heading_far_off_aborts_at_the_step_timeout() {
 /// settles: aborted at the step timeout though it is near the target.
 #[test]
 fn a_heading_that_never_stops_aborts_at_the_step_timeout() {
-    let (mut f, mut m) = ready(GUIDED, cfg(4, false));
+    // A 1 s settle: a 0.5 s one sees the wobble's crest as stopped (it is
+    // then averaged over the dwell, which is fine, but not this test).
+    let (mut f, mut m) = ready(
+        GUIDED,
+        ManoeuvreConfig {
+            settle_s: 1.0,
+            ..cfg(4, false)
+        },
+    );
     f.yaw_wobble = 3.0;
     m.handle_trigger(f.t, Trigger::Measure).unwrap();
     f.drain(&mut m);

@@ -144,13 +144,9 @@ impl Drop for Relay {
     }
 }
 
+/// A GCS asking to measure here.
 fn trigger() -> MavMessage {
-    MavMessage::COMMAND_LONG(apm::COMMAND_LONG_DATA {
-        target_system: 1,
-        target_component: 191,
-        command: MavCmd::MAV_CMD_USER_1,
-        ..Default::default()
-    })
+    user_1(0.0)
 }
 
 fn is_ack(m: &MavMessage, result: Option<MavResult>) -> bool {
