@@ -1411,13 +1411,7 @@ impl Manoeuvre {
             if may_command {
                 // Stop first: a velocity target would otherwise carry the
                 // vehicle on (ArduPilot keeps one for 3 s).
-                let heading = self.vehicle.attitude.map_or(0.0, |(_, a)| a.yaw_deg);
-                self.commands.push_back(Command::Velocity {
-                    vn_mps: 0.0,
-                    ve_mps: 0.0,
-                    vd_mps: 0.0,
-                    heading_deg: heading,
-                });
+                self.stop_here();
             }
         } else {
             // A continuous turn keeps the bins it had filled.
@@ -1672,6 +1666,13 @@ impl Manoeuvre {
                 format!("windhover: {d:.0} m short of the start"),
             );
         }
+        self.stop_here();
+        self.emit_pattern(now, PointStatus::Complete);
+        self.hand_back(now);
+    }
+
+    /// A zero-velocity setpoint at the current heading: stop where we are.
+    fn stop_here(&mut self) {
         let heading = self.vehicle.attitude.map_or(0.0, |(_, a)| a.yaw_deg);
         self.commands.push_back(Command::Velocity {
             vn_mps: 0.0,
@@ -1679,8 +1680,6 @@ impl Manoeuvre {
             vd_mps: 0.0,
             heading_deg: heading,
         });
-        self.emit_pattern(now, PointStatus::Complete);
-        self.hand_back(now);
     }
 
     fn emit_pattern(&mut self, now: u64, status: PointStatus) {

@@ -18,13 +18,7 @@ fn config(extra: &str) -> String {
 }
 
 fn scenario(flavour: Flavour, speed: f64, from: f64, seed: u64) -> Scenario {
-    let mut s = Scenario::default();
-    s.autopilot.flavour = flavour;
-    s.wind.speed_mps = speed;
-    s.wind.from_deg = from;
-    s.wind.turbulence_sd_mps = 0.3;
-    s.run.seed = seed;
-    s
+    light_wind(flavour, speed, from, seed)
 }
 
 fn fly(flavour: Flavour, speed: f64, from: f64, seed: u64) -> (windhover::point::Record, (f64, f64)) {

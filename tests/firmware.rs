@@ -642,6 +642,27 @@ fn in_private_netns(test: &str) -> Option<(bool, String)> {
     }
 }
 
+/// Whether this process should fly PX4 for `test` itself: false when the
+/// firmware is missing (skipped), or when the test was re-run inside a
+/// private network namespace (its outcome asserted here).
+fn px4_here(test: &str) -> bool {
+    if firmware_dir().is_none() {
+        return false;
+    }
+    let Some((ok, out)) = in_private_netns(test) else {
+        return true;
+    };
+    eprintln!("{out}");
+    if !ok && out.contains("unshare:") {
+        // The firmware is there but this machine cannot isolate PX4's
+        // network: never run it unconfined.
+        eprintln!("skipped: cannot make a private network namespace here (unshare -n needs root)");
+        return false;
+    }
+    assert!(ok, "the PX4 run inside its namespace failed");
+    false
+}
+
 /// PX4 SITL with SIH, quadrotor X: wind from the environment at boot, take
 /// off to 20 m (PX4 then holds: AUTO.LOITER, the mode windhover flies in).
 fn px4_session(name: &str, wind_from_n: f64, wind_from_e: f64, params: &[(&str, f32)]) -> Option<Session> {
@@ -719,18 +740,7 @@ fn px4_session(name: &str, wind_from_n: f64, wind_from_e: f64, params: &[(&str, 
 #[test]
 fn px4_sih_sixteen_steps() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
-    if firmware_dir().is_none() {
-        return;
-    }
-    if let Some((ok, out)) = in_private_netns("px4_sih_sixteen_steps") {
-        eprintln!("{out}");
-        if !ok && out.contains("unshare:") {
-            // The firmware is there but this machine cannot isolate PX4's
-            // network: never run it unconfined.
-            eprintln!("skipped: cannot make a private network namespace here (unshare -n needs root)");
-            return;
-        }
-        assert!(ok, "the PX4 run inside its namespace failed");
+    if !px4_here("px4_sih_sixteen_steps") {
         return;
     }
     // PX4 in Hold smooths each yaw (MPC_YAWRAUTO_ACC, set to 90 below) and
@@ -835,16 +845,7 @@ fn ardupilot_sitl_self_calibration_pattern() {
 #[test]
 fn px4_sih_self_calibration_pattern() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
-    if firmware_dir().is_none() {
-        return;
-    }
-    if let Some((ok, out)) = in_private_netns("px4_sih_self_calibration_pattern") {
-        eprintln!("{out}");
-        if !ok && out.contains("unshare:") {
-            eprintln!("skipped: cannot make a private network namespace here (unshare -n needs root)");
-            return;
-        }
-        assert!(ok, "the PX4 run inside its namespace failed");
+    if !px4_here("px4_sih_self_calibration_pattern") {
         return;
     }
     let (speed, from) = (5.0_f64, 200.0_f64);

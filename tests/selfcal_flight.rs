@@ -14,13 +14,7 @@ use windhover_sitl::scenario::Flavour;
 use windhover_sitl::Scenario;
 
 fn scenario(flavour: Flavour, speed: f64, from: f64, seed: u64) -> Scenario {
-    let mut s = Scenario::default();
-    s.autopilot.flavour = flavour;
-    s.wind.speed_mps = speed;
-    s.wind.from_deg = from;
-    s.wind.turbulence_sd_mps = 0.3;
-    s.run.seed = seed;
-    s
+    light_wind(flavour, speed, from, seed)
 }
 
 /// The fitted wind against the truth over the pattern's time.

@@ -172,6 +172,18 @@ pub fn user_1(param1: f32) -> mavlink::dialects::ardupilotmega::MavMessage {
     })
 }
 
+/// The default vehicle of `flavour` in a steady wind with light
+/// turbulence (0.3 m/s), seeded.
+pub fn light_wind(flavour: windhover_sitl::scenario::Flavour, speed: f64, from: f64, seed: u64) -> Scenario {
+    let mut s = Scenario::default();
+    s.autopilot.flavour = flavour;
+    s.wind.speed_mps = speed;
+    s.wind.from_deg = from;
+    s.wind.turbulence_sd_mps = 0.3;
+    s.run.seed = seed;
+    s
+}
+
 /// Speed and from-direction of an air-motion vector.
 pub fn speed_from(n: f64, e: f64) -> (f64, f64) {
     (n.hypot(e), (-e).atan2(-n).to_degrees().rem_euclid(360.0))
