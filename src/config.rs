@@ -46,6 +46,8 @@ struct ManoeuvreToml {
     mode: Option<String>,
     turns: Option<usize>,
     alternate: Option<bool>,
+    target_speed_se_mps: Option<f64>,
+    max_turns: Option<usize>,
 }
 
 #[derive(Debug, Deserialize, Default)]
@@ -567,6 +569,22 @@ impl DaemonConfig {
                 }
             },
             alternate: m.alternate.unwrap_or(d.alternate),
+            target_speed_se_mps: match m.target_speed_se_mps {
+                Some(v) => Some(check_range(path, &text, "target_speed_se_mps", v, 0.01, 5.0)?),
+                None => None,
+            },
+            max_turns: {
+                let k = m.max_turns.unwrap_or(d.max_turns.max(m.turns.unwrap_or(d.turns)));
+                if !(1..=20).contains(&k) || k < m.turns.unwrap_or(d.turns) {
+                    return Err(ConfigError::at_offset(
+                        path,
+                        &text,
+                        find_key(&text, "max_turns"),
+                        format!("max_turns = {k}: need turns..20"),
+                    ));
+                }
+                k
+            },
             ..d
         };
         for a in &raw.trigger.profile_alts_m {

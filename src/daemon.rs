@@ -84,6 +84,37 @@ pub enum DaemonError {
     Signing(String),
 }
 
+/// The speed's standard error the estimator gives a continuous turn's bins
+/// as they stand: what `[manoeuvre] target_speed_se_mps` is judged by.
+fn precision_check(
+    airframe: &crate::airframe::Airframe,
+    heading_sd_deg: f64,
+) -> crate::manoeuvre::PrecisionCheck {
+    let af = airframe.clone();
+    crate::manoeuvre::PrecisionCheck(Box::new(move |steps| {
+        let p = crate::manoeuvre::PointData {
+            status: crate::manoeuvre::PointStatus::Complete,
+            steps: steps.to_vec(),
+            steps_planned: steps.len(),
+            started_ms: 0,
+            ended_ms: 0,
+            lat_deg: f64::NAN,
+            lon_deg: f64::NAN,
+            alt_msl_m: f64::NAN,
+            alt_rel_m: f64::NAN,
+            index: 0,
+            rejected_messages: 0,
+            heading_sd_deg,
+            heading_sd_source: "prior",
+            heading_test_ratio: None,
+            continuous: true,
+        };
+        point::evaluate(&af, &p, Options::from_airframe(&af), String::new())
+            .0
+            .speed_se_mps
+    }))
+}
+
 /// The vehicle's clock, from time_boot_ms, kept monotonic.
 #[derive(Debug, Default)]
 struct VehicleClock {
@@ -128,10 +159,14 @@ pub struct Core {
 impl Core {
     /// A core for this configuration.
     pub fn new(cfg: &DaemonConfig, mode: RunMode) -> Core {
+        let mut manoeuvre = Manoeuvre::new(cfg.manoeuvre.clone());
+        if cfg.manoeuvre.target_speed_se_mps.is_some() {
+            manoeuvre.set_precision_check(precision_check(&cfg.airframe, cfg.manoeuvre.heading_prior_sd_deg));
+        }
         Core {
             cfg: cfg.clone(),
             mode,
-            manoeuvre: Manoeuvre::new(cfg.manoeuvre.clone()),
+            manoeuvre,
             clock: VehicleClock::default(),
             target: None,
             last_autopilot_hb: None,

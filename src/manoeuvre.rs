@@ -113,6 +113,11 @@ pub struct ManoeuvreConfig {
     /// Continuous: reverse the direction from turn to turn, so the
     /// attitude loop's lag (the tilt trailing the heading) cancels.
     pub alternate: bool,
+    /// Continuous: after `turns`, keep turning until the speed's standard
+    /// error is below this, m/s (needs a precision check from the daemon).
+    pub target_speed_se_mps: Option<f64>,
+    /// Continuous: never more turns than this.
+    pub max_turns: usize,
 }
 
 /// How the vehicle turns through a point.
@@ -154,6 +159,8 @@ impl Default for ManoeuvreConfig {
             mode: TurnMode::Steps,
             turns: 2,
             alternate: true,
+            target_speed_se_mps: None,
+            max_turns: 6,
         }
     }
 }
@@ -495,6 +502,19 @@ pub struct Manoeuvre {
     link_up: bool,
     /// Since when the vehicle has been beyond `max_drift_m` during a turn.
     drifted_since: Option<u64>,
+    /// Judges a continuous turn's bins for `target_speed_se_mps`.
+    precision: Option<PrecisionCheck>,
+}
+
+/// The speed's standard error (m/s) the bins of a continuous turn would
+/// give as they stand, or None when they give no estimate. The daemon
+/// supplies it (the estimator on its airframe), so the core needs neither.
+pub struct PrecisionCheck(pub Box<dyn Fn(&[CollectedStep]) -> Option<f64> + Send>);
+
+impl std::fmt::Debug for PrecisionCheck {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("PrecisionCheck")
+    }
 }
 
 const POSITION_FRESH_MS: u64 = 3000;
@@ -521,7 +541,14 @@ impl Manoeuvre {
             events: VecDeque::new(),
             link_up: true,
             drifted_since: None,
+            precision: None,
         }
+    }
+
+    /// Let a continuous turn go on, up to `max_turns`, until `check` says
+    /// the speed's standard error is below `target_speed_se_mps`.
+    pub fn set_precision_check(&mut self, check: PrecisionCheck) {
+        self.precision = Some(check);
     }
 
     /// The configuration.
@@ -1259,6 +1286,14 @@ impl Manoeuvre {
     }
 
     fn finish_step(&mut self, now: u64, step_index: usize, acc: &Accumulator) {
+        let step = self.collected(now, step_index, acc);
+        if let Some(job) = &mut self.job {
+            job.steps.push(step);
+        }
+    }
+
+    /// One step's (or heading bin's) averages, judged at `now`.
+    fn collected(&self, now: u64, step_index: usize, acc: &Accumulator) -> CollectedStep {
         let n = self.cfg.motor_count;
         let mean = |sum: f64, k: u32| if k > 0 { sum / f64::from(k) } else { f64::NAN };
         let esc_fresh = acc
@@ -1284,7 +1319,7 @@ impl Manoeuvre {
         } else {
             f64::NAN
         };
-        let step = CollectedStep {
+        CollectedStep {
             sample: StepSample {
                 t_s: now as f64 / 1000.0,
                 heading_deg: heading,
@@ -1304,9 +1339,6 @@ impl Manoeuvre {
             heading_offset_deg: wrap_180(heading - self.heading_of(step_index)),
             attitude_count: acc.n_att,
             esc_stale: !esc_fresh,
-        };
-        if let Some(job) = &mut self.job {
-            job.steps.push(step);
         }
     }
 
@@ -1768,10 +1800,13 @@ impl Manoeuvre {
         let ahead = dir * wrap_180(sp.target_deg - a.yaw_deg);
         if sp.swept_deg >= 360.0 {
             sp.turn += 1;
-            if sp.turn >= turns {
+            if sp.turn >= turns && !self.wants_another_turn(now) {
                 self.finish_spin(now, a.yaw_deg);
                 return;
             }
+            let Phase::Spinning(sp) = &mut self.phase else {
+                return;
+            };
             if alternate {
                 sp.clockwise = !sp.clockwise;
             }
@@ -1784,6 +1819,38 @@ impl Manoeuvre {
             self.command_spin(now, a.yaw_deg);
         } else if ahead < 60.0 && self.pending.as_ref().is_none_or(|p| p.acked) {
             self.command_spin(now, a.yaw_deg);
+        }
+    }
+
+    /// `target_speed_se_mps`: whether the bins so far leave the speed less
+    /// sure than asked, and another turn is allowed.
+    fn wants_another_turn(&mut self, now: u64) -> bool {
+        let (Some(target), Some(check)) = (self.cfg.target_speed_se_mps, &self.precision) else {
+            return false;
+        };
+        let Phase::Spinning(sp) = &self.phase else {
+            return false;
+        };
+        if sp.turn >= self.cfg.max_turns {
+            return false;
+        }
+        let steps: Vec<CollectedStep> = sp
+            .bins
+            .iter()
+            .enumerate()
+            .map(|(i, acc)| self.collected(acc.last_att_ms.unwrap_or(now), i, acc))
+            .collect();
+        match (check.0)(&steps) {
+            Some(se) if se <= target => false,
+            se => {
+                let k = sp.turn + 1;
+                let se = se.map_or("none".into(), |s| format!("{s:.2}"));
+                self.status(
+                    Severity::Info,
+                    format!("windhover: speed se {se} > {target:.2}, turn {k}"),
+                );
+                true
+            }
         }
     }
 

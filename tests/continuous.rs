@@ -128,3 +128,46 @@ fn the_pilot_takes_over_mid_turn() {
         assert!(!r.steps.is_empty(), "partial bins kept");
     }
 }
+
+/// `target_speed_se_mps`: the turn goes on, up to `max_turns`, while the
+/// speed's standard error is above it; a target already met stops at
+/// `turns`.
+#[test]
+fn adaptive_length_turns_until_the_speed_is_sure_enough() {
+    let fly_with = |extra: &str| {
+        let cfg = daemon_config(&config(extra), include_str!("../config/airframes/sitl-quad.toml"));
+        let mut pair = Pair::new(
+            &cfg,
+            RunMode::MeasureOnce,
+            scenario(Flavour::Ardupilot, 6.0, 240.0, 22),
+        );
+        assert!(pair.run_until(300.0, |p| !p.records.is_empty()), "no record");
+        let texts: Vec<String> = pair
+            .sent
+            .iter()
+            .filter_map(|(_, m)| match m {
+                mavlink::dialects::ardupilotmega::MavMessage::STATUSTEXT(s) => {
+                    Some(s.text.to_str().unwrap_or("").to_string())
+                }
+                _ => None,
+            })
+            .collect();
+        (pair.records[0].0.clone(), texts)
+    };
+    let (easy, _) = fly_with("turns = 1\nmax_turns = 4\ntarget_speed_se_mps = 5.0\n");
+    let (hard, texts) = fly_with("turns = 1\nmax_turns = 4\ntarget_speed_se_mps = 0.01\n");
+    eprintln!(
+        "easy target: {:.1} s, se {:?}; unreachable: {:.1} s, se {:?}",
+        easy.duration_s, easy.speed_se_mps, hard.duration_s, hard.speed_se_mps
+    );
+    assert_eq!(easy.status, "ok");
+    assert_eq!(hard.status, "ok");
+    // One turn at 40 deg/s is 9 s; four are 36 s.
+    assert!(easy.duration_s < 15.0, "{}", easy.duration_s);
+    assert!(hard.duration_s > 30.0, "{}", hard.duration_s);
+    assert_eq!(
+        texts.iter().filter(|t| t.contains("speed se")).count(),
+        3,
+        "{texts:?}"
+    );
+}
