@@ -689,7 +689,7 @@ type Variant = (&'static str, usize, &'static str, usize, f64, f64, f64);
 /// Candidate turns for the trade-off table (x500-ardupilot, light
 /// turbulence): today's stepped defaults and shorter ones, and continuous
 /// turns of several lengths.
-const VARIANTS: [Variant; 11] = [
+const VARIANTS: [Variant; 14] = [
     (
         "16 steps, settle 1.0 s, dwell 1.5 s (today)",
         16,
@@ -788,6 +788,33 @@ const VARIANTS: [Variant; 11] = [
         45.0,
         0.0,
         0.0,
+    ),
+    (
+        "4 steps, settle 0.5 s, dwell 1.5 s, yaw 60 deg/s",
+        4,
+        "steps",
+        1,
+        60.0,
+        0.5,
+        1.5,
+    ),
+    (
+        "4 steps, settle 0.5 s, dwell 1.25 s, yaw 60 deg/s",
+        4,
+        "steps",
+        1,
+        60.0,
+        0.5,
+        1.25,
+    ),
+    (
+        "16 steps, settle 0.5 s, dwell 1.25 s, yaw 60 deg/s",
+        16,
+        "steps",
+        1,
+        60.0,
+        0.5,
+        1.25,
     ),
 ];
 

@@ -509,7 +509,10 @@ pub struct Manoeuvre {
 /// The speed's standard error (m/s) the bins of a continuous turn would
 /// give as they stand, or None when they give no estimate. The daemon
 /// supplies it (the estimator on its airframe), so the core needs neither.
-pub struct PrecisionCheck(pub Box<dyn Fn(&[CollectedStep]) -> Option<f64> + Send>);
+pub struct PrecisionCheck(pub Box<PrecisionFn>);
+
+/// What a [`PrecisionCheck`] holds.
+pub type PrecisionFn = dyn Fn(&[CollectedStep]) -> Option<f64> + Send;
 
 impl std::fmt::Debug for PrecisionCheck {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
