@@ -1071,10 +1071,11 @@ impl Manoeuvre {
         }
         let n = self.cfg.steps;
         if self.cfg.mode == TurnMode::Continuous {
-            let (k, r) = (self.cfg.turns, self.cfg.yaw_rate_dps);
+            let k = self.cfg.turns;
+            // `replay` reads this marker for the bins' count.
             self.status(
                 Severity::Info,
-                format!("windhover: continuous turn, {k} x 360 at {r:.0} deg/s"),
+                format!("windhover: continuous turn of {n} bins, {k} turns"),
             );
             let yaw = self.vehicle.attitude.map_or(0.0, |(_, a)| a.yaw_deg);
             self.phase = Phase::Spinning(Box::new(Spin {

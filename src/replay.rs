@@ -331,6 +331,8 @@ fn parse_frame(buf: &[u8]) -> Option<(usize, MavlinkVersion, MavHeader, MavMessa
 enum MarkerKind {
     /// "windhover: turn of N steps".
     TurnStart(usize),
+    /// "windhover: continuous turn of N bins, K turns".
+    ContinuousStart(usize),
     /// "WIND ... m/s from ...": the point succeeded.
     Wind,
     /// "windhover: aborted: reason".
@@ -350,6 +352,17 @@ fn marker(text: &str) -> Option<MarkerKind> {
             .ok()
             .filter(|n| *n >= 2)
             .map(MarkerKind::TurnStart);
+    }
+    if let Some(n) = text
+        .strip_prefix("windhover: continuous turn of ")
+        .and_then(|r| r.split(" bins").next())
+    {
+        return n
+            .trim()
+            .parse()
+            .ok()
+            .filter(|n| *n >= 2)
+            .map(MarkerKind::ContinuousStart);
     }
     if let Some(reason) = text.strip_prefix("windhover: aborted: ") {
         return Some(MarkerKind::Aborted(reason.to_string()));
@@ -742,6 +755,9 @@ fn full_circle(ps: &[Plateau], n: usize) -> Result<(), String> {
 /// A turn: its plateaus and their averaging windows (ms).
 #[derive(Debug, Clone)]
 struct Turn {
+    /// A continuous turn: per heading bin, the stretches of steady turning
+    /// spent in it (the plateaus are then empty).
+    bins: Option<Vec<Vec<(f64, f64)>>>,
     plateaus: Vec<Plateau>,
     /// Per plateau, the averaging window [from, to].
     windows: Vec<(f64, f64)>,
@@ -891,6 +907,7 @@ fn unmarked_turns(log: &Log, ps: &[Plateau]) -> Vec<Turn> {
             }
             found = true;
             turns.push(Turn {
+                bins: None,
                 plateaus: slice.to_vec(),
                 windows,
                 started,
@@ -919,8 +936,10 @@ fn marked_turns(log: &Log, ps: &[Plateau]) -> Vec<Turn> {
     let mut turns = Vec::new();
     let log_end = log.att.last().map_or(0.0, |a| a.t);
     for (k, m) in log.markers.iter().enumerate() {
-        let MarkerKind::TurnStart(n) = m.kind else {
-            continue;
+        let (n, continuous) = match m.kind {
+            MarkerKind::TurnStart(n) => (n, false),
+            MarkerKind::ContinuousStart(n) => (n, true),
+            _ => continue,
         };
         let start = m.t;
         // The next marker ends the turn; MarkerKind::TurnStart(_) there means no end marker came.
@@ -935,10 +954,14 @@ fn marked_turns(log: &Log, ps: &[Plateau]) -> Vec<Turn> {
             }) => (*t, End::Aborted(r.clone())),
             Some(Marker {
                 t,
-                kind: MarkerKind::TurnStart(_),
+                kind: MarkerKind::TurnStart(_) | MarkerKind::ContinuousStart(_),
             }) => (*t, End::Missing("no end marker before the next turn")),
             None => (log_end, End::Missing("the log ends before the turn's end marker")),
         };
+        if continuous {
+            turns.push(continuous_turn(log, start, end, n, outcome));
+            continue;
+        }
         let inside: Vec<Plateau> = ps
             .iter()
             .filter_map(|p| {
@@ -958,6 +981,7 @@ fn marked_turns(log: &Log, ps: &[Plateau]) -> Vec<Turn> {
             (End::Aborted(reason), _) => PointStatus::Aborted(reason),
         };
         turns.push(Turn {
+            bins: None,
             ended: windows.last().map_or(end, |w| w.1.max(w.0)),
             plateaus: inside,
             windows,
@@ -969,18 +993,73 @@ fn marked_turns(log: &Log, ps: &[Plateau]) -> Vec<Turn> {
     turns
 }
 
-/// The averages of one window; (step, mean height above take-off).
+/// Yaw rate above which a continuous turn counts as turning steadily,
+/// deg/s (the daemon asks 20 to 60; a stepped turn's stops are below 5).
+const MIN_SPIN_DPS: f64 = 10.0;
+
+/// A continuous turn between `start` and `end`: every attitude sample
+/// turning steadily goes into the heading bin of its moment (bin i centred
+/// on i * 360 / n, as the daemon bins), as runs of time per bin.
+fn continuous_turn(log: &Log, start: f64, end: f64, n: usize, outcome: End) -> Turn {
+    let width = 360.0 / n as f64;
+    let bin_of = |yaw: f64| ((yaw.rem_euclid(360.0) / width).round() as usize) % n;
+    let mut bins: Vec<Vec<(f64, f64)>> = vec![Vec::new(); n];
+    let mut run: Option<(usize, f64, f64)> = None;
+    for a in within(&log.att, |x| x.t, start, end) {
+        let steady = a.yaw_rate.abs() >= MIN_SPIN_DPS;
+        let b = bin_of(a.yaw);
+        match run {
+            Some((rb, t0, _)) if steady && rb == b => run = Some((rb, t0, a.t)),
+            _ => {
+                if let Some((rb, t0, t1)) = run.take() {
+                    bins[rb].push((t0, t1));
+                }
+                if steady {
+                    run = Some((b, a.t, a.t));
+                }
+            }
+        }
+    }
+    if let Some((rb, t0, t1)) = run {
+        bins[rb].push((t0, t1));
+    }
+    let empty = bins.iter().filter(|b| b.is_empty()).count();
+    let status = match outcome {
+        End::Aborted(reason) => PointStatus::Aborted(reason),
+        _ if empty > 0 => PointStatus::Aborted(format!(
+            "replay: continuous turn of {n} bins, {empty} never turned through"
+        )),
+        End::Wind => PointStatus::Complete,
+        End::Missing(why) => PointStatus::Aborted(why.to_string()),
+    };
+    // The bins a turn never reached are left out, as the daemon does on an abort.
+    bins.retain(|b| !b.is_empty());
+    let ended = bins.iter().flatten().map(|w| w.1).fold(start, f64::max);
+    Turn {
+        bins: Some(bins),
+        plateaus: Vec::new(),
+        windows: Vec::new(),
+        started: start,
+        ended,
+        planned: n,
+        status,
+    }
+}
+
+/// The averages over some windows of the log (one for a stepped turn's
+/// step, several for a continuous turn's heading bin); (step, mean height
+/// above take-off).
 fn collect_step(
     log: &Log,
-    p: &Plateau,
-    (a, b): (f64, f64),
+    windows: &[(f64, f64)],
     motors: usize,
     anchor: Option<(f64, f64)>,
 ) -> (CollectedStep, Option<f64>) {
-    let att: Vec<&Att> = log.att[p.i0..=p.i1]
-        .iter()
-        .filter(|x| x.t >= a && x.t <= b)
-        .collect();
+    fn all<'a, T>(v: &'a [T], t: impl Fn(&T) -> f64 + Copy, ws: &[(f64, f64)]) -> Vec<&'a T> {
+        ws.iter().flat_map(|(a, b)| within(v, t, *a, *b)).collect()
+    }
+    let b = windows.iter().map(|w| w.1).fold(f64::NEG_INFINITY, f64::max);
+    let att = all(&log.att, |x| x.t, windows);
     let k = att.len() as f64;
     let mean = |sum: f64, n: f64| if n > 0.0 { sum / n } else { f64::NAN };
     let (s, c) = att.iter().fold((0.0, 0.0), |(s, c), x| {
@@ -991,12 +1070,12 @@ fn collect_step(
     } else {
         circular_mean_deg(s, c)
     };
-    let pos = within(&log.pos, |x| x.t, a, b);
+    let pos = all(&log.pos, |x| x.t, windows);
     let np = pos.len() as f64;
-    let some_mean = |f: fn(&Pos) -> f64| (np > 0.0).then(|| pos.iter().map(f).sum::<f64>() / np);
-    let press = within(&log.press, |x| x.t, a, b);
+    let some_mean = |f: fn(&Pos) -> f64| (np > 0.0).then(|| pos.iter().map(|p| f(p)).sum::<f64>() / np);
+    let press = all(&log.press, |x| x.t, windows);
     let npr = press.len() as f64;
-    let esc = within(&log.esc, |x| x.t, a, b);
+    let esc = all(&log.esc, |x| x.t, windows);
     let mut n_esc = vec![0.0; motors];
     let mut p_esc = vec![0.0; motors];
     let mut r_esc = vec![0.0; motors];
@@ -1013,8 +1092,8 @@ fn collect_step(
             .map(|i| if fresh { mean(sums[i], n_esc[i]) } else { f64::NAN })
             .collect()
     };
-    let servo: Vec<&Servo> = within(&log.servo, |x| x.t, a, b)
-        .iter()
+    let servo: Vec<&Servo> = all(&log.servo, |x| x.t, windows)
+        .into_iter()
         .filter(|s| s.pwm.len() >= motors)
         .collect();
     let ns = servo.len() as f64;
@@ -1073,8 +1152,13 @@ fn evaluate_turn(
     let an = anchor(log, turn.started).map(|p| (p.lat, p.lon));
     let mut steps = Vec::with_capacity(turn.plateaus.len());
     let mut rel = Vec::new();
-    for (p, w) in turn.plateaus.iter().zip(&turn.windows) {
-        let (step, alt_rel) = collect_step(log, p, *w, motors, an);
+    for w in &turn.windows {
+        let (step, alt_rel) = collect_step(log, std::slice::from_ref(w), motors, an);
+        steps.push(step);
+        rel.extend(alt_rel);
+    }
+    for bin in turn.bins.iter().flatten() {
+        let (step, alt_rel) = collect_step(log, bin, motors, an);
         steps.push(step);
         rel.extend(alt_rel);
     }
@@ -1136,7 +1220,7 @@ pub fn replay(bytes: &[u8], airframe: &Airframe, opts: Options) -> Result<Replay
     let marked = log
         .markers
         .iter()
-        .any(|m| matches!(m.kind, MarkerKind::TurnStart(_)));
+        .any(|m| matches!(m.kind, MarkerKind::TurnStart(_) | MarkerKind::ContinuousStart(_)));
     let turns = if marked {
         marked_turns(&log, &ps)
     } else {

@@ -56,12 +56,10 @@ fn continuous_turn_on_px4() {
 }
 
 /// The binary over a real socket: `measure` with `mode = "continuous"`.
-fn measure_over_socket(
-    flavour: Flavour,
-    link_kind: &str,
-    name: &str,
-    fault: Option<&str>,
-) -> (Option<i32>, String, String, SimServer) {
+/// Exit code, stdout, stderr, the simulator, the folder.
+type Flight = (Option<i32>, String, String, SimServer, std::path::PathBuf);
+
+fn measure_over_socket(flavour: Flavour, link_kind: &str, name: &str, fault: Option<&str>) -> Flight {
     let dir = temp_dir(name);
     let mut sc = scenario(flavour, 6.0, 240.0, 31);
     sc.run.speedup = 15.0;
@@ -77,12 +75,13 @@ fn measure_over_socket(
     }
     let sim = SimServer::start(sc, &format!("{link_kind}in:127.0.0.1:0"), &dir);
     let text = daemon_text(&format!("{link_kind}out:{}", sim.addr), 16, "results.jsonl", "")
-        .replace("[manoeuvre]\n", "[manoeuvre]\nmode = \"continuous\"\n");
+        .replace("[manoeuvre]\n", "[manoeuvre]\nmode = \"continuous\"\n")
+        .replace("[output]\n", "[output]\ntlog = \"link.tlog\"\n");
     let cfg = write_config_files(&dir, "sitl-quad.toml", &text);
     let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_windhover"));
     cmd.args(["measure", "--config"]).arg(&cfg);
     let (code, out, err) = run_with_limit(cmd, std::time::Duration::from_secs(60));
-    (code, out, err, sim)
+    (code, out, err, sim, dir)
 }
 
 #[test]
@@ -91,7 +90,7 @@ fn continuous_over_udp_ardupilot_and_tcp_px4() {
         (Flavour::Ardupilot, "udp", "cont-ap"),
         (Flavour::Px4, "tcp", "cont-px4"),
     ] {
-        let (code, out, err, sim) = measure_over_socket(flavour, kind, name, None);
+        let (code, out, err, sim, dir) = measure_over_socket(flavour, kind, name, None);
         assert_eq!(code, Some(0), "{flavour:?} stderr:\n{err}");
         let r: windhover::point::Record = serde_json::from_str(out.trim()).unwrap();
         assert_eq!(r.turn_mode, "continuous");
@@ -105,6 +104,35 @@ fn continuous_over_udp_ardupilot_and_tcp_px4() {
         assert!((s - ts).abs() < 0.4, "{s} vs {ts}");
         assert!(angle_diff(f, tf).abs() < 6.0, "{f} vs {tf}");
         assert!(r.duration_s <= 25.0);
+        // `replay` finds the continuous turn in the daemon's own tlog.
+        let rep = std::process::Command::new(env!("CARGO_BIN_EXE_windhover"))
+            .args(["replay", "--airframe"])
+            .arg(dir.join("airframe.toml"))
+            .arg(dir.join("link.tlog"))
+            .output()
+            .unwrap();
+        assert!(rep.status.success(), "{}", String::from_utf8_lossy(&rep.stderr));
+        let lines: Vec<windhover::point::Record> = String::from_utf8_lossy(&rep.stdout)
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        assert_eq!(lines.len(), 1, "{lines:?}");
+        let l = &lines[0];
+        eprintln!(
+            "replayed: {} {:?} m/s from {:?}, {} bins",
+            l.status,
+            l.speed_mps,
+            l.from_deg,
+            l.steps.len()
+        );
+        assert_eq!(l.status, "ok");
+        assert_eq!(l.steps.len(), 16);
+        assert!((l.speed_mps.unwrap() - s).abs() < 0.2, "{:?} vs {s}", l.speed_mps);
+        assert!(
+            angle_diff(l.from_deg.unwrap(), f).abs() < 3.0,
+            "{:?} vs {f}",
+            l.from_deg
+        );
     }
 }
 
@@ -117,7 +145,7 @@ fn the_pilot_takes_over_mid_turn() {
         (Flavour::Px4, "POSCTL", "cont-pilot-px4"),
     ] {
         let fault = format!("[[fault]]\nat_s = 12.0\nkind = \"mode_change\"\nmode = \"{mode}\"\n");
-        let (code, out, err, _sim) = measure_over_socket(flavour, "udp", name, Some(&fault));
+        let (code, out, err, _sim, _) = measure_over_socket(flavour, "udp", name, Some(&fault));
         assert_eq!(code, Some(1), "{flavour:?} stderr:\n{err}");
         let r: windhover::point::Record = serde_json::from_str(out.trim()).unwrap();
         assert!(
