@@ -689,7 +689,7 @@ type Variant = (&'static str, usize, &'static str, usize, f64, f64, f64);
 /// Candidate turns for the trade-off table (x500-ardupilot, light
 /// turbulence): today's stepped defaults and shorter ones, and continuous
 /// turns of several lengths.
-const VARIANTS: [Variant; 14] = [
+const VARIANTS: [Variant; 17] = [
     (
         "16 steps, settle 1.0 s, dwell 1.5 s (today)",
         16,
@@ -815,6 +815,33 @@ const VARIANTS: [Variant; 14] = [
         60.0,
         0.5,
         1.25,
+    ),
+    (
+        "4 steps, settle 0.3 s, dwell 1.5 s",
+        4,
+        "steps",
+        1,
+        45.0,
+        0.3,
+        1.5,
+    ),
+    (
+        "4 steps, settle 0.5 s, dwell 1.5 s, yaw 50 deg/s",
+        4,
+        "steps",
+        1,
+        50.0,
+        0.5,
+        1.5,
+    ),
+    (
+        "4 steps, settle 0.4 s, dwell 1.4 s",
+        4,
+        "steps",
+        1,
+        45.0,
+        0.4,
+        1.4,
     ),
 ];
 
