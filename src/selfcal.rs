@@ -73,6 +73,9 @@ pub struct SelfCalSpec {
     pub heading_bias: bool,
     /// Fit a wind changing linearly in time.
     pub wind_drift: bool,
+    /// Take the airframe's C_D A (the tape-measure guess) as a prior with
+    /// this relative standard deviation (None: no prior).
+    pub cda_prior_rel_sd: Option<f64>,
 }
 
 impl Default for SelfCalSpec {
@@ -81,6 +84,7 @@ impl Default for SelfCalSpec {
             orders: vec![2, 4],
             heading_bias: true,
             wind_drift: false,
+            cda_prior_rel_sd: Some(0.3),
         }
     }
 }
@@ -176,6 +180,8 @@ struct Layout {
     drift: bool,
     orders: Vec<u32>,
     bias: bool,
+    /// A prior on C_D A: (mean, standard deviation), m^2.
+    cda_prior: Option<(f64, f64)>,
 }
 
 impl Layout {
@@ -254,11 +260,16 @@ struct Problem<'a> {
 
 impl Problem<'_> {
     fn residual_vec(&self, p: &DVector<f64>) -> DVector<f64> {
-        let mut r = DVector::zeros(2 * self.segs.len());
+        let n = 2 * self.segs.len();
+        let mut r = DVector::zeros(n + usize::from(self.layout.cda_prior.is_some()));
         for (i, s) in self.segs.iter().enumerate() {
             let pred = predict(self.layout, p, s, self.t0, self.weight_n);
             r[2 * i] = (s.tilt[0] - pred[0]) / s.sigma;
             r[2 * i + 1] = (s.tilt[1] - pred[1]) / s.sigma;
+        }
+        if let Some((mean, sd)) = self.layout.cda_prior {
+            // One more "measurement": the tape-measure's C_D A.
+            r[n] = (p[self.layout.cda()] - mean) / sd;
         }
         r
     }
@@ -285,7 +296,7 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_> {
     fn jacobian(&self) -> Option<DMatrix<f64>> {
         // Central differences: the model is smooth and cheap.
         let n = self.p.len();
-        let m = 2 * self.segs.len();
+        let m = 2 * self.segs.len() + usize::from(self.layout.cda_prior.is_some());
         let mut j = DMatrix::zeros(m, n);
         for c in 0..n {
             let h = 1e-6 * self.p[c].abs().max(1e-3);
@@ -418,6 +429,10 @@ pub fn self_calibrate(
         drift: spec.wind_drift,
         orders: spec.orders.clone(),
         bias: spec.heading_bias,
+        cda_prior: match (spec.cda_prior_rel_sd, &af.drag) {
+            (Some(rel), Some(d)) if d.cd_area_m2 > 0.0 => Some((d.cd_area_m2, rel * d.cd_area_m2)),
+            _ => None,
+        },
     };
     let need = layout.len().div_ceil(2) + 3;
     if segs.len() < need {
