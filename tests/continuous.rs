@@ -170,17 +170,7 @@ fn adaptive_length_turns_until_the_speed_is_sure_enough() {
             scenario(Flavour::Ardupilot, 6.0, 240.0, 22),
         );
         assert!(pair.run_until(300.0, |p| !p.records.is_empty()), "no record");
-        let texts: Vec<String> = pair
-            .sent
-            .iter()
-            .filter_map(|(_, m)| match m {
-                mavlink::dialects::ardupilotmega::MavMessage::STATUSTEXT(s) => {
-                    Some(s.text.to_str().unwrap_or("").to_string())
-                }
-                _ => None,
-            })
-            .collect();
-        (pair.records[0].0.clone(), texts)
+        (pair.records[0].0.clone(), pair.status_texts())
     };
     let (easy, _) = fly_with("turns = 1\nmax_turns = 4\ntarget_speed_se_mps = 5.0\n");
     let (hard, texts) = fly_with("turns = 1\nmax_turns = 4\ntarget_speed_se_mps = 0.01\n");

@@ -89,16 +89,7 @@ fn px4_flies_the_pattern_in_offboard_and_is_handed_back_to_hold() {
     pair.run_for(3.0);
     assert_eq!(pair.sim.truth().mode, "HOLD");
     // It never fell out of OFFBOARD into PX4's failsafe mid-pattern.
-    let texts: Vec<String> = pair
-        .sent
-        .iter()
-        .filter_map(|(_, m)| match m {
-            mavlink::dialects::ardupilotmega::MavMessage::STATUSTEXT(s) => {
-                Some(s.text.to_str().unwrap_or("").to_string())
-            }
-            _ => None,
-        })
-        .collect();
+    let texts = pair.status_texts();
     assert!(!texts.iter().any(|t| t.contains("aborted")), "{texts:?}");
 }
 

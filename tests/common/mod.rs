@@ -144,6 +144,19 @@ impl Pair {
             .collect()
     }
 
+    /// The texts of every STATUSTEXT the daemon sent.
+    pub fn status_texts(&self) -> Vec<String> {
+        self.sent
+            .iter()
+            .filter_map(|(_, m)| match m {
+                mavlink::dialects::ardupilotmega::MavMessage::STATUSTEXT(s) => {
+                    Some(s.text.to_str().unwrap_or("").to_string())
+                }
+                _ => None,
+            })
+            .collect()
+    }
+
     /// Mean true wind (north, east) over simulated times [from_s, to_s].
     pub fn mean_true_wind(&self, from_s: f64, to_s: f64) -> (f64, f64) {
         let sel: Vec<&TruthState> = self
