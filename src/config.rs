@@ -70,6 +70,10 @@ struct TriggerToml {
     profile_alts_m: Vec<f64>,
     #[serde(default = "default_allowed_systems")]
     allowed_systems: Vec<u8>,
+    rc_channel: Option<u8>,
+    rc_high_us: Option<u16>,
+    rc_low_us: Option<u16>,
+    rc_debounce_s: Option<f64>,
 }
 
 impl Default for TriggerToml {
@@ -79,6 +83,10 @@ impl Default for TriggerToml {
             mavlink_command: true,
             profile_alts_m: Vec::new(),
             allowed_systems: default_allowed_systems(),
+            rc_channel: None,
+            rc_high_us: None,
+            rc_low_us: None,
+            rc_debounce_s: None,
         }
     }
 }
@@ -192,6 +200,22 @@ pub struct TriggerConfig {
     pub profile_alts_m: Vec<f64>,
     /// Systems whose MAV_CMD_USER_1 we obey (besides the autopilot's own).
     pub allowed_systems: Vec<u8>,
+    /// An RC switch that measures on its rising edge and calls the job
+    /// off when moved back.
+    pub rc: Option<RcTrigger>,
+}
+
+/// `[trigger] rc_channel` and its thresholds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RcTrigger {
+    /// 1-based RC channel.
+    pub channel: u8,
+    /// At or above: the switch is up, us.
+    pub high_us: u16,
+    /// At or below: the switch is down, us.
+    pub low_us: u16,
+    /// A position must hold this long to count, s.
+    pub debounce_s: f64,
 }
 
 /// Outputs.
@@ -597,6 +621,49 @@ impl DaemonConfig {
                 ));
             }
         }
+        let t = &raw.trigger;
+        let rc = match t.rc_channel {
+            None => None,
+            Some(ch) => {
+                let at =
+                    |key: &str, why: String| ConfigError::at_offset(path, &text, find_key(&text, key), why);
+                if !(1..=18).contains(&ch) {
+                    return Err(at("rc_channel", format!("rc_channel = {ch}: need 1 to 18")));
+                }
+                let (high, low) = (t.rc_high_us.unwrap_or(1700), t.rc_low_us.unwrap_or(1300));
+                if !(800..=2200).contains(&high) || !(800..=2200).contains(&low) || low >= high {
+                    return Err(at(
+                        "rc_high_us",
+                        format!("rc_low_us = {low} and rc_high_us = {high}: need 800 <= low < high <= 2200"),
+                    ));
+                }
+                Some(RcTrigger {
+                    channel: ch,
+                    high_us: high,
+                    low_us: low,
+                    debounce_s: check_range(
+                        path,
+                        &text,
+                        "rc_debounce_s",
+                        t.rc_debounce_s.unwrap_or(0.3),
+                        0.0,
+                        5.0,
+                    )?,
+                })
+            }
+        };
+        if t.rc_channel.is_none()
+            && (t.rc_high_us.is_some() || t.rc_low_us.is_some() || t.rc_debounce_s.is_some())
+        {
+            return Err(ConfigError::at_offset(
+                path,
+                &text,
+                find_key(&text, "rc_high_us")
+                    .or_else(|| find_key(&text, "rc_low_us"))
+                    .or_else(|| find_key(&text, "rc_debounce_s")),
+                "RC thresholds without rc_channel",
+            ));
+        }
         let signed = raw.link.signing_key_file.is_some();
         if manoeuvre.take_control && !signed && !raw.control.allow_unsigned_take_control {
             return Err(ConfigError::at_offset(
@@ -628,6 +695,7 @@ impl DaemonConfig {
                 mavlink_command: raw.trigger.mavlink_command,
                 profile_alts_m: raw.trigger.profile_alts_m,
                 allowed_systems: raw.trigger.allowed_systems,
+                rc,
             },
             output: OutputConfig {
                 results: rel(&raw.output.results),

@@ -738,6 +738,14 @@ impl Manoeuvre {
         }
     }
 
+    /// The operator called the job off (the RC switch moved back): stop at
+    /// once and hand the vehicle back as after a finished point.
+    pub fn handle_cancel(&mut self, now: u64, reason: &str) {
+        if self.job.is_some() {
+            self.abort(now, reason.to_string(), true);
+        }
+    }
+
     /// The link to the autopilot is gone (no HEARTBEAT for 3 s).
     pub fn handle_link_lost(&mut self, now: u64) {
         self.link_up = false;
@@ -869,6 +877,8 @@ impl Manoeuvre {
                 }
             }
             Telemetry::GpsFix(f) => self.vehicle.gps_fix = Some(*f),
+            // The RC switch trigger is the daemon's (it debounces edges).
+            Telemetry::Rc(_) => {}
             Telemetry::Ack { command, result } => self.on_ack(now, *command, *result),
             Telemetry::Rejected(_) => {
                 if let Some(job) = &mut self.job {

@@ -188,6 +188,10 @@ pub enum Telemetry {
     Heading(HeadingHealth),
     /// A message whose values failed the checks.
     Rejected(&'static str),
+    /// RC_CHANNELS: the receiver's channels in microseconds (1-based
+    /// channel i at index i - 1), or None when the receiver has no signal
+    /// (no channels, zero signal strength, or values outside 800..2200).
+    Rc(Option<Vec<u16>>),
 }
 
 /// The autopilot's view of its heading estimate. Wind direction is the
@@ -330,6 +334,31 @@ pub fn from_mavlink(msg: &MavMessage) -> Option<Telemetry> {
                 return Some(T::Rejected("ESC_STATUS"));
             }
             T::Esc(out)
+        }
+        MavMessage::RC_CHANNELS(r) => {
+            let ch = [
+                r.chan1_raw,
+                r.chan2_raw,
+                r.chan3_raw,
+                r.chan4_raw,
+                r.chan5_raw,
+                r.chan6_raw,
+                r.chan7_raw,
+                r.chan8_raw,
+                r.chan9_raw,
+                r.chan10_raw,
+                r.chan11_raw,
+                r.chan12_raw,
+                r.chan13_raw,
+                r.chan14_raw,
+                r.chan15_raw,
+                r.chan16_raw,
+                r.chan17_raw,
+                r.chan18_raw,
+            ];
+            let n = usize::from(r.chancount).min(18);
+            let signal = n > 0 && r.rssi != 0;
+            T::Rc(signal.then(|| ch[..n].to_vec()))
         }
         MavMessage::SERVO_OUTPUT_RAW(s) => {
             if s.port != 0 {

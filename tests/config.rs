@@ -469,3 +469,31 @@ fn calibration_limits_are_checked_at_load() {
     let nan = with("max_height_error_m = nan");
     assert_error("cal-nan", &nan, "max_height_error_m", &["outside"]);
 }
+
+/// `[trigger] rc_channel` and its thresholds, checked at load.
+#[test]
+fn rc_trigger_keys_are_checked() {
+    let ok = add_to("trigger", "rc_channel = 7\nrc_high_us = 1800");
+    let (_, r) = load("rc-ok", &ok);
+    let c = r.unwrap_or_else(|e| panic!("{e}"));
+    let rc = c.trigger.rc.expect("rc trigger");
+    assert_eq!((rc.channel, rc.high_us, rc.low_us), (7, 1800, 1300));
+    assert_error(
+        "rc-channel",
+        &add_to("trigger", "rc_channel = 19"),
+        "rc_channel",
+        &["1 to 18"],
+    );
+    assert_error(
+        "rc-order",
+        &add_to("trigger", "rc_channel = 7\nrc_high_us = 1200"),
+        "rc_high_us",
+        &["low < high"],
+    );
+    assert_error(
+        "rc-orphan",
+        &add_to("trigger", "rc_low_us = 1200"),
+        "rc_low_us",
+        &["without rc_channel"],
+    );
+}

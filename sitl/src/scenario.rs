@@ -447,6 +447,10 @@ pub struct Fault {
     pub north_m: Option<f64>,
     /// gps_glitch: eastward jump of the reported position, m (default 0).
     pub east_m: Option<f64>,
+    /// rc_switch: the RC channel (1-based) the pilot moves.
+    pub channel: Option<u8>,
+    /// rc_switch: where it is moved to, microseconds (e.g. 1900 up, 1100 down).
+    pub value_us: Option<u16>,
 }
 
 /// Kinds of scripted fault.
@@ -465,6 +469,11 @@ pub enum FaultKind {
     CorruptBytes,
     /// The GNSS position jumps.
     GpsGlitch,
+    /// The pilot moves an RC switch: `channel` to `value_us` (and back to
+    /// where it was after `duration_s`, if given).
+    RcSwitch,
+    /// The RC receiver loses the transmitter: RC_CHANNELS says no signal.
+    RcLost,
 }
 
 /// `[run]`.
@@ -863,7 +872,21 @@ impl Scenario {
                     let r = f.rate.ok_or_else(|| format!("{at}: corrupt_bytes needs rate"))?;
                     in_range(&format!("{at}: rate"), r, 0.0, 1.0)?;
                 }
-                FaultKind::EscTelemetryOff => {}
+                FaultKind::EscTelemetryOff | FaultKind::RcLost => {}
+                FaultKind::RcSwitch => {
+                    let c = f
+                        .channel
+                        .ok_or_else(|| format!("{at}: rc_switch needs channel"))?;
+                    if !(1..=18).contains(&c) {
+                        return Err(format!("{at}: channel {c} is not 1..18"));
+                    }
+                    let v = f
+                        .value_us
+                        .ok_or_else(|| format!("{at}: rc_switch needs value_us"))?;
+                    if !(800..=2200).contains(&v) {
+                        return Err(format!("{at}: value_us {v} is not 800..2200"));
+                    }
+                }
                 FaultKind::GpsGlitch => {
                     finite(&format!("{at}: north_m"), f.north_m.unwrap_or(0.0))?;
                     finite(&format!("{at}: east_m"), f.east_m.unwrap_or(0.0))?;
@@ -872,6 +895,10 @@ impl Scenario {
             unexpected("mode", f.mode.is_some() && f.kind != FaultKind::ModeChange)?;
             unexpected("command", f.command.is_some() && f.kind != FaultKind::DenyCommand)?;
             unexpected("rate", f.rate.is_some() && f.kind != FaultKind::CorruptBytes)?;
+            unexpected(
+                "channel/value_us",
+                (f.channel.is_some() || f.value_us.is_some()) && f.kind != FaultKind::RcSwitch,
+            )?;
             unexpected(
                 "north_m/east_m",
                 (f.north_m.is_some() || f.east_m.is_some()) && f.kind != FaultKind::GpsGlitch,

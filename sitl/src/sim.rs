@@ -186,6 +186,11 @@ pub struct Sim {
     pub(crate) est: Estimate,
     ctrl: Controller,
     pub(crate) report_noise: ReportNoise,
+    /// The RC receiver's channels, microseconds (the transmitter's sticks
+    /// centred, switches down).
+    pub(crate) rc_us: [u16; 18],
+    /// An rc_switch fault's channel and the value to put back at its end.
+    rc_restore: Vec<(usize, u8, u16)>,
 
     steps: u64,
     dt: f64,
@@ -257,6 +262,16 @@ impl Sim {
             battery: Battery::new(&scenario.vehicle),
             turbulence: Dryden::new(&scenario.wind, sub_seed(seed, 1)),
             report_noise: ReportNoise::new(sub_seed(seed, 3)),
+            rc_us: {
+                let mut rc = [1500; 18];
+                // Throttle low, the aux switches (5..) down.
+                rc[2] = 1000;
+                for c in rc.iter_mut().skip(4) {
+                    *c = 1000;
+                }
+                rc
+            },
+            rc_restore: Vec::new(),
             sensors,
             est,
             ctrl: Controller::new(match flavour {
@@ -590,6 +605,10 @@ impl Sim {
                 if self.faults[i].cfg.kind == FaultKind::GpsGlitch {
                     self.sensors.glitch = Vector3::zeros();
                 }
+                if let Some(k) = self.rc_restore.iter().position(|r| r.0 == i) {
+                    let (_, ch, v) = self.rc_restore.remove(k);
+                    self.rc_us[usize::from(ch) - 1] = v;
+                }
             }
         }
     }
@@ -610,7 +629,17 @@ impl Sim {
                     self.faults[index].cfg.duration_s = Some(5.0);
                 }
             }
+            FaultKind::RcSwitch => {
+                if let (Some(ch), Some(v)) = (f.channel, f.value_us) {
+                    let slot = usize::from(ch.clamp(1, 18)) - 1;
+                    if f.duration_s.is_some() {
+                        self.rc_restore.push((index, ch.clamp(1, 18), self.rc_us[slot]));
+                    }
+                    self.rc_us[slot] = v;
+                }
+            }
             FaultKind::LinkDrop
+            | FaultKind::RcLost
             | FaultKind::DenyCommand
             | FaultKind::EscTelemetryOff
             | FaultKind::CorruptBytes => {}
@@ -623,6 +652,11 @@ impl Sim {
             .iter()
             .find(|f| f.cfg.kind == kind && f.active(t))
             .map(|f| &f.cfg)
+    }
+
+    /// True while an `rc_lost` fault has the receiver without signal.
+    pub(crate) fn rc_lost(&self) -> bool {
+        self.fault_active(FaultKind::RcLost).is_some()
     }
 
     /// True while a `link_drop` fault is cutting the link.

@@ -25,6 +25,8 @@ pub mod id {
     pub const GLOBAL_POSITION_INT: u32 = 33;
     /// SERVO_OUTPUT_RAW.
     pub const SERVO_OUTPUT_RAW: u32 = 36;
+    /// RC_CHANNELS.
+    pub const RC_CHANNELS: u32 = 65;
     /// BATTERY_STATUS.
     pub const BATTERY_STATUS: u32 = 147;
     /// AUTOPILOT_VERSION (on request only).
@@ -77,6 +79,7 @@ fn defaults(flavour: Flavour) -> &'static [(u32, f64)] {
             (LOCAL_POSITION_NED, 2.0),
             (GLOBAL_POSITION_INT, 2.0),
             (SERVO_OUTPUT_RAW, 0.0),
+            (RC_CHANNELS, 2.0),
             (BATTERY_STATUS, 1.0),
             (WIND, 0.0),
             (EKF_STATUS_REPORT, 1.0),
@@ -94,6 +97,7 @@ fn defaults(flavour: Flavour) -> &'static [(u32, f64)] {
             (LOCAL_POSITION_NED, 5.0),
             (GLOBAL_POSITION_INT, 5.0),
             (SERVO_OUTPUT_RAW, 0.0),
+            (RC_CHANNELS, 2.0),
             (BATTERY_STATUS, 0.5),
             (ESC_STATUS, 0.0),
             (ODOMETRY, 0.0),
@@ -229,6 +233,7 @@ impl Sim {
             (_, LOCAL_POSITION_NED) => vec![self.local_position_ned()],
             (_, GLOBAL_POSITION_INT) => vec![self.global_position_int()],
             (_, SERVO_OUTPUT_RAW) => vec![self.servo_output_raw()],
+            (_, RC_CHANNELS) => vec![self.rc_channels()],
             (_, BATTERY_STATUS) => vec![self.battery_status()],
             (_, AUTOPILOT_VERSION) => vec![self.autopilot_version()],
             (_, HOME_POSITION) => vec![self.home_position()],
@@ -468,6 +473,37 @@ impl Sim {
             servo8_raw: ch(7),
             port: 0,
             ..Default::default()
+        })
+    }
+
+    /// RC_CHANNELS: the receiver's channels; with the transmitter lost,
+    /// no channels and no signal strength (both autopilots then report
+    /// chancount 0 / rssi 0 and stop passing the sticks on).
+    fn rc_channels(&self) -> MavMessage {
+        let lost = self.rc_lost();
+        let c = |i: usize| if lost { u16::MAX } else { self.rc_us[i] };
+        MavMessage::RC_CHANNELS(RC_CHANNELS_DATA {
+            time_boot_ms: self.time_boot_ms(),
+            chan1_raw: c(0),
+            chan2_raw: c(1),
+            chan3_raw: c(2),
+            chan4_raw: c(3),
+            chan5_raw: c(4),
+            chan6_raw: c(5),
+            chan7_raw: c(6),
+            chan8_raw: c(7),
+            chan9_raw: c(8),
+            chan10_raw: c(9),
+            chan11_raw: c(10),
+            chan12_raw: c(11),
+            chan13_raw: c(12),
+            chan14_raw: c(13),
+            chan15_raw: c(14),
+            chan16_raw: c(15),
+            chan17_raw: c(16),
+            chan18_raw: c(17),
+            chancount: if lost { 0 } else { 16 },
+            rssi: if lost { 0 } else { 200 },
         })
     }
 
