@@ -85,3 +85,52 @@ fn no_signal_and_a_switch_already_up_never_trigger() {
         assert_eq!(r.records[0].0.status, "ok");
     }
 }
+
+/// Over a real socket, the `windhover run` daemon: the switch up, down
+/// mid-turn, up again, against both flavours.
+#[test]
+fn rc_switch_over_udp_with_the_daemon() {
+    use std::time::Duration;
+    for (flavour, name) in [(Flavour::Ardupilot, "rc-ap"), (Flavour::Px4, "rc-px4")] {
+        let dir = temp_dir(name);
+        let faults = switch(5.0, 1900) + &switch(12.0, 1100) + &switch(20.0, 1900);
+        let mut sc = scenario(flavour, &faults);
+        sc.run.speedup = 10.0;
+        let sim = SimServer::start(sc, "udpin:127.0.0.1:0", &dir);
+        let cfg = write_daemon_config(
+            &dir,
+            &format!("udpout:{}", sim.addr),
+            4,
+            "[trigger]\nrc_channel = 7\n",
+        );
+        let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_windhover"))
+            .args(["run", "--config"])
+            .arg(&cfg)
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        let results = dir.join("results.jsonl");
+        let deadline = std::time::Instant::now() + Duration::from_secs(60);
+        let recs = loop {
+            let text = std::fs::read_to_string(&results).unwrap_or_default();
+            let (recs, _) = windhover::results::read_records(&text);
+            if recs.len() >= 2 || std::time::Instant::now() > deadline {
+                break recs;
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        };
+        let _ = std::process::Command::new("kill")
+            .arg("-TERM")
+            .arg(child.id().to_string())
+            .status();
+        let status = child.wait().unwrap();
+        assert!(status.success(), "{flavour:?}: exit after SIGTERM: {status:?}");
+        assert_eq!(recs.len(), 2, "{flavour:?}: {recs:?}");
+        assert!(
+            recs[0].status.contains("RC switch moved back"),
+            "{flavour:?}: {}",
+            recs[0].status
+        );
+        assert_eq!(recs[1].status, "ok", "{flavour:?}");
+    }
+}
