@@ -136,3 +136,70 @@ fn pymavlink_decodes_our_wind() {
         .collect();
     assert!(texts.iter().any(|t| t.starts_with("WIND ")), "{texts:?}");
 }
+
+/// What MAVProxy sends for `set target_component 191` then `long
+/// MAV_CMD_USER_1 P` (its cmdlong module's `command_long_send` to the
+/// target system and component), sent by pymavlink over real UDP to the
+/// `windhover run` daemon: each gets its COMMAND_ACK and a STATUSTEXT
+/// with the reason, decoded by pymavlink.
+const GCS: &str = r#"
+import json, sys, time
+from pymavlink import mavutil
+m = mavutil.mavlink_connection(sys.argv[1], source_system=255, source_component=190, dialect='ardupilotmega')
+out = {}
+for p1 in [0.0, 7.0]:
+    got, texts, end = None, [], time.time() + 20
+    while got is None and time.time() < end:
+        m.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        m.mav.command_long_send(1, 191, mavutil.mavlink.MAV_CMD_USER_1, 0, p1, 0, 0, 0, 0, 0, 0)
+        t0 = time.time()
+        while time.time() - t0 < 1.0:
+            msg = m.recv_match(blocking=True, timeout=0.2)
+            if msg is None:
+                continue
+            if msg.get_type() == 'COMMAND_ACK' and msg.command == mavutil.mavlink.MAV_CMD_USER_1:
+                got = msg.result
+            elif msg.get_type() == 'STATUSTEXT':
+                texts.append(msg.text)
+    out[str(p1)] = {"result": got, "texts": texts}
+print(json.dumps(out))
+"#;
+
+#[test]
+fn a_mavproxy_style_command_is_answered() {
+    if !have_pymavlink() {
+        return;
+    }
+    let dir = temp_dir("mavproxy");
+    let port = UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let cfg = write_daemon_config(&dir, &format!("udpin:127.0.0.1:{port}"), 4, "");
+    let mut daemon = Command::new(env!("CARGO_BIN_EXE_windhover"))
+        .args(["run", "--config"])
+        .arg(&cfg)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let script = dir.join("gcs.py");
+    std::fs::write(&script, GCS).unwrap();
+    let out = Command::new("python3")
+        .arg(&script)
+        .arg(format!("udpout:127.0.0.1:{port}"))
+        .output()
+        .unwrap();
+    let _ = daemon.kill();
+    let _ = daemon.wait();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    eprintln!("{v}");
+    // No autopilot on this link: "try later", with the reason.
+    assert_eq!(v["0.0"]["result"], 1, "MAV_RESULT_TEMPORARILY_REJECTED: {v}");
+    let texts = v["0.0"]["texts"].to_string();
+    assert!(texts.contains("no autopilot heard yet"), "{texts}");
+    // An unknown param1 is refused, never guessed at.
+    assert_eq!(v["7.0"]["result"], 2, "MAV_RESULT_DENIED: {v}");
+    assert!(v["7.0"]["texts"].to_string().contains("param1 7"), "{v}");
+}
