@@ -167,28 +167,10 @@ fn a_three_height_profile() {
         4,
         "[trigger]\non_start = true\nprofile_alts_m = [10.0, 20.0, 30.0]\n",
     );
-    let mut child = Command::new(env!("CARGO_BIN_EXE_windhover"))
-        .args(["run", "--config"])
-        .arg(&cfg)
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    let results = dir.join("results.jsonl");
-    let deadline = std::time::Instant::now() + Duration::from_secs(120);
-    let recs = loop {
-        let text = std::fs::read_to_string(&results).unwrap_or_default();
-        let (recs, _) = windhover::results::read_records(&text);
-        if recs.len() >= 3 || std::time::Instant::now() > deadline {
-            break recs;
-        }
-        std::thread::sleep(Duration::from_millis(100));
-    };
+    let child = spawn_daemon(&cfg);
+    let recs = wait_for_records(&dir.join("results.jsonl"), 3, Duration::from_secs(120));
     // SIGTERM: the daemon hands back and exits 0.
-    let _ = Command::new("kill")
-        .arg("-TERM")
-        .arg(child.id().to_string())
-        .status();
-    let status = child.wait().unwrap();
+    let status = terminate(child);
     assert_eq!(recs.len(), 3, "{recs:?}");
     assert!(status.success(), "exit after SIGTERM: {status:?}");
     let mut truths = Vec::new();

@@ -177,12 +177,7 @@ fn a_mavproxy_style_command_is_answered() {
         .unwrap()
         .port();
     let cfg = write_daemon_config(&dir, &format!("udpin:127.0.0.1:{port}"), 4, "");
-    let mut daemon = Command::new(env!("CARGO_BIN_EXE_windhover"))
-        .args(["run", "--config"])
-        .arg(&cfg)
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut daemon = spawn_daemon(&cfg);
     let script = dir.join("gcs.py");
     std::fs::write(&script, GCS).unwrap();
     let out = Command::new("python3")

@@ -103,27 +103,9 @@ fn rc_switch_over_udp_with_the_daemon() {
             4,
             "[trigger]\nrc_channel = 7\n",
         );
-        let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_windhover"))
-            .args(["run", "--config"])
-            .arg(&cfg)
-            .stderr(std::process::Stdio::null())
-            .spawn()
-            .unwrap();
-        let results = dir.join("results.jsonl");
-        let deadline = std::time::Instant::now() + Duration::from_secs(60);
-        let recs = loop {
-            let text = std::fs::read_to_string(&results).unwrap_or_default();
-            let (recs, _) = windhover::results::read_records(&text);
-            if recs.len() >= 2 || std::time::Instant::now() > deadline {
-                break recs;
-            }
-            std::thread::sleep(Duration::from_millis(100));
-        };
-        let _ = std::process::Command::new("kill")
-            .arg("-TERM")
-            .arg(child.id().to_string())
-            .status();
-        let status = child.wait().unwrap();
+        let child = spawn_daemon(&cfg);
+        let recs = wait_for_records(&dir.join("results.jsonl"), 2, Duration::from_secs(60));
+        let status = terminate(child);
         assert!(status.success(), "{flavour:?}: exit after SIGTERM: {status:?}");
         assert_eq!(recs.len(), 2, "{flavour:?}: {recs:?}");
         assert!(

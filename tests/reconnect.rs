@@ -35,12 +35,7 @@ fn a_hung_tcp_peer_is_reopened() {
     let listener = TcpListener::bind("127.0.0.1:0").unwrap();
     let addr = listener.local_addr().unwrap();
     let cfg = write_daemon_config(&dir, &format!("tcpout:{addr}"), 4, "");
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_windhover"))
-        .args(["run", "--config"])
-        .arg(&cfg)
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = spawn_daemon(&cfg);
     listener.set_nonblocking(true).unwrap();
     let start = Instant::now();
     let mut accepted = Vec::new();

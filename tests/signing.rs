@@ -121,18 +121,9 @@ fn require_signing_ignores_an_unsigned_autopilot() {
         ),
     )
     .unwrap();
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_windhover"))
-        .args(["run", "--config"])
-        .arg(&cfg)
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
+    let child = spawn_daemon(&cfg);
     std::thread::sleep(Duration::from_secs(4));
-    let _ = Command::new("kill")
-        .arg("-TERM")
-        .arg(child.id().to_string())
-        .status();
-    let status = child.wait().unwrap();
+    let status = terminate(child);
     assert!(status.success());
     // The unsigned autopilot was never taken for one: not a single command
     // (not even a stream request) reached it, and nothing was measured.

@@ -368,6 +368,39 @@ pub fn write_daemon_config(dir: &Path, link: &str, steps: usize, extra: &str) ->
     write_config_files(dir, "sitl-quad.toml", &text)
 }
 
+/// `windhover run --config cfg`, its log discarded.
+pub fn spawn_daemon(cfg: &Path) -> std::process::Child {
+    std::process::Command::new(env!("CARGO_BIN_EXE_windhover"))
+        .args(["run", "--config"])
+        .arg(cfg)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
+/// The records of a results file once it holds `n`, or whatever it holds
+/// after `limit`.
+pub fn wait_for_records(results: &Path, n: usize, limit: Duration) -> Vec<Record> {
+    let deadline = std::time::Instant::now() + limit;
+    loop {
+        let text = std::fs::read_to_string(results).unwrap_or_default();
+        let (recs, _) = windhover::results::read_records(&text);
+        if recs.len() >= n || std::time::Instant::now() > deadline {
+            return recs;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// SIGTERM, as systemd stops the service, and wait for the exit.
+pub fn terminate(mut child: std::process::Child) -> std::process::ExitStatus {
+    let _ = std::process::Command::new("kill")
+        .arg("-TERM")
+        .arg(child.id().to_string())
+        .status();
+    child.wait().unwrap()
+}
+
 /// Run a command, killing it after `limit`; (exit code, stdout, stderr).
 pub fn run_with_limit(mut cmd: std::process::Command, limit: Duration) -> (Option<i32>, String, String) {
     use std::io::Read;
