@@ -1745,6 +1745,14 @@ impl Manoeuvre {
     }
 }
 
+/// The heading bin of a continuous turn of `n` bins whose bin 0 is centred
+/// on `first_deg` (the daemon's and `replay`'s one rule).
+pub fn heading_bin(yaw_deg: f64, first_deg: f64, n: usize) -> usize {
+    let width = 360.0 / n as f64;
+    let rel = (yaw_deg - first_deg).rem_euclid(360.0);
+    ((rel / width).round() as usize) % n
+}
+
 /// The continuous turn (`TurnMode::Continuous`, issue 12).
 impl Manoeuvre {
     /// Where samples go now: the dwell's accumulator, or the current
@@ -1763,10 +1771,7 @@ impl Manoeuvre {
 
     /// The bin of a heading: bin i is centred on the stepped turn's step i.
     fn bin_of(&self, yaw_deg: f64) -> usize {
-        let n = self.cfg.steps;
-        let width = 360.0 / n as f64;
-        let rel = (yaw_deg - self.cfg.first_heading_deg).rem_euclid(360.0);
-        ((rel / width).round() as usize) % n
+        heading_bin(yaw_deg, self.cfg.first_heading_deg, self.cfg.steps)
     }
 
     /// Keep the turn going: aim 120 deg ahead, so the autopilot never

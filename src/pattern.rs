@@ -9,7 +9,6 @@
 //! wind speed). The nose turns 135 deg from leg to leg: eight headings 45
 //! deg apart, so a quad's four-fold windage does not alias into the fit.
 
-use crate::estimator::circular::wrap_180;
 use crate::samples::StepSample;
 use crate::telemetry::{Attitude, Position};
 
@@ -285,11 +284,6 @@ pub struct PatternData {
     pub alt_rel_m: f64,
     /// Farthest distance from the centre reached, m.
     pub max_radius_m: f64,
-}
-
-/// Heading error of a leg's mean heading from its plan, for status texts.
-pub fn heading_error_deg(seg: &StepSample, leg: &Leg) -> f64 {
-    wrap_180(seg.heading_deg - leg.heading_deg)
 }
 
 #[cfg(test)]

@@ -1001,8 +1001,8 @@ const MIN_SPIN_DPS: f64 = 10.0;
 /// turning steadily goes into the heading bin of its moment (bin i centred
 /// on i * 360 / n, as the daemon bins), as runs of time per bin.
 fn continuous_turn(log: &Log, start: f64, end: f64, n: usize, outcome: End) -> Turn {
-    let width = 360.0 / n as f64;
-    let bin_of = |yaw: f64| ((yaw.rem_euclid(360.0) / width).round() as usize) % n;
+    // A log does not say the turn's first heading: the daemon's default, 0.
+    let bin_of = |yaw: f64| crate::manoeuvre::heading_bin(yaw, 0.0, n);
     let mut bins: Vec<Vec<(f64, f64)>> = vec![Vec::new(); n];
     let mut run: Option<(usize, f64, f64)> = None;
     for a in within(&log.att, |x| x.t, start, end) {
