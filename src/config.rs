@@ -74,6 +74,15 @@ struct TriggerToml {
     rc_high_us: Option<u16>,
     rc_low_us: Option<u16>,
     rc_debounce_s: Option<f64>,
+    mission: Option<MissionToml>,
+}
+
+/// `[trigger] mission = true` (every waypoint) or a list of item numbers.
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum MissionToml {
+    All(bool),
+    Items(Vec<u16>),
 }
 
 impl Default for TriggerToml {
@@ -87,6 +96,7 @@ impl Default for TriggerToml {
             rc_high_us: None,
             rc_low_us: None,
             rc_debounce_s: None,
+            mission: None,
         }
     }
 }
@@ -203,6 +213,17 @@ pub struct TriggerConfig {
     /// An RC switch that measures on its rising edge and calls the job
     /// off when moved back.
     pub rc: Option<RcTrigger>,
+    /// Measure when the autopilot's mission reaches a waypoint.
+    pub mission: Option<MissionTrigger>,
+}
+
+/// `[trigger] mission`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MissionTrigger {
+    /// Only these item numbers (as MISSION_ITEM_REACHED numbers them:
+    /// ArduPilot's first item after home is 1, PX4's first is 0); None =
+    /// every item reached.
+    pub items: Option<Vec<u16>>,
 }
 
 /// `[trigger] rc_channel` and its thresholds.
@@ -664,6 +685,30 @@ impl DaemonConfig {
                 "RC thresholds without rc_channel",
             ));
         }
+        let mission = match &t.mission {
+            None | Some(MissionToml::All(false)) => None,
+            Some(MissionToml::All(true)) => Some(MissionTrigger { items: None }),
+            Some(MissionToml::Items(v)) if v.is_empty() => {
+                return Err(ConfigError::at_offset(
+                    path,
+                    &text,
+                    find_key(&text, "mission"),
+                    "mission = []: list item numbers, or say true for every waypoint",
+                ));
+            }
+            Some(MissionToml::Items(v)) => Some(MissionTrigger {
+                items: Some(v.clone()),
+            }),
+        };
+        if mission.is_some() && !(manoeuvre.take_control && manoeuvre.restore_mode) {
+            return Err(ConfigError::at_offset(
+                path,
+                &text,
+                find_key(&text, "mission"),
+                "[trigger] mission needs [control] take_control = true (to leave AUTO / Mission for \
+                 the point) and restore_mode = true (to give the mission back)",
+            ));
+        }
         let signed = raw.link.signing_key_file.is_some();
         if manoeuvre.take_control && !signed && !raw.control.allow_unsigned_take_control {
             return Err(ConfigError::at_offset(
@@ -696,6 +741,7 @@ impl DaemonConfig {
                 profile_alts_m: raw.trigger.profile_alts_m,
                 allowed_systems: raw.trigger.allowed_systems,
                 rc,
+                mission,
             },
             output: OutputConfig {
                 results: rel(&raw.output.results),

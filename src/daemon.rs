@@ -20,7 +20,7 @@ use crate::manoeuvre::{Command, Event, Manoeuvre, Rejection, Severity, Trigger};
 use crate::outbound::{self, Target};
 use crate::point::{self, Record};
 use crate::results::{utc_now, ResultsWriter};
-use crate::telemetry::{self, Flavour, Telemetry};
+use crate::telemetry::{self, Flavour, FlightMode, Telemetry};
 
 /// How long without an autopilot HEARTBEAT before the link counts as lost.
 pub const LINK_TIMEOUT: Duration = Duration::from_secs(3);
@@ -155,7 +155,16 @@ pub struct Core {
     calibrations: std::collections::VecDeque<CalibrationOutcome>,
     refused_triggers: u64,
     rc: RcSwitch,
+    /// `[trigger] mission`: the item just reached, waiting for the
+    /// mission's length (link time asked).
+    mission_query: Option<(u16, Duration)>,
+    /// The last mission item acted on: PX4 repeats MISSION_ITEM_REACHED
+    /// for a second or ten, and a repeat is not a new waypoint.
+    mission_last: Option<u16>,
 }
+
+/// How long the autopilot has to answer MISSION_REQUEST_LIST.
+const MISSION_QUERY_TIMEOUT: Duration = Duration::from_secs(2);
 
 /// `[trigger] rc_channel`: the switch's debounced position.
 #[derive(Debug, Default)]
@@ -201,6 +210,8 @@ impl Core {
             calibrations: std::collections::VecDeque::new(),
             refused_triggers: 0,
             rc: RcSwitch::default(),
+            mission_query: None,
+            mission_last: None,
         }
     }
 
@@ -292,6 +303,15 @@ impl Core {
     /// Once a second: our HEARTBEAT, and the link-loss check.
     pub fn handle_tick(&mut self, link_now: Duration) {
         self.outbox.push_back(outbound::heartbeat());
+        if let Some((seq, asked)) = self.mission_query {
+            if link_now.saturating_sub(asked) > MISSION_QUERY_TIMEOUT {
+                self.mission_query = None;
+                self.status(
+                    Severity::Warning,
+                    &format!("windhover: no mission count: no point at item {seq}"),
+                );
+            }
+        }
         let lost = self
             .last_autopilot_hb
             .is_some_and(|t| link_now.saturating_sub(t) > LINK_TIMEOUT);
@@ -322,6 +342,7 @@ impl Core {
 
     /// The transport closed (TCP reset, serial unplugged).
     pub fn handle_disconnect(&mut self) {
+        self.mission_query = None;
         let now = self.clock.now_ms;
         self.manoeuvre.handle_link_lost(now);
         self.link_lost = true;
@@ -409,6 +430,17 @@ impl Core {
         self.manoeuvre.handle_telemetry(now, &tel);
         if let Telemetry::Rc(channels) = &tel {
             self.on_rc(now, channels.as_deref());
+        }
+        match tel {
+            Telemetry::MissionReached(seq) => self.on_mission_reached(link_now, seq),
+            Telemetry::MissionCount {
+                count,
+                target_system,
+                target_component,
+            } if target_system == self.system_id() && target_component == self.cfg.link.component_id => {
+                self.on_mission_count(now, count);
+            }
+            _ => {}
         }
         if matches!(tel, Telemetry::Heartbeat(_)) {
             self.try_trigger(link_now);
@@ -579,6 +611,67 @@ impl Core {
                 self.manoeuvre.handle_cancel(now, "RC switch moved back");
             }
             _ => {}
+        }
+    }
+
+    /// `[trigger] mission`: a waypoint reached in the mission mode. First
+    /// ask how long the mission is: at its last item a finished mission
+    /// would not resume (ArduCopter restarts it from the first item when
+    /// AUTO is entered again), so no point is taken there.
+    fn on_mission_reached(&mut self, link_now: Duration, seq: u16) {
+        let Some(m) = &self.cfg.trigger.mission else {
+            return;
+        };
+        let Some((t, flavour)) = self.target else { return };
+        if m.items.as_ref().is_some_and(|items| !items.contains(&seq)) {
+            return;
+        }
+        // Within a metre of the ground: the mission's landing item, done
+        // on touch-down; and once disarmed the next flight's items are new.
+        let landed = self.manoeuvre.vehicle_height_m().is_some_and(|h| h < 1.0);
+        if !self.manoeuvre.vehicle_armed() || landed {
+            self.mission_last = None;
+            return;
+        }
+        if self.manoeuvre.vehicle_mode() != Some(FlightMode::mission(flavour)) {
+            tracing::debug!("mission item {seq} reached outside the mission mode");
+            return;
+        }
+        if !self.manoeuvre.is_idle() || self.mission_query.is_some() || self.mission_last == Some(seq) {
+            return;
+        }
+        self.mission_last = Some(seq);
+        let now = self.clock.now_ms;
+        if let Err(r) = self.manoeuvre.preconditions(now) {
+            self.status(Severity::Warning, &format!("windhover: item {seq}: {r}"));
+            return;
+        }
+        tracing::info!("mission item {seq} reached: asking for the mission's length");
+        self.mission_query = Some((seq, link_now));
+        self.outbox.push_back(outbound::mission_request_list(t));
+    }
+
+    fn on_mission_count(&mut self, now: u64, count: u16) {
+        let Some((seq, _)) = self.mission_query.take() else {
+            return;
+        };
+        let Some((t, flavour)) = self.target else { return };
+        self.outbox.push_back(outbound::mission_ack(t));
+        if seq.saturating_add(1) >= count {
+            self.status(
+                Severity::Warning,
+                &format!("windhover: item {seq} ends the mission: no point"),
+            );
+            return;
+        }
+        // The pilot may have moved the vehicle out of the mission meanwhile.
+        if self.manoeuvre.vehicle_mode() != Some(FlightMode::mission(flavour)) {
+            return;
+        }
+        tracing::info!("mission item {seq} of {count}: measuring");
+        match self.manoeuvre.handle_trigger(now, Trigger::Measure) {
+            Ok(()) => self.finished = false,
+            Err(r) => self.status(Severity::Warning, &format!("windhover: {r}")),
         }
     }
 

@@ -554,6 +554,21 @@ impl Manoeuvre {
         self.precision = Some(check);
     }
 
+    /// The vehicle is armed, as last heard.
+    pub fn vehicle_armed(&self) -> bool {
+        self.vehicle.armed
+    }
+
+    /// The vehicle's height above home, as last heard, m.
+    pub fn vehicle_height_m(&self) -> Option<f64> {
+        self.vehicle.position.map(|(_, p)| p.alt_rel_m)
+    }
+
+    /// The vehicle's flight mode, as last heard.
+    pub fn vehicle_mode(&self) -> Option<FlightMode> {
+        self.vehicle.mode
+    }
+
     /// The configuration.
     pub fn config(&self) -> &ManoeuvreConfig {
         &self.cfg
@@ -878,7 +893,7 @@ impl Manoeuvre {
             }
             Telemetry::GpsFix(f) => self.vehicle.gps_fix = Some(*f),
             // The RC switch trigger is the daemon's (it debounces edges).
-            Telemetry::Rc(_) => {}
+            Telemetry::Rc(_) | Telemetry::MissionReached(_) | Telemetry::MissionCount { .. } => {}
             Telemetry::Ack { command, result } => self.on_ack(now, *command, *result),
             Telemetry::Rejected(_) => {
                 if let Some(job) = &mut self.job {

@@ -278,3 +278,21 @@ pub fn wind_cov(time_usec: u64, wind_n: f64, wind_e: f64, var_horiz: f64, alt_ms
 pub fn command_ack(command: MavCmd, result: apm::MavResult) -> MavMessage {
     MavMessage::COMMAND_ACK(apm::COMMAND_ACK_DATA { command, result })
 }
+
+/// MISSION_REQUEST_LIST: ask the autopilot how long its mission is.
+pub fn mission_request_list(t: Target) -> MavMessage {
+    MavMessage::MISSION_REQUEST_LIST(apm::MISSION_REQUEST_LIST_DATA {
+        target_system: t.system,
+        target_component: t.component,
+    })
+}
+
+/// MISSION_ACK that ends the transfer a MISSION_REQUEST_LIST opened: we
+/// wanted the count, not the items.
+pub fn mission_ack(t: Target) -> MavMessage {
+    MavMessage::MISSION_ACK(apm::MISSION_ACK_DATA {
+        target_system: t.system,
+        target_component: t.component,
+        mavtype: apm::MavMissionResult::MAV_MISSION_ACCEPTED,
+    })
+}

@@ -51,6 +51,15 @@ impl FlightMode {
         }
     }
 
+    /// The mode that flies the autopilot's own mission: ArduCopter AUTO
+    /// (3), PX4 AUTO.MISSION (main 4, sub 4).
+    pub fn mission(f: Flavour) -> FlightMode {
+        match f {
+            Flavour::ArduPilot => FlightMode(3),
+            Flavour::Px4 => FlightMode(px4_custom_mode(4, 4)),
+        }
+    }
+
     /// A readable name, for STATUSTEXT and results.
     pub fn name(self, f: Flavour) -> String {
         match f {
@@ -192,6 +201,19 @@ pub enum Telemetry {
     /// channel i at index i - 1), or None when the receiver has no signal
     /// (no channels, zero signal strength, or values outside 800..2200).
     Rc(Option<Vec<u16>>),
+    /// MISSION_ITEM_REACHED: the mission finished item `seq` (after its
+    /// hold time) and moves on to the next.
+    MissionReached(u16),
+    /// MISSION_COUNT: how many items the mission has (ArduPilot counts its
+    /// home item 0), sent to whoever asked.
+    MissionCount {
+        /// Items, 0..count-1.
+        count: u16,
+        /// Who it answers.
+        target_system: u8,
+        /// Who it answers.
+        target_component: u8,
+    },
 }
 
 /// The autopilot's view of its heading estimate. Wind direction is the
@@ -360,6 +382,12 @@ pub fn from_mavlink(msg: &MavMessage) -> Option<Telemetry> {
             let signal = n > 0 && r.rssi != 0;
             T::Rc(signal.then(|| ch[..n].to_vec()))
         }
+        MavMessage::MISSION_ITEM_REACHED(m) => T::MissionReached(m.seq),
+        MavMessage::MISSION_COUNT(m) => T::MissionCount {
+            count: m.count,
+            target_system: m.target_system,
+            target_component: m.target_component,
+        },
         MavMessage::SERVO_OUTPUT_RAW(s) => {
             if s.port != 0 {
                 return None;

@@ -497,3 +497,39 @@ fn rc_trigger_keys_are_checked() {
         &["without rc_channel"],
     );
 }
+
+/// `[trigger] mission`: true, a list, and what it needs.
+#[test]
+fn mission_trigger_keys_are_checked() {
+    // GOOD takes control (on an unsigned link, by its opt-in).
+    let with_control = |trigger: &str| add_to("trigger", trigger);
+    let (_, r) = load("mission-all", &with_control("mission = true"));
+    let c = r.unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(c.trigger.mission.expect("mission trigger").items, None);
+    let (_, r) = load("mission-list", &with_control("mission = [2, 4]"));
+    let c = r.unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(
+        c.trigger.mission.expect("mission trigger").items,
+        Some(vec![2, 4])
+    );
+    let (_, r) = load("mission-off", &with_control("mission = false"));
+    assert_eq!(r.unwrap_or_else(|e| panic!("{e}")).trigger.mission, None);
+    assert_error(
+        "mission-empty",
+        &with_control("mission = []"),
+        "mission",
+        &["list item numbers"],
+    );
+    assert_error(
+        "mission-no-control",
+        &add_to("trigger", "mission = true").replacen("take_control = true", "take_control = false", 1),
+        "mission",
+        &["take_control = true", "restore_mode = true"],
+    );
+    assert_error(
+        "mission-no-restore",
+        &with_control("mission = true").replacen("restore_mode = true", "restore_mode = false", 1),
+        "mission",
+        &["restore_mode = true"],
+    );
+}

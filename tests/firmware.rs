@@ -289,6 +289,55 @@ impl Gcs {
     }
 }
 
+impl Gcs {
+    /// Upload a mission as a ground station does (MISSION_COUNT, then an
+    /// item for each request); the autopilot's MISSION_ACK.
+    // Older firmware asks with the deprecated MISSION_REQUEST.
+    #[allow(deprecated)]
+    fn upload_mission(&mut self, items: &[apm::MISSION_ITEM_INT_DATA]) -> Option<apm::MavMissionResult> {
+        let count = apm::MISSION_COUNT_DATA {
+            count: items.len() as u16,
+            target_system: self.target,
+            target_component: 1,
+        };
+        self.send(&MavMessage::MISSION_COUNT(count));
+        let mut result = None;
+        self.wait(Duration::from_secs(20), |g, m| {
+            let seq = match m {
+                MavMessage::MISSION_REQUEST_INT(r) => r.seq,
+                MavMessage::MISSION_REQUEST(r) => r.seq,
+                MavMessage::MISSION_ACK(a) => {
+                    result = Some(a.mavtype);
+                    return true;
+                }
+                _ => return false,
+            };
+            if let Some(item) = items.get(usize::from(seq)) {
+                let mut item = item.clone();
+                item.target_system = g.target;
+                g.send(&MavMessage::MISSION_ITEM_INT(item));
+            }
+            false
+        });
+        result
+    }
+}
+
+/// A mission item at the vehicle's place (latitude and longitude 0),
+/// `alt_m` above home, held `hold_s`.
+fn mission_item(seq: u16, command: MavCmd, alt_m: f32, hold_s: f32) -> apm::MISSION_ITEM_INT_DATA {
+    apm::MISSION_ITEM_INT_DATA {
+        param1: hold_s,
+        z: alt_m,
+        seq,
+        command,
+        target_component: 1,
+        frame: apm::MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+        autocontinue: 1,
+        ..Default::default()
+    }
+}
+
 /// Run `windhover measure` over `link` with `airframe`; the record.
 /// `extra` goes into `[manoeuvre]` (a table header in it starts another).
 fn measure(dir: &Path, link: &str, airframe: &str, steps: usize, extra: &str) -> (Option<Record>, String) {
@@ -310,6 +359,17 @@ fn run_windhover(
     extra: &str,
     subcommand: &[&str],
 ) -> (Option<i32>, String, String) {
+    let cfg = windhover_config(dir, link, airframe, steps, extra);
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_windhover"));
+    cmd.args(subcommand)
+        .arg("--config")
+        .arg(&cfg)
+        .env("RUST_LOG", "info");
+    run_with_limit(cmd, Duration::from_secs(400))
+}
+
+/// The daemon's config for the firmware tests, written into `dir`.
+fn windhover_config(dir: &Path, link: &str, airframe: &str, steps: usize, extra: &str) -> PathBuf {
     let text = format!(
         r#"
 [link]
@@ -324,13 +384,7 @@ results = "results.jsonl"
 tlog = "link.tlog"
 "#
     );
-    let cfg = write_config_files(dir, airframe, &text);
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_windhover"));
-    cmd.args(subcommand)
-        .arg("--config")
-        .arg(&cfg)
-        .env("RUST_LOG", "info");
-    run_with_limit(cmd, Duration::from_secs(400))
+    write_config_files(dir, airframe, &text)
 }
 
 fn report(what: &str, r: &Record, truth_speed: f64, truth_from: f64) -> (f64, f64) {
@@ -811,7 +865,7 @@ fn px4_sih_sixteen_steps() {
 /// The daemon flies its self-calibration pattern on real ArduCopter
 /// (GUIDED velocity targets) and finds the wind the firmware blows.
 #[test]
-fn ardupilot_sitl_self_calibration_pattern() {
+fn ardupilot_sitl_self_calibration_pattern_then_mission() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let Some(mut s) = ardupilot_session("fw-ap-selfcal", 5.0, 200.0, &[]) else {
         return;
@@ -839,6 +893,76 @@ fn ardupilot_sitl_self_calibration_pattern() {
     let r = r.unwrap();
     assert_eq!(r.turn_mode, "continuous");
     assert!(r.duration_s <= 25.0, "{:.1} s", r.duration_s);
+    ardupilot_mission(&mut s);
+}
+
+/// Issue 17 on the real firmware: `windhover run` with `[trigger] mission`
+/// measures at three waypoints of a mission flown in AUTO, gives AUTO back
+/// after each (ArduCopter resumes with the next item), and the mission's
+/// RTL lands the vehicle.
+fn ardupilot_mission(s: &mut Session) {
+    use MavCmd::*;
+    let mut items = vec![mission_item(0, MAV_CMD_NAV_WAYPOINT, 0.0, 0.0)];
+    for alt in [24.0, 28.0, 32.0] {
+        items.push(mission_item(items.len() as u16, MAV_CMD_NAV_WAYPOINT, alt, 2.0));
+    }
+    items.push(mission_item(
+        items.len() as u16,
+        MAV_CMD_NAV_RETURN_TO_LAUNCH,
+        0.0,
+        0.0,
+    ));
+    let g = s.gcs();
+    let ack = g.upload_mission(&items);
+    assert_eq!(ack, Some(apm::MavMissionResult::MAV_MISSION_ACCEPTED));
+    let d = s.dir.join("mission");
+    std::fs::create_dir_all(&d).unwrap();
+    let extra = "[control]\ntake_control = true\nallow_unsigned_take_control = true\n\
+                 [trigger]\nmission = true\n";
+    let cfg = windhover_config(&d, &s.link, s.airframe, 4, extra);
+    let child = spawn_daemon(&cfg);
+    // The daemon is up and has found the autopilot before the mission starts.
+    std::thread::sleep(Duration::from_secs(3));
+    let g = s.gcs();
+    let auto = g.wait(Duration::from_secs(20), |g, m| {
+        if matches!(m, MavMessage::HEARTBEAT(_)) && g.custom_mode != 3 {
+            g.command(MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 3.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        }
+        g.custom_mode == 3
+    });
+    assert!(auto, "ArduCopter did not enter AUTO");
+    let mut reached = Vec::new();
+    let landed = g.wait(Duration::from_secs(240), |g, m| {
+        if let MavMessage::MISSION_ITEM_REACHED(r) = m {
+            reached.push(r.seq);
+        }
+        !g.armed
+    });
+    let recs = wait_for_records(&d.join("results.jsonl"), 3, Duration::from_secs(5));
+    let status = terminate(child);
+    assert!(status.success(), "exit after SIGTERM: {status:?}");
+    for r in &recs {
+        eprintln!(
+            "ArduCopter SITL mission point at {:.1} m: {} {:?} m/s from {:?} (truth 5.00 from 200.0)",
+            r.alt_m_rel, r.status, r.speed_mps, r.from_deg
+        );
+    }
+    assert!(
+        landed,
+        "the mission did not land the vehicle; items reached {reached:?}"
+    );
+    assert_eq!(reached, vec![1, 2, 3, 4], "every item once, in order");
+    assert_eq!(recs.len(), 3, "{recs:?}");
+    for (r, want) in recs.iter().zip([24.0, 28.0, 32.0]) {
+        assert_eq!(r.status, "ok");
+        assert!(
+            (r.alt_m_rel - want).abs() < 2.0,
+            "point at {} m, waypoint {want}",
+            r.alt_m_rel
+        );
+        let speed = r.speed_mps.unwrap_or(f64::NAN);
+        assert!((speed - 5.0).abs() < 1.0, "{speed} m/s");
+    }
 }
 
 /// The same on PX4 SIH: OFFBOARD with streamed setpoints, then HOLD.

@@ -50,6 +50,21 @@ fn message_id(p: f32) -> u32 {
     }
 }
 
+/// Who sent a message, as (system, component) to answer to.
+fn sender(h: &MavHeader) -> (u8, u8) {
+    (u8::try_from(h.system_id).unwrap_or(0), h.component_id)
+}
+
+/// Degrees to degE7; not-a-number is 0 (= "where the vehicle is").
+fn deg_e7(d: f32) -> i32 {
+    let v = f64::from(d) * 1e7;
+    if v.is_finite() {
+        v.clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32
+    } else {
+        0
+    }
+}
+
 /// A float as JSON; NaN and infinities become null.
 fn num(x: f32) -> Value {
     serde_json::Number::from_f64(f64::from(x)).map_or(Value::Null, Value::Number)
@@ -102,6 +117,53 @@ impl Sim {
                     "SET_MODE",
                     json!({ "base_mode": m.base_mode.bits(), "custom_mode": m.custom_mode }),
                     outcome(result),
+                );
+            }
+            MavMessage::MISSION_COUNT(m) if for_us(m.target_system, m.target_component) => {
+                self.mission_count(sender(&header), m.count);
+            }
+            MavMessage::MISSION_ITEM_INT(m) if for_us(m.target_system, m.target_component) => {
+                self.mission_item(sender(&header), &m);
+            }
+            MavMessage::MISSION_ITEM(m) if for_us(m.target_system, m.target_component) => {
+                // The float form: degrees, as ground stations still send it.
+                let int = MISSION_ITEM_INT_DATA {
+                    param1: m.param1,
+                    param2: m.param2,
+                    param3: m.param3,
+                    param4: m.param4,
+                    x: deg_e7(m.x),
+                    y: deg_e7(m.y),
+                    z: m.z,
+                    seq: m.seq,
+                    command: m.command,
+                    target_system: m.target_system,
+                    target_component: m.target_component,
+                    frame: m.frame,
+                    current: m.current,
+                    autocontinue: m.autocontinue,
+                };
+                self.mission_item(sender(&header), &int);
+            }
+            MavMessage::MISSION_REQUEST_LIST(m) if for_us(m.target_system, m.target_component) => {
+                self.mission_request_list(sender(&header));
+            }
+            MavMessage::MISSION_REQUEST_INT(m) if for_us(m.target_system, m.target_component) => {
+                self.mission_request(sender(&header), m.seq);
+            }
+            MavMessage::MISSION_REQUEST(m) if for_us(m.target_system, m.target_component) => {
+                self.mission_request(sender(&header), m.seq);
+            }
+            MavMessage::MISSION_CLEAR_ALL(m) if for_us(m.target_system, m.target_component) => {
+                self.mission_clear(sender(&header));
+            }
+            MavMessage::MISSION_SET_CURRENT(m) if for_us(m.target_system, m.target_component) => {
+                let applied = self.mission_set_current(m.seq);
+                self.record(
+                    header,
+                    "MISSION_SET_CURRENT",
+                    json!({ "seq": m.seq }),
+                    outcome(applied),
                 );
             }
             MavMessage::REQUEST_DATA_STREAM(r) if for_us(r.target_system, r.target_component) => {

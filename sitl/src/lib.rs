@@ -12,11 +12,13 @@
 //! - [`sensors`]: what the autopilot believes (noise, bias, glitches);
 //! - [`Sim`] (`sim`, `autopilot`, `telemetry`): modes, commands and
 //!   streams on a simulated clock, MAVLink messages in and out, no I/O;
+//! - [`mission`]: mission upload and flying a mission in AUTO / AUTO.MISSION;
 //! - [`server`]: the sockets (udpin, tcpin, udpout), signing, faults on the wire;
 //! - [`truth`]: ground truth for tests and the `--truth` file.
 
 pub mod atmosphere;
 mod autopilot;
+pub mod mission;
 pub mod modes;
 pub mod physics;
 pub mod scenario;

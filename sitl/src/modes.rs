@@ -22,6 +22,8 @@ pub enum Behaviour {
     ReturnToLaunch,
     /// Descend and land where it is.
     Land,
+    /// Fly the stored mission (ArduCopter AUTO, PX4 AUTO.MISSION).
+    Mission,
 }
 
 /// A flight mode of one flavour.
@@ -50,6 +52,11 @@ const ARDUPILOT: &[Mode] = &[
         name: "ALT_HOLD",
         custom_mode: 2,
         behaviour: Behaviour::Level,
+    },
+    Mode {
+        name: "AUTO",
+        custom_mode: 3,
+        behaviour: Behaviour::Mission,
     },
     Mode {
         name: "GUIDED",
@@ -111,6 +118,11 @@ const PX4: &[Mode] = &[
         behaviour: Behaviour::PositionHold,
     },
     Mode {
+        name: "MISSION",
+        custom_mode: px4(4, 4),
+        behaviour: Behaviour::Mission,
+    },
+    Mode {
         name: "RTL",
         custom_mode: px4(4, 5),
         behaviour: Behaviour::ReturnToLaunch,
@@ -144,6 +156,7 @@ impl Mode {
             (Flavour::Px4, "AUTO.RTL") => "RTL".to_owned(),
             (Flavour::Px4, "AUTO.LAND") => "LAND".to_owned(),
             (Flavour::Px4, "AUTO.TAKEOFF") => "TAKEOFF".to_owned(),
+            (Flavour::Px4, "AUTO.MISSION" | "AUTO") => "MISSION".to_owned(),
             _ => name,
         };
         Self::all(flavour).iter().copied().find(|m| m.name == name)
@@ -205,6 +218,13 @@ mod tests {
         ] {
             assert_eq!(Mode::from_name(Flavour::Ardupilot, name).unwrap().custom_mode, n);
         }
-        assert_eq!(Mode::from_set_mode_params(Flavour::Ardupilot, 3.0, 0.0), None);
+        assert_eq!(Mode::from_set_mode_params(Flavour::Ardupilot, 7.0, 0.0), None);
+        assert_eq!(
+            Mode::from_name(Flavour::Ardupilot, "AUTO").unwrap().custom_mode,
+            3
+        );
+        let mission = Mode::from_set_mode_params(Flavour::Px4, 4.0, 4.0).unwrap();
+        assert_eq!(mission.behaviour, Behaviour::Mission);
+        assert_eq!(Mode::from_name(Flavour::Px4, "auto.mission"), Some(mission));
     }
 }

@@ -67,6 +67,9 @@ pub struct Scenario {
     /// Scripted faults, `[[fault]]` tables.
     #[serde(rename = "fault")]
     pub faults: Vec<Fault>,
+    /// A mission already on the autopilot, `[[mission]]` tables in order.
+    #[serde(rename = "mission")]
+    pub mission: Vec<crate::mission::MissionItemConfig>,
     /// Seed, speed-up and duration.
     pub run: RunConfig,
 }
@@ -832,6 +835,18 @@ impl Scenario {
             return Err("autopilot.system_id must be 1..255".into());
         }
 
+        for (k, m) in self.mission.iter().enumerate() {
+            if !matches!(m.command.as_str(), "waypoint" | "takeoff" | "rtl" | "land") {
+                return Err(format!(
+                    "mission[{k}].command = {:?}: need waypoint, takeoff, rtl or land",
+                    m.command
+                ));
+            }
+            finite(&format!("mission[{k}].north_m"), m.north_m)?;
+            finite(&format!("mission[{k}].east_m"), m.east_m)?;
+            in_range(&format!("mission[{k}].alt_m"), m.alt_m, 0.0, 3000.0)?;
+            in_range(&format!("mission[{k}].hold_s"), m.hold_s, 0.0, 3600.0)?;
+        }
         for (k, f) in self.faults.iter().enumerate() {
             let at = format!("[[fault]] #{} (at_s = {}, kind = {:?})", k + 1, f.at_s, f.kind);
             non_negative(&format!("{at}: at_s"), f.at_s)?;

@@ -34,6 +34,9 @@ const MAX_QUEUED: usize = 20_000;
 const DEFAULT_YAW_RATE_DPS: f64 = 60.0;
 /// Disarm this long after arming on the ground without taking off (DISARM_DELAY / COM_DISARM_PRFLT).
 const AUTO_DISARM_S: f64 = 10.0;
+/// Horizontal speed between mission waypoints, m/s (PX4 MPC_XY_CRUISE 5
+/// m/s; ArduCopter's WPNAV_SPEED default is 10, ground stations often plan 5).
+const MISSION_SPEED_MPS: f64 = 5.0;
 /// ArduCopter RTL_ALT, m.
 const RTL_ALT_M: f64 = 15.0;
 /// PX4 MIS_TAKEOFF_ALT, m.
@@ -210,6 +213,8 @@ pub struct Sim {
     pub(crate) takeoff_pending: bool,
     pub(crate) guidance: Guidance,
     pub(crate) yaw: YawSlew,
+    /// The stored mission and its progress.
+    pub(crate) mission: crate::mission::Mission,
 
     pub(crate) streams: Streams,
     out: VecDeque<(MavHeader, MavMessage)>,
@@ -298,6 +303,7 @@ impl Sim {
                 last_setpoint_s: None,
             },
             yaw: YawSlew::new(yaw),
+            mission: crate::mission::Mission::new(),
             streams: Streams::new(flavour),
             out: VecDeque::new(),
             seq: 0,
@@ -319,6 +325,16 @@ impl Sim {
             scenario,
         };
         sim.update_power(0.0);
+        sim.load_scenario_mission();
+        if sim.mode.behaviour == Behaviour::Mission {
+            if !sim.mission.has_items(flavour) {
+                return Err(invalid(
+                    "start.mode: the mission mode needs [[mission]] items".into(),
+                ));
+            }
+            sim.mission.on_enter(flavour);
+            sim.activate_item();
+        }
         Ok(sim)
     }
 
@@ -391,6 +407,9 @@ impl Sim {
 
     /// Per-mode guidance, arming timeouts and landing detection.
     fn update_mode_logic(&mut self, t: f64) {
+        if self.mode.behaviour == Behaviour::Mission && self.armed {
+            self.mission_progress(t);
+        }
         if self.armed
             && self.body.on_ground
             && !self.takeoff_pending
@@ -406,6 +425,7 @@ impl Sim {
         if !self.body.on_ground {
             self.takeoff_pending = false;
         }
+        self.mission_tick(t);
         if self.flavour == Flavour::Px4
             && self.mode.behaviour == Behaviour::Guided
             && self
@@ -447,6 +467,7 @@ impl Sim {
             return;
         }
         let (yaw_ff, yaw_accel_ff) = self.yaw.step(dt, t);
+        let steer = self.mission_steer();
         let g = &mut self.guidance;
         let pos = self.est.pos;
         let (horizontal, vertical, max_speed) = match self.mode.behaviour {
@@ -464,33 +485,17 @@ impl Sim {
                     5.0,
                 ),
             },
-            Behaviour::ReturnToLaunch => {
-                // Climb to at least RTL_ALT, fly home at that height, land.
-                let z_rtl = g.target.z.min(-RTL_ALT_M);
-                if !g.rtl_climbed && pos.z <= z_rtl + 0.5 {
-                    g.rtl_climbed = true;
-                }
-                if !g.rtl_climbed {
-                    (
-                        Horizontal::Position(g.target.x, g.target.y),
-                        Vertical::Position(z_rtl),
-                        5.0,
-                    )
-                } else if pos.x.hypot(pos.y) > 1.0 {
-                    (Horizontal::Position(0.0, 0.0), Vertical::Position(z_rtl), 5.0)
-                } else {
-                    (
-                        Horizontal::Position(0.0, 0.0),
-                        Vertical::Velocity(land_speed(pos.z)),
-                        5.0,
-                    )
-                }
-            }
-            Behaviour::Land => (
-                Horizontal::Position(g.target.x, g.target.y),
-                Vertical::Velocity(land_speed(pos.z)),
-                5.0,
-            ),
+            Behaviour::ReturnToLaunch => rtl_setpoint(g, &pos),
+            Behaviour::Land => land_setpoint(g, &pos),
+            Behaviour::Mission => match steer {
+                crate::mission::Steer::Target => (
+                    Horizontal::Position(g.target.x, g.target.y),
+                    Vertical::Position(g.target.z),
+                    MISSION_SPEED_MPS,
+                ),
+                crate::mission::Steer::ReturnToLaunch => rtl_setpoint(g, &pos),
+                crate::mission::Steer::Land => land_setpoint(g, &pos),
+            },
         };
         if self.mode.behaviour == Behaviour::Takeoff && pos.z <= g.target.z + 0.3 {
             // PX4 switches to HOLD once the take-off altitude is reached.
@@ -530,7 +535,13 @@ impl Sim {
             // PX4 engages OFFBOARD only with setpoints already streaming.
             return Err("offboard signal not present");
         }
+        if mode.behaviour == Behaviour::Mission && !self.mission.has_items(self.flavour) {
+            return Err("no mission");
+        }
         let (_, _, yaw) = self.est.att.euler_angles();
+        if mode != self.mode && self.mode.behaviour == Behaviour::Mission {
+            self.mission.on_leave();
+        }
         if mode != self.mode {
             // Entering a mode: hold where we are, keep the heading.
             self.guidance.target = if self.body.on_ground {
@@ -545,7 +556,12 @@ impl Sim {
         if mode.behaviour == Behaviour::Takeoff {
             self.guidance.target.z = -PX4_TAKEOFF_ALT_M;
         }
+        let entering_mission = mode != self.mode && mode.behaviour == Behaviour::Mission;
         self.mode = mode;
+        if entering_mission {
+            self.mission.on_enter(self.flavour);
+            self.activate_item();
+        }
         Ok(())
     }
 
@@ -805,6 +821,38 @@ fn sub_seed(seed: u64, process: u64) -> u64 {
 }
 
 /// ArduCopter lands at LAND_SPEED_HIGH (1.5 m/s) above 10 m, LAND_SPEED (0.5 m/s) below.
+/// RTL: climb to at least RTL_ALT, fly home at that height, land.
+fn rtl_setpoint(g: &mut Guidance, pos: &Vector3<f64>) -> (Horizontal, Vertical, f64) {
+    let z_rtl = g.target.z.min(-RTL_ALT_M);
+    if !g.rtl_climbed && pos.z <= z_rtl + 0.5 {
+        g.rtl_climbed = true;
+    }
+    if !g.rtl_climbed {
+        (
+            Horizontal::Position(g.target.x, g.target.y),
+            Vertical::Position(z_rtl),
+            5.0,
+        )
+    } else if pos.x.hypot(pos.y) > 1.0 {
+        (Horizontal::Position(0.0, 0.0), Vertical::Position(z_rtl), 5.0)
+    } else {
+        (
+            Horizontal::Position(0.0, 0.0),
+            Vertical::Velocity(land_speed(pos.z)),
+            5.0,
+        )
+    }
+}
+
+/// LAND: straight down where the mode began.
+fn land_setpoint(g: &Guidance, pos: &Vector3<f64>) -> (Horizontal, Vertical, f64) {
+    (
+        Horizontal::Position(g.target.x, g.target.y),
+        Vertical::Velocity(land_speed(pos.z)),
+        5.0,
+    )
+}
+
 fn land_speed(down_m: f64) -> f64 {
     if -down_m > 10.0 {
         1.5

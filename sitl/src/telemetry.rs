@@ -25,6 +25,8 @@ pub mod id {
     pub const GLOBAL_POSITION_INT: u32 = 33;
     /// SERVO_OUTPUT_RAW.
     pub const SERVO_OUTPUT_RAW: u32 = 36;
+    /// MISSION_CURRENT.
+    pub const MISSION_CURRENT: u32 = 42;
     /// RC_CHANNELS.
     pub const RC_CHANNELS: u32 = 65;
     /// BATTERY_STATUS.
@@ -80,6 +82,7 @@ fn defaults(flavour: Flavour) -> &'static [(u32, f64)] {
             (GLOBAL_POSITION_INT, 2.0),
             (SERVO_OUTPUT_RAW, 0.0),
             (RC_CHANNELS, 2.0),
+            (MISSION_CURRENT, 1.0),
             (BATTERY_STATUS, 1.0),
             (WIND, 0.0),
             (EKF_STATUS_REPORT, 1.0),
@@ -98,6 +101,7 @@ fn defaults(flavour: Flavour) -> &'static [(u32, f64)] {
             (GLOBAL_POSITION_INT, 5.0),
             (SERVO_OUTPUT_RAW, 0.0),
             (RC_CHANNELS, 2.0),
+            (MISSION_CURRENT, 1.0),
             (BATTERY_STATUS, 0.5),
             (ESC_STATUS, 0.0),
             (ODOMETRY, 0.0),
@@ -234,6 +238,9 @@ impl Sim {
             (_, GLOBAL_POSITION_INT) => vec![self.global_position_int()],
             (_, SERVO_OUTPUT_RAW) => vec![self.servo_output_raw()],
             (_, RC_CHANNELS) => vec![self.rc_channels()],
+            (_, MISSION_CURRENT) => vec![MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
+                seq: u16::try_from(self.mission.current).unwrap_or(u16::MAX),
+            })],
             (_, BATTERY_STATUS) => vec![self.battery_status()],
             (_, AUTOPILOT_VERSION) => vec![self.autopilot_version()],
             (_, HOME_POSITION) => vec![self.home_position()],

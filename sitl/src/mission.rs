@@ -1,0 +1,642 @@
+//! Missions: the upload protocol ground stations use (MISSION_COUNT,
+//! MISSION_REQUEST_INT, MISSION_ITEM_INT, MISSION_ACK) and flying one in
+//! AUTO (ArduCopter) / AUTO.MISSION (PX4).
+//!
+//! What each firmware does, from its source (ArduCopter mode_auto.cpp and
+//! AP_Mission.cpp; PX4 navigator mission_base.cpp), written anew here:
+//! - a waypoint is reached inside its acceptance radius; the vehicle holds
+//!   there for param1 seconds, and only then does MISSION_ITEM_REACHED go
+//!   out and the mission move on to the next item;
+//! - numbering: ArduPilot's item 0 is home (an uploaded item 0 is replaced
+//!   by it), so the first real item is 1; PX4 numbers from 0;
+//! - leaving the mission mode stops the mission where it is; coming back
+//!   resumes the item it was flying (the one after the last reached), from
+//!   where the vehicle is now;
+//! - a finished mission: ArduCopter loiters in AUTO, and AUTO entered again
+//!   starts the mission from its first item (`AP_Mission::resume` on a
+//!   complete mission calls `start`); PX4 switches to HOLD, and
+//!   AUTO.MISSION entered again flies nothing more until the mission is
+//!   reset or uploaded anew.
+
+use mavlink::dialects::ardupilotmega::{MavCmd, MavFrame};
+use nalgebra::Vector3;
+use serde::Deserialize;
+
+use crate::scenario::Flavour;
+
+/// Horizontal acceptance radius, m (ArduCopter WPNAV_RADIUS 2 m; PX4 NAV_ACC_RAD 2 m).
+pub const ACCEPT_XY_M: f64 = 2.0;
+/// Vertical acceptance, m (PX4 NAV_MC_ALT_RAD 0.8 m).
+pub const ACCEPT_Z_M: f64 = 0.8;
+
+/// A `[[mission]]` item of a scenario: a mission already on the autopilot
+/// when the simulation starts, as one left from an earlier upload.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MissionItemConfig {
+    /// "waypoint", "takeoff", "rtl" or "land".
+    pub command: String,
+    /// North of home, m.
+    #[serde(default)]
+    pub north_m: f64,
+    /// East of home, m.
+    #[serde(default)]
+    pub east_m: f64,
+    /// Height above home, m.
+    #[serde(default)]
+    pub alt_m: f64,
+    /// Waypoint hold time (param1), s.
+    #[serde(default)]
+    pub hold_s: f64,
+}
+
+/// What a mission item does.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ItemKind {
+    /// Fly to `target` and hold `hold_s` there.
+    Waypoint,
+    /// Climb to `target`'s height where the vehicle is.
+    Takeoff,
+    /// Return home and land.
+    ReturnToLaunch,
+    /// Land where the vehicle is.
+    Land,
+    /// Anything else: ArduCopter skips it at run time.
+    Other(u32),
+}
+
+/// One stored item.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Item {
+    /// The MAV_CMD as uploaded.
+    pub command: MavCmd,
+    /// What it does here.
+    pub kind: ItemKind,
+    /// Target, NED from home, m; None where the item gave no position.
+    pub target: Option<Vector3<f64>>,
+    /// Hold at a waypoint, s.
+    pub hold_s: f64,
+    /// The item as uploaded, for download: params 1-4, x, y, z and frame.
+    pub raw: RawItem,
+}
+
+/// An item's fields as a ground station sent them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RawItem {
+    /// param1..param4.
+    pub params: [f32; 4],
+    /// Latitude degE7.
+    pub x: i32,
+    /// Longitude degE7.
+    pub y: i32,
+    /// Altitude, m (in `frame`).
+    pub z: f32,
+    /// The frame.
+    pub frame: MavFrame,
+}
+
+impl ItemKind {
+    /// The kind of a MAV_CMD.
+    pub fn of(cmd: MavCmd) -> ItemKind {
+        match cmd {
+            MavCmd::MAV_CMD_NAV_WAYPOINT => ItemKind::Waypoint,
+            MavCmd::MAV_CMD_NAV_TAKEOFF => ItemKind::Takeoff,
+            MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH => ItemKind::ReturnToLaunch,
+            MavCmd::MAV_CMD_NAV_LAND => ItemKind::Land,
+            other => ItemKind::Other(other as u32),
+        }
+    }
+}
+
+/// Where the mission stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum State {
+    /// Not flying it (another mode, or never started).
+    Stopped,
+    /// Flying item `current`.
+    Running,
+    /// The last item is done.
+    Complete,
+}
+
+/// A transfer in progress from a ground station.
+#[derive(Debug, Clone)]
+pub struct Upload {
+    /// Items announced.
+    pub count: u16,
+    /// Items received so far.
+    pub items: Vec<Item>,
+    /// Who sends them (system, component).
+    pub from: (u8, u8),
+    /// When the last request went out, s.
+    pub asked_at_s: f64,
+    /// Requests of the current item sent.
+    pub attempts: u32,
+}
+
+/// The autopilot's stored mission and its progress.
+#[derive(Debug, Clone)]
+pub struct Mission {
+    /// Every item by sequence number (ArduPilot: item 0 is home).
+    pub items: Vec<Item>,
+    /// Sequence number of the item being flown (or to be flown next).
+    pub current: usize,
+    /// Progress.
+    pub state: State,
+    /// When the vehicle entered the current waypoint's acceptance, s.
+    pub arrived_s: Option<f64>,
+    /// A ground station's upload in progress.
+    pub upload: Option<Upload>,
+    /// PX4 sends MISSION_ITEM_REACHED again at 1 Hz, 10 more times, until
+    /// the mission mode is left (mavlink_mission.cpp): (seq, left, next s).
+    pub resend: Option<(u16, u32, f64)>,
+}
+
+/// A home item for ArduPilot's slot 0.
+pub fn home_item() -> Item {
+    Item {
+        command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+        kind: ItemKind::Other(0),
+        target: None,
+        hold_s: 0.0,
+        raw: RawItem {
+            params: [0.0; 4],
+            x: 0,
+            y: 0,
+            z: 0.0,
+            frame: MavFrame::MAV_FRAME_GLOBAL,
+        },
+    }
+}
+
+impl Mission {
+    /// An empty mission.
+    pub fn new() -> Mission {
+        Mission {
+            items: Vec::new(),
+            current: 0,
+            state: State::Stopped,
+            arrived_s: None,
+            upload: None,
+            resend: None,
+        }
+    }
+
+    /// The first real item: ArduPilot's 0 is home.
+    pub fn first(flavour: Flavour) -> usize {
+        match flavour {
+            Flavour::Ardupilot => 1,
+            Flavour::Px4 => 0,
+        }
+    }
+
+    /// Has anything to fly.
+    pub fn has_items(&self, flavour: Flavour) -> bool {
+        self.items.len() > Self::first(flavour)
+    }
+
+    /// Replace the whole mission (an upload finished, or a scenario's).
+    pub fn replace(&mut self, items: Vec<Item>, flavour: Flavour) {
+        self.items = items;
+        self.current = Self::first(flavour);
+        self.state = State::Stopped;
+        self.arrived_s = None;
+    }
+
+    /// The mission mode was entered: what it flies, per firmware.
+    pub fn on_enter(&mut self, flavour: Flavour) {
+        self.arrived_s = None;
+        match (flavour, self.state) {
+            // AP_Mission::resume: a complete mission starts again.
+            (Flavour::Ardupilot, State::Complete) => {
+                self.current = Self::first(flavour);
+                self.state = State::Running;
+            }
+            // PX4 keeps a finished mission finished.
+            (Flavour::Px4, State::Complete) => {}
+            _ => self.state = State::Running,
+        }
+    }
+
+    /// The mission mode was left.
+    pub fn on_leave(&mut self) {
+        if self.state == State::Running {
+            self.state = State::Stopped;
+        }
+        self.arrived_s = None;
+        // PX4's on_inactivation sets seq_reached to -1.
+        self.resend = None;
+    }
+
+    /// The item being flown, if the mission is running.
+    pub fn active(&self) -> Option<&Item> {
+        (self.state == State::Running)
+            .then(|| self.items.get(self.current))
+            .flatten()
+    }
+
+    /// The current item is done: move on. Returns the sequence number of
+    /// the item finished, and whether that finished the mission.
+    pub fn advance(&mut self) -> (usize, bool) {
+        let done = self.current;
+        self.arrived_s = None;
+        self.current += 1;
+        if self.current >= self.items.len() {
+            self.state = State::Complete;
+            // ArduPilot and PX4 both leave the index on the last item.
+            self.current = self.items.len().saturating_sub(1);
+            (done, true)
+        } else {
+            (done, false)
+        }
+    }
+}
+
+impl Default for Mission {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// What the mission mode steers to now.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum Steer {
+    /// Hold the guidance target (a waypoint, a take-off height, or where a
+    /// finished mission left the vehicle).
+    Target,
+    /// Return home and land.
+    ReturnToLaunch,
+    /// Land where it is.
+    Land,
+}
+
+/// Seconds between re-requests of a missing item during an upload.
+const UPLOAD_RETRY_S: f64 = 1.0;
+/// Re-requests before an upload is given up.
+const UPLOAD_ATTEMPTS: u32 = 5;
+
+fn item_from_scenario(c: &MissionItemConfig) -> Item {
+    let command = match c.command.as_str() {
+        "takeoff" => MavCmd::MAV_CMD_NAV_TAKEOFF,
+        "rtl" => MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH,
+        "land" => MavCmd::MAV_CMD_NAV_LAND,
+        _ => MavCmd::MAV_CMD_NAV_WAYPOINT,
+    };
+    Item {
+        command,
+        kind: ItemKind::of(command),
+        target: Some(Vector3::new(c.north_m, c.east_m, -c.alt_m)),
+        hold_s: c.hold_s,
+        raw: RawItem {
+            params: [c.hold_s as f32, 0.0, 0.0, 0.0],
+            x: 0,
+            y: 0,
+            z: c.alt_m as f32,
+            frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+        },
+    }
+}
+
+use crate::sim::Sim;
+use mavlink::dialects::ardupilotmega::{
+    MavMessage, MavMissionResult, MavSeverity, MISSION_ACK_DATA, MISSION_COUNT_DATA, MISSION_ITEM_INT_DATA,
+    MISSION_ITEM_REACHED_DATA, MISSION_REQUEST_INT_DATA,
+};
+
+impl Sim {
+    /// The scenario's `[[mission]]`, stored as an upload would store it.
+    pub(crate) fn load_scenario_mission(&mut self) {
+        if self.scenario.mission.is_empty() {
+            return;
+        }
+        let mut items: Vec<Item> = Vec::new();
+        if self.flavour == Flavour::Ardupilot {
+            items.push(home_item());
+        }
+        items.extend(self.scenario.mission.iter().map(item_from_scenario));
+        self.mission.replace(items, self.flavour);
+    }
+
+    fn mission_ack(&mut self, to: (u8, u8), result: MavMissionResult) {
+        self.send(MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+            target_system: to.0,
+            target_component: to.1,
+            mavtype: result,
+        }));
+    }
+
+    fn request_item(&mut self, seq: u16) {
+        let now = self.time_s();
+        let Some(up) = self.mission.upload.as_mut() else {
+            return;
+        };
+        up.asked_at_s = now;
+        up.attempts += 1;
+        let to = up.from;
+        self.send(MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+            seq,
+            target_system: to.0,
+            target_component: to.1,
+        }));
+    }
+
+    /// MISSION_COUNT: a ground station starts an upload (0 clears).
+    pub(crate) fn mission_count(&mut self, from: (u8, u8), count: u16) {
+        if count == 0 {
+            self.mission_clear(from);
+            return;
+        }
+        self.mission.upload = Some(Upload {
+            count,
+            items: Vec::new(),
+            from,
+            asked_at_s: self.time_s(),
+            attempts: 0,
+        });
+        self.request_item(0);
+    }
+
+    /// MISSION_CLEAR_ALL.
+    pub(crate) fn mission_clear(&mut self, from: (u8, u8)) {
+        self.mission.upload = None;
+        let was_flying = self.mission.active().is_some();
+        self.mission.replace(Vec::new(), self.flavour);
+        if was_flying {
+            // Nothing left to fly: hold where it is.
+            self.guidance.target = self.est.pos;
+        }
+        self.mission_ack(from, MavMissionResult::MAV_MISSION_ACCEPTED);
+    }
+
+    /// MISSION_ITEM_INT (or MISSION_ITEM, converted) during an upload.
+    // The *_INT frame names are deprecated synonyms ground stations still send.
+    #[allow(deprecated)]
+    pub(crate) fn mission_item(&mut self, from: (u8, u8), m: &MISSION_ITEM_INT_DATA) {
+        let Some(up) = self.mission.upload.as_ref() else {
+            return;
+        };
+        if up.from != from {
+            return;
+        }
+        let expected = up.items.len() as u16;
+        if m.seq != expected {
+            // Out of order: ask again for the one we need.
+            self.request_item(expected);
+            return;
+        }
+        let kind = ItemKind::of(m.command);
+        if self.flavour == Flavour::Px4 && matches!(kind, ItemKind::Other(_)) {
+            // PX4 checks each item as it arrives; ArduCopter stores it and
+            // skips it when the mission gets there.
+            self.mission.upload = None;
+            self.mission_ack(from, MavMissionResult::MAV_MISSION_UNSUPPORTED);
+            return;
+        }
+        let home_msl = self.scenario.start.alt_m_msl;
+        let down = match m.frame {
+            MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT_INT | MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT => {
+                -f64::from(m.z)
+            }
+            MavFrame::MAV_FRAME_GLOBAL_INT | MavFrame::MAV_FRAME_GLOBAL => -(f64::from(m.z) - home_msl),
+            // ArduPilot's home item and do-commands come in MISSION frame.
+            MavFrame::MAV_FRAME_MISSION => 0.0,
+            _ => {
+                self.mission.upload = None;
+                self.mission_ack(from, MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME);
+                return;
+            }
+        };
+        let target = if m.frame == MavFrame::MAV_FRAME_MISSION || !m.z.is_finite() {
+            None
+        } else {
+            let (n, e) = if m.x == 0 && m.y == 0 {
+                // Latitude and longitude zero: where the vehicle is then.
+                (f64::NAN, f64::NAN)
+            } else {
+                self.geo_to_ne(f64::from(m.x) * 1e-7, f64::from(m.y) * 1e-7)
+            };
+            Some(Vector3::new(n, e, down))
+        };
+        let hold = f64::from(m.param1);
+        let item = Item {
+            command: m.command,
+            kind,
+            target,
+            hold_s: if hold.is_finite() {
+                hold.clamp(0.0, 3600.0)
+            } else {
+                0.0
+            },
+            raw: RawItem {
+                params: [m.param1, m.param2, m.param3, m.param4],
+                x: m.x,
+                y: m.y,
+                z: m.z,
+                frame: m.frame,
+            },
+        };
+        let Some(up) = self.mission.upload.as_mut() else {
+            return;
+        };
+        up.items.push(item);
+        up.attempts = 0;
+        if up.items.len() < usize::from(up.count) {
+            let next = up.items.len() as u16;
+            self.request_item(next);
+            return;
+        }
+        let Some(up) = self.mission.upload.take() else {
+            return;
+        };
+        let mut items = up.items;
+        if self.flavour == Flavour::Ardupilot {
+            // Slot 0 is home, whatever was sent there.
+            items[0] = home_item();
+        }
+        let flying = self.mode.behaviour == crate::modes::Behaviour::Mission;
+        self.mission.replace(items, self.flavour);
+        if flying {
+            self.mission.on_enter(self.flavour);
+            self.activate_item();
+        }
+        self.mission_ack(from, MavMissionResult::MAV_MISSION_ACCEPTED);
+    }
+
+    /// MISSION_REQUEST_LIST: the count, for a download.
+    pub(crate) fn mission_request_list(&mut self, from: (u8, u8)) {
+        let count = u16::try_from(self.mission.items.len()).unwrap_or(u16::MAX);
+        self.send(MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+            count,
+            target_system: from.0,
+            target_component: from.1,
+        }));
+    }
+
+    /// MISSION_REQUEST_INT during a download: the item as stored.
+    pub(crate) fn mission_request(&mut self, from: (u8, u8), seq: u16) {
+        let Some(item) = self.mission.items.get(usize::from(seq)).cloned() else {
+            self.mission_ack(from, MavMissionResult::MAV_MISSION_INVALID_SEQUENCE);
+            return;
+        };
+        let r = item.raw;
+        self.send(MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
+            param1: r.params[0],
+            param2: r.params[1],
+            param3: r.params[2],
+            param4: r.params[3],
+            x: r.x,
+            y: r.y,
+            z: r.z,
+            seq,
+            command: item.command,
+            target_system: from.0,
+            target_component: from.1,
+            frame: r.frame,
+            current: u8::from(usize::from(seq) == self.mission.current),
+            autocontinue: 1,
+        }));
+    }
+
+    /// MISSION_SET_CURRENT: fly item `seq` next (at once, in the mission mode).
+    pub(crate) fn mission_set_current(&mut self, seq: u16) -> bool {
+        let seq = usize::from(seq);
+        if seq < Mission::first(self.flavour) || seq >= self.mission.items.len() {
+            return false;
+        }
+        self.mission.current = seq;
+        if self.mission.state == State::Complete {
+            self.mission.state = State::Stopped;
+        }
+        if self.mode.behaviour == crate::modes::Behaviour::Mission {
+            self.mission.state = State::Running;
+            self.activate_item();
+        }
+        true
+    }
+
+    /// Timers: PX4's repeated MISSION_ITEM_REACHED; an upload's re-requests.
+    pub(crate) fn mission_tick(&mut self, t: f64) {
+        if let Some((seq, left, next)) = self.mission.resend {
+            if t >= next {
+                self.send(MavMessage::MISSION_ITEM_REACHED(MISSION_ITEM_REACHED_DATA {
+                    seq,
+                }));
+                self.mission.resend = (left > 1).then_some((seq, left - 1, next + 1.0));
+            }
+        }
+        let Some(up) = self.mission.upload.as_ref() else {
+            return;
+        };
+        if t - up.asked_at_s < UPLOAD_RETRY_S {
+            return;
+        }
+        if up.attempts >= UPLOAD_ATTEMPTS {
+            let from = up.from;
+            self.mission.upload = None;
+            self.mission_ack(from, MavMissionResult::MAV_MISSION_OPERATION_CANCELLED);
+            return;
+        }
+        let next = up.items.len() as u16;
+        self.request_item(next);
+    }
+
+    /// The current item starts: steer to it.
+    pub(crate) fn activate_item(&mut self) {
+        let Some(item) = self.mission.active().cloned() else {
+            return;
+        };
+        self.guidance.rtl_climbed = false;
+        if let (ItemKind::Waypoint | ItemKind::Takeoff, Some(t)) = (item.kind, item.target) {
+            let here = self.est.pos;
+            let (n, e) = if item.kind == ItemKind::Takeoff || !t.x.is_finite() {
+                (here.x, here.y)
+            } else {
+                (t.x, t.y)
+            };
+            self.guidance.target = Vector3::new(n, e, t.z);
+        }
+    }
+
+    /// What the mission mode steers to.
+    pub(crate) fn mission_steer(&self) -> Steer {
+        match self.mission.active().map(|i| i.kind) {
+            Some(ItemKind::ReturnToLaunch) => Steer::ReturnToLaunch,
+            Some(ItemKind::Land) => Steer::Land,
+            _ => Steer::Target,
+        }
+    }
+
+    /// Progress through the mission, in the mission mode.
+    pub(crate) fn mission_progress(&mut self, t: f64) {
+        if self.mission.state == State::Complete {
+            if self.flavour == Flavour::Px4 && !self.body.on_ground {
+                // Commander: a finished mission hands over to AUTO.LOITER.
+                if let Some(hold) = crate::modes::Mode::from_name(self.flavour, "HOLD") {
+                    let _ = self.set_mode(hold);
+                }
+            }
+            return;
+        }
+        let Some(item) = self.mission.active().cloned() else {
+            return;
+        };
+        match item.kind {
+            ItemKind::Waypoint | ItemKind::Takeoff => {
+                let g = self.guidance.target;
+                let p = self.est.pos;
+                let inside = (p.x - g.x).hypot(p.y - g.y) <= ACCEPT_XY_M && (p.z - g.z).abs() <= ACCEPT_Z_M;
+                if !inside {
+                    return;
+                }
+                let since = *self.mission.arrived_s.get_or_insert(t);
+                let hold = if item.kind == ItemKind::Waypoint {
+                    item.hold_s
+                } else {
+                    0.0
+                };
+                if t - since >= hold {
+                    self.finish_item();
+                }
+            }
+            ItemKind::ReturnToLaunch | ItemKind::Land => {
+                if self.body.on_ground {
+                    // Landed: the item, and with it the flight, is done.
+                    self.finish_item();
+                    self.disarm("Disarming: landed");
+                }
+            }
+            ItemKind::Other(id) => {
+                self.queue_statustext(
+                    MavSeverity::MAV_SEVERITY_WARNING,
+                    &format!("Skipping invalid cmd #{id}"),
+                );
+                self.finish_item();
+            }
+        }
+    }
+
+    fn finish_item(&mut self) {
+        let (seq, complete) = self.mission.advance();
+        let seq16 = u16::try_from(seq).unwrap_or(u16::MAX);
+        self.send(MavMessage::MISSION_ITEM_REACHED(MISSION_ITEM_REACHED_DATA {
+            seq: seq16,
+        }));
+        if self.flavour == Flavour::Px4 {
+            self.mission.resend = Some((seq16, 10, self.time_s() + 1.0));
+        }
+        if self.flavour == Flavour::Ardupilot {
+            self.queue_statustext(MavSeverity::MAV_SEVERITY_INFO, &format!("Reached command #{seq}"));
+        }
+        if complete {
+            let text = match self.flavour {
+                Flavour::Ardupilot => "Mission: complete",
+                Flavour::Px4 => "Mission finished, loitering",
+            };
+            self.queue_statustext(MavSeverity::MAV_SEVERITY_INFO, text);
+            // ArduCopter's exit_mission loiters where it is.
+            self.guidance.target = self.est.pos;
+        } else {
+            self.activate_item();
+        }
+    }
+}
