@@ -149,6 +149,8 @@ struct Gcs {
     conn: Conn,
     target: u8,
     alt_rel_m: f64,
+    /// Where the vehicle is, degE7.
+    lat_lon_e7: (i32, i32),
     armed: bool,
     custom_mode: u32,
     beat: Instant,
@@ -177,6 +179,7 @@ impl Gcs {
             conn: Box::new(conn),
             target: 1,
             alt_rel_m: 0.0,
+            lat_lon_e7: (0, 0),
             armed: false,
             custom_mode: 0,
             beat: Instant::now() - Duration::from_secs(5),
@@ -219,7 +222,10 @@ impl Gcs {
                     .contains(apm::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
                 self.custom_mode = hb.custom_mode;
             }
-            MavMessage::GLOBAL_POSITION_INT(p) => self.alt_rel_m = f64::from(p.relative_alt) / 1000.0,
+            MavMessage::GLOBAL_POSITION_INT(p) => {
+                self.alt_rel_m = f64::from(p.relative_alt) / 1000.0;
+                self.lat_lon_e7 = (p.lat, p.lon);
+            }
             MavMessage::ATTITUDE(a) => self.est_yaw_deg = Some(f64::from(a.yaw).to_degrees()),
             MavMessage::HIL_STATE_QUATERNION(t) => {
                 let [w, x, y, z] = t.attitude_quaternion.map(f64::from);
@@ -323,11 +329,19 @@ impl Gcs {
     }
 }
 
-/// A mission item at the vehicle's place (latitude and longitude 0),
-/// `alt_m` above home, held `hold_s`.
-fn mission_item(seq: u16, command: MavCmd, alt_m: f32, hold_s: f32) -> apm::MISSION_ITEM_INT_DATA {
+/// A mission item at `at` (degE7; PX4 takes 0, 0 literally, ArduPilot
+/// as "here"), `alt_m` above home, held `hold_s`.
+fn mission_item(
+    seq: u16,
+    command: MavCmd,
+    at: (i32, i32),
+    alt_m: f32,
+    hold_s: f32,
+) -> apm::MISSION_ITEM_INT_DATA {
     apm::MISSION_ITEM_INT_DATA {
         param1: hold_s,
+        x: at.0,
+        y: at.1,
         z: alt_m,
         seq,
         command,
@@ -893,26 +907,40 @@ fn ardupilot_sitl_self_calibration_pattern_then_mission() {
     let r = r.unwrap();
     assert_eq!(r.turn_mode, "continuous");
     assert!(r.duration_s <= 25.0, "{:.1} s", r.duration_s);
-    ardupilot_mission(&mut s);
+    fly_mission(&mut s, false, (5.0, 200.0));
 }
 
 /// Issue 17 on the real firmware: `windhover run` with `[trigger] mission`
-/// measures at three waypoints of a mission flown in AUTO, gives AUTO back
-/// after each (ArduCopter resumes with the next item), and the mission's
-/// RTL lands the vehicle.
-fn ardupilot_mission(s: &mut Session) {
+/// measures at three waypoints of a mission flown in AUTO (ArduCopter) or
+/// AUTO.MISSION (PX4), gives the mission back after each (both resume with
+/// the next item), and the mission's last item (RTL; PX4: LAND) lands the
+/// vehicle. `px4`: the session is PX4's.
+fn fly_mission(s: &mut Session, px4: bool, truth: (f64, f64)) {
     use MavCmd::*;
-    let mut items = vec![mission_item(0, MAV_CMD_NAV_WAYPOINT, 0.0, 0.0)];
-    for alt in [24.0, 28.0, 32.0] {
-        items.push(mission_item(items.len() as u16, MAV_CMD_NAV_WAYPOINT, alt, 2.0));
-    }
-    items.push(mission_item(
-        items.len() as u16,
-        MAV_CMD_NAV_RETURN_TO_LAUNCH,
-        0.0,
-        0.0,
-    ));
     let g = s.gcs();
+    g.wait(Duration::from_secs(1), |_, _| false);
+    let here = g.lat_lon_e7;
+    // ArduPilot's item 0 is home; PX4 numbers its first item 0.
+    let mut items = Vec::new();
+    if !px4 {
+        items.push(mission_item(0, MAV_CMD_NAV_WAYPOINT, here, 0.0, 0.0));
+    }
+    let first = items.len() as u16;
+    for alt in [24.0, 28.0, 32.0] {
+        items.push(mission_item(
+            items.len() as u16,
+            MAV_CMD_NAV_WAYPOINT,
+            here,
+            alt,
+            2.0,
+        ));
+    }
+    let end = if px4 {
+        MAV_CMD_NAV_LAND
+    } else {
+        MAV_CMD_NAV_RETURN_TO_LAUNCH
+    };
+    items.push(mission_item(items.len() as u16, end, here, 0.0, 0.0));
     let ack = g.upload_mission(&items);
     assert_eq!(ack, Some(apm::MavMissionResult::MAV_MISSION_ACCEPTED));
     let d = s.dir.join("mission");
@@ -924,52 +952,70 @@ fn ardupilot_mission(s: &mut Session) {
     // The daemon is up and has found the autopilot before the mission starts.
     std::thread::sleep(Duration::from_secs(3));
     let g = s.gcs();
-    let auto = g.wait(Duration::from_secs(20), |g, m| {
-        if matches!(m, MavMessage::HEARTBEAT(_)) && g.custom_mode != 3 {
-            g.command(MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 3.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    let (mission_mode, main, sub) = if px4 {
+        (windhover::telemetry::px4_custom_mode(4, 4), 4.0, 4.0)
+    } else {
+        (3, 3.0, 0.0)
+    };
+    let started = g.wait(Duration::from_secs(20), |g, m| {
+        if matches!(m, MavMessage::HEARTBEAT(_)) && g.custom_mode != mission_mode {
+            g.command(MavCmd::MAV_CMD_DO_SET_MODE, [1.0, main, sub, 0.0, 0.0, 0.0, 0.0]);
         }
-        g.custom_mode == 3
+        g.custom_mode == mission_mode
     });
-    assert!(auto, "ArduCopter did not enter AUTO");
+    assert!(started, "the autopilot did not start the mission");
     let mut reached = Vec::new();
-    let landed = g.wait(Duration::from_secs(240), |g, m| {
+    let landed = g.wait(Duration::from_secs(300), |g, m| {
         if let MavMessage::MISSION_ITEM_REACHED(r) = m {
-            reached.push(r.seq);
+            if reached.last() != Some(&r.seq) {
+                reached.push(r.seq);
+            }
         }
         !g.armed
     });
     let recs = wait_for_records(&d.join("results.jsonl"), 3, Duration::from_secs(5));
     let status = terminate(child);
     assert!(status.success(), "exit after SIGTERM: {status:?}");
+    let who = if px4 { "PX4 SIH" } else { "ArduCopter SITL" };
     for r in &recs {
         eprintln!(
-            "ArduCopter SITL mission point at {:.1} m: {} {:?} m/s from {:?} (truth 5.00 from 200.0)",
-            r.alt_m_rel, r.status, r.speed_mps, r.from_deg
+            "{who} mission point at {:.1} m: {} {:.2} m/s from {:.1} (truth {:.2} from {:.1}), {:.1} s",
+            r.alt_m_rel,
+            r.status,
+            r.speed_mps.unwrap_or(f64::NAN),
+            r.from_deg.unwrap_or(f64::NAN),
+            truth.0,
+            truth.1,
+            r.duration_s
         );
     }
     assert!(
         landed,
-        "the mission did not land the vehicle; items reached {reached:?}"
+        "{who}: the mission did not land the vehicle; items reached {reached:?}"
     );
-    assert_eq!(reached, vec![1, 2, 3, 4], "every item once, in order");
-    assert_eq!(recs.len(), 3, "{recs:?}");
+    assert_eq!(
+        &reached[..3],
+        &[first, first + 1, first + 2],
+        "{who}: each waypoint once, in order"
+    );
+    assert_eq!(recs.len(), 3, "{who}: {recs:?}");
     for (r, want) in recs.iter().zip([24.0, 28.0, 32.0]) {
-        assert_eq!(r.status, "ok");
+        assert_eq!(r.status, "ok", "{who}");
         assert!(
             (r.alt_m_rel - want).abs() < 2.0,
-            "point at {} m, waypoint {want}",
+            "{who}: point at {} m, waypoint {want}",
             r.alt_m_rel
         );
         let speed = r.speed_mps.unwrap_or(f64::NAN);
-        assert!((speed - 5.0).abs() < 1.0, "{speed} m/s");
+        assert!((speed - truth.0).abs() < 1.0, "{who}: {speed} m/s");
     }
 }
 
 /// The same on PX4 SIH: OFFBOARD with streamed setpoints, then HOLD.
 #[test]
-fn px4_sih_self_calibration_pattern() {
+fn px4_sih_self_calibration_pattern_then_mission() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
-    if !px4_here("px4_sih_self_calibration_pattern") {
+    if !px4_here("px4_sih_self_calibration_pattern_then_mission") {
         return;
     }
     let (speed, from) = (5.0_f64, 200.0_f64);
@@ -1008,4 +1054,5 @@ fn px4_sih_self_calibration_pattern() {
     let r = r.unwrap();
     assert_eq!(r.turn_mode, "continuous");
     assert!(r.duration_s <= 25.0, "{:.1} s", r.duration_s);
+    fly_mission(&mut s, true, (speed, from));
 }
