@@ -89,6 +89,12 @@ enum DirectionArg {
     Tilt,
 }
 
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum ExportFormat {
+    /// WMO UAS Demonstration Campaign netCDF.
+    Uasdc,
+}
+
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Run the daemon: wait for triggers, measure, publish, record.
@@ -187,6 +193,27 @@ enum Command {
         #[arg(long)]
         csv: bool,
     },
+    /// Export the results for a weather service: one netCDF file per flight
+    /// in the WMO UAS Demonstration Campaign convention (`--format uasdc`).
+    Export {
+        /// Output convention.
+        #[arg(long, value_enum, default_value = "uasdc")]
+        format: ExportFormat,
+        /// Daemon config whose `[export]` gives operator_id and airframe_id.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// The campaign's operator id (3 digits); overrides the config.
+        #[arg(long)]
+        operator: Option<String>,
+        /// The airframe id (1-5 letters or digits); overrides the config.
+        #[arg(long)]
+        airframe: Option<String>,
+        /// Folder for the files.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Results file (JSON lines).
+        results: PathBuf,
+    },
     /// Check a daemon config (and the airframe it names) without flying.
     CheckConfig {
         /// Daemon config TOML (or an airframe TOML with --airframe).
@@ -242,6 +269,42 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                 }
                 Err(e) => Err(e.into()),
             }
+        }
+        Command::Export {
+            format: ExportFormat::Uasdc,
+            config,
+            operator,
+            airframe,
+            output,
+            results,
+        } => {
+            let from_config = match &config {
+                Some(c) => load_config(c, None)?.export,
+                None => None,
+            };
+            let operator = operator.or_else(|| from_config.as_ref().map(|i| i.operator_id.clone()));
+            let airframe = airframe.or_else(|| from_config.as_ref().map(|i| i.airframe_id.clone()));
+            let (Some(operator), Some(airframe)) = (operator, airframe) else {
+                anyhow::bail!(
+                    "export needs the campaign's operator and airframe ids: [export] operator_id and \
+                     airframe_id in --config, or --operator and --airframe"
+                );
+            };
+            let ids = windhover::export::UasdcIds::new(&operator, &airframe)?;
+            let text = std::fs::read_to_string(&results)
+                .with_context(|| format!("reading {}", results.display()))?;
+            let (records, torn) = windhover::results::read_records(&text);
+            if torn > 0 {
+                eprintln!("{}: {torn} unreadable lines skipped", results.display());
+            }
+            let files = windhover::export::export_uasdc(&records, &ids, &output)?;
+            if files.is_empty() {
+                anyhow::bail!("{}: no point with a wind to export", results.display());
+            }
+            for f in &files {
+                println!("{}", f.display());
+            }
+            Ok(ExitCode::SUCCESS)
         }
         Command::SelfCalibrate { config, link, output } => {
             let mut cfg = load_config(&config, link)?;

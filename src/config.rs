@@ -161,6 +161,14 @@ struct CalibrationToml {
     output: Option<PathBuf>,
 }
 
+/// `[export]`: the WMO UAS campaign's ids for `windhover export`.
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct ExportToml {
+    operator_id: Option<String>,
+    airframe_id: Option<String>,
+}
+
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct DaemonToml {
@@ -178,6 +186,8 @@ struct DaemonToml {
     safety: SafetyToml,
     #[serde(default)]
     calibration: CalibrationToml,
+    #[serde(default)]
+    export: ExportToml,
 }
 
 /// MAVLink link settings.
@@ -274,6 +284,9 @@ pub struct DaemonConfig {
     /// `[calibration] output`: where a self-calibrated airframe goes (None:
     /// beside the results, named by the time).
     pub calibration_output: Option<PathBuf>,
+    /// `[export] operator_id` and `airframe_id`, checked, for the WMO UAS
+    /// export (None when the table is absent).
+    pub export: Option<crate::export::UasdcIds>,
 }
 
 impl DaemonConfig {
@@ -720,7 +733,22 @@ impl DaemonConfig {
                  allow_unsigned_take_control = true",
             ));
         }
+        let export = match (&raw.export.operator_id, &raw.export.airframe_id) {
+            (None, None) => None,
+            (Some(o), Some(a)) => Some(crate::export::UasdcIds::new(o, a).map_err(|e| {
+                ConfigError::at_offset(path, &text, find_key(&text, "operator_id"), e.to_string())
+            })?),
+            _ => {
+                return Err(ConfigError::at_offset(
+                    path,
+                    &text,
+                    find_key(&text, "operator_id").or_else(|| find_key(&text, "airframe_id")),
+                    "[export] needs both operator_id and airframe_id",
+                ))
+            }
+        };
         Ok(DaemonConfig {
+            export,
             allow_unsigned_take_control: raw.control.allow_unsigned_take_control,
             airframe_source,
             calibration_output: raw.calibration.output.as_deref().map(rel),

@@ -19,7 +19,7 @@ use crate::link::{Frame, Link};
 use crate::manoeuvre::{Command, Event, Manoeuvre, Rejection, Severity, Trigger};
 use crate::outbound::{self, Target};
 use crate::point::{self, Record};
-use crate::results::{utc_now, ResultsWriter};
+use crate::results::{utc_now, ResultsStore, ResultsWriter};
 use crate::telemetry::{self, Flavour, FlightMode, Telemetry};
 
 /// How long without an autopilot HEARTBEAT before the link counts as lost.
@@ -820,7 +820,7 @@ impl Shell {
         crate::signing::check(&cfg.link).map_err(DaemonError::Signing)?;
         let mut shell = Shell {
             core: Core::new(cfg, mode),
-            writer: ResultsWriter::new(&cfg.output.results),
+            results: ResultsStore::new(ResultsWriter::new(&cfg.output.results)),
             records: Vec::new(),
             epoch: Instant::now(),
             signer: match &cfg.link.signing_key_file {
@@ -863,26 +863,38 @@ async fn drive(
     shell: &mut Shell,
 ) -> Result<Vec<Record>, DaemonError> {
     tokio::pin!(shutdown);
+    let mut notifier = crate::notify::Notifier::from_env();
     'reconnect: loop {
+        // Waiting for a link is not a hang: the watchdog hears from here too.
+        notifier.alive(std::time::Instant::now());
         let mut link = tokio::select! {
-            _ = &mut shutdown => return shell.finish(true),
+            _ = &mut shutdown => {
+                notifier.stopping();
+                return shell.finish(true);
+            }
             l = crate::link::open(&cfg.link) => match l {
                 Ok(l) => l,
                 Err(e) => {
                     tracing::warn!("connecting {}: {e}; retrying", cfg.link.address);
+                    notifier.status(&format!("connecting {}: {e}", cfg.link.address));
                     tokio::select! {
-                        _ = &mut shutdown => return shell.finish(true),
+                        _ = &mut shutdown => {
+                            notifier.stopping();
+                            return shell.finish(true);
+                        }
                         _ = tokio::time::sleep(Duration::from_secs(2)) => continue 'reconnect,
                     }
                 }
             },
         };
         tracing::info!("link {} open", cfg.link.address);
+        notifier.ready(&format!("link {} open", cfg.link.address));
         let mut beat = tokio::time::interval(Duration::from_secs(1));
         beat.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         loop {
             tokio::select! {
                 _ = &mut shutdown => {
+                    notifier.stopping();
                     shell.core.handle_shutdown();
                     shell.flush(&link).await;
                     // Give the restore command a moment to be answered.
@@ -908,6 +920,10 @@ async fn drive(
                 },
                 _ = beat.tick() => {
                     let now = shell.epoch.elapsed();
+                    crate::notify::stall_for_test(now);
+                    // Pinged from this loop, so a loop stuck anywhere stops it.
+                    notifier.alive(std::time::Instant::now());
+                    shell.results.retry();
                     shell.core.handle_tick(now);
                     if mode != RunMode::Daemon
                         && shell.core.autopilot().is_none()
@@ -945,7 +961,7 @@ async fn drive(
 /// The I/O around a [`Core`]: sends what it says, writes what it records.
 struct Shell {
     core: Core,
-    writer: ResultsWriter,
+    results: ResultsStore,
     records: Vec<Record>,
     epoch: Instant,
     signer: Option<crate::signing::Signer>,
@@ -958,16 +974,14 @@ struct Shell {
 
 impl Shell {
     fn store(&mut self) {
-        while let Some((mut record, samples)) = self.core.poll_record() {
-            if let Err(e) = self.writer.write(&mut record, &samples) {
-                // Never lose a point: the journal gets it whole.
-                let line = serde_json::to_string(&record).unwrap_or_default();
-                tracing::error!("could not write results ({e}); record: {line}");
-            }
+        while let Some((record, samples)) = self.core.poll_record() {
+            // Never lose a point: what the disk does not take waits (and
+            // the journal gets it whole).
+            let record = self.results.push(record, samples);
             self.records.push(record);
         }
         while let Some(mut c) = self.core.poll_calibration() {
-            write_calibration(&self.core.cfg, self.writer.path(), &mut c);
+            write_calibration(&self.core.cfg, self.results.writer().path(), &mut c);
             self.calibrations.push(c);
         }
     }
@@ -1016,6 +1030,14 @@ impl Shell {
 
     fn finish(&mut self, interrupted: bool) -> Result<Vec<Record>, DaemonError> {
         self.store();
+        self.results.retry();
+        if self.results.pending() > 0 {
+            tracing::error!(
+                "{} points could not be written to {}: they are in the journal above",
+                self.results.pending(),
+                self.results.writer().path().display()
+            );
+        }
         if self.core.mode == RunMode::SelfCalibrateOnce && self.calibrations.is_empty() {
             return Err(DaemonError::Interrupted);
         }

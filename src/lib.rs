@@ -10,8 +10,11 @@ pub mod calibrate;
 pub mod config;
 pub mod daemon;
 pub mod estimator;
+pub mod export;
 pub mod link;
 pub mod manoeuvre;
+pub mod netcdf;
+pub mod notify;
 pub mod outbound;
 pub mod pattern;
 #[cfg(feature = "demo")]

@@ -3,8 +3,9 @@
 //!
 //! A line is written whole with one `write_all` and synced before the
 //! next point starts, so a crash (even SIGKILL) leaves every earlier line
-//! intact; a failed write is logged with the whole record, so the data
-//! reaches the journal even when the disk does not take it.
+//! intact; a write that fails part-way is cut off again. A failed record
+//! is logged whole (so it reaches the journal) and kept, in order, by
+//! [`ResultsStore`] until the disk takes it.
 
 use std::fs::{self, OpenOptions};
 use std::io::Write;
@@ -72,9 +73,15 @@ impl ResultsWriter {
         );
         let csv_path = points.join(&name);
         if !samples.is_empty() {
-            let mut f = fs::File::create(&csv_path).map_err(io(&csv_path))?;
-            f.write_all(to_csv(samples).as_bytes()).map_err(io(&csv_path))?;
-            f.sync_all().map_err(io(&csv_path))?;
+            let written = fs::File::create(&csv_path).and_then(|mut f| {
+                f.write_all(to_csv(samples).as_bytes())?;
+                f.sync_all()
+            });
+            if let Err(e) = written {
+                // No half file left to be mistaken for the point's samples.
+                let _ = fs::remove_file(&csv_path);
+                return Err(io(&csv_path)(e));
+            }
             record.samples_file = Some(format!("{stem}-points/{name}"));
         }
         let mut line = serde_json::to_string(record)?;
@@ -84,9 +91,99 @@ impl ResultsWriter {
             .append(true)
             .open(&self.path)
             .map_err(io(&self.path))?;
-        f.write_all(line.as_bytes()).map_err(io(&self.path))?;
-        f.sync_data().map_err(io(&self.path))?;
+        let before = f.metadata().map_err(io(&self.path))?.len();
+        if let Err(e) = f.write_all(line.as_bytes()).and_then(|()| f.sync_data()) {
+            // A full disk takes part of a line: cut it off again, or the
+            // next record would be glued to it and both be lost.
+            let _ = f.set_len(before);
+            record.samples_file = None;
+            return Err(io(&self.path)(e));
+        }
         Ok(())
+    }
+}
+
+/// Records waiting for the disk, at most this many keep their samples
+/// (the record lines themselves are always kept).
+const PENDING_WITH_SAMPLES: usize = 64;
+
+/// The results file with a queue in front: a record that cannot be written
+/// (disk full, folder gone) waits, in order, and is written before any
+/// later one once the disk takes it again. No point is lost while the
+/// daemon runs; the journal gets each failed record whole as well.
+#[derive(Debug)]
+pub struct ResultsStore {
+    writer: ResultsWriter,
+    pending: std::collections::VecDeque<(Record, Vec<StepSample>)>,
+}
+
+impl ResultsStore {
+    /// A store in front of `writer`.
+    pub fn new(writer: ResultsWriter) -> Self {
+        ResultsStore {
+            writer,
+            pending: std::collections::VecDeque::new(),
+        }
+    }
+
+    /// The writer.
+    pub fn writer(&self) -> &ResultsWriter {
+        &self.writer
+    }
+
+    /// Records not yet on disk.
+    pub fn pending(&self) -> usize {
+        self.pending.len()
+    }
+
+    /// Store a finished point: at once if nothing waits, else behind the
+    /// waiting ones (written by [`ResultsStore::retry`]). Returns the
+    /// record as it stands (with `samples_file` once written).
+    pub fn push(&mut self, mut record: Record, samples: Vec<StepSample>) -> Record {
+        if self.pending.is_empty() {
+            match self.writer.write(&mut record, &samples) {
+                Ok(()) => return record,
+                Err(e) => self.failed(&record, &e.to_string()),
+            }
+        } else {
+            self.failed(&record, "earlier points still wait for the disk");
+        }
+        self.pending.push_back((record.clone(), samples));
+        let n = self.pending.len();
+        if n > PENDING_WITH_SAMPLES {
+            if let Some((r, s)) = self.pending.get_mut(n - 1 - PENDING_WITH_SAMPLES) {
+                if !s.is_empty() {
+                    tracing::warn!(
+                        "results still not writable: dropping the samples of point {}",
+                        r.time_utc
+                    );
+                    s.clear();
+                }
+            }
+        }
+        record
+    }
+
+    /// Try the waiting records again, oldest first, until one fails.
+    /// Returns how many are now written.
+    pub fn retry(&mut self) -> usize {
+        let mut done = 0;
+        while let Some((record, samples)) = self.pending.front_mut() {
+            if self.writer.write(record, samples).is_err() {
+                break;
+            }
+            self.pending.pop_front();
+            done += 1;
+        }
+        if done > 0 {
+            tracing::info!("results writable again: {done} waiting points written");
+        }
+        done
+    }
+
+    fn failed(&self, record: &Record, e: &str) {
+        let line = serde_json::to_string(record).unwrap_or_default();
+        tracing::error!("could not write results ({e}); kept to retry; record: {line}");
     }
 }
 

@@ -1,0 +1,315 @@
+//! `windhover export --format uasdc`: the results as netCDF files in the
+//! WMO UAS Demonstration Campaign convention, one per flight, shaped as the
+//! campaign's own converter to BUFR (synoptic/wmo-uasdc,
+//! `uas_utils/uas2bufr.py`) reads them, not only as its README describes:
+//! - the name `UASDC_<3 digits>_<1-5 letters or digits>_<YYYYMMDDHHMMSS>Z.nc`
+//!   (14 digits; the README's own 12-digit example fails the converter's
+//!   check), operator and airframe ids from `[export]`;
+//! - `time` in "seconds since 1970-01-01T00:00:00" (the converter parses
+//!   the units by position and takes the values as whole seconds), `lat`,
+//!   `lon`, `altitude` (m above sea level), `wind_speed` (m/s),
+//!   `wind_direction` (deg, from), all of one length;
+//! - only points with a wind: the converter hands a NaN inside an array to
+//!   ecCodes, which writes the array's minimum there instead of "missing",
+//!   so a point without a value must not be written at all;
+//! - what we do not measure (temperature, humidity, pressure) is left out:
+//!   the converter writes a missing variable as missing.
+//!
+//! The standard errors go in as extra variables (`wind_speed_standard_error`,
+//! `wind_direction_standard_error`), which the converter does not read and a
+//! scientist reading the netCDF can.
+
+use std::path::{Path, PathBuf};
+
+use crate::netcdf::{File, NetcdfError, Value, Variable};
+use crate::point::Record;
+
+/// The ids in the file name (`[export]` in the daemon config).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct UasdcIds {
+    /// Exactly three digits, as the campaign assigned them.
+    pub operator_id: String,
+    /// One to five letters or digits.
+    pub airframe_id: String,
+}
+
+/// Why an export failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    /// An id does not fit the campaign's file-name rule.
+    #[error("{0}")]
+    Id(String),
+    /// A record's time is not RFC 3339 UTC.
+    #[error("point {index}: time {time:?} is not YYYY-MM-DDTHH:MM:SS[.fff]Z")]
+    Time {
+        /// Which record (0-based, in the file).
+        index: usize,
+        /// What it said.
+        time: String,
+    },
+    /// Encoding.
+    #[error(transparent)]
+    Netcdf(#[from] NetcdfError),
+    /// Writing.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+}
+
+impl UasdcIds {
+    /// Checked ids.
+    pub fn new(operator_id: &str, airframe_id: &str) -> Result<UasdcIds, ExportError> {
+        if !(operator_id.len() == 3 && operator_id.bytes().all(|b| b.is_ascii_digit())) {
+            return Err(ExportError::Id(format!(
+                "operator_id {operator_id:?}: the campaign's ids are exactly 3 digits (e.g. \"007\")"
+            )));
+        }
+        if !((1..=5).contains(&airframe_id.len()) && airframe_id.bytes().all(|b| b.is_ascii_alphanumeric())) {
+            return Err(ExportError::Id(format!(
+                "airframe_id {airframe_id:?}: need 1 to 5 letters or digits"
+            )));
+        }
+        Ok(UasdcIds {
+            operator_id: operator_id.to_string(),
+            airframe_id: airframe_id.to_string(),
+        })
+    }
+}
+
+/// Seconds since 1970 of an RFC 3339 UTC time ("2026-12-13T05:10:00.000Z").
+pub fn parse_utc(s: &str) -> Option<f64> {
+    let b = s.as_bytes();
+    if b.len() < 20 || b[4] != b'-' || b[7] != b'-' || b[10] != b'T' || b[13] != b':' || b[16] != b':' {
+        return None;
+    }
+    if !s.ends_with('Z') {
+        return None;
+    }
+    let num = |r: std::ops::Range<usize>| s.get(r)?.parse::<i64>().ok();
+    let (y, mo, d) = (num(0..4)?, num(5..7)?, num(8..10)?);
+    let (h, mi, sec) = (num(11..13)?, num(14..16)?, num(17..19)?);
+    if !(1..=12).contains(&mo) || !(1..=31).contains(&d) || h > 23 || mi > 59 || sec > 60 {
+        return None;
+    }
+    let frac = match &s[19..s.len() - 1] {
+        "" => 0.0,
+        f if f.starts_with('.') && f.len() > 1 && f[1..].bytes().all(|c| c.is_ascii_digit()) => {
+            format!("0{f}").parse::<f64>().ok()?
+        }
+        _ => return None,
+    };
+    // Days from the civil date (H. Hinnant's algorithm).
+    let y = if mo <= 2 { y - 1 } else { y };
+    let era = y.div_euclid(400);
+    let yoe = y - era * 400;
+    let mp = (mo + 9) % 12;
+    let doy = (153 * mp + 2) / 5 + d - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    let days = era * 146_097 + doe - 719_468;
+    Some((days * 86_400 + h * 3600 + mi * 60 + sec) as f64 + frac)
+}
+
+/// A new flight starts when the vehicle's clock went back (a reboot) or
+/// after this long without a point, s.
+const FLIGHT_GAP_S: f64 = 1800.0;
+
+/// The records of a results file grouped into flights, each with the UTC
+/// seconds of its points; only points with a wind and a position.
+pub fn flights(records: &[Record]) -> Result<Vec<Vec<(f64, &Record)>>, ExportError> {
+    let mut out: Vec<Vec<(f64, &Record)>> = Vec::new();
+    let mut last: Option<(f64, f64)> = None;
+    for (index, r) in records.iter().enumerate() {
+        let t = parse_utc(&r.time_utc).ok_or_else(|| ExportError::Time {
+            index,
+            time: r.time_utc.clone(),
+        })?;
+        let new_flight = last.is_none_or(|(lt, lv)| r.vehicle_time_s < lv || t - lt > FLIGHT_GAP_S || t < lt);
+        last = Some((t, r.vehicle_time_s));
+        if new_flight {
+            out.push(Vec::new());
+        }
+        let usable = r.status == "ok"
+            && r.speed_mps.is_some_and(f64::is_finite)
+            && r.from_deg.is_some_and(f64::is_finite)
+            && [r.lat_deg, r.lon_deg, r.alt_m_msl].iter().all(|x| x.is_finite());
+        if usable {
+            if let Some(f) = out.last_mut() {
+                f.push((t, r));
+            }
+        }
+    }
+    out.retain(|f| !f.is_empty());
+    Ok(out)
+}
+
+fn text(s: &str) -> Value {
+    Value::Text(s.to_string())
+}
+
+fn var(name: &str, data: Vec<f64>, attrs: &[(&str, &str)]) -> Variable {
+    Variable {
+        name: name.into(),
+        dims: vec![0],
+        attributes: attrs.iter().map(|(k, v)| ((*k).to_string(), text(v))).collect(),
+        data: Value::Doubles(data),
+    }
+}
+
+/// The file name for a flight starting at `t0` (UTC seconds).
+pub fn file_name(ids: &UasdcIds, t0: f64) -> String {
+    let stamp = crate::results::rfc3339(t0.floor() as i64, 0);
+    // "2026-12-13T05:10:00.000Z" -> "20261213051000"
+    let digits: String = stamp[..19].chars().filter(char::is_ascii_digit).collect();
+    format!("UASDC_{}_{}_{digits}Z.nc", ids.operator_id, ids.airframe_id)
+}
+
+/// One flight as a netCDF file.
+pub fn flight_file(ids: &UasdcIds, flight: &[(f64, &Record)]) -> File {
+    let n = flight.len();
+    let col = |f: &dyn Fn(&Record) -> f64| flight.iter().map(|(_, r)| f(r)).collect::<Vec<f64>>();
+    let t0 = flight.first().map_or(0.0, |(t, _)| *t);
+    let mut variables = vec![
+        var(
+            "time",
+            flight.iter().map(|(t, _)| t.floor()).collect(),
+            &[
+                ("units", "seconds since 1970-01-01T00:00:00"),
+                ("standard_name", "time"),
+                ("long_name", "end of the point's turn, UTC"),
+            ],
+        ),
+        var(
+            "lat",
+            col(&|r| r.lat_deg),
+            &[("units", "degrees_north"), ("standard_name", "latitude")],
+        ),
+        var(
+            "lon",
+            col(&|r| r.lon_deg),
+            &[("units", "degrees_east"), ("standard_name", "longitude")],
+        ),
+        var(
+            "altitude",
+            col(&|r| r.alt_m_msl),
+            &[
+                ("units", "m"),
+                ("standard_name", "altitude"),
+                ("long_name", "altitude above mean sea level"),
+            ],
+        ),
+        var(
+            "wind_speed",
+            col(&|r| r.speed_mps.unwrap_or(f64::NAN)),
+            &[("units", "m s-1"), ("standard_name", "wind_speed")],
+        ),
+        var(
+            "wind_direction",
+            col(&|r| r.from_deg.unwrap_or(f64::NAN)),
+            &[("units", "degree"), ("standard_name", "wind_from_direction")],
+        ),
+    ];
+    // The uncertainties, where every point has one.
+    let se = |f: &dyn Fn(&Record) -> Option<f64>| {
+        let v: Vec<f64> = flight
+            .iter()
+            .filter_map(|(_, r)| f(r))
+            .filter(|x| x.is_finite())
+            .collect();
+        (v.len() == n).then_some(v)
+    };
+    if let Some(v) = se(&|r| r.speed_se_mps) {
+        variables.push(var(
+            "wind_speed_standard_error",
+            v,
+            &[
+                ("units", "m s-1"),
+                ("long_name", "standard error of the point's wind speed"),
+            ],
+        ));
+    }
+    if let Some(v) = se(&|r| r.from_se_deg) {
+        variables.push(var(
+            "wind_direction_standard_error",
+            v,
+            &[
+                ("units", "degree"),
+                (
+                    "long_name",
+                    "standard error of the point's wind direction (includes the heading's)",
+                ),
+            ],
+        ));
+    }
+    let flight_id = file_name(ids, t0).trim_end_matches(".nc").to_string();
+    File {
+        dimensions: vec![("time".into(), n)],
+        attributes: vec![
+            ("Conventions".into(), text("CF-1.8, WMO-CF-1.0")),
+            ("wmo__cf_profile".into(), text("FM 303-2024")),
+            ("featureType".into(), text("trajectory")),
+            ("platform_name".into(), text(&ids.airframe_id)),
+            ("flight_id".into(), text(&flight_id)),
+            (
+                "source".into(),
+                text(&format!(
+                    "windhover {}: multicopter wind from tilt and rotor power in a hover-and-turn",
+                    env!("CARGO_PKG_VERSION")
+                )),
+            ),
+        ],
+        variables,
+    }
+}
+
+/// Write one file per flight into `dir`; their paths.
+pub fn export_uasdc(records: &[Record], ids: &UasdcIds, dir: &Path) -> Result<Vec<PathBuf>, ExportError> {
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| ExportError::Io { path, source }
+    };
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    let mut written = Vec::new();
+    for f in flights(records)? {
+        let path = dir.join(file_name(ids, f[0].0));
+        let bytes = flight_file(ids, &f).encode()?;
+        std::fs::write(&path, bytes).map_err(io(&path))?;
+        written.push(path);
+    }
+    Ok(written)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn utc_times() {
+        assert_eq!(parse_utc("1970-01-01T00:00:00Z"), Some(0.0));
+        assert_eq!(parse_utc("2026-12-13T05:10:00.250Z"), Some(1_797_138_600.25));
+        assert_eq!(parse_utc("2000-02-29T23:59:59Z"), Some(951_868_799.0));
+        for bad in [
+            "2026-12-13 05:10:00Z",
+            "2026-13-13T05:10:00Z",
+            "2026-12-13T05:10:00",
+            "x",
+        ] {
+            assert_eq!(parse_utc(bad), None, "{bad}");
+        }
+    }
+
+    #[test]
+    fn ids_and_names() {
+        let ids = UasdcIds::new("007", "wh1").unwrap();
+        assert_eq!(
+            file_name(&ids, 1_797_138_600.9),
+            "UASDC_007_wh1_20261213051000Z.nc"
+        );
+        assert!(UasdcIds::new("7", "wh1").is_err());
+        assert!(UasdcIds::new("007", "wh-01").is_err());
+        assert!(UasdcIds::new("007", "abcdef").is_err());
+    }
+}

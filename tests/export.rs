@@ -1,0 +1,218 @@
+//! `windhover export --format uasdc` (issue 15): one netCDF file per
+//! flight in the WMO UAS Demonstration Campaign convention. Read back by
+//! libnetcdf itself (Python's netCDF4; CI installs it and sets
+//! WINDHOVER_REQUIRE_NETCDF4), and checked against what the campaign's
+//! converter to BUFR (`uas_utils/uas2bufr.py`) needs: its file-name rule,
+//! a time unit it can parse, one length for every variable, and no
+//! point without a value.
+
+mod common;
+
+use std::process::Command;
+
+use common::*;
+use windhover::daemon::RunMode;
+use windhover::point::Record;
+
+const READ_BACK: &str = r#"
+import json, re, sys
+import netCDF4
+out = []
+for path in sys.argv[1:]:
+    name = path.rsplit('/', 1)[-1]
+    ds = netCDF4.Dataset(path)
+    t = ds.variables['time']
+    # The converter takes the third word of the units as the epoch, a date
+    # and a time joined by one character.
+    epoch = t.units.split(' ')[2]
+    n = len(t)
+    vars = {}
+    for v in ds.variables.values():
+        vars[v.name] = {"len": len(v), "units": getattr(v, 'units', None),
+                        "values": [float(x) for x in v[:]]}
+    out.append({"name": name,
+                "name_ok": re.fullmatch(r'UASDC_[0-9]{3}_[A-Za-z0-9]{1,5}_[0-9]{14}Z\.nc', name) is not None,
+                "epoch": epoch, "n": n, "vars": vars,
+                "conventions": ds.getncattr('Conventions'),
+                "feature_type": ds.getncattr('featureType')})
+print(json.dumps(out))
+"#;
+
+fn have_netcdf4() -> bool {
+    let ok = Command::new("python3")
+        .args(["-c", "import netCDF4"])
+        .status()
+        .is_ok_and(|s| s.success());
+    if !ok {
+        assert!(
+            std::env::var("WINDHOVER_REQUIRE_NETCDF4").is_err(),
+            "netCDF4 is required (WINDHOVER_REQUIRE_NETCDF4 is set) but not importable"
+        );
+        eprintln!("skipping the read-back: python3 with netCDF4 not found");
+    }
+    ok
+}
+
+/// Two flights: a three-height profile (one point of it aborted), then,
+/// after the autopilot rebooted, two more points.
+fn flights() -> Vec<Record> {
+    let cfg = base_config(4) + "[trigger]\nprofile_alts_m = [25.0, 30.0, 35.0]\n";
+    let mut p = Pair::new(
+        &daemon_config(&cfg, GUESS_AIRFRAME),
+        RunMode::Daemon,
+        light_wind(windhover_sitl::scenario::Flavour::Ardupilot, 5.0, 240.0, 11),
+    );
+    p.run_for(3.0);
+    p.deliver_from_gcs(user_1(1.0));
+    assert!(
+        p.run_until(400.0, |p| p.records.len() >= 3),
+        "{:?}",
+        p.status_texts()
+    );
+    let mut recs: Vec<Record> = p.records.iter().map(|(r, _)| r.clone()).collect();
+    recs[1].status = "aborted: mode changed to LOITER: pilot has control".into();
+    recs[1].speed_mps = None;
+    let mut second: Vec<Record> = recs.iter().take(2).cloned().collect();
+    for (k, r) in second.iter_mut().enumerate() {
+        r.vehicle_time_s = 40.0 + 60.0 * k as f64;
+        r.time_utc = format!("2026-12-16T16:0{k}:00.000Z");
+        r.status = "ok".into();
+        r.speed_mps = Some(4.0 + k as f64);
+    }
+    for (k, r) in recs.iter_mut().enumerate() {
+        r.time_utc = format!("2026-12-16T15:0{k}:30.500Z");
+    }
+    recs.extend(second);
+    recs
+}
+
+#[test]
+fn one_file_per_flight_that_libnetcdf_reads_back() {
+    let dir = temp_dir("export");
+    let recs = flights();
+    let results = dir.join("results.jsonl");
+    let lines: Vec<String> = recs.iter().map(|r| serde_json::to_string(r).unwrap()).collect();
+    std::fs::write(&results, lines.join("\n") + "\n").unwrap();
+    let out = dir.join("uasdc");
+    let run = Command::new(env!("CARGO_BIN_EXE_windhover"))
+        .args([
+            "export",
+            "--format",
+            "uasdc",
+            "--operator",
+            "007",
+            "--airframe",
+            "wh1",
+            "-o",
+        ])
+        .arg(&out)
+        .arg(&results)
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let files: Vec<String> = String::from_utf8_lossy(&run.stdout)
+        .lines()
+        .map(str::to_string)
+        .collect();
+    let names: Vec<&str> = files.iter().map(|f| f.rsplit('/').next().unwrap()).collect();
+    assert_eq!(
+        names,
+        vec![
+            "UASDC_007_wh1_20261216150030Z.nc",
+            "UASDC_007_wh1_20261216160000Z.nc"
+        ],
+        "a file per flight, named by its first point"
+    );
+    if !have_netcdf4() {
+        return;
+    }
+    let py = Command::new("python3")
+        .arg("-c")
+        .arg(READ_BACK)
+        .args(&files)
+        .output()
+        .unwrap();
+    assert!(py.status.success(), "{}", String::from_utf8_lossy(&py.stderr));
+    let back: serde_json::Value = serde_json::from_slice(&py.stdout).unwrap();
+    let f0 = &back[0];
+    assert_eq!(f0["name_ok"], true);
+    assert_eq!(f0["epoch"], "1970-01-01T00:00:00");
+    assert_eq!(f0["conventions"], "CF-1.8, WMO-CF-1.0");
+    assert_eq!(f0["feature_type"], "trajectory");
+    // The aborted point is left out: 2 of the first flight's 3.
+    assert_eq!(f0["n"], 2);
+    let first: Vec<&Record> = vec![&recs[0], &recs[2]];
+    for v in f0["vars"].as_object().unwrap().values() {
+        assert_eq!(v["len"], 2, "every variable one length: {v}");
+    }
+    let col = |name: &str| -> Vec<f64> {
+        f0["vars"][name]["values"]
+            .as_array()
+            .unwrap_or_else(|| panic!("no {name}"))
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect()
+    };
+    let want_t: Vec<f64> = first
+        .iter()
+        .map(|r| windhover::export::parse_utc(&r.time_utc).unwrap().floor())
+        .collect();
+    assert_eq!(col("time"), want_t, "whole seconds, as the converter reads them");
+    for (name, get) in [
+        ("lat", (|r: &Record| r.lat_deg) as fn(&Record) -> f64),
+        ("lon", |r| r.lon_deg),
+        ("altitude", |r| r.alt_m_msl),
+        ("wind_speed", |r| r.speed_mps.unwrap()),
+        ("wind_direction", |r| r.from_deg.unwrap()),
+        ("wind_speed_standard_error", |r| r.speed_se_mps.unwrap()),
+    ] {
+        let got = col(name);
+        for (g, r) in got.iter().zip(&first) {
+            assert!((g - get(r)).abs() < 1e-12, "{name}: {g} against {}", get(r));
+        }
+    }
+    assert_eq!(f0["vars"]["wind_speed"]["units"], "m s-1");
+    assert_eq!(back[1]["n"], 2);
+}
+
+#[test]
+fn ids_come_from_the_config_and_are_checked() {
+    let dir = temp_dir("export-ids");
+    let results = dir.join("results.jsonl");
+    let recs = flights();
+    std::fs::write(&results, serde_json::to_string(&recs[0]).unwrap() + "\n").unwrap();
+    let export = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_windhover"))
+            .arg("export")
+            .args(args)
+            .arg("-o")
+            .arg(dir.join("out"))
+            .arg(&results)
+            .output()
+            .unwrap()
+    };
+    let cfg = write_daemon_config(
+        &dir,
+        "udpout:127.0.0.1:14550",
+        4,
+        "[export]\noperator_id = \"042\"\nairframe_id = \"X5\"\n",
+    );
+    let ok = export(&["--config", cfg.to_str().unwrap()]);
+    assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
+    assert!(String::from_utf8_lossy(&ok.stdout).contains("UASDC_042_X5_"));
+    let none = export(&[]);
+    assert!(!none.status.success());
+    assert!(String::from_utf8_lossy(&none.stderr).contains("operator and airframe ids"));
+    let bad = export(&["--operator", "42", "--airframe", "X5"]);
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("exactly 3 digits"));
+    let bad_cfg = write_daemon_config(
+        &dir,
+        "udpout:127.0.0.1:14550",
+        4,
+        "[export]\noperator_id = \"042\"\nairframe_id = \"toolong\"\n",
+    );
+    let bad = export(&["--config", bad_cfg.to_str().unwrap()]);
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("1 to 5 letters or digits"));
+}
