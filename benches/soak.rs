@@ -203,7 +203,8 @@ results = "/nonexistent/never-written.jsonl"
     let mut accepted = 0usize;
     let mut rejected_triggers = 0usize;
     let mut garbage_frames = 0usize;
-    let mut bad_frames = 0usize;
+    let mut frames_sent = 0usize;
+    let mut frames_parsed = 0usize;
     let mut rss_warm = 0u64;
     let mut rss_max_after = 0u64;
     let mut rss_samples: Vec<(f64, u64)> = Vec::new();
@@ -211,6 +212,9 @@ results = "/nonexistent/never-written.jsonl"
     let mut busy_since_ack = false;
     let mut busy_at = 0.0;
     let mut lost_triggers = 0usize;
+    let mut waited = 0usize;
+    let mut most_waiting = 0usize;
+    let mut fell_back = 0usize;
     let mut bytes = Vec::with_capacity(4096);
 
     while sim.time_s() < end_s {
@@ -267,6 +271,7 @@ results = "/nonexistent/never-written.jsonl"
             }
             let start = bytes.len();
             let _ = mavlink::write_v2_msg(&mut bytes, h, &m);
+            frames_sent += 1;
             if active == Some(Fault::Garbage) && rng.next() % 20 == 0 {
                 // A flipped bit in a real frame, and a burst of noise.
                 let i = start + (rng.next() as usize) % (bytes.len() - start);
@@ -278,8 +283,8 @@ results = "/nonexistent/never-written.jsonl"
             }
         }
         if !bytes.is_empty() {
-            let (_, bad) = feed_bytes(&mut core, now, &bytes);
-            bad_frames += bad;
+            let (ok, _) = feed_bytes(&mut core, now, &bytes);
+            frames_parsed += ok;
         }
         if t >= next_tick {
             core.handle_tick(now);
@@ -322,7 +327,14 @@ results = "/nonexistent/never-written.jsonl"
                 r.status.split(':').take(2).collect::<Vec<_>>().join(":")
             };
             *statuses.entry(key).or_default() += 1;
+            if r.power_fallback.is_some() {
+                fell_back += 1;
+            }
             let _ = store.push(r, samples);
+            if store.pending() > 0 {
+                waited += 1;
+                most_waiting = most_waiting.max(store.pending());
+            }
             busy_since_ack = false;
         }
         let _ = sim.take_truth_events();
@@ -350,6 +362,8 @@ results = "/nonexistent/never-written.jsonl"
         .filter(|r| !(r.status == "ok" || r.status.starts_with("aborted: ")))
         .count();
     let growth_kib = rss_max_after.saturating_sub(rss_warm);
+    // The run may end in the middle of a point.
+    let in_progress = usize::from(busy_since_ack && accepted > produced);
 
     println!("## Soak: {hours:.0} h of vehicle time, points back to back, faults at random");
     println!();
@@ -371,7 +385,10 @@ results = "/nonexistent/never-written.jsonl"
     for (f, n) in &faults {
         println!("| fault {f:?} | {n} |");
     }
-    println!("| garbage bursts / frames the parser refused | {garbage_frames} / {bad_frames} |");
+    println!(
+        "| frames sent / parsed / lost to {garbage_frames} bit flips and noise bursts | {frames_sent} / {frames_parsed} / {} |",
+        frames_sent.saturating_sub(frames_parsed)
+    );
     println!("| triggers accepted / refused (busy, pilot's mode) | {accepted} / {rejected_triggers} |");
     for (s, n) in &statuses {
         println!("| points `{s}` | {n} |");
@@ -381,6 +398,9 @@ results = "/nonexistent/never-written.jsonl"
         on_disk.len(),
         store.pending()
     );
+    println!("| points that waited for the disk (most at once) | {waited} ({most_waiting}) |");
+    println!("| points with a power fallback (ESC data lost) | {fell_back} |");
+    println!("| point still in progress at the end | {in_progress} |");
     println!("| status neither `ok` nor `aborted: ...` | {bad_status} |");
     println!(
         "| resident memory after {:.0} h warm-up / highest after / growth | {} KiB / {} KiB / {} KiB |",
@@ -402,7 +422,7 @@ results = "/nonexistent/never-written.jsonl"
             "{lost_triggers} accepted triggers never ended as a record"
         ));
     }
-    if produced != accepted {
+    if produced + in_progress != accepted {
         fail.push(format!(
             "{accepted} triggers accepted but {produced} points ended"
         ));
