@@ -745,7 +745,9 @@ fn px4_session(name: &str, wind_from_n: f64, wind_from_e: f64, params: &[(&str, 
         // No RC in a simulator: do not fail safe for the want of one.
         ("PX4_PARAM_COM_RC_IN_MODE".into(), "4".into()),
         ("PX4_PARAM_NAV_DLL_ACT".into(), "0".into()),
-        ("PX4_SIM_SPEED_FACTOR".into(), "2".into()),
+        // Lockstep at 4x real time holds on a 2-core machine and halves
+        // the PX4 flights' wall time (16 steps: 6.00 m/s at 4x as at 2x).
+        ("PX4_SIM_SPEED_FACTOR".into(), "4".into()),
     ];
     for (k, v) in params {
         env.push((format!("PX4_PARAM_{k}"), v.to_string()));
