@@ -39,18 +39,7 @@ print(json.dumps(out))
 "#;
 
 fn have_netcdf4() -> bool {
-    let ok = Command::new("python3")
-        .args(["-c", "import netCDF4"])
-        .status()
-        .is_ok_and(|s| s.success());
-    if !ok {
-        assert!(
-            std::env::var("WINDHOVER_REQUIRE_NETCDF4").is_err(),
-            "netCDF4 is required (WINDHOVER_REQUIRE_NETCDF4 is set) but not importable"
-        );
-        eprintln!("skipping the read-back: python3 with netCDF4 not found");
-    }
-    ok
+    have_python_module("netCDF4", "WINDHOVER_REQUIRE_NETCDF4")
 }
 
 /// Two flights: a three-height profile (one point of it aborted), then,

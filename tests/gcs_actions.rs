@@ -10,7 +10,7 @@
 mod common;
 
 use common::*;
-use mavlink::dialects::ardupilotmega::{self as apm, MavCmd, MavMessage, MavResult};
+use mavlink::dialects::ardupilotmega::{MavCmd, MavMessage, MavResult};
 use windhover::daemon::RunMode;
 
 const FILE: &str = include_str!("../config/qgc/windhover-actions.json");
@@ -70,25 +70,18 @@ fn load() -> Vec<Action> {
         .collect()
 }
 
+/// The COMMAND_LONG QGC sends for an action: to the active vehicle's
+/// system (1) and the action's component.
 fn command_long(a: &Action) -> MavMessage {
     let command = match a.mav_cmd {
         31010 => MavCmd::MAV_CMD_USER_1,
         n => panic!("{}: MAV_CMD {n} is not one windhover answers", a.label),
     };
-    let p = a.params;
-    MavMessage::COMMAND_LONG(apm::COMMAND_LONG_DATA {
-        command,
-        param1: p[0],
-        param2: p[1],
-        param3: p[2],
-        param4: p[3],
-        param5: p[4],
-        param6: p[5],
-        param7: p[6],
-        target_system: 1,
-        target_component: a.comp_id,
-        confirmation: 0,
-    })
+    let to = windhover::outbound::Target {
+        system: 1,
+        component: a.comp_id,
+    };
+    windhover::outbound::command_long(to, command, a.params)
 }
 
 #[test]

@@ -39,18 +39,7 @@ print(json.dumps(out))
 "#;
 
 fn have_pymavlink() -> bool {
-    let ok = Command::new("python3")
-        .args(["-c", "import pymavlink"])
-        .status()
-        .is_ok_and(|s| s.success());
-    if !ok {
-        assert!(
-            std::env::var("WINDHOVER_REQUIRE_PYMAVLINK").is_err(),
-            "pymavlink is required (WINDHOVER_REQUIRE_PYMAVLINK is set) but not importable"
-        );
-        eprintln!("skipping: python3 with pymavlink not found");
-    }
-    ok
+    have_python_module("pymavlink", "WINDHOVER_REQUIRE_PYMAVLINK")
 }
 
 #[test]

@@ -13,26 +13,15 @@ use windhover::daemon::{feed_bytes, Core, RunMode};
 
 use common::*;
 
-/// xorshift64*: a seeded generator that needs no dependency.
-struct Rng(u64);
+use common::rng::Rng;
 
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
-    }
-    fn below(&mut self, n: u64) -> u64 {
-        self.next() % n
-    }
-    fn f32(&mut self) -> f32 {
-        match self.below(8) {
-            0 => f32::NAN,
-            1 => f32::INFINITY,
-            2 => -1e30,
-            _ => (self.next() as f64 / u64::MAX as f64 * 20.0 - 10.0) as f32,
-        }
+/// A float that is often not one: NaN, infinite, huge, or small and plain.
+fn random_f32(r: &mut Rng) -> f32 {
+    match r.below(8) {
+        0 => f32::NAN,
+        1 => f32::INFINITY,
+        2 => -1e30,
+        _ => (r.next() as f64 / u64::MAX as f64 * 20.0 - 10.0) as f32,
     }
 }
 
@@ -53,12 +42,12 @@ fn random_message(r: &mut Rng) -> apm::MavMessage {
         }),
         1 => M::ATTITUDE(apm::ATTITUDE_DATA {
             time_boot_ms: r.next() as u32,
-            roll: r.f32(),
-            pitch: r.f32(),
-            yaw: r.f32(),
-            rollspeed: r.f32(),
-            pitchspeed: r.f32(),
-            yawspeed: r.f32(),
+            roll: random_f32(r),
+            pitch: random_f32(r),
+            yaw: random_f32(r),
+            rollspeed: random_f32(r),
+            pitchspeed: random_f32(r),
+            yawspeed: random_f32(r),
         }),
         2 => M::GLOBAL_POSITION_INT(apm::GLOBAL_POSITION_INT_DATA {
             time_boot_ms: r.next() as u32,
@@ -80,7 +69,7 @@ fn random_message(r: &mut Rng) -> apm::MavMessage {
             temperature: [0; 4],
         }),
         4 => M::COMMAND_LONG(apm::COMMAND_LONG_DATA {
-            param1: r.f32(),
+            param1: random_f32(r),
             command: if r.below(2) == 0 {
                 apm::MavCmd::MAV_CMD_USER_1
             } else {
@@ -96,8 +85,8 @@ fn random_message(r: &mut Rng) -> apm::MavMessage {
         }),
         _ => M::SCALED_PRESSURE(apm::SCALED_PRESSURE_DATA {
             time_boot_ms: r.next() as u32,
-            press_abs: r.f32(),
-            press_diff: r.f32(),
+            press_abs: random_f32(r),
+            press_diff: random_f32(r),
             temperature: r.next() as i16,
         }),
     }

@@ -2,14 +2,10 @@
 
 mod common;
 
-use common::{cmd, heartbeat, GCS};
+use common::{cmd, drain, heartbeat, run, GCS};
 
 use mavlink::dialects::ardupilotmega::*;
 use windhover_sitl::{Scenario, Sim};
-
-fn drain(sim: &mut Sim) -> Vec<MavMessage> {
-    std::iter::from_fn(|| sim.poll_outgoing().map(|(_, m)| m)).collect()
-}
 
 /// Sends a command and returns the result of its ACK (it must come at once).
 fn ack_of(sim: &mut Sim, msg: MavMessage) -> MavResult {
@@ -24,15 +20,6 @@ fn ack_of(sim: &mut Sim, msg: MavMessage) -> MavResult {
         .collect();
     assert_eq!(acks.len(), 1, "exactly one ACK expected, got {acks:?}");
     acks[0]
-}
-
-fn run(sim: &mut Sim, seconds: f64) -> Vec<MavMessage> {
-    let mut out = Vec::new();
-    for _ in 0..(seconds * 10.0).round() as usize {
-        sim.step(0.1);
-        out.extend(drain(sim));
-    }
-    out
 }
 
 fn heartbeats(msgs: &[MavMessage]) -> Vec<HEARTBEAT_DATA> {

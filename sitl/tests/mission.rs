@@ -3,24 +3,11 @@
 
 mod common;
 
-use common::{cmd, heartbeat, GCS};
+use common::{cmd, drain, heartbeat, run, GCS};
 
 use mavlink::dialects::ardupilotmega::*;
 use windhover_sitl::scenario::Flavour;
 use windhover_sitl::{Scenario, Sim};
-
-fn drain(sim: &mut Sim) -> Vec<MavMessage> {
-    std::iter::from_fn(|| sim.poll_outgoing().map(|(_, m)| m)).collect()
-}
-
-fn run(sim: &mut Sim, seconds: f64) -> Vec<MavMessage> {
-    let mut out = Vec::new();
-    for _ in 0..(seconds * 10.0).round() as usize {
-        sim.step(0.1);
-        out.extend(drain(sim));
-    }
-    out
-}
 
 /// Hovering at 5 m in GUIDED / HOLD, no mission, no wind to speak of.
 fn hovering(flavour: Flavour) -> Sim {

@@ -4,6 +4,8 @@
 
 #![allow(dead_code)]
 
+pub mod rng;
+
 use std::path::Path;
 use std::time::Duration;
 
@@ -425,4 +427,21 @@ pub fn run_with_limit(mut cmd: std::process::Command, limit: Duration) -> (Optio
     child.stdout.take().unwrap().read_to_string(&mut out).unwrap();
     child.stderr.take().unwrap().read_to_string(&mut err).unwrap();
     (status.and_then(|s| s.code()), out, err)
+}
+
+/// Whether python3 can import `module`; when not, a test skips with a
+/// message, unless `require_env` is set (CI sets it), where it fails.
+pub fn have_python_module(module: &str, require_env: &str) -> bool {
+    let ok = std::process::Command::new("python3")
+        .args(["-c", &format!("import {module}")])
+        .status()
+        .is_ok_and(|s| s.success());
+    if !ok {
+        assert!(
+            std::env::var(require_env).is_err(),
+            "{module} is required ({require_env} is set) but not importable"
+        );
+        eprintln!("skipping: python3 with {module} not found");
+    }
+    ok
 }

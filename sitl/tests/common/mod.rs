@@ -37,3 +37,18 @@ pub fn heartbeat() -> MavMessage {
         ..Default::default()
     })
 }
+
+/// Everything the simulator has queued to send.
+pub fn drain(sim: &mut windhover_sitl::Sim) -> Vec<MavMessage> {
+    std::iter::from_fn(|| sim.poll_outgoing().map(|(_, m)| m)).collect()
+}
+
+/// Step `seconds` in 0.1 s slices; everything sent meanwhile.
+pub fn run(sim: &mut windhover_sitl::Sim, seconds: f64) -> Vec<MavMessage> {
+    let mut out = Vec::new();
+    for _ in 0..(seconds * 10.0).round() as usize {
+        sim.step(0.1);
+        out.extend(drain(sim));
+    }
+    out
+}
