@@ -510,7 +510,8 @@ impl Session {
 fn ardupilot_session(name: &str, wind: f64, from: f64, params: &[(&str, f32)]) -> Option<Session> {
     let fw = firmware_dir()?;
     let dir = temp_dir(name);
-    let sim = Firmware::start(&fw.join("ardupilot/start.sh"), &["x", "5"], &dir, &[]);
+    // 10x real time: the same answers as at 5x (README), in half the time.
+    let sim = Firmware::start(&fw.join("ardupilot/start.sh"), &["x", "10"], &dir, &[]);
     let mut gcs = Gcs::connect("tcpout:127.0.0.1:5760", Duration::from_secs(30));
     assert!(
         gcs.wait(Duration::from_secs(60), |_, m| matches!(
