@@ -157,14 +157,46 @@ pub struct Core {
     rc: RcSwitch,
     /// `[trigger] mission`: the item just reached, waiting for the
     /// mission's length (link time asked).
-    mission_query: Option<(u16, Duration)>,
+    mission_query: Option<MissionQuery>,
     /// The last mission item acted on: PX4 repeats MISSION_ITEM_REACHED
     /// for a second or ten, and a repeat is not a new waypoint.
     mission_last: Option<u16>,
 }
 
-/// How long the autopilot has to answer MISSION_REQUEST_LIST.
+/// How long the autopilot has to answer each mission request.
 const MISSION_QUERY_TIMEOUT: Duration = Duration::from_secs(2);
+
+/// `[trigger] mission`: what the daemon asks the autopilot about the item
+/// just reached before it takes control (MISSION_REQUEST_LIST, then
+/// MISSION_REQUEST_INT for each item in order up to that one and on to the
+/// next navigation item): is it a
+/// place to measure (a waypoint, not a DO command, which ArduPilot also
+/// reports reached), and does a navigation item follow (a finished mission
+/// does not resume: ArduCopter starts it again from its first item when
+/// AUTO is entered anew)?
+#[derive(Debug, Clone, Copy)]
+struct MissionQuery {
+    /// The item reached.
+    seq: u16,
+    /// The mission's length, once told.
+    count: Option<u16>,
+    /// The item asked about now.
+    asking: u16,
+    /// When the last request went out (link time).
+    asked: Duration,
+}
+
+/// MAV_CMD ids the daemon measures at: NAV_WAYPOINT, NAV_LOITER_TIME,
+/// NAV_TAKEOFF (the vehicle holds there, or has just stopped).
+fn measurable(command: u32) -> bool {
+    matches!(command, 16 | 19 | 22)
+}
+
+/// A navigation command (MAV_CMD_NAV_*, up to MAV_CMD_NAV_LAST = 95), as
+/// ArduPilot's AP_Mission::is_nav_cmd tells them from DO commands.
+fn is_nav(command: u32) -> bool {
+    (16..=95).contains(&command)
+}
 
 /// `[trigger] rc_channel`: the switch's debounced position.
 #[derive(Debug, Default)]
@@ -303,12 +335,15 @@ impl Core {
     /// Once a second: our HEARTBEAT, and the link-loss check.
     pub fn handle_tick(&mut self, link_now: Duration) {
         self.outbox.push_back(outbound::heartbeat());
-        if let Some((seq, asked)) = self.mission_query {
-            if link_now.saturating_sub(asked) > MISSION_QUERY_TIMEOUT {
-                self.mission_query = None;
+        if let Some(q) = self.mission_query {
+            if link_now.saturating_sub(q.asked) > MISSION_QUERY_TIMEOUT {
+                self.end_mission_query();
                 self.status(
                     Severity::Warning,
-                    &format!("windhover: no mission count: no point at item {seq}"),
+                    &format!(
+                        "windhover: no answer about the mission: no point at item {}",
+                        q.seq
+                    ),
                 );
             }
         }
@@ -428,6 +463,10 @@ impl Core {
         }
         let now = self.clock.now_ms;
         self.manoeuvre.handle_telemetry(now, &tel);
+        if !self.manoeuvre.vehicle_armed() {
+            // A new flight: its mission items are new.
+            self.mission_last = None;
+        }
         if let Telemetry::Rc(channels) = &tel {
             self.on_rc(now, channels.as_deref());
         }
@@ -438,7 +477,15 @@ impl Core {
                 target_system,
                 target_component,
             } if target_system == self.system_id() && target_component == self.cfg.link.component_id => {
-                self.on_mission_count(now, count);
+                self.on_mission_count(link_now, count);
+            }
+            Telemetry::MissionItem {
+                seq,
+                command,
+                target_system,
+                target_component,
+            } if target_system == self.system_id() && target_component == self.cfg.link.component_id => {
+                self.on_mission_item(link_now, now, seq, command);
             }
             _ => {}
         }
@@ -614,10 +661,8 @@ impl Core {
         }
     }
 
-    /// `[trigger] mission`: a waypoint reached in the mission mode. First
-    /// ask how long the mission is: at its last item a finished mission
-    /// would not resume (ArduCopter restarts it from the first item when
-    /// AUTO is entered again), so no point is taken there.
+    /// `[trigger] mission`: an item reached in the mission mode. The
+    /// daemon first asks what it is and what follows ([`MissionQuery`]).
     fn on_mission_reached(&mut self, link_now: Duration, seq: u16) {
         let Some(m) = &self.cfg.trigger.mission else {
             return;
@@ -627,10 +672,9 @@ impl Core {
             return;
         }
         // Within a metre of the ground: the mission's landing item, done
-        // on touch-down; and once disarmed the next flight's items are new.
+        // on touch-down.
         let landed = self.manoeuvre.vehicle_height_m().is_some_and(|h| h < 1.0);
         if !self.manoeuvre.vehicle_armed() || landed {
-            self.mission_last = None;
             return;
         }
         if self.manoeuvre.vehicle_mode() != Some(FlightMode::mission(flavour)) {
@@ -641,37 +685,105 @@ impl Core {
             return;
         }
         self.mission_last = Some(seq);
-        let now = self.clock.now_ms;
-        if let Err(r) = self.manoeuvre.preconditions(now) {
-            self.status(Severity::Warning, &format!("windhover: item {seq}: {r}"));
-            return;
-        }
-        tracing::info!("mission item {seq} reached: asking for the mission's length");
-        self.mission_query = Some((seq, link_now));
+        tracing::info!("mission item {seq} reached: asking the autopilot about it");
+        self.mission_query = Some(MissionQuery {
+            seq,
+            count: None,
+            asking: seq,
+            asked: link_now,
+        });
         self.outbox.push_back(outbound::mission_request_list(t));
     }
 
-    fn on_mission_count(&mut self, now: u64, count: u16) {
-        let Some((seq, _)) = self.mission_query.take() else {
+    fn on_mission_count(&mut self, link_now: Duration, count: u16) {
+        let Some(q) = self.mission_query else {
+            // A late answer: close the transfer it opened.
+            self.end_mission_query();
             return;
         };
-        let Some((t, flavour)) = self.target else { return };
-        self.outbox.push_back(outbound::mission_ack(t));
-        if seq.saturating_add(1) >= count {
+        if q.count.is_some() {
+            return;
+        }
+        if q.seq.saturating_add(1) >= count {
+            self.end_mission_query();
             self.status(
                 Severity::Warning,
-                &format!("windhover: item {seq} ends the mission: no point"),
+                &format!("windhover: item {} ends the mission: no point", q.seq),
             );
             return;
         }
+        // PX4 sends a mission only in order from its first item
+        // (mavlink_mission.cpp: any other request aborts the transfer).
+        self.ask_mission_item(MissionQuery {
+            count: Some(count),
+            asking: 0,
+            asked: link_now,
+            ..q
+        });
+    }
+
+    fn on_mission_item(&mut self, link_now: Duration, now: u64, item: u16, command: u32) {
+        let Some(q) = self
+            .mission_query
+            .filter(|q| q.count.is_some() && q.asking == item)
+        else {
+            return;
+        };
+        let count = q.count.unwrap_or(0);
+        // Items before the one reached are only the way to it.
+        if item == q.seq && !measurable(command) {
+            tracing::info!("mission item {item} is MAV_CMD {command}, not a waypoint: no point");
+            self.end_mission_query();
+            return;
+        }
+        if item > q.seq && is_nav(command) {
+            // A navigation item follows: the mission will go on after the point.
+            self.end_mission_query();
+            self.measure_at_mission_item(now, q.seq);
+            return;
+        }
+        if item.saturating_add(1) >= count {
+            self.end_mission_query();
+            self.status(
+                Severity::Warning,
+                &format!("windhover: item {} ends the mission: no point", q.seq),
+            );
+            return;
+        }
+        self.ask_mission_item(MissionQuery {
+            asking: item + 1,
+            asked: link_now,
+            ..q
+        });
+    }
+
+    fn ask_mission_item(&mut self, q: MissionQuery) {
+        let Some((t, _)) = self.target else {
+            self.mission_query = None;
+            return;
+        };
+        self.mission_query = Some(q);
+        self.outbox.push_back(outbound::mission_request_int(t, q.asking));
+    }
+
+    /// Close the download the query opened.
+    fn end_mission_query(&mut self) {
+        self.mission_query = None;
+        if let Some((t, _)) = self.target {
+            self.outbox.push_back(outbound::mission_ack(t));
+        }
+    }
+
+    fn measure_at_mission_item(&mut self, now: u64, seq: u16) {
+        let Some((_, flavour)) = self.target else { return };
         // The pilot may have moved the vehicle out of the mission meanwhile.
         if self.manoeuvre.vehicle_mode() != Some(FlightMode::mission(flavour)) {
             return;
         }
-        tracing::info!("mission item {seq} of {count}: measuring");
+        tracing::info!("mission item {seq}: measuring");
         match self.manoeuvre.handle_trigger(now, Trigger::Measure) {
             Ok(()) => self.finished = false,
-            Err(r) => self.status(Severity::Warning, &format!("windhover: {r}")),
+            Err(r) => self.status(Severity::Warning, &format!("windhover: item {seq}: {r}")),
         }
     }
 
@@ -867,25 +979,33 @@ async fn drive(
     'reconnect: loop {
         // Waiting for a link is not a hang: the watchdog hears from here too.
         notifier.alive(std::time::Instant::now());
-        let mut link = tokio::select! {
-            _ = &mut shutdown => {
-                notifier.stopping();
-                return shell.finish(true);
-            }
-            l = crate::link::open(&cfg.link) => match l {
-                Ok(l) => l,
-                Err(e) => {
-                    tracing::warn!("connecting {}: {e}; retrying", cfg.link.address);
-                    notifier.status(&format!("connecting {}: {e}", cfg.link.address));
-                    tokio::select! {
-                        _ = &mut shutdown => {
-                            notifier.stopping();
-                            return shell.finish(true);
-                        }
-                        _ = tokio::time::sleep(Duration::from_secs(2)) => continue 'reconnect,
-                    }
+        let open = crate::link::open(&cfg.link);
+        tokio::pin!(open);
+        // A TCP connect can hang for minutes: keep pinging meanwhile.
+        let mut waiting = tokio::time::interval(Duration::from_secs(1));
+        let opened = loop {
+            tokio::select! {
+                _ = &mut shutdown => {
+                    notifier.stopping();
+                    return shell.finish(true);
                 }
-            },
+                l = &mut open => break l,
+                _ = waiting.tick() => notifier.alive(std::time::Instant::now()),
+            }
+        };
+        let mut link = match opened {
+            Ok(l) => l,
+            Err(e) => {
+                tracing::warn!("connecting {}: {e}; retrying", cfg.link.address);
+                notifier.status(&format!("connecting {}: {e}", cfg.link.address));
+                tokio::select! {
+                    _ = &mut shutdown => {
+                        notifier.stopping();
+                        return shell.finish(true);
+                    }
+                    _ = tokio::time::sleep(Duration::from_secs(2)) => continue 'reconnect,
+                }
+            }
         };
         tracing::info!("link {} open", cfg.link.address);
         notifier.ready(&format!("link {} open", cfg.link.address));

@@ -893,7 +893,10 @@ impl Manoeuvre {
             }
             Telemetry::GpsFix(f) => self.vehicle.gps_fix = Some(*f),
             // The RC switch trigger is the daemon's (it debounces edges).
-            Telemetry::Rc(_) | Telemetry::MissionReached(_) | Telemetry::MissionCount { .. } => {}
+            Telemetry::Rc(_)
+            | Telemetry::MissionReached(_)
+            | Telemetry::MissionCount { .. }
+            | Telemetry::MissionItem { .. } => {}
             Telemetry::Ack { command, result } => self.on_ack(now, *command, *result),
             Telemetry::Rejected(_) => {
                 if let Some(job) = &mut self.job {

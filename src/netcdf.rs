@@ -54,8 +54,9 @@ pub enum NetcdfError {
         /// Product of its dimension lengths.
         want: usize,
     },
-    /// A variable names a dimension the file does not have, or holds text.
-    #[error("variable {0}: unknown dimension or text data")]
+    /// A variable names a dimension the file does not have (or one of
+    /// length 0), or holds text.
+    #[error("variable {0}: unknown or empty dimension, or text data")]
     Invalid(String),
     /// Past what the classic format's 32-bit offsets reach.
     #[error("file larger than the classic format's 2 GiB")]
@@ -132,7 +133,12 @@ impl File {
                     .dimensions
                     .get(d)
                     .ok_or_else(|| NetcdfError::Invalid(v.name.clone()))?;
-                want *= len;
+                // Length 0 is the record (unlimited) dimension in this
+                // format, which this writer does not write.
+                if *len == 0 {
+                    return Err(NetcdfError::Invalid(v.name.clone()));
+                }
+                want = want.checked_mul(*len).ok_or(NetcdfError::TooLarge)?;
             }
             let (t, got) = type_and_len(&v.data);
             if t == NC_CHAR {
@@ -145,7 +151,10 @@ impl File {
                     want,
                 });
             }
-            let bytes = got * if t == NC_DOUBLE { 8 } else { 4 };
+            let bytes = got
+                .checked_mul(if t == NC_DOUBLE { 8 } else { 4 })
+                .filter(|b| *b <= i32::MAX as usize)
+                .ok_or(NetcdfError::TooLarge)?;
             sizes.push(bytes.div_ceil(4) * 4);
         }
         // The header, with each variable's offset filled in once its length is known.

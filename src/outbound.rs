@@ -287,12 +287,22 @@ pub fn mission_request_list(t: Target) -> MavMessage {
     })
 }
 
-/// MISSION_ACK that ends the transfer a MISSION_REQUEST_LIST opened: we
-/// wanted the count, not the items.
+/// MISSION_REQUEST_INT: one item of the autopilot's mission.
+pub fn mission_request_int(t: Target, seq: u16) -> MavMessage {
+    MavMessage::MISSION_REQUEST_INT(apm::MISSION_REQUEST_INT_DATA {
+        seq,
+        target_system: t.system,
+        target_component: t.component,
+    })
+}
+
+/// MISSION_ACK OPERATION_CANCELLED: ends the download a
+/// MISSION_REQUEST_LIST opened, as the mission protocol cancels one (we
+/// wanted a few items, not all).
 pub fn mission_ack(t: Target) -> MavMessage {
     MavMessage::MISSION_ACK(apm::MISSION_ACK_DATA {
         target_system: t.system,
         target_component: t.component,
-        mavtype: apm::MavMissionResult::MAV_MISSION_ACCEPTED,
+        mavtype: apm::MavMissionResult::MAV_MISSION_OPERATION_CANCELLED,
     })
 }

@@ -92,6 +92,11 @@ impl ResultsWriter {
             .open(&self.path)
             .map_err(io(&self.path))?;
         let before = f.metadata().map_err(io(&self.path))?.len();
+        if before > 0 && !ends_with_newline(&self.path, before) {
+            // A torn line from before (a crash, or a cut-off that could not
+            // be taken back): end it, so this record starts a line of its own.
+            line.insert(0, '\n');
+        }
         if let Err(e) = f.write_all(line.as_bytes()).and_then(|()| f.sync_data()) {
             // A full disk takes part of a line: cut it off again, or the
             // next record would be glued to it and both be lost.
@@ -101,6 +106,18 @@ impl ResultsWriter {
         }
         Ok(())
     }
+}
+
+/// Whether the file's last byte (at `len`) is a newline; unreadable counts as yes.
+fn ends_with_newline(path: &Path, len: u64) -> bool {
+    use std::io::{Read, Seek, SeekFrom};
+    let mut b = [0u8; 1];
+    fs::File::open(path)
+        .and_then(|mut f| {
+            f.seek(SeekFrom::Start(len - 1))?;
+            f.read_exact(&mut b)
+        })
+        .map_or(true, |()| b[0] == b'\n')
 }
 
 /// Records waiting for the disk, at most this many keep their samples

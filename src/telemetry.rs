@@ -214,6 +214,17 @@ pub enum Telemetry {
         /// Who it answers.
         target_component: u8,
     },
+    /// MISSION_ITEM_INT (or MISSION_ITEM): one item, sent to whoever asked.
+    MissionItem {
+        /// Its number.
+        seq: u16,
+        /// Its MAV_CMD id.
+        command: u32,
+        /// Who it answers.
+        target_system: u8,
+        /// Who it answers.
+        target_component: u8,
+    },
 }
 
 /// The autopilot's view of its heading estimate. Wind direction is the
@@ -383,6 +394,12 @@ pub fn from_mavlink(msg: &MavMessage) -> Option<Telemetry> {
             T::Rc(signal.then(|| ch[..n].to_vec()))
         }
         MavMessage::MISSION_ITEM_REACHED(m) => T::MissionReached(m.seq),
+        MavMessage::MISSION_ITEM_INT(m) => T::MissionItem {
+            seq: m.seq,
+            command: m.command as u32,
+            target_system: m.target_system,
+            target_component: m.target_component,
+        },
         MavMessage::MISSION_COUNT(m) => T::MissionCount {
             count: m.count,
             target_system: m.target_system,

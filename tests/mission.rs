@@ -192,6 +192,46 @@ fn no_point_at_the_last_item() {
     }
 }
 
+fn wp(alt: f64) -> String {
+    format!("[[mission]]\ncommand = \"waypoint\"\nalt_m = {alt}\nhold_s = 2.0\n")
+}
+
+const DO_ITEM: &str = "[[mission]]\ncommand = \"do_change_speed\"\n";
+
+/// DO items, which the autopilots report reached too, get no point (the
+/// daemon downloads the mission up to the item and reads its command);
+/// and a waypoint followed only by DO items is the mission's end: no point.
+#[test]
+fn do_items_and_the_last_navigation_item_get_no_point() {
+    for flavour in FLAVOURS {
+        let mission =
+            wp(10.0) + DO_ITEM + &wp(20.0) + &wp(30.0) + DO_ITEM + "[[mission]]\ncommand = \"rtl\"\n";
+        let mut p = pair(flavour, &mission, "mission = true\n", "");
+        assert!(
+            p.run_until(600.0, |p| !p.sim.truth().armed),
+            "{flavour:?}: {:?}",
+            p.status_texts()
+        );
+        let alts: Vec<f64> = p.records.iter().map(|(r, _)| r.alt_m_rel.round()).collect();
+        assert_eq!(
+            alts,
+            vec![10.0, 20.0, 30.0],
+            "{flavour:?}: {:?}",
+            p.status_texts()
+        );
+        assert!(p.records.iter().all(|(r, _)| r.status == "ok"));
+
+        let tail = wp(10.0) + &wp(20.0) + DO_ITEM;
+        let mut p = pair(flavour, &tail, "mission = true\n", "");
+        p.run_for(120.0);
+        let texts = p.status_texts();
+        let alts: Vec<f64> = p.records.iter().map(|(r, _)| r.alt_m_rel.round()).collect();
+        assert_eq!(alts, vec![10.0], "{flavour:?}: {texts:?}");
+        let ends = texts.iter().filter(|t| t.contains("ends the mission")).count();
+        assert_eq!(ends, 1, "{flavour:?}: {texts:?}");
+    }
+}
+
 /// The pilot switches to a position mode mid-point: the point stops at
 /// once, the mode is not taken back, and the mission does not resume.
 #[test]

@@ -149,10 +149,13 @@ impl Sim {
                 self.mission_request_list(sender(&header));
             }
             MavMessage::MISSION_REQUEST_INT(m) if for_us(m.target_system, m.target_component) => {
-                self.mission_request(sender(&header), m.seq);
+                self.mission_request(sender(&header), m.seq, false);
             }
             MavMessage::MISSION_REQUEST(m) if for_us(m.target_system, m.target_component) => {
-                self.mission_request(sender(&header), m.seq);
+                self.mission_request(sender(&header), m.seq, true);
+            }
+            MavMessage::MISSION_ACK(m) if for_us(m.target_system, m.target_component) => {
+                self.mission_download_ack(sender(&header));
             }
             MavMessage::MISSION_CLEAR_ALL(m) if for_us(m.target_system, m.target_component) => {
                 self.mission_clear(sender(&header));

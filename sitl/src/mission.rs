@@ -34,7 +34,8 @@ pub const ACCEPT_Z_M: f64 = 0.8;
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct MissionItemConfig {
-    /// "waypoint", "takeoff", "rtl" or "land".
+    /// "waypoint", "takeoff", "rtl", "land", or "do_change_speed" (a DO
+    /// item: run at once, no position).
     pub command: String,
     /// North of home, m.
     #[serde(default)]
@@ -147,6 +148,8 @@ pub struct Mission {
     pub arrived_s: Option<f64>,
     /// A ground station's upload in progress.
     pub upload: Option<Upload>,
+    /// A download in progress: (to whom, the next item PX4 will send).
+    pub download: Option<((u8, u8), u16)>,
     /// PX4 sends MISSION_ITEM_REACHED again at 1 Hz, 10 more times, until
     /// the mission mode is left (mavlink_mission.cpp): (seq, left, next s).
     pub resend: Option<(u16, u32, f64)>,
@@ -178,6 +181,7 @@ impl Mission {
             state: State::Stopped,
             arrived_s: None,
             upload: None,
+            download: None,
             resend: None,
         }
     }
@@ -241,7 +245,13 @@ impl Mission {
         let done = self.current;
         self.arrived_s = None;
         self.current += 1;
-        if self.current >= self.items.len() {
+        // No navigation item left: the mission is over, and DO items after
+        // the last one never run (AP_Mission::advance_current_nav_cmd finds
+        // no next navigation command and completes).
+        let nav_left = self.items[self.current.min(self.items.len())..]
+            .iter()
+            .any(|i| !matches!(i.kind, ItemKind::Other(_)));
+        if self.current >= self.items.len() || !nav_left {
             self.state = State::Complete;
             // ArduPilot and PX4 both leave the index on the last item.
             self.current = self.items.len().saturating_sub(1);
@@ -280,6 +290,7 @@ fn item_from_scenario(c: &MissionItemConfig) -> Item {
         "takeoff" => MavCmd::MAV_CMD_NAV_TAKEOFF,
         "rtl" => MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH,
         "land" => MavCmd::MAV_CMD_NAV_LAND,
+        "do_change_speed" => MavCmd::MAV_CMD_DO_CHANGE_SPEED,
         _ => MavCmd::MAV_CMD_NAV_WAYPOINT,
     };
     Item {
@@ -342,6 +353,11 @@ impl Sim {
 
     /// MISSION_COUNT: a ground station starts an upload (0 clears).
     pub(crate) fn mission_count(&mut self, from: (u8, u8), count: u16) {
+        if self.mission.upload.as_ref().is_some_and(|u| u.from != from) {
+            // Both firmwares take one upload at a time.
+            self.mission_ack(from, MavMissionResult::MAV_MISSION_DENIED);
+            return;
+        }
         if count == 0 {
             self.mission_clear(from);
             return;
@@ -385,7 +401,10 @@ impl Sim {
             return;
         }
         let kind = ItemKind::of(m.command);
-        if self.flavour == Flavour::Px4 && matches!(kind, ItemKind::Other(_)) {
+        if self.flavour == Flavour::Px4
+            && matches!(kind, ItemKind::Other(_))
+            && m.command != MavCmd::MAV_CMD_DO_CHANGE_SPEED
+        {
             // PX4 checks each item as it arrives; ArduCopter stores it and
             // skips it when the mission gets there.
             self.mission.upload = None;
@@ -465,6 +484,7 @@ impl Sim {
     /// MISSION_REQUEST_LIST: the count, for a download.
     pub(crate) fn mission_request_list(&mut self, from: (u8, u8)) {
         let count = u16::try_from(self.mission.items.len()).unwrap_or(u16::MAX);
+        self.mission.download = Some((from, 0));
         self.send(MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
             count,
             target_system: from.0,
@@ -472,13 +492,60 @@ impl Sim {
         }));
     }
 
-    /// MISSION_REQUEST_INT during a download: the item as stored.
-    pub(crate) fn mission_request(&mut self, from: (u8, u8), seq: u16) {
+    /// MISSION_ACK from whoever downloads: the download is over.
+    pub(crate) fn mission_download_ack(&mut self, from: (u8, u8)) {
+        if self.mission.download.is_some_and(|(who, _)| who == from) {
+            self.mission.download = None;
+        }
+    }
+
+    /// MISSION_REQUEST_INT (or, with `float`, the old MISSION_REQUEST)
+    /// during a download: the item as stored. PX4 sends only in order,
+    /// from item 0, each item once more at most (mavlink_mission.cpp:
+    /// another number aborts the transfer with MISSION_ERROR); ArduPilot
+    /// answers any number.
+    pub(crate) fn mission_request(&mut self, from: (u8, u8), seq: u16, float: bool) {
+        if self.flavour == Flavour::Px4 {
+            match self.mission.download {
+                Some((who, next)) if who == from && (seq == next || seq + 1 == next) => {
+                    self.mission.download = Some((who, next.max(seq + 1)));
+                }
+                Some(_) => {
+                    self.mission.download = None;
+                    self.mission_ack(from, MavMissionResult::MAV_MISSION_ERROR);
+                    return;
+                }
+                // No transfer: PX4 ignores the request.
+                None => return,
+            }
+        }
         let Some(item) = self.mission.items.get(usize::from(seq)).cloned() else {
             self.mission_ack(from, MavMissionResult::MAV_MISSION_INVALID_SEQUENCE);
             return;
         };
         let r = item.raw;
+        if float {
+            #[allow(deprecated)]
+            let m = mavlink::dialects::ardupilotmega::MISSION_ITEM_DATA {
+                param1: r.params[0],
+                param2: r.params[1],
+                param3: r.params[2],
+                param4: r.params[3],
+                x: (f64::from(r.x) * 1e-7) as f32,
+                y: (f64::from(r.y) * 1e-7) as f32,
+                z: r.z,
+                seq,
+                command: item.command,
+                target_system: from.0,
+                target_component: from.1,
+                frame: r.frame,
+                current: u8::from(usize::from(seq) == self.mission.current),
+                autocontinue: 1,
+            };
+            #[allow(deprecated)]
+            self.send(MavMessage::MISSION_ITEM(m));
+            return;
+        }
         self.send(MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
             param1: r.params[0],
             param2: r.params[1],
@@ -606,10 +673,14 @@ impl Sim {
                 }
             }
             ItemKind::Other(id) => {
-                self.queue_statustext(
-                    MavSeverity::MAV_SEVERITY_WARNING,
-                    &format!("Skipping invalid cmd #{id}"),
-                );
+                // DO_CHANGE_SPEED is run at once; anything else ArduCopter
+                // does not know it skips, saying so.
+                if id != MavCmd::MAV_CMD_DO_CHANGE_SPEED as u32 {
+                    self.queue_statustext(
+                        MavSeverity::MAV_SEVERITY_WARNING,
+                        &format!("Skipping invalid cmd #{id}"),
+                    );
+                }
                 self.finish_item();
             }
         }

@@ -836,9 +836,12 @@ impl Scenario {
         }
 
         for (k, m) in self.mission.iter().enumerate() {
-            if !matches!(m.command.as_str(), "waypoint" | "takeoff" | "rtl" | "land") {
+            if !matches!(
+                m.command.as_str(),
+                "waypoint" | "takeoff" | "rtl" | "land" | "do_change_speed"
+            ) {
                 return Err(format!(
-                    "mission[{k}].command = {:?}: need waypoint, takeoff, rtl or land",
+                    "mission[{k}].command = {:?}: need waypoint, takeoff, rtl, land or do_change_speed",
                     m.command
                 ));
             }

@@ -159,23 +159,55 @@ fn upload_then_download_gives_the_mission_back() {
             .expect("MISSION_COUNT");
         assert_eq!(usize::from(count), items.len(), "{flavour:?}");
         let last = count - 1;
-        sim.handle_message(
-            GCS,
-            MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
-                seq: last,
-                target_system: 1,
-                target_component: 1,
-            }),
-        );
-        let item = drain(&mut sim)
-            .into_iter()
-            .find_map(|m| match m {
-                MavMessage::MISSION_ITEM_INT(i) => Some(i),
+        let ask = |sim: &mut Sim, seq: u16| {
+            sim.handle_message(
+                GCS,
+                MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+                    seq,
+                    target_system: 1,
+                    target_component: 1,
+                }),
+            );
+            drain(sim)
+        };
+        let item_of = |msgs: &[MavMessage]| {
+            msgs.iter().find_map(|m| match m {
+                MavMessage::MISSION_ITEM_INT(i) => Some(i.clone()),
                 _ => None,
             })
-            .expect("MISSION_ITEM_INT");
-        assert_eq!(item.command, MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH);
-        assert_eq!(item.seq, last);
+        };
+        let first_ask = ask(&mut sim, last);
+        match flavour {
+            // ArduPilot answers any item.
+            Flavour::Ardupilot => {
+                let item = item_of(&first_ask).expect("MISSION_ITEM_INT");
+                assert_eq!(item.command, MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH);
+                assert_eq!(item.seq, last);
+            }
+            // PX4 only in order from 0: anything else aborts the transfer.
+            Flavour::Px4 => {
+                assert!(item_of(&first_ask).is_none());
+                assert!(first_ask.iter().any(|m| matches!(
+                    m,
+                    MavMessage::MISSION_ACK(a) if a.mavtype == MavMissionResult::MAV_MISSION_ERROR
+                )));
+                sim.handle_message(
+                    GCS,
+                    MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
+                        target_system: 1,
+                        target_component: 1,
+                    }),
+                );
+                drain(&mut sim);
+                for seq in 0..=last {
+                    let item = item_of(&ask(&mut sim, seq)).expect("in order, every item");
+                    assert_eq!(item.seq, seq);
+                    if seq == last {
+                        assert_eq!(item.command, MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH);
+                    }
+                }
+            }
+        }
     }
 }
 
