@@ -91,8 +91,10 @@ enum DirectionArg {
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
 enum ExportFormat {
-    /// WMO UAS Demonstration Campaign netCDF.
+    /// WMO UAS Demonstration Campaign netCDF, a file per flight into -o.
     Uasdc,
+    /// The spreadsheet CSV (as `report --csv`), into the file -o.
+    Csv,
 }
 
 #[derive(Debug, Subcommand)]
@@ -208,7 +210,7 @@ enum Command {
         /// The airframe id (1-5 letters or digits); overrides the config.
         #[arg(long)]
         airframe: Option<String>,
-        /// Folder for the files.
+        /// Folder for the files (uasdc), or the file (csv).
         #[arg(short, long)]
         output: PathBuf,
         /// Results file (JSON lines).
@@ -271,6 +273,20 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             }
         }
         Command::Export {
+            format: ExportFormat::Csv,
+            output,
+            results,
+            ..
+        } => {
+            let text = std::fs::read_to_string(&results)
+                .with_context(|| format!("reading {}", results.display()))?;
+            let (records, _) = windhover::results::read_records(&text);
+            std::fs::write(&output, windhover::report::to_csv(&records))
+                .with_context(|| format!("writing {}", output.display()))?;
+            println!("{}", output.display());
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Export {
             format: ExportFormat::Uasdc,
             config,
             operator,
@@ -290,7 +306,8 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                      airframe_id in --config, or --operator and --airframe"
                 );
             };
-            let ids = windhover::export::UasdcIds::new(&operator, &airframe)?;
+            let level = from_config.as_ref().map_or("c1", |i| i.processing_level.as_str());
+            let ids = windhover::export::UasdcIds::new(&operator, &airframe)?.with_level(level)?;
             let text = std::fs::read_to_string(&results)
                 .with_context(|| format!("reading {}", results.display()))?;
             let (records, torn) = windhover::results::read_records(&text);

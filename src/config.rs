@@ -167,6 +167,7 @@ struct CalibrationToml {
 struct ExportToml {
     operator_id: Option<String>,
     airframe_id: Option<String>,
+    processing_level: Option<String>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -735,9 +736,22 @@ impl DaemonConfig {
         }
         let export = match (&raw.export.operator_id, &raw.export.airframe_id) {
             (None, None) => None,
-            (Some(o), Some(a)) => Some(crate::export::UasdcIds::new(o, a).map_err(|e| {
-                ConfigError::at_offset(path, &text, find_key(&text, "operator_id"), e.to_string())
-            })?),
+            (Some(o), Some(a)) => {
+                let ids = crate::export::UasdcIds::new(o, a).map_err(|e| {
+                    ConfigError::at_offset(path, &text, find_key(&text, "operator_id"), e.to_string())
+                })?;
+                Some(match &raw.export.processing_level {
+                    None => ids,
+                    Some(l) => ids.with_level(l).map_err(|e| {
+                        ConfigError::at_offset(
+                            path,
+                            &text,
+                            find_key(&text, "processing_level"),
+                            e.to_string(),
+                        )
+                    })?,
+                })
+            }
             _ => {
                 return Err(ConfigError::at_offset(
                     path,

@@ -17,11 +17,15 @@
 //!
 //! The standard errors go in as extra variables (`wind_speed_standard_error`,
 //! `wind_direction_standard_error`), which the converter does not read and a
-//! scientist reading the netCDF can.
+//! scientist reading the netCDF can. The file is written with the `netcdf3`
+//! crate: pure Rust (nothing for the Pi to link against), maintained, and
+//! checked by its authors against Python's netCDF4; here CI reads our
+//! files back with netCDF4 too.
 
 use std::path::{Path, PathBuf};
 
-use crate::netcdf::{File, NetcdfError, Value, Variable};
+use netcdf3::{DataSet, FileWriter, Version};
+
 use crate::point::Record;
 
 /// The ids in the file name (`[export]` in the daemon config).
@@ -31,6 +35,9 @@ pub struct UasdcIds {
     pub operator_id: String,
     /// One to five letters or digits.
     pub airframe_id: String,
+    /// The campaign's processing level (ARM's data levels): "c1", a
+    /// derived product, unless `[export] processing_level` says otherwise.
+    pub processing_level: String,
 }
 
 /// Why an export failed.
@@ -47,9 +54,14 @@ pub enum ExportError {
         /// What it said.
         time: String,
     },
-    /// Encoding.
-    #[error(transparent)]
-    Netcdf(#[from] NetcdfError),
+    /// Encoding or writing the netCDF file.
+    #[error("{path}: netCDF: {why}")]
+    Netcdf {
+        /// The file.
+        path: PathBuf,
+        /// What the netcdf3 crate said.
+        why: String,
+    },
     /// Writing.
     #[error("{path}: {source}")]
     Io {
@@ -76,7 +88,19 @@ impl UasdcIds {
         Ok(UasdcIds {
             operator_id: operator_id.to_string(),
             airframe_id: airframe_id.to_string(),
+            processing_level: "c1".to_string(),
         })
+    }
+
+    /// With another processing level: "a1", "b1" or "c1".
+    pub fn with_level(mut self, level: &str) -> Result<UasdcIds, ExportError> {
+        if !matches!(level, "a1" | "b1" | "c1") {
+            return Err(ExportError::Id(format!(
+                "processing_level {level:?}: the campaign's levels are \"a1\", \"b1\" or \"c1\""
+            )));
+        }
+        self.processing_level = level.to_string();
+        Ok(self)
     }
 }
 
@@ -159,19 +183,6 @@ pub fn flights(records: &[Record]) -> Result<Vec<Vec<(f64, &Record)>>, ExportErr
     Ok(out)
 }
 
-fn text(s: &str) -> Value {
-    Value::Text(s.to_string())
-}
-
-fn var(name: &str, data: Vec<f64>, attrs: &[(&str, &str)]) -> Variable {
-    Variable {
-        name: name.into(),
-        dims: vec![0],
-        attributes: attrs.iter().map(|(k, v)| ((*k).to_string(), text(v))).collect(),
-        data: Value::Doubles(data),
-    }
-}
-
 /// The file name for a flight starting at `t0` (UTC seconds).
 pub fn file_name(ids: &UasdcIds, t0: f64) -> String {
     let stamp = crate::results::rfc3339(t0.floor() as i64, 0);
@@ -180,49 +191,53 @@ pub fn file_name(ids: &UasdcIds, t0: f64) -> String {
     format!("UASDC_{}_{}_{digits}Z.nc", ids.operator_id, ids.airframe_id)
 }
 
-/// One flight as a netCDF file.
-pub fn flight_file(ids: &UasdcIds, flight: &[(f64, &Record)]) -> File {
+/// One column of a flight: name, values, and its text attributes.
+type Column = (&'static str, Vec<f64>, Vec<(&'static str, String)>);
+
+/// A flight's columns, all of one length.
+fn columns(flight: &[(f64, &Record)]) -> Vec<Column> {
     let n = flight.len();
     let col = |f: &dyn Fn(&Record) -> f64| flight.iter().map(|(_, r)| f(r)).collect::<Vec<f64>>();
-    let t0 = flight.first().map_or(0.0, |(t, _)| *t);
-    let mut variables = vec![
-        var(
+    let attrs =
+        |a: &[(&'static str, &str)]| a.iter().map(|(k, v)| (*k, (*v).to_string())).collect::<Vec<_>>();
+    let mut out: Vec<Column> = vec![
+        (
             "time",
             flight.iter().map(|(t, _)| t.floor()).collect(),
-            &[
+            attrs(&[
                 ("units", "seconds since 1970-01-01T00:00:00"),
                 ("standard_name", "time"),
                 ("long_name", "end of the point's turn, UTC"),
-            ],
+            ]),
         ),
-        var(
+        (
             "lat",
             col(&|r| r.lat_deg),
-            &[("units", "degrees_north"), ("standard_name", "latitude")],
+            attrs(&[("units", "degrees_north"), ("standard_name", "latitude")]),
         ),
-        var(
+        (
             "lon",
             col(&|r| r.lon_deg),
-            &[("units", "degrees_east"), ("standard_name", "longitude")],
+            attrs(&[("units", "degrees_east"), ("standard_name", "longitude")]),
         ),
-        var(
+        (
             "altitude",
             col(&|r| r.alt_m_msl),
-            &[
+            attrs(&[
                 ("units", "m"),
                 ("standard_name", "altitude"),
                 ("long_name", "altitude above mean sea level"),
-            ],
+            ]),
         ),
-        var(
+        (
             "wind_speed",
             col(&|r| r.speed_mps.unwrap_or(f64::NAN)),
-            &[("units", "m s-1"), ("standard_name", "wind_speed")],
+            attrs(&[("units", "m s-1"), ("standard_name", "wind_speed")]),
         ),
-        var(
+        (
             "wind_direction",
-            col(&|r| r.from_deg.unwrap_or(f64::NAN)),
-            &[("units", "degree"), ("standard_name", "wind_from_direction")],
+            col(&|r| r.from_deg.unwrap_or(f64::NAN).rem_euclid(360.0)),
+            attrs(&[("units", "degree"), ("standard_name", "wind_from_direction")]),
         ),
     ];
     // The uncertainties, where every point has one.
@@ -235,61 +250,90 @@ pub fn flight_file(ids: &UasdcIds, flight: &[(f64, &Record)]) -> File {
         (v.len() == n).then_some(v)
     };
     if let Some(v) = se(&|r| r.speed_se_mps) {
-        variables.push(var(
+        out.push((
             "wind_speed_standard_error",
             v,
-            &[
+            attrs(&[
                 ("units", "m s-1"),
                 ("long_name", "standard error of the point's wind speed"),
-            ],
+            ]),
         ));
     }
     if let Some(v) = se(&|r| r.from_se_deg) {
-        variables.push(var(
+        out.push((
             "wind_direction_standard_error",
             v,
-            &[
+            attrs(&[
                 ("units", "degree"),
                 (
                     "long_name",
                     "standard error of the point's wind direction (includes the heading's)",
                 ),
-            ],
+            ]),
         ));
     }
+    out
+}
+
+/// Write one flight as a netCDF classic file at `path`.
+pub fn write_flight(path: &Path, ids: &UasdcIds, flight: &[(f64, &Record)]) -> Result<(), ExportError> {
+    let err = |why: String| ExportError::Netcdf {
+        path: path.to_path_buf(),
+        why,
+    };
+    let cols = columns(flight);
+    let t0 = flight.first().map_or(0.0, |(t, _)| *t);
+    let ground = flight.first().map_or(0.0, |(_, r)| r.alt_m_msl - r.alt_m_rel);
     let flight_id = file_name(ids, t0).trim_end_matches(".nc").to_string();
-    File {
-        dimensions: vec![("time".into(), n)],
-        attributes: vec![
-            ("Conventions".into(), text("CF-1.8, WMO-CF-1.0")),
-            ("wmo__cf_profile".into(), text("FM 303-2024")),
-            ("featureType".into(), text("trajectory")),
-            ("platform_name".into(), text(&ids.airframe_id)),
-            ("flight_id".into(), text(&flight_id)),
-            (
-                "source".into(),
-                text(&format!(
-                    "windhover {}: multicopter wind from tilt and rotor power in a hover-and-turn",
-                    env!("CARGO_PKG_VERSION")
-                )),
-            ),
-        ],
-        variables,
+    let mut ds = DataSet::new();
+    ds.add_fixed_dim("time", flight.len())
+        .map_err(|e| err(e.to_string()))?;
+    for (name, _, attrs) in &cols {
+        ds.add_var_f64(name, &["time"]).map_err(|e| err(e.to_string()))?;
+        for (k, v) in attrs {
+            ds.add_var_attr_string(name, k, v)
+                .map_err(|e| err(e.to_string()))?;
+        }
     }
+    let globals = [
+        ("Conventions", "CF-1.8, WMO-CF-1.0".to_string()),
+        ("wmo__cf_profile", "FM 303-2024".to_string()),
+        ("featureType", "trajectory".to_string()),
+        ("platform_name", ids.airframe_id.clone()),
+        ("flight_id", flight_id),
+        // The ground under the take-off point, as the campaign writes it ("3200m").
+        ("site_terrain_elevation_height", format!("{ground:.0}m")),
+        ("processing_level", ids.processing_level.clone()),
+        (
+            "source",
+            format!(
+                "windhover {}: multicopter wind from tilt and rotor power in a hover-and-turn",
+                env!("CARGO_PKG_VERSION")
+            ),
+        ),
+    ];
+    for (k, v) in &globals {
+        ds.add_global_attr_string(k, v).map_err(|e| err(e.to_string()))?;
+    }
+    let mut w = FileWriter::open(path).map_err(|e| err(format!("{e:?}")))?;
+    w.set_def(&ds, Version::Classic, 0)
+        .map_err(|e| err(format!("{e:?}")))?;
+    for (name, data, _) in &cols {
+        w.write_var_f64(name, data).map_err(|e| err(format!("{e:?}")))?;
+    }
+    w.close().map_err(|e| err(format!("{e:?}")))
 }
 
 /// Write one file per flight into `dir`; their paths.
 pub fn export_uasdc(records: &[Record], ids: &UasdcIds, dir: &Path) -> Result<Vec<PathBuf>, ExportError> {
-    let io = |path: &Path| {
-        let path = path.to_path_buf();
-        move |source| ExportError::Io { path, source }
-    };
-    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    std::fs::create_dir_all(dir).map_err(|source| ExportError::Io {
+        path: dir.to_path_buf(),
+        source,
+    })?;
     let mut written = Vec::new();
     for f in flights(records)? {
         let path = dir.join(file_name(ids, f[0].0));
-        let bytes = flight_file(ids, &f).encode()?;
-        std::fs::write(&path, bytes).map_err(io(&path))?;
+        write_flight(&path, ids, &f)?;
         written.push(path);
     }
     Ok(written)

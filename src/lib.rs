@@ -13,7 +13,6 @@ pub mod estimator;
 pub mod export;
 pub mod link;
 pub mod manoeuvre;
-pub mod netcdf;
 pub mod notify;
 pub mod outbound;
 pub mod pattern;

@@ -27,12 +27,16 @@ for path in sys.argv[1:]:
     epoch = t.units.split(' ')[2]
     n = len(t)
     vars = {}
+    nan = []
     for v in ds.variables.values():
-        vars[v.name] = {"len": len(v), "units": getattr(v, 'units', None),
-                        "values": [float(x) for x in v[:]]}
+        values = [float(x) for x in v[:]]
+        nan += [v.name for x in values if x != x]
+        vars[v.name] = {"len": len(v), "units": getattr(v, 'units', None), "values": values}
     out.append({"name": name,
                 "name_ok": re.fullmatch(r'UASDC_[0-9]{3}_[A-Za-z0-9]{1,5}_[0-9]{14}Z\.nc', name) is not None,
                 "epoch": epoch, "n": n, "vars": vars,
+                "nan_in": sorted(set(nan)),
+                "globals": {k: ds.getncattr(k) for k in ds.ncattrs()},
                 "conventions": ds.getncattr('Conventions'),
                 "feature_type": ds.getncattr('featureType')})
 print(json.dumps(out))
@@ -128,6 +132,14 @@ fn one_file_per_flight_that_libnetcdf_reads_back() {
     assert_eq!(f0["epoch"], "1970-01-01T00:00:00");
     assert_eq!(f0["conventions"], "CF-1.8, WMO-CF-1.0");
     assert_eq!(f0["feature_type"], "trajectory");
+    assert_eq!(f0["nan_in"], serde_json::json!([]), "no NaN in any column");
+    let g = &f0["globals"];
+    assert_eq!(g["wmo__cf_profile"], "FM 303-2024");
+    assert_eq!(g["platform_name"], "wh1");
+    assert_eq!(g["flight_id"], "UASDC_007_wh1_20261216150030Z");
+    assert_eq!(g["processing_level"], "c1");
+    let ground = recs[0].alt_m_msl - recs[0].alt_m_rel;
+    assert_eq!(g["site_terrain_elevation_height"], format!("{ground:.0}m"));
     // The aborted point is left out: 2 of the first flight's 3.
     assert_eq!(f0["n"], 2);
     let first: Vec<&Record> = vec![&recs[0], &recs[2]];
@@ -164,6 +176,31 @@ fn one_file_per_flight_that_libnetcdf_reads_back() {
     assert_eq!(back[1]["n"], 2);
 }
 
+/// `--format csv` writes the spreadsheet CSV `report --csv` writes.
+#[test]
+fn csv_is_the_report_csv() {
+    let dir = temp_dir("export-csv");
+    let recs = flights();
+    let results = dir.join("results.jsonl");
+    let lines: Vec<String> = recs.iter().map(|r| serde_json::to_string(r).unwrap()).collect();
+    std::fs::write(&results, lines.join("\n") + "\n").unwrap();
+    let out = dir.join("points.csv");
+    let run = Command::new(env!("CARGO_BIN_EXE_windhover"))
+        .args(["export", "--format", "csv", "-o"])
+        .arg(&out)
+        .arg(&results)
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    // The same records as the file holds them (JSON's last digits).
+    let (back, _) = windhover::results::read_records(&std::fs::read_to_string(&results).unwrap());
+    assert_eq!(back.len(), recs.len());
+    assert_eq!(
+        std::fs::read_to_string(&out).unwrap(),
+        windhover::report::to_csv(&back)
+    );
+}
+
 #[test]
 fn ids_come_from_the_config_and_are_checked() {
     let dir = temp_dir("export-ids");
@@ -184,7 +221,7 @@ fn ids_come_from_the_config_and_are_checked() {
         &dir,
         "udpout:127.0.0.1:14550",
         4,
-        "[export]\noperator_id = \"042\"\nairframe_id = \"X5\"\n",
+        "[export]\noperator_id = \"042\"\nairframe_id = \"X5\"\nprocessing_level = \"b1\"\n",
     );
     let ok = export(&["--config", cfg.to_str().unwrap()]);
     assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
