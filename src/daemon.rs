@@ -705,11 +705,7 @@ impl Core {
             return;
         }
         if q.seq.saturating_add(1) >= count {
-            self.end_mission_query();
-            self.status(
-                Severity::Warning,
-                &format!("windhover: item {} ends the mission: no point", q.seq),
-            );
+            self.mission_ends_at(q.seq);
             return;
         }
         // PX4 sends a mission only in order from its first item
@@ -743,11 +739,7 @@ impl Core {
             return;
         }
         if item.saturating_add(1) >= count {
-            self.end_mission_query();
-            self.status(
-                Severity::Warning,
-                &format!("windhover: item {} ends the mission: no point", q.seq),
-            );
+            self.mission_ends_at(q.seq);
             return;
         }
         self.ask_mission_item(MissionQuery {
@@ -764,6 +756,16 @@ impl Core {
         };
         self.mission_query = Some(q);
         self.outbox.push_back(outbound::mission_request_int(t, q.asking));
+    }
+
+    /// No navigation item after `seq`: a point there would end the mission
+    /// (ArduCopter would restart it when given AUTO back).
+    fn mission_ends_at(&mut self, seq: u16) {
+        self.end_mission_query();
+        self.status(
+            Severity::Warning,
+            &format!("windhover: item {seq} ends the mission: no point"),
+        );
     }
 
     /// Close the download the query opened.

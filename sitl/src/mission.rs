@@ -524,29 +524,7 @@ impl Sim {
             return;
         };
         let r = item.raw;
-        if float {
-            #[allow(deprecated)]
-            let m = mavlink::dialects::ardupilotmega::MISSION_ITEM_DATA {
-                param1: r.params[0],
-                param2: r.params[1],
-                param3: r.params[2],
-                param4: r.params[3],
-                x: (f64::from(r.x) * 1e-7) as f32,
-                y: (f64::from(r.y) * 1e-7) as f32,
-                z: r.z,
-                seq,
-                command: item.command,
-                target_system: from.0,
-                target_component: from.1,
-                frame: r.frame,
-                current: u8::from(usize::from(seq) == self.mission.current),
-                autocontinue: 1,
-            };
-            #[allow(deprecated)]
-            self.send(MavMessage::MISSION_ITEM(m));
-            return;
-        }
-        self.send(MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
+        let m = MISSION_ITEM_INT_DATA {
             param1: r.params[0],
             param2: r.params[1],
             param3: r.params[2],
@@ -561,7 +539,31 @@ impl Sim {
             frame: r.frame,
             current: u8::from(usize::from(seq) == self.mission.current),
             autocontinue: 1,
-        }));
+        };
+        if float {
+            // The old float form, degrees, as ArduPilot answers MISSION_REQUEST.
+            #[allow(deprecated)]
+            let f = mavlink::dialects::ardupilotmega::MISSION_ITEM_DATA {
+                param1: m.param1,
+                param2: m.param2,
+                param3: m.param3,
+                param4: m.param4,
+                x: (f64::from(m.x) * 1e-7) as f32,
+                y: (f64::from(m.y) * 1e-7) as f32,
+                z: m.z,
+                seq: m.seq,
+                command: m.command,
+                target_system: m.target_system,
+                target_component: m.target_component,
+                frame: m.frame,
+                current: m.current,
+                autocontinue: m.autocontinue,
+            };
+            #[allow(deprecated)]
+            self.send(MavMessage::MISSION_ITEM(f));
+        } else {
+            self.send(MavMessage::MISSION_ITEM_INT(m));
+        }
     }
 
     /// MISSION_SET_CURRENT: fly item `seq` next (at once, in the mission mode).
