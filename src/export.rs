@@ -12,8 +12,14 @@
 //! - only points with a wind: the converter hands a NaN inside an array to
 //!   ecCodes, which writes the array's minimum there instead of "missing",
 //!   so a point without a value must not be written at all;
-//! - what we do not measure (temperature, humidity, pressure) is left out:
-//!   the converter writes a missing variable as missing.
+//! - `air_pressure` (Pa) from the barometer, mean over the point's steps,
+//!   where every point of the flight has one (a column with a hole would
+//!   need a NaN or a fill value, which the converter does not honour);
+//!   otherwise the variable is left out and the converter writes pressure
+//!   as missing;
+//! - what we do not measure (temperature, humidity) is left out. The
+//!   barometer's temperature is the board's, not the air's, so it is never
+//!   written as air temperature.
 //!
 //! The standard errors go in as extra variables (`wind_speed_standard_error`,
 //! `wind_direction_standard_error`), which the converter does not read and a
@@ -240,7 +246,7 @@ fn columns(flight: &[(f64, &Record)]) -> Vec<Column> {
             attrs(&[("units", "degree"), ("standard_name", "wind_from_direction")]),
         ),
     ];
-    // The uncertainties, where every point has one.
+    // The uncertainties and the pressure, where every point has one.
     let se = |f: &dyn Fn(&Record) -> Option<f64>| {
         let v: Vec<f64> = flight
             .iter()
@@ -256,6 +262,20 @@ fn columns(flight: &[(f64, &Record)]) -> Vec<Column> {
             attrs(&[
                 ("units", "m s-1"),
                 ("long_name", "standard error of the point's wind speed"),
+            ]),
+        ));
+    }
+    if let Some(v) = se(&|r| r.pressure_pa) {
+        out.push((
+            "air_pressure",
+            v,
+            attrs(&[
+                ("units", "Pa"),
+                ("standard_name", "air_pressure"),
+                (
+                    "long_name",
+                    "static pressure, the barometer's mean over the point's steps",
+                ),
             ]),
         ));
     }

@@ -33,6 +33,10 @@ pub struct Record {
     pub lon_deg: f64,
     /// Altitude above mean sea level, m.
     pub alt_m_msl: f64,
+    /// Static pressure over the point's steps, Pa (the barometer's mean;
+    /// absent where no step had a plausible pressure).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pressure_pa: Option<f64>,
     /// Height above take-off, m.
     pub alt_m_rel: f64,
     /// Wind speed, m/s (None when the point could not be estimated).
@@ -215,6 +219,16 @@ pub fn aliased_order(steps: usize, motors: usize) -> Option<usize> {
     (motors >= 3 && steps >= 1 && motors % steps == 0).then_some(motors)
 }
 
+/// The mean of the steps' plausible static pressures, Pa.
+fn mean_pressure(steps: &[CollectedStep]) -> Option<f64> {
+    let p: Vec<f64> = steps
+        .iter()
+        .filter_map(|s| s.sample.pressure_pa)
+        .filter(|&p| estimator::density::plausible_pressure(p))
+        .collect();
+    (!p.is_empty()).then(|| p.iter().sum::<f64>() / p.len() as f64)
+}
+
 /// Evaluate a point. `time_utc` is supplied by the caller (this module reads no clock).
 pub fn evaluate(
     airframe: &Airframe,
@@ -247,6 +261,7 @@ pub fn evaluate(
         lat_deg: point.lat_deg,
         lon_deg: point.lon_deg,
         alt_m_msl: point.alt_msl_m,
+        pressure_pa: mean_pressure(&point.steps),
         alt_m_rel: point.alt_rel_m,
         speed_mps: e.map(|e| e.speed_mps),
         from_deg: e.map(|e| e.from_deg),

@@ -72,6 +72,7 @@ fn flights() -> Vec<Record> {
         r.status = "ok".into();
         r.speed_mps = Some(4.0 + k as f64);
     }
+    second[1].pressure_pa = None;
     for (k, r) in recs.iter_mut().enumerate() {
         r.time_utc = format!("2026-12-16T15:0{k}:30.500Z");
     }
@@ -166,6 +167,7 @@ fn one_file_per_flight_that_libnetcdf_reads_back() {
         ("wind_speed", |r| r.speed_mps.unwrap()),
         ("wind_direction", |r| r.from_deg.unwrap()),
         ("wind_speed_standard_error", |r| r.speed_se_mps.unwrap()),
+        ("air_pressure", |r| r.pressure_pa.unwrap()),
     ] {
         let got = col(name);
         for (g, r) in got.iter().zip(&first) {
@@ -173,7 +175,29 @@ fn one_file_per_flight_that_libnetcdf_reads_back() {
         }
     }
     assert_eq!(f0["vars"]["wind_speed"]["units"], "m s-1");
+    assert_eq!(f0["vars"]["air_pressure"]["units"], "Pa");
+    // In Pa, as the standard atmosphere has it at the point's altitude
+    // (not hPa, not a pressure altitude).
+    for (p, r) in col("air_pressure").iter().zip(&first) {
+        let isa = 101_325.0 * (1.0 - 2.255_77e-5 * r.alt_m_msl).powf(5.255_88);
+        assert!(
+            (p - isa).abs() < 0.01 * isa,
+            "air_pressure {p} at {} m: ISA {isa}",
+            r.alt_m_msl
+        );
+    }
+    assert!(
+        f0["vars"].get("air_temperature").is_none(),
+        "the board's temperature is not the air's"
+    );
+    // The second flight has a point without a barometer: no column with a hole.
     assert_eq!(back[1]["n"], 2);
+    assert!(
+        back[1]["vars"].get("air_pressure").is_none(),
+        "{}",
+        back[1]["vars"]
+    );
+    assert_eq!(back[1]["nan_in"], serde_json::json!([]));
 }
 
 /// `--format csv` writes the spreadsheet CSV `report --csv` writes.

@@ -33,6 +33,7 @@ fn record(index: usize, alt: f64, speed: f64, from: f64) -> Record {
         lat_deg: 56.47,
         lon_deg: 84.948,
         alt_m_msl: 120.0 + alt,
+        pressure_pa: None,
         alt_m_rel: alt,
         speed_mps: Some(speed),
         from_deg: Some(from),

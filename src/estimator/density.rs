@@ -39,7 +39,8 @@ fn isa_density_at_pressure(p_pa: f64) -> f64 {
     p_pa / (R_AIR * t)
 }
 
-fn plausible_pressure(p: f64) -> bool {
+/// A static pressure a barometer on a flying multicopter can read, Pa.
+pub fn plausible_pressure(p: f64) -> bool {
     p.is_finite() && (20_000.0..=110_000.0).contains(&p)
 }
 
