@@ -176,6 +176,7 @@ struct DirectionRaw {
     method: Option<DirectionMethod>,
     tie_tolerance: Option<f64>,
     heading_correction_deg: Option<f64>,
+    heading_correction_sd_deg: Option<f64>,
 }
 
 /// The airframe table as written in TOML (also embedded in the daemon config).
@@ -316,6 +317,10 @@ pub struct Airframe {
     /// Added to every reported heading (true minus reported, deg): a compass
     /// bias found by `calibrate --self`, or measured otherwise. 0 = none.
     pub heading_correction_deg: f64,
+    /// The correction's own 1-sigma, deg (self-calibration's standard
+    /// error): folded into every point's heading uncertainty, since the
+    /// correction's error is common to every step. 0 = exact or none.
+    pub heading_correction_sd_deg: f64,
 }
 
 impl Airframe {
@@ -396,6 +401,13 @@ impl Airframe {
                 format!("heading_correction_deg {heading_correction_deg} must be within +-45 deg"),
             ));
         }
+        let heading_correction_sd_deg = raw.direction.heading_correction_sd_deg.unwrap_or(0.0);
+        if !(heading_correction_sd_deg.is_finite() && (0.0..=45.0).contains(&heading_correction_sd_deg)) {
+            return Err(err(
+                "heading_correction_sd_deg",
+                format!("heading_correction_sd_deg {heading_correction_sd_deg} must be in 0..45 deg"),
+            ));
+        }
         let tie_tolerance = raw.direction.tie_tolerance.unwrap_or(0.15);
         if !(0.0..0.5).contains(&tie_tolerance) {
             return Err(err(
@@ -415,6 +427,7 @@ impl Airframe {
             direction_method: raw.direction.method.unwrap_or_default(),
             tie_tolerance,
             heading_correction_deg,
+            heading_correction_sd_deg,
         })
     }
 }

@@ -159,6 +159,7 @@ struct CalibrationToml {
     max_ground_speed_mps: Option<f64>,
     max_height_error_m: Option<f64>,
     output: Option<PathBuf>,
+    apply: Option<bool>,
 }
 
 /// `[export]`: the WMO UAS campaign's ids for `windhover export`.
@@ -285,6 +286,9 @@ pub struct DaemonConfig {
     /// `[calibration] output`: where a self-calibrated airframe goes (None:
     /// beside the results, named by the time).
     pub calibration_output: Option<PathBuf>,
+    /// `[calibration] apply`: points measured later in the same run use
+    /// the self-calibrated airframe (drag and heading correction).
+    pub calibration_apply: bool,
     /// `[export] operator_id` and `airframe_id`, checked, for the WMO UAS
     /// export (None when the table is absent).
     pub export: Option<crate::export::UasdcIds>,
@@ -766,6 +770,7 @@ impl DaemonConfig {
             allow_unsigned_take_control: raw.control.allow_unsigned_take_control,
             airframe_source,
             calibration_output: raw.calibration.output.as_deref().map(rel),
+            calibration_apply: raw.calibration.apply.unwrap_or(true),
             link: LinkConfig {
                 address: raw.link.address,
                 system_id: raw.link.system_id,

@@ -836,7 +836,12 @@ impl Core {
                 );
                 self.status(Severity::Info, &text);
                 match airframe_toml(&self.cfg.airframe_source, cal) {
-                    Ok(t) => Some(t),
+                    Ok(t) => {
+                        if self.cfg.calibration_apply {
+                            self.adopt_airframe(&t);
+                        }
+                        Some(t)
+                    }
                     Err(e) => {
                         tracing::error!("writing the calibrated airframe: {e}");
                         None
@@ -857,6 +862,28 @@ impl Core {
             airframe_file: None,
             params_file: None,
         });
+    }
+
+    /// Points measured after a self-calibration in the same run use its
+    /// airframe: the drag it found and its compass correction.
+    fn adopt_airframe(&mut self, text: &str) {
+        match crate::airframe::Airframe::from_str(std::path::Path::new("self-calibrated airframe"), text) {
+            Ok(af) => {
+                tracing::info!(
+                    "later points use the self-calibrated airframe (heading correction {:+.2} +- {:.2} deg)",
+                    af.heading_correction_deg,
+                    af.heading_correction_sd_deg
+                );
+                if self.cfg.manoeuvre.target_speed_se_mps.is_some() {
+                    self.manoeuvre
+                        .set_precision_check(precision_check(&af, self.cfg.manoeuvre.heading_prior_sd_deg));
+                }
+                self.cfg.airframe = af;
+                self.cfg.airframe_source = text.to_string();
+                self.status(Severity::Info, "windhover: later points use the self-cal");
+            }
+            Err(e) => tracing::error!("the self-calibrated airframe does not load, points keep the old one: {e}"),
+        }
     }
 
     fn publish(&mut self, p: &crate::manoeuvre::PointData) {

@@ -103,9 +103,14 @@ pub struct Record {
     #[serde(default)]
     pub heading_sd_deg: Option<f64>,
     /// Where it came from: "ekf" (the autopilot's yaw variance) or "prior"
-    /// (`heading_prior_sd_deg`).
+    /// (`heading_prior_sd_deg`), with "+correction" when the airframe's
+    /// heading correction's own sd is folded in.
     #[serde(default)]
     pub heading_sd_source: Option<String>,
+    /// The airframe's compass correction added to every heading (true
+    /// minus reported, deg), when it has one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub heading_correction_deg: Option<f64>,
     /// Worst heading test ratio the autopilot reported during the turn
     /// (< 0.5 good, >= 0.8 bad).
     #[serde(default)]
@@ -251,10 +256,19 @@ pub fn evaluate(
         status = format!("aborted: cannot estimate: {e}");
     }
     let e = est.as_ref().ok();
-    let h_sd = if point.heading_sd_deg.is_finite() {
+    let autopilot_sd = if point.heading_sd_deg.is_finite() {
         point.heading_sd_deg.max(0.0)
     } else {
         0.0
+    };
+    // A heading corrected by a fitted compass bias carries that fit's error
+    // on every step as well as the autopilot's (kept: the correction takes
+    // out the mean error, not what varies with heading or time).
+    let corrected = airframe.heading_correction_deg != 0.0;
+    let h_sd = if corrected {
+        autopilot_sd.hypot(airframe.heading_correction_sd_deg)
+    } else {
+        autopilot_sd
     };
     let record = Record {
         time_utc,
@@ -309,7 +323,12 @@ pub fn evaluate(
             .horizontal_variance()
         }),
         heading_sd_deg: Some(h_sd),
-        heading_sd_source: Some(point.heading_sd_source.to_string()),
+        heading_sd_source: Some(if corrected {
+            format!("{}+correction", point.heading_sd_source)
+        } else {
+            point.heading_sd_source.to_string()
+        }),
+        heading_correction_deg: corrected.then_some(airframe.heading_correction_deg),
         heading_test_ratio: point.heading_test_ratio,
         aliased_order: aliased_order(point.steps_planned, airframe.motors.len()),
         turn_mode: if point.continuous { "continuous" } else { "steps" }.into(),

@@ -609,7 +609,8 @@ pub fn autopilot_coefficients(mass_kg: f64, drag: &DragParams) -> (f64, f64, f64
 
 /// The airframe file with the self-calibration in it: `[speed.drag]` as
 /// `calibrate` writes it, and the compass bias as
-/// `[direction] heading_correction_deg` when it was fitted.
+/// `[direction] heading_correction_deg` (with its standard error as
+/// `heading_correction_sd_deg`) when it was fitted.
 pub fn airframe_toml(original: &str, cal: &SelfCalibration) -> Result<String, String> {
     let text = crate::calibrate::airframe_toml_with(original, &cal.drag)?;
     let Some(b) = cal.heading_bias_deg else {
@@ -624,6 +625,10 @@ pub fn airframe_toml(original: &str, cal: &SelfCalibration) -> Result<String, St
             t.insert(
                 "heading_correction_deg".into(),
                 toml::Value::Float((b.value * 100.0).round() / 100.0),
+            );
+            t.insert(
+                "heading_correction_sd_deg".into(),
+                toml::Value::Float((b.se * 100.0).round() / 100.0),
             );
         }
         _ => return Err("`direction` in the airframe is not a table".into()),

@@ -66,6 +66,7 @@ fn record(index: usize, alt: f64, speed: f64, from: f64) -> Record {
         var_horiz: Some(0.02),
         heading_sd_deg: None,
         heading_sd_source: None,
+        heading_correction_deg: None,
         heading_test_ratio: None,
         aliased_order: None,
         turn_mode: "steps".into(),

@@ -178,3 +178,87 @@ fn self_calibrate_over_udp_against_ardupilot_flavour() {
 fn self_calibrate_over_tcp_against_px4_flavour() {
     self_calibrate(Flavour::Px4, "tcp", "selfcal-px4");
 }
+
+/// Issue 14: a compass that reads 8 deg high (plus a deviation that varies
+/// with heading) turns every direction by 8 deg, and the PX4 flavour's EKF
+/// claims a yaw sd that does not cover it. The pattern's ground velocities
+/// come in the true frame, so the fit finds the bias; the daemon's later
+/// points in the same run use it, and say so in the record, with the
+/// correction's own error folded into the reported heading uncertainty.
+/// `apply`: `[calibration] apply`.
+type Judged = (windhover::point::Record, f64);
+
+/// The point and the true wind's direction over its turn.
+fn judged(pair: &Pair, k: usize) -> Judged {
+    let r = pair.records[k].0.clone();
+    let t1 = r.vehicle_time_s;
+    let (_, from) = speed_from_pair(pair, t1 - r.duration_s, t1);
+    (r, from)
+}
+
+fn compass_bias_corrected_in_flight(apply: bool) -> (Judged, Judged) {
+    let extra = if apply { "" } else { "[calibration]\napply = false\n" };
+    let cfg = daemon_config(&(base_config(16) + extra), GUESS_AIRFRAME);
+    let mut sc = scenario(Flavour::Px4, 6.0, 240.0, 21);
+    sc.sensors.heading_error_deg = 8.0;
+    sc.sensors.heading_deviation_deg = 2.0;
+    let mut pair = Pair::new(&cfg, RunMode::Daemon, sc);
+    pair.run_for(5.0);
+    pair.deliver_from_gcs(user_1(0.0));
+    assert!(pair.run_until(150.0, |p| p.records.len() == 1));
+    pair.deliver_from_gcs(user_1(2.0));
+    assert!(pair.run_until(300.0, |p| !p.calibrations.is_empty()));
+    pair.run_for(3.0);
+    pair.deliver_from_gcs(user_1(0.0));
+    assert!(pair.run_until(150.0, |p| p.records.len() == 2), "{:?}", pair.status_texts());
+    let (before, tf0) = judged(&pair, 0);
+    let (after, tf1) = judged(&pair, 1);
+    let cal = pair.calibrations[0].fit.as_ref().unwrap_or_else(|e| panic!("{e}"));
+    let b = cal.heading_bias_deg.expect("bias fitted");
+    eprintln!(
+        "bias {:+.2} +- {:.2}; before: from {:.1} (se {:.1}, {:?}); after: from {:.1} (se {:.1}, {:?}, correction {:?}); truth from {tf0:.1}, {tf1:.1}",
+        b.value,
+        b.se,
+        before.from_deg.unwrap(),
+        before.from_se_deg.unwrap(),
+        before.heading_sd_source,
+        after.from_deg.unwrap(),
+        after.from_se_deg.unwrap(),
+        after.heading_sd_source,
+        after.heading_correction_deg,
+    );
+    ((before, tf0), (after, tf1))
+}
+
+fn speed_from_pair(pair: &Pair, t0: f64, t1: f64) -> (f64, f64) {
+    let (n, e) = pair.mean_true_wind(t0, t1);
+    speed_from(n, e)
+}
+
+#[test]
+fn a_compass_bias_found_in_flight_corrects_later_points() {
+    let ((before, tf0), (after, tf1)) = compass_bias_corrected_in_flight(true);
+    let err_before = angle_diff(before.from_deg.unwrap(), tf0);
+    let err_after = angle_diff(after.from_deg.unwrap(), tf1);
+    // The compass's 8 deg are in the first point, beyond what it reports.
+    assert!(err_before.abs() > 5.0, "{err_before}");
+    assert!(err_before.abs() > 1.5 * before.from_se_deg.unwrap(), "{before:?}");
+    assert_eq!(before.heading_correction_deg, None);
+    // Corrected after, and covered by what it reports.
+    // Seeds 1-6 and 21 found -4.7 to -7.4 deg (+-1.1 to 1.9): short of
+    // the 8, by about one of its standard errors, and never beyond two.
+    let c = after.heading_correction_deg.expect("the record names the correction");
+    assert!((c + 8.0).abs() < 4.0, "correction {c} for a compass 8 deg high");
+    assert_eq!(after.heading_sd_source.as_deref(), Some("ekf+correction"));
+    assert!(after.heading_sd_deg.unwrap() > before.heading_sd_deg.unwrap());
+    assert!(err_after.abs() < err_before.abs() - 2.0, "{err_after} vs {err_before}");
+    assert!(err_after.abs() < 2.0 * after.from_se_deg.unwrap(), "{after:?}");
+}
+
+#[test]
+fn calibration_apply_false_keeps_the_airframe() {
+    let ((before, _), (after, tf1)) = compass_bias_corrected_in_flight(false);
+    assert_eq!(after.heading_correction_deg, None);
+    assert_eq!(after.heading_sd_source, before.heading_sd_source);
+    assert!(angle_diff(after.from_deg.unwrap(), tf1).abs() > 5.0);
+}
