@@ -882,7 +882,9 @@ impl Core {
                 self.cfg.airframe_source = text.to_string();
                 self.status(Severity::Info, "windhover: later points use the self-cal");
             }
-            Err(e) => tracing::error!("the self-calibrated airframe does not load, points keep the old one: {e}"),
+            Err(e) => {
+                tracing::error!("the self-calibrated airframe does not load, points keep the old one: {e}")
+            }
         }
     }
 
@@ -903,12 +905,13 @@ impl Core {
                         record.alt_m_msl,
                     ));
                 }
-                let text = format!(
-                    "WIND {speed:.1} m/s from {from:.0} deg (+-{:.1}, +-{:.0})",
-                    record.speed_se_mps.unwrap_or(f64::NAN),
-                    record.from_se_deg.unwrap_or(f64::NAN)
-                );
-                self.status(Severity::Info, &text);
+                let text = crate::marker::Marker::Wind {
+                    speed_mps: speed,
+                    from_deg: from,
+                    speed_se_mps: record.speed_se_mps.unwrap_or(f64::NAN),
+                    from_se_deg: record.from_se_deg.unwrap_or(f64::NAN),
+                };
+                self.status(Severity::Info, &text.to_string());
             }
         }
         tracing::info!(

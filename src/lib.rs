@@ -13,6 +13,7 @@ pub mod estimator;
 pub mod export;
 pub mod link;
 pub mod manoeuvre;
+pub mod marker;
 pub mod notify;
 pub mod outbound;
 pub mod pattern;

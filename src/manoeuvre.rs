@@ -15,6 +15,7 @@
 use std::collections::VecDeque;
 
 use crate::estimator::circular::wrap_180;
+use crate::marker::Marker;
 use crate::pattern::{self, LegAccumulator, PatternConfig, PatternData};
 use crate::samples::StepSample;
 use crate::telemetry::{AckResult, Attitude, EscReading, Flavour, FlightMode, Position, Telemetry};
@@ -1103,7 +1104,7 @@ impl Manoeuvre {
             // `replay` reads this marker for the bins' count.
             self.status(
                 Severity::Info,
-                format!("windhover: continuous turn of {n} bins, {k} turns"),
+                Marker::ContinuousTurn { bins: n, turns: k }.to_string(),
             );
             let yaw = self.vehicle.attitude.map_or(0.0, |(_, a)| a.yaw_deg);
             self.phase = Phase::Spinning(Box::new(Spin {
@@ -1120,7 +1121,7 @@ impl Manoeuvre {
             self.command_spin(now, yaw);
             return;
         }
-        self.status(Severity::Info, format!("windhover: turn of {n} steps"));
+        self.status(Severity::Info, Marker::Turn { steps: n }.to_string());
         self.command_step(now, 0);
     }
 
@@ -1294,8 +1295,11 @@ impl Manoeuvre {
                     let next = step + 1;
                     if next < self.cfg.steps {
                         if next % 4 == 0 || self.cfg.steps <= 4 {
-                            let text = format!("windhover: step {next}/{} done", self.cfg.steps);
-                            self.status(Severity::Info, text);
+                            let text = Marker::StepDone {
+                                done: next,
+                                of: self.cfg.steps,
+                            };
+                            self.status(Severity::Info, text.to_string());
                         }
                         self.command_step(now, next);
                     } else {
@@ -1468,7 +1472,13 @@ impl Manoeuvre {
         // Whatever was queued is no longer wanted.
         self.commands.clear();
         self.pending = None;
-        self.status(Severity::Warning, format!("windhover: aborted: {reason}"));
+        self.status(
+            Severity::Warning,
+            Marker::Aborted {
+                reason: reason.clone(),
+            }
+            .to_string(),
+        );
         let is_pattern = self.job.as_ref().is_some_and(|j| j.pattern.is_some());
         if is_pattern {
             self.emit_pattern(now, PointStatus::Aborted(reason));

@@ -80,6 +80,7 @@ use crate::airframe::Airframe;
 use crate::estimator::circular::wrap_180;
 use crate::estimator::Options;
 use crate::manoeuvre::{CollectedStep, PointData, PointStatus};
+use crate::marker::Marker;
 use crate::point::{self, Record};
 use crate::results::rfc3339;
 use crate::samples::StepSample;
@@ -326,52 +327,10 @@ fn parse_frame(buf: &[u8]) -> Option<(usize, MavlinkVersion, MavHeader, MavMessa
     }
 }
 
-/// What the daemon's STATUSTEXT says.
-#[derive(Debug, Clone, PartialEq)]
-enum MarkerKind {
-    /// "windhover: turn of N steps".
-    TurnStart(usize),
-    /// "windhover: continuous turn of N bins, K turns".
-    ContinuousStart(usize),
-    /// "WIND ... m/s from ...": the point succeeded.
-    Wind,
-    /// "windhover: aborted: reason".
-    Aborted(String),
-}
-
-fn marker(text: &str) -> Option<MarkerKind> {
-    let text = text.trim_end_matches('\0').trim();
-    if let Some(n) = text
-        .strip_prefix("windhover: turn of ")
-        .and_then(|r| r.strip_suffix(" steps"))
-    {
-        // The manoeuvre turns in two steps or more.
-        return n
-            .trim()
-            .parse()
-            .ok()
-            .filter(|n| *n >= 2)
-            .map(MarkerKind::TurnStart);
-    }
-    if let Some(n) = text
-        .strip_prefix("windhover: continuous turn of ")
-        .and_then(|r| r.split(" bins").next())
-    {
-        return n
-            .trim()
-            .parse()
-            .ok()
-            .filter(|n| *n >= 2)
-            .map(MarkerKind::ContinuousStart);
-    }
-    if let Some(reason) = text.strip_prefix("windhover: aborted: ") {
-        return Some(MarkerKind::Aborted(reason.to_string()));
-    }
-    if text.starts_with("WIND ") && text.contains(" m/s from ") {
-        return Some(MarkerKind::Wind);
-    }
-    // "windhover: step k/N done" and the rest add nothing the plateaus do not show.
-    None
+/// A marker of the daemon's that bounds a turn (`crate::marker`'s grammar;
+/// the step-progress lines add nothing the plateaus do not show).
+fn marker(text: &str) -> Option<Marker> {
+    Marker::parse(text).filter(|m| !matches!(m, Marker::StepDone { .. }))
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -417,9 +376,9 @@ struct Servo {
 }
 
 #[derive(Debug, Clone)]
-struct Marker {
+struct Mark {
     t: f64,
-    kind: MarkerKind,
+    kind: Marker,
 }
 
 /// Everything the replay uses, on one time line (ms).
@@ -430,7 +389,7 @@ struct Log {
     press: Vec<Press>,
     esc: Vec<Esc>,
     servo: Vec<Servo>,
-    markers: Vec<Marker>,
+    markers: Vec<Mark>,
     rejected: Vec<f64>,
     frames: usize,
     bad_frames: usize,
@@ -567,7 +526,7 @@ fn collect(bytes: &[u8]) -> Log {
         if let MavMessage::STATUSTEXT(s) = &f.message {
             if let Some(kind) = s.text.to_str().ok().and_then(marker) {
                 let t = clock.observe(None, f.timestamp_us);
-                log.markers.push(Marker { t, kind });
+                log.markers.push(Mark { t, kind });
             }
             continue;
         }
@@ -612,7 +571,7 @@ fn retime_from_tlog(bytes: &[u8], vehicle: Option<(u32, u8)>, log: &mut Log) {
         let from_vehicle = vehicle == Some((f.header.system_id, f.header.component_id));
         if let MavMessage::STATUSTEXT(s) = &f.message {
             if let Some(kind) = s.text.to_str().ok().and_then(marker) {
-                fresh.markers.push(Marker { t, kind });
+                fresh.markers.push(Mark { t, kind });
             }
             continue;
         }
@@ -937,25 +896,16 @@ fn marked_turns(log: &Log, ps: &[Plateau]) -> Vec<Turn> {
     let log_end = log.att.last().map_or(0.0, |a| a.t);
     for (k, m) in log.markers.iter().enumerate() {
         let (n, continuous) = match m.kind {
-            MarkerKind::TurnStart(n) => (n, false),
-            MarkerKind::ContinuousStart(n) => (n, true),
+            Marker::Turn { steps } => (steps, false),
+            Marker::ContinuousTurn { bins, .. } => (bins, true),
             _ => continue,
         };
         let start = m.t;
-        // The next marker ends the turn; MarkerKind::TurnStart(_) there means no end marker came.
-        let (end, outcome) = match log.markers.get(k + 1) {
-            Some(Marker {
-                t,
-                kind: MarkerKind::Wind,
-            }) => (*t, End::Wind),
-            Some(Marker {
-                t,
-                kind: MarkerKind::Aborted(r),
-            }) => (*t, End::Aborted(r.clone())),
-            Some(Marker {
-                t,
-                kind: MarkerKind::TurnStart(_) | MarkerKind::ContinuousStart(_),
-            }) => (*t, End::Missing("no end marker before the next turn")),
+        // The next marker ends the turn; a turn's start there means no end marker came.
+        let (end, outcome) = match log.markers.get(k + 1).map(|m| (m.t, &m.kind)) {
+            Some((t, Marker::Wind { .. })) => (t, End::Wind),
+            Some((t, Marker::Aborted { reason })) => (t, End::Aborted(reason.clone())),
+            Some((t, _)) => (t, End::Missing("no end marker before the next turn")),
             None => (log_end, End::Missing("the log ends before the turn's end marker")),
         };
         if continuous {
@@ -1220,7 +1170,7 @@ pub fn replay(bytes: &[u8], airframe: &Airframe, opts: Options) -> Result<Replay
     let marked = log
         .markers
         .iter()
-        .any(|m| matches!(m.kind, MarkerKind::TurnStart(_) | MarkerKind::ContinuousStart(_)));
+        .any(|m| matches!(m.kind, Marker::Turn { .. } | Marker::ContinuousTurn { .. }));
     let turns = if marked {
         marked_turns(&log, &ps)
     } else {
@@ -1361,15 +1311,17 @@ mod tests {
     fn markers_are_recognised() {
         assert_eq!(
             marker("windhover: turn of 16 steps"),
-            Some(MarkerKind::TurnStart(16))
+            Some(Marker::Turn { steps: 16 })
         );
-        assert_eq!(
+        assert!(matches!(
             marker("WIND 6.1 m/s from 240 deg (+-0.2, +-3)"),
-            Some(MarkerKind::Wind)
-        );
+            Some(Marker::Wind { .. })
+        ));
         assert_eq!(
             marker("windhover: aborted: tilt 31 deg > max_tilt_deg"),
-            Some(MarkerKind::Aborted("tilt 31 deg > max_tilt_deg".into()))
+            Some(Marker::Aborted {
+                reason: "tilt 31 deg > max_tilt_deg".into()
+            })
         );
         assert_eq!(marker("windhover: step 4/16 done"), None);
         assert_eq!(marker("PreArm: GPS"), None);

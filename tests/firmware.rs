@@ -452,6 +452,12 @@ impl Session {
 
     /// One `windhover measure` point; (record or None, daemon log).
     fn measure(&mut self, steps: usize, extra: &str) -> (Option<Record>, String) {
+        self.measure_with(self.airframe, steps, extra)
+    }
+
+    /// The same with another airframe file (a name in config/airframes,
+    /// or a path).
+    fn measure_with(&mut self, airframe: &str, steps: usize, extra: &str) -> (Option<Record>, String) {
         let g = self.gcs();
         g.heading_errors.clear();
         g.yaw_sd_deg.clear();
@@ -459,12 +465,14 @@ impl Session {
         let d = self.dir.join(format!("p{}", self.points));
         self.points += 1;
         std::fs::create_dir_all(&d).unwrap();
-        measure(&d, &self.link, self.airframe, steps, extra)
+        measure(&d, &self.link, airframe, steps, extra)
     }
 
     /// `windhover self-calibrate`: the wind it found (speed, from) and its log.
     fn self_calibrate(&mut self, extra: &str) -> (Option<(f64, f64)>, String) {
-        self.gcs();
+        let g = self.gcs();
+        g.heading_errors.clear();
+        g.yaw_sd_deg.clear();
         self.release();
         let d = self.dir.join(format!("p{}", self.points));
         self.points += 1;
@@ -877,6 +885,61 @@ fn px4_sih_sixteen_steps() {
         (df + mean).abs() <= 4.5,
         "direction {df:+.1} deg vs the autopilot's heading error {mean:+.1} deg"
     );
+
+    // The cure: self-calibrate. The pattern's ground velocities come from
+    // GNSS in the true frame, so the fit finds PX4's heading error, and
+    // the same vehicle's next 16-step point, with the airframe it wrote,
+    // is corrected and reports the correction's error in its own.
+    let control = "[control]\ntake_control = true\nallow_unsigned_take_control = true";
+    let (found, err) = s.self_calibrate(control);
+    let during = s.heading_error().expect("SIH's truth during the pattern");
+    let calibrated = s.dir.join(format!("p{}", s.points - 1)).join("calibrated.toml");
+    let (fs, ff) = found.unwrap_or_else(|| panic!("self-calibrate failed:\n{err}"));
+    let af = windhover::airframe::Airframe::load(&calibrated).unwrap();
+    let (bias, bias_se) = (af.heading_correction_deg, af.heading_correction_sd_deg);
+    eprintln!(
+        "PX4 SIH self-calibration: wind {fs:.2} m/s from {ff:.1}; heading correction {bias:+.2} +- {bias_se:.2} deg, \
+         PX4's heading error during the pattern {:+.1} (sd {:.1})",
+        during.0, during.1
+    );
+    // The fit finds the heading error PX4 had while it flew (measured:
+    // +5.23 +- 1.48 against SIH's +5.5; the correction is true minus
+    // reported, as SIH truth minus ATTITUDE is).
+    assert!(
+        (bias - during.0).abs() <= 2.5 * bias_se + 1.0,
+        "correction {bias:+.2} +- {bias_se:.2} against PX4's heading error {:+.1}",
+        during.0
+    );
+    assert!(angle_diff(ff, from).abs() < 6.0, "self-cal wind from {ff}");
+    let (r2, err2) = s.measure_with(&calibrated.to_string_lossy(), 16, &extra);
+    let truth2 = s.heading_error();
+    let (ds2, df2) = ok_within(
+        "PX4 SIH 6 m/s from 240, 16 steps, self-calibrated airframe",
+        &r2,
+        &err2,
+        speed,
+        from,
+        (0.45, 180.0),
+    );
+    let r2 = r2.unwrap();
+    let se2 = r2.from_se_deg.unwrap();
+    eprintln!(
+        "self-calibrated: heading correction {:?} deg, heading sd {:.2} ({:?}), from_se_deg {se2:.2}; \
+         speed {ds2:+.2} m/s, direction error {df2:+.1} deg ({:.1} sigma), PX4's heading error {:?}, {:.1} s",
+        r2.heading_correction_deg,
+        r2.heading_sd_deg.unwrap_or(f64::NAN),
+        r2.heading_sd_source,
+        df2.abs() / se2,
+        truth2.map(|t| t.0),
+        r2.duration_s
+    );
+    assert_eq!(r2.heading_sd_source.as_deref(), Some("ekf+correction"));
+    assert_eq!(r2.heading_correction_deg, Some(bias));
+    assert!(r2.duration_s < 62.0, "{:.1} s", r2.duration_s);
+    // What the correction buys depends on PX4's heading staying put, and
+    // it does not: one run went from +5.5 deg (first point) to +1.9
+    // (this one) within four minutes, so the +5.2 correction turned a
+    // -5.9 deg error into +4.7. Printed above, not bounded; README.
 }
 
 /// The daemon flies its self-calibration pattern on real ArduCopter

@@ -197,7 +197,11 @@ fn judged(pair: &Pair, k: usize) -> Judged {
 }
 
 fn compass_bias_corrected_in_flight(apply: bool) -> (Judged, Judged) {
-    let extra = if apply { "" } else { "[calibration]\napply = false\n" };
+    let extra = if apply {
+        ""
+    } else {
+        "[calibration]\napply = false\n"
+    };
     let cfg = daemon_config(&(base_config(16) + extra), GUESS_AIRFRAME);
     let mut sc = scenario(Flavour::Px4, 6.0, 240.0, 21);
     sc.sensors.heading_error_deg = 8.0;
@@ -210,10 +214,17 @@ fn compass_bias_corrected_in_flight(apply: bool) -> (Judged, Judged) {
     assert!(pair.run_until(300.0, |p| !p.calibrations.is_empty()));
     pair.run_for(3.0);
     pair.deliver_from_gcs(user_1(0.0));
-    assert!(pair.run_until(150.0, |p| p.records.len() == 2), "{:?}", pair.status_texts());
+    assert!(
+        pair.run_until(150.0, |p| p.records.len() == 2),
+        "{:?}",
+        pair.status_texts()
+    );
     let (before, tf0) = judged(&pair, 0);
     let (after, tf1) = judged(&pair, 1);
-    let cal = pair.calibrations[0].fit.as_ref().unwrap_or_else(|e| panic!("{e}"));
+    let cal = pair.calibrations[0]
+        .fit
+        .as_ref()
+        .unwrap_or_else(|e| panic!("{e}"));
     let b = cal.heading_bias_deg.expect("bias fitted");
     eprintln!(
         "bias {:+.2} +- {:.2}; before: from {:.1} (se {:.1}, {:?}); after: from {:.1} (se {:.1}, {:?}, correction {:?}); truth from {tf0:.1}, {tf1:.1}",
@@ -247,11 +258,16 @@ fn a_compass_bias_found_in_flight_corrects_later_points() {
     // Corrected after, and covered by what it reports.
     // Seeds 1-6 and 21 found -4.7 to -7.4 deg (+-1.1 to 1.9): short of
     // the 8, by about one of its standard errors, and never beyond two.
-    let c = after.heading_correction_deg.expect("the record names the correction");
+    let c = after
+        .heading_correction_deg
+        .expect("the record names the correction");
     assert!((c + 8.0).abs() < 4.0, "correction {c} for a compass 8 deg high");
     assert_eq!(after.heading_sd_source.as_deref(), Some("ekf+correction"));
     assert!(after.heading_sd_deg.unwrap() > before.heading_sd_deg.unwrap());
-    assert!(err_after.abs() < err_before.abs() - 2.0, "{err_after} vs {err_before}");
+    assert!(
+        err_after.abs() < err_before.abs() - 2.0,
+        "{err_after} vs {err_before}"
+    );
     assert!(err_after.abs() < 2.0 * after.from_se_deg.unwrap(), "{after:?}");
 }
 
