@@ -1,31 +1,28 @@
 //! windhover: turns a multicopter into a wind sensor.
 //!
-//! Data flows one way: MAVLink in -> typed telemetry samples -> manoeuvre
-//! state machine -> estimator -> MAVLink and the results log out. The
-//! estimator (`estimator`) and the airframe model (`airframe`) are pure: no
-//! I/O, no clock.
+//! Data flows one way: MAVLink in (`telemetry`, the adapter) -> typed
+//! telemetry samples -> the core (`windhover-core`: manoeuvre state machine,
+//! point evaluation, estimator) -> MAVLink (`outbound`) and the results log
+//! out. The core is its own crate so that it cannot depend on mavlink or
+//! tokio; it does no I/O and reads no clock.
 
-pub mod airframe;
-pub mod calibrate;
+// The measurement core, re-exported so `windhover::manoeuvre` and the rest
+// keep their paths.
+pub use windhover_core::{
+    airframe, calibrate, estimator, manoeuvre, marker, pattern, point, samples, selfcal, toml_error,
+};
+
 pub mod config;
 pub mod daemon;
-pub mod estimator;
 pub mod export;
 pub mod link;
-pub mod manoeuvre;
-pub mod marker;
 pub mod notify;
 pub mod outbound;
-pub mod pattern;
 #[cfg(feature = "demo")]
 pub mod pattern_sim;
-pub mod point;
 pub mod replay;
 pub mod report;
 pub mod results;
-pub mod samples;
-pub mod selfcal;
 pub mod signing;
 pub mod telemetry;
 pub mod tlog;
-pub mod toml_error;

@@ -9,8 +9,8 @@
 //! wind speed). The nose turns 135 deg from leg to leg: eight headings 45
 //! deg apart, so a quad's four-fold windage does not alias into the fit.
 
+use crate::input::{Attitude, Position};
 use crate::samples::StepSample;
-use crate::telemetry::{Attitude, Position};
 
 /// How to fly the pattern, and the limits it must keep.
 #[derive(Debug, Clone, PartialEq)]

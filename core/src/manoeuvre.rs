@@ -15,10 +15,10 @@
 use std::collections::VecDeque;
 
 use crate::estimator::circular::wrap_180;
+use crate::input::{AckResult, Attitude, EscReading, Flavour, FlightMode, Position, Telemetry};
 use crate::marker::Marker;
 use crate::pattern::{self, LegAccumulator, PatternConfig, PatternData};
 use crate::samples::StepSample;
-use crate::telemetry::{AckResult, Attitude, EscReading, Flavour, FlightMode, Position, Telemetry};
 
 /// MAV_CMD ids the manoeuvre matches acknowledgements against.
 pub mod cmd_id {

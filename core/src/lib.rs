@@ -1,0 +1,26 @@
+//! windhover's measurement core: typed telemetry samples in (`input`), the
+//! manoeuvre's commands and a point's wind estimate out. It does no I/O on
+//! the link and reads no clock: time is the vehicle's, passed in by the
+//! caller (`handle_*(now, ..)` in, `poll_*()` out). It knows neither MAVLink
+//! nor tokio; the daemon's adapters (`windhover::telemetry`,
+//! `windhover::outbound`) translate at the edge, and so do the log readers.
+//!
+//! - `input`: the typed samples (attitude, position, ESC, modes, acks, ...);
+//! - `manoeuvre`: the state machine that flies a point or a pattern;
+//! - `point`: a point's evaluation (power signal, estimator, uncertainty);
+//! - `estimator`: the speed and direction models and their statistics;
+//! - `marker`: the STATUSTEXT markers' grammar, written and read;
+//! - `airframe`, `samples`, `pattern`, `selfcal`, `calibrate`: the
+//!   airframe model, step samples, the self-calibration pattern and fits.
+
+pub mod airframe;
+pub mod calibrate;
+pub mod estimator;
+pub mod input;
+pub mod manoeuvre;
+pub mod marker;
+pub mod pattern;
+pub mod point;
+pub mod samples;
+pub mod selfcal;
+pub mod toml_error;
