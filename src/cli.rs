@@ -169,9 +169,14 @@ enum Command {
     },
     /// Find the hover-and-turn segments in a telemetry log (.tlog) and estimate each; JSON lines.
     Replay {
-        /// Airframe TOML.
+        /// Airframe TOML: find the turns in any tlog by their heading
+        /// plateaus (or the daemon's markers) and estimate each.
+        #[arg(long, required_unless_present = "config", conflicts_with = "config")]
+        airframe: Option<PathBuf>,
+        /// The daemon's config: replay the daemon's own tlog through its
+        /// own core, giving the records it wrote (same samples, same code).
         #[arg(long)]
-        airframe: PathBuf,
+        config: Option<PathBuf>,
         /// Also write each turn's step samples here (the `estimate` CSV format).
         #[arg(long)]
         samples_dir: Option<PathBuf>,
@@ -389,16 +394,29 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         }
         Command::Replay {
             airframe,
+            config,
             samples_dir,
             speed_model,
             direction,
             tlog,
         } => {
-            let af = Airframe::load(&airframe)?;
-            let opts = options(&af, speed_model, direction);
             let bytes = std::fs::read(&tlog).with_context(|| format!("reading {}", tlog.display()))?;
-            let mut out =
-                windhover::replay::replay(&bytes, &af, opts).with_context(|| tlog.display().to_string())?;
+            let mut out = match (config, airframe) {
+                (Some(cfg), _) => {
+                    if speed_model.is_some() || direction.is_some() {
+                        anyhow::bail!("--speed-model and --direction go with --airframe; with --config the daemon's own choices are replayed");
+                    }
+                    let cfg = DaemonConfig::load(&cfg)?;
+                    windhover::rerun::rerun(&bytes, &cfg)
+                }
+                (None, Some(airframe)) => {
+                    let af = Airframe::load(&airframe)?;
+                    let opts = options(&af, speed_model, direction);
+                    windhover::replay::replay(&bytes, &af, opts)
+                }
+                (None, None) => anyhow::bail!("replay needs --airframe or --config"),
+            }
+            .with_context(|| tlog.display().to_string())?;
             if out.bad_frames > 0 {
                 tracing::warn!("{}: {} damaged stretches skipped", tlog.display(), out.bad_frames);
             }

@@ -22,6 +22,7 @@ pub mod outbound;
 pub mod pattern_sim;
 pub mod replay;
 pub mod report;
+pub mod rerun;
 pub mod results;
 pub mod signing;
 pub mod telemetry;
