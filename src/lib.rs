@@ -14,6 +14,7 @@ pub use windhover_core::{
 
 pub mod config;
 pub mod daemon;
+pub mod dataflash;
 pub mod export;
 pub mod link;
 pub mod notify;

@@ -329,76 +329,113 @@ fn parse_frame(buf: &[u8]) -> Option<(usize, MavlinkVersion, MavHeader, MavMessa
 
 /// A marker of the daemon's that bounds a turn (`crate::marker`'s grammar;
 /// the step-progress lines add nothing the plateaus do not show).
-fn marker(text: &str) -> Option<Marker> {
+pub(crate) fn marker(text: &str) -> Option<Marker> {
     Marker::parse(text).filter(|m| !matches!(m, Marker::StepDone { .. }))
 }
 
 #[derive(Debug, Clone, Copy)]
-struct Att {
-    t: f64,
-    us: u64,
-    roll: f64,
-    pitch: f64,
-    yaw: f64,
-    yaw_rate: f64,
+pub(crate) struct Att {
+    pub(crate) t: f64,
+    pub(crate) us: u64,
+    pub(crate) roll: f64,
+    pub(crate) pitch: f64,
+    pub(crate) yaw: f64,
+    pub(crate) yaw_rate: f64,
 }
 
 #[derive(Debug, Clone, Copy)]
-struct Pos {
-    t: f64,
-    lat: f64,
-    lon: f64,
-    alt_msl: f64,
-    alt_rel: f64,
-    vn: f64,
-    ve: f64,
+pub(crate) struct Pos {
+    pub(crate) t: f64,
+    pub(crate) lat: f64,
+    pub(crate) lon: f64,
+    pub(crate) alt_msl: f64,
+    pub(crate) alt_rel: f64,
+    pub(crate) vn: f64,
+    pub(crate) ve: f64,
 }
 
 #[derive(Debug, Clone, Copy)]
-struct Press {
-    t: f64,
-    p: f64,
-    temp: f64,
+pub(crate) struct Press {
+    pub(crate) t: f64,
+    pub(crate) p: f64,
+    pub(crate) temp: f64,
 }
 
 #[derive(Debug, Clone, Copy)]
-struct Esc {
-    t: f64,
-    index: usize,
-    power: f64,
-    rpm: f64,
+pub(crate) struct Esc {
+    pub(crate) t: f64,
+    pub(crate) index: usize,
+    pub(crate) power: f64,
+    pub(crate) rpm: f64,
 }
 
 #[derive(Debug, Clone)]
-struct Servo {
-    t: f64,
-    pwm: Vec<f64>,
+pub(crate) struct Servo {
+    pub(crate) t: f64,
+    pub(crate) pwm: Vec<f64>,
+}
+
+/// The autopilot's wind estimate: where the air goes, m/s north and east.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Wind {
+    pub(crate) t: f64,
+    pub(crate) n: f64,
+    pub(crate) e: f64,
 }
 
 #[derive(Debug, Clone)]
-struct Mark {
-    t: f64,
-    kind: Marker,
+pub(crate) struct Mark {
+    pub(crate) t: f64,
+    pub(crate) kind: Marker,
 }
 
-/// Everything the replay uses, on one time line (ms).
+/// Everything the replay uses, on one time line (ms): what every log
+/// reader (tlog here, `dataflash`, `ulog`) fills.
 #[derive(Debug, Default)]
-struct Log {
-    att: Vec<Att>,
-    pos: Vec<Pos>,
-    press: Vec<Press>,
-    esc: Vec<Esc>,
-    servo: Vec<Servo>,
-    markers: Vec<Mark>,
-    rejected: Vec<f64>,
-    frames: usize,
-    bad_frames: usize,
+pub(crate) struct Log {
+    pub(crate) att: Vec<Att>,
+    pub(crate) pos: Vec<Pos>,
+    pub(crate) press: Vec<Press>,
+    pub(crate) esc: Vec<Esc>,
+    pub(crate) servo: Vec<Servo>,
+    pub(crate) markers: Vec<Mark>,
+    /// The autopilot's own wind estimate.
+    pub(crate) wind: Vec<Wind>,
+    pub(crate) rejected: Vec<f64>,
+    pub(crate) frames: usize,
+    pub(crate) bad_frames: usize,
 }
 
 impl Log {
     /// Keep what a vehicle message says, at time line `t` (ms) and tlog time `us`.
     fn ingest(&mut self, t: f64, us: u64, msg: &MavMessage) {
-        match telemetry::from_mavlink(msg) {
+        match msg {
+            // ArduPilot's EKF wind: where it comes from.
+            MavMessage::WIND(w) if w.speed.is_finite() && w.direction.is_finite() => {
+                let (s, d) = (f64::from(w.speed), f64::from(w.direction).to_radians());
+                self.wind.push(Wind {
+                    t,
+                    n: -s * d.cos(),
+                    e: -s * d.sin(),
+                });
+            }
+            // PX4's: where the air goes.
+            MavMessage::WIND_COV(w) if w.wind_x.is_finite() && w.wind_y.is_finite() => self.wind.push(Wind {
+                t,
+                n: f64::from(w.wind_x),
+                e: f64::from(w.wind_y),
+            }),
+            _ => {
+                if let Some(tel) = telemetry::from_mavlink(msg) {
+                    self.ingest_telemetry(t, us, tel);
+                }
+            }
+        }
+    }
+
+    /// Keep a typed sample, at time line `t` (ms) and UTC `us`.
+    pub(crate) fn ingest_telemetry(&mut self, t: f64, us: u64, tel: Telemetry) {
+        match Some(tel) {
             Some(Telemetry::Attitude(a)) => self.att.push(Att {
                 t,
                 us,
@@ -442,7 +479,7 @@ impl Log {
 
     /// Sort every series by time, and drop repeated markers (a log that
     /// holds the daemon's text twice, from two links).
-    fn finish(&mut self) {
+    pub(crate) fn finish(&mut self) {
         let by_t = |a: f64, b: f64| a.total_cmp(&b);
         self.att.sort_by(|a, b| by_t(a.t, b.t));
         self.pos.sort_by(|a, b| by_t(a.t, b.t));
@@ -450,6 +487,7 @@ impl Log {
         self.esc.sort_by(|a, b| by_t(a.t, b.t));
         self.servo.sort_by(|a, b| by_t(a.t, b.t));
         self.markers.sort_by(|a, b| by_t(a.t, b.t));
+        self.wind.sort_by(|a, b| by_t(a.t, b.t));
         self.rejected.sort_by(|a, b| by_t(*a, *b));
         self.markers.dedup_by(|later, earlier| {
             later.kind == earlier.kind && later.t - earlier.t < DUPLICATE_MARKER_MS
@@ -1145,12 +1183,49 @@ fn evaluate_turn(
     let secs = i64::try_from(us / 1_000_000).unwrap_or(i64::MAX);
     // Always < 1000.
     let millis = ((us % 1_000_000) / 1000) as u32;
-    point::evaluate(airframe, &point, opts, rfc3339(secs, millis))
+    let (mut record, samples) = point::evaluate(airframe, &point, opts, rfc3339(secs, millis));
+    let w = within(&log.wind, |w| w.t, turn.started, turn.ended);
+    // An EKF that is not estimating wind (ArduPilot without
+    // EK3_DRAG_BCOEF) logs exact zeros: no estimate, not a calm.
+    if w.iter().any(|w| w.n != 0.0 || w.e != 0.0) {
+        let k = w.len() as f64;
+        let (n, e) = (
+            w.iter().map(|w| w.n).sum::<f64>() / k,
+            w.iter().map(|w| w.e).sum::<f64>() / k,
+        );
+        record.autopilot_wind_speed_mps = Some(n.hypot(e));
+        record.autopilot_wind_from_deg = Some((-e).atan2(-n).to_degrees().rem_euclid(360.0));
+    }
+    (record, samples)
+}
+
+/// The kinds of log `replay` reads, told apart by their first bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LogFormat {
+    /// MAVLink telemetry log: 8-byte big-endian Unix microseconds (whose
+    /// first byte is 0 until the year 2540), then a frame.
+    Tlog,
+    /// ArduPilot DataFlash: starts with a message header, 0xA3 0x95.
+    Dataflash,
+}
+
+impl LogFormat {
+    /// Which one `bytes` is.
+    pub fn of(bytes: &[u8]) -> LogFormat {
+        if bytes.starts_with(&[0xA3, 0x95]) {
+            LogFormat::Dataflash
+        } else {
+            LogFormat::Tlog
+        }
+    }
 }
 
 /// The log's telemetry, or why there is none worth reading.
 fn collect_checked(bytes: &[u8]) -> Result<Log, ReplayError> {
-    let log = collect(bytes);
+    let log = match LogFormat::of(bytes) {
+        LogFormat::Tlog => collect(bytes),
+        LogFormat::Dataflash => crate::dataflash::to_log(bytes),
+    };
     if log.frames == 0 {
         return Err(ReplayError::NoFrames {
             bytes: bytes.len(),

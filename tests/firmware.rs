@@ -582,6 +582,59 @@ fn ardupilot_session(name: &str, wind: f64, from: f64, params: &[(&str, f32)]) -
     })
 }
 
+/// Not a test: records `tests/data/ardupilot-sitl-16step.bin`, the
+/// DataFlash log ArduCopter SITL itself wrote while windhover measured one
+/// 16-step point in 6 m/s from 230 (EKF3 estimating wind with the drag
+/// coefficients SITL suggests for this frame), cut to that point, and the
+/// daemon's own record of it beside it (`.expected.json`):
+/// `cargo test --test firmware -- --ignored --nocapture record_dataflash_fixture`
+#[test]
+#[ignore]
+fn record_dataflash_fixture() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let params = [
+        ("EK3_DRAG_BCOEF_X", 17.2),
+        ("EK3_DRAG_BCOEF_Y", 17.2),
+        ("EK3_DRAG_MCOEF", 0.209),
+        // At most 25 Hz per message type in the file: SITL's own SIM2 and
+        // the ESC telemetry would otherwise fill 13 MB a flight.
+        ("LOG_FILE_RATEMAX", 25.0),
+    ];
+    let Some(mut s) = ardupilot_session("fw-ap-dataflash", 6.0, 230.0, &params) else {
+        panic!("no firmware");
+    };
+    let (r, err) = s.measure(16, "");
+    let r = r.unwrap_or_else(|| panic!("{err}"));
+    assert_eq!(r.status, "ok");
+    // The log is complete once the firmware stops.
+    let dir = s.dir.clone();
+    drop(s);
+    std::thread::sleep(Duration::from_secs(2));
+    let logs = dir.join("logs");
+    let bin = std::fs::read_dir(&logs)
+        .unwrap()
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "BIN"))
+        .max()
+        .expect("a .BIN");
+    let bytes = std::fs::read(&bin).unwrap();
+    let end_us = r.vehicle_time_s * 1e6;
+    let start_us = end_us - r.duration_s * 1e6;
+    let keep = ["ATT", "RATE", "POS", "XKF1", "XKF2", "BARO", "ESC", "RCOU", "GPS"];
+    let cut = windhover::dataflash::excerpt(&bytes, &keep, start_us - 5e6, end_us + 2e6);
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    std::fs::write(root.join("ardupilot-sitl-16step.bin"), &cut).unwrap();
+    let json = serde_json::to_string_pretty(&r).unwrap();
+    std::fs::write(root.join("ardupilot-sitl-16step.expected.json"), json + "\n").unwrap();
+    eprintln!(
+        "{} of {} bytes kept from {}",
+        cut.len(),
+        bytes.len(),
+        bin.display()
+    );
+}
+
 /// Set ArduCopter's simulated wind (and let the vehicle lean into it).
 fn ardupilot_wind(s: &mut Session, wind: f64, from: f64, turbulence: f64) {
     let g = s.gcs();

@@ -119,6 +119,14 @@ pub struct Record {
     /// count lands in its mean (e.g. 4 for a 4-step turn on a quad), if any.
     #[serde(default)]
     pub aliased_order: Option<usize>,
+    /// The autopilot's own wind estimate averaged over the same turn, m/s
+    /// (replayed logs that carry one: ArduPilot's XKF2 VWN/VWE or WIND,
+    /// PX4's wind topic or WIND_COV), to set beside windhover's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub autopilot_wind_speed_mps: Option<f64>,
+    /// Where that wind comes from, degrees clockwise from north.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub autopilot_wind_from_deg: Option<f64>,
     /// How the turn was flown: "steps" (stop at each heading) or
     /// "continuous" (heading bins of a constant-rate turn).
     #[serde(default = "steps_mode")]
@@ -331,6 +339,8 @@ pub fn evaluate(
         heading_correction_deg: corrected.then_some(airframe.heading_correction_deg),
         heading_test_ratio: point.heading_test_ratio,
         aliased_order: aliased_order(point.steps_planned, airframe.motors.len()),
+        autopilot_wind_speed_mps: None,
+        autopilot_wind_from_deg: None,
         turn_mode: if point.continuous { "continuous" } else { "steps" }.into(),
     };
     (record, samples)

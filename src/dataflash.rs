@@ -1,0 +1,602 @@
+//! ArduPilot DataFlash logs (`.bin` on the SD card, `.BIN` from SITL): a
+//! small reader for the self-describing format, as ArduPilot's
+//! `AP_Logger` writes it and pymavlink's `DFReader` reads it.
+//!
+//! Every message is `0xA3 0x95 <type> <payload>`. Type 128 (`FMT`) defines
+//! a type: its total length (header included), a four-letter name, one
+//! character per field giving its binary type, and the comma-separated
+//! field names. Everything is little-endian. No maintained Rust crate reads
+//! this format, so this one is kept small, allocation-free per message,
+//! and fuzzed (`fuzz/fuzz_targets/dataflash.rs`).
+//!
+//! Damage is skipped, never fatal: bytes that do not start a message, a
+//! message of a type with no `FMT` yet, or a truncated last message end a
+//! stretch that is counted once ([`Reader::bad_stretches`]); reading goes on
+//! at the next header.
+
+/// The two bytes that start every message.
+const HEAD: [u8; 2] = [0xA3, 0x95];
+/// The type of FMT messages.
+const FMT_TYPE: u8 = 128;
+/// FMT's own length: header, type, length, name[4], format[16], labels[64].
+const FMT_LEN: usize = 3 + 2 + 4 + 16 + 64;
+
+/// One message type, as its FMT message defines it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Format {
+    /// The type id.
+    pub type_id: u8,
+    /// Total length of its messages, header included.
+    pub length: usize,
+    /// Its name ("ATT", "XKF2", ...).
+    pub name: String,
+    /// Field names, in order.
+    pub labels: Vec<String>,
+    /// Per field: its format character and byte offset in the payload.
+    fields: Vec<(u8, usize)>,
+}
+
+/// A field's value.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Value<'a> {
+    /// Any number (integers exactly up to 2^53), scaled as its format says
+    /// (`c`, `C`, `e`, `E` by 1/100; `L` as degrees, by 1e-7).
+    Num(f64),
+    /// A text field, up to its first NUL.
+    Text(&'a [u8]),
+}
+
+/// Size in bytes of a field of format character `c`, None if unknown.
+fn size_of(c: u8) -> Option<usize> {
+    Some(match c {
+        b'b' | b'B' | b'M' => 1,
+        b'h' | b'H' | b'c' | b'C' => 2,
+        b'i' | b'I' | b'f' | b'e' | b'E' | b'L' | b'n' => 4,
+        b'd' | b'q' | b'Q' => 8,
+        b'N' => 16,
+        b'Z' | b'a' => 64,
+        _ => return None,
+    })
+}
+
+fn text(b: &[u8]) -> &[u8] {
+    let end = b.iter().position(|&c| c == 0).unwrap_or(b.len());
+    &b[..end]
+}
+
+impl Format {
+    /// From an FMT payload (after the 3-byte header); None when it cannot
+    /// describe anything readable.
+    fn parse(p: &[u8]) -> Option<Format> {
+        if p.len() < FMT_LEN - 3 {
+            return None;
+        }
+        let type_id = p[0];
+        let length = usize::from(p[1]);
+        let name = String::from_utf8_lossy(text(&p[2..6])).into_owned();
+        let chars = text(&p[6..22]);
+        let labels: Vec<String> = String::from_utf8_lossy(text(&p[22..86]))
+            .split(',')
+            .map(str::to_string)
+            .collect();
+        let mut fields = Vec::with_capacity(chars.len());
+        let mut off = 0;
+        for &c in chars {
+            let Some(n) = size_of(c) else {
+                // An unknown type: fields from here on cannot be placed.
+                break;
+            };
+            fields.push((c, off));
+            off += n;
+        }
+        // The declared length rules (it is what the writer used); fields
+        // past it are not readable.
+        fields.retain(|&(c, o)| o + size_of(c).unwrap_or(0) + 3 <= length);
+        (length >= 3).then_some(Format {
+            type_id,
+            length,
+            name,
+            labels,
+            fields,
+        })
+    }
+
+    /// The index of the field named `label`.
+    pub fn field(&self, label: &str) -> Option<usize> {
+        self.labels
+            .iter()
+            .position(|l| l == label)
+            .filter(|&i| i < self.fields.len())
+    }
+
+    /// Field `i` of `payload` (a message of this type, header excluded).
+    pub fn value<'a>(&self, payload: &'a [u8], i: usize) -> Option<Value<'a>> {
+        let &(c, o) = self.fields.get(i)?;
+        let b = payload.get(o..o + size_of(c)?)?;
+        let le2 = || [b[0], b[1]];
+        let le4 = || [b[0], b[1], b[2], b[3]];
+        let le8 = || [b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]];
+        Some(Value::Num(match c {
+            b'b' => f64::from(b[0] as i8),
+            b'B' | b'M' => f64::from(b[0]),
+            b'h' => f64::from(i16::from_le_bytes(le2())),
+            b'H' => f64::from(u16::from_le_bytes(le2())),
+            b'c' => f64::from(i16::from_le_bytes(le2())) / 100.0,
+            b'C' => f64::from(u16::from_le_bytes(le2())) / 100.0,
+            b'i' => f64::from(i32::from_le_bytes(le4())),
+            b'I' => f64::from(u32::from_le_bytes(le4())),
+            b'e' => f64::from(i32::from_le_bytes(le4())) / 100.0,
+            b'E' => f64::from(u32::from_le_bytes(le4())) / 100.0,
+            b'L' => f64::from(i32::from_le_bytes(le4())) * 1e-7,
+            b'f' => f64::from(f32::from_le_bytes(le4())),
+            b'd' => f64::from_le_bytes(le8()),
+            b'q' => i64::from_le_bytes(le8()) as f64,
+            b'Q' => u64::from_le_bytes(le8()) as f64,
+            b'n' | b'N' | b'Z' => return Some(Value::Text(text(b))),
+            // int16[32]: not a number.
+            _ => return None,
+        }))
+    }
+
+    /// Field `i` as a number.
+    pub fn num(&self, payload: &[u8], i: usize) -> Option<f64> {
+        match self.value(payload, i)? {
+            Value::Num(x) => Some(x),
+            Value::Text(_) => None,
+        }
+    }
+}
+
+/// One message: its type and payload (header excluded).
+#[derive(Debug, Clone, Copy)]
+pub struct Message<'a> {
+    /// The type id (look it up with [`Reader::format`]).
+    pub type_id: u8,
+    /// The payload.
+    pub payload: &'a [u8],
+}
+
+/// Reads the messages of a DataFlash log.
+pub struct Reader<'a> {
+    bytes: &'a [u8],
+    pos: usize,
+    formats: Vec<Option<Format>>,
+    bad: usize,
+    in_bad: bool,
+    messages: usize,
+}
+
+impl<'a> Reader<'a> {
+    /// A reader over a whole log.
+    pub fn new(bytes: &'a [u8]) -> Reader<'a> {
+        let mut formats = vec![None; 256];
+        // FMT describes itself, but a log may start mid-way: know it anyway.
+        formats[usize::from(FMT_TYPE)] = Some(Format {
+            type_id: FMT_TYPE,
+            length: FMT_LEN,
+            name: "FMT".into(),
+            labels: ["Type", "Length", "Name", "Format", "Columns"]
+                .map(String::from)
+                .to_vec(),
+            fields: vec![(b'B', 0), (b'B', 1), (b'n', 2), (b'N', 6), (b'Z', 22)],
+        });
+        Reader {
+            bytes,
+            pos: 0,
+            formats,
+            bad: 0,
+            in_bad: false,
+            messages: 0,
+        }
+    }
+
+    /// The format of type `id`, once its FMT has been read.
+    pub fn format(&self, id: u8) -> Option<&Format> {
+        self.formats[usize::from(id)].as_ref()
+    }
+
+    /// The type id of the format named `name`, once its FMT has been read.
+    pub fn type_named(&self, name: &str) -> Option<u8> {
+        self.formats
+            .iter()
+            .flatten()
+            .find(|f| f.name == name)
+            .map(|f| f.type_id)
+    }
+
+    /// Damaged stretches skipped so far.
+    pub fn bad_stretches(&self) -> usize {
+        self.bad
+    }
+
+    /// Intact messages read so far (FMT included).
+    pub fn messages(&self) -> usize {
+        self.messages
+    }
+
+    fn damaged(&mut self) {
+        if !self.in_bad {
+            self.in_bad = true;
+            self.bad += 1;
+        }
+    }
+
+    /// The next intact message (FMT messages are read and returned too).
+    #[allow(clippy::should_implement_trait)]
+    pub fn next(&mut self) -> Option<Message<'a>> {
+        let bytes = self.bytes;
+        loop {
+            let rest = bytes.get(self.pos..)?;
+            if rest.len() < 3 {
+                if !rest.is_empty() {
+                    self.damaged();
+                    self.pos = bytes.len();
+                }
+                return None;
+            }
+            if rest[..2] != HEAD {
+                self.damaged();
+                // On to the next possible header.
+                self.pos += 1 + rest[1..]
+                    .windows(2)
+                    .position(|w| w == HEAD)
+                    .unwrap_or(rest.len() - 1);
+                continue;
+            }
+            let id = rest[2];
+            let Some(len) = self.format(id).map(|f| f.length) else {
+                self.damaged();
+                self.pos += 2;
+                continue;
+            };
+            let Some(msg) = rest.get(..len) else {
+                // Truncated: the log ends inside this message.
+                self.damaged();
+                self.pos = bytes.len();
+                return None;
+            };
+            // A message must be followed by the next header (or the end);
+            // otherwise its length is wrong or its bytes are not a message.
+            if let Some(after) = rest.get(len..len + 2) {
+                if after != HEAD && rest.len() > len + 2 {
+                    self.damaged();
+                    self.pos += 2;
+                    continue;
+                }
+            }
+            self.pos += len;
+            self.in_bad = false;
+            self.messages += 1;
+            let payload = &msg[3..];
+            if id == FMT_TYPE {
+                if let Some(f) = Format::parse(payload) {
+                    // FMT cannot be redefined.
+                    if f.type_id != FMT_TYPE {
+                        let slot = usize::from(f.type_id);
+                        self.formats[slot] = Some(f);
+                    }
+                }
+            }
+            return Some(Message { type_id: id, payload });
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fmt(id: u8, name: &str, format: &str, labels: &str) -> Vec<u8> {
+        let len: usize = 3 + format.bytes().map(|c| size_of(c).unwrap()).sum::<usize>();
+        let mut m = vec![0xA3, 0x95, FMT_TYPE, id, len as u8];
+        let mut put = |s: &str, n: usize| {
+            let mut b = s.as_bytes().to_vec();
+            b.resize(n, 0);
+            m.extend(b);
+        };
+        put(name, 4);
+        put(format, 16);
+        put(labels, 64);
+        m
+    }
+
+    fn att(t_us: u64, roll: f32) -> Vec<u8> {
+        let mut m = vec![0xA3, 0x95, 200];
+        m.extend(t_us.to_le_bytes());
+        m.extend(roll.to_le_bytes());
+        m.extend((-1234i16).to_le_bytes());
+        m
+    }
+
+    fn log() -> Vec<u8> {
+        let mut b = fmt(200, "ATT", "Qfc", "TimeUS,Roll,Yaw");
+        b.extend(att(1_000, 1.5));
+        b.extend(att(2_000, -2.5));
+        b
+    }
+
+    #[test]
+    fn reads_what_it_is_told() {
+        let bytes = log();
+        let mut r = Reader::new(&bytes);
+        let m = r.next().unwrap();
+        assert_eq!(m.type_id, FMT_TYPE);
+        let f = r.format(200).unwrap().clone();
+        assert_eq!((f.name.as_str(), f.length), ("ATT", 17));
+        let m = r.next().unwrap();
+        assert_eq!(f.num(m.payload, f.field("TimeUS").unwrap()), Some(1000.0));
+        assert_eq!(f.num(m.payload, f.field("Roll").unwrap()), Some(1.5));
+        assert_eq!(f.num(m.payload, f.field("Yaw").unwrap()), Some(-12.34));
+        let m = r.next().unwrap();
+        assert_eq!(f.num(m.payload, 1), Some(-2.5));
+        assert!(r.next().is_none());
+        assert_eq!((r.messages(), r.bad_stretches()), (3, 0));
+        assert_eq!(r.type_named("ATT"), Some(200));
+    }
+
+    #[test]
+    fn damage_is_skipped_and_counted() {
+        let good = log();
+        let mut bytes = good[..good.len() - 17].to_vec();
+        bytes.extend([1, 2, 3, 0xA3, 7]);
+        bytes.extend(&good[good.len() - 17..]);
+        bytes.extend(&good[good.len() - 17..good.len() - 4]);
+        let mut r = Reader::new(&bytes);
+        let mut n = 0;
+        while r.next().is_some() {
+            n += 1;
+        }
+        // FMT, the two ATT; the garbage and the truncated copy are two stretches.
+        assert_eq!((n, r.bad_stretches()), (3, 2));
+    }
+
+    #[test]
+    fn a_type_without_fmt_is_skipped() {
+        let mut bytes = att(5, 1.0);
+        bytes.extend(log());
+        let mut r = Reader::new(&bytes);
+        let mut names = Vec::new();
+        while let Some(m) = r.next() {
+            names.push(m.type_id);
+        }
+        assert_eq!(names, vec![FMT_TYPE, 200, 200]);
+        assert_eq!(r.bad_stretches(), 1);
+    }
+}
+
+/// What the replay reads from a DataFlash log.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Kind {
+    Att,
+    Rate,
+    Pos,
+    Xkf1,
+    Xkf2,
+    Baro,
+    Esc,
+    Rcou,
+    Gps,
+    Msg,
+    Other,
+}
+
+/// A type's role and the indices of the fields it is read by.
+#[derive(Debug, Clone, Copy)]
+struct Role {
+    kind: Kind,
+    f: [Option<usize>; 6],
+}
+
+impl Role {
+    fn of(fmt: &Format) -> Role {
+        let (kind, names): (Kind, &[&str]) = match fmt.name.as_str() {
+            "ATT" => (Kind::Att, &["TimeUS", "Roll", "Pitch", "Yaw"]),
+            "RATE" => (Kind::Rate, &["TimeUS", "Y"]),
+            "POS" => (Kind::Pos, &["TimeUS", "Lat", "Lng", "Alt", "RelHomeAlt"]),
+            "XKF1" => (Kind::Xkf1, &["TimeUS", "C", "VN", "VE"]),
+            "XKF2" => (Kind::Xkf2, &["TimeUS", "C", "VWN", "VWE"]),
+            "BARO" => (Kind::Baro, &["TimeUS", "I", "Press", "Temp"]),
+            "ESC" => (Kind::Esc, &["TimeUS", "Instance", "RPM", "Volt", "Curr"]),
+            "RCOU" => (Kind::Rcou, &["TimeUS"]),
+            "GPS" => (Kind::Gps, &["TimeUS", "I", "GMS", "GWk", "Status"]),
+            "MSG" => (Kind::Msg, &["TimeUS", "Message"]),
+            _ => (Kind::Other, &[]),
+        };
+        let mut f = [None; 6];
+        for (slot, n) in f.iter_mut().zip(names) {
+            *slot = fmt.field(n);
+        }
+        // A type without its time cannot be placed on the time line.
+        let kind = if kind != Kind::Other && f[0].is_none() {
+            Kind::Other
+        } else {
+            kind
+        };
+        Role { kind, f }
+    }
+}
+
+/// Seconds between the Unix and GPS epochs, and GPS minus UTC (leap
+/// seconds since 1980; 18 since 2017).
+const GPS_EPOCH_UNIX_S: f64 = 315_964_800.0;
+const GPS_LEAP_S: f64 = 18.0;
+
+/// A DataFlash log as the replay's time line: the vehicle's `TimeUS`
+/// (ms), UTC from the first GPS fix's week and time of week.
+pub(crate) fn to_log(bytes: &[u8]) -> crate::replay::Log {
+    use crate::replay::{Att, Esc, Log, Mark, Pos, Press, Servo, Wind};
+    let mut log = Log::default();
+    let mut r = Reader::new(bytes);
+    let mut roles: Vec<Option<Role>> = vec![None; 256];
+    let mut vel: Option<(f64, f64)> = None;
+    let mut last_yaw: Option<(f64, f64)> = None;
+    let mut utc_offset_us: Option<f64> = None;
+    while let Some(m) = r.next() {
+        if m.type_id == FMT_TYPE {
+            // A type (re)defined: read its role afresh.
+            if let Some(&t) = m.payload.first() {
+                roles[usize::from(t)] = None;
+            }
+            continue;
+        }
+        let id = usize::from(m.type_id);
+        if roles[id].is_none() {
+            roles[id] = r.format(m.type_id).map(Role::of);
+        }
+        let (Some(role), Some(fmt)) = (roles[id], r.format(m.type_id)) else {
+            continue;
+        };
+        if role.kind == Kind::Other {
+            continue;
+        }
+        let num = |k: usize| role.f[k].and_then(|i| fmt.num(m.payload, i));
+        let Some(time_us) = num(0).filter(|t| t.is_finite()) else {
+            continue;
+        };
+        let t = time_us / 1000.0;
+        let ok = |v: &[Option<f64>]| v.iter().all(|x| x.is_some_and(f64::is_finite));
+        match role.kind {
+            Kind::Att => {
+                let (roll, pitch, yaw) = (num(1), num(2), num(3));
+                if !ok(&[roll, pitch, yaw]) {
+                    log.rejected.push(t);
+                    continue;
+                }
+                let yaw = yaw.unwrap_or(0.0).rem_euclid(360.0);
+                // ATT has no rates: the yaw rate from successive samples.
+                let yaw_rate = last_yaw.map_or(0.0, |(lt, ly)| {
+                    let dt = (t - lt) / 1000.0;
+                    if dt > 0.0 {
+                        ((yaw - ly + 540.0).rem_euclid(360.0) - 180.0) / dt
+                    } else {
+                        0.0
+                    }
+                });
+                last_yaw = Some((t, yaw));
+                log.att.push(Att {
+                    t,
+                    us: time_us as u64,
+                    roll: roll.unwrap_or(0.0),
+                    pitch: pitch.unwrap_or(0.0),
+                    yaw,
+                    yaw_rate,
+                });
+            }
+            // The gyro's yaw rate, logged beside each ATT: better than
+            // the difference of two headings 0.1 s apart.
+            Kind::Rate => {
+                if let (Some(a), Some(y)) = (log.att.last_mut(), num(1)) {
+                    if (a.t - t).abs() < 5.0 && y.is_finite() {
+                        a.yaw_rate = y;
+                    }
+                }
+            }
+            Kind::Xkf1 if num(1) == Some(0.0) => {
+                if let (Some(n), Some(e)) = (num(2), num(3)) {
+                    vel = Some((n, e)).filter(|(n, e)| n.is_finite() && e.is_finite());
+                }
+            }
+            Kind::Xkf2 if num(1) == Some(0.0) => {
+                if let (Some(n), Some(e)) = (num(2), num(3)) {
+                    if n.is_finite() && e.is_finite() {
+                        log.wind.push(Wind { t, n, e });
+                    }
+                }
+            }
+            Kind::Pos => {
+                let (lat, lon, alt, rel) = (num(1), num(2), num(3), num(4));
+                if !ok(&[lat, lon, alt, rel]) {
+                    log.rejected.push(t);
+                    continue;
+                }
+                let (vn, ve) = vel.unwrap_or((f64::NAN, f64::NAN));
+                log.pos.push(Pos {
+                    t,
+                    lat: lat.unwrap_or(0.0),
+                    lon: lon.unwrap_or(0.0),
+                    alt_msl: alt.unwrap_or(0.0),
+                    alt_rel: rel.unwrap_or(0.0),
+                    vn,
+                    ve,
+                });
+            }
+            Kind::Baro if num(1).unwrap_or(0.0) == 0.0 => {
+                if let (Some(p), Some(temp)) = (num(2), num(3)) {
+                    log.press.push(Press { t, p, temp });
+                }
+            }
+            Kind::Esc => {
+                if let (Some(i), Some(rpm), Some(v), Some(c)) = (num(1), num(2), num(3), num(4)) {
+                    log.esc.push(Esc {
+                        t,
+                        index: i as usize,
+                        power: v * c,
+                        rpm,
+                    });
+                }
+            }
+            Kind::Rcou => {
+                let pwm: Vec<f64> = (1..=14)
+                    .map_while(|k| fmt.field(&format!("C{k}")).and_then(|i| fmt.num(m.payload, i)))
+                    .collect();
+                log.servo.push(Servo { t, pwm });
+            }
+            Kind::Gps if utc_offset_us.is_none() && num(1).unwrap_or(0.0) == 0.0 => {
+                // Status 3 and up: a 3D fix, whose time is GPS time.
+                if let (Some(ms), Some(wk), Some(st)) = (num(2), num(3), num(4)) {
+                    if st >= 3.0 && wk > 0.0 {
+                        let utc_s = GPS_EPOCH_UNIX_S + wk * 604_800.0 + ms / 1000.0 - GPS_LEAP_S;
+                        utc_offset_us = Some(utc_s * 1e6 - time_us);
+                    }
+                }
+            }
+            Kind::Msg => {
+                if let Some(Value::Text(b)) = role.f[1].and_then(|i| fmt.value(m.payload, i)) {
+                    // ArduPilot logs a companion's STATUSTEXT as
+                    // "SRC=<system>/<component>:<text>" (GCS_Common.cpp).
+                    let text = std::str::from_utf8(b).ok().map(|t| match t.strip_prefix("SRC=") {
+                        Some(r) => r.split_once(':').map_or(r, |(_, text)| text),
+                        None => t,
+                    });
+                    if let Some(kind) = text.and_then(crate::replay::marker) {
+                        log.markers.push(Mark { t, kind });
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+    let offset = utc_offset_us.unwrap_or(0.0);
+    for a in &mut log.att {
+        a.us = (a.us as f64 + offset).max(0.0) as u64;
+    }
+    log.frames = r.messages();
+    log.bad_frames = r.bad_stretches();
+    log.finish();
+    log
+}
+
+/// A smaller copy of a log, byte for byte as the firmware wrote each
+/// message kept: every FMT (and the units, multipliers, parameters, modes
+/// and texts), and the messages of the types `keep` names whose `TimeUS` is
+/// within `from_us..=to_us`. For fixtures cut from real flights.
+pub fn excerpt(bytes: &[u8], keep: &[&str], from_us: f64, to_us: f64) -> Vec<u8> {
+    const ALWAYS: [&str; 6] = ["FMTU", "UNIT", "MULT", "PARM", "MODE", "MSG"];
+    let mut out = Vec::new();
+    let mut r = Reader::new(bytes);
+    while let Some(m) = r.next() {
+        let Some(f) = r.format(m.type_id) else { continue };
+        let wanted = m.type_id == FMT_TYPE
+            || ALWAYS.contains(&f.name.as_str())
+            || (keep.contains(&f.name.as_str())
+                && f.field("TimeUS")
+                    .and_then(|i| f.num(m.payload, i))
+                    .is_some_and(|t| (from_us..=to_us).contains(&t)));
+        if wanted {
+            out.extend_from_slice(&HEAD);
+            out.push(m.type_id);
+            out.extend_from_slice(m.payload);
+        }
+    }
+    out
+}

@@ -1,0 +1,207 @@
+//! Issue 13: ArduPilot DataFlash logs. The fixture
+//! `tests/data/ardupilot-sitl-16step.bin` was written by real ArduCopter
+//! SITL (2598e9d4) while windhover measured one 16-step point in 6 m/s from
+//! 230 deg, and cut to that point with `dataflash::excerpt` (every message
+//! kept byte for byte); `ardupilot-sitl-16step.expected.json` is the
+//! daemon's own record of it. Both made by
+//! `cargo test --test firmware -- --ignored record_dataflash_fixture`.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use proptest::prelude::*;
+use windhover::airframe::Airframe;
+use windhover::dataflash::{Reader, Value};
+use windhover::estimator::Options;
+use windhover::point::Record;
+use windhover::replay::{replay, LogFormat};
+
+fn data(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(name)
+}
+
+fn fixture() -> Vec<u8> {
+    std::fs::read(data("ardupilot-sitl-16step.bin")).unwrap()
+}
+
+fn airframe() -> Airframe {
+    Airframe::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("config/airframes/ardupilot-sitl-quad.toml"))
+        .unwrap()
+}
+
+fn angle_diff(a: f64, b: f64) -> f64 {
+    (a - b + 540.0).rem_euclid(360.0) - 180.0
+}
+
+#[test]
+fn the_firmware_s_log_replays_as_the_daemon_measured_it() {
+    let bytes = fixture();
+    assert_eq!(LogFormat::of(&bytes), LogFormat::Dataflash);
+    let af = airframe();
+    let out = replay(&bytes, &af, Options::from_airframe(&af)).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(out.bad_frames, 0);
+    assert_eq!(out.records.len(), 1, "{:#?}", out.records);
+    let r = &out.records[0];
+    let want: Record =
+        serde_json::from_str(&std::fs::read_to_string(data("ardupilot-sitl-16step.expected.json")).unwrap())
+            .unwrap();
+    eprintln!(
+        "DataFlash: {:.3} m/s from {:.2}; daemon {:.3} from {:.2}; EKF3 {:.2} from {:.1}",
+        r.speed_mps.unwrap(),
+        r.from_deg.unwrap(),
+        want.speed_mps.unwrap(),
+        want.from_deg.unwrap(),
+        r.autopilot_wind_speed_mps.unwrap_or(f64::NAN),
+        r.autopilot_wind_from_deg.unwrap_or(f64::NAN)
+    );
+    assert_eq!(r.status, "ok");
+    assert_eq!(r.steps.len(), 16);
+    // The same turn from the log's 10 Hz ATT instead of the link's stream.
+    assert!((r.speed_mps.unwrap() - want.speed_mps.unwrap()).abs() < 0.05);
+    assert!(angle_diff(r.from_deg.unwrap(), want.from_deg.unwrap()).abs() < 1.0);
+    assert!((r.alt_m_rel - want.alt_m_rel).abs() < 0.5);
+    assert!((r.lat_deg - want.lat_deg).abs() < 1e-5 && (r.lon_deg - want.lon_deg).abs() < 1e-5);
+    assert!((r.duration_s - want.duration_s).abs() < 1.0);
+    assert_eq!(r.power_signal, "esc_rpm");
+    // ArduPilot's own estimate (XKF2) over the same turn, beside ours:
+    // there, and of the wind SITL blew (6 m/s from 230).
+    let (s, f) = (
+        r.autopilot_wind_speed_mps.unwrap(),
+        r.autopilot_wind_from_deg.unwrap(),
+    );
+    assert!(
+        (s - 6.0).abs() < 1.5 && angle_diff(f, 230.0).abs() < 10.0,
+        "EKF3 {s} from {f}"
+    );
+    // UTC from the GPS week and time of week (SITL's GPS clock runs at its
+    // speed-up, so only the date is the daemon's).
+    assert_eq!(r.time_utc[..10], want.time_utc[..10]);
+}
+
+/// Every message's fields as pymavlink's DFReader (an independent reader)
+/// reads them: per type, the count and the sum of each numeric field.
+const PY_SUMS: &str = r#"
+import json, sys
+from pymavlink import DFReader
+r = DFReader.DFReader_binary(sys.argv[1])
+out = {}
+while True:
+    m = r.recv_msg()
+    if m is None:
+        break
+    t = m.get_type()
+    if t in ("FMT", "FMTU", "UNIT", "MULT", "PARM", "MSG", "MODE"):
+        continue
+    d = out.setdefault(t, {"n": 0, "sum": {}})
+    d["n"] += 1
+    for f in m.get_fieldnames():
+        v = getattr(m, f)
+        if isinstance(v, (int, float)):
+            d["sum"][f] = d["sum"].get(f, 0.0) + float(v)
+print(json.dumps(out))
+"#;
+
+#[test]
+fn the_reader_agrees_with_pymavlink_dfreader() {
+    if !common::have_python_module("pymavlink", "WINDHOVER_REQUIRE_PYMAVLINK") {
+        return;
+    }
+    let path = data("ardupilot-sitl-16step.bin");
+    let py = Command::new("python3")
+        .arg("-c")
+        .arg(PY_SUMS)
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(py.status.success(), "{}", String::from_utf8_lossy(&py.stderr));
+    let theirs: serde_json::Value = serde_json::from_slice(&py.stdout).unwrap();
+    let bytes = fixture();
+    let mut r = Reader::new(&bytes);
+    let mut ours: std::collections::BTreeMap<String, (u64, Vec<(String, f64)>)> = Default::default();
+    while let Some(m) = r.next() {
+        let f = r.format(m.type_id).unwrap().clone();
+        if ["FMT", "FMTU", "UNIT", "MULT", "PARM", "MSG", "MODE"].contains(&f.name.as_str()) {
+            continue;
+        }
+        let e = ours.entry(f.name.clone()).or_insert_with(|| (0, Vec::new()));
+        e.0 += 1;
+        for (i, label) in f.labels.iter().enumerate() {
+            if let Some(Value::Num(x)) = f.value(m.payload, i) {
+                match e.1.iter_mut().find(|(l, _)| l == label) {
+                    Some((_, s)) => *s += x,
+                    None => e.1.push((label.clone(), x)),
+                }
+            }
+        }
+    }
+    assert!(ours.len() >= 9, "{:?}", ours.keys());
+    let mut compared = 0;
+    for (name, (n, sums)) in &ours {
+        let t = &theirs[name];
+        assert_eq!(t["n"].as_u64(), Some(*n), "{name}: count");
+        for (label, s) in sums {
+            let Some(ts) = t["sum"][label].as_f64() else {
+                continue;
+            };
+            // pymavlink scales lat/lon ('L') to degrees too; float32 sums.
+            assert!(
+                (s - ts).abs() <= 1e-6 * ts.abs().max(1.0),
+                "{name}.{label}: {s} against {ts}"
+            );
+            compared += 1;
+        }
+    }
+    assert!(compared > 80, "only {compared} fields compared");
+}
+
+#[test]
+fn damage_is_skipped_and_counted_and_the_turn_still_found() {
+    let good = fixture();
+    let af = airframe();
+    let opts = Options::from_airframe(&af);
+    // Garbage between two messages mid-turn, 40 bytes of the hover before
+    // the turn overwritten (after the FMTs, which come first), and the
+    // last message cut short.
+    let head = |from: usize| from + good[from..].windows(2).position(|w| w == [0xA3, 0x95]).unwrap();
+    let mid = head(good.len() / 2);
+    let mut bytes = good[..mid].to_vec();
+    bytes.extend([0xA3, 0x95, 0xFF, 1, 2, 3, 0xA3, 0x00, 9, 9, 9]);
+    bytes.extend(&good[mid..good.len() - 7]);
+    let early = good.len() / 10;
+    bytes[early..early + 40].fill(0x55);
+    let out = replay(&bytes, &af, opts).unwrap_or_else(|e| panic!("{e}"));
+    assert!((3..=5).contains(&out.bad_frames), "{}", out.bad_frames);
+    assert_eq!(out.records.len(), 1);
+    assert_eq!(out.records[0].status, "ok");
+    // Truncated anywhere: never a panic.
+    for cut in [0, 1, 2, 3, 50, 89, 90, 1000, good.len() / 3, good.len() / 2] {
+        let _ = replay(&good[..cut], &af, opts);
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(200))]
+    /// Any bytes, or the fixture with bytes overwritten: an error or
+    /// records, never a panic.
+    #[test]
+    fn arbitrary_bytes_never_panic(
+        junk in proptest::collection::vec(any::<u8>(), 0..2000),
+        at in 0usize..590_000,
+        with_header in any::<bool>(),
+    ) {
+        let af = airframe();
+        let opts = Options::from_airframe(&af);
+        let mut b = if with_header { vec![0xA3, 0x95, 0x80] } else { Vec::new() };
+        b.extend(&junk);
+        let _ = replay(&b, &af, opts);
+        let mut f = fixture();
+        let at = at.min(f.len());
+        let end = (at + junk.len()).min(f.len());
+        f[at..end].copy_from_slice(&junk[..end - at]);
+        let _ = replay(&f, &af, opts);
+    }
+}
