@@ -28,3 +28,4 @@ pub mod results;
 pub mod signing;
 pub mod telemetry;
 pub mod tlog;
+pub mod ulog;

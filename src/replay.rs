@@ -96,6 +96,8 @@ pub const MAX_YAW_RATE_DPS: f64 = 5.0;
 pub const MIN_PLATEAU_S: f64 = 1.5;
 /// Dropped from the start of each plateau (the vehicle settling), s.
 pub const SETTLE_S: f64 = 1.0;
+/// Inside a turn the daemon's markers delimit, a stop this long counts, s.
+const MARKED_MIN_PLATEAU_S: f64 = 0.6;
 /// Longest time from one plateau's end to the next one's start in a turn, s.
 pub const MAX_TRANSITION_S: f64 = 30.0;
 /// Largest horizontal distance from where the turn started, m.
@@ -644,7 +646,7 @@ fn circular_mean_deg(s: f64, c: f64) -> f64 {
     s.atan2(c).to_degrees().rem_euclid(360.0)
 }
 
-fn plateaus(att: &[Att]) -> Vec<Plateau> {
+fn plateaus(att: &[Att], min_s: f64) -> Vec<Plateau> {
     struct Run {
         i0: usize,
         /// The last sample that fitted.
@@ -660,7 +662,7 @@ fn plateaus(att: &[Att]) -> Vec<Plateau> {
             t1: att[run.last_in].t,
             heading: circular_mean_deg(run.s, run.c),
         };
-        if p.duration_ms() >= MIN_PLATEAU_S * 1000.0 {
+        if p.duration_ms() >= min_s * 1000.0 {
             out.push(p);
         }
     };
@@ -950,14 +952,29 @@ fn marked_turns(log: &Log, ps: &[Plateau]) -> Vec<Turn> {
             turns.push(continuous_turn(log, start, end, n, outcome));
             continue;
         }
-        let inside: Vec<Plateau> = ps
+        let clip = |ps: &[Plateau], min_s: f64| -> Vec<Plateau> {
+            ps.iter()
+                .filter_map(|p| {
+                    let (a, b) = (p.t0.max(start), p.t1.min(end));
+                    (b - a >= min_s * 1000.0).then_some(Plateau { t0: a, t1: b, ..*p })
+                })
+                .collect()
+        };
+        let mut inside = clip(ps, MIN_PLATEAU_S);
+        if inside.len() != n {
+            // The daemon says how many steps it stopped at: a short or
+            // ringing stop (a 10 Hz log, PX4's yaw overshoot) may hold
+            // still for less than MIN_PLATEAU_S.
+            let short = clip(&plateaus(&log.att, MARKED_MIN_PLATEAU_S), MARKED_MIN_PLATEAU_S);
+            if short.len() == n {
+                inside = short;
+            }
+        }
+        // Settle as the daemon does, but keep at least half of a short stop.
+        let windows: Vec<(f64, f64)> = inside
             .iter()
-            .filter_map(|p| {
-                let (a, b) = (p.t0.max(start), p.t1.min(end));
-                (b - a >= MIN_PLATEAU_S * 1000.0).then_some(Plateau { t0: a, t1: b, ..*p })
-            })
+            .map(|p| (p.t0 + (SETTLE_S * 1000.0).min(0.5 * (p.t1 - p.t0)), p.t1))
             .collect();
-        let windows: Vec<(f64, f64)> = inside.iter().map(|p| (p.t0 + SETTLE_S * 1000.0, p.t1)).collect();
         let check = full_circle(&inside, n);
         let status = match (outcome, check) {
             // No WIND text also when the estimate failed; evaluate says so then.
@@ -1207,6 +1224,8 @@ pub enum LogFormat {
     Tlog,
     /// ArduPilot DataFlash: starts with a message header, 0xA3 0x95.
     Dataflash,
+    /// PX4 ULog: starts with "ULog" and 0x01 0x12 0x35.
+    Ulog,
 }
 
 impl LogFormat {
@@ -1214,6 +1233,8 @@ impl LogFormat {
     pub fn of(bytes: &[u8]) -> LogFormat {
         if bytes.starts_with(&[0xA3, 0x95]) {
             LogFormat::Dataflash
+        } else if bytes.starts_with(&crate::ulog::MAGIC) {
+            LogFormat::Ulog
         } else {
             LogFormat::Tlog
         }
@@ -1225,6 +1246,7 @@ fn collect_checked(bytes: &[u8]) -> Result<Log, ReplayError> {
     let log = match LogFormat::of(bytes) {
         LogFormat::Tlog => collect(bytes),
         LogFormat::Dataflash => crate::dataflash::to_log(bytes),
+        LogFormat::Ulog => crate::ulog::to_log(bytes),
     };
     if log.frames == 0 {
         return Err(ReplayError::NoFrames {
@@ -1241,7 +1263,7 @@ fn collect_checked(bytes: &[u8]) -> Result<Log, ReplayError> {
 /// Find the turns in a tlog and estimate each (see the module docs).
 pub fn replay(bytes: &[u8], airframe: &Airframe, opts: Options) -> Result<Replay, ReplayError> {
     let log = collect_checked(bytes)?;
-    let ps = plateaus(&log.att);
+    let ps = plateaus(&log.att, MIN_PLATEAU_S);
     let marked = log
         .markers
         .iter()
