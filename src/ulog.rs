@@ -181,6 +181,18 @@ impl Formats {
     }
 }
 
+/// The message types of the format.
+fn known(kind: u8) -> bool {
+    matches!(
+        kind,
+        b'B' | b'F' | b'I' | b'M' | b'P' | b'Q' | b'A' | b'R' | b'D' | b'L' | b'C' | b'S' | b'O'
+    )
+}
+
+/// Trailing padding a sample may leave out, bytes (fields are aligned to
+/// at most 8).
+const MAX_TRAILING_PADDING: usize = 8;
+
 /// One message of the data section that replay uses.
 #[derive(Debug, Clone, Copy)]
 pub enum Item<'a> {
@@ -223,6 +235,8 @@ pub struct Reader<'a> {
     pub subscriptions: HashMap<u16, (String, u8)>,
     /// `I` information: key (without its type) -> raw value.
     pub info: HashMap<String, Vec<u8>>,
+    /// Per subscription, its format's size (None: cannot be known).
+    sizes: HashMap<u16, Option<usize>>,
     bad: usize,
     in_bad: bool,
     messages: usize,
@@ -237,6 +251,7 @@ impl<'a> Reader<'a> {
             formats: Formats::default(),
             subscriptions: HashMap::new(),
             info: HashMap::new(),
+            sizes: HashMap::new(),
             bad: 0,
             in_bad: false,
             messages: 0,
@@ -257,6 +272,23 @@ impl<'a> Reader<'a> {
     pub fn locate(&self, msg_id: u16, path: &str) -> Option<Loc> {
         let (fmt, _) = self.subscriptions.get(&msg_id)?;
         self.formats.locate(fmt, path).map(|(p, o)| Loc(p, o))
+    }
+
+    /// Whether a sample of `len` bytes fits subscription `msg_id`'s format
+    /// (an unknown subscription fits nothing).
+    fn fits(&mut self, msg_id: u16, len: usize) -> bool {
+        let size = match self.sizes.get(&msg_id) {
+            Some(s) => *s,
+            None => {
+                let s = self
+                    .subscriptions
+                    .get(&msg_id)
+                    .and_then(|(name, _)| self.formats.size_of(name, 0));
+                self.sizes.insert(msg_id, s);
+                s
+            }
+        };
+        size.is_some_and(|s| len <= s && len + MAX_TRAILING_PADDING >= s)
     }
 
     fn damaged(&mut self) {
@@ -293,10 +325,14 @@ impl<'a> Reader<'a> {
                 self.damaged();
                 continue;
             };
-            if !matches!(
-                kind,
-                b'B' | b'F' | b'I' | b'M' | b'P' | b'Q' | b'A' | b'R' | b'D' | b'L' | b'C' | b'S' | b'O'
-            ) {
+            // A known type, followed by another message's header (or the
+            // end): a size that is wrong would otherwise swallow what follows.
+            let next_ok = rest.get(3 + size + 2).is_none_or(|&k| known(k));
+            if !known(kind) || !next_ok {
+                self.damaged();
+                continue;
+            }
+            if kind == b'D' && p.len() >= 2 && !self.fits(u16::from_le_bytes([p[0], p[1]]), p.len() - 2) {
                 self.damaged();
                 continue;
             }
@@ -318,6 +354,7 @@ impl<'a> Reader<'a> {
                 }
                 b'A' if p.len() >= 3 => {
                     let id = u16::from_le_bytes([p[1], p[2]]);
+                    self.sizes.remove(&id);
                     let name = String::from_utf8_lossy(&p[3..]).into_owned();
                     self.subscriptions.insert(id, (name, p[0]));
                 }
@@ -596,7 +633,8 @@ pub fn excerpt(bytes: &[u8], keep: &[&str], from_us: f64, to_us: f64, interval_u
             b'A' => raw
                 .get(6..)
                 .is_some_and(|n| keep.contains(&String::from_utf8_lossy(n).as_ref())),
-            b'R' | b'S' | b'O' => false,
+            // Sync messages stay: a reader finds its way back by them.
+            b'R' | b'O' => false,
             _ => true,
         };
         if keep_it {
@@ -724,8 +762,10 @@ mod tests {
             n += 1;
         }
         assert!(good_len < b.len());
-        // Data and text twice, the last text cut short.
-        assert_eq!(n, 3);
+        // The first file's data; its text is followed by garbage, so its
+        // size cannot be trusted and it goes with the damage; the second
+        // file's data; its text cut short.
+        assert_eq!(n, 2);
         assert_eq!(r.bad_stretches(), 2);
         assert_eq!(euler_deg(1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0));
     }

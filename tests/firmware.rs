@@ -635,6 +635,78 @@ fn record_dataflash_fixture() {
     );
 }
 
+/// Not a test: records `tests/data/px4-sih-16step.ulg`, the ULog PX4
+/// SIH itself wrote while windhover measured one 16-step point in 6 m/s
+/// from 240 (EKF2 estimating wind from its drag model, EKF2_DRAG_CTRL 1
+/// with SIH's own linear drag), cut to that point and thinned to 10 Hz per
+/// topic with `ulog::excerpt`, and the daemon's record beside it:
+/// `cargo test --test firmware -- --ignored --nocapture record_ulog_fixture`
+#[test]
+#[ignore]
+fn record_ulog_fixture() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    if !px4_here("record_ulog_fixture") {
+        return;
+    }
+    let (speed, from) = (6.0_f64, 240.0_f64);
+    let (n, e) = (speed * from.to_radians().cos(), speed * from.to_radians().sin());
+    let params = [
+        ("MPC_YAWRAUTO_ACC", 90.0),
+        ("EKF2_DRAG_CTRL", 1.0),
+        ("EKF2_BCOEF_X", 100.0),
+        ("EKF2_BCOEF_Y", 100.0),
+        ("EKF2_MCOEF", 0.3),
+    ];
+    let Some(mut s) = px4_session("fw-px4-ulog", n, e, &params) else {
+        panic!("no firmware");
+    };
+    let (r, err) = s.measure(16, "settle_s = 0.5\ndwell_s = 1.0");
+    let r = r.unwrap_or_else(|| panic!("{err}"));
+    assert_eq!(r.status, "ok");
+    // Let the logger write the last seconds out.
+    s.gcs().wait(Duration::from_secs(4), |_, _| false);
+    let dir = s.dir.clone();
+    drop(s);
+    let ulg = std::fs::read_dir(dir.join("log"))
+        .unwrap()
+        .filter_map(Result::ok)
+        .flat_map(|d| {
+            std::fs::read_dir(d.path())
+                .into_iter()
+                .flatten()
+                .filter_map(Result::ok)
+        })
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "ulg"))
+        .max()
+        .expect("a .ulg");
+    let bytes = std::fs::read(&ulg).unwrap();
+    let end_us = r.vehicle_time_s * 1e6;
+    let start_us = end_us - r.duration_s * 1e6;
+    let keep = [
+        "vehicle_attitude",
+        "vehicle_attitude_groundtruth",
+        "vehicle_global_position",
+        "vehicle_local_position",
+        "vehicle_air_data",
+        "esc_status",
+        "actuator_outputs",
+        "wind",
+        "vehicle_gps_position",
+    ];
+    let cut = windhover::ulog::excerpt(&bytes, &keep, start_us - 5e6, end_us + 2e6, 100_000.0);
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    std::fs::write(root.join("px4-sih-16step.ulg"), &cut).unwrap();
+    let json = serde_json::to_string_pretty(&r).unwrap();
+    std::fs::write(root.join("px4-sih-16step.expected.json"), json + "\n").unwrap();
+    eprintln!(
+        "{} of {} bytes kept from {}",
+        cut.len(),
+        bytes.len(),
+        ulg.display()
+    );
+}
+
 /// Set ArduCopter's simulated wind (and let the vehicle lean into it).
 fn ardupilot_wind(s: &mut Session, wind: f64, from: f64, turbulence: f64) {
     let g = s.gcs();
