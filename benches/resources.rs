@@ -497,6 +497,10 @@ fn main() {
     );
     println!("daemon binary: {}", exe.display());
     println!();
+    if std::env::args().any(|a| a == "--readers") {
+        log_readers(root, quick);
+        return;
+    }
 
     // CPU and memory through the real receive path.
     let runs: Vec<(f64, u64)> = if quick {
@@ -635,5 +639,67 @@ fn main() {
     println!(
         "| full replay (find turns, estimate each) | {rt:.3} | {:.0} |",
         frames as f64 / rt
+    );
+    println!();
+    log_readers(root, quick);
+}
+
+/// The autopilots' own logs: each fixture read `reps` times over.
+fn log_readers(root: &Path, quick: bool) {
+    println!("## Log readers (one thread; the fixtures of tests/dataflash.rs and tests/ulog.rs, read over and over)");
+    println!("| log | MB | messages | read messages only: per second | full replay: per second |\n|---|---:|---:|---:|---:|");
+    let reps = if quick { 5 } else { 50 };
+    let throughput = |label: &str, file: &str, airframe: &str, count: &dyn Fn(&[u8]) -> usize| {
+        let bytes = std::fs::read(root.join("tests/data").join(file)).expect(file);
+        let af = windhover::airframe::Airframe::load(&root.join("config/airframes").join(airframe))
+            .unwrap_or_else(|e| panic!("{e}"));
+        let opts = windhover::estimator::Options::from_airframe(&af);
+        let n = count(&bytes);
+        let t = Instant::now();
+        for _ in 0..reps {
+            assert_eq!(count(&bytes), n);
+        }
+        let read = t.elapsed().as_secs_f64() / reps as f64;
+        let t = Instant::now();
+        for _ in 0..reps {
+            let out = windhover::replay::replay(&bytes, &af, opts).expect("replay");
+            assert_eq!(out.records.len(), 1);
+        }
+        let full = t.elapsed().as_secs_f64() / reps as f64;
+        println!(
+            "| {label} | {:.2} | {n} | {:.0} | {:.0} |",
+            bytes.len() as f64 / 1e6,
+            n as f64 / read,
+            n as f64 / full
+        );
+    };
+    throughput(
+        "ArduPilot DataFlash (`ardupilot-sitl-16step.bin`)",
+        "ardupilot-sitl-16step.bin",
+        "ardupilot-sitl-quad.toml",
+        &|b| {
+            let mut r = windhover::dataflash::Reader::new(b);
+            let mut n = 0;
+            while r.next().is_some() {
+                n += 1;
+            }
+            n
+        },
+    );
+    throughput(
+        "PX4 ULog (`px4-sih-16step.ulg`)",
+        "px4-sih-16step.ulg",
+        "px4-sih-quadx.toml",
+        &|b| {
+            let mut r = windhover::ulog::Reader::new(b).expect("ULog");
+            while r.next().is_some() {}
+            r.messages()
+        },
+    );
+    throughput(
+        "MAVLink tlog (`sitl-4step.tlog`)",
+        "sitl-4step.tlog",
+        "sitl-quad.toml",
+        &|b| windhover::replay::read_tlog(b).count(),
     );
 }

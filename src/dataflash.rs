@@ -346,8 +346,10 @@ mod tests {
         while r.next().is_some() {
             n += 1;
         }
-        // FMT, the two ATT; the garbage and the truncated copy are two stretches.
-        assert_eq!((n, r.bad_stretches()), (3, 2));
+        // FMT and the second ATT. The first ATT is followed by garbage, so
+        // its length cannot be trusted and it goes with the garbage; that
+        // and the truncated copy are two stretches.
+        assert_eq!((n, r.bad_stretches()), (2, 2));
     }
 
     #[test]

@@ -218,7 +218,7 @@ pub struct Loc(Prim, usize);
 
 impl Loc {
     /// The value in `payload`, None where the sample is too short.
-    pub fn get(self, payload: &[u8]) -> Option<f64> {
+    pub fn get(&self, payload: &[u8]) -> Option<f64> {
         payload
             .get(self.1..self.1 + self.0.size())
             .map(|b| self.0.read(b))
@@ -397,15 +397,24 @@ fn euler_deg(w: f64, x: f64, y: f64, z: f64) -> (f64, f64, f64) {
     )
 }
 
+/// Where esc_status keeps what replay reads: the time, the count, and per
+/// ESC its rpm, voltage and current.
+#[derive(Debug, Clone)]
+struct EscLocs {
+    ts: Loc,
+    count: Loc,
+    each: Vec<[Loc; 3]>,
+}
+
 /// The topics replay reads and how.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 enum Topic {
     Attitude([Loc; 5]),
     Global([Loc; 4]),
     Local([Loc; 3]),
     Air([Loc; 3]),
-    Esc(Loc),
-    Outputs(Loc),
+    Esc(Box<EscLocs>),
+    Outputs(Loc, Loc, Vec<Loc>),
     Wind([Loc; 3]),
     Gps([Loc; 2]),
     Ignored,
@@ -430,8 +439,25 @@ fn topic(r: &Reader<'_>, msg_id: u16) -> Topic {
         "vehicle_local_position" => all(&["vx", "vy", "z"]).map(|v| Topic::Local([v[0], v[1], v[2]])),
         "vehicle_air_data" => all(&["timestamp", "baro_pressure_pa", "baro_temp_celcius"])
             .map(|v| Topic::Air([v[0], v[1], v[2]])),
-        "esc_status" => l("timestamp").map(Topic::Esc),
-        "actuator_outputs" => l("timestamp").map(Topic::Outputs),
+        "esc_status" => {
+            let each = (0..8)
+                .map_while(|i| {
+                    let f = |n: &str| l(&format!("esc[{i}].{n}"));
+                    Some([f("esc_rpm")?, f("esc_voltage")?, f("esc_current")?])
+                })
+                .collect();
+            match (l("timestamp"), l("esc_count")) {
+                (Some(ts), Some(count)) => Some(Topic::Esc(Box::new(EscLocs { ts, count, each }))),
+                _ => None,
+            }
+        }
+        "actuator_outputs" => match (l("timestamp"), l("noutputs")) {
+            (Some(ts), Some(n)) => {
+                let outs = (0..16).map_while(|i| l(&format!("output[{i}]"))).collect();
+                Some(Topic::Outputs(ts, n, outs))
+            }
+            _ => None,
+        },
         "wind" => {
             all(&["timestamp", "windspeed_north", "windspeed_east"]).map(|v| Topic::Wind([v[0], v[1], v[2]]))
         }
@@ -469,8 +495,8 @@ pub(crate) fn to_log(bytes: &[u8]) -> crate::replay::Log {
             }
             Item::Data { msg_id, payload } => (msg_id, payload),
         };
-        let topic = *topics.entry(msg_id).or_insert_with(|| topic(&r, msg_id));
-        let t_of = |loc: Loc| loc.get(p).map(|us| us / 1000.0);
+        let topic = &*topics.entry(msg_id).or_insert_with(|| topic(&r, msg_id));
+        let t_of = |loc: &Loc| loc.get(p).map(|us| us / 1000.0);
         match topic {
             Topic::Attitude([ts, w, x, y, z]) => {
                 let (Some(t), Some(w), Some(x), Some(y), Some(z)) =
@@ -534,34 +560,24 @@ pub(crate) fn to_log(bytes: &[u8]) -> crate::replay::Log {
                     log.press.push(Press { t, p: pr, temp });
                 }
             }
-            Topic::Esc(ts) => {
-                let Some(t) = t_of(ts) else { continue };
-                let n = r
-                    .locate(msg_id, "esc_count")
-                    .and_then(|l| l.get(p))
-                    .unwrap_or(0.0) as usize;
-                for i in 0..n.min(8) {
-                    let f = |name: &str| {
-                        r.locate(msg_id, &format!("esc[{i}].{name}"))
-                            .and_then(|l| l.get(p))
-                    };
-                    if let (Some(rpm), Some(v), Some(c)) = (f("esc_rpm"), f("esc_voltage"), f("esc_current"))
-                    {
+            Topic::Esc(e) => {
+                let Some(t) = t_of(&e.ts) else { continue };
+                let n = e.count.get(p).unwrap_or(0.0) as usize;
+                for (index, [rpm, v, c]) in e.each.iter().enumerate().take(n) {
+                    if let (Some(rpm), Some(v), Some(c)) = (rpm.get(p), v.get(p), c.get(p)) {
                         log.esc.push(Esc {
                             t,
-                            index: i,
+                            index,
                             power: v * c,
                             rpm,
                         });
                     }
                 }
             }
-            Topic::Outputs(ts) => {
+            Topic::Outputs(ts, n, outs) => {
                 let Some(t) = t_of(ts) else { continue };
-                let n = r.locate(msg_id, "noutputs").and_then(|l| l.get(p)).unwrap_or(0.0) as usize;
-                let pwm: Vec<f64> = (0..n.min(16))
-                    .map_while(|i| r.locate(msg_id, &format!("output[{i}]")).and_then(|l| l.get(p)))
-                    .collect();
+                let n = n.get(p).unwrap_or(0.0) as usize;
+                let pwm: Vec<f64> = outs.iter().take(n).map_while(|l| l.get(p)).collect();
                 log.servo.push(Servo { t, pwm });
             }
             Topic::Wind([ts, n, e]) => {
