@@ -361,7 +361,7 @@ fn fly(cfg: &DaemonConfig, scenario: Scenario) -> Result<Flown, String> {
         c.step();
         if let Some((record, samples)) = c.core.poll_record() {
             if record.status != "ok" {
-                return Err(record.status);
+                return Err(record.status.to_string());
             }
             let (from_s, to_s) = (record.vehicle_time_s - record.duration_s, record.vehicle_time_s);
             let (n, e) = c.mean_truth(from_s, to_s)?;

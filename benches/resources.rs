@@ -447,7 +447,7 @@ min_alt_m = 5.0
         not_ok: recs
             .iter()
             .filter(|r| r.status != "ok")
-            .map(|r| r.status.clone())
+            .map(|r| r.status.to_string())
             .collect(),
         rates,
         msgs_per_sim_s,

@@ -313,7 +313,12 @@ results = "/nonexistent/never-written.jsonl"
                 "ok".to_string()
             } else {
                 // "aborted: mode changed to LOITER: pilot has control" -> its kind.
-                r.status.split(':').take(2).collect::<Vec<_>>().join(":")
+                r.status
+                    .to_string()
+                    .split(':')
+                    .take(2)
+                    .collect::<Vec<_>>()
+                    .join(":")
             };
             *statuses.entry(key).or_default() += 1;
             if r.power_fallback.is_some() {
@@ -348,7 +353,7 @@ results = "/nonexistent/never-written.jsonl"
     let (on_disk, torn) = read_records(&text);
     let bad_status = on_disk
         .iter()
-        .filter(|r| !(r.status == "ok" || r.status.starts_with("aborted: ")))
+        .filter(|r| !(r.status == "ok" || r.status.to_string().starts_with("aborted: ")))
         .count();
     let growth_kib = rss_max_after.saturating_sub(rss_warm);
     // The run may end in the middle of a point.

@@ -1199,7 +1199,7 @@ impl Shell {
                 None => return Err(DaemonError::Interrupted),
                 Some(r) if r.status != "ok" => {
                     return Err(DaemonError::Aborted {
-                        reason: r.status.trim_start_matches("aborted: ").to_string(),
+                        reason: r.status.reason().unwrap_or_default().to_string(),
                         record: Box::new(r.clone()),
                     })
                 }

@@ -224,7 +224,7 @@ fn note_lines(all: &[Numbered], ok: &[Numbered]) -> Vec<String> {
                 lines.push(format!("... and {} more", skipped.len() - i));
                 break;
             }
-            let mut status = r.status.clone();
+            let mut status = r.status.to_string();
             if status.chars().count() > 140 {
                 status = status.chars().take(137).collect::<String>() + "...";
             }
@@ -775,7 +775,7 @@ fn polar_panel(
         }
     }
     let sub = if tilt.is_none() && power.is_empty() {
-        let kind = r.status.split(':').next().unwrap_or_default();
+        let kind = if r.status.is_ok() { "ok" } else { "aborted" };
         format!("no steps to show: {kind} (see the note above)")
     } else if mean_power.is_empty() {
         format!("mean tilt {mean_tilt:.1} deg; no per-motor power")
@@ -783,7 +783,7 @@ fn polar_panel(
         let mp = mean_power.iter().sum::<f64>() / mean_power.len() as f64;
         format!(
             "mean tilt {mean_tilt:.1} deg, mean power {mp:.0}{}",
-            power_unit(&r.power_signal)
+            power_unit(r.power_signal.as_str())
         )
     };
     area.draw(&Text::new(
@@ -973,14 +973,14 @@ pub fn to_csv(records: &[Record]) -> String {
             opt(r.from_sd_deg),
             opt(r.speed_se_mps),
             opt(r.from_se_deg),
-            r.speed_model.clone(),
-            r.direction_method.clone(),
-            r.power_signal.clone(),
+            r.speed_model.as_str().to_string(),
+            r.direction_method.as_str().to_string(),
+            r.power_signal.as_str().to_string(),
             opt(r.paper.speed_mps),
             opt(r.paper.from_deg),
             r.steps.len().to_string(),
             num(r.duration_s),
-            r.status.clone(),
+            r.status.to_string(),
         ];
         let line: Vec<Cow<str>> = fields.iter().map(|f| csv_field(f)).collect();
         out.push_str(&line.join(","));

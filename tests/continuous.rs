@@ -149,7 +149,7 @@ fn the_pilot_takes_over_mid_turn() {
         assert_eq!(code, Some(1), "{flavour:?} stderr:\n{err}");
         let r: windhover::point::Record = serde_json::from_str(out.trim()).unwrap();
         assert!(
-            r.status.contains(mode) && r.status.contains("pilot"),
+            r.status.to_string().contains(mode) && r.status.to_string().contains("pilot"),
             "{}",
             r.status
         );

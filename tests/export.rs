@@ -63,13 +63,13 @@ fn flights() -> Vec<Record> {
         p.status_texts()
     );
     let mut recs: Vec<Record> = p.records.iter().map(|(r, _)| r.clone()).collect();
-    recs[1].status = "aborted: mode changed to LOITER: pilot has control".into();
+    recs[1].status = windhover::point::Status::Aborted("mode changed to LOITER: pilot has control".into());
     recs[1].speed_mps = None;
     let mut second: Vec<Record> = recs.iter().take(2).cloned().collect();
     for (k, r) in second.iter_mut().enumerate() {
         r.vehicle_time_s = 40.0 + 60.0 * k as f64;
         r.time_utc = format!("2026-12-16T16:0{k}:00.000Z");
-        r.status = "ok".into();
+        r.status = windhover::point::Status::Ok;
         r.speed_mps = Some(4.0 + k as f64);
     }
     second[1].pressure_pa = None;

@@ -52,7 +52,7 @@ fn pilot_mode_change_stops_commanding_at_once() {
     let mut p = pair(16, RunMode::MeasureOnce, s);
     assert!(p.run_until(120.0, |p| !p.records.is_empty()));
     let r = &p.records[0].0;
-    assert!(r.status.contains("LOITER"), "{}", r.status);
+    assert!(r.status.to_string().contains("LOITER"), "{}", r.status);
     assert!(
         !p.records[0].1.is_empty() && p.records[0].1.len() < 16,
         "partial samples kept"
@@ -77,7 +77,7 @@ fn link_loss_mid_turn_aborts_and_keeps_partial_data() {
     p.deliver_from_gcs(user_1(0.0));
     assert!(p.run_until(60.0, |p| !p.records.is_empty()));
     let r = &p.records[0].0;
-    assert!(r.status.contains("link"), "{}", r.status);
+    assert!(r.status.to_string().contains("link"), "{}", r.status);
     assert!(!p.records[0].1.is_empty(), "partial samples kept");
     let i = abort_index(&p);
     // Nothing is commanded after the loss, even when the link is back.
@@ -98,7 +98,11 @@ fn a_denied_yaw_is_retried_then_aborted_and_the_mode_restored() {
     let mut p = pair(4, RunMode::MeasureOnce, s);
     assert!(p.run_until(60.0, |p| !p.records.is_empty()));
     let r = &p.records[0].0;
-    assert!(r.status.contains("denied after 3 attempts"), "{}", r.status);
+    assert!(
+        r.status.to_string().contains("denied after 3 attempts"),
+        "{}",
+        r.status
+    );
     let yaws = p
         .sent
         .iter()
@@ -146,7 +150,7 @@ fn a_gps_glitch_beyond_abort_drift_aborts() {
     let mut p = pair(16, RunMode::MeasureOnce, s);
     assert!(p.run_until(60.0, |p| !p.records.is_empty()));
     assert!(
-        p.records[0].0.status.contains("> abort_drift_m"),
+        p.records[0].0.status.to_string().contains("> abort_drift_m"),
         "{}",
         p.records[0].0.status
     );
@@ -189,7 +193,7 @@ fn stale_attitude_aborts_and_hands_back() {
     p.downlink = Box::new(|t, m| t > 15.0 && !matches!(m, MavMessage::HEARTBEAT(_)));
     assert!(p.run_until(60.0, |p| !p.records.is_empty()));
     assert!(
-        p.records[0].0.status.contains("stale"),
+        p.records[0].0.status.to_string().contains("stale"),
         "{}",
         p.records[0].0.status
     );

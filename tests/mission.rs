@@ -278,7 +278,7 @@ fn pilot_mode_change_mid_point_wins_over_the_mission() {
         p.run_for(60.0);
         assert_eq!(p.records.len(), 1, "{flavour:?}");
         assert!(
-            p.records[0].0.status.contains("pilot has control"),
+            p.records[0].0.status.to_string().contains("pilot has control"),
             "{flavour:?}: {}",
             p.records[0].0.status
         );

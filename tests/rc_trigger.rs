@@ -46,7 +46,7 @@ fn up_down_up_measures_aborts_and_measures() {
         );
         let (first, second) = (&p.records[0].0, &p.records[1].0);
         assert!(
-            first.status.contains("RC switch moved back"),
+            first.status.to_string().contains("RC switch moved back"),
             "{flavour:?}: {}",
             first.status
         );
@@ -109,7 +109,7 @@ fn rc_switch_over_udp_with_the_daemon() {
         assert!(status.success(), "{flavour:?}: exit after SIGTERM: {status:?}");
         assert_eq!(recs.len(), 2, "{flavour:?}: {recs:?}");
         assert!(
-            recs[0].status.contains("RC switch moved back"),
+            recs[0].status.to_string().contains("RC switch moved back"),
             "{flavour:?}: {}",
             recs[0].status
         );

@@ -260,7 +260,10 @@ fn nonsense_is_an_error_not_a_panic() {
     let out = run_replay(&head).unwrap();
     assert_eq!(out.records.len(), 1);
     assert!(
-        out.records[0].status.starts_with("aborted: the log ends"),
+        out.records[0]
+            .status
+            .to_string()
+            .starts_with("aborted: the log ends"),
         "{}",
         out.records[0].status
     );

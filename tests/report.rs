@@ -43,10 +43,10 @@ fn record(index: usize, alt: f64, speed: f64, from: f64) -> Record {
         from_sd_deg: Some(5.0),
         speed_se_mps: Some(0.1 + 0.02 * alt / 10.0),
         from_se_deg: Some(1.5),
-        speed_model: "drag".into(),
-        direction_method: "tilt".into(),
+        speed_model: windhover::airframe::SpeedModel::Drag,
+        direction_method: windhover::airframe::DirectionMethod::Tilt,
         direction_fallback: None,
-        power_signal: "esc_power".into(),
+        power_signal: windhover::point::PowerSignal::EscPower,
         power_fallback: None,
         steps,
         heading_offsets_deg: Vec::new(),
@@ -60,7 +60,7 @@ fn record(index: usize, alt: f64, speed: f64, from: f64) -> Record {
         },
         by_method: None,
         rejected_messages: 0,
-        status: "ok".into(),
+        status: windhover::point::Status::Ok,
         point_index: index,
         samples_file: None,
         var_horiz: Some(0.02),
@@ -71,7 +71,7 @@ fn record(index: usize, alt: f64, speed: f64, from: f64) -> Record {
         autopilot_wind_from_deg: None,
         heading_test_ratio: None,
         aliased_order: None,
-        turn_mode: "steps".into(),
+        turn_mode: windhover::manoeuvre::TurnMode::Steps,
     }
 }
 
@@ -92,7 +92,7 @@ fn aborted(index: usize, alt: f64, status: &str) -> Record {
     };
     r.steps.clear();
     r.var_horiz = None;
-    r.status = status.into();
+    r.status = status.parse().unwrap();
     r
 }
 
@@ -279,7 +279,7 @@ fn parse_csv_line(line: &str) -> Vec<String> {
 #[test]
 fn csv_round_trips_quotes_and_leaves_missing_values_empty() {
     let mut records = profile();
-    records[3].status = "aborted: wind too strong, \"gusts\" 14 m/s".into();
+    records[3].status = "aborted: wind too strong, \"gusts\" 14 m/s".parse().unwrap();
     let csv = to_csv(&records);
     let lines: Vec<&str> = csv.lines().collect();
     assert_eq!(lines[0], CSV_HEADER);
@@ -292,7 +292,7 @@ fn csv_round_trips_quotes_and_leaves_missing_values_empty() {
     for (line, r) in lines[1..].iter().zip(&records) {
         let f = parse_csv_line(line);
         assert_eq!(f.len(), 21, "{line}");
-        assert_eq!(f[col("status")], r.status);
+        assert_eq!(f[col("status")], r.status.to_string());
         assert_eq!(f[col("time_utc")], r.time_utc);
         assert_eq!(f[col("steps")], r.steps.len().to_string());
         match r.speed_mps {

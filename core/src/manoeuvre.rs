@@ -121,14 +121,26 @@ pub struct ManoeuvreConfig {
     pub max_turns: usize,
 }
 
-/// How the vehicle turns through a point.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// How the vehicle turns through a point ("steps" or "continuous" in
+/// configs and results).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum TurnMode {
     /// Stop at each of `steps` headings and sample (the paper's method).
     Steps,
     /// Yaw at `yaw_rate_dps` through `turns` full turns, sampling all the
     /// way; samples are binned into `steps` heading bins.
     Continuous,
+}
+
+impl TurnMode {
+    /// The name in configs and results.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            TurnMode::Steps => "steps",
+            TurnMode::Continuous => "continuous",
+        }
+    }
 }
 
 impl Default for ManoeuvreConfig {

@@ -6,10 +6,133 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::airframe::{Airframe, PowerSource};
+use crate::airframe::{Airframe, DirectionMethod, PowerSource, SpeedModel};
 use crate::estimator::{self, Estimate, Options, StepResult};
-use crate::manoeuvre::{CollectedStep, PointData, PointStatus};
+use crate::manoeuvre::{CollectedStep, PointData, PointStatus, TurnMode};
 use crate::samples::StepSample;
+
+/// How a point ended, written "ok" or "aborted: <reason>" in the results.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Status {
+    /// Flown to the end and estimated.
+    Ok,
+    /// Not: why.
+    Aborted(String),
+}
+
+impl Status {
+    /// Flown and estimated.
+    pub fn is_ok(&self) -> bool {
+        matches!(self, Status::Ok)
+    }
+
+    /// Why it was aborted.
+    pub fn reason(&self) -> Option<&str> {
+        match self {
+            Status::Ok => None,
+            Status::Aborted(r) => Some(r),
+        }
+    }
+}
+
+impl std::fmt::Display for Status {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Status::Ok => f.write_str("ok"),
+            Status::Aborted(r) => write!(f, "aborted: {r}"),
+        }
+    }
+}
+
+impl std::str::FromStr for Status {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Status, String> {
+        if s == "ok" {
+            return Ok(Status::Ok);
+        }
+        s.strip_prefix("aborted: ")
+            .map(|r| Status::Aborted(r.to_string()))
+            .ok_or_else(|| format!("status {s:?} is neither \"ok\" nor \"aborted: ...\""))
+    }
+}
+
+impl Serialize for Status {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+impl<'de> Deserialize<'de> for Status {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Status, D::Error> {
+        let s = String::deserialize(d)?;
+        s.parse().map_err(serde::de::Error::custom)
+    }
+}
+
+/// The power signal a point used: one of the airframe's sources, or none
+/// (tilt only). Written "esc_power", "esc_rpm", "servo_pwm" or "none".
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PowerSignal {
+    /// ESC voltage times current.
+    EscPower,
+    /// ESC rotor speed.
+    EscRpm,
+    /// Motor PWM.
+    ServoPwm,
+    /// No signal carried information.
+    None,
+}
+
+impl PowerSignal {
+    /// The name in the results.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PowerSignal::EscPower => "esc_power",
+            PowerSignal::EscRpm => "esc_rpm",
+            PowerSignal::ServoPwm => "servo_pwm",
+            PowerSignal::None => "none",
+        }
+    }
+}
+
+impl From<Option<PowerSource>> for PowerSignal {
+    fn from(s: Option<PowerSource>) -> PowerSignal {
+        match s {
+            Some(PowerSource::EscPower) => PowerSignal::EscPower,
+            Some(PowerSource::EscRpm) => PowerSignal::EscRpm,
+            Some(PowerSource::ServoPwm) => PowerSignal::ServoPwm,
+            None => PowerSignal::None,
+        }
+    }
+}
+
+/// The results' names compare with text (`record.status == "ok"`).
+impl PartialEq<&str> for Status {
+    fn eq(&self, other: &&str) -> bool {
+        match self {
+            Status::Ok => *other == "ok",
+            Status::Aborted(r) => other.strip_prefix("aborted: ") == Some(r.as_str()),
+        }
+    }
+}
+
+/// The enums written by name in the results: shown and compared by it.
+macro_rules! by_name {
+    ($($t:ty),*) => {$(
+        impl PartialEq<&str> for $t {
+            fn eq(&self, other: &&str) -> bool {
+                self.as_str() == *other
+            }
+        }
+        impl std::fmt::Display for $t {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str(self.as_str())
+            }
+        }
+    )*};
+}
+by_name!(PowerSignal, SpeedModel, DirectionMethod, TurnMode);
 
 /// The paper's numbers in a record.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -56,14 +179,14 @@ pub struct Record {
     /// Standard error of the direction, degrees.
     pub from_se_deg: Option<f64>,
     /// Speed model used.
-    pub speed_model: String,
+    pub speed_model: SpeedModel,
     /// Direction method used (after any fallback).
-    pub direction_method: String,
+    pub direction_method: DirectionMethod,
     /// Why the configured direction method was not used.
     #[serde(default)]
     pub direction_fallback: Option<String>,
     /// The power signal used ("esc_power", "esc_rpm", "servo_pwm" or "none").
-    pub power_signal: String,
+    pub power_signal: PowerSignal,
     /// Why the configured power signal was not used.
     #[serde(default)]
     pub power_fallback: Option<String>,
@@ -89,7 +212,7 @@ pub struct Record {
     /// Telemetry messages rejected during the point.
     pub rejected_messages: u32,
     /// "ok" or "aborted: reason".
-    pub status: String,
+    pub status: Status,
     /// Index of the point in a profile.
     pub point_index: usize,
     /// The per-step samples file beside the results (estimate format).
@@ -130,11 +253,11 @@ pub struct Record {
     /// How the turn was flown: "steps" (stop at each heading) or
     /// "continuous" (heading bins of a constant-rate turn).
     #[serde(default = "steps_mode")]
-    pub turn_mode: String,
+    pub turn_mode: TurnMode,
 }
 
-fn steps_mode() -> String {
-    "steps".into()
+fn steps_mode() -> TurnMode {
+    TurnMode::Steps
 }
 
 const FALLBACK_ORDER: [PowerSource; 3] = [PowerSource::EscPower, PowerSource::EscRpm, PowerSource::ServoPwm];
@@ -257,11 +380,11 @@ pub fn evaluate(
     }
     let est: Result<Estimate, _> = estimator::estimate(&af, &samples, opts);
     let mut status = match &point.status {
-        PointStatus::Complete => "ok".to_string(),
-        PointStatus::Aborted(r) => format!("aborted: {r}"),
+        PointStatus::Complete => Status::Ok,
+        PointStatus::Aborted(r) => Status::Aborted(r.clone()),
     };
     if let (Err(e), PointStatus::Complete) = (&est, &point.status) {
-        status = format!("aborted: cannot estimate: {e}");
+        status = Status::Aborted(format!("cannot estimate: {e}"));
     }
     let e = est.as_ref().ok();
     let autopilot_sd = if point.heading_sd_deg.is_finite() {
@@ -293,12 +416,10 @@ pub fn evaluate(
         from_sd_deg: e.map(|e| e.from_sd_deg.hypot(h_sd)),
         speed_se_mps: e.map(|e| e.speed_se_mps),
         from_se_deg: e.map(|e| e.from_se_deg.hypot(h_sd)),
-        speed_model: opts.speed_model.as_str().into(),
-        direction_method: e
-            .map_or(opts.direction_method.as_str(), |e| e.direction_method)
-            .into(),
+        speed_model: opts.speed_model,
+        direction_method: e.map_or(opts.direction_method, |e| e.direction_method),
         direction_fallback: e.and_then(|e| e.direction_fallback.clone()),
-        power_signal: source.map_or("none", PowerSource::as_str).into(),
+        power_signal: source.into(),
         power_fallback,
         steps: e.map(|e| e.steps.clone()).unwrap_or_default(),
         heading_offsets_deg: if point.steps.iter().any(|s| s.heading_offset_deg.is_finite()) {
@@ -341,7 +462,62 @@ pub fn evaluate(
         aliased_order: aliased_order(point.steps_planned, airframe.motors.len()),
         autopilot_wind_speed_mps: None,
         autopilot_wind_from_deg: None,
-        turn_mode: if point.continuous { "continuous" } else { "steps" }.into(),
+        turn_mode: if point.continuous {
+            TurnMode::Continuous
+        } else {
+            TurnMode::Steps
+        },
     };
     (record, samples)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_enums_are_written_as_the_results_always_were() {
+        let cases: [(String, &str); 9] = [
+            (serde_json::to_string(&Status::Ok).unwrap(), "\"ok\""),
+            (
+                serde_json::to_string(&Status::Aborted("tilt 31 deg > max_tilt_deg".into())).unwrap(),
+                "\"aborted: tilt 31 deg > max_tilt_deg\"",
+            ),
+            (
+                serde_json::to_string(&PowerSignal::EscPower).unwrap(),
+                "\"esc_power\"",
+            ),
+            (serde_json::to_string(&PowerSignal::None).unwrap(), "\"none\""),
+            (serde_json::to_string(&SpeedModel::Drag).unwrap(), "\"drag\""),
+            (
+                serde_json::to_string(&DirectionMethod::PowerVector).unwrap(),
+                "\"power_vector\"",
+            ),
+            (
+                serde_json::to_string(&TurnMode::Continuous).unwrap(),
+                "\"continuous\"",
+            ),
+            (Status::Aborted("x: y".into()).to_string(), "aborted: x: y"),
+            (
+                PowerSignal::from(Some(PowerSource::ServoPwm)).to_string(),
+                "servo_pwm",
+            ),
+        ];
+        for (got, want) in cases {
+            assert_eq!(got, want);
+        }
+        for text in [
+            "ok",
+            "aborted: mode changed to LOITER: pilot has control",
+            "aborted: ",
+        ] {
+            let s: Status = serde_json::from_str(&format!("\"{text}\"")).unwrap();
+            assert_eq!(s.to_string(), text);
+            assert!(s == text);
+        }
+        assert!(serde_json::from_str::<Status>("\"fine\"").is_err());
+        assert!(serde_json::from_str::<PowerSignal>("\"esc_amps\"").is_err());
+        assert_eq!(Status::Aborted("why".into()).reason(), Some("why"));
+        assert!(Status::Ok.is_ok() && Status::Ok != "aborted: ok");
+    }
 }

@@ -128,7 +128,7 @@ pub struct Estimate {
     /// Speed model of the headline answer.
     pub speed_model: &'static str,
     /// Direction method of the headline answer (after any fallback).
-    pub direction_method: &'static str,
+    pub direction_method: DirectionMethod,
     /// Why the requested direction method was not used, if it was not.
     pub direction_fallback: Option<String>,
     /// What the power columns were.
@@ -439,7 +439,7 @@ pub fn estimate(
         wind_n_mps: speed * to.cos(),
         wind_e_mps: speed * to.sin(),
         speed_model: opts.speed_model.as_str(),
-        direction_method: method.as_str(),
+        direction_method: method,
         direction_fallback: fallback,
         power_source: airframe.power_source.as_str(),
         steps_used: m,
