@@ -140,7 +140,7 @@ fn verification(cfg: &LinkConfig) -> Result<Option<mavlink::SigningConfig>, Link
 
 /// A raw frame the parser accepted, as a [`Frame`]; None for a message id
 /// this dialect does not know.
-fn decode(raw: &MAVLinkMessageRaw, verifying: bool) -> Option<Frame> {
+pub(crate) fn decode(raw: &MAVLinkMessageRaw, verifying: bool) -> Option<Frame> {
     let msg = MavMessage::parse(raw.version(), raw.message_id(), raw.payload()).ok()?;
     let signed = verifying
         && match raw {

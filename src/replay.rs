@@ -74,7 +74,6 @@
 //! Pure: bytes in, records out; no I/O, no clock.
 
 use mavlink::dialects::ardupilotmega::MavMessage;
-use mavlink::{MavHeader, MavlinkVersion, Message};
 
 use crate::airframe::Airframe;
 use crate::estimator::circular::wrap_180;
@@ -85,6 +84,7 @@ use crate::point::{self, Record};
 use crate::results::rfc3339;
 use crate::samples::StepSample;
 use crate::telemetry::{self, Telemetry};
+pub use crate::tlog::{read_tlog, TlogFrame, TlogReader};
 
 /// A heading sample belongs to a plateau within this of its mean, degrees
 /// (3: in rough air, 1.2 m/s turbulence at 9 m/s, the windage yaw moment
@@ -116,12 +116,6 @@ const MERGE_GAP_S: f64 = 1.5;
 const CLOCK_BACK_MS: u64 = 1000;
 /// The daemon's component id, MAV_COMP_ID_ONBOARD_COMPUTER (informational).
 pub const DAEMON_COMPONENT_ID: u8 = 191;
-
-const TS_LEN: usize = 8;
-const STX_V1: u8 = 0xFE;
-const STX_V2: u8 = 0xFD;
-const IFLAG_SIGNED: u8 = 0x01;
-const SIGNATURE_LEN: usize = 13;
 
 /// The turns found in a log.
 #[derive(Debug, Clone)]
@@ -171,162 +165,6 @@ pub enum ReplayError {
         /// Heading plateaus found.
         plateaus: usize,
     },
-}
-
-/// One frame of a tlog.
-#[derive(Debug, Clone, PartialEq)]
-pub struct TlogFrame {
-    /// The tlog's timestamp, microseconds since the Unix epoch.
-    pub timestamp_us: u64,
-    /// MAVLink 1 or 2.
-    pub version: MavlinkVersion,
-    /// Sender and sequence.
-    pub header: MavHeader,
-    /// The message.
-    pub message: MavMessage,
-}
-
-/// Reads the frames of a tlog, skipping damage (see [`Replay::bad_frames`]).
-#[derive(Debug, Clone)]
-pub struct TlogReader<'a> {
-    bytes: &'a [u8],
-    pos: usize,
-    bad_frames: usize,
-    resyncing: bool,
-    last_us: Option<u64>,
-}
-
-/// Read a tlog's frames.
-pub fn read_tlog(bytes: &[u8]) -> TlogReader<'_> {
-    TlogReader {
-        bytes,
-        pos: 0,
-        bad_frames: 0,
-        resyncing: false,
-        last_us: None,
-    }
-}
-
-impl TlogReader<'_> {
-    /// Damaged stretches skipped so far.
-    pub fn bad_frames(&self) -> usize {
-        self.bad_frames
-    }
-
-    fn damaged(&mut self) {
-        if !self.resyncing {
-            self.bad_frames += 1;
-            self.resyncing = true;
-        }
-    }
-
-    /// Does an intact frame follow at `at` (or the log end there)? A
-    /// resynchronisation candidate with an odd timestamp (another log
-    /// appended after damage) counts when the next frame confirms it.
-    fn confirmed(&self, at: usize) -> bool {
-        match self.bytes.get(at..) {
-            Some([]) => true,
-            Some(rest) if rest.len() > TS_LEN => parse_frame(&rest[TS_LEN..]).is_some(),
-            _ => false,
-        }
-    }
-
-    /// While resynchronising, a candidate's timestamp must be near the last
-    /// good one (a CRC match in garbage is rare; this makes it rarer).
-    fn plausible(&self, us: u64) -> bool {
-        match self.last_us {
-            Some(last) if self.resyncing => {
-                us.saturating_add(3_600_000_000) >= last && us <= last.saturating_add(86_400_000_000)
-            }
-            _ => true,
-        }
-    }
-}
-
-impl Iterator for TlogReader<'_> {
-    type Item = TlogFrame;
-
-    fn next(&mut self) -> Option<TlogFrame> {
-        while self.pos < self.bytes.len() {
-            let rest = &self.bytes[self.pos..];
-            if rest.len() <= TS_LEN {
-                self.damaged();
-                self.pos = self.bytes.len();
-                break;
-            }
-            let mut ts = [0u8; TS_LEN];
-            ts.copy_from_slice(&rest[..TS_LEN]);
-            let us = u64::from_be_bytes(ts);
-            if let Some((len, version, header, message)) = parse_frame(&rest[TS_LEN..]) {
-                if self.plausible(us) || self.confirmed(self.pos + TS_LEN + len) {
-                    self.pos += TS_LEN + len;
-                    self.resyncing = false;
-                    self.last_us = Some(us);
-                    return Some(TlogFrame {
-                        timestamp_us: us,
-                        version,
-                        header,
-                        message,
-                    });
-                }
-            }
-            self.damaged();
-            self.pos += 1;
-        }
-        None
-    }
-}
-
-/// One MAVLink frame at the start of `buf`: (its length, version, header,
-/// message), or None if it is truncated, fails its CRC or does not parse.
-fn parse_frame(buf: &[u8]) -> Option<(usize, MavlinkVersion, MavHeader, MavMessage)> {
-    match *buf.first()? {
-        STX_V1 => {
-            let len = usize::from(*buf.get(1)?);
-            let total = 6 + len + 2;
-            let frame = buf.get(..total)?;
-            let id = u32::from(frame[5]);
-            let crc = u16::from_le_bytes([frame[6 + len], frame[7 + len]]);
-            if crc != mavlink::calculate_crc(&frame[1..6 + len], MavMessage::extra_crc(id)) {
-                return None;
-            }
-            let msg = MavMessage::parse(MavlinkVersion::V1, id, &frame[6..6 + len]).ok()?;
-            let header = MavHeader {
-                system_id: u32::from(frame[3]),
-                component_id: frame[4],
-                sequence: frame[2],
-            };
-            Some((total, MavlinkVersion::V1, header, msg))
-        }
-        STX_V2 => {
-            let len = usize::from(*buf.get(1)?);
-            let incompat = *buf.get(2)?;
-            if incompat & !IFLAG_SIGNED != 0 {
-                // An incompatibility flag we do not know: MAVLink says drop.
-                return None;
-            }
-            let signature = if incompat & IFLAG_SIGNED != 0 {
-                SIGNATURE_LEN
-            } else {
-                0
-            };
-            let total = 10 + len + 2 + signature;
-            let frame = buf.get(..total)?;
-            let id = u32::from_le_bytes([frame[7], frame[8], frame[9], 0]);
-            let crc = u16::from_le_bytes([frame[10 + len], frame[11 + len]]);
-            if crc != mavlink::calculate_crc(&frame[1..10 + len], MavMessage::extra_crc(id)) {
-                return None;
-            }
-            let msg = MavMessage::parse(MavlinkVersion::V2, id, &frame[10..10 + len]).ok()?;
-            let header = MavHeader {
-                system_id: u32::from(frame[5]),
-                component_id: frame[6],
-                sequence: frame[4],
-            };
-            Some((total, MavlinkVersion::V2, header, msg))
-        }
-        _ => None,
-    }
 }
 
 /// A marker of the daemon's that bounds a turn (`crate::marker`'s grammar;
