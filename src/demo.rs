@@ -216,6 +216,6 @@ fn mean_truth(path: &Path, from_s: f64, to_s: f64) -> anyhow::Result<Option<(f64
     );
     Ok(Some((
         wn.hypot(we),
-        (-we).atan2(-wn).to_degrees().rem_euclid(360.0),
+        windhover_core::estimator::from_of_vector(wn, we),
     )))
 }

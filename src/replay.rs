@@ -76,8 +76,9 @@
 use mavlink::dialects::ardupilotmega::MavMessage;
 
 use crate::airframe::Airframe;
-use crate::estimator::circular::wrap_180;
+use crate::estimator::circular::{wrap_180, AngleSum};
 use crate::estimator::Options;
+use crate::geo::distance_m;
 use crate::manoeuvre::{CollectedStep, PointData, PointStatus};
 use crate::marker::Marker;
 use crate::point::{self, Record};
@@ -480,17 +481,12 @@ impl Plateau {
     }
 }
 
-fn circular_mean_deg(s: f64, c: f64) -> f64 {
-    s.atan2(c).to_degrees().rem_euclid(360.0)
-}
-
 fn plateaus(att: &[Att], min_s: f64) -> Vec<Plateau> {
     struct Run {
         i0: usize,
         /// The last sample that fitted.
         last_in: usize,
-        s: f64,
-        c: f64,
+        yaw: AngleSum,
     }
     let close = |run: &Run, out: &mut Vec<Plateau>| {
         let p = Plateau {
@@ -498,7 +494,7 @@ fn plateaus(att: &[Att], min_s: f64) -> Vec<Plateau> {
             i1: run.last_in,
             t0: att[run.i0].t,
             t1: att[run.last_in].t,
-            heading: circular_mean_deg(run.s, run.c),
+            heading: run.yaw.mean_deg(),
         };
         if p.duration_ms() >= min_s * 1000.0 {
             out.push(p);
@@ -508,14 +504,12 @@ fn plateaus(att: &[Att], min_s: f64) -> Vec<Plateau> {
     let mut run: Option<Run> = None;
     for (i, a) in att.iter().enumerate() {
         let steady = a.yaw_rate.abs() <= MAX_YAW_RATE_DPS;
-        let y = a.yaw.to_radians();
         if let Some(r) = &mut run {
             let gap = i.checked_sub(1).map_or(0.0, |p| a.t - att[p].t);
-            let fits = steady && wrap_180(a.yaw - circular_mean_deg(r.s, r.c)).abs() <= HEADING_TOL_DEG;
+            let fits = steady && wrap_180(a.yaw - r.yaw.mean_deg()).abs() <= HEADING_TOL_DEG;
             if gap <= MAX_ATTITUDE_GAP_S * 1000.0 {
                 if fits {
-                    r.s += y.sin();
-                    r.c += y.cos();
+                    r.yaw.add(a.yaw);
                     r.last_in = i;
                     continue;
                 }
@@ -531,8 +525,7 @@ fn plateaus(att: &[Att], min_s: f64) -> Vec<Plateau> {
             run = Some(Run {
                 i0: i,
                 last_in: i,
-                s: y.sin(),
-                c: y.cos(),
+                yaw: std::iter::once(a.yaw).collect(),
             });
         }
     }
@@ -546,12 +539,13 @@ fn plateaus(att: &[Att], min_s: f64) -> Vec<Plateau> {
             if p.t0 - last.t1 <= MERGE_GAP_S * 1000.0
                 && wrap_180(p.heading - last.heading).abs() <= 2.0 * HEADING_TOL_DEG
             {
-                let (s, c) = att[last.i0..=p.i1].iter().fold((0.0, 0.0), |(s, c), a| {
-                    (s + a.yaw.to_radians().sin(), c + a.yaw.to_radians().cos())
-                });
                 last.i1 = p.i1;
                 last.t1 = p.t1;
-                last.heading = circular_mean_deg(s, c);
+                last.heading = att[last.i0..=p.i1]
+                    .iter()
+                    .map(|a| a.yaw)
+                    .collect::<AngleSum>()
+                    .mean_deg();
                 continue;
             }
         }
@@ -641,14 +635,6 @@ fn unmarked_windows(ps: &[Plateau]) -> Vec<(f64, f64)> {
             (a + SETTLE_S * 1000.0, b)
         })
         .collect()
-}
-
-fn distance_m(a: (f64, f64), b: (f64, f64)) -> f64 {
-    // Equirectangular: exact enough over metres.
-    let r = 6_371_000.0;
-    let dlat = (b.0 - a.0).to_radians();
-    let dlon = (b.1 - a.1).to_radians() * ((a.0 + b.0) * 0.5).to_radians().cos();
-    r * dlat.hypot(dlon)
 }
 
 /// Samples of a time-sorted slice inside [a, b].
@@ -905,13 +891,10 @@ fn collect_step(
     let att = all(&log.att, |x| x.t, windows);
     let k = att.len() as f64;
     let mean = |sum: f64, n: f64| if n > 0.0 { sum / n } else { f64::NAN };
-    let (s, c) = att.iter().fold((0.0, 0.0), |(s, c), x| {
-        (s + x.yaw.to_radians().sin(), c + x.yaw.to_radians().cos())
-    });
     let heading = if att.is_empty() {
         f64::NAN
     } else {
-        circular_mean_deg(s, c)
+        att.iter().map(|x| x.yaw).collect::<AngleSum>().mean_deg()
     };
     let pos = all(&log.pos, |x| x.t, windows);
     let np = pos.len() as f64;
@@ -1049,7 +1032,7 @@ fn evaluate_turn(
             w.iter().map(|w| w.e).sum::<f64>() / k,
         );
         record.autopilot_wind_speed_mps = Some(n.hypot(e));
-        record.autopilot_wind_from_deg = Some((-e).atan2(-n).to_degrees().rem_euclid(360.0));
+        record.autopilot_wind_from_deg = Some(crate::estimator::from_of_vector(n, e));
     }
     (record, samples)
 }
@@ -1195,10 +1178,7 @@ fn leg_sample(log: &Log, t0: f64, t1: f64) -> Option<StepSample> {
     if att.len() < 5 || pos.len() < 2 {
         return None;
     }
-    let (s, c) = att.iter().fold((0.0, 0.0), |(s, c), a| {
-        (s + a.yaw.to_radians().sin(), c + a.yaw.to_radians().cos())
-    });
-    let heading = circular_mean_deg(s, c);
+    let heading = att.iter().map(|a| a.yaw).collect::<AngleSum>().mean_deg();
     if att
         .iter()
         .any(|a| wrap_180(a.yaw - heading).abs() > LEG_HEADING_TOL_DEG)

@@ -344,12 +344,8 @@ fn speed_panel(
 /// Circular mean of directions, degrees (None for an empty set or a null
 /// resultant).
 fn circular_mean(dirs: impl Iterator<Item = f64>) -> Option<f64> {
-    let (mut s, mut c) = (0.0, 0.0);
-    for d in dirs {
-        s += d.to_radians().sin();
-        c += d.to_radians().cos();
-    }
-    (s.hypot(c) > 1e-9).then(|| s.atan2(c).to_degrees().rem_euclid(360.0))
+    dirs.collect::<windhover_core::estimator::circular::AngleSum>()
+        .mean_if_defined()
 }
 
 /// The direction axis: directions are unwrapped around their circular mean

@@ -16,6 +16,7 @@
 pub mod airframe;
 pub mod calibrate;
 pub mod estimator;
+pub mod geo;
 pub mod input;
 pub mod manoeuvre;
 pub mod marker;

@@ -14,7 +14,8 @@
 
 use std::collections::VecDeque;
 
-use crate::estimator::circular::wrap_180;
+use crate::estimator::circular::{wrap_180, AngleSum};
+use crate::geo::distance_m;
 use crate::input::{AckResult, Attitude, EscReading, Flavour, FlightMode, Position, Telemetry};
 use crate::marker::Marker;
 use crate::pattern::{self, LegAccumulator, PatternConfig, PatternData};
@@ -361,8 +362,7 @@ struct Accumulator {
     n_att: u32,
     roll: f64,
     pitch: f64,
-    yaw_s: f64,
-    yaw_c: f64,
+    yaw: AngleSum,
     esc_n: Vec<u32>,
     esc_p: Vec<f64>,
     esc_rpm: Vec<f64>,
@@ -534,14 +534,6 @@ impl std::fmt::Debug for PrecisionCheck {
 }
 
 const POSITION_FRESH_MS: u64 = 3000;
-
-fn distance_m(a: (f64, f64), b: (f64, f64)) -> f64 {
-    // Equirectangular: exact enough over metres.
-    let r = 6_371_000.0;
-    let dlat = (b.0 - a.0).to_radians();
-    let dlon = (b.1 - a.1).to_radians() * ((a.0 + b.0) * 0.5).to_radians().cos();
-    r * dlat.hypot(dlon)
-}
 
 impl Manoeuvre {
     /// A new, idle manoeuvre.
@@ -823,9 +815,7 @@ impl Manoeuvre {
                     acc.n_att += 1;
                     acc.roll += a.roll_deg;
                     acc.pitch += a.pitch_deg;
-                    let y = a.yaw_deg.to_radians();
-                    acc.yaw_s += y.sin();
-                    acc.yaw_c += y.cos();
+                    acc.yaw.add(a.yaw_deg);
                 }
                 let settle = Self::ms(self.cfg.pattern.leg_settle_s);
                 if let Phase::Pattern { since, acc, .. } = &mut self.phase {
@@ -1363,7 +1353,7 @@ impl Manoeuvre {
             .map(|i| mean(acc.servo.get(i).copied().unwrap_or(0.0), acc.servo_n))
             .collect();
         let heading = if acc.n_att > 0 {
-            acc.yaw_s.atan2(acc.yaw_c).to_degrees().rem_euclid(360.0)
+            acc.yaw.mean_deg()
         } else {
             f64::NAN
         };

@@ -197,8 +197,7 @@ pub struct LegAccumulator {
     n_att: u32,
     roll: f64,
     pitch: f64,
-    yaw_s: f64,
-    yaw_c: f64,
+    yaw: crate::estimator::circular::AngleSum,
     n_pos: u32,
     vn: f64,
     ve: f64,
@@ -214,9 +213,7 @@ impl LegAccumulator {
         self.n_att += 1;
         self.roll += a.roll_deg;
         self.pitch += a.pitch_deg;
-        let y = a.yaw_deg.to_radians();
-        self.yaw_s += y.sin();
-        self.yaw_c += y.cos();
+        self.yaw.add(a.yaw_deg);
     }
 
     /// Add a position report at vehicle time `now_ms`.
@@ -240,7 +237,7 @@ impl LegAccumulator {
             return None;
         }
         let k = f64::from(self.n_att);
-        let heading = self.yaw_s.atan2(self.yaw_c).to_degrees().rem_euclid(360.0);
+        let heading = self.yaw.mean_deg();
         let (mut roll, mut pitch) = (self.roll / k, self.pitch / k);
         if let (Some((t0, v0)), Some((t1, v1))) = (self.first, self.last) {
             let dt = (t1.saturating_sub(t0)) as f64 / 1000.0;

@@ -557,7 +557,7 @@ pub fn self_calibrate(
         wind_n: Estimate { value: wn, se: se(0) },
         wind_e: Estimate { value: we, se: se(1) },
         wind_speed_mps: wn.hypot(we),
-        wind_from_deg: (-we).atan2(-wn).to_degrees().rem_euclid(360.0),
+        wind_from_deg: crate::estimator::from_of_vector(wn, we),
         cd_area: Estimate {
             value: cda,
             se: se(c),

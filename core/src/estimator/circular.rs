@@ -58,6 +58,44 @@ pub fn circular_stats(angles: impl IntoIterator<Item = (f64, f64)>) -> Option<Ci
     })
 }
 
+/// A running sum of the unit vectors of angles: how every heading and
+/// direction in windhover is averaged (step headings in the manoeuvre and
+/// in replay, pattern legs, report means).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct AngleSum {
+    s: f64,
+    c: f64,
+}
+
+impl AngleSum {
+    /// Add an angle, degrees.
+    pub fn add(&mut self, deg: f64) {
+        let (s, c) = deg.to_radians().sin_cos();
+        self.s += s;
+        self.c += c;
+    }
+
+    /// The mean angle, degrees in [0, 360) (0 for an empty sum).
+    pub fn mean_deg(&self) -> f64 {
+        wrap_360(self.s.atan2(self.c).to_degrees())
+    }
+
+    /// The mean angle, or None when the vectors cancel (or none were added).
+    pub fn mean_if_defined(&self) -> Option<f64> {
+        (self.s.hypot(self.c) > 1e-9).then(|| self.mean_deg())
+    }
+}
+
+impl FromIterator<f64> for AngleSum {
+    fn from_iter<I: IntoIterator<Item = f64>>(it: I) -> AngleSum {
+        let mut a = AngleSum::default();
+        for d in it {
+            a.add(d);
+        }
+        a
+    }
+}
+
 /// Unweighted circular mean of angles in degrees.
 pub fn circular_mean(angles: &[f64]) -> Option<CircularStats> {
     circular_stats(angles.iter().map(|&a| (a, 1.0)))

@@ -164,8 +164,9 @@ fn usable(s: &StepSample) -> bool {
         && s.pitch_deg.abs() <= MAX_TILT_DEG
 }
 
-fn from_of_vector(n: f64, e: f64) -> f64 {
-    // The air moves along (n, e); it comes from the opposite direction.
+/// Where the wind comes from (deg, [0, 360)) when the air moves along
+/// (north, east): the opposite direction.
+pub fn from_of_vector(n: f64, e: f64) -> f64 {
     wrap_360((-e).atan2(-n).to_degrees())
 }
 
