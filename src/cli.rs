@@ -146,9 +146,10 @@ enum Command {
         #[arg(long, required_unless_present = "self_cal")]
         reference: Option<PathBuf>,
         /// Self-calibration: the files are pattern segments (one row per
-        /// steady leg, the `estimate` format) or .tlog flight logs whose
-        /// steady legs are found; fits the wind, the drag model and the
-        /// compass bias together, no reference needed.
+        /// steady leg, the `estimate` format) or flight logs (.tlog,
+        /// ArduPilot DataFlash .bin, PX4 .ulg) whose steady legs are found;
+        /// fits the wind, the drag model and the compass bias together, no
+        /// reference needed.
         #[arg(long = "self")]
         self_cal: bool,
         /// With --self: write the autopilots' drag parameters (EK3_DRAG_*,
@@ -167,7 +168,9 @@ enum Command {
         /// Turn samples CSVs (the `estimate` format).
         turns: Vec<PathBuf>,
     },
-    /// Find the hover-and-turn segments in a telemetry log (.tlog) and estimate each; JSON lines.
+    /// Find the hover-and-turn segments in a flight log (.tlog, ArduPilot
+    /// DataFlash .bin, PX4 .ulg: told apart by their first bytes) and
+    /// estimate each; JSON lines.
     Replay {
         /// Airframe TOML: find the turns in any tlog by their heading
         /// plateaus (or the daemon's markers) and estimate each.
@@ -524,16 +527,19 @@ fn self_calibrate(
     let af = windhover::airframe::Airframe::from_str_uncalibrated(airframe, &af_text)?;
     let mut segments = Vec::new();
     for f in files {
-        if f.extension().is_some_and(|e| e.eq_ignore_ascii_case("tlog")) {
-            // A flight log: its steady legs are the segments.
-            let bytes = std::fs::read(f).with_context(|| format!("reading {}", f.display()))?;
+        let bytes = std::fs::read(f).with_context(|| format!("reading {}", f.display()))?;
+        let is_log = f.extension().is_some_and(|e| e.eq_ignore_ascii_case("tlog"))
+            || windhover::replay::LogFormat::of(&bytes) != windhover::replay::LogFormat::Tlog;
+        if is_log {
+            // A flight log (tlog, DataFlash or ULog): its steady legs are the segments.
             let legs =
                 windhover::replay::pattern_segments(&bytes).with_context(|| f.display().to_string())?;
             eprintln!("{}: {} steady legs", f.display(), legs.len());
             segments.extend(legs);
             continue;
         }
-        let text = std::fs::read_to_string(f).with_context(|| format!("reading {}", f.display()))?;
+        let text =
+            String::from_utf8(bytes).with_context(|| format!("{}: not a CSV nor a log", f.display()))?;
         segments.extend(samples::parse_csv(&text, af.motors.len()).with_context(|| f.display().to_string())?);
     }
     let cal = self_calibrate(&af, &segments, &SelfCalSpec::default())?;

@@ -1123,6 +1123,8 @@ const LEG_VELOCITY_TOL_MPS: f64 = 0.4;
 const LEG_HEADING_TOL_DEG: f64 = 5.0;
 /// ...this long, s, of which the first [`LEG_SETTLE_S`] are dropped.
 const LEG_MIN_S: f64 = 6.0;
+/// A leg below this height above home is the vehicle on the ground, m.
+const LEG_MIN_HEIGHT_M: f64 = 2.0;
 /// Dropped from the start of each steady leg, s.
 const LEG_SETTLE_S: f64 = 2.0;
 
@@ -1173,6 +1175,19 @@ pub fn pattern_segments(bytes: &[u8]) -> Result<Vec<StepSample>, ReplayError> {
 
 /// One steady leg's means over [t0, t1] (ms), or None if the heading moved.
 fn leg_sample(log: &Log, t0: f64, t1: f64) -> Option<StepSample> {
+    // The nose may turn for the next leg a moment before the velocity
+    // changes (ArduCopter's GUIDED does): the leg ends where the heading
+    // leaves the one it held over its first half.
+    let first_half = within(&log.att, |a| a.t, t0, 0.5 * (t0 + t1));
+    let held = first_half.iter().map(|a| a.yaw).collect::<AngleSum>().mean_deg();
+    let t1 = within(&log.att, |a| a.t, t0, t1)
+        .iter()
+        .take_while(|a| wrap_180(a.yaw - held).abs() <= LEG_HEADING_TOL_DEG)
+        .last()
+        .map_or(t0, |a| a.t);
+    if t1 - t0 < (LEG_MIN_S - LEG_SETTLE_S) * 1000.0 {
+        return None;
+    }
     let att: Vec<&Att> = log.att.iter().filter(|a| a.t >= t0 && a.t <= t1).collect();
     let pos: Vec<&Pos> = log.pos.iter().filter(|p| p.t >= t0 && p.t <= t1).collect();
     if att.len() < 5 || pos.len() < 2 {
@@ -1192,6 +1207,11 @@ fn leg_sample(log: &Log, t0: f64, t1: f64) -> Option<StepSample> {
     let vn = pos.iter().map(|p| p.vn).sum::<f64>() / k;
     let ve = pos.iter().map(|p| p.ve).sum::<f64>() / k;
     let alt = pos.iter().map(|p| p.alt_msl).sum::<f64>() / k;
+    // On the ground (before take-off, after landing) the tilt says nothing
+    // of the air.
+    if pos.iter().map(|p| p.alt_rel).sum::<f64>() / k < LEG_MIN_HEIGHT_M {
+        return None;
+    }
     let (first, last) = (pos[0], pos[pos.len() - 1]);
     let dt = (last.t - first.t) / 1000.0;
     let (roll, pitch) = if dt > 1.0 {

@@ -1067,6 +1067,56 @@ fn px4_sih_sixteen_steps() {
     // -5.9 deg error into +4.7. Printed above, not bounded; README.
 }
 
+/// The newest file with extension `ext` under `dir` (one level of
+/// subfolders too: PX4 logs into log/<date>/).
+fn newest_log(dir: &Path, ext: &str) -> Option<PathBuf> {
+    let mut found = Vec::new();
+    for e in std::fs::read_dir(dir).ok()?.filter_map(Result::ok) {
+        let p = e.path();
+        if p.is_dir() {
+            found.extend(
+                std::fs::read_dir(&p)
+                    .into_iter()
+                    .flatten()
+                    .filter_map(Result::ok)
+                    .map(|e| e.path()),
+            );
+        } else {
+            found.push(p);
+        }
+    }
+    found
+        .into_iter()
+        .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case(ext)))
+        .max_by_key(|p| std::fs::metadata(p).and_then(|m| m.modified()).ok())
+}
+
+/// Issue 13 (and 11): the same pattern, fitted offline from the log the
+/// firmware itself wrote (ArduPilot DataFlash, PX4 ULog), finds the wind
+/// the daemon found in flight.
+fn refit_from_firmware_log(log: &Path, airframe: &str, in_flight: (f64, f64)) {
+    let bytes = std::fs::read(log).unwrap();
+    let segments =
+        windhover::replay::pattern_segments(&bytes).unwrap_or_else(|e| panic!("{}: {e}", log.display()));
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("config/airframes").join(airframe)).unwrap();
+    let af = windhover::airframe::Airframe::from_str_uncalibrated(Path::new(airframe), &text).unwrap();
+    let cal = windhover::selfcal::self_calibrate(&af, &segments, &windhover::selfcal::SelfCalSpec::default())
+        .unwrap_or_else(|e| panic!("{}: {} legs: {e}", log.display(), segments.len()));
+    eprintln!(
+        "{}: {} steady legs; wind {:.2} m/s from {:.1} (in flight {:.2} from {:.1})",
+        log.display(),
+        segments.len(),
+        cal.wind_speed_mps,
+        cal.wind_from_deg,
+        in_flight.0,
+        in_flight.1
+    );
+    assert!(segments.len() >= 8, "{} legs", segments.len());
+    assert!((cal.wind_speed_mps - in_flight.0).abs() < 0.5);
+    assert!(angle_diff(cal.wind_from_deg, in_flight.1).abs() < 10.0);
+}
+
 /// The daemon flies its self-calibration pattern on real ArduCopter
 /// (GUIDED velocity targets) and finds the wind the firmware blows.
 #[test]
@@ -1080,6 +1130,8 @@ fn ardupilot_sitl_self_calibration_pattern_then_mission() {
     eprintln!("ArduCopter SITL self-calibration: wind {speed:.2} m/s from {from:.1} (truth 5.00 from 200.0)");
     assert!((speed - 5.0).abs() < 0.6, "{speed}\n{err}");
     assert!(angle_diff(from, 200.0).abs() < 8.0, "{from}\n{err}");
+    let bin = newest_log(&s.dir.join("logs"), "bin").expect("ArduCopter's DataFlash log");
+    refit_from_firmware_log(&bin, s.airframe, (speed, from));
     // Left holding in GUIDED, the mode it was found in.
     let g = s.gcs();
     g.wait(Duration::from_secs(3), |_, _| false);
@@ -1219,6 +1271,8 @@ fn px4_sih_self_calibration_pattern_then_mission() {
     eprintln!("{err}");
     let (fs, ff) = found.unwrap_or_else(|| panic!("self-calibrate failed"));
     eprintln!("PX4 SIH self-calibration: wind {fs:.2} m/s from {ff:.1} (truth {speed:.2} from {from:.1})");
+    let ulg = newest_log(&s.dir.join("log"), "ulg").expect("PX4's ULog");
+    refit_from_firmware_log(&ulg, s.airframe, (fs, ff));
     assert!((fs - speed).abs() < 0.6, "{fs}");
     // PX4's heading error goes into the direction (see px4_sih_sixteen_steps).
     assert!(angle_diff(ff, from).abs() < 15.0, "{ff}");
