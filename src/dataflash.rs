@@ -532,7 +532,8 @@ pub(crate) fn to_log(bytes: &[u8]) -> crate::replay::Log {
                     log.esc.push(Esc {
                         t,
                         index: i as usize,
-                        power: v * c,
+                        volt: v,
+                        curr: c,
                         rpm,
                     });
                 }

@@ -9,7 +9,8 @@
 // The measurement core, re-exported so `windhover::manoeuvre` and the rest
 // keep their paths.
 pub use windhover_core::{
-    airframe, calibrate, estimator, geo, manoeuvre, marker, pattern, point, samples, selfcal, toml_error,
+    airframe, calibrate, estimator, geo, manoeuvre, marker, pattern, point, samples, selfcal, steps,
+    toml_error,
 };
 
 pub mod config;

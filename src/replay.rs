@@ -84,7 +84,9 @@ use crate::marker::Marker;
 use crate::point::{self, Record};
 use crate::results::rfc3339;
 use crate::samples::StepSample;
+use crate::steps::StepAccumulator;
 use crate::telemetry::{self, Telemetry};
+use crate::telemetry::{Attitude, EscReading, Position};
 pub use crate::tlog::{read_tlog, TlogFrame, TlogReader};
 
 /// A heading sample belongs to a plateau within this of its mean, degrees
@@ -206,7 +208,8 @@ pub(crate) struct Press {
 pub(crate) struct Esc {
     pub(crate) t: f64,
     pub(crate) index: usize,
-    pub(crate) power: f64,
+    pub(crate) volt: f64,
+    pub(crate) curr: f64,
     pub(crate) rpm: f64,
 }
 
@@ -307,7 +310,8 @@ impl Log {
                     self.esc.push(Esc {
                         t,
                         index: r.index,
-                        power: r.voltage_v * r.current_a,
+                        volt: r.voltage_v,
+                        curr: r.current_a,
                         rpm: r.rpm,
                     });
                 }
@@ -884,78 +888,53 @@ fn collect_step(
     motors: usize,
     anchor: Option<(f64, f64)>,
 ) -> (CollectedStep, Option<f64>) {
-    fn all<'a, T>(v: &'a [T], t: impl Fn(&T) -> f64 + Copy, ws: &[(f64, f64)]) -> Vec<&'a T> {
-        ws.iter().flat_map(|(a, b)| within(v, t, *a, *b)).collect()
+    // The samples inside the windows, into the core's own step sums: the
+    // daemon's averaging, on a log.
+    let mut acc = StepAccumulator::default();
+    let ms = |t: f64| t.max(0.0).round() as u64;
+    for (a, b) in windows {
+        for x in within(&log.att, |x| x.t, *a, *b) {
+            let att = Attitude {
+                roll_deg: x.roll,
+                pitch_deg: x.pitch,
+                yaw_deg: x.yaw,
+                rates_dps: [0.0, 0.0, x.yaw_rate],
+            };
+            acc.attitude(ms(x.t), &att);
+        }
+        for x in within(&log.pos, |x| x.t, *a, *b) {
+            let p = Position {
+                lat_deg: x.lat,
+                lon_deg: x.lon,
+                alt_msl_m: x.alt_msl,
+                alt_rel_m: x.alt_rel,
+                vel_ned_mps: [x.vn, x.ve, 0.0],
+            };
+            acc.position(&p, anchor.map_or(0.0, |an| distance_m(an, (x.lat, x.lon))));
+        }
+        for x in within(&log.press, |x| x.t, *a, *b) {
+            acc.pressure(x.p, x.temp);
+        }
+        for x in within(&log.esc, |x| x.t, *a, *b) {
+            let r = EscReading {
+                index: x.index,
+                voltage_v: x.volt,
+                current_a: x.curr,
+                rpm: x.rpm,
+            };
+            acc.esc(ms(x.t), std::slice::from_ref(&r), motors);
+        }
+        for x in within(&log.servo, |x| x.t, *a, *b) {
+            acc.servo(&x.pwm, motors);
+        }
     }
-    let b = windows.iter().map(|w| w.1).fold(f64::NEG_INFINITY, f64::max);
-    let att = all(&log.att, |x| x.t, windows);
-    let k = att.len() as f64;
-    let mean = |sum: f64, n: f64| if n > 0.0 { sum / n } else { f64::NAN };
-    let heading = if att.is_empty() {
-        f64::NAN
-    } else {
-        att.iter().map(|x| x.yaw).collect::<AngleSum>().mean_deg()
-    };
-    let pos = all(&log.pos, |x| x.t, windows);
-    let np = pos.len() as f64;
-    let some_mean = |f: fn(&Pos) -> f64| (np > 0.0).then(|| pos.iter().map(|p| f(p)).sum::<f64>() / np);
-    let press = all(&log.press, |x| x.t, windows);
-    let npr = press.len() as f64;
-    let esc = all(&log.esc, |x| x.t, windows);
-    let mut n_esc = vec![0.0; motors];
-    let mut p_esc = vec![0.0; motors];
-    let mut r_esc = vec![0.0; motors];
-    let mut last_esc: Option<f64> = None;
-    for e in esc.iter().filter(|e| e.index < motors) {
-        n_esc[e.index] += 1.0;
-        p_esc[e.index] += e.power;
-        r_esc[e.index] += e.rpm;
-        last_esc = Some(last_esc.map_or(e.t, |l: f64| l.max(e.t)));
+    let end = windows.iter().map(|w| w.1).fold(f64::NEG_INFINITY, f64::max);
+    // A log does not say what heading was asked for.
+    let mut step = acc.finish(ms(end), motors, ms(ESC_STALE_S * 1000.0), f64::NAN);
+    if anchor.is_none() {
+        step.max_drift_m = f64::NAN;
     }
-    let fresh = last_esc.is_some_and(|l| b - l <= ESC_STALE_S * 1000.0);
-    let per_motor = |sums: &[f64]| -> Vec<f64> {
-        (0..motors)
-            .map(|i| if fresh { mean(sums[i], n_esc[i]) } else { f64::NAN })
-            .collect()
-    };
-    let servo: Vec<&Servo> = all(&log.servo, |x| x.t, windows)
-        .into_iter()
-        .filter(|s| s.pwm.len() >= motors)
-        .collect();
-    let ns = servo.len() as f64;
-    let servo_pwm: Vec<f64> = (0..motors)
-        .map(|i| mean(servo.iter().map(|s| s.pwm[i]).sum(), ns))
-        .collect();
-    let max_drift_m = match anchor {
-        Some(an) => pos
-            .iter()
-            .map(|x| distance_m(an, (x.lat, x.lon)))
-            .fold(0.0, f64::max),
-        None => f64::NAN,
-    };
-    let step = CollectedStep {
-        sample: StepSample {
-            t_s: b / 1000.0,
-            heading_deg: heading,
-            roll_deg: mean(att.iter().map(|x| x.roll).sum(), k),
-            pitch_deg: mean(att.iter().map(|x| x.pitch).sum(), k),
-            power: Vec::new(),
-            pressure_pa: (npr > 0.0).then(|| press.iter().map(|x| x.p).sum::<f64>() / npr),
-            temperature_c: (npr > 0.0).then(|| press.iter().map(|x| x.temp).sum::<f64>() / npr),
-            vn_mps: some_mean(|x| x.vn),
-            ve_mps: some_mean(|x| x.ve),
-            alt_m_msl: some_mean(|x| x.alt_msl),
-        },
-        esc_power_w: per_motor(&p_esc),
-        esc_rpm: per_motor(&r_esc),
-        servo_pwm,
-        max_drift_m,
-        // A log does not say what heading was asked for.
-        heading_offset_deg: f64::NAN,
-        attitude_count: att.len() as u32,
-        esc_stale: !fresh,
-    };
-    (step, some_mean(|x| x.alt_rel))
+    (step, acc.mean_alt_rel())
 }
 
 /// The tlog time (us) of the last attitude sample at or before `t`.

@@ -568,7 +568,8 @@ pub(crate) fn to_log(bytes: &[u8]) -> crate::replay::Log {
                         log.esc.push(Esc {
                             t,
                             index,
-                            power: v * c,
+                            volt: v,
+                            curr: c,
                             rpm,
                         });
                     }

@@ -61,7 +61,7 @@ fn the_firmware_s_log_replays_as_the_daemon_measured_it() {
     assert_eq!(r.status, "ok");
     assert_eq!(r.steps.len(), 16);
     // The same turn from the log's 10 Hz attitude instead of the link's
-    // stream (measured: 5.750 from 236.9 against 5.876 from 235.4).
+    // stream (measured: 5.764 from 237.65 against 5.908 from 236.41).
     assert!((r.speed_mps.unwrap() - want.speed_mps.unwrap()).abs() < 0.2);
     assert!(angle_diff(r.from_deg.unwrap(), want.from_deg.unwrap()).abs() < 3.0);
     assert!(

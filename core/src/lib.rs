@@ -24,4 +24,5 @@ pub mod pattern;
 pub mod point;
 pub mod samples;
 pub mod selfcal;
+pub mod steps;
 pub mod toml_error;

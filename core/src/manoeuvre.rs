@@ -14,12 +14,13 @@
 
 use std::collections::VecDeque;
 
-use crate::estimator::circular::{wrap_180, AngleSum};
+use crate::estimator::circular::wrap_180;
 use crate::geo::distance_m;
 use crate::input::{AckResult, Attitude, EscReading, Flavour, FlightMode, Position, Telemetry};
 use crate::marker::Marker;
 use crate::pattern::{self, LegAccumulator, PatternConfig, PatternData};
 use crate::samples::StepSample;
+use crate::steps::StepAccumulator as Accumulator;
 
 /// MAV_CMD ids the manoeuvre matches acknowledgements against.
 pub mod cmd_id {
@@ -355,30 +356,6 @@ struct Vehicle {
     position: Option<(u64, Position)>,
     gps_fix: Option<u8>,
     battery_pct: Option<f64>,
-}
-
-#[derive(Debug, Clone, Default)]
-struct Accumulator {
-    n_att: u32,
-    roll: f64,
-    pitch: f64,
-    yaw: AngleSum,
-    esc_n: Vec<u32>,
-    esc_p: Vec<f64>,
-    esc_rpm: Vec<f64>,
-    esc_last_ms: Option<u64>,
-    servo_n: u32,
-    servo: Vec<f64>,
-    p_n: u32,
-    p: f64,
-    t: f64,
-    v_n: u32,
-    v: [f64; 2],
-    alt_msl: f64,
-    alt_rel: f64,
-    max_drift: f64,
-    /// Vehicle time of the last ATTITUDE taken.
-    last_att_ms: Option<u64>,
 }
 
 #[derive(Debug, Clone)]
@@ -811,11 +788,7 @@ impl Manoeuvre {
                 self.vehicle.attitude = Some((now, *a));
                 self.spin_observe(now, a);
                 if let Some(acc) = self.sampling() {
-                    acc.last_att_ms = Some(now);
-                    acc.n_att += 1;
-                    acc.roll += a.roll_deg;
-                    acc.pitch += a.pitch_deg;
-                    acc.yaw.add(a.yaw_deg);
+                    acc.attitude(now, a);
                 }
                 let settle = Self::ms(self.cfg.pattern.leg_settle_s);
                 if let Phase::Pattern { since, acc, .. } = &mut self.phase {
@@ -841,12 +814,7 @@ impl Manoeuvre {
                     let s = self.cfg.safety.clone();
                     let in_turn = matches!(self.phase, Phase::Turning { .. } | Phase::Spinning(_));
                     if let Some(acc) = self.sampling() {
-                        acc.v_n += 1;
-                        acc.v[0] += p.vel_ned_mps[0];
-                        acc.v[1] += p.vel_ned_mps[1];
-                        acc.alt_msl += p.alt_msl_m;
-                        acc.alt_rel += p.alt_rel_m;
-                        acc.max_drift = acc.max_drift.max(drift);
+                        acc.position(p, drift);
                     }
                     if drift <= s.max_drift_m && self.drifted_since.take().is_some() {
                         let text = format!("windhover: back within {:.0} m, resuming", s.max_drift_m);
@@ -866,22 +834,14 @@ impl Manoeuvre {
                 temperature_c,
             } => {
                 if let Some(acc) = self.sampling() {
-                    acc.p_n += 1;
-                    acc.p += pressure_pa;
-                    acc.t += temperature_c;
+                    acc.pressure(*pressure_pa, *temperature_c);
                 }
             }
             Telemetry::Esc(readings) => self.on_esc(now, readings),
             Telemetry::Servo(pwm) => {
                 let n = self.cfg.motor_count;
                 if let Some(acc) = self.sampling() {
-                    if pwm.len() >= n {
-                        acc.servo.resize(n, 0.0);
-                        for (s, v) in acc.servo.iter_mut().zip(pwm) {
-                            *s += v;
-                        }
-                        acc.servo_n += 1;
-                    }
+                    acc.servo(pwm, n);
                 }
             }
             Telemetry::Battery { remaining_pct } => {
@@ -959,17 +919,7 @@ impl Manoeuvre {
     fn on_esc(&mut self, now: u64, readings: &[EscReading]) {
         let n = self.cfg.motor_count;
         if let Some(acc) = self.sampling() {
-            acc.esc_n.resize(n, 0);
-            acc.esc_p.resize(n, 0.0);
-            acc.esc_rpm.resize(n, 0.0);
-            for r in readings.iter().filter(|r| r.index < n) {
-                acc.esc_n[r.index] += 1;
-                acc.esc_p[r.index] += r.voltage_v * r.current_a;
-                acc.esc_rpm[r.index] += r.rpm;
-            }
-            if readings.iter().any(|r| r.index < n) {
-                acc.esc_last_ms = Some(now);
-            }
+            acc.esc(now, readings, n);
         }
     }
 
@@ -1332,52 +1282,8 @@ impl Manoeuvre {
 
     /// One step's (or heading bin's) averages, judged at `now`.
     fn collected(&self, now: u64, step_index: usize, acc: &Accumulator) -> CollectedStep {
-        let n = self.cfg.motor_count;
-        let mean = |sum: f64, k: u32| if k > 0 { sum / f64::from(k) } else { f64::NAN };
-        let esc_fresh = acc
-            .esc_last_ms
-            .is_some_and(|t| now.saturating_sub(t) <= Self::ms(self.cfg.esc_stale_s));
-        let per_motor = |sums: &Vec<f64>| -> Vec<f64> {
-            (0..n)
-                .map(|i| {
-                    let k = acc.esc_n.get(i).copied().unwrap_or(0);
-                    if esc_fresh {
-                        mean(sums.get(i).copied().unwrap_or(0.0), k)
-                    } else {
-                        f64::NAN
-                    }
-                })
-                .collect()
-        };
-        let servo: Vec<f64> = (0..n)
-            .map(|i| mean(acc.servo.get(i).copied().unwrap_or(0.0), acc.servo_n))
-            .collect();
-        let heading = if acc.n_att > 0 {
-            acc.yaw.mean_deg()
-        } else {
-            f64::NAN
-        };
-        CollectedStep {
-            sample: StepSample {
-                t_s: now as f64 / 1000.0,
-                heading_deg: heading,
-                roll_deg: mean(acc.roll, acc.n_att),
-                pitch_deg: mean(acc.pitch, acc.n_att),
-                power: Vec::new(),
-                pressure_pa: (acc.p_n > 0).then(|| acc.p / f64::from(acc.p_n)),
-                temperature_c: (acc.p_n > 0).then(|| acc.t / f64::from(acc.p_n)),
-                vn_mps: (acc.v_n > 0).then(|| acc.v[0] / f64::from(acc.v_n)),
-                ve_mps: (acc.v_n > 0).then(|| acc.v[1] / f64::from(acc.v_n)),
-                alt_m_msl: (acc.v_n > 0).then(|| acc.alt_msl / f64::from(acc.v_n)),
-            },
-            esc_power_w: per_motor(&acc.esc_p),
-            esc_rpm: per_motor(&acc.esc_rpm),
-            servo_pwm: servo,
-            max_drift_m: acc.max_drift,
-            heading_offset_deg: wrap_180(heading - self.heading_of(step_index)),
-            attitude_count: acc.n_att,
-            esc_stale: !esc_fresh,
-        }
+        let stale = Self::ms(self.cfg.esc_stale_s);
+        acc.finish(now, self.cfg.motor_count, stale, self.heading_of(step_index))
     }
 
     fn emit_point(&mut self, now: u64, status: PointStatus) {
@@ -1887,7 +1793,7 @@ impl Manoeuvre {
             .bins
             .iter()
             .enumerate()
-            .map(|(i, acc)| self.collected(acc.last_att_ms.unwrap_or(now), i, acc))
+            .map(|(i, acc)| self.collected(acc.last_attitude_ms().unwrap_or(now), i, acc))
             .collect();
         match (check.0)(&steps) {
             Some(se) if se <= target => false,
@@ -1927,11 +1833,11 @@ impl Manoeuvre {
     /// the evaluation reports; else only those with samples).
     fn bins_to_steps(&mut self, now: u64, sp: &Spin, all: bool) {
         for (i, acc) in sp.bins.iter().enumerate() {
-            if !all && acc.n_att == 0 {
+            if !all && acc.attitude_count() == 0 {
                 continue;
             }
             // Each bin's ESC data is judged fresh against its own samples.
-            let at = acc.last_att_ms.unwrap_or(now);
+            let at = acc.last_attitude_ms().unwrap_or(now);
             self.finish_step(at, i, acc);
         }
     }
