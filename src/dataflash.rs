@@ -425,8 +425,8 @@ const GPS_LEAP_S: f64 = 18.0;
 
 /// A DataFlash log as the replay's time line: the vehicle's `TimeUS`
 /// (ms), UTC from the first GPS fix's week and time of week.
-pub(crate) fn to_log(bytes: &[u8]) -> crate::replay::Log {
-    use crate::replay::{Att, Esc, Log, Mark, Pos, Press, Servo, Wind};
+pub(crate) fn to_log(bytes: &[u8]) -> crate::timeline::Log {
+    use crate::timeline::{Att, Esc, Log, Mark, Pos, Press, Servo, Wind};
     let mut log = Log::default();
     let mut r = Reader::new(bytes);
     let mut roles: Vec<Option<Role>> = vec![None; 256];
@@ -561,7 +561,7 @@ pub(crate) fn to_log(bytes: &[u8]) -> crate::replay::Log {
                         Some(r) => r.split_once(':').map_or(r, |(_, text)| text),
                         None => t,
                     });
-                    if let Some(kind) = text.and_then(crate::replay::marker) {
+                    if let Some(kind) = text.and_then(crate::timeline::marker) {
                         log.markers.push(Mark { t, kind });
                     }
                 }

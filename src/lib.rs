@@ -28,5 +28,6 @@ pub mod rerun;
 pub mod results;
 pub mod signing;
 pub mod telemetry;
+pub mod timeline;
 pub mod tlog;
 pub mod ulog;

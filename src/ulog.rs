@@ -471,8 +471,8 @@ fn topic(r: &Reader<'_>, msg_id: u16) -> Topic {
 
 /// A ULog file as the replay's time line: PX4's boot clock (ms), UTC from
 /// GPS time, else the file's `boot_time_utc_us`.
-pub(crate) fn to_log(bytes: &[u8]) -> crate::replay::Log {
-    use crate::replay::{Att, Esc, Log, Mark, Pos, Press, Servo, Wind};
+pub(crate) fn to_log(bytes: &[u8]) -> crate::timeline::Log {
+    use crate::timeline::{Att, Esc, Log, Mark, Pos, Press, Servo, Wind};
     let mut log = Log::default();
     let Some(mut r) = Reader::new(bytes) else {
         return log;
@@ -485,7 +485,7 @@ pub(crate) fn to_log(bytes: &[u8]) -> crate::replay::Log {
         let (msg_id, p) = match item {
             Item::Text { timestamp_us, text } => {
                 let text = String::from_utf8_lossy(text);
-                if let Some(kind) = crate::replay::marker(&text) {
+                if let Some(kind) = crate::timeline::marker(&text) {
                     log.markers.push(Mark {
                         t: timestamp_us as f64 / 1000.0,
                         kind,

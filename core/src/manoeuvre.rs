@@ -21,6 +21,7 @@ use crate::marker::Marker;
 use crate::pattern::{self, LegAccumulator, PatternConfig, PatternData};
 use crate::samples::StepSample;
 use crate::steps::StepAccumulator as Accumulator;
+pub use crate::steps::{CollectedStep, PointStatus};
 
 /// MAV_CMD ids the manoeuvre matches acknowledgements against.
 pub mod cmd_id {
@@ -241,38 +242,6 @@ pub enum Severity {
     Info,
     /// Something went wrong but the vehicle is safe.
     Warning,
-}
-
-/// The averaged telemetry of one step, with every power signal kept so
-/// the point's evaluation can pick the one that carries information.
-#[derive(Debug, Clone, PartialEq)]
-pub struct CollectedStep {
-    /// The sample, `power` left empty (filled when the signal is chosen).
-    pub sample: StepSample,
-    /// Mean V*I per motor, W (NaN where no data).
-    pub esc_power_w: Vec<f64>,
-    /// Mean rpm per motor.
-    pub esc_rpm: Vec<f64>,
-    /// Mean output PWM per motor, us.
-    pub servo_pwm: Vec<f64>,
-    /// Largest distance from the point during the dwell, m.
-    pub max_drift_m: f64,
-    /// Measured mean heading minus the commanded one, degrees (NaN
-    /// without attitude data).
-    pub heading_offset_deg: f64,
-    /// ATTITUDE messages averaged.
-    pub attitude_count: u32,
-    /// ESC data was missing or stale at the end of the dwell.
-    pub esc_stale: bool,
-}
-
-/// How a point ended.
-#[derive(Debug, Clone, PartialEq)]
-pub enum PointStatus {
-    /// All steps collected.
-    Complete,
-    /// Stopped early; the reason in words.
-    Aborted(String),
 }
 
 /// A finished (or aborted) point, ready for the estimator.

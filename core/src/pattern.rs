@@ -266,7 +266,7 @@ impl LegAccumulator {
 #[derive(Debug, Clone, PartialEq)]
 pub struct PatternData {
     /// Complete, or aborted with the reason.
-    pub status: crate::manoeuvre::PointStatus,
+    pub status: crate::steps::PointStatus,
     /// One segment per leg flown to its end.
     pub segments: Vec<StepSample>,
     /// Legs planned.

@@ -5,8 +5,39 @@
 
 use crate::estimator::circular::{wrap_180, AngleSum};
 use crate::input::{Attitude, EscReading, Position};
-use crate::manoeuvre::CollectedStep;
 use crate::samples::StepSample;
+
+/// The averaged telemetry of one step, with every power signal kept so
+/// the point's evaluation can pick the one that carries information.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CollectedStep {
+    /// The sample, `power` left empty (filled when the signal is chosen).
+    pub sample: StepSample,
+    /// Mean V*I per motor, W (NaN where no data).
+    pub esc_power_w: Vec<f64>,
+    /// Mean rpm per motor.
+    pub esc_rpm: Vec<f64>,
+    /// Mean output PWM per motor, us.
+    pub servo_pwm: Vec<f64>,
+    /// Largest distance from the point during the dwell, m.
+    pub max_drift_m: f64,
+    /// Measured mean heading minus the commanded one, degrees (NaN
+    /// without attitude data).
+    pub heading_offset_deg: f64,
+    /// ATTITUDE messages averaged.
+    pub attitude_count: u32,
+    /// ESC data was missing or stale at the end of the dwell.
+    pub esc_stale: bool,
+}
+
+/// How a point ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PointStatus {
+    /// All steps collected.
+    Complete,
+    /// Stopped early; the reason in words.
+    Aborted(String),
+}
 
 /// The running sums of one step.
 #[derive(Debug, Clone, Default)]

@@ -6,18 +6,21 @@
 //! is written from first principles so that passing against it means
 //! something. Layers, from the inside out:
 //!
-//! - [`scenario`]: the TOML scenario, validated with file/line errors;
+//! - [`scenario`]: the TOML scenario, validated with file/line errors
+//!   ([`layout`]: its motor layouts; [`modes`]: the autopilots' modes);
 //! - [`atmosphere`]: ISA air, wind profile, Dryden turbulence, gusts;
 //! - [`physics`]: rigid body, rotors, drag, power, battery, the cascade controller;
 //! - [`sensors`]: what the autopilot believes (noise, bias, glitches);
-//! - [`Sim`] (`sim`, `autopilot`, `telemetry`): modes, commands and
-//!   streams on a simulated clock, MAVLink messages in and out, no I/O;
+//! - [`Sim`] (`sim/`: its state and step, `commands`, `telemetry`,
+//!   `mission`): modes, commands and streams on a simulated clock, MAVLink
+//!   messages in and out, no I/O; `telemetry` and `mission` below it hold
+//!   the stream table and the mission types;
 //! - [`mission`]: mission upload and flying a mission in AUTO / AUTO.MISSION;
 //! - [`server`]: the sockets (udpin, tcpin, udpout), signing, faults on the wire;
 //! - [`truth`]: ground truth for tests and the `--truth` file.
 
 pub mod atmosphere;
-mod autopilot;
+pub mod layout;
 pub mod mission;
 pub mod modes;
 pub mod physics;

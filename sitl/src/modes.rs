@@ -4,7 +4,16 @@
 //! ArduCopter numbers modes in HEARTBEAT.custom_mode (COPTER_MODE enum); PX4
 //! packs `(main_mode << 16) | (sub_mode << 24)` (px4_custom_mode.h).
 
-use crate::scenario::Flavour;
+/// Autopilot flavour.
+#[derive(Debug, Clone, Copy, serde::Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Flavour {
+    /// ArduCopter.
+    #[default]
+    Ardupilot,
+    /// PX4 multicopter.
+    Px4,
+}
 
 /// What the vehicle does in a mode (the sim has no RC pilot, so "manual"
 /// modes behave as with centred sticks).

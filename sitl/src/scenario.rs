@@ -69,7 +69,7 @@ pub struct Scenario {
     pub faults: Vec<Fault>,
     /// A mission already on the autopilot, `[[mission]]` tables in order.
     #[serde(rename = "mission")]
-    pub mission: Vec<crate::mission::MissionItemConfig>,
+    pub mission: Vec<MissionItemConfig>,
     /// Seed, speed-up and duration.
     pub run: RunConfig,
 }
@@ -217,35 +217,7 @@ impl EffectsConfig {
     }
 }
 
-/// A motor layout: a preset name or an explicit list.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
-#[serde(untagged)]
-pub enum MotorsSpec {
-    /// "quad-x-ardupilot" | "quad-x-px4" | "hexa-x" | "octo-x".
-    Preset(String),
-    /// Motors in output order (M1 first).
-    List(Vec<MotorSpec>),
-}
-
-/// One motor of an explicit layout.
-#[derive(Debug, Clone, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct MotorSpec {
-    /// Azimuth clockwise from the nose, deg.
-    pub azimuth_deg: f64,
-    /// Spin direction seen from above.
-    pub spin: Spin,
-}
-
-/// Propeller spin direction seen from above.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "lowercase")]
-pub enum Spin {
-    /// Clockwise: its reaction torque yaws the body counter-clockwise.
-    Cw,
-    /// Counter-clockwise: its reaction torque yaws the body clockwise.
-    Ccw,
-}
+pub use crate::layout::{MotorSpec, MotorsSpec, Spin};
 
 /// One harmonic of C_D*A(psi) = cd_area_m2 * (1 + sum(cos*cos(k psi) + sin*sin(k psi))).
 #[derive(Debug, Clone, Deserialize, PartialEq)]
@@ -406,16 +378,8 @@ pub struct AutopilotConfig {
     pub position_ready_s: f64,
 }
 
-/// Autopilot flavour.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum Flavour {
-    /// ArduCopter.
-    #[default]
-    Ardupilot,
-    /// PX4 multicopter.
-    Px4,
-}
+/// Autopilot flavour (defined with the modes it names).
+pub use crate::modes::Flavour;
 
 /// How ESCs report current.
 #[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
@@ -545,12 +509,6 @@ impl Default for VehicleConfig {
             battery_internal_resistance_ohm: 0.02,
             battery_initial_charge: 0.95,
         }
-    }
-}
-
-impl Default for MotorsSpec {
-    fn default() -> Self {
-        Self::Preset("quad-x-ardupilot".to_owned())
     }
 }
 
@@ -741,7 +699,7 @@ impl Scenario {
                 "vehicle.cd_area_harmonics: amplitudes sum to {relative_sum:.2}; they must stay below 0.9 so the drag area stays positive"
             ));
         }
-        crate::physics::airframe::Layout::from_spec(&v.motors)?;
+        crate::layout::Layout::from_spec(&v.motors)?;
 
         let w = &self.wind;
         non_negative("wind.speed_mps", w.speed_mps)?;
@@ -1088,4 +1046,26 @@ from_deg = 250
         assert!(key.iter().all(|b| *b == 0x0f));
         assert!(parse_key_hex(&"zz".repeat(32)).is_err());
     }
+}
+
+/// A `[[mission]]` item of a scenario: a mission already on the autopilot
+/// when the simulation starts, as one left from an earlier upload.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MissionItemConfig {
+    /// "waypoint", "takeoff", "rtl", "land", or "do_change_speed" (a DO
+    /// item: run at once, no position).
+    pub command: String,
+    /// North of home, m.
+    #[serde(default)]
+    pub north_m: f64,
+    /// East of home, m.
+    #[serde(default)]
+    pub east_m: f64,
+    /// Height above home, m.
+    #[serde(default)]
+    pub alt_m: f64,
+    /// Waypoint hold time (param1), s.
+    #[serde(default)]
+    pub hold_s: f64,
 }

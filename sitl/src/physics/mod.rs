@@ -10,6 +10,9 @@ pub mod control;
 pub mod power;
 pub mod rotor;
 
+/// The physics loop rate, Hz (2.5 ms steps).
+pub const PHYSICS_HZ: f64 = 400.0;
+
 use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::atmosphere::G;

@@ -6,6 +6,10 @@
 //! here reads the wall clock or touches a socket, so a run is a pure function
 //! of the scenario, its seed and the inputs.
 
+mod commands;
+mod mission;
+mod telemetry;
+
 use std::collections::VecDeque;
 
 use mavlink::dialects::ardupilotmega::MavMessage;
@@ -24,7 +28,7 @@ use crate::telemetry::Streams;
 use crate::truth::{TruthEvent, TruthState};
 
 /// Physics rate, Hz.
-pub const PHYSICS_HZ: f64 = 400.0;
+pub use crate::physics::PHYSICS_HZ;
 /// Earth radius for the local flat-earth conversion, m (WGS-84 equatorial).
 const EARTH_RADIUS_M: f64 = 6_378_137.0;
 /// Outgoing messages kept when nobody drains the queue.
