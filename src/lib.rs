@@ -9,8 +9,8 @@
 // The measurement core, re-exported so `windhover::manoeuvre` and the rest
 // keep their paths.
 pub use windhover_core::{
-    airframe, calibrate, estimator, geo, manoeuvre, marker, pattern, point, samples, selfcal, steps,
-    toml_error,
+    airframe, calibrate, estimator, geo, manoeuvre, marker, pattern, point, samples, segment, selfcal, steps,
+    timeline, toml_error, utc,
 };
 
 pub mod config;
@@ -28,6 +28,5 @@ pub mod rerun;
 pub mod results;
 pub mod signing;
 pub mod telemetry;
-pub mod timeline;
 pub mod tlog;
 pub mod ulog;

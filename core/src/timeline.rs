@@ -3,92 +3,92 @@
 //! servo, the autopilot's wind and the daemon's markers, each series in
 //! time order (ms), with what was rejected.
 
+use crate::input::Telemetry;
 use crate::marker::Marker;
-use crate::telemetry::Telemetry;
 
 /// A marker of the daemon's that bounds a turn (`crate::marker`'s grammar;
 /// the step-progress lines add nothing the plateaus do not show).
-pub(crate) fn marker(text: &str) -> Option<Marker> {
+pub fn marker(text: &str) -> Option<Marker> {
     Marker::parse(text).filter(|m| !matches!(m, Marker::StepDone { .. }))
 }
 
 #[derive(Debug, Clone, Copy)]
-pub(crate) struct Att {
-    pub(crate) t: f64,
-    pub(crate) us: u64,
-    pub(crate) roll: f64,
-    pub(crate) pitch: f64,
-    pub(crate) yaw: f64,
-    pub(crate) yaw_rate: f64,
+pub struct Att {
+    pub t: f64,
+    pub us: u64,
+    pub roll: f64,
+    pub pitch: f64,
+    pub yaw: f64,
+    pub yaw_rate: f64,
 }
 
 #[derive(Debug, Clone, Copy)]
-pub(crate) struct Pos {
-    pub(crate) t: f64,
-    pub(crate) lat: f64,
-    pub(crate) lon: f64,
-    pub(crate) alt_msl: f64,
-    pub(crate) alt_rel: f64,
-    pub(crate) vn: f64,
-    pub(crate) ve: f64,
+pub struct Pos {
+    pub t: f64,
+    pub lat: f64,
+    pub lon: f64,
+    pub alt_msl: f64,
+    pub alt_rel: f64,
+    pub vn: f64,
+    pub ve: f64,
 }
 
 #[derive(Debug, Clone, Copy)]
-pub(crate) struct Press {
-    pub(crate) t: f64,
-    pub(crate) p: f64,
-    pub(crate) temp: f64,
+pub struct Press {
+    pub t: f64,
+    pub p: f64,
+    pub temp: f64,
 }
 
 #[derive(Debug, Clone, Copy)]
-pub(crate) struct Esc {
-    pub(crate) t: f64,
-    pub(crate) index: usize,
-    pub(crate) volt: f64,
-    pub(crate) curr: f64,
-    pub(crate) rpm: f64,
+pub struct Esc {
+    pub t: f64,
+    pub index: usize,
+    pub volt: f64,
+    pub curr: f64,
+    pub rpm: f64,
 }
 
 #[derive(Debug, Clone)]
-pub(crate) struct Servo {
-    pub(crate) t: f64,
-    pub(crate) pwm: Vec<f64>,
+pub struct Servo {
+    pub t: f64,
+    pub pwm: Vec<f64>,
 }
 
 /// The autopilot's wind estimate: where the air goes, m/s north and east.
 #[derive(Debug, Clone, Copy)]
-pub(crate) struct Wind {
-    pub(crate) t: f64,
-    pub(crate) n: f64,
-    pub(crate) e: f64,
+pub struct Wind {
+    pub t: f64,
+    pub n: f64,
+    pub e: f64,
 }
 
 #[derive(Debug, Clone)]
-pub(crate) struct Mark {
-    pub(crate) t: f64,
-    pub(crate) kind: Marker,
+pub struct Mark {
+    pub t: f64,
+    pub kind: Marker,
 }
 
 /// Everything the replay uses, on one time line (ms): what every log
 /// reader (tlog here, `dataflash`, `ulog`) fills.
 #[derive(Debug, Default)]
-pub(crate) struct Log {
-    pub(crate) att: Vec<Att>,
-    pub(crate) pos: Vec<Pos>,
-    pub(crate) press: Vec<Press>,
-    pub(crate) esc: Vec<Esc>,
-    pub(crate) servo: Vec<Servo>,
-    pub(crate) markers: Vec<Mark>,
+pub struct Log {
+    pub att: Vec<Att>,
+    pub pos: Vec<Pos>,
+    pub press: Vec<Press>,
+    pub esc: Vec<Esc>,
+    pub servo: Vec<Servo>,
+    pub markers: Vec<Mark>,
     /// The autopilot's own wind estimate.
-    pub(crate) wind: Vec<Wind>,
-    pub(crate) rejected: Vec<f64>,
-    pub(crate) frames: usize,
-    pub(crate) bad_frames: usize,
+    pub wind: Vec<Wind>,
+    pub rejected: Vec<f64>,
+    pub frames: usize,
+    pub bad_frames: usize,
 }
 
 impl Log {
     /// Keep a typed sample, at time line `t` (ms) and UTC `us`.
-    pub(crate) fn ingest_telemetry(&mut self, t: f64, us: u64, tel: Telemetry) {
+    pub fn ingest_telemetry(&mut self, t: f64, us: u64, tel: Telemetry) {
         match Some(tel) {
             Some(Telemetry::Attitude(a)) => self.att.push(Att {
                 t,
@@ -134,7 +134,7 @@ impl Log {
 
     /// Sort every series by time, and drop repeated markers (a log that
     /// holds the daemon's text twice, from two links).
-    pub(crate) fn finish(&mut self) {
+    pub fn finish(&mut self) {
         let by_t = |a: f64, b: f64| a.total_cmp(&b);
         self.att.sort_by(|a, b| by_t(a.t, b.t));
         self.pos.sort_by(|a, b| by_t(a.t, b.t));
