@@ -466,14 +466,7 @@ pub(crate) fn to_log(bytes: &[u8]) -> crate::timeline::Log {
                 }
                 let yaw = yaw.unwrap_or(0.0).rem_euclid(360.0);
                 // ATT has no rates: the yaw rate from successive samples.
-                let yaw_rate = last_yaw.map_or(0.0, |(lt, ly)| {
-                    let dt = (t - lt) / 1000.0;
-                    if dt > 0.0 {
-                        ((yaw - ly + 540.0).rem_euclid(360.0) - 180.0) / dt
-                    } else {
-                        0.0
-                    }
-                });
+                let yaw_rate = Att::yaw_rate_since(last_yaw, t, yaw);
                 last_yaw = Some((t, yaw));
                 log.att.push(Att {
                     t,

@@ -8,7 +8,6 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use proptest::prelude::*;
@@ -18,10 +17,8 @@ use windhover::point::Record;
 use windhover::replay::{replay, LogFormat};
 use windhover::ulog::{Item, Reader};
 
-fn data(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/data")
-        .join(name)
+fn data(name: &str) -> std::path::PathBuf {
+    common::test_data(name)
 }
 
 fn fixture() -> Vec<u8> {
@@ -29,13 +26,10 @@ fn fixture() -> Vec<u8> {
 }
 
 fn airframe() -> Airframe {
-    Airframe::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("config/airframes/px4-sih-quadx.toml"))
-        .unwrap()
+    common::config_airframe("px4-sih-quadx.toml")
 }
 
-fn angle_diff(a: f64, b: f64) -> f64 {
-    (a - b + 540.0).rem_euclid(360.0) - 180.0
-}
+use common::angle_diff;
 
 #[test]
 fn the_firmware_s_log_replays_as_the_daemon_measured_it() {

@@ -22,6 +22,21 @@ pub struct Att {
     pub yaw_rate: f64,
 }
 
+impl Att {
+    /// The yaw rate (deg/s) from the previous sample `(t ms, yaw deg)` to
+    /// this one, for logs whose attitude carries no rates (0 for the first).
+    pub fn yaw_rate_since(last: Option<(f64, f64)>, t: f64, yaw: f64) -> f64 {
+        last.map_or(0.0, |(lt, ly)| {
+            let dt = (t - lt) / 1000.0;
+            if dt > 0.0 {
+                crate::estimator::circular::wrap_180(yaw - ly) / dt
+            } else {
+                0.0
+            }
+        })
+    }
+}
+
 #[derive(Debug, Clone, Copy)]
 pub struct Pos {
     pub t: f64,

@@ -445,3 +445,18 @@ pub fn have_python_module(module: &str, require_env: &str) -> bool {
     }
     ok
 }
+
+/// A file in tests/data.
+pub fn test_data(name: &str) -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(name)
+}
+
+/// An airframe from config/airframes.
+pub fn config_airframe(name: &str) -> windhover::airframe::Airframe {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("config/airframes")
+        .join(name);
+    windhover::airframe::Airframe::load(&p).unwrap_or_else(|e| panic!("{e}"))
+}
