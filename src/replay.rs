@@ -1,12 +1,13 @@
-//! `windhover replay`: find the measurement turns in a telemetry log
-//! (.tlog) and estimate each as the daemon would have.
+//! `windhover replay`: find the measurement turns in a flight log and
+//! estimate each as the daemon would have.
 //!
-//! A .tlog is a sequence of `[8-byte big-endian microsecond Unix
-//! timestamp][one MAVLink v1 or v2 frame]`, as MAVProxy, QGroundControl,
-//! Mission Planner and the daemon's own `[output] tlog` write them.
-//! [`TlogReader`] reads one and survives damage: a frame with a bad CRC,
-//! garbage, or a truncated last frame is skipped and counted, and the reader
-//! resynchronises on the next frame whose CRC checks out.
+//! The log is told apart by its first bytes ([`LogFormat`]): a MAVLink
+//! .tlog (read here, frame by frame with `crate::tlog`), an ArduPilot
+//! DataFlash log (`crate::dataflash`) or a PX4 ULog (`crate::ulog`). Each
+//! becomes the core's time line (`timeline::Log`), and the core's
+//! `segment` finds the turns and evaluates them, the same for all three;
+//! the sections below describe it. (The daemon's own tlog is better
+//! replayed through its core with its config: `crate::rerun`.)
 //!
 //! # Finding the turns
 //!
@@ -49,7 +50,7 @@
 //! not 360/N apart) is reported as aborted with the reason. When markers are
 //! present, only marked turns are reported.
 //!
-//! Time is the vehicle's own `time_boot_ms` (via
+//! In a tlog, time is the vehicle's own `time_boot_ms` (via
 //! [`telemetry::vehicle_time_ms`]) as ATTITUDE carries it; every other
 //! message gets the last ATTITUDE time plus the tlog time since (at most
 //! 1 s), so one time base rules even where message types disagree. A
@@ -59,7 +60,7 @@
 //!
 //! # The records
 //!
-//! Each turn becomes a [`PointData`] (lat/lon where the turn started,
+//! Each turn becomes a `PointData` (lat/lon where the turn started,
 //! altitudes averaged over the steps' windows) evaluated by
 //! [`point::evaluate`], exactly as the daemon evaluates its points: the
 //! same power-signal choice, estimator and record. `time_utc` is the tlog
@@ -67,7 +68,9 @@
 //! the time line above; `point_index` counts the turns in the log from 0;
 //! `samples_file` is left for the caller to fill.
 //!
-//! Only the vehicle's messages count: the system and component of the first
+//! In a DataFlash log and a ULog, time is the log's own boot clock, and UTC
+//! comes from GPS time. In a tlog, only the vehicle's messages count: the
+//! system and component of the first
 //! ArduPilot or PX4 vehicle HEARTBEAT (or, with none, of the first
 //! ATTITUDE). Markers are accepted from any component (the daemon's is 191).
 //!
