@@ -303,6 +303,9 @@ pub enum LogFormat {
     Dataflash,
     /// PX4 ULog: starts with "ULog" and 0x01 0x12 0x35.
     Ulog,
+    /// ArduPilot's text DataFlash log (Mission Planner's `.log`): starts
+    /// with an `FMT,` line.
+    DataflashText,
 }
 
 impl LogFormat {
@@ -312,6 +315,8 @@ impl LogFormat {
             LogFormat::Dataflash
         } else if bytes.starts_with(&crate::ulog::MAGIC) {
             LogFormat::Ulog
+        } else if bytes.starts_with(b"FMT,") {
+            LogFormat::DataflashText
         } else {
             LogFormat::Tlog
         }
@@ -323,6 +328,12 @@ fn collect_checked(bytes: &[u8]) -> Result<Log, ReplayError> {
     let log = match LogFormat::of(bytes) {
         LogFormat::Tlog => collect(bytes),
         LogFormat::Dataflash => crate::dataflash::to_log(bytes),
+        LogFormat::DataflashText => {
+            let (bin, skipped) = crate::dataflash::from_text(&String::from_utf8_lossy(bytes));
+            let mut log = crate::dataflash::to_log(&bin);
+            log.bad_frames += skipped;
+            log
+        }
         LogFormat::Ulog => crate::ulog::to_log(bytes),
     };
     if log.frames == 0 {

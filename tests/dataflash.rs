@@ -192,10 +192,92 @@ proptest! {
         let mut b = if with_header { vec![0xA3, 0x95, 0x80] } else { Vec::new() };
         b.extend(&junk);
         let _ = replay(&b, &af, opts);
+        // The text form too: an FMT line, then anything.
+        let mut t = b"FMT, 128, 89, FMT, BBnNZ, Type,Length,Name,Format,Columns\nFMT, 200, 3, EMPT, , \nEMPT\n".to_vec();
+        t.extend(&junk);
+        let _ = replay(&t, &af, opts);
         let mut f = fixture();
         let at = at.min(f.len());
         let end = (at + junk.len()).min(f.len());
         f[at..end].copy_from_slice(&junk[..end - at]);
         let _ = replay(&f, &af, opts);
     }
+}
+
+/// The same log as ArduPilot's text form (`.log`, as Mission Planner
+/// writes a `.bin` out: `NAME, v1, v2, ...`, scaled values), written from
+/// the fixture by pymavlink's DFReader, which must read it back.
+const PY_TO_TEXT: &str = r#"
+import sys
+from pymavlink import DFReader
+r = DFReader.DFReader_binary(sys.argv[1])
+out = open(sys.argv[2], "w")
+n = 0
+while True:
+    m = r.recv_msg()
+    if m is None:
+        break
+    t = m.get_type()
+    if t == "FMT":
+        out.write("FMT, %d, %d, %s, %s, %s\n" % (m.Type, m.Length, m.Name, m.Format, m.Columns))
+    else:
+        out.write(", ".join([t] + [str(getattr(m, f)) for f in m.get_fieldnames()]) + "\n")
+        n += 1
+out.close()
+back = DFReader.DFReader_text(sys.argv[2])
+k = 0
+while back.recv_msg() is not None:
+    k += 1
+print(n, k)
+"#;
+
+#[test]
+fn the_text_form_replays_as_the_binary() {
+    if !common::have_python_module("pymavlink", "WINDHOVER_REQUIRE_PYMAVLINK") {
+        return;
+    }
+    let dir = common::temp_dir("dataflash-text");
+    let text = dir.join("ardupilot-sitl-16step.log");
+    let py = Command::new("python3")
+        .arg("-c")
+        .arg(PY_TO_TEXT)
+        .arg(data("ardupilot-sitl-16step.bin"))
+        .arg(&text)
+        .output()
+        .unwrap();
+    assert!(py.status.success(), "{}", String::from_utf8_lossy(&py.stderr));
+    let counts = String::from_utf8_lossy(&py.stdout).to_string();
+    eprintln!("pymavlink wrote and read back (messages written, read): {counts}");
+    let bytes = std::fs::read(&text).unwrap();
+    assert_eq!(LogFormat::of(&bytes), LogFormat::DataflashText);
+    let af = airframe();
+    let opts = Options::from_airframe(&af);
+    let from_text = replay(&bytes, &af, opts).unwrap_or_else(|e| panic!("{e}"));
+    let from_bin = replay(&fixture(), &af, opts).unwrap();
+    assert_eq!(from_text.bad_frames, 0);
+    assert_eq!(from_text.frames, from_bin.frames);
+    assert_eq!(from_text.records.len(), 1);
+    let (t, b) = (&from_text.records[0], &from_bin.records[0]);
+    assert_eq!(t.status, "ok");
+    for (what, x, y) in [
+        ("speed", t.speed_mps.unwrap(), b.speed_mps.unwrap()),
+        ("from", t.from_deg.unwrap(), b.from_deg.unwrap()),
+        ("lat", t.lat_deg, b.lat_deg),
+        ("alt", t.alt_m_msl, b.alt_m_msl),
+        (
+            "EKF3 wind",
+            t.autopilot_wind_speed_mps.unwrap(),
+            b.autopilot_wind_speed_mps.unwrap(),
+        ),
+    ] {
+        assert!(
+            (x - y).abs() < 1e-6 * y.abs().max(1.0),
+            "{what}: {x} from text against {y}"
+        );
+    }
+    // A line that does not fit its format is counted, not fatal.
+    let mut broken = bytes.clone();
+    broken.extend(b"ATT, 1, 2\nNOPE, 3\n");
+    let out = replay(&broken, &af, opts).unwrap();
+    assert_eq!(out.bad_frames, 2);
 }
