@@ -14,7 +14,6 @@ use proptest::prelude::*;
 use windhover::airframe::Airframe;
 use windhover::dataflash::{Reader, Value};
 use windhover::estimator::Options;
-use windhover::point::Record;
 use windhover::replay::{replay, LogFormat};
 
 fn data(name: &str) -> std::path::PathBuf {
@@ -29,51 +28,20 @@ fn airframe() -> Airframe {
     common::config_airframe("ardupilot-sitl-quad.toml")
 }
 
-use common::angle_diff;
-
 #[test]
 fn the_firmware_s_log_replays_as_the_daemon_measured_it() {
-    let bytes = fixture();
-    assert_eq!(LogFormat::of(&bytes), LogFormat::Dataflash);
-    let af = airframe();
-    let out = replay(&bytes, &af, Options::from_airframe(&af)).unwrap_or_else(|e| panic!("{e}"));
-    assert_eq!(out.bad_frames, 0);
-    assert_eq!(out.records.len(), 1, "{:#?}", out.records);
-    let r = &out.records[0];
-    let want: Record =
-        serde_json::from_str(&std::fs::read_to_string(data("ardupilot-sitl-16step.expected.json")).unwrap())
-            .unwrap();
-    eprintln!(
-        "DataFlash: {:.3} m/s from {:.2}; daemon {:.3} from {:.2}; EKF3 {:.2} from {:.1}",
-        r.speed_mps.unwrap(),
-        r.from_deg.unwrap(),
-        want.speed_mps.unwrap(),
-        want.from_deg.unwrap(),
-        r.autopilot_wind_speed_mps.unwrap_or(f64::NAN),
-        r.autopilot_wind_from_deg.unwrap_or(f64::NAN)
-    );
-    assert_eq!(r.status, "ok");
-    assert_eq!(r.steps.len(), 16);
-    // The same turn from the log's 10 Hz ATT instead of the link's stream.
-    assert!((r.speed_mps.unwrap() - want.speed_mps.unwrap()).abs() < 0.05);
-    assert!(angle_diff(r.from_deg.unwrap(), want.from_deg.unwrap()).abs() < 1.0);
-    assert!((r.alt_m_rel - want.alt_m_rel).abs() < 0.5);
-    assert!((r.lat_deg - want.lat_deg).abs() < 1e-5 && (r.lon_deg - want.lon_deg).abs() < 1e-5);
-    assert!((r.duration_s - want.duration_s).abs() < 1.0);
-    assert_eq!(r.power_signal, "esc_rpm");
-    // ArduPilot's own estimate (XKF2) over the same turn, beside ours:
-    // there, and of the wind SITL blew (6 m/s from 230).
-    let (s, f) = (
-        r.autopilot_wind_speed_mps.unwrap(),
-        r.autopilot_wind_from_deg.unwrap(),
-    );
-    assert!(
-        (s - 6.0).abs() < 1.5 && angle_diff(f, 230.0).abs() < 10.0,
-        "EKF3 {s} from {f}"
-    );
-    // UTC from the GPS week and time of week (SITL's GPS clock runs at its
-    // speed-up, so only the date is the daemon's).
-    assert_eq!(r.time_utc[..10], want.time_utc[..10]);
+    // The same turn from the log's 10 Hz ATT instead of the link's stream;
+    // ArduPilot's own estimate (XKF2) of the wind SITL blew beside it.
+    common::replays_as_the_daemon_measured_it(&common::FirmwareFixture {
+        log: "ardupilot-sitl-16step.bin",
+        expected: "ardupilot-sitl-16step.expected.json",
+        airframe: "ardupilot-sitl-quad.toml",
+        format: LogFormat::Dataflash,
+        label: "DataFlash (EKF3)",
+        tol: (0.05, 1.0, 0.5),
+        truth: (6.0, 230.0),
+        autopilot_tol: (1.5, 10.0),
+    });
 }
 
 /// Every message's fields as pymavlink's DFReader (an independent reader)

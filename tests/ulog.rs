@@ -13,7 +13,6 @@ use std::process::Command;
 use proptest::prelude::*;
 use windhover::airframe::Airframe;
 use windhover::estimator::Options;
-use windhover::point::Record;
 use windhover::replay::{replay, LogFormat};
 use windhover::ulog::{Item, Reader};
 
@@ -29,54 +28,21 @@ fn airframe() -> Airframe {
     common::config_airframe("px4-sih-quadx.toml")
 }
 
-use common::angle_diff;
-
 #[test]
 fn the_firmware_s_log_replays_as_the_daemon_measured_it() {
-    let bytes = fixture();
-    assert_eq!(LogFormat::of(&bytes), LogFormat::Ulog);
-    let af = airframe();
-    let out = replay(&bytes, &af, Options::from_airframe(&af)).unwrap_or_else(|e| panic!("{e}"));
-    assert_eq!(out.bad_frames, 0);
-    assert_eq!(out.records.len(), 1, "{:#?}", out.records);
-    let r = &out.records[0];
-    let want: Record =
-        serde_json::from_str(&std::fs::read_to_string(data("px4-sih-16step.expected.json")).unwrap())
-            .unwrap();
-    eprintln!(
-        "ULog: {:.3} m/s from {:.2}; daemon {:.3} from {:.2}; EKF2 {:.2} from {:.1}",
-        r.speed_mps.unwrap(),
-        r.from_deg.unwrap(),
-        want.speed_mps.unwrap(),
-        want.from_deg.unwrap(),
-        r.autopilot_wind_speed_mps.unwrap_or(f64::NAN),
-        r.autopilot_wind_from_deg.unwrap_or(f64::NAN)
-    );
-    assert_eq!(r.status, "ok");
-    assert_eq!(r.steps.len(), 16);
     // The same turn from the log's 10 Hz attitude instead of the link's
-    // stream (measured: 5.764 from 237.65 against 5.908 from 236.41).
-    assert!((r.speed_mps.unwrap() - want.speed_mps.unwrap()).abs() < 0.2);
-    assert!(angle_diff(r.from_deg.unwrap(), want.from_deg.unwrap()).abs() < 3.0);
-    assert!(
-        (r.alt_m_rel - want.alt_m_rel).abs() < 1.0,
-        "{} {}",
-        r.alt_m_rel,
-        want.alt_m_rel
-    );
-    assert!((r.lat_deg - want.lat_deg).abs() < 1e-5 && (r.lon_deg - want.lon_deg).abs() < 1e-5);
-    assert!((r.duration_s - want.duration_s).abs() < 1.0);
-    assert_eq!(r.power_signal, "esc_rpm");
-    // PX4's own wind (the `wind` topic) over the same turn, beside ours.
-    let (s, f) = (
-        r.autopilot_wind_speed_mps.unwrap(),
-        r.autopilot_wind_from_deg.unwrap(),
-    );
-    assert!(
-        (s - 6.0).abs() < 1.5 && angle_diff(f, 240.0).abs() < 15.0,
-        "EKF2 {s} from {f}"
-    );
-    assert_eq!(r.time_utc[..10], want.time_utc[..10]);
+    // stream (measured: 5.764 from 237.65 against 5.908 from 236.41);
+    // PX4's own wind (the `wind` topic) beside it.
+    common::replays_as_the_daemon_measured_it(&common::FirmwareFixture {
+        log: "px4-sih-16step.ulg",
+        expected: "px4-sih-16step.expected.json",
+        airframe: "px4-sih-quadx.toml",
+        format: LogFormat::Ulog,
+        label: "ULog (EKF2)",
+        tol: (0.2, 3.0, 1.0),
+        truth: (6.0, 240.0),
+        autopilot_tol: (1.5, 15.0),
+    });
 }
 
 /// pyulog (PX4's own Python reader) on the same file: per topic, the count

@@ -460,3 +460,76 @@ pub fn config_airframe(name: &str) -> windhover::airframe::Airframe {
         .join(name);
     windhover::airframe::Airframe::load(&p).unwrap_or_else(|e| panic!("{e}"))
 }
+
+/// A log the real firmware wrote while the daemon measured one point, and
+/// how close its replay must come to the daemon's own record.
+pub struct FirmwareFixture {
+    /// The log in tests/data.
+    pub log: &'static str,
+    /// The daemon's record beside it.
+    pub expected: &'static str,
+    /// Its airframe in config/airframes.
+    pub airframe: &'static str,
+    /// What `LogFormat::of` must say.
+    pub format: windhover::replay::LogFormat,
+    /// Printed before the figures.
+    pub label: &'static str,
+    /// Speed (m/s), direction (deg) and height (m) against the daemon's.
+    pub tol: (f64, f64, f64),
+    /// The wind the simulator blew (speed, from) and how near the
+    /// autopilot's own estimate must come (m/s, deg).
+    pub truth: (f64, f64),
+    pub autopilot_tol: (f64, f64),
+}
+
+/// Replay the fixture: one turn, `ok`, 16 steps, near the daemon's record,
+/// and the autopilot's own wind beside it near the truth; the replay.
+pub fn replays_as_the_daemon_measured_it(f: &FirmwareFixture) -> windhover::point::Record {
+    use windhover::estimator::Options;
+    let bytes = std::fs::read(test_data(f.log)).unwrap();
+    assert_eq!(windhover::replay::LogFormat::of(&bytes), f.format);
+    let af = config_airframe(f.airframe);
+    let out =
+        windhover::replay::replay(&bytes, &af, Options::from_airframe(&af)).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(out.bad_frames, 0);
+    assert_eq!(out.records.len(), 1, "{:#?}", out.records);
+    let r = out.records[0].clone();
+    let want: Record =
+        serde_json::from_str(&std::fs::read_to_string(test_data(f.expected)).unwrap()).unwrap();
+    eprintln!(
+        "{}: {:.3} m/s from {:.2}; daemon {:.3} from {:.2}; the autopilot {:.2} from {:.1}",
+        f.label,
+        r.speed_mps.unwrap(),
+        r.from_deg.unwrap(),
+        want.speed_mps.unwrap(),
+        want.from_deg.unwrap(),
+        r.autopilot_wind_speed_mps.unwrap_or(f64::NAN),
+        r.autopilot_wind_from_deg.unwrap_or(f64::NAN)
+    );
+    assert_eq!(r.status, "ok");
+    assert_eq!(r.steps.len(), 16);
+    let (ts, tf, ta) = f.tol;
+    assert!((r.speed_mps.unwrap() - want.speed_mps.unwrap()).abs() < ts);
+    assert!(angle_diff(r.from_deg.unwrap(), want.from_deg.unwrap()).abs() < tf);
+    assert!(
+        (r.alt_m_rel - want.alt_m_rel).abs() < ta,
+        "{} {}",
+        r.alt_m_rel,
+        want.alt_m_rel
+    );
+    assert!((r.lat_deg - want.lat_deg).abs() < 1e-5 && (r.lon_deg - want.lon_deg).abs() < 1e-5);
+    assert!((r.duration_s - want.duration_s).abs() < 1.0);
+    assert_eq!(r.power_signal, "esc_rpm");
+    let (s, from) = (
+        r.autopilot_wind_speed_mps.unwrap(),
+        r.autopilot_wind_from_deg.unwrap(),
+    );
+    assert!(
+        (s - f.truth.0).abs() < f.autopilot_tol.0 && angle_diff(from, f.truth.1).abs() < f.autopilot_tol.1,
+        "the autopilot's {s} from {from}"
+    );
+    // UTC from GPS time (the SITLs' GPS clocks run at their speed-up, so
+    // only the date is the daemon's).
+    assert_eq!(r.time_utc[..10], want.time_utc[..10]);
+    r
+}
