@@ -23,9 +23,15 @@ fn load_config(path: &std::path::Path, link: Option<String>) -> anyhow::Result<D
 }
 
 fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
-    // One worker: the daemon's work is light and a Pi's cores are better
-    // left to the rest of the payload.
-    Ok(tokio::runtime::Builder::new_current_thread()
+    // The main loop runs on this thread (block_on) and the link's reader
+    // on one worker, so the socket keeps being drained while the loop is
+    // busy: a self-calibration fit took 1.4 s in a debug build (0.1 s
+    // optimised here, a few times that on a Pi), and on one thread the
+    // autopilot's frames meanwhile overflowed the socket buffer and were
+    // lost (a 4.3 s hole in PX4 SIH's attitude at 4x real time). One
+    // worker only: a Pi's other cores are better left to the payload.
+    Ok(tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
         .enable_all()
         .build()?)
 }

@@ -160,6 +160,7 @@ struct CalibrationToml {
     max_height_error_m: Option<f64>,
     output: Option<PathBuf>,
     apply: Option<bool>,
+    follow_gyro: Option<bool>,
 }
 
 /// `[export]`: the WMO UAS campaign's ids for `windhover export`.
@@ -289,6 +290,10 @@ pub struct DaemonConfig {
     /// `[calibration] apply`: points measured later in the same run use
     /// the self-calibrated airframe (drag and heading correction).
     pub calibration_apply: bool,
+    /// `[calibration] follow_gyro`: with `apply`, later points refer their
+    /// headings to the pattern's end through the gyros, so the compass
+    /// correction follows what the autopilot's heading did since.
+    pub calibration_follow_gyro: bool,
     /// `[export] operator_id` and `airframe_id`, checked, for the WMO UAS
     /// export (None when the table is absent).
     pub export: Option<crate::export::UasdcIds>,
@@ -771,6 +776,7 @@ impl DaemonConfig {
             airframe_source,
             calibration_output: raw.calibration.output.as_deref().map(rel),
             calibration_apply: raw.calibration.apply.unwrap_or(true),
+            calibration_follow_gyro: raw.calibration.follow_gyro.unwrap_or(true),
             link: LinkConfig {
                 address: raw.link.address,
                 system_id: raw.link.system_id,

@@ -838,7 +838,8 @@ impl Core {
                 match airframe_toml(&self.cfg.airframe_source, cal) {
                     Ok(t) => {
                         if self.cfg.calibration_apply {
-                            self.adopt_airframe(&t);
+                            let anchor = p.heading_anchor.filter(|_| self.cfg.calibration_follow_gyro);
+                            self.adopt_airframe(&t, anchor);
                         }
                         Some(t)
                     }
@@ -866,9 +867,12 @@ impl Core {
 
     /// Points measured after a self-calibration in the same run use its
     /// airframe: the drag it found and its compass correction.
-    fn adopt_airframe(&mut self, text: &str) {
+    fn adopt_airframe(&mut self, text: &str, anchor: Option<crate::yaw_track::YawDrift>) {
         match crate::airframe::Airframe::from_str(std::path::Path::new("self-calibrated airframe"), text) {
-            Ok(af) => {
+            Ok(mut af) => {
+                // The correction holds for the heading as it was at the
+                // pattern's end; later points follow it through the gyros.
+                af.heading_anchor = anchor.filter(|_| af.heading_correction_deg != 0.0);
                 tracing::info!(
                     "later points use the self-calibrated airframe (heading correction {:+.2} +- {:.2} deg)",
                     af.heading_correction_deg,

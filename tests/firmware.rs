@@ -154,12 +154,19 @@ struct Gcs {
     armed: bool,
     custom_mode: u32,
     beat: Instant,
-    /// The autopilot's own heading (ATTITUDE), deg.
+    /// The autopilot's own heading (ATTITUDE), deg, and its yaw rate, deg/s.
     est_yaw_deg: Option<f64>,
+    est_yaw_rate_dps: f64,
     /// Simulator truth minus the autopilot's heading, deg, as they come.
     heading_errors: Vec<f64>,
     /// The EKF's own yaw sd (PX4 ODOMETRY pose covariance), deg.
     yaw_sd_deg: Vec<f64>,
+    /// The autopilot's heading against its gyros (ATTITUDE), as the
+    /// daemon tracks it.
+    track: windhover::yaw_track::YawTrack,
+    /// (vehicle time s, truth minus the autopilot's heading deg, the
+    /// tracker then), for the whole session.
+    series: Vec<(f64, f64, Option<windhover::yaw_track::YawDrift>)>,
 }
 
 impl Gcs {
@@ -184,8 +191,11 @@ impl Gcs {
             custom_mode: 0,
             beat: Instant::now() - Duration::from_secs(5),
             est_yaw_deg: None,
+            est_yaw_rate_dps: 0.0,
             heading_errors: Vec::new(),
             yaw_sd_deg: Vec::new(),
+            track: Default::default(),
+            series: Vec::new(),
         };
         g.conn.set_protocol_version(mavlink::MavlinkVersion::V2);
         g.conn.set_allow_recv_any_version(true);
@@ -226,7 +236,18 @@ impl Gcs {
                 self.alt_rel_m = f64::from(p.relative_alt) / 1000.0;
                 self.lat_lon_e7 = (p.lat, p.lon);
             }
-            MavMessage::ATTITUDE(a) => self.est_yaw_deg = Some(f64::from(a.yaw).to_degrees()),
+            MavMessage::ATTITUDE(a) => {
+                let deg = |r: f32| f64::from(r).to_degrees();
+                self.est_yaw_deg = Some(deg(a.yaw));
+                let att = windhover::input::Attitude {
+                    roll_deg: deg(a.roll),
+                    pitch_deg: deg(a.pitch),
+                    yaw_deg: deg(a.yaw).rem_euclid(360.0),
+                    rates_dps: [deg(a.rollspeed), deg(a.pitchspeed), deg(a.yawspeed)],
+                };
+                self.track.feed(u64::from(a.time_boot_ms), &att);
+                self.est_yaw_rate_dps = att.rates_dps[2];
+            }
             MavMessage::HIL_STATE_QUATERNION(t) => {
                 let [w, x, y, z] = t.attitude_quaternion.map(f64::from);
                 let true_yaw = (2.0 * (w * z + x * y))
@@ -234,6 +255,12 @@ impl Gcs {
                     .to_degrees();
                 if let Some(est) = self.est_yaw_deg {
                     self.heading_errors.push(angle_diff(true_yaw, est));
+                    // Truth and ATTITUDE are not sampled at the same
+                    // instant: only a steady heading compares them well.
+                    let now = self.track.current();
+                    let t = now.map_or(f64::NAN, |d| d.t_ms / 1000.0);
+                    let d = now.filter(|_| self.est_yaw_rate_dps.abs() < 2.0);
+                    self.series.push((t, angle_diff(true_yaw, est), d));
                 }
             }
             MavMessage::ODOMETRY(o) if o.pose_covariance[20].is_finite() && o.pose_covariance[20] >= 0.0 => {
@@ -498,6 +525,77 @@ impl Session {
         (found, err)
     }
 
+    /// One `windhover run` that self-calibrates (MAV_CMD_USER_1 param1 = 2
+    /// from this GCS, forwarded by the autopilot) and then measures a point
+    /// (param1 = 0) in the same run, with the airframe it found
+    /// (`[calibration] apply`) and its heading followed through the gyros
+    /// from the pattern's end.
+    fn calibrate_then_measure(&mut self, steps: usize, extra: &str) -> CalibratedPoint {
+        let d = self.dir.join(format!("p{}", self.points));
+        self.points += 1;
+        std::fs::create_dir_all(&d).unwrap();
+        let extra = format!("{extra}\n[calibration]\noutput = \"calibrated.toml\"");
+        let cfg = windhover_config(&d, &self.link, self.airframe, steps, &extra);
+        let log = std::fs::File::create(d.join("daemon.log")).unwrap();
+        let child = Command::new(env!("CARGO_BIN_EXE_windhover"))
+            .args(["run", "--config"])
+            .arg(&cfg)
+            .env("RUST_LOG", "info")
+            .stderr(log)
+            .spawn()
+            .unwrap();
+        let calibrated = d.join("calibrated.toml");
+        let g = self.gcs();
+        // The daemon finds the autopilot, then the pattern (about 170 s
+        // of flight, 4x real time).
+        // A trigger the daemon cannot take yet waits in it (trigger_pending).
+        g.wait(Duration::from_secs(3), |_, _| false);
+        g.send(&user_1(2.0));
+        let done = g.wait(Duration::from_secs(240), |_, _| calibrated.exists());
+        let pattern_end = g.track.current().map_or(f64::NAN, |d| d.t_ms / 1000.0);
+        let mut record = None;
+        if done {
+            g.wait(Duration::from_secs(3), |_, _| false);
+            let results = d.join("results.jsonl");
+            g.send(&user_1(0.0));
+            g.wait(Duration::from_secs(200), |_, m| {
+                matches!(m, MavMessage::HEARTBEAT(_))
+                    && !wait_for_records(&results, 1, Duration::ZERO).is_empty()
+            });
+            record = wait_for_records(&results, 1, Duration::ZERO).into_iter().next();
+        }
+        let status = terminate(child);
+        assert!(status.success(), "exit after SIGTERM: {status:?}");
+        let log = std::fs::read_to_string(d.join("daemon.log")).unwrap_or_default();
+        // "windhover: self-cal wind 6.0 m/s from 241, CdA 0.001"
+        let found = log.lines().find_map(|t| {
+            let w: Vec<&str> = t.split("self-cal wind ").nth(1)?.split_whitespace().collect();
+            Some((
+                w.first()?.parse().ok()?,
+                w.get(3)?.trim_end_matches(',').parse().ok()?,
+            ))
+        });
+        CalibratedPoint {
+            calibrated,
+            found,
+            record,
+            pattern_end_s: pattern_end,
+            log,
+        }
+    }
+
+    /// The true heading error (mean, sd) between vehicle times t0 and t1, s.
+    fn heading_error_between(&mut self, t0: f64, t1: f64) -> Option<(f64, f64)> {
+        let e: Vec<f64> = self
+            .gcs()
+            .series
+            .iter()
+            .filter(|(t, _, _)| *t >= t0 && *t <= t1)
+            .map(|(_, e, _)| *e)
+            .collect();
+        mean_sd(&e)
+    }
+
     /// The true heading error during the last point: (mean, sd) deg, and
     /// the mean of the EKF's own yaw sd.
     fn heading_error(&mut self) -> Option<(f64, f64, f64)> {
@@ -512,6 +610,30 @@ impl Session {
         let ysd = g.yaw_sd_deg.iter().sum::<f64>() / g.yaw_sd_deg.len().max(1) as f64;
         Some((mean, sd, ysd))
     }
+}
+
+/// What `calibrate_then_measure` found.
+struct CalibratedPoint {
+    calibrated: PathBuf,
+    /// The wind the pattern found (speed, from), from its STATUSTEXT.
+    found: Option<(f64, f64)>,
+    record: Option<Record>,
+    /// Vehicle time when the calibrated airframe appeared, s: the
+    /// pattern's end, where the compass correction holds.
+    pattern_end_s: f64,
+    log: String,
+}
+
+fn mean_sd(e: &[f64]) -> Option<(f64, f64)> {
+    if e.is_empty() {
+        return None;
+    }
+    let n = e.len() as f64;
+    let mean = e.iter().sum::<f64>() / n;
+    Some((
+        mean,
+        (e.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt(),
+    ))
 }
 
 /// ArduCopter SITL, quad X: set the wind, arm in GUIDED, take off to 20 m.
@@ -1011,39 +1133,46 @@ fn px4_sih_sixteen_steps() {
         "direction {df:+.1} deg vs the autopilot's heading error {mean:+.1} deg"
     );
 
-    // The cure: self-calibrate. The pattern's ground velocities come from
-    // GNSS in the true frame, so the fit finds PX4's heading error, and
-    // the same vehicle's next 16-step point, with the airframe it wrote,
-    // is corrected and reports the correction's error in its own.
-    let control = "[control]\ntake_control = true\nallow_unsigned_take_control = true";
-    let (found, err) = s.self_calibrate(control);
-    let during = s.heading_error().expect("SIH's truth during the pattern");
-    let calibrated = s.dir.join(format!("p{}", s.points - 1)).join("calibrated.toml");
-    let (fs, ff) = found.unwrap_or_else(|| panic!("self-calibrate failed:\n{err}"));
-    let af = windhover::airframe::Airframe::load(&calibrated).unwrap();
+    // The cure: self-calibrate, and measure in the same run. The pattern's
+    // ground velocities come from GNSS in the true frame, so the fit finds
+    // PX4's heading error as it stood at the pattern's end (the legs are
+    // referred to it through the gyros); the next point follows PX4's
+    // heading through the gyros from there, and reports the correction's
+    // error and the gyros' in its own.
+    let control = "[control]\ntake_control = true\nallow_unsigned_take_control = true\n";
+    let cp = s.calibrate_then_measure(16, &format!("{extra}\n{control}"));
+    let (fs, ff) = cp
+        .found
+        .unwrap_or_else(|| panic!("self-calibration failed:\n{}", cp.log));
+    let af = windhover::airframe::Airframe::load(&cp.calibrated).unwrap();
     let (bias, bias_se) = (af.heading_correction_deg, af.heading_correction_sd_deg);
+    let at_end = s
+        .heading_error_between(cp.pattern_end_s - 3.0, cp.pattern_end_s)
+        .expect("SIH's truth at the pattern's end");
     eprintln!(
-        "PX4 SIH self-calibration: wind {fs:.2} m/s from {ff:.1}; heading correction {bias:+.2} +- {bias_se:.2} deg, \
-         PX4's heading error during the pattern {:+.1} (sd {:.1})",
-        during.0, during.1
+        "PX4 SIH self-calibration: wind {fs:.1} m/s from {ff:.0}; heading correction {bias:+.2} +- {bias_se:.2} deg, \
+         PX4's heading error at the pattern's end {:+.1}",
+        at_end.0
     );
-    // The fit finds the heading error PX4 had while it flew (measured:
-    // +5.23 +- 1.48 against SIH's +5.5; the correction is true minus
-    // reported, as SIH truth minus ATTITUDE is).
+    // The correction is true minus reported, as SIH truth minus ATTITUDE
+    // is; it holds at the pattern's end.
     assert!(
-        (bias - during.0).abs() <= 2.5 * bias_se + 1.0,
-        "correction {bias:+.2} +- {bias_se:.2} against PX4's heading error {:+.1}",
-        during.0
+        (bias - at_end.0).abs() <= 2.5 * bias_se + 1.0,
+        "correction {bias:+.2} +- {bias_se:.2} against PX4's heading error {:+.1} at the pattern's end",
+        at_end.0
     );
     assert!(angle_diff(ff, from).abs() < 6.0, "self-cal wind from {ff}");
-    let (r2, err2) = s.measure_with(&calibrated.to_string_lossy(), 16, &extra);
-    let truth2 = s.heading_error();
-    // The pattern's drag fit moves the speed too (+0.05 and +0.49 m/s in
-    // two runs: its k is 5-10 % off SIH's 0.3); bounded loosely, printed.
+    let r2 = cp.record;
+    let t_point = r2
+        .as_ref()
+        .map(|r| (r.vehicle_time_s - r.duration_s, r.vehicle_time_s));
+    let truth2 = t_point.and_then(|(t0, t1)| s.heading_error_between(t0, t1));
+    // The pattern's drag fit moves the speed too (+0.05 to +0.49 m/s in
+    // runs so far: its k is 5-10 % off SIH's 0.3); bounded loosely, printed.
     let (ds2, df2) = ok_within(
-        "PX4 SIH 6 m/s from 240, 16 steps, self-calibrated airframe",
+        "PX4 SIH 6 m/s from 240, 16 steps, self-calibrated in the same run",
         &r2,
-        &err2,
+        &cp.log,
         speed,
         from,
         (1.0, 180.0),
@@ -1051,22 +1180,69 @@ fn px4_sih_sixteen_steps() {
     let r2 = r2.unwrap();
     let se2 = r2.from_se_deg.unwrap();
     eprintln!(
-        "self-calibrated: heading correction {:?} deg, heading sd {:.2} ({:?}), from_se_deg {se2:.2}; \
-         speed {ds2:+.2} m/s, direction error {df2:+.1} deg ({:.1} sigma), PX4's heading error {:?}, {:.1} s",
+        "self-calibrated: heading correction {:?} deg, PX4's heading moved {:?} deg against its gyros since, \
+         heading sd {:.2} ({:?}), from_se_deg {se2:.2}; speed {ds2:+.2} m/s, direction error {df2:+.1} deg ({:.1} sigma), \
+         PX4's heading error {:?}, {:.1} s",
         r2.heading_correction_deg,
+        r2.heading_drift_deg,
         r2.heading_sd_deg.unwrap_or(f64::NAN),
         r2.heading_sd_source,
         df2.abs() / se2,
         truth2.map(|t| t.0),
         r2.duration_s
     );
-    assert_eq!(r2.heading_sd_source.as_deref(), Some("ekf+correction"));
+    assert_eq!(r2.heading_sd_source.as_deref(), Some("ekf+correction+gyro"));
     assert_eq!(r2.heading_correction_deg, Some(bias));
     assert!(r2.duration_s < 62.0, "{:.1} s", r2.duration_s);
-    // What the correction buys depends on PX4's heading staying put, and
-    // it does not: one run went from +5.5 deg (first point) to +1.9
-    // (this one) within four minutes, so the +5.2 correction turned a
-    // -5.9 deg error into +4.7. Printed above, not bounded; README.
+    // The issue's bound: the direction error within the heading error the
+    // point reports (two of its standard errors).
+    assert!(
+        df2.abs() <= 2.0 * se2,
+        "direction error {df2:+.1} deg against a reported {se2:.2} (1 sigma)"
+    );
+    // And the premise: over a minute (a pattern's end to a point), what the
+    // tracker says the heading did against the gyros is what PX4's heading
+    // error did. Pairs of steady-heading samples 60 s apart, one epoch.
+    let g = s.gcs();
+    let last_epoch = g.track.current().map(|d| d.epoch);
+    let steady: Vec<(f64, f64, f64)> = g
+        .series
+        .iter()
+        .filter_map(|(t, e, d)| {
+            d.filter(|d| Some(d.epoch) == last_epoch)
+                .map(|d| (*t, *e, e + d.deg))
+        })
+        .collect();
+    let csv: String = steady
+        .iter()
+        .map(|(t, e, f)| format!("{t:.2},{e:.3},{f:.3}\n"))
+        .collect();
+    let _ = std::fs::write(
+        s.dir.join("heading-error.csv"),
+        format!("t_s,error_deg,error_plus_drift_deg\n{csv}"),
+    );
+    let (mut raw, mut left) = (Vec::new(), Vec::new());
+    for (i, a) in steady.iter().enumerate() {
+        if let Some(b) = steady[i..].iter().find(|b| b.0 >= a.0 + 60.0) {
+            if b.0 < a.0 + 62.0 {
+                raw.push(b.1 - a.1);
+                left.push(b.2 - a.2);
+            }
+        }
+    }
+    let rms = |v: &[f64]| (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt();
+    let (raw_rms, left_rms) = (rms(&raw), rms(&left));
+    eprintln!(
+        "PX4's heading error, change over 60 s (heading steady, {} pairs): rms {raw_rms:.2} deg; \
+         less its drift against the gyros: rms {left_rms:.2}",
+        raw.len()
+    );
+    assert!(
+        raw.len() > 500,
+        "tracked over most of the session: {} pairs",
+        raw.len()
+    );
+    assert!(left_rms < 0.6 * raw_rms, "{left_rms} vs {raw_rms}");
 }
 
 /// The newest file with extension `ext` under `dir` (one level of

@@ -67,6 +67,7 @@ fn record(index: usize, alt: f64, speed: f64, from: f64) -> Record {
         heading_sd_deg: None,
         heading_sd_source: None,
         heading_correction_deg: None,
+        heading_drift_deg: None,
         autopilot_wind_speed_mps: None,
         autopilot_wind_from_deg: None,
         heading_test_ratio: None,

@@ -196,16 +196,15 @@ fn judged(pair: &Pair, k: usize) -> Judged {
     (r, from)
 }
 
-fn compass_bias_corrected_in_flight(apply: bool) -> (Judged, Judged) {
-    let extra = if apply {
-        ""
-    } else {
-        "[calibration]\napply = false\n"
-    };
+/// `extra`: more daemon config (`[calibration]`); `walk_deg`: the sitl's
+/// wandering heading error (the EKF changing its mind), 1 sigma.
+fn compass_bias_corrected_in_flight(extra: &str, walk_deg: f64, seed: u64) -> (Judged, Judged) {
     let cfg = daemon_config(&(base_config(16) + extra), GUESS_AIRFRAME);
-    let mut sc = scenario(Flavour::Px4, 6.0, 240.0, 21);
+    let mut sc = scenario(Flavour::Px4, 6.0, 240.0, seed);
     sc.sensors.heading_error_deg = 8.0;
     sc.sensors.heading_deviation_deg = 2.0;
+    sc.sensors.heading_walk_deg = walk_deg;
+    sc.sensors.heading_walk_tau_s = 60.0;
     let mut pair = Pair::new(&cfg, RunMode::Daemon, sc);
     pair.run_for(5.0);
     pair.deliver_from_gcs(user_1(0.0));
@@ -227,7 +226,7 @@ fn compass_bias_corrected_in_flight(apply: bool) -> (Judged, Judged) {
         .unwrap_or_else(|e| panic!("{e}"));
     let b = cal.heading_bias_deg.expect("bias fitted");
     eprintln!(
-        "bias {:+.2} +- {:.2}; before: from {:.1} (se {:.1}, {:?}); after: from {:.1} (se {:.1}, {:?}, correction {:?}); truth from {tf0:.1}, {tf1:.1}",
+        "bias {:+.2} +- {:.2}; before: from {:.1} (se {:.1}, {:?}); after: from {:.1} (se {:.1}, {:?}, correction {:?}, drift {:?}); truth from {tf0:.1}, {tf1:.1}",
         b.value,
         b.se,
         before.from_deg.unwrap(),
@@ -237,6 +236,7 @@ fn compass_bias_corrected_in_flight(apply: bool) -> (Judged, Judged) {
         after.from_se_deg.unwrap(),
         after.heading_sd_source,
         after.heading_correction_deg,
+        after.heading_drift_deg,
     );
     ((before, tf0), (after, tf1))
 }
@@ -248,7 +248,7 @@ fn speed_from_pair(pair: &Pair, t0: f64, t1: f64) -> (f64, f64) {
 
 #[test]
 fn a_compass_bias_found_in_flight_corrects_later_points() {
-    let ((before, tf0), (after, tf1)) = compass_bias_corrected_in_flight(true);
+    let ((before, tf0), (after, tf1)) = compass_bias_corrected_in_flight("", 0.0, 21);
     let err_before = angle_diff(before.from_deg.unwrap(), tf0);
     let err_after = angle_diff(after.from_deg.unwrap(), tf1);
     // The compass's 8 deg are in the first point, beyond what it reports.
@@ -262,7 +262,7 @@ fn a_compass_bias_found_in_flight_corrects_later_points() {
         .heading_correction_deg
         .expect("the record names the correction");
     assert!((c + 8.0).abs() < 4.0, "correction {c} for a compass 8 deg high");
-    assert_eq!(after.heading_sd_source.as_deref(), Some("ekf+correction"));
+    assert_eq!(after.heading_sd_source.as_deref(), Some("ekf+correction+gyro"));
     assert!(after.heading_sd_deg.unwrap() > before.heading_sd_deg.unwrap());
     assert!(
         err_after.abs() < err_before.abs() - 2.0,
@@ -273,8 +273,46 @@ fn a_compass_bias_found_in_flight_corrects_later_points() {
 
 #[test]
 fn calibration_apply_false_keeps_the_airframe() {
-    let ((before, _), (after, tf1)) = compass_bias_corrected_in_flight(false);
+    let ((before, _), (after, tf1)) =
+        compass_bias_corrected_in_flight("[calibration]\napply = false\n", 0.0, 21);
     assert_eq!(after.heading_correction_deg, None);
     assert_eq!(after.heading_sd_source, before.heading_sd_source);
     assert!(angle_diff(after.from_deg.unwrap(), tf1).abs() > 5.0);
+}
+
+/// An autopilot whose heading wanders after the pattern (PX4 SIH's EKF2
+/// moved its heading by 3 to 9 deg within minutes): the correction fitted
+/// at the pattern's end is stale by the next point, unless the point
+/// follows the heading's drift against the gyros since (`[calibration]
+/// follow_gyro`, on by default). Both runs fly the same flight.
+#[test]
+fn a_wandering_heading_is_followed_through_the_gyros() {
+    let walk = 5.0;
+    let ((_, _), (followed, tf)) = compass_bias_corrected_in_flight("", walk, 22);
+    let ((_, _), (stale, tf_stale)) =
+        compass_bias_corrected_in_flight("[calibration]\nfollow_gyro = false\n", walk, 22);
+    assert_eq!(tf, tf_stale, "the same flight");
+    let err_followed = angle_diff(followed.from_deg.unwrap(), tf);
+    let err_stale = angle_diff(stale.from_deg.unwrap(), tf);
+    eprintln!(
+        "followed: {err_followed:+.1} deg (se {:.1}, drift taken out {:?}); stale: {err_stale:+.1} deg (se {:.1})",
+        followed.from_se_deg.unwrap(),
+        followed.heading_drift_deg,
+        stale.from_se_deg.unwrap()
+    );
+    assert_eq!(followed.heading_sd_source.as_deref(), Some("ekf+correction+gyro"));
+    assert_eq!(stale.heading_sd_source.as_deref(), Some("ekf+correction"));
+    assert_eq!(stale.heading_drift_deg, None);
+    let drift = followed.heading_drift_deg.expect("the record names the drift");
+    // The heading moved between the pattern's end and this point...
+    assert!(drift.abs() > 2.0, "drift {drift}");
+    // ... and following it brings the direction inside what is reported.
+    assert!(
+        err_followed.abs() < 2.0 * followed.from_se_deg.unwrap(),
+        "{followed:?}"
+    );
+    assert!(
+        err_followed.abs() < err_stale.abs() - 1.0,
+        "{err_followed} vs {err_stale}"
+    );
 }

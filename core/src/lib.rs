@@ -11,7 +11,8 @@
 //! - `estimator`: the speed and direction models and their statistics;
 //! - `marker`: the STATUSTEXT markers' grammar, written and read;
 //! - `airframe`, `samples`, `pattern`, `selfcal`, `calibrate`: the
-//!   airframe model, step samples, the self-calibration pattern and fits.
+//!   airframe model, step samples, the self-calibration pattern and fits;
+//! - `yaw_track`: the autopilot's heading held against its own gyros.
 
 pub mod airframe;
 pub mod calibrate;
@@ -29,3 +30,4 @@ pub mod steps;
 pub mod timeline;
 pub mod toml_error;
 pub mod utc;
+pub mod yaw_track;

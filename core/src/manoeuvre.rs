@@ -14,7 +14,7 @@
 
 use std::collections::VecDeque;
 
-use crate::estimator::circular::wrap_180;
+use crate::estimator::circular::{wrap_180, wrap_360};
 use crate::geo::distance_m;
 use crate::input::{AckResult, Attitude, EscReading, Flavour, FlightMode, Position, Telemetry};
 use crate::marker::Marker;
@@ -22,6 +22,7 @@ use crate::pattern::{self, LegAccumulator, PatternConfig, PatternData};
 use crate::samples::StepSample;
 use crate::steps::StepAccumulator as Accumulator;
 pub use crate::steps::{CollectedStep, PointStatus};
+use crate::yaw_track::{YawDrift, YawTrack};
 
 /// MAV_CMD ids the manoeuvre matches acknowledgements against.
 pub mod cmd_id {
@@ -408,6 +409,8 @@ struct PatternRun {
     centre: (f64, f64),
     alt_rel: f64,
     segments: Vec<StepSample>,
+    /// Each segment's mean heading drift against the gyros.
+    segment_drift: Vec<Option<YawDrift>>,
     max_radius: f64,
 }
 
@@ -463,6 +466,8 @@ pub struct Manoeuvre {
     drifted_since: Option<u64>,
     /// Judges a continuous turn's bins for `target_speed_se_mps`.
     precision: Option<PrecisionCheck>,
+    /// The autopilot's heading against its gyros, fed every attitude.
+    yaw_track: YawTrack,
 }
 
 /// The speed's standard error (m/s) the bins of a continuous turn would
@@ -496,6 +501,7 @@ impl Manoeuvre {
             link_up: true,
             drifted_since: None,
             precision: None,
+            yaw_track: YawTrack::default(),
         }
     }
 
@@ -755,14 +761,18 @@ impl Manoeuvre {
             }
             Telemetry::Attitude(a) => {
                 self.vehicle.attitude = Some((now, *a));
+                self.yaw_track.feed(now, a);
+                let drift = self.yaw_track.current();
                 self.spin_observe(now, a);
                 if let Some(acc) = self.sampling() {
                     acc.attitude(now, a);
+                    acc.yaw_drift(drift);
                 }
                 let settle = Self::ms(self.cfg.pattern.leg_settle_s);
                 if let Phase::Pattern { since, acc, .. } = &mut self.phase {
                     if now.saturating_sub(*since) >= settle {
                         acc.attitude(a);
+                        acc.yaw_drift(drift);
                     }
                 }
                 if self.job.is_some() {
@@ -1411,6 +1421,7 @@ impl Manoeuvre {
                 centre: (p.lat_deg, p.lon_deg),
                 alt_rel: p.alt_rel_m,
                 segments: Vec::new(),
+                segment_drift: Vec::new(),
                 max_radius: 0.0,
             });
         }
@@ -1578,6 +1589,7 @@ impl Manoeuvre {
             return;
         };
         run.segments.push(seg);
+        run.segment_drift.push(acc.drift());
         let total = run.legs.len();
         *last_setpoint = None;
         if leg + 1 < total {
@@ -1636,9 +1648,21 @@ impl Manoeuvre {
     fn emit_pattern(&mut self, now: u64, status: PointStatus) {
         let Some(job) = &mut self.job else { return };
         let Some(run) = &mut job.pattern else { return };
+        // Every leg's heading referred to the pattern's end through the
+        // gyros: the compass correction the fit finds is then the one that
+        // holds at the end, whatever the autopilot's heading did in between
+        // (PX4 SIH's EKF moved its heading by several degrees during one).
+        let anchor = self.yaw_track.current();
+        let mut segments = std::mem::take(&mut run.segments);
+        for (s, d) in segments.iter_mut().zip(&run.segment_drift) {
+            if let Some((moved, _)) = anchor.zip(*d).and_then(|(a, d)| d.since(&a)) {
+                s.heading_deg = wrap_360(s.heading_deg - moved);
+            }
+        }
         let data = PatternData {
             status,
-            segments: std::mem::take(&mut run.segments),
+            segments,
+            heading_anchor: anchor,
             legs_planned: run.legs.len(),
             started_ms: job.point_started,
             ended_ms: now,

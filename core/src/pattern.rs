@@ -205,6 +205,7 @@ pub struct LegAccumulator {
     /// (time ms, velocity) at the first and last position sample.
     first: Option<(u64, (f64, f64))>,
     last: Option<(u64, (f64, f64))>,
+    drift: crate::yaw_track::DriftSum,
 }
 
 impl LegAccumulator {
@@ -214,6 +215,16 @@ impl LegAccumulator {
         self.roll += a.roll_deg;
         self.pitch += a.pitch_deg;
         self.yaw.add(a.yaw_deg);
+    }
+
+    /// The heading tracker's state at the attitude sample just added.
+    pub fn yaw_drift(&mut self, d: Option<crate::yaw_track::YawDrift>) {
+        self.drift.add(d);
+    }
+
+    /// The leg's mean heading drift against the gyros.
+    pub fn drift(&self) -> Option<crate::yaw_track::YawDrift> {
+        self.drift.mean()
     }
 
     /// Add a position report at vehicle time `now_ms`.
@@ -267,8 +278,12 @@ impl LegAccumulator {
 pub struct PatternData {
     /// Complete, or aborted with the reason.
     pub status: crate::steps::PointStatus,
-    /// One segment per leg flown to its end.
+    /// One segment per leg flown to its end, its heading referred to the
+    /// pattern's end through the gyros (where tracked).
     pub segments: Vec<StepSample>,
+    /// The heading tracker at the pattern's end: the moment a compass
+    /// correction fitted to the segments holds.
+    pub heading_anchor: Option<crate::yaw_track::YawDrift>,
     /// Legs planned.
     pub legs_planned: usize,
     /// Vehicle time at the start and end, ms.

@@ -7,6 +7,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::airframe::{Airframe, DirectionMethod, PowerSource, SpeedModel};
+use crate::estimator::circular::wrap_360;
 use crate::estimator::{self, Estimate, Options, StepResult};
 use crate::manoeuvre::{CollectedStep, PointData, PointStatus, TurnMode};
 use crate::samples::StepSample;
@@ -234,6 +235,11 @@ pub struct Record {
     /// minus reported, deg), when it has one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub heading_correction_deg: Option<f64>,
+    /// How far the autopilot's heading had moved against its gyros since
+    /// the correction was fitted (in this run), deg, mean over the steps:
+    /// taken out of every heading before the correction was added.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub heading_drift_deg: Option<f64>,
     /// Worst heading test ratio the autopilot reported during the turn
     /// (< 0.5 good, >= 0.8 bad).
     #[serde(default)]
@@ -346,6 +352,39 @@ pub fn samples_with_power(
         .collect()
 }
 
+/// A compass correction fitted earlier in this run (the airframe's
+/// `heading_anchor`) holds for the autopilot's heading as it was then; refer
+/// every step's heading back to that moment through the gyros, taking out
+/// how far the autopilot's heading has moved against them since. Returns
+/// the mean shift taken out and the root-mean-square of the gyros' own
+/// error over the steps, deg; None (headings untouched) without an anchor,
+/// or when any step with a heading was not tracked in the anchor's epoch.
+fn refer_headings(
+    airframe: &Airframe,
+    steps: &[CollectedStep],
+    samples: &mut [StepSample],
+) -> Option<(f64, f64)> {
+    let anchor = airframe.heading_anchor?;
+    let mut shifts = Vec::with_capacity(steps.len());
+    for st in steps {
+        shifts.push(match st.sample.heading_deg.is_finite() {
+            true => Some(st.yaw_drift?.since(&anchor)?),
+            false => None,
+        });
+    }
+    let mut sum = (0.0, 0.0, 0u32);
+    for (s, shift) in samples.iter_mut().zip(shifts) {
+        if let Some((moved, sd)) = shift {
+            s.heading_deg = wrap_360(s.heading_deg - moved);
+            sum = (sum.0 + moved, sum.1 + sd * sd, sum.2 + 1);
+        }
+    }
+    (sum.2 > 0).then(|| {
+        let k = f64::from(sum.2);
+        (sum.0 / k, (sum.1 / k).sqrt())
+    })
+}
+
 /// With N equally spaced headings, every heading harmonic whose order is a
 /// multiple of N lands in the turn's mean. A frame of M arms spaced evenly
 /// has windage harmonics of order M, 2M, ...; so a turn whose step count
@@ -373,7 +412,8 @@ pub fn evaluate(
     time_utc: String,
 ) -> (Record, Vec<StepSample>) {
     let (source, power_fallback) = choose_power(airframe, &point.steps);
-    let samples = samples_with_power(&point.steps, source, airframe.motors.len());
+    let mut samples = samples_with_power(&point.steps, source, airframe.motors.len());
+    let referred = refer_headings(airframe, &point.steps, &mut samples);
     let mut af = airframe.clone();
     if let Some(s) = source {
         af.power_source = s;
@@ -396,11 +436,14 @@ pub fn evaluate(
     // on every step as well as the autopilot's (kept: the correction takes
     // out the mean error, not what varies with heading or time).
     let corrected = airframe.heading_correction_deg != 0.0;
-    let h_sd = if corrected {
+    let mut h_sd = if corrected {
         autopilot_sd.hypot(airframe.heading_correction_sd_deg)
     } else {
         autopilot_sd
     };
+    if let Some((_, gyro_sd)) = referred {
+        h_sd = h_sd.hypot(gyro_sd);
+    }
     let record = Record {
         time_utc,
         lat_deg: point.lat_deg,
@@ -452,12 +495,13 @@ pub fn evaluate(
             .horizontal_variance()
         }),
         heading_sd_deg: Some(h_sd),
-        heading_sd_source: Some(if corrected {
-            format!("{}+correction", point.heading_sd_source)
-        } else {
-            point.heading_sd_source.to_string()
+        heading_sd_source: Some(match (corrected, referred.is_some()) {
+            (true, true) => format!("{}+correction+gyro", point.heading_sd_source),
+            (true, false) => format!("{}+correction", point.heading_sd_source),
+            _ => point.heading_sd_source.to_string(),
         }),
         heading_correction_deg: corrected.then_some(airframe.heading_correction_deg),
+        heading_drift_deg: referred.map(|(moved, _)| moved),
         heading_test_ratio: point.heading_test_ratio,
         aliased_order: aliased_order(point.steps_planned, airframe.motors.len()),
         autopilot_wind_speed_mps: None,

@@ -6,6 +6,7 @@
 use crate::estimator::circular::{wrap_180, AngleSum};
 use crate::input::{Attitude, EscReading, Position};
 use crate::samples::StepSample;
+use crate::yaw_track::{DriftSum, YawDrift};
 
 /// The averaged telemetry of one step, with every power signal kept so
 /// the point's evaluation can pick the one that carries information.
@@ -28,6 +29,9 @@ pub struct CollectedStep {
     pub attitude_count: u32,
     /// ESC data was missing or stale at the end of the dwell.
     pub esc_stale: bool,
+    /// The heading's mean drift against the gyros over the step (None
+    /// where not tracked: logs, or a gap in the attitude stream).
+    pub yaw_drift: Option<YawDrift>,
 }
 
 /// How a point ended.
@@ -62,9 +66,15 @@ pub struct StepAccumulator {
     max_drift: f64,
     /// Vehicle time of the last attitude taken.
     last_att_ms: Option<u64>,
+    drift: DriftSum,
 }
 
 impl StepAccumulator {
+    /// The heading tracker's state at the attitude sample just added.
+    pub fn yaw_drift(&mut self, d: Option<YawDrift>) {
+        self.drift.add(d);
+    }
+
     /// An attitude sample at vehicle time `now_ms`.
     pub fn attitude(&mut self, now_ms: u64, a: &Attitude) {
         self.last_att_ms = Some(now_ms);
@@ -181,6 +191,7 @@ impl StepAccumulator {
             heading_offset_deg: wrap_180(heading - target_deg),
             attitude_count: self.n_att,
             esc_stale: !esc_fresh,
+            yaw_drift: self.drift.mean(),
         }
     }
 }

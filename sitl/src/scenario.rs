@@ -319,6 +319,13 @@ pub struct SensorConfig {
     /// `amplitude * sin(heading + 30 deg)` (Bowditch, The American Practical
     /// Navigator, ch. 7: deviation's semicircular coefficients B and C).
     pub heading_deviation_deg: f64,
+    /// A heading error that wanders with time, deg, 1 sigma: the EKF
+    /// changing its mind about the heading while the gyros see no turn
+    /// (PX4 SIH's EKF2 wandered between -3 and +9 deg over five minutes of
+    /// one flight). Starts at 0; 0 = none.
+    pub heading_walk_deg: f64,
+    /// Its correlation time, s.
+    pub heading_walk_tau_s: f64,
     /// The yaw 1-sigma the autopilot's EKF claims, deg (PX4 ODOMETRY pose
     /// covariance). Separate from the errors above on purpose: a real EKF's
     /// claim and its actual error need not agree.
@@ -544,6 +551,8 @@ impl Default for SensorConfig {
             attitude_bias_deg: 0.1,
             heading_error_deg: 0.5,
             heading_deviation_deg: 0.0,
+            heading_walk_deg: 0.0,
+            heading_walk_tau_s: 60.0,
             heading_sd_reported_deg: 1.5,
             gnss_position_noise_m: 0.3,
             gnss_velocity_noise_mps: 0.05,
@@ -759,11 +768,18 @@ impl Scenario {
             ("sensors.esc_current_noise_a", s.esc_current_noise_a),
             ("sensors.esc_voltage_noise_v", s.esc_voltage_noise_v),
             ("sensors.esc_rpm_noise", s.esc_rpm_noise),
+            ("sensors.heading_walk_deg", s.heading_walk_deg),
         ] {
             non_negative(name, x)?;
         }
         finite("sensors.heading_error_deg", s.heading_error_deg)?;
         finite("sensors.heading_deviation_deg", s.heading_deviation_deg)?;
+        if !(s.heading_walk_tau_s.is_finite() && s.heading_walk_tau_s > 0.0) {
+            return Err(format!(
+                "sensors.heading_walk_tau_s must be > 0, got {}",
+                s.heading_walk_tau_s
+            ));
+        }
         in_range(
             "sensors.heading_sd_reported_deg",
             s.heading_sd_reported_deg,

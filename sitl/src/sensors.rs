@@ -44,6 +44,10 @@ pub struct Sensors {
     vel_err: [GaussMarkov; 3],
     /// Extra position error from a GNSS glitch, NED, m.
     pub glitch: Vector3<f64>,
+    /// The wandering heading error, on its own stream so that switching it
+    /// on changes nothing else in the flight.
+    walk: GaussMarkov,
+    walk_rng: StdRng,
 }
 
 impl Sensors {
@@ -61,6 +65,8 @@ impl Sensors {
             pos_err: Default::default(),
             vel_err: Default::default(),
             glitch: Vector3::zeros(),
+            walk: GaussMarkov::default(),
+            walk_rng: StdRng::seed_from_u64(seed ^ 0x9e37_79b9_7f4a_7c15),
         }
     }
 
@@ -81,7 +87,16 @@ impl Sensors {
         }
         let (r, p, y) = body.att.euler_angles();
         let deviation = self.cfg.heading_deviation_deg.to_radians() * (y + 30f64.to_radians()).sin();
-        let e = self.att_bias + att_n + Vector3::new(0.0, 0.0, deviation);
+        let walk = if self.cfg.heading_walk_deg > 0.0 {
+            let sd = self.cfg.heading_walk_deg.to_radians();
+            self.walk
+                .step(&mut self.walk_rng, dt, self.cfg.heading_walk_tau_s, sd)
+        } else {
+            0.0
+        };
+        // The rates stay the body's: an EKF's heading changes of mind are
+        // not turns, and the gyros do not see them.
+        let e = self.att_bias + att_n + Vector3::new(0.0, 0.0, deviation + walk);
         Estimate {
             pos: body.pos + pos_n + self.glitch,
             vel: body.vel + vel_n,
