@@ -157,6 +157,11 @@ struct Gcs {
     /// The autopilot's own heading (ATTITUDE), deg, and its yaw rate, deg/s.
     est_yaw_deg: Option<f64>,
     est_yaw_rate_dps: f64,
+    /// The autopilot's roll and pitch (ATTITUDE), deg.
+    est_roll_pitch_deg: (f64, f64),
+    /// (vehicle time s, true tilt vector, the autopilot's), north and east
+    /// tangents (`tilt_vector_ne`), with the heading steady.
+    tilts: Vec<(f64, [f64; 2], [f64; 2])>,
     /// Simulator truth minus the autopilot's heading, deg, as they come.
     heading_errors: Vec<f64>,
     /// The EKF's own yaw sd (PX4 ODOMETRY pose covariance), deg.
@@ -192,6 +197,8 @@ impl Gcs {
             beat: Instant::now() - Duration::from_secs(5),
             est_yaw_deg: None,
             est_yaw_rate_dps: 0.0,
+            est_roll_pitch_deg: (0.0, 0.0),
+            tilts: Vec::new(),
             heading_errors: Vec::new(),
             yaw_sd_deg: Vec::new(),
             track: Default::default(),
@@ -247,6 +254,7 @@ impl Gcs {
                 };
                 self.track.feed(u64::from(a.time_boot_ms), &att);
                 self.est_yaw_rate_dps = att.rates_dps[2];
+                self.est_roll_pitch_deg = (att.roll_deg, att.pitch_deg);
             }
             MavMessage::HIL_STATE_QUATERNION(t) => {
                 let [w, x, y, z] = t.attitude_quaternion.map(f64::from);
@@ -261,6 +269,15 @@ impl Gcs {
                     let t = now.map_or(f64::NAN, |d| d.t_ms / 1000.0);
                     let d = now.filter(|_| self.est_yaw_rate_dps.abs() < 2.0);
                     self.series.push((t, angle_diff(true_yaw, est), d));
+                    if d.is_some() {
+                        let roll = (2.0 * (w * x + y * z))
+                            .atan2(1.0 - 2.0 * (x * x + y * y))
+                            .to_degrees();
+                        let pitch = (2.0 * (w * y - z * x)).clamp(-1.0, 1.0).asin().to_degrees();
+                        let tv = windhover::estimator::direction::tilt_vector_ne;
+                        let (er, ep) = self.est_roll_pitch_deg;
+                        self.tilts.push((t, tv(roll, pitch, true_yaw), tv(er, ep, est)));
+                    }
                 }
             }
             MavMessage::ODOMETRY(o) if o.pose_covariance[20].is_finite() && o.pose_covariance[20] >= 0.0 => {
@@ -582,6 +599,26 @@ impl Session {
             pattern_end_s: pattern_end,
             log,
         }
+    }
+
+    /// Between vehicle times t0 and t1, s: the magnitudes of the mean true
+    /// tilt vector and of the autopilot's (tangents), heading steady.
+    fn mean_tilts_between(&mut self, t0: f64, t1: f64) -> Option<(f64, f64)> {
+        let w: Vec<_> = self
+            .gcs()
+            .tilts
+            .iter()
+            .filter(|x| x.0 >= t0 && x.0 <= t1)
+            .collect();
+        if w.len() < 50 {
+            return None;
+        }
+        let n = w.len() as f64;
+        let mean = |f: &dyn Fn(&(f64, [f64; 2], [f64; 2])) -> [f64; 2]| {
+            let s = w.iter().fold([0.0, 0.0], |a, x| [a[0] + f(x)[0], a[1] + f(x)[1]]);
+            (s[0] / n).hypot(s[1] / n)
+        };
+        Some((mean(&|x| x.1), mean(&|x| x.2)))
     }
 
     /// The true heading error (mean, sd) between vehicle times t0 and t1, s.
@@ -1114,6 +1151,21 @@ fn px4_sih_sixteen_steps() {
         r.heading_test_ratio, r.duration_s
     );
     assert!(h > 0.5, "the EKF's yaw sd is folded in: {h}");
+    let tilt_truth = |s: &mut Session, r: &Record, what: &str| {
+        let (t0, t1) = (r.vehicle_time_s - r.duration_s, r.vehicle_time_s);
+        // SIH's drag is 0.3 N per m/s of air on 1 kg: at rest in the air
+        // mass, speed = m g tan(tilt) / KDV.
+        if let Some((t, e)) = s.mean_tilts_between(t0, t1) {
+            let v = |tan: f64| 1.0 * 9.806 * tan / 0.3;
+            eprintln!(
+                "{what}: SIH's true mean tilt says {:.2} m/s, PX4's attitude {:.2} m/s (the point: {:.2})",
+                v(t),
+                v(e),
+                r.speed_mps.unwrap_or(f64::NAN)
+            );
+        }
+    };
+    tilt_truth(&mut s, &r, "first point");
     // Under a minute (57-58 s measured; 75-86 s before the PX4 settings).
     assert!(
         r.duration_s < 62.0,
@@ -1178,6 +1230,7 @@ fn px4_sih_sixteen_steps() {
         (1.0, 180.0),
     );
     let r2 = r2.unwrap();
+    tilt_truth(&mut s, &r2, "self-calibrated point");
     let se2 = r2.from_se_deg.unwrap();
     eprintln!(
         "self-calibrated: heading correction {:?} deg, PX4's heading moved {:?} deg against its gyros since, \
