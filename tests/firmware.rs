@@ -614,11 +614,12 @@ impl Session {
             return None;
         }
         let n = w.len() as f64;
-        let mean = |f: &dyn Fn(&(f64, [f64; 2], [f64; 2])) -> [f64; 2]| {
-            let s = w.iter().fold([0.0, 0.0], |a, x| [a[0] + f(x)[0], a[1] + f(x)[1]]);
-            (s[0] / n).hypot(s[1] / n)
-        };
-        Some((mean(&|x| x.1), mean(&|x| x.2)))
+        let (mut t, mut e) = ([0.0, 0.0], [0.0, 0.0]);
+        for x in &w {
+            t = [t[0] + x.1[0], t[1] + x.1[1]];
+            e = [e[0] + x.2[0], e[1] + x.2[1]];
+        }
+        Some(((t[0] / n).hypot(t[1] / n), (e[0] / n).hypot(e[1] / n)))
     }
 
     /// The true heading error (mean, sd) between vehicle times t0 and t1, s.
