@@ -76,6 +76,15 @@ pub struct SelfCalSpec {
     /// Take the airframe's C_D A (the tape-measure guess) as a prior with
     /// this relative standard deviation (None: no prior).
     pub cda_prior_rel_sd: Option<f64>,
+    /// Turbulence: each segment's mean wind may differ from the pattern's
+    /// by a gust of this 1-sigma, m/s, independent from segment to segment
+    /// (None: one wind for every segment, the tilt's noise the same on
+    /// every leg). A gust moves a leg's drag by more the faster the air
+    /// goes past, so this weighs the fast legs less, as their noise
+    /// deserves. 0.8 m/s was the best of 0.3 (the simulated turbulence's
+    /// own sd), 0.5, 0.8 and 1.2 on the accuracy bench (README); a
+    /// correlation from leg to leg (10, 20 or 40 s) did worse.
+    pub gust_sd_mps: Option<f64>,
 }
 
 impl Default for SelfCalSpec {
@@ -85,6 +94,7 @@ impl Default for SelfCalSpec {
             heading_bias: true,
             wind_drift: false,
             cda_prior_rel_sd: Some(0.3),
+            gust_sd_mps: Some(0.8),
         }
     }
 }
@@ -126,6 +136,11 @@ pub struct SelfCalibration {
     /// Segments used.
     pub segments: usize,
 }
+
+/// A pinned parameter's standard deviation, relative to its value: a
+/// pin holds it, and the covariance of the others is what it would be
+/// with the parameter known.
+const PIN_REL_SD: f64 = 1e-6;
 
 /// Ground speeds must spread at least this much, m/s.
 pub const MIN_SPEED_SPREAD_MPS: f64 = 2.0;
@@ -182,11 +197,40 @@ struct Layout {
     bias: bool,
     /// A prior on C_D A: (mean, standard deviation), m^2.
     cda_prior: Option<(f64, f64)>,
+    /// Per-segment gusts (1-sigma m/s) and how many segments: two
+    /// parameters each, after the others.
+    gusts: Option<(f64, usize)>,
+    /// Parameters held at a value (index, value): the drag, in the second
+    /// stage of a fit with gusts.
+    pins: Vec<(usize, f64)>,
 }
 
 impl Layout {
-    fn len(&self) -> usize {
+    /// The parameters but the gusts.
+    fn base_len(&self) -> usize {
         2 + 2 * usize::from(self.drift) + 2 + 2 * self.orders.len() + 2 + usize::from(self.bias)
+    }
+    fn len(&self) -> usize {
+        self.base_len() + self.gusts.map_or(0, |(_, n)| 2 * n)
+    }
+    /// Segment i's gust (north, east), m/s.
+    fn gust(&self, p: &DVector<f64>, i: usize) -> [f64; 2] {
+        match self.gusts {
+            Some((_, n)) if i < n => [p[self.base_len() + 2 * i], p[self.base_len() + 2 * i + 1]],
+            _ => [0.0, 0.0],
+        }
+    }
+    /// Residuals the gusts' prior adds.
+    fn gust_residuals(&self) -> usize {
+        self.gusts.map_or(0, |(_, n)| 2 * n)
+    }
+    /// Residuals beyond the segments': the C_D A prior, the gusts', the pins.
+    fn extra_residuals(&self) -> usize {
+        usize::from(self.cda_prior.is_some()) + self.gust_residuals() + self.pins.len()
+    }
+    /// The drag's parameters: C_D A, k and the harmonics.
+    fn drag_indices(&self) -> std::ops::Range<usize> {
+        self.cda()..self.cda() + 2 + 2 * self.orders.len()
     }
     fn offset(&self) -> usize {
         self.cda() + 2 + 2 * self.orders.len()
@@ -195,13 +239,13 @@ impl Layout {
         2 + 2 * usize::from(self.drift)
     }
     fn bias(&self) -> Option<usize> {
-        self.bias.then(|| self.len() - 1)
+        self.bias.then(|| self.base_len() - 1)
     }
 }
 
 /// The model's predicted tilt vector for one segment.
-fn predict(l: &Layout, p: &DVector<f64>, s: &Seg, t0: f64, weight_n: f64) -> [f64; 2] {
-    let (mut wn, mut we) = (p[0], p[1]);
+fn predict(l: &Layout, p: &DVector<f64>, s: &Seg, t0: f64, weight_n: f64, gust: [f64; 2]) -> [f64; 2] {
+    let (mut wn, mut we) = (p[0] + gust[0], p[1] + gust[1]);
     if l.drift {
         wn += p[2] * (s.t - t0);
         we += p[3] * (s.t - t0);
@@ -260,16 +304,30 @@ struct Problem<'a> {
 
 impl Problem<'_> {
     fn residual_vec(&self, p: &DVector<f64>) -> DVector<f64> {
+        let l = self.layout;
         let n = 2 * self.segs.len();
-        let mut r = DVector::zeros(n + usize::from(self.layout.cda_prior.is_some()));
+        let prior = usize::from(l.cda_prior.is_some());
+        let mut r = DVector::zeros(n + l.extra_residuals());
         for (i, s) in self.segs.iter().enumerate() {
-            let pred = predict(self.layout, p, s, self.t0, self.weight_n);
+            let pred = predict(l, p, s, self.t0, self.weight_n, l.gust(p, i));
             r[2 * i] = (s.tilt[0] - pred[0]) / s.sigma;
             r[2 * i + 1] = (s.tilt[1] - pred[1]) / s.sigma;
         }
-        if let Some((mean, sd)) = self.layout.cda_prior {
+        if let Some((mean, sd)) = l.cda_prior {
             // One more "measurement": the tape-measure's C_D A.
-            r[n] = (p[self.layout.cda()] - mean) / sd;
+            r[n] = (p[l.cda()] - mean) / sd;
+        }
+        if let Some((sd, segs)) = l.gusts {
+            // The gusts' prior: each one more "measurement", of zero.
+            for i in 0..segs {
+                let g = l.gust(p, i);
+                r[n + prior + 2 * i] = g[0] / sd;
+                r[n + prior + 2 * i + 1] = g[1] / sd;
+            }
+        }
+        let pinned = n + prior + l.gust_residuals();
+        for (k, &(i, v)) in l.pins.iter().enumerate() {
+            r[pinned + k] = (p[i] - v) / (PIN_REL_SD * v.abs().max(1e-3));
         }
         r
     }
@@ -295,10 +353,34 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_> {
 
     fn jacobian(&self) -> Option<DMatrix<f64>> {
         // Central differences: the model is smooth and cheap.
+        let l = self.layout;
         let n = self.p.len();
-        let m = 2 * self.segs.len() + usize::from(self.layout.cda_prior.is_some());
+        let m = 2 * self.segs.len() + l.extra_residuals();
         let mut j = DMatrix::zeros(m, n);
-        for c in 0..n {
+        // A gust moves its own segment's prediction and its own prior
+        // residual only: those columns from one prediction each (the fit
+        // took 32 s in a debug build with full columns, 14 segments).
+        let base = l.base_len();
+        if let Some((sd, segs)) = l.gusts {
+            let gust_rows = 2 * self.segs.len() + usize::from(l.cda_prior.is_some());
+            for i in 0..segs.min(self.segs.len()) {
+                let s = &self.segs[i];
+                for c in 0..2 {
+                    let col = base + 2 * i + c;
+                    let h = 1e-6 * self.p[col].abs().max(1e-3);
+                    let (mut ga, mut gb) = (l.gust(&self.p, i), l.gust(&self.p, i));
+                    ga[c] += h;
+                    gb[c] -= h;
+                    let pa = predict(l, &self.p, s, self.t0, self.weight_n, ga);
+                    let pb = predict(l, &self.p, s, self.t0, self.weight_n, gb);
+                    // Residuals are (tilt - prediction) / sigma.
+                    j[(2 * i, col)] = -(pa[0] - pb[0]) / (2.0 * h) / s.sigma;
+                    j[(2 * i + 1, col)] = -(pa[1] - pb[1]) / (2.0 * h) / s.sigma;
+                    j[(gust_rows + 2 * i + c, col)] = 1.0 / sd;
+                }
+            }
+        }
+        for c in 0..base.min(n) {
             let h = 1e-6 * self.p[c].abs().max(1e-3);
             let mut a = self.p.clone();
             let mut b = self.p.clone();
@@ -323,13 +405,21 @@ fn directions(segs: &[Seg]) -> usize {
     bins.iter().filter(|b| **b).count()
 }
 
+#[derive(Clone)]
 struct Fit {
     p: DVector<f64>,
     cov: DMatrix<f64>,
     normalised_rms: f64,
 }
 
-fn solve(layout: &Layout, segs: &[Seg], af: &Airframe) -> Result<Fit, SelfCalError> {
+/// `start`: where to begin (its first parameters, in this layout's order),
+/// else a guess from the mean tilt and the airframe.
+fn solve(
+    layout: &Layout,
+    segs: &[Seg],
+    af: &Airframe,
+    start: Option<&DVector<f64>>,
+) -> Result<Fit, SelfCalError> {
     let weight_n = af.mass_kg * G;
     let t0 = segs.iter().map(|s| s.t).fold(f64::INFINITY, f64::min);
     // Start: the wind is the mean ground velocity's opposite plus what a
@@ -361,6 +451,10 @@ fn solve(layout: &Layout, segs: &[Seg], af: &Airframe) -> Result<Fit, SelfCalErr
     let c = layout.cda();
     p[c] = cda0;
     p[c + 1] = k0;
+    if let Some(x) = start {
+        let k = layout.len().min(x.len());
+        p.rows_mut(0, k).copy_from(&x.rows(0, k));
+    }
     let problem = Problem {
         layout,
         segs,
@@ -395,8 +489,8 @@ fn solve(layout: &Layout, segs: &[Seg], af: &Airframe) -> Result<Fit, SelfCalErr
 
 /// Air speed the fit gives a segment from its ground velocity, and the one
 /// its tilt gives through the fitted drag model along the same flow.
-fn speeds(layout: &Layout, p: &DVector<f64>, s: &Seg, t0: f64, weight_n: f64) -> (f64, f64) {
-    let (mut wn, mut we) = (p[0], p[1]);
+fn speeds(layout: &Layout, p: &DVector<f64>, s: &Seg, t0: f64, weight_n: f64, gust: [f64; 2]) -> (f64, f64) {
+    let (mut wn, mut we) = (p[0] + gust[0], p[1] + gust[1]);
     if layout.drift {
         wn += p[2] * (s.t - t0);
         we += p[3] * (s.t - t0);
@@ -433,8 +527,10 @@ pub fn self_calibrate(
             (Some(rel), Some(d)) if d.cd_area_m2 > 0.0 => Some((d.cd_area_m2, rel * d.cd_area_m2)),
             _ => None,
         },
+        gusts: spec.gust_sd_mps.map(|g| (g, segs.len())),
+        pins: Vec::new(),
     };
-    let need = layout.len().div_ceil(2) + 3;
+    let need = layout.base_len().div_ceil(2) + 3;
     if segs.len() < need {
         return Err(SelfCalError::TooFewSegments {
             usable: segs.len(),
@@ -452,7 +548,28 @@ pub fn self_calibrate(
             need_spread: MIN_SPEED_SPREAD_MPS,
         });
     }
-    let fit = match solve(&layout, &segs, af) {
+    // Harmonics scale C_D A: with a drag area that the plain model cannot
+    // tell from zero they are not determined, and the solver wanders in
+    // their flat directions (7400 evaluations, 28 s in a debug build, on
+    // PX4 SIH's linear drag) before the check below throws them out. So
+    // ask the plain model first.
+    if !spec.orders.is_empty() {
+        let plain = Layout {
+            orders: Vec::new(),
+            ..layout.clone()
+        };
+        if let Ok(f) = solve(&plain, &segs, af, None) {
+            let c = plain.cda();
+            if f.p[c] <= 2.0 * f.cov[(c, c)].max(0.0).sqrt() {
+                let plain = SelfCalSpec {
+                    orders: Vec::new(),
+                    ..spec.clone()
+                };
+                return self_calibrate(af, segments, &plain);
+            }
+        }
+    }
+    let fit = match solve(&layout, &segs, af, None) {
         Ok(f) => f,
         // Harmonics that the data cannot fix (a drag area near zero) can
         // keep the solver wandering: try the plain model before giving up.
@@ -479,7 +596,25 @@ pub fn self_calibrate(
         };
         return self_calibrate(af, segments, &plain);
     }
+    // Second stage, with gusts: the drag held where the first put it, the
+    // wind, tilt offset and compass bias fitted again with one wind for the
+    // whole pattern. The gusts weigh the legs right for the drag, but they
+    // also give every leg a wind direction of its own to explain its lean
+    // with, which left the compass bias two to three times less certain
+    // than it was (the bench: +-3.5 to 6 deg, where it was found within 1
+    // to 2 of the truth).
+    let (wfit, wlayout) = if layout.gusts.is_some() {
+        let l = Layout {
+            gusts: None,
+            pins: layout.drag_indices().map(|i| (i, fit.p[i])).collect(),
+            ..layout.clone()
+        };
+        (solve(&l, &segs, af, Some(&fit.p))?, l)
+    } else {
+        (fit.clone(), layout.clone())
+    };
     let se = |i: usize| fit.cov[(i, i)].max(0.0).sqrt();
+    let wse = |i: usize| wfit.cov[(i, i)].max(0.0).sqrt();
     let c = layout.cda();
     let (cda, k) = (fit.p[c], fit.p[c + 1]);
     // What must be determined is the drag itself, not how it splits into
@@ -504,14 +639,14 @@ pub fn self_calibrate(
         return Err(SelfCalError::Unobservable("C_D A", se(c), cda));
     }
     let cda = cda.max(0.0);
-    if fit.normalised_rms > 4.0 {
-        return Err(SelfCalError::PoorFit(fit.normalised_rms));
+    if wfit.normalised_rms > 4.0 {
+        return Err(SelfCalError::PoorFit(wfit.normalised_rms));
     }
     let weight_n = af.mass_kg * G;
     let t0 = segs.iter().map(|s| s.t).fold(f64::INFINITY, f64::min);
     let residuals: Vec<(f64, f64)> = segs
         .iter()
-        .map(|s| speeds(&layout, &fit.p, s, t0, weight_n))
+        .map(|s| speeds(&wlayout, &wfit.p, s, t0, weight_n, [0.0, 0.0]))
         .collect();
     let leave_one_out: Vec<(f64, f64)> = (0..segs.len())
         .filter_map(|j| {
@@ -521,9 +656,24 @@ pub fn self_calibrate(
                 .filter(|(i, _)| *i != j)
                 .map(|(_, s)| *s)
                 .collect();
-            solve(&layout, &others, af)
+            // The left-out segment's gust is not known to the others' fit:
+            // judged against the pattern's wind.
+            let l = Layout {
+                gusts: layout.gusts.map(|(g, _)| (g, others.len())),
+                ..layout.clone()
+            };
+            // Started from the whole fit (less the left-out gust): the same
+            // answer as from scratch, in a few iterations.
+            let skip = layout.gusts.map(|_| layout.base_len() + 2 * j);
+            let start = DVector::from_iterator(
+                l.len(),
+                (0..layout.len())
+                    .filter(|&i| skip.is_none_or(|g| i != g && i != g + 1))
+                    .map(|i| fit.p[i]),
+            );
+            solve(&l, &others, af, Some(&start))
                 .ok()
-                .map(|f| speeds(&layout, &f.p, &segs[j], t0, weight_n))
+                .map(|f| speeds(&l, &f.p, &segs[j], t0, weight_n, [0.0, 0.0]))
         })
         .collect();
     // The model's error for one measured turn: the fit's own uncertainty
@@ -541,7 +691,7 @@ pub fn self_calibrate(
             sin: fit.p[c + 3 + 2 * j],
         })
         .collect();
-    let (wn, we) = (fit.p[0], fit.p[1]);
+    let (wn, we) = (wfit.p[0], wfit.p[1]);
     Ok(SelfCalibration {
         drag: DragParams {
             cd_area_m2: cda,
@@ -554,8 +704,14 @@ pub fn self_calibrate(
             },
             harmonics,
         },
-        wind_n: Estimate { value: wn, se: se(0) },
-        wind_e: Estimate { value: we, se: se(1) },
+        wind_n: Estimate {
+            value: wn,
+            se: wse(0),
+        },
+        wind_e: Estimate {
+            value: we,
+            se: wse(1),
+        },
         wind_speed_mps: wn.hypot(we),
         wind_from_deg: crate::estimator::from_of_vector(wn, we),
         cd_area: Estimate {
@@ -566,13 +722,13 @@ pub fn self_calibrate(
             value: k,
             se: se(c + 1),
         },
-        heading_bias_deg: layout.bias().map(|i| Estimate {
-            value: fit.p[i].to_degrees(),
-            se: se(i).to_degrees(),
+        heading_bias_deg: wlayout.bias().map(|i| Estimate {
+            value: wfit.p[i].to_degrees(),
+            se: wse(i).to_degrees(),
         }),
         residuals,
         leave_one_out,
-        normalised_rms: fit.normalised_rms,
+        normalised_rms: wfit.normalised_rms,
         segments: segs.len(),
     })
 }
