@@ -267,3 +267,48 @@ fn calibrate_self(dir: &std::path::Path, args: &[&std::ffi::OsStr]) -> (bool, St
         String::from_utf8_lossy(&out.stderr).into_owned(),
     )
 }
+
+/// A gust per leg in the fit (`SelfCalSpec::gust_sd_mps`): in light
+/// turbulence the fast legs are the noisy ones, and weighing them less
+/// brings the fitted drag closer to the anemometer-calibrated airframe's
+/// (the accuracy bench shows the same on the points measured with it).
+/// The same four patterns, fitted both ways.
+#[test]
+fn gusts_in_the_fit_bring_the_drag_closer_to_the_anemometer_calibration() {
+    let reference = Airframe::from_str(
+        std::path::Path::new("x500-ardupilot.toml"),
+        include_str!("../config/airframes/x500-ardupilot.toml"),
+    )
+    .unwrap();
+    let d = reference.drag.clone().expect("a calibrated drag");
+    let drag = |cda: f64, k: f64, v: f64| 0.5 * 1.2 * cda * v * v + k * v;
+    let mut err = [0.0_f64; 2];
+    for (speed, from, seed) in [
+        (0.0, 0.0, 31),
+        (3.0, 200.0, 32),
+        (6.0, 70.0, 33),
+        (9.0, 310.0, 34),
+    ] {
+        let mut sim = Sim::new(zoo(speed, from, seed)).unwrap();
+        let (segs, _) = fly_pattern(&mut sim, &pattern());
+        for (i, gusts) in [None, Some(0.8)].into_iter().enumerate() {
+            let spec = SelfCalSpec {
+                gust_sd_mps: gusts,
+                ..SelfCalSpec::default()
+            };
+            let c = self_calibrate(&guess(), &segs, &spec).unwrap_or_else(|e| panic!("{e}"));
+            for v in [5.0, 10.0] {
+                let want = drag(d.cd_area_m2, d.linear_coeff, v);
+                let got = drag(c.drag.cd_area_m2, c.drag.linear_coeff, v);
+                err[i] += ((got - want) / want).powi(2);
+            }
+        }
+    }
+    let rms = |e: f64| (e / 8.0).sqrt();
+    eprintln!(
+        "drag at 5 and 10 m/s against the anemometer's, RMS: {:.1} % with one wind, {:.1} % with a gust per leg",
+        100.0 * rms(err[0]),
+        100.0 * rms(err[1])
+    );
+    assert!(err[1] < err[0], "{err:?}");
+}
