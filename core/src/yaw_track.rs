@@ -36,6 +36,16 @@ fn wrap_180(deg: f64) -> f64 {
 /// between is not known well enough.
 pub const MAX_GAP_MS: u64 = 500;
 
+/// A yaw rate beyond this, deg/s, is not believed (the manoeuvres turn at
+/// 60-120 deg/s; ATTITUDE's own range check lets 2800 through), and the
+/// heading moving against the gyros by more than [`MAX_STEP_DRIFT_DEG`]
+/// between two samples is not a filter's correction but bad data: either
+/// starts a new epoch rather than carry a wrong turn into every later point.
+pub const MAX_RATE_DPS: f64 = 400.0;
+
+/// See [`MAX_RATE_DPS`].
+pub const MAX_STEP_DRIFT_DEG: f64 = 20.0;
+
 /// 1-sigma residual gyro rate bias after the autopilot's own bias
 /// estimation, deg/s (18 deg/h: a consumer MEMS gyro's in-run bias
 /// instability is a few to 20 deg/h).
@@ -93,21 +103,34 @@ impl YawTrack {
         }
         // Body rates to the Euler heading rate: psi' = (q sin phi + r cos phi) / cos theta.
         let rate = (q * phi.sin() + r * phi.cos()) / theta.cos();
+        let believable = rate.abs() <= MAX_RATE_DPS;
         match self.last {
             Some((t0, _, _)) if now_ms == t0 => return,
-            Some((t0, y0, r0)) if now_ms > t0 && now_ms - t0 <= MAX_GAP_MS => {
+            Some((t0, y0, r0)) if believable && now_ms > t0 && now_ms - t0 <= MAX_GAP_MS => {
                 let turn = 0.5 * (rate + r0) * (now_ms - t0) as f64 / 1000.0;
-                self.drift += wrap_180(a.yaw_deg - y0) - turn;
-                self.turned += turn;
+                let step = wrap_180(a.yaw_deg - y0) - turn;
+                if step.abs() > MAX_STEP_DRIFT_DEG {
+                    self.new_epoch();
+                } else {
+                    self.drift += step;
+                    self.turned += turn;
+                }
             }
-            Some(_) => {
-                self.epoch += 1;
-                self.drift = 0.0;
-                self.turned = 0.0;
-            }
+            Some(_) => self.new_epoch(),
             None => {}
         }
+        if !believable {
+            // Nothing to integrate from: the next sample starts afresh.
+            self.last = None;
+            return;
+        }
         self.last = Some((now_ms, a.yaw_deg, rate));
+    }
+
+    fn new_epoch(&mut self) {
+        self.epoch += 1;
+        self.drift = 0.0;
+        self.turned = 0.0;
     }
 
     /// Where it stands, once it has a sample.
@@ -237,6 +260,25 @@ mod tests {
         t.feed(540, &att(f64::NAN, 0.0));
         t.feed(580, &att(13.0, f64::INFINITY));
         assert_eq!(t.current().unwrap().t_ms, 500.0);
+    }
+
+    #[test]
+    fn a_rate_glitch_or_a_jump_starts_a_new_epoch_instead_of_a_wrong_turn() {
+        let mut t = YawTrack::default();
+        t.feed(0, &att(10.0, 0.0));
+        t.feed(40, &att(10.0, 0.0));
+        // 40 rad/s passes ATTITUDE's range check; not this one.
+        t.feed(80, &att(10.0, 2300.0));
+        t.feed(120, &att(10.0, 0.0));
+        let d = t.current().unwrap();
+        assert_eq!((d.epoch, d.deg), (1, 0.0), "{d:?}");
+        // A heading that jumps 90 deg in one sample with no turn.
+        t.feed(160, &att(100.0, 0.0));
+        let e = t.current().unwrap();
+        assert_eq!((e.epoch, e.deg), (2, 0.0), "{e:?}");
+        // A filter's small correction is tracked.
+        t.feed(200, &att(102.0, 0.0));
+        assert_eq!(t.current().unwrap().deg, 2.0);
     }
 
     #[test]
