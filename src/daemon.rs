@@ -108,6 +108,7 @@ fn precision_check(
             heading_sd_source: "prior",
             heading_test_ratio: None,
             continuous: true,
+            heading_anchor: None,
         };
         point::evaluate(&af, &p, Options::from_airframe(&af), String::new())
             .0
@@ -869,10 +870,11 @@ impl Core {
     /// airframe: the drag it found and its compass correction.
     fn adopt_airframe(&mut self, text: &str, anchor: Option<crate::yaw_track::YawDrift>) {
         match crate::airframe::Airframe::from_str(std::path::Path::new("self-calibrated airframe"), text) {
-            Ok(mut af) => {
+            Ok(af) => {
                 // The correction holds for the heading as it was at the
                 // pattern's end; later points follow it through the gyros.
-                af.heading_anchor = anchor.filter(|_| af.heading_correction_deg != 0.0);
+                self.manoeuvre
+                    .set_heading_anchor(anchor.filter(|_| af.heading_correction_deg != 0.0));
                 tracing::info!(
                     "later points use the self-calibrated airframe (heading correction {:+.2} +- {:.2} deg)",
                     af.heading_correction_deg,

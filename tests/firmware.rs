@@ -638,13 +638,7 @@ impl Session {
     /// the mean of the EKF's own yaw sd.
     fn heading_error(&mut self) -> Option<(f64, f64, f64)> {
         let g = self.gcs();
-        let e = &g.heading_errors;
-        if e.is_empty() {
-            return None;
-        }
-        let n = e.len() as f64;
-        let mean = e.iter().sum::<f64>() / n;
-        let sd = (e.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
+        let (mean, sd) = mean_sd(&g.heading_errors)?;
         let ysd = g.yaw_sd_deg.iter().sum::<f64>() / g.yaw_sd_deg.len().max(1) as f64;
         Some((mean, sd, ysd))
     }

@@ -321,12 +321,6 @@ pub struct Airframe {
     /// error): folded into every point's heading uncertainty, since the
     /// correction's error is common to every step. 0 = exact or none.
     pub heading_correction_sd_deg: f64,
-    /// Never in a file: the heading tracker's state at the moment the
-    /// correction was fitted, when that was in this run (the daemon's
-    /// self-calibration); a point then takes out how far the autopilot's
-    /// heading has moved against its gyros since (`yaw_track`).
-    #[serde(skip)]
-    pub heading_anchor: Option<crate::yaw_track::YawDrift>,
 }
 
 impl Airframe {
@@ -434,7 +428,6 @@ impl Airframe {
             tie_tolerance,
             heading_correction_deg,
             heading_correction_sd_deg,
-            heading_anchor: None,
         })
     }
 }

@@ -280,6 +280,11 @@ pub struct PointData {
     pub heading_test_ratio: Option<f64>,
     /// Flown as a continuous turn (its steps are heading bins).
     pub continuous: bool,
+    /// The heading tracker's state when the airframe's compass correction
+    /// was fitted, if that was in this run ([`Manoeuvre::set_heading_anchor`]):
+    /// the point's evaluation takes out how far the autopilot's heading has
+    /// moved against its gyros since (`yaw_track`).
+    pub heading_anchor: Option<YawDrift>,
 }
 
 /// Events for the driver.
@@ -468,6 +473,8 @@ pub struct Manoeuvre {
     precision: Option<PrecisionCheck>,
     /// The autopilot's heading against its gyros, fed every attitude.
     yaw_track: YawTrack,
+    /// Stamped on every point: see [`PointData::heading_anchor`].
+    heading_anchor: Option<YawDrift>,
 }
 
 /// The speed's standard error (m/s) the bins of a continuous turn would
@@ -502,6 +509,7 @@ impl Manoeuvre {
             drifted_since: None,
             precision: None,
             yaw_track: YawTrack::default(),
+            heading_anchor: None,
         }
     }
 
@@ -736,6 +744,13 @@ impl Manoeuvre {
         if self.job.is_some() {
             self.abort(now, format!("{what} stale"), true);
         }
+    }
+
+    /// Later points' compass correction holds for the heading as the tracker
+    /// stood at `anchor` (a self-calibration's pattern end, this run), or
+    /// for the heading as it comes (None).
+    pub fn set_heading_anchor(&mut self, anchor: Option<YawDrift>) {
+        self.heading_anchor = anchor;
     }
 
     /// The link is back; preconditions are checked afresh by the next trigger.
@@ -1304,6 +1319,7 @@ impl Manoeuvre {
             heading_sd_source: if job.yaw_sd.1 > 0 { "ekf" } else { "prior" },
             heading_test_ratio: job.test_ratio,
             continuous: self.cfg.mode == TurnMode::Continuous,
+            heading_anchor: self.heading_anchor,
         };
         self.events.push_back(Event::Point(Box::new(point)));
     }

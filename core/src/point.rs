@@ -352,24 +352,21 @@ pub fn samples_with_power(
         .collect()
 }
 
-/// A compass correction fitted earlier in this run (the airframe's
+/// A compass correction fitted earlier in this run (the point's
 /// `heading_anchor`) holds for the autopilot's heading as it was then; refer
 /// every step's heading back to that moment through the gyros, taking out
 /// how far the autopilot's heading has moved against them since. Returns
 /// the mean shift taken out and the root-mean-square of the gyros' own
 /// error over the steps, deg; None (headings untouched) without an anchor,
 /// or when any step with a heading was not tracked in the anchor's epoch.
-fn refer_headings(
-    airframe: &Airframe,
-    steps: &[CollectedStep],
-    samples: &mut [StepSample],
-) -> Option<(f64, f64)> {
-    let anchor = airframe.heading_anchor?;
-    let mut shifts = Vec::with_capacity(steps.len());
-    for st in steps {
-        shifts.push(match st.sample.heading_deg.is_finite() {
-            true => Some(st.yaw_drift?.since(&anchor)?),
-            false => None,
+fn refer_headings(point: &PointData, samples: &mut [StepSample]) -> Option<(f64, f64)> {
+    let anchor = point.heading_anchor?;
+    let mut shifts = Vec::with_capacity(point.steps.len());
+    for st in &point.steps {
+        shifts.push(if st.sample.heading_deg.is_finite() {
+            Some(st.yaw_drift?.since(&anchor)?)
+        } else {
+            None
         });
     }
     let mut sum = (0.0, 0.0, 0u32);
@@ -413,7 +410,7 @@ pub fn evaluate(
 ) -> (Record, Vec<StepSample>) {
     let (source, power_fallback) = choose_power(airframe, &point.steps);
     let mut samples = samples_with_power(&point.steps, source, airframe.motors.len());
-    let referred = refer_headings(airframe, &point.steps, &mut samples);
+    let referred = refer_headings(point, &mut samples);
     let mut af = airframe.clone();
     if let Some(s) = source {
         af.power_source = s;

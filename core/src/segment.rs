@@ -575,6 +575,7 @@ fn evaluate_turn(
         heading_test_ratio: None,
         // Replay finds stepped turns (a continuous turn is issue 12's next part).
         continuous: false,
+        heading_anchor: None,
     };
     let us = tlog_us_at(log, turn.ended);
     let secs = i64::try_from(us / 1_000_000).unwrap_or(i64::MAX);

@@ -353,34 +353,10 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_> {
 
     fn jacobian(&self) -> Option<DMatrix<f64>> {
         // Central differences: the model is smooth and cheap.
-        let l = self.layout;
         let n = self.p.len();
-        let m = 2 * self.segs.len() + l.extra_residuals();
+        let m = 2 * self.segs.len() + self.layout.extra_residuals();
         let mut j = DMatrix::zeros(m, n);
-        // A gust moves its own segment's prediction and its own prior
-        // residual only: those columns from one prediction each (the fit
-        // took 32 s in a debug build with full columns, 14 segments).
-        let base = l.base_len();
-        if let Some((sd, segs)) = l.gusts {
-            let gust_rows = 2 * self.segs.len() + usize::from(l.cda_prior.is_some());
-            for i in 0..segs.min(self.segs.len()) {
-                let s = &self.segs[i];
-                for c in 0..2 {
-                    let col = base + 2 * i + c;
-                    let h = 1e-6 * self.p[col].abs().max(1e-3);
-                    let (mut ga, mut gb) = (l.gust(&self.p, i), l.gust(&self.p, i));
-                    ga[c] += h;
-                    gb[c] -= h;
-                    let pa = predict(l, &self.p, s, self.t0, self.weight_n, ga);
-                    let pb = predict(l, &self.p, s, self.t0, self.weight_n, gb);
-                    // Residuals are (tilt - prediction) / sigma.
-                    j[(2 * i, col)] = -(pa[0] - pb[0]) / (2.0 * h) / s.sigma;
-                    j[(2 * i + 1, col)] = -(pa[1] - pb[1]) / (2.0 * h) / s.sigma;
-                    j[(gust_rows + 2 * i + c, col)] = 1.0 / sd;
-                }
-            }
-        }
-        for c in 0..base.min(n) {
+        for c in 0..n {
             let h = 1e-6 * self.p[c].abs().max(1e-3);
             let mut a = self.p.clone();
             let mut b = self.p.clone();

@@ -23,13 +23,8 @@
 //! clock going back: a reboot) starts a new epoch; drifts of different
 //! epochs are not comparable.
 
+use crate::estimator::circular::wrap_180;
 use crate::input::Attitude;
-
-/// A heading difference into [-180, 180) deg (kept here, not taken from the
-/// estimator, which depends on the airframe that holds an anchor).
-fn wrap_180(deg: f64) -> f64 {
-    (deg + 180.0).rem_euclid(360.0) - 180.0
-}
 
 /// The longest gap between attitude samples integrated across, ms: at
 /// 25 Hz a 0.5 s gap is a dozen lost messages; beyond it the turn in
