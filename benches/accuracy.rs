@@ -143,12 +143,26 @@ const SELF: usize = 3 * COMBOS.len();
 const EKF: usize = (3 + SELF_CAL.len()) * COMBOS.len();
 /// Self-calibration flights: (wind m/s, from deg, seed), light turbulence,
 /// the pattern of `windhover::pattern_sim` (168 s). Not in the matrix.
-const SELF_CAL: [(f64, f64, u64); 4] = [
+/// Three flights per wind, each in its own direction and turbulence: one
+/// pattern's fitted drag carries that pattern's noise (the same wind with
+/// another seed moved a cell's speed RMSE by up to 0.2 m/s), so one flight
+/// per wind says little about the next.
+const SELF_CAL: [(f64, f64, u64); 12] = [
     (0.0, 0.0, 201),
     (3.0, 200.0, 202),
     (6.0, 75.0, 203),
     (9.0, 310.0, 204),
+    (0.0, 0.0, 211),
+    (3.0, 110.0, 212),
+    (6.0, 165.0, 213),
+    (9.0, 40.0, 214),
+    (0.0, 0.0, 221),
+    (3.0, 290.0, 222),
+    (6.0, 255.0, 223),
+    (9.0, 130.0, 224),
 ];
+/// Self-calibration winds, m/s (each flown `SELF_CAL.len() / 4` times).
+const SELF_CAL_WINDS: [f64; 4] = [0.0, 3.0, 6.0, 9.0];
 
 impl Combo {
     fn name(self) -> &'static str {
@@ -1198,7 +1212,7 @@ fn main() {
     println!();
 
     // Self-calibration.
-    println!("## Self-calibration: one pattern (168 s: 3 axes out and back at 2.5 and 5 m/s, the nose turned 135 deg a leg, flown by the daemon as `windhover self-calibrate` flies it) in a wind it does not know, light turbulence");
+    println!("## Self-calibration: each flight one pattern (168 s: 3 axes out and back at 2.5 and 5 m/s, the nose turned 135 deg a leg, flown by the daemon as `windhover self-calibrate` flies it) in a wind it does not know, light turbulence");
     println!("| airframe | wind flown | wind found | compass bias found (true - reported) | cd_area_m2 +- se | linear_coeff +- se | segment leave-one-out m/s |");
     println!("|---|---|---|---|---|---|---:|");
     for (z, c) in ZOO.iter().zip(&zoo) {
@@ -1236,15 +1250,16 @@ fn main() {
             let anemometer = stats(cell(zi, steps, 1), OWN);
             let mut rows: Vec<(String, usize)> = vec![("uncalibrated guess".into(), UNCAL + OWN)];
             let c = &zoo[zi];
-            for (k, (speed, _, _)) in SELF_CAL.iter().enumerate() {
+            for (k, (speed, from, _)) in SELF_CAL.iter().enumerate() {
+                let label = format!("self-calibrated in {speed:.0} m/s from {from:.0}");
                 if let Err(why) = &c.selfcal[k].0 {
-                    println!("| {}, {steps}, self-calibrated in {speed:.0} m/s: refused ({why}) | - | - | - | - | - | - | - | - | - |", z.name);
+                    println!(
+                        "| {}, {steps}, {label}: refused ({why}) | - | - | - | - | - | - | - | - | - |",
+                        z.name
+                    );
                     continue;
                 }
-                rows.push((
-                    format!("self-calibrated in {speed:.0} m/s"),
-                    SELF + k * COMBOS.len() + OWN,
-                ));
+                rows.push((label, SELF + k * COMBOS.len() + OWN));
             }
             if c.ekf.is_some() {
                 rows.push((
@@ -1270,6 +1285,75 @@ fn main() {
                 println!("{}", st.row(&format!("{}, {steps}, {label}{mark}", z.name)));
             }
         }
+    }
+    println!();
+
+    // The self-calibrations in one table: per wind, the mean speed RMSE of
+    // its flights (and their range); over all of them, how many meet the
+    // issue's targets.
+    let per_wind = SELF_CAL.len() / SELF_CAL_WINDS.len();
+    println!(
+        "## Self-calibration in sum: {} patterns per airframe ({per_wind} per wind, each its own direction and turbulence seed), then the same 120 16-step points, light turbulence",
+        SELF_CAL.len()
+    );
+    println!("Speed RMSE m/s per wind: mean of its flights (smallest-largest). Targets: speed RMSE <= 0.25 m/s and <= 1.3 x the anemometer-calibrated airframe's; direction RMSE <= 3 deg.");
+    println!("| airframe | guess | {} | all: mean | EKF form of the first 6 m/s | anemometer | <= 0.25 | <= 0.25 and <= 1.3 x anemometer | direction RMSE deg (anemometer) | refused |", SELF_CAL_WINDS.iter().map(|w| format!("self in {w:.0} m/s")).collect::<Vec<_>>().join(" | "));
+    println!(
+        "|---|---:|{}---:|---:|---:|---:|---:|---|---:|",
+        "---:|".repeat(SELF_CAL_WINDS.len())
+    );
+    for (zi, z) in ZOO.iter().enumerate() {
+        let anemometer = stats(cell(zi, 16, 1), OWN);
+        let guess = stats(cell(zi, 16, 1), UNCAL + OWN).speed_rmse();
+        let ekf = zoo[zi].ekf.as_ref().map_or("-".into(), |_| {
+            format!("{:.3}", stats(cell(zi, 16, 1), EKF + OWN).speed_rmse())
+        });
+        let mut cells = Vec::new();
+        let (mut all, mut ok25, mut ok_both, mut dirs, mut refused) = (Vec::new(), 0, 0, Vec::new(), 0);
+        for &w in &SELF_CAL_WINDS {
+            let mut rm = Vec::new();
+            for (k, _) in SELF_CAL.iter().enumerate().filter(|(_, c)| c.0 == w) {
+                if zoo[zi].selfcal[k].0.is_err() {
+                    refused += 1;
+                    continue;
+                }
+                let st = stats(cell(zi, 16, 1), SELF + k * COMBOS.len() + OWN);
+                let r = st.speed_rmse();
+                ok25 += usize::from(r <= 0.25);
+                ok_both += usize::from(r <= 0.25 && r <= 1.3 * anemometer.speed_rmse());
+                dirs.extend(st.dir_rmse());
+                rm.push(r);
+            }
+            all.extend(&rm);
+            cells.push(if rm.is_empty() {
+                "-".to_string()
+            } else {
+                let lo = rm.iter().copied().fold(f64::INFINITY, f64::min);
+                let hi = rm.iter().copied().fold(0.0, f64::max);
+                format!(
+                    "{:.3} ({lo:.3}-{hi:.3})",
+                    rm.iter().sum::<f64>() / rm.len() as f64
+                )
+            });
+        }
+        let dir_range = if dirs.is_empty() {
+            "-".to_string()
+        } else {
+            format!(
+                "{:.2}-{:.2} ({:.2})",
+                dirs.iter().copied().fold(f64::INFINITY, f64::min),
+                dirs.iter().copied().fold(0.0, f64::max),
+                anemometer.dir_rmse().unwrap_or(f64::NAN)
+            )
+        };
+        println!(
+            "| {} | {guess:.3} | {} | {:.3} | {ekf} | {:.3} | {ok25} of {n} | {ok_both} of {n} | {dir_range} | {refused} |",
+            z.name,
+            cells.join(" | "),
+            all.iter().sum::<f64>() / all.len().max(1) as f64,
+            anemometer.speed_rmse(),
+            n = all.len(),
+        );
     }
     println!();
 

@@ -159,9 +159,8 @@ struct Gcs {
     est_yaw_rate_dps: f64,
     /// The autopilot's roll and pitch (ATTITUDE), deg.
     est_roll_pitch_deg: (f64, f64),
-    /// (vehicle time s, true tilt vector, the autopilot's), north and east
-    /// tangents (`tilt_vector_ne`), with the heading steady.
-    tilts: Vec<(f64, [f64; 2], [f64; 2])>,
+    /// SIH's truth against the autopilot, with the heading steady.
+    tilts: Vec<TiltSample>,
     /// Simulator truth minus the autopilot's heading, deg, as they come.
     heading_errors: Vec<f64>,
     /// The EKF's own yaw sd (PX4 ODOMETRY pose covariance), deg.
@@ -172,6 +171,18 @@ struct Gcs {
     /// (vehicle time s, truth minus the autopilot's heading deg, the
     /// tracker then), for the whole session.
     series: Vec<(f64, f64, Option<windhover::yaw_track::YawDrift>)>,
+}
+
+/// One steady-heading sample of SIH's truth against the autopilot.
+struct TiltSample {
+    /// Vehicle time, s.
+    t: f64,
+    /// True tilt vector, north and east tangents (`tilt_vector_ne`).
+    truth: [f64; 2],
+    /// The autopilot's.
+    est: [f64; 2],
+    /// True ground velocity, north and east, m/s.
+    vel: [f64; 2],
 }
 
 impl Gcs {
@@ -258,6 +269,7 @@ impl Gcs {
             }
             MavMessage::HIL_STATE_QUATERNION(t) => {
                 let [w, x, y, z] = t.attitude_quaternion.map(f64::from);
+                let vel = [f64::from(t.vx) / 100.0, f64::from(t.vy) / 100.0];
                 let true_yaw = (2.0 * (w * z + x * y))
                     .atan2(1.0 - 2.0 * (y * y + z * z))
                     .to_degrees();
@@ -276,7 +288,12 @@ impl Gcs {
                         let pitch = (2.0 * (w * y - z * x)).clamp(-1.0, 1.0).asin().to_degrees();
                         let tv = windhover::estimator::direction::tilt_vector_ne;
                         let (er, ep) = self.est_roll_pitch_deg;
-                        self.tilts.push((t, tv(roll, pitch, true_yaw), tv(er, ep, est)));
+                        self.tilts.push(TiltSample {
+                            t,
+                            truth: tv(roll, pitch, true_yaw),
+                            est: tv(er, ep, est),
+                            vel,
+                        });
                     }
                 }
             }
@@ -602,24 +619,30 @@ impl Session {
     }
 
     /// Between vehicle times t0 and t1, s: the magnitudes of the mean true
-    /// tilt vector and of the autopilot's (tangents), heading steady.
-    fn mean_tilts_between(&mut self, t0: f64, t1: f64) -> Option<(f64, f64)> {
+    /// tilt vector and of the autopilot's (tangents), heading steady, and
+    /// the mean true ground velocity then (north, east, m/s).
+    fn mean_tilts_between(&mut self, t0: f64, t1: f64) -> Option<(f64, f64, [f64; 2])> {
         let w: Vec<_> = self
             .gcs()
             .tilts
             .iter()
-            .filter(|x| x.0 >= t0 && x.0 <= t1)
+            .filter(|x| x.t >= t0 && x.t <= t1)
             .collect();
         if w.len() < 50 {
             return None;
         }
         let n = w.len() as f64;
-        let (mut t, mut e) = ([0.0, 0.0], [0.0, 0.0]);
+        let (mut t, mut e, mut v) = ([0.0, 0.0], [0.0, 0.0], [0.0, 0.0]);
         for x in &w {
-            t = [t[0] + x.1[0], t[1] + x.1[1]];
-            e = [e[0] + x.2[0], e[1] + x.2[1]];
+            t = [t[0] + x.truth[0], t[1] + x.truth[1]];
+            e = [e[0] + x.est[0], e[1] + x.est[1]];
+            v = [v[0] + x.vel[0], v[1] + x.vel[1]];
         }
-        Some(((t[0] / n).hypot(t[1] / n), (e[0] / n).hypot(e[1] / n)))
+        Some((
+            (t[0] / n).hypot(t[1] / n),
+            (e[0] / n).hypot(e[1] / n),
+            [v[0] / n, v[1] / n],
+        ))
     }
 
     /// The true heading error (mean, sd) between vehicle times t0 and t1, s.
@@ -1150,13 +1173,19 @@ fn px4_sih_sixteen_steps() {
         let (t0, t1) = (r.vehicle_time_s - r.duration_s, r.vehicle_time_s);
         // SIH's drag is 0.3 N per m/s of air on 1 kg: at rest in the air
         // mass, speed = m g tan(tilt) / KDV.
-        if let Some((t, e)) = s.mean_tilts_between(t0, t1) {
+        if let Some((t, e, g)) = s.mean_tilts_between(t0, t1) {
             let v = |tan: f64| 1.0 * 9.806 * tan / 0.3;
+            // SIH's air velocity is the ground velocity plus SIH_WIND_N/E
+            // (where the wind comes from): 6 m/s from 240.
+            let from = 240f64.to_radians();
+            let air = (g[0] + 6.0 * from.cos()).hypot(g[1] + 6.0 * from.sin());
             eprintln!(
-                "{what}: SIH's true mean tilt says {:.2} m/s, PX4's attitude {:.2} m/s (the point: {:.2})",
+                "{what}: SIH's true mean tilt says {:.2} m/s, PX4's attitude {:.2} m/s (the point: {:.2}); true mean ground velocity then {:+.2} N {:+.2} E m/s, true air speed then {air:.2} m/s",
                 v(t),
                 v(e),
-                r.speed_mps.unwrap_or(f64::NAN)
+                r.speed_mps.unwrap_or(f64::NAN),
+                g[0],
+                g[1],
             );
         }
     };

@@ -291,7 +291,7 @@ fn gusts_in_the_fit_bring_the_drag_closer_to_the_anemometer_calibration() {
     ] {
         let mut sim = Sim::new(zoo(speed, from, seed)).unwrap();
         let (segs, _) = fly_pattern(&mut sim, &pattern());
-        for (i, gusts) in [None, Some(0.8)].into_iter().enumerate() {
+        for (i, gusts) in [None, SelfCalSpec::default().gust_sd_mps].into_iter().enumerate() {
             let spec = SelfCalSpec {
                 gust_sd_mps: gusts,
                 ..SelfCalSpec::default()

@@ -808,7 +808,7 @@ impl Manoeuvre {
                     let s = self.cfg.safety.clone();
                     let in_turn = matches!(self.phase, Phase::Turning { .. } | Phase::Spinning(_));
                     if let Some(acc) = self.sampling() {
-                        acc.position(p, drift);
+                        acc.position(now, p, drift);
                     }
                     if drift <= s.max_drift_m && self.drifted_since.take().is_some() {
                         let text = format!("windhover: back within {:.0} m, resuming", s.max_drift_m);
@@ -1230,7 +1230,7 @@ impl Manoeuvre {
                         step,
                         stage: Stage::Dwell {
                             since: now,
-                            acc: Box::default(),
+                            acc: Box::new(Accumulator::dwell()),
                         },
                     };
                 }

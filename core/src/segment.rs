@@ -461,16 +461,22 @@ fn continuous_turn(log: &Log, start: f64, end: f64, n: usize, outcome: End) -> T
 
 /// The averages over some windows of the log (one for a stepped turn's
 /// step, several for a continuous turn's heading bin); (step, mean height
-/// above take-off).
+/// above take-off). `dwell`: a stepped turn's step, whose acceleration is
+/// taken out of its tilt as the daemon does.
 fn collect_step(
     log: &Log,
     windows: &[(f64, f64)],
     motors: usize,
     anchor: Option<(f64, f64)>,
+    dwell: bool,
 ) -> (CollectedStep, Option<f64>) {
     // The samples inside the windows, into the core's own step sums: the
     // daemon's averaging, on a log.
-    let mut acc = StepAccumulator::default();
+    let mut acc = if dwell {
+        StepAccumulator::dwell()
+    } else {
+        StepAccumulator::default()
+    };
     let ms = |t: f64| t.max(0.0).round() as u64;
     for (a, b) in windows {
         for x in within(&log.att, |x| x.t, *a, *b) {
@@ -490,7 +496,11 @@ fn collect_step(
                 alt_rel_m: x.alt_rel,
                 vel_ned_mps: [x.vn, x.ve, 0.0],
             };
-            acc.position(&p, anchor.map_or(0.0, |an| distance_m(an, (x.lat, x.lon))));
+            acc.position(
+                ms(x.t),
+                &p,
+                anchor.map_or(0.0, |an| distance_m(an, (x.lat, x.lon))),
+            );
         }
         for x in within(&log.press, |x| x.t, *a, *b) {
             acc.pressure(x.p, x.temp);
@@ -538,12 +548,12 @@ fn evaluate_turn(
     let mut steps = Vec::with_capacity(turn.plateaus.len());
     let mut rel = Vec::new();
     for w in &turn.windows {
-        let (step, alt_rel) = collect_step(log, std::slice::from_ref(w), motors, an);
+        let (step, alt_rel) = collect_step(log, std::slice::from_ref(w), motors, an, true);
         steps.push(step);
         rel.extend(alt_rel);
     }
     for bin in turn.bins.iter().flatten() {
-        let (step, alt_rel) = collect_step(log, bin, motors, an);
+        let (step, alt_rel) = collect_step(log, bin, motors, an, false);
         steps.push(step);
         rel.extend(alt_rel);
     }

@@ -81,8 +81,12 @@ pub struct SelfCalSpec {
     /// (None: one wind for every segment, the tilt's noise the same on
     /// every leg). A gust moves a leg's drag by more the faster the air
     /// goes past, so this weighs the fast legs less, as their noise
-    /// deserves. 0.8 m/s was the best of 0.3 (the simulated turbulence's
-    /// own sd), 0.5, 0.8 and 1.2 on the accuracy bench (README); a
+    /// deserves. It stands for more than the turbulence (0.3 m/s on the
+    /// bench): the drag model's own misfit leg by leg, which a 16-step
+    /// turn averages out but one leg at one heading does not. 1.2 m/s was
+    /// the best of none, 0.5, 0.8, 1.2, 1.6 and 2.4 on the accuracy
+    /// bench's 48 patterns (README); from 1.6 up the strong-wind patterns
+    /// are refused (the drag at 10 m/s then not determined to 25 %). A
     /// correlation from leg to leg (10, 20 or 40 s) did worse.
     pub gust_sd_mps: Option<f64>,
 }
@@ -94,7 +98,7 @@ impl Default for SelfCalSpec {
             heading_bias: true,
             wind_drift: false,
             cda_prior_rel_sd: Some(0.3),
-            gust_sd_mps: Some(0.8),
+            gust_sd_mps: Some(1.2),
         }
     }
 }

@@ -32,6 +32,10 @@ pub struct CollectedStep {
     /// The heading's mean drift against the gyros over the step (None
     /// where not tracked: logs, or a gap in the attitude stream).
     pub yaw_drift: Option<YawDrift>,
+    /// The ground velocity's slope over the step, m/s^2 (north, east),
+    /// already taken out of the sample's roll and pitch (None: too few
+    /// positions, and the tilt is as measured).
+    pub accel_ne_mps2: Option<(f64, f64)>,
 }
 
 /// How a point ended.
@@ -61,15 +65,37 @@ pub struct StepAccumulator {
     t: f64,
     v_n: u32,
     v: [f64; 2],
+    /// For the velocity's least-squares slope: vehicle time of the first
+    /// position (ms), and the sums of tau, tau^2 and tau * v (tau in s
+    /// from the first position).
+    v_t0_ms: Option<u64>,
+    tau: f64,
+    tau2: f64,
+    tau_v: [f64; 2],
     alt_msl: f64,
     alt_rel: f64,
     max_drift: f64,
     /// Vehicle time of the last attitude taken.
     last_att_ms: Option<u64>,
     drift: DriftSum,
+    /// One stepped turn's dwell: take the step's acceleration out of its
+    /// tilt. Not for a continuous turn's heading bin: its half-second
+    /// windows give too noisy a slope (on the bench it worsened the
+    /// continuous turn's speed RMSE by a third), its windows from several
+    /// turns have no slope between them, and turning steadily does not
+    /// disturb the position loop the way a yaw step does.
+    dwell: bool,
 }
 
 impl StepAccumulator {
+    /// The sums of one stepped turn's dwell (see `dwell`).
+    pub fn dwell() -> Self {
+        StepAccumulator {
+            dwell: true,
+            ..Default::default()
+        }
+    }
+
     /// The heading tracker's state at the attitude sample just added.
     pub fn yaw_drift(&mut self, d: Option<YawDrift>) {
         self.drift.add(d);
@@ -84,11 +110,17 @@ impl StepAccumulator {
         self.yaw.add(a.yaw_deg);
     }
 
-    /// A position, `drift_m` from where the point is.
-    pub fn position(&mut self, p: &Position, drift_m: f64) {
+    /// A position at vehicle time `now_ms`, `drift_m` from where the point is.
+    pub fn position(&mut self, now_ms: u64, p: &Position, drift_m: f64) {
         self.v_n += 1;
         self.v[0] += p.vel_ned_mps[0];
         self.v[1] += p.vel_ned_mps[1];
+        let t0 = *self.v_t0_ms.get_or_insert(now_ms);
+        let tau = now_ms.saturating_sub(t0) as f64 / 1000.0;
+        self.tau += tau;
+        self.tau2 += tau * tau;
+        self.tau_v[0] += tau * p.vel_ned_mps[0];
+        self.tau_v[1] += tau * p.vel_ned_mps[1];
         self.alt_msl += p.alt_msl_m;
         self.alt_rel += p.alt_rel_m;
         self.max_drift = self.max_drift.max(drift_m);
@@ -137,6 +169,24 @@ impl StepAccumulator {
         self.last_att_ms
     }
 
+    /// The ground velocity's least-squares slope over the step, m/s^2
+    /// (north, east): None with fewer than 3 positions or under
+    /// [`MIN_ACCEL_SPAN_S`] between the first and the last.
+    pub fn acceleration_ne(&self) -> Option<(f64, f64)> {
+        if self.v_n < 3 {
+            return None;
+        }
+        let n = f64::from(self.v_n);
+        let sxx = self.tau2 - self.tau * self.tau / n;
+        // sxx = n var(tau); a span of T spread evenly gives n T^2 / 12.
+        if sxx.is_nan() || sxx <= n * MIN_ACCEL_SPAN_S * MIN_ACCEL_SPAN_S / 12.0 {
+            return None;
+        }
+        let slope = |k: usize| (self.tau_v[k] - self.tau * self.v[k] / n) / sxx;
+        let a = (slope(0), slope(1));
+        (a.0.is_finite() && a.1.is_finite()).then_some(a)
+    }
+
     /// Mean height above home, m, if any position was taken.
     pub fn mean_alt_rel(&self) -> Option<f64> {
         (self.v_n > 0).then(|| self.alt_rel / f64::from(self.v_n))
@@ -171,12 +221,22 @@ impl StepAccumulator {
             f64::NAN
         };
         let some = |sum: f64, k: u32| (k > 0).then(|| sum / f64::from(k));
+        let (mut roll, mut pitch) = (mean(self.roll, self.n_att), mean(self.pitch, self.n_att));
+        let accel = self.acceleration_ne().filter(|_| self.dwell);
+        if let Some(a) = accel.filter(|_| heading.is_finite()) {
+            // The vehicle is not in equilibrium during a dwell: the position
+            // loop still corrects what the yaw step disturbed (against PX4
+            // SIH every dwell accelerated downwind, about 0.08 m/s^2 on
+            // average, and the tilt alone read 0.25 m/s low). m a = T_h + F:
+            // the drag's share of the tilt is the tilt less a / g.
+            (roll, pitch) = crate::selfcal::without_acceleration(roll, pitch, heading, a);
+        }
         CollectedStep {
             sample: StepSample {
                 t_s: now_ms as f64 / 1000.0,
                 heading_deg: heading,
-                roll_deg: mean(self.roll, self.n_att),
-                pitch_deg: mean(self.pitch, self.n_att),
+                roll_deg: roll,
+                pitch_deg: pitch,
                 power: Vec::new(),
                 pressure_pa: some(self.p, self.p_n),
                 temperature_c: some(self.t, self.p_n),
@@ -192,6 +252,79 @@ impl StepAccumulator {
             attitude_count: self.n_att,
             esc_stale: !esc_fresh,
             yaw_drift: self.drift.mean(),
+            accel_ne_mps2: accel,
         }
+    }
+}
+
+/// The shortest span of positions a step's acceleration is fitted over, s.
+pub const MIN_ACCEL_SPAN_S: f64 = 0.5;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A dwell in which the vehicle speeds up north at 0.2 m/s^2 while it
+    /// holds 2 deg of nose-down pitch facing north: the drag's share of
+    /// the tilt is 2 deg less atan(0.2 / g), about 1.17 deg.
+    fn fill(acc: &mut StepAccumulator) {
+        for i in 0..=30u64 {
+            let t = 1000 + i * 50;
+            let a = Attitude {
+                roll_deg: 0.0,
+                pitch_deg: -2.0,
+                yaw_deg: 0.0,
+                rates_dps: [0.0; 3],
+            };
+            acc.attitude(t, &a);
+            let p = Position {
+                lat_deg: 0.0,
+                lon_deg: 0.0,
+                alt_msl_m: 100.0,
+                alt_rel_m: 20.0,
+                vel_ned_mps: [0.1 + 0.2 * (i as f64 * 0.05), 0.0, 0.0],
+            };
+            acc.position(t, &p, 0.0);
+        }
+    }
+
+    #[test]
+    fn a_dwell_takes_its_acceleration_out_of_the_tilt() {
+        let mut acc = StepAccumulator::dwell();
+        fill(&mut acc);
+        let a = acc.acceleration_ne().unwrap();
+        assert!((a.0 - 0.2).abs() < 1e-9 && a.1.abs() < 1e-9, "{a:?}");
+        let s = acc.finish(2500, 4, 1000, 0.0);
+        let want = -((2.0f64.to_radians().tan() - 0.2 / crate::estimator::speed::G)
+            .atan()
+            .to_degrees());
+        assert!(
+            (s.sample.pitch_deg - want).abs() < 1e-6,
+            "{} vs {want}",
+            s.sample.pitch_deg
+        );
+        assert!(s.sample.roll_deg.abs() < 1e-9);
+        assert_eq!(s.accel_ne_mps2, Some(a));
+    }
+
+    #[test]
+    fn a_heading_bin_keeps_its_tilt_and_a_short_window_has_no_slope() {
+        let mut bin = StepAccumulator::default();
+        fill(&mut bin);
+        let s = bin.finish(2500, 4, 1000, 0.0);
+        assert!((s.sample.pitch_deg + 2.0).abs() < 1e-9);
+        assert_eq!(s.accel_ne_mps2, None);
+        let mut short = StepAccumulator::dwell();
+        for i in 0..5u64 {
+            let p = Position {
+                lat_deg: 0.0,
+                lon_deg: 0.0,
+                alt_msl_m: 100.0,
+                alt_rel_m: 20.0,
+                vel_ned_mps: [i as f64, 0.0, 0.0],
+            };
+            short.position(1000 + i * 50, &p, 0.0);
+        }
+        assert_eq!(short.acceleration_ne(), None, "0.2 s is under MIN_ACCEL_SPAN_S");
     }
 }
