@@ -226,9 +226,11 @@ impl StepAccumulator {
         if let Some(a) = accel.filter(|_| heading.is_finite()) {
             // The vehicle is not in equilibrium during a dwell: the position
             // loop still corrects what the yaw step disturbed (against PX4
-            // SIH every dwell accelerated downwind, about 0.08 m/s^2 on
-            // average, and the tilt alone read 0.25 m/s low). m a = T_h + F:
-            // the drag's share of the tilt is the tilt less a / g.
+            // SIH the dwells of a point accelerated by 0.04-0.09 m/s^2 on
+            // average, mostly downwind, and the tilt alone read up to
+            // 0.25 m/s low; on the simulator's bench taking it out cut the
+            // 16-step error by 40 %). m a = T_h + F: the drag's share of
+            // the tilt is the tilt less a / g.
             (roll, pitch) = crate::selfcal::without_acceleration(roll, pitch, heading, a);
         }
         CollectedStep {
