@@ -202,9 +202,7 @@ pub struct LegAccumulator {
     vn: f64,
     ve: f64,
     alt_msl: f64,
-    /// (time ms, velocity) at the first and last position sample.
-    first: Option<(u64, (f64, f64))>,
-    last: Option<(u64, (f64, f64))>,
+    accel: crate::steps::WindowAcceleration,
     drift: crate::yaw_track::DriftSum,
 }
 
@@ -234,10 +232,7 @@ impl LegAccumulator {
         self.vn += v.0;
         self.ve += v.1;
         self.alt_msl += p.alt_msl_m;
-        if self.first.is_none() {
-            self.first = Some((now_ms, v));
-        }
-        self.last = Some((now_ms, v));
+        self.accel.add(now_ms, p.vel_ned_mps);
     }
 
     /// The leg as one segment for the fit (power columns NaN: the fit uses
@@ -250,12 +245,8 @@ impl LegAccumulator {
         let k = f64::from(self.n_att);
         let heading = self.yaw.mean_deg();
         let (mut roll, mut pitch) = (self.roll / k, self.pitch / k);
-        if let (Some((t0, v0)), Some((t1, v1))) = (self.first, self.last) {
-            let dt = (t1.saturating_sub(t0)) as f64 / 1000.0;
-            if dt > 1.0 {
-                let a = ((v1.0 - v0.0) / dt, (v1.1 - v0.1) / dt);
-                (roll, pitch) = crate::selfcal::without_acceleration(roll, pitch, heading, a);
-            }
+        if let Some(a) = self.accel.acceleration_ne() {
+            (roll, pitch) = crate::selfcal::without_acceleration(roll, pitch, heading, a);
         }
         let kp = f64::from(self.n_pos);
         Some(StepSample {

@@ -32,9 +32,9 @@ pub struct CollectedStep {
     /// The heading's mean drift against the gyros over the step (None
     /// where not tracked: logs, or a gap in the attitude stream).
     pub yaw_drift: Option<YawDrift>,
-    /// The ground velocity's slope over the step, m/s^2 (north, east),
-    /// already taken out of the sample's roll and pitch (None: too few
-    /// positions, and the tilt is as measured).
+    /// The mean acceleration over the step, m/s^2 (north, east), already
+    /// taken out of the sample's roll and pitch (None: too few positions,
+    /// or a heading bin, and the tilt is as measured).
     pub accel_ne_mps2: Option<(f64, f64)>,
 }
 
@@ -65,13 +65,7 @@ pub struct StepAccumulator {
     t: f64,
     v_n: u32,
     v: [f64; 2],
-    /// For the velocity's least-squares slope: vehicle time of the first
-    /// position (ms), and the sums of tau, tau^2 and tau * v (tau in s
-    /// from the first position).
-    v_t0_ms: Option<u64>,
-    tau: f64,
-    tau2: f64,
-    tau_v: [f64; 2],
+    accel: WindowAcceleration,
     alt_msl: f64,
     alt_rel: f64,
     max_drift: f64,
@@ -80,9 +74,9 @@ pub struct StepAccumulator {
     drift: DriftSum,
     /// One stepped turn's dwell: take the step's acceleration out of its
     /// tilt. Not for a continuous turn's heading bin: its half-second
-    /// windows give too noisy a slope (on the bench it worsened the
+    /// windows give too noisy an acceleration (on the bench it worsened the
     /// continuous turn's speed RMSE by a third), its windows from several
-    /// turns have no slope between them, and turning steadily does not
+    /// turns have none between them, and turning steadily does not
     /// disturb the position loop the way a yaw step does.
     dwell: bool,
 }
@@ -115,12 +109,7 @@ impl StepAccumulator {
         self.v_n += 1;
         self.v[0] += p.vel_ned_mps[0];
         self.v[1] += p.vel_ned_mps[1];
-        let t0 = *self.v_t0_ms.get_or_insert(now_ms);
-        let tau = now_ms.saturating_sub(t0) as f64 / 1000.0;
-        self.tau += tau;
-        self.tau2 += tau * tau;
-        self.tau_v[0] += tau * p.vel_ned_mps[0];
-        self.tau_v[1] += tau * p.vel_ned_mps[1];
+        self.accel.add(now_ms, p.vel_ned_mps);
         self.alt_msl += p.alt_msl_m;
         self.alt_rel += p.alt_rel_m;
         self.max_drift = self.max_drift.max(drift_m);
@@ -169,22 +158,10 @@ impl StepAccumulator {
         self.last_att_ms
     }
 
-    /// The ground velocity's least-squares slope over the step, m/s^2
-    /// (north, east): None with fewer than 3 positions or under
-    /// [`MIN_ACCEL_SPAN_S`] between the first and the last.
+    /// The mean acceleration over the step, m/s^2 (north, east); see
+    /// [`WindowAcceleration`].
     pub fn acceleration_ne(&self) -> Option<(f64, f64)> {
-        if self.v_n < 3 {
-            return None;
-        }
-        let n = f64::from(self.v_n);
-        let sxx = self.tau2 - self.tau * self.tau / n;
-        // sxx = n var(tau); a span of T spread evenly gives n T^2 / 12.
-        if sxx.is_nan() || sxx <= n * MIN_ACCEL_SPAN_S * MIN_ACCEL_SPAN_S / 12.0 {
-            return None;
-        }
-        let slope = |k: usize| (self.tau_v[k] - self.tau * self.v[k] / n) / sxx;
-        let a = (slope(0), slope(1));
-        (a.0.is_finite() && a.1.is_finite()).then_some(a)
+        self.accel.acceleration_ne()
     }
 
     /// Mean height above home, m, if any position was taken.
@@ -229,7 +206,7 @@ impl StepAccumulator {
             // SIH the dwells of a point accelerated by 0.04-0.09 m/s^2 on
             // average, mostly downwind, and the tilt alone read up to
             // 0.25 m/s low; on the simulator's bench taking it out cut the
-            // 16-step error by 40 %). m a = T_h + F: the drag's share of
+            // 16-step error by about half). m a = T_h + F: the drag's share of
             // the tilt is the tilt less a / g.
             (roll, pitch) = crate::selfcal::without_acceleration(roll, pitch, heading, a);
         }
@@ -259,8 +236,42 @@ impl StepAccumulator {
     }
 }
 
-/// The shortest span of positions a step's acceleration is fitted over, s.
+/// The shortest span of positions a window's acceleration is taken over, s.
 pub const MIN_ACCEL_SPAN_S: f64 = 0.5;
+
+/// The mean acceleration over a window (a dwell, a pattern's leg): the
+/// change of ground velocity from its first sample to its last over the
+/// time between. That is exactly the mean of the acceleration over the
+/// window, which is what the window's mean tilt carries. A least-squares
+/// slope weights the window's middle instead and did worse on the bench
+/// (16-step speed RMSE 0.089-0.092 m/s against 0.078-0.087, direction
+/// 1.4-2.0 deg against 1.0-2.3, the 5-step turn 2.6-3.5 deg against 1.5-1.8).
+#[derive(Debug, Clone, Default)]
+pub struct WindowAcceleration {
+    /// (vehicle time ms, velocity north and east) of the first and last sample.
+    first: Option<(u64, [f64; 2])>,
+    last: Option<(u64, [f64; 2])>,
+}
+
+impl WindowAcceleration {
+    /// A ground velocity (north, east, down, m/s) at vehicle time `now_ms`.
+    pub fn add(&mut self, now_ms: u64, vel_ned_mps: [f64; 3]) {
+        if !(vel_ned_mps[0].is_finite() && vel_ned_mps[1].is_finite()) {
+            return;
+        }
+        let v = [vel_ned_mps[0], vel_ned_mps[1]];
+        self.first.get_or_insert((now_ms, v));
+        self.last = Some((now_ms, v));
+    }
+
+    /// The mean acceleration, m/s^2 (north, east): None under
+    /// [`MIN_ACCEL_SPAN_S`] between the first sample and the last.
+    pub fn acceleration_ne(&self) -> Option<(f64, f64)> {
+        let ((t0, v0), (t1, v1)) = (self.first?, self.last?);
+        let dt = t1.saturating_sub(t0) as f64 / 1000.0;
+        (dt >= MIN_ACCEL_SPAN_S).then(|| ((v1[0] - v0[0]) / dt, (v1[1] - v0[1]) / dt))
+    }
+}
 
 #[cfg(test)]
 mod tests {
@@ -310,7 +321,7 @@ mod tests {
     }
 
     #[test]
-    fn a_heading_bin_keeps_its_tilt_and_a_short_window_has_no_slope() {
+    fn a_heading_bin_keeps_its_tilt_and_a_short_window_has_no_acceleration() {
         let mut bin = StepAccumulator::default();
         fill(&mut bin);
         let s = bin.finish(2500, 4, 1000, 0.0);
