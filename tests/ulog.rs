@@ -31,7 +31,7 @@ fn airframe() -> Airframe {
 #[test]
 fn the_firmware_s_log_replays_as_the_daemon_measured_it() {
     // The same turn from the log's 10 Hz attitude instead of the link's
-    // stream (measured: 5.764 from 237.65 against 5.908 from 236.41);
+    // stream (measured: 6.188 from 230.80 against 6.013 from 231.14);
     // PX4's own wind (the `wind` topic) beside it.
     common::replays_as_the_daemon_measured_it(&common::FirmwareFixture {
         log: "px4-sih-16step.ulg",
