@@ -199,7 +199,11 @@ impl StepAccumulator {
         };
         let some = |sum: f64, k: u32| (k > 0).then(|| sum / f64::from(k));
         let (mut roll, mut pitch) = (mean(self.roll, self.n_att), mean(self.pitch, self.n_att));
-        let accel = self.acceleration_ne().filter(|_| self.dwell);
+        // Beyond MAX_DWELL_ACCEL_MPS2 the velocities are not a hover's
+        // (a glitch in the first or last one): the tilt is left as measured.
+        let accel = self
+            .acceleration_ne()
+            .filter(|a| self.dwell && a.0.hypot(a.1) <= MAX_DWELL_ACCEL_MPS2);
         if let Some(a) = accel.filter(|_| heading.is_finite()) {
             // The vehicle is not in equilibrium during a dwell: the position
             // loop still corrects what the yaw step disturbed (against PX4
@@ -238,6 +242,11 @@ impl StepAccumulator {
 
 /// The shortest span of positions a window's acceleration is taken over, s.
 pub const MIN_ACCEL_SPAN_S: f64 = 0.5;
+
+/// The largest mean acceleration a dwell's tilt is corrected for, m/s^2:
+/// ArduCopter's own default for guided flight (WPNAV_ACCEL 250 cm/s^2); a
+/// hovering vehicle that seems to accelerate more has a bad velocity.
+pub const MAX_DWELL_ACCEL_MPS2: f64 = 2.5;
 
 /// The mean acceleration over a window (a dwell, a pattern's leg): the
 /// change of ground velocity from its first sample to its last over the
@@ -339,5 +348,19 @@ mod tests {
             short.position(1000 + i * 50, &p, 0.0);
         }
         assert_eq!(short.acceleration_ne(), None, "0.2 s is under MIN_ACCEL_SPAN_S");
+        // A glitch in the last velocity: 30 m/s^2 is no hover's.
+        let mut glitch = StepAccumulator::dwell();
+        fill(&mut glitch);
+        let p = Position {
+            lat_deg: 0.0,
+            lon_deg: 0.0,
+            alt_msl_m: 100.0,
+            alt_rel_m: 20.0,
+            vel_ned_mps: [50.0, 0.0, 0.0],
+        };
+        glitch.position(2600, &p, 0.0);
+        let s = glitch.finish(2600, 4, 1000, 0.0);
+        assert_eq!(s.accel_ne_mps2, None);
+        assert!((s.sample.pitch_deg + 2.0).abs() < 1e-9);
     }
 }
