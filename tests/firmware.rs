@@ -1272,9 +1272,11 @@ fn px4_sih_sixteen_steps() {
     assert_eq!(r2.heading_correction_deg, Some(bias));
     assert!(r2.duration_s < 62.0, "{:.1} s", r2.duration_s);
     // The bound: the direction error within the heading error the
-    // point reports (two of its standard errors).
+    // point reports. Three of its standard errors: at two, one honest run
+    // in twenty fails (one did in session 8, at 2.2; the others measured
+    // 0.0-1.3).
     assert!(
-        df2.abs() <= 2.0 * se2,
+        df2.abs() <= 3.0 * se2,
         "direction error {df2:+.1} deg against a reported {se2:.2} (1 sigma)"
     );
     // And the premise: over a minute (a pattern's end to a point), what the
