@@ -248,10 +248,12 @@ fn angle_diff(a: f64, b: f64) -> f64 {
 
 /// Dwell per step: the paper's 1.5 s for 16 and 4 steps; the short turn
 /// that avoids the frames' symmetry spends the time saved on longer
-/// dwells, 3 s, and still takes half the 16-step turn's time.
+/// dwells, 4 s (3 s read 1.5 x the 16-step speed error on the quad once
+/// the dwell's acceleration came out; 4 s 1.2 x, for 5 s more a point),
+/// and still takes half to two thirds of the 16-step turn's time.
 fn dwell_for(steps: usize) -> f64 {
     if steps == 5 || steps == 6 {
-        3.0
+        4.0
     } else {
         1.5
     }
@@ -991,7 +993,7 @@ fn main() {
     );
     println!(
         "Daemon core + simulator in memory on simulated time (deterministic). Manoeuvre: yaw_rate 45 deg/s, \
-         settle 1.0 s, dwell 1.5 s (3 s for 5 steps), tolerance 2 deg; [safety] max_tilt_deg = 40."
+         settle 1.0 s, dwell 1.5 s (4 s for 5 steps), tolerance 2 deg; [safety] max_tilt_deg = 40."
     );
     println!(
         "Turbulence (Dryden, horizontal sd): none = 0, light = 0.3 m/s, moderate = 0.8 m/s. \

@@ -492,7 +492,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                     println!(
                         "turn: {} steps on a {}-arm frame sample its arms' windage at one phase \
                          (harmonic {k} lands in the mean); {} steps avoid it (a quad's short turn: \
-                         steps = 5, dwell_s = 3.0)",
+                         steps = 5, dwell_s = 4.0)",
                         c.manoeuvre.steps,
                         c.airframe.motors.len(),
                         c.manoeuvre.steps + 1

@@ -254,7 +254,8 @@ pub const MAX_DWELL_ACCEL_MPS2: f64 = 2.5;
 /// window, which is what the window's mean tilt carries. A least-squares
 /// slope weights the window's middle instead and did worse on the bench
 /// (16-step speed RMSE 0.089-0.092 m/s against 0.078-0.087, direction
-/// 1.4-2.0 deg against 1.0-2.3, the 5-step turn 2.6-3.5 deg against 1.5-1.8).
+/// 1.4-2.0 deg against 1.0-2.3, the 5-step turn at a 3 s dwell 2.6-3.5 deg
+/// against 1.5-1.8).
 #[derive(Debug, Clone, Default)]
 pub struct WindowAcceleration {
     /// (vehicle time ms, velocity north and east) of the first and last sample.
