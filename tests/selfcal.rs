@@ -156,11 +156,7 @@ fn a_hover_alone_is_refused() {
 
 #[test]
 fn autopilot_parameters_follow_the_conversion() {
-    let af = Airframe::from_str(
-        std::path::Path::new("x500-ardupilot.toml"),
-        include_str!("../config/airframes/x500-ardupilot.toml"),
-    )
-    .unwrap();
+    let af = config_airframe("x500-ardupilot.toml");
     let d = af.drag.clone().unwrap();
     let text = windhover::selfcal::autopilot_params(af.mass_kg, &d);
     let value = |name: &str| -> f64 {
@@ -275,11 +271,7 @@ fn calibrate_self(dir: &std::path::Path, args: &[&std::ffi::OsStr]) -> (bool, St
 /// The same four patterns, fitted both ways.
 #[test]
 fn gusts_in_the_fit_bring_the_drag_closer_to_the_anemometer_calibration() {
-    let reference = Airframe::from_str(
-        std::path::Path::new("x500-ardupilot.toml"),
-        include_str!("../config/airframes/x500-ardupilot.toml"),
-    )
-    .unwrap();
+    let reference = config_airframe("x500-ardupilot.toml");
     let d = reference.drag.clone().expect("a calibrated drag");
     let drag = |cda: f64, k: f64, v: f64| 0.5 * 1.2 * cda * v * v + k * v;
     let mut err = [0.0_f64; 2];

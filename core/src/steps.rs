@@ -203,8 +203,8 @@ impl StepAccumulator {
         // (a glitch in the first or last one): the tilt is left as measured.
         let accel = self
             .acceleration_ne()
-            .filter(|a| self.dwell && a.0.hypot(a.1) <= MAX_DWELL_ACCEL_MPS2);
-        if let Some(a) = accel.filter(|_| heading.is_finite()) {
+            .filter(|a| self.dwell && heading.is_finite() && a.0.hypot(a.1) <= MAX_DWELL_ACCEL_MPS2);
+        if let Some(a) = accel {
             // The vehicle is not in equilibrium during a dwell: the position
             // loop still corrects what the yaw step disturbed (against PX4
             // SIH the dwells of a point accelerated by 0.04-0.09 m/s^2 on
