@@ -1,7 +1,9 @@
 //! Accuracy, honest uncertainty and time per point on a zoo of airframes.
 //!
 //! `cargo bench --bench accuracy` (add `-- --quick` for a short check;
-//! `-- --write-airframes DIR` also writes each calibrated airframe TOML).
+//! `-- --write-airframes DIR` also writes each calibrated airframe TOML;
+//! `-- --self-cal-set K` flies the self-calibrations in other directions
+//! and turbulence seeds).
 //!
 //! The daemon's sans-IO core (`windhover::daemon::Core`) flies against the
 //! simulator's vehicle (`windhover_sitl::Sim`) in memory, on simulated time,
@@ -161,6 +163,10 @@ const SELF_CAL: [(f64, f64, u64); 12] = [
     (6.0, 255.0, 223),
     (9.0, 130.0, 224),
 ];
+/// Which set of self-calibration flights (`-- --self-cal-set K`; 0 is the
+/// one the README's tables show).
+static SELF_CAL_SET: AtomicUsize = AtomicUsize::new(0);
+
 /// Self-calibration winds, m/s (each flown `SELF_CAL.len() / 4` times).
 const SELF_CAL_WINDS: [f64; 4] = [0.0, 3.0, 6.0, 9.0];
 
@@ -614,6 +620,15 @@ type SelfCals = Vec<(Result<(Airframe, SelfCalibration), String>, (f64, f64))>;
 fn self_calibrate_zoo(z: &Zoo, base: &Scenario, uncal: &Airframe) -> (SelfCals, Option<Airframe>) {
     let cfg = daemon_config(16, z.uncalibrated);
     let flown = run_parallel(&SELF_CAL, |&(speed, from, seed)| {
+        // Another set of flights (`-- --self-cal-set K`): each wind from 37 K
+        // deg on, with other turbulence seeds.
+        let k = SELF_CAL_SET.load(Ordering::Relaxed);
+        let from = if speed > 0.0 {
+            (from + 37.0 * k as f64).rem_euclid(360.0)
+        } else {
+            from
+        };
+        let seed = seed + 1000 * k as u64;
         fly_pattern(&cfg, scenario(base, speed, from, TURBULENCE[1].1, seed))
             .unwrap_or_else(|e| panic!("{}: pattern {speed} m/s from {from}: {e}", z.name))
     });
@@ -981,6 +996,14 @@ fn main() {
         .iter()
         .position(|a| a == "--write-airframes")
         .and_then(|i| args.get(i + 1).cloned());
+    if let Some(k) = args
+        .iter()
+        .position(|a| a == "--self-cal-set")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|k| k.parse().ok())
+    {
+        SELF_CAL_SET.store(k, Ordering::Relaxed);
+    }
     let wall = Instant::now();
     let seeds: u64 = if quick { 1 } else { 3 };
     let step = if quick { 90.0 } else { 45.0 };
@@ -1214,7 +1237,7 @@ fn main() {
     println!();
 
     // Self-calibration.
-    println!("## Self-calibration: each flight one pattern (168 s: 3 axes out and back at 2.5 and 5 m/s, the nose turned 135 deg a leg, flown by the daemon as `windhover self-calibrate` flies it) in a wind it does not know, light turbulence");
+    println!("## Self-calibration: each flight one pattern (168 s: 3 axes out and back at 2.5 and 5 m/s, the nose at twice the leg's direction plus 270 deg, 135 deg on at the second speed, flown by the daemon as `windhover self-calibrate` flies it) in a wind it does not know, light turbulence");
     println!("| airframe | wind flown | wind found | compass bias found (true - reported) | cd_area_m2 +- se | linear_coeff +- se | segment leave-one-out m/s |");
     println!("|---|---|---|---|---|---|---:|");
     for (z, c) in ZOO.iter().zip(&zoo) {

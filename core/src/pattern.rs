@@ -6,8 +6,8 @@
 //! apart at two ground speeds give air speeds spread on both sides of the
 //! wind whatever its direction, so the force balance pins down w and the
 //! drag parameters together (a hover alone cannot separate C_D A from the
-//! wind speed). The nose turns 135 deg from leg to leg: eight headings 45
-//! deg apart, so a quad's four-fold windage does not alias into the fit.
+//! wind speed). The nose on each leg is set so that the frame's windage
+//! harmonics average out of every speed's legs ([`leg_heading`]).
 
 use crate::input::{Attitude, Position};
 use crate::samples::StepSample;
@@ -81,7 +81,7 @@ pub struct Leg {
 }
 
 /// The legs: a hover, then each axis out and back at each speed, the nose
-/// turned 135 deg from leg to leg, and a hover at the end. The default is
+/// set by [`leg_heading`], and a hover at the end. The default is
 /// 14 legs of 12 s: 168 s.
 pub fn plan(cfg: &PatternConfig) -> Vec<Leg> {
     let leg = |vn, ve, heading_deg| Leg {
@@ -91,19 +91,38 @@ pub fn plan(cfg: &PatternConfig) -> Vec<Leg> {
         secs: cfg.leg_s,
     };
     let mut legs = vec![leg(0.0, 0.0, 0.0)];
-    let mut heading: f64 = 0.0;
-    for &speed in &cfg.speeds_mps {
+    for (i, &speed) in cfg.speeds_mps.iter().enumerate() {
         for a in 0..cfg.axes {
             let axis = a as f64 * 360.0 / cfg.axes as f64;
             let (s, c) = axis.to_radians().sin_cos();
-            heading += 135.0;
-            legs.push(leg(speed * c, speed * s, heading.rem_euclid(360.0)));
-            heading += 135.0;
-            legs.push(leg(-speed * c, -speed * s, heading.rem_euclid(360.0)));
+            for (dir, sign) in [(axis, 1.0), (axis + 180.0, -1.0)] {
+                let heading = leg_heading(dir, i);
+                legs.push(leg(sign * speed * c, sign * speed * s, heading));
+            }
         }
     }
     legs.push(leg(0.0, 0.0, 90.0));
     legs
+}
+
+/// The nose on a leg that goes toward `dir_deg`, at the `speed_index`-th
+/// speed: twice the leg's direction plus an offset per speed (270 deg, and
+/// 135 deg on for each next speed), so a leg out and its leg back share a
+/// heading. Why: the harmonics of the frame's drag with heading (the
+/// quad's body and arms: orders 2 and 4) must average out of each speed's
+/// legs, or they pass for a drag that changes with speed and bend the fit.
+/// With 3 axes, each speed's headings are 3 values 120 deg apart (what a
+/// strong wind sees: the air comes from one side), and the headings
+/// relative to the legs are 6 values 60 deg apart (what calm air sees: it
+/// comes from ahead), so orders 1, 2, 4 and 5 cancel in both. Chosen on the
+/// fit's own information: the variance of the drag at 10 m/s that the legs
+/// leave (wind, tilt offset, compass bias and harmonics 1, 2, 4 fitted
+/// with it), averaged over calm and 3, 6 and 9 m/s from eight directions,
+/// is 0.29 of what the 135 deg turn from leg to leg flown before left
+/// (that left the 2nd harmonic at 0.47 of its amplitude in each speed's
+/// mean, with opposite signs at the two speeds).
+pub fn leg_heading(dir_deg: f64, speed_index: usize) -> f64 {
+    (270.0 + 135.0 * speed_index as f64 + 2.0 * dir_deg).rem_euclid(360.0)
 }
 
 /// How far from the start the plan takes the vehicle if it flies its
@@ -304,11 +323,49 @@ mod tests {
             (n + l.vn_mps * l.secs, e + l.ve_mps * l.secs)
         });
         assert!(n.abs() < 1e-9 && e.abs() < 1e-9);
-        // Eight distinct headings 45 deg apart.
-        let mut h: Vec<i64> = plan(&c).iter().map(|l| l.heading_deg.round() as i64).collect();
-        h.sort_unstable();
-        h.dedup();
-        assert_eq!(h.len(), 8, "{h:?}");
+    }
+
+    #[test]
+    fn every_speed_averages_the_windage_harmonics_out() {
+        let c = PatternConfig::default();
+        let legs = plan(&c);
+        for &speed in &c.speeds_mps {
+            let at: Vec<&Leg> = legs
+                .iter()
+                .filter(|l| (l.vn_mps.hypot(l.ve_mps) - speed).abs() < 1e-9)
+                .collect();
+            assert_eq!(at.len(), 2 * c.axes);
+            // The heading itself (strong wind: the air from one side) and
+            // the heading less the leg's direction (calm: the air from ahead).
+            let mean = |n: f64, f: &dyn Fn(&Leg) -> f64| {
+                let (s, k) = at.iter().fold((0.0, 0.0), |(s, k), l| {
+                    let a = (n * f(l)).to_radians();
+                    (s + a.sin(), k + a.cos())
+                });
+                s.hypot(k) / at.len() as f64
+            };
+            let heading = |l: &Leg| l.heading_deg;
+            let relative = |l: &Leg| l.heading_deg - l.ve_mps.atan2(l.vn_mps).to_degrees();
+            for n in [1.0, 2.0, 4.0, 5.0] {
+                assert!(mean(n, &heading) < 1e-9, "order {n}, {speed} m/s: headings");
+                assert!(mean(n, &relative) < 1e-9, "order {n}, {speed} m/s: relative");
+            }
+        }
+        // The two speeds see different headings, so the fit can tell the
+        // orders apart: twelve relative headings in all.
+        let mut rel: Vec<i64> = legs
+            .iter()
+            .filter(|l| l.vn_mps.hypot(l.ve_mps) > 0.0)
+            .map(|l| {
+                (l.heading_deg - l.ve_mps.atan2(l.vn_mps).to_degrees())
+                    .rem_euclid(360.0)
+                    .round() as i64
+                    % 360
+            })
+            .collect();
+        rel.sort_unstable();
+        rel.dedup();
+        assert_eq!(rel.len(), 12, "{rel:?}");
     }
 
     #[test]
