@@ -1388,14 +1388,22 @@ fn refit_from_firmware_log(log: &Path, airframe: &str, in_flight: (f64, f64)) {
 #[test]
 fn ardupilot_sitl_self_calibration_pattern_then_mission() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
-    let Some(mut s) = ardupilot_session("fw-ap-selfcal", 5.0, 200.0, &[]) else {
+    // FW_AP_FROM: the wind's direction (default 200 deg), to see how the
+    // pattern's fit varies with it.
+    let from0: f64 = std::env::var("FW_AP_FROM")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(200.0);
+    let Some(mut s) = ardupilot_session("fw-ap-selfcal", 5.0, from0, &[]) else {
         return;
     };
     let (found, err) = s.self_calibrate("");
     let (speed, from) = found.unwrap_or_else(|| panic!("self-calibrate failed:\n{err}"));
-    eprintln!("ArduCopter SITL self-calibration: wind {speed:.2} m/s from {from:.1} (truth 5.00 from 200.0)");
+    eprintln!(
+        "ArduCopter SITL self-calibration: wind {speed:.2} m/s from {from:.1} (truth 5.00 from {from0})"
+    );
     assert!((speed - 5.0).abs() < 0.6, "{speed}\n{err}");
-    assert!(angle_diff(from, 200.0).abs() < 8.0, "{from}\n{err}");
+    assert!(angle_diff(from, from0).abs() < 8.0, "{from}\n{err}");
     let bin = newest_log(&s.dir.join("logs"), "bin").expect("ArduCopter's DataFlash log");
     refit_from_firmware_log(&bin, s.airframe, (speed, from));
     // Left holding in GUIDED, the mode it was found in.
@@ -1406,17 +1414,17 @@ fn ardupilot_sitl_self_calibration_pattern_then_mission() {
     // CONDITION_YAW aimed 120 deg ahead at the rate asked.
     let (r, err) = s.measure(16, "mode = \"continuous\"");
     ok_within(
-        "ArduCopter SITL 5 m/s from 200, continuous",
+        &format!("ArduCopter SITL 5 m/s from {from0}, continuous"),
         &r,
         &err,
         5.0,
-        200.0,
+        from0,
         (0.3, 5.0),
     );
     let r = r.unwrap();
     assert_eq!(r.turn_mode, "continuous");
     assert!(r.duration_s <= 25.0, "{:.1} s", r.duration_s);
-    fly_mission(&mut s, false, (5.0, 200.0));
+    fly_mission(&mut s, false, (5.0, from0));
 }
 
 /// Issue 17 on the real firmware: `windhover run` with `[trigger] mission`
