@@ -114,13 +114,14 @@ pub fn plan(cfg: &PatternConfig) -> Vec<Leg> {
 /// With 3 axes, each speed's headings are 3 values 120 deg apart (what a
 /// strong wind sees: the air comes from one side), and the headings
 /// relative to the legs are 6 values 60 deg apart (what calm air sees: it
-/// comes from ahead), so orders 1, 2, 4 and 5 cancel in both. Chosen on the
-/// fit's own information: the variance of the drag at 10 m/s that the legs
-/// leave (wind, tilt offset, compass bias and harmonics 1, 2, 4 fitted
-/// with it), averaged over calm and 3, 6 and 9 m/s from eight directions,
-/// is 0.29 of what the 135 deg turn from leg to leg flown before left
-/// (that left the 2nd harmonic at 0.47 of its amplitude in each speed's
-/// mean, with opposite signs at the two speeds).
+/// comes from ahead), so orders 1, 2, 4 and 5 cancel in both. Chosen on a
+/// linearised model of the fit (`tools/pattern_design.py`): the variance
+/// of the drag at 10 m/s that the legs leave (wind, tilt offset, compass
+/// bias and harmonics 1, 2, 4 fitted with it), averaged over calm and 3, 6
+/// and 9 m/s from eight directions, is 0.29 of what the 135 deg turn from
+/// leg to leg flown before left (that left the 2nd harmonic at 0.47 of its
+/// amplitude in each speed's mean, with opposite signs at the two speeds;
+/// with the harmonics left out of the fit, 12.5 % of drag bent in calm).
 pub fn leg_heading(dir_deg: f64, speed_index: usize) -> f64 {
     (270.0 + 135.0 * speed_index as f64 + 2.0 * dir_deg).rem_euclid(360.0)
 }
