@@ -709,7 +709,11 @@ fn a_pattern_that_cannot_keep_max_radius_is_refused() {
 /// the pattern stops while the stop still lands inside max_radius_m.
 #[test]
 fn the_vehicle_never_leaves_max_radius() {
-    let (mut f, mut m) = ready(LOITER, cfg(16, true));
+    // At 80 m (the default leaves more room): the legs reach 75 m, so 1.3 x
+    // their speed must be stopped.
+    let mut c = cfg(16, true);
+    c.pattern.max_radius_m = 80.0;
+    let (mut f, mut m) = ready(LOITER, c);
     f.vel_gain = 1.3;
     m.handle_trigger(f.t, Trigger::SelfCalibrate).unwrap();
     f.drain(&mut m);

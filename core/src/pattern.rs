@@ -45,7 +45,11 @@ impl Default for PatternConfig {
             axes: 3,
             leg_s: 12.0,
             leg_settle_s: 5.0,
-            max_radius_m: 80.0,
+            // The default legs reach 75 m (plus braking); the vehicle drifts
+            // from leg to leg as well (on PX4 SIH 2-10 m by the start of the
+            // 5 m/s legs, over 30 runs), so 80 m left too little: one run
+            // stopped at the limit.
+            max_radius_m: 100.0,
             max_ground_speed_mps: 6.0,
             max_height_error_m: 3.0,
             setpoint_period_s: 0.2,
@@ -91,12 +95,22 @@ pub fn plan(cfg: &PatternConfig) -> Vec<Leg> {
         secs: cfg.leg_s,
     };
     let mut legs = vec![leg(0.0, 0.0, 0.0)];
+    // With an even number of axes every line is flown twice and twice its
+    // direction takes only half as many values, so the doubled heading
+    // would see two headings a speed (one on 2 axes): those keep turning
+    // the nose 135 deg from leg to leg instead.
+    let mut turned: f64 = 0.0;
     for (i, &speed) in cfg.speeds_mps.iter().enumerate() {
         for a in 0..cfg.axes {
             let axis = a as f64 * 360.0 / cfg.axes as f64;
             let (s, c) = axis.to_radians().sin_cos();
             for (dir, sign) in [(axis, 1.0), (axis + 180.0, -1.0)] {
-                let heading = leg_heading(dir, i);
+                turned += 135.0;
+                let heading = if cfg.axes % 2 == 1 {
+                    leg_heading(dir, i)
+                } else {
+                    turned.rem_euclid(360.0)
+                };
                 legs.push(leg(sign * speed * c, sign * speed * s, heading));
             }
         }
@@ -108,9 +122,10 @@ pub fn plan(cfg: &PatternConfig) -> Vec<Leg> {
 /// The nose on a leg that goes toward `dir_deg`, at the `speed_index`-th
 /// speed: twice the leg's direction plus an offset per speed (270 deg, and
 /// 135 deg on for each next speed), so a leg out and its leg back share a
-/// heading. Why: the harmonics of the frame's drag with heading (the
-/// quad's body and arms: orders 2 and 4) must average out of each speed's
-/// legs, or they pass for a drag that changes with speed and bend the fit.
+/// heading (for an odd number of axes; [`plan`] says why). Why: the
+/// harmonics of the frame's drag with heading (the quad's body and arms:
+/// orders 2 and 4) must average out of each speed's legs, or they pass for
+/// a drag that changes with speed and bend the fit.
 /// With 3 axes, each speed's headings are 3 values 120 deg apart (what a
 /// strong wind sees: the air comes from one side), and the headings
 /// relative to the legs are 6 values 60 deg apart (what calm air sees: it
@@ -367,6 +382,20 @@ mod tests {
         rel.sort_unstable();
         rel.dedup();
         assert_eq!(rel.len(), 12, "{rel:?}");
+        // An even number of axes keeps the 135 deg turn: never one heading.
+        let four = PatternConfig {
+            axes: 4,
+            ..PatternConfig::default()
+        };
+        let mut h: Vec<i64> = plan(&four)
+            .iter()
+            .skip(1)
+            .take(8)
+            .map(|l| l.heading_deg.round() as i64)
+            .collect();
+        h.sort_unstable();
+        h.dedup();
+        assert_eq!(h.len(), 8, "{h:?}");
     }
 
     #[test]
