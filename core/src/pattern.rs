@@ -99,17 +99,16 @@ pub fn plan(cfg: &PatternConfig) -> Vec<Leg> {
     // direction takes only half as many values, so the doubled heading
     // would see two headings a speed (one on 2 axes): those keep turning
     // the nose 135 deg from leg to leg instead.
-    let mut turned: f64 = 0.0;
     for (i, &speed) in cfg.speeds_mps.iter().enumerate() {
         for a in 0..cfg.axes {
             let axis = a as f64 * 360.0 / cfg.axes as f64;
             let (s, c) = axis.to_radians().sin_cos();
             for (dir, sign) in [(axis, 1.0), (axis + 180.0, -1.0)] {
-                turned += 135.0;
                 let heading = if cfg.axes % 2 == 1 {
                     leg_heading(dir, i)
                 } else {
-                    turned.rem_euclid(360.0)
+                    // The k-th leg after the first hover: 135 k deg.
+                    (135.0 * legs.len() as f64).rem_euclid(360.0)
                 };
                 legs.push(leg(sign * speed * c, sign * speed * s, heading));
             }
@@ -125,9 +124,9 @@ pub fn plan(cfg: &PatternConfig) -> Vec<Leg> {
 /// heading (for an odd number of axes; [`plan`] says why). Why: the
 /// harmonics of the frame's drag with heading (the quad's body and arms:
 /// orders 2 and 4) must average out of each speed's legs, or they pass for
-/// a drag that changes with speed and bend the fit.
-/// With 3 axes, each speed's headings are 3 values 120 deg apart (what a
-/// strong wind sees: the air comes from one side), and the headings
+/// a drag that changes with speed and bend the fit. With 3 axes, each
+/// speed's headings are 3 values 120 deg apart (what a strong wind sees:
+/// the air comes from one side), and the headings
 /// relative to the legs are 6 values 60 deg apart (what calm air sees: it
 /// comes from ahead), so orders 1, 2, 4 and 5 cancel in both. Chosen on a
 /// linearised model of the fit (`tools/pattern_design.py`): the variance
