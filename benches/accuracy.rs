@@ -3,7 +3,8 @@
 //! `cargo bench --bench accuracy` (add `-- --quick` for a short check;
 //! `-- --write-airframes DIR` also writes each calibrated airframe TOML;
 //! `-- --self-cal-set K` flies the self-calibrations in other directions
-//! and turbulence seeds).
+//! and turbulence seeds; `--held`, `--pattern-turbulence SD` and
+//! `--refit SPEC` fly or fit them otherwise: `SelfCalArgs`).
 //!
 //! The daemon's sans-IO core (`windhover::daemon::Core`) flies against the
 //! simulator's vehicle (`windhover_sitl::Sim`) in memory, on simulated time,
@@ -35,7 +36,7 @@
 
 use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Mutex;
+use std::sync::{Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
 use windhover::airframe::{Airframe, DirectionMethod, SpeedModel};
@@ -163,9 +164,44 @@ const SELF_CAL: [(f64, f64, u64); 12] = [
     (6.0, 255.0, 223),
     (9.0, 130.0, 224),
 ];
-/// Which set of self-calibration flights (`-- --self-cal-set K`; 0 is the
-/// one the README's tables show).
-static SELF_CAL_SET: AtomicUsize = AtomicUsize::new(0);
+/// How the self-calibration flights are flown and fitted (the bench's
+/// arguments; the defaults are what the README's tables show).
+#[derive(Debug, Default)]
+struct SelfCalArgs {
+    /// `--self-cal-set K`: which set of flights (each wind from 37 K deg
+    /// on, with other turbulence seeds).
+    set: usize,
+    /// `--held`: the legs held at their headings (`spin = false`).
+    held: bool,
+    /// `--pattern-turbulence SD`: the patterns' turbulence, m/s (light, 0.3,
+    /// otherwise; the points keep theirs).
+    turbulence: Option<f64>,
+    /// `--refit "gusts=SD|none;prior=REL|none;true-wind"`: each pattern
+    /// fitted again with the default fit changed so (diagnostics: without
+    /// the gusts' or the C_D A prior, or given the true mean wind).
+    refit: Option<String>,
+}
+
+static SELF_CAL_ARGS: OnceLock<SelfCalArgs> = OnceLock::new();
+
+fn self_cal_args() -> &'static SelfCalArgs {
+    SELF_CAL_ARGS.get_or_init(SelfCalArgs::default)
+}
+
+/// The fit `--refit` asks for, given the pattern's true mean wind.
+fn refit_spec(what: &str, true_wind: (f64, f64)) -> windhover::selfcal::SelfCalSpec {
+    let mut spec = windhover::selfcal::SelfCalSpec::default();
+    for kv in what.split(';').filter(|kv| !kv.is_empty()) {
+        let (k, v) = kv.split_once('=').unwrap_or((kv, ""));
+        match k.trim() {
+            "gusts" => spec.gust_sd_mps = v.parse().ok(),
+            "prior" => spec.cda_prior_rel_sd = v.parse().ok(),
+            "true-wind" => spec.known_wind = Some([true_wind.0, true_wind.1]),
+            other => panic!("--refit: unknown {other:?} (gusts=SD|none, prior=REL|none, true-wind)"),
+        }
+    }
+    spec
+}
 
 /// Self-calibration winds, m/s (each flown `SELF_CAL.len() / 4` times).
 const SELF_CAL_WINDS: [f64; 4] = [0.0, 3.0, 6.0, 9.0];
@@ -266,6 +302,7 @@ fn dwell_for(steps: usize) -> f64 {
 }
 
 fn daemon_text(steps: usize) -> String {
+    let spin = !self_cal_args().held;
     let dwell = dwell_for(steps);
     format!(
         r#"
@@ -291,6 +328,8 @@ results = "/nonexistent/never-written.jsonl"
 min_alt_m = 5.0
 max_alt_m = 120.0
 max_tilt_deg = 40.0
+[calibration]
+spin = {spin}
 "#
     )
 }
@@ -622,18 +661,26 @@ fn self_calibrate_zoo(z: &Zoo, base: &Scenario, uncal: &Airframe) -> (SelfCals, 
     let flown = run_parallel(&SELF_CAL, |&(speed, from, seed)| {
         // Another set of flights (`-- --self-cal-set K`): each wind from 37 K
         // deg on, with other turbulence seeds.
-        let k = SELF_CAL_SET.load(Ordering::Relaxed);
+        let k = self_cal_args().set;
         let from = if speed > 0.0 {
             (from + 37.0 * k as f64).rem_euclid(360.0)
         } else {
             from
         };
         let seed = seed + 1000 * k as u64;
-        fly_pattern(&cfg, scenario(base, speed, from, TURBULENCE[1].1, seed))
+        let turb = self_cal_args().turbulence.unwrap_or(TURBULENCE[1].1);
+        fly_pattern(&cfg, scenario(base, speed, from, turb, seed))
             .unwrap_or_else(|e| panic!("{}: pattern {speed} m/s from {from}: {e}", z.name))
     });
     let mut out = Vec::new();
-    for (o, (n, e)) in flown {
+    for (mut o, (n, e)) in flown {
+        if let Some(what) = &self_cal_args().refit {
+            let af =
+                Airframe::from_str(Path::new("u.toml"), z.uncalibrated).unwrap_or_else(|e| panic!("{e}"));
+            let spec = refit_spec(what, (n, e));
+            o.fit = windhover::selfcal::self_calibrate(&af, &o.pattern.segments, &spec)
+                .map_err(|e| e.to_string());
+        }
         // The drag model the daemon fitted, on the uncalibrated airframe
         // (its heading correction, when fitted, is judged apart).
         let sc = o.fit.map(|sc| {
@@ -996,14 +1043,15 @@ fn main() {
         .iter()
         .position(|a| a == "--write-airframes")
         .and_then(|i| args.get(i + 1).cloned());
-    if let Some(k) = args
-        .iter()
-        .position(|a| a == "--self-cal-set")
-        .and_then(|i| args.get(i + 1))
-        .and_then(|k| k.parse().ok())
-    {
-        SELF_CAL_SET.store(k, Ordering::Relaxed);
-    }
+    let value = |name: &str| args.iter().position(|a| a == name).and_then(|i| args.get(i + 1));
+    SELF_CAL_ARGS
+        .set(SelfCalArgs {
+            set: value("--self-cal-set").and_then(|k| k.parse().ok()).unwrap_or(0),
+            held: args.iter().any(|a| a == "--held"),
+            turbulence: value("--pattern-turbulence").and_then(|v| v.parse().ok()),
+            refit: value("--refit").cloned(),
+        })
+        .unwrap_or_else(|_| panic!("arguments parsed twice"));
     let wall = Instant::now();
     let seeds: u64 = if quick { 1 } else { 3 };
     let step = if quick { 90.0 } else { 45.0 };
@@ -1237,7 +1285,17 @@ fn main() {
     println!();
 
     // Self-calibration.
-    println!("## Self-calibration: each flight one pattern (168 s: 3 axes out and back at 2.5 and 5 m/s, the nose at twice the leg's direction plus 270 deg, 135 deg on at the second speed, flown by the daemon as `windhover self-calibrate` flies it) in a wind it does not know, light turbulence");
+    let a = self_cal_args();
+    println!(
+        "## Self-calibration: each flight one pattern (168 s: 3 axes out and back at 2.5 and 5 m/s, {}, flown by the daemon as `windhover self-calibrate` flies it) in a wind it does not know, {} turbulence{}",
+        if a.held {
+            "the nose held at twice the leg's direction plus 270 deg, 135 deg on at the second speed"
+        } else {
+            "the nose turning one full turn in each leg's averaged part"
+        },
+        a.turbulence.map_or("light".to_string(), |t| format!("{t} m/s")),
+        a.refit.as_ref().map_or(String::new(), |r| format!("; refitted: {r}")),
+    );
     println!("| airframe | wind flown | wind found | compass bias found (true - reported) | cd_area_m2 +- se | linear_coeff +- se | segment leave-one-out m/s |");
     println!("|---|---|---|---|---|---|---:|");
     for (z, c) in ZOO.iter().zip(&zoo) {

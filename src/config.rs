@@ -158,6 +158,7 @@ struct CalibrationToml {
     max_radius_m: Option<f64>,
     max_ground_speed_mps: Option<f64>,
     max_height_error_m: Option<f64>,
+    spin: Option<bool>,
     output: Option<PathBuf>,
     apply: Option<bool>,
     follow_gyro: Option<bool>,
@@ -374,6 +375,7 @@ fn calibration(path: &Path, text: &str, c: &CalibrationToml) -> Result<PatternCo
             0.5,
             20.0,
         )?,
+        spin: c.spin.unwrap_or(d.spin),
         ..d
     };
     crate::pattern::check(&p).map_err(|why| {

@@ -71,6 +71,18 @@ pub fn fly_pattern(sim: &mut Sim, legs: &[Leg]) -> (Vec<StepSample>, (f64, f64))
 pub fn fly_pattern_logged(
     sim: &mut Sim,
     legs: &[Leg],
+    tlog: Option<&mut Vec<u8>>,
+) -> (Vec<StepSample>, (f64, f64)) {
+    fly_pattern_spun(sim, legs, 0.0, tlog)
+}
+
+/// [`fly_pattern_logged`] with the nose turning at `spin_dps` through the
+/// whole pattern instead of each leg's heading (the daemon's default,
+/// `PatternConfig::spin`); its legs come out turned (0: not).
+pub fn fly_pattern_spun(
+    sim: &mut Sim,
+    legs: &[Leg],
+    spin_dps: f64,
     mut tlog: Option<&mut Vec<u8>>,
 ) -> (Vec<StepSample>, (f64, f64)) {
     let mut log = |sim: &Sim, header: MavHeader, msg: &MavMessage| {
@@ -103,6 +115,8 @@ pub fn fly_pattern_logged(
         );
     }
     let mut segments = Vec::new();
+    // The spin starts from north, where the first hover's heading is.
+    let spin_from = (sim.time_s(), 0.0);
     let (mut tn, mut te, mut tk) = (0.0, 0.0, 0.0);
     let mut last_hb = f64::NEG_INFINITY;
     for leg in legs {
@@ -118,7 +132,12 @@ pub fn fly_pattern_logged(
                 last_hb = t;
             }
             if t - last_cmd >= period - 1e-9 {
-                let m = velocity(leg.vn_mps as f32, leg.ve_mps as f32, leg.heading_deg as f32);
+                let heading = if spin_dps > 0.0 {
+                    (spin_from.1 + spin_dps * (t - spin_from.0)).rem_euclid(360.0)
+                } else {
+                    leg.heading_deg
+                };
+                let m = velocity(leg.vn_mps as f32, leg.ve_mps as f32, heading as f32);
                 log(sim, GCS, &m);
                 sim.handle_message(GCS, m);
                 last_cmd = t;
@@ -140,7 +159,7 @@ pub fn fly_pattern_logged(
             tk += 1.0;
         }
         let now_ms = (sim.time_s() * 1000.0).round() as u64;
-        if let Some(seg) = acc.segment(now_ms, 4) {
+        if let Some(seg) = acc.segment(now_ms, 4, spin_dps > 0.0) {
             segments.push(seg);
         }
     }

@@ -690,6 +690,30 @@ fn the_pattern_is_flown_within_its_limits_and_hands_back() {
         .collect();
     let gap = times.windows(2).map(|w| w[1] - w[0]).max().unwrap();
     assert!(gap <= 220, "setpoint gap {gap} ms");
+    // The nose is asked to turn at the spin's rate all through the legs
+    // (PatternConfig::spin, the default): one turn in each leg's averaged part.
+    let spin = m.config().pattern.spin_dps();
+    assert!((spin - 360.0 / 7.0).abs() < 1e-9);
+    let headings: Vec<(u64, f64)> = f
+        .sent_at
+        .iter()
+        .filter_map(|(t, c)| match c {
+            Command::Velocity { heading_deg, .. } => Some((*t, *heading_deg)),
+            _ => None,
+        })
+        .collect();
+    let at_rate = headings
+        .windows(2)
+        .filter(|w| {
+            let turned = windhover::estimator::circular::wrap_180(w[1].1 - w[0].1);
+            (turned - spin * (w[1].0 - w[0].0) as f64 / 1000.0).abs() < 0.5
+        })
+        .count();
+    assert!(
+        at_rate as f64 > 0.95 * headings.len() as f64,
+        "{at_rate} of {}",
+        headings.len()
+    );
 }
 
 #[test]

@@ -32,10 +32,26 @@ fn guess() -> Airframe {
 
 #[test]
 fn the_pattern_finds_the_wind_and_a_drag_model_that_measures_other_winds() {
+    pattern_finds_the_wind_and_the_drag(0.0);
+}
+
+#[test]
+fn a_spinning_pattern_finds_the_wind_and_a_drag_model_that_measures_other_winds() {
+    pattern_finds_the_wind_and_the_drag(windhover::pattern::PatternConfig::default().spin_dps());
+}
+
+/// The pattern flown with its legs' headings (`spin_dps` 0) or spinning;
+/// the fit; turns in other winds measured with the result.
+fn pattern_finds_the_wind_and_the_drag(spin_dps: f64) {
     let mut sim = Sim::new(zoo(6.0, 240.0, 5)).unwrap();
-    let (segs, (wn, we)) = fly_pattern(&mut sim, &pattern());
+    let (segs, (wn, we)) = windhover::pattern_sim::fly_pattern_spun(&mut sim, &pattern(), spin_dps, None);
+    // Spinning, every leg is averaged over a turn, and the fit then has no
+    // flow angle to give harmonics to.
+    assert_eq!(segs.len(), pattern().len());
+    assert!(segs.iter().all(|s| s.is_turned() == (spin_dps > 0.0)));
     let af = guess();
     let cal = self_calibrate(&af, &segs, &SelfCalSpec::default()).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(cal.drag.harmonics.is_empty(), spin_dps > 0.0);
     let (ts, tf) = speed_from(wn, we);
     eprintln!(
         "self-calibration: wind {:.2} m/s from {:.1} (truth {ts:.2} from {tf:.1}); CdA {:.4} +- {:.4}, k {:.3} +- {:.3}, heading bias {:?}; normalised RMS {:.2}; leave-one-out {:.3} m/s; {} segments, {:.0} s",
@@ -206,10 +222,23 @@ fn calibrate_self_on_the_command_line_writes_the_airframe_and_the_autopilot_para
 
 #[test]
 fn the_legs_of_a_logged_pattern_are_found_again_in_its_tlog() {
+    legs_found_again_in_the_tlog(0.0);
+}
+
+#[test]
+fn the_legs_of_a_logged_spinning_pattern_are_found_again_in_its_tlog() {
+    legs_found_again_in_the_tlog(windhover::pattern::PatternConfig::default().spin_dps());
+}
+
+/// A pattern flown (spinning at `spin_dps`, or not) and logged; its legs
+/// found in the tlog, turned where they were flown turned.
+fn legs_found_again_in_the_tlog(spin_dps: f64) {
     let mut sim = Sim::new(zoo(6.0, 240.0, 9)).unwrap();
     let mut tlog = Vec::new();
-    let (flown, _) = windhover::pattern_sim::fly_pattern_logged(&mut sim, &pattern(), Some(&mut tlog));
+    let (flown, _) =
+        windhover::pattern_sim::fly_pattern_spun(&mut sim, &pattern(), spin_dps, Some(&mut tlog));
     let found = windhover::replay::pattern_segments(&tlog).unwrap();
+    assert!(found.iter().all(|s| s.is_turned() == (spin_dps > 0.0)));
     eprintln!("{} legs flown, {} found in the tlog", flown.len(), found.len());
     // Every leg flown is found (legs of the same velocity back to back,
     // the two hovers, may merge), at the same ground velocity.

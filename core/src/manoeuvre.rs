@@ -15,6 +15,7 @@
 use std::collections::VecDeque;
 
 use crate::estimator::circular::{wrap_180, wrap_360};
+use crate::estimator::direction::tilt_vector_ne;
 use crate::geo::distance_m;
 use crate::input::{AckResult, Attitude, EscReading, Flavour, FlightMode, Position, Telemetry};
 use crate::marker::Marker;
@@ -417,6 +418,8 @@ struct PatternRun {
     /// Each segment's mean heading drift against the gyros.
     segment_drift: Vec<Option<YawDrift>>,
     max_radius: f64,
+    /// When the pattern began and the heading then (the spin's origin).
+    spin_from: (u64, f64),
 }
 
 #[derive(Debug, Clone)]
@@ -1439,6 +1442,7 @@ impl Manoeuvre {
                 segments: Vec::new(),
                 segment_drift: Vec::new(),
                 max_radius: 0.0,
+                spin_from: (now, self.vehicle.attitude.map_or(0.0, |(_, a)| a.yaw_deg)),
             });
         }
         self.status(
@@ -1454,7 +1458,7 @@ impl Manoeuvre {
     }
 
     /// What the pattern wants now, as a velocity setpoint.
-    fn pattern_setpoint(&self) -> Option<Command> {
+    fn pattern_setpoint(&self, now: u64) -> Option<Command> {
         let job = self.job.as_ref()?;
         let heading_now = self.vehicle.attitude.map_or(0.0, |(_, a)| a.yaw_deg);
         let hold = |heading_deg| Command::Velocity {
@@ -1476,18 +1480,29 @@ impl Manoeuvre {
             }
             (Phase::Pattern { leg, .. }, Some(r)) => {
                 let l = r.legs.get(*leg)?;
+                let spin = self.cfg.pattern.spin_dps();
+                let heading_deg = if spin > 0.0 {
+                    let secs = now.saturating_sub(r.spin_from.0) as f64 / 1000.0;
+                    (r.spin_from.1 + spin * secs).rem_euclid(360.0)
+                } else {
+                    l.heading_deg
+                };
                 Some(Command::Velocity {
                     vn_mps: l.vn_mps,
                     ve_mps: l.ve_mps,
                     vd_mps: vd,
-                    heading_deg: l.heading_deg,
+                    heading_deg,
                 })
             }
             (Phase::Returning { .. }, Some(r)) => {
                 let (_, p) = self.vehicle.position?;
                 let off = pattern::offset_ne_m(r.centre, (p.lat_deg, p.lon_deg));
                 let (vn, ve) = pattern::return_velocity(off);
-                let heading = r.legs.last().map_or(heading_now, |l| l.heading_deg);
+                let heading = if self.cfg.pattern.spin {
+                    heading_now
+                } else {
+                    r.legs.last().map_or(heading_now, |l| l.heading_deg)
+                };
                 Some(Command::Velocity {
                     vn_mps: vn,
                     ve_mps: ve,
@@ -1514,7 +1529,7 @@ impl Manoeuvre {
             ve_mps,
             vd_mps,
             heading_deg,
-        }) = self.pattern_setpoint()
+        }) = self.pattern_setpoint(now)
         else {
             return;
         };
@@ -1596,7 +1611,8 @@ impl Manoeuvre {
         if now.saturating_sub(since) < Self::ms(l.secs) {
             return;
         }
-        let Some(seg) = acc.segment(now, n) else {
+        let spun = self.cfg.pattern.spin;
+        let Some(seg) = acc.segment(now, n, spun) else {
             let reason = format!(
                 "pattern leg {}: too little attitude or position to average",
                 leg + 1
@@ -1672,7 +1688,13 @@ impl Manoeuvre {
         let mut segments = std::mem::take(&mut run.segments);
         for (s, d) in segments.iter_mut().zip(&run.segment_drift) {
             if let Some((moved, _)) = anchor.zip(*d).and_then(|(a, d)| d.since(&a)) {
-                s.heading_deg = wrap_360(s.heading_deg - moved);
+                if s.is_turned() {
+                    // The turn's mean tilt vector turns with the frame.
+                    let [n, e] = tilt_vector_ne(s.roll_deg, s.pitch_deg, -moved);
+                    (s.roll_deg, s.pitch_deg) = crate::selfcal::attitude_of_tilt(n, e, 0.0);
+                } else {
+                    s.heading_deg = wrap_360(s.heading_deg - moved);
+                }
             }
         }
         let data = PatternData {

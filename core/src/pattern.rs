@@ -36,6 +36,38 @@ pub struct PatternConfig {
     pub setpoint_period_s: f64,
     /// Give up returning to the start after this, s.
     pub return_timeout_s: f64,
+    /// Turn the nose continuously through the whole pattern, one full turn
+    /// in each leg's averaged part ([`PatternConfig::spin_dps`]), instead of
+    /// holding each leg at its own heading ([`leg_heading`]).
+    pub spin: bool,
+}
+
+/// The fastest spin asked for, deg/s: ArduCopter slews a guided heading
+/// target at ATC_SLEW_YAW, 60 deg/s by default.
+pub const MAX_SPIN_DPS: f64 = 60.0;
+
+/// A leg averaged over a turn needs this many of the 16 heading bins.
+pub const MIN_SPUN_BINS: usize = 12;
+
+impl PatternConfig {
+    /// The spin's rate: one full turn in a leg's averaged part, deg/s
+    /// (0 when the pattern does not spin).
+    ///
+    /// Why spin: a leg held at one heading sees the frame's drag at that
+    /// one flow angle, and the drag model's harmonics describe how it
+    /// changes with the angle only as far as orders 2 and 4 and a side
+    /// force go. Over the zoo (no turbulence, the true wind given to the
+    /// fit) what the harmonics leave was the larger part of the
+    /// self-calibration's error. A leg turned through a whole turn sees the
+    /// flow-angle average, as a 16-step measurement does, so the model's
+    /// angle terms and the tilt offset drop out of the fit altogether.
+    pub fn spin_dps(&self) -> f64 {
+        if self.spin {
+            360.0 / (self.leg_s - self.leg_settle_s)
+        } else {
+            0.0
+        }
+    }
 }
 
 impl Default for PatternConfig {
@@ -54,6 +86,7 @@ impl Default for PatternConfig {
             max_height_error_m: 3.0,
             setpoint_period_s: 0.2,
             return_timeout_s: 60.0,
+            spin: true,
         }
     }
 }
@@ -176,6 +209,16 @@ pub fn check(cfg: &PatternConfig) -> Result<(), String> {
             cfg.leg_s, cfg.leg_settle_s
         ));
     }
+    if cfg.spin_dps() > MAX_SPIN_DPS {
+        return Err(format!(
+            "spin: one turn in the {:.1} s that leg_s {} leaves after leg_settle_s {} is {:.0} deg/s, \
+             above the {MAX_SPIN_DPS:.0} deg/s an autopilot slews a heading target at: lengthen leg_s or set spin = false",
+            cfg.leg_s - cfg.leg_settle_s,
+            cfg.leg_s,
+            cfg.leg_settle_s,
+            cfg.spin_dps()
+        ));
+    }
     let reach = excursion_m(cfg);
     if reach > cfg.max_radius_m {
         return Err(format!(
@@ -238,6 +281,57 @@ pub struct LegAccumulator {
     alt_msl: f64,
     accel: crate::steps::WindowAcceleration,
     drift: crate::yaw_track::DriftSum,
+    turn: TurnBins,
+}
+
+/// A leg's tilt over a turn of the nose: per heading bin (16, 22.5 deg
+/// wide) the sum of the tilt vectors (north, east) in the reported frame,
+/// and how many. The daemon's legs and the log's (`segment::pattern_legs`)
+/// average alike.
+#[derive(Debug, Clone, Default)]
+pub struct TurnBins {
+    bins: [[f64; 3]; 16],
+}
+
+impl TurnBins {
+    /// Add one attitude sample, deg.
+    pub fn add(&mut self, roll_deg: f64, pitch_deg: f64, yaw_deg: f64) {
+        let t = crate::estimator::direction::tilt_vector_ne(roll_deg, pitch_deg, yaw_deg);
+        if t.iter().all(|v| v.is_finite()) {
+            let b = &mut self.bins[crate::manoeuvre::heading_bin(yaw_deg, 0.0, 16)];
+            b[0] += t[0];
+            b[1] += t[1];
+            b[2] += 1.0;
+        }
+    }
+
+    /// The mean tilt vector over the bins heard (each bin weighing the
+    /// same, so a turn flown unevenly still averages every flow angle
+    /// alike), when at least [`MIN_SPUN_BINS`] were.
+    pub fn mean(&self) -> Option<[f64; 2]> {
+        let heard: Vec<&[f64; 3]> = self.bins.iter().filter(|b| b[2] > 0.0).collect();
+        if heard.len() < MIN_SPUN_BINS {
+            return None;
+        }
+        let k = heard.len() as f64;
+        Some([
+            heard.iter().map(|b| b[0] / b[2]).sum::<f64>() / k,
+            heard.iter().map(|b| b[1] / b[2]).sum::<f64>() / k,
+        ])
+    }
+
+    /// A turned segment's roll and pitch ([`StepSample::is_turned`]): the
+    /// mean tilt less the acceleration's share (north, east, m/s^2), as a
+    /// body at heading 0.
+    pub fn turned_attitude(&self, accel_ne: (f64, f64)) -> Option<(f64, f64)> {
+        let [n, e] = self.mean()?;
+        let g = crate::estimator::speed::G;
+        Some(crate::selfcal::attitude_of_tilt(
+            n - accel_ne.0 / g,
+            e - accel_ne.1 / g,
+            0.0,
+        ))
+    }
 }
 
 impl LegAccumulator {
@@ -247,6 +341,7 @@ impl LegAccumulator {
         self.roll += a.roll_deg;
         self.pitch += a.pitch_deg;
         self.yaw.add(a.yaw_deg);
+        self.turn.add(a.roll_deg, a.pitch_deg, a.yaw_deg);
     }
 
     /// The heading tracker's state at the attitude sample just added.
@@ -272,16 +367,26 @@ impl LegAccumulator {
     /// The leg as one segment for the fit (power columns NaN: the fit uses
     /// the tilt), with the leg's mean acceleration taken out of its tilt.
     /// None when too little was heard to average.
-    pub fn segment(&self, t_ms: u64, motor_count: usize) -> Option<StepSample> {
+    ///
+    /// A leg whose nose turned through every heading bin (`spun`) comes out
+    /// turned ([`StepSample::is_turned`]): its mean tilt vector over the
+    /// turn, written as the attitude of a body at heading 0, and no heading.
+    pub fn segment(&self, t_ms: u64, motor_count: usize, spun: bool) -> Option<StepSample> {
         if self.n_att < 5 || self.n_pos < 2 {
             return None;
         }
         let k = f64::from(self.n_att);
-        let heading = self.yaw.mean_deg();
-        let (mut roll, mut pitch) = (self.roll / k, self.pitch / k);
-        if let Some(a) = self.accel.acceleration_ne() {
-            (roll, pitch) = crate::selfcal::without_acceleration(roll, pitch, heading, a);
-        }
+        let accel = self.accel.acceleration_ne().unwrap_or((0.0, 0.0));
+        let turned = spun.then(|| self.turn.turned_attitude(accel)).flatten();
+        let (heading, roll, pitch) = match turned {
+            Some((roll, pitch)) => (f64::NAN, roll, pitch),
+            None => {
+                let heading = self.yaw.mean_deg();
+                let (roll, pitch) =
+                    crate::selfcal::without_acceleration(self.roll / k, self.pitch / k, heading, accel);
+                (heading, roll, pitch)
+            }
+        };
         let kp = f64::from(self.n_pos);
         Some(StepSample {
             t_s: t_ms as f64 / 1000.0,
@@ -398,6 +503,46 @@ mod tests {
     }
 
     #[test]
+    fn a_turn_averages_the_tilt_vector_and_what_turns_with_the_body() {
+        use crate::estimator::direction::tilt_vector_ne;
+        // A body leaning 0.06 north, 0.03 east into the air, plus a 1 deg
+        // roll offset of its own (turning with it) and a two-fold term
+        // (windage along the body axes), sampled unevenly over a turn.
+        let (n0, e0) = (0.06, 0.03);
+        let mut turn = TurnBins::default();
+        let mut yaw: f64 = 0.0;
+        while yaw < 360.0 {
+            let (s, c) = yaw.to_radians().sin_cos();
+            // Body axes: forward (c, s), right (-s, c).
+            let two_fold = 0.01 * (2.0 * yaw.to_radians()).cos();
+            let fwd = (n0 + two_fold) * c + e0 * s;
+            let right = -(n0 + two_fold) * s + e0 * c;
+            let pitch = (-fwd).atan();
+            let roll = (right * pitch.cos()).atan().to_degrees() + 1.0;
+            turn.add(roll, pitch.to_degrees(), yaw);
+            // Faster through the first half of the turn than the second.
+            yaw += if yaw < 180.0 { 3.0 } else { 1.0 };
+        }
+        let [n, e] = turn.mean().unwrap();
+        assert!((n - n0).abs() < 1e-3 && (e - e0).abs() < 1e-3, "{n} {e}");
+        // Written as a body at heading 0, it reads back the same.
+        let (roll, pitch) = turn.turned_attitude((0.0, 0.0)).unwrap();
+        let back = tilt_vector_ne(roll, pitch, 0.0);
+        assert!((back[0] - n).abs() < 1e-12 && (back[1] - e).abs() < 1e-12);
+        // An acceleration north leans it north by a / g more: taken out.
+        let a = 0.5;
+        let (roll, pitch) = turn.turned_attitude((a, 0.0)).unwrap();
+        let less = tilt_vector_ne(roll, pitch, 0.0);
+        assert!((n - less[0] - a / crate::estimator::speed::G).abs() < 1e-12);
+        // A quarter turn is no turn.
+        let mut part = TurnBins::default();
+        for k in 0..90 {
+            part.add(1.0, -3.0, f64::from(k));
+        }
+        assert!(part.mean().is_none());
+    }
+
+    #[test]
     fn limits_refuse_a_pattern_that_cannot_keep_them() {
         let small = PatternConfig {
             max_radius_m: 40.0,
@@ -409,6 +554,13 @@ mod tests {
             ..PatternConfig::default()
         };
         assert!(check(&slow).unwrap_err().contains("max_ground_speed_mps"));
+        // One turn in a 3 s averaged part would be 120 deg/s.
+        let quick = PatternConfig {
+            leg_s: 8.0,
+            ..PatternConfig::default()
+        };
+        assert!(check(&quick).unwrap_err().contains("spin"));
+        assert!(check(&PatternConfig { spin: false, ..quick }).is_ok());
     }
 
     #[test]

@@ -33,6 +33,16 @@ pub struct StepSample {
     pub alt_m_msl: Option<f64>,
 }
 
+impl StepSample {
+    /// A self-calibration leg whose nose turned through a whole turn while
+    /// it was averaged: no heading (`heading_deg` NaN, an empty field in a
+    /// CSV), and `roll_deg`, `pitch_deg` its mean tilt vector over the turn
+    /// written as the attitude of a body at heading 0 (north).
+    pub fn is_turned(&self) -> bool {
+        self.heading_deg.is_nan() && self.roll_deg.is_finite() && self.pitch_deg.is_finite()
+    }
+}
+
 /// A samples file that cannot be used.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum SamplesError {

@@ -89,6 +89,12 @@ pub struct SelfCalSpec {
     /// are refused (the drag at 10 m/s then not determined to 25 %). A
     /// correlation from leg to leg (10, 20 or 40 s) did worse.
     pub gust_sd_mps: Option<f64>,
+    /// The pattern's mean wind (north, east, where the air goes; m/s) when
+    /// it is known from elsewhere, a mast beside the pattern or a
+    /// simulator's truth: the drag is then fitted with the wind held there
+    /// (the compass bias and the reported wind come from the second stage
+    /// as always). None: the wind is fitted with the drag.
+    pub known_wind: Option<[f64; 2]>,
 }
 
 impl Default for SelfCalSpec {
@@ -99,6 +105,7 @@ impl Default for SelfCalSpec {
             wind_drift: false,
             cda_prior_rel_sd: Some(0.3),
             gust_sd_mps: Some(1.2),
+            known_wind: None,
         }
     }
 }
@@ -159,6 +166,9 @@ struct Seg {
     rho: f64,
     /// Standard error of each tilt component (from the sample's scatter, or a floor).
     sigma: f64,
+    /// Averaged over a whole turn ([`StepSample::is_turned`]): no flow
+    /// angle, so neither the harmonics nor the body-frame tilt offset act.
+    turned: bool,
 }
 
 /// A segment's tilt standard error: 0.25 deg of tilt, what light
@@ -170,7 +180,9 @@ fn prepare(af: &Airframe, segs: &[StepSample]) -> Vec<Seg> {
     segs.iter()
         .filter_map(|s| {
             let (vn, ve) = (s.vn_mps?, s.ve_mps?);
-            if ![s.roll_deg, s.pitch_deg, s.heading_deg, vn, ve, s.t_s]
+            let turned = s.is_turned();
+            let heading = if turned { 0.0 } else { s.heading_deg };
+            if ![s.roll_deg, s.pitch_deg, heading, vn, ve, s.t_s]
                 .iter()
                 .all(|v| v.is_finite())
             {
@@ -178,11 +190,12 @@ fn prepare(af: &Airframe, segs: &[StepSample]) -> Vec<Seg> {
             }
             Some(Seg {
                 t: s.t_s,
-                tilt: tilt_vector_ne(s.roll_deg, s.pitch_deg, s.heading_deg),
-                heading_rad: s.heading_deg.to_radians(),
+                tilt: tilt_vector_ne(s.roll_deg, s.pitch_deg, heading),
+                heading_rad: heading.to_radians(),
                 ground: [vn, ve],
                 rho: density::density(af.air_density, s),
                 sigma: SIGMA_FLOOR,
+                turned,
             })
         })
         .collect()
@@ -267,7 +280,8 @@ fn predict(l: &Layout, p: &DVector<f64>, s: &Seg, t0: f64, weight_n: f64, gust: 
     let psi = from - (s.heading_rad + bias);
     let mut rel = 1.0;
     let mut d_rel = 0.0;
-    for (j, &n) in l.orders.iter().enumerate() {
+    let orders = if s.turned { &[][..] } else { &l.orders[..] };
+    for (j, &n) in orders.iter().enumerate() {
         let n = f64::from(n);
         let (a, b) = (p[c + 2 + 2 * j], p[c + 3 + 2 * j]);
         rel += a * (n * psi).cos() + b * (n * psi).sin();
@@ -288,7 +302,11 @@ fn predict(l: &Layout, p: &DVector<f64>, s: &Seg, t0: f64, weight_n: f64, gust: 
     let tn = -fn_ / weight_n;
     let te = -fe / weight_n;
     let (sb, cb) = bias.sin_cos();
-    let (ox, oy) = (p[l.offset()], p[l.offset() + 1]);
+    let (ox, oy) = if s.turned {
+        (0.0, 0.0)
+    } else {
+        (p[l.offset()], p[l.offset() + 1])
+    };
     // The body-frame offset rotated by the reported heading (x forward,
     // y right; north, east as tilt_vector_ne).
     let (sh, ch) = s.heading_rad.sin_cos();
@@ -481,7 +499,8 @@ fn speeds(layout: &Layout, p: &DVector<f64>, s: &Seg, t0: f64, weight_n: f64, gu
     let bias = layout.bias().map_or(0.0, |i| p[i]);
     let psi = (-u[1]).atan2(-u[0]) - (s.heading_rad + bias);
     let mut rel = 1.0;
-    for (j, &n) in layout.orders.iter().enumerate() {
+    let orders = if s.turned { &[][..] } else { &layout.orders[..] };
+    for (j, &n) in orders.iter().enumerate() {
         let n = f64::from(n);
         rel += p[c + 2 + 2 * j] * (n * psi).cos() + p[c + 3 + 2 * j] * (n * psi).sin();
     }
@@ -499,17 +518,30 @@ pub fn self_calibrate(
     spec: &SelfCalSpec,
 ) -> Result<SelfCalibration, SelfCalError> {
     let segs = prepare(af, segments);
-    let layout = Layout {
+    // Legs turned through whole turns (the default pattern) see no single
+    // flow angle: with every leg so, the harmonics and the tilt offset are
+    // not in the data (the offset is held at zero).
+    let all_turned = !segs.is_empty() && segs.iter().all(|s| s.turned);
+    let mut layout = Layout {
         drift: spec.wind_drift,
-        orders: spec.orders.clone(),
+        orders: if all_turned {
+            Vec::new()
+        } else {
+            spec.orders.clone()
+        },
         bias: spec.heading_bias,
         cda_prior: match (spec.cda_prior_rel_sd, &af.drag) {
             (Some(rel), Some(d)) if d.cd_area_m2 > 0.0 => Some((d.cd_area_m2, rel * d.cd_area_m2)),
             _ => None,
         },
         gusts: spec.gust_sd_mps.map(|g| (g, segs.len())),
-        pins: Vec::new(),
+        pins: spec.known_wind.map_or(Vec::new(), |w| vec![(0, w[0]), (1, w[1])]),
     };
+    if all_turned {
+        let o = layout.offset();
+        layout.pins.push((o, 0.0));
+        layout.pins.push((o + 1, 0.0));
+    }
     let need = layout.base_len().div_ceil(2) + 3;
     if segs.len() < need {
         return Err(SelfCalError::TooFewSegments {
@@ -533,7 +565,7 @@ pub fn self_calibrate(
     // their flat directions (7400 evaluations, 28 s in a debug build, on
     // PX4 SIH's linear drag) before the check below throws them out. So
     // ask the plain model first.
-    if !spec.orders.is_empty() {
+    if !layout.orders.is_empty() {
         let plain = Layout {
             orders: Vec::new(),
             ..layout.clone()
@@ -553,7 +585,7 @@ pub fn self_calibrate(
         Ok(f) => f,
         // Harmonics that the data cannot fix (a drag area near zero) can
         // keep the solver wandering: try the plain model before giving up.
-        Err(SelfCalError::NoConvergence(_)) if !spec.orders.is_empty() => {
+        Err(SelfCalError::NoConvergence(_)) if !layout.orders.is_empty() => {
             let plain = SelfCalSpec {
                 orders: Vec::new(),
                 ..spec.clone()
@@ -566,7 +598,7 @@ pub fn self_calibrate(
     // and come out as noise too large for an airframe to carry (the
     // airframe refuses amplitudes summing to 0.9). Then fit without them.
     let c = layout.cda();
-    let amplitude: f64 = (0..spec.orders.len())
+    let amplitude: f64 = (0..layout.orders.len())
         .map(|j| fit.p[c + 2 + 2 * j].hypot(fit.p[c + 3 + 2 * j]))
         .sum();
     if amplitude >= 0.9 {
@@ -586,7 +618,11 @@ pub fn self_calibrate(
     let (wfit, wlayout) = if layout.gusts.is_some() {
         let l = Layout {
             gusts: None,
-            pins: layout.drag_indices().map(|i| (i, fit.p[i])).collect(),
+            pins: layout
+                .drag_indices()
+                .map(|i| (i, fit.p[i]))
+                .chain(layout.pins.iter().copied().filter(|(i, _)| *i >= layout.offset()))
+                .collect(),
             ..layout.clone()
         };
         (solve(&l, &segs, af, Some(&fit.p))?, l)
@@ -661,7 +697,7 @@ pub fn self_calibrate(
     // / (dF/dv)); the leave-one-out figures are per segment, noisier than a
     // turn of 16 steps, and are reported, not used here.
     let model_sd = f_se / (rho_ref * cda * v_ref + k.max(0.0)).max(1e-6);
-    let harmonics = spec
+    let harmonics = layout
         .orders
         .iter()
         .enumerate()
@@ -784,7 +820,12 @@ pub fn without_acceleration(
     accel_ne: (f64, f64),
 ) -> (f64, f64) {
     let [n, e] = tilt_vector_ne(roll_deg, pitch_deg, heading_deg);
-    let (n, e) = (n - accel_ne.0 / G, e - accel_ne.1 / G);
+    attitude_of_tilt(n - accel_ne.0 / G, e - accel_ne.1 / G, heading_deg)
+}
+
+/// The roll and pitch, deg, of a body at `heading_deg` whose tilt vector
+/// (`tilt_vector_ne`) is (n, e): its inverse.
+pub fn attitude_of_tilt(n: f64, e: f64, heading_deg: f64) -> (f64, f64) {
     let (sh, ch) = heading_deg.to_radians().sin_cos();
     let fwd = n * ch + e * sh;
     let right = -n * sh + e * ch;
