@@ -1712,13 +1712,7 @@ impl Manoeuvre {
     }
 }
 
-/// The heading bin of a continuous turn of `n` bins whose bin 0 is centred
-/// on `first_deg` (the daemon's and `replay`'s one rule).
-pub fn heading_bin(yaw_deg: f64, first_deg: f64, n: usize) -> usize {
-    let width = 360.0 / n as f64;
-    let rel = (yaw_deg - first_deg).rem_euclid(360.0);
-    ((rel / width).round() as usize) % n
-}
+pub use crate::estimator::circular::heading_bin;
 
 /// The continuous turn (`TurnMode::Continuous`, issue 12).
 impl Manoeuvre {

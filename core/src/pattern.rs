@@ -298,7 +298,7 @@ impl TurnBins {
     pub fn add(&mut self, roll_deg: f64, pitch_deg: f64, yaw_deg: f64) {
         let t = crate::estimator::direction::tilt_vector_ne(roll_deg, pitch_deg, yaw_deg);
         if t.iter().all(|v| v.is_finite()) {
-            let b = &mut self.bins[crate::manoeuvre::heading_bin(yaw_deg, 0.0, 16)];
+            let b = &mut self.bins[crate::estimator::circular::heading_bin(yaw_deg, 0.0, 16)];
             b[0] += t[0];
             b[1] += t[1];
             b[2] += 1.0;

@@ -101,6 +101,15 @@ pub fn circular_mean(angles: &[f64]) -> Option<CircularStats> {
     circular_stats(angles.iter().map(|&a| (a, 1.0)))
 }
 
+/// The heading bin of a continuous turn of `n` bins whose bin 0 is centred
+/// on `first_deg` (the daemon's, `replay`'s and the self-calibration
+/// pattern's one rule).
+pub fn heading_bin(yaw_deg: f64, first_deg: f64, n: usize) -> usize {
+    let width = 360.0 / n as f64;
+    let rel = (yaw_deg - first_deg).rem_euclid(360.0);
+    ((rel / width).round() as usize) % n
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
