@@ -176,7 +176,8 @@ struct SelfCalArgs {
     /// `--pattern-turbulence SD`: the patterns' turbulence, m/s (light, 0.3,
     /// otherwise; the points keep theirs).
     turbulence: Option<f64>,
-    /// `--speeds A,B`: the legs' ground speeds, m/s (2.5, 5 otherwise).
+    /// `--speeds A,B`: the legs' ground speeds, m/s (the default, 2.5 and
+    /// 5, otherwise).
     speeds: Option<String>,
     /// `--refit "gusts=SD|none;prior=REL|none;true-wind"`: each pattern
     /// fitted again with the default fit changed so (diagnostics: without
@@ -305,7 +306,10 @@ fn dwell_for(steps: usize) -> f64 {
 
 fn daemon_text(steps: usize) -> String {
     let spin = !self_cal_args().held;
-    let speeds = self_cal_args().speeds.as_deref().unwrap_or("2.5, 5.0");
+    let speeds = self_cal_args()
+        .speeds
+        .as_ref()
+        .map_or(String::new(), |v| format!("speeds_mps = [{v}]\n"));
     let dwell = dwell_for(steps);
     format!(
         r#"
@@ -333,8 +337,7 @@ max_alt_m = 120.0
 max_tilt_deg = 40.0
 [calibration]
 spin = {spin}
-speeds_mps = [{speeds}]
-"#
+{speeds}"#
     )
 }
 
@@ -1293,7 +1296,7 @@ fn main() {
     let a = self_cal_args();
     println!(
         "## Self-calibration: each flight one pattern (168 s: 3 axes out and back at {} m/s, {}, flown by the daemon as `windhover self-calibrate` flies it) in a wind it does not know, {} turbulence{}",
-        a.speeds.as_deref().unwrap_or("2.5, 5.0"),
+        a.speeds.as_deref().unwrap_or("2.5, 5"),
         if a.held {
             "the nose held at twice the leg's direction plus 270 deg, 135 deg on at the second speed"
         } else {

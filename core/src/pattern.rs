@@ -73,6 +73,11 @@ impl PatternConfig {
 impl Default for PatternConfig {
     fn default() -> Self {
         PatternConfig {
+            // 3 and 6 m/s read better on the accuracy bench (spinning legs,
+            // three sets of 48 flights: mean speed RMSE 0.165 -> 0.149 m/s),
+            // but a 6 m/s leg reversing into 4 m/s of wind leans the vehicle
+            // past the default max_tilt_deg of 30 (the sitl, PX4 flavour), so
+            // they are an option for light wind, not the default.
             speeds_mps: vec![2.5, 5.0],
             axes: 3,
             leg_s: 12.0,

@@ -206,7 +206,8 @@ fn prepare(af: &Airframe, segs: &[StepSample]) -> Vec<Seg> {
 /// estimate's roll and pitch bias, or a centre of gravity off the thrust
 /// axis), which the turns of a measurement average out but a pattern at
 /// one heading would read as wind; the pattern varies the heading, so it
-/// is fitted.
+/// is fitted (and held at zero when every leg turned through a turn, which
+/// averages it out of the tilt).
 #[derive(Debug, Clone)]
 struct Layout {
     drift: bool,
