@@ -75,9 +75,9 @@ impl Default for PatternConfig {
         PatternConfig {
             // 3 and 6 m/s read better on the accuracy bench (spinning legs,
             // three sets of 48 flights: mean speed RMSE 0.165 -> 0.149 m/s),
-            // but a 6 m/s leg reversing into 4 m/s of wind leans the vehicle
-            // past the default max_tilt_deg of 30 (the sitl, PX4 flavour), so
-            // they are an option for light wind, not the default.
+            // but in 4 m/s of wind that pattern leaned the vehicle to the
+            // default max_tilt_deg of 30 and stopped (the sitl, PX4 flavour),
+            // so they are an option for light wind, not the default.
             speeds_mps: vec![2.5, 5.0],
             axes: 3,
             leg_s: 12.0,
@@ -373,9 +373,12 @@ impl LegAccumulator {
     /// the tilt), with the leg's mean acceleration taken out of its tilt.
     /// None when too little was heard to average.
     ///
-    /// A leg whose nose turned through every heading bin (`spun`) comes out
-    /// turned ([`StepSample::is_turned`]): its mean tilt vector over the
-    /// turn, written as the attitude of a body at heading 0, and no heading.
+    /// A leg flown spinning (`spun`) whose nose went through at least
+    /// [`MIN_SPUN_BINS`] of the 16 heading bins comes out turned
+    /// ([`StepSample::is_turned`]): its mean tilt vector over the turn,
+    /// written as the attitude of a body at heading 0, and no heading. One
+    /// that did not (an autopilot that would not turn) is averaged as a leg
+    /// held at its mean heading.
     pub fn segment(&self, t_ms: u64, motor_count: usize, spun: bool) -> Option<StepSample> {
         if self.n_att < 5 || self.n_pos < 2 {
             return None;
