@@ -75,9 +75,10 @@ impl Default for PatternConfig {
         PatternConfig {
             // 3 and 6 m/s read better on the accuracy bench (spinning legs,
             // three sets of 48 flights: mean speed RMSE 0.165 -> 0.149 m/s),
-            // but in 4 m/s of wind that pattern leaned the vehicle to the
-            // default max_tilt_deg of 30 and stopped (the sitl, PX4 flavour),
-            // so they are an option for light wind, not the default.
+            // but they lean the vehicle further (a 6 m/s reversal into the
+            // wind: its drag and 2.5 m/s^2 on top) and their tilt against
+            // max_tilt_deg (30) is not yet measured: an option, not the
+            // default.
             speeds_mps: vec![2.5, 5.0],
             axes: 3,
             leg_s: 12.0,
