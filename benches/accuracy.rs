@@ -3,8 +3,9 @@
 //! `cargo bench --bench accuracy` (add `-- --quick` for a short check;
 //! `-- --write-airframes DIR` also writes each calibrated airframe TOML;
 //! `-- --self-cal-set K` flies the self-calibrations in other directions
-//! and turbulence seeds; `--held`, `--pattern-turbulence SD` and
-//! `--refit SPEC` fly or fit them otherwise: `SelfCalArgs`).
+//! and turbulence seeds; `--held`, `--pattern-turbulence SD`, `--speeds`,
+//! `--calibration` and `--refit SPEC` fly or fit them otherwise:
+//! `SelfCalArgs`).
 //!
 //! The daemon's sans-IO core (`windhover::daemon::Core`) flies against the
 //! simulator's vehicle (`windhover_sitl::Sim`) in memory, on simulated time,
@@ -179,6 +180,9 @@ struct SelfCalArgs {
     /// `--speeds A,B`: the legs' ground speeds, m/s (the default, 2.5 and
     /// 5, otherwise).
     speeds: Option<String>,
+    /// `--calibration "key = value;..."`: more `[calibration]` settings for
+    /// the patterns (`leg_settle_s = 4.0;max_radius_m = 120.0`).
+    calibration: Option<String>,
     /// `--refit "gusts=SD|none;prior=REL|none;true-wind"`: each pattern
     /// fitted again with the default fit changed so (diagnostics: without
     /// the gusts' or the C_D A prior, or given the true mean wind).
@@ -310,6 +314,10 @@ fn daemon_text(steps: usize) -> String {
         .speeds
         .as_ref()
         .map_or(String::new(), |v| format!("speeds_mps = [{v}]\n"));
+    let more = self_cal_args()
+        .calibration
+        .as_ref()
+        .map_or(String::new(), |v| v.replace(';', "\n"));
     let dwell = dwell_for(steps);
     format!(
         r#"
@@ -337,7 +345,8 @@ max_alt_m = 120.0
 max_tilt_deg = 40.0
 [calibration]
 spin = {spin}
-{speeds}"#
+{speeds}{more}
+"#
     )
 }
 
@@ -654,17 +663,33 @@ impl Calibrated {
     /// Every airframe evaluated, in block order (None: a refused self-calibration).
     fn airframes(&self) -> Vec<Option<&Airframe>> {
         let mut v = vec![Some(&self.cal), Some(&self.tilted), Some(&self.uncal)];
-        v.extend(self.selfcal.iter().map(|s| s.0.as_ref().ok().map(|(a, _)| a)));
+        v.extend(self.selfcal.iter().map(|s| s.fit.as_ref().ok().map(|(a, _)| a)));
         v.push(self.ekf.as_ref());
         v
     }
 }
 
 /// Self-calibrate `z` in each SELF_CAL wind; and the EKF-style airframe.
-type SelfCals = Vec<(Result<(Airframe, SelfCalibration), String>, (f64, f64))>;
+/// One self-calibration flight.
+struct SelfCalFlight {
+    /// The fitted airframe and fit, or why there is none.
+    fit: Result<(Airframe, SelfCalibration), String>,
+    /// The true mean wind over the pattern: speed m/s, from deg.
+    truth: (f64, f64),
+    /// The largest tilt the pattern reached, deg (`PatternData::max_tilt_deg`).
+    peak_tilt_deg: f64,
+    /// The farthest it went from its start, m.
+    farthest_m: f64,
+}
+
+type SelfCals = Vec<SelfCalFlight>;
 
 fn self_calibrate_zoo(z: &Zoo, base: &Scenario, uncal: &Airframe) -> (SelfCals, Option<Airframe>) {
-    let cfg = daemon_config(16, z.uncalibrated);
+    // The patterns fly with the default tilt limit (the points allow 40
+    // deg for the matrix's 15 m/s), so a pattern that leans too far for a
+    // user's vehicle aborts here as it would there.
+    let mut cfg = daemon_config(16, z.uncalibrated);
+    cfg.manoeuvre.safety.max_tilt_deg = windhover::manoeuvre::Safety::default().max_tilt_deg;
     let flown = run_parallel(&SELF_CAL, |&(speed, from, seed)| {
         // Another set of flights (`-- --self-cal-set K`): each wind from 37 K
         // deg on, with other turbulence seeds.
@@ -690,16 +715,22 @@ fn self_calibrate_zoo(z: &Zoo, base: &Scenario, uncal: &Airframe) -> (SelfCals, 
         }
         // The drag model the daemon fitted, on the uncalibrated airframe
         // (its heading correction, when fitted, is judged apart).
+        let (peak_tilt_deg, farthest_m) = (o.pattern.max_tilt_deg, o.pattern.max_radius_m);
         let sc = o.fit.map(|sc| {
             let text = airframe_toml_with(z.uncalibrated, &sc.drag).unwrap_or_else(|e| panic!("{e}"));
             let af = Airframe::from_str(Path::new("self.toml"), &text).unwrap_or_else(|e| panic!("{e}"));
             (af, sc)
         });
-        out.push((sc, speed_from(n, e)));
+        out.push(SelfCalFlight {
+            fit: sc,
+            truth: speed_from(n, e),
+            peak_tilt_deg,
+            farthest_m,
+        });
     }
     // The autopilots' drag model with the 6 m/s self-calibration's values:
     // ballistic coefficients along x and y, and the momentum coefficient.
-    let Ok((_, six)) = &out[2].0 else {
+    let Ok((_, six)) = &out[2].fit else {
         return (out, None);
     };
     let (bx, by, mu) = windhover::selfcal::autopilot_coefficients(uncal.mass_kg, &six.drag);
@@ -1058,6 +1089,7 @@ fn main() {
             turbulence: value("--pattern-turbulence").and_then(|v| v.parse().ok()),
             refit: value("--refit").cloned(),
             speeds: value("--speeds").cloned(),
+            calibration: value("--calibration").cloned(),
         })
         .unwrap_or_else(|_| panic!("arguments parsed twice"));
     let wall = Instant::now();
@@ -1305,22 +1337,26 @@ fn main() {
         a.turbulence.map_or("light".to_string(), |t| format!("{t} m/s")),
         a.refit.as_ref().map_or(String::new(), |r| format!("; refitted: {r}")),
     );
-    println!("| airframe | wind flown | wind found | compass bias found (true - reported) | cd_area_m2 +- se | linear_coeff +- se | segment leave-one-out m/s |");
-    println!("|---|---|---|---|---|---|---:|");
+    if let Some(c) = &a.calibration {
+        println!("[calibration] also: {c}");
+    }
+    println!("| airframe | wind flown | peak tilt deg | farthest m | wind found | compass bias found (true - reported) | cd_area_m2 +- se | linear_coeff +- se | segment leave-one-out m/s |");
+    println!("|---|---|---:|---:|---|---|---|---|---:|");
     for (z, c) in ZOO.iter().zip(&zoo) {
-        for (sc, (ts, tf)) in &c.selfcal {
-            let sc = match sc {
+        for f in &c.selfcal {
+            let ((ts, tf), tilt, far) = (f.truth, f.peak_tilt_deg, f.farthest_m);
+            let sc = match &f.fit {
                 Ok((_, sc)) => sc,
                 Err(why) => {
                     println!(
-                        "| {} | {ts:.2} m/s from {tf:.0} | refused: {why} | - | - | - | - |",
+                        "| {} | {ts:.2} m/s from {tf:.0} | {tilt:.1} | {far:.0} | refused: {why} | - | - | - | - |",
                         z.name
                     );
                     continue;
                 }
             };
             println!(
-                "| {} | {ts:.2} m/s from {tf:.0} | {:.2} m/s from {:.0} | {} | {:.4} +- {:.4} | {:.3} +- {:.3} | {:.3} |",
+                "| {} | {ts:.2} m/s from {tf:.0} | {tilt:.1} | {far:.0} | {:.2} m/s from {:.0} | {} | {:.4} +- {:.4} | {:.3} +- {:.3} | {:.3} |",
                 z.name,
                 sc.wind_speed_mps,
                 sc.wind_from_deg,
@@ -1344,7 +1380,7 @@ fn main() {
             let c = &zoo[zi];
             for (k, (speed, from, _)) in SELF_CAL.iter().enumerate() {
                 let label = format!("self-calibrated in {speed:.0} m/s from {from:.0}");
-                if let Err(why) = &c.selfcal[k].0 {
+                if let Err(why) = &c.selfcal[k].fit {
                     println!(
                         "| {}, {steps}, {label}: refused ({why}) | - | - | - | - | - | - | - | - | - |",
                         z.name
@@ -1389,9 +1425,9 @@ fn main() {
         SELF_CAL.len()
     );
     println!("Speed RMSE m/s per wind: mean of its flights (smallest-largest). Targets: speed RMSE <= 0.25 m/s and <= 1.3 x the anemometer-calibrated airframe's; direction RMSE <= 3 deg.");
-    println!("| airframe | guess | {} | all: mean | EKF form of the first 6 m/s | anemometer | <= 0.25 | <= 0.25 and <= 1.3 x anemometer | direction RMSE deg (anemometer) | refused |", SELF_CAL_WINDS.iter().map(|w| format!("self in {w:.0} m/s")).collect::<Vec<_>>().join(" | "));
+    println!("| airframe | guess | {} | all: mean | EKF form of the first 6 m/s | anemometer | <= 0.25 | <= 0.25 and <= 1.3 x anemometer | direction RMSE deg (anemometer) | refused | peak tilt deg per wind (largest of its flights) |", SELF_CAL_WINDS.iter().map(|w| format!("self in {w:.0} m/s")).collect::<Vec<_>>().join(" | "));
     println!(
-        "|---|---:|{}---:|---:|---:|---:|---:|---|---:|",
+        "|---|---:|{}---:|---:|---:|---:|---:|---|---:|---|",
         "---:|".repeat(SELF_CAL_WINDS.len())
     );
     for (zi, z) in ZOO.iter().enumerate() {
@@ -1401,11 +1437,14 @@ fn main() {
             format!("{:.3}", stats(cell(zi, 16, 1), EKF + OWN).speed_rmse())
         });
         let mut cells = Vec::new();
+        let mut tilts = Vec::new();
         let (mut all, mut ok25, mut ok_both, mut dirs, mut refused) = (Vec::new(), 0, 0, Vec::new(), 0);
         for &w in &SELF_CAL_WINDS {
             let mut rm = Vec::new();
+            let mut tilt: f64 = 0.0;
             for (k, _) in SELF_CAL.iter().enumerate().filter(|(_, c)| c.0 == w) {
-                if zoo[zi].selfcal[k].0.is_err() {
+                tilt = tilt.max(zoo[zi].selfcal[k].peak_tilt_deg);
+                if zoo[zi].selfcal[k].fit.is_err() {
                     refused += 1;
                     continue;
                 }
@@ -1417,6 +1456,7 @@ fn main() {
                 rm.push(r);
             }
             all.extend(&rm);
+            tilts.push(format!("{tilt:.1}"));
             cells.push(if rm.is_empty() {
                 "-".to_string()
             } else {
@@ -1439,11 +1479,12 @@ fn main() {
             )
         };
         println!(
-            "| {} | {guess:.3} | {} | {:.3} | {ekf} | {:.3} | {ok25} of {n} | {ok_both} of {n} | {dir_range} | {refused} |",
+            "| {} | {guess:.3} | {} | {:.3} | {ekf} | {:.3} | {ok25} of {n} | {ok_both} of {n} | {dir_range} | {refused} | {} |",
             z.name,
             cells.join(" | "),
             all.iter().sum::<f64>() / all.len().max(1) as f64,
             anemometer.speed_rmse(),
+            tilts.join(" / "),
             n = all.len(),
         );
     }

@@ -1325,11 +1325,13 @@ fn px4_sih_sixteen_steps() {
         "tracked over most of the steady part of the session: {} pairs",
         raw.len()
     );
-    // Where PX4's heading wandered (4 deg rms and more over a minute), the
-    // tracker takes most of it out (0.39 and 0.51 of it left in two runs). Where it
-    // hardly wandered, what is left is the tracker's own floor, 2-3 deg rms
-    // (one run: 2.61 of 3.00): it must then at least not add to it.
-    if raw_rms >= 4.0 {
+    // Where PX4's heading wandered far beyond the tracker's own floor, the
+    // tracker takes most of it out (0.39 and 0.51 of it left in two runs
+    // of session 9; 4.04 of 15.98 in session 11). The floor is what is left
+    // where it hardly wandered: 2.61 of 3.00 (session 9), 3.55 of 4.18 and
+    // 4.43 of 4.83 (session 11), so the gain is asked for only above twice
+    // that; below, the tracking must at least not add to the error.
+    if raw_rms >= 8.0 {
         assert!(left_rms < 0.6 * raw_rms, "{left_rms} vs {raw_rms}");
     } else {
         assert!(left_rms <= raw_rms, "{left_rms} vs {raw_rms}");

@@ -26,6 +26,9 @@ struct Fake {
     obey_mode: bool,
     /// Roll reported, degrees.
     roll: f64,
+    /// When set, the attitude reported leans the thrust this way instead
+    /// (a tilt vector north, east: `tilt_vector_ne`), whatever the heading.
+    lean_ne: Option<[f64; 2]>,
     /// The heading held is the target plus this (an autopilot's steady offset).
     yaw_offset: f64,
     /// A wobble of this amplitude (deg, 2 s period) on top: never steady.
@@ -63,6 +66,7 @@ impl Fake {
             yaw_answer: Some(AckResult::Accepted),
             obey_mode: true,
             roll: 2.0,
+            lean_ne: None,
             yaw_offset: 0.0,
             yaw_wobble: 0.0,
             north_m: 0.0,
@@ -185,11 +189,15 @@ impl Fake {
             if self.t % 40 == 0 {
                 let w = 2.0 * std::f64::consts::PI * self.t as f64 / 2000.0;
                 let yaw = self.yaw + self.yaw_offset + self.yaw_wobble * w.sin();
+                let (roll_deg, pitch_deg) = match self.lean_ne {
+                    Some([n, e]) => windhover::selfcal::attitude_of_tilt(n, e, yaw),
+                    None => (self.roll, -3.0),
+                };
                 self.feed(
                     m,
                     Telemetry::Attitude(Attitude {
-                        roll_deg: self.roll,
-                        pitch_deg: -3.0,
+                        roll_deg,
+                        pitch_deg,
                         yaw_deg: yaw.rem_euclid(360.0),
                         rates_dps: [0.0, 0.0, rate],
                     }),
@@ -784,6 +792,78 @@ fn tilt_aborts_the_pattern() {
     f.roll = 40.0;
     f.run(&mut m, 500);
     aborted_because(&f, "max_tilt_deg");
+}
+
+/// The velocity setpoints sent after the first `n` commands.
+fn velocities_since(f: &Fake, n: usize) -> Vec<(f64, f64)> {
+    sent_since(f, n)
+        .into_iter()
+        .filter_map(|c| match c {
+            Command::Velocity { vn_mps, ve_mps, .. } => Some((*vn_mps, *ve_mps)),
+            _ => None,
+        })
+        .collect()
+}
+
+/// Leaning within `pattern::RAMP_TILT_MARGIN_DEG` of max_tilt_deg, the
+/// setpoint ramp speeds up at `pattern::RAMP_NEAR_LIMIT_MPS2` where that
+/// leans the vehicle further; once the lean is gone it goes at the full
+/// rate again, and the pattern ends as planned.
+#[test]
+fn the_ramp_slows_near_the_tilt_limit() {
+    let (mut f, mut m) = ready(LOITER, cfg(16, true));
+    m.handle_trigger(f.t, Trigger::SelfCalibrate).unwrap();
+    f.drain(&mut m);
+    // Until the first leg's ramp north has begun.
+    while velocities_since(&f, 0).last().is_none_or(|v| v.0 < 0.5) {
+        f.run(&mut m, 100);
+        assert!(f.t < 60_000, "no leg north");
+    }
+    // 25 deg toward the north (the limit is 30): a gust from the north.
+    let n = f.sent_at.len();
+    let lean = 25.0_f64.to_radians().tan();
+    f.lean_ne = Some([lean, 0.0]);
+    f.run(&mut m, 2_000);
+    let slow = velocities_since(&f, n);
+    assert!(slow.len() >= 8, "{slow:?}");
+    // 0.5 m/s^2 at 5 Hz: 0.1 m/s a setpoint (2.5 m/s^2 would be 0.5).
+    let fastest = slow.windows(2).map(|w| w[1].0 - w[0].0).fold(f64::MIN, f64::max);
+    assert!(
+        fastest > 0.05 && fastest < 0.11,
+        "steps north up to {fastest} m/s"
+    );
+    // The gust gone, the ramp goes on at its full rate to the leg's speed.
+    f.lean_ne = None;
+    let n = f.sent_at.len();
+    f.run(&mut m, 2_000);
+    let after = velocities_since(&f, n);
+    let fastest = after.windows(2).map(|w| w[1].0 - w[0].0).fold(f64::MIN, f64::max);
+    assert!(fastest > 0.45, "{after:?}");
+    let speed = m.config().pattern.speeds_mps[0];
+    assert!(after.iter().any(|v| (v.0 - speed).abs() < 1e-9), "{after:?}");
+    f.run(&mut m, 200_000);
+    let p = patterns(&f);
+    assert_eq!(p.len(), 1, "{:?}", status_texts(&f));
+    assert_eq!(p[0].status, PointStatus::Complete, "{:?}", status_texts(&f));
+    assert!(p[0].max_tilt_deg > 24.0, "{}", p[0].max_tilt_deg);
+    assert_eq!(f.mode, LOITER);
+}
+
+/// A lean that stays, whatever the vehicle does (worse than any wind: a
+/// real lean eases once the speed-up ends): every leg toward it ramps
+/// slowly and falls short, so the pattern drifts away from it leg after
+/// leg, and `max_radius_m` stops it inside the limit.
+#[test]
+fn a_lean_that_stays_is_still_bounded_by_max_radius() {
+    let (mut f, mut m) = ready(LOITER, cfg(16, true));
+    let lean = 25.0_f64.to_radians().tan();
+    f.lean_ne = Some([lean, 0.0]);
+    m.handle_trigger(f.t, Trigger::SelfCalibrate).unwrap();
+    f.drain(&mut m);
+    f.run(&mut m, 250_000);
+    aborted_because(&f, "max_radius_m");
+    assert!(f.max_dist_m < m.config().pattern.max_radius_m, "{}", f.max_dist_m);
+    assert_eq!(f.mode, LOITER);
 }
 
 /// The pilot switches mode mid-pattern: nothing more is sent, not even a stop.

@@ -418,6 +418,9 @@ struct PatternRun {
     /// Each segment's mean heading drift against the gyros.
     segment_drift: Vec<Option<YawDrift>>,
     max_radius: f64,
+    /// The largest tilt seen (the larger of |roll| and |pitch|, as
+    /// `max_tilt_deg` is checked), deg.
+    max_tilt: f64,
     /// When the pattern began and the heading then (the spin's origin).
     spin_from: (u64, f64),
 }
@@ -793,8 +796,13 @@ impl Manoeuvre {
                         acc.yaw_drift(drift);
                     }
                 }
-                if self.job.is_some() {
+                if let Some(job) = &mut self.job {
                     let tilt = a.roll_deg.abs().max(a.pitch_deg.abs());
+                    if let Some(run) = &mut job.pattern {
+                        if tilt.is_finite() {
+                            run.max_tilt = run.max_tilt.max(tilt);
+                        }
+                    }
                     if tilt > self.cfg.safety.max_tilt_deg {
                         self.abort(now, format!("tilt {tilt:.0} deg > max_tilt_deg"), true);
                     }
@@ -1442,6 +1450,7 @@ impl Manoeuvre {
                 segments: Vec::new(),
                 segment_drift: Vec::new(),
                 max_radius: 0.0,
+                max_tilt: 0.0,
                 spin_from: (now, self.vehicle.attitude.map_or(0.0, |(_, a)| a.yaw_deg)),
             });
         }
@@ -1533,6 +1542,13 @@ impl Manoeuvre {
         else {
             return;
         };
+        // Near the tilt limit a step that would lean the vehicle further
+        // goes slower (`pattern::ramp_may_step`); the tilt is read from the
+        // latest ATTITUDE.
+        let tilt_ne = self.vehicle.attitude.map_or([f64::NAN; 2], |(_, a)| {
+            tilt_vector_ne(a.roll_deg, a.pitch_deg, a.yaw_deg)
+        });
+        let max_tilt = self.cfg.safety.max_tilt_deg;
         let Some(job) = &mut self.job else { return };
         // Velocity steps ramped: a leg reversing at 5 m/s asked as a step
         // tilts the vehicle to its limit (PX4's OFFBOARD passes velocity
@@ -1542,7 +1558,12 @@ impl Manoeuvre {
         });
         let (dn, de) = (vn_mps - job.sp_vel.0, ve_mps - job.sp_vel.1);
         let d = dn.hypot(de);
-        let step = pattern::RAMP_MPS2 * dt;
+        let rate = if pattern::ramp_may_step(tilt_ne, (dn, de), max_tilt) {
+            pattern::RAMP_MPS2
+        } else {
+            pattern::RAMP_NEAR_LIMIT_MPS2
+        };
+        let step = rate * dt;
         job.sp_vel = if d <= step {
             (vn_mps, ve_mps)
         } else {
@@ -1707,6 +1728,7 @@ impl Manoeuvre {
             centre: run.centre,
             alt_rel_m: run.alt_rel,
             max_radius_m: run.max_radius,
+            max_tilt_deg: run.max_tilt,
         };
         self.events.push_back(Event::Pattern(Box::new(data)));
     }

@@ -74,11 +74,12 @@ impl Default for PatternConfig {
     fn default() -> Self {
         PatternConfig {
             // 3 and 6 m/s read better on the accuracy bench (spinning legs,
-            // three sets of 48 flights: mean speed RMSE 0.165 -> 0.149 m/s),
-            // but they lean the vehicle further (a 6 m/s reversal into the
-            // wind: its drag and 2.5 m/s^2 on top) and their tilt against
-            // max_tilt_deg (30) is not yet measured: an option, not the
-            // default.
+            // set 0: mean speed RMSE 0.164 -> 0.147 m/s), and the ramp keeps
+            // their tilt in 9 m/s of wind under max_tilt_deg
+            // (`ramp_may_step`), but with them the PX4 SIH firmware test's
+            // heading checks failed in two runs of two (the compass bias
+            // 3.2 deg off PX4's heading error, then the gyro tracking): an
+            // option, not the default, until that is understood.
             speeds_mps: vec![2.5, 5.0],
             axes: 3,
             leg_s: 12.0,
@@ -106,6 +107,40 @@ pub const BRAKE_MPS2: f64 = 1.0;
 /// ArduCopter's own default for guided flight (WPNAV_ACCEL 250 cm/s^2),
 /// about 14 deg of extra tilt.
 pub const RAMP_MPS2: f64 = 2.5;
+
+/// Within this of `max_tilt_deg`, deg, the setpoint ramp speeds the
+/// vehicle up at [`RAMP_NEAR_LIMIT_MPS2`] where that leans it further. Why:
+/// on the accuracy bench every pattern's largest tilt came in a ramp (a leg
+/// reversing into the wind: the air speed's drag and the ramp's
+/// acceleration add), never in a leg's steady part; in 9 m/s of wind legs
+/// at 2.5 and 5 m/s reached 28.7 deg (3 and 6: 29.5) against the default
+/// limit of 30.
+pub const RAMP_TILT_MARGIN_DEG: f64 = 8.0;
+
+/// The ramp's rate near the tilt limit, m/s^2 (about 3 deg of lean). Not
+/// zero: a vehicle whose drag alone leans it that far at a leg's speed
+/// (ArduCopter SITL's at 11 m/s of air) must still reach the speed, or the
+/// leg falls short and the pattern drifts downwind leg after leg; the lean
+/// of the drag itself is `max_tilt_deg`'s to stop.
+pub const RAMP_NEAR_LIMIT_MPS2: f64 = 0.5;
+
+/// Whether the setpoint ramp may take a step at its full rate toward
+/// `step_ne` (north, east; any length) while the vehicle's tilt vector is
+/// `tilt_ne`
+/// (`tilt_vector_ne`: horizontal thrust over its vertical part, pointing
+/// where the thrust leans). Speeding up along a direction adds thrust
+/// along it, so a step leans the vehicle further when it points the way
+/// the thrust already leans. Near the limit only such steps slow down: one
+/// that leans it back (a leg reversing out of a headwind) goes at the full
+/// rate.
+pub fn ramp_may_step(tilt_ne: [f64; 2], step_ne: (f64, f64), max_tilt_deg: f64) -> bool {
+    let lean = tilt_ne[0].hypot(tilt_ne[1]);
+    if !lean.is_finite() {
+        return true;
+    }
+    let near = lean >= (max_tilt_deg - RAMP_TILT_MARGIN_DEG).max(0.0).to_radians().tan();
+    !(near && tilt_ne[0] * step_ne.0 + tilt_ne[1] * step_ne.1 > 0.0)
+}
 
 /// Reaction time allowed before braking starts, s.
 pub const REACTION_S: f64 = 0.5;
@@ -435,11 +470,35 @@ pub struct PatternData {
     pub alt_rel_m: f64,
     /// Farthest distance from the centre reached, m.
     pub max_radius_m: f64,
+    /// Largest tilt reached (the larger of |roll| and |pitch|, as the
+    /// `max_tilt_deg` abort reads it), deg: how much room the pattern left.
+    pub max_tilt_deg: f64,
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_ramp_slows_only_for_steps_that_lean_further_near_the_limit() {
+        let lean = |deg: f64, toward_deg: f64| {
+            let (s, c) = toward_deg.to_radians().sin_cos();
+            let t = deg.to_radians().tan();
+            [t * c, t * s]
+        };
+        // Far from the limit every step goes.
+        assert!(ramp_may_step(lean(15.0, 0.0), (1.0, 0.0), 30.0));
+        // Within the margin, a step the way the thrust leans slows ...
+        assert!(!ramp_may_step(lean(23.0, 0.0), (1.0, 0.0), 30.0));
+        assert!(!ramp_may_step(lean(23.0, 0.0), (0.5, 0.8), 30.0));
+        // ... one across it or back from it does not.
+        assert!(ramp_may_step(lean(23.0, 0.0), (0.0, 1.0), 30.0));
+        assert!(ramp_may_step(lean(23.0, 0.0), (-1.0, 0.3), 30.0));
+        // The limit moves the threshold: 23 deg is far below 40.
+        assert!(ramp_may_step(lean(23.0, 0.0), (1.0, 0.0), 40.0));
+        // No attitude (NaN): the ramp is not slowed by it.
+        assert!(ramp_may_step([f64::NAN, 0.0], (1.0, 0.0), 30.0));
+    }
 
     #[test]
     fn default_plan_fits_its_limits_and_time() {

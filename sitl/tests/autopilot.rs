@@ -675,3 +675,75 @@ fn twelve_motors_report_in_three_esc_blocks() {
         .any(|m| matches!(m, MavMessage::ESC_TELEMETRY_9_TO_12(e) if e.rpm.iter().all(|r| *r > 1000))));
     assert!((sim.truth().alt_m_rel - 20.0).abs() < 1.0);
 }
+
+/// Flies north at 5 m/s in GUIDED (a velocity target refreshed every
+/// 0.5 s), then switches to `mode` and keeps stepping: the largest tilt
+/// after the switch, how far it went on, and how far it drifted from where
+/// it stopped over the next 10 s.
+fn brake_into(mode: u32) -> (f64, f64, f64) {
+    let mut calm = Scenario::default();
+    calm.wind.speed_mps = 0.0;
+    calm.wind.turbulence_sd_mps = 0.0;
+    let mut sim = Sim::new(calm).unwrap();
+    run(&mut sim, 2.0);
+    let sp = SET_POSITION_TARGET_LOCAL_NED_DATA {
+        vx: 5.0,
+        type_mask: PositionTargetTypemask::POSITION_TARGET_TYPEMASK_X_IGNORE
+            | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_Y_IGNORE
+            | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_Z_IGNORE
+            | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AX_IGNORE
+            | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AY_IGNORE
+            | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AZ_IGNORE
+            | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_YAW_IGNORE
+            | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE,
+        target_system: 1,
+        target_component: 1,
+        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+        ..Default::default()
+    };
+    for _ in 0..20 {
+        sim.handle_message(GCS, MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp.clone()));
+        run(&mut sim, 0.5);
+    }
+    assert!((sim.truth().vn_mps - 5.0).abs() < 0.3, "{}", sim.truth().vn_mps);
+    let from = sim.truth().north_m;
+    let r = ack_of(
+        &mut sim,
+        cmd(
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            [1.0, mode as f32, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+    );
+    assert_eq!(r, MavResult::MAV_RESULT_ACCEPTED);
+    let mut tilt: f64 = 0.0;
+    let mut stopped = None;
+    for _ in 0..1500 {
+        sim.step(0.01);
+        drain(&mut sim);
+        let t = sim.truth();
+        tilt = tilt.max(t.roll_deg.abs().max(t.pitch_deg.abs()));
+        if stopped.is_none() && t.vn_mps < 0.05 {
+            stopped = Some(t.north_m);
+        }
+    }
+    let stopped = stopped.expect("never stopped");
+    (tilt, stopped - from, (sim.truth().north_m - stopped).abs())
+}
+
+/// A hold entered at speed brakes as the autopilots shape it: LOITER at
+/// LOIT_BRK_ACCEL (2.5 m/s^2: 5 m on from 5 m/s), and holds where it
+/// stopped; BRAKE stops hard.
+#[test]
+fn a_hold_entered_at_speed_brakes_gently_and_holds_where_it_stopped() {
+    let (tilt, went_on, drift) = brake_into(5);
+    // 14 deg for the deceleration, more for the loops' lag on its onset
+    // (no jerk limit): 19.7 when written; BRAKE 38.5.
+    assert!(tilt < 22.0, "LOITER braking leaned {tilt:.1} deg");
+    assert!((4.0..7.0).contains(&went_on), "LOITER went {went_on:.1} m on");
+    assert!(drift < 1.0, "LOITER moved {drift:.1} m after stopping");
+    let (hard, short, _) = brake_into(17);
+    assert!(
+        hard > tilt + 10.0 && short < went_on - 1.5,
+        "BRAKE {hard:.1} deg, {short:.1} m"
+    );
+}

@@ -30,6 +30,10 @@ pub enum Horizontal {
     Position(f64, f64),
     /// Fly at a velocity (north, east), m/s.
     Velocity(f64, f64),
+    /// Follow a moving point: where it is (north, east, m) and its velocity
+    /// (north, east, m/s) fed forward, as a hold entered at speed brakes
+    /// along its trajectory.
+    Track(f64, f64, f64, f64),
     /// Keep the attitude level and let the wind do what it will.
     Level,
 }
@@ -186,6 +190,11 @@ impl Controller {
                 }
             }
             Horizontal::Velocity(n, e) => Vector3::new(n, e, 0.0),
+            Horizontal::Track(n, e, vn, ve) => Vector3::new(
+                vn + POS_XY_P * (n - est.pos.x),
+                ve + POS_XY_P * (e - est.pos.y),
+                0.0,
+            ),
             Horizontal::Level => Vector3::zeros(),
         };
         let vz_sp = match sp.vertical {

@@ -163,6 +163,47 @@ pub(crate) struct Guidance {
     pub rtl_climbed: bool,
     /// When the last SET_POSITION_TARGET_* arrived (PX4's offboard signal), s.
     pub last_setpoint_s: Option<f64>,
+    /// A hold entered at speed, braking to a stop.
+    pub brake: Option<Brake>,
+}
+
+/// A hold entered at speed: the held point runs on from where the mode was
+/// entered, slowing at a fixed rate, and the vehicle follows it (PX4's HOLD
+/// brakes along a trajectory limited by MPC_ACC_HOR, 3 m/s^2 by default;
+/// ArduCopter's LOITER at LOIT_BRK_ACCEL, 2.5). It holds where it stopped.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Brake {
+    /// When the mode was entered, s.
+    pub t0: f64,
+    /// Where (north, east from home), m.
+    pub from: Vector3<f64>,
+    /// Horizontal velocity then (north, east), m/s.
+    pub v0: Vector3<f64>,
+    /// Deceleration, m/s^2.
+    pub decel: f64,
+}
+
+impl Brake {
+    /// The held point and its velocity at `t`, or None once stopped.
+    fn at(&self, t: f64) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        let s0 = self.v0.norm();
+        let tau = t - self.t0;
+        if s0 <= 0.0 || tau * self.decel >= s0 {
+            return None;
+        }
+        let dir = self.v0 / s0;
+        let along = s0 * tau - 0.5 * self.decel * tau * tau;
+        Some((self.from + dir * along, dir * (s0 - self.decel * tau)))
+    }
+
+    /// Where it stops.
+    fn stop(&self) -> Vector3<f64> {
+        let s0 = self.v0.norm();
+        if s0 <= 0.0 {
+            return self.from;
+        }
+        self.from + self.v0 / s0 * (s0 * s0 / (2.0 * self.decel))
+    }
 }
 
 /// A scripted fault and whether it has started.
@@ -305,6 +346,7 @@ impl Sim {
                 velocity: None,
                 rtl_climbed: false,
                 last_setpoint_s: None,
+                brake: None,
             },
             yaw: YawSlew::new(yaw),
             mission: crate::mission::Mission::new(),
@@ -474,9 +516,29 @@ impl Sim {
         let steer = self.mission_steer();
         let g = &mut self.guidance;
         let pos = self.est.pos;
+        // A hold entered at speed follows its braking trajectory, then holds
+        // where that stopped.
+        if let Some(b) = g.brake.filter(|b| b.at(t).is_none()) {
+            let stop = b.stop();
+            (g.target.x, g.target.y) = (stop.x, stop.y);
+            g.brake = None;
+        }
+        let braking = g.brake.and_then(|b| b.at(t));
         let (horizontal, vertical, max_speed) = match self.mode.behaviour {
             Behaviour::Level => (Horizontal::Level, Vertical::Position(g.target.z), 5.0),
-            Behaviour::PositionHold | Behaviour::Takeoff => (
+            Behaviour::PositionHold => match braking {
+                Some((p, v)) => (
+                    Horizontal::Track(p.x, p.y, v.x, v.y),
+                    Vertical::Position(g.target.z),
+                    10.0,
+                ),
+                None => (
+                    Horizontal::Position(g.target.x, g.target.y),
+                    Vertical::Position(g.target.z),
+                    5.0,
+                ),
+            },
+            Behaviour::Takeoff => (
                 Horizontal::Position(g.target.x, g.target.y),
                 Vertical::Position(g.target.z),
                 5.0,
@@ -519,6 +581,19 @@ impl Sim {
             .update(dt, &self.est, &sp, &self.af, &mut self.motor_cmd);
     }
 
+    /// How fast `mode` brakes when entered at speed, m/s^2 ([`Brake`]):
+    /// PX4's position-holding modes at MPC_ACC_HOR's default, ArduCopter's
+    /// LOITER and POSHOLD at LOIT_BRK_ACCEL's. ArduCopter's BRAKE is meant
+    /// to stop hard, as the sim's position loop does unshaped.
+    fn hold_braking_mps2(&self, mode: Mode) -> Option<f64> {
+        match (mode.behaviour, self.flavour) {
+            (Behaviour::PositionHold, _) if mode.name == "BRAKE" => None,
+            (Behaviour::PositionHold, Flavour::Px4) => Some(3.0),
+            (Behaviour::PositionHold, Flavour::Ardupilot) => Some(2.5),
+            _ => None,
+        }
+    }
+
     /// Switches mode with the side effects a real autopilot has; `Err` says why not.
     pub(crate) fn set_mode(&mut self, mode: Mode) -> Result<(), &'static str> {
         let needs_position = !matches!(mode.behaviour, Behaviour::Level | Behaviour::Land);
@@ -555,6 +630,15 @@ impl Sim {
             };
             self.guidance.velocity = None;
             self.guidance.rtl_climbed = false;
+            self.guidance.brake = self.hold_braking_mps2(mode).and_then(|decel| {
+                let v0 = Vector3::new(self.est.vel.x, self.est.vel.y, 0.0);
+                (!self.body.on_ground && v0.norm() > 0.5).then_some(Brake {
+                    t0: self.time_s(),
+                    from: self.est.pos,
+                    v0,
+                    decel,
+                })
+            });
             self.yaw.hold(yaw);
         }
         if mode.behaviour == Behaviour::Takeoff {
