@@ -77,9 +77,9 @@ impl Default for PatternConfig {
             // set 0: mean speed RMSE 0.164 -> 0.147 m/s), and the ramp keeps
             // their tilt in 9 m/s of wind under max_tilt_deg
             // (`ramp_may_step`), but with them the PX4 SIH firmware test's
-            // heading checks failed in two runs of two (the compass bias
-            // 3.2 deg off PX4's heading error, then the gyro tracking): an
-            // option, not the default, until that is understood.
+            // compass bias came out 3.2 deg off PX4's heading error in one
+            // run of two: an option, not the default, until that is
+            // understood.
             speeds_mps: vec![2.5, 5.0],
             axes: 3,
             leg_s: 12.0,
