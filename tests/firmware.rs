@@ -568,7 +568,13 @@ impl Session {
         let d = self.dir.join(format!("p{}", self.points));
         self.points += 1;
         std::fs::create_dir_all(&d).unwrap();
-        let extra = format!("{extra}\n[calibration]\noutput = \"calibrated.toml\"");
+        // FW_EXTRA may carry a [calibration] table of its own (other legs).
+        let output = "[calibration]\noutput = \"calibrated.toml\"";
+        let extra = if extra.contains("[calibration]\n") {
+            extra.replacen("[calibration]", output, 1)
+        } else {
+            format!("{extra}\n{output}")
+        };
         let cfg = windhover_config(&d, &self.link, self.airframe, steps, &extra);
         let log = std::fs::File::create(d.join("daemon.log")).unwrap();
         let child = Command::new(env!("CARGO_BIN_EXE_windhover"))
@@ -1232,9 +1238,20 @@ fn px4_sih_sixteen_steps() {
         at_end.0
     );
     // The correction is true minus reported, as SIH truth minus ATTITUDE
-    // is; it holds at the pattern's end.
+    // is; it holds at the pattern's end, to within what referring the legs
+    // there through the gyros leaves. SIH's bias-corrected rates integrate
+    // 2-8 deg off its true turn over a pattern (`tools/px4_heading_truth.py`
+    // on the ULogs' ground truth, 15 runs), and the fit's standard error
+    // does not carry that: over 12 runs the corrections missed PX4's error
+    // at the end by 2.6 deg RMS (-3.1 to +2.9 in three with the default
+    // legs in session 12, -3.2 to +6.1 in five with 3 and 6 m/s legs),
+    // against standard errors of 0.6-1.3; one in three runs with the
+    // default legs failed the bound without this term. The mean over the
+    // legs of that integration error alone misses by 1.7 deg RMS: allowed
+    // in quadrature.
+    const REFERRAL_SD_DEG: f64 = 1.7;
     assert!(
-        (bias - at_end.0).abs() <= 2.5 * bias_se + 1.0,
+        (bias - at_end.0).abs() <= 2.5 * bias_se.hypot(REFERRAL_SD_DEG) + 1.0,
         "correction {bias:+.2} +- {bias_se:.2} against PX4's heading error {:+.1} at the pattern's end",
         at_end.0
     );

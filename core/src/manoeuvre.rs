@@ -1543,7 +1543,7 @@ impl Manoeuvre {
             return;
         };
         // Near the tilt limit a step that would lean the vehicle further
-        // goes slower (`pattern::ramp_may_step`); the tilt is read from the
+        // goes slower (`pattern::ramp_full_rate`); the tilt is read from the
         // latest ATTITUDE.
         let tilt_ne = self.vehicle.attitude.map_or([f64::NAN; 2], |(_, a)| {
             tilt_vector_ne(a.roll_deg, a.pitch_deg, a.yaw_deg)
@@ -1558,7 +1558,7 @@ impl Manoeuvre {
         });
         let (dn, de) = (vn_mps - job.sp_vel.0, ve_mps - job.sp_vel.1);
         let d = dn.hypot(de);
-        let rate = if pattern::ramp_may_step(tilt_ne, (dn, de), max_tilt) {
+        let rate = if pattern::ramp_full_rate(tilt_ne, (dn, de), max_tilt) {
             pattern::RAMP_MPS2
         } else {
             pattern::RAMP_NEAR_LIMIT_MPS2

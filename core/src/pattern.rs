@@ -76,7 +76,7 @@ impl Default for PatternConfig {
             // 3 and 6 m/s read better on the accuracy bench (spinning legs,
             // set 0: mean speed RMSE 0.164 -> 0.147 m/s), and the ramp keeps
             // their tilt in 9 m/s of wind under max_tilt_deg
-            // (`ramp_may_step`), but with them the PX4 SIH firmware test's
+            // (`ramp_full_rate`), but with them the PX4 SIH firmware test's
             // compass bias came out 3.2 deg off PX4's heading error in one
             // run of two: an option, not the default, until that is
             // understood.
@@ -133,7 +133,7 @@ pub const RAMP_NEAR_LIMIT_MPS2: f64 = 0.5;
 /// the thrust already leans. Near the limit only such steps slow down: one
 /// that leans it back (a leg reversing out of a headwind) goes at the full
 /// rate.
-pub fn ramp_may_step(tilt_ne: [f64; 2], step_ne: (f64, f64), max_tilt_deg: f64) -> bool {
+pub fn ramp_full_rate(tilt_ne: [f64; 2], step_ne: (f64, f64), max_tilt_deg: f64) -> bool {
     let lean = tilt_ne[0].hypot(tilt_ne[1]);
     if !lean.is_finite() {
         return true;
@@ -487,17 +487,17 @@ mod tests {
             [t * c, t * s]
         };
         // Far from the limit every step goes.
-        assert!(ramp_may_step(lean(15.0, 0.0), (1.0, 0.0), 30.0));
+        assert!(ramp_full_rate(lean(15.0, 0.0), (1.0, 0.0), 30.0));
         // Within the margin, a step the way the thrust leans slows ...
-        assert!(!ramp_may_step(lean(23.0, 0.0), (1.0, 0.0), 30.0));
-        assert!(!ramp_may_step(lean(23.0, 0.0), (0.5, 0.8), 30.0));
+        assert!(!ramp_full_rate(lean(23.0, 0.0), (1.0, 0.0), 30.0));
+        assert!(!ramp_full_rate(lean(23.0, 0.0), (0.5, 0.8), 30.0));
         // ... one across it or back from it does not.
-        assert!(ramp_may_step(lean(23.0, 0.0), (0.0, 1.0), 30.0));
-        assert!(ramp_may_step(lean(23.0, 0.0), (-1.0, 0.3), 30.0));
+        assert!(ramp_full_rate(lean(23.0, 0.0), (0.0, 1.0), 30.0));
+        assert!(ramp_full_rate(lean(23.0, 0.0), (-1.0, 0.3), 30.0));
         // The limit moves the threshold: 23 deg is far below 40.
-        assert!(ramp_may_step(lean(23.0, 0.0), (1.0, 0.0), 40.0));
+        assert!(ramp_full_rate(lean(23.0, 0.0), (1.0, 0.0), 40.0));
         // No attitude (NaN): the ramp is not slowed by it.
-        assert!(ramp_may_step([f64::NAN, 0.0], (1.0, 0.0), 30.0));
+        assert!(ramp_full_rate([f64::NAN, 0.0], (1.0, 0.0), 30.0));
     }
 
     #[test]

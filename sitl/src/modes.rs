@@ -36,7 +36,7 @@ pub enum Behaviour {
 }
 
 /// A flight mode of one flavour.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Mode {
     /// Name as the ground stations show it ("GUIDED", "HOLD", ...).
     pub name: &'static str,
@@ -44,6 +44,11 @@ pub struct Mode {
     pub custom_mode: u32,
     /// What the vehicle does.
     pub behaviour: Behaviour,
+    /// A hold entered at speed brakes along a trajectory at this rate,
+    /// m/s^2: PX4's HOLD and POSCTL at MPC_ACC_HOR's default, ArduCopter's
+    /// LOITER and POSHOLD at LOIT_BRK_ACCEL's. `None`: the position loop
+    /// stops it unshaped (ArduCopter's BRAKE is meant to stop hard).
+    pub braking_mps2: Option<f64>,
 }
 
 const fn px4(main: u32, sub: u32) -> u32 {
@@ -56,46 +61,55 @@ const ARDUPILOT: &[Mode] = &[
         name: "STABILIZE",
         custom_mode: 0,
         behaviour: Behaviour::Level,
+        braking_mps2: None,
     },
     Mode {
         name: "ALT_HOLD",
         custom_mode: 2,
         behaviour: Behaviour::Level,
+        braking_mps2: None,
     },
     Mode {
         name: "AUTO",
         custom_mode: 3,
         behaviour: Behaviour::Mission,
+        braking_mps2: None,
     },
     Mode {
         name: "GUIDED",
         custom_mode: 4,
         behaviour: Behaviour::Guided,
+        braking_mps2: None,
     },
     Mode {
         name: "LOITER",
         custom_mode: 5,
         behaviour: Behaviour::PositionHold,
+        braking_mps2: Some(2.5),
     },
     Mode {
         name: "RTL",
         custom_mode: 6,
         behaviour: Behaviour::ReturnToLaunch,
+        braking_mps2: None,
     },
     Mode {
         name: "LAND",
         custom_mode: 9,
         behaviour: Behaviour::Land,
+        braking_mps2: None,
     },
     Mode {
         name: "POSHOLD",
         custom_mode: 16,
         behaviour: Behaviour::PositionHold,
+        braking_mps2: Some(2.5),
     },
     Mode {
         name: "BRAKE",
         custom_mode: 17,
         behaviour: Behaviour::PositionHold,
+        braking_mps2: None,
     },
 ];
 
@@ -105,46 +119,55 @@ const PX4: &[Mode] = &[
         name: "MANUAL",
         custom_mode: px4(1, 0),
         behaviour: Behaviour::Level,
+        braking_mps2: None,
     },
     Mode {
         name: "ALTCTL",
         custom_mode: px4(2, 0),
         behaviour: Behaviour::Level,
+        braking_mps2: None,
     },
     Mode {
         name: "POSCTL",
         custom_mode: px4(3, 0),
         behaviour: Behaviour::PositionHold,
+        braking_mps2: Some(3.0),
     },
     Mode {
         name: "TAKEOFF",
         custom_mode: px4(4, 2),
         behaviour: Behaviour::Takeoff,
+        braking_mps2: None,
     },
     Mode {
         name: "HOLD",
         custom_mode: px4(4, 3),
         behaviour: Behaviour::PositionHold,
+        braking_mps2: Some(3.0),
     },
     Mode {
         name: "MISSION",
         custom_mode: px4(4, 4),
         behaviour: Behaviour::Mission,
+        braking_mps2: None,
     },
     Mode {
         name: "RTL",
         custom_mode: px4(4, 5),
         behaviour: Behaviour::ReturnToLaunch,
+        braking_mps2: None,
     },
     Mode {
         name: "LAND",
         custom_mode: px4(4, 6),
         behaviour: Behaviour::Land,
+        braking_mps2: None,
     },
     Mode {
         name: "OFFBOARD",
         custom_mode: px4(6, 0),
         behaviour: Behaviour::Guided,
+        braking_mps2: None,
     },
 ];
 

@@ -22,6 +22,17 @@ fn ack_of(sim: &mut Sim, msg: MavMessage) -> MavResult {
     acks[0]
 }
 
+/// ArduCopter's DO_SET_MODE with a custom mode (param1 1 = custom), its ACK.
+fn set_mode(sim: &mut Sim, custom_mode: f32) -> MavResult {
+    ack_of(
+        sim,
+        cmd(
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            [1.0, custom_mode, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+    )
+}
+
 fn heartbeats(msgs: &[MavMessage]) -> Vec<HEARTBEAT_DATA> {
     msgs.iter()
         .filter_map(|m| match m {
@@ -54,23 +65,14 @@ fn ardupilot_heartbeat_and_mode_changes() {
         .contains(MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED));
 
     for (mode, name) in [(5, "LOITER"), (16, "POSHOLD"), (17, "BRAKE"), (4, "GUIDED")] {
-        let r = ack_of(
-            &mut sim,
-            cmd(
-                MavCmd::MAV_CMD_DO_SET_MODE,
-                [1.0, mode as f32, 0.0, 0.0, 0.0, 0.0, 0.0],
-            ),
-        );
+        let r = set_mode(&mut sim, mode as f32);
         assert_eq!(r, MavResult::MAV_RESULT_ACCEPTED);
         assert_eq!(sim.truth().mode, name);
         let hb = heartbeats(&run(&mut sim, 1.1));
         assert_eq!(hb.last().unwrap().custom_mode, mode);
     }
     // AUTO (3) is not simulated; without the custom-mode flag nothing maps.
-    let r = ack_of(
-        &mut sim,
-        cmd(MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 3.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
-    );
+    let r = set_mode(&mut sim, 3.0);
     assert_eq!(r, MavResult::MAV_RESULT_FAILED);
     let r = ack_of(
         &mut sim,
@@ -96,26 +98,14 @@ fn condition_yaw_params_are_checked_and_acted_on_only_in_guided() {
     assert_eq!(ack_of(&mut sim, yaw(f32::NAN, 0.0)), MavResult::MAV_RESULT_FAILED);
 
     // In LOITER ArduCopter accepts it but the pilot (absent) keeps the heading.
-    assert_eq!(
-        ack_of(
-            &mut sim,
-            cmd(MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 5.0, 0.0, 0.0, 0.0, 0.0, 0.0])
-        ),
-        MavResult::MAV_RESULT_ACCEPTED
-    );
+    assert_eq!(set_mode(&mut sim, 5.0), MavResult::MAV_RESULT_ACCEPTED);
     assert_eq!(ack_of(&mut sim, yaw(90.0, 0.0)), MavResult::MAV_RESULT_ACCEPTED);
     run(&mut sim, 4.0);
     let y = sim.truth().yaw_deg;
     assert!(!(5.0..355.0).contains(&y), "yaw moved in LOITER: {y}");
 
     // In GUIDED it turns; a new command replaces the one in progress.
-    assert_eq!(
-        ack_of(
-            &mut sim,
-            cmd(MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 4.0, 0.0, 0.0, 0.0, 0.0, 0.0])
-        ),
-        MavResult::MAV_RESULT_ACCEPTED
-    );
+    assert_eq!(set_mode(&mut sim, 4.0), MavResult::MAV_RESULT_ACCEPTED);
     assert_eq!(ack_of(&mut sim, yaw(90.0, 0.0)), MavResult::MAV_RESULT_ACCEPTED);
     run(&mut sim, 0.5);
     let slow = cmd(
@@ -159,22 +149,10 @@ fn arming_needs_a_position_estimate_then_takeoff_climbs() {
         .any(|m| matches!(m, MavMessage::COMMAND_ACK(a) if a.result == MavResult::MAV_RESULT_FAILED)));
     assert!(out.iter().any(|m| matches!(m, MavMessage::STATUSTEXT(t) if t.text.to_str().unwrap_or("").starts_with("Arm: Need Position Estimate"))));
     // GUIDED needs a position too.
-    assert_eq!(
-        ack_of(
-            &mut sim,
-            cmd(MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 4.0, 0.0, 0.0, 0.0, 0.0, 0.0])
-        ),
-        MavResult::MAV_RESULT_FAILED
-    );
+    assert_eq!(set_mode(&mut sim, 4.0), MavResult::MAV_RESULT_FAILED);
 
     run(&mut sim, 9.0);
-    assert_eq!(
-        ack_of(
-            &mut sim,
-            cmd(MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 4.0, 0.0, 0.0, 0.0, 0.0, 0.0])
-        ),
-        MavResult::MAV_RESULT_ACCEPTED
-    );
+    assert_eq!(set_mode(&mut sim, 4.0), MavResult::MAV_RESULT_ACCEPTED);
     let takeoff = cmd(MavCmd::MAV_CMD_NAV_TAKEOFF, [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 10.0]);
     assert_eq!(
         ack_of(&mut sim, takeoff.clone()),
@@ -200,13 +178,7 @@ fn arming_needs_a_position_estimate_then_takeoff_climbs() {
     assert_eq!(ack_of(&mut sim, disarm), MavResult::MAV_RESULT_FAILED);
 
     // LAND comes down and disarms on the ground.
-    assert_eq!(
-        ack_of(
-            &mut sim,
-            cmd(MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 9.0, 0.0, 0.0, 0.0, 0.0, 0.0])
-        ),
-        MavResult::MAV_RESULT_ACCEPTED
-    );
+    assert_eq!(set_mode(&mut sim, 9.0), MavResult::MAV_RESULT_ACCEPTED);
     run(&mut sim, 30.0);
     let t = sim.truth();
     assert!(t.on_ground && !t.armed, "alt {} armed {}", t.alt_m_rel, t.armed);
@@ -707,13 +679,7 @@ fn brake_into(mode: u32) -> (f64, f64, f64) {
     }
     assert!((sim.truth().vn_mps - 5.0).abs() < 0.3, "{}", sim.truth().vn_mps);
     let from = sim.truth().north_m;
-    let r = ack_of(
-        &mut sim,
-        cmd(
-            MavCmd::MAV_CMD_DO_SET_MODE,
-            [1.0, mode as f32, 0.0, 0.0, 0.0, 0.0, 0.0],
-        ),
-    );
+    let r = set_mode(&mut sim, mode as f32);
     assert_eq!(r, MavResult::MAV_RESULT_ACCEPTED);
     let mut tilt: f64 = 0.0;
     let mut stopped = None;

@@ -581,19 +581,6 @@ impl Sim {
             .update(dt, &self.est, &sp, &self.af, &mut self.motor_cmd);
     }
 
-    /// How fast `mode` brakes when entered at speed, m/s^2 ([`Brake`]):
-    /// PX4's position-holding modes at MPC_ACC_HOR's default, ArduCopter's
-    /// LOITER and POSHOLD at LOIT_BRK_ACCEL's. ArduCopter's BRAKE is meant
-    /// to stop hard, as the sim's position loop does unshaped.
-    fn hold_braking_mps2(&self, mode: Mode) -> Option<f64> {
-        match (mode.behaviour, self.flavour) {
-            (Behaviour::PositionHold, _) if mode.name == "BRAKE" => None,
-            (Behaviour::PositionHold, Flavour::Px4) => Some(3.0),
-            (Behaviour::PositionHold, Flavour::Ardupilot) => Some(2.5),
-            _ => None,
-        }
-    }
-
     /// Switches mode with the side effects a real autopilot has; `Err` says why not.
     pub(crate) fn set_mode(&mut self, mode: Mode) -> Result<(), &'static str> {
         let needs_position = !matches!(mode.behaviour, Behaviour::Level | Behaviour::Land);
@@ -630,7 +617,7 @@ impl Sim {
             };
             self.guidance.velocity = None;
             self.guidance.rtl_climbed = false;
-            self.guidance.brake = self.hold_braking_mps2(mode).and_then(|decel| {
+            self.guidance.brake = mode.braking_mps2.and_then(|decel| {
                 let v0 = Vector3::new(self.est.vel.x, self.est.vel.y, 0.0);
                 (!self.body.on_ground && v0.norm() > 0.5).then_some(Brake {
                     t0: self.time_s(),
