@@ -823,10 +823,17 @@ impl Core {
     /// Fit the airframe to a flown pattern and say what came out.
     fn fit_pattern(&mut self, p: crate::pattern::PatternData) {
         use crate::manoeuvre::PointStatus;
-        use crate::selfcal::{airframe_toml, self_calibrate, SelfCalSpec};
+        use crate::selfcal::{airframe_toml, fold_referral, self_calibrate, SelfCalSpec};
         let fit = match &p.status {
             PointStatus::Aborted(why) => Err(format!("pattern aborted: {why}")),
             PointStatus::Complete => self_calibrate(&self.cfg.airframe, &p.segments, &SelfCalSpec::default())
+                .map(|mut cal| {
+                    // The legs came referred to the end through the gyros.
+                    if p.heading_anchor.is_some() {
+                        fold_referral(&mut cal);
+                    }
+                    cal
+                })
                 .map_err(|e| e.to_string()),
         };
         let toml = match &fit {

@@ -126,6 +126,16 @@ fn a_compass_bias_is_found_by_the_pattern() {
     // fit reports, and those small enough to correct a compass with.
     assert!((b.value + 5.0).abs() <= 2.0 * b.se, "{b:?}");
     assert!(b.se < 2.5, "{b:?}");
+    // Legs referred through the gyros carry their integration error too:
+    // the same value, a wider standard error.
+    let mut referred = cal.clone();
+    windhover::selfcal::fold_referral(&mut referred);
+    let r = referred.heading_bias_deg.unwrap();
+    assert_eq!(r.value, b.value);
+    assert!(
+        (r.se - b.se.hypot(windhover::yaw_track::REFERRAL_SD_DEG)).abs() < 1e-12,
+        "{r:?}"
+    );
 
     // Later points, with the same compass: the airframe carries the
     // correction, and the direction error falls.

@@ -225,6 +225,9 @@ fn compass_bias_corrected_in_flight(extra: &str, walk_deg: f64, seed: u64) -> (J
         .as_ref()
         .unwrap_or_else(|e| panic!("{e}"));
     let b = cal.heading_bias_deg.expect("bias fitted");
+    // The daemon referred the legs through the gyros, and says so in the
+    // correction's standard error.
+    assert!(b.se >= windhover::yaw_track::REFERRAL_SD_DEG, "{b:?}");
     eprintln!(
         "bias {:+.2} +- {:.2}; before: from {:.1} (se {:.1}, {:?}); after: from {:.1} (se {:.1}, {:?}, correction {:?}, drift {:?}); truth from {tf0:.1}, {tf1:.1}",
         b.value,

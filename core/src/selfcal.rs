@@ -750,6 +750,16 @@ pub fn self_calibrate(
     })
 }
 
+/// A compass correction fitted to legs referred to the pattern's end
+/// through the gyros carries the gyros' integration error as well, which
+/// the fit's residuals do not show: its standard error gets
+/// [`crate::yaw_track::REFERRAL_SD_DEG`] in quadrature.
+pub fn fold_referral(cal: &mut SelfCalibration) {
+    if let Some(b) = &mut cal.heading_bias_deg {
+        b.se = b.se.hypot(crate::yaw_track::REFERRAL_SD_DEG);
+    }
+}
+
 /// RMS of (reference, estimate) speed differences.
 pub fn rms(pairs: &[(f64, f64)]) -> f64 {
     let e: Vec<f64> = pairs

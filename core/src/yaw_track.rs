@@ -50,6 +50,18 @@ pub const GYRO_BIAS_DPS: f64 = 0.005;
 /// the common flight-controller IMUs; neither autopilot calibrates it).
 pub const GYRO_SCALE_SD: f64 = 0.005;
 
+/// 1-sigma of what referring a pattern's legs to its end through the gyros
+/// leaves in a compass correction fitted to them, deg. Measured on PX4
+/// SIH, the only autopilot here whose heading wanders enough to need it:
+/// its bias-corrected rates integrated 2 to 8 deg off its true turn over
+/// one pattern, and each leg's error as referred, averaged over the legs,
+/// missed PX4's heading error at the end by 1.7 deg RMS (15 runs,
+/// `tools/px4_heading_truth.py` on the ULogs' ground truth). The fit's
+/// own standard error (0.6-1.3 deg there) cannot see it: the error is
+/// common to neighbouring legs, not scatter. A real IMU's share depends
+/// on its bias stability and scale factor; this is the figure measured.
+pub const REFERRAL_SD_DEG: f64 = 1.7;
+
 /// Where the tracker stood at one moment (or, averaged, over a step).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct YawDrift {
