@@ -76,10 +76,11 @@ impl Default for PatternConfig {
             // 3 and 6 m/s read better on the accuracy bench (spinning legs,
             // set 0: mean speed RMSE 0.164 -> 0.147 m/s), and the ramp keeps
             // their tilt in 9 m/s of wind under max_tilt_deg
-            // (`ramp_full_rate`), but with them the PX4 SIH firmware test's
-            // compass bias came out 3.2 deg off PX4's heading error in one
-            // run of two: an option, not the default, until that is
-            // understood.
+            // (`ramp_full_rate`). On PX4 SIH their compass correction missed
+            // PX4's heading error by 3.4 deg RMS over five runs, the
+            // default's by 2.5 over three, both mostly the gyros'
+            // integration error (`yaw_track::REFERRAL_SD_DEG`): the firmware
+            // does not yet tell them apart, so an option, not the default.
             speeds_mps: vec![2.5, 5.0],
             axes: 3,
             leg_s: 12.0,
