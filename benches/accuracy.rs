@@ -680,6 +680,8 @@ struct SelfCalFlight {
     peak_tilt_deg: f64,
     /// The farthest it went from its start, m.
     farthest_m: f64,
+    /// The legs' ground speeds as flown (`PatternData::speeds_mps`), m/s.
+    legs_mps: Vec<f64>,
 }
 
 type SelfCals = Vec<SelfCalFlight>;
@@ -716,6 +718,7 @@ fn self_calibrate_zoo(z: &Zoo, base: &Scenario, uncal: &Airframe) -> (SelfCals, 
         // The drag model the daemon fitted, on the uncalibrated airframe
         // (its heading correction, when fitted, is judged apart).
         let (peak_tilt_deg, farthest_m) = (o.pattern.max_tilt_deg, o.pattern.max_radius_m);
+        let legs_mps = o.pattern.speeds_mps.clone();
         let sc = o.fit.map(|sc| {
             let text = airframe_toml_with(z.uncalibrated, &sc.drag).unwrap_or_else(|e| panic!("{e}"));
             let af = Airframe::from_str(Path::new("self.toml"), &text).unwrap_or_else(|e| panic!("{e}"));
@@ -726,6 +729,7 @@ fn self_calibrate_zoo(z: &Zoo, base: &Scenario, uncal: &Airframe) -> (SelfCals, 
             truth: speed_from(n, e),
             peak_tilt_deg,
             farthest_m,
+            legs_mps,
         });
     }
     // The autopilots' drag model with the 6 m/s self-calibration's values:
@@ -1327,7 +1331,7 @@ fn main() {
     // Self-calibration.
     let a = self_cal_args();
     println!(
-        "## Self-calibration: each flight one pattern (168 s: 3 axes out and back at {} m/s, {}, flown by the daemon as `windhover self-calibrate` flies it) in a wind it does not know, {} turbulence{}",
+        "## Self-calibration: each flight one pattern (168 s, up to 180 s sped up: 3 axes out and back at {} m/s, sped up by the first hover's wind where the limits allow (`[calibration] adapt_speeds`), {}, flown by the daemon as `windhover self-calibrate` flies it) in a wind it does not know, {} turbulence{}",
         a.speeds.as_deref().unwrap_or("2.5, 5"),
         if a.held {
             "the nose held at twice the leg's direction plus 270 deg, 135 deg on at the second speed"
@@ -1340,23 +1344,24 @@ fn main() {
     if let Some(c) = &a.calibration {
         println!("[calibration] also: {c}");
     }
-    println!("| airframe | wind flown | peak tilt deg | farthest m | wind found | compass bias found (true - reported) | cd_area_m2 +- se | linear_coeff +- se | segment leave-one-out m/s |");
-    println!("|---|---|---:|---:|---|---|---|---|---:|");
+    println!("| airframe | wind flown | legs m/s | peak tilt deg | farthest m | wind found | compass bias found (true - reported) | cd_area_m2 +- se | linear_coeff +- se | segment leave-one-out m/s |");
+    println!("|---|---|---|---:|---:|---|---|---|---|---:|");
     for (z, c) in ZOO.iter().zip(&zoo) {
         for f in &c.selfcal {
             let ((ts, tf), tilt, far) = (f.truth, f.peak_tilt_deg, f.farthest_m);
+            let legs = windhover::pattern::speeds_text(&f.legs_mps);
             let sc = match &f.fit {
                 Ok((_, sc)) => sc,
                 Err(why) => {
                     println!(
-                        "| {} | {ts:.2} m/s from {tf:.0} | {tilt:.1} | {far:.0} | refused: {why} | - | - | - | - |",
+                        "| {} | {ts:.2} m/s from {tf:.0} | {legs} | {tilt:.1} | {far:.0} | refused: {why} | - | - | - | - |",
                         z.name
                     );
                     continue;
                 }
             };
             println!(
-                "| {} | {ts:.2} m/s from {tf:.0} | {tilt:.1} | {far:.0} | {:.2} m/s from {:.0} | {} | {:.4} +- {:.4} | {:.3} +- {:.3} | {:.3} |",
+                "| {} | {ts:.2} m/s from {tf:.0} | {legs} | {tilt:.1} | {far:.0} | {:.2} m/s from {:.0} | {} | {:.4} +- {:.4} | {:.3} +- {:.3} | {:.3} |",
                 z.name,
                 sc.wind_speed_mps,
                 sc.wind_from_deg,

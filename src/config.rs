@@ -159,6 +159,8 @@ struct CalibrationToml {
     max_ground_speed_mps: Option<f64>,
     max_height_error_m: Option<f64>,
     spin: Option<bool>,
+    adapt_speeds: Option<bool>,
+    top_air_speed_mps: Option<f64>,
     output: Option<PathBuf>,
     apply: Option<bool>,
     follow_gyro: Option<bool>,
@@ -337,7 +339,12 @@ impl DaemonConfig {
 }
 
 /// `[calibration]`: the self-calibration pattern, checked to fit its own limits.
-fn calibration(path: &Path, text: &str, c: &CalibrationToml) -> Result<PatternConfig, ConfigError> {
+fn calibration(
+    path: &Path,
+    text: &str,
+    c: &CalibrationToml,
+    airframe: &Airframe,
+) -> Result<PatternConfig, ConfigError> {
     let d = PatternConfig::default();
     let f = |key: &str, v: Option<f64>, def: f64, lo: f64, hi: f64| {
         check_range(path, text, key, v.unwrap_or(def), lo, hi)
@@ -376,6 +383,34 @@ fn calibration(path: &Path, text: &str, c: &CalibrationToml) -> Result<PatternCo
             20.0,
         )?,
         spin: c.spin.unwrap_or(d.spin),
+        top_air_speed_mps: match (c.adapt_speeds.unwrap_or(false), c.top_air_speed_mps) {
+            (true, v) => Some(f(
+                "top_air_speed_mps",
+                v,
+                crate::pattern::TOP_AIR_SPEED_MPS,
+                3.0,
+                25.0,
+            )?),
+            (false, None) => None,
+            (false, Some(_)) => {
+                return Err(ConfigError::at_offset(
+                    path,
+                    text,
+                    find_key(text, "top_air_speed_mps"),
+                    "top_air_speed_mps without adapt_speeds = true: it would do nothing",
+                ))
+            }
+        },
+        // The first hover's wind is read with the drag known before the
+        // pattern: the tape-measure guess, or an earlier calibration.
+        hover_drag: {
+            let (cd_area_m2, linear_coeff) = crate::selfcal::drag_guess(airframe);
+            Some(crate::pattern::HoverDrag {
+                weight_n: airframe.mass_kg * crate::estimator::speed::G,
+                cd_area_m2,
+                linear_coeff,
+            })
+        },
         ..d
     };
     crate::pattern::check(&p).map_err(|why| {
@@ -614,7 +649,7 @@ impl DaemonConfig {
             restore_mode: raw.control.restore_mode.unwrap_or(d.restore_mode),
             motor_count: airframe.motors.len(),
             safety,
-            pattern: calibration(path, &text, &raw.calibration)?,
+            pattern: calibration(path, &text, &raw.calibration, &airframe)?,
             mode: match m.mode.as_deref() {
                 None | Some("steps") => TurnMode::Steps,
                 Some("continuous") => TurnMode::Continuous,

@@ -92,7 +92,6 @@ pub fn fly_pattern_spun(
             let _ = mavlink::write_v2_msg(out, header, msg);
         }
     };
-    let settle = PatternConfig::default().leg_settle_s;
     // A ground station's setpoint stream, 5 Hz: ArduPilot keeps a velocity
     // target 3 s, PX4 leaves OFFBOARD when setpoints come slower than 2 Hz.
     let period = PatternConfig::default().setpoint_period_s;
@@ -143,7 +142,7 @@ pub fn fly_pattern_spun(
                 last_cmd = t;
             }
             sim.step(0.02);
-            let steady = sim.time_s() > start + settle;
+            let steady = sim.time_s() > start + leg.settle_s;
             let now_ms = (sim.time_s() * 1000.0).round() as u64;
             while let Some((h, m)) = sim.poll_outgoing() {
                 log(sim, h, &m);

@@ -461,13 +461,50 @@ fn calibration_limits_are_checked_at_load() {
         "[calibration]",
         &["max_radius_m", "reaches"],
     );
-    let fast = with("speeds_mps = [3.0, 8.0]");
+    let fast = with("speeds_mps = [3.0, 12.0]");
     assert_error("cal-speed", &fast, "[calibration]", &["max_ground_speed_mps"]);
     let typo = with("max_radius = 90.0");
     let (_, r) = load("cal-typo", &typo);
     assert!(r.unwrap_err().to_string().contains("max_radius"));
     let nan = with("max_height_error_m = nan");
     assert_error("cal-nan", &nan, "max_height_error_m", &["outside"]);
+    // The legs keep their speeds unless asked to adapt to the first
+    // hover's wind; the hover reads it with the airframe's own drag.
+    let p = &c.manoeuvre.pattern;
+    assert_eq!(p.top_air_speed_mps, None);
+    let d = p.hover_drag.expect("hover drag from the airframe");
+    assert_eq!(
+        (d.cd_area_m2, d.linear_coeff),
+        windhover::selfcal::drag_guess(&c.airframe)
+    );
+    assert!((d.weight_n - c.airframe.mass_kg * windhover::estimator::speed::G).abs() < 1e-9);
+    let top = |name: &str, body: &str| {
+        let (_, r) = load(name, &with(body));
+        r.unwrap_or_else(|e| panic!("{e}"))
+            .manoeuvre
+            .pattern
+            .top_air_speed_mps
+    };
+    assert_eq!(
+        top("cal-adapt", "adapt_speeds = true"),
+        Some(windhover::pattern::TOP_AIR_SPEED_MPS)
+    );
+    assert_eq!(
+        top("cal-top", "adapt_speeds = true\ntop_air_speed_mps = 11.0"),
+        Some(11.0)
+    );
+    assert_error(
+        "cal-top-far",
+        &with("adapt_speeds = true\ntop_air_speed_mps = 40.0"),
+        "top_air_speed_mps",
+        &["outside"],
+    );
+    assert_error(
+        "cal-top-alone",
+        &with("top_air_speed_mps = 11.0"),
+        "top_air_speed_mps",
+        &["without adapt_speeds"],
+    );
 }
 
 /// `[trigger] rc_channel` and its thresholds, checked at load.

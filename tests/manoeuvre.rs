@@ -724,6 +724,75 @@ fn the_pattern_is_flown_within_its_limits_and_hands_back() {
     );
 }
 
+/// The first hover's lean reads the wind with the drag known before the
+/// pattern (`PatternConfig::hover_drag`): in light wind the legs are sped
+/// up, their ratio kept, within every limit (`pattern::adapted_speeds`),
+/// and flown at the new speeds; in strong wind they stay as configured.
+#[test]
+fn the_first_hover_s_wind_sets_how_fast_the_legs_go() {
+    let drag = windhover::pattern::HoverDrag {
+        weight_n: 2.0 * windhover::estimator::speed::G,
+        cd_area_m2: 0.046,
+        linear_coeff: 0.18,
+    };
+    let fly = |lean: f64| {
+        let mut c = cfg(16, true);
+        c.pattern.max_radius_m = 200.0;
+        c.pattern.max_ground_speed_mps = 10.0;
+        c.pattern.top_air_speed_mps = Some(windhover::pattern::TOP_AIR_SPEED_MPS);
+        c.pattern.hover_drag = Some(drag);
+        let (mut f, mut m) = ready(LOITER, c);
+        f.lean_ne = Some([lean, 0.0]);
+        m.handle_trigger(f.t, Trigger::SelfCalibrate).unwrap();
+        f.drain(&mut m);
+        f.run(&mut m, 220_000);
+        (f, m)
+    };
+    // A light wind: 0.06 of lean is 4 m/s by this drag.
+    let (f, m) = fly(0.06);
+    assert!((drag.air_speed(0.06) - 4.0).abs() < 0.1);
+    let p = patterns(&f);
+    assert_eq!(p.len(), 1, "{:?}", status_texts(&f));
+    assert_eq!(p[0].status, PointStatus::Complete, "{:?}", status_texts(&f));
+    // The wind as the first hover's averaged lean gives it, the speeds
+    // from it, and those flown.
+    let hover = &p[0].segments[0];
+    let [tn, te] = windhover::estimator::direction::tilt_vector_ne(hover.roll_deg, hover.pitch_deg, 0.0);
+    let wind = drag.air_speed(tn.hypot(te));
+    assert!((wind - 4.0).abs() < 0.5, "{wind}");
+    let want = windhover::pattern::adapted_speeds(&m.config().pattern, wind, m.config().safety.max_tilt_deg);
+    assert!(want[1] > 8.5 && want[1] < 9.5, "{want:?}");
+    assert_eq!(p[0].speeds_mps, want);
+    assert!(
+        status_texts(&f).iter().any(|t| t.contains("legs at")),
+        "{:?}",
+        status_texts(&f)
+    );
+    let flown = windhover::pattern::plan(&windhover::pattern::PatternConfig {
+        speeds_mps: want.clone(),
+        ..m.config().pattern.clone()
+    });
+    for (seg, leg) in p[0].segments.iter().zip(flown) {
+        let (vn, ve) = (seg.vn_mps.unwrap(), seg.ve_mps.unwrap());
+        assert!(
+            (vn - leg.vn_mps).hypot(ve - leg.ve_mps) < 0.2,
+            "{vn} {ve} vs {leg:?}"
+        );
+    }
+    assert!(
+        f.max_dist_m < 200.0 - windhover::pattern::ADAPT_RADIUS_MARGIN_M + 5.0,
+        "{}",
+        f.max_dist_m
+    );
+    assert_eq!(f.mode, LOITER);
+    // A strong wind: 0.3 of lean is over 11 m/s; the speeds stay.
+    let (f, m) = fly(0.3);
+    let p = patterns(&f);
+    assert_eq!(p.len(), 1, "{:?}", status_texts(&f));
+    assert_eq!(p[0].speeds_mps, m.config().pattern.speeds_mps);
+    assert!(!status_texts(&f).iter().any(|t| t.contains("legs at")));
+}
+
 #[test]
 fn a_pattern_that_cannot_keep_max_radius_is_refused() {
     let mut c = cfg(16, true);
@@ -757,7 +826,10 @@ fn the_vehicle_never_leaves_max_radius() {
 
 #[test]
 fn too_fast_over_the_ground_aborts() {
-    let (mut f, mut m) = ready(LOITER, cfg(16, true));
+    // 6 m/s allowed: the 5 m/s legs flown at twice that pass it by 4.
+    let mut c = cfg(16, true);
+    c.pattern.max_ground_speed_mps = 6.0;
+    let (mut f, mut m) = ready(LOITER, c);
     f.vel_gain = 2.0;
     m.handle_trigger(f.t, Trigger::SelfCalibrate).unwrap();
     f.drain(&mut m);
@@ -855,7 +927,10 @@ fn the_ramp_slows_near_the_tilt_limit() {
 /// leg, and `max_radius_m` stops it inside the limit.
 #[test]
 fn a_lean_that_stays_is_still_bounded_by_max_radius() {
-    let (mut f, mut m) = ready(LOITER, cfg(16, true));
+    // 100 m: the drift reaches it within the pattern's time.
+    let mut c = cfg(16, true);
+    c.pattern.max_radius_m = 100.0;
+    let (mut f, mut m) = ready(LOITER, c);
     let lean = 25.0_f64.to_radians().tan();
     f.lean_ne = Some([lean, 0.0]);
     m.handle_trigger(f.t, Trigger::SelfCalibrate).unwrap();

@@ -172,6 +172,7 @@ fn a_hover_alone_is_refused() {
             ve_mps: 0.0,
             heading_deg: 0.0,
             secs: 10.0,
+            settle_s: 5.0,
         }; 12],
     );
     let e = self_calibrate(&guess(), &segs, &SelfCalSpec::default()).unwrap_err();

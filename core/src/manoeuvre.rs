@@ -412,6 +412,9 @@ struct Spin {
 #[derive(Debug, Clone)]
 struct PatternRun {
     legs: Vec<pattern::Leg>,
+    /// The legs' ground speeds (the configured ones until the first hover
+    /// has adapted them, [`pattern::adapted_speeds`]).
+    speeds: Vec<f64>,
     centre: (f64, f64),
     alt_rel: f64,
     segments: Vec<StepSample>,
@@ -789,7 +792,7 @@ impl Manoeuvre {
                     acc.attitude(now, a);
                     acc.yaw_drift(drift);
                 }
-                let settle = Self::ms(self.cfg.pattern.leg_settle_s);
+                let settle = self.leg_settle_ms();
                 if let Phase::Pattern { since, acc, .. } = &mut self.phase {
                     if now.saturating_sub(*since) >= settle {
                         acc.attitude(a);
@@ -1445,6 +1448,7 @@ impl Manoeuvre {
             job.anchor = (p.lat_deg, p.lon_deg);
             job.pattern = Some(PatternRun {
                 legs,
+                speeds: self.cfg.pattern.speeds_mps.clone(),
                 centre: (p.lat_deg, p.lon_deg),
                 alt_rel: p.alt_rel_m,
                 segments: Vec::new(),
@@ -1578,8 +1582,25 @@ impl Manoeuvre {
         });
     }
 
+    /// How long into the current pattern leg its averaging starts, ms.
+    fn leg_settle_ms(&self) -> u64 {
+        let leg = match &self.phase {
+            Phase::Pattern { leg, .. } => *leg,
+            _ => 0,
+        };
+        let legs = self
+            .job
+            .as_ref()
+            .and_then(|j| j.pattern.as_ref())
+            .map(|r| &r.legs);
+        let settle = legs
+            .and_then(|l| l.get(leg))
+            .map_or(self.cfg.pattern.leg_settle_s, |l| l.settle_s);
+        Self::ms(settle)
+    }
+
     fn on_pattern_position(&mut self, now: u64, p: &Position) {
-        let settle = Self::ms(self.cfg.pattern.leg_settle_s);
+        let settle = self.leg_settle_ms();
         let lim = self.cfg.pattern.clone();
         let s = self.cfg.safety.clone();
         let flying = matches!(self.phase, Phase::Pattern { .. } | Phase::Returning { .. });
@@ -1641,10 +1662,39 @@ impl Manoeuvre {
             self.abort(now, reason, true);
             return;
         };
+        // The first hover: its lean says how much wind there is, and so
+        // how fast the legs may go (`pattern::adapted_speeds`).
+        let cfg = &self.cfg.pattern;
+        let adapted = match cfg.hover_drag {
+            Some(drag) if leg == 0 && run.segments.is_empty() => {
+                // The lean's size is all that counts, and a turned
+                // segment has no heading of its own: any will do.
+                let [tn, te] = tilt_vector_ne(seg.roll_deg, seg.pitch_deg, 0.0);
+                let wind = drag.air_speed(tn.hypot(te));
+                let speeds = pattern::adapted_speeds(cfg, wind, self.cfg.safety.max_tilt_deg);
+                (speeds != run.speeds).then_some((wind, speeds))
+            }
+            _ => None,
+        };
+        let note = adapted.map(|(wind, speeds)| {
+            run.legs = pattern::plan(&PatternConfig {
+                speeds_mps: speeds.clone(),
+                ..cfg.clone()
+            });
+            let note = format!(
+                "windhover: hover wind ~{wind:.1} m/s: legs at {} m/s",
+                pattern::speeds_text(&speeds)
+            );
+            run.speeds = speeds;
+            note
+        });
         run.segments.push(seg);
         run.segment_drift.push(acc.drift());
         let total = run.legs.len();
         *last_setpoint = None;
+        if let Some(note) = note {
+            self.status(Severity::Info, note);
+        }
         if leg + 1 < total {
             if (leg + 1) % 4 == 0 {
                 self.status(Severity::Info, format!("windhover: leg {}/{total} done", leg + 1));
@@ -1723,6 +1773,7 @@ impl Manoeuvre {
             segments,
             heading_anchor: anchor,
             legs_planned: run.legs.len(),
+            speeds_mps: run.speeds.clone(),
             started_ms: job.point_started,
             ended_ms: now,
             centre: run.centre,

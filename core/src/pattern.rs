@@ -40,6 +40,97 @@ pub struct PatternConfig {
     /// in each leg's averaged part ([`PatternConfig::spin_dps`]), instead of
     /// holding each leg at its own heading ([`leg_heading`]).
     pub spin: bool,
+    /// Fly faster legs in light wind ([`adapted_speeds`]): the fastest air
+    /// speed the legs aim for, m/s (None: the speeds as given).
+    pub top_air_speed_mps: Option<f64>,
+    /// The airframe's drag as known before the pattern (the tape-measure
+    /// guess, or an earlier calibration), to read the first hover's wind
+    /// from its tilt. None: the speeds are not adapted.
+    pub hover_drag: Option<HoverDrag>,
+}
+
+/// What reads a wind speed from a hover's tilt before the pattern has
+/// calibrated anything (`windhover`'s airframe, set by the daemon).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HoverDrag {
+    /// Weight, N.
+    pub weight_n: f64,
+    /// C_D A, m^2.
+    pub cd_area_m2: f64,
+    /// Linear drag, N/(m/s).
+    pub linear_coeff: f64,
+}
+
+impl HoverDrag {
+    /// Air density assumed for the hover's reading, kg/m^3 (the reading is
+    /// only a choice of leg speeds: 10 % in density is 5 % in speed).
+    const RHO: f64 = 1.2;
+
+    /// The air speed whose drag leans the vehicle by `tan_tilt`, m/s.
+    pub fn air_speed(&self, tan_tilt: f64) -> f64 {
+        crate::estimator::speed::invert_drag(
+            self.weight_n * tan_tilt,
+            Self::RHO,
+            self.cd_area_m2,
+            self.linear_coeff,
+        )
+    }
+
+    /// The tilt (tan) the drag at `air_mps` leans the vehicle by.
+    pub fn tan_tilt(&self, air_mps: f64) -> f64 {
+        crate::estimator::speed::drag_force(air_mps, Self::RHO, self.cd_area_m2, self.linear_coeff)
+            / self.weight_n
+    }
+}
+
+/// Room kept inside `max_radius_m` when legs are sped up, m: on PX4 SIH
+/// the vehicle drifted 2-10 m from leg to leg (30 runs), and the planned
+/// excursion does not count that.
+pub const ADAPT_RADIUS_MARGIN_M: f64 = 20.0;
+
+/// The legs' speeds for a wind of `wind_mps` (read from the first hover).
+///
+/// Why try: in calm air the pattern's air speeds are its ground speeds,
+/// 2.5 and 5 m/s by default, and the drag at the top of the 2-12 m/s range
+/// is extrapolated from them. So every speed is scaled by one factor
+/// (their ratio, and so the fit's spread, kept) to bring the fastest leg's
+/// air speed, `wind_mps` plus its ground speed, up to
+/// `top_air_speed_mps`, never below the configured speeds and never past
+/// what the limits allow: `max_ground_speed_mps`, `max_radius_m` less
+/// [`ADAPT_RADIUS_MARGIN_M`] (the excursion of [`excursion_m`]), and a
+/// drag lean, by `hover_drag`, of `max_tilt_deg` less
+/// [`RAMP_TILT_MARGIN_DEG`] at that air speed. Returns the configured
+/// speeds when there is nothing to adapt. Measured on the accuracy
+/// bench's 144 patterns (README, "Leg speeds by the wind"), with room for
+/// 5 and 10 m/s legs: the same mean speed RMSE as the configured legs
+/// (0.163 against 0.165 m/s), fewer flights above 0.25 m/s (13 against
+/// 20), fewer within 1.3 x the anemometer's (24 against 39); so it is off
+/// by default.
+pub fn adapted_speeds(cfg: &PatternConfig, wind_mps: f64, max_tilt_deg: f64) -> Vec<f64> {
+    let given = cfg.speeds_mps.clone();
+    let fastest = given.iter().copied().fold(0.0, f64::max);
+    let (Some(top), Some(drag)) = (cfg.top_air_speed_mps, cfg.hover_drag) else {
+        return given;
+    };
+    if !(wind_mps.is_finite() && wind_mps >= 0.0 && fastest > 0.0) {
+        return given;
+    }
+    // Excursion v (leg_s + REACTION_S) + v^2 / (2 BRAKE) within the room.
+    let room = cfg.max_radius_m - ADAPT_RADIUS_MARGIN_M;
+    let b = cfg.leg_s + REACTION_S;
+    let by_radius = BRAKE_MPS2 * (-b + (b * b + 2.0 * room.max(0.0) / BRAKE_MPS2).sqrt());
+    // The air speed whose drag alone leans the vehicle to the ramp's margin.
+    let lean = (max_tilt_deg - RAMP_TILT_MARGIN_DEG).max(1.0).to_radians().tan();
+    let by_tilt = drag.air_speed(lean) - wind_mps;
+    let want = (top - wind_mps)
+        .min(cfg.max_ground_speed_mps)
+        .min(by_radius)
+        .min(by_tilt);
+    if !(want.is_finite() && want > fastest) {
+        return given;
+    }
+    let scale = want / fastest;
+    given.iter().map(|v| v * scale).collect()
 }
 
 /// The fastest spin asked for, deg/s: ArduCopter slews a guided heading
@@ -95,9 +186,21 @@ impl Default for PatternConfig {
             setpoint_period_s: 0.2,
             return_timeout_s: 60.0,
             spin: true,
+            // Off: on the accuracy bench's 144 patterns legs sped up to 5
+            // and 10 m/s in light wind left fewer flights above 0.25 m/s
+            // (13 against 20) but fewer within 1.3 x the anemometer's too
+            // (24 against 39), at the same mean (README, "Leg speeds by
+            // the wind").
+            top_air_speed_mps: None,
+            hover_drag: None,
         }
     }
 }
+
+/// The fastest air speed adapted legs aim for unless told otherwise, m/s
+/// ([`adapted_speeds`]): 13, a little over the 12 m/s top of the range
+/// the airframes are measured in.
+pub const TOP_AIR_SPEED_MPS: f64 = 13.0;
 
 /// Braking deceleration assumed when predicting where the vehicle stops,
 /// m/s^2: below both autopilots' defaults (ArduCopter PSC_ACC_XY 2.5 m/s^2 in
@@ -157,17 +260,31 @@ pub struct Leg {
     pub heading_deg: f64,
     /// Length, s.
     pub secs: f64,
+    /// The leg is averaged after this long into it, s: `leg_settle_s`, or
+    /// longer where the setpoint ramp from the leg before takes longer
+    /// ([`plan`]).
+    pub settle_s: f64,
 }
+
+/// Time the velocity takes to settle once the setpoint ramp has reached
+/// it, s: what the default legs leave (a 10 m/s reversal ramps in 4 s of
+/// their 5 s `leg_settle_s`).
+pub const RAMP_SETTLE_S: f64 = 1.0;
 
 /// The legs: a hover, then each axis out and back at each speed, the nose
 /// set by [`leg_heading`], and a hover at the end. The default is
-/// 14 legs of 12 s: 168 s.
+/// 14 legs of 12 s: 168 s. A leg whose velocity differs from the one
+/// before by more than [`RAMP_MPS2`] can ramp in `leg_settle_s` less
+/// [`RAMP_SETTLE_S`] (a reversal at over 6.25 m/s) settles for longer and
+/// is as much longer, so its averaged part is still steady and as long
+/// (at 5 and 10 m/s: the three 10 m/s legs back, 4 s each, 180 s).
 pub fn plan(cfg: &PatternConfig) -> Vec<Leg> {
     let leg = |vn, ve, heading_deg| Leg {
         vn_mps: vn,
         ve_mps: ve,
         heading_deg,
         secs: cfg.leg_s,
+        settle_s: cfg.leg_settle_s,
     };
     let mut legs = vec![leg(0.0, 0.0, 0.0)];
     // With an even number of axes every line is flown twice and twice its
@@ -190,6 +307,12 @@ pub fn plan(cfg: &PatternConfig) -> Vec<Leg> {
         }
     }
     legs.push(leg(0.0, 0.0, 90.0));
+    for i in 1..legs.len() {
+        let dv = (legs[i].vn_mps - legs[i - 1].vn_mps).hypot(legs[i].ve_mps - legs[i - 1].ve_mps);
+        let settle = cfg.leg_settle_s.max(dv / RAMP_MPS2 + RAMP_SETTLE_S);
+        legs[i].secs += settle - legs[i].settle_s;
+        legs[i].settle_s = settle;
+    }
     legs
 }
 
@@ -223,6 +346,12 @@ pub fn excursion_m(cfg: &PatternConfig) -> f64 {
         .iter()
         .map(|v| v * cfg.leg_s + v * REACTION_S + v * v / (2.0 * BRAKE_MPS2))
         .fold(0.0, f64::max)
+}
+
+/// Leg speeds as a ground station shows them: "2.5, 5.0".
+pub fn speeds_text(speeds_mps: &[f64]) -> String {
+    let list: Vec<String> = speeds_mps.iter().map(|v| format!("{v:.1}")).collect();
+    list.join(", ")
 }
 
 /// Flight time of the legs, s.
@@ -461,6 +590,9 @@ pub struct PatternData {
     pub heading_anchor: Option<crate::yaw_track::YawDrift>,
     /// Legs planned.
     pub legs_planned: usize,
+    /// The legs' ground speeds as flown (adapted to the first hover's wind
+    /// where the configuration asks, [`adapted_speeds`]), m/s.
+    pub speeds_mps: Vec<f64>,
     /// Vehicle time at the start and end, ms.
     pub started_ms: u64,
     /// Vehicle time at the end, ms.
@@ -512,6 +644,33 @@ mod tests {
             (n + l.vn_mps * l.secs, e + l.ve_mps * l.secs)
         });
         assert!(n.abs() < 1e-9 && e.abs() < 1e-9);
+    }
+
+    #[test]
+    fn fast_legs_settle_for_as_long_as_their_ramp_takes() {
+        // The default legs all ramp within leg_settle_s: nothing longer.
+        let c = PatternConfig::default();
+        assert!(plan(&c)
+            .iter()
+            .all(|l| l.secs == c.leg_s && l.settle_s == c.leg_settle_s));
+        // 5 and 10 m/s: the 20 m/s reversals settle 9 s, those legs 16 s.
+        let fast = PatternConfig {
+            speeds_mps: vec![5.0, 10.0],
+            ..c.clone()
+        };
+        let legs = plan(&fast);
+        let mut before = (0.0, 0.0);
+        for l in &legs {
+            let dv = (l.vn_mps - before.0).hypot(l.ve_mps - before.1);
+            assert!(l.settle_s >= dv / RAMP_MPS2 + RAMP_SETTLE_S - 1e-9, "{l:?}");
+            assert!(
+                (l.secs - l.settle_s - (c.leg_s - c.leg_settle_s)).abs() < 1e-9,
+                "{l:?}"
+            );
+            before = (l.vn_mps, l.ve_mps);
+        }
+        assert_eq!(legs.iter().filter(|l| l.secs > c.leg_s + 1e-6).count(), 3);
+        assert!((duration_s(&fast) - 180.0).abs() < 1e-9, "{}", duration_s(&fast));
     }
 
     #[test]
@@ -630,6 +789,81 @@ mod tests {
         };
         assert!(check(&quick).unwrap_err().contains("spin"));
         assert!(check(&PatternConfig { spin: false, ..quick }).is_ok());
+    }
+
+    /// An X500's drag, about as calibrated: 2 kg, 0.046 m^2, 0.18 N/(m/s).
+    fn x500() -> HoverDrag {
+        HoverDrag {
+            weight_n: 2.0 * crate::estimator::speed::G,
+            cd_area_m2: 0.046,
+            linear_coeff: 0.18,
+        }
+    }
+
+    #[test]
+    fn the_hover_reads_back_the_air_speed_its_drag_leans_it_by() {
+        let d = x500();
+        for v in [0.0, 3.0, 9.0] {
+            assert!((d.air_speed(d.tan_tilt(v)) - v).abs() < 1e-9, "{v}");
+        }
+    }
+
+    #[test]
+    fn legs_speed_up_in_light_wind_within_every_limit() {
+        let roomy = PatternConfig {
+            max_radius_m: 200.0,
+            max_ground_speed_mps: 10.0,
+            top_air_speed_mps: Some(TOP_AIR_SPEED_MPS),
+            hover_drag: Some(x500()),
+            ..PatternConfig::default()
+        };
+        // Calm: as fast as the limits allow, the ratio of the speeds kept.
+        let calm = adapted_speeds(&roomy, 0.0, 30.0);
+        assert!((calm[1] - 10.0).abs() < 1e-9, "{calm:?}");
+        assert!((calm[0] / calm[1] - 0.5).abs() < 1e-9);
+        assert!(check(&PatternConfig {
+            speeds_mps: calm.clone(),
+            ..roomy.clone()
+        })
+        .is_ok());
+        // 6 m/s: the fastest leg's air speed brought to the top, 13 m/s.
+        let six = adapted_speeds(&roomy, 6.0, 30.0);
+        assert!((six[1] - (TOP_AIR_SPEED_MPS - 6.0)).abs() < 1e-9, "{six:?}");
+        // 9 m/s: never below the configured speeds.
+        assert_eq!(adapted_speeds(&roomy, 9.0, 30.0), roomy.speeds_mps);
+        // The radius, less its margin, caps them ...
+        let tight = PatternConfig {
+            max_radius_m: 100.0,
+            ..roomy.clone()
+        };
+        let v = adapted_speeds(&tight, 0.0, 30.0)[1];
+        let reach = excursion_m(&PatternConfig {
+            speeds_mps: vec![v],
+            ..tight.clone()
+        });
+        assert!(
+            v > 5.0 && (reach - (100.0 - ADAPT_RADIUS_MARGIN_M)).abs() < 1e-6,
+            "{v} {reach}"
+        );
+        // ... and so does the lean the guessed drag gives at that air speed.
+        let leaning = adapted_speeds(&roomy, 3.0, 25.0)[1];
+        let tilt = x500().tan_tilt(3.0 + leaning).atan().to_degrees();
+        assert!(
+            leaning > 5.0 && (tilt - (25.0 - RAMP_TILT_MARGIN_DEG)).abs() < 1e-6,
+            "{leaning} {tilt}"
+        );
+        // Nothing to adapt with: no drag, switched off, a wind not read.
+        let none = PatternConfig {
+            hover_drag: None,
+            ..roomy.clone()
+        };
+        assert_eq!(adapted_speeds(&none, 0.0, 30.0), roomy.speeds_mps);
+        let off = PatternConfig {
+            top_air_speed_mps: None,
+            ..roomy.clone()
+        };
+        assert_eq!(adapted_speeds(&off, 0.0, 30.0), roomy.speeds_mps);
+        assert_eq!(adapted_speeds(&roomy, f64::NAN, 30.0), roomy.speeds_mps);
     }
 
     #[test]

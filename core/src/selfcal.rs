@@ -424,12 +424,7 @@ fn solve(
     // Start: the wind is the mean ground velocity's opposite plus what a
     // mid-sized drag model makes of the mean tilt; C_D A and k from the
     // airframe's guess when it has one.
-    let (cda0, k0) = af
-        .drag
-        .as_ref()
-        .map_or((0.05 * af.mass_kg / 2.0, 0.1 * af.mass_kg), |d| {
-            (d.cd_area_m2.max(1e-3), d.linear_coeff)
-        });
+    let (cda0, k0) = drag_guess(af);
     let mut p = DVector::zeros(layout.len());
     let mean_tilt = segs
         .iter()
@@ -484,6 +479,17 @@ fn solve(
         cov,
         normalised_rms: (r.norm_squared() / r.len() as f64).sqrt(),
     })
+}
+
+/// C_D A (m^2) and k (N/(m/s)) as known before any self-calibration: the
+/// airframe's drag model, or for an airframe without one (the paper's
+/// speed model) 0.025 m^2 and 0.1 N/(m/s) per kg, about an X500's.
+pub fn drag_guess(af: &Airframe) -> (f64, f64) {
+    af.drag
+        .as_ref()
+        .map_or((0.05 * af.mass_kg / 2.0, 0.1 * af.mass_kg), |d| {
+            (d.cd_area_m2.max(1e-3), d.linear_coeff)
+        })
 }
 
 /// Air speed the fit gives a segment from its ground velocity, and the one
