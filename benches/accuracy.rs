@@ -42,7 +42,7 @@ use std::time::{Duration, Instant};
 
 use windhover::airframe::{Airframe, DirectionMethod, SpeedModel};
 use windhover::calibrate::{
-    airframe_toml_with, calibrate_spec, default_orders, speed_rms, Calibration, FitSpec, RefTurn,
+    airframe_toml_with, calibrate_spec, default_orders, speed_rms, Calibration, FitSpec, RefTurn, TiltTerm,
 };
 use windhover::config::DaemonConfig;
 use windhover::daemon::CalibrationOutcome;
@@ -138,7 +138,8 @@ const COMBOS: [Combo; 4] = [
 ];
 /// Index of the daemon's own answer (calibrated airframe, drag + tilt) in
 /// an outcome's evaluations; the other airframes' blocks follow: the fit
-/// with the tilt term, then the uncalibrated guess.
+/// without the tilt term (quadratic + linear, `tilt_coeff` 0), then the
+/// uncalibrated guess.
 const OWN: usize = 1;
 const TILT: usize = COMBOS.len();
 const UNCAL: usize = 2 * COMBOS.len();
@@ -183,7 +184,7 @@ struct SelfCalArgs {
     /// `--calibration "key = value;..."`: more `[calibration]` settings for
     /// the patterns (`leg_settle_s = 4.0;max_radius_m = 120.0`).
     calibration: Option<String>,
-    /// `--refit "gusts=SD|none;prior=REL|none;true-wind"`: each pattern
+    /// `--refit "gusts=SD|none;prior=REL|none;true-wind;tilt=GAMMA"`: each pattern
     /// fitted again with the default fit changed so (diagnostics: without
     /// the gusts' or the C_D A prior, or given the true mean wind).
     refit: Option<String>,
@@ -204,7 +205,10 @@ fn refit_spec(what: &str, true_wind: (f64, f64)) -> windhover::selfcal::SelfCalS
             "gusts" => spec.gust_sd_mps = v.parse().ok(),
             "prior" => spec.cda_prior_rel_sd = v.parse().ok(),
             "true-wind" => spec.known_wind = Some([true_wind.0, true_wind.1]),
-            other => panic!("--refit: unknown {other:?} (gusts=SD|none, prior=REL|none, true-wind)"),
+            "tilt" => spec.tilt_coeff = v.parse().expect("--refit tilt=GAMMA"),
+            other => {
+                panic!("--refit: unknown {other:?} (gusts=SD|none, prior=REL|none, true-wind, tilt=GAMMA)")
+            }
         }
     }
     spec
@@ -643,9 +647,10 @@ fn stats<'a>(outcomes: impl Iterator<Item = &'a Outcome>, combo: usize) -> Stats
 /// One airframe's calibration.
 struct Calibrated {
     uncal: Airframe,
-    /// Quadratic plus linear (`windhover calibrate`'s default): what the daemon flies with.
+    /// `windhover calibrate`'s default, the tilt term held at
+    /// `CROSS_FLOW_TILT_COEFF`: what the daemon flies with.
     cal: Airframe,
-    /// With the tilt term (`windhover calibrate --tilt-term`).
+    /// Quadratic plus linear (`windhover calibrate --tilt-coeff 0`).
     tilted: Airframe,
     fit: Calibration,
     fit_tilt: Calibration,
@@ -775,7 +780,7 @@ fn calibrate_zoo(z: &Zoo) -> Calibrated {
     let path = format!("{}-uncalibrated.toml", z.name);
     let uncal = Airframe::from_str(Path::new(&path), z.uncalibrated).unwrap_or_else(|e| panic!("{e}"));
     let orders = default_orders(&uncal, &turns);
-    let fit_with = |tilt: bool| {
+    let fit_with = |tilt: TiltTerm| {
         let spec = FitSpec {
             orders: orders.clone(),
             tilt,
@@ -786,8 +791,8 @@ fn calibrate_zoo(z: &Zoo) -> Calibrated {
         let af = Airframe::from_str(Path::new("calibrated.toml"), &text).unwrap_or_else(|e| panic!("{e}"));
         (fit, text, af)
     };
-    let (fit, text, cal) = fit_with(false);
-    let (fit_tilt, _, tilted) = fit_with(true);
+    let (fit, text, cal) = fit_with(TiltTerm::Held(windhover::airframe::CROSS_FLOW_TILT_COEFF));
+    let (fit_tilt, _, tilted) = fit_with(TiltTerm::Held(0.0));
     let (selfcal, ekf) = self_calibrate_zoo(z, &base, &uncal);
     Calibrated {
         selfcal,
@@ -1124,7 +1129,7 @@ fn main() {
     // 1. Calibration flights, per airframe.
     let zoo: Vec<Calibrated> = ZOO.iter().map(calibrate_zoo).collect();
     println!(
-        "## Calibration: `windhover::calibrate::calibrate_spec` (default orders, with and without the tilt term) on 16 separate 16-step turns per airframe, light turbulence"
+        "## Calibration: `windhover::calibrate::calibrate_spec` (default orders; the tilt term held at -1, the default, and at 0) on 16 separate 16-step turns per airframe, light turbulence"
     );
     println!(
         "turns (m/s from deg, seed): {}",
@@ -1142,7 +1147,10 @@ fn main() {
             "| {} | uncalibrated guess | - | {:.4} | {:.3} | 0 | - | - | - |",
             z.name, g.cd_area_m2, g.linear_coeff
         );
-        for (label, fit) in [("quadratic + linear", &c.fit), ("+ tilt term", &c.fit_tilt)] {
+        for (label, fit) in [
+            ("tilt term held (default)", &c.fit),
+            ("quadratic + linear", &c.fit_tilt),
+        ] {
             let d = &fit.drag;
             println!(
                 "| {} | {label} | {:?} | {:.5} | {:.4} | {:+.3} | {} | {:.3} | {:.3} |",
@@ -1315,8 +1323,8 @@ fn main() {
             for (ti, (tname, _)) in TURBULENCE.iter().enumerate() {
                 for (label, k) in [
                     ("uncalibrated guess", UNCAL + OWN),
-                    ("calibrated, quadratic + linear", OWN),
-                    ("calibrated, + tilt term", TILT + OWN),
+                    ("calibrated", OWN),
+                    ("calibrated, quadratic + linear", TILT + OWN),
                 ] {
                     println!(
                         "{}",
@@ -1509,8 +1517,8 @@ fn main() {
     for (zi, z) in ZOO.iter().enumerate() {
         for (label, k) in [
             ("uncalibrated guess", UNCAL + OWN),
-            ("quadratic + linear", OWN),
-            ("+ tilt term", TILT + OWN),
+            ("tilt term held (default)", OWN),
+            ("quadratic + linear", TILT + OWN),
         ] {
             let cols: Vec<String> = WINDS
                 .iter()

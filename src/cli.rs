@@ -167,10 +167,14 @@ enum Command {
         /// turn has more than twice that many steps.
         #[arg(long)]
         harmonics: Option<u32>,
-        /// Also fit the drag area's tilt term (`tilt_coeff`: C_D A grows or
-        /// shrinks with tan^2 of the tilt).
-        #[arg(long)]
+        /// Fit the drag area's tilt term (`tilt_coeff`: C_D A times 1 +
+        /// gamma tan^2 of the tilt) instead of holding it.
+        #[arg(long, conflicts_with = "tilt_coeff")]
         tilt_term: bool,
+        /// Hold the tilt term at this gamma (default -1, the cross-flow
+        /// value; 0 = the quadratic-plus-linear model).
+        #[arg(long, allow_hyphen_values = true)]
+        tilt_coeff: Option<f64>,
         /// Turn samples CSVs (the `estimate` format).
         turns: Vec<PathBuf>,
     },
@@ -397,12 +401,20 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             reference,
             harmonics,
             tilt_term,
+            tilt_coeff,
             turns,
             ..
         } => {
+            use windhover::calibrate::TiltTerm;
             let reference =
                 reference.ok_or_else(|| anyhow::anyhow!("calibrate needs --reference (or --self)"))?;
-            calibrate(&airframe, &reference, harmonics, tilt_term, &turns)
+            let tilt = match (tilt_term, tilt_coeff) {
+                (true, _) => TiltTerm::Fitted,
+                (false, Some(g)) if g.is_finite() && (-1.4..=3.0).contains(&g) => TiltTerm::Held(g),
+                (false, Some(g)) => anyhow::bail!("--tilt-coeff {g}: must be in -1.4..3"),
+                (false, None) => TiltTerm::Held(windhover::airframe::CROSS_FLOW_TILT_COEFF),
+            };
+            calibrate(&airframe, &reference, harmonics, tilt, &turns)
         }
         Command::Replay {
             airframe,
@@ -613,10 +625,10 @@ fn calibrate(
     airframe: &std::path::Path,
     reference: &std::path::Path,
     orders: Option<u32>,
-    tilt: bool,
+    tilt: windhover::calibrate::TiltTerm,
     turns: &[PathBuf],
 ) -> anyhow::Result<ExitCode> {
-    use windhover::calibrate::{airframe_toml_with, parse_reference, FitSpec, RefTurn};
+    use windhover::calibrate::{airframe_toml_with, parse_reference, FitSpec, RefTurn, TiltTerm};
     let af_text =
         std::fs::read_to_string(airframe).with_context(|| format!("reading {}", airframe.display()))?;
     let af = Airframe::from_str_uncalibrated(airframe, &af_text)?;
@@ -650,8 +662,11 @@ fn calibrate(
         None => windhover::calibrate::default_orders(&af, &set),
     };
     eprintln!(
-        "fitting harmonic orders {orders:?}{}",
-        if tilt { " and the tilt term" } else { "" }
+        "fitting harmonic orders {orders:?}, {}",
+        match tilt {
+            TiltTerm::Fitted => "and the tilt term".to_string(),
+            TiltTerm::Held(g) => format!("the tilt term held at {g}"),
+        }
     );
     let cal = windhover::calibrate::calibrate_spec(&af, &set, &FitSpec { orders, tilt })?;
     let rms = windhover::calibrate::speed_rms;

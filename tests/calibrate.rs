@@ -73,7 +73,34 @@ fn calibrate_in_one_wind_measure_in_another() {
     // The output is an airframe file that loads.
     let af = windhover::airframe::Airframe::from_str(std::path::Path::new("calibrated.toml"), &calibrated)
         .unwrap_or_else(|e| panic!("{e}\n{calibrated}"));
-    assert!(af.drag.is_some());
+    assert_eq!(
+        af.drag.as_ref().unwrap().tilt_coeff,
+        windhover::airframe::CROSS_FLOW_TILT_COEFF
+    );
+    // The tilt term held elsewhere, or out of range.
+    let with = |extra: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_windhover"))
+            .args(["calibrate", "--airframe"])
+            .arg(&air)
+            .arg("--reference")
+            .arg(dir.join("ref.csv"))
+            .args(extra)
+            .args(&files)
+            .output()
+            .unwrap()
+    };
+    let plain = with(&["--tilt-coeff", "0"]);
+    assert!(
+        plain.status.success(),
+        "{}",
+        String::from_utf8_lossy(&plain.stderr)
+    );
+    let plain = String::from_utf8(plain.stdout).unwrap();
+    assert!(!plain.contains("tilt_coeff"), "{plain}");
+    assert_ne!(plain, calibrated);
+    let bad = with(&["--tilt-coeff", "-3"]);
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--tilt-coeff -3"));
     // A wind none of the calibration turns saw.
     let (r, _, (ts, tf)) = fly(&calibrated, 7.5, 45.0, 900, 16);
     let (s, f) = (r.speed_mps.unwrap(), r.from_deg.unwrap());

@@ -212,7 +212,12 @@ fn calibrate_self_on_the_command_line_writes_the_airframe_and_the_autopilot_para
     assert!(stderr.contains("leave-one-out"), "{stderr}");
     let af =
         Airframe::from_str(std::path::Path::new("out.toml"), &toml).unwrap_or_else(|e| panic!("{e}\n{toml}"));
-    assert!(af.drag.unwrap().model_sd_mps > 0.0);
+    let drag = af.drag.unwrap();
+    assert!(drag.model_sd_mps > 0.0);
+    // The drag area's tilt term is held at the cross-flow value and
+    // written, so a measurement reads the drag the fit found.
+    assert_eq!(drag.tilt_coeff, windhover::airframe::CROSS_FLOW_TILT_COEFF);
+    assert!(toml.contains("tilt_coeff = -1.0"), "{toml}");
     let p = std::fs::read_to_string(&params).unwrap();
     for name in [
         "EK3_DRAG_BCOEF_X",

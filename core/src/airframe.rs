@@ -266,11 +266,35 @@ pub struct DragParams {
     pub harmonics: Vec<Harmonic>,
 }
 
+/// The tilt term both calibrations hold unless told otherwise:
+/// C_D A (1 - tan^2 alpha), nearly C_D A cos^2 alpha.
+///
+/// Why a fixed value: a body leaning by alpha into a horizontal flow meets
+/// it on its upright faces at V cos alpha, and by the cross-flow principle
+/// (Hoerner, *Fluid-Dynamic Drag*, 1965, ch. 3) their pressure force goes
+/// with the square of that normal component and acts along their normal,
+/// so its horizontal part is C_D A cos^3 alpha (1 - 1.5 tan^2 alpha for
+/// small tilts), while the top faces turned into the flow add some back
+/// (a sin^3 alpha term). Gamma lies between -1.5 and 0 on that argument;
+/// -1 was chosen where the simulator's four airframes' hover curves
+/// (each m g tan alpha against the air speed, 1 to 15 m/s) fitted best,
+/// -0.84 to -1.41, so that figure is not an independent test of it.
+/// Held, not fitted: a pattern in light wind leans too little to fit
+/// it, and fitted on anemometer turns (`TiltTerm::Fitted`) each step's
+/// noisy tilt dilutes it towards zero (the accuracy bench: -0.1 to -0.4).
+pub const CROSS_FLOW_TILT_COEFF: f64 = -1.0;
+
+/// The tilt term's factor 1 + gamma tan^2(alpha) on the drag area,
+/// floored at 0.2 for tilts beyond any a calibration saw.
+pub fn tilt_factor(gamma: f64, tan_alpha: f64) -> f64 {
+    (1.0 + gamma * tan_alpha * tan_alpha).max(0.2)
+}
+
 impl DragParams {
     /// The tilt term's factor on the drag area at tilt tan(alpha) (floored
     /// at 0.2 for tilts beyond any the calibration saw).
     pub fn tilt_factor(&self, tan_alpha: f64) -> f64 {
-        (1.0 + self.tilt_coeff * tan_alpha * tan_alpha).max(0.2)
+        tilt_factor(self.tilt_coeff, tan_alpha)
     }
 
     /// CdA for air arriving from `psi_rad` clockwise from the nose.

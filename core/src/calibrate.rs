@@ -11,7 +11,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::airframe::{Airframe, DragParams, Harmonic};
+use crate::airframe::{tilt_factor, Airframe, DragParams, Harmonic, CROSS_FLOW_TILT_COEFF};
 use crate::estimator::circular::wrap_180;
 use crate::estimator::direction::tilt_vector_ne;
 use crate::estimator::speed::G;
@@ -91,12 +91,23 @@ pub struct Calibration {
 pub const MIN_AIR_SPEED_MPS: f64 = 2.0;
 
 /// What a calibration fits beside C_D A and k.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct FitSpec {
     /// Harmonic orders of C_D A against the flow angle.
     pub orders: Vec<u32>,
-    /// Also fit the tilt term of the drag area (`tilt_coeff`).
-    pub tilt: bool,
+    /// The tilt term of the drag area (`tilt_coeff`).
+    pub tilt: TiltTerm,
+}
+
+/// How a calibration treats the drag area's tilt term gamma
+/// (`DragParams::tilt_coeff`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TiltTerm {
+    /// Held at this value (0: the quadratic-plus-linear model; the
+    /// default is [`CROSS_FLOW_TILT_COEFF`]).
+    Held(f64),
+    /// Fitted with the rest.
+    Fitted,
 }
 
 /// One equation per usable step: force along the flow = sum of terms.
@@ -130,10 +141,13 @@ fn rows(af: &Airframe, turns: &[&RefTurn], spec: &FitSpec) -> Equations {
             let psi =
                 (upwind[1].atan2(upwind[0]) - s.heading_deg.to_radians()).rem_euclid(std::f64::consts::TAU);
             let rho = density::density(af.air_density, s);
-            let q = 0.5 * rho * v * v;
+            let t2 = tilt[0] * tilt[0] + tilt[1] * tilt[1];
+            let q = match spec.tilt {
+                TiltTerm::Held(g) => 0.5 * rho * v * v * tilt_factor(g, t2.sqrt()),
+                TiltTerm::Fitted => 0.5 * rho * v * v,
+            };
             let mut row = vec![q, v];
-            if spec.tilt {
-                let t2 = tilt[0] * tilt[0] + tilt[1] * tilt[1];
+            if spec.tilt == TiltTerm::Fitted {
                 row.push(q * t2);
             }
             for &n in &spec.orders {
@@ -194,7 +208,7 @@ pub fn fit_orders(af: &Airframe, turns: &[&RefTurn], orders: &[u32]) -> Result<D
         turns,
         &FitSpec {
             orders: orders.to_vec(),
-            tilt: false,
+            tilt: TiltTerm::Held(CROSS_FLOW_TILT_COEFF),
         },
     )
 }
@@ -207,7 +221,7 @@ pub fn fit_orders(af: &Airframe, turns: &[&RefTurn], orders: &[u32]) -> Result<D
 /// outweigh the slow ones and leave the slow end biased.)
 pub fn fit_spec(af: &Airframe, turns: &[&RefTurn], spec: &FitSpec) -> Result<DragParams, CalibrateError> {
     let (a, b, rv) = rows(af, turns, spec);
-    let extra = usize::from(spec.tilt);
+    let extra = usize::from(spec.tilt == TiltTerm::Fitted);
     let unknowns = 2 + extra + 2 * spec.orders.len();
     if a.len() < unknowns + 2 {
         return Err(CalibrateError::TooFewSteps {
@@ -248,10 +262,9 @@ pub fn fit_spec(af: &Airframe, turns: &[&RefTurn], spec: &FitSpec) -> Result<Dra
     Ok(DragParams {
         cd_area_m2: a0,
         linear_coeff: x[1],
-        tilt_coeff: if spec.tilt {
-            (x[2] / a0).clamp(-1.4, 3.0)
-        } else {
-            0.0
+        tilt_coeff: match spec.tilt {
+            TiltTerm::Fitted => (x[2] / a0).clamp(-1.4, 3.0),
+            TiltTerm::Held(g) => g,
         },
         model_sd_mps: 0.0,
         harmonics,
@@ -316,7 +329,7 @@ pub fn calibrate_orders(
         turns,
         &FitSpec {
             orders: orders.to_vec(),
-            tilt: false,
+            tilt: TiltTerm::Held(CROSS_FLOW_TILT_COEFF),
         },
     )
 }
@@ -443,4 +456,98 @@ pub fn airframe_toml_with(original: &str, drag: &DragParams) -> Result<String, S
 fn round(v: f64, digits: i32) -> f64 {
     let p = 10f64.powi(digits);
     (v * p).round() / p
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::estimator::direction::attitude_of_tilt;
+    use std::path::Path;
+
+    /// 16-step turns in winds of 3 to 12 m/s from a drag whose area falls
+    /// with the tilt as the cross-flow term says (gamma = -1), no noise.
+    fn turns(af: &Airframe, cda: f64, k: f64, gamma: f64) -> Vec<RefTurn> {
+        let weight = af.mass_kg * G;
+        [
+            (3.0, 20.0),
+            (5.0, 140.0),
+            (8.0, 260.0),
+            (10.0, 75.0),
+            (12.0, 300.0),
+        ]
+        .iter()
+        .map(|&(v, from): &(f64, f64)| {
+            let steps = (0..16)
+                .map(|i| {
+                    let mut s = StepSample {
+                        t_s: f64::from(i),
+                        heading_deg: 22.5 * f64::from(i),
+                        roll_deg: 0.0,
+                        pitch_deg: 0.0,
+                        power: vec![f64::NAN; 4],
+                        pressure_pa: None,
+                        temperature_c: None,
+                        vn_mps: Some(0.0),
+                        ve_mps: Some(0.0),
+                        alt_m_msl: None,
+                    };
+                    let rho = density::density(af.air_density, &s);
+                    // Solve m g tan(a) = 1/2 rho CdA (1 + gamma tan^2 a) V^2 + k V.
+                    let mut t = 0.0;
+                    for _ in 0..50 {
+                        t = (0.5 * rho * cda * tilt_factor(gamma, t) * v * v + k * v) / weight;
+                    }
+                    // The vehicle leans into the wind, towards where it comes from.
+                    let f = from.to_radians();
+                    let (roll, pitch) = attitude_of_tilt(t * f.cos(), t * f.sin(), s.heading_deg);
+                    s.roll_deg = roll;
+                    s.pitch_deg = pitch;
+                    s
+                })
+                .collect();
+            RefTurn {
+                name: format!("{v}"),
+                steps,
+                speed_mps: v,
+                from_deg: from,
+            }
+        })
+        .collect()
+    }
+
+    #[test]
+    fn the_held_tilt_term_recovers_a_drag_of_its_form_and_the_plain_model_does_not() {
+        let af = Airframe::from_str(
+            Path::new("t.toml"),
+            "mass_kg = 2.0\nmotors = \"quad-x-px4\"\n[speed.drag]\ncd_area_m2 = 0.04\n",
+        )
+        .unwrap();
+        let set = turns(&af, 0.05, 0.16, CROSS_FLOW_TILT_COEFF);
+        let spec = |tilt| FitSpec {
+            orders: Vec::new(),
+            tilt,
+        };
+        let held = calibrate_spec(&af, &set, &spec(TiltTerm::Held(CROSS_FLOW_TILT_COEFF))).unwrap();
+        assert!((held.drag.cd_area_m2 - 0.05).abs() < 1e-6, "{:?}", held.drag);
+        assert!((held.drag.linear_coeff - 0.16).abs() < 1e-5, "{:?}", held.drag);
+        assert_eq!(held.drag.tilt_coeff, CROSS_FLOW_TILT_COEFF);
+        assert!(
+            speed_rms(&held.leave_one_out) < 1e-3,
+            "{}",
+            speed_rms(&held.leave_one_out)
+        );
+        // The default is the held cross-flow term.
+        let default = calibrate_orders(&af, &set, &[]).unwrap();
+        assert_eq!(default.drag, held.drag);
+        // Quadratic plus linear bends C_D A and k to fit the same turns
+        // and leaves a speed error of its own.
+        let plain = calibrate_spec(&af, &set, &spec(TiltTerm::Held(0.0))).unwrap();
+        assert_eq!(plain.drag.tilt_coeff, 0.0);
+        assert!((plain.drag.cd_area_m2 - 0.05).abs() > 0.003, "{:?}", plain.drag);
+        assert!(
+            speed_rms(&plain.leave_one_out) > 0.02,
+            "{}",
+            speed_rms(&plain.leave_one_out)
+        );
+    }
 }

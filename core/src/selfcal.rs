@@ -24,8 +24,9 @@
 use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
 use nalgebra::{DMatrix, DVector, Dyn, Owned};
 
-use crate::airframe::{Airframe, DragParams, Harmonic};
+use crate::airframe::{tilt_factor, Airframe, DragParams, Harmonic, CROSS_FLOW_TILT_COEFF};
 use crate::estimator::density;
+pub use crate::estimator::direction::attitude_of_tilt;
 use crate::estimator::direction::tilt_vector_ne;
 use crate::estimator::speed::G;
 use crate::samples::StepSample;
@@ -95,6 +96,10 @@ pub struct SelfCalSpec {
     /// (the compass bias and the reported wind come from the second stage
     /// as always). None: the wind is fitted with the drag.
     pub known_wind: Option<[f64; 2]>,
+    /// The drag area's tilt term gamma (`DragParams::tilt_coeff`), held
+    /// at this value (default [`CROSS_FLOW_TILT_COEFF`], as `calibrate`
+    /// holds it): a pattern's legs in light wind lean too little to fit it.
+    pub tilt_coeff: f64,
 }
 
 impl Default for SelfCalSpec {
@@ -106,6 +111,7 @@ impl Default for SelfCalSpec {
             cda_prior_rel_sd: Some(0.3),
             gust_sd_mps: Some(1.2),
             known_wind: None,
+            tilt_coeff: CROSS_FLOW_TILT_COEFF,
         }
     }
 }
@@ -221,6 +227,8 @@ struct Layout {
     /// Parameters held at a value (index, value): the drag, in the second
     /// stage of a fit with gusts.
     pins: Vec<(usize, f64)>,
+    /// The drag area's tilt term, held.
+    tilt_coeff: f64,
 }
 
 impl Layout {
@@ -288,7 +296,9 @@ fn predict(l: &Layout, p: &DVector<f64>, s: &Seg, t0: f64, weight_n: f64, gust: 
         rel += a * (n * psi).cos() + b * (n * psi).sin();
         d_rel += n * (-a * (n * psi).sin() + b * (n * psi).cos());
     }
-    let q = 0.5 * s.rho * v * v;
+    // The drag area at the segment's measured tilt, as a measurement
+    // reads it (`DragParams::tilt_factor`).
+    let q = 0.5 * s.rho * v * v * tilt_factor(l.tilt_coeff, s.tilt[0].hypot(s.tilt[1]));
     let d = q * cda * rel + k * v;
     // A drag area that changes with the flow angle goes with a side force,
     // -1/2 dCdA/dpsi q, towards decreasing psi (for the 2nd harmonic
@@ -511,9 +521,10 @@ fn speeds(layout: &Layout, p: &DVector<f64>, s: &Seg, t0: f64, weight_n: f64, gu
         let n = f64::from(n);
         rel += p[c + 2 + 2 * j] * (n * psi).cos() + p[c + 3 + 2 * j] * (n * psi).sin();
     }
-    let force = weight_n * s.tilt[0].hypot(s.tilt[1]);
-    let from_tilt =
-        crate::estimator::speed::invert_drag(force, s.rho, (p[c] * rel).max(1e-6), p[c + 1].max(0.0));
+    let tan_alpha = s.tilt[0].hypot(s.tilt[1]);
+    let force = weight_n * tan_alpha;
+    let cda = p[c] * rel * tilt_factor(layout.tilt_coeff, tan_alpha);
+    let from_tilt = crate::estimator::speed::invert_drag(force, s.rho, cda.max(1e-6), p[c + 1].max(0.0));
     (v, from_tilt)
 }
 
@@ -543,6 +554,7 @@ pub fn self_calibrate(
         },
         gusts: spec.gust_sd_mps.map(|g| (g, segs.len())),
         pins: spec.known_wind.map_or(Vec::new(), |w| vec![(0, w[0]), (1, w[1])]),
+        tilt_coeff: spec.tilt_coeff,
     };
     if all_turned {
         let o = layout.offset();
@@ -719,7 +731,7 @@ pub fn self_calibrate(
         drag: DragParams {
             cd_area_m2: cda,
             linear_coeff: k.max(0.0),
-            tilt_coeff: 0.0,
+            tilt_coeff: spec.tilt_coeff,
             model_sd_mps: if model_sd.is_finite() {
                 model_sd.min(4.9)
             } else {
@@ -838,14 +850,4 @@ pub fn without_acceleration(
 ) -> (f64, f64) {
     let [n, e] = tilt_vector_ne(roll_deg, pitch_deg, heading_deg);
     attitude_of_tilt(n - accel_ne.0 / G, e - accel_ne.1 / G, heading_deg)
-}
-
-/// The roll and pitch, deg, of a body at `heading_deg` whose tilt vector
-/// (`tilt_vector_ne`) is (n, e): its inverse.
-pub fn attitude_of_tilt(n: f64, e: f64, heading_deg: f64) -> (f64, f64) {
-    let (sh, ch) = heading_deg.to_radians().sin_cos();
-    let fwd = n * ch + e * sh;
-    let right = -n * sh + e * ch;
-    let pitch = (-fwd).atan();
-    ((right * pitch.cos()).atan().to_degrees(), pitch.to_degrees())
 }

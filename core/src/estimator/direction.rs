@@ -162,6 +162,16 @@ pub fn tilt_vector_ne(roll_deg: f64, pitch_deg: f64, heading_deg: f64) -> [f64; 
     [n / up, e / up]
 }
 
+/// The roll and pitch, deg, of a body at `heading_deg` whose tilt vector
+/// (`tilt_vector_ne`) is (n, e): its inverse.
+pub fn attitude_of_tilt(n: f64, e: f64, heading_deg: f64) -> (f64, f64) {
+    let (sh, ch) = heading_deg.to_radians().sin_cos();
+    let fwd = n * ch + e * sh;
+    let right = -n * sh + e * ch;
+    let pitch = (-fwd).atan();
+    ((right * pitch.cos()).atan().to_degrees(), pitch.to_degrees())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
