@@ -403,14 +403,7 @@ fn calibration(
         },
         // The first hover's wind is read with the drag known before the
         // pattern: the tape-measure guess, or an earlier calibration.
-        hover_drag: {
-            let (cd_area_m2, linear_coeff) = crate::selfcal::drag_guess(airframe);
-            Some(crate::pattern::HoverDrag {
-                weight_n: airframe.mass_kg * crate::estimator::speed::G,
-                cd_area_m2,
-                linear_coeff,
-            })
-        },
+        hover_drag: Some(crate::pattern::HoverDrag::of(airframe)),
         ..d
     };
     crate::pattern::check(&p).map_err(|why| {

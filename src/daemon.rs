@@ -891,6 +891,7 @@ impl Core {
                     self.manoeuvre
                         .set_precision_check(precision_check(&af, self.cfg.manoeuvre.heading_prior_sd_deg));
                 }
+                self.manoeuvre.set_hover_drag(crate::pattern::HoverDrag::of(&af));
                 self.cfg.airframe = af;
                 self.cfg.airframe_source = text.to_string();
                 self.status(Severity::Info, "windhover: later points use the self-cal");

@@ -324,3 +324,44 @@ fn a_wandering_heading_is_followed_through_the_gyros() {
         "{err_followed} vs {err_stale}"
     );
 }
+
+/// The hover winds the daemon's STATUSTEXTs say each pattern read.
+fn hover_winds(pair: &Pair) -> Vec<f64> {
+    pair.status_texts()
+        .iter()
+        .filter_map(|t| t.split("hover wind ~").nth(1))
+        .filter_map(|rest| rest.split(' ').next()?.parse().ok())
+        .collect()
+}
+
+/// With `apply` (the default) a later pattern reads its first hover with
+/// the self-calibrated drag, not the tape-measure guess loaded at start,
+/// so its leg speeds follow the wind there is.
+#[test]
+fn a_later_pattern_reads_its_hover_with_the_adopted_drag() {
+    let extra = "[calibration]\nadapt_speeds = true\nmax_radius_m = 200.0\nmax_ground_speed_mps = 10.0\n";
+    let cfg = daemon_config(&(base_config(16) + extra), GUESS_AIRFRAME);
+    let mut sc = scenario(Flavour::Ardupilot, 6.0, 240.0, 5);
+    sc.start.mode = Some("LOITER".into());
+    let mut pair = Pair::new(&cfg, RunMode::Daemon, sc);
+    pair.run_for(5.0);
+    for n in 1..=2 {
+        pair.deliver_from_gcs(user_1(2.0));
+        assert!(
+            pair.run_until(300.0, |p| p.calibrations.len() == n),
+            "{:?}",
+            pair.status_texts()
+        );
+        pair.run_for(3.0);
+    }
+    let winds = hover_winds(&pair);
+    eprintln!("hover winds {winds:?}");
+    assert_eq!(winds.len(), 2, "{:?}", pair.status_texts());
+    // The guess's rotor drag is twice the simulated one: it reads 6 m/s
+    // of wind as under 5.
+    assert!(winds[0] < 5.3, "{winds:?}");
+    assert!((winds[1] - 6.0).abs() < 0.7, "{winds:?}");
+    for c in &pair.calibrations {
+        check_wind(&pair, c);
+    }
+}

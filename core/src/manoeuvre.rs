@@ -528,6 +528,14 @@ impl Manoeuvre {
         self.precision = Some(check);
     }
 
+    /// The drag the next pattern reads its first hover's wind with
+    /// (`PatternConfig::hover_drag`): the daemon sets it again when it
+    /// adopts a self-calibrated airframe, so a later pattern's leg speeds
+    /// follow the drag found, not the one loaded at start.
+    pub fn set_hover_drag(&mut self, drag: crate::pattern::HoverDrag) {
+        self.cfg.pattern.hover_drag = Some(drag);
+    }
+
     /// The vehicle is armed, as last heard.
     pub fn vehicle_armed(&self) -> bool {
         self.vehicle.armed
@@ -1762,7 +1770,7 @@ impl Manoeuvre {
                 if s.is_turned() {
                     // The turn's mean tilt vector turns with the frame.
                     let [n, e] = tilt_vector_ne(s.roll_deg, s.pitch_deg, -moved);
-                    (s.roll_deg, s.pitch_deg) = crate::selfcal::attitude_of_tilt(n, e, 0.0);
+                    (s.roll_deg, s.pitch_deg) = crate::estimator::direction::attitude_of_tilt(n, e, 0.0);
                 } else {
                     s.heading_deg = wrap_360(s.heading_deg - moved);
                 }

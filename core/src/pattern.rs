@@ -66,6 +66,18 @@ impl HoverDrag {
     /// only a choice of leg speeds: 10 % in density is 5 % in speed).
     const RHO: f64 = 1.2;
 
+    /// The airframe's drag as known now (`selfcal::drag_guess`: its drag
+    /// model, or a guess from its mass), what the daemon gives the pattern
+    /// at start and again when a self-calibration's airframe is adopted.
+    pub fn of(af: &crate::airframe::Airframe) -> Self {
+        let (cd_area_m2, linear_coeff) = crate::selfcal::drag_guess(af);
+        Self {
+            weight_n: af.mass_kg * crate::estimator::speed::G,
+            cd_area_m2,
+            linear_coeff,
+        }
+    }
+
     /// The air speed whose drag leans the vehicle by `tan_tilt`, m/s.
     pub fn air_speed(&self, tan_tilt: f64) -> f64 {
         crate::estimator::speed::invert_drag(
@@ -497,7 +509,7 @@ impl TurnBins {
     pub fn turned_attitude(&self, accel_ne: (f64, f64)) -> Option<(f64, f64)> {
         let [n, e] = self.mean()?;
         let g = crate::estimator::speed::G;
-        Some(crate::selfcal::attitude_of_tilt(
+        Some(crate::estimator::direction::attitude_of_tilt(
             n - accel_ne.0 / g,
             e - accel_ne.1 / g,
             0.0,
