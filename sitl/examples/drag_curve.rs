@@ -21,17 +21,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for &v in &SPEEDS {
         let (mut force, mut air) = (0.0, 0.0);
         for d in 0..DIRECTIONS {
-            let mut s = base.clone();
-            s.wind.speed_mps = v;
-            s.wind.from_deg = 360.0 * f64::from(d) / f64::from(DIRECTIONS) + 11.25;
-            s.wind.turbulence_sd_mps = 0.0;
-            s.wind.gusts.clear();
-            let z = &mut s.sensors;
-            z.attitude_noise_deg = 0.0;
-            z.attitude_bias_deg = 0.0;
-            z.heading_error_deg = 0.0;
-            z.gnss_position_noise_m = 0.0;
-            z.gnss_velocity_noise_mps = 0.0;
+            let s = base
+                .clone()
+                .steady(v, 360.0 * f64::from(d) / f64::from(DIRECTIONS) + 11.25);
             let m = s.vehicle.mass_kg;
             let mut sim = Sim::new(s)?;
             let (mut f, mut a, mut n) = (0.0, 0.0, 0.0);

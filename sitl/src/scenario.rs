@@ -603,6 +603,23 @@ impl Default for RunConfig {
 }
 
 impl Scenario {
+    /// The same vehicle in steady wind of `speed_mps` from `from_deg`, no
+    /// turbulence, no gusts and no sensor errors, so steady states are
+    /// exact (the physics tests, the `drag_curve` example).
+    pub fn steady(mut self, speed_mps: f64, from_deg: f64) -> Scenario {
+        self.wind.speed_mps = speed_mps;
+        self.wind.from_deg = from_deg;
+        self.wind.turbulence_sd_mps = 0.0;
+        self.wind.gusts.clear();
+        let z = &mut self.sensors;
+        z.attitude_noise_deg = 0.0;
+        z.attitude_bias_deg = 0.0;
+        z.heading_error_deg = 0.0;
+        z.gnss_position_noise_m = 0.0;
+        z.gnss_velocity_noise_mps = 0.0;
+        self
+    }
+
     /// Parses a scenario from TOML text; `origin` names it in errors (usually the path).
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Scenario, ScenarioError> {
         let scenario: Scenario = toml::from_str(text).map_err(|e| {

@@ -11,17 +11,7 @@ use windhover_sitl::{Scenario, Sim, TruthState};
 
 /// A scenario without turbulence or sensor errors, so steady states are exact.
 fn quiet(wind_mps: f64, from_deg: f64) -> Scenario {
-    let mut s = Scenario::default();
-    s.wind.speed_mps = wind_mps;
-    s.wind.from_deg = from_deg;
-    s.wind.turbulence_sd_mps = 0.0;
-    let z = &mut s.sensors;
-    z.attitude_noise_deg = 0.0;
-    z.attitude_bias_deg = 0.0;
-    z.heading_error_deg = 0.0;
-    z.gnss_position_noise_m = 0.0;
-    z.gnss_velocity_noise_mps = 0.0;
-    s
+    Scenario::default().steady(wind_mps, from_deg)
 }
 
 /// Runs for `seconds`, draining messages, and returns the truth every 0.1 s.
