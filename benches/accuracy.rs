@@ -141,7 +141,7 @@ const COMBOS: [Combo; 4] = [
 /// without the tilt term (quadratic + linear, `tilt_coeff` 0), then the
 /// uncalibrated guess.
 const OWN: usize = 1;
-const TILT: usize = COMBOS.len();
+const PLAIN: usize = COMBOS.len();
 const UNCAL: usize = 2 * COMBOS.len();
 /// Self-calibrated airframes, one per SELF_CAL wind, then the EKF-style one.
 const SELF: usize = 3 * COMBOS.len();
@@ -651,9 +651,9 @@ struct Calibrated {
     /// `CROSS_FLOW_TILT_COEFF`: what the daemon flies with.
     cal: Airframe,
     /// Quadratic plus linear (`windhover calibrate --tilt-coeff 0`).
-    tilted: Airframe,
+    plain: Airframe,
     fit: Calibration,
-    fit_tilt: Calibration,
+    fit_plain: Calibration,
     orders: Vec<u32>,
     text: String,
     base: Scenario,
@@ -667,7 +667,7 @@ struct Calibrated {
 impl Calibrated {
     /// Every airframe evaluated, in block order (None: a refused self-calibration).
     fn airframes(&self) -> Vec<Option<&Airframe>> {
-        let mut v = vec![Some(&self.cal), Some(&self.tilted), Some(&self.uncal)];
+        let mut v = vec![Some(&self.cal), Some(&self.plain), Some(&self.uncal)];
         v.extend(self.selfcal.iter().map(|s| s.fit.as_ref().ok().map(|(a, _)| a)));
         v.push(self.ekf.as_ref());
         v
@@ -792,16 +792,16 @@ fn calibrate_zoo(z: &Zoo) -> Calibrated {
         (fit, text, af)
     };
     let (fit, text, cal) = fit_with(TiltTerm::Held(windhover::airframe::CROSS_FLOW_TILT_COEFF));
-    let (fit_tilt, _, tilted) = fit_with(TiltTerm::Held(0.0));
+    let (fit_plain, _, plain) = fit_with(TiltTerm::Held(0.0));
     let (selfcal, ekf) = self_calibrate_zoo(z, &base, &uncal);
     Calibrated {
         selfcal,
         ekf,
         uncal,
         cal,
-        tilted,
+        plain,
         fit,
-        fit_tilt,
+        fit_plain,
         orders,
         text,
         base,
@@ -1149,7 +1149,7 @@ fn main() {
         );
         for (label, fit) in [
             ("tilt term held (default)", &c.fit),
-            ("quadratic + linear", &c.fit_tilt),
+            ("quadratic + linear", &c.fit_plain),
         ] {
             let d = &fit.drag;
             println!(
@@ -1324,7 +1324,7 @@ fn main() {
                 for (label, k) in [
                     ("uncalibrated guess", UNCAL + OWN),
                     ("calibrated", OWN),
-                    ("calibrated, quadratic + linear", TILT + OWN),
+                    ("calibrated, quadratic + linear", PLAIN + OWN),
                 ] {
                     println!(
                         "{}",
@@ -1518,7 +1518,7 @@ fn main() {
         for (label, k) in [
             ("uncalibrated guess", UNCAL + OWN),
             ("tilt term held (default)", OWN),
-            ("quadratic + linear", TILT + OWN),
+            ("quadratic + linear", PLAIN + OWN),
         ] {
             let cols: Vec<String> = WINDS
                 .iter()

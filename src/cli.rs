@@ -410,7 +410,9 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                 reference.ok_or_else(|| anyhow::anyhow!("calibrate needs --reference (or --self)"))?;
             let tilt = match (tilt_term, tilt_coeff) {
                 (true, _) => TiltTerm::Fitted,
-                (false, Some(g)) if g.is_finite() && (-1.4..=3.0).contains(&g) => TiltTerm::Held(g),
+                (false, Some(g)) if g.is_finite() && windhover::airframe::TILT_COEFF_RANGE.contains(&g) => {
+                    TiltTerm::Held(g)
+                }
                 (false, Some(g)) => anyhow::bail!("--tilt-coeff {g}: must be in -1.4..3"),
                 (false, None) => TiltTerm::Held(windhover::airframe::CROSS_FLOW_TILT_COEFF),
             };

@@ -190,7 +190,7 @@ impl Fake {
                 let w = 2.0 * std::f64::consts::PI * self.t as f64 / 2000.0;
                 let yaw = self.yaw + self.yaw_offset + self.yaw_wobble * w.sin();
                 let (roll_deg, pitch_deg) = match self.lean_ne {
-                    Some([n, e]) => windhover::selfcal::attitude_of_tilt(n, e, yaw),
+                    Some([n, e]) => windhover::estimator::direction::attitude_of_tilt(n, e, yaw),
                     None => (self.roll, -3.0),
                 };
                 self.feed(

@@ -284,6 +284,10 @@ pub struct DragParams {
 /// noisy tilt dilutes it towards zero (the accuracy bench: -0.1 to -0.4).
 pub const CROSS_FLOW_TILT_COEFF: f64 = -1.0;
 
+/// The tilt terms an airframe may carry: beyond them the drag area could
+/// turn negative within the tilts a multicopter flies.
+pub const TILT_COEFF_RANGE: std::ops::RangeInclusive<f64> = -1.4..=3.0;
+
 /// The tilt term's factor 1 + gamma tan^2(alpha) on the drag area,
 /// floored at 0.2 for tilts beyond any a calibration saw.
 pub fn tilt_factor(gamma: f64, tan_alpha: f64) -> f64 {
@@ -533,7 +537,7 @@ fn drag_params(d: DragRaw, mass_kg: f64) -> Result<DragParams, (&'static str, St
     }
     let tilt_coeff = d.tilt_coeff.unwrap_or(0.0);
     // Above -1.4 the drag area stays positive up to 40 deg of tilt.
-    if !(tilt_coeff.is_finite() && (-1.4..=3.0).contains(&tilt_coeff)) {
+    if !(tilt_coeff.is_finite() && TILT_COEFF_RANGE.contains(&tilt_coeff)) {
         return Err((
             "tilt_coeff",
             format!("tilt_coeff {tilt_coeff} must be in -1.4..3 (the drag area must stay positive)"),

@@ -11,7 +11,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::airframe::{tilt_factor, Airframe, DragParams, Harmonic, CROSS_FLOW_TILT_COEFF};
+use crate::airframe::{tilt_factor, Airframe, DragParams, Harmonic, CROSS_FLOW_TILT_COEFF, TILT_COEFF_RANGE};
 use crate::estimator::circular::wrap_180;
 use crate::estimator::direction::tilt_vector_ne;
 use crate::estimator::speed::G;
@@ -263,7 +263,7 @@ pub fn fit_spec(af: &Airframe, turns: &[&RefTurn], spec: &FitSpec) -> Result<Dra
         cd_area_m2: a0,
         linear_coeff: x[1],
         tilt_coeff: match spec.tilt {
-            TiltTerm::Fitted => (x[2] / a0).clamp(-1.4, 3.0),
+            TiltTerm::Fitted => (x[2] / a0).clamp(*TILT_COEFF_RANGE.start(), *TILT_COEFF_RANGE.end()),
             TiltTerm::Held(g) => g,
         },
         model_sd_mps: 0.0,

@@ -26,8 +26,7 @@ use nalgebra::{DMatrix, DVector, Dyn, Owned};
 
 use crate::airframe::{tilt_factor, Airframe, DragParams, Harmonic, CROSS_FLOW_TILT_COEFF};
 use crate::estimator::density;
-pub use crate::estimator::direction::attitude_of_tilt;
-use crate::estimator::direction::tilt_vector_ne;
+use crate::estimator::direction::{attitude_of_tilt, tilt_vector_ne};
 use crate::estimator::speed::G;
 use crate::samples::StepSample;
 
