@@ -184,9 +184,9 @@ struct SelfCalArgs {
     /// `--calibration "key = value;..."`: more `[calibration]` settings for
     /// the patterns (`leg_settle_s = 4.0;max_radius_m = 120.0`).
     calibration: Option<String>,
-    /// `--refit "gusts=SD|none;prior=REL|none;true-wind;tilt=GAMMA"`: each pattern
+    /// `--refit "gusts=SD|none;prior=REL|none;true-wind;true-gusts;tilt=GAMMA"`: each pattern
     /// fitted again with the default fit changed so (diagnostics: without
-    /// the gusts' or the C_D A prior, or given the true mean wind).
+    /// the gusts' or the C_D A prior, or given the true mean wind, or each segment's true wind).
     refit: Option<String>,
 }
 
@@ -197,7 +197,11 @@ fn self_cal_args() -> &'static SelfCalArgs {
 }
 
 /// The fit `--refit` asks for, given the pattern's true mean wind.
-fn refit_spec(what: &str, true_wind: (f64, f64)) -> windhover::selfcal::SelfCalSpec {
+fn refit_spec(
+    what: &str,
+    true_wind: (f64, f64),
+    segment_winds: &[[f64; 2]],
+) -> windhover::selfcal::SelfCalSpec {
     let mut spec = windhover::selfcal::SelfCalSpec::default();
     for kv in what.split(';').filter(|kv| !kv.is_empty()) {
         let (k, v) = kv.split_once('=').unwrap_or((kv, ""));
@@ -205,9 +209,10 @@ fn refit_spec(what: &str, true_wind: (f64, f64)) -> windhover::selfcal::SelfCalS
             "gusts" => spec.gust_sd_mps = v.parse().ok(),
             "prior" => spec.cda_prior_rel_sd = v.parse().ok(),
             "true-wind" => spec.known_wind = Some([true_wind.0, true_wind.1]),
+            "true-gusts" => spec.known_segment_winds = Some(segment_winds.to_vec()),
             "tilt" => spec.tilt_coeff = v.parse().expect("--refit tilt=GAMMA"),
             other => {
-                panic!("--refit: unknown {other:?} (gusts=SD|none, prior=REL|none, true-wind, tilt=GAMMA)")
+                panic!("--refit: unknown {other:?} (gusts=SD|none, prior=REL|none, true-wind, true-gusts, tilt=GAMMA)")
             }
         }
     }
@@ -459,8 +464,14 @@ fn fly(cfg: &DaemonConfig, scenario: Scenario) -> Result<Flown, String> {
 
 /// The daemon flies its self-calibration pattern (`windhover
 /// self-calibrate`) and fits it; with the mean true wind over the pattern.
-fn fly_pattern(cfg: &DaemonConfig, scenario: Scenario) -> Result<(CalibrationOutcome, (f64, f64)), String> {
+/// Also each segment's true mean wind (north, east) over its averaged
+/// part, the `leg_s - leg_settle_s` before its end.
+type PatternFlown = (CalibrationOutcome, (f64, f64), Vec<[f64; 2]>);
+
+fn fly_pattern(cfg: &DaemonConfig, scenario: Scenario) -> Result<PatternFlown, String> {
     let mut c = Coupled::new(cfg, RunMode::SelfCalibrateOnce, scenario)?;
+    let p = &cfg.manoeuvre.pattern;
+    let averaged_s = p.leg_s - p.leg_settle_s;
     while c.sim.time_s() < POINT_LIMIT_S + 300.0 {
         c.step();
         if let Some(out) = c.core.poll_calibration() {
@@ -469,7 +480,13 @@ fn fly_pattern(cfg: &DaemonConfig, scenario: Scenario) -> Result<(CalibrationOut
                 out.pattern.ended_ms as f64 / 1000.0,
             );
             let truth = c.mean_truth(t0, t1)?;
-            return Ok((out, truth));
+            let segments = out
+                .pattern
+                .segments
+                .iter()
+                .map(|s| c.mean_truth(s.t_s - averaged_s, s.t_s).map(|(n, e)| [n, e]))
+                .collect::<Result<_, _>>()?;
+            return Ok((out, truth, segments));
         }
     }
     Err("no pattern finished".into())
@@ -712,11 +729,11 @@ fn self_calibrate_zoo(z: &Zoo, base: &Scenario, uncal: &Airframe) -> (SelfCals, 
             .unwrap_or_else(|e| panic!("{}: pattern {speed} m/s from {from}: {e}", z.name))
     });
     let mut out = Vec::new();
-    for (mut o, (n, e)) in flown {
+    for (mut o, (n, e), segment_winds) in flown {
         if let Some(what) = &self_cal_args().refit {
             let af =
                 Airframe::from_str(Path::new("u.toml"), z.uncalibrated).unwrap_or_else(|e| panic!("{e}"));
-            let spec = refit_spec(what, (n, e));
+            let spec = refit_spec(what, (n, e), &segment_winds);
             o.fit = windhover::selfcal::self_calibrate(&af, &o.pattern.segments, &spec)
                 .map_err(|e| e.to_string());
         }

@@ -149,6 +149,10 @@ pub fn fly_pattern_spun(
                 match crate::telemetry::from_mavlink(&m) {
                     Some(Telemetry::Attitude(a)) if steady => acc.attitude(&a),
                     Some(Telemetry::Position(p)) if steady => acc.position(now_ms, &p),
+                    Some(Telemetry::Pressure {
+                        pressure_pa,
+                        temperature_c,
+                    }) if steady => acc.pressure(pressure_pa, temperature_c),
                     _ => {}
                 }
             }

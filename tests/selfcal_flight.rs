@@ -63,6 +63,17 @@ fn a_gcs_trigger_flies_the_pattern_on_ardupilot() {
     let c = pair.calibrations[0].clone();
     assert_eq!(c.pattern.status, PointStatus::Complete);
     assert_eq!(c.pattern.segments.len(), 14);
+    // Each leg carries the baro's mean, so the fit reads the density as a
+    // measured point does (`air_density = "samples"`: the sim's board runs
+    // 10 K warm), not the ISA's at the leg's height.
+    for s in &c.pattern.segments {
+        let (p, t) = (
+            s.pressure_pa.expect("leg pressure"),
+            s.temperature_c.expect("leg temperature"),
+        );
+        assert!((90_000.0..110_000.0).contains(&p), "{p}");
+        assert!((20.0..40.0).contains(&t), "{t}");
+    }
     let secs = (c.pattern.ended_ms - c.pattern.started_ms) as f64 / 1000.0;
     assert!(secs <= 180.0, "pattern took {secs} s");
     check_wind(&pair, &c);

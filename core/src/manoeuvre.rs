@@ -852,6 +852,12 @@ impl Manoeuvre {
                 if let Some(acc) = self.sampling() {
                     acc.pressure(*pressure_pa, *temperature_c);
                 }
+                let settle = self.leg_settle_ms();
+                if let Phase::Pattern { since, acc, .. } = &mut self.phase {
+                    if now.saturating_sub(*since) >= settle {
+                        acc.pressure(*pressure_pa, *temperature_c);
+                    }
+                }
             }
             Telemetry::Esc(readings) => self.on_esc(now, readings),
             Telemetry::Servo(pwm) => {

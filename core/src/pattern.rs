@@ -462,6 +462,11 @@ pub struct LegAccumulator {
     vn: f64,
     ve: f64,
     alt_msl: f64,
+    /// Barometer readings: how many, and the sums of pressure (Pa) and
+    /// temperature (degC).
+    n_press: u32,
+    press: f64,
+    temp: f64,
     accel: crate::steps::WindowAcceleration,
     drift: crate::yaw_track::DriftSum,
     turn: TurnBins,
@@ -547,6 +552,21 @@ impl LegAccumulator {
         self.accel.add(now_ms, p.vel_ned_mps);
     }
 
+    /// Add a barometer reading: static pressure (Pa) and its temperature
+    /// (degC). The segment carries their means, so the fit reads the air
+    /// density by the same convention as a measured point (the airframe's
+    /// `air_density`; by default the baro and its board's temperature):
+    /// without them the fit took the ISA density at the leg's height, and
+    /// a drag fitted on one density convention read 1-2 % fast measuring
+    /// on the other (the accuracy bench, a board 10 K warm).
+    pub fn pressure(&mut self, pressure_pa: f64, temperature_c: f64) {
+        if pressure_pa.is_finite() && temperature_c.is_finite() {
+            self.n_press += 1;
+            self.press += pressure_pa;
+            self.temp += temperature_c;
+        }
+    }
+
     /// The leg as one segment for the fit (power columns NaN: the fit uses
     /// the tilt), with the leg's mean acceleration taken out of its tilt.
     /// None when too little was heard to average.
@@ -574,14 +594,15 @@ impl LegAccumulator {
             }
         };
         let kp = f64::from(self.n_pos);
+        let baro = |sum: f64| (self.n_press > 0).then(|| sum / f64::from(self.n_press));
         Some(StepSample {
             t_s: t_ms as f64 / 1000.0,
             heading_deg: heading,
             roll_deg: roll,
             pitch_deg: pitch,
             power: vec![f64::NAN; motor_count],
-            pressure_pa: None,
-            temperature_c: None,
+            pressure_pa: baro(self.press),
+            temperature_c: baro(self.temp),
             vn_mps: Some(self.vn / kp),
             ve_mps: Some(self.ve / kp),
             alt_m_msl: Some(self.alt_msl / kp),
@@ -643,6 +664,43 @@ mod tests {
         assert!(ramp_full_rate(lean(23.0, 0.0), (1.0, 0.0), 40.0));
         // No attitude (NaN): the ramp is not slowed by it.
         assert!(ramp_full_rate([f64::NAN, 0.0], (1.0, 0.0), 30.0));
+    }
+
+    #[test]
+    fn a_leg_carries_the_baro_it_heard() {
+        use crate::input::{Attitude, Position};
+        let fill = |baro: &[(f64, f64)]| {
+            let mut acc = LegAccumulator::default();
+            for i in 0..10 {
+                acc.attitude(&Attitude {
+                    roll_deg: 1.0,
+                    pitch_deg: -2.0,
+                    yaw_deg: 90.0,
+                    rates_dps: [0.0; 3],
+                });
+                acc.position(
+                    1000 + 100 * i,
+                    &Position {
+                        lat_deg: 0.0,
+                        lon_deg: 0.0,
+                        alt_msl_m: 120.0,
+                        alt_rel_m: 20.0,
+                        vel_ned_mps: [2.0, 0.0, 0.0],
+                    },
+                );
+            }
+            for &(p, t) in baro {
+                acc.pressure(p, t);
+            }
+            acc.segment(2000, 4, false).expect("a segment")
+        };
+        // Means of what was heard; a NaN reading is not one.
+        let s = fill(&[(100_000.0, 24.0), (100_010.0, 26.0), (f64::NAN, 25.0)]);
+        assert_eq!(s.pressure_pa, Some(100_005.0));
+        assert_eq!(s.temperature_c, Some(25.0));
+        // No baro: no air data, and the fit falls back to the ISA.
+        let s = fill(&[]);
+        assert_eq!((s.pressure_pa, s.temperature_c), (None, None));
     }
 
     #[test]

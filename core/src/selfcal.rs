@@ -95,6 +95,12 @@ pub struct SelfCalSpec {
     /// (the compass bias and the reported wind come from the second stage
     /// as always). None: the wind is fitted with the drag.
     pub known_wind: Option<[f64; 2]>,
+    /// Each segment's mean wind (north, east, m/s), in the order given,
+    /// when known from elsewhere (a simulator's truth): the drag is then
+    /// fitted with every segment's wind held there, gusts and all. A
+    /// diagnostic of what the pattern could give with its turbulence
+    /// known; ignored unless it has one wind per segment.
+    pub known_segment_winds: Option<Vec<[f64; 2]>>,
     /// The drag area's tilt term gamma (`DragParams::tilt_coeff`), held
     /// at this value (default [`CROSS_FLOW_TILT_COEFF`], as `calibrate`
     /// holds it): a pattern's legs in light wind lean too little to fit it.
@@ -110,6 +116,7 @@ impl Default for SelfCalSpec {
             cda_prior_rel_sd: Some(0.3),
             gust_sd_mps: Some(1.2),
             known_wind: None,
+            known_segment_winds: None,
             tilt_coeff: CROSS_FLOW_TILT_COEFF,
         }
     }
@@ -555,6 +562,27 @@ pub fn self_calibrate(
         pins: spec.known_wind.map_or(Vec::new(), |w| vec![(0, w[0]), (1, w[1])]),
         tilt_coeff: spec.tilt_coeff,
     };
+    if let Some(w) = spec
+        .known_segment_winds
+        .as_ref()
+        .filter(|w| w.len() == segs.len())
+    {
+        // The pattern's wind at the segments' mean, each segment's gust
+        // the rest, all held.
+        let n = w.len() as f64;
+        let mean = [
+            w.iter().map(|x| x[0]).sum::<f64>() / n,
+            w.iter().map(|x| x[1]).sum::<f64>() / n,
+        ];
+        let sd = layout.gusts.map_or(1.0, |(g, _)| g);
+        layout.gusts = Some((sd, w.len()));
+        let base = layout.base_len();
+        layout.pins = vec![(0, mean[0]), (1, mean[1])];
+        for (i, x) in w.iter().enumerate() {
+            layout.pins.push((base + 2 * i, x[0] - mean[0]));
+            layout.pins.push((base + 2 * i + 1, x[1] - mean[1]));
+        }
+    }
     if all_turned {
         let o = layout.offset();
         layout.pins.push((o, 0.0));
@@ -639,7 +667,13 @@ pub fn self_calibrate(
             pins: layout
                 .drag_indices()
                 .map(|i| (i, fit.p[i]))
-                .chain(layout.pins.iter().copied().filter(|(i, _)| *i >= layout.offset()))
+                .chain(
+                    layout
+                        .pins
+                        .iter()
+                        .copied()
+                        .filter(|(i, _)| *i >= layout.offset() && *i < layout.base_len()),
+                )
                 .collect(),
             ..layout.clone()
         };
@@ -692,8 +726,16 @@ pub fn self_calibrate(
                 .collect();
             // The left-out segment's gust is not known to the others' fit:
             // judged against the pattern's wind.
+            let base = layout.base_len();
             let l = Layout {
                 gusts: layout.gusts.map(|(g, _)| (g, others.len())),
+                // Held gusts (known segment winds) follow their segments.
+                pins: layout
+                    .pins
+                    .iter()
+                    .filter(|(i, _)| *i < base || (*i - base) / 2 != j)
+                    .map(|&(i, v)| if i >= base + 2 * j { (i - 2, v) } else { (i, v) })
+                    .collect(),
                 ..layout.clone()
             };
             // Started from the whole fit (less the left-out gust): the same
@@ -849,4 +891,88 @@ pub fn without_acceleration(
 ) -> (f64, f64) {
     let [n, e] = tilt_vector_ne(roll_deg, pitch_deg, heading_deg);
     attitude_of_tilt(n - accel_ne.0 / G, e - accel_ne.1 / G, heading_deg)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    /// A turned leg at ground velocity `g` in the wind `w` (both north,
+    /// east, m/s) whose tilt balances the drag of `cda` and `k` with the
+    /// cross-flow tilt term, in air of 1.225 kg/m^3 (no baro, sea level).
+    fn leg(t_s: f64, g: [f64; 2], w: [f64; 2], cda: f64, k: f64, weight_n: f64) -> StepSample {
+        let u = [w[0] - g[0], w[1] - g[1]];
+        let v = u[0].hypot(u[1]);
+        // The drag depends on the tilt it causes: a few fixed-point steps.
+        let mut tan = 0.0;
+        for _ in 0..50 {
+            let d = 0.5 * 1.225 * v * v * cda * tilt_factor(CROSS_FLOW_TILT_COEFF, tan) + k * v;
+            tan = d / weight_n;
+        }
+        let (roll, pitch) = attitude_of_tilt(-tan * u[0] / v, -tan * u[1] / v, 0.0);
+        StepSample {
+            t_s,
+            heading_deg: f64::NAN,
+            roll_deg: roll,
+            pitch_deg: pitch,
+            power: Vec::new(),
+            pressure_pa: None,
+            temperature_c: None,
+            vn_mps: Some(g[0]),
+            ve_mps: Some(g[1]),
+            alt_m_msl: Some(0.0),
+        }
+    }
+
+    #[test]
+    fn known_segment_winds_hold_each_gust_and_recover_the_drag() {
+        let af = Airframe::from_str(
+            Path::new("t.toml"),
+            "mass_kg = 2.0\nmotors = \"quad-x-px4\"\n[speed.drag]\ncd_area_m2 = 0.05\nlinear_coeff = 0.2\n",
+        )
+        .unwrap();
+        let (cda, k) = (0.045, 0.16);
+        // Six directions out and back at 2.5 and 5 m/s, each leg in a wind
+        // of its own: 4 m/s from the west plus a gust of up to 0.6 m/s.
+        let mut segs = Vec::new();
+        let mut winds = Vec::new();
+        for i in 0..12 {
+            let a = (i as f64 * 60.0).to_radians();
+            let s = if i % 2 == 0 { 2.5 } else { 5.0 };
+            let w = [0.6 * (1.7 * i as f64).sin(), 4.0 + 0.6 * (2.3 * i as f64).cos()];
+            segs.push(leg(
+                12.0 * i as f64,
+                [s * a.cos(), s * a.sin()],
+                w,
+                cda,
+                k,
+                2.0 * G,
+            ));
+            winds.push(w);
+        }
+        let known = SelfCalSpec {
+            known_segment_winds: Some(winds.clone()),
+            cda_prior_rel_sd: None,
+            ..SelfCalSpec::default()
+        };
+        let fit = self_calibrate(&af, &segs, &known).unwrap();
+        assert!((fit.cd_area.value - cda).abs() < 1e-4, "{:?}", fit.cd_area);
+        assert!((fit.linear.value - k).abs() < 1e-3, "{:?}", fit.linear);
+        // Fitted without them the gusts are noise the drag absorbs some of.
+        let free = SelfCalSpec {
+            cda_prior_rel_sd: None,
+            ..SelfCalSpec::default()
+        };
+        let fit = self_calibrate(&af, &segs, &free).unwrap();
+        assert!((fit.cd_area.value - cda).abs() > 1e-3, "{:?}", fit.cd_area);
+        // A list that does not match the segments one for one is ignored.
+        let short = SelfCalSpec {
+            known_segment_winds: Some(winds[..5].to_vec()),
+            cda_prior_rel_sd: None,
+            ..SelfCalSpec::default()
+        };
+        let fit_short = self_calibrate(&af, &segs, &short).unwrap();
+        assert_eq!(fit_short.cd_area.value, fit.cd_area.value);
+    }
 }
