@@ -184,7 +184,7 @@ struct SelfCalArgs {
     /// `--calibration "key = value;..."`: more `[calibration]` settings for
     /// the patterns (`leg_settle_s = 4.0;max_radius_m = 120.0`).
     calibration: Option<String>,
-    /// `--refit "gusts=SD|none;prior=REL|none;true-wind;true-gusts;tilt=GAMMA"`: each pattern
+    /// `--refit "gusts=SD|none;prior=REL|none;prior-scale=X;true-wind;true-gusts;tilt=GAMMA"`: each pattern
     /// fitted again with the default fit changed so (diagnostics: without
     /// the gusts' or the C_D A prior, or given the true mean wind, or each segment's true wind).
     refit: Option<String>,
@@ -211,12 +211,24 @@ fn refit_spec(
             "true-wind" => spec.known_wind = Some([true_wind.0, true_wind.1]),
             "true-gusts" => spec.known_segment_winds = Some(segment_winds.to_vec()),
             "tilt" => spec.tilt_coeff = v.parse().expect("--refit tilt=GAMMA"),
+            // The guess's C_D A scaled (see `prior_scale`).
+            "prior-scale" => {}
             other => {
-                panic!("--refit: unknown {other:?} (gusts=SD|none, prior=REL|none, true-wind, true-gusts, tilt=GAMMA)")
+                panic!("--refit: unknown {other:?} (gusts=SD|none, prior=REL|none, prior-scale=X, true-wind, true-gusts, tilt=GAMMA)")
             }
         }
     }
     spec
+}
+
+/// `--refit "prior-scale=X"`: the guess's C_D A (the fit's prior and
+/// start) times X, a tape measure that much off (the zoo's guesses are
+/// within 3 % of the anemometer's C_D A: the simulator's body drag is C_D
+/// 1 on its areas, as the guess assumes).
+fn prior_scale(what: &str) -> f64 {
+    what.split(';')
+        .find_map(|kv| kv.trim().strip_prefix("prior-scale="))
+        .map_or(1.0, |v| v.parse().expect("--refit prior-scale=X"))
 }
 
 /// Self-calibration winds, m/s (each flown `SELF_CAL.len() / 4` times).
@@ -731,8 +743,11 @@ fn self_calibrate_zoo(z: &Zoo, base: &Scenario, uncal: &Airframe) -> (SelfCals, 
     let mut out = Vec::new();
     for (mut o, (n, e), segment_winds) in flown {
         if let Some(what) = &self_cal_args().refit {
-            let af =
+            let mut af =
                 Airframe::from_str(Path::new("u.toml"), z.uncalibrated).unwrap_or_else(|e| panic!("{e}"));
+            if let Some(d) = af.drag.as_mut() {
+                d.cd_area_m2 *= prior_scale(what);
+            }
             let spec = refit_spec(what, (n, e), &segment_winds);
             o.fit = windhover::selfcal::self_calibrate(&af, &o.pattern.segments, &spec)
                 .map_err(|e| e.to_string());

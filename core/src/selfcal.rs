@@ -74,20 +74,27 @@ pub struct SelfCalSpec {
     /// Fit a wind changing linearly in time.
     pub wind_drift: bool,
     /// Take the airframe's C_D A (the tape-measure guess) as a prior with
-    /// this relative standard deviation (None: no prior).
+    /// this relative standard deviation (None, the default: no prior).
+    /// With 30 %, the default until session 15, the fit kept C_D A at the
+    /// guess: on the accuracy bench, whose guesses are within 3 % of the
+    /// anemometer's C_D A, that read 0.129 m/s mean, but with the guess
+    /// 25 % low or 33 % high 0.36 and 0.30, worse than no prior at all
+    /// (0.18): a tape measure does not know C_D A to 30 % (README, "The
+    /// C_D A prior").
     pub cda_prior_rel_sd: Option<f64>,
     /// Turbulence: each segment's mean wind may differ from the pattern's
     /// by a gust of this 1-sigma, m/s, independent from segment to segment
     /// (None: one wind for every segment, the tilt's noise the same on
     /// every leg). A gust moves a leg's drag by more the faster the air
     /// goes past, so this weighs the fast legs less, as their noise
-    /// deserves. It stands for more than the turbulence (0.3 m/s on the
-    /// bench): the drag model's own misfit leg by leg, which a 16-step
-    /// turn averages out but one leg at one heading does not. 1.2 m/s was
-    /// the best of none, 0.5, 0.8, 1.2, 1.6 and 2.4 on the accuracy
-    /// bench's 48 patterns (README); from 1.6 up the strong-wind patterns
-    /// are refused (the drag at 10 m/s then not determined to 25 %). A
-    /// correlation from leg to leg (10, 20 or 40 s) did worse.
+    /// deserves. 0.6 m/s, twice the bench's light turbulence (0.3 m/s),
+    /// for air rougher than the bench's. Until session 15 it was 1.2,
+    /// chosen with the C_D A prior above: so wide a gust left the legs
+    /// too little say against the prior. Without the prior 0.3, 0.6 and
+    /// 1.2 read 0.185, 0.181 and 0.187 m/s mean on the bench's 48
+    /// patterns; at 1.2 every calm pattern was refused (the drag at 10
+    /// m/s not determined to 25 %), at 0.6 three of twelve. A
+    /// correlation from leg to leg (10, 20 or 40 s) did worse (with 1.2).
     pub gust_sd_mps: Option<f64>,
     /// The pattern's mean wind (north, east, where the air goes; m/s) when
     /// it is known from elsewhere, a mast beside the pattern or a
@@ -113,8 +120,8 @@ impl Default for SelfCalSpec {
             orders: vec![2, 4],
             heading_bias: true,
             wind_drift: false,
-            cda_prior_rel_sd: Some(0.3),
-            gust_sd_mps: Some(1.2),
+            cda_prior_rel_sd: None,
+            gust_sd_mps: Some(0.6),
             known_wind: None,
             known_segment_winds: None,
             tilt_coeff: CROSS_FLOW_TILT_COEFF,
