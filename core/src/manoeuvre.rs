@@ -800,12 +800,9 @@ impl Manoeuvre {
                     acc.attitude(now, a);
                     acc.yaw_drift(drift);
                 }
-                let settle = self.leg_settle_ms();
-                if let Phase::Pattern { since, acc, .. } = &mut self.phase {
-                    if now.saturating_sub(*since) >= settle {
-                        acc.attitude(a);
-                        acc.yaw_drift(drift);
-                    }
+                if let Some(acc) = self.settled_leg(now) {
+                    acc.attitude(a);
+                    acc.yaw_drift(drift);
                 }
                 if let Some(job) = &mut self.job {
                     let tilt = a.roll_deg.abs().max(a.pitch_deg.abs());
@@ -852,11 +849,8 @@ impl Manoeuvre {
                 if let Some(acc) = self.sampling() {
                     acc.pressure(*pressure_pa, *temperature_c);
                 }
-                let settle = self.leg_settle_ms();
-                if let Phase::Pattern { since, acc, .. } = &mut self.phase {
-                    if now.saturating_sub(*since) >= settle {
-                        acc.pressure(*pressure_pa, *temperature_c);
-                    }
+                if let Some(acc) = self.settled_leg(now) {
+                    acc.pressure(*pressure_pa, *temperature_c);
                 }
             }
             Telemetry::Esc(readings) => self.on_esc(now, readings),
@@ -1614,14 +1608,11 @@ impl Manoeuvre {
     }
 
     fn on_pattern_position(&mut self, now: u64, p: &Position) {
-        let settle = self.leg_settle_ms();
         let lim = self.cfg.pattern.clone();
         let s = self.cfg.safety.clone();
         let flying = matches!(self.phase, Phase::Pattern { .. } | Phase::Returning { .. });
-        if let Phase::Pattern { since, acc, .. } = &mut self.phase {
-            if now.saturating_sub(*since) >= settle {
-                acc.position(now, p);
-            }
+        if let Some(acc) = self.settled_leg(now) {
+            acc.position(now, p);
         }
         let Some(run) = self.job.as_mut().and_then(|j| j.pattern.as_mut()) else {
             return;
@@ -1806,6 +1797,16 @@ impl Manoeuvre {
     /// Where samples go now: the dwell's accumulator, or the current
     /// heading bin of a continuous turn while its rate is steady and the
     /// vehicle within `max_drift_m`.
+    /// The pattern leg's accumulator once the leg has settled (its
+    /// averaged part), the pattern's counterpart of [`Self::sampling`].
+    fn settled_leg(&mut self, now: u64) -> Option<&mut LegAccumulator> {
+        let settle = self.leg_settle_ms();
+        match &mut self.phase {
+            Phase::Pattern { since, acc, .. } if now.saturating_sub(*since) >= settle => Some(acc.as_mut()),
+            _ => None,
+        }
+    }
+
     fn sampling(&mut self) -> Option<&mut Accumulator> {
         match &mut self.phase {
             Phase::Turning {
