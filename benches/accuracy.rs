@@ -716,6 +716,10 @@ struct SelfCalFlight {
     farthest_m: f64,
     /// The legs' ground speeds as flown (`PatternData::speeds_mps`), m/s.
     legs_mps: Vec<f64>,
+    /// The legs' true gusts: the sd of a component of a segment's true
+    /// mean wind about the segments' mean, m/s (what the fit's gust prior
+    /// stands for, and `tools/wind_information.py`'s SIGMA_G).
+    gust_sd_mps: f64,
 }
 
 type SelfCals = Vec<SelfCalFlight>;
@@ -756,6 +760,7 @@ fn self_calibrate_zoo(z: &Zoo, base: &Scenario, uncal: &Airframe) -> (SelfCals, 
         // (its heading correction, when fitted, is judged apart).
         let (peak_tilt_deg, farthest_m) = (o.pattern.max_tilt_deg, o.pattern.max_radius_m);
         let legs_mps = o.pattern.speeds_mps.clone();
+        let gust_sd_mps = gust_sd(&segment_winds);
         let sc = o.fit.map(|sc| {
             let text = airframe_toml_with(z.uncalibrated, &sc.drag).unwrap_or_else(|e| panic!("{e}"));
             let af = Airframe::from_str(Path::new("self.toml"), &text).unwrap_or_else(|e| panic!("{e}"));
@@ -767,6 +772,7 @@ fn self_calibrate_zoo(z: &Zoo, base: &Scenario, uncal: &Airframe) -> (SelfCals, 
             peak_tilt_deg,
             farthest_m,
             legs_mps,
+            gust_sd_mps,
         });
     }
     // The autopilots' drag model with the 6 m/s self-calibration's values:
@@ -786,6 +792,19 @@ fn self_calibrate_zoo(z: &Zoo, base: &Scenario, uncal: &Airframe) -> (SelfCals, 
     let ekf =
         Airframe::from_str(Path::new("ekf.toml"), &ekf_text).unwrap_or_else(|e| panic!("{e}\n{ekf_text}"));
     (out, Some(ekf))
+}
+
+/// The sd of one component of the segments' winds about their mean, m/s.
+fn gust_sd(winds: &[[f64; 2]]) -> f64 {
+    let n = winds.len().max(1) as f64;
+    let mean = winds
+        .iter()
+        .fold([0.0, 0.0], |a, w| [a[0] + w[0] / n, a[1] + w[1] / n]);
+    let ss: f64 = winds
+        .iter()
+        .map(|w| (w[0] - mean[0]).powi(2) + (w[1] - mean[1]).powi(2))
+        .sum();
+    (ss / (2.0 * (n - 1.0).max(1.0))).sqrt()
 }
 
 fn calibrate_zoo(z: &Zoo) -> Calibrated {
@@ -1384,26 +1403,28 @@ fn main() {
     if let Some(c) = &a.calibration {
         println!("[calibration] also: {c}");
     }
-    println!("| airframe | wind flown | legs m/s | peak tilt deg | farthest m | wind found | compass bias found (true - reported) | cd_area_m2 +- se | linear_coeff +- se | segment leave-one-out m/s |");
-    println!("|---|---|---|---:|---:|---|---|---|---|---:|");
+    println!("| airframe | wind flown | legs m/s | legs' gust sd m/s | peak tilt deg | farthest m | wind found (speed +- se, the drag free) | compass bias found (true - reported) | cd_area_m2 +- se | linear_coeff +- se | segment leave-one-out m/s |");
+    println!("|---|---|---|---:|---:|---:|---|---|---|---|---:|");
     for (z, c) in ZOO.iter().zip(&zoo) {
         for f in &c.selfcal {
             let ((ts, tf), tilt, far) = (f.truth, f.peak_tilt_deg, f.farthest_m);
             let legs = windhover::pattern::speeds_text(&f.legs_mps);
+            let gust = f.gust_sd_mps;
             let sc = match &f.fit {
                 Ok((_, sc)) => sc,
                 Err(why) => {
                     println!(
-                        "| {} | {ts:.2} m/s from {tf:.0} | {legs} | {tilt:.1} | {far:.0} | refused: {why} | - | - | - | - |",
+                        "| {} | {ts:.2} m/s from {tf:.0} | {legs} | {gust:.2} | {tilt:.1} | {far:.0} | refused: {why} | - | - | - | - |",
                         z.name
                     );
                     continue;
                 }
             };
             println!(
-                "| {} | {ts:.2} m/s from {tf:.0} | {legs} | {tilt:.1} | {far:.0} | {:.2} m/s from {:.0} | {} | {:.4} +- {:.4} | {:.3} +- {:.3} | {:.3} |",
+                "| {} | {ts:.2} m/s from {tf:.0} | {legs} | {gust:.2} | {tilt:.1} | {far:.0} | {:.2} +- {:.2} m/s from {:.0} | {} | {:.4} +- {:.4} | {:.3} +- {:.3} | {:.3} |",
                 z.name,
                 sc.wind_speed_mps,
+                sc.wind_speed_se_mps,
                 sc.wind_from_deg,
                 sc.heading_bias_deg.map_or("-".into(), |b| format!("{:+.1} +- {:.1} deg", b.value, b.se)),
                 sc.cd_area.value,

@@ -586,8 +586,8 @@ fn self_calibrate(
 fn print_selfcal(cal: &windhover::selfcal::SelfCalibration) {
     use windhover::selfcal::rms;
     eprintln!(
-        "wind during the pattern: {:.2} m/s from {:.1} deg (north {:+.2} +- {:.2}, east {:+.2} +- {:.2} m/s, where the air goes)",
-        cal.wind_speed_mps, cal.wind_from_deg, cal.wind_n.value, cal.wind_n.se, cal.wind_e.value, cal.wind_e.se
+        "wind during the pattern: {:.2} m/s from {:.1} deg (speed +- {:.2} with the drag free; north {:+.2} +- {:.2}, east {:+.2} +- {:.2} m/s with it held, where the air goes)",
+        cal.wind_speed_mps, cal.wind_from_deg, cal.wind_speed_se_mps, cal.wind_n.value, cal.wind_n.se, cal.wind_e.value, cal.wind_e.se
     );
     eprintln!(
         "cd_area_m2 {:.5} +- {:.5}, linear_coeff {:.4} +- {:.4}{}",

@@ -383,7 +383,10 @@ fn calibration(
             20.0,
         )?,
         spin: c.spin.unwrap_or(d.spin),
-        top_air_speed_mps: match (c.adapt_speeds.unwrap_or(false), c.top_air_speed_mps) {
+        top_air_speed_mps: match (
+            c.adapt_speeds.unwrap_or(d.top_air_speed_mps.is_some()),
+            c.top_air_speed_mps,
+        ) {
             (true, v) => Some(f(
                 "top_air_speed_mps",
                 v,
@@ -397,7 +400,7 @@ fn calibration(
                     path,
                     text,
                     find_key(text, "top_air_speed_mps"),
-                    "top_air_speed_mps without adapt_speeds = true: it would do nothing",
+                    "top_air_speed_mps with adapt_speeds = false: it would do nothing",
                 ))
             }
         },

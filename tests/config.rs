@@ -499,11 +499,18 @@ fn calibration_limits_are_checked_at_load() {
         "top_air_speed_mps",
         &["outside"],
     );
+    // Adapted legs are the default (session 16); off, a top speed is an error.
+    assert_eq!(
+        top("cal-default", ""),
+        Some(windhover::pattern::TOP_AIR_SPEED_MPS)
+    );
+    assert_eq!(top("cal-top-alone", "top_air_speed_mps = 11.0"), Some(11.0));
+    assert_eq!(top("cal-off", "adapt_speeds = false"), None);
     assert_error(
-        "cal-top-alone",
-        &with("top_air_speed_mps = 11.0"),
+        "cal-top-off",
+        &with("adapt_speeds = false\ntop_air_speed_mps = 11.0"),
         "top_air_speed_mps",
-        &["without adapt_speeds"],
+        &["adapt_speeds = false"],
     );
 }
 

@@ -188,22 +188,27 @@ impl Default for PatternConfig {
             axes: 3,
             leg_s: 12.0,
             leg_settle_s: 5.0,
-            // The default legs reach 75 m (plus braking); the vehicle drifts
-            // from leg to leg as well (on PX4 SIH 2-10 m by the start of the
-            // 5 m/s legs, over 30 runs), so 80 m left too little: one run
-            // stopped at the limit.
-            max_radius_m: 100.0,
-            max_ground_speed_mps: 6.0,
+            // Room for legs adapted to 5 and 10 m/s in calm air
+            // (`top_air_speed_mps` below): they reach 127 m with braking
+            // (`adapted_speeds` keeps 20 m for drift: on PX4 SIH the
+            // vehicle drifts 2-10 m from leg to leg). Legs not adapted, at
+            // 2.5 and 5 m/s, reach 75 m. A smaller field: a smaller
+            // max_radius_m, and the adapted legs slow to fit it.
+            max_radius_m: 200.0,
+            // ArduCopter's WPNAV_SPEED and PX4's MPC_XY_VEL_MAX allow more.
+            max_ground_speed_mps: 10.0,
             max_height_error_m: 3.0,
             setpoint_period_s: 0.2,
             return_timeout_s: 60.0,
             spin: true,
-            // Off: on the accuracy bench's 144 patterns legs sped up to 5
-            // and 10 m/s in light wind left fewer flights above 0.25 m/s
-            // (13 against 20) but fewer within 1.3 x the anemometer's too
-            // (24 against 39), at the same mean (README, "Leg speeds by
-            // the wind").
-            top_air_speed_mps: None,
+            // On (since session 16): with no C_D A prior the fit rests on
+            // the air speeds the legs reach, and in calm air 2.5 and 5 m/s
+            // leave the drag at 12 m/s to extrapolation. On the accuracy
+            // bench's 144 patterns the adapted legs read 0.13 m/s mean
+            // against 0.19, none refused against 4 (README, "Leg speeds by
+            // the wind"). Until session 15, with the prior, they measured
+            // no better and were off.
+            top_air_speed_mps: Some(TOP_AIR_SPEED_MPS),
             hover_drag: None,
         }
     }

@@ -151,6 +151,13 @@ pub struct SelfCalibration {
     pub wind_speed_mps: f64,
     /// Direction the wind comes from, deg.
     pub wind_from_deg: f64,
+    /// The wind speed's standard error with the drag free (the first
+    /// stage's covariance), m/s: how well the pattern tells the wind from
+    /// the drag. The second stage's `wind_n`/`wind_e` errors hold the
+    /// drag fixed and are smaller. In wind, a later point reads off by
+    /// about the error of this speed (README, "Each flight's error is its
+    /// wind's"), so this is a floor on what the airframe can give.
+    pub wind_speed_se_mps: f64,
     /// C_D A, m^2.
     pub cd_area: Estimate,
     /// Linear coefficient k, N/(m/s).
@@ -194,6 +201,10 @@ struct Seg {
 /// turbulence and the position loop leave on a 7 s average (the
 /// covariance is scaled by the fit's own residual in any case).
 const SIGMA_FLOOR: f64 = 0.004_4;
+
+/// The least a fit with gusts scales its covariance by: gusts of a sixth
+/// of the prior's sd, squared (see `solve`).
+const GUST_VARIANCE_FLOOR: f64 = 1.0 / 36.0;
 
 fn prepare(af: &Airframe, segs: &[StepSample]) -> Vec<Seg> {
     segs.iter()
@@ -492,11 +503,25 @@ fn solve(
     let dof = (r.len() as f64 - layout.len() as f64).max(1.0);
     let s2 = r.norm_squared() / dof;
     let jtj = j.transpose() * &j;
+    // The covariance scaled by the residuals' variance per degree of
+    // freedom. Without gusts the noise is the tilt's floor, and a fit
+    // tighter than that is luck: never scaled below it. With gusts the
+    // misfit is theirs, and their prior is a guess for air rougher than
+    // the bench's (gust_sd_mps): the legs' own scatter then says how
+    // rough the air was, down to gusts a sixth of the prior's (0.1 m/s
+    // for 0.6). Held at 1 as well, the drag-free wind's error was 2 to 5
+    // times the error found on the accuracy bench, whose legs' gusts are
+    // 0.15-0.31 m/s (README, "What a pattern can know").
+    let floor = if layout.gusts.is_some() {
+        GUST_VARIANCE_FLOOR
+    } else {
+        1.0
+    };
     let cov = jtj.clone().try_inverse().ok_or(SelfCalError::Unobservable(
         "the parameter set",
         f64::INFINITY,
         0.0,
-    ))? * s2.max(1.0);
+    ))? * s2.max(floor);
     Ok(Fit {
         p: problem.p,
         cov,
@@ -775,6 +800,14 @@ pub fn self_calibrate(
         })
         .collect();
     let (wn, we) = (wfit.p[0], wfit.p[1]);
+    // The speed's gradient in (wn, we) is the wind's unit vector.
+    let speed = wn.hypot(we).max(1e-6);
+    let gw = [wn / speed, we / speed];
+    let wind_speed_se = (gw[0] * gw[0] * fit.cov[(0, 0)]
+        + 2.0 * gw[0] * gw[1] * fit.cov[(0, 1)]
+        + gw[1] * gw[1] * fit.cov[(1, 1)])
+        .max(0.0)
+        .sqrt();
     Ok(SelfCalibration {
         drag: DragParams {
             cd_area_m2: cda,
@@ -797,6 +830,7 @@ pub fn self_calibrate(
         },
         wind_speed_mps: wn.hypot(we),
         wind_from_deg: crate::estimator::from_of_vector(wn, we),
+        wind_speed_se_mps: wind_speed_se,
         cd_area: Estimate {
             value: cda,
             se: se(c),
@@ -981,5 +1015,68 @@ mod tests {
         };
         let fit_short = self_calibrate(&af, &segs, &short).unwrap();
         assert_eq!(fit_short.cd_area.value, fit.cd_area.value);
+    }
+
+    /// Three axes out and back at `speeds`, a hover at each end, in 8 m/s
+    /// of wind towards the east with a gust of up to 0.3 m/s a leg.
+    fn gusty_pattern(speeds: [f64; 2], cda: f64, k: f64) -> Vec<StepSample> {
+        let mut ground = vec![[0.0, 0.0]];
+        for s in speeds {
+            for a in 0..3 {
+                let d = f64::from(a * 120).to_radians();
+                ground.push([s * d.cos(), s * d.sin()]);
+                ground.push([-s * d.cos(), -s * d.sin()]);
+            }
+        }
+        ground.push([0.0, 0.0]);
+        ground
+            .iter()
+            .enumerate()
+            .map(|(i, &g)| {
+                let x = i as f64;
+                let w = [0.3 * (1.7 * x).sin(), 8.0 + 0.3 * (2.3 * x).cos()];
+                leg(12.0 * x, g, w, cda, k, 2.0 * G)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_wind_speed_error_is_the_drag_free_one_and_faster_legs_shrink_it() {
+        let af = Airframe::from_str(
+            Path::new("t.toml"),
+            "mass_kg = 2.0\nmotors = \"quad-x-px4\"\n[speed.drag]\ncd_area_m2 = 0.05\nlinear_coeff = 0.2\n",
+        )
+        .unwrap();
+        let (cda, k) = (0.0535, 0.162);
+        let slow = self_calibrate(&af, &gusty_pattern([2.5, 5.0], cda, k), &SelfCalSpec::default()).unwrap();
+        let fast = self_calibrate(&af, &gusty_pattern([5.0, 10.0], cda, k), &SelfCalSpec::default()).unwrap();
+        for fit in [&slow, &fast] {
+            // The air goes east: the speed's error with the drag free is
+            // wider than the east component's with the drag held, since in
+            // 8 m/s of wind a wind off by dw and a drag curve shifted by it
+            // explain the legs nearly alike.
+            assert!(
+                fit.wind_speed_se_mps > 1.5 * fit.wind_e.se,
+                "{} vs {}",
+                fit.wind_speed_se_mps,
+                fit.wind_e.se
+            );
+            // And it covers the error the gusts made.
+            let err = (fit.wind_speed_mps - 8.0).abs();
+            assert!(
+                err < 3.0 * fit.wind_speed_se_mps,
+                "{err} vs {}",
+                fit.wind_speed_se_mps
+            );
+        }
+        // Legs as fast as the wind reach air speeds the slow ones do not
+        // (the downwind ones near zero, where the drag is zero whatever its
+        // parameters), and pin the wind better.
+        assert!(
+            fast.wind_speed_se_mps < 0.8 * slow.wind_speed_se_mps,
+            "{} vs {}",
+            fast.wind_speed_se_mps,
+            slow.wind_speed_se_mps
+        );
     }
 }
