@@ -20,6 +20,15 @@ anemometer-calibrated airframe reads within about A (0.052 m/s for the
 X500-PX4 on the bench); 1.3 x A allows sqrt(1.3^2 - 1) A = 0.83 A more
 from the calibration, if the two add in quadrature.
 
+To compare with the accuracy bench (`cargo bench --bench accuracy`):
+a self-calibrated flight's share of its points' error is its speed RMSE
+less its anemometer-calibrated airframe's, in quadrature, RMS over the
+flights of one wind. With SIGMA_G = 0.15 the model gives the bench's
+shares for the adapted legs (README, "What a pattern can know"). The
+bench's true gusts are larger (0.18-0.33 m/s a leg) but correlated from
+leg to leg, which this model leaves out: 0.15 is fitted, so the bound
+is this model's, not a law.
+
 The airframe is the bench's X500-PX4 as its anemometer fit found it
 (C_D A 0.0535 m^2, k 0.162 N/(m/s), 2.0 kg); designs keep the default
 pattern's time (a 12 s hover at each end, 12 legs of 12 s, 7 s of each

@@ -559,6 +559,17 @@ fn drag_params(d: DragRaw, mass_kg: f64) -> Result<DragParams, (&'static str, St
     })
 }
 
+/// A 2 kg PX4 quad with `drag` as its `[speed.drag]` table: the fits'
+/// unit tests' airframe.
+#[cfg(test)]
+pub(crate) fn test_quad(drag: &str) -> Airframe {
+    Airframe::from_str(
+        Path::new("t.toml"),
+        &format!("mass_kg = 2.0\nmotors = \"quad-x-px4\"\n[speed.drag]\n{drag}\n"),
+    )
+    .unwrap()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -462,7 +462,6 @@ fn round(v: f64, digits: i32) -> f64 {
 mod tests {
     use super::*;
     use crate::estimator::direction::attitude_of_tilt;
-    use std::path::Path;
 
     /// 16-step turns in winds of 3 to 12 m/s from a drag whose area falls
     /// with the tilt as the cross-flow term says (gamma = -1), no noise.
@@ -517,11 +516,7 @@ mod tests {
 
     #[test]
     fn the_held_tilt_term_recovers_a_drag_of_its_form_and_the_plain_model_does_not() {
-        let af = Airframe::from_str(
-            Path::new("t.toml"),
-            "mass_kg = 2.0\nmotors = \"quad-x-px4\"\n[speed.drag]\ncd_area_m2 = 0.04\n",
-        )
-        .unwrap();
+        let af = crate::airframe::test_quad("cd_area_m2 = 0.04");
         let set = turns(&af, 0.05, 0.16, CROSS_FLOW_TILT_COEFF);
         let spec = |tilt| FitSpec {
             orders: Vec::new(),

@@ -937,7 +937,6 @@ pub fn without_acceleration(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::path::Path;
 
     /// A turned leg at ground velocity `g` in the wind `w` (both north,
     /// east, m/s) whose tilt balances the drag of `cda` and `k` with the
@@ -968,11 +967,7 @@ mod tests {
 
     #[test]
     fn known_segment_winds_hold_each_gust_and_recover_the_drag() {
-        let af = Airframe::from_str(
-            Path::new("t.toml"),
-            "mass_kg = 2.0\nmotors = \"quad-x-px4\"\n[speed.drag]\ncd_area_m2 = 0.05\nlinear_coeff = 0.2\n",
-        )
-        .unwrap();
+        let af = crate::airframe::test_quad("cd_area_m2 = 0.05\nlinear_coeff = 0.2");
         let (cda, k) = (0.045, 0.16);
         // Six directions out and back at 2.5 and 5 m/s, each leg in a wind
         // of its own: 4 m/s from the west plus a gust of up to 0.6 m/s.
@@ -1042,11 +1037,7 @@ mod tests {
 
     #[test]
     fn the_wind_speed_error_is_the_drag_free_one_and_faster_legs_shrink_it() {
-        let af = Airframe::from_str(
-            Path::new("t.toml"),
-            "mass_kg = 2.0\nmotors = \"quad-x-px4\"\n[speed.drag]\ncd_area_m2 = 0.05\nlinear_coeff = 0.2\n",
-        )
-        .unwrap();
+        let af = crate::airframe::test_quad("cd_area_m2 = 0.05\nlinear_coeff = 0.2");
         let (cda, k) = (0.0535, 0.162);
         let slow = self_calibrate(&af, &gusty_pattern([2.5, 5.0], cda, k), &SelfCalSpec::default()).unwrap();
         let fast = self_calibrate(&af, &gusty_pattern([5.0, 10.0], cda, k), &SelfCalSpec::default()).unwrap();
