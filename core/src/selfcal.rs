@@ -511,7 +511,7 @@ fn solve(
     // rough the air was, down to gusts a sixth of the prior's (0.1 m/s
     // for 0.6). Held at 1 as well, the drag-free wind's error was 2 to 5
     // times the error found on the accuracy bench, whose legs' gusts are
-    // 0.15-0.31 m/s (README, "What a pattern can know").
+    // 0.18-0.33 m/s (README, "What a pattern can know").
     let floor = if layout.gusts.is_some() {
         GUST_VARIANCE_FLOOR
     } else {
