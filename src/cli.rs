@@ -349,11 +349,13 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             let rt = runtime()?;
             let c = rt.block_on(windhover::daemon::self_calibrate(&cfg, shutdown_signal()))?;
             eprintln!(
-                "pattern: {} of {} legs at {} m/s, {:.0} s, farthest {:.1} m from the start, tilt up to {:.1} deg (max_tilt_deg {:.0})",
+                "pattern: {} of {} legs at {} m/s, {:.0} s (the legs {:.0} s, the return {:.0} s), farthest {:.1} m from the start, tilt up to {:.1} deg (max_tilt_deg {:.0})",
                 c.pattern.segments.len(),
                 c.pattern.legs_planned,
                 windhover::pattern::speeds_text(&c.pattern.speeds_mps),
                 c.pattern.ended_ms.saturating_sub(c.pattern.started_ms) as f64 / 1000.0,
+                c.pattern.legs_ended_ms.saturating_sub(c.pattern.started_ms) as f64 / 1000.0,
+                c.pattern.ended_ms.saturating_sub(c.pattern.legs_ended_ms) as f64 / 1000.0,
                 c.pattern.max_radius_m,
                 c.pattern.max_tilt_deg,
                 cfg.manoeuvre.safety.max_tilt_deg

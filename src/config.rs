@@ -158,6 +158,7 @@ struct CalibrationToml {
     max_radius_m: Option<f64>,
     max_ground_speed_mps: Option<f64>,
     max_height_error_m: Option<f64>,
+    max_duration_s: Option<f64>,
     spin: Option<bool>,
     adapt_speeds: Option<bool>,
     top_air_speed_mps: Option<f64>,
@@ -382,6 +383,7 @@ fn calibration(
             0.5,
             20.0,
         )?,
+        max_duration_s: f("max_duration_s", c.max_duration_s, d.max_duration_s, 30.0, 1800.0)?,
         spin: c.spin.unwrap_or(d.spin),
         top_air_speed_mps: match (
             c.adapt_speeds.unwrap_or(d.top_air_speed_mps.is_some()),

@@ -468,10 +468,10 @@ fn calibration_limits_are_checked_at_load() {
     assert!(r.unwrap_err().to_string().contains("max_radius"));
     let nan = with("max_height_error_m = nan");
     assert_error("cal-nan", &nan, "max_height_error_m", &["outside"]);
-    // The legs keep their speeds unless asked to adapt to the first
-    // hover's wind; the hover reads it with the airframe's own drag.
+    // The legs adapt to the first hover's wind unless told not to (since
+    // session 16); the hover reads it with the airframe's own drag.
     let p = &c.manoeuvre.pattern;
-    assert_eq!(p.top_air_speed_mps, None);
+    assert_eq!(p.top_air_speed_mps, Some(windhover::pattern::TOP_AIR_SPEED_MPS));
     let d = p.hover_drag.expect("hover drag from the airframe");
     assert_eq!(
         (d.cd_area_m2, d.linear_coeff),
@@ -497,6 +497,21 @@ fn calibration_limits_are_checked_at_load() {
         "cal-top-far",
         &with("adapt_speeds = true\ntop_air_speed_mps = 40.0"),
         "top_air_speed_mps",
+        &["outside"],
+    );
+    let budget = |name: &str, body: &str| {
+        let (_, r) = load(name, &with(body));
+        r.unwrap_or_else(|e| panic!("{e}"))
+            .manoeuvre
+            .pattern
+            .max_duration_s
+    };
+    assert_eq!(budget("cal-time", ""), 180.0);
+    assert_eq!(budget("cal-time-long", "max_duration_s = 400.0"), 400.0);
+    assert_error(
+        "cal-time-short",
+        &with("max_duration_s = 10.0"),
+        "max_duration_s",
         &["outside"],
     );
     // Adapted legs are the default (session 16); off, a top speed is an error.

@@ -761,7 +761,18 @@ fn the_first_hover_s_wind_sets_how_fast_the_legs_go() {
     let wind = drag.air_speed(tn.hypot(te));
     assert!((wind - 4.0).abs() < 0.5, "{wind}");
     let want = windhover::pattern::adapted_speeds(&m.config().pattern, wind, m.config().safety.max_tilt_deg);
-    assert!(want[1] > 8.5 && want[1] < 9.5, "{want:?}");
+    // 9 m/s of ground speed would bring the air to 13 m/s; the plan's time
+    // (180 s less what taking control and the return add) holds it lower.
+    assert!(want[1] > 8.0 && want[1] < 9.0, "{want:?}");
+    let pc = &m.config().pattern;
+    let planned = windhover::pattern::duration_s(&windhover::pattern::PatternConfig {
+        speeds_mps: want.clone(),
+        ..pc.clone()
+    });
+    assert!(
+        planned <= pc.max_duration_s - windhover::pattern::ADAPT_OVERHEAD_S + 1e-6,
+        "{planned}"
+    );
     assert_eq!(p[0].speeds_mps, want);
     assert!(
         status_texts(&f).iter().any(|t| t.contains("legs at")),

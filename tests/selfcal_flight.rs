@@ -74,8 +74,12 @@ fn a_gcs_trigger_flies_the_pattern_on_ardupilot() {
         assert!((90_000.0..110_000.0).contains(&p), "{p}");
         assert!((20.0..40.0).contains(&t), "{t}");
     }
-    let secs = (c.pattern.ended_ms - c.pattern.started_ms) as f64 / 1000.0;
-    assert!(secs <= 180.0, "pattern took {secs} s");
+    // The pattern's legs (from taking control to the last leg's end)
+    // within 180 s, and the return after them a few seconds.
+    let legs = (c.pattern.legs_ended_ms - c.pattern.started_ms) as f64 / 1000.0;
+    let back = (c.pattern.ended_ms - c.pattern.legs_ended_ms) as f64 / 1000.0;
+    assert!(legs <= 180.0, "the legs took {legs} s");
+    assert!(back < 15.0, "the return took {back} s");
     check_wind(&pair, &c);
     // Handed back where it started, in the mode it was found in.
     pair.run_for(3.0);

@@ -426,6 +426,8 @@ struct PatternRun {
     max_tilt: f64,
     /// When the pattern began and the heading then (the spin's origin).
     spin_from: (u64, f64),
+    /// When the last leg ended (the return began), ms.
+    legs_ended: Option<u64>,
 }
 
 #[derive(Debug, Clone)]
@@ -1464,6 +1466,7 @@ impl Manoeuvre {
                 max_radius: 0.0,
                 max_tilt: 0.0,
                 spin_from: (now, self.vehicle.attitude.map_or(0.0, |(_, a)| a.yaw_deg)),
+                legs_ended: None,
             });
         }
         self.status(
@@ -1696,6 +1699,9 @@ impl Manoeuvre {
         run.segments.push(seg);
         run.segment_drift.push(acc.drift());
         let total = run.legs.len();
+        if leg + 1 >= total {
+            run.legs_ended = Some(now);
+        }
         *last_setpoint = None;
         if let Some(note) = note {
             self.status(Severity::Info, note);
@@ -1781,6 +1787,7 @@ impl Manoeuvre {
             speeds_mps: run.speeds.clone(),
             started_ms: job.point_started,
             ended_ms: now,
+            legs_ended_ms: run.legs_ended.unwrap_or(now),
             centre: run.centre,
             alt_rel_m: run.alt_rel,
             max_radius_m: run.max_radius,

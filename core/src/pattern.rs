@@ -31,6 +31,10 @@ pub struct PatternConfig {
     pub max_ground_speed_mps: f64,
     /// Height held within this of the start, m.
     pub max_height_error_m: f64,
+    /// The whole pattern's time that adapted legs keep to, s: their plan
+    /// is held to this less [`ADAPT_OVERHEAD_S`] (legs as configured are
+    /// flown as they are, however long).
+    pub max_duration_s: f64,
     /// Setpoints are refreshed this often, s. ArduPilot drops a velocity
     /// target after 3 s without one; PX4 leaves OFFBOARD below 2 Hz.
     pub setpoint_period_s: f64,
@@ -112,12 +116,12 @@ pub const ADAPT_RADIUS_MARGIN_M: f64 = 20.0;
 /// [`ADAPT_RADIUS_MARGIN_M`] (the excursion of [`excursion_m`]), and a
 /// drag lean, by `hover_drag`, of `max_tilt_deg` less
 /// [`RAMP_TILT_MARGIN_DEG`] at that air speed. Returns the configured
-/// speeds when there is nothing to adapt. Measured on the accuracy
-/// bench's 144 patterns (README, "Leg speeds by the wind"), with room for
-/// 5 and 10 m/s legs: the same mean speed RMSE as the configured legs
-/// (0.163 against 0.165 m/s), fewer flights above 0.25 m/s (13 against
-/// 20), fewer within 1.3 x the anemometer's (24 against 39); so it is off
-/// by default.
+/// speeds when there is nothing to adapt. The fast legs' reversals settle
+/// longer ([`plan`]), so the scale is also held to a plan of
+/// `max_duration_s` less [`ADAPT_OVERHEAD_S`]. Measured on the accuracy bench's 144 patterns
+/// (README, "Leg speeds by the wind"): with the C_D A prior of session
+/// 14 no better than the configured legs; without it (session 15 on)
+/// 0.13 m/s mean against 0.19, so it is on by default since session 16.
 pub fn adapted_speeds(cfg: &PatternConfig, wind_mps: f64, max_tilt_deg: f64) -> Vec<f64> {
     let given = cfg.speeds_mps.clone();
     let fastest = given.iter().copied().fold(0.0, f64::max);
@@ -141,9 +145,35 @@ pub fn adapted_speeds(cfg: &PatternConfig, wind_mps: f64, max_tilt_deg: f64) -> 
     if !(want.is_finite() && want > fastest) {
         return given;
     }
-    let scale = want / fastest;
-    given.iter().map(|v| v * scale).collect()
+    let scaled = |k: f64| PatternConfig {
+        speeds_mps: given.iter().map(|v| v * k).collect(),
+        ..cfg.clone()
+    };
+    let mut scale = want / fastest;
+    let budget = cfg.max_duration_s - ADAPT_OVERHEAD_S;
+    if duration_s(&scaled(scale)) > budget {
+        // The plan's length grows with the scale: the largest that fits.
+        let (mut lo, mut hi) = (1.0, scale);
+        for _ in 0..40 {
+            let mid = 0.5 * (lo + hi);
+            if duration_s(&scaled(mid)) > budget {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        scale = lo;
+    }
+    scaled(scale).speeds_mps
 }
+
+/// What taking control, the last hover's stop and the return to the
+/// start add to the plan, s, kept free of `max_duration_s` when legs are
+/// adapted: 2.7 s over a 178.3 s plan in `tests/selfcal_flight.rs`'s 6
+/// m/s pattern on the simulated ArduPilot, which ran 181.0 s before this
+/// limit. Within the default 180 s the default legs adapted in calm air
+/// fly 4.2 and 8.3 m/s, where 5 and 10 m/s plan 180 s.
+pub const ADAPT_OVERHEAD_S: f64 = 4.0;
 
 /// The fastest spin asked for, deg/s: ArduCopter slews a guided heading
 /// target at ATC_SLEW_YAW, 60 deg/s by default.
@@ -198,6 +228,8 @@ impl Default for PatternConfig {
             // ArduCopter's WPNAV_SPEED and PX4's MPC_XY_VEL_MAX allow more.
             max_ground_speed_mps: 10.0,
             max_height_error_m: 3.0,
+            // The limit for the pattern's flight.
+            max_duration_s: 180.0,
             setpoint_period_s: 0.2,
             return_timeout_s: 60.0,
             spin: true,
@@ -633,8 +665,12 @@ pub struct PatternData {
     pub speeds_mps: Vec<f64>,
     /// Vehicle time at the start and end, ms.
     pub started_ms: u64,
-    /// Vehicle time at the end, ms.
+    /// Vehicle time at the end (handed back), ms.
     pub ended_ms: u64,
+    /// Vehicle time the last leg ended and the return to the start began,
+    /// ms (`ended_ms` for a pattern that never got there): the legs'
+    /// flight is `legs_ended_ms - started_ms`, the return the rest.
+    pub legs_ended_ms: u64,
     /// Where it started (latitude, longitude, degrees).
     pub centre: (f64, f64),
     /// Height above take-off it held, m.
@@ -892,10 +928,26 @@ mod tests {
             hover_drag: Some(x500()),
             ..PatternConfig::default()
         };
-        // Calm: as fast as the limits allow, the ratio of the speeds kept.
+        // Calm: as fast as the limits allow, the ratio of the speeds kept;
+        // here the plan's time is the limit (5 and 10 m/s would plan 180 s).
         let calm = adapted_speeds(&roomy, 0.0, 30.0);
-        assert!((calm[1] - 10.0).abs() < 1e-9, "{calm:?}");
+        assert!(calm[1] > 8.0 && calm[1] < 10.0, "{calm:?}");
         assert!((calm[0] / calm[1] - 0.5).abs() < 1e-9);
+        let calm_plan = duration_s(&PatternConfig {
+            speeds_mps: calm.clone(),
+            ..roomy.clone()
+        });
+        assert!(
+            (calm_plan - (roomy.max_duration_s - ADAPT_OVERHEAD_S)).abs() < 1e-3,
+            "{calm_plan}"
+        );
+        // Given more time, the ground speed limit caps them.
+        let short = PatternConfig {
+            max_duration_s: 300.0,
+            ..roomy.clone()
+        };
+        let quick = adapted_speeds(&short, 0.0, 30.0);
+        assert!((quick[1] - 10.0).abs() < 1e-9, "{quick:?}");
         assert!(check(&PatternConfig {
             speeds_mps: calm.clone(),
             ..roomy.clone()
@@ -921,7 +973,7 @@ mod tests {
             "{v} {reach}"
         );
         // ... and so does the lean the guessed drag gives at that air speed.
-        let leaning = adapted_speeds(&roomy, 3.0, 25.0)[1];
+        let leaning = adapted_speeds(&short, 3.0, 25.0)[1];
         let tilt = x500().tan_tilt(3.0 + leaning).atan().to_degrees();
         assert!(
             leaning > 5.0 && (tilt - (25.0 - RAMP_TILT_MARGIN_DEG)).abs() < 1e-6,
