@@ -25,7 +25,7 @@ a self-calibrated flight's share of its points' error is its speed RMSE
 less its anemometer-calibrated airframe's, in quadrature, RMS over the
 flights of one wind. With SIGMA_G = 0.15 the model gives the bench's
 shares for the adapted legs (README, "What a pattern can know"). The
-bench's true gusts are larger (0.18-0.33 m/s a leg) but correlated from
+bench's true gusts are larger (0.14-0.33 m/s a leg) but correlated from
 leg to leg, which this model leaves out: 0.15 is fitted, so the bound
 is this model's, not a law.
 
@@ -107,14 +107,19 @@ def out_and_back(speeds, axes=3, first=0.0):
     return np.array(legs)
 
 
-def adapted(wind_speed, radius=200.0, top=13.0, vmax=10.0, tilt_deg=30.0):
-    """`pattern::adapted_speeds` with the drag known (the bench's guess reads lower)."""
+def adapted(wind_speed, radius=200.0, top=13.0, vmax=10.0, tilt_deg=30.0, timed=True):
+    """`pattern::adapted_speeds` with the drag known (the bench's guess reads lower).
+
+    timed: held to a 176 s plan (`max_duration_s` 180 less 4 s): the
+    default pattern's three fast reversals each settle 0.8 v - 4 s longer
+    than 5 s, so the fast legs may go no faster than 8.33 m/s."""
     b = 12.0 + 0.5
     room = radius - 20.0
     by_radius = -b + math.sqrt(b * b + 2.0 * room)
     lean = math.tan(math.radians(tilt_deg - 8.0)) * WEIGHT
     va = (-K + math.sqrt(K * K + 2.0 * RHO * CDA * lean)) / (RHO * CDA)
-    want = min(top - wind_speed, vmax, by_radius, va - wind_speed)
+    by_time = (4.0 + (176.0 - 168.0) / 3.0) / 0.8 if timed else math.inf
+    want = min(top - wind_speed, vmax, by_radius, va - wind_speed, by_time)
     return [max(2.5, want / 2.0), max(5.0, want)]
 
 
@@ -126,8 +131,8 @@ def main():
         ("3 and 6 m/s", lambda w: out_and_back([3.0, 6.0])),
         ("adapted (adapt_speeds, 200 m, 10 m/s: the default)", lambda w: out_and_back(adapted(w))),
         ("5 and 10 m/s in every wind", lambda w: out_and_back([5.0, 10.0])),
-        ("adapted, 6 axes (312 s)", lambda w: out_and_back(adapted(w), axes=6)),
-        ("adapted, 3 axes flown 4 times (672 s)", lambda w: np.vstack([out_and_back(adapted(w))] * 4)),
+        ("adapted, 6 axes (312 s; max_duration_s = 400)", lambda w: out_and_back(adapted(w, timed=False), axes=6)),
+        ("adapted, 3 axes flown 4 times (720 s)", lambda w: np.vstack([out_and_back(adapted(w, timed=False))] * 4)),
     ]
     for sigma_g in (0.3, 0.15):
         print(f"gusts: {sigma_g} m/s a leg (sd of each component of a leg's mean wind)")

@@ -218,12 +218,13 @@ impl Default for PatternConfig {
             axes: 3,
             leg_s: 12.0,
             leg_settle_s: 5.0,
-            // Room for legs adapted to 5 and 10 m/s in calm air
-            // (`top_air_speed_mps` below): they reach 127 m with braking
-            // (`adapted_speeds` keeps 20 m for drift: on PX4 SIH the
-            // vehicle drifts 2-10 m from leg to leg). Legs not adapted, at
-            // 2.5 and 5 m/s, reach 75 m. A smaller field: a smaller
-            // max_radius_m, and the adapted legs slow to fit it.
+            // Room for legs adapted in calm air (`top_air_speed_mps`
+            // below), 4.2 and 8.3 m/s within `max_duration_s`: they went
+            // 106 m out on the accuracy bench (`adapted_speeds` keeps 20 m
+            // for drift: on PX4 SIH the vehicle drifts 2-10 m from leg to
+            // leg). Legs not adapted, at 2.5 and 5 m/s, reach 75 m. A
+            // smaller field: a smaller max_radius_m, and the adapted legs
+            // slow to fit it.
             max_radius_m: 200.0,
             // ArduCopter's WPNAV_SPEED and PX4's MPC_XY_VEL_MAX allow more.
             max_ground_speed_mps: 10.0,
