@@ -441,7 +441,15 @@ fn directions(segs: &[Seg]) -> usize {
 #[derive(Clone)]
 struct Fit {
     p: DVector<f64>,
+    /// The covariance as the residuals scale it (see `solve`): the
+    /// standard errors reported.
     cov: DMatrix<f64>,
+    /// The covariance never scaled below the noise model's: what the
+    /// refusals judge by, so a pattern is refused for its design and not
+    /// passed or refused by how calm its air happened to be (PX4 SIH has
+    /// no turbulence at all, and its linear drag fits C_D A a few
+    /// thousandths below zero, well inside this error).
+    design: DMatrix<f64>,
     normalised_rms: f64,
 }
 
@@ -511,20 +519,21 @@ fn solve(
     // rough the air was, down to gusts a sixth of the prior's (0.1 m/s
     // for 0.6). Held at 1 as well, the drag-free wind's error was 2 to 5
     // times the error found on the accuracy bench, whose legs' gusts are
-    // 0.18-0.33 m/s (README, "What a pattern can know").
+    // 0.14-0.33 m/s (README, "What a pattern can know").
     let floor = if layout.gusts.is_some() {
         GUST_VARIANCE_FLOOR
     } else {
         1.0
     };
-    let cov = jtj.clone().try_inverse().ok_or(SelfCalError::Unobservable(
+    let inverse = jtj.clone().try_inverse().ok_or(SelfCalError::Unobservable(
         "the parameter set",
         f64::INFINITY,
         0.0,
-    ))? * s2.max(floor);
+    ))?;
     Ok(Fit {
         p: problem.p,
-        cov,
+        cov: &inverse * s2.max(floor),
+        design: inverse * s2.max(1.0),
         normalised_rms: (r.norm_squared() / r.len() as f64).sqrt(),
     })
 }
@@ -650,7 +659,7 @@ pub fn self_calibrate(
         };
         if let Ok(f) = solve(&plain, &segs, af, None) {
             let c = plain.cda();
-            if f.p[c] <= 2.0 * f.cov[(c, c)].max(0.0).sqrt() {
+            if f.p[c] <= 2.0 * f.design[(c, c)].max(0.0).sqrt() {
                 let plain = SelfCalSpec {
                     orders: Vec::new(),
                     ..spec.clone()
@@ -727,16 +736,18 @@ pub fn self_calibrate(
     let (v_ref, rho_ref) = (10.0, 1.2);
     let g = [0.5 * rho_ref * v_ref * v_ref, v_ref];
     let f_ref = g[0] * cda + g[1] * k;
-    let f_se = (g[0] * g[0] * fit.cov[(c, c)]
-        + 2.0 * g[0] * g[1] * fit.cov[(c, c + 1)]
-        + g[1] * g[1] * fit.cov[(c + 1, c + 1)])
-        .max(0.0)
-        .sqrt();
-    if !(f_ref.is_finite() && f_ref > 0.0 && f_se < 0.25 * f_ref) {
-        return Err(SelfCalError::Unobservable("the drag at 10 m/s", f_se, f_ref));
+    let f_sd = |m: &DMatrix<f64>| {
+        (g[0] * g[0] * m[(c, c)] + 2.0 * g[0] * g[1] * m[(c, c + 1)] + g[1] * g[1] * m[(c + 1, c + 1)])
+            .max(0.0)
+            .sqrt()
+    };
+    let (f_se, f_design) = (f_sd(&fit.cov), f_sd(&fit.design));
+    if !(f_ref.is_finite() && f_ref > 0.0 && f_design < 0.25 * f_ref) {
+        return Err(SelfCalError::Unobservable("the drag at 10 m/s", f_design, f_ref));
     }
-    if !(cda.is_finite() && cda > -2.0 * se(c)) {
-        return Err(SelfCalError::Unobservable("C_D A", se(c), cda));
+    let cda_design = fit.design[(c, c)].max(0.0).sqrt();
+    if !(cda.is_finite() && cda > -2.0 * cda_design) {
+        return Err(SelfCalError::Unobservable("C_D A", cda_design, cda));
     }
     let cda = cda.max(0.0);
     if wfit.normalised_rms > 4.0 {
