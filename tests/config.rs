@@ -478,13 +478,11 @@ fn calibration_limits_are_checked_at_load() {
         windhover::selfcal::drag_guess(&c.airframe)
     );
     assert!((d.weight_n - c.airframe.mass_kg * windhover::estimator::speed::G).abs() < 1e-9);
-    let top = |name: &str, body: &str| {
+    let pattern = |name: &str, body: &str| {
         let (_, r) = load(name, &with(body));
-        r.unwrap_or_else(|e| panic!("{e}"))
-            .manoeuvre
-            .pattern
-            .top_air_speed_mps
+        r.unwrap_or_else(|e| panic!("{e}")).manoeuvre.pattern
     };
+    let top = |name: &str, body: &str| pattern(name, body).top_air_speed_mps;
     assert_eq!(
         top("cal-adapt", "adapt_speeds = true"),
         Some(windhover::pattern::TOP_AIR_SPEED_MPS)
@@ -499,13 +497,7 @@ fn calibration_limits_are_checked_at_load() {
         "top_air_speed_mps",
         &["outside"],
     );
-    let budget = |name: &str, body: &str| {
-        let (_, r) = load(name, &with(body));
-        r.unwrap_or_else(|e| panic!("{e}"))
-            .manoeuvre
-            .pattern
-            .max_duration_s
-    };
+    let budget = |name: &str, body: &str| pattern(name, body).max_duration_s;
     assert_eq!(budget("cal-time", ""), 180.0);
     assert_eq!(budget("cal-time-long", "max_duration_s = 400.0"), 400.0);
     assert_error(
