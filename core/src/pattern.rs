@@ -31,9 +31,10 @@ pub struct PatternConfig {
     pub max_ground_speed_mps: f64,
     /// Height held within this of the start, m.
     pub max_height_error_m: f64,
-    /// The whole pattern's time that adapted legs keep to, s: their plan
-    /// is held to this less [`ADAPT_OVERHEAD_S`] (legs as configured are
-    /// flown as they are, however long).
+    /// The time adapted legs keep to, from taking control to the last
+    /// leg's end, s: their plan is held to this less [`ADAPT_OVERHEAD_S`]
+    /// (legs as configured are flown as they are, however long; the
+    /// return to the start after them is not counted).
     pub max_duration_s: f64,
     /// Setpoints are refreshed this often, s. ArduPilot drops a velocity
     /// target after 3 s without one; PX4 leaves OFFBOARD below 2 Hz.
@@ -118,10 +119,11 @@ pub const ADAPT_RADIUS_MARGIN_M: f64 = 20.0;
 /// [`RAMP_TILT_MARGIN_DEG`] at that air speed. Returns the configured
 /// speeds when there is nothing to adapt. The fast legs' reversals settle
 /// longer ([`plan`]), so the scale is also held to a plan of
-/// `max_duration_s` less [`ADAPT_OVERHEAD_S`]. Measured on the accuracy bench's 144 patterns
-/// (README, "Leg speeds by the wind"): with the C_D A prior of session
-/// 14 no better than the configured legs; without it (session 15 on)
-/// 0.13 m/s mean against 0.19, so it is on by default since session 16.
+/// `max_duration_s` less [`ADAPT_OVERHEAD_S`]. Measured on the accuracy
+/// bench's 144 patterns (README, "Leg speeds by the wind"): with the C_D
+/// A prior of session 14 no better than the configured legs; without it
+/// (session 15 on) 0.13 m/s mean against 0.19, so it is on by default
+/// since session 16.
 pub fn adapted_speeds(cfg: &PatternConfig, wind_mps: f64, max_tilt_deg: f64) -> Vec<f64> {
     let given = cfg.speeds_mps.clone();
     let fastest = given.iter().copied().fold(0.0, f64::max);
@@ -167,12 +169,13 @@ pub fn adapted_speeds(cfg: &PatternConfig, wind_mps: f64, max_tilt_deg: f64) -> 
     scaled(scale).speeds_mps
 }
 
-/// What taking control, the last hover's stop and the return to the
-/// start add to the plan, s, kept free of `max_duration_s` when legs are
-/// adapted: 2.7 s over a 178.3 s plan in `tests/selfcal_flight.rs`'s 6
-/// m/s pattern on the simulated ArduPilot, which ran 181.0 s before this
-/// limit. Within the default 180 s the default legs adapted in calm air
-/// fly 4.2 and 8.3 m/s, where 5 and 10 m/s plan 180 s.
+/// Kept free of `max_duration_s` when legs are adapted, s: for taking
+/// control before the first leg and the vehicle's lag behind the plan
+/// (on PX4 SIH legs planned 175.4 s were flown in 175 s from taking
+/// control). The return to the start after the last leg is timed apart
+/// (`PatternData::legs_ended_ms`) and not counted: 5 s on the simulated
+/// ArduPilot, 14 s on PX4 SIH. Within the default 180 s the default legs
+/// adapted in calm air fly 4.2 and 8.3 m/s, where 5 and 10 m/s plan 180 s.
 pub const ADAPT_OVERHEAD_S: f64 = 4.0;
 
 /// The fastest spin asked for, deg/s: ArduCopter slews a guided heading
