@@ -538,6 +538,15 @@ fn solve(
     })
 }
 
+/// The standard deviation of `g . (p[i], p[i + 1])` under the covariance
+/// `m`: of the drag at a speed (C_D A and k) or of the wind's speed (its
+/// two components).
+fn sd_along(m: &DMatrix<f64>, i: usize, g: [f64; 2]) -> f64 {
+    (g[0] * g[0] * m[(i, i)] + 2.0 * g[0] * g[1] * m[(i, i + 1)] + g[1] * g[1] * m[(i + 1, i + 1)])
+        .max(0.0)
+        .sqrt()
+}
+
 /// C_D A (m^2) and k (N/(m/s)) as known before any self-calibration: the
 /// airframe's drag model, or for an airframe without one (the paper's
 /// speed model) 0.025 m^2 and 0.1 N/(m/s) per kg, about an X500's.
@@ -736,12 +745,7 @@ pub fn self_calibrate(
     let (v_ref, rho_ref) = (10.0, 1.2);
     let g = [0.5 * rho_ref * v_ref * v_ref, v_ref];
     let f_ref = g[0] * cda + g[1] * k;
-    let f_sd = |m: &DMatrix<f64>| {
-        (g[0] * g[0] * m[(c, c)] + 2.0 * g[0] * g[1] * m[(c, c + 1)] + g[1] * g[1] * m[(c + 1, c + 1)])
-            .max(0.0)
-            .sqrt()
-    };
-    let (f_se, f_design) = (f_sd(&fit.cov), f_sd(&fit.design));
+    let (f_se, f_design) = (sd_along(&fit.cov, c, g), sd_along(&fit.design, c, g));
     if !(f_ref.is_finite() && f_ref > 0.0 && f_design < 0.25 * f_ref) {
         return Err(SelfCalError::Unobservable("the drag at 10 m/s", f_design, f_ref));
     }
@@ -814,11 +818,7 @@ pub fn self_calibrate(
     // The speed's gradient in (wn, we) is the wind's unit vector.
     let speed = wn.hypot(we).max(1e-6);
     let gw = [wn / speed, we / speed];
-    let wind_speed_se = (gw[0] * gw[0] * fit.cov[(0, 0)]
-        + 2.0 * gw[0] * gw[1] * fit.cov[(0, 1)]
-        + gw[1] * gw[1] * fit.cov[(1, 1)])
-        .max(0.0)
-        .sqrt();
+    let wind_speed_se = sd_along(&fit.cov, 0, gw);
     Ok(SelfCalibration {
         drag: DragParams {
             cd_area_m2: cda,
