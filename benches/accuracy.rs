@@ -5,7 +5,8 @@
 //! `-- --self-cal-set K` flies the self-calibrations in other directions
 //! and turbulence seeds; `--held`, `--pattern-turbulence SD`, `--speeds`,
 //! `--calibration` and `--refit SPEC` fly or fit them otherwise:
-//! `SelfCalArgs`).
+//! `SelfCalArgs`; `-- --recorded-only` prints only the tables of the
+//! calibrations on recorded ArduPilot SITL turns, `recorded_tables`).
 //!
 //! The daemon's sans-IO core (`windhover::daemon::Core`) flies against the
 //! simulator's vehicle (`windhover_sitl::Sim`) in memory, on simulated time,
@@ -35,6 +36,9 @@
 //! [vehicle_time_s - duration_s, vehicle_time_s] on the simulator's clock,
 //! which is the vehicle clock the daemon timestamps with.
 
+#[path = "common/recorded.rs"]
+mod recorded;
+
 use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Mutex, OnceLock};
@@ -42,7 +46,8 @@ use std::time::{Duration, Instant};
 
 use windhover::airframe::{Airframe, DirectionMethod, SpeedModel};
 use windhover::calibrate::{
-    airframe_toml_with, calibrate_spec, default_orders, speed_rms, Calibration, FitSpec, RefTurn, TiltTerm,
+    airframe_toml_with, calibrate_spec, default_orders, select, speed_rms, Calibration, FitSpec, RefTurn,
+    Selection, TiltTerm,
 };
 use windhover::config::DaemonConfig;
 use windhover::daemon::CalibrationOutcome;
@@ -138,14 +143,16 @@ const COMBOS: [Combo; 4] = [
 ];
 /// Index of the daemon's own answer (calibrated airframe, drag + tilt) in
 /// an outcome's evaluations; the other airframes' blocks follow: the fit
-/// without the tilt term (quadratic + linear, `tilt_coeff` 0), then the
-/// uncalibrated guess.
+/// without the tilt term (quadratic + linear, `tilt_coeff` 0), the
+/// uncalibrated guess, then the fit with the cross-flow tilt term held
+/// (`tilt_coeff` -1).
 const OWN: usize = 1;
 const PLAIN: usize = COMBOS.len();
 const UNCAL: usize = 2 * COMBOS.len();
+const CROSS: usize = 3 * COMBOS.len();
 /// Self-calibrated airframes, one per SELF_CAL wind, then the EKF-style one.
-const SELF: usize = 3 * COMBOS.len();
-const EKF: usize = (3 + SELF_CAL.len()) * COMBOS.len();
+const SELF: usize = 4 * COMBOS.len();
+const EKF: usize = (4 + SELF_CAL.len()) * COMBOS.len();
 /// Self-calibration flights: (wind m/s, from deg, seed), light turbulence,
 /// the pattern of `windhover::pattern_sim` (168 s). Not in the matrix.
 /// Three flights per wind, each in its own direction and turbulence: one
@@ -676,13 +683,18 @@ fn stats<'a>(outcomes: impl Iterator<Item = &'a Outcome>, combo: usize) -> Stats
 /// One airframe's calibration.
 struct Calibrated {
     uncal: Airframe,
-    /// `windhover calibrate`'s default, the tilt term held at
-    /// `CROSS_FLOW_TILT_COEFF`: what the daemon flies with.
+    /// `windhover calibrate`'s default, the model chosen by
+    /// cross-validation (`calibrate::select`): what the daemon flies with.
     cal: Airframe,
-    /// Quadratic plus linear (`windhover calibrate --tilt-coeff 0`).
+    /// Quadratic plus linear (`windhover calibrate --model linear`).
     plain: Airframe,
+    /// The cross-flow tilt term held (`windhover calibrate --model cross-flow`).
+    cross: Airframe,
     fit: Calibration,
     fit_plain: Calibration,
+    fit_cross: Calibration,
+    /// The candidates and the choice.
+    selection: Selection,
     orders: Vec<u32>,
     text: String,
     base: Scenario,
@@ -696,7 +708,12 @@ struct Calibrated {
 impl Calibrated {
     /// Every airframe evaluated, in block order (None: a refused self-calibration).
     fn airframes(&self) -> Vec<Option<&Airframe>> {
-        let mut v = vec![Some(&self.cal), Some(&self.plain), Some(&self.uncal)];
+        let mut v = vec![
+            Some(&self.cal),
+            Some(&self.plain),
+            Some(&self.uncal),
+            Some(&self.cross),
+        ];
         v.extend(self.selfcal.iter().map(|s| s.fit.as_ref().ok().map(|(a, _)| a)));
         v.push(self.ekf.as_ref());
         v
@@ -831,28 +848,35 @@ fn calibrate_zoo(z: &Zoo) -> Calibrated {
     let path = format!("{}-uncalibrated.toml", z.name);
     let uncal = Airframe::from_str(Path::new(&path), z.uncalibrated).unwrap_or_else(|e| panic!("{e}"));
     let orders = default_orders(&uncal, &turns);
-    let fit_with = |tilt: TiltTerm| {
-        let spec = FitSpec {
-            orders: orders.clone(),
-            tilt,
-        };
-        let fit =
-            calibrate_spec(&uncal, &turns, &spec).unwrap_or_else(|e| panic!("{}: calibrate: {e}", z.name));
+    let load = |fit: &Calibration| {
         let text = airframe_toml_with(z.uncalibrated, &fit.drag).unwrap_or_else(|e| panic!("{e}"));
         let af = Airframe::from_str(Path::new("calibrated.toml"), &text).unwrap_or_else(|e| panic!("{e}"));
-        (fit, text, af)
+        (text, af)
     };
-    let (fit, text, cal) = fit_with(TiltTerm::Held(windhover::airframe::CROSS_FLOW_TILT_COEFF));
-    let (fit_plain, _, plain) = fit_with(TiltTerm::Held(0.0));
+    let fit_with = |tilt: TiltTerm| {
+        let spec = FitSpec::new(orders.clone(), tilt);
+        let fit =
+            calibrate_spec(&uncal, &turns, &spec).unwrap_or_else(|e| panic!("{}: calibrate: {e}", z.name));
+        let (_, af) = load(&fit);
+        (fit, af)
+    };
+    let (fit, selection) = select(&uncal, &turns).unwrap_or_else(|e| panic!("{}: calibrate: {e}", z.name));
+    let (text, cal) = load(&fit);
+    let (fit_cross, cross) = fit_with(TiltTerm::Held(windhover::airframe::CROSS_FLOW_TILT_COEFF));
+    let (fit_plain, plain) = fit_with(TiltTerm::Held(0.0));
     let (selfcal, ekf) = self_calibrate_zoo(z, &base, &uncal);
+    let orders = selection.scores[selection.chosen].spec.orders.clone();
     Calibrated {
         selfcal,
         ekf,
         uncal,
         cal,
         plain,
+        cross,
         fit,
         fit_plain,
+        fit_cross,
+        selection,
         orders,
         text,
         base,
@@ -1134,8 +1158,114 @@ fn continuous_and_tradeoff(zoo: &[Calibrated], cases: &[Case], stepped: &[Outcom
     cont.len() + out.len()
 }
 
+/// Calibration sizes the recorded-turn tables draw.
+const RECORDED_SIZES: [usize; 3] = [2, 3, 5];
+/// Calibration sets drawn per frame and size.
+const RECORDED_SETS: usize = 40;
+
+/// The calibrations on ArduCopter SITL's own turns (`recorded`): per frame
+/// and number of calibration turns, each model's held-out speed RMSE, and
+/// the selected model's coverage of its reported speed_se_mps.
+fn recorded_tables() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let rec = recorded::load(root).unwrap_or_else(|e| panic!("{e}"));
+    let (af, _) = recorded::airframe(root).unwrap_or_else(|e| panic!("{e}"));
+    let turns: Vec<&RefTurn> = rec.iter().map(|r| &r.turn).collect();
+    println!(
+        "## Calibration on recorded ArduPilot SITL turns (ArduCopter's own physics: {}, {} turns, {} of them in SIM_WIND_TURB 1, the rest steady; both quad frames, 1-12 m/s, 16 and 5 steps)",
+        recorded::FIXTURE,
+        rec.len(),
+        rec.iter().filter(|r| r.turbulence_mps > 0.0).count()
+    );
+    println!(
+        "Each row: {RECORDED_SETS} calibration sets of N 16-step turns (2.5-12 m/s, drawn reproducibly) per frame; every other turn of that frame (16 and 5 steps, 1-12 m/s) estimated with the calibrated airframe. \
+         Held-out speed RMSE m/s: mean over the sets (worst set). \"own scatter\": the held-out turns' own standard error without the calibration's term (RMS, mean over the sets)."
+    );
+    let models = recorded::Model::all();
+    println!(
+        "| frame | N | own scatter | {} |",
+        models.iter().map(|m| m.label()).collect::<Vec<_>>().join(" | ")
+    );
+    println!("|---|---:|---:|{}", "---:|".repeat(models.len()));
+    let mut chosen_rows = Vec::new();
+    let mut coverage_rows = Vec::new();
+    for frame in ["+", "x"] {
+        let (pool, heldout) = recorded::pools(&rec, frame);
+        for (k, &n) in RECORDED_SIZES.iter().enumerate() {
+            let sets = recorded::subsets(&pool, n, RECORDED_SETS, 0x9e37_79b9 + k as u64);
+            let fared: Vec<recorded::Fared> =
+                run_parallel(&models, |&m| recorded::fare(&af, m, &turns, &sets, &heldout));
+            let cells: Vec<String> = fared
+                .iter()
+                .map(|f| {
+                    let worst = f.rmse.iter().copied().fold(0.0_f64, f64::max);
+                    let failed = if f.failed > 0 {
+                        format!(", {} failed", f.failed)
+                    } else {
+                        String::new()
+                    };
+                    format!("{:.3} ({worst:.3}{failed})", f.mean_rmse())
+                })
+                .collect();
+            println!(
+                "| {frame} | {n} | {:.3} | {} |",
+                fared[0].mean_scatter(),
+                cells.join(" | ")
+            );
+            let sel = &fared[0];
+            chosen_rows.push(format!(
+                "| {frame} | {n} | {} |",
+                sel.chosen
+                    .iter()
+                    .map(|(l, c)| format!("{l} ({c})"))
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            ));
+            // Against the plain model, set by set.
+            let plain = models
+                .iter()
+                .position(|&m| m == recorded::Model::PLAIN)
+                .unwrap_or(0);
+            let p = &fared[plain];
+            let worse = sel
+                .rmse
+                .iter()
+                .zip(&p.rmse)
+                .zip(&sel.scatter)
+                .filter(|((s, p), sc)| **s - **p > **sc)
+                .count();
+            coverage_rows.push(format!(
+                "| {frame} | {n} | {} | {:.0} % | {:.0} % | {worse} of {} |",
+                sel.errors.len(),
+                100.0 * sel.coverage(1.0),
+                100.0 * sel.coverage(2.0),
+                sel.rmse.len()
+            ));
+        }
+    }
+    println!();
+    println!("Models chosen by the selection (how many of the sets):");
+    println!("| frame | N | chosen |");
+    println!("|---|---:|---|");
+    for r in &chosen_rows {
+        println!("{r}");
+    }
+    println!();
+    println!("The selected model's reported speed_se_mps against its held-out errors (coverage), and the sets where it is worse than quadratic + linear by more than the held-out turns' own scatter:");
+    println!("| frame | N | held-out estimates | within 1 se | within 2 se | sets worse than plain by more than the scatter |");
+    println!("|---|---:|---:|---:|---:|---:|");
+    for r in &coverage_rows {
+        println!("{r}");
+    }
+    println!();
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
+    if args.iter().any(|a| a == "--recorded-only") {
+        recorded_tables();
+        return;
+    }
     let quick = args.iter().any(|a| a == "--quick");
     let write_dir = args
         .iter()
@@ -1180,7 +1310,7 @@ fn main() {
     // 1. Calibration flights, per airframe.
     let zoo: Vec<Calibrated> = ZOO.iter().map(calibrate_zoo).collect();
     println!(
-        "## Calibration: `windhover::calibrate::calibrate_spec` (default orders; the tilt term held at -1, the default, and at 0) on 16 separate 16-step turns per airframe, light turbulence"
+        "## Calibration: `windhover::calibrate::select` (the model chosen by leave-one-turn-out cross-validation, what `windhover calibrate` runs), and `calibrate_spec` with the default orders and the tilt term held at -1 and at 0, on 16 separate 16-step turns per airframe, light turbulence"
     );
     println!(
         "turns (m/s from deg, seed): {}",
@@ -1198,15 +1328,25 @@ fn main() {
             "| {} | uncalibrated guess | - | {:.4} | {:.3} | 0 | - | - | - |",
             z.name, g.cd_area_m2, g.linear_coeff
         );
-        for (label, fit) in [
-            ("tilt term held (default)", &c.fit),
-            ("quadratic + linear", &c.fit_plain),
+        let chosen = format!(
+            "selected: {}",
+            c.selection.scores[c.selection.chosen].spec.label()
+        );
+        let default_orders = &c
+            .selection
+            .scores
+            .last()
+            .map_or(Vec::new(), |s| s.spec.orders.clone());
+        for (label, fit, orders) in [
+            (chosen.as_str(), &c.fit, &c.orders),
+            ("cross-flow tilt held (-1)", &c.fit_cross, default_orders),
+            ("quadratic + linear", &c.fit_plain, default_orders),
         ] {
             let d = &fit.drag;
             println!(
                 "| {} | {label} | {:?} | {:.5} | {:.4} | {:+.3} | {} | {:.3} | {:.3} |",
                 z.name,
-                c.orders,
+                orders,
                 d.cd_area_m2,
                 d.linear_coeff,
                 d.tilt_coeff,
@@ -1223,7 +1363,7 @@ fn main() {
             let path = Path::new(dir).join(format!("{}.toml", z.name));
             let text = format!(
                 "# Calibrated by `cargo bench --bench accuracy -- --write-airframes {dir}`:\n\
-                 # windhover::calibrate::calibrate_spec (what `windhover calibrate` runs), orders {:?},\n\
+                 # windhover::calibrate::select (what `windhover calibrate` runs), orders {:?},\n\
                  # on 16 separate 16-step turns in the simulator (sitl/scenarios/zoo/{}.toml,\n\
                  # light turbulence), the mean true wind over each turn as the reference.\n\
                  # Speed RMS {:.3} m/s on the fit, {:.3} m/s leave-one-out.\n{}",
@@ -1237,6 +1377,7 @@ fn main() {
         }
     }
     println!();
+    recorded_tables();
 
     // 2. The matrix.
     let mut cases = Vec::new();
@@ -1376,6 +1517,7 @@ fn main() {
                     ("uncalibrated guess", UNCAL + OWN),
                     ("calibrated", OWN),
                     ("calibrated, quadratic + linear", PLAIN + OWN),
+                    ("calibrated, cross-flow tilt held (-1)", CROSS + OWN),
                 ] {
                     println!(
                         "{}",

@@ -88,6 +88,19 @@ enum SpeedArg {
     Drag,
 }
 
+/// A drag form `calibrate --model` forces.
+#[derive(Debug, Clone, Copy, PartialEq, ValueEnum)]
+enum ModelArg {
+    /// 1/2 rho C_D A V^2 alone.
+    Quadratic,
+    /// Quadratic plus linear (k V).
+    Linear,
+    /// Quadratic plus linear with the cross-flow tilt term (gamma = -1).
+    CrossFlow,
+    /// Quadratic plus linear with the tilt term fitted.
+    Tilt,
+}
+
 #[derive(Debug, Clone, Copy, ValueEnum)]
 enum DirectionArg {
     Table,
@@ -162,17 +175,20 @@ enum Command {
         /// EKF2_*COEF*) as NAME VALUE lines to this file.
         #[arg(long)]
         params: Option<PathBuf>,
-        /// Highest harmonic order of CdA(heading) to fit (0 = none); default:
-        /// orders 1, 2, 4 and the frame's arm count (6 on a hexa) when every
-        /// turn has more than twice that many steps.
+        /// Force the drag form instead of choosing it by cross-validation
+        /// (with --harmonics unset: the harmonic orders the steps allow).
+        #[arg(long, value_enum, conflicts_with_all = ["tilt_term", "tilt_coeff"])]
+        model: Option<ModelArg>,
+        /// Force the highest harmonic order of CdA(heading) (0 = none)
+        /// instead of choosing the orders by cross-validation.
         #[arg(long)]
         harmonics: Option<u32>,
-        /// Fit the drag area's tilt term (`tilt_coeff`: C_D A times 1 +
-        /// gamma tan^2 of the tilt) instead of holding it.
+        /// Force the drag area's tilt term (`tilt_coeff`: C_D A times 1 +
+        /// gamma tan^2 of the tilt) to be fitted, with the linear term.
         #[arg(long, conflicts_with = "tilt_coeff")]
         tilt_term: bool,
-        /// Hold the tilt term at this gamma (default -1, the cross-flow
-        /// value; 0 = the quadratic-plus-linear model).
+        /// Force the tilt term held at this gamma, with the linear term
+        /// (0: quadratic plus linear; -1: the cross-flow value).
         #[arg(long, allow_hyphen_values = true)]
         tilt_coeff: Option<f64>,
         /// Turn samples CSVs (the `estimate` format).
@@ -401,6 +417,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Calibrate {
             airframe,
             reference,
+            model,
             harmonics,
             tilt_term,
             tilt_coeff,
@@ -410,15 +427,26 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             use windhover::calibrate::TiltTerm;
             let reference =
                 reference.ok_or_else(|| anyhow::anyhow!("calibrate needs --reference (or --self)"))?;
-            let tilt = match (tilt_term, tilt_coeff) {
-                (true, _) => TiltTerm::Fitted,
-                (false, Some(g)) if g.is_finite() && windhover::airframe::TILT_COEFF_RANGE.contains(&g) => {
-                    TiltTerm::Held(g)
+            let tilt = match (tilt_term, tilt_coeff, model) {
+                (true, _, _) | (_, _, Some(ModelArg::Tilt)) => Some(TiltTerm::Fitted),
+                (false, Some(g), _)
+                    if g.is_finite() && windhover::airframe::TILT_COEFF_RANGE.contains(&g) =>
+                {
+                    Some(TiltTerm::Held(g))
                 }
-                (false, Some(g)) => anyhow::bail!("--tilt-coeff {g}: must be in -1.4..3"),
-                (false, None) => TiltTerm::Held(windhover::airframe::CROSS_FLOW_TILT_COEFF),
+                (false, Some(g), _) => anyhow::bail!("--tilt-coeff {g}: must be in -1.4..3"),
+                (false, None, Some(ModelArg::CrossFlow)) => {
+                    Some(TiltTerm::Held(windhover::airframe::CROSS_FLOW_TILT_COEFF))
+                }
+                (false, None, Some(_)) => Some(TiltTerm::Held(0.0)),
+                (false, None, None) => None,
             };
-            calibrate(&airframe, &reference, harmonics, tilt, &turns)
+            let forced = Forced {
+                tilt,
+                linear: model != Some(ModelArg::Quadratic),
+                orders: harmonics,
+            };
+            calibrate(&airframe, &reference, forced, &turns)
         }
         Command::Replay {
             airframe,
@@ -625,11 +653,18 @@ fn print_selfcal(cal: &windhover::selfcal::SelfCalibration) {
     );
 }
 
+/// What the command line forces of `calibrate`'s model (None: chosen by
+/// the data).
+struct Forced {
+    tilt: Option<windhover::calibrate::TiltTerm>,
+    linear: bool,
+    orders: Option<u32>,
+}
+
 fn calibrate(
     airframe: &std::path::Path,
     reference: &std::path::Path,
-    orders: Option<u32>,
-    tilt: windhover::calibrate::TiltTerm,
+    forced: Forced,
     turns: &[PathBuf],
 ) -> anyhow::Result<ExitCode> {
     use windhover::calibrate::{airframe_toml_with, parse_reference, FitSpec, RefTurn, TiltTerm};
@@ -661,25 +696,31 @@ fn calibrate(
             from_deg: *from,
         });
     }
-    let orders: Vec<u32> = match orders {
-        Some(n) => (1..=n).collect(),
-        None => windhover::calibrate::default_orders(&af, &set),
-    };
-    eprintln!(
-        "fitting harmonic orders {orders:?}, {}",
-        match tilt {
-            TiltTerm::Fitted => "and the tilt term".to_string(),
-            TiltTerm::Held(g) => format!("the tilt term held at {g}"),
+    let is_forced = forced.tilt.is_some() || !forced.linear || forced.orders.is_some();
+    let (cal, spec) = if is_forced {
+        let spec = FitSpec {
+            orders: match forced.orders {
+                Some(n) => (1..=n).collect(),
+                None => windhover::calibrate::default_orders(&af, &set),
+            },
+            tilt: forced.tilt.unwrap_or(TiltTerm::Held(0.0)),
+            linear: forced.linear,
+        };
+        eprintln!("model forced by the command line: {}", spec.label());
+        if let Some(why) = windhover::calibrate::too_few(&set) {
+            eprintln!("note: {why}");
         }
-    );
-    let cal = windhover::calibrate::calibrate_spec(&af, &set, &FitSpec { orders, tilt })?;
+        (windhover::calibrate::calibrate_spec(&af, &set, &spec)?, spec)
+    } else {
+        let (cal, sel) = windhover::calibrate::select(&af, &set)?;
+        print_selection(&sel);
+        let spec = sel.scores[sel.chosen].spec.clone();
+        (cal, spec)
+    };
     let rms = windhover::calibrate::speed_rms;
     eprintln!("turn                      ref m/s   fit m/s  dir err   loo m/s  loo dir");
-    for (r, l) in cal
-        .residuals
-        .iter()
-        .zip(cal.leave_one_out.iter().map(Some).chain(std::iter::repeat(None)))
-    {
+    for r in &cal.residuals {
+        let l = cal.leave_one_out.iter().find(|l| l.name == r.name);
         eprintln!(
             "{:<24} {:>8.2} {:>9.2} {:>8.1} {:>9} {:>8}",
             r.name,
@@ -690,17 +731,67 @@ fn calibrate(
             l.map_or("-".into(), |l| format!("{:.1}", l.from_error_deg)),
         );
     }
+    let sd_source = if windhover::calibrate::too_few(&set).is_some() {
+        "the turns' own scatter carried through the fit (too few turns for a leave-one-out figure)"
+    } else {
+        "the leave-one-out error beyond the turns' scatter"
+    };
     eprintln!(
-        "speed RMS error: {:.3} m/s on the fit, {:.3} m/s leave-one-out ({} turns); model error beyond the turns' scatter {:.3} m/s (model_sd_mps)",
+        "speed RMS error: {:.3} m/s on the fit, {:.3} m/s leave-one-out ({} turns); model_sd_mps {:.3} m/s: {sd_source}",
         rms(&cal.residuals),
         rms(&cal.leave_one_out),
         set.len(),
         cal.drag.model_sd_mps
     );
     let out = airframe_toml_with(&af_text, &cal.drag).map_err(|e| anyhow::anyhow!(e))?;
-    println!("# calibrated by `windhover calibrate` from {} turns", set.len());
+    println!(
+        "# calibrated by `windhover calibrate` from {} turns: {}",
+        set.len(),
+        spec.label()
+    );
     print!("{out}");
     Ok(ExitCode::SUCCESS)
+}
+
+/// The candidate models' table, the one chosen and why, on stderr.
+fn print_selection(sel: &windhover::calibrate::Selection) {
+    use windhover::calibrate::Criterion;
+    if let Some(why) = &sel.too_few {
+        eprintln!("note: {why}");
+    }
+    eprintln!(
+        "{:<46} {:>6} {:>8} {:>17} {:>8}",
+        "candidate model", "params", "fit m/s", "loo m/s (+- se)", "loo deg"
+    );
+    for (i, s) in sel.scores.iter().enumerate() {
+        let cv =
+            s.cv.map_or("-".to_string(), |(v, se)| format!("{v:.3} (+- {se:.3})"));
+        let dir = s.cv_dir_deg.map_or("-".to_string(), |d| format!("{d:.1}"));
+        let mark = if i == sel.chosen { "  <- chosen" } else { "" };
+        match &s.error {
+            Some(e) => eprintln!(
+                "{:<46} {:>6} not fitted: {e}",
+                s.spec.label(),
+                s.spec.parameters()
+            ),
+            None => eprintln!(
+                "{:<46} {:>6} {:>8.3} {cv:>17} {dir:>8}{mark}",
+                s.spec.label(),
+                s.spec.parameters(),
+                s.fit_rms_mps
+            ),
+        }
+    }
+    let by = match sel.criterion {
+        Criterion::CrossValidation => "leave-one-turn-out cross-validation",
+        Criterion::WhatTheTurnsDetermine => "the turns",
+        Criterion::Forced => "the command line",
+    };
+    eprintln!(
+        "chosen by {by}: {}, {}",
+        sel.scores[sel.chosen].spec.label(),
+        sel.reason
+    );
 }
 
 /// The airframe's estimator options with the command line's overrides.

@@ -13,6 +13,13 @@
 //! message of a type with no `FMT` yet, or a truncated last message end a
 //! stretch that is counted once ([`Reader::bad_stretches`]); reading goes on
 //! at the next header.
+//!
+//! The firmware's clock, as the replay reads it: since ArduCopter 3.3 a
+//! message's time is `TimeUS`, microseconds since boot; before (3.2 and the
+//! 3.3-dev of 2014-15) it was `TimeMS`, the same clock in milliseconds,
+//! except in GPS, whose `TimeMS` is its GPS time of week and whose boot time
+//! is `T`. Both are read onto the one microsecond clock. ArduCopter 3.1 and
+//! older logged ATT with no time at all ([`untimed_columns`]).
 
 /// The two bytes that start every message.
 const HEAD: [u8; 2] = [0xA3, 0x95];
@@ -382,39 +389,77 @@ enum Kind {
     Other,
 }
 
-/// A type's role and the indices of the fields it is read by.
+/// Fields a role reads: the time, then up to ten more.
+const ROLE_FIELDS: usize = 11;
+
+/// A type's role, the indices of the fields it is read by (`f[0]` its
+/// time), and the unit of that time.
 #[derive(Debug, Clone, Copy)]
 struct Role {
     kind: Kind,
-    f: [Option<usize>; 6],
+    f: [Option<usize>; ROLE_FIELDS],
+    /// Microseconds per unit of `f[0]`: 1 for `TimeUS`, 1000 for the
+    /// milliseconds ArduCopter logged before 3.3.
+    us_per_tick: f64,
 }
 
 impl Role {
     fn of(fmt: &Format) -> Role {
+        // The fields after the time; "A|B": named A, or B in older firmware.
         let (kind, names): (Kind, &[&str]) = match fmt.name.as_str() {
-            "ATT" => (Kind::Att, &["TimeUS", "Roll", "Pitch", "Yaw"]),
-            "RATE" => (Kind::Rate, &["TimeUS", "Y"]),
-            "POS" => (Kind::Pos, &["TimeUS", "Lat", "Lng", "Alt", "RelHomeAlt"]),
-            "XKF1" => (Kind::Xkf1, &["TimeUS", "C", "VN", "VE"]),
-            "XKF2" => (Kind::Xkf2, &["TimeUS", "C", "VWN", "VWE"]),
-            "BARO" => (Kind::Baro, &["TimeUS", "I", "Press", "Temp"]),
-            "ESC" => (Kind::Esc, &["TimeUS", "Instance", "RPM", "Volt", "Curr"]),
-            "RCOU" => (Kind::Rcou, &["TimeUS"]),
-            "GPS" => (Kind::Gps, &["TimeUS", "I", "GMS", "GWk", "Status"]),
-            "MSG" => (Kind::Msg, &["TimeUS", "Message"]),
+            "ATT" => (Kind::Att, &["Roll", "Pitch", "Yaw"]),
+            "RATE" => (Kind::Rate, &["Y"]),
+            // RelAlt in ArduCopter 3.4, RelHomeAlt since.
+            "POS" => (Kind::Pos, &["Lat", "Lng", "Alt", "RelHomeAlt|RelAlt"]),
+            "XKF1" => (Kind::Xkf1, &["C", "VN", "VE"]),
+            "XKF2" => (Kind::Xkf2, &["C", "VWN", "VWE"]),
+            "BARO" => (Kind::Baro, &["I", "Press", "Temp"]),
+            "ESC" => (Kind::Esc, &["Instance", "RPM", "Volt", "Curr"]),
+            "RCOU" => (Kind::Rcou, &[]),
+            // Before 3.3, GPS's time of week was TimeMS and its week Week.
+            "GPS" => (
+                Kind::Gps,
+                &[
+                    "I",
+                    "GMS|TimeMS",
+                    "GWk|Week",
+                    "Status",
+                    "Lat",
+                    "Lng",
+                    "Alt",
+                    "RelAlt|RAlt",
+                    "Spd",
+                    "GCrs",
+                ],
+            ),
+            "MSG" => (Kind::Msg, &["Message"]),
             _ => (Kind::Other, &[]),
         };
-        let mut f = [None; 6];
-        for (slot, n) in f.iter_mut().zip(names) {
-            *slot = fmt.field(n);
+        // The boot clock: TimeUS since ArduCopter 3.3, TimeMS before; but
+        // the old GPS's TimeMS is its time of week, its boot time T.
+        let clocks: [(&str, f64); 2] = if kind == Kind::Gps && fmt.field("GMS").is_none() {
+            [("TimeUS", 1.0), ("T", 1000.0)]
+        } else {
+            [("TimeUS", 1.0), ("TimeMS", 1000.0)]
+        };
+        let clock = clocks.iter().find_map(|&(n, us)| fmt.field(n).map(|i| (i, us)));
+        let mut f = [None; ROLE_FIELDS];
+        f[0] = clock.map(|(i, _)| i);
+        for (slot, n) in f[1..].iter_mut().zip(names) {
+            *slot = n.split('|').find_map(|n| fmt.field(n));
         }
-        // A type without its time cannot be placed on the time line.
-        let kind = if kind != Kind::Other && f[0].is_none() {
+        // A type without its time cannot be placed on the time line; only
+        // texts (MSG has no time before 3.3) are placed where the log is.
+        let kind = if kind != Kind::Other && kind != Kind::Msg && f[0].is_none() {
             Kind::Other
         } else {
             kind
         };
-        Role { kind, f }
+        Role {
+            kind,
+            f,
+            us_per_tick: clock.map_or(1.0, |(_, us)| us),
+        }
     }
 }
 
@@ -423,9 +468,12 @@ impl Role {
 const GPS_EPOCH_UNIX_S: f64 = 315_964_800.0;
 const GPS_LEAP_S: f64 = 18.0;
 
-/// A DataFlash log as the replay's time line: the vehicle's `TimeUS`
-/// (ms), UTC from the first GPS fix's week and time of week.
-pub(crate) fn to_log(bytes: &[u8]) -> crate::timeline::Log {
+/// A DataFlash log as the replay's time line (ms): the vehicle's boot
+/// clock, `TimeUS` since ArduCopter 3.3 and `TimeMS` before (see the
+/// module docs); UTC from the first GPS fix's week and time of week.
+/// Positions come from POS, or where the log has none (ArduCopter before
+/// 3.3) from GPS, with the GPS's ground velocity.
+pub fn to_log(bytes: &[u8]) -> crate::timeline::Log {
     use crate::timeline::{Att, Esc, Log, Mark, Pos, Press, Servo, Wind};
     let mut log = Log::default();
     let mut r = Reader::new(bytes);
@@ -433,6 +481,8 @@ pub(crate) fn to_log(bytes: &[u8]) -> crate::timeline::Log {
     let mut vel: Option<(f64, f64)> = None;
     let mut last_yaw: Option<(f64, f64)> = None;
     let mut utc_offset_us: Option<f64> = None;
+    let mut last_us: Option<f64> = None;
+    let mut gps_pos: Vec<Pos> = Vec::new();
     while let Some(m) = r.next() {
         if m.type_id == FMT_TYPE {
             // A type (re)defined: read its role afresh.
@@ -452,9 +502,16 @@ pub(crate) fn to_log(bytes: &[u8]) -> crate::timeline::Log {
             continue;
         }
         let num = |k: usize| role.f[k].and_then(|i| fmt.num(m.payload, i));
-        let Some(time_us) = num(0).filter(|t| t.is_finite()) else {
-            continue;
+        let time_us = match num(0).filter(|t| t.is_finite()) {
+            Some(x) => x * role.us_per_tick,
+            // An untimed text: when the last timed message was.
+            None if role.f[0].is_none() => match last_us {
+                Some(t) => t,
+                None => continue,
+            },
+            None => continue,
         };
+        last_us = Some(time_us);
         let t = time_us / 1000.0;
         let ok = |v: &[Option<f64>]| v.iter().all(|x| x.is_some_and(f64::is_finite));
         match role.kind {
@@ -532,18 +589,38 @@ pub(crate) fn to_log(bytes: &[u8]) -> crate::timeline::Log {
                 }
             }
             Kind::Rcou => {
-                let pwm: Vec<f64> = (1..=14)
-                    .map_while(|k| fmt.field(&format!("C{k}")).and_then(|i| fmt.num(m.payload, i)))
-                    .collect();
+                // C1.. since ArduCopter 3.4; Ch1.. and Chan1.. before.
+                let channel = |k: usize| {
+                    ["C", "Ch", "Chan"]
+                        .iter()
+                        .find_map(|p| fmt.field(&format!("{p}{k}")))
+                        .and_then(|i| fmt.num(m.payload, i))
+                };
+                let pwm: Vec<f64> = (1..=14).map_while(channel).collect();
                 log.servo.push(Servo { t, pwm });
             }
-            Kind::Gps if utc_offset_us.is_none() && num(1).unwrap_or(0.0) == 0.0 => {
-                // Status 3 and up: a 3D fix, whose time is GPS time.
-                if let (Some(ms), Some(wk), Some(st)) = (num(2), num(3), num(4)) {
-                    if st >= 3.0 && wk > 0.0 {
+            // The first GPS receiver (I) only; Status 3 and up: a 3D fix,
+            // whose time is GPS time.
+            Kind::Gps if num(1).unwrap_or(0.0) == 0.0 && num(4).is_some_and(|st| st >= 3.0) => {
+                if let (None, Some(ms), Some(wk)) = (utc_offset_us, num(2), num(3)) {
+                    if wk > 0.0 {
                         let utc_s = GPS_EPOCH_UNIX_S + wk * 604_800.0 + ms / 1000.0 - GPS_LEAP_S;
                         utc_offset_us = Some(utc_s * 1e6 - time_us);
                     }
+                }
+                let (lat, lon, alt, rel, spd, crs) = (num(5), num(6), num(7), num(8), num(9), num(10));
+                if ok(&[lat, lon, alt, rel, spd, crs]) {
+                    // Ground speed (m/s) along the ground course (deg).
+                    let (spd, crs) = (spd.unwrap_or(0.0), crs.unwrap_or(0.0).to_radians());
+                    gps_pos.push(Pos {
+                        t,
+                        lat: lat.unwrap_or(0.0),
+                        lon: lon.unwrap_or(0.0),
+                        alt_msl: alt.unwrap_or(0.0),
+                        alt_rel: rel.unwrap_or(0.0),
+                        vn: spd * crs.cos(),
+                        ve: spd * crs.sin(),
+                    });
                 }
             }
             Kind::Msg => {
@@ -562,6 +639,10 @@ pub(crate) fn to_log(bytes: &[u8]) -> crate::timeline::Log {
             _ => {}
         }
     }
+    // No POS (ArduCopter before 3.3): where the GPS put the vehicle.
+    if log.pos.is_empty() {
+        log.pos = gps_pos;
+    }
     let offset = utc_offset_us.unwrap_or(0.0);
     for a in &mut log.att {
         a.us = (a.us as f64 + offset).max(0.0) as u64;
@@ -570,6 +651,16 @@ pub(crate) fn to_log(bytes: &[u8]) -> crate::timeline::Log {
     log.bad_frames = r.bad_stretches();
     log.finish();
     log
+}
+
+/// The columns of the type named `name` when the log defines it with no
+/// time at all (neither `TimeUS` nor `TimeMS`), as ArduCopter 3.1 and
+/// older define ATT; None when it is timed, or not defined.
+pub fn untimed_columns(bytes: &[u8], name: &str) -> Option<String> {
+    let mut r = Reader::new(bytes);
+    while r.next().is_some() {}
+    let f = r.format(r.type_named(name)?)?;
+    (f.field("TimeUS").is_none() && f.field("TimeMS").is_none()).then(|| f.labels.join(","))
 }
 
 /// A smaller copy of a log, byte for byte as the firmware wrote each

@@ -102,7 +102,7 @@ pub struct Replay {
     /// `samples[i]`: turn i's step samples with the chosen power signal
     /// filled (the `windhover estimate` CSV rows, see [`crate::samples::to_csv`]).
     pub samples: Vec<Vec<StepSample>>,
-    /// MAVLink frames read intact.
+    /// MAVLink frames (or DataFlash or ULog messages) read intact.
     pub frames: usize,
     /// Damaged stretches skipped: a frame with a bad CRC, an unknown or
     /// unparsable message, a run of garbage, or a truncated last frame
@@ -121,11 +121,24 @@ pub enum ReplayError {
         /// Damaged stretches skipped.
         bad_frames: usize,
     },
-    /// Frames, but no ATTITUDE from a vehicle: headings are needed to find turns.
-    #[error("{frames} MAVLink frames but no ATTITUDE from a vehicle: cannot find turns")]
+    /// Frames, but no attitude from a vehicle: headings are needed to find turns.
+    #[error("{frames} {} but no {}: cannot find turns", .format.records(), .format.attitude())]
     NoAttitude {
-        /// Intact frames.
+        /// Intact frames (or messages).
         frames: usize,
+        /// What the log is.
+        format: LogFormat,
+    },
+    /// A DataFlash log whose ATT has no time: ArduCopter 3.1 and older.
+    #[error(
+        "{frames} DataFlash messages, but ATT has no time column ({columns}): DataFlash from ArduCopter \
+         3.1 or older, before TimeMS (3.2) and TimeUS (3.3), cannot place its headings in time"
+    )]
+    UntimedAttitude {
+        /// Intact messages.
+        frames: usize,
+        /// ATT's columns.
+        columns: String,
     },
     /// Attitude, but no hold-and-turn segment.
     #[error(
@@ -309,6 +322,24 @@ pub enum LogFormat {
 }
 
 impl LogFormat {
+    /// What its records are called, plural.
+    fn records(self) -> &'static str {
+        match self {
+            LogFormat::Tlog => "MAVLink frames",
+            LogFormat::Dataflash | LogFormat::DataflashText => "DataFlash messages",
+            LogFormat::Ulog => "ULog messages",
+        }
+    }
+
+    /// Its attitude message.
+    fn attitude(self) -> &'static str {
+        match self {
+            LogFormat::Tlog => "ATTITUDE from a vehicle",
+            LogFormat::Dataflash | LogFormat::DataflashText => "ATT",
+            LogFormat::Ulog => "vehicle_attitude",
+        }
+    }
+
     /// Which one `bytes` is.
     pub fn of(bytes: &[u8]) -> LogFormat {
         if bytes.starts_with(&[0xA3, 0x95]) {
@@ -325,13 +356,17 @@ impl LogFormat {
 
 /// The log's telemetry, or why there is none worth reading.
 fn collect_checked(bytes: &[u8]) -> Result<Log, ReplayError> {
-    let log = match LogFormat::of(bytes) {
+    let format = LogFormat::of(bytes);
+    // A DataFlash log, binary (the text form packed into it).
+    let mut dataflash = None;
+    let log = match format {
         LogFormat::Tlog => collect(bytes),
         LogFormat::Dataflash => crate::dataflash::to_log(bytes),
         LogFormat::DataflashText => {
             let (bin, skipped) = crate::dataflash::from_text(&String::from_utf8_lossy(bytes));
             let mut log = crate::dataflash::to_log(&bin);
             log.bad_frames += skipped;
+            dataflash = Some(bin);
             log
         }
         LogFormat::Ulog => crate::ulog::to_log(bytes),
@@ -343,7 +378,20 @@ fn collect_checked(bytes: &[u8]) -> Result<Log, ReplayError> {
         });
     }
     if log.att.is_empty() {
-        return Err(ReplayError::NoAttitude { frames: log.frames });
+        let bin = match format {
+            LogFormat::Dataflash => Some(bytes),
+            _ => dataflash.as_deref(),
+        };
+        if let Some(columns) = bin.and_then(|b| crate::dataflash::untimed_columns(b, "ATT")) {
+            return Err(ReplayError::UntimedAttitude {
+                frames: log.frames,
+                columns,
+            });
+        }
+        return Err(ReplayError::NoAttitude {
+            frames: log.frames,
+            format,
+        });
     }
     Ok(log)
 }

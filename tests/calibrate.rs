@@ -68,39 +68,56 @@ fn calibrate_in_one_wind_measure_in_another() {
         .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{stderr}");
-    assert!(stderr.contains("leave-one-out"), "{stderr}");
+    // Four turns 9 m/s apart: the model is chosen by cross-validation,
+    // from the table of candidates it prints.
+    assert!(stderr.contains("candidate model"), "{stderr}");
+    assert!(stderr.contains("<- chosen"), "{stderr}");
+    assert!(
+        stderr.contains("chosen by leave-one-turn-out cross-validation"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("too few"), "{stderr}");
     let calibrated = String::from_utf8(out.stdout).unwrap();
     // The output is an airframe file that loads.
     let af = windhover::airframe::Airframe::from_str(std::path::Path::new("calibrated.toml"), &calibrated)
         .unwrap_or_else(|e| panic!("{e}\n{calibrated}"));
-    assert_eq!(
-        af.drag.as_ref().unwrap().tilt_coeff,
-        windhover::airframe::CROSS_FLOW_TILT_COEFF
-    );
-    // The tilt term held elsewhere, or out of range.
-    let with = |extra: &[&str]| {
+    assert!(af.drag.as_ref().unwrap().cd_area_m2 > 0.0);
+    // A model forced, or a tilt term out of range.
+    let with = |extra: &[&str], files: &[std::path::PathBuf]| {
         Command::new(env!("CARGO_BIN_EXE_windhover"))
             .args(["calibrate", "--airframe"])
             .arg(&air)
             .arg("--reference")
             .arg(dir.join("ref.csv"))
             .args(extra)
-            .args(&files)
+            .args(files)
             .output()
             .unwrap()
     };
-    let plain = with(&["--tilt-coeff", "0"]);
-    assert!(
-        plain.status.success(),
-        "{}",
-        String::from_utf8_lossy(&plain.stderr)
-    );
-    let plain = String::from_utf8(plain.stdout).unwrap();
+    let stdout = |o: std::process::Output| {
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8(o.stdout).unwrap()
+    };
+    let cross = stdout(with(&["--model", "cross-flow"], &files));
+    assert!(cross.contains("tilt_coeff = -1.0"), "{cross}");
+    let plain = stdout(with(&["--tilt-coeff", "0"], &files));
     assert!(!plain.contains("tilt_coeff"), "{plain}");
-    assert_ne!(plain, calibrated);
-    let bad = with(&["--tilt-coeff", "-3"]);
+    assert_ne!(plain, cross);
+    let bad = with(&["--tilt-coeff", "-3"], &files);
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("--tilt-coeff -3"));
+    // Two turns: said to be too few, fitted as quadratic plus linear, and
+    // the airframe's model_sd_mps is not the error of extrapolating from one
+    // turn to the other.
+    let two = with(&[], &[files[0].clone(), files[2].clone()]);
+    let two_err = String::from_utf8_lossy(&two.stderr).to_string();
+    let two = stdout(two);
+    assert!(two_err.contains("too few to judge"), "{two_err}");
+    assert!(two_err.contains("fly at least 4 turns"), "{two_err}");
+    let af2 = windhover::airframe::Airframe::from_str(std::path::Path::new("two.toml"), &two).unwrap();
+    let d2 = af2.drag.unwrap();
+    assert!(d2.harmonics.is_empty() && d2.tilt_coeff == 0.0, "{two}");
+    assert!(d2.model_sd_mps > 0.0 && d2.model_sd_mps < 0.5, "{two}");
     // A wind none of the calibration turns saw.
     let (r, _, (ts, tf)) = fly(&calibrated, 7.5, 45.0, 900, 16);
     let (s, f) = (r.speed_mps.unwrap(), r.from_deg.unwrap());

@@ -8,13 +8,14 @@
 
 mod common;
 
+use std::path::Path;
 use std::process::Command;
 
 use proptest::prelude::*;
 use windhover::airframe::Airframe;
 use windhover::dataflash::{Reader, Value};
 use windhover::estimator::Options;
-use windhover::replay::{replay, LogFormat};
+use windhover::replay::{replay, LogFormat, ReplayError};
 
 fn data(name: &str) -> std::path::PathBuf {
     common::test_data(name)
@@ -23,6 +24,14 @@ fn data(name: &str) -> std::path::PathBuf {
 fn fixture() -> Vec<u8> {
     std::fs::read(data("ardupilot-sitl-16step.bin")).unwrap()
 }
+
+/// A log of ArduCopter before 3.3, which timed its messages in
+/// milliseconds (`TimeMS`): cut from a real flight of "ArduCopter V3.3-dev
+/// (834f90e8)" on an Erle-Brain PXF, `pxf/copter/5-12-2014/218.BIN` of
+/// github.com/erlerobot/logs, hovering at 6 m in Guided mode and yawing to
+/// one heading after another. Every FMT, PARM, MSG and MODE is kept, and
+/// the ATT, BARO, RCOU and GPS of boot time 100 to 210 s, byte for byte.
+const TIMEMS: &str = "arducopter-3.3-dev-timems.bin";
 
 fn airframe() -> Airframe {
     common::config_airframe("ardupilot-sitl-quad.toml")
@@ -72,7 +81,16 @@ fn the_reader_agrees_with_pymavlink_dfreader() {
     if !common::have_python_module("pymavlink", "WINDHOVER_REQUIRE_PYMAVLINK") {
         return;
     }
-    let path = data("ardupilot-sitl-16step.bin");
+    agrees_with_pymavlink("ardupilot-sitl-16step.bin", 9, 80);
+    // ATT, GPS, BARO and RCOU of ArduCopter before 3.3: 40 fields.
+    agrees_with_pymavlink(TIMEMS, 4, 35);
+}
+
+/// The fixture `name` read by this reader and by pymavlink's: per type,
+/// the same count and field sums; at least `min_types` types and more
+/// than `min_fields` fields compared.
+fn agrees_with_pymavlink(name: &str, min_types: usize, min_fields: usize) {
+    let path = data(name);
     let py = Command::new("python3")
         .arg("-c")
         .arg(PY_SUMS)
@@ -81,7 +99,7 @@ fn the_reader_agrees_with_pymavlink_dfreader() {
         .unwrap();
     assert!(py.status.success(), "{}", String::from_utf8_lossy(&py.stderr));
     let theirs: serde_json::Value = serde_json::from_slice(&py.stdout).unwrap();
-    let bytes = fixture();
+    let bytes = std::fs::read(&path).unwrap();
     let mut r = Reader::new(&bytes);
     let mut ours: std::collections::BTreeMap<String, (u64, Vec<(String, f64)>)> = Default::default();
     while let Some(m) = r.next() {
@@ -100,11 +118,11 @@ fn the_reader_agrees_with_pymavlink_dfreader() {
             }
         }
     }
-    assert!(ours.len() >= 9, "{:?}", ours.keys());
+    assert!(ours.len() >= min_types, "{name}: {:?}", ours.keys());
     let mut compared = 0;
-    for (name, (n, sums)) in &ours {
-        let t = &theirs[name];
-        assert_eq!(t["n"].as_u64(), Some(*n), "{name}: count");
+    for (type_name, (n, sums)) in &ours {
+        let t = &theirs[type_name];
+        assert_eq!(t["n"].as_u64(), Some(*n), "{name}: {type_name}: count");
         for (label, s) in sums {
             let Some(ts) = t["sum"][label].as_f64() else {
                 continue;
@@ -112,12 +130,12 @@ fn the_reader_agrees_with_pymavlink_dfreader() {
             // pymavlink scales lat/lon ('L') to degrees too; float32 sums.
             assert!(
                 (s - ts).abs() <= 1e-6 * ts.abs().max(1.0),
-                "{name}.{label}: {s} against {ts}"
+                "{name}: {type_name}.{label}: {s} against {ts}"
             );
             compared += 1;
         }
     }
-    assert!(compared > 80, "only {compared} fields compared");
+    assert!(compared > min_fields, "{name}: only {compared} fields compared");
 }
 
 #[test]
@@ -248,4 +266,141 @@ fn the_text_form_replays_as_the_binary() {
     broken.extend(b"ATT, 1, 2\nNOPE, 3\n");
     let out = replay(&broken, &af, opts).unwrap();
     assert_eq!(out.bad_frames, 2);
+}
+
+#[test]
+fn arducopter_before_3_3_is_read_on_its_millisecond_clock() {
+    let bytes = std::fs::read(data(TIMEMS)).unwrap();
+    assert_eq!(LogFormat::of(&bytes), LogFormat::Dataflash);
+    let log = windhover::dataflash::to_log(&bytes);
+    assert_eq!((log.frames, log.bad_frames), (4344, 0));
+    // pymavlink's DFReader reads 1100 ATT, TimeMS 100064 to 209965, the
+    // first at roll 3.51, pitch 2.00 and yaw 174.80 deg.
+    assert_eq!(log.att.len(), 1100);
+    let (first, last) = (log.att[0], log.att[1099]);
+    assert!((first.t / 1000.0 - 100.064).abs() < 1e-9, "{} ms", first.t);
+    assert!((last.t / 1000.0 - 209.965).abs() < 1e-9, "{} ms", last.t);
+    assert!(log.att.windows(2).all(|w| w[1].t > w[0].t));
+    assert!((first.roll - 3.51).abs() < 1e-9 && (first.pitch - 2.0).abs() < 1e-9);
+    assert!((first.yaw - 174.8).abs() < 1e-9);
+    // UTC from the first fix's GPS week (1821) and time of week (its
+    // TimeMS): 5 December 2014.
+    assert_eq!(first.us / 86_400_000_000, 16_409);
+    // No POS yet: the 596 GPS fixes, on the boot clock by their T, the
+    // first at 42.8537696 N 2.6449927 W, 523.48 m (2.69 m above home),
+    // 0.17 m/s along 166.67 deg.
+    assert_eq!(log.pos.len(), 596);
+    let p = log.pos[0];
+    assert_eq!(p.t, 100_033.0);
+    assert!((p.lat - 42.853_769_6).abs() < 1e-9 && (p.lon + 2.644_992_7).abs() < 1e-9);
+    assert!((p.alt_msl - 523.48).abs() < 1e-9 && (p.alt_rel - 2.69).abs() < 1e-9);
+    assert!((p.vn.hypot(p.ve) - 0.17).abs() < 1e-9);
+    assert!((p.ve.atan2(p.vn).to_degrees() - 166.67).abs() < 1e-6);
+    // BARO without an instance, RCOU's channels named Ch1 to Ch12.
+    assert_eq!(log.press.len(), 1100);
+    assert!((log.press[0].p - 96_126.132_812_5).abs() < 1e-6);
+    assert!((log.press[0].temp - 20.93).abs() < 1e-9);
+    assert_eq!(log.servo.len(), 1100);
+    assert_eq!(log.servo[0].pwm.len(), 12);
+    assert_eq!(log.servo[0].pwm[..4], [1700.0, 1694.0, 1709.0, 1659.0]);
+}
+
+#[test]
+fn arducopter_before_3_3_replays_to_its_heading_plateaus() {
+    let bytes = std::fs::read(data(TIMEMS)).unwrap();
+    let af = airframe();
+    let opts = Options::from_airframe(&af);
+    // It held about 183, 233, 104, 74 and 352 deg in turn, never stepping
+    // round a circle: the plateau rule on pymavlink's ATT gives 7.
+    match replay(&bytes, &af, opts) {
+        Err(ReplayError::NoTurns {
+            frames,
+            bad_frames,
+            plateaus,
+        }) => {
+            assert_eq!((frames, bad_frames), (4344, 0));
+            assert!((5..=9).contains(&plateaus), "{plateaus} plateaus");
+        }
+        other => panic!("{other:?}"),
+    }
+    // The command line says the same, in DataFlash's terms.
+    let out = Command::new(env!("CARGO_BIN_EXE_windhover"))
+        .arg("replay")
+        .arg("--airframe")
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("config/airframes/ardupilot-sitl-quad.toml"))
+        .arg(data(TIMEMS))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(!stderr.contains("MAVLink frames"), "{stderr}");
+    assert!(
+        stderr.contains("no turn found in 4344 frames (0 damaged stretches skipped)"),
+        "{stderr}"
+    );
+}
+
+/// An FMT message: type `id`, `length` bytes a message (header included),
+/// named `name`, its fields' format characters and their columns.
+fn fmt_message(id: u8, length: u8, name: &str, format: &str, columns: &str) -> Vec<u8> {
+    let mut m = vec![0xA3, 0x95, 0x80, id, length];
+    for (s, n) in [(name, 4), (format, 16), (columns, 64)] {
+        let mut b = s.as_bytes().to_vec();
+        b.resize(n, 0);
+        m.extend(b);
+    }
+    m
+}
+
+#[test]
+fn dataflash_without_timed_attitude_is_refused_by_name() {
+    let af = airframe();
+    let opts = Options::from_airframe(&af);
+    // The old fixture without its ATT: DataFlash messages, not MAVLink frames.
+    let bytes = std::fs::read(data(TIMEMS)).unwrap();
+    let mut r = Reader::new(&bytes);
+    let mut no_att: Vec<u8> = Vec::new();
+    while let Some(m) = r.next() {
+        if r.format(m.type_id).is_some_and(|f| f.name != "ATT") {
+            no_att.extend([0xA3, 0x95, m.type_id]);
+            no_att.extend_from_slice(m.payload);
+        }
+    }
+    let e = replay(&no_att, &af, opts).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            ReplayError::NoAttitude {
+                format: LogFormat::Dataflash,
+                ..
+            }
+        ),
+        "{e}"
+    );
+    assert_eq!(
+        e.to_string(),
+        "3244 DataFlash messages but no ATT: cannot find turns"
+    );
+    // ArduCopter 3.1 and older logged ATT with no time at all
+    // (RollIn,Roll,PitchIn,Pitch,YawIn,Yaw,NavYaw): refused, by name.
+    let columns = "RollIn,Roll,PitchIn,Pitch,YawIn,Yaw,NavYaw";
+    let mut old = fmt_message(1, 17, "ATT", "cccccCC", columns);
+    for k in 0..50u16 {
+        old.extend([0xA3, 0x95, 1]);
+        for v in [0i16, 150, 0, -200, 0] {
+            old.extend(v.to_le_bytes());
+        }
+        old.extend((9000 + k).to_le_bytes());
+        old.extend(9000u16.to_le_bytes());
+    }
+    let e = replay(&old, &af, opts).unwrap_err();
+    assert!(
+        matches!(e, ReplayError::UntimedAttitude { frames: 51, .. }),
+        "{e}"
+    );
+    let text = e.to_string();
+    assert!(
+        text.contains("DataFlash from ArduCopter 3.1 or older") && text.contains(columns),
+        "{text}"
+    );
 }

@@ -699,10 +699,21 @@ fn mean_sd(e: &[f64]) -> Option<(f64, f64)> {
 
 /// ArduCopter SITL, quad X: set the wind, arm in GUIDED, take off to 20 m.
 fn ardupilot_session(name: &str, wind: f64, from: f64, params: &[(&str, f32)]) -> Option<Session> {
+    ardupilot_frame_session(name, "x", wind, from, params)
+}
+
+/// The same with ArduCopter's `--model` frame `frame` ("x" or "+").
+fn ardupilot_frame_session(
+    name: &str,
+    frame: &str,
+    wind: f64,
+    from: f64,
+    params: &[(&str, f32)],
+) -> Option<Session> {
     let fw = firmware_dir()?;
     let dir = temp_dir(name);
     // 10x real time: the same answers as at 5x (README), in half the time.
-    let sim = Firmware::start(&fw.join("ardupilot/start.sh"), &["x", "10"], &dir, &[]);
+    let sim = Firmware::start(&fw.join("ardupilot/start.sh"), &[frame, "10"], &dir, &[]);
     let mut gcs = Gcs::connect("tcpout:127.0.0.1:5760", Duration::from_secs(30));
     assert!(
         gcs.wait(Duration::from_secs(60), |_, m| matches!(
@@ -992,6 +1003,78 @@ fn fly_ardupilot_calibration_turns() {
         "reference: {} (windhover calibrate --airframe A --reference it, the files in it)",
         out.display()
     );
+}
+
+/// Not a test: records `tests/data/ardupilot-turns.jsonl.gz`, the recorded
+/// turns `windhover calibrate`'s model selection is judged on (the accuracy
+/// bench's "recorded ArduPilot SITL" tables and `tests/calibrate_recorded.rs`).
+/// ArduCopter's own physics, not ours: both of its quad frames (`+` and
+/// `x`), steady and turbulent wind (SIM_WIND_TURB) from 1 to 12 m/s, 16 and
+/// 5 steps. One JSON line per turn: the frame, the wind the firmware was
+/// told to blow, and the turn's step samples as the daemon wrote them (the
+/// `estimate` CSV):
+/// `cargo test --test firmware -- --ignored --nocapture record_ardupilot_turns`
+/// (`FW_FRAMES="x"` for one frame), then `gzip -9` the file it names.
+#[test]
+#[ignore]
+fn record_ardupilot_turns() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let frames = std::env::var("FW_FRAMES").unwrap_or_else(|_| "+ x".into());
+    let winds = [1.0, 2.5, 4.0, 5.5, 7.0, 8.5, 10.0, 12.0];
+    let mut lines = String::new();
+    for (fi, frame) in frames.split_whitespace().enumerate() {
+        // 12 m/s needs more lean than ArduCopter's default 30 deg.
+        let Some(mut s) = ardupilot_frame_session(
+            &format!("fw-ap-turns-{fi}"),
+            frame,
+            winds[0],
+            0.0,
+            &[("ANGLE_MAX", 4500.0)],
+        ) else {
+            return;
+        };
+        let mut k = 0usize;
+        for turbulence in [0.0, 1.0] {
+            for steps in [16usize, 5] {
+                for &w in &winds {
+                    // A direction of its own for every turn (golden-angle steps).
+                    let from = (k as f64 * 137.508 + 20.0 * fi as f64).rem_euclid(360.0).round();
+                    k += 1;
+                    ardupilot_wind(&mut s, w, from, turbulence);
+                    let extra = "[safety]\nmax_tilt_deg = 40.0";
+                    let (r, err) = s.measure(steps, extra);
+                    let Some(r) = r else {
+                        eprintln!("{frame} {w} m/s {steps} steps: no record:\n{err}");
+                        continue;
+                    };
+                    report(
+                        &format!("{frame} frame, {steps} steps, turbulence {turbulence}"),
+                        &r,
+                        w,
+                        from,
+                    );
+                    let Some(csv) = r.samples_file.as_ref().filter(|_| r.status == "ok") else {
+                        continue;
+                    };
+                    let p = s.dir.join(format!("p{}", s.points - 1)).join(csv);
+                    let text = std::fs::read_to_string(&p).unwrap();
+                    let line = serde_json::json!({
+                        "name": format!("{}-{steps}s-{w}mps-{from}-t{turbulence}", if frame == "+" { "plus" } else { "x" }),
+                        "frame": frame,
+                        "steps": steps,
+                        "speed_mps": w,
+                        "from_deg": from,
+                        "turbulence_mps": turbulence,
+                        "samples_csv": text,
+                    });
+                    lines.push_str(&format!("{line}\n"));
+                }
+            }
+        }
+    }
+    let out = std::env::temp_dir().join("ardupilot-turns.jsonl");
+    std::fs::write(&out, lines).unwrap();
+    eprintln!("recorded: {}", out.display());
 }
 
 /// Inside a private network namespace (PX4 may broadcast): re-run this test

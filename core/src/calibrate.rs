@@ -90,13 +90,56 @@ pub struct Calibration {
 /// came out 20 % high and turns at 2 to 6 m/s read 0.2-0.3 m/s low.
 pub const MIN_AIR_SPEED_MPS: f64 = 2.0;
 
-/// What a calibration fits beside C_D A and k.
+/// What a calibration fits beside C_D A.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FitSpec {
     /// Harmonic orders of C_D A against the flow angle.
     pub orders: Vec<u32>,
     /// The tilt term of the drag area (`tilt_coeff`).
     pub tilt: TiltTerm,
+    /// Whether the linear term k is fitted (false: held at 0, the
+    /// quadratic drag alone).
+    pub linear: bool,
+}
+
+impl FitSpec {
+    /// Harmonic orders `orders`, the tilt term `tilt`, the linear term fitted.
+    pub fn new(orders: Vec<u32>, tilt: TiltTerm) -> FitSpec {
+        FitSpec {
+            orders,
+            tilt,
+            linear: true,
+        }
+    }
+
+    /// The number of parameters the fit determines.
+    pub fn parameters(&self) -> usize {
+        1 + usize::from(self.linear) + usize::from(self.tilt == TiltTerm::Fitted) + 2 * self.orders.len()
+    }
+
+    /// The same with the linear term fitted or held at 0.
+    pub fn with_linear(self, linear: bool) -> FitSpec {
+        FitSpec { linear, ..self }
+    }
+
+    /// A short name: the drag form and the harmonic orders.
+    pub fn label(&self) -> String {
+        let form = match (self.linear, self.tilt) {
+            (false, TiltTerm::Held(0.0)) => "quadratic".to_string(),
+            (false, TiltTerm::Held(g)) => format!("quadratic, tilt {g}"),
+            (false, TiltTerm::Fitted) => "quadratic + tilt fitted".to_string(),
+            (true, TiltTerm::Held(0.0)) => "quadratic + linear".to_string(),
+            (true, TiltTerm::Held(g)) if g == CROSS_FLOW_TILT_COEFF => "+ cross-flow tilt (-1)".to_string(),
+            (true, TiltTerm::Held(g)) => format!("+ tilt held at {g}"),
+            (true, TiltTerm::Fitted) => "+ tilt fitted".to_string(),
+        };
+        if self.orders.is_empty() {
+            form
+        } else {
+            let o: Vec<String> = self.orders.iter().map(u32::to_string).collect();
+            format!("{form}, harmonics {}", o.join(","))
+        }
+    }
 }
 
 /// How a calibration treats the drag area's tilt term gamma
@@ -146,6 +189,7 @@ fn rows(af: &Airframe, turns: &[&RefTurn], spec: &FitSpec) -> Equations {
                 TiltTerm::Held(g) => 0.5 * rho * v * v * tilt_factor(g, t2.sqrt()),
                 TiltTerm::Fitted => 0.5 * rho * v * v,
             };
+            // The linear column stays (held at 0 by the solve when not fitted).
             let mut row = vec![q, v];
             if spec.tilt == TiltTerm::Fitted {
                 row.push(q * t2);
@@ -180,8 +224,9 @@ fn solve_physical(
     w: &[f64],
     unknowns: usize,
     signed: &[usize],
+    held: &[usize],
 ) -> Option<Vec<f64>> {
-    let mut cols: Vec<usize> = (0..unknowns).collect();
+    let mut cols: Vec<usize> = (0..unknowns).filter(|c| !held.contains(c)).collect();
     loop {
         let y = solve(a, b, &cols, w)?;
         let mut x = vec![0.0; unknowns];
@@ -206,10 +251,7 @@ pub fn fit_orders(af: &Airframe, turns: &[&RefTurn], orders: &[u32]) -> Result<D
     fit_spec(
         af,
         turns,
-        &FitSpec {
-            orders: orders.to_vec(),
-            tilt: TiltTerm::Held(CROSS_FLOW_TILT_COEFF),
-        },
+        &FitSpec::new(orders.to_vec(), TiltTerm::Held(CROSS_FLOW_TILT_COEFF)),
     )
 }
 
@@ -223,20 +265,21 @@ pub fn fit_spec(af: &Airframe, turns: &[&RefTurn], spec: &FitSpec) -> Result<Dra
     let (a, b, rv) = rows(af, turns, spec);
     let extra = usize::from(spec.tilt == TiltTerm::Fitted);
     let unknowns = 2 + extra + 2 * spec.orders.len();
-    if a.len() < unknowns + 2 {
+    if a.len() < spec.parameters() + 2 {
         return Err(CalibrateError::TooFewSteps {
             equations: a.len(),
-            unknowns,
+            unknowns: spec.parameters(),
         });
     }
     let signed: Vec<usize> = vec![1];
+    let held: Vec<usize> = if spec.linear { Vec::new() } else { vec![1] };
     let degenerate = || CalibrateError::Degenerate("no solution".into());
     let ones = vec![1.0; a.len()];
-    let mut x = solve_physical(&a, &b, &ones, unknowns, &signed).ok_or_else(degenerate)?;
+    let mut x = solve_physical(&a, &b, &ones, unknowns, &signed, &held).ok_or_else(degenerate)?;
     let slope = |x: &[f64], (rho, v): (f64, f64)| rho * x[0] * v + x[1];
     if x[0] > 0.0 {
         let w: Vec<f64> = rv.iter().map(|&r| 1.0 / slope(&x, r).max(1e-3)).collect();
-        x = solve_physical(&a, &b, &w, unknowns, &signed).ok_or_else(degenerate)?;
+        x = solve_physical(&a, &b, &w, unknowns, &signed, &held).ok_or_else(degenerate)?;
     }
     let a0 = x[0];
     if !(a0.is_finite() && a0 > 0.0) {
@@ -327,14 +370,18 @@ pub fn calibrate_orders(
     calibrate_spec(
         af,
         turns,
-        &FitSpec {
-            orders: orders.to_vec(),
-            tilt: TiltTerm::Held(CROSS_FLOW_TILT_COEFF),
-        },
+        &FitSpec::new(orders.to_vec(), TiltTerm::Held(CROSS_FLOW_TILT_COEFF)),
     )
 }
 
 /// [`calibrate`] as `spec` says.
+///
+/// The drag's `model_sd_mps` (the calibration's own error for one later
+/// turn) comes from the leave-one-out errors where the turns are enough to
+/// judge a model by them ([`too_few`] says None); otherwise from how far
+/// the turns' own scatter moves the fitted drag ([`propagated_sd`]): with
+/// two turns, leaving one out leaves a fit that must extrapolate from the
+/// other, and its error says nothing of the fit from both.
 pub fn calibrate_spec(
     af: &Airframe,
     turns: &[RefTurn],
@@ -342,8 +389,41 @@ pub fn calibrate_spec(
 ) -> Result<Calibration, CalibrateError> {
     let refs: Vec<&RefTurn> = turns.iter().collect();
     let drag = fit_spec(af, &refs, spec)?;
-    let residuals = turns.iter().map(|t| residual(af, &drag, t)).collect();
-    let leave_one_out = (0..turns.len())
+    let residuals: Vec<Residual> = turns.iter().map(|t| residual(af, &drag, t)).collect();
+    let leave_one_out = leave_one_out(af, turns, spec);
+    let mut drag = drag;
+    if too_few(turns).is_some() {
+        drag.model_sd_mps = propagated_sd(af, turns, spec, &drag, &residuals);
+    } else {
+        // The model's own error for one turn: the leave-one-out error less
+        // what the turns' scatter already explains (both in quadrature).
+        let loo = speed_rms(&leave_one_out);
+        let se2: Vec<f64> = leave_one_out
+            .iter()
+            .map(|r| r.speed_se_mps * r.speed_se_mps)
+            .filter(|x| x.is_finite())
+            .collect();
+        let mean_se2 = se2.iter().sum::<f64>() / se2.len().max(1) as f64;
+        if loo.is_finite() {
+            drag.model_sd_mps = (loo * loo - mean_se2).max(0.0).sqrt();
+        }
+    }
+    drag.model_sd_mps = drag.model_sd_mps.min(MAX_MODEL_SD_MPS);
+    Ok(Calibration {
+        drag,
+        residuals,
+        leave_one_out,
+    })
+}
+
+/// The largest `model_sd_mps` an airframe file accepts is 5 m/s; a fit
+/// that poor is refused by the check long before this.
+const MAX_MODEL_SD_MPS: f64 = 4.9;
+
+/// Each turn estimated with the fit from all the other turns (turns whose
+/// fit fails are left out).
+fn leave_one_out(af: &Airframe, turns: &[RefTurn], spec: &FitSpec) -> Vec<Residual> {
+    (0..turns.len())
         .filter_map(|j| {
             let others: Vec<&RefTurn> = turns
                 .iter()
@@ -355,25 +435,365 @@ pub fn calibrate_spec(
                 .ok()
                 .map(|d| residual(af, &d, &turns[j]))
         })
-        .collect::<Vec<_>>();
-    // The model's own error for one turn: the leave-one-out error less
-    // what the turns' scatter already explains (both in quadrature).
-    let mut drag = drag;
-    let loo = speed_rms(&leave_one_out);
-    let se2: Vec<f64> = leave_one_out
+        .collect()
+}
+
+/// Cross-validation needs this many turns: with fewer, leaving one out
+/// leaves a fit from two winds that must extrapolate to the third, and
+/// the three errors' own scatter is larger than the differences between
+/// the models (on the recorded ArduPilot SITL turns, three-turn
+/// cross-validation chose the quadratic or the cross-flow form in a
+/// quarter of the sets, each 3-6 times worse than quadratic plus linear).
+pub const MIN_TURNS_TO_JUDGE: usize = 4;
+
+/// Two reference winds closer than this, m/s, are one wind to the fit:
+/// the linear term is then not determined and the quadratic alone is fitted.
+pub const MIN_DISTINCT_SPEEDS_MPS: f64 = 1.0;
+
+/// The reference winds must span this much (m/s, fastest less slowest)
+/// for the quadratic and the linear term to be told apart: the two terms
+/// differ by their curvature, which turns at one speed do not show.
+pub const MIN_SPEED_SPREAD_MPS: f64 = 3.0;
+
+/// Fastest less slowest reference wind, m/s.
+pub fn speed_spread(turns: &[RefTurn]) -> f64 {
+    let (lo, hi) = turns
         .iter()
-        .map(|r| r.speed_se_mps * r.speed_se_mps)
-        .filter(|x| x.is_finite())
-        .collect();
-    let mean_se2 = se2.iter().sum::<f64>() / se2.len().max(1) as f64;
-    if loo.is_finite() {
-        drag.model_sd_mps = (loo * loo - mean_se2).max(0.0).sqrt();
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), t| {
+            (lo.min(t.speed_mps), hi.max(t.speed_mps))
+        });
+    if hi >= lo {
+        hi - lo
+    } else {
+        0.0
     }
-    Ok(Calibration {
-        drag,
-        residuals,
-        leave_one_out,
-    })
+}
+
+/// Why these turns cannot judge the richer drag terms, in words a user
+/// can act on, or None when they can.
+pub fn too_few(turns: &[RefTurn]) -> Option<String> {
+    let spread = speed_spread(turns);
+    if turns.len() >= MIN_TURNS_TO_JUDGE && spread >= MIN_SPEED_SPREAD_MPS {
+        return None;
+    }
+    Some(format!(
+        "{} turn{} with reference winds {:.1} m/s apart: too few to judge the linear, tilt and harmonic terms \
+         by cross-validation; fly at least {MIN_TURNS_TO_JUDGE} turns whose winds span {MIN_SPEED_SPREAD_MPS:.0} m/s \
+         or more (e.g. 3, 5, 7 and 9 m/s) to let them be judged",
+        turns.len(),
+        if turns.len() == 1 { "" } else { "s" },
+        spread
+    ))
+}
+
+/// Air speeds, m/s, over which [`propagated_sd`] averages: those the
+/// points are measured in.
+const PROPAGATION_SPEEDS_MPS: std::ops::RangeInclusive<u32> = 2..=12;
+
+/// The calibration's error for one later turn that the turns' own scatter
+/// leaves in the fit: each turn's reference moved by its standard error,
+/// the drag refitted, and the change in the speed a hovering vehicle's
+/// force gives, over 2-12 m/s (and up to the fastest turn), summed in
+/// quadrature over the turns and averaged in the mean square. This is the
+/// fit's uncertainty from its data, not a test of its form: with two
+/// turns nothing can test the form. With one wind (the quadratic alone)
+/// the split between a quadratic and a linear drag that it cannot tell
+/// is added.
+pub fn propagated_sd(
+    af: &Airframe,
+    turns: &[RefTurn],
+    spec: &FitSpec,
+    drag: &DragParams,
+    residuals: &[Residual],
+) -> f64 {
+    let weight = af.mass_kg * G;
+    let rho = density::RHO_SEA_LEVEL;
+    let top = turns
+        .iter()
+        .map(|t| t.speed_mps)
+        .fold(f64::from(*PROPAGATION_SPEEDS_MPS.end()), f64::max);
+    let grid: Vec<f64> = PROPAGATION_SPEEDS_MPS
+        .map(f64::from)
+        .chain((top > 12.0).then_some(top))
+        .collect();
+    let mut var = vec![0.0; grid.len()];
+    for (i, r) in residuals.iter().enumerate() {
+        let se = r.speed_se_mps;
+        if !(se.is_finite() && se > 0.0) {
+            continue;
+        }
+        let moved: Vec<RefTurn> = turns
+            .iter()
+            .enumerate()
+            .map(|(j, t)| RefTurn {
+                speed_mps: if i == j { t.speed_mps + se } else { t.speed_mps },
+                ..t.clone()
+            })
+            .collect();
+        let refs: Vec<&RefTurn> = moved.iter().collect();
+        let Ok(d) = fit_spec(af, &refs, spec) else {
+            continue;
+        };
+        for (v, acc) in grid.iter().zip(var.iter_mut()) {
+            let f = hover_force(drag, *v, rho, weight);
+            let dv = hover_speed(&d, f, rho, weight) - v;
+            if dv.is_finite() {
+                *acc += dv * dv;
+            }
+        }
+    }
+    if !spec.linear {
+        // One wind fixes the force at that speed, not how it grows: any
+        // split between the quadratic and a linear term fits it as well.
+        // Half the gap between the quadratic's reading and the pure linear
+        // drag's through the same force counts as one standard deviation.
+        let mean_v = turns.iter().map(|t| t.speed_mps).sum::<f64>() / turns.len().max(1) as f64;
+        let k = hover_force(drag, mean_v, rho, weight) / mean_v.max(0.1);
+        for (v, acc) in grid.iter().zip(var.iter_mut()) {
+            let dv = 0.5 * (hover_force(drag, *v, rho, weight) / k - v);
+            if dv.is_finite() {
+                *acc += dv * dv;
+            }
+        }
+    }
+    (var.iter().sum::<f64>() / var.len() as f64).sqrt()
+}
+
+/// The drag force on a hovering vehicle in air speed `v` (the mean over
+/// headings: no harmonics), solving for the tilt it leans to, N.
+fn hover_force(d: &DragParams, v: f64, rho: f64, weight: f64) -> f64 {
+    let mut t = 0.0;
+    for _ in 0..50 {
+        t = crate::estimator::speed::drag_force(v, rho, d.cd_area_m2 * d.tilt_factor(t), d.linear_coeff)
+            / weight;
+    }
+    t * weight
+}
+
+/// The air speed `d` reads from a hovering vehicle's drag force, m/s.
+fn hover_speed(d: &DragParams, force: f64, rho: f64, weight: f64) -> f64 {
+    let cda = d.cd_area_m2 * d.tilt_factor(force / weight);
+    crate::estimator::speed::invert_drag(force, rho, cda.max(1e-9), d.linear_coeff.max(0.0))
+}
+
+/// How a model was chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Criterion {
+    /// Leave-one-turn-out cross-validation of the speed, the simplest
+    /// model within one standard error of the best.
+    CrossValidation,
+    /// The turns are too few to judge any term beyond what they determine
+    /// ([`too_few`]): that alone is fitted.
+    WhatTheTurnsDetermine,
+    /// Forced by the command line.
+    Forced,
+}
+
+/// One candidate model and how it fares.
+#[derive(Debug, Clone)]
+pub struct Score {
+    /// The model.
+    pub spec: FitSpec,
+    /// Speed RMS error of the turns under the fit from all of them, m/s.
+    pub fit_rms_mps: f64,
+    /// Leave-one-turn-out speed RMS error, m/s, and its standard error.
+    pub cv: Option<(f64, f64)>,
+    /// Leave-one-turn-out direction RMS error, degrees.
+    pub cv_dir_deg: Option<f64>,
+    /// Why the model could not be fitted (or cross-validated).
+    pub error: Option<String>,
+}
+
+/// The candidates, how they fared, and the one chosen.
+#[derive(Debug, Clone)]
+pub struct Selection {
+    /// Every candidate, simplest first.
+    pub scores: Vec<Score>,
+    /// Index of the chosen one.
+    pub chosen: usize,
+    /// How it was chosen.
+    pub criterion: Criterion,
+    /// Why, in words.
+    pub reason: String,
+    /// Why the turns are too few to judge the richer terms, if they are.
+    pub too_few: Option<String>,
+}
+
+/// The simplest of `scored` (simplest first: `(index, value, se)`) whose
+/// value is within one standard error of the smallest: the one-standard-
+/// error rule, so a richer model must earn its terms by more than the
+/// noise of the score that ranks it. (chosen, best) indices.
+pub fn one_se_rule(scored: &[(usize, f64, f64)]) -> Option<(usize, usize)> {
+    let best = scored
+        .iter()
+        .filter(|s| s.1.is_finite())
+        .min_by(|a, b| a.1.total_cmp(&b.1))?;
+    let bar = best.1 + if best.2.is_finite() { best.2 } else { 0.0 };
+    let chosen = scored.iter().find(|s| s.1.is_finite() && s.1 <= bar)?;
+    Some((chosen.0, best.0))
+}
+
+/// RMS of `e` and its standard error (from the scatter of the squares).
+pub fn rms_and_se(e: &[f64]) -> Option<(f64, f64)> {
+    let e: Vec<f64> = e.iter().copied().filter(|x| x.is_finite()).collect();
+    if e.is_empty() {
+        return None;
+    }
+    let n = e.len() as f64;
+    let sq: Vec<f64> = e.iter().map(|x| x * x).collect();
+    let mse = sq.iter().sum::<f64>() / n;
+    let sd_sq = if e.len() > 1 {
+        (sq.iter().map(|s| (s - mse).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+    } else {
+        f64::NAN
+    };
+    let rms = mse.sqrt();
+    Some((rms, sd_sq / n.sqrt() / (2.0 * rms.max(1e-9))))
+}
+
+/// The harmonic order sets to try: none, then 1 and 2, then each further
+/// order [`default_orders`] allows, added in turn.
+fn order_sets(af: &Airframe, turns: &[RefTurn]) -> Vec<Vec<u32>> {
+    let all = default_orders(af, turns);
+    let mut sets = vec![Vec::new()];
+    for k in 2..=all.len() {
+        sets.push(all[..k].to_vec());
+    }
+    sets
+}
+
+/// The nested family, simplest first: quadratic; + linear; + the
+/// cross-flow tilt term held at -1; + the tilt term fitted; each with the
+/// harmonic order sets the step counts allow. With turns too few to judge
+/// ([`too_few`]) only what they determine: the quadratic-plus-linear drag
+/// where two winds differ ([`MIN_DISTINCT_SPEEDS_MPS`]), else the
+/// quadratic alone, and no harmonics: the steps fix those, but only
+/// held-out turns can show that they help the speed, and on the recorded
+/// ArduPilot SITL turns the harmonics an information criterion over the
+/// steps chose made two-turn calibrations worse (0.21 against 0.17-0.19
+/// m/s).
+pub fn candidates(af: &Airframe, turns: &[RefTurn]) -> Vec<FitSpec> {
+    let plain = TiltTerm::Held(0.0);
+    if too_few(turns).is_some() {
+        let linear = speed_spread(turns) >= MIN_DISTINCT_SPEEDS_MPS;
+        return vec![FitSpec::new(Vec::new(), plain).with_linear(linear)];
+    }
+    let forms = [
+        (false, plain),
+        (true, plain),
+        (true, TiltTerm::Held(CROSS_FLOW_TILT_COEFF)),
+        (true, TiltTerm::Fitted),
+    ];
+    let mut specs: Vec<FitSpec> = order_sets(af, turns)
+        .into_iter()
+        .flat_map(|orders| {
+            forms.iter().map(move |&(linear, tilt)| FitSpec {
+                orders: orders.clone(),
+                tilt,
+                linear,
+            })
+        })
+        .collect();
+    // Simplest first; the order above breaks ties (the sort is stable).
+    specs.sort_by_key(FitSpec::parameters);
+    specs
+}
+
+/// Fit every candidate, choose by the data, calibrate with the chosen one.
+pub fn select(af: &Airframe, turns: &[RefTurn]) -> Result<(Calibration, Selection), CalibrateError> {
+    let few = too_few(turns);
+    let refs: Vec<&RefTurn> = turns.iter().collect();
+    let mut scores = Vec::new();
+    let mut first_error = None;
+    for spec in candidates(af, turns) {
+        let mut score = Score {
+            spec: spec.clone(),
+            fit_rms_mps: f64::NAN,
+            cv: None,
+            cv_dir_deg: None,
+            error: None,
+        };
+        match fit_spec(af, &refs, &spec) {
+            Err(e) => {
+                score.error = Some(e.to_string());
+                first_error.get_or_insert(e);
+            }
+            Ok(f) => {
+                let residuals: Vec<Residual> = turns.iter().map(|t| residual(af, &f, t)).collect();
+                score.fit_rms_mps = speed_rms(&residuals);
+                if few.is_none() {
+                    let loo = leave_one_out(af, turns, &spec);
+                    if loo.len() == turns.len() {
+                        let e: Vec<f64> = loo.iter().map(|r| r.speed_mps - r.ref_speed_mps).collect();
+                        score.cv = rms_and_se(&e);
+                        let d: Vec<f64> = loo.iter().map(|r| r.from_error_deg).collect();
+                        score.cv_dir_deg = rms_and_se(&d).map(|x| x.0);
+                        if score.cv.is_none() {
+                            score.error = Some("no turn could be estimated when left out".into());
+                        }
+                    } else {
+                        score.error = Some(format!(
+                            "{} of {} turns could not be fitted without them",
+                            turns.len() - loo.len(),
+                            turns.len()
+                        ));
+                    }
+                }
+            }
+        }
+        scores.push(score);
+    }
+    let (criterion, ranked): (Criterion, Vec<(usize, f64, f64)>) = if few.is_none() {
+        (
+            Criterion::CrossValidation,
+            scores
+                .iter()
+                .enumerate()
+                .filter(|(_, s)| s.error.is_none())
+                .filter_map(|(i, s)| s.cv.map(|(v, se)| (i, v, se)))
+                .collect(),
+        )
+    } else {
+        (
+            Criterion::WhatTheTurnsDetermine,
+            scores
+                .iter()
+                .enumerate()
+                .filter(|(_, s)| s.error.is_none())
+                .map(|(i, s)| (i, s.fit_rms_mps, 0.0))
+                .collect(),
+        )
+    };
+    let Some((chosen, best)) = one_se_rule(&ranked) else {
+        return Err(
+            first_error.unwrap_or_else(|| CalibrateError::Degenerate("no candidate model fits".into()))
+        );
+    };
+    let reason = match criterion {
+        Criterion::CrossValidation if chosen == best => {
+            "the smallest leave-one-turn-out speed error, and no simpler model within its standard error"
+                .to_string()
+        }
+        Criterion::CrossValidation => {
+            let (v, se) = scores[best].cv.unwrap_or((f64::NAN, f64::NAN));
+            format!(
+                "the simplest model within one standard error of the best ({}: {v:.3} +- {se:.3} m/s leave-one-turn-out)",
+                scores[best].spec.label()
+            )
+        }
+        _ => "the only model these turns determine".into(),
+    };
+    let calibration = calibrate_spec(af, turns, &scores[chosen].spec)?;
+    Ok((
+        calibration,
+        Selection {
+            scores,
+            chosen,
+            criterion,
+            reason,
+            too_few: few,
+        },
+    ))
 }
 
 /// Parse a reference CSV: header `file,speed_mps,from_deg`, one row per turn.
@@ -518,10 +938,7 @@ mod tests {
     fn the_held_tilt_term_recovers_a_drag_of_its_form_and_the_plain_model_does_not() {
         let af = crate::airframe::test_quad("cd_area_m2 = 0.04");
         let set = turns(&af, 0.05, 0.16, CROSS_FLOW_TILT_COEFF);
-        let spec = |tilt| FitSpec {
-            orders: Vec::new(),
-            tilt,
-        };
+        let spec = |tilt| FitSpec::new(Vec::new(), tilt);
         let held = calibrate_spec(&af, &set, &spec(TiltTerm::Held(CROSS_FLOW_TILT_COEFF))).unwrap();
         assert!((held.drag.cd_area_m2 - 0.05).abs() < 1e-6, "{:?}", held.drag);
         assert!((held.drag.linear_coeff - 0.16).abs() < 1e-5, "{:?}", held.drag);
@@ -544,5 +961,87 @@ mod tests {
             "{}",
             speed_rms(&plain.leave_one_out)
         );
+    }
+
+    /// The same turns with each step's lean jittered by `sd_deg` (a fixed
+    /// pseudo-random sequence), as turbulence and sensor noise would.
+    fn jittered(mut set: Vec<RefTurn>, sd_deg: f64) -> Vec<RefTurn> {
+        let mut x = 0x2545_f491_u64;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x % 10_000) as f64 / 10_000.0 - 0.5
+        };
+        for t in &mut set {
+            for s in &mut t.steps {
+                s.roll_deg += sd_deg * 3.46 * next();
+                s.pitch_deg += sd_deg * 3.46 * next();
+            }
+        }
+        set
+    }
+
+    #[test]
+    fn selection_finds_the_form_the_turns_were_made_with() {
+        let af = crate::airframe::test_quad("cd_area_m2 = 0.04");
+        let chosen = |gamma: f64, k: f64, jitter: f64| {
+            let set = jittered(turns(&af, 0.05, k, gamma), jitter);
+            let (cal, sel) = select(&af, &set).unwrap();
+            assert_eq!(sel.criterion, Criterion::CrossValidation);
+            assert!(sel.too_few.is_none());
+            (sel.scores[sel.chosen].spec.clone(), cal)
+        };
+        // Quadratic plus linear: the quadratic alone is far off, the
+        // richer forms earn nothing beyond one standard error.
+        let (spec, cal) = chosen(0.0, 0.16, 0.02);
+        assert_eq!(spec.tilt, TiltTerm::Held(0.0), "{}", spec.label());
+        assert!(spec.linear, "{}", spec.label());
+        assert!((cal.drag.cd_area_m2 - 0.05).abs() < 0.002, "{:?}", cal.drag);
+        // The cross-flow form: quadratic plus linear leaves an error of its own.
+        let (spec, cal) = chosen(CROSS_FLOW_TILT_COEFF, 0.16, 0.02);
+        assert_ne!(spec.tilt, TiltTerm::Held(0.0), "{}", spec.label());
+        assert!((cal.drag.cd_area_m2 - 0.05).abs() < 0.004, "{:?}", cal.drag);
+    }
+
+    #[test]
+    fn two_turns_fit_what_they_determine_and_write_no_extrapolation_error() {
+        let af = crate::airframe::test_quad("cd_area_m2 = 0.04");
+        let all = jittered(turns(&af, 0.05, 0.16, CROSS_FLOW_TILT_COEFF), 0.05);
+        let two: Vec<RefTurn> = vec![all[0].clone(), all[4].clone()];
+        let why = too_few(&two).expect("two turns are too few");
+        assert!(why.contains("2 turns") && why.contains("9.0 m/s apart"), "{why}");
+        assert!(candidates(&af, &two)
+            .iter()
+            .all(|c| c.linear && c.tilt == TiltTerm::Held(0.0)));
+        let (cal, sel) = select(&af, &two).unwrap();
+        assert_eq!(sel.criterion, Criterion::WhatTheTurnsDetermine);
+        assert_eq!(sel.scores.len(), 1);
+        // Leaving one of two out extrapolates from a single wind: its error
+        // is large, and not what the airframe's later points should carry.
+        let loo = speed_rms(&cal.leave_one_out);
+        let sd = cal.drag.model_sd_mps;
+        assert!(sd > 0.0 && sd < 0.25, "model_sd_mps {sd}");
+        assert!(loo > 2.0 * sd, "leave-one-out {loo} against model_sd_mps {sd}");
+        // The same two turns at one speed cannot tell the linear term.
+        let mut same = two.clone();
+        same[1].speed_mps = same[0].speed_mps + 0.5;
+        assert!(candidates(&af, &same).iter().all(|c| !c.linear));
+        // One turn is too few as well.
+        assert!(too_few(&two[..1]).unwrap().starts_with("1 turn with"));
+    }
+
+    #[test]
+    fn the_one_standard_error_rule_takes_the_simplest_within_the_best_ones_noise() {
+        // (index, value, se), simplest first.
+        let s = [(0, 0.30, 0.02), (1, 0.12, 0.03), (2, 0.10, 0.03), (3, 0.14, 0.01)];
+        assert_eq!(one_se_rule(&s), Some((1, 2)));
+        let tight = [(0, 0.30, 0.02), (1, 0.12, 0.03), (2, 0.10, 0.01)];
+        assert_eq!(one_se_rule(&tight), Some((2, 2)));
+        assert_eq!(one_se_rule(&[(0, f64::NAN, 0.0)]), None);
+        let (rms, se) = rms_and_se(&[0.1, -0.1, 0.1, -0.1]).unwrap();
+        assert!((rms - 0.1).abs() < 1e-12 && se.abs() < 1e-12);
+        let (_, se) = rms_and_se(&[0.0, 0.2, 0.0, 0.2]).unwrap();
+        assert!(se > 0.01, "{se}");
     }
 }
