@@ -1626,7 +1626,7 @@ fn main() {
 
     // The self-calibrations in one table: per wind, the mean speed RMSE of
     // its flights (and their range); over all of them, how many meet the
-    // issue's targets.
+    // targets.
     let per_wind = SELF_CAL.len() / SELF_CAL_WINDS.len();
     println!(
         "## Self-calibration in sum: {} patterns per airframe ({per_wind} per wind, each its own direction and turbulence seed), then the same 120 16-step points, light turbulence",

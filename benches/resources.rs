@@ -1,4 +1,4 @@
-//! Resource use (issue 7): CPU per hour of flight, peak RSS, binary size,
+//! Resource use: CPU per hour of flight, peak RSS, binary size,
 //! replay throughput.
 //!
 //! `cargo bench --bench resources` (add `-- --quick` for a short check).

@@ -60,9 +60,18 @@ async fn shutdown_signal() {
     tracing::info!("signal received: handing back and stopping");
 }
 
+/// The version `--version` prints: the package's and the commit it was
+/// built from (build.rs).
+const VERSION: &str = concat!(env!("CARGO_PKG_VERSION"), " (", env!("WINDHOVER_COMMIT"), ")");
+
+/// The exit codes every subcommand shares, for the end of its --help.
+const EXIT_CODES: &str =
+    "Exit codes: 0 done; 1 the measurement or check ran and failed (an aborted point, a refused \
+                          calibration); 2 it could not run (a bad config, file or argument).";
+
 /// Turns a multicopter into a wind sensor.
 #[derive(Debug, Parser)]
-#[command(name = "windhover", version, about)]
+#[command(name = "windhover", version = VERSION, about, after_help = EXIT_CODES)]
 pub struct Cli {
     /// More logging (-v debug, -vv trace).
     #[arg(short, long, action = clap::ArgAction::Count, global = true)]
@@ -82,6 +91,7 @@ impl Cli {
     }
 }
 
+/// The speed models, spelt as the airframe file's `speed.model`.
 #[derive(Debug, Clone, Copy, ValueEnum)]
 enum SpeedArg {
     Paper,
@@ -96,29 +106,39 @@ enum ModelArg {
     /// Quadratic plus linear (k V).
     Linear,
     /// Quadratic plus linear with the cross-flow tilt term (gamma = -1).
+    #[value(name = "cross_flow")]
     CrossFlow,
     /// Quadratic plus linear with the tilt term fitted.
     Tilt,
 }
 
+/// The direction methods, spelt as the airframe file's `direction.method`
+/// (`power-vector`, the older spelling, is still read, with a warning).
 #[derive(Debug, Clone, Copy, ValueEnum)]
 enum DirectionArg {
     Table,
+    #[value(name = "power_vector", alias = "power-vector")]
     PowerVector,
     Tilt,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
 enum ExportFormat {
-    /// WMO UAS Demonstration Campaign netCDF, a file per flight into -o.
+    /// WMO UAS Demonstration Campaign netCDF, a file per flight into the folder -o.
     Uasdc,
-    /// The spreadsheet CSV (as `report --csv`), into the file -o.
+    /// The spreadsheet CSV (as `report --csv`), into the file -o or stdout.
     Csv,
 }
 
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Run the daemon: wait for triggers, measure, publish, record.
+    #[command(after_help = concat!(
+        "Examples:\n  windhover run --config /etc/windhover/windhover.toml\n  \
+         windhover run --config windhover.toml --link udpin:0.0.0.0:14550\n\n",
+        "Runs until SIGINT or SIGTERM (systemd: systemctl start windhover). ",
+        "Exit codes: 0 stopped by a signal; 2 could not start (config, link)."
+    ))]
     Run {
         /// Daemon config TOML.
         #[arg(long)]
@@ -128,6 +148,12 @@ enum Command {
         link: Option<String>,
     },
     /// Connect, measure once at the current point, print the result line.
+    #[command(after_help = concat!(
+        "Examples:\n  windhover measure --config /etc/windhover/windhover.toml\n  \
+         windhover measure --config windhover.toml --link tcpout:127.0.0.1:5763 > point.json\n\n",
+        "Exit codes: 0 measured; 1 aborted (the record, with its reason, is printed all the same); ",
+        "2 could not start."
+    ))]
     Measure {
         /// Daemon config TOML.
         #[arg(long)]
@@ -138,6 +164,13 @@ enum Command {
     },
     /// Fly the self-calibration pattern around the current position, fit
     /// the airframe and the wind together, write the calibrated airframe.
+    #[command(after_help = concat!(
+        "Examples:\n  windhover self-calibrate --config /etc/windhover/windhover.toml\n  \
+         windhover self-calibrate --config windhover.toml -o /var/lib/windhover/airframes/selfcal.toml\n\n",
+        "It ends with where it wrote the airframe and the command that adopts it. ",
+        "Exit codes: 0 fitted; 1 the pattern aborted or the fit was refused (the reason is printed); ",
+        "2 could not start."
+    ))]
     SelfCalibrate {
         /// Daemon config TOML.
         #[arg(long)]
@@ -151,12 +184,35 @@ enum Command {
         #[arg(short, long)]
         output: Option<PathBuf>,
     },
+    /// Make a calibrated airframe (what `self-calibrate` or `calibrate`
+    /// wrote) the one a daemon config flies with: it replaces the file the
+    /// config's `[airframe] file` names, the old one kept beside it.
+    #[command(after_help = concat!(
+        "Examples:\n  sudo windhover adopt --config /etc/windhover/windhover.toml /var/lib/windhover/airframe-selfcal-20261223T101500Z.toml\n  \
+         windhover adopt --config windhover.toml calibrated.toml\n\n",
+        "Then restart the daemon (systemctl restart windhover). ",
+        "Exit codes: 0 adopted; 2 the airframe or the config does not load (nothing is changed)."
+    ))]
+    Adopt {
+        /// Daemon config TOML whose airframe is replaced.
+        #[arg(long)]
+        config: PathBuf,
+        /// The calibrated airframe TOML.
+        airframe: PathBuf,
+    },
     /// Fly one measurement against the bundled simulator and print the result.
     #[cfg(feature = "demo")]
     Demo(crate::demo::DemoArgs),
     /// Fit the drag model from turns with a known reference wind (or, with
     /// --self, from pattern segments at known ground velocities, wind
     /// unknown); prints the airframe TOML.
+    #[command(after_help = concat!(
+        "Examples:\n  windhover calibrate --airframe quad.toml --reference ref.csv turn1.csv turn2.csv turn3.csv turn4.csv > calibrated.toml\n  \
+         windhover calibrate --self --airframe quad.toml --params drag.parm flight.tlog > selfcal.toml\n\n",
+        "Without --model, --harmonics or --tilt-*, the model is chosen by leave-one-turn-out ",
+        "cross-validation and the table of candidates is printed (stderr). ",
+        "Exit codes: 0 calibrated; 2 the data cannot calibrate (too few steps, a degenerate or refused fit) or a bad argument."
+    ))]
     Calibrate {
         /// Airframe TOML (its [speed.drag] may be missing; with --self it is the starting guess).
         #[arg(long)]
@@ -197,6 +253,11 @@ enum Command {
     /// Find the hover-and-turn segments in a flight log (.tlog, ArduPilot
     /// DataFlash .bin, PX4 .ulg: told apart by their first bytes) and
     /// estimate each; JSON lines.
+    #[command(after_help = concat!(
+        "Examples:\n  windhover replay --airframe quad.toml flight.BIN > turns.jsonl\n  \
+         windhover replay --config /etc/windhover/windhover.toml /var/lib/windhover/link.tlog\n\n",
+        "Exit codes: 0 replayed; 2 unreadable log, no turn found, or a bad argument."
+    ))]
     Replay {
         /// Airframe TOML: find the turns in any tlog by their heading
         /// plateaus (or the daemon's markers) and estimate each.
@@ -215,10 +276,16 @@ enum Command {
         /// Override the airframe's direction method.
         #[arg(long, value_enum)]
         direction: Option<DirectionArg>,
-        /// The log.
-        tlog: PathBuf,
+        /// The log: .tlog, ArduPilot DataFlash (.bin, or its text form), PX4 .ulg.
+        #[arg(value_name = "LOG")]
+        log: PathBuf,
     },
     /// The vertical profile as a picture (SVG), or the results as CSV for spreadsheets.
+    #[command(after_help = concat!(
+        "Examples:\n  windhover report /var/lib/windhover/results.jsonl -o profile.svg\n  \
+         windhover report --csv results.jsonl > results.csv\n\n",
+        "Exit codes: 0 written; 2 unreadable results or output."
+    ))]
     Report {
         /// Results file (JSON lines).
         results: PathBuf,
@@ -231,6 +298,12 @@ enum Command {
     },
     /// Export the results for a weather service: one netCDF file per flight
     /// in the WMO UAS Demonstration Campaign convention (`--format uasdc`).
+    #[command(after_help = concat!(
+        "Examples:\n  windhover export --config /etc/windhover/windhover.toml -o out/ /var/lib/windhover/results.jsonl\n  \
+         windhover export --operator-id 001 --airframe-id WH1 -o out/ results.jsonl\n  \
+         windhover export --format csv results.jsonl > results.csv\n\n",
+        "Exit codes: 0 written (the files are listed on stdout); 2 no ids, nothing to export, or unwritable output."
+    ))]
     Export {
         /// Output convention.
         #[arg(long, value_enum, default_value = "uasdc")]
@@ -240,25 +313,54 @@ enum Command {
         config: Option<PathBuf>,
         /// The campaign's operator id (3 digits); overrides the config.
         #[arg(long)]
-        operator: Option<String>,
-        /// The airframe id (1-5 letters or digits); overrides the config.
+        operator_id: Option<String>,
+        /// The campaign's airframe id (1-5 letters or digits); overrides the config.
         #[arg(long)]
+        airframe_id: Option<String>,
+        /// Deprecated spelling of --operator-id.
+        #[arg(long, hide = true, conflicts_with = "operator_id")]
+        operator: Option<String>,
+        /// Deprecated spelling of --airframe-id.
+        #[arg(long, hide = true, conflicts_with = "airframe_id")]
         airframe: Option<String>,
-        /// Folder for the files (uasdc), or the file (csv).
+        /// The folder for the files (uasdc, required), or the file (csv; default stdout).
         #[arg(short, long)]
-        output: PathBuf,
+        output: Option<PathBuf>,
         /// Results file (JSON lines).
         results: PathBuf,
     },
-    /// Check a daemon config (and the airframe it names) without flying.
+    /// Check a daemon config (and the airframe it names), or an airframe
+    /// file alone, without flying.
+    #[command(after_help = concat!(
+        "Examples:\n  windhover check-config --config /etc/windhover/windhover.toml\n  \
+         windhover check-config --airframe /etc/windhover/airframes/quad-ardupilot.toml\n\n",
+        "Exit codes: 0 the config loads (warnings, if any, are printed); 2 it does not (every error found is printed)."
+    ))]
     CheckConfig {
-        /// Daemon config TOML (or an airframe TOML with --airframe).
-        file: PathBuf,
-        /// The file is an airframe, not a daemon config.
+        /// Daemon config TOML (the same as --config).
+        #[arg(value_name = "FILE", conflicts_with = "config")]
+        file: Option<PathBuf>,
+        /// Daemon config TOML.
         #[arg(long)]
-        airframe: bool,
+        config: Option<PathBuf>,
+        /// Check this airframe file alone (given without a value, the
+        /// older form: FILE is the airframe).
+        #[arg(long, num_args = 0..=1)]
+        airframe: Option<Option<PathBuf>>,
+    },
+    /// Write the man pages (one per subcommand) and the bash, zsh and fish
+    /// completions into DIR/man and DIR/completions, for packaging.
+    #[command(hide = true)]
+    GenerateAssets {
+        /// The folder.
+        dir: PathBuf,
     },
     /// Estimate the wind from one turn's step samples (CSV); prints JSON.
+    #[command(after_help = concat!(
+        "Examples:\n  windhover estimate --airframe quad.toml point-0.csv\n  \
+         windhover estimate --airframe quad.toml --speed-model paper --direction table point-0.csv\n\n",
+        "Exit codes: 0 estimated; 2 unreadable samples or airframe, or too few usable steps."
+    ))]
     Estimate {
         /// Airframe TOML.
         #[arg(long)]
@@ -276,6 +378,13 @@ enum Command {
 
 /// Run the chosen subcommand.
 pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
+    // clap takes the older value spellings as aliases without saying which
+    // was given; the raw arguments tell.
+    for (old, new) in [("power-vector", "power_vector")] {
+        if std::env::args().any(|a| a == old || a.ends_with(&format!("={old}"))) {
+            deprecated(old, new);
+        }
+    }
     match cli.command {
         Command::Run { config, link } => {
             let cfg = load_config(&config, link)?;
@@ -315,19 +424,41 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             let text = std::fs::read_to_string(&results)
                 .with_context(|| format!("reading {}", results.display()))?;
             let (records, _) = windhover::results::read_records(&text);
-            std::fs::write(&output, windhover::report::to_csv(&records))
-                .with_context(|| format!("writing {}", output.display()))?;
-            println!("{}", output.display());
+            let csv = windhover::report::to_csv(&records);
+            match output {
+                Some(output) => {
+                    std::fs::write(&output, csv).with_context(|| format!("writing {}", output.display()))?;
+                    println!("{}", output.display());
+                }
+                None => print!("{csv}"),
+            }
             Ok(ExitCode::SUCCESS)
         }
         Command::Export {
             format: ExportFormat::Uasdc,
             config,
+            operator_id,
+            airframe_id,
             operator,
             airframe,
             output,
             results,
         } => {
+            for (old, new, used) in [
+                ("--operator", "--operator-id", operator.is_some()),
+                ("--airframe", "--airframe-id", airframe.is_some()),
+            ] {
+                if used {
+                    deprecated(old, new);
+                }
+            }
+            let operator = operator_id.or(operator);
+            let airframe = airframe_id.or(airframe);
+            let Some(output) = output else {
+                anyhow::bail!(
+                    "export --format uasdc writes one file per flight: give the folder with -o DIR"
+                );
+            };
             let from_config = match &config {
                 Some(c) => load_config(c, None)?.export,
                 None => None,
@@ -337,7 +468,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             let (Some(operator), Some(airframe)) = (operator, airframe) else {
                 anyhow::bail!(
                     "export needs the campaign's operator and airframe ids: [export] operator_id and \
-                     airframe_id in --config, or --operator and --airframe"
+                     airframe_id in --config, or --operator-id and --airframe-id"
                 );
             };
             let level = from_config.as_ref().map_or("c1", |i| i.processing_level.as_str());
@@ -384,6 +515,9 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             }
             match &c.fit {
                 Ok(cal) => {
+                    for line in &c.selection {
+                        eprintln!("{line}");
+                    }
                     print_selfcal(cal);
                     for (what, p) in [
                         ("airframe", &c.airframe_file),
@@ -393,9 +527,19 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                             eprintln!("{what}: {}", p.display());
                         }
                     }
-                    if c.airframe_file.is_none() {
+                    match &c.airframe_file {
+                        Some(p) => eprintln!(
+                            "adopt it{}: windhover adopt --config {} {}",
+                            if config.starts_with("/etc") {
+                                " (as root)"
+                            } else {
+                                ""
+                            },
+                            config.display(),
+                            p.display()
+                        ),
                         // Not written: the text goes to stdout rather than nowhere.
-                        print!("{}", c.airframe_toml.as_deref().unwrap_or_default());
+                        None => print!("{}", c.airframe_toml.as_deref().unwrap_or_default()),
                     }
                     Ok(ExitCode::SUCCESS)
                 }
@@ -454,7 +598,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             samples_dir,
             speed_model,
             direction,
-            tlog,
+            log: tlog,
         } => {
             let bytes = std::fs::read(&tlog).with_context(|| format!("reading {}", tlog.display()))?;
             let mut out = match (config, airframe) {
@@ -513,8 +657,21 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Command::CheckConfig { file, airframe } => {
-            if airframe {
+        Command::CheckConfig {
+            file,
+            config,
+            airframe,
+        } => {
+            let (file, is_airframe) = match (file.or(config), airframe) {
+                (_, Some(Some(a))) => (a, true),
+                (Some(f), Some(None)) => {
+                    deprecated("check-config FILE --airframe", "check-config --airframe FILE");
+                    (f, true)
+                }
+                (Some(f), None) => (f, false),
+                (None, _) => anyhow::bail!("check-config needs --config FILE (or --airframe FILE)"),
+            };
+            if is_airframe {
                 let a = Airframe::load(&file)?;
                 println!(
                     "{}: ok ({} motors, speed model {}, direction {})",
@@ -548,6 +705,11 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
+        Command::Adopt { config, airframe } => adopt(&config, &airframe),
+        Command::GenerateAssets { dir } => {
+            generate_assets(&dir)?;
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Estimate {
             airframe,
             samples: path,
@@ -574,7 +736,7 @@ fn self_calibrate(
     params: Option<&std::path::Path>,
     files: &[PathBuf],
 ) -> anyhow::Result<ExitCode> {
-    use windhover::selfcal::{autopilot_params, self_calibrate, SelfCalSpec};
+    use windhover::selfcal::{autopilot_params, select, SelfCalSpec};
     let af_text =
         std::fs::read_to_string(airframe).with_context(|| format!("reading {}", airframe.display()))?;
     let af = windhover::airframe::Airframe::from_str_uncalibrated(airframe, &af_text)?;
@@ -595,7 +757,10 @@ fn self_calibrate(
             String::from_utf8(bytes).with_context(|| format!("{}: not a CSV nor a log", f.display()))?;
         segments.extend(samples::parse_csv(&text, af.motors.len()).with_context(|| f.display().to_string())?);
     }
-    let cal = self_calibrate(&af, &segments, &SelfCalSpec::default())?;
+    let (cal, sel) = select(&af, &segments, &SelfCalSpec::default())?;
+    for line in windhover::calibrate::selection_table(&sel.rows(), sel.chosen, &sel.reason, "leg") {
+        eprintln!("{line}");
+    }
     print_selfcal(&cal);
     if let Some(p) = params {
         std::fs::write(p, autopilot_params(af.mass_kg, &cal.drag))
@@ -759,39 +924,119 @@ fn print_selection(sel: &windhover::calibrate::Selection) {
     if let Some(why) = &sel.too_few {
         eprintln!("note: {why}");
     }
-    eprintln!(
-        "{:<46} {:>6} {:>8} {:>17} {:>8}",
-        "candidate model", "params", "fit m/s", "loo m/s (+- se)", "loo deg"
-    );
-    for (i, s) in sel.scores.iter().enumerate() {
-        let cv =
-            s.cv.map_or("-".to_string(), |(v, se)| format!("{v:.3} (+- {se:.3})"));
-        let dir = s.cv_dir_deg.map_or("-".to_string(), |d| format!("{d:.1}"));
-        let mark = if i == sel.chosen { "  <- chosen" } else { "" };
-        match &s.error {
-            Some(e) => eprintln!(
-                "{:<46} {:>6} not fitted: {e}",
-                s.spec.label(),
-                s.spec.parameters()
-            ),
-            None => eprintln!(
-                "{:<46} {:>6} {:>8.3} {cv:>17} {dir:>8}{mark}",
-                s.spec.label(),
-                s.spec.parameters(),
-                s.fit_rms_mps
-            ),
-        }
-    }
     let by = match sel.criterion {
-        Criterion::CrossValidation => "leave-one-turn-out cross-validation",
-        Criterion::WhatTheTurnsDetermine => "the turns",
-        Criterion::Forced => "the command line",
+        Criterion::CrossValidation => "chosen by leave-one-turn-out cross-validation",
+        Criterion::WhatTheTurnsDetermine => "chosen by what the turns determine",
+        Criterion::Forced => "forced by the command line",
     };
-    eprintln!(
-        "chosen by {by}: {}, {}",
-        sel.scores[sel.chosen].spec.label(),
-        sel.reason
+    let reason = format!("{by}: {}", sel.reason);
+    for line in windhover::calibrate::selection_table(&sel.rows(), sel.chosen, &reason, "turn") {
+        eprintln!("{line}");
+    }
+}
+
+/// `windhover adopt`: the airframe must load, the config's `[airframe]
+/// file` is replaced by it (the old file kept as `<name>.before-<time>`),
+/// and the config must still load; else the old file is put back.
+fn adopt(config: &std::path::Path, airframe: &std::path::Path) -> anyhow::Result<ExitCode> {
+    let text =
+        std::fs::read_to_string(airframe).with_context(|| format!("reading {}", airframe.display()))?;
+    let af = Airframe::from_str(airframe, &text)?;
+    DaemonConfig::load(config)?;
+    let cfg_text =
+        std::fs::read_to_string(config).with_context(|| format!("reading {}", config.display()))?;
+    let raw: toml::Table = toml::from_str(&cfg_text).with_context(|| config.display().to_string())?;
+    let Some(file) = raw
+        .get("airframe")
+        .and_then(|a| a.get("file"))
+        .and_then(|f| f.as_str())
+    else {
+        anyhow::bail!(
+            "{}: its airframe is written inline under [airframe]; adopt needs `[airframe] file = \"...\"`",
+            config.display()
+        );
+    };
+    let target = config.parent().unwrap_or(std::path::Path::new(".")).join(file);
+    if std::fs::canonicalize(&target).ok() == std::fs::canonicalize(airframe).ok() {
+        println!("{}: already the config's airframe", target.display());
+        return Ok(ExitCode::SUCCESS);
+    }
+    let stamp = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let backup = target.with_file_name(format!(
+        "{}.before-{stamp}",
+        target
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or("airframe.toml")
+    ));
+    let had_old = target.exists();
+    if had_old {
+        std::fs::copy(&target, &backup)
+            .with_context(|| format!("keeping {} as {}", target.display(), backup.display()))?;
+    }
+    std::fs::write(&target, &text).with_context(|| format!("writing {}", target.display()))?;
+    if let Err(e) = DaemonConfig::load(config) {
+        if had_old {
+            std::fs::copy(&backup, &target).with_context(|| format!("restoring {}", target.display()))?;
+        }
+        anyhow::bail!(
+            "{}: does not load with the adopted airframe, left as it was: {e}",
+            config.display()
+        );
+    }
+    println!(
+        "adopted {} as {} ({}{}); restart the daemon to fly with it (systemctl restart windhover)",
+        airframe.display(),
+        target.display(),
+        af.name,
+        if had_old {
+            format!("; the old one kept as {}", backup.display())
+        } else {
+            String::new()
+        }
     );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// An older spelling was used: it works for this release, with a warning.
+fn deprecated(old: &str, new: &str) {
+    eprintln!("windhover: warning: `{old}` is deprecated and will be removed; use `{new}`");
+}
+
+/// The man pages and shell completions, for the package (`.ci/deb-check`
+/// installs them from here).
+fn generate_assets(dir: &std::path::Path) -> anyhow::Result<()> {
+    use clap::CommandFactory;
+    let man = dir.join("man");
+    let completions = dir.join("completions");
+    for d in [&man, &completions] {
+        std::fs::create_dir_all(d).with_context(|| d.display().to_string())?;
+    }
+    let cmd = Cli::command();
+    let write_man = |name: &str, c: clap::Command| -> anyhow::Result<()> {
+        let mut out = Vec::new();
+        clap_mangen::Man::new(c.name(name.to_string())).render(&mut out)?;
+        let p = man.join(format!("{name}.1"));
+        std::fs::write(&p, out).with_context(|| p.display().to_string())?;
+        Ok(())
+    };
+    write_man("windhover", cmd.clone())?;
+    for sub in cmd.get_subcommands().filter(|s| !s.is_hide_set()) {
+        write_man(&format!("windhover-{}", sub.get_name()), sub.clone())?;
+    }
+    for (shell, file) in [
+        (clap_complete::Shell::Bash, "windhover"),
+        (clap_complete::Shell::Zsh, "_windhover"),
+        (clap_complete::Shell::Fish, "windhover.fish"),
+    ] {
+        let mut out = Vec::new();
+        clap_complete::generate(shell, &mut Cli::command(), "windhover", &mut out);
+        let p = completions.join(file);
+        std::fs::write(&p, out).with_context(|| p.display().to_string())?;
+    }
+    Ok(())
 }
 
 /// The airframe's estimator options with the command line's overrides.

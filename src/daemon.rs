@@ -52,6 +52,9 @@ pub struct CalibrationOutcome {
     pub pattern: crate::pattern::PatternData,
     /// The fit, or why there is none (the pattern aborted, or the fit refused).
     pub fit: Result<crate::selfcal::SelfCalibration, String>,
+    /// The candidate drag models and the one chosen, as a table's lines
+    /// (`calibrate::selection_table`); empty when nothing was fitted.
+    pub selection: Vec<String>,
     /// The calibrated airframe TOML, when the fit succeeded.
     pub airframe_toml: Option<String>,
     /// Where the segments were written (beside the results).
@@ -420,11 +423,11 @@ impl Core {
                             component: h.component_id,
                         };
                         tracing::info!(
-                            "autopilot {:?} at system {} component {} ({:?})",
-                            t.flavour,
+                            "autopilot {} at system {} component {} ({})",
+                            crate::logging::autopilot_name(t.flavour),
                             h.system_id,
                             h.component_id,
-                            hb.mavtype
+                            outbound::vehicle_type(hb.mavtype)
                         );
                         self.target = Some((target, t.flavour));
                         self.link_lost = false;
@@ -500,9 +503,10 @@ impl Core {
     /// answer either), then the system allowlist (DENIED, with the reason).
     fn authorised(&mut self, h: &MavHeader, c: &apm::COMMAND_LONG_DATA, signed: bool) -> bool {
         let who = format!("system {} component {}", h.system_id, h.component_id);
+        let command = outbound::command_name(c.command as u32);
         if self.cfg.link.signing_key_file.is_some() && !signed {
             self.refused_triggers += 1;
-            tracing::warn!("ignoring unsigned {:?} from {who}: the link is signed", c.command);
+            tracing::warn!("ignoring unsigned {command} from {who}: the link is signed");
             return false;
         }
         let autopilot = self
@@ -515,16 +519,13 @@ impl Core {
             .iter()
             .any(|s| u32::from(*s) == h.system_id);
         if autopilot || listed {
-            tracing::info!("{:?} (param1 {}) from {who}", c.command, c.param1);
+            tracing::info!("{command} (param1 {}) from {who}", c.param1);
             return true;
         }
         self.refused_triggers += 1;
         // Fits one STATUSTEXT (50 characters).
         let why = format!("windhover: system {} not in allowed_systems", h.system_id);
-        tracing::warn!(
-            "{:?} from {who} refused: not in [trigger] allowed_systems",
-            c.command
-        );
+        tracing::warn!("{command} from {who} refused: not in [trigger] allowed_systems");
         self.outbox
             .push_back(outbound::statustext(Severity::Warning, &why));
         self.outbox
@@ -729,7 +730,10 @@ impl Core {
         let count = q.count.unwrap_or(0);
         // Items before the one reached are only the way to it.
         if item == q.seq && !measurable(command) {
-            tracing::info!("mission item {item} is MAV_CMD {command}, not a waypoint: no point");
+            tracing::info!(
+                "mission item {item} is {}, not a waypoint: no point",
+                outbound::command_name(command)
+            );
             self.end_mission_query();
             return;
         }
@@ -802,7 +806,7 @@ impl Core {
     fn drain(&mut self) {
         while let Some(cmd) = self.manoeuvre.poll_command() {
             let Some((t, flavour)) = self.target else { continue };
-            tracing::debug!("command {cmd:?}");
+            tracing::debug!("sending {}", outbound::describe(&cmd, flavour));
             let time_boot_ms = (self.clock.now_ms & 0xffff_ffff) as u32;
             self.outbox
                 .push_back(outbound::encode(&cmd, flavour, t, time_boot_ms));
@@ -823,11 +827,17 @@ impl Core {
     /// Fit the airframe to a flown pattern and say what came out.
     fn fit_pattern(&mut self, p: crate::pattern::PatternData) {
         use crate::manoeuvre::PointStatus;
-        use crate::selfcal::{airframe_toml, fold_referral, self_calibrate, SelfCalSpec};
+        use crate::selfcal::{airframe_toml, fold_referral, select, SelfCalSpec};
+        let mut selection = Vec::new();
         let fit = match &p.status {
             PointStatus::Aborted(why) => Err(format!("pattern aborted: {why}")),
-            PointStatus::Complete => self_calibrate(&self.cfg.airframe, &p.segments, &SelfCalSpec::default())
-                .map(|mut cal| {
+            PointStatus::Complete => select(&self.cfg.airframe, &p.segments, &SelfCalSpec::default())
+                .map(|(mut cal, sel)| {
+                    selection =
+                        crate::calibrate::selection_table(&sel.rows(), sel.chosen, &sel.reason, "leg");
+                    for line in &selection {
+                        tracing::info!("self-calibration model: {line}");
+                    }
                     // The legs came referred to the end through the gyros.
                     if p.heading_anchor.is_some() {
                         fold_referral(&mut cal);
@@ -866,6 +876,7 @@ impl Core {
         self.calibrations.push_back(CalibrationOutcome {
             pattern: p,
             fit,
+            selection,
             airframe_toml: toml,
             samples_file: None,
             airframe_file: None,
@@ -929,13 +940,17 @@ impl Core {
             }
         }
         tracing::info!(
-            "point {} at {:.1} m: {} speed {:?} from {:?} (paper {:?})",
+            "point {} at {}: {}; {}; paper {}",
             record.point_index,
-            record.alt_m_rel,
+            crate::logging::quantity(Some(record.alt_m_rel), 1, "m"),
             record.status,
-            record.speed_mps,
-            record.from_deg,
-            record.paper.speed_mps
+            crate::logging::wind(
+                record.speed_mps,
+                record.from_deg,
+                record.speed_se_mps,
+                record.from_se_deg
+            ),
+            crate::logging::quantity(record.paper.speed_mps, 2, "m/s")
         );
         self.records.push_back((record, samples));
     }
@@ -1264,8 +1279,9 @@ fn write_calibration(cfg: &DaemonConfig, results: &std::path::Path, c: &mut Cali
         .clone()
         .unwrap_or_else(|| dir.join(format!("airframe-selfcal-{stamp}.toml")));
     let body = format!(
-        "# self-calibrated in flight by windhover from {} legs; wind {:.2} m/s from {:.1} deg\n{text}",
-        cal.segments, cal.wind_speed_mps, cal.wind_from_deg
+        "# self-calibrated in flight by windhover from {} legs; wind {}\n{text}",
+        cal.segments,
+        crate::logging::wind(Some(cal.wind_speed_mps), Some(cal.wind_from_deg), None, None)
     );
     if write(&path, &body) {
         c.airframe_file = Some(path.clone());

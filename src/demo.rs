@@ -12,6 +12,7 @@ use clap::{Args, ValueEnum};
 
 use windhover::config::DaemonConfig;
 use windhover::daemon::{self, RunMode};
+use windhover::logging::{bearing, quantity, wind};
 
 const DEMO_CONFIG: &str = include_str!("../config/demo.toml");
 const DEMO_AIRFRAME: &str = include_str!("../config/airframes/sitl-quad.toml");
@@ -84,6 +85,7 @@ async fn demo(args: DemoArgs) -> anyhow::Result<ExitCode> {
     };
     scenario.run.speedup = args.speedup;
     scenario.run.duration_s = None;
+    let scenario_flavour = scenario.autopilot.flavour;
     let tmp = std::env::temp_dir().join(format!("windhover-demo-{}", std::process::id()));
     let results_dir = args.results.clone().unwrap_or_else(|| tmp.clone());
     std::fs::create_dir_all(&results_dir).with_context(|| results_dir.display().to_string())?;
@@ -113,9 +115,14 @@ async fn demo(args: DemoArgs) -> anyhow::Result<ExitCode> {
     cfg.link.address = format!("udpout:{addr}");
     cfg.manoeuvre.steps = args.steps;
     cfg.output.results = results_dir.join("results.jsonl");
+    // The scenario's autopilot, which a scenario file may have chosen.
+    let autopilot = match scenario_flavour {
+        windhover_sitl::scenario::Flavour::Ardupilot => "ArduPilot",
+        windhover_sitl::scenario::Flavour::Px4 => "PX4",
+    };
     eprintln!(
-        "windhover demo: simulator on udp {addr} ({:?}), {} steps, {}x real time",
-        args.flavour, args.steps, args.speedup
+        "windhover demo: simulator on udp {addr} ({autopilot}), {} steps, {}x real time",
+        args.steps, args.speedup
     );
     let wall = Instant::now();
     let outcome = daemon::run(&cfg, RunMode::MeasureOnce, async {
@@ -142,32 +149,39 @@ async fn demo(args: DemoArgs) -> anyhow::Result<ExitCode> {
         record.vehicle_time_s,
     )?;
     println!("{}", serde_json::to_string(&record)?);
-    let (speed, from) = (
-        record.speed_mps.unwrap_or(f64::NAN),
-        record.from_deg.unwrap_or(f64::NAN),
-    );
     eprintln!();
     eprintln!(
-        "  {} s of flight ({wall_s:.1} s here), {} steps, power signal {}",
-        record.duration_s,
+        "  {} of flight ({wall_s:.1} s here), {} steps, power signal {}",
+        quantity(Some(record.duration_s), 1, "s"),
         record.steps.len(),
         record.power_signal
     );
-    eprintln!(
-        "  windhover ({} + {}): {speed:5.2} m/s from {from:5.1} deg   (+-{:.2} m/s, +-{:.1} deg)",
-        record.speed_model,
-        record.direction_method,
-        record.speed_se_mps.unwrap_or(f64::NAN),
-        record.from_se_deg.unwrap_or(f64::NAN)
+    // The three winds in one column, to be read against each other.
+    let ours = format!(
+        "windhover ({} + {}):",
+        record.speed_model, record.direction_method
     );
     eprintln!(
-        "  paper (eqs. 12, 14):   {:5.2} m/s from {:5.1} deg   (eq. 14 circular: {:.1})",
-        record.paper.speed_mps.unwrap_or(f64::NAN),
-        record.paper.from_deg.unwrap_or(f64::NAN),
-        record.paper.from_deg_circular.unwrap_or(f64::NAN)
+        "  {ours:<24} {}",
+        wind(
+            record.speed_mps,
+            record.from_deg,
+            record.speed_se_mps,
+            record.from_se_deg
+        )
+    );
+    let paper = "paper (eqs. 12, 14):";
+    eprintln!(
+        "  {paper:<24} {} (eq. 14 circular: {})",
+        wind(record.paper.speed_mps, record.paper.from_deg, None, None),
+        bearing(record.paper.from_deg_circular)
     );
     if let Some((ts, tf)) = truth {
-        eprintln!("  simulator truth:       {ts:5.2} m/s from {tf:5.1} deg   (mean over the turn)");
+        let simulated = "simulator truth:";
+        eprintln!(
+            "  {simulated:<24} {} (mean over the turn)",
+            wind(Some(ts), Some(tf), None, None)
+        );
         // A reference row for `windhover calibrate`, beside the step CSVs.
         if let Some(file) = record
             .samples_file

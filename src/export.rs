@@ -30,7 +30,7 @@
 
 use std::path::{Path, PathBuf};
 
-use netcdf3::{DataSet, FileWriter, Version};
+use netcdf3::{DataSet, FileWriter, InvalidDataSet, Version, WriteError};
 
 use crate::point::Record;
 
@@ -53,7 +53,7 @@ pub enum ExportError {
     #[error("{0}")]
     Id(String),
     /// A record's time is not RFC 3339 UTC.
-    #[error("point {index}: time {time:?} is not YYYY-MM-DDTHH:MM:SS[.fff]Z")]
+    #[error("point {index}: time \"{time}\" is not YYYY-MM-DDTHH:MM:SS[.fff]Z")]
     Time {
         /// Which record (0-based, in the file).
         index: usize,
@@ -83,12 +83,12 @@ impl UasdcIds {
     pub fn new(operator_id: &str, airframe_id: &str) -> Result<UasdcIds, ExportError> {
         if !(operator_id.len() == 3 && operator_id.bytes().all(|b| b.is_ascii_digit())) {
             return Err(ExportError::Id(format!(
-                "operator_id {operator_id:?}: the campaign's ids are exactly 3 digits (e.g. \"007\")"
+                "operator_id \"{operator_id}\": the campaign's ids are exactly 3 digits (e.g. \"007\")"
             )));
         }
         if !((1..=5).contains(&airframe_id.len()) && airframe_id.bytes().all(|b| b.is_ascii_alphanumeric())) {
             return Err(ExportError::Id(format!(
-                "airframe_id {airframe_id:?}: need 1 to 5 letters or digits"
+                "airframe_id \"{airframe_id}\": need 1 to 5 letters or digits"
             )));
         }
         Ok(UasdcIds {
@@ -102,7 +102,7 @@ impl UasdcIds {
     pub fn with_level(mut self, level: &str) -> Result<UasdcIds, ExportError> {
         if !matches!(level, "a1" | "b1" | "c1") {
             return Err(ExportError::Id(format!(
-                "processing_level {level:?}: the campaign's levels are \"a1\", \"b1\" or \"c1\""
+                "processing_level \"{level}\": the campaign's levels are \"a1\", \"b1\" or \"c1\""
             )));
         }
         self.processing_level = level.to_string();
@@ -307,12 +307,13 @@ pub fn write_flight(path: &Path, ids: &UasdcIds, flight: &[(f64, &Record)]) -> R
     let flight_id = file_name(ids, t0).trim_end_matches(".nc").to_string();
     let mut ds = DataSet::new();
     ds.add_fixed_dim("time", flight.len())
-        .map_err(|e| err(e.to_string()))?;
+        .map_err(|e| err(dataset_error(&e)))?;
     for (name, _, attrs) in &cols {
-        ds.add_var_f64(name, &["time"]).map_err(|e| err(e.to_string()))?;
+        ds.add_var_f64(name, &["time"])
+            .map_err(|e| err(dataset_error(&e)))?;
         for (k, v) in attrs {
             ds.add_var_attr_string(name, k, v)
-                .map_err(|e| err(e.to_string()))?;
+                .map_err(|e| err(dataset_error(&e)))?;
         }
     }
     let globals = [
@@ -333,15 +334,80 @@ pub fn write_flight(path: &Path, ids: &UasdcIds, flight: &[(f64, &Record)]) -> R
         ),
     ];
     for (k, v) in &globals {
-        ds.add_global_attr_string(k, v).map_err(|e| err(e.to_string()))?;
+        ds.add_global_attr_string(k, v)
+            .map_err(|e| err(dataset_error(&e)))?;
     }
-    let mut w = FileWriter::open(path).map_err(|e| err(format!("{e:?}")))?;
+    let mut w = FileWriter::open(path).map_err(|e| err(write_error(&e)))?;
     w.set_def(&ds, Version::Classic, 0)
-        .map_err(|e| err(format!("{e:?}")))?;
+        .map_err(|e| err(write_error(&e)))?;
     for (name, data, _) in &cols {
-        w.write_var_f64(name, data).map_err(|e| err(format!("{e:?}")))?;
+        w.write_var_f64(name, data).map_err(|e| err(write_error(&e)))?;
     }
-    w.close().map_err(|e| err(format!("{e:?}")))
+    w.close().map_err(|e| err(write_error(&e)))
+}
+
+/// What the netcdf3 crate's definition error means, in words: its own
+/// Display is its Debug. Only a name windhover chose could be refused, so
+/// the cases named are those its calls can meet.
+fn dataset_error(e: &InvalidDataSet) -> String {
+    match e {
+        InvalidDataSet::DimensionAlreadyExists(name) => format!("dimension {name} defined twice"),
+        InvalidDataSet::DimensionNameNotValid(name) => format!("dimension name {name} is not valid"),
+        InvalidDataSet::FixedDimensionWithZeroSize(name) => format!("dimension {name} has no values"),
+        InvalidDataSet::MaximumFixedDimensionSizeExceeded { dim_name, get } => {
+            format!("dimension {dim_name}: {get} values are more than a netCDF-3 file holds")
+        }
+        InvalidDataSet::DimensionsNotDefined {
+            var_name,
+            undef_dim_names,
+        } => format!(
+            "variable {var_name}: dimension {} not defined",
+            undef_dim_names.join(", ")
+        ),
+        InvalidDataSet::VariableAlreadyExists(name) => format!("variable {name} defined twice"),
+        InvalidDataSet::VariableNameNotValid(name) => format!("variable name {name} is not valid"),
+        InvalidDataSet::VariableNotDefined(name) => format!("variable {name} not defined"),
+        InvalidDataSet::VariableAttributeAlreadyExists { var_name, attr_name } => {
+            format!("attribute {var_name}:{attr_name} defined twice")
+        }
+        InvalidDataSet::VariableAttributeNameNotValid { var_name, attr_name } => {
+            format!("attribute name {var_name}:{attr_name} is not valid")
+        }
+        InvalidDataSet::GlobalAttributeAlreadyExists(name) => {
+            format!("global attribute {name} defined twice")
+        }
+        InvalidDataSet::GlobalAttributeNameNotValid(name) => {
+            format!("global attribute name {name} is not valid")
+        }
+        _ => "the file's definition is not valid netCDF-3".to_string(),
+    }
+}
+
+/// What the netcdf3 crate's write error means, in words (it has no
+/// Display): mostly what the OS said, a full disk or a folder not allowed.
+fn write_error(e: &WriteError) -> String {
+    match e {
+        WriteError::IOErrorKind(kind) => std::io::Error::from(*kind).to_string(),
+        WriteError::VariableNotDefined(name) => format!("variable {name} not defined"),
+        WriteError::VariableMismatchDataType { var_name, req, get } => format!(
+            "variable {var_name}: {} values given for a {} variable",
+            get.c_api_name(),
+            req.c_api_name()
+        ),
+        WriteError::VariableMismatchDataLength { var_name, req, get }
+        | WriteError::RecordMismatchDataLength { var_name, req, get } => {
+            format!("variable {var_name}: {get} values given where {req} belong")
+        }
+        WriteError::ClassicVersionNotPossible => {
+            "the data are too large for a classic netCDF file".to_string()
+        }
+        WriteError::HeaderAlreadyDefined => "the header was written twice".to_string(),
+        WriteError::HeaderNotDefined => "data written before the header".to_string(),
+        WriteError::RecordIndexExceeded { index, num_records } => {
+            format!("record {index} is past the {num_records} records")
+        }
+        WriteError::Unexpected => "the netcdf3 crate failed unexpectedly".to_string(),
+    }
 }
 
 /// Write one file per flight into `dir`; their paths.

@@ -9,15 +9,7 @@ use clap::Parser;
 
 fn main() -> std::process::ExitCode {
     let args = cli::Cli::parse();
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        // journald (systemd's stderr) wants plain text.
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(args.log_level())),
-        )
-        .init();
+    windhover::logging::init(args.log_level());
     match cli::dispatch(args) {
         Ok(code) => code,
         Err(e) => {

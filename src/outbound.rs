@@ -180,6 +180,123 @@ pub fn encode(cmd: &Command, flavour: Flavour, t: Target, time_boot_ms: u32) -> 
     }
 }
 
+/// What [`encode`] sends for a command, in words for the log: the message
+/// or MAV_CMD by its MAVLink name, and its figures.
+pub fn describe(cmd: &Command, flavour: Flavour) -> String {
+    match (cmd, flavour) {
+        (Command::SetMode(m), _) => format!("MAV_CMD_DO_SET_MODE {}", m.name(flavour)),
+        (
+            Command::Yaw {
+                heading_deg,
+                rate_dps,
+                clockwise,
+            },
+            Flavour::ArduPilot,
+        ) => format!(
+            "MAV_CMD_CONDITION_YAW to {heading_deg:.1} deg at {rate_dps:.0} deg/s{}",
+            if *clockwise { ", clockwise" } else { "" }
+        ),
+        (Command::Yaw { heading_deg, .. }, Flavour::Px4) => {
+            format!("MAV_CMD_DO_REPOSITION here, heading {heading_deg:.1} deg")
+        }
+        (Command::GoTo { alt_rel_m, .. }, Flavour::ArduPilot) => {
+            format!("SET_POSITION_TARGET_GLOBAL_INT to {alt_rel_m:.1} m above take-off")
+        }
+        (
+            Command::GoTo {
+                alt_rel_m, alt_msl_m, ..
+            },
+            Flavour::Px4,
+        ) => format!(
+            "MAV_CMD_DO_REPOSITION to {alt_rel_m:.1} m above take-off ({alt_msl_m:.1} m above sea level)"
+        ),
+        (
+            Command::Velocity {
+                vn_mps,
+                ve_mps,
+                vd_mps,
+                heading_deg,
+            },
+            _,
+        ) => format!(
+            "SET_POSITION_TARGET_LOCAL_NED {vn_mps:.2} m/s north, {ve_mps:.2} east, {vd_mps:.2} down, \
+             heading {heading_deg:.1} deg"
+        ),
+    }
+}
+
+/// A MAV_CMD by the name the MAVLink spec gives it ("MAV_CMD_USER_1"),
+/// for the commands a ground station, a mission or windhover itself uses;
+/// any other as `MAV_CMD` and its number. The mavlink crate names its
+/// enums only through Debug, which is not for people.
+pub fn command_name(id: u32) -> String {
+    let name = match id {
+        16 => "MAV_CMD_NAV_WAYPOINT",
+        17 => "MAV_CMD_NAV_LOITER_UNLIM",
+        18 => "MAV_CMD_NAV_LOITER_TURNS",
+        19 => "MAV_CMD_NAV_LOITER_TIME",
+        20 => "MAV_CMD_NAV_RETURN_TO_LAUNCH",
+        21 => "MAV_CMD_NAV_LAND",
+        22 => "MAV_CMD_NAV_TAKEOFF",
+        31 => "MAV_CMD_NAV_LOITER_TO_ALT",
+        82 => "MAV_CMD_NAV_SPLINE_WAYPOINT",
+        93 => "MAV_CMD_NAV_DELAY",
+        112 => "MAV_CMD_CONDITION_DELAY",
+        113 => "MAV_CMD_CONDITION_CHANGE_ALT",
+        114 => "MAV_CMD_CONDITION_DISTANCE",
+        115 => "MAV_CMD_CONDITION_YAW",
+        176 => "MAV_CMD_DO_SET_MODE",
+        177 => "MAV_CMD_DO_JUMP",
+        178 => "MAV_CMD_DO_CHANGE_SPEED",
+        179 => "MAV_CMD_DO_SET_HOME",
+        181 => "MAV_CMD_DO_SET_RELAY",
+        183 => "MAV_CMD_DO_SET_SERVO",
+        192 => "MAV_CMD_DO_REPOSITION",
+        195 => "MAV_CMD_DO_SET_ROI_LOCATION",
+        201 => "MAV_CMD_DO_SET_ROI",
+        203 => "MAV_CMD_DO_DIGICAM_CONTROL",
+        205 => "MAV_CMD_DO_MOUNT_CONTROL",
+        206 => "MAV_CMD_DO_SET_CAM_TRIGG_DIST",
+        211 => "MAV_CMD_DO_GRIPPER",
+        246 => "MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN",
+        400 => "MAV_CMD_COMPONENT_ARM_DISARM",
+        511 => "MAV_CMD_SET_MESSAGE_INTERVAL",
+        512 => "MAV_CMD_REQUEST_MESSAGE",
+        519 => "MAV_CMD_REQUEST_PROTOCOL_VERSION",
+        520 => "MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES",
+        1000 => "MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW",
+        2000 => "MAV_CMD_IMAGE_START_CAPTURE",
+        31010 => "MAV_CMD_USER_1",
+        31011 => "MAV_CMD_USER_2",
+        31012 => "MAV_CMD_USER_3",
+        31013 => "MAV_CMD_USER_4",
+        31014 => "MAV_CMD_USER_5",
+        n => return format!("MAV_CMD {n}"),
+    };
+    name.to_string()
+}
+
+/// A HEARTBEAT's vehicle type in words ("quadrotor"); `MAV_TYPE` and its
+/// number for one a multicopter's autopilot would not send.
+pub fn vehicle_type(t: apm::MavType) -> String {
+    let name = match t as u32 {
+        0 => "generic vehicle",
+        1 => "fixed wing",
+        2 => "quadrotor",
+        3 => "coaxial helicopter",
+        4 => "helicopter",
+        13 => "hexarotor",
+        14 => "octorotor",
+        15 => "tricopter",
+        19..=25 => "VTOL",
+        29 => "dodecarotor",
+        35 => "decarotor",
+        43 => "multirotor",
+        n => return format!("MAV_TYPE {n}"),
+    };
+    name.to_string()
+}
+
 /// Our 1 Hz HEARTBEAT: an onboard computer, not an autopilot.
 pub fn heartbeat() -> MavMessage {
     MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA {

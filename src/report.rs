@@ -888,11 +888,14 @@ fn fmt_height(v: &f64) -> String {
     }
 }
 
+/// The polar panels' scale, %: at least 0.5 and 1, 2 or 5 times a power of
+/// ten, so a whole number or 0.5; one decimal keeps a float's last-digit
+/// noise out of the label whatever the arithmetic gave.
 fn fmt_pct(x: f64) -> String {
     if (x - x.round()).abs() < 1e-9 {
         format!("{x:.0}")
     } else {
-        format!("{x}")
+        format!("{x:.1}")
     }
 }
 

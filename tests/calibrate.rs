@@ -98,7 +98,7 @@ fn calibrate_in_one_wind_measure_in_another() {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         String::from_utf8(o.stdout).unwrap()
     };
-    let cross = stdout(with(&["--model", "cross-flow"], &files));
+    let cross = stdout(with(&["--model", "cross_flow"], &files));
     assert!(cross.contains("tilt_coeff = -1.0"), "{cross}");
     let plain = stdout(with(&["--tilt-coeff", "0"], &files));
     assert!(!plain.contains("tilt_coeff"), "{plain}");

@@ -162,3 +162,104 @@ fn example_airframes_load() {
         loaded.unwrap_or_else(|e| panic!("{e}"));
     }
 }
+
+#[test]
+fn version_names_the_release_and_the_commit() {
+    let out = bin().arg("--version").output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success());
+    assert!(
+        text.starts_with(&format!("windhover {} (", env!("CARGO_PKG_VERSION"))),
+        "{text}"
+    );
+    assert!(text.contains("commit"), "{text}");
+}
+
+#[test]
+fn every_subcommand_s_help_ends_with_examples_and_exit_codes() {
+    for sub in [
+        "run",
+        "measure",
+        "self-calibrate",
+        "calibrate",
+        "replay",
+        "report",
+        "export",
+        "check-config",
+        "estimate",
+    ] {
+        let out = bin().args([sub, "--help"]).output().unwrap();
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success(), "{sub}");
+        let examples = text
+            .find("Examples:")
+            .unwrap_or_else(|| panic!("{sub}: no examples\n{text}"));
+        assert!(
+            text[examples..].contains(&format!("windhover {sub} ")),
+            "{sub}:\n{text}"
+        );
+        assert!(text.contains("Exit codes:"), "{sub}:\n{text}");
+    }
+}
+
+#[test]
+fn check_config_takes_config_like_every_other_subcommand_and_the_positional_form() {
+    let cfg = root().join("config/ardupilot.toml");
+    let by_flag = bin()
+        .args(["check-config", "--config"])
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert!(
+        by_flag.status.success(),
+        "{}",
+        String::from_utf8_lossy(&by_flag.stderr)
+    );
+    let positional = bin().arg("check-config").arg(&cfg).output().unwrap();
+    assert!(positional.status.success());
+    assert_eq!(by_flag.stdout, positional.stdout);
+    // An airframe file alone, and the older `FILE --airframe` form with a warning.
+    let af = root().join("config/airframes/quad-ardupilot.toml");
+    let alone = bin()
+        .args(["check-config", "--airframe"])
+        .arg(&af)
+        .output()
+        .unwrap();
+    assert!(
+        alone.status.success(),
+        "{}",
+        String::from_utf8_lossy(&alone.stderr)
+    );
+    let old = bin()
+        .arg("check-config")
+        .arg(&af)
+        .arg("--airframe")
+        .output()
+        .unwrap();
+    assert!(old.status.success(), "{}", String::from_utf8_lossy(&old.stderr));
+    assert_eq!(alone.stdout, old.stdout);
+    assert!(String::from_utf8_lossy(&old.stderr).contains("deprecated"));
+}
+
+#[test]
+fn enum_values_are_spelt_as_in_the_config_and_the_old_spelling_warns() {
+    let d = tempdir("spelling");
+    let csv = write_turn(&d, None);
+    let af = root().join("config/airframes/quad-ardupilot.toml");
+    let run = |value: &str| {
+        bin()
+            .args(["estimate", "--direction", value, "--airframe"])
+            .arg(&af)
+            .arg(&csv)
+            .output()
+            .unwrap()
+    };
+    let new = run("power_vector");
+    assert!(new.status.success(), "{}", String::from_utf8_lossy(&new.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&new.stdout).unwrap();
+    assert_eq!(v["direction_method"], "power_vector");
+    let old = run("power-vector");
+    assert!(old.status.success());
+    assert_eq!(old.stdout, new.stdout);
+    assert!(String::from_utf8_lossy(&old.stderr).contains("`power-vector` is deprecated"));
+}

@@ -1,4 +1,4 @@
-//! The continuous-rotation turn (issue 12): `[manoeuvre] mode =
+//! The continuous-rotation turn: `[manoeuvre] mode =
 //! "continuous"`, the core and the simulator in memory for both autopilot
 //! flavours, then the binary over a real socket, and the pilot taking over
 //! mid-turn.

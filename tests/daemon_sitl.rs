@@ -37,7 +37,7 @@ fn measure(dir: &std::path::Path, link: &str, steps: usize) -> (Option<i32>, Str
     run_with_limit(cmd, Duration::from_secs(120))
 }
 
-/// The acceptance of the daemon issue: within 0.3 m/s and 5 deg of the
+/// The daemon's acceptance bound: within 0.3 m/s and 5 deg of the
 /// truth in a steady 6 m/s wind with light turbulence, or within 3 of the
 /// standard errors the point reports where they are wider (a 4-step
 /// point on the honest simulator: 0.29 m/s RMS in the accuracy bench).

@@ -1,4 +1,4 @@
-//! Issue 13: ArduPilot DataFlash logs. The fixture
+//! ArduPilot DataFlash logs. The fixture
 //! `tests/data/ardupilot-sitl-16step.bin` was written by real ArduCopter
 //! SITL (2598e9d4) while windhover measured one 16-step point in 6 m/s from
 //! 230 deg, and cut to that point with `dataflash::excerpt` (every message

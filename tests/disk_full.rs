@@ -1,4 +1,4 @@
-//! A full disk under the results file (issue 15's soak fault): points that
+//! A full disk under the results file (one of the soak's faults): points that
 //! cannot be written wait, in order, and are written once there is room;
 //! a line cut off part-way is taken back, so no record is glued to a torn
 //! one. A real full disk: a small tmpfs (needs root; skipped with a

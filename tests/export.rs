@@ -1,4 +1,4 @@
-//! `windhover export --format uasdc` (issue 15): one netCDF file per
+//! `windhover export --format uasdc`: one netCDF file per
 //! flight in the WMO UAS Demonstration Campaign convention. Read back by
 //! libnetcdf itself (Python's netCDF4; CI installs it and sets
 //! WINDHOVER_REQUIRE_NETCDF4), and checked against what the campaign's
@@ -93,9 +93,9 @@ fn one_file_per_flight_that_libnetcdf_reads_back() {
             "export",
             "--format",
             "uasdc",
-            "--operator",
+            "--operator-id",
             "007",
-            "--airframe",
+            "--airframe-id",
             "wh1",
             "-o",
         ])
@@ -253,9 +253,17 @@ fn ids_come_from_the_config_and_are_checked() {
     let none = export(&[]);
     assert!(!none.status.success());
     assert!(String::from_utf8_lossy(&none.stderr).contains("operator and airframe ids"));
-    let bad = export(&["--operator", "42", "--airframe", "X5"]);
+    let bad = export(&["--operator-id", "42", "--airframe-id", "X5"]);
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("exactly 3 digits"));
+    // The older spellings still work for this release, and say so.
+    let old = export(&["--operator", "042", "--airframe", "X5"]);
+    assert!(old.status.success(), "{}", String::from_utf8_lossy(&old.stderr));
+    let warned = String::from_utf8_lossy(&old.stderr);
+    assert!(
+        warned.contains("`--operator` is deprecated") && warned.contains("--airframe-id"),
+        "{warned}"
+    );
     let bad_cfg = write_daemon_config(
         &dir,
         "udpout:127.0.0.1:14550",

@@ -1,6 +1,6 @@
 //! Faults, injected through the simulator's `[[fault]]` entries or by the
-//! in-memory link, and what the daemon does about each. The README's fault
-//! table points here.
+//! in-memory link, and what the daemon does about each. The fault table
+//! in docs/src/safety.md points here.
 
 mod common;
 

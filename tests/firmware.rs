@@ -926,9 +926,9 @@ fn ok_within(
     (ds, df)
 }
 
-/// The issue's failure: in 10-12 m/s ArduCopter holds a steady heading
-/// offset of 2-4 deg from the CONDITION_YAW target, and a point that waited
-/// for 2 deg aborted at its first step.
+/// In 10-12 m/s ArduCopter holds a steady heading offset of 2-4 deg from
+/// the CONDITION_YAW target: a point that waited for 2 deg would abort at
+/// its first step.
 #[test]
 fn ardupilot_sitl_strong_wind_sixteen_steps() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
@@ -948,7 +948,7 @@ fn ardupilot_sitl_strong_wind_sixteen_steps() {
         240.0,
         (0.3, 5.0),
     );
-    // The issue's gusty case: the point used to abort on drift after 3 steps.
+    // Gusty strong wind: the point must not abort on drift.
     ardupilot_wind(&mut s, 11.5, 100.0, 0.8);
     let (r, err) = s.measure(16, &format!("{extra}\n{tilt}"));
     ok_within(
@@ -1075,6 +1075,72 @@ fn record_ardupilot_turns() {
     let out = std::env::temp_dir().join("ardupilot-turns.jsonl");
     std::fs::write(&out, lines).unwrap();
     eprintln!("recorded: {}", out.display());
+}
+
+/// Not a test: writes `examples/`, what a user gets from a profile: the
+/// results file of a three-height profile (MAV_CMD_USER_1 param1 = 1 from
+/// the ground station) flown by `windhover run` on ArduCopter SITL in 7 m/s
+/// from 250 (SIM_WIND_TURB 0.5), the profile picture `windhover report`
+/// draws of it and the WMO UAS export:
+/// `cargo test --test firmware -- --ignored --nocapture record_profile_example`
+#[test]
+#[ignore]
+fn record_profile_example() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let Some(mut s) = ardupilot_session("fw-ap-profile", 7.0, 250.0, &[("SIM_WIND_TURB", 0.5)]) else {
+        panic!("no firmware");
+    };
+    let d = s.dir.join("profile");
+    std::fs::create_dir_all(&d).unwrap();
+    let extra = "[trigger]\nprofile_alts_m = [20.0, 40.0, 60.0]\n[export]\noperator_id = \"001\"\nairframe_id = \"WH1\"";
+    let cfg = windhover_config(&d, &s.link, s.airframe, 16, extra);
+    let child = Command::new(env!("CARGO_BIN_EXE_windhover"))
+        .args(["run", "--config"])
+        .arg(&cfg)
+        .env("RUST_LOG", "info")
+        .stderr(std::fs::File::create(d.join("daemon.log")).unwrap())
+        .spawn()
+        .unwrap();
+    let results = d.join("results.jsonl");
+    let g = s.gcs();
+    g.wait(Duration::from_secs(3), |_, _| false);
+    g.send(&user_1(1.0));
+    let done = g.wait(Duration::from_secs(400), |_, _| {
+        wait_for_records(&results, 3, Duration::ZERO).len() >= 3
+    });
+    let status = terminate(child);
+    assert!(status.success(), "exit after SIGTERM: {status:?}");
+    assert!(
+        done,
+        "{}",
+        std::fs::read_to_string(d.join("daemon.log")).unwrap_or_default()
+    );
+    let records = wait_for_records(&results, 3, Duration::ZERO);
+    for r in &records {
+        report(&format!("profile at {:.0} m", r.alt_m_rel), r, 7.0, 250.0);
+    }
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples");
+    std::fs::create_dir_all(&root).unwrap();
+    let text = std::fs::read_to_string(&results).unwrap();
+    std::fs::write(root.join("ardupilot-sitl-profile.jsonl"), text).unwrap();
+    let bin = env!("CARGO_BIN_EXE_windhover");
+    let ok = Command::new(bin)
+        .args(["report", "-o"])
+        .arg(root.join("ardupilot-sitl-profile.svg"))
+        .arg(root.join("ardupilot-sitl-profile.jsonl"))
+        .status()
+        .unwrap();
+    assert!(ok.success());
+    let nc = root.join("uasdc");
+    let _ = std::fs::remove_dir_all(&nc);
+    let ok = Command::new(bin)
+        .args(["export", "--operator-id", "001", "--airframe-id", "WH1", "-o"])
+        .arg(&nc)
+        .arg(root.join("ardupilot-sitl-profile.jsonl"))
+        .status()
+        .unwrap();
+    assert!(ok.success());
+    eprintln!("written: {}", root.display());
 }
 
 /// Inside a private network namespace (PX4 may broadcast): re-run this test
@@ -1233,7 +1299,7 @@ fn px4_sih_sixteen_steps() {
     if let Some((mean, sd, ysd)) = truth {
         eprintln!("PX4 heading error (SIH truth - ATTITUDE): mean {mean:+.1} deg, sd {sd:.1}; EKF yaw sd {ysd:.2} deg");
     }
-    // Speed: the issue's target is 0.15 m/s; SIH's drag is linear and small
+    // Speed: the target is 0.15 m/s; SIH's drag is linear and small
     // (0.3 N per m/s on 1 kg), so 0.5 deg of PX4's tilt error is 0.3 m/s
     // here (measured 0.02 to 0.28 off in four runs with the settings above,
     // worst when PX4's heading was worst, 10 deg; 0.13 to 0.28 low with
@@ -1326,11 +1392,11 @@ fn px4_sih_sixteen_steps() {
     // 2-8 deg off its true turn over a pattern (`tools/px4_heading_truth.py`
     // on the ULogs' ground truth, 15 runs): over 12 runs the corrections
     // missed PX4's error at the end by 2.6 deg RMS (-3.1 to +2.9 in three
-    // with the default legs in session 12, -3.2 to +6.1 in five with 3 and
-    // 6 m/s legs), against the fit's own standard errors of 0.6-1.3; one
-    // in three runs with the default legs failed this bound with those.
-    // The reported standard error now carries the gyros' part
-    // (`yaw_track::REFERRAL_SD_DEG`, 1.7 deg, in quadrature).
+    // with the default legs, -3.2 to +6.1 in five with 3 and 6 m/s legs),
+    // against the fit's own standard errors of 0.6-1.3: without the gyros'
+    // part one run in three with the default legs failed this bound. The
+    // reported standard error carries it (`yaw_track::REFERRAL_SD_DEG`,
+    // 1.7 deg, in quadrature).
     assert!(
         bias_se >= windhover::yaw_track::REFERRAL_SD_DEG,
         "the gyros' part is in the correction's standard error: {bias_se}"
@@ -1374,10 +1440,9 @@ fn px4_sih_sixteen_steps() {
     assert_eq!(r2.heading_sd_source.as_deref(), Some("ekf+correction+gyro"));
     assert_eq!(r2.heading_correction_deg, Some(bias));
     assert!(r2.duration_s < 62.0, "{:.1} s", r2.duration_s);
-    // The issue's bound: the direction error within the heading error the
-    // point reports. Three of its standard errors: at two, one honest run
-    // in twenty fails (one did in session 8, at 2.2; the others measured
-    // 0.0-1.3).
+    // The bound: the direction error within the heading error the point
+    // reports. Three of its standard errors: at two, one honest run in
+    // twenty fails (one of the runs measured 2.2, the others 0.0-1.3).
     assert!(
         df2.abs() <= 3.0 * se2,
         "direction error {df2:+.1} deg against a reported {se2:.2} (1 sigma)"
@@ -1420,19 +1485,18 @@ fn px4_sih_sixteen_steps() {
         raw.len()
     );
     // The spinning pattern's 168 s have no steady heading: the pairs come
-    // from the points and the hovers around them (382 and 495 in two runs
-    // of session 10; over 500 with the legs held).
+    // from the points and the hovers around them (382 and 495 in two runs;
+    // over 500 with the legs held).
     assert!(
         raw.len() > 200,
         "tracked over most of the steady part of the session: {} pairs",
         raw.len()
     );
     // Where PX4's heading wandered far beyond the tracker's own floor, the
-    // tracker takes most of it out (0.39 and 0.51 of it left in two runs
-    // of session 9; 4.04 of 15.98 in session 11). The floor is what is left
-    // where it hardly wandered: 2.61 of 3.00 (session 9), 3.55 of 4.18 and
-    // 4.43 of 4.83 (session 11), 3.92 of 3.10 (session 12), so the gain is
-    // asked for only above twice that. The floor is the gyros': SIH's
+    // tracker takes most of it out (0.39 and 0.51 of it left in two runs,
+    // 4.04 of 15.98 in a third). The floor is what is left where it hardly
+    // wandered: 2.61 of 3.00, 3.55 of 4.18, 4.43 of 4.83 and 3.92 of 3.10
+    // in four runs, so the gain is asked for only above twice that. The floor is the gyros': SIH's
     // bias-corrected rates integrate 1.3 to 4.0 deg RMS off its true turn
     // over 60 s (`tools/px4_heading_truth.py`, 17 runs), and truth and
     // ATTITUDE are not sampled together. Below, the tracking must not add
@@ -1472,7 +1536,7 @@ fn newest_log(dir: &Path, ext: &str) -> Option<PathBuf> {
         .max_by_key(|p| std::fs::metadata(p).and_then(|m| m.modified()).ok())
 }
 
-/// Issue 13 (and 11): the same pattern, fitted offline from the log the
+/// The same pattern, fitted offline from the log the
 /// firmware itself wrote (ArduPilot DataFlash, PX4 ULog), finds the wind
 /// the daemon found in flight.
 fn refit_from_firmware_log(log: &Path, airframe: &str, in_flight: (f64, f64)) {
@@ -1525,7 +1589,7 @@ fn ardupilot_sitl_self_calibration_pattern_then_mission() {
     let g = s.gcs();
     g.wait(Duration::from_secs(3), |_, _| false);
     assert_eq!(g.custom_mode, 4, "still GUIDED");
-    // The same vehicle measures with a continuous turn (issue 12):
+    // The same vehicle measures with a continuous turn:
     // CONDITION_YAW aimed 120 deg ahead at the rate asked.
     let (r, err) = s.measure(16, "mode = \"continuous\"");
     ok_within(
@@ -1542,7 +1606,7 @@ fn ardupilot_sitl_self_calibration_pattern_then_mission() {
     fly_mission(&mut s, false, (5.0, from0));
 }
 
-/// Issue 17 on the real firmware: `windhover run` with `[trigger] mission`
+/// On the real firmware: `windhover run` with `[trigger] mission`
 /// measures at three waypoints of a mission flown in AUTO (ArduCopter) or
 /// AUTO.MISSION (PX4), gives the mission back after each (both resume with
 /// the next item), and the mission's last item (RTL; PX4: LAND) lands the

@@ -1,4 +1,4 @@
-//! The QGroundControl buttons (issue 17): `config/qgc/windhover-actions.json`
+//! The QGroundControl buttons: `config/qgc/windhover-actions.json`
 //! is a QGC "MavlinkActions" file. Checked here by the rules QGC's
 //! MavlinkActionManager loads it with (fileType, version 1, `actions` with
 //! string `label` and `description`, number `mavCmd`, optional number

@@ -1,6 +1,6 @@
 //! The direction is the autopilot's heading plus the lean we measure, so it
-//! inherits the autopilot's heading error one for one (issue 14: against
-//! PX4 SIH the EKF's yaw was 6-13 deg off). The daemon cannot remove that
+//! inherits the autopilot's heading error one for one (against PX4 SIH
+//! the EKF's yaw was 6-13 deg off). The daemon cannot remove that
 //! error by itself, so it says how large it may be: the EKF's own yaw
 //! variance where the autopilot sends one (PX4 ODOMETRY), else a prior, is
 //! folded into from_sd_deg, from_se_deg and WIND_COV, and recorded with the

@@ -1,4 +1,4 @@
-//! Issue 13: no import cycles between the modules of each crate (src/,
+//! No import cycles between the modules of each crate (src/,
 //! core/src/, sitl/src/), and the core knows neither MAVLink nor tokio.
 //! A module's dependencies are the `crate::<module>` paths its files name
 //! (a folder module's files count as the module).

@@ -630,7 +630,7 @@ fn drift_beyond_abort_drift_m_aborts_at_once() {
     assert_eq!(f.sent.last(), Some(&Command::SetMode(FlightMode(LOITER))));
 }
 
-// ---- The self-calibration pattern (issue 11): its limits, each by test.
+// ---- The self-calibration pattern: its limits, each by test.
 
 fn patterns(f: &Fake) -> Vec<&windhover::pattern::PatternData> {
     f.events

@@ -1,4 +1,4 @@
-//! `[trigger] mission` (issue 17): a vertical profile planned as mission
+//! `[trigger] mission`: a vertical profile planned as mission
 //! waypoints. At each waypoint reached in AUTO / AUTO.MISSION the daemon
 //! takes control, measures, and gives the vehicle back to the mission,
 //! which goes on to the next waypoint and finishes. The daemon core and

@@ -1,4 +1,4 @@
-//! `[trigger] rc_channel` (issue 17): a pilot's RC switch measures on its
+//! `[trigger] rc_channel`: a pilot's RC switch measures on its
 //! rising edge and calls the point off when moved back; a receiver without
 //! signal never triggers. The daemon core and the simulator in memory,
 //! both autopilot flavours.

@@ -1,4 +1,4 @@
-//! Issue 13: `windhover replay --config` hands the daemon's own tlog to the
+//! `windhover replay --config` hands the daemon's own tlog to the
 //! daemon's own core and gets the records the daemon wrote, every number
 //! to 1e-9 (same samples, same code), for both autopilot flavours, 16 and
 //! 4 steps, over a real socket against `windhover-sitl`.

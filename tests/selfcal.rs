@@ -1,4 +1,4 @@
-//! Self-calibration (issue 11), the method: legs at known ground velocities
+//! Self-calibration, the method: legs at known ground velocities
 //! flown against the simulator in memory, the fit of wind and drag from
 //! the telemetry alone, then turns in other winds measured with the result.
 //!
@@ -214,10 +214,23 @@ fn calibrate_self_on_the_command_line_writes_the_airframe_and_the_autopilot_para
         Airframe::from_str(std::path::Path::new("out.toml"), &toml).unwrap_or_else(|e| panic!("{e}\n{toml}"));
     let drag = af.drag.unwrap();
     assert!(drag.model_sd_mps > 0.0);
-    // The drag area's tilt term is held at the cross-flow value and
-    // written, so a measurement reads the drag the fit found.
-    assert_eq!(drag.tilt_coeff, windhover::airframe::CROSS_FLOW_TILT_COEFF);
-    assert!(toml.contains("tilt_coeff = -1.0"), "{toml}");
+    // The tilt term is chosen by the legs (quadratic plus linear, or the
+    // cross-flow value) from the table printed, and written as chosen, so
+    // a measurement reads the drag the fit found.
+    assert!(stderr.contains("candidate model"), "{stderr}");
+    assert!(stderr.contains("leave-one-leg-out"), "{stderr}");
+    let chosen = stderr
+        .lines()
+        .find(|l| l.ends_with("<- chosen"))
+        .unwrap_or_else(|| panic!("{stderr}"));
+    if chosen.starts_with("+ cross-flow tilt (-1)") {
+        assert_eq!(drag.tilt_coeff, windhover::airframe::CROSS_FLOW_TILT_COEFF);
+        assert!(toml.contains("tilt_coeff = -1.0"), "{toml}");
+    } else {
+        assert!(chosen.starts_with("quadratic + linear"), "{chosen}");
+        assert_eq!(drag.tilt_coeff, 0.0);
+        assert!(!toml.contains("tilt_coeff"), "{toml}");
+    }
     let p = std::fs::read_to_string(&params).unwrap();
     for name in [
         "EK3_DRAG_BCOEF_X",

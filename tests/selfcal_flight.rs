@@ -1,4 +1,4 @@
-//! The daemon flies the self-calibration pattern itself (issue 11): the
+//! The daemon flies the self-calibration pattern itself: the
 //! core and the simulator in memory for both autopilot flavours, then the
 //! `windhover self-calibrate` binary over real sockets.
 
@@ -182,6 +182,42 @@ fn self_calibrate(flavour: Flavour, link_kind: &str, name: &str) {
     let t_end = last.and_then(|v| v["t_s"].as_f64()).unwrap();
     let (ts, _) = sim.mean_truth(t_end - 190.0, t_end);
     assert!((speed - ts).abs() < 0.6, "{speed} vs truth {ts}");
+    // It says how to adopt the airframe; done so, the config flies with it.
+    let adopt = format!(
+        "adopt it: windhover adopt --config {} {}",
+        cfg.display(),
+        out.display()
+    );
+    assert!(err.contains(&adopt), "no {adopt:?} in:\n{err}");
+    let run = Command::new(env!("CARGO_BIN_EXE_windhover"))
+        .args(["adopt", "--config"])
+        .arg(&cfg)
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let adopted = std::fs::read_to_string(dir.join("airframe.toml")).unwrap();
+    assert_eq!(adopted, std::fs::read_to_string(&out).unwrap());
+    let kept = std::fs::read_dir(&dir).unwrap().filter_map(Result::ok).any(|e| {
+        e.file_name()
+            .to_string_lossy()
+            .starts_with("airframe.toml.before-")
+    });
+    assert!(kept, "the old airframe is kept");
+    let cfg_now = windhover::config::DaemonConfig::load(&cfg).unwrap();
+    assert_eq!(
+        cfg_now.airframe.drag, af.drag,
+        "the config now loads the self-calibrated drag"
+    );
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_windhover"));
+    cmd.args(["measure", "--config"]).arg(&cfg);
+    let (code, stdout, err) = run_with_limit(cmd, Duration::from_secs(120));
+    assert_eq!(code, Some(0), "stderr:\n{err}");
+    let rec: windhover::point::Record = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    let (ts, _) = sim.mean_truth(rec.vehicle_time_s - rec.duration_s, rec.vehicle_time_s);
+    let measured = rec.speed_mps.unwrap();
+    eprintln!("measured with the adopted airframe: {measured:.2} m/s, truth {ts:.2}");
+    assert!((measured - ts).abs() < 0.6, "{measured} vs truth {ts}");
 }
 
 #[test]
@@ -194,7 +230,7 @@ fn self_calibrate_over_tcp_against_px4_flavour() {
     self_calibrate(Flavour::Px4, "tcp", "selfcal-px4");
 }
 
-/// Issue 14: a compass that reads 8 deg high (plus a deviation that varies
+/// A compass that reads 8 deg high (plus a deviation that varies
 /// with heading) turns every direction by 8 deg, and the PX4 flavour's EKF
 /// claims a yaw sd that does not cover it. The pattern's ground velocities
 /// come in the true frame, so the fit finds the bias; the daemon's later

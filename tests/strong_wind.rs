@@ -1,4 +1,4 @@
-//! Strong wind (issue 14): ArduCopter and PX4 hold a steady heading offset
+//! Strong wind: ArduCopter and PX4 hold a steady heading offset
 //! from the yaw target that grows with the wind (the simulator reproduces
 //! it: `sitl/tests/physics.rs`), and gusts push the vehicle off its point
 //! for a while. Neither is a reason to throw a point away: the estimator
@@ -93,9 +93,10 @@ fn texts(pair: &Pair) -> Vec<String> {
 /// 11 m/s from 225: at the first heading (0) the wind is 45 deg off the
 /// nose, where the windage yaw moment is largest, and the autopilot holds
 /// the heading 3-4 deg (ArduPilot) / 2.5-3 deg (PX4) short of the target.
-/// Before issue 14 a step waited for the heading within 2 deg and the
-/// ArduPilot point aborted at the fifth step (heading 90, where the offset
-/// is largest again): `heading 90.0 not reached (off by 3.3 deg)`.
+/// A step waits only for the heading to stop within heading_bound_deg: a
+/// rule that asked for the heading within 2 deg of the target would abort
+/// the ArduPilot point at the fifth step (heading 90, where the offset is
+/// largest again).
 #[test]
 fn a_steady_heading_offset_in_11_mps_does_not_abort_the_point() {
     for (flavour, seed) in [(Flavour::Ardupilot, 41), (Flavour::Px4, 42)] {
@@ -119,7 +120,7 @@ fn measure_over_udp(sim: &SimServer, dir: &std::path::Path) -> (Option<i32>, Opt
     (code, serde_json::from_str(out.trim()).ok(), err)
 }
 
-/// The acceptance of issue 14: 16 steps in 10-12 m/s over a real socket
+/// Strong wind's acceptance bound: 16 steps in 10-12 m/s over a real socket
 /// end `ok` within 0.3 m/s and 5 deg of the truth, for both flavours.
 #[test]
 fn strong_wind_over_udp_both_flavours() {
@@ -155,15 +156,15 @@ fn strong_wind_over_udp_both_flavours() {
         );
         assert!(
             worst > 1.5,
-            "{what}: the offset the issue is about did not show ({worst})"
+            "{what}: the steady heading offset did not show ({worst})"
         );
     }
 }
 
 /// 11.5 m/s, turbulence 0.8 m/s and a 1 - cos gust of 9 m/s more over 6 s:
 /// the gust carries the vehicle past max_drift_m (8) until the autopilot
-/// brings it back. The step pauses rather than aborting the point (before
-/// issue 14: `aborted: drifted 8.1 m > max_drift_m`), and the point still
+/// brings it back. The step pauses rather than aborting the point (which
+/// would end `aborted: drifted 8.1 m > max_drift_m`), and the point still
 /// measures the wind.
 #[test]
 fn a_gust_that_pushes_the_vehicle_off_pauses_the_step() {

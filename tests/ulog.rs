@@ -1,4 +1,4 @@
-//! Issue 13: PX4 ULog files. The fixture `tests/data/px4-sih-16step.ulg`
+//! PX4 ULog files. The fixture `tests/data/px4-sih-16step.ulg`
 //! was written by real PX4 SIH (bfb48ad17e) while windhover measured one
 //! 16-step point in 6 m/s from 240 deg (EKF2 estimating wind from its drag
 //! model), cut to that point and thinned to 10 Hz per topic with

@@ -1,4 +1,4 @@
-//! systemd's watchdog (issue 15): `windhover run` under a fake service
+//! systemd's watchdog: `windhover run` under a fake service
 //! manager (a NOTIFY_SOCKET of our own, WATCHDOG_USEC set as systemd sets
 //! it for `WatchdogSec=`) says READY once its link is open, pings WATCHDOG
 //! from its loop, and stops pinging when that loop is stuck (the debug

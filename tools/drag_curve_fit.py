@@ -12,7 +12,7 @@ gives. Needs numpy; run from the repository root:
 
     python3 tools/drag_curve_fit.py
 
-The README's "The drag area falls with the tilt" quotes this table.
+docs/src/validation.md, "The drag model's form", quotes this table.
 """
 import subprocess
 

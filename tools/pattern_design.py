@@ -3,8 +3,8 @@
 
 `python3 tools/pattern_design.py` (numpy) compares two heading plans for
 the pattern of `core/src/pattern.rs` (3 axes out and back at 2.5 and
-5 m/s, a hover at each end): the 135 deg turn from leg to leg flown until
-session 9, and `leg_heading` (twice the leg's direction plus 270 deg, 135
+5 m/s, a hover at each end): a 135 deg turn from leg to leg, and
+`leg_heading` (twice the leg's direction plus 270 deg, 135
 deg on at the second speed). It is a linearised model of the fit, not the
 fit: each leg gives the horizontal force (2 components) of a drag
 D = (a v^2 + b v)(1 + harmonics of the heading relative to the air), plus

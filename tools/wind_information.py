@@ -24,7 +24,7 @@ To compare with the accuracy bench (`cargo bench --bench accuracy`):
 a self-calibrated flight's share of its points' error is its speed RMSE
 less its anemometer-calibrated airframe's, in quadrature, RMS over the
 flights of one wind. With SIGMA_G = 0.15 the model gives the bench's
-shares for the adapted legs (README, "What a pattern can know"). The
+shares for the adapted legs (docs/src/validation.md, "A longer pattern"). The
 bench's true gusts are larger (0.14-0.33 m/s a leg) but correlated from
 leg to leg, which this model leaves out: 0.15 is fitted, so the bound
 is this model's, not a law.
@@ -127,7 +127,7 @@ def main():
     winds = [0.0, 3.0, 6.0, 9.0]
     directions = range(0, 360, 30)
     designs = [
-        ("2.5 and 5 m/s (the default until session 15)", lambda w: out_and_back([2.5, 5.0])),
+        ("2.5 and 5 m/s (adapt_speeds = false)", lambda w: out_and_back([2.5, 5.0])),
         ("3 and 6 m/s", lambda w: out_and_back([3.0, 6.0])),
         ("adapted (adapt_speeds, 200 m, 10 m/s: the default)", lambda w: out_and_back(adapted(w))),
         ("5 and 10 m/s in every wind", lambda w: out_and_back([5.0, 10.0])),

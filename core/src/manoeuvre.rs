@@ -153,15 +153,16 @@ impl Default for ManoeuvreConfig {
         ManoeuvreConfig {
             steps: 16,
             first_heading_deg: 0.0,
-            // A 16-step point in under a minute of flight (README, measured).
+            // A 16-step point in under a minute of flight (the accuracy bench).
             yaw_rate_dps: 45.0,
             heading_tolerance_deg: 2.0,
             heading_bound_deg: 15.0,
             // A calibrated compass on a multicopter: a few degrees.
             heading_prior_sd_deg: 3.0,
-            // From the accuracy bench's trade-off table (README): against
-            // 1.0 s and 1.5 s a 16-step point takes 43 s instead of 55, as
-            // accurate (0.148 m/s and 3.3 deg against 0.154 and 3.9).
+            // From the accuracy bench's trade-off table
+            // (docs/src/validation.md, "Time per point"): against 1.0 s and
+            // 1.5 s a 16-step point takes 43 s instead of 55, about as
+            // accurate (0.060 m/s and 1.75 deg against 0.053 and 1.57).
             settle_s: 0.5,
             dwell_s: 1.25,
             step_timeout_s: 15.0,
@@ -1799,11 +1800,8 @@ impl Manoeuvre {
 
 pub use crate::estimator::circular::heading_bin;
 
-/// The continuous turn (`TurnMode::Continuous`, issue 12).
+/// The continuous turn (`TurnMode::Continuous`).
 impl Manoeuvre {
-    /// Where samples go now: the dwell's accumulator, or the current
-    /// heading bin of a continuous turn while its rate is steady and the
-    /// vehicle within `max_drift_m`.
     /// The pattern leg's accumulator once the leg has settled (its
     /// averaged part), the pattern's counterpart of [`Self::sampling`].
     fn settled_leg(&mut self, now: u64) -> Option<&mut LegAccumulator> {
@@ -1814,6 +1812,9 @@ impl Manoeuvre {
         }
     }
 
+    /// Where samples go now: the dwell's accumulator, or the current
+    /// heading bin of a continuous turn while its rate is steady and the
+    /// vehicle within `max_drift_m`.
     fn sampling(&mut self) -> Option<&mut Accumulator> {
         match &mut self.phase {
             Phase::Turning {

@@ -1,4 +1,4 @@
-//! The self-calibration pattern (issue 11): what to fly and how to average
+//! The self-calibration pattern: what to fly and how to average
 //! it. Pure: no I/O, no clock. The manoeuvre flies it; `selfcal` fits it.
 //!
 //! Why this pattern: in a steady wind w, a leg flown at ground velocity v_g
@@ -120,10 +120,9 @@ pub const ADAPT_RADIUS_MARGIN_M: f64 = 20.0;
 /// speeds when there is nothing to adapt. The fast legs' reversals settle
 /// longer ([`plan`]), so the scale is also held to a plan of
 /// `max_duration_s` less [`ADAPT_OVERHEAD_S`]. Measured on the accuracy
-/// bench's 144 patterns (README, "Leg speeds by the wind"): with the C_D
-/// A prior of session 14 no better than the configured legs; without it
-/// (session 15 on) 0.13 m/s mean against 0.19, so it is on by default
-/// since session 16.
+/// bench's 144 patterns (docs/src/validation.md, "The legs' speeds"):
+/// 0.13 m/s mean against 0.19 for the configured legs, so it is on by
+/// default.
 pub fn adapted_speeds(cfg: &PatternConfig, wind_mps: f64, max_tilt_deg: f64) -> Vec<f64> {
     let given = cfg.speeds_mps.clone();
     let fastest = given.iter().copied().fold(0.0, f64::max);
@@ -232,18 +231,17 @@ impl Default for PatternConfig {
             // ArduCopter's WPNAV_SPEED and PX4's MPC_XY_VEL_MAX allow more.
             max_ground_speed_mps: 10.0,
             max_height_error_m: 3.0,
-            // The issue's limit for the pattern's flight.
+            // Three minutes of flight for the pattern at most.
             max_duration_s: 180.0,
             setpoint_period_s: 0.2,
             return_timeout_s: 60.0,
             spin: true,
-            // On (since session 16): with no C_D A prior the fit rests on
-            // the air speeds the legs reach, and in calm air 2.5 and 5 m/s
-            // leave the drag at 12 m/s to extrapolation. On the accuracy
-            // bench's 144 patterns the adapted legs read 0.13 m/s mean
-            // against 0.19, none refused against 4 (README, "Leg speeds by
-            // the wind"). Until session 15, with the prior, they measured
-            // no better and were off.
+            // On: with no C_D A prior the fit rests on the air speeds the
+            // legs reach, and in calm air 2.5 and 5 m/s leave the drag at
+            // 12 m/s to extrapolation. On the accuracy bench's 144 patterns
+            // the adapted legs read 0.13 m/s mean against 0.19, none
+            // refused against 4 (docs/src/validation.md, "The legs'
+            // speeds").
             top_air_speed_mps: Some(TOP_AIR_SPEED_MPS),
             hover_drag: None,
         }

@@ -23,7 +23,7 @@ pub struct StepSample {
     pub power: Vec<f64>,
     /// Static pressure, Pa.
     pub pressure_pa: Option<f64>,
-    /// Temperature, degC (the barometer's: see the README on density).
+    /// Temperature, degC (the barometer's: see `estimator::density`).
     pub temperature_c: Option<f64>,
     /// Ground velocity north, m/s (residual drift).
     pub vn_mps: Option<f64>,

@@ -583,7 +583,7 @@ fn evaluate_turn(
         heading_sd_deg: crate::manoeuvre::ManoeuvreConfig::default().heading_prior_sd_deg,
         heading_sd_source: "prior",
         heading_test_ratio: None,
-        // Replay finds stepped turns (a continuous turn is issue 12's next part).
+        // A replayed turn is recorded as stepped, a continuous one too.
         continuous: false,
         heading_anchor: None,
     };

@@ -19,7 +19,7 @@
 //! by the segment's own standard error; the parameter covariance is
 //! `s^2 (J^T J)^-1` at the solution. The heading bias is observable because
 //! the ground velocity comes from GNSS in the true frame while the tilt's
-//! direction comes in the autopilot's heading frame (issue 14).
+//! direction comes in the autopilot's heading frame.
 
 use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
 use nalgebra::{DMatrix, DVector, Dyn, Owned};
@@ -31,7 +31,7 @@ use crate::estimator::speed::G;
 use crate::samples::StepSample;
 
 /// Why a self-calibration cannot be trusted.
-#[derive(Debug, thiserror::Error, PartialEq)]
+#[derive(Debug, Clone, thiserror::Error, PartialEq)]
 pub enum SelfCalError {
     /// Not enough usable segments.
     #[error("{usable} usable segments (of {total}); need at least {need}: fly a longer pattern")]
@@ -75,12 +75,11 @@ pub struct SelfCalSpec {
     pub wind_drift: bool,
     /// Take the airframe's C_D A (the tape-measure guess) as a prior with
     /// this relative standard deviation (None, the default: no prior).
-    /// With 30 %, the default until session 15, the fit kept C_D A at the
-    /// guess: on the accuracy bench, whose guesses are within 3 % of the
-    /// anemometer's C_D A, that read 0.129 m/s mean, but with the guess
-    /// 25 % low or 33 % high 0.36 and 0.30, worse than no prior at all
-    /// (0.18): a tape measure does not know C_D A to 30 % (README, "The
-    /// C_D A prior").
+    /// With 30 % the fit keeps C_D A at the guess: on the accuracy bench,
+    /// whose guesses are within 3 % of the anemometer's C_D A, that read
+    /// 0.129 m/s mean, but with the guess 25 % low or 33 % high 0.36 and
+    /// 0.30, worse than no prior at all (0.18): a tape measure does not
+    /// know C_D A to 30 %.
     pub cda_prior_rel_sd: Option<f64>,
     /// Turbulence: each segment's mean wind may differ from the pattern's
     /// by a gust of this 1-sigma, m/s, independent from segment to segment
@@ -88,9 +87,8 @@ pub struct SelfCalSpec {
     /// every leg). A gust moves a leg's drag by more the faster the air
     /// goes past, so this weighs the fast legs less, as their noise
     /// deserves. 0.6 m/s, twice the bench's light turbulence (0.3 m/s),
-    /// for air rougher than the bench's. Until session 15 it was 1.2,
-    /// chosen with the C_D A prior above: so wide a gust left the legs
-    /// too little say against the prior. Without the prior 0.3, 0.6 and
+    /// for air rougher than the bench's. With the C_D A prior above, 1.2
+    /// left the legs too little say against the prior. Without the prior 0.3, 0.6 and
     /// 1.2 read 0.185, 0.181 and 0.187 m/s mean on the bench's 48
     /// patterns; at 1.2 every calm pattern was refused (the drag at 10
     /// m/s not determined to 25 %), at 0.6 three of twelve. A
@@ -155,8 +153,8 @@ pub struct SelfCalibration {
     /// stage's covariance), m/s: how well the pattern tells the wind from
     /// the drag. The second stage's `wind_n`/`wind_e` errors hold the
     /// drag fixed and are smaller. In wind, a later point reads off by
-    /// about the error of this speed (README, "Each flight's error is its
-    /// wind's"), so this is a floor on what the airframe can give.
+    /// about the error of this speed (docs/src/validation.md,
+    /// self-calibration), so this is a floor on what the airframe can give.
     pub wind_speed_se_mps: f64,
     /// C_D A, m^2.
     pub cd_area: Estimate,
@@ -519,7 +517,7 @@ fn solve(
     // rough the air was, down to gusts a sixth of the prior's (0.1 m/s
     // for 0.6). Held at 1 as well, the drag-free wind's error was 2 to 5
     // times the error found on the accuracy bench, whose legs' gusts are
-    // 0.14-0.33 m/s (README, "What a pattern can know").
+    // 0.14-0.33 m/s (docs/src/validation.md, self-calibration).
     let floor = if layout.gusts.is_some() {
         GUST_VARIANCE_FLOOR
     } else {
@@ -861,6 +859,150 @@ pub fn self_calibrate(
     })
 }
 
+/// A self-calibration's candidate model, its label and how it fared.
+#[derive(Debug, Clone)]
+pub struct SelfCalScore {
+    /// The spec it was fitted with.
+    pub spec: SelfCalSpec,
+    /// The fit, or why there is none.
+    pub fit: Result<SelfCalibration, SelfCalError>,
+}
+
+/// The candidates of a self-calibration and the one chosen.
+#[derive(Debug, Clone)]
+pub struct SelfCalSelection {
+    /// Every candidate, simplest first.
+    pub scores: Vec<SelfCalScore>,
+    /// Index of the chosen one.
+    pub chosen: usize,
+    /// Why, in words.
+    pub reason: String,
+}
+
+impl SelfCalSpec {
+    /// The drag form's name, as `calibrate` names its candidates.
+    pub fn label(&self) -> String {
+        crate::calibrate::FitSpec::new(
+            self.orders.clone(),
+            crate::calibrate::TiltTerm::Held(self.tilt_coeff),
+        )
+        .label()
+    }
+}
+
+impl SelfCalSelection {
+    /// The table's rows (the speed errors per leg: the air speed a leg's
+    /// tilt gives against the one the fitted wind gives).
+    pub fn rows(&self) -> Vec<crate::calibrate::Row> {
+        self.scores
+            .iter()
+            .map(|s| {
+                let (fit_rms_mps, cv, error) = match &s.fit {
+                    Ok(c) => (
+                        rms(&c.residuals),
+                        crate::calibrate::rms_and_se(
+                            &c.leave_one_out.iter().map(|(w, t)| t - w).collect::<Vec<_>>(),
+                        ),
+                        None,
+                    ),
+                    Err(e) => (f64::NAN, None, Some(e.to_string())),
+                };
+                crate::calibrate::Row {
+                    label: s.spec.label(),
+                    parameters: 2 + 2 * s.spec.orders.len(),
+                    fit_rms_mps,
+                    cv,
+                    error,
+                }
+            })
+            .collect()
+    }
+}
+
+/// Self-calibrate with the drag form chosen by the legs: `base` with the
+/// tilt term held at 0 (quadratic plus linear) and at the cross-flow value
+/// (-1), each with and without `base`'s harmonics where some leg kept one
+/// heading (legs turned through whole turns carry none), and the
+/// simplest whose leave-one-leg-out speed error is within one standard
+/// error of the best ([`crate::calibrate::one_se_rule`], as `calibrate`
+/// chooses among turns). The first refusal is returned when no candidate
+/// fits.
+pub fn select(
+    af: &Airframe,
+    segments: &[StepSample],
+    base: &SelfCalSpec,
+) -> Result<(SelfCalibration, SelfCalSelection), SelfCalError> {
+    let segs = prepare(af, segments);
+    let all_turned = !segs.is_empty() && segs.iter().all(|s| s.turned);
+    let order_sets: Vec<Vec<u32>> = if all_turned || base.orders.is_empty() {
+        vec![Vec::new()]
+    } else {
+        vec![Vec::new(), base.orders.clone()]
+    };
+    let mut specs = Vec::new();
+    for orders in &order_sets {
+        for gamma in [0.0, CROSS_FLOW_TILT_COEFF] {
+            specs.push(SelfCalSpec {
+                orders: orders.clone(),
+                tilt_coeff: gamma,
+                ..base.clone()
+            });
+        }
+    }
+    let scores: Vec<SelfCalScore> = specs
+        .into_iter()
+        .map(|spec| SelfCalScore {
+            fit: self_calibrate(af, segments, &spec),
+            spec,
+        })
+        .collect();
+    let sel = SelfCalSelection {
+        scores,
+        chosen: 0,
+        reason: String::new(),
+    };
+    let ranked: Vec<(usize, f64, f64)> = sel
+        .rows()
+        .iter()
+        .enumerate()
+        .filter_map(|(i, r)| r.cv.map(|(v, se)| (i, v, se)))
+        .collect();
+    let (chosen, best) = match crate::calibrate::one_se_rule(&ranked) {
+        Some(c) => c,
+        None => {
+            // No candidate cross-validates: the first that fits at all.
+            match sel.scores.iter().position(|s| s.fit.is_ok()) {
+                Some(i) => (i, i),
+                None => {
+                    let first = sel.scores.into_iter().next().map(|s| s.fit);
+                    return Err(match first {
+                        Some(Err(e)) => e,
+                        _ => SelfCalError::NoConvergence("no candidate model".into()),
+                    });
+                }
+            }
+        }
+    };
+    let reason = if chosen == best {
+        "the smallest leave-one-leg-out speed error, and no simpler model within its standard error"
+            .to_string()
+    } else {
+        format!(
+            "the simplest model within one standard error of the best ({})",
+            sel.scores[best].spec.label()
+        )
+    };
+    let sel = SelfCalSelection {
+        chosen,
+        reason,
+        ..sel
+    };
+    match &sel.scores[chosen].fit {
+        Ok(c) => Ok((c.clone(), sel)),
+        Err(e) => Err(e.clone()),
+    }
+}
+
 /// A compass correction fitted to legs referred to the pattern's end
 /// through the gyros carries the gyros' integration error as well, which
 /// the fit's residuals do not show: its standard error gets
@@ -1044,6 +1186,29 @@ mod tests {
                 leg(12.0 * x, g, w, cda, k, 2.0 * G)
             })
             .collect()
+    }
+
+    #[test]
+    fn the_selection_fits_both_tilt_terms_and_keeps_the_simplest_within_the_noise() {
+        let af = crate::airframe::test_quad("cd_area_m2 = 0.05\nlinear_coeff = 0.2");
+        let legs = gusty_pattern([5.0, 10.0], 0.0535, 0.162);
+        let (cal, sel) = select(&af, &legs, &SelfCalSpec::default()).unwrap();
+        // Turned legs carry no harmonics: the two tilt terms alone.
+        let rows = sel.rows();
+        assert_eq!(rows.len(), 2);
+        assert_eq!(rows[0].label, "quadratic + linear");
+        assert_eq!(rows[1].label, "+ cross-flow tilt (-1)");
+        let cv: Vec<(f64, f64)> = rows.iter().map(|r| r.cv.unwrap()).collect();
+        let best = if cv[0].0 <= cv[1].0 { 0 } else { 1 };
+        // The chosen one is the best, or the simpler within the best's error.
+        assert!(
+            sel.chosen == best || (sel.chosen == 0 && cv[0].0 <= cv[1].0 + cv[1].1),
+            "{rows:?}"
+        );
+        assert_eq!(cal.drag.tilt_coeff, [0.0, CROSS_FLOW_TILT_COEFF][sel.chosen]);
+        let table = crate::calibrate::selection_table(&rows, sel.chosen, &sel.reason, "leg");
+        assert!(table[0].contains("leave-one-leg-out"), "{table:?}");
+        assert!(table.iter().any(|l| l.ends_with("<- chosen")), "{table:?}");
     }
 
     #[test]

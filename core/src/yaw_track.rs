@@ -7,8 +7,8 @@
 //! minus the turn the body rates integrate to gives the second part alone:
 //! the heading's *drift* against the gyros. Against PX4 SIH it followed
 //! the EKF's true heading error to within about 2 deg while that error
-//! wandered between -3 and +9 deg over five minutes (README, "Against the
-//! real firmware").
+//! wandered between -3 and +9 deg over five minutes (docs/src/method.md,
+//! "What limits the direction").
 //!
 //! What it is for: a self-calibration fits a compass correction at one
 //! time; the drift since then says how far the autopilot's heading has

@@ -4,8 +4,9 @@
 //! turn through every heading averages it) and over the last 10 s of 40.
 //!
 //! `cargo run --release -p windhover-sitl --example drag_curve -- SCENARIO.toml`
-//! prints "air_speed_mps force_n" lines, 1 to 15 m/s. The README's "The
-//! drag area falls with the tilt" fits the drag model's forms to them.
+//! prints "air_speed_mps force_n" lines, 1 to 15 m/s.
+//! `tools/drag_curve_fit.py` fits the drag model's forms to them
+//! (docs/src/validation.md, "The drag model's form").
 
 use windhover_sitl::atmosphere::G;
 use windhover_sitl::{Scenario, Sim};

@@ -5,7 +5,7 @@
 //! troposphere at the sample's altitude, or at the pressure altitude when
 //! only pressure is known. An autopilot's barometer temperature is its
 //! board's, often 5-20 C warmer than the air, so calibration and measurement
-//! must use the same convention (see the README).
+//! must use the same convention (docs/src/method.md, "Air density").
 
 use crate::airframe::AirDensity;
 use crate::samples::StepSample;
