@@ -672,7 +672,10 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                 (None, _) => anyhow::bail!("check-config needs --config FILE (or --airframe FILE)"),
             };
             if is_airframe {
-                let a = Airframe::load(&file)?;
+                let a = match Airframe::check_file(&file) {
+                    Ok((a, _)) => a,
+                    Err(errors) => return Ok(config_errors(&errors)),
+                };
                 println!(
                     "{}: ok ({} motors, speed model {}, direction {})",
                     file.display(),
@@ -680,9 +683,17 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                     a.speed_model.as_str(),
                     a.direction_method.as_str()
                 );
+                for line in a.summary() {
+                    println!("{line}");
+                }
+                if let Some(w) = a.calibration_warning() {
+                    println!("warning: {w}");
+                }
             } else {
-                let c = DaemonConfig::load(&file)?;
-                windhover::signing::check(&c.link).map_err(|e| anyhow::anyhow!(e))?;
+                let c = match DaemonConfig::check_all(&file) {
+                    Ok(c) => c,
+                    Err(errors) => return Ok(config_errors(&errors)),
+                };
                 println!(
                     "{}: ok (link {}, {} motors, {} steps, results {})",
                     file.display(),
@@ -691,16 +702,11 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<ExitCode> {
                     c.manoeuvre.steps,
                     c.output.results.display()
                 );
-                println!("control: {}", c.control_summary());
-                if let Some(k) = windhover::point::aliased_order(c.manoeuvre.steps, c.airframe.motors.len()) {
-                    println!(
-                        "turn: {} steps on a {}-arm frame sample its arms' windage at one phase \
-                         (harmonic {k} lands in the mean); {} steps avoid it (a quad's short turn: \
-                         steps = 5, dwell_s = 4.0)",
-                        c.manoeuvre.steps,
-                        c.airframe.motors.len(),
-                        c.manoeuvre.steps + 1
-                    );
+                for line in c.summary() {
+                    println!("{line}");
+                }
+                for w in c.warnings() {
+                    println!("warning: {w}");
                 }
             }
             Ok(ExitCode::SUCCESS)
@@ -998,6 +1004,19 @@ fn adopt(config: &std::path::Path, airframe: &std::path::Path) -> anyhow::Result
         }
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// `check-config`'s refusal: every error found, each `file:line:col: reason`, on stderr.
+fn config_errors(errors: &[windhover::toml_error::ConfigError]) -> ExitCode {
+    for e in errors {
+        eprintln!("{e}");
+    }
+    eprintln!(
+        "{} error{}",
+        errors.len(),
+        if errors.len() == 1 { "" } else { "s" }
+    );
+    ExitCode::from(2)
 }
 
 /// An older spelling was used: it works for this release, with a warning.

@@ -2,7 +2,8 @@
 //!
 //! Parsed into typed values with unknown keys refused; a bad file stops
 //! startup with the file, line and reason. Never falls back to defaults
-//! silently: every default is documented in the README's table.
+//! silently: every key and default is documented in
+//! docs/src/config-reference.md.
 
 use std::path::{Path, PathBuf};
 
@@ -11,7 +12,7 @@ use serde::Deserialize;
 use crate::airframe::{Airframe, AirframeToml};
 use crate::manoeuvre::{ManoeuvreConfig, Safety, TurnMode};
 use crate::pattern::PatternConfig;
-use crate::toml_error::{find_key, ConfigError};
+use crate::toml_error::{find_key_in, find_table, parse_table, parse_toml, unknown_key, ConfigError};
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -29,6 +30,23 @@ struct LinkToml {
 
 fn default_component() -> u8 {
     191
+}
+
+/// Stands in for a `[link]` that could not be read, so that the other
+/// tables are still checked (the address stays required: serde's
+/// requirement is the field's, not this default's).
+impl Default for LinkToml {
+    fn default() -> Self {
+        LinkToml {
+            address: String::new(),
+            system_id: None,
+            component_id: default_component(),
+            target_system: None,
+            signing_key_file: None,
+            require_signing: false,
+            signing_timestamp_file: None,
+        }
+    }
 }
 
 #[derive(Debug, Deserialize, Default)]
@@ -176,24 +194,31 @@ struct ExportToml {
     processing_level: Option<String>,
 }
 
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
+/// The daemon config's tables, in the reference's order: a table not
+/// among them is refused, and named with these.
+const TABLES: &[&str] = &[
+    "link",
+    "airframe",
+    "manoeuvre",
+    "control",
+    "trigger",
+    "output",
+    "safety",
+    "calibration",
+    "export",
+];
+
+/// The config's tables as written, each deserialized on its own
+/// (`Check::table`) so that a mistake in one does not hide another's.
 struct DaemonToml {
     link: LinkToml,
     airframe: toml::Table,
-    #[serde(default)]
     manoeuvre: ManoeuvreToml,
-    #[serde(default)]
     control: ControlToml,
-    #[serde(default)]
     trigger: TriggerToml,
-    #[serde(default)]
     output: OutputToml,
-    #[serde(default)]
     safety: SafetyToml,
-    #[serde(default)]
     calibration: CalibrationToml,
-    #[serde(default)]
     export: ExportToml,
 }
 
@@ -288,6 +313,9 @@ pub struct DaemonConfig {
     /// The airframe as TOML text (the file `[airframe] file` names, or the
     /// inline tables): self-calibration writes its result into a copy.
     pub airframe_source: String,
+    /// The file `[airframe] file` names, relative names taken from the
+    /// config's folder (None: the airframe is inline).
+    pub airframe_file: Option<PathBuf>,
     /// `[calibration] output`: where a self-calibrated airframe goes (None:
     /// beside the results, named by the time).
     pub calibration_output: Option<PathBuf>,
@@ -312,21 +340,16 @@ impl DaemonConfig {
     /// One sentence for `check-config`: who may command the daemon, and what
     /// a command can make it do.
     pub fn control_summary(&self) -> String {
+        let senders = systems(&self.trigger.allowed_systems);
         let who = if self.is_signed() {
             let req = if self.link.require_signing {
                 "unsigned frames are dropped"
             } else {
                 "unsigned frames are read but their commands ignored"
             };
-            format!(
-                "signed link ({req}); commands from systems {:?} and the autopilot",
-                self.trigger.allowed_systems
-            )
+            format!("signed link ({req}); commands from {senders} and the autopilot")
         } else {
-            format!(
-                "UNSIGNED link: anyone who can reach it can pose as systems {:?} or the autopilot",
-                self.trigger.allowed_systems
-            )
+            format!("UNSIGNED link: anyone who can reach it can pose as {senders} or the autopilot")
         };
         let what = match (self.manoeuvre.take_control, self.is_signed()) {
             (true, true) => "a trigger may switch the mode itself (take_control)",
@@ -337,102 +360,353 @@ impl DaemonConfig {
         };
         format!("{who}; {what}")
     }
+
+    /// What `check-config` says about a config that loads, a line each and
+    /// in words (no Rust notation): the airframe as resolved, who may
+    /// command, every trigger and whether it is on, the profile heights,
+    /// the turn, the safety limits, the self-calibration pattern and the
+    /// export ids.
+    pub fn summary(&self) -> Vec<String> {
+        let mut out = vec![match &self.airframe_file {
+            Some(p) => format!("airframe file: {}", p.display()),
+            None => "airframe file: none, the airframe is inline under [airframe]".to_string(),
+        }];
+        out.extend(self.airframe.summary());
+        out.push(format!("control: {}", self.control_summary()));
+        let t = &self.trigger;
+        out.push(if t.mavlink_command {
+            format!(
+                "trigger: MAVLink command on: MAV_CMD_USER_1 from {} and the autopilot (param1 0 a \
+                 point here, 1 the profile, 2 the self-calibration pattern)",
+                systems(&t.allowed_systems)
+            )
+        } else {
+            "trigger: MAVLink command off (mavlink_command = false)".to_string()
+        });
+        out.push(match &t.rc {
+            Some(rc) => format!(
+                "trigger: RC channel {}: at or above {} us measures a point, at or below {} us calls \
+                 it off; a position counts after {} s",
+                rc.channel,
+                rc.high_us,
+                rc.low_us,
+                num(rc.debounce_s, 2)
+            ),
+            None => "trigger: RC switch off (no rc_channel)".to_string(),
+        });
+        out.push(match &t.mission {
+            Some(MissionTrigger { items: None }) => {
+                "trigger: mission: a point at every mission item reached".to_string()
+            }
+            Some(MissionTrigger { items: Some(items) }) => {
+                format!("trigger: mission: a point at items {}", ints(items))
+            }
+            None => "trigger: mission off".to_string(),
+        });
+        out.push(match (t.on_start, t.profile_alts_m.is_empty()) {
+            (false, _) => "trigger: on start off".to_string(),
+            (true, true) => "trigger: on start: one point where the vehicle is, once".to_string(),
+            (true, false) => "trigger: on start: the profile, once".to_string(),
+        });
+        out.push(if t.profile_alts_m.is_empty() {
+            "profile: no heights (profile_alts_m is empty: a profile trigger is refused)".to_string()
+        } else {
+            format!(
+                "profile: {} m above take-off, in this order",
+                list(&t.profile_alts_m, 1)
+            )
+        });
+        let m = &self.manoeuvre;
+        out.push(match m.mode {
+            TurnMode::Steps => format!(
+                "turn: {} steps of {} deg from {} deg, settle {} s, dwell {} s",
+                m.steps,
+                num(360.0 / m.steps as f64, 1),
+                num(m.first_heading_deg, 1),
+                num(m.settle_s, 2),
+                num(m.dwell_s, 2)
+            ),
+            TurnMode::Continuous => format!(
+                "turn: continuous, {} turns at {} deg/s{}{}, {} heading bins",
+                m.turns,
+                num(m.yaw_rate_dps, 1),
+                if m.alternate {
+                    ", alternating direction"
+                } else {
+                    ""
+                },
+                match m.target_speed_se_mps {
+                    Some(v) => format!(
+                        ", up to {} while the speed's standard error is above {} m/s",
+                        m.max_turns,
+                        num(v, 2)
+                    ),
+                    None => String::new(),
+                },
+                m.steps
+            ),
+        });
+        let s = &m.safety;
+        out.push(format!(
+            "safety: heights {}..{} m above take-off, tilt at most {} deg, drift {} m (abort at {} m), \
+             battery at least {} %",
+            num(s.min_alt_m, 1),
+            num(s.max_alt_m, 1),
+            num(s.max_tilt_deg, 1),
+            num(s.max_drift_m, 1),
+            num(s.abort_drift_m, 1),
+            num(s.min_battery_pct, 0)
+        ));
+        let p = &m.pattern;
+        out.push(format!(
+            "self-calibration: legs at {} m/s on {} axes within {} m of the start, at most {} s{}",
+            list(&p.speeds_mps, 1),
+            p.axes,
+            num(p.max_radius_m, 0),
+            num(p.max_duration_s, 0),
+            match p.top_air_speed_mps {
+                Some(v) => format!(", sped up in light wind up to {} m/s air speed", num(v, 1)),
+                None => String::new(),
+            }
+        ));
+        out.push(match &self.export {
+            Some(ids) => format!(
+                "export: operator_id {}, airframe_id {}, processing level {}",
+                ids.operator_id, ids.airframe_id, ids.processing_level
+            ),
+            None => {
+                "export: no [export] ids (windhover export then needs them on its command line)".to_string()
+            }
+        });
+        out
+    }
+
+    /// What `check-config` warns about in a config that loads: airframe
+    /// numbers not known to be this vehicle's, a turn whose step count
+    /// samples the frame's arms at one phase, no trigger at all. None of
+    /// these stops the daemon; each can make its results wrong or absent.
+    pub fn warnings(&self) -> Vec<String> {
+        let mut out: Vec<String> = self.airframe.calibration_warning().into_iter().collect();
+        let (steps, arms) = (self.manoeuvre.steps, self.airframe.motors.len());
+        if let Some(k) = crate::point::aliased_order(steps, arms) {
+            out.push(format!(
+                "turn: {steps} steps on a {arms}-arm frame sample its arms' windage at one phase \
+                 (harmonic {k} lands in the mean); {} steps avoid it (a quad's short turn: steps = 5, \
+                 dwell_s = 4.0)",
+                steps + 1
+            ));
+        }
+        let t = &self.trigger;
+        if !t.on_start && !t.mavlink_command && t.rc.is_none() && t.mission.is_none() {
+            out.push(
+                "no trigger is on (mavlink_command = false, no rc_channel, no mission, on_start = \
+                 false): the daemon will never measure"
+                    .to_string(),
+            );
+        }
+        out
+    }
 }
 
-/// `[calibration]`: the self-calibration pattern, checked to fit its own limits.
-fn calibration(
-    path: &Path,
-    text: &str,
-    c: &CalibrationToml,
-    airframe: &Airframe,
-) -> Result<PatternConfig, ConfigError> {
-    let d = PatternConfig::default();
-    let f = |key: &str, v: Option<f64>, def: f64, lo: f64, hi: f64| {
-        check_range(path, text, key, v.unwrap_or(def), lo, hi)
-    };
-    let speeds = c.speeds_mps.clone().unwrap_or(d.speeds_mps.clone());
-    for v in &speeds {
-        check_range(path, text, "speeds_mps", *v, 0.5, 15.0)?;
+/// "systems 255" (or "systems 1, 255"), for who may send a command.
+fn systems(ids: &[u8]) -> String {
+    if ids.is_empty() {
+        "no other system".to_string()
+    } else {
+        format!("systems {}", ints(ids))
     }
-    let axes = c.axes.unwrap_or(d.axes);
-    if !(2..=8).contains(&axes) {
-        return Err(ConfigError::at_offset(
+}
+
+/// Whole numbers as a list a person reads: "2, 4".
+fn ints<T: std::fmt::Display>(v: &[T]) -> String {
+    v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(", ")
+}
+
+/// Numbers as a list a person reads: "20, 40, 60".
+fn list(v: &[f64], decimals: usize) -> String {
+    v.iter().map(|x| num(*x, decimals)).collect::<Vec<_>>().join(", ")
+}
+
+/// `v` with at most `decimals` decimals and no trailing zeros ("2", "1.25").
+fn num(v: f64, decimals: usize) -> String {
+    let s = format!("{:.*}", decimals, v);
+    let s = if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    };
+    if s == "-0" {
+        "0".to_string()
+    } else {
+        s
+    }
+}
+
+/// A config's errors as they are found, so that one run reports them all.
+struct Check<'a> {
+    path: &'a Path,
+    text: &'a str,
+    errors: Vec<ConfigError>,
+    /// Tables that could not be read: they stand at their defaults, and the
+    /// checks that compare them with another table are left out (their
+    /// verdict would be about the defaults, not about the file).
+    failed: Vec<&'static str>,
+}
+
+impl<'a> Check<'a> {
+    fn new(path: &'a Path, text: &'a str) -> Self {
+        Check {
             path,
             text,
-            find_key(text, "axes"),
-            format!("axes = {axes}: need 2 to 8"),
-        ));
+            errors: Vec::new(),
+            failed: Vec::new(),
+        }
     }
+
+    /// Table `name` of the file, read on its own; its default when it is
+    /// not there (an error if `required`) or cannot be read (the error kept).
+    fn table<T: serde::de::DeserializeOwned + Default>(&mut self, name: &'static str, required: bool) -> T {
+        match parse_table::<T>(self.path, self.text, name) {
+            Ok(Some(t)) => t,
+            Ok(None) => {
+                if required {
+                    self.errors.push(ConfigError::whole_file(
+                        self.path,
+                        format!("missing field `{name}`"),
+                    ));
+                    self.failed.push(name);
+                }
+                T::default()
+            }
+            Err(e) => {
+                self.errors.push(e);
+                self.failed.push(name);
+                T::default()
+            }
+        }
+    }
+
+    /// Every one of `tables` was read.
+    fn read(&self, tables: &[&str]) -> bool {
+        tables.iter().all(|t| !self.failed.contains(t))
+    }
+
+    /// The number of errors so far (to tell whether a group of checks passed).
+    fn count(&self) -> usize {
+        self.errors.len()
+    }
+
+    /// An error at the first of `keys` written in `[table]`, else at the
+    /// table's header, else at the whole file.
+    fn at(&mut self, table: &str, keys: &[&str], reason: impl Into<String>) {
+        let at = keys
+            .iter()
+            .find_map(|k| find_key_in(self.text, table, k))
+            .or_else(|| find_table(self.text, table));
+        self.errors
+            .push(ConfigError::at_offset(self.path, self.text, at, reason));
+    }
+
+    /// `v` (`def` when not given) if it is within lo..hi; otherwise the
+    /// error is kept and `def` stands in, so later checks see a value that
+    /// passes rather than repeat this one.
+    fn range(&mut self, table: &str, key: &str, v: Option<f64>, def: f64, lo: f64, hi: f64) -> f64 {
+        let v = v.unwrap_or(def);
+        if v.is_finite() && v >= lo && v <= hi {
+            v
+        } else {
+            self.at(table, &[key], format!("{key} = {v} is outside {lo}..{hi}"));
+            def
+        }
+    }
+}
+
+/// `[calibration]`: the self-calibration pattern, checked to fit its own
+/// limits. That check runs only when each of its keys is in range: with a
+/// stand-in it would judge a pattern nobody wrote.
+fn calibration(c: &mut Check<'_>, cal: &CalibrationToml, airframe: Option<&Airframe>) -> PatternConfig {
+    const T: &str = "calibration";
+    let d = PatternConfig::default();
+    let before = c.count();
+    let speeds = cal.speeds_mps.clone().unwrap_or(d.speeds_mps.clone());
+    if let Some(v) = speeds
+        .iter()
+        .find(|v| !(v.is_finite() && **v >= 0.5 && **v <= 15.0))
+    {
+        c.at(T, &["speeds_mps"], format!("speeds_mps = {v} is outside 0.5..15"));
+    }
+    let axes = match cal.axes.unwrap_or(d.axes) {
+        a @ 2..=8 => a,
+        a => {
+            c.at(T, &["axes"], format!("axes = {a}: need 2 to 8"));
+            d.axes
+        }
+    };
+    let top_air_speed_mps = match (
+        cal.adapt_speeds.unwrap_or(d.top_air_speed_mps.is_some()),
+        cal.top_air_speed_mps,
+    ) {
+        (true, v) => Some(c.range(
+            T,
+            "top_air_speed_mps",
+            v,
+            crate::pattern::TOP_AIR_SPEED_MPS,
+            3.0,
+            25.0,
+        )),
+        (false, None) => None,
+        (false, Some(_)) => {
+            c.at(
+                T,
+                &["top_air_speed_mps"],
+                "top_air_speed_mps with adapt_speeds = false: it would do nothing",
+            );
+            None
+        }
+    };
     let p = PatternConfig {
         speeds_mps: speeds,
         axes,
-        leg_s: f("leg_s", c.leg_s, d.leg_s, 4.0, 60.0)?,
-        leg_settle_s: f("leg_settle_s", c.leg_settle_s, d.leg_settle_s, 0.0, 30.0)?,
-        max_radius_m: f("max_radius_m", c.max_radius_m, d.max_radius_m, 5.0, 1000.0)?,
-        max_ground_speed_mps: f(
+        leg_s: c.range(T, "leg_s", cal.leg_s, d.leg_s, 4.0, 60.0),
+        leg_settle_s: c.range(T, "leg_settle_s", cal.leg_settle_s, d.leg_settle_s, 0.0, 30.0),
+        max_radius_m: c.range(T, "max_radius_m", cal.max_radius_m, d.max_radius_m, 5.0, 1000.0),
+        max_ground_speed_mps: c.range(
+            T,
             "max_ground_speed_mps",
-            c.max_ground_speed_mps,
+            cal.max_ground_speed_mps,
             d.max_ground_speed_mps,
             0.5,
             15.0,
-        )?,
-        max_height_error_m: f(
+        ),
+        max_height_error_m: c.range(
+            T,
             "max_height_error_m",
-            c.max_height_error_m,
+            cal.max_height_error_m,
             d.max_height_error_m,
             0.5,
             20.0,
-        )?,
-        max_duration_s: f("max_duration_s", c.max_duration_s, d.max_duration_s, 30.0, 1800.0)?,
-        spin: c.spin.unwrap_or(d.spin),
-        top_air_speed_mps: match (
-            c.adapt_speeds.unwrap_or(d.top_air_speed_mps.is_some()),
-            c.top_air_speed_mps,
-        ) {
-            (true, v) => Some(f(
-                "top_air_speed_mps",
-                v,
-                crate::pattern::TOP_AIR_SPEED_MPS,
-                3.0,
-                25.0,
-            )?),
-            (false, None) => None,
-            (false, Some(_)) => {
-                return Err(ConfigError::at_offset(
-                    path,
-                    text,
-                    find_key(text, "top_air_speed_mps"),
-                    "top_air_speed_mps with adapt_speeds = false: it would do nothing",
-                ))
-            }
-        },
+        ),
+        max_duration_s: c.range(
+            T,
+            "max_duration_s",
+            cal.max_duration_s,
+            d.max_duration_s,
+            30.0,
+            1800.0,
+        ),
+        spin: cal.spin.unwrap_or(d.spin),
+        top_air_speed_mps,
         // The first hover's wind is read with the drag known before the
         // pattern: the tape-measure guess, or an earlier calibration.
-        hover_drag: Some(crate::pattern::HoverDrag::of(airframe)),
+        hover_drag: airframe.map(crate::pattern::HoverDrag::of),
         ..d
     };
-    crate::pattern::check(&p).map_err(|why| {
-        ConfigError::at_offset(
-            path,
-            text,
-            text.find("[calibration]"),
-            format!("[calibration]: {why}"),
-        )
-    })?;
-    Ok(p)
-}
-
-fn check_range(path: &Path, text: &str, key: &str, v: f64, lo: f64, hi: f64) -> Result<f64, ConfigError> {
-    if v.is_finite() && v >= lo && v <= hi {
-        Ok(v)
-    } else {
-        Err(ConfigError::at_offset(
-            path,
-            text,
-            find_key(text, key),
-            format!("{key} = {v} is outside {lo}..{hi}"),
-        ))
+    if c.count() == before {
+        if let Err(why) = crate::pattern::check(&p) {
+            c.at(T, &[], format!("[calibration]: {why}"));
+        }
     }
+    p
 }
 
 /// A link address the connection will understand: mavlink's own parser
@@ -474,17 +748,80 @@ impl DaemonConfig {
         DaemonConfig::from_text(path, &text, path.parent().unwrap_or(Path::new(".")), None)
     }
 
+    /// Read and check a config file as `check-config` does: every error it
+    /// can find (see `check_text`), and then the signing key file as the
+    /// daemon reads it at start.
+    pub fn check_all(path: &Path) -> Result<DaemonConfig, Vec<ConfigError>> {
+        let text = std::fs::read_to_string(path).map_err(|source| {
+            vec![ConfigError::Read {
+                path: path.to_path_buf(),
+                source,
+            }]
+        })?;
+        let c = DaemonConfig::check_text(path, &text, path.parent().unwrap_or(Path::new(".")), None)?;
+        if let Err(why) = crate::signing::check(&c.link) {
+            let key = if c.link.signing_key_file.is_some() {
+                "signing_key_file"
+            } else {
+                "require_signing"
+            };
+            let at = find_key_in(&text, "link", key);
+            return Err(vec![ConfigError::at_offset(path, &text, at, why)]);
+        }
+        Ok(c)
+    }
+
     /// Parse a config from text. `path` names it in errors, `base` is where
     /// relative paths start, and `airframe_text` (for embedded configs)
-    /// stands in for the file that `[airframe] file` names.
+    /// stands in for the file that `[airframe] file` names. The daemon
+    /// stops at the first of `check_text`'s errors.
     pub fn from_text(
         path: &Path,
         text: &str,
         base: &Path,
         airframe_text: Option<&str>,
     ) -> Result<DaemonConfig, ConfigError> {
-        let raw: DaemonToml = crate::toml_error::parse_toml(path, text)?;
-        let text = text.to_string();
+        DaemonConfig::check_text(path, text, base, airframe_text).map_err(|errors| {
+            errors
+                .into_iter()
+                .next()
+                .unwrap_or_else(|| ConfigError::whole_file(path, "the config was refused"))
+        })
+    }
+
+    /// Check a config's text as `from_text` reads it, collecting every
+    /// error it can find, each with its file, line and column: a syntax
+    /// error (which stops there: the rest cannot be read), then unknown
+    /// tables and each table's keys and types, each table read on its own,
+    /// in the order they stand in the file; then the airframe (its file's
+    /// errors the same way); then the values, each range and each
+    /// cross-check (those that compare a table that could not be read are
+    /// left out).
+    pub fn check_text(
+        path: &Path,
+        text: &str,
+        base: &Path,
+        airframe_text: Option<&str>,
+    ) -> Result<DaemonConfig, Vec<ConfigError>> {
+        let doc: toml::Table = parse_toml(path, text).map_err(|e| vec![e])?;
+        let mut c = Check::new(path, text);
+        for k in doc.keys().filter(|k| !TABLES.contains(&k.as_str())) {
+            let at = find_table(text, k).or_else(|| find_key_in(text, "", k));
+            c.errors
+                .push(ConfigError::at_offset(path, text, at, unknown_key(k, TABLES)));
+        }
+        let raw = DaemonToml {
+            link: c.table("link", true),
+            airframe: c.table("airframe", true),
+            manoeuvre: c.table("manoeuvre", false),
+            control: c.table("control", false),
+            trigger: c.table("trigger", false),
+            output: c.table("output", false),
+            safety: c.table("safety", false),
+            calibration: c.table("calibration", false),
+            export: c.table("export", false),
+        };
+        c.errors.sort_by_key(|e| e.line_col().unwrap_or((usize::MAX, 0)));
         let rel = |p: &Path| {
             if p.is_absolute() {
                 p.to_path_buf()
@@ -492,323 +829,381 @@ impl DaemonConfig {
                 base.join(p)
             }
         };
-        check_address(&raw.link.address)
-            .and_then(|()| {
-                mavlink::ConnectionAddress::parse_address(&raw.link.address)
+
+        if c.read(&["link"]) {
+            let address = &raw.link.address;
+            let parsed = check_address(address).and_then(|()| {
+                mavlink::ConnectionAddress::parse_address(address)
                     .map(drop)
                     .map_err(|e| e.to_string())
-            })
-            .map_err(|why| {
-                ConfigError::at_offset(
-                    path,
-                    &text,
-                    find_key(&text, "address"),
-                    format!("link address {:?}: {why}", raw.link.address),
-                )
-            })?;
+            });
+            if let Err(why) = parsed {
+                c.at("link", &["address"], format!("link address \"{address}\": {why}"));
+            }
+        }
 
         // [airframe] is either `file = "..."` or the airframe tables inline.
-        let (airframe, airframe_source) = if let Some(file) = raw.airframe.get("file") {
+        let mut airframe_file = None;
+        let resolved: Option<(Airframe, String)> = if !c.read(&["airframe"]) {
+            None
+        } else if let Some(file) = raw.airframe.get("file") {
             if raw.airframe.len() != 1 {
-                return Err(ConfigError::at_offset(
-                    path,
-                    &text,
-                    text.find("[airframe]"),
+                c.at(
+                    "airframe",
+                    &[],
                     "[airframe] has `file` and other keys: give one or the other",
-                ));
-            }
-            let Some(f) = file.as_str() else {
-                return Err(ConfigError::at_offset(
-                    path,
-                    &text,
-                    find_key(&text, "file"),
-                    "file must be a string",
-                ));
-            };
-            match airframe_text {
-                Some(t) => (Airframe::from_str(Path::new(f), t)?, t.to_string()),
-                None => (
-                    Airframe::load(&rel(Path::new(f))).map_err(|e| match e {
-                        // A file that is not there is this file's mistake: name our line.
-                        ConfigError::Read { path: af, source } => ConfigError::at_offset(
-                            path,
-                            &text,
-                            find_key(&text, "file"),
-                            format!("[airframe] file {}: cannot read: {source}", af.display()),
-                        ),
-                        e => e,
-                    })?,
-                    // Read once more for its text: it was just read whole.
-                    std::fs::read_to_string(rel(Path::new(f))).unwrap_or_default(),
-                ),
+                );
+                None
+            } else if let Some(f) = file.as_str() {
+                let found = rel(Path::new(f));
+                airframe_file = Some(found.clone());
+                let checked = match airframe_text {
+                    Some(t) => Airframe::check_str(Path::new(f), t).map(|a| (a, t.to_string())),
+                    None => Airframe::check_file(&found),
+                };
+                match checked {
+                    Ok(a) => Some(a),
+                    Err(errors) => {
+                        for e in errors {
+                            match e {
+                                // A file that is not there is this file's mistake: name our line.
+                                ConfigError::Read { path: af, source } => c.at(
+                                    "airframe",
+                                    &["file"],
+                                    format!("[airframe] file {}: cannot read: {source}", af.display()),
+                                ),
+                                e => c.errors.push(e),
+                            }
+                        }
+                        None
+                    }
+                }
+            } else {
+                c.at("airframe", &["file"], "file must be a string");
+                None
             }
         } else {
-            let at = text.find("[airframe]");
-            let table: AirframeToml =
-                toml::Value::Table(raw.airframe.clone())
-                    .try_into()
-                    .map_err(|e: toml::de::Error| {
-                        ConfigError::at_offset(path, &text, at, format!("[airframe]: {}", e.message().trim()))
-                    })?;
-            (
-                Airframe::from_toml(table, path, &text)?,
-                toml::to_string(&raw.airframe).unwrap_or_default(),
-            )
+            let parsed: Result<AirframeToml, toml::de::Error> =
+                toml::Value::Table(raw.airframe.clone()).try_into();
+            match parsed {
+                Ok(table) => match Airframe::check_toml(table, path, text, "airframe") {
+                    Ok(a) => Some((a, toml::to_string(&raw.airframe).unwrap_or_default())),
+                    Err(errors) => {
+                        c.errors.extend(errors);
+                        None
+                    }
+                },
+                Err(e) => {
+                    c.at("airframe", &[], format!("[airframe]: {}", e.message().trim()));
+                    None
+                }
+            }
         };
 
-        let m = raw.manoeuvre;
+        let m = &raw.manoeuvre;
         let d = ManoeuvreConfig::default();
-        let steps = m.steps.unwrap_or(d.steps);
-        if !(2..=72).contains(&steps) {
-            return Err(ConfigError::at_offset(
-                path,
-                &text,
-                find_key(&text, "steps"),
-                format!("steps = {steps}: need 2 to 72"),
-            ));
-        }
-        let f = |key: &str, v: Option<f64>, def: f64, lo: f64, hi: f64| {
-            check_range(path, &text, key, v.unwrap_or(def), lo, hi)
+        let steps = match m.steps.unwrap_or(d.steps) {
+            s @ 2..=72 => s,
+            s => {
+                c.at("manoeuvre", &["steps"], format!("steps = {s}: need 2 to 72"));
+                d.steps
+            }
         };
-        let s = raw.safety;
+        let s = &raw.safety;
         let ds = Safety::default();
+        let before = c.count();
         let safety = Safety {
-            max_tilt_deg: f("max_tilt_deg", s.max_tilt_deg, ds.max_tilt_deg, 5.0, 45.0)?,
-            max_drift_m: f("max_drift_m", s.max_drift_m, ds.max_drift_m, 0.5, 100.0)?,
-            abort_drift_m: f("abort_drift_m", s.abort_drift_m, ds.abort_drift_m, 0.5, 200.0)?,
-            min_battery_pct: f(
+            max_tilt_deg: c.range(
+                "safety",
+                "max_tilt_deg",
+                s.max_tilt_deg,
+                ds.max_tilt_deg,
+                5.0,
+                45.0,
+            ),
+            max_drift_m: c.range("safety", "max_drift_m", s.max_drift_m, ds.max_drift_m, 0.5, 100.0),
+            abort_drift_m: c.range(
+                "safety",
+                "abort_drift_m",
+                s.abort_drift_m,
+                ds.abort_drift_m,
+                0.5,
+                200.0,
+            ),
+            min_battery_pct: c.range(
+                "safety",
                 "min_battery_pct",
                 s.min_battery_pct,
                 ds.min_battery_pct,
                 0.0,
                 100.0,
-            )?,
-            min_alt_m: f("min_alt_m", s.min_alt_m, ds.min_alt_m, 0.0, 10_000.0)?,
-            max_alt_m: f("max_alt_m", s.max_alt_m, ds.max_alt_m, 1.0, 10_000.0)?,
+            ),
+            min_alt_m: c.range("safety", "min_alt_m", s.min_alt_m, ds.min_alt_m, 0.0, 10_000.0),
+            max_alt_m: c.range("safety", "max_alt_m", s.max_alt_m, ds.max_alt_m, 1.0, 10_000.0),
         };
-        if safety.abort_drift_m < safety.max_drift_m {
-            return Err(ConfigError::at_offset(
-                path,
-                &text,
-                find_key(&text, "abort_drift_m").or_else(|| find_key(&text, "max_drift_m")),
+        // The limits compared with each other (and the profile with them)
+        // only when each was read and in range.
+        let mut safety_ok = c.read(&["safety"]) && c.count() == before;
+        if safety_ok && safety.abort_drift_m < safety.max_drift_m {
+            c.at(
+                "safety",
+                &["abort_drift_m", "max_drift_m"],
                 format!(
                     "abort_drift_m = {} must not be below max_drift_m = {}",
                     safety.abort_drift_m, safety.max_drift_m
                 ),
-            ));
+            );
         }
-        if safety.min_alt_m >= safety.max_alt_m {
-            return Err(ConfigError::at_offset(
-                path,
-                &text,
-                // The key that is there (a default min_alt_m has no line).
-                find_key(&text, "min_alt_m").or_else(|| find_key(&text, "max_alt_m")),
+        if safety_ok && safety.min_alt_m >= safety.max_alt_m {
+            // The key that is there (a default min_alt_m has no line).
+            c.at(
+                "safety",
+                &["min_alt_m", "max_alt_m"],
                 format!(
                     "min_alt_m = {} must be below max_alt_m = {}",
                     safety.min_alt_m, safety.max_alt_m
                 ),
-            ));
+            );
+            safety_ok = false;
         }
-        let manoeuvre = ManoeuvreConfig {
-            steps,
-            first_heading_deg: f(
-                "first_heading_deg",
-                m.first_heading_deg,
-                d.first_heading_deg,
-                0.0,
-                360.0,
-            )?,
-            yaw_rate_dps: f("yaw_rate_dps", m.yaw_rate_dps, d.yaw_rate_dps, 1.0, 180.0)?,
-            heading_tolerance_deg: f(
-                "heading_tolerance_deg",
-                m.heading_tolerance_deg,
-                d.heading_tolerance_deg,
-                0.2,
-                20.0,
-            )?,
-            heading_prior_sd_deg: f(
-                "heading_prior_sd_deg",
-                m.heading_prior_sd_deg,
-                d.heading_prior_sd_deg,
-                0.0,
-                45.0,
-            )?,
-            heading_bound_deg: f(
-                "heading_bound_deg",
-                m.heading_bound_deg,
-                d.heading_bound_deg,
-                1.0,
-                45.0,
-            )?,
-            settle_s: f("settle_s", m.settle_s, d.settle_s, 0.0, 60.0)?,
-            dwell_s: f("dwell_s", m.dwell_s, d.dwell_s, 0.2, 120.0)?,
-            step_timeout_s: f("step_timeout_s", m.step_timeout_s, d.step_timeout_s, 1.0, 300.0)?,
-            take_control: raw.control.take_control.unwrap_or(d.take_control),
-            restore_mode: raw.control.restore_mode.unwrap_or(d.restore_mode),
-            motor_count: airframe.motors.len(),
-            safety,
-            pattern: calibration(path, &text, &raw.calibration, &airframe)?,
-            mode: match m.mode.as_deref() {
-                None | Some("steps") => TurnMode::Steps,
-                Some("continuous") => TurnMode::Continuous,
-                Some(other) => {
-                    return Err(ConfigError::at_offset(
-                        path,
-                        &text,
-                        find_key(&text, "mode"),
-                        format!("mode = {other:?}: \"steps\" or \"continuous\""),
-                    ))
-                }
-            },
-            turns: match m.turns.unwrap_or(d.turns) {
-                t @ 1..=10 => t,
-                t => {
-                    return Err(ConfigError::at_offset(
-                        path,
-                        &text,
-                        find_key(&text, "turns"),
-                        format!("turns = {t}: need 1 to 10"),
-                    ))
-                }
-            },
-            alternate: m.alternate.unwrap_or(d.alternate),
-            target_speed_se_mps: match m.target_speed_se_mps {
-                Some(v) => Some(check_range(path, &text, "target_speed_se_mps", v, 0.01, 5.0)?),
-                None => None,
-            },
-            max_turns: {
-                let k = m.max_turns.unwrap_or(d.max_turns.max(m.turns.unwrap_or(d.turns)));
-                if !(1..=20).contains(&k) || k < m.turns.unwrap_or(d.turns) {
-                    return Err(ConfigError::at_offset(
-                        path,
-                        &text,
-                        find_key(&text, "max_turns"),
-                        format!("max_turns = {k}: need turns..20"),
-                    ));
-                }
-                k
-            },
-            ..d
+        let first_heading_deg = c.range(
+            "manoeuvre",
+            "first_heading_deg",
+            m.first_heading_deg,
+            d.first_heading_deg,
+            0.0,
+            360.0,
+        );
+        let yaw_rate_dps = c.range(
+            "manoeuvre",
+            "yaw_rate_dps",
+            m.yaw_rate_dps,
+            d.yaw_rate_dps,
+            1.0,
+            180.0,
+        );
+        let heading_tolerance_deg = c.range(
+            "manoeuvre",
+            "heading_tolerance_deg",
+            m.heading_tolerance_deg,
+            d.heading_tolerance_deg,
+            0.2,
+            20.0,
+        );
+        let heading_prior_sd_deg = c.range(
+            "manoeuvre",
+            "heading_prior_sd_deg",
+            m.heading_prior_sd_deg,
+            d.heading_prior_sd_deg,
+            0.0,
+            45.0,
+        );
+        let heading_bound_deg = c.range(
+            "manoeuvre",
+            "heading_bound_deg",
+            m.heading_bound_deg,
+            d.heading_bound_deg,
+            1.0,
+            45.0,
+        );
+        let settle_s = c.range("manoeuvre", "settle_s", m.settle_s, d.settle_s, 0.0, 60.0);
+        let dwell_s = c.range("manoeuvre", "dwell_s", m.dwell_s, d.dwell_s, 0.2, 120.0);
+        let step_timeout_s = c.range(
+            "manoeuvre",
+            "step_timeout_s",
+            m.step_timeout_s,
+            d.step_timeout_s,
+            1.0,
+            300.0,
+        );
+        let mode = match m.mode.as_deref() {
+            None | Some("steps") => TurnMode::Steps,
+            Some("continuous") => TurnMode::Continuous,
+            Some(other) => {
+                c.at(
+                    "manoeuvre",
+                    &["mode"],
+                    format!("mode = \"{other}\": \"steps\" or \"continuous\""),
+                );
+                TurnMode::Steps
+            }
         };
-        for a in &raw.trigger.profile_alts_m {
-            if !(a.is_finite() && *a >= manoeuvre.safety.min_alt_m && *a <= manoeuvre.safety.max_alt_m) {
-                return Err(ConfigError::at_offset(
-                    path,
-                    &text,
-                    find_key(&text, "profile_alts_m"),
+        let asked_turns = m.turns.unwrap_or(d.turns);
+        let turns = match asked_turns {
+            t @ 1..=10 => t,
+            t => {
+                c.at("manoeuvre", &["turns"], format!("turns = {t}: need 1 to 10"));
+                d.turns
+            }
+        };
+        let target_speed_se_mps = m
+            .target_speed_se_mps
+            .map(|v| c.range("manoeuvre", "target_speed_se_mps", Some(v), v, 0.01, 5.0));
+        let max_turns = m.max_turns.unwrap_or(d.max_turns.max(asked_turns));
+        // Judged against `turns` only when that is in range itself.
+        let max_turns = if asked_turns == turns && (!(1..=20).contains(&max_turns) || max_turns < turns) {
+            c.at(
+                "manoeuvre",
+                &["max_turns"],
+                format!("max_turns = {max_turns}: need turns..20"),
+            );
+            d.max_turns.max(turns)
+        } else {
+            max_turns
+        };
+        let take_control = raw.control.take_control.unwrap_or(d.take_control);
+        let restore_mode = raw.control.restore_mode.unwrap_or(d.restore_mode);
+        let pattern = calibration(&mut c, &raw.calibration, resolved.as_ref().map(|(a, _)| a));
+
+        let t = &raw.trigger;
+        if safety_ok && c.read(&["trigger"]) {
+            let outside = |a: f64| !(a.is_finite() && a >= safety.min_alt_m && a <= safety.max_alt_m);
+            if let Some(a) = t.profile_alts_m.iter().find(|a| outside(**a)) {
+                c.at(
+                    "trigger",
+                    &["profile_alts_m"],
                     format!("profile height {a} m is outside min_alt_m..max_alt_m"),
-                ));
+                );
             }
         }
-        let t = &raw.trigger;
         let rc = match t.rc_channel {
-            None => None,
+            None => {
+                if t.rc_high_us.is_some() || t.rc_low_us.is_some() || t.rc_debounce_s.is_some() {
+                    c.at(
+                        "trigger",
+                        &["rc_high_us", "rc_low_us", "rc_debounce_s"],
+                        "RC thresholds without rc_channel",
+                    );
+                }
+                None
+            }
             Some(ch) => {
-                let at =
-                    |key: &str, why: String| ConfigError::at_offset(path, &text, find_key(&text, key), why);
                 if !(1..=18).contains(&ch) {
-                    return Err(at("rc_channel", format!("rc_channel = {ch}: need 1 to 18")));
+                    c.at(
+                        "trigger",
+                        &["rc_channel"],
+                        format!("rc_channel = {ch}: need 1 to 18"),
+                    );
                 }
                 let (high, low) = (t.rc_high_us.unwrap_or(1700), t.rc_low_us.unwrap_or(1300));
                 if !(800..=2200).contains(&high) || !(800..=2200).contains(&low) || low >= high {
-                    return Err(at(
-                        "rc_high_us",
+                    c.at(
+                        "trigger",
+                        &["rc_high_us", "rc_low_us"],
                         format!("rc_low_us = {low} and rc_high_us = {high}: need 800 <= low < high <= 2200"),
-                    ));
+                    );
                 }
                 Some(RcTrigger {
                     channel: ch,
                     high_us: high,
                     low_us: low,
-                    debounce_s: check_range(
-                        path,
-                        &text,
-                        "rc_debounce_s",
-                        t.rc_debounce_s.unwrap_or(0.3),
-                        0.0,
-                        5.0,
-                    )?,
+                    debounce_s: c.range("trigger", "rc_debounce_s", t.rc_debounce_s, 0.3, 0.0, 5.0),
                 })
             }
         };
-        if t.rc_channel.is_none()
-            && (t.rc_high_us.is_some() || t.rc_low_us.is_some() || t.rc_debounce_s.is_some())
-        {
-            return Err(ConfigError::at_offset(
-                path,
-                &text,
-                find_key(&text, "rc_high_us")
-                    .or_else(|| find_key(&text, "rc_low_us"))
-                    .or_else(|| find_key(&text, "rc_debounce_s")),
-                "RC thresholds without rc_channel",
-            ));
-        }
         let mission = match &t.mission {
             None | Some(MissionToml::All(false)) => None,
             Some(MissionToml::All(true)) => Some(MissionTrigger { items: None }),
             Some(MissionToml::Items(v)) if v.is_empty() => {
-                return Err(ConfigError::at_offset(
-                    path,
-                    &text,
-                    find_key(&text, "mission"),
+                c.at(
+                    "trigger",
+                    &["mission"],
                     "mission = []: list item numbers, or say true for every waypoint",
-                ));
+                );
+                None
             }
             Some(MissionToml::Items(v)) => Some(MissionTrigger {
                 items: Some(v.clone()),
             }),
         };
-        if mission.is_some() && !(manoeuvre.take_control && manoeuvre.restore_mode) {
-            return Err(ConfigError::at_offset(
-                path,
-                &text,
-                find_key(&text, "mission"),
+        if mission.is_some() && c.read(&["control"]) && !(take_control && restore_mode) {
+            c.at(
+                "trigger",
+                &["mission"],
                 "[trigger] mission needs [control] take_control = true (to leave AUTO / Mission for \
                  the point) and restore_mode = true (to give the mission back)",
-            ));
+            );
         }
         let signed = raw.link.signing_key_file.is_some();
-        if manoeuvre.take_control && !signed && !raw.control.allow_unsigned_take_control {
-            return Err(ConfigError::at_offset(
-                path,
-                &text,
-                find_key(&text, "take_control"),
+        if take_control && c.read(&["link"]) && !signed && !raw.control.allow_unsigned_take_control {
+            c.at(
+                "control",
+                &["take_control"],
                 "take_control = true on an unsigned link lets anyone who can send to it switch the \
                  vehicle's mode: set [link] signing_key_file, or accept that with [control] \
                  allow_unsigned_take_control = true",
-            ));
+            );
         }
-        let export = match (&raw.export.operator_id, &raw.export.airframe_id) {
+        let x = &raw.export;
+        let export = match (&x.operator_id, &x.airframe_id) {
             (None, None) => None,
-            (Some(o), Some(a)) => {
-                let ids = crate::export::UasdcIds::new(o, a).map_err(|e| {
-                    ConfigError::at_offset(path, &text, find_key(&text, "operator_id"), e.to_string())
-                })?;
-                Some(match &raw.export.processing_level {
-                    None => ids,
-                    Some(l) => ids.with_level(l).map_err(|e| {
-                        ConfigError::at_offset(
-                            path,
-                            &text,
-                            find_key(&text, "processing_level"),
-                            e.to_string(),
-                        )
-                    })?,
-                })
-            }
+            (Some(o), Some(a)) => match crate::export::UasdcIds::new(o, a) {
+                Ok(ids) => match &x.processing_level {
+                    None => Some(ids),
+                    Some(l) => match ids.with_level(l) {
+                        Ok(ids) => Some(ids),
+                        Err(e) => {
+                            c.at("export", &["processing_level"], e.to_string());
+                            None
+                        }
+                    },
+                },
+                Err(e) => {
+                    // The message names the id that is wrong: point at it.
+                    let why = e.to_string();
+                    let key = if why.starts_with("airframe_id") {
+                        "airframe_id"
+                    } else {
+                        "operator_id"
+                    };
+                    c.at("export", &[key], why);
+                    None
+                }
+            },
             _ => {
-                return Err(ConfigError::at_offset(
-                    path,
-                    &text,
-                    find_key(&text, "operator_id").or_else(|| find_key(&text, "airframe_id")),
+                c.at(
+                    "export",
+                    &["operator_id", "airframe_id"],
                     "[export] needs both operator_id and airframe_id",
-                ))
+                );
+                None
             }
+        };
+
+        // Every failed check above kept an error; the airframe too.
+        let Some((airframe, airframe_source)) = resolved else {
+            return Err(c.errors);
+        };
+        if !c.errors.is_empty() {
+            return Err(c.errors);
+        }
+        let manoeuvre = ManoeuvreConfig {
+            steps,
+            first_heading_deg,
+            yaw_rate_dps,
+            heading_tolerance_deg,
+            heading_prior_sd_deg,
+            heading_bound_deg,
+            settle_s,
+            dwell_s,
+            step_timeout_s,
+            take_control,
+            restore_mode,
+            motor_count: airframe.motors.len(),
+            safety,
+            pattern,
+            mode,
+            turns,
+            alternate: m.alternate.unwrap_or(d.alternate),
+            target_speed_se_mps,
+            max_turns,
+            ..d
         };
         Ok(DaemonConfig {
             export,
             allow_unsigned_take_control: raw.control.allow_unsigned_take_control,
             airframe_source,
+            airframe_file,
             calibration_output: raw.calibration.output.as_deref().map(rel),
             calibration_apply: raw.calibration.apply.unwrap_or(true),
             calibration_follow_gyro: raw.calibration.follow_gyro.unwrap_or(true),

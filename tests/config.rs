@@ -1,6 +1,7 @@
 //! Every wrong key, type or range in a daemon config stops startup with
 //! the file, the line and the reason; `windhover check-config FILE` checks
-//! a file without flying (exit 0 and "ok", or exit 2 and the error).
+//! a file without flying: exit 0, "ok", what the config will do and its
+//! warnings; or exit 2 and every error it finds, each with its line.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -468,8 +469,8 @@ fn calibration_limits_are_checked_at_load() {
     assert!(r.unwrap_err().to_string().contains("max_radius"));
     let nan = with("max_height_error_m = nan");
     assert_error("cal-nan", &nan, "max_height_error_m", &["outside"]);
-    // The legs adapt to the first hover's wind unless told not to (since
-    // session 16); the hover reads it with the airframe's own drag.
+    // The legs adapt to the first hover's wind unless told not to; the
+    // hover reads it with the airframe's own drag.
     let p = &c.manoeuvre.pattern;
     assert_eq!(p.top_air_speed_mps, Some(windhover::pattern::TOP_AIR_SPEED_MPS));
     let d = p.hover_drag.expect("hover drag from the airframe");
@@ -506,7 +507,7 @@ fn calibration_limits_are_checked_at_load() {
         "max_duration_s",
         &["outside"],
     );
-    // Adapted legs are the default (session 16); off, a top speed is an error.
+    // Adapted legs are the default; off, a top speed is an error.
     assert_eq!(
         top("cal-default", ""),
         Some(windhover::pattern::TOP_AIR_SPEED_MPS)
@@ -582,5 +583,293 @@ fn mission_trigger_keys_are_checked() {
         &with_control("mission = true").replacen("restore_mode = true", "restore_mode = false", 1),
         "mission",
         &["restore_mode = true"],
+    );
+}
+
+/// Write `text` as windhover.toml with `airframe` (its text) beside it,
+/// and check it as `check-config` does.
+fn check_all_with(
+    name: &str,
+    text: &str,
+    airframe: &str,
+) -> (PathBuf, Result<DaemonConfig, Vec<ConfigError>>) {
+    let dir = temp_dir(name);
+    std::fs::write(dir.join("airframe.toml"), airframe).unwrap();
+    let p = dir.join("windhover.toml");
+    std::fs::write(&p, text).unwrap();
+    let r = DaemonConfig::check_all(&p);
+    (p, r)
+}
+
+fn shipped_airframe(name: &str) -> String {
+    std::fs::read_to_string(root().join("config/airframes").join(name)).unwrap()
+}
+
+fn messages(errors: &[ConfigError]) -> Vec<String> {
+    errors.iter().map(|e| e.to_string()).collect()
+}
+
+/// The line and column an error message gives after `path:`.
+fn position(msg: &str, path: &Path) -> Option<(usize, usize)> {
+    let rest = msg.strip_prefix(&format!("{}:", path.display()))?;
+    let mut parts = rest.splitn(3, ':');
+    let line = parts.next()?.parse().ok()?;
+    let col = parts.next()?.parse().ok()?;
+    Some((line, col))
+}
+
+/// The error of `errors` in `path` at the line of `at` in `text` that says
+/// `reason`; its line and column.
+fn error_at(errors: &[String], path: &Path, text: &str, at: &str, reason: &str) -> (usize, usize) {
+    let line = line_of(text, at);
+    errors
+        .iter()
+        .filter(|m| m.contains(reason))
+        .find_map(|m| position(m, path).filter(|(l, _)| *l == line))
+        .unwrap_or_else(|| {
+            panic!(
+                "no error at {}:{line} saying `{reason}` in:\n{}",
+                path.display(),
+                errors.join("\n")
+            )
+        })
+}
+
+#[test]
+fn every_shipped_airframe_says_where_its_numbers_come_from() {
+    use windhover::airframe::{Airframe, Calibration};
+    let mut seen = 0;
+    for f in std::fs::read_dir(root().join("config/airframes")).unwrap() {
+        let p = f.unwrap().path();
+        if !p.extension().is_some_and(|e| e == "toml") {
+            continue;
+        }
+        let name = p.file_name().unwrap().to_string_lossy().into_owned();
+        let text = std::fs::read_to_string(&p).unwrap();
+        let a = Airframe::from_str_uncalibrated(&p, &text).unwrap_or_else(|e| panic!("{e}"));
+        // The starting points carry another vehicle's numbers; the
+        // tape-measure guesses were never fitted; the rest were fitted
+        // against the vehicle they describe (a simulator's, or its firmware's).
+        let want = if name.ends_with("-uncalibrated.toml") {
+            Calibration::Uncalibrated
+        } else if ["quad-ardupilot.toml", "quad-px4.toml", "hexa-x.toml"].contains(&name.as_str()) {
+            Calibration::Example
+        } else {
+            Calibration::Calibrated
+        };
+        assert_eq!(a.calibration, Some(want), "{name}");
+        seen += 1;
+    }
+    assert!(seen >= 15, "{seen} airframes");
+}
+
+#[test]
+fn check_config_warns_about_numbers_that_are_not_this_vehicle_s() {
+    let warnings = |name: &str, text: &str, airframe: &str| -> Vec<String> {
+        let (_, r) = check_all_with(name, text, airframe);
+        r.unwrap_or_else(|e| panic!("{}", messages(&e).join("\n")))
+            .warnings()
+    };
+    let calibrate =
+        "calibrate this vehicle (windhover calibrate or self-calibrate) before trusting its speeds";
+    let example = warnings("warn-example", GOOD, &shipped_airframe("quad-ardupilot.toml"));
+    assert!(
+        example
+            .iter()
+            .any(|w| w.contains("example numbers") && w.contains(calibrate)),
+        "{example:?}"
+    );
+    let guess = warnings(
+        "warn-guess",
+        GOOD,
+        &shipped_airframe("x500-ardupilot-uncalibrated.toml"),
+    );
+    assert!(
+        guess
+            .iter()
+            .any(|w| w.contains("uncalibrated") && w.contains(calibrate)),
+        "{guess:?}"
+    );
+    // A file that does not say is warned about too.
+    let unsaid: String = shipped_airframe("sitl-quad.toml")
+        .lines()
+        .filter(|l| !l.starts_with("calibration"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let unsaid = warnings("warn-unsaid", GOOD, &unsaid);
+    assert!(
+        unsaid
+            .iter()
+            .any(|w| w.contains("no calibration key") && w.contains(calibrate)),
+        "{unsaid:?}"
+    );
+    let calibrated = shipped_airframe("sitl-quad.toml");
+    assert_eq!(warnings("warn-none", GOOD, &calibrated), Vec::<String>::new());
+    // The other warnings: a turn that samples the arms at one phase, and
+    // no trigger at all.
+    let four = warnings("warn-alias", &edit("steps = 16", "steps = 4"), &calibrated);
+    assert!(
+        four.iter()
+            .any(|w| w.contains("harmonic 4 lands in the mean") && w.contains("5 steps avoid it")),
+        "{four:?}"
+    );
+    let silent = warnings(
+        "warn-silent",
+        &edit("mavlink_command = true", "mavlink_command = false"),
+        &calibrated,
+    );
+    assert!(
+        silent.iter().any(|w| w.contains("the daemon will never measure")),
+        "{silent:?}"
+    );
+}
+
+#[test]
+fn check_all_reports_every_error_each_at_its_line_and_column() {
+    let airframe = shipped_airframe("sitl-quad.toml");
+    // Two tables' keys and types: an unknown key in [manoeuvre], a wrong
+    // type in [safety].
+    let text = add_to("manoeuvre", "dwel_s = 2.0").replace("max_tilt_deg = 30.0", "max_tilt_deg = \"steep\"");
+    let (path, r) = check_all_with("all-keys", &text, &airframe);
+    let errors = messages(&r.expect_err("accepted"));
+    assert_eq!(errors.len(), 2, "{}", errors.join("\n"));
+    assert_eq!(
+        error_at(&errors, &path, &text, "dwel_s", "unknown field `dwel_s`"),
+        (line_of(&text, "dwel_s"), 1)
+    );
+    let (_, col) = error_at(
+        &errors,
+        &path,
+        &text,
+        "max_tilt_deg",
+        "max_tilt_deg: invalid type",
+    );
+    assert!(col > 1, "the column of the value: {col}");
+    // The daemon stops at the first of them, in the file's order.
+    let (_, first) = load("all-keys-first", &text);
+    let first = first.expect_err("accepted").to_string();
+    assert!(first.contains("unknown field `dwel_s`"), "{first}");
+
+    // Two tables' values.
+    let text = edit("steps = 16", "steps = 1").replace("max_tilt_deg = 30.0", "max_tilt_deg = 80");
+    let (path, r) = check_all_with("all-values", &text, &airframe);
+    let errors = messages(&r.expect_err("accepted"));
+    assert_eq!(errors.len(), 2, "{}", errors.join("\n"));
+    assert_eq!(
+        error_at(&errors, &path, &text, "steps", "steps = 1: need 2 to 72"),
+        (line_of(&text, "steps"), 1)
+    );
+    assert_eq!(
+        error_at(
+            &errors,
+            &path,
+            &text,
+            "max_tilt_deg",
+            "max_tilt_deg = 80 is outside 5..45"
+        ),
+        (line_of(&text, "max_tilt_deg"), 1)
+    );
+
+    // A key, a value and the airframe file's own mistakes, all at once.
+    let text = add_to("trigger", "on_boot = true").replace("max_tilt_deg = 30.0", "max_tilt_deg = 80");
+    let bad_airframe =
+        "mass_kg = 2.0\nmotors = \"quad-x-ardupilot\"\nwingspan_m = 1.0\n[speed]\nmodle = \"drag\"\n";
+    let (path, r) = check_all_with("all-files", &text, bad_airframe);
+    let errors = messages(&r.expect_err("accepted"));
+    error_at(&errors, &path, &text, "on_boot", "unknown field `on_boot`");
+    error_at(&errors, &path, &text, "max_tilt_deg", "is outside 5..45");
+    let af = path.with_file_name("airframe.toml");
+    error_at(
+        &errors,
+        &af,
+        bad_airframe,
+        "wingspan_m",
+        "unknown field `wingspan_m`",
+    );
+    error_at(&errors, &af, bad_airframe, "modle", "unknown field `modle`");
+    assert_eq!(errors.len(), 4, "{}", errors.join("\n"));
+
+    // A syntax error stops there: the rest of the file cannot be read.
+    let text = edit("dwell_s = 2.0", "dwell_s = 2.0.0").replace("max_tilt_deg = 30.0", "max_tilt_deg = 80");
+    let (path, r) = check_all_with("all-syntax", &text, &airframe);
+    let errors = messages(&r.expect_err("accepted"));
+    assert_eq!(errors.len(), 1, "{}", errors.join("\n"));
+    error_at(&errors, &path, &text, "dwell_s", "");
+}
+
+#[test]
+fn the_summary_says_in_words_what_the_config_will_do() {
+    let text = add_to("trigger", "rc_channel = 7\nrc_high_us = 1800\nmission = [2, 4]")
+        + "\n[export]\noperator_id = \"123\"\nairframe_id = \"WH1\"\n";
+    let (path, r) = check_all_with("summary", &text, &shipped_airframe("sitl-quad.toml"));
+    let c = r.unwrap_or_else(|e| panic!("{}", messages(&e).join("\n")));
+    let all = c.summary().join("\n");
+    eprintln!("{all}");
+    let airframe_file = format!(
+        "airframe file: {}",
+        path.with_file_name("airframe.toml").display()
+    );
+    for want in [
+        airframe_file.as_str(),
+        "\"windhover-sitl default quad (X500-class, calibrated)\", 2 kg, 4 motors, quad-x-ardupilot",
+        "calibration: calibrated against this vehicle",
+        "UNSIGNED link",
+        "MAVLink command on: MAV_CMD_USER_1 from systems 255",
+        "RC channel 7: at or above 1800 us measures a point, at or below 1300 us calls it off",
+        "mission: a point at items 2, 4",
+        "on start off",
+        "profile: 10, 30, 50 m above take-off",
+        "turn: 16 steps of 22.5 deg",
+        "operator_id 123, airframe_id WH1, processing level c1",
+    ] {
+        assert!(all.contains(want), "`{want}` is not in:\n{all}");
+    }
+    // No Rust notation: no Option, no Debug of a list, no long floats.
+    for bad in ["Some(", "None", "[2, 4]", "[10.0", "[255]"] {
+        assert!(!all.contains(bad), "`{bad}` in:\n{all}");
+    }
+    for word in all.split(|ch: char| !(ch.is_ascii_digit() || ch == '.')) {
+        if let Some((_, decimals)) = word.rsplit_once('.') {
+            assert!(decimals.len() <= 4, "`{word}` in:\n{all}");
+        }
+    }
+    // Without those: said to be off, or absent.
+    let (_, r) = check_all_with("summary-plain", GOOD, &shipped_airframe("sitl-quad.toml"));
+    let all = r
+        .unwrap_or_else(|e| panic!("{}", messages(&e).join("\n")))
+        .summary()
+        .join("\n");
+    for want in ["RC switch off", "mission off", "no [export] ids"] {
+        assert!(all.contains(want), "`{want}` is not in:\n{all}");
+    }
+}
+
+/// The command itself: every error on stderr with exit 2; the summary and
+/// the warnings on stdout with exit 0.
+#[test]
+fn check_config_prints_every_error_or_the_summary_and_the_warnings() {
+    let text = add_to("manoeuvre", "dwel_s = 2.0").replace("max_tilt_deg = 30.0", "max_tilt_deg = 80");
+    let (path, _) = load("cli-all", &text);
+    let (code, out, err) = check_config(&path);
+    assert_eq!(code, Some(2), "stdout:\n{out}\nstderr:\n{err}");
+    assert!(out.is_empty(), "{out}");
+    for at in ["dwel_s", "max_tilt_deg"] {
+        let want = format!("{}:{}:", path.display(), line_of(&text, at));
+        assert!(err.contains(&want), "`{err}` does not name `{want}`");
+    }
+    let good = path.with_file_name("good.toml");
+    std::fs::write(&good, GOOD).unwrap();
+    std::fs::copy(
+        root().join("config/airframes/quad-ardupilot.toml"),
+        path.with_file_name("airframe.toml"),
+    )
+    .unwrap();
+    let (code, out, err) = check_config(&good);
+    assert_eq!(code, Some(0), "{err}");
+    assert!(out.contains(": ok ("), "{out}");
+    assert!(out.contains("profile: 10, 30, 50 m above take-off"), "{out}");
+    assert!(
+        out.contains("warning: airframe \"example quad-x (ArduPilot)\": example numbers"),
+        "{out}"
     );
 }

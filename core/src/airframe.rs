@@ -10,7 +10,9 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::toml_error::{find_key, load_toml, parse_toml, ConfigError};
+use crate::toml_error::{
+    find_key_in, find_table, load_toml, parse_table, parse_toml, unknown_key, ConfigError,
+};
 
 /// Which motors draw more power when the wind blows (METHOD.md section 3).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -21,6 +23,16 @@ pub enum HarderSide {
     Downwind,
     /// Motors nearest the upwind direction work harder.
     Upwind,
+}
+
+impl HarderSide {
+    /// The name used in configs.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            HarderSide::Downwind => "downwind",
+            HarderSide::Upwind => "upwind",
+        }
+    }
 }
 
 /// What the per-motor power columns actually are (the paper allows any
@@ -44,6 +56,32 @@ impl PowerSource {
             PowerSource::EscPower => "esc_power",
             PowerSource::EscRpm => "esc_rpm",
             PowerSource::ServoPwm => "servo_pwm",
+        }
+    }
+}
+
+/// Where an airframe file's numbers come from (its `calibration` key), so
+/// that a file copied from the examples cannot pass for this vehicle's own.
+/// Absent: not stated, which `check-config` warns about like an example.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Calibration {
+    /// Example numbers from someone else's vehicle.
+    Example,
+    /// A guess for this vehicle (tape measure, spec sheet), never calibrated.
+    Uncalibrated,
+    /// Calibrated against this vehicle (`windhover calibrate`, the
+    /// self-calibration, or a simulator's own drag model for that simulator).
+    Calibrated,
+}
+
+impl Calibration {
+    /// The name used in airframe files.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Calibration::Example => "example",
+            Calibration::Uncalibrated => "uncalibrated",
+            Calibration::Calibrated => "calibrated",
         }
     }
 }
@@ -192,11 +230,26 @@ pub struct AirframeToml {
     power_source: PowerSource,
     #[serde(default)]
     air_density: AirDensity,
+    calibration: Option<Calibration>,
     #[serde(default)]
     speed: SpeedRaw,
     #[serde(default)]
     direction: DirectionRaw,
 }
+
+/// `AirframeToml`'s keys in the order of its fields: an unknown key found
+/// by `Airframe::check_str` is named with these, as serde names them.
+const KEYS: &[&str] = &[
+    "name",
+    "mass_kg",
+    "motors",
+    "harder_side",
+    "power_source",
+    "air_density",
+    "calibration",
+    "speed",
+    "direction",
+];
 
 /// Speed model (METHOD.md section 2).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -349,6 +402,12 @@ pub struct Airframe {
     /// error): folded into every point's heading uncertainty, since the
     /// correction's error is common to every step. 0 = exact or none.
     pub heading_correction_sd_deg: f64,
+    /// Where the numbers come from, as the file says (None: it does not).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<Calibration>,
+    /// The preset `motors` names ("quad-x-ardupilot"), None for a list.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub motor_layout: Option<String>,
 }
 
 impl Airframe {
@@ -366,82 +425,170 @@ impl Airframe {
 
     /// Validate a parsed table; `text` is the source, to point errors at lines.
     pub fn from_toml(raw: AirframeToml, path: &Path, text: &str) -> Result<Airframe, ConfigError> {
-        Airframe::from_toml_checked(raw, path, text, true)
+        Airframe::validate(raw, path, text, "", true).map_err(|e| first(path, e))
     }
 
     /// An airframe that may lack its drag calibration (the input to `windhover calibrate`).
     pub fn from_str_uncalibrated(path: &Path, text: &str) -> Result<Airframe, ConfigError> {
         let raw: AirframeToml = parse_toml(path, text)?;
-        Airframe::from_toml_checked(raw, path, text, false)
+        Airframe::validate(raw, path, text, "", false).map_err(|e| first(path, e))
     }
 
-    fn from_toml_checked(
+    /// Read and check an airframe file, reporting every error found (`load`
+    /// stops at the first); with the file's text.
+    pub fn check_file(path: &Path) -> Result<(Airframe, String), Vec<ConfigError>> {
+        let text = std::fs::read_to_string(path).map_err(|source| {
+            vec![ConfigError::Read {
+                path: path.to_path_buf(),
+                source,
+            }]
+        })?;
+        let a = Airframe::check_str(path, &text)?;
+        Ok((a, text))
+    }
+
+    /// Check an airframe's text, reporting every error found: a syntax
+    /// error (which stops there, the rest cannot be read), then every key
+    /// and table on its own (unknown keys, types), then the values.
+    pub fn check_str(path: &Path, text: &str) -> Result<Airframe, Vec<ConfigError>> {
+        let errors = structure_errors(path, text);
+        if !errors.is_empty() {
+            return Err(errors);
+        }
+        // Each key read on its own; now the whole, as `from_str` reads it.
+        let raw: AirframeToml = parse_toml(path, text).map_err(|e| vec![e])?;
+        Airframe::validate(raw, path, text, "", true)
+    }
+
+    /// Validate a parsed table, every value error at once. `table` is the
+    /// TOML table the airframe's keys stand in, to point errors at their
+    /// lines: "" for an airframe file, "airframe" inline in a daemon config.
+    pub fn check_toml(
         raw: AirframeToml,
         path: &Path,
         text: &str,
+        table: &str,
+    ) -> Result<Airframe, Vec<ConfigError>> {
+        Airframe::validate(raw, path, text, table, true)
+    }
+
+    fn validate(
+        raw: AirframeToml,
+        path: &Path,
+        text: &str,
+        table: &str,
         require_drag: bool,
-    ) -> Result<Airframe, ConfigError> {
-        let err = |key: &str, reason: String| ConfigError::at_offset(path, text, find_key(text, key), reason);
-        if !(raw.mass_kg.is_finite() && raw.mass_kg > 0.05 && raw.mass_kg < 1000.0) {
-            return Err(err(
+    ) -> Result<Airframe, Vec<ConfigError>> {
+        // `sub` is a table under the airframe's root ("", "speed",
+        // "speed.drag", "direction"); a key that is not written points at
+        // the table it would be in (a table of that name, or its parent).
+        let at = |sub: &str, key: &str| {
+            let t = match (table, sub) {
+                ("", s) => s.to_string(),
+                (t, "") => t.to_string(),
+                (t, s) => format!("{t}.{s}"),
+            };
+            let inner = if t.is_empty() {
+                key.to_string()
+            } else {
+                format!("{t}.{key}")
+            };
+            find_key_in(text, &t, key)
+                .or_else(|| find_table(text, &inner))
+                .or_else(|| find_table(text, &t))
+        };
+        let mut errors = Vec::new();
+        let mut fail = |sub: &str, key: &str, reason: String| {
+            errors.push(ConfigError::at_offset(path, text, at(sub, key), reason));
+        };
+        let mass_ok = raw.mass_kg.is_finite() && raw.mass_kg > 0.05 && raw.mass_kg < 1000.0;
+        if !mass_ok {
+            fail(
+                "",
                 "mass_kg",
                 format!("mass_kg {} must be between 0.05 and 1000 kg", raw.mass_kg),
-            ));
+            );
         }
-        let motors = match raw.motors {
-            MotorsSpec::Preset(name) => motor_preset(&name).ok_or_else(|| {
-                err(
-                    "motors",
-                    format!("unknown motor preset \"{name}\" (known: quad-x-ardupilot, quad-x-px4, hexa-x, octo-x)"),
-                )
-            })?,
+        let (motors, motor_layout) = match raw.motors {
+            MotorsSpec::Preset(name) => match motor_preset(&name) {
+                Some(m) => (m, Some(name)),
+                None => {
+                    fail(
+                        "",
+                        "motors",
+                        format!("unknown motor preset \"{name}\" (known: quad-x-ardupilot, quad-x-px4, hexa-x, octo-x)"),
+                    );
+                    (Vec::new(), None)
+                }
+            },
             MotorsSpec::List(mut list) => {
                 list.sort_by_key(|m| m.number);
-                for (i, m) in list.iter().enumerate() {
+                let bad = list.iter().enumerate().find_map(|(i, m)| {
                     if usize::from(m.number) != i + 1 {
-                        return Err(err("motors", "motor numbers must be 1..N, each once".into()));
+                        Some("motor numbers must be 1..N, each once".to_string())
+                    } else if !m.azimuth_deg.is_finite() {
+                        Some(format!("motor {} azimuth is not a number", m.number))
+                    } else {
+                        None
                     }
-                    if !m.azimuth_deg.is_finite() {
-                        return Err(err("motors", format!("motor {} azimuth is not a number", m.number)));
+                });
+                match bad {
+                    Some(why) => fail("", "motors", why),
+                    None if list.len() < 3 || list.len() > 12 => {
+                        fail("", "motors", format!("{} motors: need 3 to 12", list.len()))
                     }
+                    None => {}
                 }
-                list
+                (list, None)
             }
         };
-        if motors.len() < 3 || motors.len() > 12 {
-            return Err(err("motors", format!("{} motors: need 3 to 12", motors.len())));
-        }
         let speed_model = raw.speed.model.unwrap_or_default();
+        let drag_given = raw.speed.drag.is_some();
+        // A drag given in the autopilots' spelling is converted with the
+        // mass: with a wrong mass its errors would be about the mass.
         let drag = match raw.speed.drag {
-            None => None,
-            Some(d) => Some(drag_params(d, raw.mass_kg).map_err(|(k, r)| err(k, r))?),
+            Some(d) if mass_ok => match drag_params(d, raw.mass_kg) {
+                Ok(p) => Some(p),
+                Err((k, r)) => {
+                    fail(if k == "drag" { "speed" } else { "speed.drag" }, k, r);
+                    None
+                }
+            },
+            _ => None,
         };
-        if require_drag && speed_model == SpeedModel::Drag && drag.is_none() {
-            return Err(err(
+        if require_drag && speed_model == SpeedModel::Drag && !drag_given {
+            fail(
+                "speed",
                 "model",
                 "the drag speed model needs [speed.drag] with cd_area_m2 or bcoef_kg_m2 (or set speed.model = \"paper\")".into(),
-            ));
+            );
         }
         let heading_correction_deg = raw.direction.heading_correction_deg.unwrap_or(0.0);
         if !(heading_correction_deg.is_finite() && heading_correction_deg.abs() <= 45.0) {
-            return Err(err(
+            fail(
+                "direction",
                 "heading_correction_deg",
                 format!("heading_correction_deg {heading_correction_deg} must be within +-45 deg"),
-            ));
+            );
         }
         let heading_correction_sd_deg = raw.direction.heading_correction_sd_deg.unwrap_or(0.0);
         if !(heading_correction_sd_deg.is_finite() && (0.0..=45.0).contains(&heading_correction_sd_deg)) {
-            return Err(err(
+            fail(
+                "direction",
                 "heading_correction_sd_deg",
                 format!("heading_correction_sd_deg {heading_correction_sd_deg} must be in 0..45 deg"),
-            ));
+            );
         }
         let tie_tolerance = raw.direction.tie_tolerance.unwrap_or(0.15);
         if !(0.0..0.5).contains(&tie_tolerance) {
-            return Err(err(
+            fail(
+                "direction",
                 "tie_tolerance",
                 format!("tie_tolerance {tie_tolerance} must be in 0..0.5"),
-            ));
+            );
+        }
+        if !errors.is_empty() {
+            return Err(errors);
         }
         Ok(Airframe {
             name: raw.name.unwrap_or_else(|| path.display().to_string()),
@@ -456,8 +603,182 @@ impl Airframe {
             tie_tolerance,
             heading_correction_deg,
             heading_correction_sd_deg,
+            calibration: raw.calibration,
+            motor_layout,
         })
     }
+
+    /// What `check-config` says about the airframe, a line each: mass,
+    /// motors and power signal; the speed model with its numbers rounded;
+    /// the direction method; and where the numbers come from.
+    pub fn summary(&self) -> Vec<String> {
+        let layout = match &self.motor_layout {
+            Some(name) => format!("{} motors, {name}", self.motors.len()),
+            None => {
+                let az: Vec<f64> = self.motors.iter().map(|m| m.azimuth_deg).collect();
+                format!(
+                    "{} motors at {} deg (motor 1 first)",
+                    self.motors.len(),
+                    list(&az, 1)
+                )
+            }
+        };
+        let density = match self.air_density {
+            AirDensity::Samples => "air density from the samples".to_string(),
+            AirDensity::Isa => "air density from the ISA".to_string(),
+            AirDensity::Fixed(v) => format!("air density {} kg/m^3", num(v, 3)),
+        };
+        let speed = match (self.speed_model, &self.drag) {
+            (SpeedModel::Paper, _) => "paper model (eqs. 11-12)".to_string(),
+            (SpeedModel::Drag, None) => "drag model, no [speed.drag] yet".to_string(),
+            (SpeedModel::Drag, Some(d)) => {
+                let mut s = format!(
+                    "drag model: C_D A {} m^2, linear {} N/(m/s)",
+                    num(d.cd_area_m2, 4),
+                    num(d.linear_coeff, 3)
+                );
+                if d.tilt_coeff != 0.0 {
+                    s.push_str(&format!(", tilt term {}", num(d.tilt_coeff, 3)));
+                }
+                if !d.harmonics.is_empty() {
+                    let orders: Vec<String> = d.harmonics.iter().map(|h| h.order.to_string()).collect();
+                    s.push_str(&format!(", harmonics of order {}", orders.join(", ")));
+                }
+                if d.model_sd_mps > 0.0 {
+                    s.push_str(&format!(", model error {} m/s", num(d.model_sd_mps, 3)));
+                }
+                s
+            }
+        };
+        let mut direction = self.direction_method.as_str().to_string();
+        if self.direction_method == DirectionMethod::Table {
+            direction.push_str(&format!(
+                " (powers within {} of the spread count as equal)",
+                num(self.tie_tolerance, 2)
+            ));
+        }
+        if self.heading_correction_deg != 0.0 || self.heading_correction_sd_deg != 0.0 {
+            direction.push_str(&format!(
+                ", heading correction {} deg (+- {})",
+                num(self.heading_correction_deg, 2),
+                num(self.heading_correction_sd_deg, 2)
+            ));
+        }
+        let calibration = match self.calibration {
+            Some(Calibration::Calibrated) => "calibrated against this vehicle",
+            Some(Calibration::Example) => "example numbers from another vehicle",
+            Some(Calibration::Uncalibrated) => {
+                "uncalibrated: a guess for this vehicle, never fitted in flight"
+            }
+            None => "not stated (no calibration key)",
+        };
+        vec![
+            format!(
+                "airframe: \"{}\", {} kg, {layout}, power signal {}, harder side {}",
+                self.name,
+                num(self.mass_kg, 3),
+                self.power_source.as_str(),
+                self.harder_side.as_str()
+            ),
+            format!("speed: {speed}; {density}"),
+            format!("direction: {direction}"),
+            format!("calibration: {calibration}"),
+        ]
+    }
+
+    /// The warning `check-config` gives when the airframe's numbers are not
+    /// known to be this vehicle's: its speeds may then be far off, and
+    /// nothing in a result would show it.
+    pub fn calibration_warning(&self) -> Option<String> {
+        const CALIBRATE: &str =
+            "calibrate this vehicle (windhover calibrate or self-calibrate) before trusting its speeds";
+        let name = &self.name;
+        match self.calibration {
+            Some(Calibration::Calibrated) => None,
+            Some(Calibration::Example) => Some(format!("airframe \"{name}\": example numbers: {CALIBRATE}")),
+            Some(Calibration::Uncalibrated) => Some(format!(
+                "airframe \"{name}\": uncalibrated numbers (a guess, never fitted in flight): {CALIBRATE}"
+            )),
+            None => Some(format!(
+                "airframe \"{name}\": its file does not say where its numbers come from (no calibration \
+                 key): unless they were calibrated against this vehicle, {CALIBRATE}; a file that was says \
+                 calibration = \"calibrated\""
+            )),
+        }
+    }
+}
+
+/// The first of a check's errors (what `load` and `from_str` stop at).
+fn first(path: &Path, errors: Vec<ConfigError>) -> ConfigError {
+    errors
+        .into_iter()
+        .next()
+        .unwrap_or_else(|| ConfigError::whole_file(path, "the airframe was refused"))
+}
+
+/// The structure errors of an airframe file, every one: a syntax error
+/// (then only that), unknown top-level keys, and each key's or table's own
+/// type and keys, each read on its own; in the order they stand in the file.
+fn structure_errors(path: &Path, text: &str) -> Vec<ConfigError> {
+    let doc: toml::Table = match parse_toml(path, text) {
+        Ok(d) => d,
+        Err(e) => return vec![e],
+    };
+    let mut errors: Vec<ConfigError> = doc
+        .keys()
+        .filter(|k| !KEYS.contains(&k.as_str()))
+        .map(|k| {
+            let at = find_key_in(text, "", k).or_else(|| find_table(text, k));
+            ConfigError::at_offset(path, text, at, unknown_key(k, KEYS))
+        })
+        .collect();
+    fn one<T: serde::de::DeserializeOwned>(
+        path: &Path,
+        text: &str,
+        key: &str,
+        required: bool,
+        errors: &mut Vec<ConfigError>,
+    ) {
+        match parse_table::<T>(path, text, key) {
+            Ok(Some(_)) => {}
+            Ok(None) if required => {
+                errors.push(ConfigError::whole_file(path, format!("missing field `{key}`")))
+            }
+            Ok(None) => {}
+            Err(e) => errors.push(e),
+        }
+    }
+    one::<String>(path, text, "name", false, &mut errors);
+    one::<f64>(path, text, "mass_kg", true, &mut errors);
+    one::<MotorsSpec>(path, text, "motors", true, &mut errors);
+    one::<HarderSide>(path, text, "harder_side", false, &mut errors);
+    one::<PowerSource>(path, text, "power_source", false, &mut errors);
+    one::<AirDensity>(path, text, "air_density", false, &mut errors);
+    one::<Calibration>(path, text, "calibration", false, &mut errors);
+    one::<SpeedRaw>(path, text, "speed", false, &mut errors);
+    one::<DirectionRaw>(path, text, "direction", false, &mut errors);
+    errors.sort_by_key(|e| e.line_col().unwrap_or((usize::MAX, 0)));
+    errors
+}
+
+/// `v` with at most `decimals` decimals and no trailing zeros ("2", "0.055").
+fn num(v: f64, decimals: usize) -> String {
+    let s = format!("{:.*}", decimals, v);
+    let s = if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    };
+    if s == "-0" {
+        "0".to_string()
+    } else {
+        s
+    }
+}
+
+/// Numbers as a list a person reads: "45, 225, 315, 135".
+fn list(v: &[f64], decimals: usize) -> String {
+    v.iter().map(|x| num(*x, decimals)).collect::<Vec<_>>().join(", ")
 }
 
 /// Turn the drag table, in either spelling, into CdA and k.
@@ -665,5 +986,51 @@ mod tests {
         }
         let e = parse("mass_kg = 1.0\nmotors = \"quad-x-px4\"\nair_density = 7.0\n").unwrap_err();
         assert_eq!(e.line(), Some(3), "{e}");
+    }
+
+    #[test]
+    fn keys_are_the_fields_serde_names() {
+        let e = parse("zz = 1\nmass_kg = 1.0\nmotors = \"quad-x-px4\"\n").unwrap_err();
+        assert!(e.to_string().contains(&unknown_key("zz", KEYS)), "{e}");
+    }
+
+    #[test]
+    fn calibration_key_is_read() {
+        let paper = "mass_kg = 1.0\nmotors = \"quad-x-px4\"\n[speed]\nmodel = \"paper\"\n";
+        for (v, want) in [
+            ("example", Calibration::Example),
+            ("uncalibrated", Calibration::Uncalibrated),
+            ("calibrated", Calibration::Calibrated),
+        ] {
+            let a = parse(&format!("calibration = \"{v}\"\n{paper}")).unwrap();
+            assert_eq!(a.calibration, Some(want));
+            assert_eq!(a.calibration_warning().is_none(), want == Calibration::Calibrated);
+        }
+        let a = parse(paper).unwrap();
+        assert_eq!(a.calibration, None);
+        let warning = a.calibration_warning().unwrap();
+        assert!(warning.contains("calibrate this vehicle"), "{warning}");
+        let e = parse(&format!("calibration = \"measured\"\n{paper}")).unwrap_err();
+        assert_eq!(e.line(), Some(1), "{e}");
+        assert!(e.to_string().contains("unknown variant `measured`"), "{e}");
+    }
+
+    #[test]
+    fn check_str_reports_every_error_at_its_line() {
+        let lines = |t: &str| -> Vec<Option<usize>> {
+            let e = Airframe::check_str(Path::new("test.toml"), t).unwrap_err();
+            e.iter().map(|e| e.line()).collect()
+        };
+        // Keys and types, each table on its own.
+        let t = "mass_kg = \"heavy\"\nmotors = \"quad-x-px4\"\nwingspan = 1\n[speed]\nmodle = \"paper\"\n\
+                 [direction]\nmethod = \"compass\"\n";
+        assert_eq!(lines(t), vec![Some(1), Some(3), Some(5), Some(7)]);
+        // Values.
+        let t = "mass_kg = -1.0\nmotors = \"tri\"\n[speed]\nmodel = \"paper\"\n[direction]\ntie_tolerance = 0.7\n";
+        assert_eq!(lines(t), vec![Some(1), Some(2), Some(6)]);
+        // A drag error points at its key in [speed.drag].
+        let t = "mass_kg = 1.0\nmotors = \"quad-x-px4\"\n[direction]\nheading_correction_deg = 1.0\n\
+                 [speed.drag]\ncd_area_m2 = 0.05\ntilt_coeff = 9.0\n";
+        assert_eq!(lines(t), vec![Some(7)]);
     }
 }

@@ -932,6 +932,9 @@ pub fn airframe_toml_with(original: &str, drag: &DragParams) -> Result<String, S
         }
         _ => return Err("`speed` in the airframe is not a table".into()),
     }
+    // Whatever the template said (an example, an uncalibrated guess), this
+    // file is calibrated against the vehicle.
+    doc.insert("calibration".into(), toml::Value::String("calibrated".into()));
     toml::to_string(&doc).map_err(|e| e.to_string())
 }
 

@@ -5,7 +5,10 @@
 //! never falls back to defaults silently.
 
 use std::fmt;
+use std::marker::PhantomData;
 use std::path::{Path, PathBuf};
+
+use serde::de::DeserializeSeed;
 
 /// A configuration file that could not be used.
 #[derive(Debug, thiserror::Error)]
@@ -71,8 +74,14 @@ impl ConfigError {
 
     /// The 1-based line of the error, if it has one (for tests and tools).
     pub fn line(&self) -> Option<usize> {
+        self.line_col().map(|(l, _)| l)
+    }
+
+    /// The 1-based line and column of the error, if it has them (to list a
+    /// file's errors in the order they stand in it).
+    pub fn line_col(&self) -> Option<(usize, usize)> {
         match self {
-            ConfigError::Invalid { location, .. } => location.line_col.map(|(l, _)| l),
+            ConfigError::Invalid { location, .. } => location.line_col,
             ConfigError::Read { .. } => None,
         }
     }
@@ -89,13 +98,76 @@ pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
 
 /// Parse `text` (the content of `path`) as `T`, with errors that name the line.
 pub fn parse_toml<T: serde::de::DeserializeOwned>(path: &Path, text: &str) -> Result<T, ConfigError> {
-    toml::from_str::<T>(text).map_err(|e| {
-        let reason = e.message().trim().to_string();
-        name_the_key(
-            ConfigError::at_offset(path, text, e.span().map(|s| s.start), reason),
-            text,
-        )
-    })
+    toml::from_str::<T>(text).map_err(|e| located(path, text, e))
+}
+
+/// Parse only the top-level key (or table) `key` of `text` as `T`, passing
+/// over the rest of the file. Each table checked on its own reports its own
+/// mistakes, so one table's error does not hide another's; the positions
+/// are toml's own, as with [`parse_toml`]. None: the key is not there.
+pub fn parse_table<T: serde::de::DeserializeOwned>(
+    path: &Path,
+    text: &str,
+    key: &str,
+) -> Result<Option<T>, ConfigError> {
+    OneKey {
+        key,
+        value: PhantomData::<T>,
+    }
+    .deserialize(toml::Deserializer::new(text))
+    .map_err(|e| located(path, text, e))
+}
+
+/// The reason for a key that `expected` does not hold, worded as serde
+/// words it for a struct's unknown field (so both read alike).
+pub fn unknown_key(key: &str, expected: &'static [&'static str]) -> String {
+    <toml::de::Error as serde::de::Error>::unknown_field(key, expected)
+        .message()
+        .to_string()
+}
+
+/// A toml error as a located `ConfigError`.
+fn located(path: &Path, text: &str, e: toml::de::Error) -> ConfigError {
+    let reason = e.message().trim().to_string();
+    name_the_key(
+        ConfigError::at_offset(path, text, e.span().map(|s| s.start), reason),
+        text,
+    )
+}
+
+/// Deserializes the value of one top-level key of a document as `T` and
+/// skips every other key unread.
+struct OneKey<'k, T> {
+    key: &'k str,
+    value: PhantomData<T>,
+}
+
+impl<'de, T: serde::Deserialize<'de>> DeserializeSeed<'de> for OneKey<'_, T> {
+    type Value = Option<T>;
+
+    fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> Result<Option<T>, D::Error> {
+        d.deserialize_map(self)
+    }
+}
+
+impl<'de, T: serde::Deserialize<'de>> serde::de::Visitor<'de> for OneKey<'_, T> {
+    type Value = Option<T>;
+
+    fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("a TOML document")
+    }
+
+    fn visit_map<A: serde::de::MapAccess<'de>>(self, mut map: A) -> Result<Option<T>, A::Error> {
+        let mut out = None;
+        while let Some(k) = map.next_key::<String>()? {
+            if k == self.key {
+                out = Some(map.next_value::<T>()?);
+            } else {
+                map.next_value::<serde::de::IgnoredAny>()?;
+            }
+        }
+        Ok(out)
+    }
 }
 
 /// serde's type errors say what was wrong but not where in words
@@ -154,6 +226,77 @@ pub fn find_key(text: &str, key: &str) -> Option<usize> {
     None
 }
 
+/// Byte offset of the first `key =` assignment inside the table `table` of
+/// `text`: after the table's header (`[table]` or `[[table]]`) and before
+/// the next one; `table` is "" for the top level, before any header, and
+/// dotted for a table inside another (`speed.drag`). A key of the same name
+/// in another table is not it, so an error lands on the line it is about.
+pub fn find_key_in(text: &str, table: &str, key: &str) -> Option<usize> {
+    let mut offset = 0;
+    let mut current = String::new();
+    for line in text.split_inclusive('\n') {
+        if let Some(name) = header(line) {
+            current = name;
+        } else if current == table {
+            let trimmed = line.trim_start();
+            if let Some(rest) = trimmed.strip_prefix(key) {
+                if rest.trim_start().starts_with('=') {
+                    return Some(offset + (line.len() - trimmed.len()));
+                }
+            }
+        }
+        offset += line.len();
+    }
+    None
+}
+
+/// Byte offset of the header of the table `table` (dotted for a table
+/// inside another), or of the first table inside it when it has no header
+/// of its own (`[airframe.speed]` for `airframe`). None for the top level,
+/// which has no header.
+pub fn find_table(text: &str, table: &str) -> Option<usize> {
+    if table.is_empty() {
+        return None;
+    }
+    let inside = format!("{table}.");
+    let mut offset = 0;
+    let mut first_inside = None;
+    for line in text.split_inclusive('\n') {
+        if let Some(name) = header(line) {
+            let at = offset + (line.len() - line.trim_start().len());
+            if name == table {
+                return Some(at);
+            }
+            if first_inside.is_none() && name.starts_with(&inside) {
+                first_inside = Some(at);
+            }
+        }
+        offset += line.len();
+    }
+    first_inside
+}
+
+/// The table a header line opens (`[a.b]` and `[[a.b]]` give "a.b"), or
+/// None when the line is no header. A line of a multi-line array that
+/// starts with `[` is told apart by what follows its closing bracket.
+fn header(line: &str) -> Option<String> {
+    let t = line.trim();
+    let (inner, close) = match t.strip_prefix("[[") {
+        Some(r) => (r, "]]"),
+        None => (t.strip_prefix('[')?, "]"),
+    };
+    let end = inner.find(close)?;
+    let after = inner[end + close.len()..].trim_start();
+    if !(after.is_empty() || after.starts_with('#')) {
+        return None;
+    }
+    let parts: Vec<&str> = inner[..end]
+        .split('.')
+        .map(|p| p.trim().trim_matches('"'))
+        .collect();
+    Some(parts.join("."))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -170,5 +313,46 @@ mod tests {
     fn find_key_finds_assignment_not_prefix() {
         let t = "mass_kg_x = 3\n  mass_kg = 2\n";
         assert_eq!(find_key(t, "mass_kg").map(|o| line_col(t, o).0), Some(2));
+    }
+
+    #[test]
+    fn find_key_in_looks_only_inside_its_table() {
+        let t = "output = 1\n[a]\noutput = 2\n[[a.b]] # list\noutput = 3\nx = [\n  [1, 2],\n]\n[c]\n";
+        let line = |table: &str, key: &str| find_key_in(t, table, key).map(|o| line_col(t, o).0);
+        assert_eq!(line("", "output"), Some(1));
+        assert_eq!(line("a", "output"), Some(3));
+        assert_eq!(line("a.b", "output"), Some(5));
+        assert_eq!(line("c", "output"), None);
+        let table = |name: &str| find_table(t, name).map(|o| line_col(t, o));
+        assert_eq!(table("a.b"), Some((4, 1)));
+        assert_eq!(table("c"), Some((9, 1)));
+        assert_eq!(table(""), None);
+        let t = "[x.y]\nk = 1\n";
+        assert_eq!(find_table(t, "x"), Some(0));
+    }
+
+    #[derive(Debug, serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    #[allow(dead_code)]
+    struct Inner {
+        n: u8,
+    }
+
+    #[test]
+    fn each_table_reports_its_own_error_at_its_line() {
+        let t = "[a]\nn = 300\n[b]\nm = 1\n[c]\nn = 2\n";
+        let p = Path::new("t.toml");
+        let a = parse_table::<Inner>(p, t, "a").unwrap_err();
+        assert!(a.to_string().starts_with("t.toml:2:"), "{a}");
+        assert!(a.to_string().contains("n: invalid value"), "{a}");
+        let b = parse_table::<Inner>(p, t, "b").unwrap_err();
+        assert!(b.to_string().starts_with("t.toml:4:"), "{b}");
+        assert!(b.to_string().contains("unknown field `m`"), "{b}");
+        assert_eq!(parse_table::<Inner>(p, t, "c").unwrap().map(|i| i.n), Some(2));
+        assert!(parse_table::<Inner>(p, t, "d").unwrap().is_none());
+        assert_eq!(
+            unknown_key("z", &["a", "b", "c"]),
+            "unknown field `z`, expected one of `a`, `b`, `c`"
+        );
     }
 }
