@@ -641,7 +641,7 @@ fn every_shipped_airframe_says_where_its_numbers_come_from() {
     let mut seen = 0;
     for f in std::fs::read_dir(root().join("config/airframes")).unwrap() {
         let p = f.unwrap().path();
-        if !p.extension().is_some_and(|e| e == "toml") {
+        if p.extension().is_none_or(|e| e != "toml") {
             continue;
         }
         let name = p.file_name().unwrap().to_string_lossy().into_owned();
