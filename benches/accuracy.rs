@@ -1179,7 +1179,7 @@ fn recorded_tables() {
     );
     println!(
         "Each row: {RECORDED_SETS} calibration sets of N 16-step turns (2.5-12 m/s, drawn reproducibly) per frame; every other turn of that frame (16 and 5 steps, 1-12 m/s) estimated with the calibrated airframe. \
-         Held-out speed RMSE m/s: mean over the sets (worst set). \"own scatter\": the held-out turns' own standard error without the calibration's term (RMS, mean over the sets)."
+         Held-out speed RMSE m/s: mean over the sets (worst set); after the slash, the held-out 16-step turns flown as 4-step turns (every 4th step), mean over the sets. \"own scatter\": the held-out turns' own standard error without the calibration's term (RMS, mean over the sets)."
     );
     let models = recorded::Model::all();
     println!(
@@ -1204,7 +1204,11 @@ fn recorded_tables() {
                     } else {
                         String::new()
                     };
-                    format!("{:.3} ({worst:.3}{failed})", f.mean_rmse())
+                    format!(
+                        "{:.3} ({worst:.3}{failed}) / {:.3}",
+                        f.mean_rmse(),
+                        f.mean_rmse4()
+                    )
                 })
                 .collect();
             println!(

@@ -876,6 +876,7 @@ fn calibrate(
             },
             tilt: forced.tilt.unwrap_or(TiltTerm::Held(0.0)),
             linear: forced.linear,
+            even_split: false,
         };
         eprintln!("model forced by the command line: {}", spec.label());
         if let Some(why) = windhover::calibrate::too_few(&set) {

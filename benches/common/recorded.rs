@@ -138,6 +138,7 @@ impl Model {
                     _ => TiltTerm::Fitted,
                 },
                 linear,
+                even_split: false,
             }),
         }
     }
@@ -159,6 +160,7 @@ impl Model {
                         _ => TiltTerm::Fitted,
                     },
                     linear,
+                    even_split: false,
                 }
                 .label();
                 if harmonics {
@@ -252,6 +254,9 @@ pub struct Fared {
     /// The held-out turns' own scatter (the se without the calibration's
     /// term), per set: their RMS, m/s.
     pub scatter: Vec<f64>,
+    /// Per calibration set, the held-out 16-step turns flown as 4-step
+    /// turns (every 4th step): their speed RMSE, m/s.
+    pub rmse4: Vec<f64>,
     /// Calibrations that failed.
     pub failed: usize,
     /// The models chosen, with how often.
@@ -268,6 +273,11 @@ impl Fared {
     pub fn coverage(&self, k: f64) -> f64 {
         let n = self.errors.len().max(1) as f64;
         self.errors.iter().filter(|(e, se)| e.abs() <= k * se).count() as f64 / n
+    }
+
+    /// Mean over the sets of their 4-step RMSE.
+    pub fn mean_rmse4(&self) -> f64 {
+        self.rmse4.iter().sum::<f64>() / self.rmse4.len().max(1) as f64
     }
 
     /// Mean over the sets of the held-out turns' own scatter.
@@ -297,7 +307,20 @@ pub fn fare(
             None => f.chosen.push((label, 1)),
         }
         let (mut sq, mut sc, mut n) = (0.0, 0.0, 0usize);
+        let (mut sq4, mut n4) = (0.0, 0usize);
         for &j in heldout.iter().filter(|j| !set.contains(j)) {
+            if turns[j].steps.len() == 16 {
+                for k in 0..4 {
+                    let part = RefTurn {
+                        steps: turns[j].steps.iter().skip(k).step_by(4).cloned().collect(),
+                        ..turns[j].clone()
+                    };
+                    if let Some(h) = held_out(&a, &part).filter(|h| h.error_mps.is_finite()) {
+                        sq4 += h.error_mps * h.error_mps;
+                        n4 += 1;
+                    }
+                }
+            }
             if let Some(h) = held_out(&a, turns[j]) {
                 if h.error_mps.is_finite() {
                     sq += h.error_mps * h.error_mps;
@@ -306,6 +329,9 @@ pub fn fare(
                     f.errors.push((h.error_mps, h.se_mps));
                 }
             }
+        }
+        if n4 > 0 {
+            f.rmse4.push((sq4 / n4 as f64).sqrt());
         }
         if n > 0 {
             f.rmse.push((sq / n as f64).sqrt());

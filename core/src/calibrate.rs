@@ -100,6 +100,11 @@ pub struct FitSpec {
     /// Whether the linear term k is fitted (false: held at 0, the
     /// quadratic drag alone).
     pub linear: bool,
+    /// Turns in one wind fix the force at that speed, not how it splits
+    /// into a quadratic and a linear part: with this, the quadratic fit's
+    /// force is split evenly between the two (the middle of the drags one
+    /// wind cannot tell apart). Only with `linear` false.
+    pub even_split: bool,
 }
 
 impl FitSpec {
@@ -109,6 +114,7 @@ impl FitSpec {
             orders,
             tilt,
             linear: true,
+            even_split: false,
         }
     }
 
@@ -122,8 +128,16 @@ impl FitSpec {
         FitSpec { linear, ..self }
     }
 
+    /// The same with the one-wind even split on or off.
+    pub fn with_split(self, even_split: bool) -> FitSpec {
+        FitSpec { even_split, ..self }
+    }
+
     /// A short name: the drag form and the harmonic orders.
     pub fn label(&self) -> String {
+        if self.even_split {
+            return "quadratic and linear split evenly (one wind)".to_string();
+        }
         let form = match (self.linear, self.tilt) {
             (false, TiltTerm::Held(0.0)) => "quadratic".to_string(),
             (false, TiltTerm::Held(g)) => format!("quadratic, tilt {g}"),
@@ -302,7 +316,7 @@ pub fn fit_spec(af: &Airframe, turns: &[&RefTurn], spec: &FitSpec) -> Result<Dra
     if total >= 0.9 {
         return Err(CalibrateError::Degenerate(format!("harmonics sum to {total:.2}")));
     }
-    Ok(DragParams {
+    let mut drag = DragParams {
         cd_area_m2: a0,
         linear_coeff: x[1],
         tilt_coeff: match spec.tilt {
@@ -311,7 +325,20 @@ pub fn fit_spec(af: &Airframe, turns: &[&RefTurn], spec: &FitSpec) -> Result<Dra
         },
         model_sd_mps: 0.0,
         harmonics,
-    })
+    };
+    if spec.even_split && !spec.linear {
+        // Half the force at the turns' speed from each term.
+        let v0 = mean_speed(turns);
+        let f0 = hover_force(&drag, v0, density::RHO_SEA_LEVEL, af.mass_kg * G);
+        drag.cd_area_m2 *= 0.5;
+        drag.linear_coeff = 0.5 * f0 / v0.max(0.1);
+    }
+    Ok(drag)
+}
+
+/// The turns' mean reference speed, m/s.
+fn mean_speed(turns: &[&RefTurn]) -> f64 {
+    turns.iter().map(|t| t.speed_mps).sum::<f64>() / turns.len().max(1) as f64
 }
 
 fn residual(af: &Airframe, drag: &DragParams, t: &RefTurn) -> Residual {
@@ -438,6 +465,44 @@ fn leave_one_out(af: &Airframe, turns: &[RefTurn], spec: &FitSpec) -> Vec<Residu
         .collect()
 }
 
+/// Each turn left out, flown as 4-step turns: its 4-step sub-turns (every
+/// n/4-th step, 90 deg apart; n a multiple of 4, 8 or more) estimated with
+/// the fit from the other turns; one figure per turn, the RMS of its
+/// sub-turns' speed errors. This is where the harmonics act: a 4-step
+/// turn sees a quad's 4th harmonic at one phase on every step
+/// ([`DragParams::cd_area_for_turn`]). None when a turn has no sub-turns.
+fn sub_turn_errors(af: &Airframe, turns: &[RefTurn], spec: &FitSpec) -> Option<Vec<f64>> {
+    (0..turns.len())
+        .map(|j| {
+            let t = &turns[j];
+            let n = t.steps.len();
+            if n < 8 || n % 4 != 0 {
+                return None;
+            }
+            let others: Vec<&RefTurn> = turns
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| *i != j)
+                .map(|(_, t)| t)
+                .collect();
+            let d = fit_spec(af, &others, spec).ok()?;
+            let stride = n / 4;
+            let sq: Vec<f64> = (0..stride)
+                .filter_map(|k| {
+                    let part = RefTurn {
+                        steps: t.steps.iter().skip(k).step_by(stride).cloned().collect(),
+                        ..t.clone()
+                    };
+                    let r = residual(af, &d, &part);
+                    let e = r.speed_mps - r.ref_speed_mps;
+                    e.is_finite().then_some(e * e)
+                })
+                .collect();
+            (!sq.is_empty()).then(|| (sq.iter().sum::<f64>() / sq.len() as f64).sqrt())
+        })
+        .collect()
+}
+
 /// Cross-validation needs this many turns: with fewer, leaving one out
 /// leaves a fit from two winds that must extrapolate to the third, and
 /// the three errors' own scatter is larger than the differences between
@@ -545,12 +610,13 @@ pub fn propagated_sd(
     if !spec.linear {
         // One wind fixes the force at that speed, not how it grows: any
         // split between the quadratic and a linear term fits it as well.
-        // Half the gap between the quadratic's reading and the pure linear
-        // drag's through the same force counts as one standard deviation.
-        let mean_v = turns.iter().map(|t| t.speed_mps).sum::<f64>() / turns.len().max(1) as f64;
-        let k = hover_force(drag, mean_v, rho, weight) / mean_v.max(0.1);
+        // Half the gap between what the pure quadratic and the pure linear
+        // drag through that force read counts as one standard deviation.
+        let v0 = mean_speed(&turns.iter().collect::<Vec<_>>()).max(0.1);
+        let f0 = hover_force(drag, v0, rho, weight);
         for (v, acc) in grid.iter().zip(var.iter_mut()) {
-            let dv = 0.5 * (hover_force(drag, *v, rho, weight) / k - v);
+            let ratio = hover_force(drag, *v, rho, weight) / f0;
+            let dv = 0.5 * (v0 * ratio - v0 * ratio.max(0.0).sqrt());
             if dv.is_finite() {
                 *acc += dv * dv;
             }
@@ -598,6 +664,9 @@ pub struct Score {
     pub fit_rms_mps: f64,
     /// Leave-one-turn-out speed RMS error, m/s, and its standard error.
     pub cv: Option<(f64, f64)>,
+    /// The same of the turns left out flown as 4-step turns
+    /// ([`sub_turn_errors`]): what the harmonics are judged by.
+    pub cv4: Option<(f64, f64)>,
     /// Leave-one-turn-out direction RMS error, degrees.
     pub cv_dir_deg: Option<f64>,
     /// Why the model could not be fitted (or cross-validated).
@@ -631,6 +700,8 @@ pub struct Row {
     pub fit_rms_mps: f64,
     /// Leave-one-out speed RMS error and its standard error, m/s.
     pub cv: Option<(f64, f64)>,
+    /// The same of the turns left out flown as 4-step turns, m/s.
+    pub cv4: Option<(f64, f64)>,
     /// Why it could not be fitted.
     pub error: Option<String>,
 }
@@ -640,22 +711,25 @@ pub struct Row {
 /// leaves out ("turn", "leg").
 pub fn selection_table(rows: &[Row], chosen: usize, reason: &str, left_out: &str) -> Vec<String> {
     let mut out = vec![format!(
-        "{:<46} {:>6} {:>8} {:>20}",
+        "{:<46} {:>6} {:>8} {:>20} {:>22}",
         "candidate model",
         "params",
         "fit m/s",
-        format!("leave-one-{left_out}-out")
+        format!("leave-one-{left_out}-out"),
+        "as 4-step turns"
     )];
     for (i, r) in rows.iter().enumerate() {
         let mark = if i == chosen { "  <- chosen" } else { "" };
         out.push(match &r.error {
             Some(e) => format!("{:<46} {:>6} not fitted: {e}", r.label, r.parameters),
             None => format!(
-                "{:<46} {:>6} {:>8.3} {:>20}{mark}",
+                "{:<46} {:>6} {:>8.3} {:>20} {:>22}{mark}",
                 r.label,
                 r.parameters,
                 r.fit_rms_mps,
-                r.cv.map_or("-".to_string(), |(v, se)| format!("{v:.3} +- {se:.3} m/s"))
+                r.cv.map_or("-".to_string(), |(v, se)| format!("{v:.3} +- {se:.3} m/s")),
+                r.cv4
+                    .map_or("-".to_string(), |(v, se)| format!("{v:.3} +- {se:.3} m/s"))
             ),
         });
     }
@@ -675,6 +749,7 @@ impl Selection {
                 parameters: s.spec.parameters(),
                 fit_rms_mps: s.fit_rms_mps,
                 cv: s.cv,
+                cv4: s.cv4,
                 error: s.error.clone(),
             })
             .collect()
@@ -713,138 +788,118 @@ pub fn rms_and_se(e: &[f64]) -> Option<(f64, f64)> {
     Some((rms, sd_sq / n.sqrt() / (2.0 * rms.max(1e-9))))
 }
 
-/// The harmonic order sets to try: none, then 1 and 2, then each further
-/// order [`default_orders`] allows, added in turn.
-fn order_sets(af: &Airframe, turns: &[RefTurn]) -> Vec<Vec<u32>> {
-    let all = default_orders(af, turns);
-    let mut sets = vec![Vec::new()];
-    for k in 2..=all.len() {
-        sets.push(all[..k].to_vec());
-    }
-    sets
+/// The harmonics a selection can add to the chosen form: the 4th order
+/// (a quad's arms and a box-shaped body), where every turn has more than 8
+/// steps to tell it from the mean and 4-step sub-turns to judge it by.
+/// Only an order the step count divides moves a turn's mean
+/// ([`DragParams::cd_area_for_turn`]), so for the 16 and 5 steps points
+/// are flown with the others are not applied, and a 4-step point applies
+/// this one.
+fn judged_orders(af: &Airframe, turns: &[RefTurn]) -> Option<Vec<u32>> {
+    let sub_turns = turns.iter().all(|t| t.steps.len() >= 8 && t.steps.len() % 4 == 0);
+    (sub_turns && default_orders(af, turns).contains(&4)).then(|| vec![4])
 }
 
-/// The nested family, simplest first: quadratic; + linear; + the
-/// cross-flow tilt term held at -1; + the tilt term fitted; each with the
-/// harmonic order sets the step counts allow. With turns too few to judge
-/// ([`too_few`]) only what they determine: the quadratic-plus-linear drag
-/// where two winds differ ([`MIN_DISTINCT_SPEEDS_MPS`]), else the
-/// quadratic alone, and no harmonics: the steps fix those, but only
-/// held-out turns can show that they help the speed, and on the recorded
-/// ArduPilot SITL turns the harmonics an information criterion over the
-/// steps chose made two-turn calibrations worse (0.21 against 0.17-0.19
-/// m/s).
-pub fn candidates(af: &Airframe, turns: &[RefTurn]) -> Vec<FitSpec> {
+/// The nested family of drag forms, simplest first: quadratic, plus
+/// linear, plus the cross-flow tilt term held at -1, plus the tilt term
+/// fitted (the 4th harmonic is judged after, on the form chosen: see
+/// [`select`]). With turns too few to judge ([`too_few`]) only what they
+/// determine: the quadratic-plus-linear drag where two winds differ
+/// ([`MIN_DISTINCT_SPEEDS_MPS`]), else the force in that one wind split
+/// evenly between the two terms; and no harmonics, which only held-out
+/// turns can judge (on the recorded ArduPilot SITL turns the harmonics an
+/// information criterion over the steps chose made two-turn calibrations
+/// worse: 0.21 against 0.17-0.19 m/s).
+pub fn candidates(turns: &[RefTurn]) -> Vec<FitSpec> {
     let plain = TiltTerm::Held(0.0);
     if too_few(turns).is_some() {
         let linear = speed_spread(turns) >= MIN_DISTINCT_SPEEDS_MPS;
-        return vec![FitSpec::new(Vec::new(), plain).with_linear(linear)];
+        let mut one = FitSpec::new(Vec::new(), plain).with_linear(linear);
+        one.even_split = !linear;
+        return vec![one];
     }
-    let forms = [
+    [
         (false, plain),
         (true, plain),
         (true, TiltTerm::Held(CROSS_FLOW_TILT_COEFF)),
         (true, TiltTerm::Fitted),
-    ];
-    let mut specs: Vec<FitSpec> = order_sets(af, turns)
-        .into_iter()
-        .flat_map(|orders| {
-            forms.iter().map(move |&(linear, tilt)| FitSpec {
-                orders: orders.clone(),
-                tilt,
-                linear,
-            })
-        })
-        .collect();
-    // Simplest first; the order above breaks ties (the sort is stable).
-    specs.sort_by_key(FitSpec::parameters);
-    specs
+    ]
+    .into_iter()
+    .map(|(linear, tilt)| FitSpec::new(Vec::new(), tilt).with_linear(linear))
+    .collect()
 }
 
 /// Fit every candidate, choose by the data, calibrate with the chosen one.
 pub fn select(af: &Airframe, turns: &[RefTurn]) -> Result<(Calibration, Selection), CalibrateError> {
     let few = too_few(turns);
-    let refs: Vec<&RefTurn> = turns.iter().collect();
-    let mut scores = Vec::new();
     let mut first_error = None;
-    for spec in candidates(af, turns) {
-        let mut score = Score {
-            spec: spec.clone(),
-            fit_rms_mps: f64::NAN,
-            cv: None,
-            cv_dir_deg: None,
-            error: None,
-        };
-        match fit_spec(af, &refs, &spec) {
-            Err(e) => {
-                score.error = Some(e.to_string());
-                first_error.get_or_insert(e);
-            }
-            Ok(f) => {
-                let residuals: Vec<Residual> = turns.iter().map(|t| residual(af, &f, t)).collect();
-                score.fit_rms_mps = speed_rms(&residuals);
-                if few.is_none() {
-                    let loo = leave_one_out(af, turns, &spec);
-                    if loo.len() == turns.len() {
-                        let e: Vec<f64> = loo.iter().map(|r| r.speed_mps - r.ref_speed_mps).collect();
-                        score.cv = rms_and_se(&e);
-                        let d: Vec<f64> = loo.iter().map(|r| r.from_error_deg).collect();
-                        score.cv_dir_deg = rms_and_se(&d).map(|x| x.0);
-                        if score.cv.is_none() {
-                            score.error = Some("no turn could be estimated when left out".into());
-                        }
-                    } else {
-                        score.error = Some(format!(
-                            "{} of {} turns could not be fitted without them",
-                            turns.len() - loo.len(),
-                            turns.len()
-                        ));
-                    }
-                }
-            }
-        }
-        scores.push(score);
-    }
-    let (criterion, ranked): (Criterion, Vec<(usize, f64, f64)>) = if few.is_none() {
-        (
-            Criterion::CrossValidation,
-            scores
-                .iter()
-                .enumerate()
-                .filter(|(_, s)| s.error.is_none())
-                .filter_map(|(i, s)| s.cv.map(|(v, se)| (i, v, se)))
-                .collect(),
-        )
+    let mut scores: Vec<Score> = candidates(turns)
+        .into_iter()
+        .map(|spec| score(af, turns, spec, few.is_none(), &mut first_error))
+        .collect();
+    let ranked = |scores: &[Score], by: fn(&Score) -> Option<(f64, f64)>| -> Vec<(usize, f64, f64)> {
+        scores
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.error.is_none())
+            .filter_map(|(i, s)| by(s).map(|(v, se)| (i, v, se)))
+            .collect()
+    };
+    let (criterion, stage1) = if few.is_none() {
+        (Criterion::CrossValidation, ranked(&scores, |s| s.cv))
     } else {
         (
             Criterion::WhatTheTurnsDetermine,
-            scores
-                .iter()
-                .enumerate()
-                .filter(|(_, s)| s.error.is_none())
-                .map(|(i, s)| (i, s.fit_rms_mps, 0.0))
-                .collect(),
+            ranked(&scores, |s| Some((s.fit_rms_mps, 0.0))),
         )
     };
-    let Some((chosen, best)) = one_se_rule(&ranked) else {
+    let Some((mut chosen, best)) = one_se_rule(&stage1) else {
         return Err(
             first_error.unwrap_or_else(|| CalibrateError::Degenerate("no candidate model fits".into()))
         );
     };
-    let reason = match criterion {
+    let mut reason = match criterion {
         Criterion::CrossValidation if chosen == best => {
-            "the smallest leave-one-turn-out speed error, and no simpler model within its standard error"
+            "the smallest leave-one-turn-out speed error, and no simpler form within its standard error"
                 .to_string()
         }
         Criterion::CrossValidation => {
             let (v, se) = scores[best].cv.unwrap_or((f64::NAN, f64::NAN));
             format!(
-                "the simplest model within one standard error of the best ({}: {v:.3} +- {se:.3} m/s leave-one-turn-out)",
+                "the simplest form within one standard error of the best ({}: {v:.3} +- {se:.3} m/s leave-one-turn-out)",
                 scores[best].spec.label()
             )
         }
         _ => "the only model these turns determine".into(),
     };
+    // The 4th harmonic, on the form chosen, judged by the turns left out
+    // flown as 4-step turns: the only points it changes.
+    if let (None, Some(orders)) = (&few, judged_orders(af, turns)) {
+        let base = scores[chosen].spec.clone();
+        let plain4 = sub_turn_errors(af, turns, &base).and_then(|e| rms_and_se(&e));
+        scores[chosen].cv4 = plain4;
+        let with = FitSpec { orders, ..base };
+        let mut s = score(af, turns, with, true, &mut first_error);
+        s.cv4 = sub_turn_errors(af, turns, &s.spec).and_then(|e| rms_and_se(&e));
+        if let (Some((p, _)), Some((h, hse)), None) = (plain4, s.cv4, &s.error) {
+            // The simpler (no harmonic) unless the harmonic beats it by
+            // more than its own standard error.
+            if h + hse < p {
+                reason.push_str(&format!(
+                    "; the 4th harmonic, for 4-step points: {h:.3} +- {hse:.3} m/s against {p:.3} without"
+                ));
+                scores.push(s);
+                chosen = scores.len() - 1;
+            } else {
+                reason.push_str(&format!(
+                    "; no harmonic: for 4-step points {h:.3} +- {hse:.3} m/s with the 4th, {p:.3} without"
+                ));
+                scores.push(s);
+            }
+        } else {
+            scores.push(s);
+        }
+    }
     let calibration = calibrate_spec(af, turns, &scores[chosen].spec)?;
     Ok((
         calibration,
@@ -856,6 +911,55 @@ pub fn select(af: &Airframe, turns: &[RefTurn]) -> Result<(Calibration, Selectio
             too_few: few,
         },
     ))
+}
+
+/// One candidate fitted to all the turns and, with `cross_validate`,
+/// left out turn by turn.
+fn score(
+    af: &Airframe,
+    turns: &[RefTurn],
+    spec: FitSpec,
+    cross_validate: bool,
+    first_error: &mut Option<CalibrateError>,
+) -> Score {
+    let refs: Vec<&RefTurn> = turns.iter().collect();
+    let mut score = Score {
+        spec,
+        fit_rms_mps: f64::NAN,
+        cv: None,
+        cv4: None,
+        cv_dir_deg: None,
+        error: None,
+    };
+    match fit_spec(af, &refs, &score.spec) {
+        Err(e) => {
+            score.error = Some(e.to_string());
+            first_error.get_or_insert(e);
+        }
+        Ok(f) => {
+            let residuals: Vec<Residual> = turns.iter().map(|t| residual(af, &f, t)).collect();
+            score.fit_rms_mps = speed_rms(&residuals);
+            if cross_validate {
+                let loo = leave_one_out(af, turns, &score.spec);
+                if loo.len() == turns.len() {
+                    let e: Vec<f64> = loo.iter().map(|r| r.speed_mps - r.ref_speed_mps).collect();
+                    score.cv = rms_and_se(&e);
+                    let d: Vec<f64> = loo.iter().map(|r| r.from_error_deg).collect();
+                    score.cv_dir_deg = rms_and_se(&d).map(|x| x.0);
+                    if score.cv.is_none() {
+                        score.error = Some("no turn could be estimated when left out".into());
+                    }
+                } else {
+                    score.error = Some(format!(
+                        "{} of {} turns could not be fitted without them",
+                        turns.len() - loo.len(),
+                        turns.len()
+                    ));
+                }
+            }
+        }
+    }
+    score
 }
 
 /// Parse a reference CSV: header `file,speed_mps,from_deg`, one row per turn.
@@ -1076,7 +1180,7 @@ mod tests {
         let two: Vec<RefTurn> = vec![all[0].clone(), all[4].clone()];
         let why = too_few(&two).expect("two turns are too few");
         assert!(why.contains("2 turns") && why.contains("9.0 m/s apart"), "{why}");
-        assert!(candidates(&af, &two)
+        assert!(candidates(&two)
             .iter()
             .all(|c| c.linear && c.tilt == TiltTerm::Held(0.0)));
         let (cal, sel) = select(&af, &two).unwrap();
@@ -1091,7 +1195,14 @@ mod tests {
         // The same two turns at one speed cannot tell the linear term.
         let mut same = two.clone();
         same[1].speed_mps = same[0].speed_mps + 0.5;
-        assert!(candidates(&af, &same).iter().all(|c| !c.linear));
+        let one = candidates(&same);
+        assert!(one.len() == 1 && !one[0].linear && one[0].even_split, "{one:?}");
+        // Its drag halves the quadratic's area and puts the other half of
+        // the force in the linear term.
+        let (cal, _) = select(&af, &same).unwrap();
+        let quad = calibrate_spec(&af, &same, &one[0].clone().with_linear(false).with_split(false)).unwrap();
+        assert!((cal.drag.cd_area_m2 - 0.5 * quad.drag.cd_area_m2).abs() < 1e-9);
+        assert!(cal.drag.linear_coeff > 0.0 && quad.drag.linear_coeff == 0.0);
         // One turn is too few as well.
         assert!(too_few(&two[..1]).unwrap().starts_with("1 turn with"));
     }

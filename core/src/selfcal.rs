@@ -912,6 +912,7 @@ impl SelfCalSelection {
                     parameters: 2 + 2 * s.spec.orders.len(),
                     fit_rms_mps,
                     cv,
+                    cv4: None,
                     error,
                 }
             })

@@ -267,7 +267,7 @@ pub fn estimate(
             let v_air = invert_drag(
                 force,
                 rho[i],
-                d.cd_area_at(psi_rel) * d.tilt_factor(tan_alpha[i]),
+                d.cd_area_for_turn(psi_rel, m) * d.tilt_factor(tan_alpha[i]),
                 d.linear_coeff,
             );
             // The force this air speed would put on the heading-averaged
