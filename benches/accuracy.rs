@@ -1336,16 +1336,12 @@ fn main() {
             "selected: {}",
             c.selection.scores[c.selection.chosen].spec.label()
         );
-        let default_orders = &c
-            .selection
-            .scores
-            .last()
-            .map_or(Vec::new(), |s| s.spec.orders.clone());
-        for (label, fit, orders) in [
-            (chosen.as_str(), &c.fit, &c.orders),
-            ("cross-flow tilt held (-1)", &c.fit_cross, default_orders),
-            ("quadratic + linear", &c.fit_plain, default_orders),
+        for (label, fit) in [
+            (chosen.as_str(), &c.fit),
+            ("cross-flow tilt held (-1)", &c.fit_cross),
+            ("quadratic + linear", &c.fit_plain),
         ] {
+            let orders: Vec<u32> = fit.drag.harmonics.iter().map(|h| h.order).collect();
             let d = &fit.drag;
             println!(
                 "| {} | {label} | {:?} | {:.5} | {:.4} | {:+.3} | {} | {:.3} | {:.3} |",

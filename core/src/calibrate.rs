@@ -756,17 +756,21 @@ impl Selection {
     }
 }
 
-/// The simplest of `scored` (simplest first: `(index, value, se)`) whose
-/// value is within one standard error of the smallest: the one-standard-
-/// error rule, so a richer model must earn its terms by more than the
-/// noise of the score that ranks it. (chosen, best) indices.
-pub fn one_se_rule(scored: &[(usize, f64, f64)]) -> Option<(usize, usize)> {
-    let best = scored
-        .iter()
-        .filter(|s| s.1.is_finite())
-        .min_by(|a, b| a.1.total_cmp(&b.1))?;
+/// The one-standard-error rule: of `scored` (`(index, value, se,
+/// parameters)`), those whose value is within one standard error of the
+/// smallest; of them the ones with the fewest parameters; of those the
+/// smallest value. So a richer model must earn its terms by more than the
+/// noise of the score that ranks it, and between forms as rich as each
+/// other (the tilt term held at 0 or at -1) the better wins. (chosen,
+/// best) indices.
+pub fn one_se_rule(scored: &[(usize, f64, f64, usize)]) -> Option<(usize, usize)> {
+    let finite = || scored.iter().filter(|s| s.1.is_finite());
+    let best = finite().min_by(|a, b| a.1.total_cmp(&b.1))?;
     let bar = best.1 + if best.2.is_finite() { best.2 } else { 0.0 };
-    let chosen = scored.iter().find(|s| s.1.is_finite() && s.1 <= bar)?;
+    let fewest = finite().filter(|s| s.1 <= bar).map(|s| s.3).min()?;
+    let chosen = finite()
+        .filter(|s| s.1 <= bar && s.3 == fewest)
+        .min_by(|a, b| a.1.total_cmp(&b.1))?;
     Some((chosen.0, best.0))
 }
 
@@ -837,12 +841,12 @@ pub fn select(af: &Airframe, turns: &[RefTurn]) -> Result<(Calibration, Selectio
         .into_iter()
         .map(|spec| score(af, turns, spec, few.is_none(), &mut first_error))
         .collect();
-    let ranked = |scores: &[Score], by: fn(&Score) -> Option<(f64, f64)>| -> Vec<(usize, f64, f64)> {
+    let ranked = |scores: &[Score], by: fn(&Score) -> Option<(f64, f64)>| -> Vec<(usize, f64, f64, usize)> {
         scores
             .iter()
             .enumerate()
             .filter(|(_, s)| s.error.is_none())
-            .filter_map(|(i, s)| by(s).map(|(v, se)| (i, v, se)))
+            .filter_map(|(i, s)| by(s).map(|(v, se)| (i, v, se, s.spec.parameters())))
             .collect()
     };
     let (criterion, stage1) = if few.is_none() {
@@ -1209,12 +1213,20 @@ mod tests {
 
     #[test]
     fn the_one_standard_error_rule_takes_the_simplest_within_the_best_ones_noise() {
-        // (index, value, se), simplest first.
-        let s = [(0, 0.30, 0.02), (1, 0.12, 0.03), (2, 0.10, 0.03), (3, 0.14, 0.01)];
+        // (index, value, se, parameters).
+        let s = [
+            (0, 0.30, 0.02, 1),
+            (1, 0.12, 0.03, 2),
+            (2, 0.10, 0.03, 3),
+            (3, 0.14, 0.01, 4),
+        ];
         assert_eq!(one_se_rule(&s), Some((1, 2)));
-        let tight = [(0, 0.30, 0.02), (1, 0.12, 0.03), (2, 0.10, 0.01)];
+        let tight = [(0, 0.30, 0.02, 1), (1, 0.12, 0.03, 2), (2, 0.10, 0.01, 3)];
         assert_eq!(one_se_rule(&tight), Some((2, 2)));
-        assert_eq!(one_se_rule(&[(0, f64::NAN, 0.0)]), None);
+        // As rich as each other: the better.
+        let equal = [(0, 0.12, 0.03, 2), (1, 0.10, 0.03, 2), (2, 0.09, 0.03, 3)];
+        assert_eq!(one_se_rule(&equal), Some((1, 2)));
+        assert_eq!(one_se_rule(&[(0, f64::NAN, 0.0, 1)]), None);
         let (rms, se) = rms_and_se(&[0.1, -0.1, 0.1, -0.1]).unwrap();
         assert!((rms - 0.1).abs() < 1e-12 && se.abs() < 1e-12);
         let (_, se) = rms_and_se(&[0.0, 0.2, 0.0, 0.2]).unwrap();

@@ -925,8 +925,9 @@ impl SelfCalSelection {
 /// (-1), each with and without `base`'s harmonics where some leg kept one
 /// heading (legs turned through whole turns carry none), and the
 /// simplest whose leave-one-leg-out speed error is within one standard
-/// error of the best ([`crate::calibrate::one_se_rule`], as `calibrate`
-/// chooses among turns). The first refusal is returned when no candidate
+/// error of the best, the better of two as rich
+/// ([`crate::calibrate::one_se_rule`], as `calibrate` chooses among
+/// turns). The first refusal is returned when no candidate
 /// fits.
 pub fn select(
     af: &Airframe,
@@ -962,11 +963,11 @@ pub fn select(
         chosen: 0,
         reason: String::new(),
     };
-    let ranked: Vec<(usize, f64, f64)> = sel
+    let ranked: Vec<(usize, f64, f64, usize)> = sel
         .rows()
         .iter()
         .enumerate()
-        .filter_map(|(i, r)| r.cv.map(|(v, se)| (i, v, se)))
+        .filter_map(|(i, r)| r.cv.map(|(v, se)| (i, v, se, r.parameters)))
         .collect();
     let (chosen, best) = match crate::calibrate::one_se_rule(&ranked) {
         Some(c) => c,
