@@ -669,6 +669,8 @@ pub struct Score {
     pub cv4: Option<(f64, f64)>,
     /// Leave-one-turn-out direction RMS error, degrees.
     pub cv_dir_deg: Option<f64>,
+    /// Each turn's leave-one-out speed error, m/s, in the turns' order.
+    pub loo_errors: Vec<f64>,
     /// Why the model could not be fitted (or cross-validated).
     pub error: Option<String>,
 }
@@ -756,22 +758,64 @@ impl Selection {
     }
 }
 
-/// The one-standard-error rule: of `scored` (`(index, value, se,
-/// parameters)`), those whose value is within one standard error of the
-/// smallest; of them the ones with the fewest parameters; of those the
-/// smallest value. So a richer model must earn its terms by more than the
-/// noise of the score that ranks it, and between forms as rich as each
-/// other (the tilt term held at 0 or at -1) the better wins. (chosen,
-/// best) indices.
-pub fn one_se_rule(scored: &[(usize, f64, f64, usize)]) -> Option<(usize, usize)> {
-    let finite = || scored.iter().filter(|s| s.1.is_finite());
-    let best = finite().min_by(|a, b| a.1.total_cmp(&b.1))?;
-    let bar = best.1 + if best.2.is_finite() { best.2 } else { 0.0 };
-    let fewest = finite().filter(|s| s.1 <= bar).map(|s| s.3).min()?;
-    let chosen = finite()
-        .filter(|s| s.1 <= bar && s.3 == fewest)
-        .min_by(|a, b| a.1.total_cmp(&b.1))?;
-    Some((chosen.0, best.0))
+/// A candidate as the one-standard-error rule ranks it.
+#[derive(Debug, Clone)]
+pub struct Ranked {
+    /// Its index among the candidates (listed simplest, then plainest, first).
+    pub index: usize,
+    /// Its score (a leave-one-out RMS error).
+    pub value: f64,
+    /// The score's standard error.
+    pub se: f64,
+    /// Parameters it fits.
+    pub parameters: usize,
+    /// Its leave-one-out errors, one per item left out (the same items, in
+    /// the same order, for every candidate), for the paired comparison.
+    pub errors: Vec<f64>,
+}
+
+/// Whether `b` beats `a` on the same items by more than the noise: the mean
+/// of the paired differences of their squared errors above its standard
+/// error. Paired, so what every model gets wrong alike cancels.
+fn beats(b: &Ranked, a: &Ranked) -> bool {
+    if a.errors.len() != b.errors.len() || a.errors.len() < 2 {
+        return false;
+    }
+    let d: Vec<f64> = a
+        .errors
+        .iter()
+        .zip(&b.errors)
+        .map(|(x, y)| x * x - y * y)
+        .collect();
+    if d.iter().any(|x| !x.is_finite()) {
+        return false;
+    }
+    let n = d.len() as f64;
+    let mean = d.iter().sum::<f64>() / n;
+    let sd = (d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+    mean > sd / n.sqrt()
+}
+
+/// The one-standard-error rule: of `scored`, those whose value is within
+/// one standard error of the smallest; of them the ones with the fewest
+/// parameters; of those the first listed (the plainest, the tilt term at
+/// 0 before -1), unless a later one beats it on the same items by more
+/// than the noise ([`beats`]). So a richer model must earn its terms, and
+/// an assumption (the cross-flow term) its place, by more than the noise
+/// of the score that ranks them. (chosen, best) indices.
+pub fn one_se_rule(scored: &[Ranked]) -> Option<(usize, usize)> {
+    let finite = || scored.iter().filter(|s| s.value.is_finite());
+    let best = finite().min_by(|a, b| a.value.total_cmp(&b.value))?;
+    let bar = best.value + if best.se.is_finite() { best.se } else { 0.0 };
+    let fewest = finite().filter(|s| s.value <= bar).map(|s| s.parameters).min()?;
+    let mut tied = finite().filter(|s| s.value <= bar && s.parameters == fewest);
+    let mut chosen = tied.next()?;
+    for c in tied {
+        if beats(c, chosen) {
+            chosen = c;
+        }
+    }
+    Some((chosen.index, best.index))
 }
 
 /// RMS of `e` and its standard error (from the scatter of the squares).
@@ -841,12 +885,20 @@ pub fn select(af: &Airframe, turns: &[RefTurn]) -> Result<(Calibration, Selectio
         .into_iter()
         .map(|spec| score(af, turns, spec, few.is_none(), &mut first_error))
         .collect();
-    let ranked = |scores: &[Score], by: fn(&Score) -> Option<(f64, f64)>| -> Vec<(usize, f64, f64, usize)> {
+    let ranked = |scores: &[Score], by: fn(&Score) -> Option<(f64, f64)>| -> Vec<Ranked> {
         scores
             .iter()
             .enumerate()
             .filter(|(_, s)| s.error.is_none())
-            .filter_map(|(i, s)| by(s).map(|(v, se)| (i, v, se, s.spec.parameters())))
+            .filter_map(|(i, s)| {
+                by(s).map(|(value, se)| Ranked {
+                    index: i,
+                    value,
+                    se,
+                    parameters: s.spec.parameters(),
+                    errors: s.loo_errors.clone(),
+                })
+            })
             .collect()
     };
     let (criterion, stage1) = if few.is_none() {
@@ -933,6 +985,7 @@ fn score(
         cv: None,
         cv4: None,
         cv_dir_deg: None,
+        loo_errors: Vec::new(),
         error: None,
     };
     match fit_spec(af, &refs, &score.spec) {
@@ -948,6 +1001,7 @@ fn score(
                 if loo.len() == turns.len() {
                     let e: Vec<f64> = loo.iter().map(|r| r.speed_mps - r.ref_speed_mps).collect();
                     score.cv = rms_and_se(&e);
+                    score.loo_errors = e;
                     let d: Vec<f64> = loo.iter().map(|r| r.from_error_deg).collect();
                     score.cv_dir_deg = rms_and_se(&d).map(|x| x.0);
                     if score.cv.is_none() {
@@ -1213,20 +1267,36 @@ mod tests {
 
     #[test]
     fn the_one_standard_error_rule_takes_the_simplest_within_the_best_ones_noise() {
-        // (index, value, se, parameters).
+        let r = |index, value, se, parameters, errors: &[f64]| Ranked {
+            index,
+            value,
+            se,
+            parameters,
+            errors: errors.to_vec(),
+        };
         let s = [
-            (0, 0.30, 0.02, 1),
-            (1, 0.12, 0.03, 2),
-            (2, 0.10, 0.03, 3),
-            (3, 0.14, 0.01, 4),
+            r(0, 0.30, 0.02, 1, &[]),
+            r(1, 0.12, 0.03, 2, &[]),
+            r(2, 0.10, 0.03, 3, &[]),
+            r(3, 0.14, 0.01, 4, &[]),
         ];
         assert_eq!(one_se_rule(&s), Some((1, 2)));
-        let tight = [(0, 0.30, 0.02, 1), (1, 0.12, 0.03, 2), (2, 0.10, 0.01, 3)];
+        let tight = [
+            r(0, 0.30, 0.02, 1, &[]),
+            r(1, 0.12, 0.03, 2, &[]),
+            r(2, 0.10, 0.01, 3, &[]),
+        ];
         assert_eq!(one_se_rule(&tight), Some((2, 2)));
-        // As rich as each other: the better.
-        let equal = [(0, 0.12, 0.03, 2), (1, 0.10, 0.03, 2), (2, 0.09, 0.03, 3)];
-        assert_eq!(one_se_rule(&equal), Some((1, 2)));
-        assert_eq!(one_se_rule(&[(0, f64::NAN, 0.0, 1)]), None);
+        // As rich as each other: the later only if it is better on the same
+        // turns beyond their noise.
+        let plain = [0.10, -0.12, 0.14, -0.11, 0.13];
+        let noisy = [0.02, -0.20, 0.05, -0.02, 0.20];
+        let better = [0.05, -0.06, 0.07, -0.05, 0.06];
+        let tie = [r(0, 0.12, 0.03, 2, &plain), r(1, 0.11, 0.03, 2, &noisy)];
+        assert_eq!(one_se_rule(&tie).map(|c| c.0), Some(0));
+        let win = [r(0, 0.12, 0.03, 2, &plain), r(1, 0.06, 0.01, 2, &better)];
+        assert_eq!(one_se_rule(&win), Some((1, 1)));
+        assert_eq!(one_se_rule(&[r(0, f64::NAN, 0.0, 1, &[])]), None);
         let (rms, se) = rms_and_se(&[0.1, -0.1, 0.1, -0.1]).unwrap();
         assert!((rms - 0.1).abs() < 1e-12 && se.abs() < 1e-12);
         let (_, se) = rms_and_se(&[0.0, 0.2, 0.0, 0.2]).unwrap();

@@ -925,7 +925,8 @@ impl SelfCalSelection {
 /// (-1), each with and without `base`'s harmonics where some leg kept one
 /// heading (legs turned through whole turns carry none), and the
 /// simplest whose leave-one-leg-out speed error is within one standard
-/// error of the best, the better of two as rich
+/// error of the best, the cross-flow term only where it beats quadratic
+/// plus linear on the same legs beyond their noise
 /// ([`crate::calibrate::one_se_rule`], as `calibrate` chooses among
 /// turns). The first refusal is returned when no candidate
 /// fits.
@@ -963,11 +964,24 @@ pub fn select(
         chosen: 0,
         reason: String::new(),
     };
-    let ranked: Vec<(usize, f64, f64, usize)> = sel
+    let ranked: Vec<crate::calibrate::Ranked> = sel
         .rows()
         .iter()
+        .zip(&sel.scores)
         .enumerate()
-        .filter_map(|(i, r)| r.cv.map(|(v, se)| (i, v, se, r.parameters)))
+        .filter_map(|(i, (r, s))| {
+            r.cv.map(|(value, se)| crate::calibrate::Ranked {
+                index: i,
+                value,
+                se,
+                parameters: r.parameters,
+                errors: s
+                    .fit
+                    .as_ref()
+                    .map(|c| c.leave_one_out.iter().map(|(w, t)| t - w).collect())
+                    .unwrap_or_default(),
+            })
+        })
         .collect();
     let (chosen, best) = match crate::calibrate::one_se_rule(&ranked) {
         Some(c) => c,
