@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use crate::airframe::{Airframe, AirframeToml};
+use crate::airframe::{num, Airframe, AirframeToml};
 use crate::manoeuvre::{ManoeuvreConfig, Safety, TurnMode};
 use crate::pattern::PatternConfig;
 use crate::toml_error::{find_key_in, find_table, parse_table, parse_toml, unknown_key, ConfigError};
@@ -525,21 +525,6 @@ fn ints<T: std::fmt::Display>(v: &[T]) -> String {
 /// Numbers as a list a person reads: "20, 40, 60".
 fn list(v: &[f64], decimals: usize) -> String {
     v.iter().map(|x| num(*x, decimals)).collect::<Vec<_>>().join(", ")
-}
-
-/// `v` with at most `decimals` decimals and no trailing zeros ("2", "1.25").
-fn num(v: f64, decimals: usize) -> String {
-    let s = format!("{:.*}", decimals, v);
-    let s = if s.contains('.') {
-        s.trim_end_matches('0').trim_end_matches('.').to_string()
-    } else {
-        s
-    };
-    if s == "-0" {
-        "0".to_string()
-    } else {
-        s
-    }
 }
 
 /// A config's errors as they are found, so that one run reports them all.

@@ -132,11 +132,7 @@ impl Model {
                 } else {
                     Vec::new()
                 },
-                tilt: match tilt {
-                    0 => TiltTerm::Held(0.0),
-                    1 => TiltTerm::Held(windhover::airframe::CROSS_FLOW_TILT_COEFF),
-                    _ => TiltTerm::Fitted,
-                },
+                tilt: tilt_term(tilt),
                 linear,
                 even_split: false,
             }),
@@ -154,11 +150,7 @@ impl Model {
             } => {
                 let mut s = FitSpec {
                     orders: Vec::new(),
-                    tilt: match tilt {
-                        0 => TiltTerm::Held(0.0),
-                        1 => TiltTerm::Held(windhover::airframe::CROSS_FLOW_TILT_COEFF),
-                        _ => TiltTerm::Fitted,
-                    },
+                    tilt: tilt_term(tilt),
                     linear,
                     even_split: false,
                 }
@@ -169,6 +161,15 @@ impl Model {
                 s
             }
         }
+    }
+}
+
+/// The tilt term a `Model::Forced` names: 0 held at 0, 1 held at -1, else fitted.
+fn tilt_term(tilt: u8) -> TiltTerm {
+    match tilt {
+        0 => TiltTerm::Held(0.0),
+        1 => TiltTerm::Held(windhover::airframe::CROSS_FLOW_TILT_COEFF),
+        _ => TiltTerm::Fitted,
     }
 }
 

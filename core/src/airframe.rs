@@ -785,8 +785,9 @@ fn structure_errors(path: &Path, text: &str) -> Vec<ConfigError> {
     errors
 }
 
-/// `v` with at most `decimals` decimals and no trailing zeros ("2", "0.055").
-fn num(v: f64, decimals: usize) -> String {
+/// `v` with at most `decimals` decimals and no trailing zeros ("2", "0.055"),
+/// for the lines a person reads (`check-config`).
+pub fn num(v: f64, decimals: usize) -> String {
     let s = format!("{:.*}", decimals, v);
     let s = if s.contains('.') {
         s.trim_end_matches('0').trim_end_matches('.').to_string()

@@ -447,17 +447,22 @@ pub fn calibrate_spec(
 /// that poor is refused by the check long before this.
 const MAX_MODEL_SD_MPS: f64 = 4.9;
 
+/// Every turn but the `j`th.
+fn all_but(turns: &[RefTurn], j: usize) -> Vec<&RefTurn> {
+    turns
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| *i != j)
+        .map(|(_, t)| t)
+        .collect()
+}
+
 /// Each turn estimated with the fit from all the other turns (turns whose
 /// fit fails are left out).
 fn leave_one_out(af: &Airframe, turns: &[RefTurn], spec: &FitSpec) -> Vec<Residual> {
     (0..turns.len())
         .filter_map(|j| {
-            let others: Vec<&RefTurn> = turns
-                .iter()
-                .enumerate()
-                .filter(|(i, _)| *i != j)
-                .map(|(_, t)| t)
-                .collect();
+            let others = all_but(turns, j);
             fit_spec(af, &others, spec)
                 .ok()
                 .map(|d| residual(af, &d, &turns[j]))
@@ -479,12 +484,7 @@ fn sub_turn_errors(af: &Airframe, turns: &[RefTurn], spec: &FitSpec) -> Option<V
             if n < 8 || n % 4 != 0 {
                 return None;
             }
-            let others: Vec<&RefTurn> = turns
-                .iter()
-                .enumerate()
-                .filter(|(i, _)| *i != j)
-                .map(|(_, t)| t)
-                .collect();
+            let others = all_but(turns, j);
             let d = fit_spec(af, &others, spec).ok()?;
             let stride = n / 4;
             let sq: Vec<f64> = (0..stride)
@@ -669,8 +669,6 @@ pub struct Score {
     pub cv4: Option<(f64, f64)>,
     /// Leave-one-turn-out direction RMS error, degrees.
     pub cv_dir_deg: Option<f64>,
-    /// Each turn's leave-one-out speed error, m/s, in the turns' order.
-    pub loo_errors: Vec<f64>,
     /// Why the model could not be fitted (or cross-validated).
     pub error: Option<String>,
 }
@@ -769,52 +767,31 @@ pub struct Ranked {
     pub se: f64,
     /// Parameters it fits.
     pub parameters: usize,
-    /// Its leave-one-out errors, one per item left out (the same items, in
-    /// the same order, for every candidate), for the paired comparison.
-    pub errors: Vec<f64>,
-}
-
-/// Whether `b` beats `a` on the same items by more than the noise: the mean
-/// of the paired differences of their squared errors above its standard
-/// error. Paired, so what every model gets wrong alike cancels.
-fn beats(b: &Ranked, a: &Ranked) -> bool {
-    if a.errors.len() != b.errors.len() || a.errors.len() < 2 {
-        return false;
-    }
-    let d: Vec<f64> = a
-        .errors
-        .iter()
-        .zip(&b.errors)
-        .map(|(x, y)| x * x - y * y)
-        .collect();
-    if d.iter().any(|x| !x.is_finite()) {
-        return false;
-    }
-    let n = d.len() as f64;
-    let mean = d.iter().sum::<f64>() / n;
-    let sd = (d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
-    mean > sd / n.sqrt()
+    /// Its RMS error on the data it was fitted to, for choosing between
+    /// candidates with as many parameters (as free as each other, the
+    /// better fit is not the more overfitted).
+    pub fit: f64,
 }
 
 /// The one-standard-error rule: of `scored`, those whose value is within
 /// one standard error of the smallest; of them the ones with the fewest
-/// parameters; of those the first listed (the plainest, the tilt term at
-/// 0 before -1), unless a later one beats it on the same items by more
-/// than the noise ([`beats`]). So a richer model must earn its terms, and
-/// an assumption (the cross-flow term) its place, by more than the noise
-/// of the score that ranks them. (chosen, best) indices.
+/// parameters; of those the one that fits its data best. So a richer
+/// model must earn its terms by more than the noise of the score that
+/// ranks it, while between forms as rich as each other (the tilt term held
+/// at 0 or at -1) the data decide by all the steps they fit, not by the
+/// few left out: on our simulator's X500 on PX4 sixteen turns left out
+/// could not tell the two apart (0.074 against 0.063 m/s), its fit could
+/// (0.063 against 0.055), and 120 points then read 0.085 against 0.049.
+/// (chosen, best) indices.
 pub fn one_se_rule(scored: &[Ranked]) -> Option<(usize, usize)> {
     let finite = || scored.iter().filter(|s| s.value.is_finite());
     let best = finite().min_by(|a, b| a.value.total_cmp(&b.value))?;
     let bar = best.value + if best.se.is_finite() { best.se } else { 0.0 };
     let fewest = finite().filter(|s| s.value <= bar).map(|s| s.parameters).min()?;
-    let mut tied = finite().filter(|s| s.value <= bar && s.parameters == fewest);
-    let mut chosen = tied.next()?;
-    for c in tied {
-        if beats(c, chosen) {
-            chosen = c;
-        }
-    }
+    let fit = |s: &Ranked| if s.fit.is_finite() { s.fit } else { f64::INFINITY };
+    let chosen = finite()
+        .filter(|s| s.value <= bar && s.parameters == fewest)
+        .min_by(|a, b| fit(a).total_cmp(&fit(b)))?;
     Some((chosen.index, best.index))
 }
 
@@ -896,7 +873,7 @@ pub fn select(af: &Airframe, turns: &[RefTurn]) -> Result<(Calibration, Selectio
                     value,
                     se,
                     parameters: s.spec.parameters(),
-                    errors: s.loo_errors.clone(),
+                    fit: s.fit_rms_mps,
                 })
             })
             .collect()
@@ -985,7 +962,6 @@ fn score(
         cv: None,
         cv4: None,
         cv_dir_deg: None,
-        loo_errors: Vec::new(),
         error: None,
     };
     match fit_spec(af, &refs, &score.spec) {
@@ -1001,7 +977,6 @@ fn score(
                 if loo.len() == turns.len() {
                     let e: Vec<f64> = loo.iter().map(|r| r.speed_mps - r.ref_speed_mps).collect();
                     score.cv = rms_and_se(&e);
-                    score.loo_errors = e;
                     let d: Vec<f64> = loo.iter().map(|r| r.from_error_deg).collect();
                     score.cv_dir_deg = rms_and_se(&d).map(|x| x.0);
                     if score.cv.is_none() {
@@ -1267,36 +1242,30 @@ mod tests {
 
     #[test]
     fn the_one_standard_error_rule_takes_the_simplest_within_the_best_ones_noise() {
-        let r = |index, value, se, parameters, errors: &[f64]| Ranked {
+        let r = |index, value, se, parameters, fit| Ranked {
             index,
             value,
             se,
             parameters,
-            errors: errors.to_vec(),
+            fit,
         };
         let s = [
-            r(0, 0.30, 0.02, 1, &[]),
-            r(1, 0.12, 0.03, 2, &[]),
-            r(2, 0.10, 0.03, 3, &[]),
-            r(3, 0.14, 0.01, 4, &[]),
+            r(0, 0.30, 0.02, 1, 0.2),
+            r(1, 0.12, 0.03, 2, 0.1),
+            r(2, 0.10, 0.03, 3, 0.1),
+            r(3, 0.14, 0.01, 4, 0.1),
         ];
         assert_eq!(one_se_rule(&s), Some((1, 2)));
         let tight = [
-            r(0, 0.30, 0.02, 1, &[]),
-            r(1, 0.12, 0.03, 2, &[]),
-            r(2, 0.10, 0.01, 3, &[]),
+            r(0, 0.30, 0.02, 1, 0.2),
+            r(1, 0.12, 0.03, 2, 0.1),
+            r(2, 0.10, 0.01, 3, 0.1),
         ];
         assert_eq!(one_se_rule(&tight), Some((2, 2)));
-        // As rich as each other: the later only if it is better on the same
-        // turns beyond their noise.
-        let plain = [0.10, -0.12, 0.14, -0.11, 0.13];
-        let noisy = [0.02, -0.20, 0.05, -0.02, 0.20];
-        let better = [0.05, -0.06, 0.07, -0.05, 0.06];
-        let tie = [r(0, 0.12, 0.03, 2, &plain), r(1, 0.11, 0.03, 2, &noisy)];
-        assert_eq!(one_se_rule(&tie).map(|c| c.0), Some(0));
-        let win = [r(0, 0.12, 0.03, 2, &plain), r(1, 0.06, 0.01, 2, &better)];
-        assert_eq!(one_se_rule(&win), Some((1, 1)));
-        assert_eq!(one_se_rule(&[r(0, f64::NAN, 0.0, 1, &[])]), None);
+        // As rich as each other: the one that fits its data better.
+        let tie = [r(0, 0.11, 0.03, 2, 0.06), r(1, 0.12, 0.03, 2, 0.05)];
+        assert_eq!(one_se_rule(&tie), Some((1, 0)));
+        assert_eq!(one_se_rule(&[r(0, f64::NAN, 0.0, 1, 0.1)]), None);
         let (rms, se) = rms_and_se(&[0.1, -0.1, 0.1, -0.1]).unwrap();
         assert!((rms - 0.1).abs() < 1e-12 && se.abs() < 1e-12);
         let (_, se) = rms_and_se(&[0.0, 0.2, 0.0, 0.2]).unwrap();

@@ -925,8 +925,7 @@ impl SelfCalSelection {
 /// (-1), each with and without `base`'s harmonics where some leg kept one
 /// heading (legs turned through whole turns carry none), and the
 /// simplest whose leave-one-leg-out speed error is within one standard
-/// error of the best, the cross-flow term only where it beats quadratic
-/// plus linear on the same legs beyond their noise
+/// error of the best, of two as rich the one that fits the legs better
 /// ([`crate::calibrate::one_se_rule`], as `calibrate` chooses among
 /// turns). The first refusal is returned when no candidate
 /// fits.
@@ -967,19 +966,14 @@ pub fn select(
     let ranked: Vec<crate::calibrate::Ranked> = sel
         .rows()
         .iter()
-        .zip(&sel.scores)
         .enumerate()
-        .filter_map(|(i, (r, s))| {
+        .filter_map(|(i, r)| {
             r.cv.map(|(value, se)| crate::calibrate::Ranked {
                 index: i,
                 value,
                 se,
                 parameters: r.parameters,
-                errors: s
-                    .fit
-                    .as_ref()
-                    .map(|c| c.leave_one_out.iter().map(|(w, t)| t - w).collect())
-                    .unwrap_or_default(),
+                fit: r.fit_rms_mps,
             })
         })
         .collect();
