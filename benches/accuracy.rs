@@ -1712,8 +1712,9 @@ fn main() {
     for (zi, z) in ZOO.iter().enumerate() {
         for (label, k) in [
             ("uncalibrated guess", UNCAL + OWN),
-            ("tilt term held (default)", OWN),
+            ("calibrated (selected)", OWN),
             ("quadratic + linear", PLAIN + OWN),
+            ("cross-flow tilt held (-1)", CROSS + OWN),
         ] {
             let cols: Vec<String> = WINDS
                 .iter()

@@ -775,13 +775,14 @@ pub struct Ranked {
 
 /// The one-standard-error rule: of `scored`, those whose value is within
 /// one standard error of the smallest; of them the ones with the fewest
-/// parameters; of those the one that fits its data best. So a richer
-/// model must earn its terms by more than the noise of the score that
-/// ranks it, while between forms as rich as each other (the tilt term held
-/// at 0 or at -1) the data decide by all the steps they fit, not by the
-/// few left out: on our simulator's X500 on PX4 sixteen turns left out
-/// could not tell the two apart (0.074 against 0.063 m/s), its fit could
-/// (0.063 against 0.055), and 120 points then read 0.085 against 0.049.
+/// parameters; of those the first listed (the plainer: the tilt term at 0
+/// before -1) unless a later one is better both on the data it was fitted
+/// to and on what was left out. So a richer model must earn its terms by
+/// more than the noise of the score that ranks it, and between forms as
+/// rich as each other the one all the data prefer wins without a margin:
+/// on our simulator's X500 on PX4, sixteen turns left out read 0.063
+/// against 0.074 m/s, within each other's noise, its fit 0.055 against
+/// 0.063, and 120 points then read 0.049 against 0.085.
 /// (chosen, best) indices.
 pub fn one_se_rule(scored: &[Ranked]) -> Option<(usize, usize)> {
     let finite = || scored.iter().filter(|s| s.value.is_finite());
@@ -789,9 +790,15 @@ pub fn one_se_rule(scored: &[Ranked]) -> Option<(usize, usize)> {
     let bar = best.value + if best.se.is_finite() { best.se } else { 0.0 };
     let fewest = finite().filter(|s| s.value <= bar).map(|s| s.parameters).min()?;
     let fit = |s: &Ranked| if s.fit.is_finite() { s.fit } else { f64::INFINITY };
-    let chosen = finite()
-        .filter(|s| s.value <= bar && s.parameters == fewest)
-        .min_by(|a, b| fit(a).total_cmp(&fit(b)))?;
+    let mut tied = finite().filter(|s| s.value <= bar && s.parameters == fewest);
+    let mut chosen = tied.next()?;
+    for c in tied {
+        // Past the plainer only when better both on the data it was fitted
+        // to and on what was left out.
+        if fit(c) < fit(chosen) && c.value < chosen.value {
+            chosen = c;
+        }
+    }
     Some((chosen.index, best.index))
 }
 
@@ -932,6 +939,17 @@ pub fn select(af: &Airframe, turns: &[RefTurn]) -> Result<(Calibration, Selectio
         } else {
             scores.push(s);
         }
+    }
+    if scores[chosen].spec.tilt != TiltTerm::Held(0.0) {
+        // The tilt term bends the curve most where the lean is steepest:
+        // beyond the fastest turn it is extrapolated, and there it can be
+        // far off (ArduCopter SITL, calibrated up to 7-8.5 m/s with the
+        // cross-flow term, read 10-12 m/s 0.6-0.75 m/s RMS off).
+        let top = turns.iter().map(|t| t.speed_mps).fold(0.0, f64::max);
+        reason.push_str(&format!(
+            "; its tilt term is judged up to {top:.1} m/s, the fastest turn: fly one in the strongest wind \
+             you will measure, or force --model linear"
+        ));
     }
     let calibration = calibrate_spec(af, turns, &scores[chosen].spec)?;
     Ok((
@@ -1262,9 +1280,11 @@ mod tests {
             r(2, 0.10, 0.01, 3, 0.1),
         ];
         assert_eq!(one_se_rule(&tight), Some((2, 2)));
-        // As rich as each other: the one that fits its data better.
-        let tie = [r(0, 0.11, 0.03, 2, 0.06), r(1, 0.12, 0.03, 2, 0.05)];
-        assert_eq!(one_se_rule(&tie), Some((1, 0)));
+        // As rich as each other: the later only if better both fitted and left out.
+        let mixed = [r(0, 0.11, 0.03, 2, 0.06), r(1, 0.12, 0.03, 2, 0.05)];
+        assert_eq!(one_se_rule(&mixed), Some((0, 0)));
+        let both = [r(0, 0.12, 0.03, 2, 0.06), r(1, 0.11, 0.03, 2, 0.05)];
+        assert_eq!(one_se_rule(&both), Some((1, 1)));
         assert_eq!(one_se_rule(&[r(0, f64::NAN, 0.0, 1, 0.1)]), None);
         let (rms, se) = rms_and_se(&[0.1, -0.1, 0.1, -0.1]).unwrap();
         assert!((rms - 0.1).abs() < 1e-12 && se.abs() < 1e-12);

@@ -925,7 +925,8 @@ impl SelfCalSelection {
 /// (-1), each with and without `base`'s harmonics where some leg kept one
 /// heading (legs turned through whole turns carry none), and the
 /// simplest whose leave-one-leg-out speed error is within one standard
-/// error of the best, of two as rich the one that fits the legs better
+/// error of the best, of two as rich the cross-flow term only where it is
+/// better both on the legs it was fitted to and on those left out
 /// ([`crate::calibrate::one_se_rule`], as `calibrate` chooses among
 /// turns). The first refusal is returned when no candidate
 /// fits.
