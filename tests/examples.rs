@@ -34,7 +34,7 @@ fn the_example_profile_is_three_good_points() {
         // The firmware blew 7 m/s from 250 deg.
         let (s, f) = (r.speed_mps.unwrap(), r.from_deg.unwrap());
         assert!((s - 7.0).abs() < 0.6, "{s}");
-        assert!((f - 250.0 + 540.0).rem_euclid(360.0) - 180.0 < 8.0, "{f}");
+        assert!(((f - 250.0 + 540.0).rem_euclid(360.0) - 180.0).abs() < 8.0, "{f}");
     }
 }
 

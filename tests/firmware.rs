@@ -1123,6 +1123,13 @@ fn record_profile_example() {
     std::fs::create_dir_all(&root).unwrap();
     let text = std::fs::read_to_string(&results).unwrap();
     std::fs::write(root.join("ardupilot-sitl-profile.jsonl"), text).unwrap();
+    // The points' step samples, where the results file names them.
+    let points = root.join("results-points");
+    let _ = std::fs::remove_dir_all(&points);
+    std::fs::create_dir_all(&points).unwrap();
+    for e in std::fs::read_dir(d.join("results-points")).unwrap().flatten() {
+        std::fs::copy(e.path(), points.join(e.file_name())).unwrap();
+    }
     let bin = env!("CARGO_BIN_EXE_windhover");
     let ok = Command::new(bin)
         .args(["report", "-o"])
