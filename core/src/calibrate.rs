@@ -922,12 +922,9 @@ pub fn select(af: &Airframe, turns: &[RefTurn]) -> Result<(Calibration, Selectio
         let mut s = score(af, turns, with, true, &mut first_error);
         s.cv4 = sub_turn_errors(af, turns, &s.spec).and_then(|e| rms_and_se(&e));
         if let (Some((p, _)), Some((h, hse)), None) = (plain4, s.cv4, &s.error) {
-            // Kept where it reads the 4-step turns better, without the
-            // one-standard-error margin the forms must clear: it changes
-            // nothing but 4-step points, and a quad's drag does have a 4th
-            // harmonic (both our simulator and ArduCopter SITL read their
-            // 4-step turns 30-55 % better with it).
-            if h < p {
+            // The simpler (no harmonic) unless the harmonic beats it by
+            // more than its own standard error.
+            if h + hse < p {
                 reason.push_str(&format!(
                     "; the 4th harmonic, for 4-step points: {h:.3} +- {hse:.3} m/s against {p:.3} without"
                 ));
