@@ -744,7 +744,7 @@ impl DaemonConfig {
             }]
         })?;
         let c = DaemonConfig::check_text(path, &text, path.parent().unwrap_or(Path::new(".")), None)?;
-        if let Err(why) = crate::signing::check(&c.link) {
+        if let Err(why) = crate::signing::check(c.link.signing_key_file.as_deref(), c.link.require_signing) {
             let key = if c.link.signing_key_file.is_some() {
                 "signing_key_file"
             } else {

@@ -990,7 +990,8 @@ pub async fn self_calibrate(
 
 impl Shell {
     async fn open(cfg: &DaemonConfig, mode: RunMode) -> Result<Shell, DaemonError> {
-        crate::signing::check(&cfg.link).map_err(DaemonError::Signing)?;
+        crate::signing::check(cfg.link.signing_key_file.as_deref(), cfg.link.require_signing)
+            .map_err(DaemonError::Signing)?;
         let mut shell = Shell {
             core: Core::new(cfg, mode),
             results: ResultsStore::new(ResultsWriter::new(&cfg.output.results)),

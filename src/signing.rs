@@ -6,8 +6,6 @@
 
 use std::path::Path;
 
-use crate::config::LinkConfig;
-
 /// Read and check a signing key file.
 pub fn load_key(path: &Path) -> Result<[u8; 32], String> {
     #[cfg(unix)]
@@ -40,11 +38,14 @@ pub fn load_key(path: &Path) -> Result<[u8; 32], String> {
     Ok(k)
 }
 
-/// Check the signing settings before connecting.
-pub fn check(link: &LinkConfig) -> Result<(), String> {
-    match &link.signing_key_file {
+/// Check the signing settings (`[link] signing_key_file`,
+/// `require_signing`) before connecting. Takes the two settings, not the
+/// config, so the config's own check can call it without the two modules
+/// importing each other.
+pub fn check(signing_key_file: Option<&Path>, require_signing: bool) -> Result<(), String> {
+    match signing_key_file {
         Some(p) => load_key(p).map(|_| ()),
-        None if link.require_signing => Err("require_signing needs signing_key_file".into()),
+        None if require_signing => Err("require_signing needs signing_key_file".into()),
         None => Ok(()),
     }
 }
