@@ -310,8 +310,11 @@ pub struct DragParams {
     /// quadratic in speed; the tilt is measured at every step, so this
     /// costs one coefficient. `windhover calibrate --tilt-term` fits it.
     pub tilt_coeff: f64,
-    /// How far the calibrated model is off for one turn, m/s (1 sd): its
-    /// leave-one-out speed error, written by `windhover calibrate`. Added
+    /// How far the calibrated model is off for one turn, m/s (1 sd), as
+    /// `windhover calibrate` writes it: its leave-one-out speed error beyond
+    /// the turns' scatter, or from too few turns that scatter carried
+    /// through the fit (`calibrate::propagated_sd`); the self-calibration's
+    /// fit uncertainty at 10 m/s. Added
     /// in quadrature to the turn's own scatter in `speed_se_mps`, so the
     /// reported uncertainty includes the model's error, not only noise.
     pub model_sd_mps: f64,
