@@ -1,3 +1,7 @@
+# The book's internal links: every relative link in docs/src and the
+# README names a file that exists, every #anchor a heading in it (as
+# mdbook makes anchors), and every chapter is in SUMMARY.md. Exits 1 on any
+# miss (mdbook build itself does not fail on them).
 import re, os, sys
 root='docs/src'
 def ids(path):
@@ -45,7 +49,7 @@ for m in re.finditer(r'\]\(([^)]+)\)', open(os.path.join(root,'SUMMARY.md')).rea
     if not os.path.exists(os.path.join(root,m.group(1))): print("SUMMARY missing", m.group(1)); bad+=1
 listed=set(re.findall(r'\]\(([^)]+)\)', open(os.path.join(root,'SUMMARY.md')).read()))
 for f in files:
-    if f!='SUMMARY.md' and f not in listed: print("not in SUMMARY:", f)
+    if f!='SUMMARY.md' and f not in listed: print("not in SUMMARY:", f); bad+=1
 # README links
 for ln,line in enumerate(open('README.md').read().splitlines(),1):
     for m in re.finditer(r'\]\(([^)\s]+)\)', line):
@@ -53,3 +57,4 @@ for ln,line in enumerate(open('README.md').read().splitlines(),1):
         if re.match(r'^(https?|mailto):',t): continue
         if not os.path.exists(t.partition('#')[0]): print("README missing",t); bad+=1
 print("bad:",bad)
+sys.exit(1 if bad else 0)

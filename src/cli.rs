@@ -202,6 +202,11 @@ enum Command {
     },
     /// Fly one measurement against the bundled simulator and print the result.
     #[cfg(feature = "demo")]
+    #[command(after_help = concat!(
+        "Examples:\n  windhover demo\n  \
+         windhover demo --flavour px4 --steps 5 --wind-speed 9 --turbulence 0.8\n\n",
+        "Exit codes: 0 measured; 1 the point aborted; 2 the simulator or the daemon could not start."
+    ))]
     Demo(crate::demo::DemoArgs),
     /// Fit the drag model from turns with a known reference wind (or, with
     /// --self, from pattern segments at known ground velocities, wind

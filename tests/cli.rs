@@ -187,6 +187,8 @@ fn every_subcommand_s_help_ends_with_examples_and_exit_codes() {
         "export",
         "check-config",
         "estimate",
+        "adopt",
+        "demo",
     ] {
         let out = bin().args([sub, "--help"]).output().unwrap();
         let text = String::from_utf8_lossy(&out.stdout);
