@@ -210,22 +210,6 @@ pub fn load_toml<T: serde::de::DeserializeOwned>(path: &Path) -> Result<(T, Stri
     Ok((value, text))
 }
 
-/// Byte offset of the first `key =` assignment in `text`, to point a
-/// cross-field error (one serde cannot see) at a line.
-pub fn find_key(text: &str, key: &str) -> Option<usize> {
-    let mut offset = 0;
-    for line in text.split_inclusive('\n') {
-        let trimmed = line.trim_start();
-        if let Some(rest) = trimmed.strip_prefix(key) {
-            if rest.trim_start().starts_with('=') {
-                return Some(offset + (line.len() - trimmed.len()));
-            }
-        }
-        offset += line.len();
-    }
-    None
-}
-
 /// Byte offset of the first `key =` assignment inside the table `table` of
 /// `text`: after the table's header (`[table]` or `[[table]]`) and before
 /// the next one; `table` is "" for the top level, before any header, and
@@ -310,9 +294,9 @@ mod tests {
     }
 
     #[test]
-    fn find_key_finds_assignment_not_prefix() {
+    fn find_key_in_finds_assignment_not_prefix() {
         let t = "mass_kg_x = 3\n  mass_kg = 2\n";
-        assert_eq!(find_key(t, "mass_kg").map(|o| line_col(t, o).0), Some(2));
+        assert_eq!(find_key_in(t, "", "mass_kg").map(|o| line_col(t, o).0), Some(2));
     }
 
     #[test]
