@@ -891,7 +891,7 @@ type Variant = (&'static str, usize, &'static str, usize, f64, f64, f64);
 /// turns of several lengths.
 const VARIANTS: [Variant; 17] = [
     (
-        "16 steps, settle 1.0 s, dwell 1.5 s (today)",
+        "16 steps, settle 1.0 s, dwell 1.5 s (the bench's matrix)",
         16,
         "steps",
         1,
@@ -918,7 +918,7 @@ const VARIANTS: [Variant; 17] = [
         1.0,
     ),
     (
-        "4 steps, settle 1.0 s, dwell 1.5 s (today)",
+        "4 steps, settle 1.0 s, dwell 1.5 s (the bench's matrix)",
         4,
         "steps",
         1,
@@ -1158,10 +1158,117 @@ fn continuous_and_tradeoff(zoo: &[Calibrated], cases: &[Case], stepped: &[Outcom
     cont.len() + out.len()
 }
 
-/// Calibration sizes the recorded-turn tables draw.
-const RECORDED_SIZES: [usize; 3] = [2, 3, 5];
-/// Calibration sets drawn per frame and size.
-const RECORDED_SETS: usize = 40;
+/// Link impairments the poor-link table flies: label, loss each way
+/// (percent), mean burst length (s; 0: independent losses).
+const LINKS: [(&str, f64, f64); 7] = [
+    ("clean", 0.0, 0.0),
+    ("10 % each way", 10.0, 0.0),
+    ("30 % each way", 30.0, 0.0),
+    ("50 % each way", 50.0, 0.0),
+    ("10 % each way, 2 s bursts", 10.0, 2.0),
+    ("30 % each way, 2 s bursts", 30.0, 2.0),
+    ("50 % each way, 2 s bursts", 50.0, 2.0),
+];
+
+/// Points over a lossy link (the simulator's `[link]`): the two X500s
+/// (ArduPilot and PX4 flavours), calibrated, light turbulence, every third
+/// 16-step case from 2 to 12 m/s; per impairment the points that ended
+/// ok, the reasons of the others, accuracy, time per point and the loss
+/// the records report. Returns how many points it flew.
+fn poor_link(zoo: &[Calibrated], cases: &[Case]) -> usize {
+    println!(
+        "## Poor links: 16-step points through the simulator's `[link]` (loss each way, independent or in bursts), calibrated airframe, light turbulence, 2 to 12 m/s"
+    );
+    println!(
+        "| airframe, link | points | ok | aborted (why) | speed RMSE m/s | dir RMSE deg | median s/point | loss the records report | ACKs inferred per point |"
+    );
+    println!("|---|---:|---:|---|---:|---:|---:|---:|---:|");
+    let mut flown_n = 0;
+    for name in ["x500-ardupilot", "x500-px4"] {
+        let Some(zi) = ZOO.iter().position(|z| z.name == name) else {
+            continue;
+        };
+        let picked: Vec<Case> = cases
+            .iter()
+            .filter(|c| c.zoo == zi && c.turb == 1 && c.steps == 16 && (2.0..=12.0).contains(&c.speed))
+            .step_by(3)
+            .copied()
+            .collect();
+        let cfg = daemon_config(16, &zoo[zi].text);
+        let jobs: Vec<(usize, Case)> = (0..LINKS.len())
+            .flat_map(|l| picked.iter().map(move |c| (l, *c)))
+            .collect();
+        let out: Vec<(usize, Result<Flown, String>)> = run_parallel(&jobs, |(l, c)| {
+            let mut s = scenario(&zoo[zi].base, c.speed, c.from, TURBULENCE[c.turb].1, c.seed);
+            s.link.loss_up_pct = LINKS[*l].1;
+            s.link.loss_down_pct = LINKS[*l].1;
+            s.link.burst_s = LINKS[*l].2;
+            (*l, fly(&cfg, s))
+        });
+        flown_n += out.len();
+        for (li, (label, _, _)) in LINKS.iter().enumerate() {
+            let mine: Vec<&Result<Flown, String>> =
+                out.iter().filter(|(l, _)| *l == li).map(|(_, r)| r).collect();
+            let ok: Vec<&Flown> = mine.iter().filter_map(|r| r.as_ref().ok()).collect();
+            let mut why: Vec<(String, usize)> = Vec::new();
+            for r in &mine {
+                if let Err(w) = r {
+                    // The reason without its figures, so that alike ones count together.
+                    let key = w
+                        .trim_start_matches("aborted: ")
+                        .split('(')
+                        .next()
+                        .unwrap_or("")
+                        .split_whitespace()
+                        .map(|t| {
+                            if t.chars().any(|c| c.is_ascii_digit()) {
+                                "X"
+                            } else {
+                                t
+                            }
+                        })
+                        .collect::<Vec<_>>()
+                        .join(" ");
+                    match why.iter_mut().find(|(k, _)| *k == key) {
+                        Some(e) => e.1 += 1,
+                        None => why.push((key, 1)),
+                    }
+                }
+            }
+            let rms = |e: Vec<f64>| (e.iter().map(|x| x * x).sum::<f64>() / e.len().max(1) as f64).sqrt();
+            let speed = rms(ok
+                .iter()
+                .map(|f| f.record.speed_mps.unwrap_or(f64::NAN) - f.truth.0)
+                .collect());
+            let dir = rms(ok
+                .iter()
+                .map(|f| angle_diff(f.record.from_deg.unwrap_or(f64::NAN), f.truth.1))
+                .collect());
+            let mut secs: Vec<f64> = ok.iter().map(|f| f.record.duration_s).collect();
+            secs.sort_by(f64::total_cmp);
+            let median = secs.get(secs.len() / 2).copied().unwrap_or(f64::NAN);
+            let links: Vec<_> = ok.iter().filter_map(|f| f.record.link.as_ref()).collect();
+            let n = links.len().max(1) as f64;
+            let loss = links.iter().map(|l| l.loss_pct).sum::<f64>() / n;
+            let acks = links.iter().map(|l| l.inferred_acks as f64).sum::<f64>() / n;
+            let why = if why.is_empty() {
+                "-".to_string()
+            } else {
+                why.iter()
+                    .map(|(k, n)| format!("{n}: {k}"))
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            };
+            println!(
+                "| {name}, {label} | {} | {} | {why} | {speed:.3} | {dir:.2} | {median:.1} | {loss:.1} % | {acks:.1} |",
+                mine.len(),
+                ok.len()
+            );
+        }
+    }
+    println!();
+    flown_n
+}
 
 /// The calibrations on ArduCopter SITL's own turns (`recorded`): per frame
 /// and number of calibration turns, each model's held-out speed RMSE, and
@@ -1178,8 +1285,9 @@ fn recorded_tables() {
         rec.iter().filter(|r| r.turbulence_mps > 0.0).count()
     );
     println!(
-        "Each row: {RECORDED_SETS} calibration sets of N 16-step turns (2.5-12 m/s, drawn reproducibly) per frame; every other turn of that frame (16 and 5 steps, 1-12 m/s) estimated with the calibrated airframe. \
-         Held-out speed RMSE m/s: mean over the sets (worst set); after the slash, the held-out 16-step turns flown as 4-step turns (every 4th step), mean over the sets. \"own scatter\": the held-out turns' own standard error without the calibration's term (RMS, mean over the sets)."
+        "Each row: {} calibration sets of N 16-step turns (2.5-12 m/s, drawn reproducibly) per frame; every other turn of that frame (16 and 5 steps, 1-12 m/s) estimated with the calibrated airframe. \
+         Held-out speed RMSE m/s: mean over the sets (worst set); after the slash, the held-out 16-step turns flown as 4-step turns (every 4th step), mean over the sets. \"own scatter\": the held-out turns' own standard error without the calibration's term (RMS, mean over the sets).",
+        recorded::SETS
     );
     let models = recorded::Model::all();
     println!(
@@ -1191,8 +1299,8 @@ fn recorded_tables() {
     let mut coverage_rows = Vec::new();
     for frame in ["+", "x"] {
         let (pool, heldout) = recorded::pools(&rec, frame);
-        for (k, &n) in RECORDED_SIZES.iter().enumerate() {
-            let sets = recorded::subsets(&pool, n, RECORDED_SETS, 0x9e37_79b9 + k as u64);
+        for (k, &n) in recorded::SIZES.iter().enumerate() {
+            let sets = recorded::bench_sets(&pool, k);
             let fared: Vec<recorded::Fared> =
                 run_parallel(&models, |&m| recorded::fare(&af, m, &turns, &sets, &heldout));
             let cells: Vec<String> = fared
@@ -1812,6 +1920,7 @@ fn main() {
 
     // Continuous rotation against the stepped turn, on the same points.
     let tradeoff_outcomes = continuous_and_tradeoff(&zoo, &cases, &outcomes);
+    let lossy_points = poor_link(&zoo, &cases);
 
     let fallbacks: usize = (0..COMBOS.len())
         .map(|ci| stats(outcomes.iter(), ci).fallbacks)
@@ -1851,7 +1960,7 @@ fn main() {
     }
     println!(
         "- {} points, {:.0} s of simulated flight in the turns, {:.1} s wall here",
-        outcomes.len() + tradeoff_outcomes,
+        outcomes.len() + tradeoff_outcomes + lossy_points,
         flown_s,
         wall.elapsed().as_secs_f64()
     );

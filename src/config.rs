@@ -93,6 +93,7 @@ struct TriggerToml {
     rc_low_us: Option<u16>,
     rc_debounce_s: Option<f64>,
     mission: Option<MissionToml>,
+    start_timeout_s: Option<f64>,
 }
 
 /// `[trigger] mission = true` (every waypoint) or a list of item numbers.
@@ -115,6 +116,7 @@ impl Default for TriggerToml {
             rc_low_us: None,
             rc_debounce_s: None,
             mission: None,
+            start_timeout_s: None,
         }
     }
 }
@@ -257,6 +259,10 @@ pub struct TriggerConfig {
     pub rc: Option<RcTrigger>,
     /// Measure when the autopilot's mission reaches a waypoint.
     pub mission: Option<MissionTrigger>,
+    /// `measure` and `self-calibrate` wait this long for their
+    /// preconditions (the autopilot's streams, its position and attitude)
+    /// before they give up and say what is missing, s.
+    pub start_timeout_s: f64,
 }
 
 /// `[trigger] mission`.
@@ -1086,6 +1092,7 @@ impl DaemonConfig {
                 })
             }
         };
+        let start_timeout_s = c.range("trigger", "start_timeout_s", t.start_timeout_s, 20.0, 1.0, 600.0);
         let mission = match &t.mission {
             None | Some(MissionToml::All(false)) => None,
             Some(MissionToml::All(true)) => Some(MissionTrigger { items: None }),
@@ -1210,6 +1217,7 @@ impl DaemonConfig {
                 allowed_systems: raw.trigger.allowed_systems,
                 rc,
                 mission,
+                start_timeout_s,
             },
             output: OutputConfig {
                 results: rel(&raw.output.results),

@@ -10,20 +10,30 @@ use std::future::Future;
 use std::time::Duration;
 
 use mavlink::dialects::ardupilotmega::{self as apm, MavCmd, MavMessage, MavResult};
-use mavlink::MavHeader;
+use mavlink::{MavHeader, Message, MessageData};
 use tokio::time::Instant;
 
 use crate::config::DaemonConfig;
 use crate::estimator::Options;
 use crate::link::{Frame, Link};
+use crate::link_quality::LinkQuality;
 use crate::manoeuvre::{Command, Event, Manoeuvre, Rejection, Severity, Trigger};
 use crate::outbound::{self, Target};
 use crate::point::{self, Record};
 use crate::results::{utc_now, ResultsStore, ResultsWriter};
 use crate::telemetry::{self, Flavour, FlightMode, Telemetry};
 
-/// How long without an autopilot HEARTBEAT before the link counts as lost.
+/// How long without a message from the autopilot before the link counts
+/// as lost (and nothing more is sent).
 pub const LINK_TIMEOUT: Duration = Duration::from_secs(3);
+
+/// How long a point waits for a lost link to come back before it is
+/// given up. Meanwhile the autopilot holds the last command (the position,
+/// the heading) and the vehicle's clock, which times the point, stands
+/// still; a lossy radio's bursts of a few seconds do not end the point.
+/// A mode changed meanwhile is seen in the first HEARTBEAT after, and ends
+/// the point then.
+pub const LINK_GIVE_UP: Duration = Duration::from_secs(10);
 
 /// How long the vehicle-time streams may be silent during a point.
 pub const STREAM_TIMEOUT: Duration = Duration::from_secs(2);
@@ -151,6 +161,8 @@ pub struct Core {
     last_autopilot_hb: Option<Duration>,
     last_vehicle_time: Option<Duration>,
     link_lost: bool,
+    /// The manoeuvre was told the link is gone (after [`LINK_GIVE_UP`]).
+    link_given_up: bool,
     trigger_pending: Option<Trigger>,
     refused_since: Option<(Duration, String)>,
     finished: bool,
@@ -165,7 +177,26 @@ pub struct Core {
     /// The last mission item acted on: PX4 repeats MISSION_ITEM_REACHED
     /// for a second or ten, and a repeat is not a new waypoint.
     mission_last: Option<u16>,
+    /// Frames lost and streams received from the autopilot.
+    link_quality: LinkQuality,
+    /// The flavour `link_quality` counts the streams of.
+    link_quality_for: Option<Flavour>,
+    /// The link's counters when the running point began, and the
+    /// manoeuvre's inferred ACKs then.
+    point_mark: Option<(crate::link_quality::Mark, u64)>,
+    /// The counters at the start of the loss check's window, and whether
+    /// a warning about the link is out.
+    loss_window: (crate::link_quality::Mark, bool),
+    /// The link clock at the last frame or tick.
+    link_now: Duration,
 }
+
+/// How often the link's loss is judged for a warning.
+const LOSS_WINDOW: Duration = Duration::from_secs(10);
+
+/// Over this share of the autopilot's frames lost in a window, a
+/// STATUSTEXT says so; under half of it, the link counts as good again.
+const LOSS_WARN_PCT: f64 = 20.0;
 
 /// How long the autopilot has to answer each mission request.
 const MISSION_QUERY_TIMEOUT: Duration = Duration::from_secs(2);
@@ -229,6 +260,7 @@ impl Core {
             last_autopilot_hb: None,
             last_vehicle_time: None,
             link_lost: false,
+            link_given_up: false,
             trigger_pending: match mode {
                 RunMode::MeasureOnce => Some(Trigger::Measure),
                 RunMode::SelfCalibrateOnce => Some(Trigger::SelfCalibrate),
@@ -248,7 +280,24 @@ impl Core {
             rc: RcSwitch::default(),
             mission_query: None,
             mission_last: None,
+            link_quality: LinkQuality::default(),
+            link_quality_for: None,
+            point_mark: None,
+            loss_window: (crate::link_quality::Mark::default(), false),
+            link_now: Duration::ZERO,
         }
+    }
+
+    /// What the link has carried from the autopilot: frames lost, streams.
+    pub fn link_quality(&self) -> &LinkQuality {
+        &self.link_quality
+    }
+
+    /// The vehicle's clock as a duration: a point's stream rates are per
+    /// second of the vehicle's time, as they were asked for (a simulator
+    /// running faster than real time streams faster on the wall clock).
+    fn vehicle_now(&self) -> Duration {
+        Duration::from_millis(self.clock.now_ms)
     }
 
     /// Our system id: configured, else the autopilot's, else 1 until one is heard.
@@ -326,6 +375,7 @@ impl Core {
 
     /// A frame arrived, with whether its signature was verified.
     pub fn handle_frame(&mut self, link_now: Duration, frame: Frame) {
+        self.link_now = link_now;
         self.on_message(link_now, frame.header, frame.msg, frame.signed);
         self.drain();
     }
@@ -338,7 +388,9 @@ impl Core {
 
     /// Once a second: our HEARTBEAT, and the link-loss check.
     pub fn handle_tick(&mut self, link_now: Duration) {
+        self.link_now = link_now;
         self.outbox.push_back(outbound::heartbeat());
+        self.check_link(link_now);
         if let Some(q) = self.mission_query {
             if link_now.saturating_sub(q.asked) > MISSION_QUERY_TIMEOUT {
                 self.end_mission_query();
@@ -351,15 +403,24 @@ impl Core {
                 );
             }
         }
-        let lost = self
-            .last_autopilot_hb
-            .is_some_and(|t| link_now.saturating_sub(t) > LINK_TIMEOUT);
-        if lost && !self.link_lost {
+        let silent = self.last_autopilot_hb.map(|t| link_now.saturating_sub(t));
+        if silent.is_some_and(|d| d > LINK_TIMEOUT) && !self.link_lost {
             self.link_lost = true;
-            tracing::warn!(
-                "no autopilot HEARTBEAT for {} s: link lost",
-                LINK_TIMEOUT.as_secs()
-            );
+            if self.manoeuvre.is_idle() {
+                tracing::warn!(
+                    "nothing from the autopilot for {} s: link lost",
+                    LINK_TIMEOUT.as_secs()
+                );
+            } else {
+                tracing::warn!(
+                    "nothing from the autopilot for {} s: link lost; the point waits up to {} s for it",
+                    LINK_TIMEOUT.as_secs(),
+                    LINK_GIVE_UP.as_secs()
+                );
+            }
+        }
+        if silent.is_some_and(|d| d > LINK_GIVE_UP) && !self.link_given_up {
+            self.link_given_up = true;
             let now = self.clock.now_ms;
             self.manoeuvre.handle_link_lost(now);
         }
@@ -385,6 +446,7 @@ impl Core {
         let now = self.clock.now_ms;
         self.manoeuvre.handle_link_lost(now);
         self.link_lost = true;
+        self.link_given_up = true;
         self.target = None;
         // The new transport starts its own count; the autopilot is found afresh.
         self.last_autopilot_hb = None;
@@ -431,8 +493,14 @@ impl Core {
                         );
                         self.target = Some((target, t.flavour));
                         self.link_lost = false;
+                        self.link_given_up = false;
                         self.manoeuvre.handle_link_restored();
-                        self.request_streams();
+                        if self.link_quality_for != Some(t.flavour) {
+                            self.link_quality = LinkQuality::new(&self.named_streams(t.flavour));
+                            self.link_quality_for = Some(t.flavour);
+                        }
+                        self.link_quality.restart();
+                        self.request_streams(link_now);
                     }
                 }
             }
@@ -440,6 +508,18 @@ impl Core {
         let Some((target, _)) = self.target else { return };
         if h.system_id != u32::from(target.system) || h.component_id != target.component {
             return;
+        }
+        self.link_quality.observe(link_now, h.sequence, msg.message_id());
+        // Any message is a sign of life: on a lossy link HEARTBEATs alone
+        // (1 Hz) would miss three in a row too often.
+        self.last_autopilot_hb = Some(link_now);
+        if self.link_lost {
+            self.link_lost = false;
+            tracing::info!("link to the autopilot is back");
+            if std::mem::take(&mut self.link_given_up) {
+                self.manoeuvre.handle_link_restored();
+            }
+            self.request_streams(link_now);
         }
         if let Some(t) = telemetry::vehicle_time_ms(&msg) {
             self.last_vehicle_time = Some(link_now);
@@ -453,15 +533,6 @@ impl Core {
         let Some(tel) = telemetry::from_mavlink(&msg) else {
             return;
         };
-        if let Telemetry::Heartbeat(_) = tel {
-            self.last_autopilot_hb = Some(link_now);
-            if self.link_lost {
-                self.link_lost = false;
-                tracing::info!("link to the autopilot is back");
-                self.manoeuvre.handle_link_restored();
-                self.request_streams();
-            }
-        }
         if let Telemetry::Rejected(what) = tel {
             tracing::debug!("rejected {what}: values out of range");
         }
@@ -598,22 +669,85 @@ impl Core {
             }
             Err(r) => {
                 let why = r.to_string();
-                if self.refused_since.as_ref().is_none_or(|(_, w)| *w != why) {
-                    tracing::info!("waiting to measure: {why}");
-                    self.refused_since = Some((link_now, why));
+                // The wait counts from the first refusal, whatever the
+                // reasons that follow it.
+                match &mut self.refused_since {
+                    Some((_, w)) if *w == why => {}
+                    Some((_, w)) => {
+                        tracing::info!("waiting to measure: {why}");
+                        *w = why;
+                    }
+                    None => {
+                        tracing::info!("waiting to measure: {why}");
+                        self.refused_since = Some((link_now, why));
+                    }
                 }
             }
         }
     }
 
-    fn request_streams(&mut self) {
-        let Some((t, flavour)) = self.target else { return };
-        for (id, hz) in outbound::stream_requests(flavour) {
-            self.outbox.push_back(outbound::set_message_interval(t, id, hz));
-        }
+    /// The streams the daemon asks for, with their rates.
+    fn streams(&self, flavour: Flavour) -> Vec<(u32, f32)> {
+        let mut v = outbound::stream_requests(flavour);
         if self.cfg.trigger.rc.is_some() {
             // RC_CHANNELS, for the switch.
-            self.outbox.push_back(outbound::set_message_interval(t, 65, 10.0));
+            v.push((apm::RC_CHANNELS_DATA::ID, 10.0));
+        }
+        v
+    }
+
+    /// The same with each message's name, for the link's counters.
+    fn named_streams(&self, flavour: Flavour) -> Vec<(u32, &'static str, f32)> {
+        self.streams(flavour)
+            .into_iter()
+            .map(|(id, hz)| {
+                let name = MavMessage::default_message_from_id(id).map_or("unknown", |m| m.message_name());
+                (id, name, hz)
+            })
+            .collect()
+    }
+
+    fn request_streams(&mut self, link_now: Duration) {
+        let Some((t, flavour)) = self.target else { return };
+        for (id, hz) in self.streams(flavour) {
+            self.outbox.push_back(outbound::set_message_interval(t, id, hz));
+        }
+        self.link_quality.asked_all(link_now);
+    }
+
+    /// Ask again for the streams that have not come (a request, or the
+    /// stream's first messages, lost on the way), and say when the link
+    /// loses much of what the autopilot sends.
+    fn check_link(&mut self, link_now: Duration) {
+        let Some((t, _)) = self.target else { return };
+        if self.link_lost {
+            return;
+        }
+        for (id, hz) in self.link_quality.due_requests(link_now) {
+            tracing::debug!("stream {id} not arriving: asking again");
+            self.outbox.push_back(outbound::set_message_interval(t, id, hz));
+        }
+        let (from, warned) = &self.loss_window;
+        if link_now.saturating_sub(from.at()) >= LOSS_WINDOW {
+            let w = self.link_quality.since(from, link_now);
+            let warned = *warned;
+            if w.loss_pct > LOSS_WARN_PCT && !warned {
+                self.status(
+                    Severity::Warning,
+                    &format!(
+                        "windhover: link losing {:.0}% of the autopilot's messages",
+                        w.loss_pct
+                    ),
+                );
+                self.loss_window.1 = true;
+            } else if w.loss_pct < 0.5 * LOSS_WARN_PCT && warned {
+                self.status(
+                    Severity::Info,
+                    &format!("windhover: link recovered ({:.0}% lost)", w.loss_pct),
+                );
+                self.loss_window.1 = false;
+            }
+            self.loss_window.0 = self.link_quality.mark(link_now);
         }
     }
 
@@ -804,6 +938,13 @@ impl Core {
 
     /// Turn the manoeuvre's outputs into messages and records.
     fn drain(&mut self) {
+        if self.point_mark.is_none() && !self.manoeuvre.is_idle() {
+            // A job began: the point's link figures count from here.
+            self.point_mark = Some((
+                self.link_quality.mark(self.vehicle_now()),
+                self.manoeuvre.inferred_acks(),
+            ));
+        }
         while let Some(cmd) = self.manoeuvre.poll_command() {
             let Some((t, flavour)) = self.target else { continue };
             tracing::debug!("sending {}", outbound::describe(&cmd, flavour));
@@ -819,7 +960,10 @@ impl Core {
                 Event::Status(sev, text) => self.status(sev, &text),
                 Event::Point(p) => self.publish(&p),
                 Event::Pattern(p) => self.fit_pattern(*p),
-                Event::Finished => self.finished = true,
+                Event::Finished => {
+                    self.finished = true;
+                    self.point_mark = None;
+                }
             }
         }
     }
@@ -915,7 +1059,25 @@ impl Core {
 
     fn publish(&mut self, p: &crate::manoeuvre::PointData) {
         let af = &self.cfg.airframe;
-        let (record, samples) = point::evaluate(af, p, Options::from_airframe(af), utc_now());
+        let (mut record, samples) = point::evaluate(af, p, Options::from_airframe(af), utc_now());
+        if let Some((mark, acks)) = &self.point_mark {
+            let mut link = self.link_quality.since(mark, self.vehicle_now());
+            link.inferred_acks = self.manoeuvre.inferred_acks().saturating_sub(*acks);
+            if link.loss_pct > LOSS_WARN_PCT || link.inferred_acks > 0 {
+                tracing::info!(
+                    "point {}: the link lost {:.0}% of the autopilot's messages; {} commands taken as accepted from what the vehicle did",
+                    record.point_index,
+                    link.loss_pct,
+                    link.inferred_acks
+                );
+            }
+            record.link = Some(link);
+        }
+        // The next point of a profile counts from here.
+        self.point_mark = Some((
+            self.link_quality.mark(self.vehicle_now()),
+            self.manoeuvre.inferred_acks(),
+        ));
         if let (Some(speed), Some(from)) = (record.speed_mps, record.from_deg) {
             if record.status == "ok" {
                 if self.cfg.output.publish_wind {
@@ -1114,8 +1276,15 @@ async fn drive(
                         return Err(DaemonError::Refused(format!("no autopilot heard on {}", cfg.link.address)));
                     }
                     if let Some((since, why)) = shell.core.refused() {
-                        if mode != RunMode::Daemon && now.saturating_sub(since) > Duration::from_secs(20) {
-                            return Err(DaemonError::Refused(why.to_string()));
+                        let wait = Duration::from_secs_f64(cfg.trigger.start_timeout_s);
+                        if mode != RunMode::Daemon && now.saturating_sub(since) > wait {
+                            let missing = shell.core.link_quality().missing(now);
+                            let why = if missing.is_empty() {
+                                why.to_string()
+                            } else {
+                                format!("{why} (not arriving, asked again: {})", missing.join(", "))
+                            };
+                            return Err(DaemonError::Refused(why));
                         }
                     }
                     // A transport that stays open but silent (a TCP peer that

@@ -18,6 +18,7 @@ pub mod daemon;
 pub mod dataflash;
 pub mod export;
 pub mod link;
+pub mod link_quality;
 pub mod logging;
 pub mod notify;
 pub mod outbound;

@@ -20,15 +20,16 @@ fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// The selected and the plain model over `count` calibration sets of `n`
-/// turns of `frame`.
-fn compare(frame: &str, n: usize, count: usize) -> (Fared, Fared) {
+/// The selected and the plain model over the bench's calibration sets of
+/// `recorded::SIZES[k]` turns of `frame`.
+fn compare(frame: &str, k: usize) -> (Fared, Fared) {
+    let n = recorded::SIZES[k];
     let rec = recorded::load(root()).unwrap();
     let (af, _) = recorded::airframe(root()).unwrap();
     let turns: Vec<&RefTurn> = rec.iter().map(|r| &r.turn).collect();
     let (pool, heldout) = recorded::pools(&rec, frame);
-    let sets = recorded::subsets(&pool, n, count, 0x5eed + n as u64);
-    assert_eq!(sets.len(), count);
+    let sets = recorded::bench_sets(&pool, k);
+    assert_eq!(sets.len(), recorded::SETS);
     let sel = recorded::fare(&af, Model::Selected, &turns, &sets, &heldout);
     let plain = recorded::fare(&af, Model::PLAIN, &turns, &sets, &heldout);
     eprintln!(
@@ -62,8 +63,8 @@ fn the_recorded_turns_are_both_frames_steady_and_turbulent() {
 #[test]
 fn the_selected_model_is_never_worse_than_quadratic_plus_linear_by_more_than_the_scatter() {
     for frame in ["+", "x"] {
-        for n in [2, 3, 5] {
-            let (sel, plain) = compare(frame, n, 16);
+        for (k, n) in recorded::SIZES.into_iter().enumerate() {
+            let (sel, plain) = compare(frame, k);
             assert_eq!(sel.failed + plain.failed, 0, "{frame} {n}: calibrations failed");
             for (i, ((s, p), scatter)) in sel.rmse.iter().zip(&plain.rmse).zip(&sel.scatter).enumerate() {
                 assert!(
@@ -78,8 +79,8 @@ fn the_selected_model_is_never_worse_than_quadratic_plus_linear_by_more_than_the
 #[test]
 fn a_calibration_from_few_turns_reports_an_uncertainty_that_covers_its_errors() {
     for frame in ["+", "x"] {
-        for n in [2, 3] {
-            let (sel, _) = compare(frame, n, 24);
+        for (k, n) in recorded::SIZES.into_iter().enumerate().filter(|&(_, n)| n <= 3) {
+            let (sel, _) = compare(frame, k);
             let (one, two) = (sel.coverage(1.0), sel.coverage(2.0));
             // Not overconfident (a 1-sigma interval must hold about 68 %,
             // a 2-sigma about 95 %), nor so wide that it holds everything.

@@ -20,29 +20,6 @@ fn pair(steps: usize, mode: RunMode, scenario: Scenario) -> Pair {
     Pair::new(&daemon_config(&base_config(steps), CALIBRATED), mode, scenario)
 }
 
-/// Index in `sent` of the daemon's "aborted" STATUSTEXT.
-fn abort_index(p: &Pair) -> usize {
-    p.sent
-        .iter()
-        .position(|(_, m)| matches!(m, MavMessage::STATUSTEXT(s) if s.text.to_str().unwrap_or("").contains("aborted")))
-        .expect("no abort STATUSTEXT")
-}
-
-/// Commands that move the vehicle or change its mode (stream-rate requests
-/// after a reconnect are not control).
-fn commands_after(p: &Pair, i: usize) -> Vec<String> {
-    use mavlink::dialects::ardupilotmega::MavCmd;
-    p.sent[i..]
-        .iter()
-        .filter(|(_, m)| match m {
-            MavMessage::COMMAND_LONG(c) => c.command != MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
-            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(_) => true,
-            _ => false,
-        })
-        .map(|(t, m)| format!("{t:.2}: {m:?}"))
-        .collect()
-}
-
 #[test]
 fn pilot_mode_change_stops_commanding_at_once() {
     let s = scenario_with(
@@ -69,7 +46,7 @@ fn pilot_mode_change_stops_commanding_at_once() {
 #[test]
 fn link_loss_mid_turn_aborts_and_keeps_partial_data() {
     let s = scenario_with(
-        "[[fault]]\nat_s = 20.0\nkind = \"link_drop\"\nduration_s = 6.0\n",
+        "[[fault]]\nat_s = 20.0\nkind = \"link_drop\"\nduration_s = 12.0\n",
         "",
     );
     let mut p = pair(16, RunMode::Daemon, s);
@@ -87,6 +64,33 @@ fn link_loss_mid_turn_aborts_and_keeps_partial_data() {
     p.deliver_from_gcs(user_1(0.0));
     assert!(p.run_until(120.0, |p| p.records.len() == 2));
     assert_eq!(p.records[1].0.status, "ok");
+}
+
+/// A radio's outage of a few seconds: nothing is sent meanwhile (the
+/// autopilot holds the point), and the point goes on when the link is
+/// back.
+#[test]
+fn a_short_link_outage_mid_turn_pauses_the_point() {
+    let s = scenario_with(
+        "[[fault]]\nat_s = 20.0\nkind = \"link_drop\"\nduration_s = 6.0\n",
+        "",
+    );
+    let mut p = pair(16, RunMode::Daemon, s);
+    p.run_for(3.0);
+    p.deliver_from_gcs(user_1(0.0));
+    assert!(p.run_until(200.0, |p| !p.records.is_empty()));
+    let r = &p.records[0].0;
+    assert_eq!(r.status, "ok", "{}", r.status);
+    assert_eq!(r.steps.len(), 16);
+    // Nothing but HEARTBEATs went out while the autopilot was silent
+    // (from 3 s into the outage to its end).
+    let during: Vec<_> = p
+        .sent
+        .iter()
+        .filter(|(t, m)| *t > 23.5 && *t < 26.0 && !matches!(m, MavMessage::HEARTBEAT(_)))
+        .map(|(t, m)| format!("{t:.2}: {m:?}"))
+        .collect();
+    assert!(during.is_empty(), "{during:?}");
 }
 
 #[test]

@@ -529,6 +529,18 @@ impl Session {
         measure(&d, &self.link, airframe, steps, extra)
     }
 
+    /// One `windhover measure` point over another link (a relay).
+    fn measure_over(&mut self, link: &str, steps: usize, extra: &str) -> (Option<Record>, String) {
+        let g = self.gcs();
+        g.heading_errors.clear();
+        g.yaw_sd_deg.clear();
+        self.release();
+        let d = self.dir.join(format!("p{}", self.points));
+        self.points += 1;
+        std::fs::create_dir_all(&d).unwrap();
+        measure(&d, link, self.airframe, steps, extra)
+    }
+
     /// `windhover self-calibrate`: the wind it found (speed, from) and its log.
     fn self_calibrate(&mut self, extra: &str) -> (Option<(f64, f64)>, String) {
         let g = self.gcs();
@@ -1760,4 +1772,154 @@ fn px4_sih_self_calibration_pattern_then_mission() {
     assert_eq!(r.turn_mode, "continuous");
     assert!(r.duration_s <= 25.0, "{:.1} s", r.duration_s);
     fly_mission(&mut s, true, (speed, from));
+}
+
+/// A lossy link between a companion and the autopilot, as mavlink-router
+/// over Wi-Fi gives one: the autopilot's TCP port on one side, a UDP port
+/// on loopback on the other, each MAVLink frame one datagram, and a share
+/// of them lost each way (a fixed xorshift sequence per seed).
+struct LossyRelay {
+    port: u16,
+    stop: Arc<AtomicBool>,
+    /// Frames passed and lost, (down, up): autopilot to companion and back.
+    counts: Arc<std::sync::Mutex<[(u64, u64); 2]>>,
+}
+
+impl LossyRelay {
+    fn start(autopilot_tcp: &str, loss_pct: f64, seed: u64) -> LossyRelay {
+        use std::io::{Read, Write};
+        let tcp = std::net::TcpStream::connect(autopilot_tcp).expect("the autopilot's TCP port");
+        tcp.set_read_timeout(Some(Duration::from_millis(20))).unwrap();
+        let udp = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        udp.set_read_timeout(Some(Duration::from_millis(20))).unwrap();
+        let port = udp.local_addr().unwrap().port();
+        let stop = Arc::new(AtomicBool::new(false));
+        let counts = Arc::new(std::sync::Mutex::new([(0, 0); 2]));
+        let mut x = seed.max(1);
+        let mut lose = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x % 10_000) as f64 / 100.0 < loss_pct
+        };
+        let (st, c) = (stop.clone(), counts.clone());
+        std::thread::spawn(move || {
+            let mut tcp_w = tcp.try_clone().unwrap();
+            let mut tcp_r = tcp;
+            let mut peer: Option<std::net::SocketAddr> = None;
+            let mut buf: Vec<u8> = Vec::new();
+            let mut chunk = [0u8; 4096];
+            while !st.load(Ordering::Relaxed) {
+                // Companion to autopilot.
+                while let Ok((n, from)) = udp.recv_from(&mut chunk) {
+                    peer = Some(from);
+                    let lost = lose();
+                    let mut k = c.lock().unwrap();
+                    if lost {
+                        k[1].1 += 1;
+                    } else {
+                        k[1].0 += 1;
+                        let _ = tcp_w.write_all(&chunk[..n]);
+                    }
+                    udp.set_read_timeout(Some(Duration::from_millis(1))).unwrap();
+                }
+                udp.set_read_timeout(Some(Duration::from_millis(20))).unwrap();
+                // Autopilot to companion, cut into frames.
+                match tcp_r.read(&mut chunk) {
+                    Ok(0) => break,
+                    Ok(n) => buf.extend_from_slice(&chunk[..n]),
+                    Err(_) => {}
+                }
+                loop {
+                    let Some(start) = buf.iter().position(|&b| b == 0xFD || b == 0xFE) else {
+                        buf.clear();
+                        break;
+                    };
+                    buf.drain(..start);
+                    if buf.len() < 3 {
+                        break;
+                    }
+                    let len = usize::from(buf[1]);
+                    let total = if buf[0] == 0xFD {
+                        12 + len + if buf[2] & 1 != 0 { 13 } else { 0 }
+                    } else {
+                        8 + len
+                    };
+                    if buf.len() < total {
+                        break;
+                    }
+                    let frame: Vec<u8> = buf.drain(..total).collect();
+                    let Some(to) = peer else { continue };
+                    let lost = lose();
+                    let mut k = c.lock().unwrap();
+                    if lost {
+                        k[0].1 += 1;
+                    } else {
+                        k[0].0 += 1;
+                        let _ = udp.send_to(&frame, to);
+                    }
+                }
+            }
+        });
+        LossyRelay { port, stop, counts }
+    }
+
+    /// The daemon's link address.
+    fn link(&self) -> String {
+        format!("udpout:127.0.0.1:{}", self.port)
+    }
+
+    /// Share of frames lost, percent, (down, up).
+    fn lost_pct(&self) -> (f64, f64) {
+        let k = self.counts.lock().unwrap();
+        let pct = |(passed, lost): (u64, u64)| 100.0 * lost as f64 / (passed + lost).max(1) as f64;
+        (pct(k[0]), pct(k[1]))
+    }
+}
+
+impl Drop for LossyRelay {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+    }
+}
+
+/// ArduCopter SITL's companion port reached through a relay that loses
+/// frames each way. At 10 % `measure` starts every time (different loss
+/// patterns, 4-step points); at 30 % a 16-step point ends ok, about as
+/// accurate and not much slower than on the clean link, and its record
+/// says the link lost about 30 %.
+#[test]
+fn ardupilot_sitl_through_a_lossy_relay() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let Some(mut s) = ardupilot_session("fw-ap-lossy", 6.2, 230.0, &[]) else {
+        return;
+    };
+    let tcp = s.link.trim_start_matches("tcpout:").to_string();
+    for seed in 1..=5u64 {
+        let relay = LossyRelay::start(&tcp, 10.0, seed);
+        let (r, err) = s.measure_over(&relay.link(), 4, "");
+        let r = r.unwrap_or_else(|| panic!("10 % loss, pattern {seed}: no record:\n{err}"));
+        assert_eq!(r.status, "ok", "10 % loss, pattern {seed}:\n{err}");
+        eprintln!("10 % loss, pattern {seed}: lost {:?} %", relay.lost_pct());
+    }
+    let (clean, err) = s.measure(16, "");
+    ok_within("clean link, 16 steps", &clean, &err, 6.2, 230.0, (0.3, 5.0));
+    let clean_time = clean.as_ref().unwrap().duration_s;
+    let relay = LossyRelay::start(&tcp, 30.0, 42);
+    let (r, err) = s.measure_over(&relay.link(), 16, "");
+    ok_within("30 % loss each way, 16 steps", &r, &err, 6.2, 230.0, (0.3, 5.0));
+    let r = r.unwrap();
+    let link = r.link.as_ref().expect("the link's figures");
+    let (down, up) = relay.lost_pct();
+    eprintln!(
+        "30 % loss: the relay lost {down:.1} % down and {up:.1} % up; the record says {:.1} %, {} ACKs inferred, \
+         {:.0} s against {clean_time:.0} s clean",
+        link.loss_pct, link.inferred_acks, r.duration_s
+    );
+    assert!((link.loss_pct - down).abs() < 5.0, "{link:?}");
+    assert!(
+        r.duration_s <= 1.5 * clean_time,
+        "{:.0} s against {clean_time:.0} s on a clean link",
+        r.duration_s
+    );
 }

@@ -22,6 +22,8 @@ struct Fake {
     alt: f64,
     /// Answer for yaw commands.
     yaw_answer: Option<AckResult>,
+    /// Obey yaw commands but lose their ACK on the way back (a lossy link).
+    yaw_ack_lost: bool,
     /// Change mode when asked (else ACK and stay).
     obey_mode: bool,
     /// Roll reported, degrees.
@@ -64,6 +66,7 @@ impl Fake {
             battery: 80.0,
             alt: 20.0,
             yaw_answer: Some(AckResult::Accepted),
+            yaw_ack_lost: false,
             obey_mode: true,
             roll: 2.0,
             lean_ne: None,
@@ -93,7 +96,9 @@ impl Fake {
             self.sent_at.push((self.t, c.clone()));
             match c {
                 Command::Yaw { heading_deg, .. } => {
-                    if let Some(a) = self.yaw_answer {
+                    if self.yaw_ack_lost {
+                        self.target_yaw = heading_deg;
+                    } else if let Some(a) = self.yaw_answer {
                         if a == AckResult::Accepted {
                             self.target_yaw = heading_deg;
                         }
@@ -371,17 +376,44 @@ fn a_denied_yaw_is_retried_then_aborted_with_the_reason() {
 }
 
 #[test]
-fn an_unanswered_yaw_is_resent_then_aborted() {
+fn an_unanswered_yaw_the_vehicle_ignores_is_resent_with_backoff_until_the_step_times_out() {
     let (mut f, mut m) = ready(GUIDED, cfg(4, false));
     f.yaw_answer = None;
     m.handle_trigger(f.t, Trigger::Measure).unwrap();
     f.drain(&mut m);
-    f.run(&mut m, 20_000);
-    assert_eq!(f.sent.len(), 3, "{:?}", f.sent);
+    f.run(&mut m, 30_000);
+    // The first heading is where the vehicle already is: no command is
+    // needed there. The second is never reached.
+    let to_90: Vec<u64> = f
+        .sent_at
+        .iter()
+        .filter(|(_, c)| matches!(c, Command::Yaw { heading_deg, .. } if *heading_deg == 90.0))
+        .map(|(t, _)| *t)
+        .collect();
+    assert!(to_90.len() >= 5, "{to_90:?}");
+    let gaps: Vec<u64> = to_90.windows(2).map(|w| w[1] - w[0]).collect();
+    assert!(gaps.windows(2).all(|g| g[1] >= g[0]), "backing off: {gaps:?}");
+    assert!(gaps[0] >= 1_500 && *gaps.last().unwrap() <= 3_100, "{gaps:?}");
     match &f.points()[0].status {
-        PointStatus::Aborted(r) => assert!(r.contains("no answer"), "{r}"),
+        PointStatus::Aborted(r) => assert!(r.contains("not reached") && !r.contains("no answer"), "{r}"),
         s => panic!("{s:?}"),
     }
+    assert_eq!(m.inferred_acks(), 1, "the first heading, already held");
+}
+
+#[test]
+fn a_yaw_the_vehicle_obeys_counts_as_accepted_though_its_ack_is_lost() {
+    let (mut f, mut m) = ready(GUIDED, cfg(4, false));
+    f.yaw_ack_lost = true;
+    m.handle_trigger(f.t, Trigger::Measure).unwrap();
+    f.drain(&mut m);
+    f.run(&mut m, 60_000);
+    let p = f.points();
+    assert_eq!(p.len(), 1);
+    assert_eq!(p[0].status, PointStatus::Complete, "{:?}", p[0].status);
+    let yaws = f.sent.iter().filter(|c| matches!(c, Command::Yaw { .. })).count();
+    assert_eq!(yaws, 4, "one each, none resent: {:?}", f.sent);
+    assert_eq!(m.inferred_acks(), 4);
 }
 
 #[test]

@@ -73,6 +73,7 @@ fn record(index: usize, alt: f64, speed: f64, from: f64) -> Record {
         heading_test_ratio: None,
         aliased_order: None,
         turn_mode: windhover::manoeuvre::TurnMode::Steps,
+        link: None,
     }
 }
 

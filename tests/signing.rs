@@ -71,7 +71,8 @@ fn an_unsigned_daemon_is_ignored_by_a_signing_autopilot() {
         Some(0),
         "measured although every command was unsigned: {err}"
     );
-    assert!(err.contains("no answer"), "{err}");
+    // Its commands are ignored: the first step that needs one is never reached.
+    assert!(err.contains("not reached"), "{err}");
 }
 
 #[test]

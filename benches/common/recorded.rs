@@ -216,6 +216,18 @@ pub fn held_out(af: &Airframe, turn: &RefTurn) -> Option<Heldout> {
     })
 }
 
+/// Calibration set sizes the bench and the test judge.
+pub const SIZES: [usize; 3] = [2, 3, 5];
+
+/// Calibration sets per frame and size.
+pub const SETS: usize = 40;
+
+/// The bench's calibration sets of `SIZES[k]` turns from `pool`: the same
+/// sets in the bench's table and in the test that holds the selection to it.
+pub fn bench_sets(pool: &[usize], k: usize) -> Vec<Vec<usize>> {
+    subsets(pool, SIZES[k], SETS, 0x9e37_79b9 + k as u64)
+}
+
 /// The calibration sets of `n` turns drawn from `pool` (indices), `count`
 /// of them, reproducibly (a fixed xorshift sequence), each set distinct.
 pub fn subsets(pool: &[usize], n: usize, count: usize, seed: u64) -> Vec<Vec<usize>> {

@@ -189,6 +189,7 @@ struct DragRaw {
     bcoef_y_kg_m2: Option<f64>,
     mcoef_per_s: Option<f64>,
     tilt_coeff: Option<f64>,
+    tilt_judged_deg: Option<f64>,
     model_sd_mps: Option<f64>,
     #[serde(default)]
     harmonics: Vec<Harmonic>,
@@ -310,6 +311,10 @@ pub struct DragParams {
     /// quadratic in speed; the tilt is measured at every step, so this
     /// costs one coefficient. `windhover calibrate --tilt-term` fits it.
     pub tilt_coeff: f64,
+    /// The steepest lean the tilt term was calibrated on, degrees: beyond
+    /// it the term's factor is held at its value there
+    /// ([`DragParams::tilt_factor`]). None: no limit.
+    pub tilt_judged_deg: Option<f64>,
     /// How far the calibrated model is off for one turn, m/s (1 sd), as
     /// `windhover calibrate` writes it: its leave-one-out speed error beyond
     /// the turns' scatter, or from too few turns that scatter carried
@@ -351,9 +356,20 @@ pub fn tilt_factor(gamma: f64, tan_alpha: f64) -> f64 {
 }
 
 impl DragParams {
-    /// The tilt term's factor on the drag area at tilt tan(alpha) (floored
-    /// at 0.2 for tilts beyond any the calibration saw).
+    /// The tilt term's factor on the drag area at tilt tan(alpha), the
+    /// tilt taken no steeper than the calibration's steepest
+    /// (`tilt_judged_deg`). A tilt term is judged only over the leans its
+    /// turns flew, and 1 + gamma tan^2 alpha bends fastest beyond them:
+    /// on ArduCopter SITL, calibrated with the cross-flow term on winds up
+    /// to 7-8.5 m/s and extrapolated, 10-12 m/s winds read 0.6-0.75 m/s
+    /// RMS off. Held, a drag that truly has the term reads a wind beyond
+    /// the calibration a little low instead (0.2 m/s at 12 m/s from turns
+    /// up to 10 m/s: `calibrate`'s tests).
     pub fn tilt_factor(&self, tan_alpha: f64) -> f64 {
+        let tan_alpha = match self.tilt_judged_deg {
+            Some(deg) => tan_alpha.min(deg.to_radians().tan()),
+            None => tan_alpha,
+        };
         tilt_factor(self.tilt_coeff, tan_alpha)
     }
 
@@ -892,6 +908,14 @@ fn drag_params(d: DragRaw, mass_kg: f64) -> Result<DragParams, (&'static str, St
             format!("tilt_coeff {tilt_coeff} must be in -1.4..3 (the drag area must stay positive)"),
         ));
     }
+    if let Some(deg) = d.tilt_judged_deg {
+        if !(deg.is_finite() && deg > 0.0 && deg < 60.0) {
+            return Err((
+                "tilt_judged_deg",
+                format!("tilt_judged_deg {deg} must be in (0, 60) degrees"),
+            ));
+        }
+    }
     let model_sd_mps = d.model_sd_mps.unwrap_or(0.0);
     if !(model_sd_mps.is_finite() && (0.0..5.0).contains(&model_sd_mps)) {
         return Err((
@@ -903,6 +927,7 @@ fn drag_params(d: DragRaw, mass_kg: f64) -> Result<DragParams, (&'static str, St
         cd_area_m2,
         linear_coeff,
         tilt_coeff,
+        tilt_judged_deg: d.tilt_judged_deg,
         model_sd_mps,
         harmonics,
     })
@@ -1060,5 +1085,28 @@ mod tests {
         let t = "mass_kg = 1.0\nmotors = \"quad-x-px4\"\n[direction]\nheading_correction_deg = 1.0\n\
                  [speed.drag]\ncd_area_m2 = 0.05\ntilt_coeff = 9.0\n";
         assert_eq!(lines(t), vec![Some(7)]);
+    }
+
+    #[test]
+    fn the_tilt_term_is_held_beyond_the_steepest_lean_it_was_judged_on() {
+        let af = test_quad("cd_area_m2 = 0.05\ntilt_coeff = -1.0\ntilt_judged_deg = 20.0");
+        let d = af.drag.clone().unwrap();
+        assert_eq!(d.tilt_judged_deg, Some(20.0));
+        let at = |deg: f64| d.tilt_factor(f64::to_radians(deg).tan());
+        // Within the judged leans the term acts; beyond them it is held.
+        assert!((at(10.0) - tilt_factor(-1.0, 10f64.to_radians().tan())).abs() < 1e-12);
+        assert!(at(10.0) > at(20.0));
+        assert!((at(35.0) - at(20.0)).abs() < 1e-12);
+        let unlimited = DragParams {
+            tilt_judged_deg: None,
+            ..d.clone()
+        };
+        assert!(unlimited.tilt_factor(35f64.to_radians().tan()) < at(35.0));
+        let e = Airframe::check_str(
+            Path::new("t.toml"),
+            "mass_kg = 2.0\nmotors = \"quad-x-px4\"\n[speed.drag]\ncd_area_m2 = 0.05\ntilt_judged_deg = 90.0\n",
+        )
+        .unwrap_err();
+        assert_eq!(e.iter().map(|e| e.line()).collect::<Vec<_>>(), vec![Some(5)]);
     }
 }

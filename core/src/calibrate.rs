@@ -323,9 +323,13 @@ pub fn fit_spec(af: &Airframe, turns: &[&RefTurn], spec: &FitSpec) -> Result<Dra
             TiltTerm::Fitted => (x[2] / a0).clamp(*TILT_COEFF_RANGE.start(), *TILT_COEFF_RANGE.end()),
             TiltTerm::Held(g) => g,
         },
+        tilt_judged_deg: None,
         model_sd_mps: 0.0,
         harmonics,
     };
+    if drag.tilt_coeff != 0.0 {
+        drag.tilt_judged_deg = steepest_lean_deg(turns);
+    }
     if spec.even_split && !spec.linear {
         // Half the force at the turns' speed from each term.
         let v0 = mean_speed(turns);
@@ -334,6 +338,19 @@ pub fn fit_spec(af: &Airframe, turns: &[&RefTurn], spec: &FitSpec) -> Result<Dra
         drag.linear_coeff = 0.5 * f0 / v0.max(0.1);
     }
     Ok(drag)
+}
+
+/// The steepest lean of any step of `turns`, degrees.
+fn steepest_lean_deg(turns: &[&RefTurn]) -> Option<f64> {
+    turns
+        .iter()
+        .flat_map(|t| &t.steps)
+        .map(|s| {
+            let t = tilt_vector_ne(s.roll_deg, s.pitch_deg, s.heading_deg);
+            t[0].hypot(t[1]).atan().to_degrees()
+        })
+        .filter(|d| d.is_finite())
+        .reduce(f64::max)
 }
 
 /// The turns' mean reference speed, m/s.
@@ -669,6 +686,8 @@ pub struct Score {
     pub cv4: Option<(f64, f64)>,
     /// Leave-one-turn-out direction RMS error, degrees.
     pub cv_dir_deg: Option<f64>,
+    /// Each turn's speed error when left out, m/s, in the turns' order.
+    pub cv_errors: Vec<f64>,
     /// Why the model could not be fitted (or cross-validated).
     pub error: Option<String>,
 }
@@ -700,6 +719,9 @@ pub struct Row {
     pub fit_rms_mps: f64,
     /// Leave-one-out speed RMS error and its standard error, m/s.
     pub cv: Option<(f64, f64)>,
+    /// Each left-out turn's (or leg's) speed error, m/s, in one order for
+    /// every candidate: what two candidates are compared by, pairwise.
+    pub cv_errors: Vec<f64>,
     /// The same of the turns left out flown as 4-step turns, m/s.
     pub cv4: Option<(f64, f64)>,
     /// Why it could not be fitted.
@@ -749,6 +771,7 @@ impl Selection {
                 parameters: s.spec.parameters(),
                 fit_rms_mps: s.fit_rms_mps,
                 cv: s.cv,
+                cv_errors: s.cv_errors.clone(),
                 cv4: s.cv4,
                 error: s.error.clone(),
             })
@@ -771,18 +794,48 @@ pub struct Ranked {
     /// candidates with as many parameters (as free as each other, the
     /// better fit is not the more overfitted).
     pub fit: f64,
+    /// Its error on each thing left out, in one order for every candidate
+    /// (empty where not kept): two candidates are compared turn by turn.
+    pub errors: Vec<f64>,
+}
+
+/// How much `c` gains on `base` turn by turn, and the standard error of
+/// that gain: the mean over the left-out turns of base's squared error
+/// less c's. None unless both have the same turns, two or more. Paired,
+/// the noise of the turns themselves (a gusty turn is hard for every
+/// model) cancels, and what remains is whether one form reads the turns
+/// better than the other by more than chance.
+fn paired_gain(c: &Ranked, base: &Ranked) -> Option<(f64, f64)> {
+    if c.errors.len() != base.errors.len() || c.errors.len() < 2 {
+        return None;
+    }
+    let d: Vec<f64> = base
+        .errors
+        .iter()
+        .zip(&c.errors)
+        .map(|(b, e)| b * b - e * e)
+        .filter(|x| x.is_finite())
+        .collect();
+    if d.len() < 2 {
+        return None;
+    }
+    let n = d.len() as f64;
+    let mean = d.iter().sum::<f64>() / n;
+    let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    Some((mean, (var / n).sqrt()))
 }
 
 /// The one-standard-error rule: of `scored`, those whose value is within
 /// one standard error of the smallest; of them the ones with the fewest
 /// parameters; of those the first listed (the plainer: the tilt term at 0
-/// before -1) unless a later one is better both on the data it was fitted
-/// to and on what was left out. So a richer model must earn its terms by
-/// more than the noise of the score that ranks it, and between forms as
-/// rich as each other the one all the data prefer wins without a margin:
-/// on our simulator's X500 on PX4, sixteen turns left out read 0.063
-/// against 0.074 m/s, within each other's noise, its fit 0.055 against
-/// 0.063, and 120 points then read 0.049 against 0.085.
+/// before -1) unless a later one is better on the data it was fitted to
+/// and, turn by turn, on what was left out by more than one standard
+/// error of that gain ([`paired_gain`]). So a richer model must earn its
+/// terms by more than the noise of the score that ranks it, and a form as
+/// rich as the plainer must read the left-out turns better by more than
+/// chance: on ArduCopter SITL, five turns read 0.056 m/s left out with the
+/// cross-flow term and 0.057 without, and the term, extrapolated to
+/// stronger winds, read them 0.75 m/s off.
 /// (chosen, best) indices.
 pub fn one_se_rule(scored: &[Ranked]) -> Option<(usize, usize)> {
     let finite = || scored.iter().filter(|s| s.value.is_finite());
@@ -795,7 +848,11 @@ pub fn one_se_rule(scored: &[Ranked]) -> Option<(usize, usize)> {
     for c in tied {
         // Past the plainer only when better both on the data it was fitted
         // to and on what was left out.
-        if fit(c) < fit(chosen) && c.value < chosen.value {
+        let better_left_out = match paired_gain(c, chosen) {
+            Some((gain, se)) => gain > se,
+            None => c.value < chosen.value,
+        };
+        if fit(c) < fit(chosen) && better_left_out {
             chosen = c;
         }
     }
@@ -881,6 +938,7 @@ pub fn select(af: &Airframe, turns: &[RefTurn]) -> Result<(Calibration, Selectio
                     se,
                     parameters: s.spec.parameters(),
                     fit: s.fit_rms_mps,
+                    errors: s.cv_errors.clone(),
                 })
             })
             .collect()
@@ -941,15 +999,16 @@ pub fn select(af: &Airframe, turns: &[RefTurn]) -> Result<(Calibration, Selectio
         }
     }
     if scores[chosen].spec.tilt != TiltTerm::Held(0.0) {
-        // The tilt term bends the curve most where the lean is steepest:
-        // beyond the fastest turn it is extrapolated, and there it can be
-        // far off (ArduCopter SITL, calibrated up to 7-8.5 m/s with the
-        // cross-flow term, read 10-12 m/s 0.6-0.75 m/s RMS off).
+        // The tilt term is judged only over the leans the turns flew;
+        // beyond the steepest it is held (`DragParams::tilt_factor`).
+        let refs: Vec<&RefTurn> = turns.iter().collect();
         let top = turns.iter().map(|t| t.speed_mps).fold(0.0, f64::max);
-        reason.push_str(&format!(
-            "; its tilt term is judged up to {top:.1} m/s, the fastest turn: fly one in the strongest wind \
-             you will measure, or force --model linear"
-        ));
+        if let Some(lean) = steepest_lean_deg(&refs) {
+            reason.push_str(&format!(
+                "; its tilt term is judged up to a lean of {lean:.1} deg (the fastest turn {top:.1} m/s) and held \
+                 beyond: a turn in the strongest wind you will measure lets it be judged there"
+            ));
+        }
     }
     let calibration = calibrate_spec(af, turns, &scores[chosen].spec)?;
     Ok((
@@ -980,6 +1039,7 @@ fn score(
         cv: None,
         cv4: None,
         cv_dir_deg: None,
+        cv_errors: Vec::new(),
         error: None,
     };
     match fit_spec(af, &refs, &score.spec) {
@@ -995,6 +1055,7 @@ fn score(
                 if loo.len() == turns.len() {
                     let e: Vec<f64> = loo.iter().map(|r| r.speed_mps - r.ref_speed_mps).collect();
                     score.cv = rms_and_se(&e);
+                    score.cv_errors = e;
                     let d: Vec<f64> = loo.iter().map(|r| r.from_error_deg).collect();
                     score.cv_dir_deg = rms_and_se(&d).map(|x| x.0);
                     if score.cv.is_none() {
@@ -1063,6 +1124,9 @@ pub fn airframe_toml_with(original: &str, drag: &DragParams) -> Result<String, S
     }
     if drag.tilt_coeff != 0.0 {
         d.insert("tilt_coeff".into(), toml::Value::Float(round(drag.tilt_coeff, 4)));
+    }
+    if let (Some(deg), true) = (drag.tilt_judged_deg, drag.tilt_coeff != 0.0) {
+        d.insert("tilt_judged_deg".into(), toml::Value::Float(round(deg, 1)));
     }
     let hs: Vec<toml::Value> = drag
         .harmonics
@@ -1163,11 +1227,18 @@ mod tests {
         assert!((held.drag.cd_area_m2 - 0.05).abs() < 1e-6, "{:?}", held.drag);
         assert!((held.drag.linear_coeff - 0.16).abs() < 1e-5, "{:?}", held.drag);
         assert_eq!(held.drag.tilt_coeff, CROSS_FLOW_TILT_COEFF);
-        assert!(
-            speed_rms(&held.leave_one_out) < 1e-3,
-            "{}",
-            speed_rms(&held.leave_one_out)
-        );
+        // Left out, every turn within the others' leans reads exactly; the
+        // fastest, beyond them, reads with the term held at the steepest
+        // lean of the rest: the price of not extrapolating a term where it
+        // was not judged, 0.2 m/s at 12 m/s from turns up to 10 m/s when
+        // the drag truly has that form (against 0.6-0.75 m/s saved on
+        // ArduCopter SITL, whose drag does not).
+        let (inside, fastest) = held.leave_one_out.split_at(set.len() - 1);
+        assert!(speed_rms(inside) < 1e-3, "{}", speed_rms(inside));
+        let off = (fastest[0].speed_mps - fastest[0].ref_speed_mps).abs();
+        assert!(off > 1e-3 && off < 0.25, "{off}");
+        let steepest = steepest_lean_deg(&set.iter().collect::<Vec<_>>()).unwrap();
+        assert_eq!(held.drag.tilt_judged_deg, Some(steepest));
         // The default is the held cross-flow term.
         let default = calibrate_orders(&af, &set, &[]).unwrap();
         assert_eq!(default.drag, held.drag);
@@ -1266,6 +1337,7 @@ mod tests {
             se,
             parameters,
             fit,
+            errors: Vec::new(),
         };
         let s = [
             r(0, 0.30, 0.02, 1, 0.2),
@@ -1285,6 +1357,22 @@ mod tests {
         assert_eq!(one_se_rule(&mixed), Some((0, 0)));
         let both = [r(0, 0.12, 0.03, 2, 0.06), r(1, 0.11, 0.03, 2, 0.05)];
         assert_eq!(one_se_rule(&both), Some((1, 1)));
+        // Turn by turn: a gain within its own noise keeps the plainer, one
+        // beyond it does not.
+        let with = |mut x: Ranked, e: &[f64]| {
+            x.errors = e.to_vec();
+            x
+        };
+        let noisy = [
+            with(r(0, 0.12, 0.03, 2, 0.06), &[0.10, 0.14, 0.12, 0.12]),
+            with(r(1, 0.11, 0.03, 2, 0.05), &[0.13, 0.10, 0.09, 0.12]),
+        ];
+        assert_eq!(one_se_rule(&noisy), Some((0, 1)));
+        let steady = [
+            with(r(0, 0.12, 0.03, 2, 0.06), &[0.12, 0.12, 0.12, 0.12]),
+            with(r(1, 0.11, 0.03, 2, 0.05), &[0.11, 0.11, 0.10, 0.11]),
+        ];
+        assert_eq!(one_se_rule(&steady), Some((1, 1)));
         assert_eq!(one_se_rule(&[r(0, f64::NAN, 0.0, 1, 0.1)]), None);
         let (rms, se) = rms_and_se(&[0.1, -0.1, 0.1, -0.1]).unwrap();
         assert!((rms - 0.1).abs() < 1e-12 && se.abs() < 1e-12);

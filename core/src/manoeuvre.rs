@@ -438,7 +438,32 @@ struct Pending {
     sent_at: u64,
     attempts: u32,
     acked: bool,
+    /// Where the command's effect is measured from: the heading the
+    /// vehicle would settle at without it (the last yaw target, else the
+    /// heading when sent), and the height when sent.
+    heading_from: Option<f64>,
+    alt_from: Option<f64>,
+    /// The autopilot answered DENIED or FAILED: its word stands, whatever
+    /// the vehicle seems to do.
+    refused: bool,
 }
+
+/// A yaw counts as obeyed once the heading has gone this far past where
+/// the previous command would have left it, deg.
+const YAW_EFFECT_DEG: f64 = 3.0;
+
+/// A climb counts as obeyed once the height has moved this far towards
+/// the target, m.
+const CLIMB_EFFECT_M: f64 = 1.0;
+
+/// A dwell ends with at least this many attitude samples (10 Hz over
+/// 1 s): fewer and it is extended while the link thins the stream.
+const MIN_DWELL_ATTITUDES: u32 = 10;
+
+/// Resends of a command whose phase has a deadline of its own (a step's,
+/// a climb's, taking control's): that deadline ends it with its own
+/// reason first, so this only bounds the traffic.
+const MAX_RESENDS: u32 = 30;
 
 #[derive(Debug, Clone)]
 struct Job {
@@ -487,6 +512,11 @@ pub struct Manoeuvre {
     yaw_track: YawTrack,
     /// Stamped on every point: see [`PointData::heading_anchor`].
     heading_anchor: Option<YawDrift>,
+    /// The heading the last yaw command asked for.
+    last_yaw_target: Option<f64>,
+    /// Commands taken as accepted on what the vehicle did, their ACK not
+    /// heard (a lossy link).
+    inferred_acks: u64,
 }
 
 /// The speed's standard error (m/s) the bins of a continuous turn would
@@ -522,7 +552,15 @@ impl Manoeuvre {
             precision: None,
             yaw_track: YawTrack::default(),
             heading_anchor: None,
+            last_yaw_target: None,
+            inferred_acks: 0,
         }
+    }
+
+    /// Commands taken as accepted because the vehicle did what they asked
+    /// (its heading, mode or height) though no ACK was heard.
+    pub fn inferred_acks(&self) -> u64 {
+        self.inferred_acks
     }
 
     /// Let a continuous turn go on, up to `max_turns`, until `check` says
@@ -988,6 +1026,9 @@ impl Manoeuvre {
                 p.sent_at = 0;
             }
             AckResult::Refused(why) => {
+                // The answer overrides what the vehicle seemed to do.
+                p.refused = true;
+                p.acked = false;
                 if p.attempts >= self.cfg.max_attempts {
                     let what = describe(&p.command);
                     self.pending = None;
@@ -1009,6 +1050,11 @@ impl Manoeuvre {
 
     fn send(&mut self, now: u64, command: Command) {
         let ack_id = command.ack_id(self.flavour());
+        let heading_now = self.vehicle.attitude.map(|(_, a)| a.yaw_deg);
+        let heading_from = self.last_yaw_target.or(heading_now);
+        if let Command::Yaw { heading_deg, .. } = command {
+            self.last_yaw_target = Some(heading_deg);
+        }
         self.commands.push_back(command.clone());
         self.pending = Some(Pending {
             command,
@@ -1016,7 +1062,40 @@ impl Manoeuvre {
             sent_at: now,
             attempts: 1,
             acked: ack_id.is_none(),
+            heading_from,
+            alt_from: self.vehicle.position.map(|(_, p)| p.alt_rel_m),
+            refused: false,
         });
+    }
+
+    /// Whether the vehicle is doing what the pending command asked, ACK
+    /// or not: on a lossy link the command may arrive and its answer not.
+    /// A yaw: the heading has gone past where the previous command left it
+    /// towards the new target, or is at the target. A mode: HEARTBEAT
+    /// reports it. A climb: the height moves towards the target.
+    fn effect_seen(&self, p: &Pending) -> bool {
+        match &p.command {
+            Command::Yaw { heading_deg, .. } => {
+                let Some((_, a)) = self.vehicle.attitude else {
+                    return false;
+                };
+                let now_off = wrap_180(a.yaw_deg - heading_deg).abs();
+                let arrived = now_off <= self.cfg.heading_tolerance_deg.max(YAW_EFFECT_DEG);
+                let progressed = p
+                    .heading_from
+                    .is_some_and(|h| now_off < wrap_180(h - heading_deg).abs() - YAW_EFFECT_DEG);
+                arrived || progressed
+            }
+            Command::SetMode(m) => self.vehicle.mode == Some(*m),
+            Command::GoTo { alt_rel_m, .. } => {
+                let (Some((_, pos)), Some(from)) = (self.vehicle.position, p.alt_from) else {
+                    return false;
+                };
+                let left = (pos.alt_rel_m - alt_rel_m).abs();
+                left < 0.5 || left < (from - alt_rel_m).abs() - CLIMB_EFFECT_M
+            }
+            Command::Velocity { .. } => true,
+        }
     }
 
     fn ms(s: f64) -> u64 {
@@ -1136,9 +1215,11 @@ impl Manoeuvre {
             Phase::Pattern { leg, since, acc } => self.tick_pattern(now, leg, since, &acc),
             Phase::Returning { since } => self.tick_return(now, since),
             Phase::TakingControl { since } => {
-                if now.saturating_sub(since)
-                    > Self::ms(self.cfg.ack_timeout_s) * u64::from(self.cfg.max_attempts + 1)
-                {
+                // As long as a step may take: time for a resend or two to
+                // get through a lossy link and HEARTBEAT to show the mode.
+                let limit = (Self::ms(self.cfg.ack_timeout_s) * u64::from(self.cfg.max_attempts + 1))
+                    .max(Self::ms(self.cfg.step_timeout_s));
+                if now.saturating_sub(since) > limit {
                     self.abort(now, "mode change not seen in HEARTBEAT".into(), true);
                 }
             }
@@ -1172,20 +1253,40 @@ impl Manoeuvre {
     }
 
     fn tick_pending(&mut self, now: u64) {
-        let timeout = Self::ms(self.cfg.ack_timeout_s);
-        let Some(p) = &mut self.pending else { return };
-        if p.acked || now.saturating_sub(p.sent_at) < timeout {
+        let Some(p) = &self.pending else { return };
+        if p.acked {
             return;
         }
-        if p.attempts >= self.cfg.max_attempts {
+        if !p.refused && self.effect_seen(p) {
+            self.inferred_acks += 1;
+            if let Some(p) = &mut self.pending {
+                p.acked = true;
+            }
+            return;
+        }
+        // Backing off: each resend waits half an ACK timeout longer, up to
+        // twice the timeout, so a congested link is not flooded.
+        let Some(p) = &mut self.pending else { return };
+        let wait = self.cfg.ack_timeout_s * (1.0 + 0.5 * f64::from(p.attempts - 1)).min(2.0);
+        if now.saturating_sub(p.sent_at) < Self::ms(wait) {
+            return;
+        }
+        // A mode restore has no deadline of its own; every other command's
+        // phase does, and ends it with the reason that matters (the heading
+        // not reached, the mode not seen), not a lost answer.
+        let limit = if self.restoring.is_some() {
+            self.cfg.max_attempts
+        } else {
+            self.cfg.max_attempts.max(MAX_RESENDS)
+        };
+        if p.attempts >= limit {
             let what = describe(&p.command);
             self.pending = None;
             if self.restoring.take().is_some() {
                 self.status(Severity::Warning, format!("windhover: no answer to {what}"));
                 return;
             }
-            let n = self.cfg.max_attempts;
-            self.abort(now, format!("no answer to {what} after {n} attempts"), true);
+            self.abort(now, format!("no answer to {what} after {limit} attempts"), true);
             return;
         }
         p.attempts += 1;
@@ -1261,7 +1362,12 @@ impl Manoeuvre {
                 }
             }
             Stage::Dwell { since, acc } => {
-                if now.saturating_sub(since) >= Self::ms(self.cfg.dwell_s) {
+                // A dwell thinned by a lossy link goes on until it has its
+                // samples (up to three dwells), rather than averaging fewer.
+                let long = now.saturating_sub(since);
+                let thin =
+                    acc.attitude_count() < MIN_DWELL_ATTITUDES && long < 3 * Self::ms(self.cfg.dwell_s);
+                if long >= Self::ms(self.cfg.dwell_s) && !thin {
                     self.finish_step(now, step, &acc);
                     let next = step + 1;
                     if next < self.cfg.steps {

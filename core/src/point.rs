@@ -260,6 +260,28 @@ pub struct Record {
     /// "continuous" (heading bins of a constant-rate turn).
     #[serde(default = "steps_mode")]
     pub turn_mode: TurnMode,
+    /// What the link to the autopilot carried during the point (the
+    /// daemon's; none in a replayed log).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub link: Option<LinkSummary>,
+}
+
+/// What the link carried over a stretch (a point).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, Default)]
+pub struct LinkSummary {
+    /// Frames from the autopilot lost, percent of those it sent (from the
+    /// gaps in its sequence numbers).
+    pub loss_pct: f64,
+    /// Frames received from the autopilot.
+    pub received: u64,
+    /// Frames it sent that did not arrive.
+    pub lost: u64,
+    /// Each requested stream's received rate, Hz, by message name.
+    pub streams_hz: std::collections::BTreeMap<String, f64>,
+    /// Commands taken as accepted because the vehicle did what they asked
+    /// while their COMMAND_ACK was not heard.
+    #[serde(default)]
+    pub inferred_acks: u64,
 }
 
 fn steps_mode() -> TurnMode {
@@ -508,6 +530,7 @@ pub fn evaluate(
         } else {
             TurnMode::Steps
         },
+        link: None,
     };
     (record, samples)
 }

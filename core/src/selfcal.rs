@@ -822,6 +822,16 @@ pub fn self_calibrate(
             cd_area_m2: cda,
             linear_coeff: k.max(0.0),
             tilt_coeff: spec.tilt_coeff,
+            // As `calibrate` records it: the tilt term is judged only over
+            // the leans the legs flew.
+            tilt_judged_deg: (spec.tilt_coeff != 0.0)
+                .then(|| {
+                    segs.iter()
+                        .map(|s| s.tilt[0].hypot(s.tilt[1]).atan().to_degrees())
+                        .filter(|d| d.is_finite())
+                        .reduce(f64::max)
+                })
+                .flatten(),
             model_sd_mps: if model_sd.is_finite() {
                 model_sd.min(4.9)
             } else {
@@ -897,21 +907,21 @@ impl SelfCalSelection {
         self.scores
             .iter()
             .map(|s| {
-                let (fit_rms_mps, cv, error) = match &s.fit {
+                let (fit_rms_mps, cv_errors, error) = match &s.fit {
                     Ok(c) => (
                         rms(&c.residuals),
-                        crate::calibrate::rms_and_se(
-                            &c.leave_one_out.iter().map(|(w, t)| t - w).collect::<Vec<_>>(),
-                        ),
+                        c.leave_one_out.iter().map(|(w, t)| t - w).collect::<Vec<_>>(),
                         None,
                     ),
-                    Err(e) => (f64::NAN, None, Some(e.to_string())),
+                    Err(e) => (f64::NAN, Vec::new(), Some(e.to_string())),
                 };
+                let cv = crate::calibrate::rms_and_se(&cv_errors);
                 crate::calibrate::Row {
                     label: s.spec.label(),
                     parameters: 2 + 2 * s.spec.orders.len(),
                     fit_rms_mps,
                     cv,
+                    cv_errors,
                     cv4: None,
                     error,
                 }
@@ -975,6 +985,7 @@ pub fn select(
                 se,
                 parameters: r.parameters,
                 fit: r.fit_rms_mps,
+                errors: r.cv_errors.clone(),
             })
         })
         .collect();

@@ -12,9 +12,11 @@
 //! - [`physics`]: rigid body, rotors, drag, power, battery, the cascade controller;
 //! - [`sensors`]: what the autopilot believes (noise, bias, glitches);
 //! - [`Sim`] (`sim/`: its state and step, `commands`, `telemetry`,
-//!   `mission`): modes, commands and streams on a simulated clock, MAVLink
-//!   messages in and out, no I/O; `telemetry` and `mission` below it hold
-//!   the stream table and the mission types;
+//!   `mission`, `link`): modes, commands and streams on a simulated clock,
+//!   MAVLink messages in and out through the scenario's `[link]` (loss,
+//!   latency, a byte budget; [`LinkImpairmentStats`] counts them), no I/O;
+//!   `telemetry` and `mission` below it hold the stream table and the
+//!   mission types;
 //! - [`mission`]: mission upload and flying a mission in AUTO / AUTO.MISSION;
 //! - [`server`]: the sockets (udpin, tcpin, udpout), signing, faults on the wire;
 //! - [`truth`]: ground truth for tests and the `--truth` file.
@@ -33,5 +35,5 @@ pub mod truth;
 
 pub use scenario::{Scenario, ScenarioError};
 pub use server::{bind, RunSummary, Server, SitlError, StopReason};
-pub use sim::{Sim, PHYSICS_HZ};
+pub use sim::{LinkImpairmentStats, Sim, PHYSICS_HZ};
 pub use truth::{TruthEvent, TruthState};

@@ -70,6 +70,8 @@ pub struct Scenario {
     /// A mission already on the autopilot, `[[mission]]` tables in order.
     #[serde(rename = "mission")]
     pub mission: Vec<MissionItemConfig>,
+    /// Loss, latency and bandwidth of the link to the companion (default: perfect).
+    pub link: LinkConfig,
     /// Seed, speed-up and duration.
     pub run: RunConfig,
 }
@@ -448,6 +450,46 @@ pub enum FaultKind {
     RcSwitch,
     /// The RC receiver loses the transmitter: RC_CHANNELS says no signal.
     RcLost,
+}
+
+/// `[link]`: a radio link that is not perfect, between the autopilot and
+/// whoever talks to it. Every key defaults to a perfect link (nothing lost,
+/// nothing delayed, no byte budget); a perfect link draws no random numbers
+/// and delivers at once, so a scenario without `[link]` runs exactly as it
+/// would without this table. The link's random numbers come from streams of
+/// their own, derived from `run.seed`, so a `[link]` block never changes
+/// the physics'. A `link_drop` fault still cuts the link entirely; this
+/// table shapes the traffic while it is up.
+#[derive(Debug, Clone, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct LinkConfig {
+    /// Share of the messages from the companion to the autopilot that are
+    /// lost, percent (0..=100).
+    pub loss_up_pct: f64,
+    /// Share of the messages the autopilot sends that are lost, percent
+    /// (0..=100). The MAVLink sequence number still advances for a lost
+    /// frame, so the receiver sees the gap.
+    pub loss_down_pct: f64,
+    /// Mean length of a burst of losses, s (0 = each message lost on its
+    /// own, independently). Above 0 each direction is a two-state
+    /// Gilbert-Elliott channel: in its bad state every message is lost, in
+    /// its good state none; bad spells last `burst_s` on average and good
+    /// ones `burst_s (100 - loss_pct) / loss_pct`, so that the long-run
+    /// share lost is the direction's `loss_*_pct`.
+    pub burst_s: f64,
+    /// Delay of every delivered message, both directions, ms.
+    pub latency_ms: f64,
+    /// Extra delay drawn uniformly from 0..jitter_ms for each delivered
+    /// message, ms. Order is kept: a message never arrives before one sent
+    /// earlier in the same direction.
+    pub jitter_ms: f64,
+    /// Byte budget of the downlink (autopilot to companion), bytes per
+    /// second (0 = unlimited): a token bucket refilled at this rate that
+    /// holds one second's worth; a message the bucket cannot pay for is
+    /// dropped, as a serial link that cannot keep up drops what does not
+    /// fit. A message costs its MAVLink 2 payload (trailing zeros cut, as
+    /// the encoder cuts them) plus 12 bytes of framing, plus 13 when signed.
+    pub bytes_per_s: f64,
 }
 
 /// `[run]`.
@@ -914,6 +956,14 @@ impl Scenario {
             )?;
         }
 
+        let l = &self.link;
+        in_range("link.loss_up_pct", l.loss_up_pct, 0.0, 100.0)?;
+        in_range("link.loss_down_pct", l.loss_down_pct, 0.0, 100.0)?;
+        non_negative("link.burst_s", l.burst_s)?;
+        non_negative("link.latency_ms", l.latency_ms)?;
+        non_negative("link.jitter_ms", l.jitter_ms)?;
+        non_negative("link.bytes_per_s", l.bytes_per_s)?;
+
         positive("run.speedup", self.run.speedup)?;
         if let Some(d) = self.run.duration_s {
             positive("run.duration_s", d)?;
@@ -1071,6 +1121,49 @@ from_deg = 250
         assert!(err.to_string().contains("tri-y"), "{err}");
         let err = Scenario::from_toml_str("[autopilot]\nsigning_key_hex = \"abc\"\n", "r.toml").unwrap_err();
         assert!(err.to_string().contains("signing_key_hex"), "{err}");
+    }
+
+    #[test]
+    fn link_block_parses_and_checks_its_ranges() {
+        assert_eq!(Scenario::default().link, LinkConfig::default());
+        let text = "[link]\nloss_up_pct = 5\nloss_down_pct = 30\nburst_s = 2\nlatency_ms = 150\njitter_ms = 20.5\nbytes_per_s = 1200\n";
+        let s = Scenario::from_toml_str(text, "l.toml").unwrap();
+        assert_eq!(
+            s.link,
+            LinkConfig {
+                loss_up_pct: 5.0,
+                loss_down_pct: 30.0,
+                burst_s: 2.0,
+                latency_ms: 150.0,
+                jitter_ms: 20.5,
+                bytes_per_s: 1200.0,
+            }
+        );
+        // Every key is optional.
+        let s = Scenario::from_toml_str("[link]\nlatency_ms = 80\n", "l.toml").unwrap();
+        assert_eq!(s.link.loss_down_pct, 0.0);
+        assert_eq!(s.link.latency_ms, 80.0);
+
+        for (line, key) in [
+            ("loss_up_pct = 100.5", "link.loss_up_pct"),
+            ("loss_down_pct = -1", "link.loss_down_pct"),
+            ("loss_down_pct = 250", "link.loss_down_pct"),
+            ("burst_s = -0.5", "link.burst_s"),
+            ("latency_ms = -20", "link.latency_ms"),
+            ("jitter_ms = nan", "link.jitter_ms"),
+            ("bytes_per_s = inf", "link.bytes_per_s"),
+        ] {
+            let err = Scenario::from_toml_str(&format!("[link]\n{line}\n"), "l.toml").unwrap_err();
+            assert!(matches!(err, ScenarioError::Invalid { .. }), "{line}: {err}");
+            let msg = err.to_string();
+            assert!(msg.starts_with("l.toml: "), "{msg}");
+            assert!(msg.contains(key), "{line}: {msg}");
+        }
+        // A misspelt key is an error at its line, not a default.
+        let err = Scenario::from_toml_str("[link]\nloss_pct = 5\n", "l.toml").unwrap_err();
+        let msg = err.to_string();
+        assert!(msg.starts_with("l.toml:2:"), "{msg}");
+        assert!(msg.contains("loss_pct"), "{msg}");
     }
 
     #[test]

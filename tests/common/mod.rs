@@ -533,3 +533,28 @@ pub fn replays_as_the_daemon_measured_it(f: &FirmwareFixture) -> windhover::poin
     assert_eq!(r.time_utc[..10], want.time_utc[..10]);
     r
 }
+
+/// Index in `sent` of the daemon's "aborted" STATUSTEXT.
+pub fn abort_index(p: &Pair) -> usize {
+    p.sent
+        .iter()
+        .position(|(_, m)| matches!(m, mavlink::dialects::ardupilotmega::MavMessage::STATUSTEXT(s) if s.text.to_str().unwrap_or("").contains("aborted")))
+        .expect("no abort STATUSTEXT")
+}
+
+/// Commands that move the vehicle or change its mode (stream-rate requests
+/// after a reconnect are not control).
+pub fn commands_after(p: &Pair, i: usize) -> Vec<String> {
+    use mavlink::dialects::ardupilotmega::MavCmd;
+    p.sent[i..]
+        .iter()
+        .filter(|(_, m)| match m {
+            mavlink::dialects::ardupilotmega::MavMessage::COMMAND_LONG(c) => {
+                c.command != MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL
+            }
+            mavlink::dialects::ardupilotmega::MavMessage::SET_POSITION_TARGET_GLOBAL_INT(_) => true,
+            _ => false,
+        })
+        .map(|(t, m)| format!("{t:.2}: {m:?}"))
+        .collect()
+}

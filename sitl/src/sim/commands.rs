@@ -71,14 +71,25 @@ fn num(x: f32) -> Value {
 }
 
 impl Sim {
-    /// Handles one message from the companion or a GCS.
-    // SET_MODE and the older frame names are deprecated but still sent by
-    // ground stations, and both autopilots still accept them.
-    #[allow(deprecated)]
+    /// Handles one message from the companion or a GCS: it enters the link
+    /// now, and is acted on at once, or when the scenario's `[link]` latency
+    /// has passed (in [`Sim::step`]), or never if the link loses it or a
+    /// `link_drop` fault is cutting the link.
     pub fn handle_message(&mut self, header: MavHeader, msg: MavMessage) {
         if self.link_down() {
             return;
         }
+        let now = self.time_s();
+        if let Some((header, msg)) = self.link.uplink(now, header, msg) {
+            self.apply_message(header, msg);
+        }
+    }
+
+    /// Acts on a message that has arrived over the link.
+    // SET_MODE and the older frame names are deprecated but still sent by
+    // ground stations, and both autopilots still accept them.
+    #[allow(deprecated)]
+    pub(crate) fn apply_message(&mut self, header: MavHeader, msg: MavMessage) {
         let us_sys = self.scenario.autopilot.system_id;
         let us_comp = self.scenario.autopilot.component_id;
         let from_us = header.system_id == u32::from(us_sys) && header.component_id == us_comp;

@@ -4,11 +4,16 @@
 //! Sans-IO: MAVLink messages go in through [`Sim::handle_message`] and come
 //! out of [`Sim::poll_outgoing`]; time only moves in [`Sim::step`]. Nothing
 //! here reads the wall clock or touches a socket, so a run is a pure function
-//! of the scenario, its seed and the inputs.
+//! of the scenario, its seed and the inputs. Between the two ends sits the
+//! scenario's `[link]` (`link.rs`): loss, latency and a byte budget, a
+//! perfect link by default.
 
 mod commands;
+mod link;
 mod mission;
 mod telemetry;
+
+pub use self::link::LinkImpairmentStats;
 
 use std::collections::VecDeque;
 
@@ -16,6 +21,7 @@ use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::MavHeader;
 use nalgebra::Vector3;
 
+use self::link::{LinkImpairment, DUE_SLACK_S};
 use crate::atmosphere::{self, AirState, Dryden, WindProfile};
 use crate::modes::{Behaviour, Mode};
 use crate::physics::airframe::Airframe;
@@ -262,8 +268,12 @@ pub struct Sim {
     pub(crate) mission: crate::mission::Mission,
 
     pub(crate) streams: Streams,
-    out: VecDeque<(MavHeader, MavMessage)>,
+    /// Messages sent and not yet polled, with when each arrives (due
+    /// times in order; a perfect link makes them the send times).
+    out: VecDeque<(f64, MavHeader, MavMessage)>,
     seq: u8,
+    /// The scenario's `[link]`: what happens to messages between the ends.
+    link: LinkImpairment,
     pub(crate) heard_heartbeat: bool,
     pub(crate) faults: Vec<ScriptedFault>,
     pub(crate) events: Vec<TruthEvent>,
@@ -353,6 +363,14 @@ impl Sim {
             streams: Streams::new(flavour),
             out: VecDeque::new(),
             seq: 0,
+            // Streams of their own (processes 4 and 5), so the link's draws
+            // never shift the physics'.
+            link: LinkImpairment::new(
+                &scenario.link,
+                scenario.autopilot.signing_key_hex.is_some(),
+                sub_seed(seed, 4),
+                sub_seed(seed, 5),
+            ),
             heard_heartbeat: false,
             faults: scenario
                 .faults
@@ -414,6 +432,11 @@ impl Sim {
         self.steps += 1;
         let t = self.time_s();
         self.run_faults(t);
+        // Messages from the companion that the link's latency held back
+        // and that have arrived by now, oldest first.
+        while let Some((header, msg)) = self.link.arrived(t) {
+            self.apply_message(header, msg);
+        }
 
         // Air at the vehicle.
         let alt_rel = -self.body.pos.z;
@@ -784,28 +807,49 @@ impl Sim {
             })
     }
 
-    /// Queues a message from us (the autopilot), unless the link is down.
+    /// Queues a message from us (the autopilot), unless the link is down
+    /// or loses it.
     pub(crate) fn send(&mut self, msg: MavMessage) {
         let header = MavHeader {
             system_id: u32::from(self.scenario.autopilot.system_id),
             component_id: self.scenario.autopilot.component_id,
             sequence: self.seq,
         };
-        // The sequence advances even for frames the dead link swallows, so
-        // the receiver sees the gap as a real one would.
+        // The sequence advances even for frames the dead or lossy link
+        // swallows, so the receiver sees the gap as a real one would.
         self.seq = self.seq.wrapping_add(1);
         if self.link_down() {
             return;
         }
+        let now = self.time_s();
+        let Some(due) = self.link.downlink(now, &msg) else {
+            return;
+        };
         if self.out.len() >= MAX_QUEUED {
             self.out.pop_front();
         }
-        self.out.push_back((header, msg));
+        self.out.push_back((due, header, msg));
     }
 
-    /// Next message the autopilot emits, oldest first.
+    /// Next message the autopilot emits, oldest first; with a `[link]`
+    /// latency only those that have arrived by now.
     pub fn poll_outgoing(&mut self) -> Option<(MavHeader, MavMessage)> {
-        self.out.pop_front()
+        let now = self.time_s();
+        let arrived = self
+            .out
+            .front()
+            .is_some_and(|(due, _, _)| *due <= now + DUE_SLACK_S);
+        if arrived {
+            self.out.pop_front().map(|(_, header, msg)| (header, msg))
+        } else {
+            None
+        }
+    }
+
+    /// What the scenario's `[link]` has carried and lost so far (messages
+    /// a `link_drop` fault cut are not counted).
+    pub fn link_stats(&self) -> LinkImpairmentStats {
+        self.link.stats()
     }
 
     /// Commands and setpoints received since the last call.

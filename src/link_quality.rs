@@ -1,0 +1,328 @@
+//! How well the link to the autopilot carries what the measurement needs:
+//! the frames lost (from the gaps in the autopilot's MAVLink sequence
+//! numbers), the rate each requested stream arrives at against the rate
+//! asked, and which streams must be asked for again. Pure: the daemon
+//! feeds it frames and link time, and reads its figures per point.
+
+use std::collections::BTreeMap;
+use std::time::Duration;
+
+pub use crate::point::LinkSummary;
+
+/// A stream is missing once it has been silent this many of its own
+/// intervals (and at least [`MIN_SILENCE`]).
+const SILENT_INTERVALS: f64 = 5.0;
+
+/// The shortest silence that counts a stream as missing.
+const MIN_SILENCE: Duration = Duration::from_secs(3);
+
+/// A stream arriving at less than this share of the rate asked is asked
+/// for again: at a lower share the request (or the autopilot's answer to
+/// it) was lost, not merely some of the stream's messages.
+const SHORT_RATE: f64 = 0.4;
+
+/// The first wait before a stream is judged, and again after it arrived.
+const FIRST_BACKOFF: Duration = Duration::from_secs(2);
+
+/// The longest wait between two requests of a stream that does not come.
+const MAX_BACKOFF: Duration = Duration::from_secs(30);
+
+/// A gap in the sequence this large is a restart of the sender's count
+/// (or frames reordered), not that many frames lost.
+const MAX_GAP: u8 = 128;
+
+/// One requested stream: what was asked and what came.
+#[derive(Debug, Clone)]
+struct Stream {
+    name: &'static str,
+    hz: f32,
+    received: u64,
+    last_seen: Option<Duration>,
+    /// The window it is judged over: since when, and what came in it.
+    window_start: Option<Duration>,
+    window_count: u64,
+    /// How long a window is: doubles while the stream stays short.
+    backoff: Duration,
+}
+
+/// Counters at one moment, to take the figures of a stretch of time.
+#[derive(Debug, Clone, Default)]
+pub struct Mark {
+    at: Duration,
+    received: u64,
+    lost: u64,
+    per_stream: Vec<u64>,
+}
+
+impl Mark {
+    /// When it was taken (link time).
+    pub fn at(&self) -> Duration {
+        self.at
+    }
+}
+
+/// The link's counters.
+#[derive(Debug, Clone, Default)]
+pub struct LinkQuality {
+    last_seq: Option<u8>,
+    received: u64,
+    lost: u64,
+    streams: BTreeMap<u32, Stream>,
+}
+
+impl LinkQuality {
+    /// Counters for the streams asked for: (message id, name, rate Hz).
+    pub fn new(requested: &[(u32, &'static str, f32)]) -> LinkQuality {
+        LinkQuality {
+            streams: requested
+                .iter()
+                .map(|&(id, name, hz)| {
+                    (
+                        id,
+                        Stream {
+                            name,
+                            hz,
+                            received: 0,
+                            last_seen: None,
+                            window_start: None,
+                            window_count: 0,
+                            backoff: FIRST_BACKOFF,
+                        },
+                    )
+                })
+                .collect(),
+            ..LinkQuality::default()
+        }
+    }
+
+    /// A frame from the autopilot: its sequence number and message id.
+    pub fn observe(&mut self, link_now: Duration, sequence: u8, message_id: u32) {
+        if let Some(last) = self.last_seq {
+            let gap = sequence.wrapping_sub(last).wrapping_sub(1);
+            if gap < MAX_GAP {
+                self.lost += u64::from(gap);
+            }
+        }
+        self.last_seq = Some(sequence);
+        self.received += 1;
+        if let Some(s) = self.streams.get_mut(&message_id) {
+            s.received += 1;
+            s.window_count += 1;
+            s.last_seen = Some(link_now);
+        }
+    }
+
+    /// The transport was opened afresh: the sequence starts over.
+    pub fn restart(&mut self) {
+        self.last_seq = None;
+    }
+
+    /// Frames lost, percent, since the start.
+    pub fn loss_pct(&self) -> f64 {
+        pct(self.lost, self.received)
+    }
+
+    /// The counters now, `at` on whichever clock the stretch is to be
+    /// timed by (the vehicle's for a point's rates).
+    pub fn mark(&self, at: Duration) -> Mark {
+        Mark {
+            at,
+            received: self.received,
+            lost: self.lost,
+            per_stream: self.streams.values().map(|s| s.received).collect(),
+        }
+    }
+
+    /// What came between `from` and `now` (on the clock `from` was
+    /// taken on).
+    pub fn since(&self, from: &Mark, now: Duration) -> LinkSummary {
+        let secs = now.saturating_sub(from.at).as_secs_f64().max(1e-3);
+        let received = self.received.saturating_sub(from.received);
+        let lost = self.lost.saturating_sub(from.lost);
+        LinkSummary {
+            loss_pct: pct(lost, received),
+            received,
+            lost,
+            streams_hz: self
+                .streams
+                .values()
+                .enumerate()
+                .map(|(i, s)| {
+                    let before = from.per_stream.get(i).copied().unwrap_or(0);
+                    (
+                        s.name.to_string(),
+                        s.received.saturating_sub(before) as f64 / secs,
+                    )
+                })
+                .collect(),
+            inferred_acks: 0,
+        }
+    }
+
+    /// The streams to ask for again now: those asked for that arrived at
+    /// less than [`SHORT_RATE`] of the rate asked over their last window
+    /// (2 s, doubling to 30 s while a stream stays short, back to 2 s once
+    /// it comes). A request or the autopilot's answer may be lost on a
+    /// lossy link; asking once would leave the measurement without the
+    /// stream, or waiting for it forever.
+    pub fn due_requests(&mut self, link_now: Duration) -> Vec<(u32, f32)> {
+        let mut out = Vec::new();
+        for (&id, s) in &mut self.streams {
+            let Some(start) = s.window_start else { continue };
+            let elapsed = link_now.saturating_sub(start);
+            if elapsed < s.backoff {
+                continue;
+            }
+            let rate = s.window_count as f64 / elapsed.as_secs_f64();
+            if rate < SHORT_RATE * f64::from(s.hz) {
+                out.push((id, s.hz));
+                s.backoff = (s.backoff * 2).min(MAX_BACKOFF);
+            } else {
+                s.backoff = FIRST_BACKOFF;
+            }
+            s.window_start = Some(link_now);
+            s.window_count = 0;
+        }
+        out
+    }
+
+    /// Every stream was asked for now (the full request went out): each
+    /// is judged afresh from here.
+    pub fn asked_all(&mut self, link_now: Duration) {
+        for s in self.streams.values_mut() {
+            s.window_start = Some(link_now);
+            s.window_count = 0;
+            s.backoff = FIRST_BACKOFF;
+        }
+    }
+
+    /// The streams asked for that have not arrived for their silence
+    /// limit, by name.
+    pub fn missing(&self, link_now: Duration) -> Vec<&'static str> {
+        self.streams
+            .values()
+            .filter(|s| {
+                let silence =
+                    Duration::from_secs_f64(SILENT_INTERVALS / f64::from(s.hz.max(0.01))).max(MIN_SILENCE);
+                s.last_seen.is_none_or(|t| link_now.saturating_sub(t) > silence)
+            })
+            .map(|s| s.name)
+            .collect()
+    }
+}
+
+fn pct(lost: u64, received: u64) -> f64 {
+    let sent = lost + received;
+    if sent == 0 {
+        0.0
+    } else {
+        100.0 * lost as f64 / sent as f64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn s(x: f64) -> Duration {
+        Duration::from_secs_f64(x)
+    }
+
+    #[test]
+    fn gaps_in_the_sequence_are_frames_lost_across_the_wrap() {
+        let mut q = LinkQuality::new(&[(30, "ATTITUDE", 10.0)]);
+        // 250..=255, then 0..10 with every third missing.
+        let mut seq: u8 = 250;
+        for i in 0..30u32 {
+            if i % 3 != 2 {
+                q.observe(s(f64::from(i) * 0.1), seq, 30);
+            }
+            seq = seq.wrapping_add(1);
+        }
+        // The last frame lost shows only when a later one arrives.
+        assert_eq!(q.received, 20);
+        assert_eq!(q.lost, 9);
+        let m = q.mark(s(0.0));
+        let sum = q.since(
+            &Mark {
+                at: s(0.0),
+                ..Mark::default()
+            },
+            s(3.0),
+        );
+        assert!(
+            (sum.loss_pct - 100.0 * 9.0 / 29.0).abs() < 1e-9,
+            "{}",
+            sum.loss_pct
+        );
+        assert!((sum.streams_hz["ATTITUDE"] - 20.0 / 3.0).abs() < 1e-9);
+        assert_eq!(q.since(&m, s(3.0)).received, 0);
+    }
+
+    #[test]
+    fn a_restarted_count_is_not_a_loss() {
+        let mut q = LinkQuality::new(&[]);
+        q.observe(s(0.0), 100, 0);
+        q.observe(s(0.1), 10, 0);
+        assert_eq!(q.lost, 0);
+        q.restart();
+        q.observe(s(0.2), 200, 0);
+        assert_eq!(q.lost, 0);
+    }
+
+    /// GPS_RAW_INT at 2 Hz and ATTITUDE at `att_hz` from `from` to `to`.
+    fn feed(q: &mut LinkQuality, from: f64, to: f64, att_hz: f64) {
+        let mut k = 0u32;
+        let mut t = from;
+        while t < to - 1e-9 {
+            if att_hz > 0.0 && (t - from) * att_hz >= f64::from(k) - 1e-9 {
+                q.observe(s(t), k as u8, 30);
+                k += 1;
+            }
+            if ((t - from) * 2.0).fract() < 1e-6 || ((t - from) * 2.0).fract() > 1.0 - 1e-6 {
+                q.observe(s(t), 0, 24);
+            }
+            t += 0.01;
+        }
+    }
+
+    #[test]
+    fn a_short_stream_is_asked_for_again_with_backoff_until_it_comes() {
+        let mut q = LinkQuality::new(&[(30, "ATTITUDE", 25.0), (24, "GPS_RAW_INT", 2.0)]);
+        // Not judged before it is asked for.
+        assert!(q.due_requests(s(5.0)).is_empty());
+        q.asked_all(s(10.0));
+        // ATTITUDE at 4 Hz, the autopilot's default, as if the request
+        // had been lost; GPS_RAW_INT at its rate.
+        feed(&mut q, 10.0, 11.9, 4.0);
+        assert!(q.due_requests(s(11.9)).is_empty(), "judged only after its window");
+        feed(&mut q, 11.9, 12.0, 4.0);
+        assert_eq!(q.due_requests(s(12.0)), vec![(30, 25.0)]);
+        // Still short: asked again 4 s later, then 8 s.
+        feed(&mut q, 12.0, 15.9, 4.0);
+        assert!(!q.due_requests(s(15.9)).contains(&(30, 25.0)));
+        feed(&mut q, 15.9, 16.0, 4.0);
+        assert!(q.due_requests(s(16.0)).contains(&(30, 25.0)));
+        feed(&mut q, 16.0, 23.9, 4.0);
+        assert!(!q.due_requests(s(23.9)).contains(&(30, 25.0)));
+        feed(&mut q, 23.9, 24.0, 4.0);
+        assert_eq!(q.due_requests(s(24.0)), vec![(30, 25.0)]);
+        // ATTITUDE comes at the rate asked, 30 % of it lost, and GPS_RAW_INT
+        // stops: no more requests for ATTITUDE, GPS_RAW_INT missing and
+        // asked for.
+        let mut t = 24.0;
+        let mut k = 0u32;
+        let mut asked = Vec::new();
+        while t < 60.0 {
+            if k % 10 >= 3 {
+                q.observe(s(t), k as u8, 30);
+            }
+            k += 1;
+            t += 0.04;
+            asked.extend(q.due_requests(s(t)));
+        }
+        assert!(asked.iter().all(|(id, _)| *id != 30), "{asked:?}");
+        assert!(asked.contains(&(24, 2.0)), "{asked:?}");
+        assert_eq!(q.missing(s(60.0)), vec!["GPS_RAW_INT"]);
+    }
+}

@@ -1,0 +1,170 @@
+//! Points over a lossy link: the simulator's `[link]` block loses
+//! messages each way (independently or in bursts). A command the vehicle
+//! obeys counts as accepted whatever happened to its ACK, streams that do
+//! not come are asked for again, and the record says how lossy the link
+//! was. The pilot still wins at once.
+
+mod common;
+
+use common::*;
+use mavlink::dialects::ardupilotmega::MavMessage;
+use windhover::daemon::RunMode;
+use windhover_sitl::scenario::Flavour;
+use windhover_sitl::Scenario;
+
+const CALIBRATED: &str = include_str!("../config/airframes/sitl-quad.toml");
+
+fn lossy(flavour: Flavour, loss_pct: f64, burst_s: f64, seed: u64) -> Scenario {
+    let mut s = light_wind(flavour, 6.0, 200.0, seed);
+    s.link.loss_up_pct = loss_pct;
+    s.link.loss_down_pct = loss_pct;
+    s.link.burst_s = burst_s;
+    s
+}
+
+fn measure(s: Scenario, steps: usize) -> Pair {
+    let mut p = Pair::new(
+        &daemon_config(&base_config(steps), CALIBRATED),
+        RunMode::MeasureOnce,
+        s,
+    );
+    p.run_until(600.0, |p| !p.records.is_empty());
+    p
+}
+
+#[test]
+fn at_30_pct_loss_each_way_a_16_step_point_ends_ok_and_says_how_lossy_the_link_was() {
+    for flavour in [Flavour::Ardupilot, Flavour::Px4] {
+        let clean = measure(lossy(flavour, 0.0, 0.0, 7), 16);
+        let clean_s = clean.records[0].0.duration_s;
+        let p = measure(lossy(flavour, 30.0, 0.0, 7), 16);
+        let r = &p
+            .records
+            .first()
+            .unwrap_or_else(|| panic!("{flavour:?}: no record"))
+            .0;
+        assert_eq!(r.status, "ok", "{flavour:?}: {}", r.status);
+        let link = r.link.as_ref().expect("the link's figures");
+        assert!(
+            (22.0..38.0).contains(&link.loss_pct),
+            "{flavour:?}: {:.1} % lost",
+            link.loss_pct
+        );
+        assert!(link.streams_hz["ATTITUDE"] > 5.0, "{:?}", link.streams_hz);
+        // ACKs lost on the way back while the commands arrived.
+        assert!(link.inferred_acks > 0, "{flavour:?}: {link:?}");
+        let (from_s, to_s) = (r.vehicle_time_s - r.duration_s, r.vehicle_time_s);
+        let (n, e) = p.mean_true_wind(from_s, to_s);
+        let (ts, tf) = speed_from(n, e);
+        let (s, f) = (r.speed_mps.unwrap(), r.from_deg.unwrap());
+        assert!((s - ts).abs() < 0.3, "{flavour:?}: {s:.2} against {ts:.2} m/s");
+        assert!(
+            angle_diff(f, tf).abs() < 5.0,
+            "{flavour:?}: {f:.1} against {tf:.1} deg"
+        );
+        assert!(
+            r.duration_s <= 1.5 * clean_s,
+            "{flavour:?}: {:.0} s against {clean_s:.0} s on a clean link",
+            r.duration_s
+        );
+        let clean_link = clean.records[0].0.link.as_ref().unwrap();
+        assert!(clean_link.loss_pct < 0.5, "{clean_link:?}");
+    }
+}
+
+#[test]
+fn no_point_is_aborted_for_a_missing_ack_while_the_vehicle_obeys() {
+    for flavour in [Flavour::Ardupilot, Flavour::Px4] {
+        for (loss, seed) in [(10.0, 11), (30.0, 12), (50.0, 13)] {
+            let p = measure(lossy(flavour, loss, 2.0, seed), 16);
+            let r = &p
+                .records
+                .first()
+                .unwrap_or_else(|| panic!("{flavour:?} {loss} %: no record"))
+                .0;
+            let status = r.status.to_string();
+            assert!(
+                !status.contains("no answer"),
+                "{flavour:?} {loss} % in 2 s bursts: {status}"
+            );
+            if loss < 50.0 {
+                assert_eq!(r.status, "ok", "{flavour:?} {loss} % in 2 s bursts");
+            }
+            let st = p.sim.link_stats();
+            let realised = 100.0 * st.down_lost as f64 / st.down_sent.max(1) as f64;
+            assert!(
+                (realised - loss).abs() < 15.0,
+                "{flavour:?}: {realised:.0} % of {loss}"
+            );
+        }
+    }
+}
+
+#[test]
+fn streams_whose_request_was_lost_are_asked_for_again() {
+    // Everything the daemon sends in its first 3 s is lost: the stream
+    // requests with it. ArduPilot streams no ESC telemetry until asked.
+    let mut p = Pair::new(
+        &daemon_config(&base_config(4), CALIBRATED),
+        RunMode::MeasureOnce,
+        light_wind(Flavour::Ardupilot, 5.0, 90.0, 3),
+    );
+    p.drop_uplink = Box::new(|t| t < 3.0);
+    assert!(p.run_until(300.0, |p| !p.records.is_empty()));
+    let r = &p.records[0].0;
+    assert_eq!(r.status, "ok", "{}", r.status);
+    let link = r.link.as_ref().unwrap();
+    assert!(
+        link.streams_hz["ESC_TELEMETRY_1_TO_4"] > 5.0,
+        "{:?}",
+        link.streams_hz
+    );
+    assert_eq!(r.power_signal, "esc_power", "{:?}", r.power_fallback);
+    let esc_requests = p
+        .sent
+        .iter()
+        .filter(|(_, m)| {
+            matches!(m, MavMessage::COMMAND_LONG(c)
+                if c.command == mavlink::dialects::ardupilotmega::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL
+                    && c.param1 as u32 == 11030)
+        })
+        .count();
+    assert!(esc_requests >= 2, "asked {esc_requests} times");
+}
+
+#[test]
+fn at_30_pct_loss_the_pilot_taking_over_mid_turn_gets_no_further_command() {
+    for flavour in [Flavour::Ardupilot, Flavour::Px4] {
+        let mut s = lossy(flavour, 30.0, 0.0, 21);
+        let mode = if flavour == Flavour::Px4 {
+            "POSCTL"
+        } else {
+            "LOITER"
+        };
+        let name = if flavour == Flavour::Px4 {
+            "px4"
+        } else {
+            "ardupilot"
+        };
+        let fault = format!(
+            "[autopilot]\nflavour = \"{name}\"\n[[fault]]\nat_s = 25.0\nkind = \"mode_change\"\nmode = \"{mode}\"\n"
+        );
+        s.faults = Scenario::from_toml_str(&fault, "fault").unwrap().faults;
+        let mut p = Pair::new(
+            &daemon_config(&base_config(16), CALIBRATED),
+            RunMode::MeasureOnce,
+            s,
+        );
+        assert!(p.run_until(120.0, |p| !p.records.is_empty()));
+        let r = &p.records[0].0;
+        assert!(r.status.to_string().contains(mode), "{flavour:?}: {}", r.status);
+        let i = abort_index(&p);
+        p.run_for(30.0);
+        let after = commands_after(&p, i);
+        assert!(
+            after.is_empty(),
+            "{flavour:?}: commands after the pilot took over: {after:?}"
+        );
+        assert_eq!(p.sim.truth().mode, mode);
+    }
+}
