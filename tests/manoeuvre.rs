@@ -401,6 +401,31 @@ fn an_unanswered_yaw_the_vehicle_ignores_is_resent_with_backoff_until_the_step_t
     assert_eq!(m.inferred_acks(), 1, "the first heading, already held");
 }
 
+/// ArduCopter in wind holds a step a few degrees off its target, towards
+/// the next one: that is not the next command obeyed, and a lost one is
+/// resent.
+#[test]
+fn a_heading_held_off_towards_the_next_step_is_not_taken_for_obeying() {
+    let (mut f, mut m) = ready(GUIDED, cfg(16, false));
+    f.yaw_offset = 4.0;
+    f.yaw_answer = None;
+    m.handle_trigger(f.t, Trigger::Measure).unwrap();
+    f.drain(&mut m);
+    f.run(&mut m, 30_000);
+    // Step 0 is held at +4 deg; the yaw to 22.5 is never answered nor
+    // obeyed, so it is resent, and the step times out.
+    let to_22: usize = f
+        .sent
+        .iter()
+        .filter(|c| matches!(c, Command::Yaw { heading_deg, .. } if *heading_deg == 22.5))
+        .count();
+    assert!(to_22 >= 4, "{:?}", f.sent);
+    match &f.points()[0].status {
+        PointStatus::Aborted(r) => assert!(r.contains("22.5 not reached"), "{r}"),
+        s => panic!("{s:?}"),
+    }
+}
+
 #[test]
 fn a_yaw_the_vehicle_obeys_counts_as_accepted_though_its_ack_is_lost() {
     let (mut f, mut m) = ready(GUIDED, cfg(4, false));

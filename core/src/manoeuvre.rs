@@ -438,10 +438,11 @@ struct Pending {
     sent_at: u64,
     attempts: u32,
     acked: bool,
-    /// Where the command's effect is measured from: the heading the
-    /// vehicle would settle at without it (the last yaw target, else the
-    /// heading when sent), and the height when sent.
-    heading_from: Option<f64>,
+    /// Where the command's effect is measured from: the headings the
+    /// vehicle would hold without it (where it was when the command went
+    /// out, and the last yaw target, which it may still be turning to),
+    /// and the height when sent.
+    heading_from: (Option<f64>, Option<f64>),
     alt_from: Option<f64>,
     /// The autopilot answered DENIED or FAILED: its word stands, whatever
     /// the vehicle seems to do.
@@ -1051,7 +1052,7 @@ impl Manoeuvre {
     fn send(&mut self, now: u64, command: Command) {
         let ack_id = command.ack_id(self.flavour());
         let heading_now = self.vehicle.attitude.map(|(_, a)| a.yaw_deg);
-        let heading_from = self.last_yaw_target.or(heading_now);
+        let heading_from = (heading_now, self.last_yaw_target);
         if let Command::Yaw { heading_deg, .. } = command {
             self.last_yaw_target = Some(heading_deg);
         }
@@ -1080,10 +1081,18 @@ impl Manoeuvre {
                     return false;
                 };
                 let now_off = wrap_180(a.yaw_deg - heading_deg).abs();
-                let arrived = now_off <= self.cfg.heading_tolerance_deg.max(YAW_EFFECT_DEG);
-                let progressed = p
-                    .heading_from
-                    .is_some_and(|h| now_off < wrap_180(h - heading_deg).abs() - YAW_EFFECT_DEG);
+                // Holding within the step's bound, as a step accepts its
+                // heading (an autopilot may hold a few degrees off).
+                let steady = a.rates_dps[2].abs() < (0.2 * self.cfg.yaw_rate_dps).max(3.0);
+                let arrived = now_off <= self.cfg.heading_bound_deg && steady;
+                // Past both where it was and where the last command would
+                // leave it: an autopilot holding the last step a few
+                // degrees towards this one (ArduCopter in wind) has not
+                // obeyed anything yet, nor has a spin still running on.
+                let off_from = |h: Option<f64>| h.map_or(f64::INFINITY, |h| wrap_180(h - heading_deg).abs());
+                let (was, last) = p.heading_from;
+                let start = off_from(was).min(off_from(last));
+                let progressed = start.is_finite() && now_off < start - YAW_EFFECT_DEG;
                 arrived || progressed
             }
             Command::SetMode(m) => self.vehicle.mode == Some(*m),
