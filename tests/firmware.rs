@@ -519,18 +519,23 @@ impl Session {
     /// The same with another airframe file (a name in config/airframes,
     /// or a path).
     fn measure_with(&mut self, airframe: &str, steps: usize, extra: &str) -> (Option<Record>, String) {
-        let g = self.gcs();
-        g.heading_errors.clear();
-        g.yaw_sd_deg.clear();
-        self.release();
-        let d = self.dir.join(format!("p{}", self.points));
-        self.points += 1;
-        std::fs::create_dir_all(&d).unwrap();
-        measure(&d, &self.link, airframe, steps, extra)
+        let link = self.link.clone();
+        self.measure_via(&link, airframe, steps, extra)
     }
 
     /// One `windhover measure` point over another link (a relay).
     fn measure_over(&mut self, link: &str, steps: usize, extra: &str) -> (Option<Record>, String) {
+        self.measure_via(link, self.airframe, steps, extra)
+    }
+
+    /// One point over `link` with `airframe`, in a directory of its own.
+    fn measure_via(
+        &mut self,
+        link: &str,
+        airframe: &str,
+        steps: usize,
+        extra: &str,
+    ) -> (Option<Record>, String) {
         let g = self.gcs();
         g.heading_errors.clear();
         g.yaw_sd_deg.clear();
@@ -538,7 +543,7 @@ impl Session {
         let d = self.dir.join(format!("p{}", self.points));
         self.points += 1;
         std::fs::create_dir_all(&d).unwrap();
-        measure(&d, link, self.airframe, steps, extra)
+        measure(&d, link, airframe, steps, extra)
     }
 
     /// `windhover self-calibrate`: the wind it found (speed, from) and its log.

@@ -238,15 +238,7 @@ impl LinkImpairment {
 
     /// The oldest message from the companion that has arrived by `t_s`.
     pub fn arrived(&mut self, t_s: f64) -> Option<(MavHeader, MavMessage)> {
-        let arrived = self
-            .in_flight
-            .front()
-            .is_some_and(|(due, _, _)| *due <= t_s + DUE_SLACK_S);
-        if arrived {
-            self.in_flight.pop_front().map(|(_, h, m)| (h, m))
-        } else {
-            None
-        }
+        pop_due(&mut self.in_flight, t_s)
     }
 
     /// The autopilot sends `msg` at `t_s`: when it arrives, or None if the
@@ -274,6 +266,20 @@ impl LinkImpairment {
     /// The counts so far.
     pub fn stats(&self) -> LinkImpairmentStats {
         self.stats
+    }
+}
+
+/// The oldest message of `queue` (due times in order) that is due by
+/// `t_s`: both directions' delivery.
+pub(crate) fn pop_due(
+    queue: &mut std::collections::VecDeque<(f64, MavHeader, MavMessage)>,
+    t_s: f64,
+) -> Option<(MavHeader, MavMessage)> {
+    let due = queue.front().is_some_and(|(due, _, _)| *due <= t_s + DUE_SLACK_S);
+    if due {
+        queue.pop_front().map(|(_, h, m)| (h, m))
+    } else {
+        None
     }
 }
 

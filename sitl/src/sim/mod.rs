@@ -21,7 +21,7 @@ use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::MavHeader;
 use nalgebra::Vector3;
 
-use self::link::{LinkImpairment, DUE_SLACK_S};
+use self::link::LinkImpairment;
 use crate::atmosphere::{self, AirState, Dryden, WindProfile};
 use crate::modes::{Behaviour, Mode};
 use crate::physics::airframe::Airframe;
@@ -835,15 +835,7 @@ impl Sim {
     /// latency only those that have arrived by now.
     pub fn poll_outgoing(&mut self) -> Option<(MavHeader, MavMessage)> {
         let now = self.time_s();
-        let arrived = self
-            .out
-            .front()
-            .is_some_and(|(due, _, _)| *due <= now + DUE_SLACK_S);
-        if arrived {
-            self.out.pop_front().map(|(_, header, msg)| (header, msg))
-        } else {
-            None
-        }
+        link::pop_due(&mut self.out, now)
     }
 
     /// What the scenario's `[link]` has carried and lost so far (messages
