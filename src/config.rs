@@ -243,6 +243,14 @@ pub struct LinkConfig {
     pub signing_timestamp_file: Option<PathBuf>,
 }
 
+impl LinkConfig {
+    /// The baud rate of a serial link (None for a network link).
+    pub fn serial_baud(&self) -> Option<u32> {
+        let rest = self.address.strip_prefix("serial:")?;
+        rest.rsplit_once(':')?.1.parse().ok().filter(|&b| b > 0)
+    }
+}
+
 /// Triggers.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TriggerConfig {

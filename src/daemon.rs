@@ -21,6 +21,7 @@ use crate::manoeuvre::{Command, Event, Manoeuvre, Rejection, Severity, Trigger};
 use crate::outbound::{self, Target};
 use crate::point::{self, Record};
 use crate::results::{utc_now, ResultsStore, ResultsWriter};
+use crate::stream_budget;
 use crate::telemetry::{self, Flavour, FlightMode, Telemetry};
 
 /// How long without a message from the autopilot before the link counts
@@ -182,14 +183,35 @@ pub struct Core {
     /// The flavour `link_quality` counts the streams of.
     link_quality_for: Option<Flavour>,
     /// The link's counters when the running point began, and the
-    /// manoeuvre's inferred ACKs then.
-    point_mark: Option<(crate::link_quality::Mark, u64)>,
+    /// manoeuvre's inferred ACKs and thinned steps then.
+    point_mark: Option<(crate::link_quality::Mark, (u64, u64))>,
     /// The counters at the start of the loss check's window, and whether
     /// a warning about the link is out.
     loss_window: (crate::link_quality::Mark, bool),
     /// The link clock at the last frame or tick.
     link_now: Duration,
+    /// The rates the streams were last asked for.
+    asked: Vec<(u32, f32)>,
+    /// The link is losing much of what it carries: the streams the
+    /// measurement does not need are at their floors.
+    loss_cut: bool,
+    /// A telemetry radio's transmit buffer is filling: each level takes
+    /// [`CONGESTION_STEP`] off the streams' bytes.
+    congestion: i32,
 }
+
+/// Each level of a radio's congestion budgets the streams at this share
+/// of the level before.
+const CONGESTION_STEP: f64 = 0.7;
+
+/// The most congestion levels (0.7^4: a quarter of the bytes).
+const MAX_CONGESTION: i32 = 4;
+
+/// A radio reporting less free transmit buffer than this (percent) over a
+/// window is congested; more than [`TXBUF_CLEAR_PCT`] over a whole window,
+/// it has room again. ArduPilot slows its own streams on similar marks.
+const TXBUF_FULL_PCT: u8 = 40;
+const TXBUF_CLEAR_PCT: u8 = 80;
 
 /// How often the link's loss is judged for a warning.
 const LOSS_WINDOW: Duration = Duration::from_secs(10);
@@ -283,6 +305,9 @@ impl Core {
             link_quality: LinkQuality::default(),
             link_quality_for: None,
             point_mark: None,
+            asked: Vec::new(),
+            loss_cut: false,
+            congestion: 0,
             loss_window: (crate::link_quality::Mark::default(), false),
             link_now: Duration::ZERO,
         }
@@ -505,9 +530,19 @@ impl Core {
                 }
             }
         }
+        // A telemetry radio reports from a system of its own (a SiK
+        // radio's is 51): its counters are the uplink's, whoever sent it.
+        if let MavMessage::RADIO_STATUS(r) = &msg {
+            self.link_quality
+                .radio_status(r.rxerrors, r.fixed, r.txbuf, r.rssi, r.remrssi);
+            return;
+        }
         let Some((target, _)) = self.target else { return };
         if h.system_id != u32::from(target.system) || h.component_id != target.component {
             return;
+        }
+        if let MavMessage::SYS_STATUS(st) = &msg {
+            self.link_quality.autopilot_drops(st.drop_rate_comm);
         }
         self.link_quality.observe(link_now, h.sequence, msg.message_id());
         // Any message is a sign of life: on a lossy link HEARTBEATs alone
@@ -689,6 +724,11 @@ impl Core {
     /// The streams the daemon asks for, with their rates.
     fn streams(&self, flavour: Flavour) -> Vec<(u32, f32)> {
         let mut v = outbound::stream_requests(flavour);
+        if self.cfg.airframe.motors.len() <= 4 {
+            // ESCs 5 to 8: none on a quad, and the link's budget is not
+            // spent on a request the autopilot will not answer.
+            v.retain(|&(id, _)| id != apm::ESC_TELEMETRY_5_TO_8_DATA::ID);
+        }
         if self.cfg.trigger.rc.is_some() {
             // RC_CHANNELS, for the switch.
             v.push((apm::RC_CHANNELS_DATA::ID, 10.0));
@@ -707,12 +747,100 @@ impl Core {
             .collect()
     }
 
+    /// The streams fitted to the link: a serial link's share of its baud
+    /// rate, less for each level of a radio's congestion; with much loss,
+    /// what the measurement does not need at its floor.
+    fn stream_plan(&self, flavour: Flavour) -> stream_budget::Plan {
+        let wanted = self.streams(flavour);
+        let signed = self.cfg.link.signing_key_file.is_some();
+        let serial = self.cfg.link.serial_baud().map(stream_budget::serial_budget);
+        let congested = (self.congestion > 0)
+            .then(|| stream_budget::bytes_per_s(&wanted, signed) * CONGESTION_STEP.powi(self.congestion));
+        let budget = match (serial, congested) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
+        let cut = self.loss_cut.then_some(stream_budget::Need::Measure);
+        stream_budget::fit(&wanted, budget, cut, signed)
+    }
+
+    /// Ask for every stream at its planned rate.
     fn request_streams(&mut self, link_now: Duration) {
         let Some((t, flavour)) = self.target else { return };
-        for (id, hz) in self.streams(flavour) {
+        let plan = self.stream_plan(flavour);
+        for &(id, hz) in &plan.streams {
             self.outbox.push_back(outbound::set_message_interval(t, id, hz));
         }
         self.link_quality.asked_all(link_now);
+        if plan.streams != self.asked {
+            self.adopt_plan(link_now, &plan);
+        }
+    }
+
+    /// Ask again for the streams whose planned rate changed, and say why.
+    fn replan(&mut self, link_now: Duration, why: &str) {
+        let Some((t, flavour)) = self.target else { return };
+        let plan = self.stream_plan(flavour);
+        if plan.streams == self.asked {
+            return;
+        }
+        for &(id, hz) in &plan.streams {
+            if !self.asked.contains(&(id, hz)) {
+                self.outbox.push_back(outbound::set_message_interval(t, id, hz));
+            }
+        }
+        tracing::info!("{why}");
+        self.adopt_plan(link_now, &plan);
+        let text = if plan.lowered.is_empty() {
+            "windhover: streams back at their rates".to_string()
+        } else {
+            format!("windhover: {} streams lowered for the link", plan.lowered.len())
+        };
+        self.status(Severity::Info, &text);
+    }
+
+    /// The plan's rates are what was asked: the link's counters judge
+    /// them, the dwell expects them, and what was lowered is said.
+    fn adopt_plan(&mut self, link_now: Duration, plan: &stream_budget::Plan) {
+        for &(id, hz) in &plan.streams {
+            self.link_quality.set_rate(link_now, id, hz);
+            if id == apm::ATTITUDE_DATA::ID {
+                self.manoeuvre.set_attitude_rate(f64::from(hz));
+            }
+        }
+        let name = |id: u32| MavMessage::default_message_from_id(id).map_or("unknown", |m| m.message_name());
+        let lowered: Vec<String> = plan
+            .lowered
+            .iter()
+            .map(|&(id, want, got)| format!("{} {want} -> {got} Hz", name(id)))
+            .collect();
+        if !lowered.is_empty() {
+            tracing::info!(
+                "streams lowered to fit the link ({:.0} B/s): {}",
+                plan.bytes_per_s,
+                lowered.join(", ")
+            );
+        }
+        if plan.over_budget {
+            tracing::warn!(
+                "the streams the measurement needs ({:.0} B/s at their floors) exceed the link's budget: expect loss",
+                plan.bytes_per_s
+            );
+        }
+        if self.asked.is_empty() {
+            if let Some(baud) = self.cfg.link.serial_baud() {
+                if !plan.lowered.is_empty() {
+                    self.status(
+                        Severity::Info,
+                        &format!(
+                            "windhover: {} streams lowered for {baud} baud",
+                            plan.lowered.len()
+                        ),
+                    );
+                }
+            }
+        }
+        self.asked = plan.streams.clone();
     }
 
     /// Ask again for the streams that have not come (a request, or the
@@ -727,17 +855,18 @@ impl Core {
             tracing::debug!("stream {id} not arriving: asking again");
             self.outbox.push_back(outbound::set_message_interval(t, id, hz));
         }
+        // The window is timed by the vehicle's clock, as the point is: a
+        // simulator running faster than real time loses as much per second
+        // of its own.
+        let vehicle_now = self.vehicle_now();
         let (from, warned) = &self.loss_window;
-        if link_now.saturating_sub(from.at()) >= LOSS_WINDOW {
-            let w = self.link_quality.since(from, link_now);
+        if vehicle_now.saturating_sub(from.at()) >= LOSS_WINDOW {
+            let w = self.link_quality.since(from, vehicle_now);
             let warned = *warned;
             if w.loss_pct > LOSS_WARN_PCT && !warned {
                 self.status(
                     Severity::Warning,
-                    &format!(
-                        "windhover: link losing {:.0}% of the autopilot's messages",
-                        w.loss_pct
-                    ),
+                    &format!("windhover: link losing {:.0}% of the frames", w.loss_pct),
                 );
                 self.loss_window.1 = true;
             } else if w.loss_pct < 0.5 * LOSS_WARN_PCT && warned {
@@ -747,7 +876,40 @@ impl Core {
                 );
                 self.loss_window.1 = false;
             }
-            self.loss_window.0 = self.link_quality.mark(link_now);
+            // Loss alone does not say the link is full (a radio's noise
+            // drops frames however few are sent): only what the
+            // measurement does not need is lowered for it. A radio's
+            // filling transmit buffer does say so: the budget shrinks a
+            // level each window until it drains, and grows back once it
+            // stays clear.
+            if w.loss_pct > LOSS_WARN_PCT && !self.loss_cut {
+                self.loss_cut = true;
+                self.replan(
+                    link_now,
+                    &format!("link losing {:.0}%: context streams lowered", w.loss_pct),
+                );
+            } else if w.loss_pct < 0.5 * LOSS_WARN_PCT && self.loss_cut {
+                self.loss_cut = false;
+                self.replan(link_now, "link recovered: context streams back at their rates");
+            }
+            match self.link_quality.take_txbuf_min() {
+                Some(b) if b < TXBUF_FULL_PCT && self.congestion < MAX_CONGESTION => {
+                    self.congestion += 1;
+                    self.replan(
+                        link_now,
+                        &format!("the radio's transmit buffer is {}% free: streams lowered", b),
+                    );
+                }
+                Some(b) if b > TXBUF_CLEAR_PCT && self.congestion > 0 => {
+                    self.congestion -= 1;
+                    self.replan(
+                        link_now,
+                        &format!("the radio's transmit buffer is {b}% free: streams raised"),
+                    );
+                }
+                _ => {}
+            }
+            self.loss_window.0 = self.link_quality.mark(vehicle_now);
         }
     }
 
@@ -942,7 +1104,7 @@ impl Core {
             // A job began: the point's link figures count from here.
             self.point_mark = Some((
                 self.link_quality.mark(self.vehicle_now()),
-                self.manoeuvre.inferred_acks(),
+                (self.manoeuvre.inferred_acks(), self.manoeuvre.thinned_steps()),
             ));
         }
         while let Some(cmd) = self.manoeuvre.poll_command() {
@@ -1061,8 +1223,10 @@ impl Core {
         let af = &self.cfg.airframe;
         let (mut record, samples) = point::evaluate(af, p, Options::from_airframe(af), utc_now());
         if let Some((mark, acks)) = &self.point_mark {
+            let acks = *acks;
             let mut link = self.link_quality.since(mark, self.vehicle_now());
-            link.inferred_acks = self.manoeuvre.inferred_acks().saturating_sub(*acks);
+            link.inferred_acks = self.manoeuvre.inferred_acks().saturating_sub(acks.0);
+            link.thinned_steps = self.manoeuvre.thinned_steps().saturating_sub(acks.1);
             if link.loss_pct > LOSS_WARN_PCT || link.inferred_acks > 0 {
                 tracing::info!(
                     "point {}: the link lost {:.0}% of the autopilot's messages; {} commands taken as accepted from what the vehicle did",
@@ -1076,7 +1240,7 @@ impl Core {
         // The next point of a profile counts from here.
         self.point_mark = Some((
             self.link_quality.mark(self.vehicle_now()),
-            self.manoeuvre.inferred_acks(),
+            (self.manoeuvre.inferred_acks(), self.manoeuvre.thinned_steps()),
         ));
         if let (Some(speed), Some(from)) = (record.speed_mps, record.from_deg) {
             if record.status == "ok" {

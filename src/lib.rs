@@ -29,6 +29,7 @@ pub mod report;
 pub mod rerun;
 pub mod results;
 pub mod signing;
+pub mod stream_budget;
 pub mod telemetry;
 pub mod tlog;
 pub mod ulog;

@@ -7,7 +7,7 @@
 use std::collections::BTreeMap;
 use std::time::Duration;
 
-pub use crate::point::LinkSummary;
+pub use crate::point::{LinkSummary, RadioSummary};
 
 /// A stream is missing once it has been silent this many of its own
 /// intervals (and at least [`MIN_SILENCE`]).
@@ -26,6 +26,9 @@ const FIRST_BACKOFF: Duration = Duration::from_secs(2);
 
 /// The longest wait between two requests of a stream that does not come.
 const MAX_BACKOFF: Duration = Duration::from_secs(30);
+
+/// RADIO_STATUS reports kept for a stretch's lowest transmit buffer.
+const TXBUF_LOG: usize = 3600;
 
 /// A gap in the sequence this large is a restart of the sender's count
 /// (or frames reordered), not that many frames lost.
@@ -52,6 +55,10 @@ pub struct Mark {
     received: u64,
     lost: u64,
     per_stream: Vec<u64>,
+    radio_rx_errors: u64,
+    radio_fixed: u64,
+    /// RADIO_STATUS reports seen, to tell a stretch with none.
+    radio_reports: u64,
 }
 
 impl Mark {
@@ -68,6 +75,29 @@ pub struct LinkQuality {
     received: u64,
     lost: u64,
     streams: BTreeMap<u32, Stream>,
+    radio: Option<Radio>,
+    /// The autopilot's SYS_STATUS drop_rate_comm, percent, once it has
+    /// reported one that is not zero (both autopilots leave it at zero
+    /// unless they count).
+    autopilot_drop_pct: Option<f64>,
+}
+
+/// What a telemetry radio has reported (RADIO_STATUS), its wrapping
+/// counters unwrapped.
+#[derive(Debug, Clone, Default)]
+struct Radio {
+    last_rx_errors: u16,
+    last_fixed: u16,
+    rx_errors: u64,
+    fixed: u64,
+    reports: u64,
+    /// The lowest free transmit buffer since it was last taken, percent.
+    txbuf_min: u8,
+    /// The free transmit buffer of the latest reports, by report count
+    /// (bounded: an hour at a radio's 1 Hz), for a stretch's lowest.
+    txbuf_log: std::collections::VecDeque<(u64, u8)>,
+    rssi: u8,
+    remote_rssi: u8,
 }
 
 impl LinkQuality {
@@ -112,6 +142,56 @@ impl LinkQuality {
         }
     }
 
+    /// A RADIO_STATUS: a telemetry radio's error counters (16-bit,
+    /// wrapping), its free transmit buffer (percent) and signal strengths.
+    pub fn radio_status(&mut self, rx_errors: u16, fixed: u16, txbuf_pct: u8, rssi: u8, remote_rssi: u8) {
+        let r = self.radio.get_or_insert_with(|| Radio {
+            last_rx_errors: rx_errors,
+            last_fixed: fixed,
+            txbuf_min: 100,
+            ..Radio::default()
+        });
+        r.rx_errors += u64::from(rx_errors.wrapping_sub(r.last_rx_errors));
+        r.fixed += u64::from(fixed.wrapping_sub(r.last_fixed));
+        r.last_rx_errors = rx_errors;
+        r.last_fixed = fixed;
+        r.reports += 1;
+        r.txbuf_min = r.txbuf_min.min(txbuf_pct.min(100));
+        if r.txbuf_log.len() >= TXBUF_LOG {
+            r.txbuf_log.pop_front();
+        }
+        r.txbuf_log.push_back((r.reports, txbuf_pct.min(100)));
+        r.rssi = rssi;
+        r.remote_rssi = remote_rssi;
+    }
+
+    /// The lowest free transmit buffer a radio reported since the last
+    /// call, percent (None without a radio), and start a new count.
+    pub fn take_txbuf_min(&mut self) -> Option<u8> {
+        let r = self.radio.as_mut()?;
+        let m = r.txbuf_min;
+        r.txbuf_min = 100;
+        Some(m)
+    }
+
+    /// The autopilot's SYS_STATUS drop_rate_comm (centi-percent).
+    pub fn autopilot_drops(&mut self, drop_rate_comm: u16) {
+        if drop_rate_comm > 0 || self.autopilot_drop_pct.is_some() {
+            self.autopilot_drop_pct = Some(f64::from(drop_rate_comm) / 100.0);
+        }
+    }
+
+    /// A stream is asked for at a new rate: it is judged against that
+    /// from now.
+    pub fn set_rate(&mut self, link_now: Duration, id: u32, hz: f32) {
+        if let Some(s) = self.streams.get_mut(&id) {
+            s.hz = hz;
+            s.window_start = Some(link_now);
+            s.window_count = 0;
+            s.backoff = FIRST_BACKOFF;
+        }
+    }
+
     /// The transport was opened afresh: the sequence starts over.
     pub fn restart(&mut self) {
         self.last_seq = None;
@@ -130,6 +210,9 @@ impl LinkQuality {
             received: self.received,
             lost: self.lost,
             per_stream: self.streams.values().map(|s| s.received).collect(),
+            radio_rx_errors: self.radio.as_ref().map_or(0, |r| r.rx_errors),
+            radio_fixed: self.radio.as_ref().map_or(0, |r| r.fixed),
+            radio_reports: self.radio.as_ref().map_or(0, |r| r.reports),
         }
     }
 
@@ -156,6 +239,30 @@ impl LinkQuality {
                 })
                 .collect(),
             inferred_acks: 0,
+            asked_hz: self
+                .streams
+                .values()
+                .map(|s| (s.name.to_string(), f64::from(s.hz)))
+                .collect(),
+            thinned_steps: 0,
+            radio: self
+                .radio
+                .as_ref()
+                .filter(|r| r.reports > from.radio_reports)
+                .map(|r| RadioSummary {
+                    rx_errors: r.rx_errors.saturating_sub(from.radio_rx_errors),
+                    fixed: r.fixed.saturating_sub(from.radio_fixed),
+                    txbuf_min_pct: r
+                        .txbuf_log
+                        .iter()
+                        .filter(|(k, _)| *k > from.radio_reports)
+                        .map(|(_, b)| *b)
+                        .min()
+                        .unwrap_or(100),
+                    rssi: r.rssi,
+                    remote_rssi: r.remote_rssi,
+                }),
+            autopilot_drop_pct: self.autopilot_drop_pct,
         }
     }
 

@@ -5,6 +5,7 @@
 
 use apm::{MavCmd, MavMessage};
 use mavlink::dialects::ardupilotmega as apm;
+use mavlink::MessageData;
 
 use crate::estimator::circular::wrap_180;
 use crate::manoeuvre::{Command, Severity};
@@ -312,26 +313,30 @@ pub fn heartbeat() -> MavMessage {
 /// Message ids and rates (Hz) the measurement needs.
 pub fn stream_requests(flavour: Flavour) -> Vec<(u32, f32)> {
     let esc = match flavour {
-        Flavour::ArduPilot => 11030, // ESC_TELEMETRY_1_TO_4
-        Flavour::Px4 => 291,         // ESC_STATUS
+        Flavour::ArduPilot => apm::ESC_TELEMETRY_1_TO_4_DATA::ID,
+        Flavour::Px4 => apm::ESC_STATUS_DATA::ID,
     };
     let mut v = vec![
-        (30, 25.0),  // ATTITUDE
-        (33, 10.0),  // GLOBAL_POSITION_INT
-        (29, 5.0),   // SCALED_PRESSURE
-        (esc, 10.0), // ESC telemetry
-        (36, 10.0),  // SERVO_OUTPUT_RAW
-        (24, 2.0),   // GPS_RAW_INT
-        (147, 1.0),  // BATTERY_STATUS
+        (apm::ATTITUDE_DATA::ID, 25.0),
+        (apm::GLOBAL_POSITION_INT_DATA::ID, 10.0),
+        (apm::SCALED_PRESSURE_DATA::ID, 5.0),
+        (esc, 10.0),
+        (apm::SERVO_OUTPUT_RAW_DATA::ID, 10.0),
+        (apm::GPS_RAW_INT_DATA::ID, 2.0),
+        (apm::BATTERY_STATUS_DATA::ID, 1.0),
     ];
     match flavour {
         Flavour::ArduPilot => {
-            v.push((11031, 10.0)); // ESC_TELEMETRY_5_TO_8 for hexa/octo
-            v.push((193, 1.0)); // EKF_STATUS_REPORT: compass test ratio
+            // For hexa and octo frames.
+            v.push((apm::ESC_TELEMETRY_5_TO_8_DATA::ID, 10.0));
+            // The compass test ratio.
+            v.push((apm::EKF_STATUS_REPORT_DATA::ID, 1.0));
         }
         Flavour::Px4 => {
-            v.push((331, 2.0)); // ODOMETRY: the EKF's yaw variance
-            v.push((230, 1.0)); // ESTIMATOR_STATUS: heading test ratio
+            // The EKF's yaw variance.
+            v.push((apm::ODOMETRY_DATA::ID, 2.0));
+            // The heading test ratio.
+            v.push((apm::ESTIMATOR_STATUS_DATA::ID, 1.0));
         }
     }
     v

@@ -1900,9 +1900,12 @@ fn ardupilot_sitl_through_a_lossy_relay() {
         return;
     };
     let tcp = s.link.trim_start_matches("tcpout:").to_string();
-    for seed in 1..=5u64 {
+    // `measure` must start every time: ten loss patterns, each a short
+    // 4-step point (its start is what is judged; the 16-step point below
+    // judges the accuracy).
+    for seed in 1..=10u64 {
         let relay = LossyRelay::start(&tcp, 10.0, seed);
-        let (r, err) = s.measure_over(&relay.link(), 4, "");
+        let (r, err) = s.measure_over(&relay.link(), 4, "settle_s = 0.5\ndwell_s = 1.0");
         let r = r.unwrap_or_else(|| panic!("10 % loss, pattern {seed}: no record:\n{err}"));
         assert_eq!(r.status, "ok", "10 % loss, pattern {seed}:\n{err}");
         eprintln!("10 % loss, pattern {seed}: lost {:?} %", relay.lost_pct());

@@ -35,6 +35,8 @@ struct Fake {
     yaw_offset: f64,
     /// A wobble of this amplitude (deg, 2 s period) on top: never steady.
     yaw_wobble: f64,
+    /// ATTITUDE arrives every this many ms (40: the 25 Hz asked).
+    attitude_every_ms: u64,
     /// Reported position this far north of the start, m.
     north_m: f64,
     /// ... and this far east, m.
@@ -72,6 +74,7 @@ impl Fake {
             lean_ne: None,
             yaw_offset: 0.0,
             yaw_wobble: 0.0,
+            attitude_every_ms: 40,
             north_m: 0.0,
             east_m: 0.0,
             vel: [0.0; 2],
@@ -191,7 +194,7 @@ impl Fake {
                     },
                 );
             }
-            if self.t % 40 == 0 {
+            if self.t % self.attitude_every_ms == 0 {
                 let w = 2.0 * std::f64::consts::PI * self.t as f64 / 2000.0;
                 let yaw = self.yaw + self.yaw_offset + self.yaw_wobble * w.sin();
                 let (roll_deg, pitch_deg) = match self.lean_ne {
@@ -291,6 +294,47 @@ fn a_four_step_point_in_guided() {
         assert!(s.attitude_count >= want, "{} < {want}", s.attitude_count);
     }
     assert!(m.is_idle());
+}
+
+#[test]
+fn a_dwell_thinned_by_the_link_goes_on_to_collect_its_samples_and_is_counted() {
+    // ATTITUDE at 10 Hz where 25 were asked (60 % of it lost).
+    let (mut f, mut m) = ready(GUIDED, cfg(4, false));
+    f.attitude_every_ms = 100;
+    m.handle_trigger(f.t, Trigger::Measure).unwrap();
+    f.drain(&mut m);
+    f.run(&mut m, 90_000);
+    let p = f.points();
+    assert_eq!(p.len(), 1);
+    assert_eq!(p[0].status, PointStatus::Complete);
+    let dwell = m.config().dwell_s;
+    for s in &p[0].steps {
+        // Half a dwell more at 10 Hz, not the nominal dwell's samples.
+        assert!(
+            f64::from(s.attitude_count) >= 10.0 * 1.45 * dwell,
+            "{} samples over a {dwell} s dwell",
+            s.attitude_count
+        );
+    }
+    assert_eq!(m.thinned_steps(), 4);
+
+    // Told the link carries ATTITUDE at 10 Hz (a budget lowered it), the
+    // same dwell is full and nothing is thinned.
+    let (mut f, mut m) = ready(GUIDED, cfg(4, false));
+    f.attitude_every_ms = 100;
+    m.set_attitude_rate(10.0);
+    m.handle_trigger(f.t, Trigger::Measure).unwrap();
+    f.drain(&mut m);
+    f.run(&mut m, 90_000);
+    assert_eq!(f.points()[0].status, PointStatus::Complete);
+    assert_eq!(m.thinned_steps(), 0);
+    for s in &f.points()[0].steps {
+        assert!(
+            f64::from(s.attitude_count) < 10.0 * 1.2 * dwell,
+            "{}",
+            s.attitude_count
+        );
+    }
 }
 
 #[test]

@@ -168,3 +168,104 @@ fn at_30_pct_loss_the_pilot_taking_over_mid_turn_gets_no_further_command() {
         assert_eq!(p.sim.truth().mode, mode);
     }
 }
+
+/// Bytes per second of SET_MESSAGE_INTERVAL rates asked last, per message.
+fn asked_rates(p: &Pair) -> std::collections::BTreeMap<u32, f32> {
+    let mut m = std::collections::BTreeMap::new();
+    for (_, msg) in &p.sent {
+        if let MavMessage::COMMAND_LONG(c) = msg {
+            if c.command == mavlink::dialects::ardupilotmega::MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL {
+                m.insert(c.param1 as u32, 1.0e6 / c.param2);
+            }
+        }
+    }
+    m
+}
+
+#[test]
+fn on_a_slow_serial_link_the_streams_fit_its_baud_rate_and_the_point_loses_little() {
+    // A 38400-baud wire carries 3840 bytes a second; the simulator's
+    // downlink drops what does not fit 2400 of them (the wire's share left
+    // to the autopilot's messages to us). Asked at full rate the streams
+    // do not fit; fitted to half the wire they do.
+    let run = |address: &str| {
+        let mut s = light_wind(Flavour::Ardupilot, 6.0, 200.0, 31);
+        s.link.bytes_per_s = 2400.0;
+        let text = base_config(16).replace("udpout:127.0.0.1:14550", address);
+        let mut p = Pair::new(&daemon_config(&text, CALIBRATED), RunMode::MeasureOnce, s);
+        assert!(p.run_until(600.0, |p| !p.records.is_empty()));
+        p
+    };
+    let serial = run("serial:/dev/ttyAMA0:38400");
+    let r = &serial.records[0].0;
+    assert_eq!(r.status, "ok", "{}", r.status);
+    let rates: Vec<(u32, f32)> = asked_rates(&serial).into_iter().collect();
+    let bytes = windhover::stream_budget::bytes_per_s(&rates, false);
+    assert!(
+        bytes <= windhover::stream_budget::serial_budget(38_400),
+        "{bytes:.0} B/s asked: {rates:?}"
+    );
+    let link = r.link.as_ref().unwrap();
+    assert_eq!(link.asked_hz["ATTITUDE"], 25.0, "{:?}", link.asked_hz);
+    assert!(link.asked_hz["SERVO_OUTPUT_RAW"] < 10.0, "{:?}", link.asked_hz);
+    assert!(
+        link.loss_pct < 3.0,
+        "{:.1} % lost on the fitted serial link",
+        link.loss_pct
+    );
+    assert!(
+        serial
+            .status_texts()
+            .iter()
+            .any(|t| t.contains("streams lowered for 38400 baud")),
+        "{:?}",
+        serial.status_texts()
+    );
+    // The same wire reached as a network address: nothing is known of its
+    // capacity, the streams go out at full rate and the wire drops frames.
+    let udp = run("udpout:127.0.0.1:14550");
+    let lost = udp.records[0].0.link.as_ref().unwrap().loss_pct;
+    assert!(lost > 3.0 * link.loss_pct.max(1.0), "{lost:.1} % lost unfitted");
+}
+
+#[test]
+fn a_radio_whose_buffer_fills_gets_fewer_streams_and_its_counters_reach_the_record() {
+    // A telemetry radio that can send 1600 bytes a second and says so in
+    // RADIO_STATUS (its transmit buffer fills). Without its reports the
+    // daemon cuts only the context streams (for the loss); with them it
+    // lowers the budget until the buffer drains.
+    let run = |radio: bool| {
+        let mut s = lossy(Flavour::Ardupilot, 5.0, 0.0, 41);
+        s.link.bytes_per_s = 1600.0;
+        s.link.radio_status = radio;
+        let mut p = Pair::new(
+            &daemon_config(&base_config(16), CALIBRATED),
+            RunMode::MeasureOnce,
+            s,
+        );
+        assert!(p.run_until(600.0, |p| !p.records.is_empty()));
+        p
+    };
+    let with = run(true);
+    let r = &with.records[0].0;
+    assert_eq!(r.status, "ok", "{}", r.status);
+    let link = r.link.as_ref().unwrap();
+    let radio = link.radio.as_ref().expect("the radio's counters");
+    // The uplink's losses, counted by the radio (5 % of what we sent).
+    assert!(radio.rx_errors > 0, "{radio:?}");
+    assert!(radio.txbuf_min_pct < 40, "{radio:?}");
+    assert!(
+        link.asked_hz["ESC_TELEMETRY_1_TO_4"] < 10.0,
+        "{:?}",
+        link.asked_hz
+    );
+    let without = run(false);
+    let w = without.records[0].0.link.as_ref().unwrap();
+    assert!(w.radio.is_none());
+    assert!(
+        link.loss_pct < w.loss_pct,
+        "{:.1} % lost with the radio's reports, {:.1} % without",
+        link.loss_pct,
+        w.loss_pct
+    );
+}

@@ -461,6 +461,14 @@ const CLIMB_EFFECT_M: f64 = 1.0;
 /// 1 s): fewer and it is extended while the link thins the stream.
 const MIN_DWELL_ATTITUDES: u32 = 10;
 
+/// A dwell with fewer attitude samples than this share of what a full
+/// dwell brings at the rate asked counts as thinned by the link, and goes
+/// on (up to half a dwell more) to collect them.
+const THIN_SHARE: f64 = 0.5;
+
+/// The ATTITUDE rate the daemon asks for unless a link's budget lowers it.
+const DEFAULT_ATTITUDE_HZ: f64 = 25.0;
+
 /// Resends of a command whose phase has a deadline of its own (a step's,
 /// a climb's, taking control's): that deadline ends it with its own
 /// reason first, so this only bounds the traffic.
@@ -518,6 +526,10 @@ pub struct Manoeuvre {
     /// Commands taken as accepted on what the vehicle did, their ACK not
     /// heard (a lossy link).
     inferred_acks: u64,
+    /// The rate ATTITUDE was asked for, Hz: what a full dwell brings.
+    attitude_hz: f64,
+    /// Steps whose dwell the link thinned (counted since the start).
+    thinned_steps: u64,
 }
 
 /// The speed's standard error (m/s) the bins of a continuous turn would
@@ -555,6 +567,8 @@ impl Manoeuvre {
             heading_anchor: None,
             last_yaw_target: None,
             inferred_acks: 0,
+            attitude_hz: DEFAULT_ATTITUDE_HZ,
+            thinned_steps: 0,
         }
     }
 
@@ -568,6 +582,20 @@ impl Manoeuvre {
     /// the speed's standard error is below `target_speed_se_mps`.
     pub fn set_precision_check(&mut self, check: PrecisionCheck) {
         self.precision = Some(check);
+    }
+
+    /// The rate the ATTITUDE stream was asked for, Hz (25 unless told):
+    /// a dwell that brings much less than that is thinned by the link.
+    pub fn set_attitude_rate(&mut self, hz: f64) {
+        if hz.is_finite() && hz > 0.0 {
+            self.attitude_hz = hz;
+        }
+    }
+
+    /// Steps whose dwell the link thinned, since the start: each went on
+    /// to collect its samples (see [`THIN_SHARE`]).
+    pub fn thinned_steps(&self) -> u64 {
+        self.thinned_steps
     }
 
     /// The drag the next pattern reads its first hover's wind with
@@ -1273,10 +1301,13 @@ impl Manoeuvre {
             }
             return;
         }
-        // Backing off: each resend waits half an ACK timeout longer, up to
-        // twice the timeout, so a congested link is not flooded.
+        // Backing off: the first three sends one ACK timeout apart (a lossy
+        // link loses several in a row often enough), then each waits half a
+        // timeout longer, up to twice the timeout, so a link that carries
+        // nothing is not flooded.
         let Some(p) = &mut self.pending else { return };
-        let wait = self.cfg.ack_timeout_s * (1.0 + 0.5 * f64::from(p.attempts - 1)).min(2.0);
+        let grown = f64::from(p.attempts.saturating_sub(3));
+        let wait = self.cfg.ack_timeout_s * (1.0 + 0.5 * grown).min(2.0);
         if now.saturating_sub(p.sent_at) < Self::ms(wait) {
             return;
         }
@@ -1374,9 +1405,17 @@ impl Manoeuvre {
                 // A dwell thinned by a lossy link goes on until it has its
                 // samples (up to three dwells), rather than averaging fewer.
                 let long = now.saturating_sub(since);
-                let thin =
-                    acc.attitude_count() < MIN_DWELL_ATTITUDES && long < 3 * Self::ms(self.cfg.dwell_s);
-                if long >= Self::ms(self.cfg.dwell_s) && !thin {
+                let dwell = Self::ms(self.cfg.dwell_s);
+                let count = acc.attitude_count();
+                let full = THIN_SHARE * self.attitude_hz * self.cfg.dwell_s;
+                let thin = (count < MIN_DWELL_ATTITUDES && long < 3 * dwell)
+                    || (f64::from(count) < full && long < dwell + dwell / 2);
+                if long >= dwell && !thin {
+                    // Thinned: its samples came at under THIN_SHARE of
+                    // the rate asked, however long it went on.
+                    if f64::from(count) * dwell as f64 / (long.max(1) as f64) < full {
+                        self.thinned_steps += 1;
+                    }
                     self.finish_step(now, step, &acc);
                     let next = step + 1;
                     if next < self.cfg.steps {

@@ -282,6 +282,39 @@ pub struct LinkSummary {
     /// while their COMMAND_ACK was not heard.
     #[serde(default)]
     pub inferred_acks: u64,
+    /// Each requested stream's rate as asked at the end of the stretch, Hz
+    /// (lower than the daemon's default where the link's budget or its
+    /// loss lowered it).
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub asked_hz: std::collections::BTreeMap<String, f64>,
+    /// Steps whose attitude samples came at under half the rate asked:
+    /// each dwelt longer to collect them; their fewer samples widen the
+    /// step's own scatter, which the point's standard errors carry.
+    #[serde(default)]
+    pub thinned_steps: u64,
+    /// What a telemetry radio on the link said (RADIO_STATUS), where one
+    /// reports.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub radio: Option<RadioSummary>,
+    /// The autopilot's own count of what it lost from its links, percent
+    /// (SYS_STATUS drop_rate_comm), where it fills it in.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub autopilot_drop_pct: Option<f64>,
+}
+
+/// A telemetry radio's view of the link over a stretch (RADIO_STATUS).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, Default)]
+pub struct RadioSummary {
+    /// Packets the radio received with errors (its uplink losses).
+    pub rx_errors: u64,
+    /// Packets its error correction repaired.
+    pub fixed: u64,
+    /// The lowest free share of its transmit buffer, percent: a full
+    /// buffer means the streams exceed what the radio can send.
+    pub txbuf_min_pct: u8,
+    /// Its signal strength, local and remote (the radio's units).
+    pub rssi: u8,
+    pub remote_rssi: u8,
 }
 
 fn steps_mode() -> TurnMode {

@@ -490,6 +490,11 @@ pub struct LinkConfig {
     /// fit. A message costs its MAVLink 2 payload (trailing zeros cut, as
     /// the encoder cuts them) plus 12 bytes of framing, plus 13 when signed.
     pub bytes_per_s: f64,
+    /// A telemetry radio on the link reports RADIO_STATUS once a second,
+    /// from system 51 component 68 as a SiK radio does: `rxerrors` counts
+    /// the companion's messages the link lost, `txbuf` is the free share of
+    /// the downlink's byte budget (100 without one).
+    pub radio_status: bool,
 }
 
 /// `[run]`.
@@ -1137,6 +1142,7 @@ from_deg = 250
                 latency_ms: 150.0,
                 jitter_ms: 20.5,
                 bytes_per_s: 1200.0,
+                radio_status: false,
             }
         );
         // Every key is optional.

@@ -263,6 +263,19 @@ impl LinkImpairment {
         Some(self.down.due(t_s))
     }
 
+    /// The free share of the downlink's byte budget now, percent (100
+    /// without a budget): what a radio reports as its free transmit buffer.
+    pub fn txbuf_free_pct(&mut self, t_s: f64) -> u8 {
+        match self.budget.as_mut() {
+            None => 100,
+            Some(b) => {
+                // Refill to now without paying for anything.
+                b.take(t_s, 0.0);
+                (100.0 * b.tokens / b.rate).round().clamp(0.0, 100.0) as u8
+            }
+        }
+    }
+
     /// The counts so far.
     pub fn stats(&self) -> LinkImpairmentStats {
         self.stats

@@ -272,6 +272,9 @@ pub struct Sim {
     /// times in order; a perfect link makes them the send times).
     out: VecDeque<(f64, MavHeader, MavMessage)>,
     seq: u8,
+    /// `[link] radio_status`: the radio's own sequence and its next report.
+    radio_seq: u8,
+    next_radio_s: f64,
     /// The scenario's `[link]`: what happens to messages between the ends.
     link: LinkImpairment,
     pub(crate) heard_heartbeat: bool,
@@ -363,6 +366,8 @@ impl Sim {
             streams: Streams::new(flavour),
             out: VecDeque::new(),
             seq: 0,
+            radio_seq: 0,
+            next_radio_s: 1.0,
             // Streams of their own (processes 4 and 5), so the link's draws
             // never shift the physics'.
             link: LinkImpairment::new(
@@ -829,6 +834,36 @@ impl Sim {
             self.out.pop_front();
         }
         self.out.push_back((due, header, msg));
+    }
+
+    /// `[link] radio_status`: a SiK radio's RADIO_STATUS once a second,
+    /// from its own system and component. It reports from the companion's
+    /// side, so the lossy link does not carry it.
+    pub(crate) fn send_radio_status(&mut self, t: f64) {
+        if !self.scenario.link.radio_status || t + 1e-9 < self.next_radio_s || self.link_down() {
+            return;
+        }
+        self.next_radio_s = t + 1.0;
+        let header = MavHeader {
+            system_id: 51,
+            component_id: 68,
+            sequence: self.radio_seq,
+        };
+        self.radio_seq = self.radio_seq.wrapping_add(1);
+        let msg = MavMessage::RADIO_STATUS(mavlink::dialects::ardupilotmega::RADIO_STATUS_DATA {
+            // The radio's 16-bit counter wraps, as the real one does.
+            rxerrors: (self.link.stats().up_lost % 65_536) as u16,
+            fixed: 0,
+            rssi: 200,
+            remrssi: 190,
+            txbuf: self.link.txbuf_free_pct(t),
+            noise: 40,
+            remnoise: 45,
+        });
+        if self.out.len() >= MAX_QUEUED {
+            self.out.pop_front();
+        }
+        self.out.push_back((t, header, msg));
     }
 
     /// Next message the autopilot emits, oldest first; with a `[link]`

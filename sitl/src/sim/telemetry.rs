@@ -37,6 +37,7 @@ impl Sim {
             };
             self.queue_statustext(MavSeverity::MAV_SEVERITY_INFO, banner);
         }
+        self.send_radio_status(t);
         for k in 0..self.streams.list.len() {
             let s = &self.streams.list[k];
             let Some(interval) = s.interval_s else { continue };
