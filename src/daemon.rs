@@ -195,6 +195,8 @@ pub struct Core {
     /// The link is losing much of what it carries: the streams the
     /// measurement does not need are at their floors.
     loss_cut: bool,
+    /// The log has said that no GNSS heading comes (once a run).
+    told_no_gnss: bool,
     /// A telemetry radio's transmit buffer is filling: each level takes
     /// [`CONGESTION_STEP`] off the streams' bytes.
     congestion: i32,
@@ -308,6 +310,7 @@ impl Core {
             asked: Vec::new(),
             loss_cut: false,
             congestion: 0,
+            told_no_gnss: false,
             loss_window: (crate::link_quality::Mark::default(), false),
             link_now: Duration::ZERO,
         }
@@ -1236,6 +1239,21 @@ impl Core {
                 );
             }
             record.link = Some(link);
+        }
+        let wants_gnss = self.cfg.airframe.heading_source != crate::airframe::HeadingSource::Autopilot;
+        if wants_gnss && record.gnss_heading_offsets_deg.is_empty() && !self.told_no_gnss {
+            self.told_no_gnss = true;
+            tracing::info!(
+                "no GNSS heading (GPS_RAW_INT and GPS2_RAW carry no yaw): the direction rests on the autopilot's heading"
+            );
+        }
+        if record.compass_off {
+            if let Some(err) = record.compass_error_deg {
+                self.status(
+                    Severity::Warning,
+                    &format!("windhover: compass {err:+.1} deg off the GNSS heading"),
+                );
+            }
         }
         // The next point of a profile counts from here.
         self.point_mark = Some((

@@ -371,6 +371,113 @@ mod tests {
         assert_eq!(names, vec![FMT_TYPE, 200, 200]);
         assert_eq!(r.bad_stretches(), 1);
     }
+
+    /// GPS as ArduPilot 4.1 and later define it, with Yaw; GPA as the
+    /// ArduCopter SITL of `tests/data` defines it; GPS as before Yaw.
+    const GPS_FMT: &str = "FMT, 130, 51, GPS, QBBIHBcLLeffffB, \
+        TimeUS,I,Status,GMS,GWk,NSats,HDop,Lat,Lng,Alt,Spd,GCrs,VZ,Yaw,U";
+    const GPA_FMT: &str = "FMT, 131, 39, GPA, QBCCCCfBIHeHH, \
+        TimeUS,I,VDop,HAcc,VAcc,SAcc,YAcc,VV,SMS,Delta,AEl,RTCMFU,RTCMFD";
+    const GPS_FMT_WITHOUT_YAW: &str = "FMT, 130, 47, GPS, QBBIHBcLLefffB, \
+        TimeUS,I,Status,GMS,GWk,NSats,HDop,Lat,Lng,Alt,Spd,GCrs,VZ,U";
+    const ATT_FMT: &str = "FMT, 140, 17, ATT, QccC, TimeUS,Roll,Pitch,Yaw";
+    /// UTC of the ATT below, from the first receiver's fix at 1 s (week
+    /// 2300, 345600 s into it): 1707350382 s, 1.5 s after that fix.
+    const ATT_UTC_US: u64 = 1_707_350_383_500_000;
+
+    /// A GPS row of receiver `i`; `yaw` None for the format without Yaw.
+    fn gps_row(t_us: u64, i: u8, status: u8, yaw: Option<&str>) -> String {
+        let yaw = yaw.map(|y| format!("{y}, ")).unwrap_or_default();
+        format!("GPS, {t_us}, {i}, {status}, 345600000, 2300, 14, 0.9, 47.1, 8.5, 430.5, 1.5, 90, 0, {yaw}1")
+    }
+
+    fn gpa_row(t_us: u64, i: u8, yaw_acc: &str) -> String {
+        format!("GPA, {t_us}, {i}, 1.2, 0.5, 0.8, 0.2, {yaw_acc}, 1, 1000, 200, 0, 0, 0")
+    }
+
+    fn text_log(rows: &[String]) -> crate::timeline::Log {
+        let (bytes, bad) = from_text(&rows.join("\n"));
+        assert_eq!(bad, 0);
+        let log = to_log(&bytes);
+        assert_eq!(log.bad_frames, 0);
+        log
+    }
+
+    #[test]
+    fn gnss_headings_from_every_receiver_with_a_fix_and_its_gpa_accuracy() {
+        let log = text_log(&[
+            GPS_FMT.into(),
+            GPA_FMT.into(),
+            ATT_FMT.into(),
+            // Before any GPA of its receiver: no accuracy.
+            gps_row(300_000, 1, 6, Some("10.25")),
+            gpa_row(500_000, 1, "5"),
+            // The first receiver (a moving-baseline base) logs no heading
+            // as 0.
+            gps_row(1_000_000, 0, 3, Some("0")),
+            gpa_row(1_000_000, 0, "0"),
+            // The GPA that follows, at the same TimeUS, is this heading's.
+            gps_row(1_000_050, 1, 6, Some("271.5")),
+            gpa_row(1_000_050, 1, "0.25"),
+            // The first receiver's GPA is not the second's.
+            gpa_row(1_200_000, 0, "9"),
+            gps_row(1_200_000, 1, 6, Some("359.75")),
+            // No 3D fix; no heading.
+            gps_row(1_400_000, 1, 2, Some("100")),
+            gps_row(1_600_000, 1, 6, Some("NaN")),
+            gps_row(1_800_000, 0, 4, Some("45.5")),
+            // YAcc 0: no accuracy.
+            gps_row(2_000_000, 1, 6, Some("90")),
+            gpa_row(2_000_000, 1, "0"),
+            "ATT, 2500000, 1.5, -2, 123.45".into(),
+        ]);
+        let got: Vec<(f64, f64, Option<f64>)> = log.gnss.iter().map(|g| (g.t, g.heading, g.acc)).collect();
+        let want = [
+            (300.0, 10.25, None),
+            (1000.05, 271.5, Some(0.25)),
+            (1200.0, 359.75, Some(0.25)),
+            (1800.0, 45.5, Some(9.0)),
+            (2000.0, 90.0, None),
+        ];
+        assert_eq!(got.len(), want.len(), "{got:?}");
+        for (g, w) in got.iter().zip(&want) {
+            assert!(
+                (g.0 - w.0).abs() < 1e-9 && (g.1 - w.1).abs() < 1e-9 && g.2 == w.2,
+                "{g:?} against {w:?}"
+            );
+        }
+        // UTC still from the first receiver's first fix alone.
+        assert_eq!(log.att.len(), 1);
+        assert_eq!(log.att[0].us, ATT_UTC_US);
+    }
+
+    #[test]
+    fn a_gps_without_yaw_gives_no_gnss_headings_and_the_rest_as_before() {
+        let log = text_log(&[
+            GPS_FMT_WITHOUT_YAW.into(),
+            ATT_FMT.into(),
+            gps_row(300_000, 1, 6, None),
+            gps_row(1_000_000, 0, 3, None),
+            gps_row(1_000_050, 1, 6, None),
+            "ATT, 2500000, 1.5, -2, 123.45".into(),
+        ]);
+        assert!(log.gnss.is_empty(), "{:?}", log.gnss);
+        assert_eq!(log.att.len(), 1);
+        let a = log.att[0];
+        assert_eq!(a.us, ATT_UTC_US);
+        assert!((a.roll - 1.5).abs() < 1e-9 && (a.pitch + 2.0).abs() < 1e-9 && (a.yaw - 123.45).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_sitl_log_s_gps_without_a_heading_gives_none() {
+        // ArduCopter SITL's single GPS: Status 6 and Yaw 0 in all its 272
+        // GPS messages (pymavlink reads them so).
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/ardupilot-sitl-16step.bin");
+        let bytes = std::fs::read(path).unwrap();
+        let log = to_log(&bytes);
+        assert!(!log.att.is_empty());
+        assert!(log.gnss.is_empty(), "{} headings", log.gnss.len());
+    }
 }
 
 /// What the replay reads from a DataFlash log.
@@ -385,12 +492,13 @@ enum Kind {
     Esc,
     Rcou,
     Gps,
+    Gpa,
     Msg,
     Other,
 }
 
-/// Fields a role reads: the time, then up to ten more.
-const ROLE_FIELDS: usize = 11;
+/// Fields a role reads: the time, then up to eleven more.
+const ROLE_FIELDS: usize = 12;
 
 /// A type's role, the indices of the fields it is read by (`f[0]` its
 /// time), and the unit of that time.
@@ -430,8 +538,12 @@ impl Role {
                     "RelAlt|RAlt",
                     "Spd",
                     "GCrs",
+                    // The receiver's heading, as ArduPilot 4.1 and later log it.
+                    "Yaw",
                 ],
             ),
+            // The GPS's accuracies, the heading's (YAcc, deg) among them.
+            "GPA" => (Kind::Gpa, &["I", "YAcc"]),
             "MSG" => (Kind::Msg, &["Message"]),
             _ => (Kind::Other, &[]),
         };
@@ -472,9 +584,10 @@ const GPS_LEAP_S: f64 = 18.0;
 /// clock, `TimeUS` since ArduCopter 3.3 and `TimeMS` before (see the
 /// module docs); UTC from the first GPS fix's week and time of week.
 /// Positions come from POS, or where the log has none (ArduCopter before
-/// 3.3) from GPS, with the GPS's ground velocity.
+/// 3.3) from GPS, with the GPS's ground velocity. GNSS headings come from
+/// every receiver's GPS (its `Yaw`), with the accuracy of its GPA.
 pub fn to_log(bytes: &[u8]) -> crate::timeline::Log {
-    use crate::timeline::{Att, Esc, Log, Mark, Pos, Press, Servo, Wind};
+    use crate::timeline::{Att, Esc, GnssHdg, Log, Mark, Pos, Press, Servo, Wind};
     let mut log = Log::default();
     let mut r = Reader::new(bytes);
     let mut roles: Vec<Option<Role>> = vec![None; 256];
@@ -483,6 +596,10 @@ pub fn to_log(bytes: &[u8]) -> crate::timeline::Log {
     let mut utc_offset_us: Option<f64> = None;
     let mut last_us: Option<f64> = None;
     let mut gps_pos: Vec<Pos> = Vec::new();
+    // (t, receiver, heading deg) of every GPS with a heading, and (t,
+    // receiver, YAcc) of every GPA: paired once the whole log is read.
+    let mut headings: Vec<(f64, u8, f64)> = Vec::new();
+    let mut yaw_acc: Vec<(f64, u8, Option<f64>)> = Vec::new();
     while let Some(m) = r.next() {
         if m.type_id == FMT_TYPE {
             // A type (re)defined: read its role afresh.
@@ -599,29 +716,44 @@ pub fn to_log(bytes: &[u8]) -> crate::timeline::Log {
                 let pwm: Vec<f64> = (1..=14).map_while(channel).collect();
                 log.servo.push(Servo { t, pwm });
             }
-            // The first GPS receiver (I) only; Status 3 and up: a 3D fix,
-            // whose time is GPS time.
-            Kind::Gps if num(1).unwrap_or(0.0) == 0.0 && num(4).is_some_and(|st| st >= 3.0) => {
-                if let (None, Some(ms), Some(wk)) = (utc_offset_us, num(2), num(3)) {
-                    if wk > 0.0 {
-                        let utc_s = GPS_EPOCH_UNIX_S + wk * 604_800.0 + ms / 1000.0 - GPS_LEAP_S;
-                        utc_offset_us = Some(utc_s * 1e6 - time_us);
+            // Status 3 and up: a 3D fix, whose time is GPS time.
+            Kind::Gps if num(4).is_some_and(|st| st >= 3.0) => {
+                let receiver = num(1).unwrap_or(0.0);
+                // Any receiver's heading (a moving-baseline rover is often
+                // the second). AP_GPS::Write_GPS logs Yaw as 0 when the
+                // receiver has no heading (gps_yaw_deg() leaves it so), so 0
+                // is none: a heading of exactly north is lost with it.
+                if let Some(yaw) = num(11).filter(|y| y.is_finite() && *y != 0.0) {
+                    headings.push((t, receiver as u8, yaw.rem_euclid(360.0)));
+                }
+                // Time and position from the first receiver (I) only.
+                if receiver == 0.0 {
+                    if let (None, Some(ms), Some(wk)) = (utc_offset_us, num(2), num(3)) {
+                        if wk > 0.0 {
+                            let utc_s = GPS_EPOCH_UNIX_S + wk * 604_800.0 + ms / 1000.0 - GPS_LEAP_S;
+                            utc_offset_us = Some(utc_s * 1e6 - time_us);
+                        }
+                    }
+                    let (lat, lon, alt, rel, spd, crs) = (num(5), num(6), num(7), num(8), num(9), num(10));
+                    if ok(&[lat, lon, alt, rel, spd, crs]) {
+                        // Ground speed (m/s) along the ground course (deg).
+                        let (spd, crs) = (spd.unwrap_or(0.0), crs.unwrap_or(0.0).to_radians());
+                        gps_pos.push(Pos {
+                            t,
+                            lat: lat.unwrap_or(0.0),
+                            lon: lon.unwrap_or(0.0),
+                            alt_msl: alt.unwrap_or(0.0),
+                            alt_rel: rel.unwrap_or(0.0),
+                            vn: spd * crs.cos(),
+                            ve: spd * crs.sin(),
+                        });
                     }
                 }
-                let (lat, lon, alt, rel, spd, crs) = (num(5), num(6), num(7), num(8), num(9), num(10));
-                if ok(&[lat, lon, alt, rel, spd, crs]) {
-                    // Ground speed (m/s) along the ground course (deg).
-                    let (spd, crs) = (spd.unwrap_or(0.0), crs.unwrap_or(0.0).to_radians());
-                    gps_pos.push(Pos {
-                        t,
-                        lat: lat.unwrap_or(0.0),
-                        lon: lon.unwrap_or(0.0),
-                        alt_msl: alt.unwrap_or(0.0),
-                        alt_rel: rel.unwrap_or(0.0),
-                        vn: spd * crs.cos(),
-                        ve: spd * crs.sin(),
-                    });
-                }
+            }
+            // ArduPilot logs YAcc as 0 when the receiver gives no heading.
+            Kind::Gpa => {
+                let acc = num(2).filter(|a| a.is_finite() && *a > 0.0);
+                yaw_acc.push((t, num(1).unwrap_or(0.0) as u8, acc));
             }
             Kind::Msg => {
                 if let Some(Value::Text(b)) = role.f[1].and_then(|i| fmt.value(m.payload, i)) {
@@ -642,6 +774,20 @@ pub fn to_log(bytes: &[u8]) -> crate::timeline::Log {
     // No POS (ArduCopter before 3.3): where the GPS put the vehicle.
     if log.pos.is_empty() {
         log.pos = gps_pos;
+    }
+    // Each heading with the accuracy of its receiver's latest GPA at or
+    // before it: Write_GPS writes the GPA just after the GPS, at the same
+    // TimeUS, so the pairing waits for the whole log.
+    yaw_acc.sort_by(|a, b| a.1.cmp(&b.1).then(a.0.total_cmp(&b.0)));
+    for (t, receiver, heading) in headings {
+        let from = yaw_acc.partition_point(|g| g.1 < receiver);
+        let to = yaw_acc.partition_point(|g| g.1 <= receiver);
+        let of_receiver = &yaw_acc[from..to];
+        let acc = of_receiver
+            .partition_point(|g| g.0 <= t)
+            .checked_sub(1)
+            .and_then(|k| of_receiver[k].2);
+        log.gnss.push(GnssHdg { t, heading, acc });
     }
     let offset = utc_offset_us.unwrap_or(0.0);
     for a in &mut log.att {

@@ -322,7 +322,10 @@ pub fn stream_requests(flavour: Flavour) -> Vec<(u32, f32)> {
         (apm::SCALED_PRESSURE_DATA::ID, 5.0),
         (esc, 10.0),
         (apm::SERVO_OUTPUT_RAW_DATA::ID, 10.0),
-        (apm::GPS_RAW_INT_DATA::ID, 2.0),
+        // 5 Hz: a dual-antenna receiver's heading comes with it, and a
+        // dwell averages it.
+        (apm::GPS_RAW_INT_DATA::ID, 5.0),
+        (apm::GPS2_RAW_DATA::ID, 5.0),
         (apm::BATTERY_STATUS_DATA::ID, 1.0),
     ];
     match flavour {
@@ -367,6 +370,7 @@ pub fn statustext(severity: Severity, text: &str) -> MavMessage {
     MavMessage::STATUSTEXT(apm::STATUSTEXT_DATA {
         severity: sev,
         text: cut.as_str().into(),
+        ..Default::default()
     })
 }
 
@@ -398,7 +402,7 @@ pub fn wind_cov(time_usec: u64, wind_n: f64, wind_e: f64, var_horiz: f64, alt_ms
 
 /// COMMAND_ACK to a GCS command addressed to us.
 pub fn command_ack(command: MavCmd, result: apm::MavResult) -> MavMessage {
-    MavMessage::COMMAND_ACK(apm::COMMAND_ACK_DATA { command, result })
+    MavMessage::COMMAND_ACK(apm::COMMAND_ACK_DATA { command, result, ..Default::default() })
 }
 
 /// MISSION_REQUEST_LIST: ask the autopilot how long its mission is.
@@ -406,6 +410,7 @@ pub fn mission_request_list(t: Target) -> MavMessage {
     MavMessage::MISSION_REQUEST_LIST(apm::MISSION_REQUEST_LIST_DATA {
         target_system: t.system,
         target_component: t.component,
+        ..Default::default()
     })
 }
 
@@ -415,6 +420,7 @@ pub fn mission_request_int(t: Target, seq: u16) -> MavMessage {
         seq,
         target_system: t.system,
         target_component: t.component,
+        ..Default::default()
     })
 }
 
@@ -426,5 +432,6 @@ pub fn mission_ack(t: Target) -> MavMessage {
         target_system: t.system,
         target_component: t.component,
         mavtype: apm::MavMissionResult::MAV_MISSION_OPERATION_CANCELLED,
+        ..Default::default()
     })
 }

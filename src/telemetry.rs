@@ -205,7 +205,16 @@ pub fn from_mavlink(msg: &MavMessage) -> Option<Telemetry> {
                 remaining_pct: f64::from(s.battery_remaining),
             }
         }
-        MavMessage::GPS_RAW_INT(g) => T::GpsFix(g.fix_type as u8),
+        MavMessage::GPS_RAW_INT(g) => T::Gps {
+            receiver: 0,
+            fix_type: g.fix_type as u8,
+            heading: gnss_heading(g.yaw, g.hdg_acc),
+        },
+        MavMessage::GPS2_RAW(g) => T::Gps {
+            receiver: 1,
+            fix_type: g.fix_type as u8,
+            heading: gnss_heading(g.yaw, g.hdg_acc),
+        },
         // PX4 fills the pose covariance's yaw variance (index 20, rad^2)
         // from its EKF; NaN or a negative value means "not known".
         MavMessage::ODOMETRY(o) => {
@@ -251,4 +260,34 @@ fn test_ratio(r: f64, what: &'static str) -> Option<Telemetry> {
         yaw_sd_deg: None,
         test_ratio: Some(r),
     }))
+}
+
+/// GPS_RAW_INT / GPS2_RAW `yaw` (centidegrees, 0 = not available, 36000 =
+/// north) and `hdg_acc` (degrees x 1e5, 0 = not known) as a heading. A
+/// value beyond 36000 is not a heading.
+fn gnss_heading(yaw_cdeg: u16, hdg_acc_e5: u32) -> Option<GnssHeading> {
+    if yaw_cdeg == 0 || yaw_cdeg > 36_000 {
+        return None;
+    }
+    Some(GnssHeading {
+        heading_deg: (f64::from(yaw_cdeg) / 100.0) % 360.0,
+        accuracy_deg: (hdg_acc_e5 > 0).then(|| f64::from(hdg_acc_e5) / 1.0e5),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_gnss_yaw_of_36000_is_north_and_0_is_none() {
+        assert_eq!(gnss_heading(0, 50_000), None);
+        assert_eq!(gnss_heading(36_001, 0), None);
+        let north = gnss_heading(36_000, 0).unwrap();
+        assert_eq!(north.heading_deg, 0.0);
+        assert_eq!(north.accuracy_deg, None);
+        let h = gnss_heading(27_050, 35_000).unwrap();
+        assert!((h.heading_deg - 270.5).abs() < 1e-9);
+        assert!((h.accuracy_deg.unwrap() - 0.35).abs() < 1e-12);
+    }
 }

@@ -416,16 +416,30 @@ enum Topic {
     Esc(Box<EscLocs>),
     Outputs(Loc, Loc, Vec<Loc>),
     Wind([Loc; 3]),
-    Gps([Loc; 2]),
+    Gps(GpsLocs),
     Ignored,
+}
+
+/// Where a GNSS topic keeps what replay reads. The heading fields are
+/// optional: PX4 added them to the topic later than the rest.
+#[derive(Debug, Clone, Copy)]
+struct GpsLocs {
+    ts: Loc,
+    utc: Loc,
+    heading: Option<Loc>,
+    heading_accuracy: Option<Loc>,
+    /// vehicle_gps_position (the receiver PX4 selected, or the blend),
+    /// rather than one receiver's sensor_gps.
+    selected: bool,
 }
 
 fn topic(r: &Reader<'_>, msg_id: u16) -> Topic {
     let Some((name, multi)) = r.subscriptions.get(&msg_id) else {
         return Topic::Ignored;
     };
-    // Only the first instance of each (the primary EKF, baro, GPS).
-    if *multi != 0 {
+    // Only the first instance of each (the primary EKF, baro, GPS); but
+    // every GNSS receiver, whose headings are each their own.
+    if *multi != 0 && name != "sensor_gps" {
         return Topic::Ignored;
     }
     let l = |p: &str| r.locate(msg_id, p);
@@ -461,9 +475,16 @@ fn topic(r: &Reader<'_>, msg_id: u16) -> Topic {
         "wind" => {
             all(&["timestamp", "windspeed_north", "windspeed_east"]).map(|v| Topic::Wind([v[0], v[1], v[2]]))
         }
-        "vehicle_gps_position" | "sensor_gps" => {
-            all(&["timestamp", "time_utc_usec"]).map(|v| Topic::Gps([v[0], v[1]]))
-        }
+        "vehicle_gps_position" | "sensor_gps" => match (l("timestamp"), l("time_utc_usec")) {
+            (Some(ts), Some(utc)) => Some(Topic::Gps(GpsLocs {
+                ts,
+                utc,
+                heading: l("heading"),
+                heading_accuracy: l("heading_accuracy"),
+                selected: name == "vehicle_gps_position",
+            })),
+            _ => None,
+        },
         _ => None,
     };
     t.unwrap_or(Topic::Ignored)
@@ -472,7 +493,7 @@ fn topic(r: &Reader<'_>, msg_id: u16) -> Topic {
 /// A ULog file as the replay's time line: PX4's boot clock (ms), UTC from
 /// GPS time, else the file's `boot_time_utc_us`.
 pub(crate) fn to_log(bytes: &[u8]) -> crate::timeline::Log {
-    use crate::timeline::{Att, Esc, Log, Mark, Pos, Press, Servo, Wind};
+    use crate::timeline::{Att, Esc, GnssHdg, Log, Mark, Pos, Press, Servo, Wind};
     let mut log = Log::default();
     let Some(mut r) = Reader::new(bytes) else {
         return log;
@@ -481,6 +502,11 @@ pub(crate) fn to_log(bytes: &[u8]) -> crate::timeline::Log {
     let mut local: Option<[f64; 3]> = None;
     let mut last_yaw: Option<(f64, f64)> = None;
     let mut utc_offset_us: Option<f64> = None;
+    // GNSS headings from vehicle_gps_position and from the receivers' own
+    // sensor_gps, kept apart: where a log has both, vehicle_gps_position
+    // repeats one receiver's (or their blend), and only one is kept.
+    let mut gnss_selected: Vec<GnssHdg> = Vec::new();
+    let mut gnss_receivers: Vec<GnssHdg> = Vec::new();
     while let Some(item) = r.next() {
         let (msg_id, p) = match item {
             Item::Text { timestamp_us, text } => {
@@ -581,10 +607,32 @@ pub(crate) fn to_log(bytes: &[u8]) -> crate::timeline::Log {
                     }
                 }
             }
-            Topic::Gps([ts, utc]) => {
-                if let (None, Some(t), Some(utc)) = (utc_offset_us, ts.get(p), utc.get(p)) {
+            Topic::Gps(g) => {
+                if let (None, Some(t), Some(utc)) = (utc_offset_us, g.ts.get(p), g.utc.get(p)) {
                     if utc > 1e15 {
                         utc_offset_us = Some(utc - t);
+                    }
+                }
+                // The heading is NaN unless the receiver has one
+                // (dual-antenna or moving baseline), in radians -pi..pi,
+                // its antennas' offset already taken off; its accuracy is
+                // 0 (or NaN) where the receiver gives none.
+                let heading = g.heading.and_then(|l| l.get(p)).filter(|h| h.is_finite());
+                if let (Some(t), Some(h)) = (t_of(&g.ts), heading) {
+                    let acc = g
+                        .heading_accuracy
+                        .and_then(|l| l.get(p))
+                        .filter(|a| a.is_finite() && *a > 0.0)
+                        .map(f64::to_degrees);
+                    let s = GnssHdg {
+                        t,
+                        heading: h.to_degrees().rem_euclid(360.0),
+                        acc,
+                    };
+                    if g.selected {
+                        gnss_selected.push(s);
+                    } else {
+                        gnss_receivers.push(s);
                     }
                 }
             }
@@ -601,6 +649,13 @@ pub(crate) fn to_log(bytes: &[u8]) -> crate::timeline::Log {
     for a in &mut log.att {
         a.us = (a.us as f64 + offset).max(0.0) as u64;
     }
+    // The headings PX4's estimator used (vehicle_gps_position), where the
+    // log has them; else every receiver's.
+    log.gnss = if gnss_selected.is_empty() {
+        gnss_receivers
+    } else {
+        gnss_selected
+    };
     log.frames = r.messages();
     log.bad_frames = r.bad_stretches();
     log.finish();
@@ -778,5 +833,154 @@ mod tests {
         assert_eq!(n, 2);
         assert_eq!(r.bad_stretches(), 2);
         assert_eq!(euler_deg(1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0));
+    }
+
+    /// The GNSS topics' fields that replay reads, in PX4's order, the
+    /// others left out.
+    const GPS_FIELDS: &str = "uint64_t timestamp;uint64_t time_utc_usec;float heading;\
+        float heading_accuracy;uint8_t fix_type;uint8_t[7] _padding0;";
+    /// The same before PX4 logged a heading.
+    const GPS_FIELDS_WITHOUT_HEADING: &str =
+        "uint64_t timestamp;uint64_t time_utc_usec;uint8_t fix_type;uint8_t[7] _padding0;";
+    const ATTITUDE: &str = "vehicle_attitude:uint64_t timestamp;float[4] q;";
+    /// UTC at boot.
+    const BOOT_UTC_US: u64 = 1_700_000_000_000_000;
+
+    /// A file of `formats`, `subscriptions` (multi id, msg id, format)
+    /// and `data` (msg id, packed fields).
+    fn ulog(formats: &[String], subscriptions: &[(u8, u16, &str)], data: &[(u16, Vec<u8>)]) -> Vec<u8> {
+        let mut b = MAGIC.to_vec();
+        b.push(1);
+        b.extend(0u64.to_le_bytes());
+        for f in formats {
+            b.extend(msg(b'F', f.as_bytes()));
+        }
+        for &(multi, id, name) in subscriptions {
+            let mut a = vec![multi];
+            a.extend(id.to_le_bytes());
+            a.extend(name.as_bytes());
+            b.extend(msg(b'A', &a));
+        }
+        for (id, fields) in data {
+            let mut d = id.to_le_bytes().to_vec();
+            d.extend(fields);
+            b.extend(msg(b'D', &d));
+        }
+        b
+    }
+
+    /// A sample of GPS_FIELDS (a 3D fix), its trailing padding left out.
+    fn gps(t_us: u64, heading: f32, heading_accuracy: f32) -> Vec<u8> {
+        let mut d = t_us.to_le_bytes().to_vec();
+        d.extend((BOOT_UTC_US + t_us).to_le_bytes());
+        d.extend(heading.to_le_bytes());
+        d.extend(heading_accuracy.to_le_bytes());
+        d.push(3);
+        d
+    }
+
+    fn gnss(log: &crate::timeline::Log) -> Vec<(f64, f64, Option<f64>)> {
+        log.gnss.iter().map(|g| (g.t, g.heading, g.acc)).collect()
+    }
+
+    #[test]
+    fn gnss_headings_are_read_in_degrees_0_to_360_with_their_accuracy() {
+        use std::f32::consts::FRAC_PI_2;
+        let b = ulog(
+            &[
+                format!("vehicle_gps_position:{GPS_FIELDS}"),
+                format!("sensor_gps:{GPS_FIELDS}"),
+            ],
+            &[(0, 1, "vehicle_gps_position"), (0, 2, "sensor_gps")],
+            &[
+                // North; an accuracy of 0 is none.
+                (1, gps(1_000_000, 0.0, 0.0)),
+                // The receiver's own, which vehicle_gps_position repeats.
+                (2, gps(1_050_000, 1.0, 0.1)),
+                (1, gps(1_200_000, -FRAC_PI_2, 0.5)),
+                // No heading.
+                (1, gps(1_400_000, f32::NAN, 0.1)),
+                (1, gps(1_600_000, 3.0, f32::NAN)),
+            ],
+        );
+        let log = to_log(&b);
+        assert_eq!(log.bad_frames, 0);
+        let got = gnss(&log);
+        assert_eq!(got.len(), 3, "{got:?}");
+        assert_eq!(got[0], (1000.0, 0.0, None));
+        let (t, h, acc) = got[1];
+        assert_eq!(t, 1200.0);
+        assert!((h - 270.0).abs() < 1e-4, "{h}");
+        assert!(acc.is_some_and(|a| (a - 0.5f64.to_degrees()).abs() < 1e-9), "{acc:?}");
+        let (t, h, acc) = got[2];
+        assert_eq!(t, 1600.0);
+        assert!((h - 3.0f64.to_degrees()).abs() < 1e-9, "{h}");
+        assert_eq!(acc, None);
+    }
+
+    #[test]
+    fn every_receiver_s_heading_where_vehicle_gps_position_has_none() {
+        let b = ulog(
+            &[
+                format!("vehicle_gps_position:{GPS_FIELDS}"),
+                format!("sensor_gps:{GPS_FIELDS}"),
+            ],
+            &[
+                (0, 1, "vehicle_gps_position"),
+                (0, 2, "sensor_gps"),
+                (1, 3, "sensor_gps"),
+            ],
+            &[
+                (1, gps(1_000_000, f32::NAN, 0.0)),
+                (2, gps(1_010_000, f32::NAN, 0.0)),
+                // The second receiver (a moving-baseline rover).
+                (3, gps(1_020_000, 0.5, 0.125)),
+                (1, gps(1_200_000, f32::NAN, 0.0)),
+                (3, gps(1_220_000, -0.5, 0.125)),
+            ],
+        );
+        let got = gnss(&to_log(&b));
+        assert_eq!(got.len(), 2, "{got:?}");
+        let deg = 0.5f64.to_degrees();
+        let acc = Some(0.125f64.to_degrees());
+        assert_eq!((got[0].0, got[0].2), (1020.0, acc));
+        assert!((got[0].1 - deg).abs() < 1e-9, "{got:?}");
+        assert_eq!((got[1].0, got[1].2), (1220.0, acc));
+        assert!((got[1].1 - (360.0 - deg)).abs() < 1e-9, "{got:?}");
+    }
+
+    #[test]
+    fn a_gps_topic_without_heading_still_gives_utc_and_no_headings() {
+        let mut attitude = 2_000_000u64.to_le_bytes().to_vec();
+        for q in [1.0f32, 0.0, 0.0, 0.0] {
+            attitude.extend(q.to_le_bytes());
+        }
+        let mut fix = 900_000u64.to_le_bytes().to_vec();
+        fix.extend((BOOT_UTC_US + 900_000).to_le_bytes());
+        fix.push(3);
+        let b = ulog(
+            &[
+                format!("vehicle_gps_position:{GPS_FIELDS_WITHOUT_HEADING}"),
+                ATTITUDE.to_string(),
+            ],
+            &[(0, 1, "vehicle_gps_position"), (0, 2, "vehicle_attitude")],
+            &[(1, fix), (2, attitude)],
+        );
+        let log = to_log(&b);
+        assert_eq!(log.bad_frames, 0);
+        assert!(log.gnss.is_empty(), "{:?}", log.gnss);
+        assert_eq!(log.att.len(), 1);
+        // UTC from the GPS topic's time_utc_usec.
+        assert_eq!(log.att[0].us, BOOT_UTC_US + 2_000_000);
+    }
+
+    #[test]
+    fn the_sih_log_s_gps_without_a_heading_gives_none() {
+        // PX4 SIH's simulated receiver: heading NaN in all 524 of its
+        // vehicle_gps_position samples (pyulog reads them so).
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/px4-sih-16step.ulg");
+        let log = to_log(&std::fs::read(path).unwrap());
+        assert!(!log.att.is_empty());
+        assert!(log.gnss.is_empty(), "{} headings", log.gnss.len());
     }
 }

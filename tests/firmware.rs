@@ -366,6 +366,7 @@ impl Gcs {
             count: items.len() as u16,
             target_system: self.target,
             target_component: 1,
+            ..Default::default()
         };
         self.send(&MavMessage::MISSION_COUNT(count));
         let mut result = None;
@@ -727,10 +728,47 @@ fn ardupilot_frame_session(
     from: f64,
     params: &[(&str, f32)],
 ) -> Option<Session> {
+    ardupilot_boot_session(name, frame, wind, from, &[], params)
+}
+
+/// The same with `boot` parameters in force from the start: those that
+/// take effect only at boot (GPSn_TYPE), given as one more `--defaults`
+/// file to the start script's own command line.
+fn ardupilot_boot_session(
+    name: &str,
+    frame: &str,
+    wind: f64,
+    from: f64,
+    boot: &[(&str, f32)],
+    params: &[(&str, f32)],
+) -> Option<Session> {
     let fw = firmware_dir()?;
     let dir = temp_dir(name);
+    let script = if boot.is_empty() {
+        fw.join("ardupilot/start.sh")
+    } else {
+        let parm: String = boot.iter().map(|(k, v)| format!("{k} {v}\n")).collect();
+        std::fs::write(dir.join("boot.parm"), parm).unwrap();
+        let here = "HERE=$(cd \"$(dirname \"$0\")\" && pwd)";
+        let frame_line = "[ \"$FRAME\" = x ] && DEFAULTS=\"$DEFAULTS,$HERE/copter-X.parm\"";
+        let original = std::fs::read_to_string(fw.join("ardupilot/start.sh")).unwrap();
+        assert!(
+            original.contains(here) && original.contains(frame_line),
+            "ardupilot/start.sh no longer sets HERE and DEFAULTS as this test expects"
+        );
+        let ap = fw.join("ardupilot").canonicalize().unwrap();
+        let text = original.replace(here, &format!("HERE={}", ap.display())).replace(
+            frame_line,
+            &format!("{frame_line}\nDEFAULTS=\"$DEFAULTS,{}\"", dir.join("boot.parm").display()),
+        );
+        let path = dir.join("start-boot.sh");
+        std::fs::write(&path, text).unwrap();
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o755)).unwrap();
+        path
+    };
     // 10x real time: the same answers as at 5x (README), in half the time.
-    let sim = Firmware::start(&fw.join("ardupilot/start.sh"), &[frame, "10"], &dir, &[]);
+    let sim = Firmware::start(&script, &[frame, "10"], &dir, &[]);
     let mut gcs = Gcs::connect("tcpout:127.0.0.1:5760", Duration::from_secs(30));
     assert!(
         gcs.wait(Duration::from_secs(60), |_, m| matches!(
@@ -1343,6 +1381,10 @@ fn px4_sih_sixteen_steps() {
         Some("ekf"),
         "PX4 reports its yaw variance"
     );
+    // SIH simulates no GNSS heading: its absence is seen and said.
+    assert_eq!(r.heading_source.as_str(), "autopilot");
+    assert!(r.gnss_heading_offsets_deg.is_empty() && r.compass_error_deg.is_none());
+    assert!(err.contains("no GNSS heading"), "the absence is not said:\n{err}");
     let (se, h) = (r.from_se_deg.unwrap(), r.heading_sd_deg.unwrap());
     eprintln!(
         "reported: heading sd {h:.2} deg (EKF), from_se_deg {se:.2}, heading test ratio {:?}; direction error {df:+.1} deg, {:.1} s of flight",
@@ -1930,4 +1972,106 @@ fn ardupilot_sitl_through_a_lossy_relay() {
         "{:.0} s against {clean_time:.0} s on a clean link",
         r.duration_s
     );
+}
+
+/// ArduCopter SITL's moving-baseline pair (its autotest's
+/// copter-gps-for-yaw parameters: two simulated u-blox receivers 0.4 m
+/// apart across the frame, the second a rover that gives the heading in
+/// GPS2_RAW), with the compass's declination set 10 deg wrong: the EKF on
+/// the compass (EK3_SRC1_YAW 1) then holds a heading 10 deg off, while the
+/// GNSS heading is right.
+const GPS_FOR_YAW: [(&str, f32); 16] = [
+    ("GPS_AUTO_CONFIG", 0.0),
+    ("GPS1_TYPE", 17.0),
+    ("GPS2_TYPE", 18.0),
+    ("GPS1_POS_Y", -0.2),
+    ("GPS2_POS_Y", 0.2),
+    ("SIM_GPS1_POS_Y", -0.2),
+    ("SIM_GPS2_POS_Y", 0.2),
+    ("SIM_GPS2_ENABLE", 1.0),
+    ("SIM_GPS2_HDG", 1.0),
+    ("SIM_GPS1_HDG", 4.0),
+    ("EK3_SRC1_YAW", 1.0),
+    ("COMPASS_AUTODEC", 0.0),
+    // Not the WMM table's declination (EK3_MAG_EF_LIM > 0 makes EKF3 use
+    // the table's and ignore COMPASS_DEC).
+    ("EK3_MAG_EF_LIM", 0.0),
+    // Heading fusion of the compass alone (no learnt earth field), so that
+    // the flight's GNSS velocities do not slowly pull the yaw back.
+    ("EK3_MAG_CAL", 2.0),
+    // The declination added to the magnetic heading, radians: 22.5 deg
+    // where the field at SITL's home (Canberra, the WMM's) declines about
+    // 12.5 deg, so the compass reads 10 deg clockwise of the truth.
+    ("COMPASS_DEC", 0.392_699_08),
+    ("ARMING_CHECK", 0.0),
+];
+
+/// A copy of `airframe` (in config/airframes) in `dir` with `[direction]
+/// heading_source` set, by its absolute path.
+fn airframe_with_heading_source(dir: &Path, airframe: &str, source: &str) -> String {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("config/airframes").join(airframe)).unwrap();
+    assert!(text.contains("[direction]\n"), "{airframe} has no [direction] table");
+    let text = text.replace(
+        "[direction]\n",
+        &format!("[direction]\nheading_source = \"{source}\"\n"),
+    );
+    let path = dir.join(format!("airframe-{source}.toml"));
+    std::fs::write(&path, text).unwrap();
+    path.display().to_string()
+}
+
+/// A compass error of 10 deg, the EKF on the compass, a GNSS heading
+/// present: the direction from the GNSS heading is within 1.5 deg of the
+/// truth, the same flight's "autopilot" point about 10 deg off, and the
+/// daemon warns that the compass is off. With the EKF fusing the GNSS yaw
+/// instead, the two headings agree and the direction holds within 1 deg in
+/// light and strong wind.
+#[test]
+fn ardupilot_sitl_gnss_heading_corrects_a_compass_error() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let Some(mut s) = ardupilot_boot_session("fw-ap-gnss-yaw", "x", 6.2, 230.0, &GPS_FOR_YAW, &[]) else {
+        return;
+    };
+    let dir = s.dir.clone();
+    let (r, err) = s.measure(16, "");
+    let (_, df) = ok_within("GNSS heading, compass 10 deg off", &r, &err, 6.2, 230.0, (0.3, 1.5));
+    let r = r.unwrap();
+    assert_eq!(r.heading_source.as_str(), "gnss", "{:?}", r.heading_fallback);
+    assert_eq!(r.heading_sd_source.as_deref(), Some("gnss"));
+    let compass = r.compass_error_deg.expect("the compass error");
+    eprintln!("compass error the GNSS heading saw: {compass:+.1} deg");
+    assert!((compass.abs() - 10.0).abs() < 2.5, "{compass:+.1} deg");
+    assert!(r.compass_off, "{r:?}");
+    assert!(err.contains("off the GNSS heading"), "no warning in the log:\n{err}");
+
+    let autopilot = airframe_with_heading_source(&dir, "ardupilot-sitl-quad.toml", "autopilot");
+    let (ra, err) = s.measure_with(&autopilot, 16, "");
+    let ra = ra.unwrap_or_else(|| panic!("autopilot heading: no record:\n{err}"));
+    let (_, dfa) = report("the same flight, autopilot heading", &ra, 6.2, 230.0);
+    assert_eq!(ra.heading_source.as_str(), "autopilot");
+    assert!((dfa.abs() - 10.0).abs() < 3.0, "autopilot heading off by {dfa:+.1} deg");
+    assert!(df.abs() < dfa.abs() - 5.0);
+
+    drop(s);
+
+    // The EKF fusing the GNSS yaw from boot (EK3_SRC1_YAW 2: the source is
+    // chosen at start), the compass still 10 deg off: both headings agree.
+    let mut fused = GPS_FOR_YAW;
+    for p in fused.iter_mut().filter(|p| p.0 == "EK3_SRC1_YAW") {
+        p.1 = 2.0;
+    }
+    let Some(mut s) = ardupilot_boot_session("fw-ap-gnss-fused", "x", 2.0, 120.0, &fused, &[]) else {
+        return;
+    };
+    for (wind, from) in [(2.0, 120.0), (8.0, 300.0)] {
+        ardupilot_wind(&mut s, wind, from, 0.0);
+        let (r, err) = s.measure(16, "");
+        let what = format!("EKF on the GNSS yaw, {wind} m/s");
+        ok_within(&what, &r, &err, wind, from, (0.3, 1.0));
+        let r = r.unwrap();
+        let c = r.compass_error_deg.expect("the headings compared");
+        assert!(c.abs() < 1.5, "{what}: the headings differ by {c:+.1} deg");
+        assert!(!r.compass_off);
+    }
 }

@@ -74,6 +74,12 @@ fn record(index: usize, alt: f64, speed: f64, from: f64) -> Record {
         aliased_order: None,
         turn_mode: windhover::manoeuvre::TurnMode::Steps,
         link: None,
+        heading_source: windhover::airframe::HeadingSource::Autopilot,
+        heading_fallback: None,
+        gnss_heading_offsets_deg: Vec::new(),
+        compass_error_deg: None,
+        compass_error_se_deg: None,
+        compass_off: false,
     }
 }
 

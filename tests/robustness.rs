@@ -82,12 +82,14 @@ fn random_message(r: &mut Rng) -> apm::MavMessage {
         5 => M::COMMAND_ACK(apm::COMMAND_ACK_DATA {
             command: apm::MavCmd::MAV_CMD_CONDITION_YAW,
             result: apm::MavResult::MAV_RESULT_DENIED,
+            ..Default::default()
         }),
         _ => M::SCALED_PRESSURE(apm::SCALED_PRESSURE_DATA {
             time_boot_ms: r.next() as u32,
             press_abs: random_f32(r),
             press_diff: random_f32(r),
             temperature: r.next() as i16,
+            ..Default::default()
         }),
     }
 }

@@ -216,6 +216,34 @@ struct DirectionRaw {
     tie_tolerance: Option<f64>,
     heading_correction_deg: Option<f64>,
     heading_correction_sd_deg: Option<f64>,
+    heading_source: Option<HeadingSource>,
+}
+
+/// Where a point's headings come from (`[direction] heading_source`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum HeadingSource {
+    /// The autopilot's heading (its compass-aided EKF), with the airframe's
+    /// compass correction.
+    Autopilot,
+    /// A dual-antenna GNSS heading (GPS_RAW_INT / GPS2_RAW `yaw`); a point
+    /// without one on most of its steps falls back to the autopilot's.
+    Gnss,
+    /// The GNSS heading when the receiver gives one on most of the steps,
+    /// else the autopilot's.
+    #[default]
+    Auto,
+}
+
+impl HeadingSource {
+    /// The name in configs and results.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            HeadingSource::Autopilot => "autopilot",
+            HeadingSource::Gnss => "gnss",
+            HeadingSource::Auto => "auto",
+        }
+    }
 }
 
 /// The airframe table as written in TOML (also embedded in the daemon config).
@@ -445,6 +473,9 @@ pub struct Airframe {
     /// error): folded into every point's heading uncertainty, since the
     /// correction's error is common to every step. 0 = exact or none.
     pub heading_correction_sd_deg: f64,
+    /// Where the headings come from: the autopilot's, a GNSS heading, or
+    /// the GNSS one where present (the default).
+    pub heading_source: HeadingSource,
     /// Where the numbers come from, as the file says (None: it does not).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub calibration: Option<Calibration>,
@@ -646,6 +677,7 @@ impl Airframe {
             tie_tolerance,
             heading_correction_deg,
             heading_correction_sd_deg,
+            heading_source: raw.direction.heading_source.unwrap_or_default(),
             calibration: raw.calibration,
             motor_layout,
         })
@@ -707,6 +739,11 @@ impl Airframe {
                 num(self.heading_correction_sd_deg, 2)
             ));
         }
+        direction.push_str(&format!(", headings from {}", match self.heading_source {
+            HeadingSource::Autopilot => "the autopilot",
+            HeadingSource::Gnss => "the GNSS heading",
+            HeadingSource::Auto => "the GNSS heading where present, else the autopilot",
+        }));
         let calibration = match self.calibration {
             Some(Calibration::Calibrated) => "calibrated against this vehicle",
             Some(Calibration::Example) => "example numbers from another vehicle",

@@ -143,6 +143,20 @@ pub struct EscReading {
     pub rpm: f64,
 }
 
+/// A GNSS heading: the vehicle's heading from a dual-antenna (or
+/// moving-baseline) receiver, as the autopilot publishes it (GPS_RAW_INT
+/// and GPS2_RAW `yaw`): in the vehicle's frame, the antennas' mounting
+/// offset (GPS_YAW_OFFSET, GPS_MB1_OFS_*) already applied, independent of
+/// the compass.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GnssHeading {
+    /// Degrees clockwise from true north, 0..360.
+    pub heading_deg: f64,
+    /// The receiver's own accuracy estimate, degrees (`hdg_acc`), where
+    /// the autopilot sends one.
+    pub accuracy_deg: Option<f64>,
+}
+
 /// What the daemon learns from one message.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Telemetry {
@@ -168,8 +182,17 @@ pub enum Telemetry {
         /// 0-100.
         remaining_pct: f64,
     },
-    /// GNSS fix type (0-8, 3 = 3D).
-    GpsFix(u8),
+    /// A GNSS receiver's report (GPS_RAW_INT is receiver 0, GPS2_RAW 1):
+    /// its fix type (0-8, 3 = 3D, 6 = RTK fixed) and, from a dual-antenna
+    /// or moving-baseline receiver, the heading.
+    Gps {
+        /// 0 for the first receiver, 1 for the second.
+        receiver: u8,
+        /// GPS_FIX_TYPE.
+        fix_type: u8,
+        /// The GNSS heading, where the receiver gives one.
+        heading: Option<GnssHeading>,
+    },
     /// An answer to a command.
     Ack {
         /// MAV_CMD id.

@@ -940,7 +940,20 @@ impl Manoeuvre {
                     );
                 }
             }
-            Telemetry::GpsFix(f) => self.vehicle.gps_fix = Some(*f),
+            // The first receiver's fix is the vehicle's (the second may be a
+            // moving-baseline rover that only gives the heading).
+            Telemetry::Gps {
+                receiver,
+                fix_type,
+                heading,
+            } => {
+                if *receiver == 0 {
+                    self.vehicle.gps_fix = Some(*fix_type);
+                }
+                if let (Some(h), Some(acc)) = (heading, self.sampling()) {
+                    acc.gnss_heading(h);
+                }
+            }
             // The RC switch trigger is the daemon's (it debounces edges).
             Telemetry::Rc(_)
             | Telemetry::MissionReached(_)

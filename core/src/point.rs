@@ -6,8 +6,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::airframe::{Airframe, DirectionMethod, PowerSource, SpeedModel};
-use crate::estimator::circular::wrap_360;
+use crate::airframe::{Airframe, DirectionMethod, HeadingSource, PowerSource, SpeedModel};
+use crate::estimator::circular::{wrap_180, wrap_360};
 use crate::estimator::{self, Estimate, Options, StepResult};
 use crate::manoeuvre::{CollectedStep, PointData, PointStatus, TurnMode};
 use crate::samples::StepSample;
@@ -228,9 +228,33 @@ pub struct Record {
     pub heading_sd_deg: Option<f64>,
     /// Where it came from: "ekf" (the autopilot's yaw variance) or "prior"
     /// (`heading_prior_sd_deg`), with "+correction" when the airframe's
-    /// heading correction's own sd is folded in.
+    /// heading correction's own sd is folded in (and "+gyro" for the
+    /// gyros' account since); "gnss" for a GNSS heading's accuracy.
     #[serde(default)]
     pub heading_sd_source: Option<String>,
+    /// Where the headings came from: "autopilot" (its heading, with the
+    /// airframe's compass correction) or "gnss" (a dual-antenna receiver's).
+    #[serde(default = "autopilot_heading")]
+    pub heading_source: HeadingSource,
+    /// Why the configured heading source was not used (e.g. "GNSS heading
+    /// on 5 of 16 steps").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub heading_fallback: Option<String>,
+    /// Per step, the autopilot's heading minus the GNSS heading, degrees
+    /// (null where the step had no GNSS heading); left out without any.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub gnss_heading_offsets_deg: Vec<Option<f64>>,
+    /// Their mean: the autopilot's compass error over the turn, degrees,
+    /// with its standard error.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub compass_error_deg: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub compass_error_se_deg: Option<f64>,
+    /// The compass error exceeds twice the two headings' combined
+    /// uncertainty: the autopilot's compass is off (the daemon says so in
+    /// a STATUSTEXT, since the pilot navigates by it too).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub compass_off: bool,
     /// The airframe's compass correction added to every heading (true
     /// minus reported, deg), when it has one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -315,6 +339,10 @@ pub struct RadioSummary {
     /// Its signal strength, local and remote (the radio's units).
     pub rssi: u8,
     pub remote_rssi: u8,
+}
+
+fn autopilot_heading() -> HeadingSource {
+    HeadingSource::Autopilot
 }
 
 fn steps_mode() -> TurnMode {
@@ -456,6 +484,143 @@ fn mean_pressure(steps: &[CollectedStep]) -> Option<f64> {
     (!p.is_empty()).then(|| p.iter().sum::<f64>() / p.len() as f64)
 }
 
+/// A point takes its headings from the GNSS receiver when at least this
+/// share of its steps with attitude have a healthy GNSS heading.
+pub const GNSS_MIN_SHARE: f64 = 0.5;
+
+/// A GNSS heading's 1-sigma where the receiver sends no accuracy (ArduPilot
+/// leaves `hdg_acc` at 0), deg: a moving-baseline pair on a baseline of
+/// half a metre to a metre (u-blox F9P: about 0.4 deg at 1 m), with room
+/// for the antennas' mounting.
+pub const GNSS_DEFAULT_SD_DEG: f64 = 1.0;
+
+/// A receiver reporting a heading accuracy worse than this, deg, is not
+/// healthy: the point does not take that step's GNSS heading.
+pub const GNSS_MAX_ACC_DEG: f64 = 5.0;
+
+/// Where a point's headings came from, and what the GNSS heading said of
+/// the autopilot's.
+#[derive(Debug, Clone, PartialEq)]
+struct HeadingChoice {
+    /// What the headings are.
+    used: HeadingSource,
+    /// Why the configured source was not used.
+    fallback: Option<String>,
+    /// Per step, the autopilot's heading minus the GNSS heading, deg
+    /// (None: no healthy GNSS heading in that step); empty without any.
+    offsets: Vec<Option<f64>>,
+    /// Their mean and its standard error, deg: the autopilot's compass
+    /// error over the turn.
+    compass_error: Option<(f64, f64)>,
+    /// The GNSS heading's 1-sigma, deg (with the compass error's standard
+    /// error where steps without a GNSS heading were filled from the
+    /// autopilot's).
+    sd_deg: f64,
+    /// The two headings disagree by more than twice their combined
+    /// uncertainty.
+    compass_off: bool,
+}
+
+/// A step's GNSS heading, if it is healthy: present, and with an accuracy
+/// (where the receiver gives one) within [`GNSS_MAX_ACC_DEG`].
+fn healthy_gnss(step: &CollectedStep) -> Option<(f64, Option<f64>)> {
+    let g = step.gnss_heading?;
+    let ok = g.heading_deg.is_finite() && g.accuracy_deg.is_none_or(|a| a <= GNSS_MAX_ACC_DEG);
+    ok.then_some((g.heading_deg, g.accuracy_deg))
+}
+
+/// Compare the steps' headings with their GNSS headings, and choose the
+/// point's heading source. With the GNSS heading chosen, every step's
+/// heading is its GNSS heading; a step without one takes the autopilot's
+/// less the compass error the other steps measured.
+fn choose_heading(
+    airframe: &Airframe,
+    steps: &[CollectedStep],
+    autopilot_sd_deg: f64,
+    samples: &mut [StepSample],
+) -> HeadingChoice {
+    let with_attitude = steps.iter().filter(|s| s.sample.heading_deg.is_finite()).count();
+    let gnss: Vec<Option<(f64, Option<f64>)>> = steps.iter().map(healthy_gnss).collect();
+    let offsets: Vec<Option<f64>> = steps
+        .iter()
+        .zip(&gnss)
+        .map(|(st, g)| {
+            let (h, _) = (*g)?;
+            st.sample
+                .heading_deg
+                .is_finite()
+                .then(|| wrap_180(st.sample.heading_deg - h))
+        })
+        .collect();
+    let diffs: Vec<f64> = offsets.iter().flatten().copied().collect();
+    let compass_error = (!diffs.is_empty()).then(|| {
+        let n = diffs.len() as f64;
+        let mean = diffs.iter().sum::<f64>() / n;
+        let sd = if diffs.len() > 1 {
+            (diffs.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+        } else {
+            0.0
+        };
+        (mean, sd / n.sqrt())
+    });
+    let have = gnss.iter().flatten().count();
+    let enough = with_attitude > 0 && have as f64 >= GNSS_MIN_SHARE * with_attitude as f64;
+    let why_not = || {
+        if have == 0 {
+            "no GNSS heading".to_string()
+        } else {
+            format!("GNSS heading on {have} of {with_attitude} steps")
+        }
+    };
+    let (used, fallback) = match airframe.heading_source {
+        HeadingSource::Autopilot => (HeadingSource::Autopilot, None),
+        HeadingSource::Gnss if enough => (HeadingSource::Gnss, None),
+        HeadingSource::Gnss => (HeadingSource::Autopilot, Some(why_not())),
+        HeadingSource::Auto if enough => (HeadingSource::Gnss, None),
+        // Some GNSS headings, too few: say why they were not used.
+        HeadingSource::Auto if have > 0 => (HeadingSource::Autopilot, Some(why_not())),
+        HeadingSource::Auto => (HeadingSource::Autopilot, None),
+    };
+    let acc: Vec<f64> = gnss.iter().flatten().map(|(_, a)| a.unwrap_or(GNSS_DEFAULT_SD_DEG)).collect();
+    // The receiver's error is taken as common to the turn (a mounting or
+    // multipath bias does not average out over the steps).
+    let gnss_sd = (acc.iter().map(|a| a * a).sum::<f64>() / acc.len().max(1) as f64).sqrt();
+    // The autopilot's heading sd (its EKF's, or the prior) against the
+    // receiver's: beyond twice both, and beyond the scatter of the
+    // difference, the compass is off.
+    let compass_off = compass_error.is_some_and(|(mean, se)| {
+        let combined = autopilot_sd_deg.max(0.0).hypot(gnss_sd).hypot(se);
+        mean.abs() > 2.0 * combined
+    });
+    let mut sd_deg = 0.0;
+    if used == HeadingSource::Gnss {
+        sd_deg = gnss_sd;
+        let (err, err_se) = compass_error.unwrap_or((0.0, 0.0));
+        let mut filled = false;
+        for ((s, st), g) in samples.iter_mut().zip(steps).zip(&gnss) {
+            match g {
+                Some((h, _)) => s.heading_deg = *h,
+                None if st.sample.heading_deg.is_finite() => {
+                    s.heading_deg = wrap_360(st.sample.heading_deg - err);
+                    filled = true;
+                }
+                None => {}
+            }
+        }
+        if filled {
+            sd_deg = sd_deg.hypot(err_se);
+        }
+    }
+    HeadingChoice {
+        used,
+        fallback,
+        offsets: if diffs.is_empty() { Vec::new() } else { offsets },
+        compass_error,
+        sd_deg,
+        compass_off,
+    }
+}
+
 /// Evaluate a point. `time_utc` is supplied by the caller (this module reads no clock).
 pub fn evaluate(
     airframe: &Airframe,
@@ -465,10 +630,27 @@ pub fn evaluate(
 ) -> (Record, Vec<StepSample>) {
     let (source, power_fallback) = choose_power(airframe, &point.steps);
     let mut samples = samples_with_power(&point.steps, source, airframe.motors.len());
-    let referred = refer_headings(point, &mut samples);
+    let autopilot_sd = if point.heading_sd_deg.is_finite() {
+        point.heading_sd_deg.max(0.0)
+    } else {
+        0.0
+    };
+    let heading = choose_heading(airframe, &point.steps, autopilot_sd, &mut samples);
+    let gnss = heading.used == HeadingSource::Gnss;
+    // A GNSS heading needs no compass correction, nor the gyros' account
+    // of how the compass moved since it was fitted.
+    let referred = if gnss {
+        None
+    } else {
+        refer_headings(point, &mut samples)
+    };
     let mut af = airframe.clone();
     if let Some(s) = source {
         af.power_source = s;
+    }
+    if gnss {
+        af.heading_correction_deg = 0.0;
+        af.heading_correction_sd_deg = 0.0;
     }
     let est: Result<Estimate, _> = estimator::estimate(&af, &samples, opts);
     let mut status = match &point.status {
@@ -479,16 +661,13 @@ pub fn evaluate(
         status = Status::Aborted(format!("cannot estimate: {e}"));
     }
     let e = est.as_ref().ok();
-    let autopilot_sd = if point.heading_sd_deg.is_finite() {
-        point.heading_sd_deg.max(0.0)
-    } else {
-        0.0
-    };
     // A heading corrected by a fitted compass bias carries that fit's error
     // on every step as well as the autopilot's (kept: the correction takes
     // out the mean error, not what varies with heading or time).
-    let corrected = airframe.heading_correction_deg != 0.0;
-    let mut h_sd = if corrected {
+    let corrected = !gnss && airframe.heading_correction_deg != 0.0;
+    let mut h_sd = if gnss {
+        heading.sd_deg
+    } else if corrected {
         autopilot_sd.hypot(airframe.heading_correction_sd_deg)
     } else {
         autopilot_sd
@@ -547,11 +726,18 @@ pub fn evaluate(
             .horizontal_variance()
         }),
         heading_sd_deg: Some(h_sd),
-        heading_sd_source: Some(match (corrected, referred.is_some()) {
-            (true, true) => format!("{}+correction+gyro", point.heading_sd_source),
-            (true, false) => format!("{}+correction", point.heading_sd_source),
+        heading_sd_source: Some(match (gnss, corrected, referred.is_some()) {
+            (true, _, _) => "gnss".to_string(),
+            (false, true, true) => format!("{}+correction+gyro", point.heading_sd_source),
+            (false, true, false) => format!("{}+correction", point.heading_sd_source),
             _ => point.heading_sd_source.to_string(),
         }),
+        heading_source: heading.used,
+        heading_fallback: heading.fallback,
+        gnss_heading_offsets_deg: heading.offsets,
+        compass_error_deg: heading.compass_error.map(|c| c.0),
+        compass_error_se_deg: heading.compass_error.map(|c| c.1),
+        compass_off: heading.compass_off,
         heading_correction_deg: corrected.then_some(airframe.heading_correction_deg),
         heading_drift_deg: referred.map(|(moved, _)| moved),
         heading_test_ratio: point.heading_test_ratio,

@@ -517,6 +517,12 @@ fn collect_step(
         for x in within(&log.servo, |x| x.t, *a, *b) {
             acc.servo(&x.pwm, motors);
         }
+        for x in within(&log.gnss, |x| x.t, *a, *b) {
+            acc.gnss_heading(&crate::input::GnssHeading {
+                heading_deg: x.heading,
+                accuracy_deg: x.acc,
+            });
+        }
     }
     let end = windows.iter().map(|w| w.1).fold(f64::NEG_INFINITY, f64::max);
     // A log does not say what heading was asked for.

@@ -4,7 +4,7 @@
 //! window it found in a log. Same sums, same means, same freshness rule.
 
 use crate::estimator::circular::{wrap_180, AngleSum};
-use crate::input::{Attitude, EscReading, Position};
+use crate::input::{Attitude, EscReading, GnssHeading, Position};
 use crate::samples::StepSample;
 use crate::yaw_track::{DriftSum, YawDrift};
 
@@ -36,6 +36,21 @@ pub struct CollectedStep {
     /// taken out of the sample's roll and pitch (None: too few positions,
     /// or a heading bin, and the tilt is as measured).
     pub accel_ne_mps2: Option<(f64, f64)>,
+    /// The GNSS heading over the step (None: no receiver gave one).
+    pub gnss_heading: Option<GnssStepHeading>,
+}
+
+/// A step's GNSS heading: the circular mean of the receiver's headings,
+/// the mean of its accuracy estimates, and how many there were.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GnssStepHeading {
+    /// Degrees from true north.
+    pub heading_deg: f64,
+    /// The receiver's mean accuracy estimate, degrees (None where it sends
+    /// none).
+    pub accuracy_deg: Option<f64>,
+    /// Samples averaged.
+    pub samples: u32,
 }
 
 /// How a point ended.
@@ -72,6 +87,10 @@ pub struct StepAccumulator {
     /// Vehicle time of the last attitude taken.
     last_att_ms: Option<u64>,
     drift: DriftSum,
+    gnss: AngleSum,
+    gnss_n: u32,
+    gnss_acc: f64,
+    gnss_acc_n: u32,
     /// One stepped turn's dwell: take the step's acceleration out of its
     /// tilt. Not for a continuous turn's heading bin: its half-second
     /// windows give too noisy an acceleration (on the bench it worsened the
@@ -102,6 +121,19 @@ impl StepAccumulator {
         self.roll += a.roll_deg;
         self.pitch += a.pitch_deg;
         self.yaw.add(a.yaw_deg);
+    }
+
+    /// A GNSS heading (a dual-antenna receiver's).
+    pub fn gnss_heading(&mut self, h: &GnssHeading) {
+        if !h.heading_deg.is_finite() {
+            return;
+        }
+        self.gnss.add(h.heading_deg);
+        self.gnss_n += 1;
+        if let Some(a) = h.accuracy_deg.filter(|a| a.is_finite() && *a >= 0.0) {
+            self.gnss_acc += a;
+            self.gnss_acc_n += 1;
+        }
     }
 
     /// A position at vehicle time `now_ms`, `drift_m` from where the point is.
@@ -236,6 +268,11 @@ impl StepAccumulator {
             esc_stale: !esc_fresh,
             yaw_drift: self.drift.mean(),
             accel_ne_mps2: accel,
+            gnss_heading: self.gnss.mean_if_defined().filter(|_| self.gnss_n > 0).map(|h| GnssStepHeading {
+                heading_deg: h,
+                accuracy_deg: some(self.gnss_acc, self.gnss_acc_n),
+                samples: self.gnss_n,
+            }),
         }
     }
 }

@@ -78,6 +78,16 @@ pub struct Wind {
     pub e: f64,
 }
 
+/// A GNSS heading sample (a dual-antenna receiver's).
+#[derive(Debug, Clone)]
+pub struct GnssHdg {
+    pub t: f64,
+    /// Degrees from true north.
+    pub heading: f64,
+    /// The receiver's accuracy estimate, degrees.
+    pub acc: Option<f64>,
+}
+
 #[derive(Debug, Clone)]
 pub struct Mark {
     pub t: f64,
@@ -96,6 +106,8 @@ pub struct Log {
     pub markers: Vec<Mark>,
     /// The autopilot's own wind estimate.
     pub wind: Vec<Wind>,
+    /// GNSS headings, from every receiver that gives one.
+    pub gnss: Vec<GnssHdg>,
     pub rejected: Vec<f64>,
     pub frames: usize,
     pub bad_frames: usize,
@@ -142,6 +154,13 @@ impl Log {
                 }
             }
             Some(Telemetry::Servo(pwm)) => self.servo.push(Servo { t, pwm }),
+            Some(Telemetry::Gps {
+                heading: Some(h), ..
+            }) => self.gnss.push(GnssHdg {
+                t,
+                heading: h.heading_deg,
+                acc: h.accuracy_deg,
+            }),
             Some(Telemetry::Rejected(_)) => self.rejected.push(t),
             _ => {}
         }
@@ -158,6 +177,7 @@ impl Log {
         self.servo.sort_by(|a, b| by_t(a.t, b.t));
         self.markers.sort_by(|a, b| by_t(a.t, b.t));
         self.wind.sort_by(|a, b| by_t(a.t, b.t));
+        self.gnss.sort_by(|a, b| by_t(a.t, b.t));
         self.rejected.sort_by(|a, b| by_t(*a, *b));
         self.markers.dedup_by(|later, earlier| {
             later.kind == earlier.kind && later.t - earlier.t < DUPLICATE_MARKER_MS

@@ -334,6 +334,28 @@ pub struct SensorConfig {
     pub heading_sd_reported_deg: f64,
     /// GNSS horizontal position noise, m, 1 sigma (vertical is twice this).
     pub gnss_position_noise_m: f64,
+    /// A dual-antenna (moving-baseline) GNSS receiver gives the heading:
+    /// GPS_RAW_INT and GPS2_RAW carry `yaw` and `hdg_acc`, the fix is RTK.
+    /// Independent of the compass: none of the `heading_*` errors above
+    /// touches it.
+    pub gnss_heading: bool,
+    /// Separation of the two antennas, m: the heading's 1 sigma is
+    /// 0.4 deg * (1 m / baseline) (u-blox ZED-F9P moving base: about 0.4 deg
+    /// at 1 m), white from one receiver epoch to the next.
+    pub gnss_baseline_m: f64,
+    /// Angle of the antenna baseline from the body x axis, deg, clockwise
+    /// seen from above. The receiver measures the baseline's heading; the
+    /// autopilot takes its configured offset (ArduPilot GPS_MB1_OFS_*,
+    /// PX4 GPS_YAW_OFFSET) off before publishing, so the messages still
+    /// carry the vehicle's heading.
+    pub gnss_heading_mount_deg: f64,
+    /// Seconds of simulated time until the receiver's RTK solution is fixed:
+    /// before that the fix is RTK float and there is no heading.
+    pub gnss_rtk_fixed_after_s: f64,
+    /// Chance that the heading is lost for a whole second, each second,
+    /// percent (0..=100): the fix falls back to RTK float meanwhile, as a
+    /// receiver's does when the rover loses the base's carrier phase.
+    pub gnss_heading_dropout_pct: f64,
     /// GNSS velocity noise, m/s, 1 sigma.
     pub gnss_velocity_noise_mps: f64,
     /// Barometer noise, Pa, 1 sigma.
@@ -450,6 +472,9 @@ pub enum FaultKind {
     RcSwitch,
     /// The RC receiver loses the transmitter: RC_CHANNELS says no signal.
     RcLost,
+    /// The dual-antenna GNSS loses its heading (with `sensors.gnss_heading`):
+    /// no `yaw` and an RTK float fix while it lasts.
+    GnssHeadingLost,
 }
 
 /// `[link]`: a radio link that is not perfect, between the autopilot and
@@ -602,6 +627,11 @@ impl Default for SensorConfig {
             heading_walk_tau_s: 60.0,
             heading_sd_reported_deg: 1.5,
             gnss_position_noise_m: 0.3,
+            gnss_heading: false,
+            gnss_baseline_m: 0.5,
+            gnss_heading_mount_deg: 0.0,
+            gnss_rtk_fixed_after_s: 0.0,
+            gnss_heading_dropout_pct: 0.0,
             gnss_velocity_noise_mps: 0.05,
             baro_noise_pa: 3.0,
             board_temperature_offset_c: 10.0,
@@ -851,6 +881,25 @@ impl Scenario {
             90.0,
         )?;
         finite("sensors.board_temperature_offset_c", s.board_temperature_offset_c)?;
+        if !(s.gnss_baseline_m.is_finite() && s.gnss_baseline_m > 0.0 && s.gnss_baseline_m <= 10.0) {
+            return Err(format!(
+                "sensors.gnss_baseline_m must be > 0 and <= 10, got {}",
+                s.gnss_baseline_m
+            ));
+        }
+        in_range(
+            "sensors.gnss_heading_mount_deg",
+            s.gnss_heading_mount_deg,
+            -180.0,
+            180.0,
+        )?;
+        non_negative("sensors.gnss_rtk_fixed_after_s", s.gnss_rtk_fixed_after_s)?;
+        in_range(
+            "sensors.gnss_heading_dropout_pct",
+            s.gnss_heading_dropout_pct,
+            0.0,
+            100.0,
+        )?;
 
         let st = &self.start;
         in_range("start.lat_deg", st.lat_deg, -89.0, 89.0)?;
@@ -928,7 +977,7 @@ impl Scenario {
                     let r = f.rate.ok_or_else(|| format!("{at}: corrupt_bytes needs rate"))?;
                     in_range(&format!("{at}: rate"), r, 0.0, 1.0)?;
                 }
-                FaultKind::EscTelemetryOff | FaultKind::RcLost => {}
+                FaultKind::EscTelemetryOff | FaultKind::RcLost | FaultKind::GnssHeadingLost => {}
                 FaultKind::RcSwitch => {
                     let c = f
                         .channel
@@ -1170,6 +1219,48 @@ from_deg = 250
         let msg = err.to_string();
         assert!(msg.starts_with("l.toml:2:"), "{msg}");
         assert!(msg.contains("loss_pct"), "{msg}");
+    }
+
+    #[test]
+    fn gnss_heading_keys_parse_and_check_their_ranges() {
+        let d = SensorConfig::default();
+        assert!(!d.gnss_heading);
+        assert_eq!(d.gnss_baseline_m, 0.5);
+        assert_eq!(d.gnss_heading_mount_deg, 0.0);
+        assert_eq!(d.gnss_rtk_fixed_after_s, 0.0);
+        assert_eq!(d.gnss_heading_dropout_pct, 0.0);
+        let text = "[sensors]\ngnss_heading = true\ngnss_baseline_m = 1.2\ngnss_heading_mount_deg = -90\ngnss_rtk_fixed_after_s = 30\ngnss_heading_dropout_pct = 12.5\n";
+        let s = Scenario::from_toml_str(text, "g.toml").unwrap();
+        assert!(s.sensors.gnss_heading);
+        assert_eq!(s.sensors.gnss_baseline_m, 1.2);
+        assert_eq!(s.sensors.gnss_heading_mount_deg, -90.0);
+        assert_eq!(s.sensors.gnss_rtk_fixed_after_s, 30.0);
+        assert_eq!(s.sensors.gnss_heading_dropout_pct, 12.5);
+
+        for (line, key) in [
+            ("gnss_baseline_m = 0", "sensors.gnss_baseline_m"),
+            ("gnss_baseline_m = -1", "sensors.gnss_baseline_m"),
+            ("gnss_baseline_m = 10.5", "sensors.gnss_baseline_m"),
+            ("gnss_heading_mount_deg = 181", "sensors.gnss_heading_mount_deg"),
+            ("gnss_heading_mount_deg = nan", "sensors.gnss_heading_mount_deg"),
+            ("gnss_rtk_fixed_after_s = -1", "sensors.gnss_rtk_fixed_after_s"),
+            ("gnss_heading_dropout_pct = 101", "sensors.gnss_heading_dropout_pct"),
+            ("gnss_heading_dropout_pct = -0.5", "sensors.gnss_heading_dropout_pct"),
+        ] {
+            let err = Scenario::from_toml_str(&format!("[sensors]\n{line}\n"), "g.toml").unwrap_err();
+            assert!(matches!(err, ScenarioError::Invalid { .. }), "{line}: {err}");
+            assert!(err.to_string().contains(key), "{line}: {err}");
+        }
+        // The edges are allowed.
+        let edges = "[sensors]\ngnss_baseline_m = 10\ngnss_heading_mount_deg = 180\n";
+        Scenario::from_toml_str(edges, "g.toml").unwrap();
+
+        let fault = "[[fault]]\nat_s = 5\nkind = \"gnss_heading_lost\"\nduration_s = 3\n";
+        let s = Scenario::from_toml_str(fault, "g.toml").unwrap();
+        assert_eq!(s.faults[0].kind, FaultKind::GnssHeadingLost);
+        let bad = "[[fault]]\nat_s = 5\nkind = \"gnss_heading_lost\"\nrate = 0.5\n";
+        let err = Scenario::from_toml_str(bad, "g.toml").unwrap_err();
+        assert!(err.to_string().contains("rate"), "{err}");
     }
 
     #[test]

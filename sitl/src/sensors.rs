@@ -6,7 +6,7 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 use rand::rngs::StdRng;
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
 
 use crate::physics::control::Estimate;
@@ -103,6 +103,116 @@ impl Sensors {
             att: UnitQuaternion::from_euler_angles(r + e.x, p + e.y, y + e.z),
             rates: body.rates,
         }
+    }
+}
+
+/// Epochs per second of the dual-antenna heading: ArduPilot runs its GNSS
+/// receivers at GPS_RATE_MS = 200 (5 Hz) by default, its moving-baseline
+/// pair included. Messages between two epochs repeat the latest one.
+pub const GNSS_HEADING_HZ: f64 = 5.0;
+
+/// The heading's 1 sigma at a 1 m antenna baseline, deg (u-blox ZED-F9P
+/// moving base: about 0.4 deg at 1 m); it scales with 1 / baseline.
+const GNSS_HEADING_SD_AT_1M_DEG: f64 = 0.4;
+
+/// A dual-antenna (moving-baseline) GNSS heading: the true heading plus
+/// white noise of its own, from one receiver epoch to the next. It is a
+/// separate sensor from the compass and the EKF, so none of their errors
+/// (`heading_error_deg`, deviation, walk) reaches it. It exists only while
+/// the receiver's RTK solution is fixed: not before
+/// `gnss_rtk_fixed_after_s`, and not in a second a dropout takes.
+///
+/// Noise and dropouts draw from two streams of their own, on the
+/// receiver's clock whatever messages are asked for: switching the heading
+/// or its dropouts on changes no other random number of the run, and the
+/// dropout draws are the same at every `gnss_heading_dropout_pct`, so the
+/// seconds lost at 10 % are among those lost at 30 %.
+#[derive(Debug, Clone)]
+pub struct GnssHeading {
+    enabled: bool,
+    sd_deg: f64,
+    mount_deg: f64,
+    fixed_after_s: f64,
+    dropout_p: f64,
+    noise_rng: StdRng,
+    dropout_rng: StdRng,
+    next_epoch_s: f64,
+    /// The whole second of the last dropout draw, and whether it is lost.
+    second: Option<u64>,
+    lost: bool,
+    /// The latest epoch's vehicle heading, deg in [0, 360).
+    heading_deg: Option<f64>,
+}
+
+impl GnssHeading {
+    /// The receiver of `cfg` (inert without `gnss_heading`), with the seeds
+    /// of its noise and of its dropouts.
+    pub fn new(cfg: &SensorConfig, noise_seed: u64, dropout_seed: u64) -> Self {
+        Self {
+            enabled: cfg.gnss_heading,
+            sd_deg: GNSS_HEADING_SD_AT_1M_DEG / cfg.gnss_baseline_m,
+            mount_deg: cfg.gnss_heading_mount_deg,
+            fixed_after_s: cfg.gnss_rtk_fixed_after_s,
+            dropout_p: cfg.gnss_heading_dropout_pct / 100.0,
+            noise_rng: StdRng::seed_from_u64(noise_seed),
+            dropout_rng: StdRng::seed_from_u64(dropout_seed),
+            next_epoch_s: 0.0,
+            second: None,
+            lost: false,
+            heading_deg: None,
+        }
+    }
+
+    /// Is there a dual-antenna receiver at all?
+    pub fn enabled(&self) -> bool {
+        self.enabled
+    }
+
+    /// The heading's 1 sigma, deg.
+    pub fn sd_deg(&self) -> f64 {
+        self.sd_deg
+    }
+
+    /// Runs the receiver up to `t_s`, the vehicle's true heading being
+    /// `true_yaw_rad`; call it every physics step.
+    pub fn step(&mut self, t_s: f64, true_yaw_rad: f64) {
+        if !self.enabled {
+            return;
+        }
+        // A microsecond of slack: the step clock lands on a whole second
+        // a hair early or late, and that instant belongs to the new second.
+        let second = (t_s.max(0.0) + 1e-6).floor() as u64;
+        if self.second != Some(second) {
+            self.second = Some(second);
+            // Drawn even at 0 %: the same draws at every percentage.
+            self.lost = self.dropout_rng.gen::<f64>() < self.dropout_p;
+        }
+        if t_s + 1e-9 < self.next_epoch_s {
+            return;
+        }
+        let period = 1.0 / GNSS_HEADING_HZ;
+        let next = self.next_epoch_s + period;
+        self.next_epoch_s = if next <= t_s { t_s + period } else { next };
+        // Drawn at every epoch, with or without a fix, so that the RTK
+        // state and dropouts never shift the noise.
+        let n: f64 = StandardNormal.sample(&mut self.noise_rng);
+        // The receiver measures the direction of its antenna baseline: the
+        // vehicle's heading plus the angle the antennas are mounted at...
+        let baseline_deg = (true_yaw_rad.to_degrees() + self.mount_deg + self.sd_deg * n).rem_euclid(360.0);
+        // ...and the autopilot takes its configured offset (the same angle,
+        // GPS_MB1_OFS_* / GPS_YAW_OFFSET) off before publishing: what
+        // GPS_RAW_INT and GPS2_RAW carry is the vehicle's heading.
+        self.heading_deg = Some((baseline_deg - self.mount_deg).rem_euclid(360.0));
+    }
+
+    /// The vehicle heading the receiver gives at `t_s`, deg in [0, 360);
+    /// None without an RTK fixed solution (not yet fixed, a dropout, or
+    /// `fault_lost`: a `gnss_heading_lost` fault).
+    pub fn heading_deg(&self, t_s: f64, fault_lost: bool) -> Option<f64> {
+        if !self.enabled || fault_lost || self.lost || t_s < self.fixed_after_s {
+            return None;
+        }
+        self.heading_deg
     }
 }
 

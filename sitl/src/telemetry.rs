@@ -12,6 +12,8 @@ pub mod id {
     pub const SYS_STATUS: u32 = 1;
     /// GPS_RAW_INT.
     pub const GPS_RAW_INT: u32 = 24;
+    /// GPS2_RAW (only with a dual-antenna GNSS, `sensors.gnss_heading`).
+    pub const GPS2_RAW: u32 = 124;
     /// SCALED_PRESSURE.
     pub const SCALED_PRESSURE: u32 = 29;
     /// ATTITUDE.
@@ -73,6 +75,9 @@ pub(crate) fn defaults(flavour: Flavour) -> &'static [(u32, f64)] {
             (HEARTBEAT, 1.0),
             (SYS_STATUS, 1.0),
             (GPS_RAW_INT, 1.0),
+            // In the same group as GPS_RAW_INT (SR_EXT_STAT); sent only
+            // when there is a second receiver.
+            (GPS2_RAW, 1.0),
             (SCALED_PRESSURE, 1.0),
             (ATTITUDE, 4.0),
             (LOCAL_POSITION_NED, 2.0),
@@ -92,6 +97,8 @@ pub(crate) fn defaults(flavour: Flavour) -> &'static [(u32, f64)] {
             (HEARTBEAT, 1.0),
             (SYS_STATUS, 1.0),
             (GPS_RAW_INT, 1.0),
+            // Sent only when there is a second receiver.
+            (GPS2_RAW, 1.0),
             (SCALED_PRESSURE, 1.0),
             (ATTITUDE, 10.0),
             (LOCAL_POSITION_NED, 5.0),
@@ -161,10 +168,42 @@ pub(crate) fn cdeg_heading(yaw_rad: f64) -> u16 {
     ((d * 100.0).round() as u32 % 36000) as u16
 }
 
+/// A heading as the GNSS messages' `yaw` carries it: centidegrees in
+/// 1..=36000, north sent as 36000 because 0 means "no heading".
+pub(crate) fn cdeg_yaw(deg: f64) -> u16 {
+    // rem_euclid leaves [0, 360): at most 36000 once rounded.
+    let c = (deg.rem_euclid(360.0) * 100.0).round() as u16;
+    if c == 0 {
+        36000
+    } else {
+        c
+    }
+}
+
 pub(crate) fn sat_u16(x: f64) -> u16 {
     x.round().clamp(0.0, f64::from(u16::MAX - 1)) as u16
 }
 
 pub(crate) fn sat_i16(x: f64) -> i16 {
     x.round().clamp(f64::from(i16::MIN + 1), f64::from(i16::MAX - 1)) as i16
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gnss_yaw_sends_north_as_36000_and_never_0() {
+        assert_eq!(cdeg_yaw(0.0), 36000);
+        assert_eq!(cdeg_yaw(360.0), 36000);
+        // Rounds to 0 or to 36000: north either way.
+        assert_eq!(cdeg_yaw(0.004), 36000);
+        assert_eq!(cdeg_yaw(359.996), 36000);
+        assert_eq!(cdeg_yaw(0.01), 1);
+        assert_eq!(cdeg_yaw(90.0), 9000);
+        assert_eq!(cdeg_yaw(-90.0), 27000);
+        assert_eq!(cdeg_yaw(359.99), 35999);
+        // The course over ground keeps 0..35999.
+        assert_eq!(cdeg_heading(0.0), 0);
+    }
 }

@@ -52,6 +52,7 @@ fn upload(sim: &mut Sim, items: &[MISSION_ITEM_INT_DATA]) -> MavMissionResult {
             count: items.len() as u16,
             target_system: 1,
             target_component: 1,
+            ..Default::default()
         }),
     );
     for _ in 0..(items.len() + 5) {
@@ -148,6 +149,7 @@ fn upload_then_download_gives_the_mission_back() {
             MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
                 target_system: 1,
                 target_component: 1,
+                ..Default::default()
             }),
         );
         let count = drain(&mut sim)
@@ -166,6 +168,7 @@ fn upload_then_download_gives_the_mission_back() {
                     seq,
                     target_system: 1,
                     target_component: 1,
+                    ..Default::default()
                 }),
             );
             drain(sim)
@@ -196,6 +199,7 @@ fn upload_then_download_gives_the_mission_back() {
                     MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
                         target_system: 1,
                         target_component: 1,
+                        ..Default::default()
                     }),
                 );
                 drain(&mut sim);
@@ -233,6 +237,7 @@ fn bad_uploads_are_refused_and_a_silent_sender_times_out() {
                 count: 3,
                 target_system: 1,
                 target_component: 1,
+                ..Default::default()
             }),
         );
         let msgs = run(&mut sim, 8.0);

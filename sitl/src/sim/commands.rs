@@ -153,6 +153,7 @@ impl Sim {
                     frame: m.frame,
                     current: m.current,
                     autocontinue: m.autocontinue,
+                    ..Default::default()
                 };
                 self.mission_item(sender(&header), &int);
             }
@@ -481,7 +482,7 @@ impl Sim {
         use MavDataStream::*;
         let group: &[u32] = match r.req_stream_id {
             MAV_DATA_STREAM_RAW_SENSORS => &[id::SCALED_PRESSURE],
-            MAV_DATA_STREAM_EXTENDED_STATUS => &[id::SYS_STATUS, id::GPS_RAW_INT],
+            MAV_DATA_STREAM_EXTENDED_STATUS => &[id::SYS_STATUS, id::GPS_RAW_INT, id::GPS2_RAW],
             MAV_DATA_STREAM_RC_CHANNELS => &[id::SERVO_OUTPUT_RAW],
             MAV_DATA_STREAM_POSITION => &[id::GLOBAL_POSITION_INT, id::LOCAL_POSITION_NED],
             MAV_DATA_STREAM_EXTRA1 => &[id::ATTITUDE],
@@ -495,6 +496,7 @@ impl Sim {
                 id::SCALED_PRESSURE,
                 id::SYS_STATUS,
                 id::GPS_RAW_INT,
+                id::GPS2_RAW,
                 id::SERVO_OUTPUT_RAW,
                 id::GLOBAL_POSITION_INT,
                 id::LOCAL_POSITION_NED,

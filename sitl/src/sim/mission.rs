@@ -32,6 +32,7 @@ impl Sim {
             target_system: to.0,
             target_component: to.1,
             mavtype: result,
+            ..Default::default()
         }));
     }
 
@@ -47,6 +48,7 @@ impl Sim {
             seq,
             target_system: to.0,
             target_component: to.1,
+            ..Default::default()
         }));
     }
 
@@ -188,6 +190,7 @@ impl Sim {
             count,
             target_system: from.0,
             target_component: from.1,
+            ..Default::default()
         }));
     }
 
@@ -238,6 +241,7 @@ impl Sim {
             frame: r.frame,
             current: u8::from(usize::from(seq) == self.mission.current),
             autocontinue: 1,
+            ..Default::default()
         };
         if float {
             // The old float form, degrees, as ArduPilot answers MISSION_REQUEST.
@@ -257,6 +261,7 @@ impl Sim {
                 frame: m.frame,
                 current: m.current,
                 autocontinue: m.autocontinue,
+                ..Default::default()
             };
             #[allow(deprecated)]
             self.send(MavMessage::MISSION_ITEM(f));

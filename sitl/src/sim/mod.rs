@@ -29,7 +29,7 @@ use crate::physics::control::{Controller, Estimate, Horizontal, Setpoint, Vertic
 use crate::physics::power::{Battery, PowerModel};
 use crate::physics::Body;
 use crate::scenario::{Fault, FaultKind, Flavour, Scenario, ScenarioError};
-use crate::sensors::{ReportNoise, Sensors};
+use crate::sensors::{GnssHeading, ReportNoise, Sensors};
 use crate::telemetry::Streams;
 use crate::truth::{TruthEvent, TruthState};
 
@@ -240,6 +240,8 @@ pub struct Sim {
     pub(crate) est: Estimate,
     ctrl: Controller,
     pub(crate) report_noise: ReportNoise,
+    /// The dual-antenna GNSS heading (inert without `sensors.gnss_heading`).
+    pub(crate) gnss_heading: GnssHeading,
     /// The RC receiver's channels, microseconds (the transmitter's sticks
     /// centred, switches down).
     pub(crate) rc_us: [u16; 18],
@@ -325,6 +327,15 @@ impl Sim {
             battery: Battery::new(&scenario.vehicle),
             turbulence: Dryden::new(&scenario.wind, sub_seed(seed, 1)),
             report_noise: ReportNoise::new(sub_seed(seed, 3)),
+            // Streams of their own (processes 6 and 7: noise, dropouts), so
+            // the GNSS heading never shifts the physics' draws.
+            gnss_heading: {
+                let mut g = GnssHeading::new(&scenario.sensors, sub_seed(seed, 6), sub_seed(seed, 7));
+                // A first epoch at boot, so a message asked for before the
+                // first step already has the heading.
+                g.step(0.0, yaw);
+                g
+            },
             rc_us: {
                 let mut rc = [1500; 18];
                 // Throttle low, the aux switches (5..) down.
@@ -462,6 +473,11 @@ impl Sim {
         let wind = self.wind_ned;
         self.body.step(&self.af, dt, &self.motor_cmd, rho, &wind);
         self.update_power(dt);
+        if self.gnss_heading.enabled() {
+            // The receiver sees the true heading, not the EKF's.
+            let (_, _, yaw) = self.body.euler();
+            self.gnss_heading.step(t, yaw);
+        }
 
         self.run_streams(t);
     }
@@ -761,6 +777,7 @@ impl Sim {
             | FaultKind::RcLost
             | FaultKind::DenyCommand
             | FaultKind::EscTelemetryOff
+            | FaultKind::GnssHeadingLost
             | FaultKind::CorruptBytes => {}
         }
     }
@@ -792,6 +809,11 @@ impl Sim {
 
     pub(crate) fn esc_telemetry_off(&self) -> bool {
         self.fault_active(FaultKind::EscTelemetryOff).is_some()
+    }
+
+    /// True while a `gnss_heading_lost` fault takes the GNSS heading away.
+    pub(crate) fn gnss_heading_lost(&self) -> bool {
+        self.fault_active(FaultKind::GnssHeadingLost).is_some()
     }
 
     pub(crate) fn gps_glitching(&self) -> bool {

@@ -68,6 +68,7 @@ impl Sim {
             (_, HEARTBEAT) => vec![self.heartbeat()],
             (_, SYS_STATUS) => vec![self.sys_status()],
             (_, GPS_RAW_INT) => vec![self.gps_raw_int()],
+            (_, GPS2_RAW) => self.gps2_raw().into_iter().collect(),
             (_, SCALED_PRESSURE) => vec![self.scaled_pressure()],
             (_, ATTITUDE) => vec![self.attitude()],
             (_, LOCAL_POSITION_NED) => vec![self.local_position_ned()],
@@ -76,6 +77,7 @@ impl Sim {
             (_, RC_CHANNELS) => vec![self.rc_channels()],
             (_, MISSION_CURRENT) => vec![MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
                 seq: u16::try_from(self.mission.current).unwrap_or(u16::MAX),
+                ..Default::default()
             })],
             (_, BATTERY_STATUS) => vec![self.battery_status()],
             (_, AUTOPILOT_VERSION) => vec![self.autopilot_version()],
@@ -177,8 +179,37 @@ impl Sim {
         })
     }
 
+    /// Does the GNSS have a position fix (it takes 2 s from a cold start
+    /// on the ground)?
+    fn gnss_fix(&self) -> bool {
+        self.time_s() >= 2.0 || self.scenario.start.airborne_alt_m.is_some()
+    }
+
+    /// The receivers' fix type, `yaw` (cdeg, 0 = none, 36000 = north) and
+    /// `hdg_acc` (degE5, the heading's 1 sigma; 0 without a heading). With
+    /// a dual-antenna receiver the fix is RTK: fixed while it gives the
+    /// heading, float while it cannot (before the RTK fix, in a dropout, in
+    /// a `gnss_heading_lost` fault); without one, a plain 3D fix and no yaw.
+    fn gnss_fix_and_heading(&self) -> (GpsFixType, u16, u32) {
+        if !self.gnss_fix() {
+            return (GpsFixType::GPS_FIX_TYPE_NO_FIX, 0, 0);
+        }
+        if !self.gnss_heading.enabled() {
+            return (GpsFixType::GPS_FIX_TYPE_3D_FIX, 0, 0);
+        }
+        match self.gnss_heading.heading_deg(self.time_s(), self.gnss_heading_lost()) {
+            Some(deg) => (
+                GpsFixType::GPS_FIX_TYPE_RTK_FIXED,
+                cdeg_yaw(deg),
+                (self.gnss_heading.sd_deg() * 1e5).round() as u32,
+            ),
+            None => (GpsFixType::GPS_FIX_TYPE_RTK_FLOAT, 0, 0),
+        }
+    }
+
     fn gps_raw_int(&mut self) -> MavMessage {
-        let fix = self.time_s() >= 2.0 || self.scenario.start.airborne_alt_m.is_some();
+        let fix = self.gnss_fix();
+        let (fix_type, yaw, hdg_acc) = self.gnss_fix_and_heading();
         let sd = self.scenario.sensors.gnss_position_noise_m;
         // Raw fixes scatter round the (correlated) estimate.
         let p = self.est.pos
@@ -198,14 +229,62 @@ impl Sim {
             epv: 120,
             vel: sat_u16(v.x.hypot(v.y) * 100.0),
             cog: cdeg_heading(v.y.atan2(v.x)),
-            fix_type: if fix {
-                GpsFixType::GPS_FIX_TYPE_3D_FIX
-            } else {
-                GpsFixType::GPS_FIX_TYPE_NO_FIX
-            },
+            fix_type,
             satellites_visible: if fix { 14 } else { 0 },
+            yaw,
+            hdg_acc,
             ..Default::default()
         })
+    }
+
+    /// GPS2_RAW: the second receiver of a dual-antenna GNSS, the
+    /// moving-baseline rover, with the same RTK state and heading as the
+    /// first (the pair works out one baseline between them). A vehicle
+    /// without `gnss_heading` has one receiver and sends none.
+    fn gps2_raw(&mut self) -> Option<MavMessage> {
+        if !self.scenario.sensors.gnss_heading {
+            return None;
+        }
+        let fix = self.gnss_fix();
+        let (fix_type, yaw, hdg_acc) = self.gnss_fix_and_heading();
+        let s = &self.scenario.sensors;
+        let (sd, baseline_m, mount_rad) = (
+            s.gnss_position_noise_m,
+            s.gnss_baseline_m,
+            s.gnss_heading_mount_deg.to_radians(),
+        );
+        // Its antenna sits a baseline away from the first one (the vehicle's
+        // reference point), along the mount direction as the vehicle really
+        // points; its raw fixes scatter on their own.
+        let (_, _, yaw_true) = self.body.euler();
+        let along = yaw_true + mount_rad;
+        let p = self.est.pos
+            + nalgebra::Vector3::new(baseline_m * along.cos(), baseline_m * along.sin(), 0.0)
+            + nalgebra::Vector3::new(
+                self.report_noise.normal(0.3 * sd),
+                self.report_noise.normal(0.3 * sd),
+                self.report_noise.normal(0.6 * sd),
+            );
+        let (lat, lon) = self.ned_to_geo(&p);
+        let v = self.est.vel;
+        Some(MavMessage::GPS2_RAW(GPS2_RAW_DATA {
+            time_usec: self.time_usec(),
+            lat: (lat * 1e7).round() as i32,
+            lon: (lon * 1e7).round() as i32,
+            alt: ((self.scenario.start.alt_m_msl - p.z) * 1000.0).round() as i32,
+            // Age and count of the corrections: not modelled.
+            dgps_age: 0,
+            dgps_numch: 0,
+            eph: 70,
+            epv: 120,
+            vel: sat_u16(v.x.hypot(v.y) * 100.0),
+            cog: cdeg_heading(v.y.atan2(v.x)),
+            fix_type,
+            satellites_visible: if fix { 14 } else { 0 },
+            yaw,
+            hdg_acc,
+            ..Default::default()
+        }))
     }
 
     fn scaled_pressure(&mut self) -> MavMessage {
