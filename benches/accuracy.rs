@@ -1270,6 +1270,96 @@ fn poor_link(zoo: &[Calibrated], cases: &[Case]) -> usize {
     flown_n
 }
 
+/// The compass errors the GNSS-heading table flies, deg.
+const COMPASS_ERRORS: [f64; 3] = [0.0, 5.0, 10.0];
+
+/// The airframe text with `[direction] heading_source` set.
+fn with_heading_source(text: &str, source: &str) -> String {
+    let key = format!("heading_source = \"{source}\"\n");
+    if text.contains("[direction]\n") {
+        text.replacen("[direction]\n", &format!("[direction]\n{key}"), 1)
+    } else {
+        format!("{text}\n[direction]\n{key}")
+    }
+}
+
+/// A dual-antenna GNSS heading against a compass that is off: the same
+/// points with the direction from the autopilot's heading and from the
+/// GNSS heading, with what the records say of the compass.
+fn gnss_heading_table(zoo: &[Calibrated], cases: &[Case]) -> usize {
+    println!(
+        "## GNSS heading: 16-step points with a dual-antenna GNSS heading (1 m baseline, 0.4 deg per sample), the compass off by a constant error, calibrated airframe, light turbulence, 2 to 12 m/s"
+    );
+    println!(
+        "| airframe, compass error | points | dir RMSE deg, autopilot heading | dir RMSE deg, GNSS heading | GNSS: within 1.96 from_se | compass error recorded deg (mean, sd) | compass_off flagged |"
+    );
+    println!("|---|---:|---:|---:|---:|---:|---:|");
+    let mut flown_n = 0;
+    for name in ["x500-ardupilot", "x500-px4"] {
+        let Some(zi) = ZOO.iter().position(|z| z.name == name) else {
+            continue;
+        };
+        let picked: Vec<Case> = cases
+            .iter()
+            .filter(|c| c.zoo == zi && c.turb == 1 && c.steps == 16 && (2.0..=12.0).contains(&c.speed))
+            .step_by(3)
+            .copied()
+            .collect();
+        let sources = ["autopilot", "gnss"];
+        let cfgs: Vec<DaemonConfig> = sources
+            .iter()
+            .map(|src| daemon_config(16, &with_heading_source(&zoo[zi].text, src)))
+            .collect();
+        let mut jobs: Vec<(usize, usize, Case)> = Vec::new();
+        for e in 0..COMPASS_ERRORS.len() {
+            for k in 0..sources.len() {
+                jobs.extend(picked.iter().map(|c| (e, k, *c)));
+            }
+        }
+        let out: Vec<(usize, usize, Result<Flown, String>)> = run_parallel(&jobs, |(e, k, c)| {
+            let mut s = scenario(&zoo[zi].base, c.speed, c.from, TURBULENCE[c.turb].1, c.seed);
+            s.sensors.heading_error_deg = COMPASS_ERRORS[*e];
+            s.sensors.gnss_heading = true;
+            s.sensors.gnss_baseline_m = 1.0;
+            (*e, *k, fly(&cfgs[*k], s))
+        });
+        flown_n += out.len();
+        for (ei, err) in COMPASS_ERRORS.iter().enumerate() {
+            let of = |k: usize| -> Vec<&Flown> {
+                out.iter()
+                    .filter(|(e, kk, _)| *e == ei && *kk == k)
+                    .filter_map(|(_, _, r)| r.as_ref().ok())
+                    .collect()
+            };
+            let dir_err = |f: &Flown| angle_diff(f.record.from_deg.unwrap_or(f64::NAN), f.truth.1);
+            let rms = |v: &[&Flown]| {
+                (v.iter().map(|f| dir_err(f).powi(2)).sum::<f64>() / v.len().max(1) as f64).sqrt()
+            };
+            let (ap, gn) = (of(0), of(1));
+            let inside = gn
+                .iter()
+                .filter(|f| dir_err(f).abs() <= 1.96 * f.record.from_se_deg.unwrap_or(0.0))
+                .count();
+            let compass: Vec<f64> = gn.iter().filter_map(|f| f.record.compass_error_deg).collect();
+            let m = compass.iter().sum::<f64>() / compass.len().max(1) as f64;
+            let sd = (compass.iter().map(|c| (c - m).powi(2)).sum::<f64>()
+                / (compass.len().max(2) - 1) as f64)
+                .sqrt();
+            let flagged = gn.iter().filter(|f| f.record.compass_off).count();
+            println!(
+                "| {name}, {err:.0} deg | {} | {:.2} | {:.2} | {inside} of {} | {m:+.2} ({sd:.2}) | {flagged} of {} |",
+                picked.len(),
+                rms(&ap),
+                rms(&gn),
+                gn.len(),
+                gn.len()
+            );
+        }
+    }
+    println!();
+    flown_n
+}
+
 /// The calibrations on ArduCopter SITL's own turns (`recorded`): per frame
 /// and number of calibration turns, each model's held-out speed RMSE, and
 /// the selected model's coverage of its reported speed_se_mps.
@@ -1921,6 +2011,7 @@ fn main() {
     // Continuous rotation against the stepped turn, on the same points.
     let tradeoff_outcomes = continuous_and_tradeoff(&zoo, &cases, &outcomes);
     let lossy_points = poor_link(&zoo, &cases);
+    let gnss_points = gnss_heading_table(&zoo, &cases);
 
     let fallbacks: usize = (0..COMBOS.len())
         .map(|ci| stats(outcomes.iter(), ci).fallbacks)
@@ -1960,7 +2051,7 @@ fn main() {
     }
     println!(
         "- {} points, {:.0} s of simulated flight in the turns, {:.1} s wall here",
-        outcomes.len() + tradeoff_outcomes + lossy_points,
+        outcomes.len() + tradeoff_outcomes + lossy_points + gnss_points,
         flown_s,
         wall.elapsed().as_secs_f64()
     );

@@ -472,7 +472,10 @@ mod tests {
     fn the_sitl_log_s_gps_without_a_heading_gives_none() {
         // ArduCopter SITL's single GPS: Status 6 and Yaw 0 in all its 272
         // GPS messages (pymavlink reads them so).
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/ardupilot-sitl-16step.bin");
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/data/ardupilot-sitl-16step.bin"
+        );
         let bytes = std::fs::read(path).unwrap();
         let log = to_log(&bytes);
         assert!(!log.att.is_empty());

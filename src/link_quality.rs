@@ -72,6 +72,14 @@ impl Mark {
 #[derive(Debug, Clone, Default)]
 pub struct LinkQuality {
     last_seq: Option<u8>,
+    /// When the last frame came (link time).
+    last_frame: Option<Duration>,
+    /// Frames a second from the autopilot, smoothed: what a silence would
+    /// have carried.
+    rate: Option<f64>,
+    /// The frames counted towards the rate since `rate_from`.
+    rate_count: u64,
+    rate_from: Option<Duration>,
     received: u64,
     lost: u64,
     streams: BTreeMap<u32, Stream>,
@@ -129,10 +137,24 @@ impl LinkQuality {
     pub fn observe(&mut self, link_now: Duration, sequence: u8, message_id: u32) {
         if let Some(last) = self.last_seq {
             let gap = sequence.wrapping_sub(last).wrapping_sub(1);
-            if gap < MAX_GAP {
+            // What the silence since the last frame would have carried at
+            // the link's rate: a burst longer than the 8-bit sequence's
+            // wrap loses whole turns of it, which the gap alone cannot show.
+            let expected = match (self.rate, self.last_frame) {
+                (Some(r), Some(t)) => r * link_now.saturating_sub(t).as_secs_f64(),
+                _ => 0.0,
+            };
+            let wraps = ((expected - f64::from(gap)) / 256.0).round().max(0.0);
+            if wraps >= 1.0 {
+                self.lost += u64::from(gap) + 256 * wraps as u64;
+            } else if gap < MAX_GAP || expected >= f64::from(gap) / 2.0 {
+                // A large gap after a short silence is a restarted count
+                // (or frames reordered), not that many frames lost.
                 self.lost += u64::from(gap);
             }
         }
+        self.update_rate(link_now);
+        self.last_frame = Some(link_now);
         self.last_seq = Some(sequence);
         self.received += 1;
         if let Some(s) = self.streams.get_mut(&message_id) {
@@ -195,6 +217,29 @@ impl LinkQuality {
     /// The transport was opened afresh: the sequence starts over.
     pub fn restart(&mut self) {
         self.last_seq = None;
+        self.last_frame = None;
+    }
+
+    /// The frame rate, smoothed over windows of a second or more (frames
+    /// that arrived: on a lossy link this is less than was sent, so a long
+    /// silence's losses are, if anything, counted short).
+    fn update_rate(&mut self, link_now: Duration) {
+        let from = *self.rate_from.get_or_insert(link_now);
+        self.rate_count += 1;
+        let dt = link_now.saturating_sub(from).as_secs_f64();
+        // A window that holds a silence says nothing of the rate.
+        let silent = self
+            .last_frame
+            .is_some_and(|t| link_now.saturating_sub(t) > Duration::from_millis(500));
+        if silent {
+            self.rate_from = Some(link_now);
+            self.rate_count = 0;
+        } else if dt >= 1.0 {
+            let r = self.rate_count as f64 / dt;
+            self.rate = Some(self.rate.map_or(r, |old| 0.7 * old + 0.3 * r));
+            self.rate_from = Some(link_now);
+            self.rate_count = 0;
+        }
     }
 
     /// Frames lost, percent, since the start.
@@ -364,6 +409,32 @@ mod tests {
         );
         assert!((sum.streams_hz["ATTITUDE"] - 20.0 / 3.0).abs() < 1e-9);
         assert_eq!(q.since(&m, s(3.0)).received, 0);
+    }
+
+    #[test]
+    fn a_silence_longer_than_the_sequence_s_wrap_counts_every_frame_it_lost() {
+        let mut q = LinkQuality::new(&[]);
+        // 100 frames a second for 3 s, then 2.5 s of nothing (250 frames
+        // lost), then on.
+        let mut seq: u8 = 0;
+        let mut t = 0.0;
+        let mut sent = 0u64;
+        while t < 8.0 {
+            let lost = (3.0..5.5).contains(&t);
+            if !lost {
+                q.observe(s(t), seq, 0);
+            }
+            sent += 1;
+            seq = seq.wrapping_add(1);
+            t += 0.01;
+        }
+        let lost = sent - q.received;
+        assert!(lost > 240, "{lost} frames not received");
+        assert!(
+            (q.lost as f64 - lost as f64).abs() <= 3.0,
+            "{} counted lost of {lost}",
+            q.lost
+        );
     }
 
     #[test]

@@ -402,7 +402,11 @@ pub fn wind_cov(time_usec: u64, wind_n: f64, wind_e: f64, var_horiz: f64, alt_ms
 
 /// COMMAND_ACK to a GCS command addressed to us.
 pub fn command_ack(command: MavCmd, result: apm::MavResult) -> MavMessage {
-    MavMessage::COMMAND_ACK(apm::COMMAND_ACK_DATA { command, result, ..Default::default() })
+    MavMessage::COMMAND_ACK(apm::COMMAND_ACK_DATA {
+        command,
+        result,
+        ..Default::default()
+    })
 }
 
 /// MISSION_REQUEST_LIST: ask the autopilot how long its mission is.

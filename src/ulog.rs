@@ -911,7 +911,10 @@ mod tests {
         let (t, h, acc) = got[1];
         assert_eq!(t, 1200.0);
         assert!((h - 270.0).abs() < 1e-4, "{h}");
-        assert!(acc.is_some_and(|a| (a - 0.5f64.to_degrees()).abs() < 1e-9), "{acc:?}");
+        assert!(
+            acc.is_some_and(|a| (a - 0.5f64.to_degrees()).abs() < 1e-9),
+            "{acc:?}"
+        );
         let (t, h, acc) = got[2];
         assert_eq!(t, 1600.0);
         assert!((h - 3.0f64.to_degrees()).abs() < 1e-9, "{h}");

@@ -759,7 +759,10 @@ fn ardupilot_boot_session(
         let ap = fw.join("ardupilot").canonicalize().unwrap();
         let text = original.replace(here, &format!("HERE={}", ap.display())).replace(
             frame_line,
-            &format!("{frame_line}\nDEFAULTS=\"$DEFAULTS,{}\"", dir.join("boot.parm").display()),
+            &format!(
+                "{frame_line}\nDEFAULTS=\"$DEFAULTS,{}\"",
+                dir.join("boot.parm").display()
+            ),
         );
         let path = dir.join("start-boot.sh");
         std::fs::write(&path, text).unwrap();
@@ -2002,7 +2005,7 @@ const GPS_FOR_YAW: [(&str, f32); 16] = [
     // The declination added to the magnetic heading, radians: 22.5 deg
     // where the field at SITL's home (Canberra, the WMM's) declines about
     // 12.5 deg, so the compass reads 10 deg clockwise of the truth.
-    ("COMPASS_DEC", 0.392_699_08),
+    ("COMPASS_DEC", std::f32::consts::FRAC_PI_8),
     ("ARMING_CHECK", 0.0),
 ];
 
@@ -2011,7 +2014,10 @@ const GPS_FOR_YAW: [(&str, f32); 16] = [
 fn airframe_with_heading_source(dir: &Path, airframe: &str, source: &str) -> String {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let text = std::fs::read_to_string(root.join("config/airframes").join(airframe)).unwrap();
-    assert!(text.contains("[direction]\n"), "{airframe} has no [direction] table");
+    assert!(
+        text.contains("[direction]\n"),
+        "{airframe} has no [direction] table"
+    );
     let text = text.replace(
         "[direction]\n",
         &format!("[direction]\nheading_source = \"{source}\"\n"),
@@ -2035,7 +2041,14 @@ fn ardupilot_sitl_gnss_heading_corrects_a_compass_error() {
     };
     let dir = s.dir.clone();
     let (r, err) = s.measure(16, "");
-    let (_, df) = ok_within("GNSS heading, compass 10 deg off", &r, &err, 6.2, 230.0, (0.3, 1.5));
+    let (_, df) = ok_within(
+        "GNSS heading, compass 10 deg off",
+        &r,
+        &err,
+        6.2,
+        230.0,
+        (0.3, 1.5),
+    );
     let r = r.unwrap();
     assert_eq!(r.heading_source.as_str(), "gnss", "{:?}", r.heading_fallback);
     assert_eq!(r.heading_sd_source.as_deref(), Some("gnss"));
@@ -2043,14 +2056,20 @@ fn ardupilot_sitl_gnss_heading_corrects_a_compass_error() {
     eprintln!("compass error the GNSS heading saw: {compass:+.1} deg");
     assert!((compass.abs() - 10.0).abs() < 2.5, "{compass:+.1} deg");
     assert!(r.compass_off, "{r:?}");
-    assert!(err.contains("off the GNSS heading"), "no warning in the log:\n{err}");
+    assert!(
+        err.contains("off the GNSS heading"),
+        "no warning in the log:\n{err}"
+    );
 
     let autopilot = airframe_with_heading_source(&dir, "ardupilot-sitl-quad.toml", "autopilot");
     let (ra, err) = s.measure_with(&autopilot, 16, "");
     let ra = ra.unwrap_or_else(|| panic!("autopilot heading: no record:\n{err}"));
     let (_, dfa) = report("the same flight, autopilot heading", &ra, 6.2, 230.0);
     assert_eq!(ra.heading_source.as_str(), "autopilot");
-    assert!((dfa.abs() - 10.0).abs() < 3.0, "autopilot heading off by {dfa:+.1} deg");
+    assert!(
+        (dfa.abs() - 10.0).abs() < 3.0,
+        "autopilot heading off by {dfa:+.1} deg"
+    );
     assert!(df.abs() < dfa.abs() - 5.0);
 
     drop(s);

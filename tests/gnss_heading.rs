@@ -35,7 +35,10 @@ fn measure_with(s: Scenario, airframe: &str) -> Pair {
 
 /// The airframe with `[direction] heading_source` set.
 fn with_source(source: &str) -> String {
-    assert!(!CALIBRATED.contains("[direction]"), "the airframe has a [direction] table already");
+    assert!(
+        !CALIBRATED.contains("[direction]"),
+        "the airframe has a [direction] table already"
+    );
     format!("{CALIBRATED}\n[direction]\nheading_source = \"{source}\"\n")
 }
 
@@ -57,10 +60,15 @@ fn with_the_compass_8_deg_off_the_direction_follows_the_gnss_heading_inside_its_
             assert_eq!(r.heading_source, HeadingSource::Gnss, "{:?}", r.heading_fallback);
             assert_eq!(r.heading_sd_source.as_deref(), Some("gnss"));
             let c = r.compass_error_deg.unwrap();
-            assert!((c - 8.0).abs() < 1.5, "{flavour:?} {from}: compass error {c:+.1} deg");
+            assert!(
+                (c - 8.0).abs() < 1.5,
+                "{flavour:?} {from}: compass error {c:+.1} deg"
+            );
             assert!(r.compass_off, "{flavour:?} {from}");
             assert!(
-                p.status_texts().iter().any(|t| t.contains("off the GNSS heading")),
+                p.status_texts()
+                    .iter()
+                    .any(|t| t.contains("off the GNSS heading")),
                 "{:?}",
                 p.status_texts()
             );
@@ -71,7 +79,10 @@ fn with_the_compass_8_deg_off_the_direction_follows_the_gnss_heading_inside_its_
             if err.abs() <= 1.96 * se {
                 inside += 1;
             }
-            assert!(err.abs() < 3.0, "{flavour:?} {from}: {err:+.1} deg off (se {se:.1})");
+            assert!(
+                err.abs() < 3.0,
+                "{flavour:?} {from}: {err:+.1} deg off (se {se:.1})"
+            );
         }
         // 95 % inside 1.96 se: with five points, at most one outside.
         assert!(inside >= n - 1, "{flavour:?}: {inside} of {n} inside 1.96 se");

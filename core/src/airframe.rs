@@ -739,11 +739,14 @@ impl Airframe {
                 num(self.heading_correction_sd_deg, 2)
             ));
         }
-        direction.push_str(&format!(", headings from {}", match self.heading_source {
-            HeadingSource::Autopilot => "the autopilot",
-            HeadingSource::Gnss => "the GNSS heading",
-            HeadingSource::Auto => "the GNSS heading where present, else the autopilot",
-        }));
+        direction.push_str(&format!(
+            ", headings from {}",
+            match self.heading_source {
+                HeadingSource::Autopilot => "the autopilot",
+                HeadingSource::Gnss => "the GNSS heading",
+                HeadingSource::Auto => "the GNSS heading where present, else the autopilot",
+            }
+        ));
         let calibration = match self.calibration {
             Some(Calibration::Calibrated) => "calibrated against this vehicle",
             Some(Calibration::Example) => "example numbers from another vehicle",

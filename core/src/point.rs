@@ -581,7 +581,11 @@ fn choose_heading(
         HeadingSource::Auto if have > 0 => (HeadingSource::Autopilot, Some(why_not())),
         HeadingSource::Auto => (HeadingSource::Autopilot, None),
     };
-    let acc: Vec<f64> = gnss.iter().flatten().map(|(_, a)| a.unwrap_or(GNSS_DEFAULT_SD_DEG)).collect();
+    let acc: Vec<f64> = gnss
+        .iter()
+        .flatten()
+        .map(|(_, a)| a.unwrap_or(GNSS_DEFAULT_SD_DEG))
+        .collect();
     // The receiver's error is taken as common to the turn (a mounting or
     // multipath bias does not average out over the steps).
     let gnss_sd = (acc.iter().map(|a| a * a).sum::<f64>() / acc.len().max(1) as f64).sqrt();

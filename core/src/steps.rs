@@ -268,11 +268,15 @@ impl StepAccumulator {
             esc_stale: !esc_fresh,
             yaw_drift: self.drift.mean(),
             accel_ne_mps2: accel,
-            gnss_heading: self.gnss.mean_if_defined().filter(|_| self.gnss_n > 0).map(|h| GnssStepHeading {
-                heading_deg: h,
-                accuracy_deg: some(self.gnss_acc, self.gnss_acc_n),
-                samples: self.gnss_n,
-            }),
+            gnss_heading: self
+                .gnss
+                .mean_if_defined()
+                .filter(|_| self.gnss_n > 0)
+                .map(|h| GnssStepHeading {
+                    heading_deg: h,
+                    accuracy_deg: some(self.gnss_acc, self.gnss_acc_n),
+                    samples: self.gnss_n,
+                }),
         }
     }
 }

@@ -154,9 +154,7 @@ impl Log {
                 }
             }
             Some(Telemetry::Servo(pwm)) => self.servo.push(Servo { t, pwm }),
-            Some(Telemetry::Gps {
-                heading: Some(h), ..
-            }) => self.gnss.push(GnssHdg {
+            Some(Telemetry::Gps { heading: Some(h), .. }) => self.gnss.push(GnssHdg {
                 t,
                 heading: h.heading_deg,
                 acc: h.accuracy_deg,

@@ -1244,8 +1244,14 @@ from_deg = 250
             ("gnss_heading_mount_deg = 181", "sensors.gnss_heading_mount_deg"),
             ("gnss_heading_mount_deg = nan", "sensors.gnss_heading_mount_deg"),
             ("gnss_rtk_fixed_after_s = -1", "sensors.gnss_rtk_fixed_after_s"),
-            ("gnss_heading_dropout_pct = 101", "sensors.gnss_heading_dropout_pct"),
-            ("gnss_heading_dropout_pct = -0.5", "sensors.gnss_heading_dropout_pct"),
+            (
+                "gnss_heading_dropout_pct = 101",
+                "sensors.gnss_heading_dropout_pct",
+            ),
+            (
+                "gnss_heading_dropout_pct = -0.5",
+                "sensors.gnss_heading_dropout_pct",
+            ),
         ] {
             let err = Scenario::from_toml_str(&format!("[sensors]\n{line}\n"), "g.toml").unwrap_err();
             assert!(matches!(err, ScenarioError::Invalid { .. }), "{line}: {err}");

@@ -151,7 +151,10 @@ fn assert_true_heading(fixes: &[Fix], sd_deg: f64, what: &str) {
     // Each report within 5 sigma (with over a hundred of them, one in 370
     // would cross 3 sigma by chance)...
     let worst = errs.iter().fold(0.0f64, |w, e| w.max(e.abs()));
-    assert!(worst < 5.0 * sd_deg, "{what}: a report {worst:.2} deg off the truth");
+    assert!(
+        worst < 5.0 * sd_deg,
+        "{what}: a report {worst:.2} deg off the truth"
+    );
     // ...their mean within 3 sigma of the mean's own sigma of the truth...
     assert!(
         m.abs() < 3.0 * sd_deg / n.sqrt(),
@@ -177,7 +180,10 @@ fn gnss_yaw_is_the_true_heading_not_the_compass() {
         assert_eq!(f.gps1[0].hdg_acc, 80_000, "0.8 deg at the default 0.5 m");
         // The attitude carries the compass's 10 deg, the GNSS heading not.
         let att = mean(&f.attitude_error_deg);
-        assert!((att - 10.0).abs() < 0.5, "{flavour}: ATTITUDE {att:.2} deg off the truth");
+        assert!(
+            (att - 10.0).abs() < 0.5,
+            "{flavour}: ATTITUDE {att:.2} deg off the truth"
+        );
         // Both receivers give the one heading of their baseline.
         let mut pairs = 0;
         for a in &f.gps1 {
@@ -186,7 +192,10 @@ fn gnss_yaw_is_the_true_heading_not_the_compass() {
                 pairs += 1;
             }
         }
-        assert!(pairs >= 100, "{flavour}: {pairs} reports of both receivers at once");
+        assert!(
+            pairs >= 100,
+            "{flavour}: {pairs} reports of both receivers at once"
+        );
     }
 }
 
@@ -225,7 +234,11 @@ fn a_mounted_baseline_still_publishes_the_vehicle_heading() {
 #[test]
 fn no_heading_and_rtk_float_until_the_rtk_fix() {
     for flavour in ["ardupilot", "px4"] {
-        let mut sim = sim_with(flavour, "gnss_heading = true\ngnss_rtk_fixed_after_s = 30\n", START);
+        let mut sim = sim_with(
+            flavour,
+            "gnss_heading = true\ngnss_rtk_fixed_after_s = 30\n",
+            START,
+        );
         let f = fly(&mut sim, 45.0);
         let (mut before, mut after) = (0, 0);
         for r in f.gps1.iter().chain(&f.gps2) {
@@ -242,13 +255,20 @@ fn no_heading_and_rtk_float_until_the_rtk_fix() {
                 assert!(r.error_deg().abs() < 5.0 * sigma_deg(0.5), "{flavour}: {r:?}");
             }
         }
-        assert!(before >= 50 && after >= 20, "{flavour}: {before} before, {after} after");
+        assert!(
+            before >= 50 && after >= 20,
+            "{flavour}: {before} before, {after} after"
+        );
     }
 }
 
 #[test]
 fn dropouts_take_whole_seconds_at_their_rate() {
-    let mut sim = sim_with("ardupilot", "gnss_heading = true\ngnss_heading_dropout_pct = 30\n", START);
+    let mut sim = sim_with(
+        "ardupilot",
+        "gnss_heading = true\ngnss_heading_dropout_pct = 30\n",
+        START,
+    );
     // Five reports a second, so that each second is seen whole.
     assert_eq!(
         set_interval(&mut sim, 24, 200_000.0),
@@ -265,7 +285,10 @@ fn dropouts_take_whole_seconds_at_their_rate() {
             assert_eq!(r.fix_type, GpsFixType::GPS_FIX_TYPE_RTK_FLOAT, "{r:?}");
             assert_eq!((r.yaw, r.hdg_acc), (0, 0), "{r:?}");
         }
-        seconds.entry(r.time_usec / 1_000_000).or_default().push(r.has_heading());
+        seconds
+            .entry(r.time_usec / 1_000_000)
+            .or_default()
+            .push(r.has_heading());
     }
     assert_eq!(seconds.len(), 300, "every second reported");
     for (s, reports) in &seconds {
@@ -277,14 +300,22 @@ fn dropouts_take_whole_seconds_at_their_rate() {
     }
     let lost = seconds.values().filter(|r| !r[0]).count();
     let share = lost as f64 / seconds.len() as f64;
-    assert!((0.2..=0.4).contains(&share), "{lost} of {} seconds lost", seconds.len());
+    assert!(
+        (0.2..=0.4).contains(&share),
+        "{lost} of {} seconds lost",
+        seconds.len()
+    );
 }
 
 #[test]
 fn the_heading_and_its_dropouts_leave_the_physics_alone() {
     let mut plain = sim_with("ardupilot", "", START);
     let mut heading = sim_with("ardupilot", "gnss_heading = true\n", START);
-    let mut dropouts = sim_with("ardupilot", "gnss_heading = true\ngnss_heading_dropout_pct = 30\n", START);
+    let mut dropouts = sim_with(
+        "ardupilot",
+        "gnss_heading = true\ngnss_heading_dropout_pct = 30\n",
+        START,
+    );
     let mut lost = 0;
     for _ in 0..60 {
         run(&mut plain, 1.0);
@@ -314,13 +345,16 @@ fn a_gnss_heading_lost_fault_takes_the_heading_while_it_lasts() {
                 during += 1;
                 assert_eq!(r.fix_type, GpsFixType::GPS_FIX_TYPE_RTK_FLOAT, "{flavour}: {r:?}");
                 assert_eq!((r.yaw, r.hdg_acc), (0, 0), "{flavour}: {r:?}");
-            } else if t < 19.99 || t > 30.01 {
+            } else if !(19.99..=30.01).contains(&t) {
                 outside += 1;
                 assert!(r.has_heading(), "{flavour}: {r:?}");
                 assert_ne!(r.yaw, 0, "{flavour}: {r:?}");
             }
         }
-        assert!(during >= 15 && outside >= 50, "{flavour}: {during} during, {outside} outside");
+        assert!(
+            during >= 15 && outside >= 50,
+            "{flavour}: {during} during, {outside} outside"
+        );
     }
 }
 
@@ -332,7 +366,11 @@ fn gps2_raw_streams_at_the_rate_asked_for() {
         MavResult::MAV_RESULT_ACCEPTED
     );
     let f = fly(&mut sim, 10.0);
-    assert!((48..=52).contains(&f.gps2.len()), "{} GPS2_RAW in 10 s at 5 Hz", f.gps2.len());
+    assert!(
+        (48..=52).contains(&f.gps2.len()),
+        "{} GPS2_RAW in 10 s at 5 Hz",
+        f.gps2.len()
+    );
     assert!((sim.message_interval_s(124).unwrap() - 0.2).abs() < 1e-9);
 }
 

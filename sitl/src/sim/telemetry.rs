@@ -197,7 +197,10 @@ impl Sim {
         if !self.gnss_heading.enabled() {
             return (GpsFixType::GPS_FIX_TYPE_3D_FIX, 0, 0);
         }
-        match self.gnss_heading.heading_deg(self.time_s(), self.gnss_heading_lost()) {
+        match self
+            .gnss_heading
+            .heading_deg(self.time_s(), self.gnss_heading_lost())
+        {
             Some(deg) => (
                 GpsFixType::GPS_FIX_TYPE_RTK_FIXED,
                 cdeg_yaw(deg),
