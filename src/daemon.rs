@@ -197,6 +197,10 @@ pub struct Core {
     loss_cut: bool,
     /// The log has said that no GNSS heading comes (once a run).
     told_no_gnss: bool,
+    /// Self-calibration patterns flown, to fit at the next tick.
+    fits: std::collections::VecDeque<crate::pattern::PatternData>,
+    /// The job finished while a pattern waited for its fit.
+    finish_after_fits: bool,
     /// A telemetry radio's transmit buffer is filling: each level takes
     /// [`CONGESTION_STEP`] off the streams' bytes.
     congestion: i32,
@@ -311,6 +315,8 @@ impl Core {
             loss_cut: false,
             congestion: 0,
             told_no_gnss: false,
+            fits: std::collections::VecDeque::new(),
+            finish_after_fits: false,
             loss_window: (crate::link_quality::Mark::default(), false),
             link_now: Duration::ZERO,
         }
@@ -414,9 +420,11 @@ impl Core {
         self.refused_triggers
     }
 
-    /// Once a second: our HEARTBEAT, and the link-loss check.
+    /// Once a second: our HEARTBEAT, the link-loss check, and the fit of
+    /// a self-calibration pattern that has ended.
     pub fn handle_tick(&mut self, link_now: Duration) {
         self.link_now = link_now;
+        self.run_fits();
         self.outbox.push_back(outbound::heartbeat());
         self.check_link(link_now);
         if let Some(q) = self.mission_query {
@@ -486,6 +494,20 @@ impl Core {
     pub fn handle_shutdown(&mut self) {
         let now = self.clock.now_ms;
         self.manoeuvre.handle_shutdown(now);
+        self.drain();
+        self.run_fits();
+    }
+
+    /// Fit the patterns flown (see `drain`), then say the job finished if
+    /// it did meanwhile.
+    fn run_fits(&mut self) {
+        while let Some(p) = self.fits.pop_front() {
+            self.fit_pattern(p);
+        }
+        if std::mem::take(&mut self.finish_after_fits) {
+            self.finished = true;
+            self.point_mark = None;
+        }
         self.drain();
     }
 
@@ -566,6 +588,14 @@ impl Core {
                 let now = self.clock.now_ms;
                 self.manoeuvre.handle_link_lost(now);
                 self.manoeuvre.handle_link_restored();
+            }
+        }
+        // An answer to someone else's command (a ground station's, on a
+        // link shared through a router) is not ours: MAVLink 2 addresses
+        // COMMAND_ACK to its requester (0 where the sender does not say).
+        if let MavMessage::COMMAND_ACK(a) = &msg {
+            if a.target_system != 0 && a.target_system != self.system_id() {
+                return;
             }
         }
         let Some(tel) = telemetry::from_mavlink(&msg) else {
@@ -739,10 +769,14 @@ impl Core {
         v
     }
 
-    /// The same with each message's name, for the link's counters.
+    /// The same with each message's name, for the link's counters: those
+    /// every vehicle sends. A second GNSS receiver's GPS2_RAW is asked for
+    /// with the rest, but most vehicles have none, so it is neither asked
+    /// for again nor named missing.
     fn named_streams(&self, flavour: Flavour) -> Vec<(u32, &'static str, f32)> {
         self.streams(flavour)
             .into_iter()
+            .filter(|&(id, _)| id != apm::GPS2_RAW_DATA::ID)
             .map(|(id, hz)| {
                 let name = MavMessage::default_message_from_id(id).map_or("unknown", |m| m.message_name());
                 (id, name, hz)
@@ -1124,7 +1158,12 @@ impl Core {
             match ev {
                 Event::Status(sev, text) => self.status(sev, &text),
                 Event::Point(p) => self.publish(&p),
-                Event::Pattern(p) => self.fit_pattern(*p),
+                // Fitted at the next tick, once the commands that end the
+                // pattern (the mode restored) have gone out: the fit takes
+                // seconds, and an autopilot left in OFFBOARD without
+                // setpoints meanwhile would fail safe.
+                Event::Pattern(p) => self.fits.push_back(*p),
+                Event::Finished if !self.fits.is_empty() => self.finish_after_fits = true,
                 Event::Finished => {
                     self.finished = true;
                     self.point_mark = None;

@@ -145,7 +145,10 @@ impl LinkQuality {
                 _ => 0.0,
             };
             let wraps = ((expected - f64::from(gap)) / 256.0).round().max(0.0);
-            if wraps >= 1.0 {
+            // No gap at all after a silence is the daemon's own pause (its
+            // socket kept the frames in order), not the link's: a link that
+            // lost frames shows a gap in all but one case in 256.
+            if wraps >= 1.0 && gap > 0 {
                 self.lost += u64::from(gap) + 256 * wraps as u64;
             } else if gap < MAX_GAP || expected >= f64::from(gap) / 2.0 {
                 // A large gap after a short silence is a restarted count
@@ -435,6 +438,23 @@ mod tests {
             "{} counted lost of {lost}",
             q.lost
         );
+    }
+
+    #[test]
+    fn frames_kept_in_order_through_a_pause_of_the_reader_are_not_lost() {
+        let mut q = LinkQuality::new(&[]);
+        let mut seq: u8 = 0;
+        for i in 0..300 {
+            q.observe(s(f64::from(i) * 0.01), seq, 0);
+            seq = seq.wrapping_add(1);
+        }
+        // The reader stalls 6 s; the frames sent meanwhile wait in the
+        // socket and come at once, in order.
+        for i in 0..600 {
+            q.observe(s(9.0 + f64::from(i) * 1e-5), seq, 0);
+            seq = seq.wrapping_add(1);
+        }
+        assert_eq!(q.lost, 0);
     }
 
     #[test]

@@ -153,3 +153,69 @@ fn without_a_gnss_heading_nothing_changes() {
     assert!(r.gnss_heading_offsets_deg.is_empty());
     assert!(!r.compass_off);
 }
+
+#[test]
+fn over_sockets_both_flavours_take_the_gnss_heading() {
+    for (flavour, listen) in [
+        (Flavour::Ardupilot, "udpin:127.0.0.1:0"),
+        (Flavour::Px4, "tcpin:127.0.0.1:0"),
+    ] {
+        let dir = temp_dir(&format!("gnss-{flavour:?}"));
+        let mut s = scenario(flavour, 6.0, 150.0, 56, 8.0);
+        s.run.speedup = 15.0;
+        let sim = SimServer::start(s, listen, &dir);
+        let link = match flavour {
+            Flavour::Ardupilot => format!("udpout:{}", sim.addr),
+            Flavour::Px4 => format!("tcpout:{}", sim.addr),
+        };
+        let cfg = write_daemon_config(&dir, &link, 16, "");
+        let text = std::fs::read_to_string(&cfg).unwrap();
+        std::fs::write(
+            &cfg,
+            text.replace("[output]\n", "[output]\ntlog = \"link.tlog\"\n"),
+        )
+        .unwrap();
+        let mut cmd = std::process::Command::new(env!("CARGO_BIN_EXE_windhover"));
+        cmd.args(["measure", "--config"]).arg(&cfg);
+        let (code, out, err) = run_with_limit(cmd, std::time::Duration::from_secs(120));
+        assert_eq!(code, Some(0), "{flavour:?}: {err}");
+        let r: windhover::point::Record = serde_json::from_str(out.trim()).unwrap();
+        assert_eq!(
+            r.heading_source,
+            HeadingSource::Gnss,
+            "{flavour:?}: {:?}",
+            r.heading_fallback
+        );
+        let (_, tf) = sim.mean_truth(r.vehicle_time_s - r.duration_s, r.vehicle_time_s);
+        let e = angle_diff(r.from_deg.unwrap(), tf);
+        assert!(e.abs() < 3.0, "{flavour:?}: {e:+.1} deg");
+        assert!(r.compass_off, "{flavour:?}");
+        assert!(
+            err.contains("off the GNSS heading"),
+            "{flavour:?}: no warning:\n{err}"
+        );
+
+        // The replay of the link's log makes the same choice.
+        let bytes = std::fs::read(dir.join("link.tlog")).unwrap();
+        let af = windhover::airframe::Airframe::load(&dir.join("airframe.toml")).unwrap();
+        let rep = windhover::replay::replay(&bytes, &af, windhover::estimator::Options::from_airframe(&af))
+            .unwrap_or_else(|e| panic!("{flavour:?}: {e}"));
+        let rr = &rep.records[0];
+        assert_eq!(
+            rr.heading_source,
+            HeadingSource::Gnss,
+            "{flavour:?}: {:?}",
+            rr.heading_fallback
+        );
+        let (c, cr) = (r.compass_error_deg.unwrap(), rr.compass_error_deg.unwrap());
+        assert!(
+            (c - cr).abs() < 1.0,
+            "{flavour:?}: compass error {c:+.1} live, {cr:+.1} replayed"
+        );
+        let d = angle_diff(rr.from_deg.unwrap(), r.from_deg.unwrap());
+        assert!(
+            d.abs() < 1.0,
+            "{flavour:?}: replay {d:+.1} deg from the live point"
+        );
+    }
+}

@@ -309,9 +309,11 @@ fn a_dwell_thinned_by_the_link_goes_on_to_collect_its_samples_and_is_counted() {
     assert_eq!(p[0].status, PointStatus::Complete);
     let dwell = m.config().dwell_s;
     for s in &p[0].steps {
-        // Half a dwell more at 10 Hz, not the nominal dwell's samples.
+        // More than the nominal dwell brings at 10 Hz: it went on until it
+        // had half of what the 25 Hz asked for would bring.
         assert!(
-            f64::from(s.attitude_count) >= 10.0 * 1.45 * dwell,
+            f64::from(s.attitude_count) >= 0.5 * 25.0 * dwell
+                && f64::from(s.attitude_count) > 10.0 * dwell + 2.0,
             "{} samples over a {dwell} s dwell",
             s.attitude_count
         );

@@ -87,8 +87,15 @@ fn no_point_is_aborted_for_a_missing_ack_while_the_vehicle_obeys() {
                 !status.contains("no answer"),
                 "{flavour:?} {loss} % in 2 s bursts: {status}"
             );
-            if loss < 50.0 {
+            // In bursts a yaw can be lost on every send until its step
+            // times out: the vehicle did not obey, and the reason says so.
+            if loss < 20.0 {
                 assert_eq!(r.status, "ok", "{flavour:?} {loss} % in 2 s bursts");
+            } else if !r.status.is_ok() {
+                assert!(
+                    status.contains("not reached") || status.contains("link to the autopilot lost"),
+                    "{flavour:?} {loss} % in 2 s bursts: {status}"
+                );
             }
             let st = p.sim.link_stats();
             let realised = 100.0 * st.down_lost as f64 / st.down_sent.max(1) as f64;
@@ -267,5 +274,42 @@ fn a_radio_whose_buffer_fills_gets_fewer_streams_and_its_counters_reach_the_reco
         "{:.1} % lost with the radio's reports, {:.1} % without",
         link.loss_pct,
         w.loss_pct
+    );
+}
+
+#[test]
+fn an_ack_addressed_to_another_system_is_not_taken_for_ours() {
+    // Every COMMAND_ACK readdressed to system 77 (a ground station sharing
+    // the link): none answers the daemon, which goes by what the vehicle
+    // does instead; the point still ends ok.
+    let run = |to: Option<u8>| {
+        let mut p = Pair::new(
+            &daemon_config(&base_config(4), CALIBRATED),
+            RunMode::MeasureOnce,
+            light_wind(Flavour::Ardupilot, 5.0, 90.0, 61),
+        );
+        p.downlink = Box::new(move |_, m| {
+            if let (MavMessage::COMMAND_ACK(a), Some(to)) = (m, to) {
+                a.target_system = to;
+            }
+            false
+        });
+        assert!(p.run_until(300.0, |p| !p.records.is_empty()));
+        p
+    };
+    let ours = run(None);
+    let theirs = run(Some(77));
+    let acks = |p: &Pair| {
+        let r = &p.records[0].0;
+        assert_eq!(r.status, "ok", "{}", r.status);
+        r.link.as_ref().unwrap().inferred_acks
+    };
+    // Four yaws and the stream requests' answers are ignored: at least the
+    // four yaws are inferred.
+    assert!(
+        acks(&theirs) >= acks(&ours) + 3,
+        "{} against {}",
+        acks(&theirs),
+        acks(&ours)
     );
 }

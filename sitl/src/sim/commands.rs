@@ -245,13 +245,13 @@ impl Sim {
         } else {
             self.execute(cmd, p, int_pos)
         };
-        // The workspace builds mavlink without MAVLink 2 extension fields, so
-        // the ACK cannot carry target_system/component; it goes back on the
-        // link the command came from, which is how the sender receives it.
-        #[allow(clippy::needless_update)] // see telemetry.rs
+        // Addressed to the sender, as both autopilots do (MAVLink 2's
+        // extension fields), on the link the command came from.
         let ack = COMMAND_ACK_DATA {
             command: cmd,
             result,
+            target_system: u8::try_from(header.system_id).unwrap_or(0),
+            target_component: u8::try_from(header.component_id).unwrap_or(0),
             ..Default::default()
         };
         self.send(MavMessage::COMMAND_ACK(ack));
