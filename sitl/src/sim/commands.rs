@@ -251,7 +251,7 @@ impl Sim {
             command: cmd,
             result,
             target_system: u8::try_from(header.system_id).unwrap_or(0),
-            target_component: u8::try_from(header.component_id).unwrap_or(0),
+            target_component: header.component_id,
             ..Default::default()
         };
         self.send(MavMessage::COMMAND_ACK(ack));
