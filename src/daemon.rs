@@ -498,6 +498,11 @@ impl Core {
         self.run_fits();
     }
 
+    /// A self-calibration pattern waits for its fit (at the next tick).
+    pub fn fits_pending(&self) -> bool {
+        !self.fits.is_empty()
+    }
+
     /// Fit the patterns flown (see `drain`), then say the job finished if
     /// it did meanwhile.
     fn run_fits(&mut self) {
@@ -1489,7 +1494,14 @@ async fn drive(
                     // Pinged from this loop, so a loop stuck anywhere stops it.
                     notifier.alive(std::time::Instant::now());
                     shell.results.retry();
-                    shell.core.handle_tick(now);
+                    if shell.core.fits_pending() {
+                        // A self-calibration's fit takes seconds: the link's
+                        // reader goes on meanwhile, so no frame is lost and
+                        // the vehicle's clock runs on unbroken.
+                        tokio::task::block_in_place(|| shell.core.handle_tick(now));
+                    } else {
+                        shell.core.handle_tick(now);
+                    }
                     if mode != RunMode::Daemon
                         && shell.core.autopilot().is_none()
                         && now > MEASURE_DISCOVERY_TIMEOUT

@@ -761,6 +761,30 @@ fn sent_since(f: &Fake, n: usize) -> Vec<&Command> {
 }
 
 #[test]
+fn a_self_calibration_aborted_before_its_first_leg_ends_as_a_pattern_with_its_reason() {
+    // Taking control from LOITER: the mode change is never obeyed, and the
+    // battery falls below its limit meanwhile.
+    let (mut f, mut m) = ready(LOITER, cfg(16, true));
+    f.obey_mode = false;
+    m.handle_trigger(f.t, Trigger::SelfCalibrate).unwrap();
+    f.drain(&mut m);
+    f.run(&mut m, 500);
+    f.battery = 5.0;
+    f.run(&mut m, 3_000);
+    let p = patterns(&f);
+    assert_eq!(p.len(), 1, "{:?}", status_texts(&f));
+    match &p[0].status {
+        PointStatus::Aborted(r) => assert!(r.contains("battery"), "{r}"),
+        other => panic!("{other:?}"),
+    }
+    assert!(p[0].segments.is_empty());
+    assert!(
+        f.points().is_empty(),
+        "a self-calibration is no measurement point"
+    );
+}
+
+#[test]
 fn the_pattern_is_flown_within_its_limits_and_hands_back() {
     let (mut f, mut m) = ready(LOITER, cfg(16, true));
     m.handle_trigger(f.t, Trigger::SelfCalibrate).unwrap();

@@ -1574,7 +1574,13 @@ impl Manoeuvre {
             }
             .to_string(),
         );
-        let is_pattern = self.job.as_ref().is_some_and(|j| j.pattern.is_some());
+        // A self-calibration is one whether or not its pattern has begun:
+        // aborted while priming or taking control, it ends with its reason
+        // and no legs, not as a measurement point.
+        let is_pattern = self
+            .job
+            .as_ref()
+            .is_some_and(|j| j.pattern.is_some() || j.trigger == Trigger::SelfCalibrate);
         if is_pattern {
             self.emit_pattern(now, PointStatus::Aborted(reason));
             if may_command {
@@ -1929,7 +1935,25 @@ impl Manoeuvre {
 
     fn emit_pattern(&mut self, now: u64, status: PointStatus) {
         let Some(job) = &mut self.job else { return };
-        let Some(run) = &mut job.pattern else { return };
+        let Some(run) = &mut job.pattern else {
+            // Ended before its first leg: nothing flown, the reason kept.
+            let data = PatternData {
+                status,
+                segments: Vec::new(),
+                heading_anchor: None,
+                legs_planned: pattern::plan(&self.cfg.pattern).len(),
+                speeds_mps: self.cfg.pattern.speeds_mps.clone(),
+                started_ms: job.point_started,
+                ended_ms: now,
+                legs_ended_ms: now,
+                centre: job.anchor,
+                alt_rel_m: self.vehicle.position.map_or(f64::NAN, |(_, p)| p.alt_rel_m),
+                max_radius_m: 0.0,
+                max_tilt_deg: 0.0,
+            };
+            self.events.push_back(Event::Pattern(Box::new(data)));
+            return;
+        };
         // Every leg's heading referred to the pattern's end through the
         // gyros: the compass correction the fit finds is then the one that
         // holds at the end, whatever the autopilot's heading did in between
