@@ -194,7 +194,12 @@ pub async fn open(cfg: &LinkConfig) -> Result<Link, LinkError> {
     let (kind, rest) = address
         .split_once(':')
         .ok_or_else(|| LinkError::Address(address.into(), "no protocol".into()))?;
-    let (tx, rx) = mpsc::channel(4096);
+    // Room for the frames of a long pause of the daemon's loop (a
+    // self-calibration's fit: seconds in a debug build): PX4 sends about
+    // 250 a second on a companion link, and a simulator at 4x real time
+    // four times that. A full queue stalls the reader, and the socket
+    // then drops what the autopilot sends.
+    let (tx, rx) = mpsc::channel(16_384);
     let stats = Arc::new(LinkStats::default());
     match kind {
         "udpin" | "udpout" => {
