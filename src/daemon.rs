@@ -1494,10 +1494,14 @@ async fn drive(
                     // Pinged from this loop, so a loop stuck anywhere stops it.
                     notifier.alive(std::time::Instant::now());
                     shell.results.retry();
-                    if shell.core.fits_pending() {
+                    let multi_thread = tokio::runtime::Handle::current().runtime_flavor()
+                        == tokio::runtime::RuntimeFlavor::MultiThread;
+                    if shell.core.fits_pending() && multi_thread {
                         // A self-calibration's fit takes seconds: the link's
                         // reader goes on meanwhile, so no frame is lost and
-                        // the vehicle's clock runs on unbroken.
+                        // the vehicle's clock runs on unbroken (a
+                        // current-thread runtime cannot hand its tasks over,
+                        // and waits as before).
                         tokio::task::block_in_place(|| shell.core.handle_tick(now));
                     } else {
                         shell.core.handle_tick(now);
