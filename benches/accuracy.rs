@@ -1170,6 +1170,17 @@ const LINKS: [(&str, f64, f64); 7] = [
     ("50 % each way, 2 s bursts", 50.0, 2.0),
 ];
 
+/// The poor-link and GNSS-heading tables' points: every third light-
+/// turbulence 16-step case of airframe `zi` from 2 to 12 m/s.
+fn x500_sample(cases: &[Case], zi: usize) -> Vec<Case> {
+    cases
+        .iter()
+        .filter(|c| c.zoo == zi && c.turb == 1 && c.steps == 16 && (2.0..=12.0).contains(&c.speed))
+        .step_by(3)
+        .copied()
+        .collect()
+}
+
 /// Points over a lossy link (the simulator's `[link]`): the two X500s
 /// (ArduPilot and PX4 flavours), calibrated, light turbulence, every third
 /// 16-step case from 2 to 12 m/s; per impairment the points that ended
@@ -1188,12 +1199,7 @@ fn poor_link(zoo: &[Calibrated], cases: &[Case]) -> usize {
         let Some(zi) = ZOO.iter().position(|z| z.name == name) else {
             continue;
         };
-        let picked: Vec<Case> = cases
-            .iter()
-            .filter(|c| c.zoo == zi && c.turb == 1 && c.steps == 16 && (2.0..=12.0).contains(&c.speed))
-            .step_by(3)
-            .copied()
-            .collect();
+        let picked = x500_sample(cases, zi);
         let cfg = daemon_config(16, &zoo[zi].text);
         let jobs: Vec<(usize, Case)> = (0..LINKS.len())
             .flat_map(|l| picked.iter().map(move |c| (l, *c)))
@@ -1299,12 +1305,7 @@ fn gnss_heading_table(zoo: &[Calibrated], cases: &[Case]) -> usize {
         let Some(zi) = ZOO.iter().position(|z| z.name == name) else {
             continue;
         };
-        let picked: Vec<Case> = cases
-            .iter()
-            .filter(|c| c.zoo == zi && c.turb == 1 && c.steps == 16 && (2.0..=12.0).contains(&c.speed))
-            .step_by(3)
-            .copied()
-            .collect();
+        let picked = x500_sample(cases, zi);
         let sources = ["autopilot", "gnss"];
         let cfgs: Vec<DaemonConfig> = sources
             .iter()

@@ -261,6 +261,11 @@ fn is_nav(command: u32) -> bool {
     (16..=95).contains(&command)
 }
 
+/// A MAVLink message's name by id ("unknown" for one the dialect lacks).
+fn message_name(id: u32) -> &'static str {
+    MavMessage::default_message_from_id(id).map_or("unknown", |m| m.message_name())
+}
+
 /// `[trigger] rc_channel`: the switch's debounced position.
 #[derive(Debug, Default)]
 struct RcSwitch {
@@ -782,10 +787,7 @@ impl Core {
         self.streams(flavour)
             .into_iter()
             .filter(|&(id, _)| id != apm::GPS2_RAW_DATA::ID)
-            .map(|(id, hz)| {
-                let name = MavMessage::default_message_from_id(id).map_or("unknown", |m| m.message_name());
-                (id, name, hz)
-            })
+            .map(|(id, hz)| (id, message_name(id), hz))
             .collect()
     }
 
@@ -850,11 +852,10 @@ impl Core {
                 self.manoeuvre.set_attitude_rate(f64::from(hz));
             }
         }
-        let name = |id: u32| MavMessage::default_message_from_id(id).map_or("unknown", |m| m.message_name());
         let lowered: Vec<String> = plan
             .lowered
             .iter()
-            .map(|&(id, want, got)| format!("{} {want} -> {got} Hz", name(id)))
+            .map(|&(id, want, got)| format!("{} {want} -> {got} Hz", message_name(id)))
             .collect();
         if !lowered.is_empty() {
             tracing::info!(

@@ -2,25 +2,10 @@
 
 mod common;
 
-use common::{cmd, drain, heartbeat, run, GCS};
+use common::{ack_of, cmd, drain, heartbeat, run, GCS};
 
 use mavlink::dialects::ardupilotmega::*;
 use windhover_sitl::{Scenario, Sim};
-
-/// Sends a command and returns the result of its ACK (it must come at once).
-fn ack_of(sim: &mut Sim, msg: MavMessage) -> MavResult {
-    drain(sim);
-    sim.handle_message(GCS, msg);
-    let acks: Vec<MavResult> = drain(sim)
-        .into_iter()
-        .filter_map(|m| match m {
-            MavMessage::COMMAND_ACK(a) => Some(a.result),
-            _ => None,
-        })
-        .collect();
-    assert_eq!(acks.len(), 1, "exactly one ACK expected, got {acks:?}");
-    acks[0]
-}
 
 /// ArduCopter's DO_SET_MODE with a custom mode (param1 1 = custom), its ACK.
 fn set_mode(sim: &mut Sim, custom_mode: f32) -> MavResult {

@@ -6,7 +6,7 @@ mod common;
 
 use std::collections::BTreeMap;
 
-use common::{cmd, drain, heartbeat, run, GCS};
+use common::{ack_of, cmd, drain, heartbeat, run, GCS};
 
 use mavlink::dialects::ardupilotmega::*;
 use windhover_sitl::{Scenario, Sim};
@@ -43,21 +43,6 @@ fn set_interval(sim: &mut Sim, id: u32, interval_us: f32) -> MavResult {
             [id as f32, interval_us, 0.0, 0.0, 0.0, 0.0, 0.0],
         ),
     )
-}
-
-/// The result of the one COMMAND_ACK `msg` is answered with.
-fn ack_of(sim: &mut Sim, msg: MavMessage) -> MavResult {
-    drain(sim);
-    sim.handle_message(GCS, msg);
-    let acks: Vec<MavResult> = drain(sim)
-        .into_iter()
-        .filter_map(|m| match m {
-            MavMessage::COMMAND_ACK(a) => Some(a.result),
-            _ => None,
-        })
-        .collect();
-    assert_eq!(acks.len(), 1, "exactly one ACK expected, got {acks:?}");
-    acks[0]
 }
 
 /// One GNSS report.

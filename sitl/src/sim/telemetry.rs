@@ -210,12 +210,13 @@ impl Sim {
         }
     }
 
-    fn gps_raw_int(&mut self) -> MavMessage {
-        let fix = self.gnss_fix();
-        let (fix_type, yaw, hdg_acc) = self.gnss_fix_and_heading();
+    /// A raw fix of an antenna `offset` (north, east, down, m) from the
+    /// vehicle's reference point: raw fixes scatter round the (correlated)
+    /// estimate.
+    fn raw_fix(&mut self, offset: nalgebra::Vector3<f64>) -> RawFix {
         let sd = self.scenario.sensors.gnss_position_noise_m;
-        // Raw fixes scatter round the (correlated) estimate.
         let p = self.est.pos
+            + offset
             + nalgebra::Vector3::new(
                 self.report_noise.normal(0.3 * sd),
                 self.report_noise.normal(0.3 * sd),
@@ -223,15 +224,28 @@ impl Sim {
             );
         let (lat, lon) = self.ned_to_geo(&p);
         let v = self.est.vel;
-        MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
-            time_usec: self.time_usec(),
+        RawFix {
             lat: (lat * 1e7).round() as i32,
             lon: (lon * 1e7).round() as i32,
             alt: ((self.scenario.start.alt_m_msl - p.z) * 1000.0).round() as i32,
-            eph: 70,
-            epv: 120,
             vel: sat_u16(v.x.hypot(v.y) * 100.0),
             cog: cdeg_heading(v.y.atan2(v.x)),
+        }
+    }
+
+    fn gps_raw_int(&mut self) -> MavMessage {
+        let fix = self.gnss_fix();
+        let (fix_type, yaw, hdg_acc) = self.gnss_fix_and_heading();
+        let f = self.raw_fix(nalgebra::Vector3::zeros());
+        MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
+            time_usec: self.time_usec(),
+            lat: f.lat,
+            lon: f.lon,
+            alt: f.alt,
+            eph: 70,
+            epv: 120,
+            vel: f.vel,
+            cog: f.cog,
             fix_type,
             satellites_visible: if fix { 14 } else { 0 },
             yaw,
@@ -251,37 +265,29 @@ impl Sim {
         let fix = self.gnss_fix();
         let (fix_type, yaw, hdg_acc) = self.gnss_fix_and_heading();
         let s = &self.scenario.sensors;
-        let (sd, baseline_m, mount_rad) = (
-            s.gnss_position_noise_m,
-            s.gnss_baseline_m,
-            s.gnss_heading_mount_deg.to_radians(),
-        );
+        let (baseline_m, mount_rad) = (s.gnss_baseline_m, s.gnss_heading_mount_deg.to_radians());
         // Its antenna sits a baseline away from the first one (the vehicle's
         // reference point), along the mount direction as the vehicle really
-        // points; its raw fixes scatter on their own.
+        // points.
         let (_, _, yaw_true) = self.body.euler();
         let along = yaw_true + mount_rad;
-        let p = self.est.pos
-            + nalgebra::Vector3::new(baseline_m * along.cos(), baseline_m * along.sin(), 0.0)
-            + nalgebra::Vector3::new(
-                self.report_noise.normal(0.3 * sd),
-                self.report_noise.normal(0.3 * sd),
-                self.report_noise.normal(0.6 * sd),
-            );
-        let (lat, lon) = self.ned_to_geo(&p);
-        let v = self.est.vel;
+        let f = self.raw_fix(nalgebra::Vector3::new(
+            baseline_m * along.cos(),
+            baseline_m * along.sin(),
+            0.0,
+        ));
         Some(MavMessage::GPS2_RAW(GPS2_RAW_DATA {
             time_usec: self.time_usec(),
-            lat: (lat * 1e7).round() as i32,
-            lon: (lon * 1e7).round() as i32,
-            alt: ((self.scenario.start.alt_m_msl - p.z) * 1000.0).round() as i32,
+            lat: f.lat,
+            lon: f.lon,
+            alt: f.alt,
             // Age and count of the corrections: not modelled.
             dgps_age: 0,
             dgps_numch: 0,
             eph: 70,
             epv: 120,
-            vel: sat_u16(v.x.hypot(v.y) * 100.0),
-            cog: cdeg_heading(v.y.atan2(v.x)),
+            vel: f.vel,
+            cog: f.cog,
             fix_type,
             satellites_visible: if fix { 14 } else { 0 },
             yaw,
@@ -583,4 +589,13 @@ impl Sim {
             ..Default::default()
         })
     }
+}
+
+/// A receiver's raw fix in GPS_RAW_INT / GPS2_RAW units.
+struct RawFix {
+    lat: i32,
+    lon: i32,
+    alt: i32,
+    vel: u16,
+    cog: u16,
 }

@@ -52,3 +52,18 @@ pub fn run(sim: &mut windhover_sitl::Sim, seconds: f64) -> Vec<MavMessage> {
     }
     out
 }
+
+/// Sends a command and returns the result of its ACK (it must come at once).
+pub fn ack_of(sim: &mut windhover_sitl::Sim, msg: MavMessage) -> MavResult {
+    drain(sim);
+    sim.handle_message(GCS, msg);
+    let acks: Vec<MavResult> = drain(sim)
+        .into_iter()
+        .filter_map(|m| match m {
+            MavMessage::COMMAND_ACK(a) => Some(a.result),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(acks.len(), 1, "exactly one ACK expected, got {acks:?}");
+    acks[0]
+}
