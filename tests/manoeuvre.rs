@@ -1173,3 +1173,60 @@ fn px4_streams_setpoints_before_asking_for_offboard() {
         .iter()
         .all(|(_, c)| matches!(c, Command::Velocity { vn_mps, .. } if *vn_mps == 0.0)));
 }
+
+#[test]
+fn a_configuration_that_cannot_be_flown_is_refused_at_the_trigger() {
+    let (f, mut m) = ready(GUIDED, cfg(0, false));
+    let e = m.handle_trigger(f.t, Trigger::Measure).unwrap_err();
+    assert!(
+        matches!(&e, Rejection::Denied(r) if r.contains("steps = 0 is fewer than 2")),
+        "{e:?}"
+    );
+    let bad = ManoeuvreConfig {
+        dwell_s: f64::NAN,
+        ..cfg(4, false)
+    };
+    assert!(matches!(
+        bad.check(),
+        Err(windhover::manoeuvre::ConfigProblem::NotPositive { key: "dwell_s", .. })
+    ));
+    assert_eq!(cfg(4, false).check(), Ok(()));
+}
+
+/// The timers list says when each deadline falls due, and the manoeuvre
+/// acts on it then and not a millisecond before.
+#[test]
+fn taking_control_gives_up_exactly_when_its_timer_is_due() {
+    use windhover::manoeuvre::Timer;
+    let (mut f, mut m) = ready(LOITER, cfg(4, true));
+    f.obey_mode = false;
+    let t0 = f.t;
+    m.handle_trigger(t0, Trigger::Measure).unwrap();
+    f.drain(&mut m);
+    // The mode change was acknowledged (the vehicle just does not obey):
+    // no resend is due, only the hand-over's own deadline.
+    let timers = m.timers();
+    assert_eq!(timers.len(), 1, "{timers:?}");
+    let (timer, due) = timers[0];
+    assert_eq!(timer, Timer::TakingControl);
+    assert_eq!(due, t0 + 15_001, "the step timeout (15 s) bounds taking control");
+    assert_eq!(m.poll_timeout(), Some(due));
+    m.tick(due - 1);
+    f.drain(&mut m);
+    assert!(f.points().is_empty(), "not given up before its deadline");
+    assert!(m.poll_timeout().is_some_and(|at| at > due - 1));
+    m.tick(due);
+    f.drain(&mut m);
+    let p = f.points();
+    assert!(
+        matches!(&p[0].status, PointStatus::Aborted(r) if r.contains("mode change not seen")),
+        "{:?}",
+        p[0].status
+    );
+    assert!(m.is_idle());
+    let left = m.timers();
+    assert!(
+        left.iter().all(|(t, _)| *t == Timer::Resend),
+        "only the mode restore's resend is left: {left:?}"
+    );
+}
