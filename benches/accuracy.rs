@@ -53,6 +53,7 @@ use windhover::config::DaemonConfig;
 use windhover::daemon::CalibrationOutcome;
 use windhover::daemon::{Core, RunMode};
 use windhover::estimator::{estimate, Options};
+use windhover::estimator::circular::angle_diff;
 use windhover::point::Record;
 use windhover::samples::StepSample;
 use windhover::selfcal::SelfCalibration;
@@ -154,7 +155,7 @@ const CROSS: usize = 3 * COMBOS.len();
 const SELF: usize = 4 * COMBOS.len();
 const EKF: usize = (4 + SELF_CAL.len()) * COMBOS.len();
 /// Self-calibration flights: (wind m/s, from deg, seed), light turbulence,
-/// the pattern of `windhover::pattern_sim` (168 s). Not in the matrix.
+/// the daemon's own pattern ([`fly_pattern`]). Not in the matrix.
 /// Three flights per wind, each in its own direction and turbulence: one
 /// pattern's fitted drag carries that pattern's noise (the same wind with
 /// another seed moved a cell's speed RMSE by up to 0.2 m/s), so one flight
@@ -317,10 +318,6 @@ struct Outcome {
 
 fn speed_from(n: f64, e: f64) -> (f64, f64) {
     (n.hypot(e), (-e).atan2(-n).to_degrees().rem_euclid(360.0))
-}
-
-fn angle_diff(a: f64, b: f64) -> f64 {
-    (a - b + 540.0).rem_euclid(360.0) - 180.0
 }
 
 /// Dwell per step: the paper's 1.5 s for 16 and 4 steps; the short turn

@@ -22,8 +22,6 @@ pub mod link_quality;
 pub mod logging;
 pub mod notify;
 pub mod outbound;
-#[cfg(feature = "demo")]
-pub mod pattern_sim;
 pub mod replay;
 pub mod report;
 pub mod rerun;

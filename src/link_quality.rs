@@ -377,7 +377,14 @@ fn pct(lost: u64, received: u64) -> f64 {
 
 #[cfg(test)]
 mod tests {
+    use mavlink::dialects::ardupilotmega as apm;
+    use mavlink::MessageData;
+
     use super::*;
+
+    const ATTITUDE: u32 = apm::ATTITUDE_DATA::ID;
+    const GPS_RAW_INT: u32 = apm::GPS_RAW_INT_DATA::ID;
+    const HEARTBEAT: u32 = apm::HEARTBEAT_DATA::ID;
 
     fn s(x: f64) -> Duration {
         Duration::from_secs_f64(x)
@@ -385,12 +392,12 @@ mod tests {
 
     #[test]
     fn gaps_in_the_sequence_are_frames_lost_across_the_wrap() {
-        let mut q = LinkQuality::new(&[(30, "ATTITUDE", 10.0)]);
+        let mut q = LinkQuality::new(&[(ATTITUDE, "ATTITUDE", 10.0)]);
         // 250..=255, then 0..10 with every third missing.
         let mut seq: u8 = 250;
         for i in 0..30u32 {
             if i % 3 != 2 {
-                q.observe(s(f64::from(i) * 0.1), seq, 30);
+                q.observe(s(f64::from(i) * 0.1), seq, ATTITUDE);
             }
             seq = seq.wrapping_add(1);
         }
@@ -425,7 +432,7 @@ mod tests {
         while t < 8.0 {
             let lost = (3.0..5.5).contains(&t);
             if !lost {
-                q.observe(s(t), seq, 0);
+                q.observe(s(t), seq, HEARTBEAT);
             }
             sent += 1;
             seq = seq.wrapping_add(1);
@@ -445,13 +452,13 @@ mod tests {
         let mut q = LinkQuality::new(&[]);
         let mut seq: u8 = 0;
         for i in 0..300 {
-            q.observe(s(f64::from(i) * 0.01), seq, 0);
+            q.observe(s(f64::from(i) * 0.01), seq, HEARTBEAT);
             seq = seq.wrapping_add(1);
         }
         // The reader stalls 6 s; the frames sent meanwhile wait in the
         // socket and come at once, in order.
         for i in 0..600 {
-            q.observe(s(9.0 + f64::from(i) * 1e-5), seq, 0);
+            q.observe(s(9.0 + f64::from(i) * 1e-5), seq, HEARTBEAT);
             seq = seq.wrapping_add(1);
         }
         assert_eq!(q.lost, 0);
@@ -460,11 +467,11 @@ mod tests {
     #[test]
     fn a_restarted_count_is_not_a_loss() {
         let mut q = LinkQuality::new(&[]);
-        q.observe(s(0.0), 100, 0);
-        q.observe(s(0.1), 10, 0);
+        q.observe(s(0.0), 100, HEARTBEAT);
+        q.observe(s(0.1), 10, HEARTBEAT);
         assert_eq!(q.lost, 0);
         q.restart();
-        q.observe(s(0.2), 200, 0);
+        q.observe(s(0.2), 200, HEARTBEAT);
         assert_eq!(q.lost, 0);
     }
 
@@ -474,11 +481,11 @@ mod tests {
         let mut t = from;
         while t < to - 1e-9 {
             if att_hz > 0.0 && (t - from) * att_hz >= f64::from(k) - 1e-9 {
-                q.observe(s(t), k as u8, 30);
+                q.observe(s(t), k as u8, ATTITUDE);
                 k += 1;
             }
             if ((t - from) * 2.0).fract() < 1e-6 || ((t - from) * 2.0).fract() > 1.0 - 1e-6 {
-                q.observe(s(t), 0, 24);
+                q.observe(s(t), 0, GPS_RAW_INT);
             }
             t += 0.01;
         }
@@ -486,7 +493,7 @@ mod tests {
 
     #[test]
     fn a_short_stream_is_asked_for_again_with_backoff_until_it_comes() {
-        let mut q = LinkQuality::new(&[(30, "ATTITUDE", 25.0), (24, "GPS_RAW_INT", 2.0)]);
+        let mut q = LinkQuality::new(&[(ATTITUDE, "ATTITUDE", 25.0), (GPS_RAW_INT, "GPS_RAW_INT", 2.0)]);
         // Not judged before it is asked for.
         assert!(q.due_requests(s(5.0)).is_empty());
         q.asked_all(s(10.0));
@@ -495,16 +502,16 @@ mod tests {
         feed(&mut q, 10.0, 11.9, 4.0);
         assert!(q.due_requests(s(11.9)).is_empty(), "judged only after its window");
         feed(&mut q, 11.9, 12.0, 4.0);
-        assert_eq!(q.due_requests(s(12.0)), vec![(30, 25.0)]);
+        assert_eq!(q.due_requests(s(12.0)), vec![(ATTITUDE, 25.0)]);
         // Still short: asked again 4 s later, then 8 s.
         feed(&mut q, 12.0, 15.9, 4.0);
-        assert!(!q.due_requests(s(15.9)).contains(&(30, 25.0)));
+        assert!(!q.due_requests(s(15.9)).contains(&(ATTITUDE, 25.0)));
         feed(&mut q, 15.9, 16.0, 4.0);
-        assert!(q.due_requests(s(16.0)).contains(&(30, 25.0)));
+        assert!(q.due_requests(s(16.0)).contains(&(ATTITUDE, 25.0)));
         feed(&mut q, 16.0, 23.9, 4.0);
-        assert!(!q.due_requests(s(23.9)).contains(&(30, 25.0)));
+        assert!(!q.due_requests(s(23.9)).contains(&(ATTITUDE, 25.0)));
         feed(&mut q, 23.9, 24.0, 4.0);
-        assert_eq!(q.due_requests(s(24.0)), vec![(30, 25.0)]);
+        assert_eq!(q.due_requests(s(24.0)), vec![(ATTITUDE, 25.0)]);
         // ATTITUDE comes at the rate asked, 30 % of it lost, and GPS_RAW_INT
         // stops: no more requests for ATTITUDE, GPS_RAW_INT missing and
         // asked for.
@@ -513,14 +520,14 @@ mod tests {
         let mut asked = Vec::new();
         while t < 60.0 {
             if k % 10 >= 3 {
-                q.observe(s(t), k as u8, 30);
+                q.observe(s(t), k as u8, ATTITUDE);
             }
             k += 1;
             t += 0.04;
             asked.extend(q.due_requests(s(t)));
         }
-        assert!(asked.iter().all(|(id, _)| *id != 30), "{asked:?}");
-        assert!(asked.contains(&(24, 2.0)), "{asked:?}");
+        assert!(asked.iter().all(|(id, _)| *id != ATTITUDE), "{asked:?}");
+        assert!(asked.contains(&(GPS_RAW_INT, 2.0)), "{asked:?}");
         assert_eq!(q.missing(s(60.0)), vec!["GPS_RAW_INT"]);
     }
 }

@@ -11,6 +11,10 @@ use crate::estimator::circular::wrap_180;
 use crate::manoeuvre::{Command, Severity};
 use crate::telemetry::{px4_main_sub, Flavour};
 
+/// DO_SET_MODE's param1: MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, so that param2
+/// (and PX4's param3) is the autopilot's own mode.
+const CUSTOM_MODE: f32 = apm::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.bits() as f32;
+
 /// Who we talk to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Target {
@@ -43,15 +47,15 @@ pub fn encode(cmd: &Command, flavour: Flavour, t: Target, time_boot_ms: u32) -> 
         (Command::SetMode(m), Flavour::ArduPilot) => command_long(
             t,
             MavCmd::MAV_CMD_DO_SET_MODE,
-            // param1 1 = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, param2 = copter mode.
-            [1.0, m.0 as f32, 0.0, 0.0, 0.0, 0.0, 0.0],
+            // param2 = copter mode.
+            [CUSTOM_MODE, m.0 as f32, 0.0, 0.0, 0.0, 0.0, 0.0],
         ),
         (Command::SetMode(m), Flavour::Px4) => {
             let (main, sub) = px4_main_sub(m.0);
             command_long(
                 t,
                 MavCmd::MAV_CMD_DO_SET_MODE,
-                [1.0, f32::from(main), f32::from(sub), 0.0, 0.0, 0.0, 0.0],
+                [CUSTOM_MODE, f32::from(main), f32::from(sub), 0.0, 0.0, 0.0, 0.0],
             )
         }
         (
@@ -226,74 +230,95 @@ pub fn describe(cmd: &Command, flavour: Flavour) -> String {
     }
 }
 
+/// Each MAV_CMD beside its name, the variant's own identifier.
+macro_rules! named_commands {
+    ($($cmd:ident),* $(,)?) => {
+        [$((MavCmd::$cmd, stringify!($cmd))),*]
+    };
+}
+
+/// The commands [`command_name`] names: those a ground station, a mission
+/// or windhover itself uses. A few are deprecated in the spec; missions and
+/// ground stations still send them.
+#[allow(deprecated)]
+const NAMED_COMMANDS: [(MavCmd, &str); 40] = named_commands![
+    MAV_CMD_NAV_WAYPOINT,
+    MAV_CMD_NAV_LOITER_UNLIM,
+    MAV_CMD_NAV_LOITER_TURNS,
+    MAV_CMD_NAV_LOITER_TIME,
+    MAV_CMD_NAV_RETURN_TO_LAUNCH,
+    MAV_CMD_NAV_LAND,
+    MAV_CMD_NAV_TAKEOFF,
+    MAV_CMD_NAV_LOITER_TO_ALT,
+    MAV_CMD_NAV_SPLINE_WAYPOINT,
+    MAV_CMD_NAV_DELAY,
+    MAV_CMD_CONDITION_DELAY,
+    MAV_CMD_CONDITION_CHANGE_ALT,
+    MAV_CMD_CONDITION_DISTANCE,
+    MAV_CMD_CONDITION_YAW,
+    MAV_CMD_DO_SET_MODE,
+    MAV_CMD_DO_JUMP,
+    MAV_CMD_DO_CHANGE_SPEED,
+    MAV_CMD_DO_SET_HOME,
+    MAV_CMD_DO_SET_RELAY,
+    MAV_CMD_DO_SET_SERVO,
+    MAV_CMD_DO_REPOSITION,
+    MAV_CMD_DO_SET_ROI_LOCATION,
+    MAV_CMD_DO_SET_ROI,
+    MAV_CMD_DO_DIGICAM_CONTROL,
+    MAV_CMD_DO_MOUNT_CONTROL,
+    MAV_CMD_DO_SET_CAM_TRIGG_DIST,
+    MAV_CMD_DO_GRIPPER,
+    MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN,
+    MAV_CMD_COMPONENT_ARM_DISARM,
+    MAV_CMD_SET_MESSAGE_INTERVAL,
+    MAV_CMD_REQUEST_MESSAGE,
+    MAV_CMD_REQUEST_PROTOCOL_VERSION,
+    MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
+    MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW,
+    MAV_CMD_IMAGE_START_CAPTURE,
+    MAV_CMD_USER_1,
+    MAV_CMD_USER_2,
+    MAV_CMD_USER_3,
+    MAV_CMD_USER_4,
+    MAV_CMD_USER_5,
+];
+
 /// A MAV_CMD by the name the MAVLink spec gives it ("MAV_CMD_USER_1"),
 /// for the commands a ground station, a mission or windhover itself uses;
 /// any other as `MAV_CMD` and its number. The mavlink crate names its
 /// enums only through Debug, which is not for people.
 pub fn command_name(id: u32) -> String {
-    let name = match id {
-        16 => "MAV_CMD_NAV_WAYPOINT",
-        17 => "MAV_CMD_NAV_LOITER_UNLIM",
-        18 => "MAV_CMD_NAV_LOITER_TURNS",
-        19 => "MAV_CMD_NAV_LOITER_TIME",
-        20 => "MAV_CMD_NAV_RETURN_TO_LAUNCH",
-        21 => "MAV_CMD_NAV_LAND",
-        22 => "MAV_CMD_NAV_TAKEOFF",
-        31 => "MAV_CMD_NAV_LOITER_TO_ALT",
-        82 => "MAV_CMD_NAV_SPLINE_WAYPOINT",
-        93 => "MAV_CMD_NAV_DELAY",
-        112 => "MAV_CMD_CONDITION_DELAY",
-        113 => "MAV_CMD_CONDITION_CHANGE_ALT",
-        114 => "MAV_CMD_CONDITION_DISTANCE",
-        115 => "MAV_CMD_CONDITION_YAW",
-        176 => "MAV_CMD_DO_SET_MODE",
-        177 => "MAV_CMD_DO_JUMP",
-        178 => "MAV_CMD_DO_CHANGE_SPEED",
-        179 => "MAV_CMD_DO_SET_HOME",
-        181 => "MAV_CMD_DO_SET_RELAY",
-        183 => "MAV_CMD_DO_SET_SERVO",
-        192 => "MAV_CMD_DO_REPOSITION",
-        195 => "MAV_CMD_DO_SET_ROI_LOCATION",
-        201 => "MAV_CMD_DO_SET_ROI",
-        203 => "MAV_CMD_DO_DIGICAM_CONTROL",
-        205 => "MAV_CMD_DO_MOUNT_CONTROL",
-        206 => "MAV_CMD_DO_SET_CAM_TRIGG_DIST",
-        211 => "MAV_CMD_DO_GRIPPER",
-        246 => "MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN",
-        400 => "MAV_CMD_COMPONENT_ARM_DISARM",
-        511 => "MAV_CMD_SET_MESSAGE_INTERVAL",
-        512 => "MAV_CMD_REQUEST_MESSAGE",
-        519 => "MAV_CMD_REQUEST_PROTOCOL_VERSION",
-        520 => "MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES",
-        1000 => "MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW",
-        2000 => "MAV_CMD_IMAGE_START_CAPTURE",
-        31010 => "MAV_CMD_USER_1",
-        31011 => "MAV_CMD_USER_2",
-        31012 => "MAV_CMD_USER_3",
-        31013 => "MAV_CMD_USER_4",
-        31014 => "MAV_CMD_USER_5",
-        n => return format!("MAV_CMD {n}"),
-    };
-    name.to_string()
+    match NAMED_COMMANDS.iter().find(|(cmd, _)| *cmd as u32 == id) {
+        Some((_, name)) => name.to_string(),
+        None => format!("MAV_CMD {id}"),
+    }
 }
 
 /// A HEARTBEAT's vehicle type in words ("quadrotor"); `MAV_TYPE` and its
 /// number for one a multicopter's autopilot would not send.
 pub fn vehicle_type(t: apm::MavType) -> String {
-    let name = match t as u32 {
-        0 => "generic vehicle",
-        1 => "fixed wing",
-        2 => "quadrotor",
-        3 => "coaxial helicopter",
-        4 => "helicopter",
-        13 => "hexarotor",
-        14 => "octorotor",
-        15 => "tricopter",
-        19..=25 => "VTOL",
-        29 => "dodecarotor",
-        35 => "decarotor",
-        43 => "multirotor",
-        n => return format!("MAV_TYPE {n}"),
+    use apm::MavType as T;
+    let name = match t {
+        T::MAV_TYPE_GENERIC => "generic vehicle",
+        T::MAV_TYPE_FIXED_WING => "fixed wing",
+        T::MAV_TYPE_QUADROTOR => "quadrotor",
+        T::MAV_TYPE_COAXIAL => "coaxial helicopter",
+        T::MAV_TYPE_HELICOPTER => "helicopter",
+        T::MAV_TYPE_HEXAROTOR => "hexarotor",
+        T::MAV_TYPE_OCTOROTOR => "octorotor",
+        T::MAV_TYPE_TRICOPTER => "tricopter",
+        T::MAV_TYPE_VTOL_TAILSITTER_DUOROTOR
+        | T::MAV_TYPE_VTOL_TAILSITTER_QUADROTOR
+        | T::MAV_TYPE_VTOL_TILTROTOR
+        | T::MAV_TYPE_VTOL_FIXEDROTOR
+        | T::MAV_TYPE_VTOL_TAILSITTER
+        | T::MAV_TYPE_VTOL_TILTWING
+        | T::MAV_TYPE_VTOL_RESERVED5 => "VTOL",
+        T::MAV_TYPE_DODECAROTOR => "dodecarotor",
+        T::MAV_TYPE_DECAROTOR => "decarotor",
+        T::MAV_TYPE_GENERIC_MULTIROTOR => "multirotor",
+        _ => return format!("MAV_TYPE {}", t as u32),
     };
     name.to_string()
 }
@@ -306,7 +331,7 @@ pub fn heartbeat() -> MavMessage {
         autopilot: apm::MavAutopilot::MAV_AUTOPILOT_INVALID,
         base_mode: apm::MavModeFlag::empty(),
         system_status: apm::MavState::MAV_STATE_ACTIVE,
-        mavlink_version: 3,
+        mavlink_version: apm::MINOR_MAVLINK_VERSION,
     })
 }
 

@@ -10,7 +10,7 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use common::{base_config, daemon_config};
+use common::{angle_diff, base_config, daemon_config};
 use mavlink::dialects::ardupilotmega::MavMessage;
 use mavlink::MavHeader;
 use windhover::airframe::Airframe;
@@ -140,10 +140,6 @@ fn without_daemon(bytes: &[u8]) -> Vec<u8> {
         }
     }
     out
-}
-
-fn angle_diff(a: f64, b: f64) -> f64 {
-    (a - b + 540.0).rem_euclid(360.0) - 180.0
 }
 
 fn assert_close(got: &Record, want: &Record, what: &str) {

@@ -1,21 +1,33 @@
-//! Self-calibration, the method: legs at known ground velocities
-//! flown against the simulator in memory, the fit of wind and drag from
-//! the telemetry alone, then turns in other winds measured with the result.
+//! Self-calibration, the method: the daemon flies its own pattern (legs at
+//! known ground velocities, `RunMode::SelfCalibrateOnce`) against the
+//! simulator in memory, the fit finds wind and drag from the segments it
+//! recorded, then turns in other winds are measured with the result.
 //!
-//! The pattern is flown by `windhover::pattern_sim` (a minimal
-//! ground-station loop; the simulator's parameters are never read).
+//! The daemon reads only what the autopilot reports, never the simulator's
+//! parameters; the truth is for judging.
 
 mod common;
 
+use std::time::Duration;
+
 use common::*;
+use mavlink::dialects::ardupilotmega::MavMessage;
+use mavlink::MavHeader;
 use windhover::airframe::Airframe;
-use windhover::daemon::RunMode;
-use windhover::pattern_sim::{fly_pattern, pattern};
+use windhover::config::DaemonConfig;
+use windhover::daemon::{Core, RunMode};
+use windhover::manoeuvre::PointStatus;
+use windhover::pattern::PatternData;
+use windhover::samples::StepSample;
 use windhover::selfcal::{self_calibrate, SelfCalError, SelfCalSpec};
 use windhover_sitl::{Scenario, Sim};
 
 const GUESS: &str = include_str!("../config/airframes/x500-ardupilot-uncalibrated.toml");
 const ZOO_X500: &str = include_str!("../sitl/scenarios/zoo/x500-ardupilot.toml");
+
+/// Simulated time a pattern must finish in, s: its legs keep to 180 s,
+/// and taking control before them and the return after take a few more.
+const PATTERN_LIMIT_S: f64 = 300.0;
 
 fn zoo(speed: f64, from: f64, seed: u64) -> Scenario {
     let mut s = Scenario::from_toml_str(ZOO_X500, "x500-ardupilot.toml").unwrap();
@@ -30,31 +42,108 @@ fn guess() -> Airframe {
     Airframe::from_str(std::path::Path::new("guess.toml"), GUESS).unwrap()
 }
 
+/// The daemon config the patterns are flown with: the uncalibrated guess,
+/// and the nose spinning through the pattern (`[calibration] spin`, the
+/// default) or held at each leg's own heading. Everything else is the
+/// daemon's default pattern.
+fn pattern_config(spin: bool) -> DaemonConfig {
+    daemon_config(&format!("{}[calibration]\nspin = {spin}\n", base_config(16)), GUESS)
+}
+
+/// The daemon flies its pattern in `scenario` and completes it: what it
+/// recorded, and the mean true wind (north, east: where the air goes)
+/// from taking control to handing back.
+fn fly(spin: bool, scenario: Scenario) -> (PatternData, (f64, f64)) {
+    let mut pair = Pair::new(&pattern_config(spin), RunMode::SelfCalibrateOnce, scenario);
+    assert!(
+        pair.run_until(PATTERN_LIMIT_S, |p| !p.calibrations.is_empty()),
+        "{:?}",
+        pair.status_texts()
+    );
+    let c = pair.calibrations.remove(0);
+    assert_eq!(c.pattern.status, PointStatus::Complete, "{:?}", c.pattern.status);
+    let wind = pair.mean_true_wind(
+        c.pattern.started_ms as f64 / 1000.0,
+        c.pattern.ended_ms as f64 / 1000.0,
+    );
+    (c.pattern, wind)
+}
+
+/// Wall-clock origin of the tlog's timestamps (2026-06-01).
+const EPOCH_US: u64 = 1_780_315_200_000_000;
+
+/// One .tlog frame: 8-byte big-endian microseconds, then the MAVLink frame.
+fn push_frame(out: &mut Vec<u8>, t_s: f64, header: MavHeader, msg: &MavMessage) {
+    let us = EPOCH_US + (t_s * 1e6).round() as u64;
+    out.extend_from_slice(&us.to_be_bytes());
+    mavlink::write_v2_msg(out, header, msg).unwrap();
+}
+
+/// [`fly`], with every frame on the link both ways written to a tlog, as a
+/// ground station on the link records it (`Pair` keeps neither the
+/// autopilot's headers nor one timeline of both directions, so the core
+/// and the simulator are coupled here as `Pair` couples them): what the
+/// daemon recorded, and the tlog from the start until it handed back.
+fn fly_logged(spin: bool, scenario: Scenario) -> (PatternData, Vec<u8>) {
+    let mut core = Core::new(&pattern_config(spin), RunMode::SelfCalibrateOnce);
+    let mut sim = Sim::new(scenario).unwrap_or_else(|e| panic!("{e}"));
+    let mut tlog = Vec::new();
+    let mut next_tick = 0.0;
+    while sim.time_s() < PATTERN_LIMIT_S {
+        sim.step(0.01);
+        let t = sim.time_s();
+        let now = Duration::from_secs_f64(t);
+        while let Some((h, m)) = sim.poll_outgoing() {
+            push_frame(&mut tlog, t, h, &m);
+            core.handle_message(now, h, m);
+        }
+        if t >= next_tick {
+            core.handle_tick(now);
+            next_tick += 1.0;
+        }
+        let header = core.header();
+        while let Some(m) = core.poll_transmit() {
+            push_frame(&mut tlog, t, header, &m);
+            sim.handle_message(header, m);
+        }
+        if let Some(c) = core.poll_calibration() {
+            assert_eq!(c.pattern.status, PointStatus::Complete, "{:?}", c.pattern.status);
+            return (c.pattern, tlog);
+        }
+    }
+    panic!("no pattern finished in {PATTERN_LIMIT_S} s");
+}
+
+/// A segment's ground speed, m/s (NaN without a ground velocity).
+fn ground_speed(s: &StepSample) -> f64 {
+    s.vn_mps.unwrap_or(f64::NAN).hypot(s.ve_mps.unwrap_or(f64::NAN))
+}
+
 #[test]
 fn the_pattern_finds_the_wind_and_a_drag_model_that_measures_other_winds() {
-    pattern_finds_the_wind_and_the_drag(0.0);
+    pattern_finds_the_wind_and_the_drag(false);
 }
 
 #[test]
 fn a_spinning_pattern_finds_the_wind_and_a_drag_model_that_measures_other_winds() {
-    pattern_finds_the_wind_and_the_drag(windhover::pattern::PatternConfig::default().spin_dps());
+    pattern_finds_the_wind_and_the_drag(true);
 }
 
-/// The pattern flown with its legs' headings (`spin_dps` 0) or spinning;
-/// the fit; turns in other winds measured with the result.
-fn pattern_finds_the_wind_and_the_drag(spin_dps: f64) {
-    let mut sim = Sim::new(zoo(6.0, 240.0, 5)).unwrap();
-    let (segs, (wn, we)) = windhover::pattern_sim::fly_pattern_spun(&mut sim, &pattern(), spin_dps, None);
+/// The pattern flown with its legs' headings or spinning; the fit; turns
+/// in other winds measured with the result.
+fn pattern_finds_the_wind_and_the_drag(spin: bool) {
+    let (pattern, (wn, we)) = fly(spin, zoo(6.0, 240.0, 5));
+    let segs = &pattern.segments;
     // Spinning, every leg is averaged over a turn, and the fit then has no
     // flow angle to give harmonics to.
-    assert_eq!(segs.len(), pattern().len());
-    assert!(segs.iter().all(|s| s.is_turned() == (spin_dps > 0.0)));
+    assert_eq!(segs.len(), pattern.legs_planned);
+    assert!(segs.iter().all(|s| s.is_turned() == spin));
     let af = guess();
-    let cal = self_calibrate(&af, &segs, &SelfCalSpec::default()).unwrap_or_else(|e| panic!("{e}"));
-    assert_eq!(cal.drag.harmonics.is_empty(), spin_dps > 0.0);
+    let cal = self_calibrate(&af, segs, &SelfCalSpec::default()).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(cal.drag.harmonics.is_empty(), spin);
     let (ts, tf) = speed_from(wn, we);
     eprintln!(
-        "self-calibration: wind {:.2} m/s from {:.1} (truth {ts:.2} from {tf:.1}); CdA {:.4} +- {:.4}, k {:.3} +- {:.3}, heading bias {:?}; normalised RMS {:.2}; leave-one-out {:.3} m/s; {} segments, {:.0} s",
+        "self-calibration: wind {:.2} m/s from {:.1} (truth {ts:.2} from {tf:.1}); CdA {:.4} +- {:.4}, k {:.3} +- {:.3}, heading bias {:?}; normalised RMS {:.2}; leave-one-out {:.3} m/s; {} segments at {:?} m/s, {:.0} s",
         cal.wind_speed_mps,
         cal.wind_from_deg,
         cal.cd_area.value,
@@ -65,7 +154,8 @@ fn pattern_finds_the_wind_and_the_drag(spin_dps: f64) {
         cal.normalised_rms,
         windhover::selfcal::rms(&cal.leave_one_out),
         cal.segments,
-        sim.time_s(),
+        pattern.speeds_mps,
+        (pattern.ended_ms - pattern.started_ms) as f64 / 1000.0,
     );
     // The wind within what the fit says it knows (3 standard errors of
     // its components; 0.2-0.3 m/s each in light turbulence).
@@ -113,9 +203,9 @@ fn pattern_finds_the_wind_and_the_drag(spin_dps: f64) {
 fn a_compass_bias_is_found_by_the_pattern() {
     let mut s = zoo(6.0, 240.0, 6);
     s.sensors.heading_error_deg = 5.0;
-    let mut sim = Sim::new(s).unwrap();
-    let (segs, _) = fly_pattern(&mut sim, &pattern());
-    let cal = self_calibrate(&guess(), &segs, &SelfCalSpec::default()).unwrap_or_else(|e| panic!("{e}"));
+    let (pattern, _) = fly(false, s);
+    let cal =
+        self_calibrate(&guess(), &pattern.segments, &SelfCalSpec::default()).unwrap_or_else(|e| panic!("{e}"));
     let b = cal.heading_bias_deg.expect("fitted");
     eprintln!(
         "heading bias {:.2} +- {:.2} deg (simulated compass error 5 deg)",
@@ -164,20 +254,23 @@ fn a_compass_bias_is_found_by_the_pattern() {
 
 #[test]
 fn a_hover_alone_is_refused() {
-    let mut sim = Sim::new(zoo(6.0, 240.0, 7)).unwrap();
-    let (segs, _) = fly_pattern(
-        &mut sim,
-        &[windhover::pattern::Leg {
-            vn_mps: 0.0,
-            ve_mps: 0.0,
-            heading_deg: 0.0,
-            secs: 10.0,
-            settle_s: 5.0,
-        }; 12],
-    );
-    let e = self_calibrate(&guess(), &segs, &SelfCalSpec::default()).unwrap_err();
+    let (pattern, _) = fly(false, zoo(6.0, 240.0, 7));
+    // The pattern's hovers, at its start and its end: the legs at no
+    // ground speed (its other legs fly 2.5 m/s or faster).
+    let hovers: Vec<StepSample> = pattern
+        .segments
+        .iter()
+        .filter(|s| ground_speed(s) < 0.5)
+        .cloned()
+        .collect();
+    assert_eq!(hovers.len(), 2, "{:?}", pattern.segments);
+    // The fit counts its segments before it judges their spread, and two
+    // are too few for that: taken six times each, they stand for a long
+    // hover averaged in as many segments as the pattern's other legs.
+    let long: Vec<StepSample> = hovers.iter().cycle().take(12).cloned().collect();
+    let e = self_calibrate(&guess(), &long, &SelfCalSpec::default()).unwrap_err();
     assert!(matches!(e, SelfCalError::NotSpread { .. }), "{e}");
-    let e = self_calibrate(&guess(), &segs[..2], &SelfCalSpec::default()).unwrap_err();
+    let e = self_calibrate(&guess(), &hovers, &SelfCalSpec::default()).unwrap_err();
     assert!(matches!(e, SelfCalError::TooFewSegments { .. }), "{e}");
 }
 
@@ -199,8 +292,8 @@ fn autopilot_parameters_follow_the_conversion() {
 
 #[test]
 fn calibrate_self_on_the_command_line_writes_the_airframe_and_the_autopilot_parameters() {
-    let mut sim = Sim::new(zoo(6.0, 240.0, 8)).unwrap();
-    let (segs, _) = fly_pattern(&mut sim, &pattern());
+    let (pattern, _) = fly(false, zoo(6.0, 240.0, 8));
+    let segs = pattern.segments;
     let dir = temp_dir("selfcal-cli");
     let csv = dir.join("pattern.csv");
     std::fs::write(&csv, windhover::samples::to_csv(&segs)).unwrap();
@@ -251,23 +344,21 @@ fn calibrate_self_on_the_command_line_writes_the_airframe_and_the_autopilot_para
 
 #[test]
 fn the_legs_of_a_logged_pattern_are_found_again_in_its_tlog() {
-    legs_found_again_in_the_tlog(0.0);
+    legs_found_again_in_the_tlog(false);
 }
 
 #[test]
 fn the_legs_of_a_logged_spinning_pattern_are_found_again_in_its_tlog() {
-    legs_found_again_in_the_tlog(windhover::pattern::PatternConfig::default().spin_dps());
+    legs_found_again_in_the_tlog(true);
 }
 
-/// A pattern flown (spinning at `spin_dps`, or not) and logged; its legs
-/// found in the tlog, turned where they were flown turned.
-fn legs_found_again_in_the_tlog(spin_dps: f64) {
-    let mut sim = Sim::new(zoo(6.0, 240.0, 9)).unwrap();
-    let mut tlog = Vec::new();
-    let (flown, _) =
-        windhover::pattern_sim::fly_pattern_spun(&mut sim, &pattern(), spin_dps, Some(&mut tlog));
+/// A pattern flown (spinning or not) and logged; its legs found in the
+/// tlog, turned where they were flown turned.
+fn legs_found_again_in_the_tlog(spin: bool) {
+    let (pattern, tlog) = fly_logged(spin, zoo(6.0, 240.0, 9));
+    let flown = pattern.segments;
     let found = windhover::replay::pattern_segments(&tlog).unwrap();
-    assert!(found.iter().all(|s| s.is_turned() == (spin_dps > 0.0)));
+    assert!(found.iter().all(|s| s.is_turned() == spin));
     eprintln!("{} legs flown, {} found in the tlog", flown.len(), found.len());
     // Every leg flown is found (legs of the same velocity back to back,
     // the two hovers, may merge), at the same ground velocity.
@@ -339,8 +430,8 @@ fn gusts_in_the_fit_bring_the_drag_closer_to_the_anemometer_calibration() {
         (6.0, 70.0, 33),
         (9.0, 310.0, 34),
     ] {
-        let mut sim = Sim::new(zoo(speed, from, seed)).unwrap();
-        let (segs, _) = fly_pattern(&mut sim, &pattern());
+        let (pattern, _) = fly(false, zoo(speed, from, seed));
+        let segs = pattern.segments;
         for (i, gusts) in [None, SelfCalSpec::default().gust_sd_mps].into_iter().enumerate() {
             let spec = SelfCalSpec {
                 gust_sd_mps: gusts,

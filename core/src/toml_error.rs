@@ -4,11 +4,13 @@
 //! here so that a bad file always names itself, the line and the reason, and
 //! never falls back to defaults silently.
 
+use std::collections::BTreeMap;
 use std::fmt;
 use std::marker::PhantomData;
 use std::path::{Path, PathBuf};
 
-use serde::de::DeserializeSeed;
+use serde::de::{DeserializeSeed, IgnoredAny, MapAccess, SeqAccess, Visitor};
+use toml::Spanned;
 
 /// A configuration file that could not be used.
 #[derive(Debug, thiserror::Error)]
@@ -260,6 +262,156 @@ pub fn find_table(text: &str, table: &str) -> Option<usize> {
     first_inside
 }
 
+/// Where the keys of a document, and of each table directly inside it,
+/// start: the parser's own spans, so a key is found in the table it is
+/// written in (under `[trigger]`, in `trigger = { .. }` or as
+/// `trigger.key = ..`), never at a key of the same name in another table,
+/// in a string or in a comment.
+#[derive(Debug, Clone)]
+pub struct KeySpans<'t> {
+    text: &'t str,
+    /// The top level's keys by name. None when the parser cannot give
+    /// their spans (a date-time as a top-level value): then the text is
+    /// searched instead, with [`find_key_in`] and [`find_table`].
+    top: Option<BTreeMap<String, TopKey>>,
+}
+
+/// A top-level key: where it starts, and its own keys when it is a table.
+#[derive(Debug, Clone)]
+struct TopKey {
+    at: usize,
+    keys: BTreeMap<String, usize>,
+}
+
+impl<'t> KeySpans<'t> {
+    /// The spans of `text`'s keys (a document that parses; a syntax
+    /// error is [`parse_toml`]'s to report).
+    pub fn of(text: &'t str) -> KeySpans<'t> {
+        let top = toml::from_str::<TopKeys>(text).ok().map(|t| t.0);
+        KeySpans { text, top }
+    }
+
+    /// Byte offset of the first character of `key` as written in the
+    /// table `table` ("" for the top level).
+    pub fn key(&self, table: &str, key: &str) -> Option<usize> {
+        match &self.top {
+            None => find_key_in(self.text, table, key),
+            Some(top) if table.is_empty() => top.get(key).map(|k| k.at),
+            Some(top) => top.get(table)?.keys.get(key).copied(),
+        }
+    }
+
+    /// Byte offset of where the top-level table `table` is opened: the `[`
+    /// of its header (the first header naming it, `[table]` or
+    /// `[table.inner]`), else its key (`table = { .. }`, `table.key = ..`).
+    /// None for the top level, which has no header.
+    pub fn table(&self, table: &str) -> Option<usize> {
+        if table.is_empty() {
+            return None;
+        }
+        match &self.top {
+            None => find_table(self.text, table).or_else(|| find_key_in(self.text, "", table)),
+            Some(top) => top.get(table).map(|k| opening(self.text, k.at)),
+        }
+    }
+}
+
+/// The `[` (or `[[`) of the header whose first name starts at `at`, or
+/// `at` itself when the key there is not in a header.
+fn opening(text: &str, at: usize) -> usize {
+    let before = text
+        .get(..at)
+        .unwrap_or_default()
+        .trim_end_matches(|c: char| c == ' ' || c == '\t');
+    match before.strip_suffix('[') {
+        Some(b) => b.strip_suffix('[').unwrap_or(b).len(),
+        None => at,
+    }
+}
+
+/// A document's top-level keys with their spans (what [`KeySpans`] keeps).
+struct TopKeys(BTreeMap<String, TopKey>);
+
+impl<'de> serde::Deserialize<'de> for TopKeys {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<TopKeys, D::Error> {
+        struct Top;
+        impl<'de> Visitor<'de> for Top {
+            type Value = TopKeys;
+
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str("a TOML document")
+            }
+
+            fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<TopKeys, A::Error> {
+                let mut out = BTreeMap::new();
+                while let Some(key) = map.next_key::<Spanned<String>>()? {
+                    let at = key.span().start;
+                    let OwnKeys(keys) = map.next_value()?;
+                    out.insert(key.into_inner(), TopKey { at, keys });
+                }
+                Ok(TopKeys(out))
+            }
+        }
+        d.deserialize_map(Top)
+    }
+}
+
+/// A value's own keys and where each starts: a table's, none for any
+/// other value (their values are passed over unread).
+#[derive(Default)]
+struct OwnKeys(BTreeMap<String, usize>);
+
+impl<'de> serde::Deserialize<'de> for OwnKeys {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<OwnKeys, D::Error> {
+        d.deserialize_any(OwnKeysVisitor)
+    }
+}
+
+struct OwnKeysVisitor;
+
+impl<'de> Visitor<'de> for OwnKeysVisitor {
+    type Value = OwnKeys;
+
+    fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("a TOML value")
+    }
+
+    fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<OwnKeys, A::Error> {
+        let mut keys = BTreeMap::new();
+        while let Some(key) = map.next_key::<Spanned<String>>()? {
+            map.next_value::<IgnoredAny>()?;
+            let at = key.span().start;
+            keys.insert(key.into_inner(), at);
+        }
+        Ok(OwnKeys(keys))
+    }
+
+    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<OwnKeys, A::Error> {
+        while seq.next_element::<IgnoredAny>()?.is_some() {}
+        Ok(OwnKeys::default())
+    }
+
+    fn visit_bool<E: serde::de::Error>(self, _: bool) -> Result<OwnKeys, E> {
+        Ok(OwnKeys::default())
+    }
+
+    fn visit_i64<E: serde::de::Error>(self, _: i64) -> Result<OwnKeys, E> {
+        Ok(OwnKeys::default())
+    }
+
+    fn visit_u64<E: serde::de::Error>(self, _: u64) -> Result<OwnKeys, E> {
+        Ok(OwnKeys::default())
+    }
+
+    fn visit_f64<E: serde::de::Error>(self, _: f64) -> Result<OwnKeys, E> {
+        Ok(OwnKeys::default())
+    }
+
+    fn visit_str<E: serde::de::Error>(self, _: &str) -> Result<OwnKeys, E> {
+        Ok(OwnKeys::default())
+    }
+}
+
 /// The table a header line opens (`[a.b]` and `[[a.b]]` give "a.b"), or
 /// None when the line is no header. A line of a multi-line array that
 /// starts with `[` is told apart by what follows its closing bracket.
@@ -313,6 +465,31 @@ mod tests {
         assert_eq!(table(""), None);
         let t = "[x.y]\nk = 1\n";
         assert_eq!(find_table(t, "x"), Some(0));
+    }
+
+    #[test]
+    fn key_spans_find_a_key_only_where_it_is_written() {
+        let t = concat!(
+            "top = 1\nd = { k = 5 }\n[a]\nk = 1\n[a.b]\nk = 2\n",
+            "[ c ]\n  k = 3\n[e]\ns = \"\"\"\nk = 4\n\"\"\"\n",
+        );
+        let s = KeySpans::of(t);
+        let at = |o: Option<usize>| o.map(|o| line_col(t, o));
+        assert_eq!(at(s.key("", "top")), Some((1, 1)));
+        assert_eq!(at(s.key("d", "k")), Some((2, 7)));
+        assert_eq!(at(s.key("a", "k")), Some((4, 1)));
+        assert_eq!(at(s.key("c", "k")), Some((8, 3)));
+        // Inside a string it is no key; the text search is fooled.
+        assert_eq!(s.key("e", "k"), None);
+        assert_eq!(at(find_key_in(t, "e", "k")), Some((11, 1)));
+        assert_eq!(at(s.table("a")), Some((3, 1)));
+        assert_eq!(at(s.table("c")), Some((7, 1)));
+        assert_eq!(at(s.table("d")), Some((2, 1)));
+        assert_eq!(s.table(""), None);
+        assert_eq!(s.table("z"), None);
+        // A table opened only by a table inside it: that header.
+        let t = "[x.y]\nk = 1\n";
+        assert_eq!(KeySpans::of(t).table("x"), Some(0));
     }
 
     #[derive(Debug, serde::Deserialize)]

@@ -204,10 +204,7 @@ pub fn speed_from(n: f64, e: f64) -> (f64, f64) {
     (n.hypot(e), (-e).atan2(-n).to_degrees().rem_euclid(360.0))
 }
 
-/// Signed smallest angle a - b, degrees.
-pub fn angle_diff(a: f64, b: f64) -> f64 {
-    (a - b + 540.0).rem_euclid(360.0) - 180.0
-}
+pub use windhover::estimator::circular::angle_diff;
 
 /// The daemon config the pair tests use: GUIDED already, quick steps.
 pub fn base_config(steps: usize) -> String {

@@ -20,6 +20,11 @@ pub fn wrap_180(deg: f64) -> f64 {
     wrap_360(deg + 180.0) - 180.0
 }
 
+/// The signed smallest angle from `b` to `a`, degrees in [-180, 180).
+pub fn angle_diff(a: f64, b: f64) -> f64 {
+    wrap_180(a - b)
+}
+
 /// Circular mean and standard deviation of a set of angles.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CircularStats {
