@@ -322,7 +322,7 @@ fn opening(text: &str, at: usize) -> usize {
     let before = text
         .get(..at)
         .unwrap_or_default()
-        .trim_end_matches(|c: char| c == ' ' || c == '\t');
+        .trim_end_matches([' ', '\t']);
     match before.strip_suffix('[') {
         Some(b) => b.strip_suffix('[').unwrap_or(b).len(),
         None => at,

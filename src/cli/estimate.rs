@@ -47,8 +47,7 @@ pub(super) fn execute(args: EstimateArgs) -> anyhow::Result<ExitCode> {
     let steps =
         samples::parse_csv(&text, airframe.motors.len()).with_context(|| format!("{}", path.display()))?;
     let opts = options(&airframe, speed_model, direction);
-    let est =
-        estimator::estimate(&airframe, &steps, opts).with_context(|| format!("{}", path.display()))?;
+    let est = estimator::estimate(&airframe, &steps, opts).with_context(|| format!("{}", path.display()))?;
     println!("{}", serde_json::to_string_pretty(&est)?);
     Ok(ExitCode::SUCCESS)
 }

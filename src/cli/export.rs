@@ -64,8 +64,7 @@ pub(super) fn execute(args: ExportArgs) -> anyhow::Result<ExitCode> {
 
 /// `--format csv`: the spreadsheet CSV into the file given, else stdout.
 fn write_csv(results: &Path, output: Option<PathBuf>) -> anyhow::Result<ExitCode> {
-    let text =
-        std::fs::read_to_string(results).with_context(|| format!("reading {}", results.display()))?;
+    let text = std::fs::read_to_string(results).with_context(|| format!("reading {}", results.display()))?;
     let (records, _) = windhover::results::read_records(&text);
     let csv = windhover::report::to_csv(&records);
     match output {
@@ -117,8 +116,7 @@ fn write_uasdc(args: ExportArgs) -> anyhow::Result<ExitCode> {
     };
     let level = from_config.as_ref().map_or("c1", |i| i.processing_level.as_str());
     let ids = windhover::export::UasdcIds::new(&operator, &airframe)?.with_level(level)?;
-    let text =
-        std::fs::read_to_string(&results).with_context(|| format!("reading {}", results.display()))?;
+    let text = std::fs::read_to_string(&results).with_context(|| format!("reading {}", results.display()))?;
     let (records, torn) = windhover::results::read_records(&text);
     if torn > 0 {
         eprintln!("{}: {torn} unreadable lines skipped", results.display());

@@ -3,7 +3,6 @@
 //! the shell writes the fit's files beside the results.
 
 use crate::config::DaemonConfig;
-use crate::estimator::Options;
 use crate::manoeuvre::Severity;
 use crate::point;
 use crate::results::utc_now;
@@ -18,27 +17,7 @@ pub(super) fn precision_check(
 ) -> crate::manoeuvre::PrecisionCheck {
     let af = airframe.clone();
     crate::manoeuvre::PrecisionCheck(Box::new(move |steps| {
-        let p = crate::manoeuvre::PointData {
-            status: crate::manoeuvre::PointStatus::Complete,
-            steps: steps.to_vec(),
-            steps_planned: steps.len(),
-            started_ms: 0,
-            ended_ms: 0,
-            lat_deg: f64::NAN,
-            lon_deg: f64::NAN,
-            alt_msl_m: f64::NAN,
-            alt_rel_m: f64::NAN,
-            index: 0,
-            rejected_messages: 0,
-            heading_sd_deg,
-            heading_sd_source: "prior",
-            heading_test_ratio: None,
-            continuous: true,
-            heading_anchor: None,
-        };
-        point::evaluate(&af, &p, Options::from_airframe(&af), String::new())
-            .0
-            .speed_se_mps
+        point::speed_se_of_steps(&af, steps, heading_sd_deg)
     }))
 }
 

@@ -1,0 +1,223 @@
+//! The calibration's unit tests. Turns are made from a known drag: its form
+//! must be recovered and chosen by them, and the one-standard-error rule
+//! must rank as it says.
+
+use super::fit::steepest_lean_deg;
+use super::*;
+use crate::airframe::{tilt_factor, Airframe};
+use crate::estimator::density;
+use crate::estimator::direction::attitude_of_tilt;
+use crate::estimator::speed::G;
+
+/// 16-step turns in winds of 3 to 12 m/s from a drag whose area falls
+/// with the tilt as the cross-flow term says (gamma = -1), no noise.
+fn turns(af: &Airframe, cda: f64, k: f64, gamma: f64) -> Vec<RefTurn> {
+    let weight = af.mass_kg * G;
+    [
+        (3.0, 20.0),
+        (5.0, 140.0),
+        (8.0, 260.0),
+        (10.0, 75.0),
+        (12.0, 300.0),
+    ]
+    .iter()
+    .map(|&(v, from): &(f64, f64)| {
+        let steps = (0..16)
+            .map(|i| {
+                let mut s = StepSample {
+                    t_s: f64::from(i),
+                    heading_deg: 22.5 * f64::from(i),
+                    roll_deg: 0.0,
+                    pitch_deg: 0.0,
+                    power: vec![f64::NAN; 4],
+                    pressure_pa: None,
+                    temperature_c: None,
+                    vn_mps: Some(0.0),
+                    ve_mps: Some(0.0),
+                    alt_m_msl: None,
+                };
+                let rho = density::density(af.air_density, &s);
+                // Solve m g tan(a) = 1/2 rho CdA (1 + gamma tan^2 a) V^2 + k V.
+                let mut t = 0.0;
+                for _ in 0..50 {
+                    t = (0.5 * rho * cda * tilt_factor(gamma, t) * v * v + k * v) / weight;
+                }
+                // The vehicle leans into the wind, towards where it comes from.
+                let f = from.to_radians();
+                let (roll, pitch) = attitude_of_tilt(t * f.cos(), t * f.sin(), s.heading_deg);
+                s.roll_deg = roll;
+                s.pitch_deg = pitch;
+                s
+            })
+            .collect();
+        RefTurn {
+            name: format!("{v}"),
+            steps,
+            speed_mps: v,
+            from_deg: from,
+        }
+    })
+    .collect()
+}
+
+#[test]
+fn the_held_tilt_term_recovers_a_drag_of_its_form_and_the_plain_model_does_not() {
+    let af = crate::airframe::test_quad("cd_area_m2 = 0.04");
+    let set = turns(&af, 0.05, 0.16, CROSS_FLOW_TILT_COEFF);
+    let spec = |tilt| FitSpec::new(Vec::new(), tilt);
+    let held = calibrate_spec(&af, &set, &spec(TiltTerm::Held(CROSS_FLOW_TILT_COEFF))).unwrap();
+    assert!((held.drag.cd_area_m2 - 0.05).abs() < 1e-6, "{:?}", held.drag);
+    assert!((held.drag.linear_coeff - 0.16).abs() < 1e-5, "{:?}", held.drag);
+    assert_eq!(held.drag.tilt_coeff, CROSS_FLOW_TILT_COEFF);
+    // Left out, every turn within the others' leans reads exactly; the
+    // fastest, beyond them, reads with the term held at the steepest
+    // lean of the rest: the price of not extrapolating a term where it
+    // was not judged, 0.2 m/s at 12 m/s from turns up to 10 m/s when
+    // the drag truly has that form (against 0.6-0.75 m/s saved on
+    // ArduCopter SITL, whose drag does not).
+    let (inside, fastest) = held.leave_one_out.split_at(set.len() - 1);
+    assert!(speed_rms(inside) < 1e-3, "{}", speed_rms(inside));
+    let off = (fastest[0].speed_mps - fastest[0].ref_speed_mps).abs();
+    assert!(off > 1e-3 && off < 0.25, "{off}");
+    let steepest = steepest_lean_deg(&set.iter().collect::<Vec<_>>()).unwrap();
+    assert_eq!(held.drag.tilt_judged_deg, Some(steepest));
+    // The default is the held cross-flow term.
+    let default = calibrate_orders(&af, &set, &[]).unwrap();
+    assert_eq!(default.drag, held.drag);
+    // Quadratic plus linear bends C_D A and k to fit the same turns
+    // and leaves a speed error of its own.
+    let plain = calibrate_spec(&af, &set, &spec(TiltTerm::Held(0.0))).unwrap();
+    assert_eq!(plain.drag.tilt_coeff, 0.0);
+    assert!((plain.drag.cd_area_m2 - 0.05).abs() > 0.003, "{:?}", plain.drag);
+    assert!(
+        speed_rms(&plain.leave_one_out) > 0.02,
+        "{}",
+        speed_rms(&plain.leave_one_out)
+    );
+}
+
+/// The same turns with each step's lean jittered by `sd_deg` (a fixed
+/// pseudo-random sequence), as turbulence and sensor noise would.
+fn jittered(mut set: Vec<RefTurn>, sd_deg: f64) -> Vec<RefTurn> {
+    let mut x = 0x2545_f491_u64;
+    let mut next = || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        (x % 10_000) as f64 / 10_000.0 - 0.5
+    };
+    for t in &mut set {
+        for s in &mut t.steps {
+            s.roll_deg += sd_deg * 3.46 * next();
+            s.pitch_deg += sd_deg * 3.46 * next();
+        }
+    }
+    set
+}
+
+#[test]
+fn selection_finds_the_form_the_turns_were_made_with() {
+    let af = crate::airframe::test_quad("cd_area_m2 = 0.04");
+    let chosen = |gamma: f64, k: f64, jitter: f64| {
+        let set = jittered(turns(&af, 0.05, k, gamma), jitter);
+        let (cal, sel) = select(&af, &set).unwrap();
+        assert_eq!(sel.criterion, Criterion::CrossValidation);
+        assert!(sel.too_few.is_none());
+        (sel.scores[sel.chosen].spec.clone(), cal)
+    };
+    // Quadratic plus linear: the quadratic alone is far off, the
+    // richer forms earn nothing beyond one standard error.
+    let (spec, cal) = chosen(0.0, 0.16, 0.02);
+    assert_eq!(spec.tilt, TiltTerm::Held(0.0), "{}", spec.label());
+    assert!(spec.linear, "{}", spec.label());
+    assert!((cal.drag.cd_area_m2 - 0.05).abs() < 0.002, "{:?}", cal.drag);
+    // The cross-flow form: quadratic plus linear leaves an error of its own.
+    let (spec, cal) = chosen(CROSS_FLOW_TILT_COEFF, 0.16, 0.02);
+    assert_ne!(spec.tilt, TiltTerm::Held(0.0), "{}", spec.label());
+    assert!((cal.drag.cd_area_m2 - 0.05).abs() < 0.004, "{:?}", cal.drag);
+}
+
+#[test]
+fn two_turns_fit_what_they_determine_and_write_no_extrapolation_error() {
+    let af = crate::airframe::test_quad("cd_area_m2 = 0.04");
+    let all = jittered(turns(&af, 0.05, 0.16, CROSS_FLOW_TILT_COEFF), 0.05);
+    let two: Vec<RefTurn> = vec![all[0].clone(), all[4].clone()];
+    let why = too_few(&two).expect("two turns are too few");
+    assert!(why.contains("2 turns") && why.contains("9.0 m/s apart"), "{why}");
+    assert!(candidates(&two)
+        .iter()
+        .all(|c| c.linear && c.tilt == TiltTerm::Held(0.0)));
+    let (cal, sel) = select(&af, &two).unwrap();
+    assert_eq!(sel.criterion, Criterion::WhatTheTurnsDetermine);
+    assert_eq!(sel.scores.len(), 1);
+    // Leaving one of two out extrapolates from a single wind: its error
+    // is large, and not what the airframe's later points should carry.
+    let loo = speed_rms(&cal.leave_one_out);
+    let sd = cal.drag.model_sd_mps;
+    assert!(sd > 0.0 && sd < 0.25, "model_sd_mps {sd}");
+    assert!(loo > 2.0 * sd, "leave-one-out {loo} against model_sd_mps {sd}");
+    // The same two turns at one speed cannot tell the linear term.
+    let mut same = two.clone();
+    same[1].speed_mps = same[0].speed_mps + 0.5;
+    let one = candidates(&same);
+    assert!(one.len() == 1 && !one[0].linear && one[0].even_split, "{one:?}");
+    // Its drag halves the quadratic's area and puts the other half of
+    // the force in the linear term.
+    let (cal, _) = select(&af, &same).unwrap();
+    let quad = calibrate_spec(&af, &same, &one[0].clone().with_linear(false).with_split(false)).unwrap();
+    assert!((cal.drag.cd_area_m2 - 0.5 * quad.drag.cd_area_m2).abs() < 1e-9);
+    assert!(cal.drag.linear_coeff > 0.0 && quad.drag.linear_coeff == 0.0);
+    // One turn is too few as well.
+    assert!(too_few(&two[..1]).unwrap().starts_with("1 turn with"));
+}
+
+#[test]
+fn the_one_standard_error_rule_takes_the_simplest_within_the_best_ones_noise() {
+    let r = |index, value, se, parameters, fit| Ranked {
+        index,
+        value,
+        se,
+        parameters,
+        fit,
+        errors: Vec::new(),
+    };
+    let s = [
+        r(0, 0.30, 0.02, 1, 0.2),
+        r(1, 0.12, 0.03, 2, 0.1),
+        r(2, 0.10, 0.03, 3, 0.1),
+        r(3, 0.14, 0.01, 4, 0.1),
+    ];
+    assert_eq!(one_se_rule(&s), Some((1, 2)));
+    let tight = [
+        r(0, 0.30, 0.02, 1, 0.2),
+        r(1, 0.12, 0.03, 2, 0.1),
+        r(2, 0.10, 0.01, 3, 0.1),
+    ];
+    assert_eq!(one_se_rule(&tight), Some((2, 2)));
+    // As rich as each other: the later only if better both fitted and left out.
+    let mixed = [r(0, 0.11, 0.03, 2, 0.06), r(1, 0.12, 0.03, 2, 0.05)];
+    assert_eq!(one_se_rule(&mixed), Some((0, 0)));
+    let both = [r(0, 0.12, 0.03, 2, 0.06), r(1, 0.11, 0.03, 2, 0.05)];
+    assert_eq!(one_se_rule(&both), Some((1, 1)));
+    // Turn by turn: a gain within its own noise keeps the plainer, one
+    // beyond it does not.
+    let with = |mut x: Ranked, e: &[f64]| {
+        x.errors = e.to_vec();
+        x
+    };
+    let noisy = [
+        with(r(0, 0.12, 0.03, 2, 0.06), &[0.10, 0.14, 0.12, 0.12]),
+        with(r(1, 0.11, 0.03, 2, 0.05), &[0.13, 0.10, 0.09, 0.12]),
+    ];
+    assert_eq!(one_se_rule(&noisy), Some((0, 1)));
+    let steady = [
+        with(r(0, 0.12, 0.03, 2, 0.06), &[0.12, 0.12, 0.12, 0.12]),
+        with(r(1, 0.11, 0.03, 2, 0.05), &[0.11, 0.11, 0.10, 0.11]),
+    ];
+    assert_eq!(one_se_rule(&steady), Some((1, 1)));
+    assert_eq!(one_se_rule(&[r(0, f64::NAN, 0.0, 1, 0.1)]), None);
+    let (rms, se) = rms_and_se(&[0.1, -0.1, 0.1, -0.1]).unwrap();
+    assert!((rms - 0.1).abs() < 1e-12 && se.abs() < 1e-12);
+    let (_, se) = rms_and_se(&[0.0, 0.2, 0.0, 0.2]).unwrap();
+    assert!(se > 0.01, "{se}");
+}
