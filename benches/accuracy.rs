@@ -52,8 +52,8 @@ use windhover::calibrate::{
 use windhover::config::DaemonConfig;
 use windhover::daemon::CalibrationOutcome;
 use windhover::daemon::{Core, RunMode};
-use windhover::estimator::{estimate, Options};
 use windhover::estimator::circular::angle_diff;
+use windhover::estimator::{estimate, Options};
 use windhover::point::Record;
 use windhover::samples::StepSample;
 use windhover::selfcal::SelfCalibration;

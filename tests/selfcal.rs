@@ -47,7 +47,10 @@ fn guess() -> Airframe {
 /// default) or held at each leg's own heading. Everything else is the
 /// daemon's default pattern.
 fn pattern_config(spin: bool) -> DaemonConfig {
-    daemon_config(&format!("{}[calibration]\nspin = {spin}\n", base_config(16)), GUESS)
+    daemon_config(
+        &format!("{}[calibration]\nspin = {spin}\n", base_config(16)),
+        GUESS,
+    )
 }
 
 /// The daemon flies its pattern in `scenario` and completes it: what it
@@ -204,8 +207,8 @@ fn a_compass_bias_is_found_by_the_pattern() {
     let mut s = zoo(6.0, 240.0, 6);
     s.sensors.heading_error_deg = 5.0;
     let (pattern, _) = fly(false, s);
-    let cal =
-        self_calibrate(&guess(), &pattern.segments, &SelfCalSpec::default()).unwrap_or_else(|e| panic!("{e}"));
+    let cal = self_calibrate(&guess(), &pattern.segments, &SelfCalSpec::default())
+        .unwrap_or_else(|e| panic!("{e}"));
     let b = cal.heading_bias_deg.expect("fitted");
     eprintln!(
         "heading bias {:.2} +- {:.2} deg (simulated compass error 5 deg)",

@@ -83,7 +83,6 @@ impl Manoeuvre {
         Ok(())
     }
 
-
     pub(super) fn on_mode(&mut self, now: u64, mode: FlightMode) {
         if let Some((target, ours)) = self.restoring {
             if mode == target {

@@ -92,7 +92,6 @@ pub enum Rejection {
     Denied(String),
 }
 
-
 /// The speed's standard error (m/s) the bins of a continuous turn would
 /// give as they stand, or None when they give no estimate. The daemon
 /// supplies it (the estimator on its airframe), so the core needs neither.
@@ -106,4 +105,3 @@ impl std::fmt::Debug for PrecisionCheck {
         f.write_str("PrecisionCheck")
     }
 }
-

@@ -278,7 +278,6 @@ impl Manoeuvre {
         m.name(self.flavour())
     }
 
-
     /// A request to measure. Err says why not (for COMMAND_ACK and STATUSTEXT).
     pub fn handle_trigger(&mut self, now: u64, trigger: Trigger) -> Result<(), Rejection> {
         if self.job.is_some() {

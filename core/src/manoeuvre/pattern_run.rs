@@ -396,7 +396,9 @@ impl Manoeuvre {
 
     pub(super) fn emit_pattern(&mut self, now: u64, status: PointStatus) {
         let Some(job) = &mut self.job else { return };
-        let Activity::Pattern(sc) = &mut job.activity else { return };
+        let Activity::Pattern(sc) = &mut job.activity else {
+            return;
+        };
         let Some(run) = &mut sc.run else {
             // Ended before its first leg: nothing flown, the reason kept.
             let data = PatternData {

@@ -28,7 +28,6 @@ pub(super) struct Spin {
     pub(super) since: u64,
 }
 
-
 impl Manoeuvre {
     pub(super) fn start_spin(&mut self, now: u64) {
         let n = self.cfg.steps;

@@ -12,11 +12,20 @@ use crate::estimator::circular::wrap_180;
 pub(super) enum Stage {
     /// Turning towards the target; `since` is when the step was commanded
     /// (or the vehicle came back within `max_drift_m`).
-    Approach { since: u64 },
+    Approach {
+        since: u64,
+    },
     /// Stopped near the target: the heading must stay within the tolerance
     /// of `ref_deg` for the settle time. `approach` is the Approach's `since`.
-    Settle { since: u64, approach: u64, ref_deg: f64 },
-    Dwell { since: u64, acc: Box<Accumulator> },
+    Settle {
+        since: u64,
+        approach: u64,
+        ref_deg: f64,
+    },
+    Dwell {
+        since: u64,
+        acc: Box<Accumulator>,
+    },
 }
 
 /// A dwell ends with at least this many attitude samples (10 Hz over
@@ -41,7 +50,11 @@ impl Manoeuvre {
             }
         }
         let n = self.cfg.steps;
-        if self.job.as_ref().is_some_and(|j| matches!(j.activity, Activity::Spin)) {
+        if self
+            .job
+            .as_ref()
+            .is_some_and(|j| matches!(j.activity, Activity::Spin))
+        {
             self.start_spin(now);
             return;
         }
@@ -67,7 +80,6 @@ impl Manoeuvre {
             stage: Stage::Approach { since: now },
         };
     }
-
 
     pub(super) fn tick_turn(&mut self, now: u64, step: usize, stage: Stage) {
         let Some((_, att)) = self.vehicle.attitude else {
