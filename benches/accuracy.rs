@@ -462,7 +462,7 @@ fn fly(cfg: &DaemonConfig, scenario: Scenario) -> Result<Flown, String> {
     while c.sim.time_s() < POINT_LIMIT_S {
         c.step();
         if let Some((record, samples)) = c.core.poll_record() {
-            if record.status != "ok" {
+            if !record.status.is_ok() {
                 return Err(record.status.to_string());
             }
             let (from_s, to_s) = (record.vehicle_time_s - record.duration_s, record.vehicle_time_s);

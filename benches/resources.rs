@@ -443,10 +443,10 @@ min_alt_m = 5.0
         hwm_kb,
         rss_kb,
         points: recs.len(),
-        ok_points: recs.iter().filter(|r| r.status == "ok").count(),
+        ok_points: recs.iter().filter(|r| r.status.is_ok()).count(),
         not_ok: recs
             .iter()
-            .filter(|r| r.status != "ok")
+            .filter(|r| !r.status.is_ok())
             .map(|r| r.status.to_string())
             .collect(),
         rates,

@@ -309,7 +309,7 @@ results = "/nonexistent/never-written.jsonl"
         }
         while let Some((r, samples)) = core.poll_record() {
             produced += 1;
-            let key = if r.status == "ok" {
+            let key = if r.status.is_ok() {
                 "ok".to_string()
             } else {
                 // "aborted: mode changed to LOITER: pilot has control" -> its kind.
@@ -353,7 +353,7 @@ results = "/nonexistent/never-written.jsonl"
     let (on_disk, torn) = read_records(&text);
     let bad_status = on_disk
         .iter()
-        .filter(|r| !(r.status == "ok" || r.status.to_string().starts_with("aborted: ")))
+        .filter(|r| !(r.status.is_ok() || r.status.to_string().starts_with("aborted: ")))
         .count();
     let growth_kib = rss_max_after.saturating_sub(rss_warm);
     // The run may end in the middle of a point.

@@ -175,7 +175,7 @@ pub fn flights(records: &[Record]) -> Result<Vec<Vec<(f64, &Record)>>, ExportErr
         if new_flight {
             out.push(Vec::new());
         }
-        let usable = r.status == "ok"
+        let usable = r.status.is_ok()
             && r.speed_mps.is_some_and(f64::is_finite)
             && r.from_deg.is_some_and(f64::is_finite)
             && [r.lat_deg, r.lon_deg, r.alt_m_msl].iter().all(|x| x.is_finite());

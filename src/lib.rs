@@ -9,8 +9,8 @@
 // The measurement core, re-exported so `windhover::manoeuvre` and the rest
 // keep their paths.
 pub use windhover_core::{
-    airframe, calibrate, estimator, geo, input, manoeuvre, marker, pattern, point, samples, segment, selfcal,
-    steps, timeline, toml_error, utc, yaw_track,
+    airframe, calibrate, estimator, geo, heading_sd, input, manoeuvre, marker, pattern, point, samples,
+    segment, selfcal, status, steps, timeline, toml_error, utc, yaw_track,
 };
 
 pub mod config;

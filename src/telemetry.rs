@@ -6,7 +6,7 @@
 //! NaN; a message that fails is reported as [`Telemetry::Rejected`] and
 //! counted, never passed on. Pure: no I/O, no clock.
 
-use mavlink::dialects::ardupilotmega::{MavAutopilot, MavMessage, MavModeFlag, MavResult, MavType};
+use mavlink::dialects::ardupilotmega::{MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavResult, MavType};
 
 pub use windhover_core::input::*;
 
@@ -234,7 +234,12 @@ pub fn from_mavlink(msg: &MavMessage) -> Option<Telemetry> {
         MavMessage::ESTIMATOR_STATUS(e) => test_ratio(f64::from(e.mag_ratio), "ESTIMATOR_STATUS")?,
         MavMessage::EKF_STATUS_REPORT(e) => test_ratio(f64::from(e.compass_variance), "EKF_STATUS_REPORT")?,
         MavMessage::COMMAND_ACK(a) => T::Ack {
-            command: a.command as u32,
+            command: match a.command {
+                MavCmd::MAV_CMD_DO_SET_MODE => AckedCommand::SetMode,
+                MavCmd::MAV_CMD_CONDITION_YAW => AckedCommand::ConditionYaw,
+                MavCmd::MAV_CMD_DO_REPOSITION => AckedCommand::Reposition,
+                _ => AckedCommand::Other,
+            },
             result: ack_result(a.result),
         },
         _ => return None,

@@ -32,7 +32,7 @@ fn fly(
     let mut p = Pair::new(&cfg, RunMode::MeasureOnce, s);
     assert!(p.run_until(300.0, |p| !p.records.is_empty()));
     let (r, samples) = p.records.remove(0);
-    assert_eq!(r.status, "ok");
+    assert_eq!(r.status, windhover::point::Status::Ok);
     let (n, e) = p.mean_true_wind(r.vehicle_time_s - r.duration_s, r.vehicle_time_s);
     (r, samples, speed_from(n, e))
 }

@@ -37,7 +37,7 @@ fn check(flavour: Flavour) {
         "{flavour:?} continuous: {} {:?} m/s from {:?} (truth {ts:.2} from {tf:.1}), {:.1} s",
         r.status, r.speed_mps, r.from_deg, r.duration_s
     );
-    assert_eq!(r.status, "ok");
+    assert_eq!(r.status, windhover::point::Status::Ok);
     assert_eq!(r.steps.len(), 16);
     let (s, f) = (r.speed_mps.unwrap(), r.from_deg.unwrap());
     assert!((s - ts).abs() < 0.4, "{s} vs {ts}");
@@ -93,7 +93,7 @@ fn continuous_over_udp_ardupilot_and_tcp_px4() {
         let (code, out, err, sim, dir) = measure_over_socket(flavour, kind, name, None);
         assert_eq!(code, Some(0), "{flavour:?} stderr:\n{err}");
         let r: windhover::point::Record = serde_json::from_str(out.trim()).unwrap();
-        assert_eq!(r.turn_mode, "continuous");
+        assert_eq!(r.turn_mode, windhover::manoeuvre::TurnMode::Continuous);
         assert_eq!(r.steps.len(), 16);
         let (ts, tf) = sim.mean_truth(r.vehicle_time_s - r.duration_s, r.vehicle_time_s);
         let (s, f) = (r.speed_mps.unwrap(), r.from_deg.unwrap());
@@ -125,7 +125,7 @@ fn continuous_over_udp_ardupilot_and_tcp_px4() {
             l.from_deg,
             l.steps.len()
         );
-        assert_eq!(l.status, "ok");
+        assert_eq!(l.status, windhover::point::Status::Ok);
         assert_eq!(l.steps.len(), 16);
         assert!((l.speed_mps.unwrap() - s).abs() < 0.2, "{:?} vs {s}", l.speed_mps);
         assert!(
@@ -178,8 +178,8 @@ fn adaptive_length_turns_until_the_speed_is_sure_enough() {
         "easy target: {:.1} s, se {:?}; unreachable: {:.1} s, se {:?}",
         easy.duration_s, easy.speed_se_mps, hard.duration_s, hard.speed_se_mps
     );
-    assert_eq!(easy.status, "ok");
-    assert_eq!(hard.status, "ok");
+    assert_eq!(easy.status, windhover::point::Status::Ok);
+    assert_eq!(hard.status, windhover::point::Status::Ok);
     // One turn at 40 deg/s is 9 s; four are 36 s.
     assert!(easy.duration_s < 15.0, "{}", easy.duration_s);
     assert!(hard.duration_s > 30.0, "{}", hard.duration_s);

@@ -48,7 +48,7 @@ fn check_against_truth(sim: &SimServer, r: &Record) -> (f64, f64) {
 }
 
 fn check_within(sim: &SimServer, r: &Record, speed_tol: f64, dir_tol: f64) -> (f64, f64) {
-    assert_eq!(r.status, "ok", "{r:?}");
+    assert_eq!(r.status, windhover::point::Status::Ok, "{r:?}");
     let (ts, tf) = sim.mean_truth(r.vehicle_time_s - r.duration_s, r.vehicle_time_s);
     let (s, f) = (r.speed_mps.unwrap(), r.from_deg.unwrap());
     eprintln!(
@@ -77,7 +77,7 @@ fn sixteen_steps_ardupilot_over_udp() {
     assert_eq!(code, Some(0), "stderr:\n{err}");
     let r: Record = serde_json::from_str(out.trim()).unwrap();
     assert_eq!(r.steps.len(), 16);
-    assert_eq!(r.power_signal, "esc_power");
+    assert_eq!(r.power_signal, windhover::point::PowerSignal::EscPower);
     check_against_truth(&sim, &r);
     // The results file has the same line, and its step CSV re-estimates offline.
     let lines = std::fs::read_to_string(dir.join("results.jsonl")).unwrap();

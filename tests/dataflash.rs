@@ -156,7 +156,7 @@ fn damage_is_skipped_and_counted_and_the_turn_still_found() {
     let out = replay(&bytes, &af, opts).unwrap_or_else(|e| panic!("{e}"));
     assert!((3..=5).contains(&out.bad_frames), "{}", out.bad_frames);
     assert_eq!(out.records.len(), 1);
-    assert_eq!(out.records[0].status, "ok");
+    assert_eq!(out.records[0].status, windhover::point::Status::Ok);
     // Truncated anywhere: never a panic.
     for cut in [0, 1, 2, 3, 50, 89, 90, 1000, good.len() / 3, good.len() / 2] {
         let _ = replay(&good[..cut], &af, opts);
@@ -244,7 +244,7 @@ fn the_text_form_replays_as_the_binary() {
     assert_eq!(from_text.frames, from_bin.frames);
     assert_eq!(from_text.records.len(), 1);
     let (t, b) = (&from_text.records[0], &from_bin.records[0]);
-    assert_eq!(t.status, "ok");
+    assert_eq!(t.status, windhover::point::Status::Ok);
     for (what, x, y) in [
         ("speed", t.speed_mps.unwrap(), b.speed_mps.unwrap()),
         ("from", t.from_deg.unwrap(), b.from_deg.unwrap()),

@@ -137,7 +137,7 @@ fn a_line_cut_by_a_full_disk_is_taken_back() {
         .set_len(len - 4096)
         .unwrap();
     let mut long = pts[1].0.clone();
-    long.status = windhover::point::Status::Aborted("x".repeat(9000));
+    long.status = windhover::point::Status::Aborted(windhover::status::AbortReason::Logged("x".repeat(9000)));
     store.push(long.clone(), Vec::new());
     assert_eq!(store.pending(), 1);
     let (recs, torn) = on_disk(&results);

@@ -291,7 +291,7 @@ fn power_direction_falls_back_to_tilt_without_esc_data() {
         },
     )
     .unwrap();
-    assert_eq!(e.direction_method, "tilt");
+    assert_eq!(e.direction_method, windhover::airframe::DirectionMethod::Tilt);
     assert!(e.direction_fallback.is_some());
     assert!(wrap_180(e.from_deg - 30.0).abs() < 1e-6);
 }
@@ -335,7 +335,7 @@ fn table_direction_with_physical_powers() {
             },
         )
         .unwrap();
-        assert_eq!(e.direction_method, method.as_str());
+        assert_eq!(e.direction_method, method);
         // Sectors are 22.5 deg wide; over a turn the error averages down.
         assert!(
             wrap_180(e.from_deg - from).abs() < 6.0,

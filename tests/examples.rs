@@ -30,7 +30,7 @@ fn the_example_profile_is_three_good_points() {
         assert!((h - want).abs() < 2.0, "{heights:?}");
     }
     for r in &records {
-        assert_eq!(r.status, "ok");
+        assert_eq!(r.status, windhover::point::Status::Ok);
         // The firmware blew 7 m/s from 250 deg.
         let (s, f) = (r.speed_mps.unwrap(), r.from_deg.unwrap());
         assert!((s - 7.0).abs() < 0.6, "{s}");

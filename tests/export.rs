@@ -63,7 +63,8 @@ fn flights() -> Vec<Record> {
         p.status_texts()
     );
     let mut recs: Vec<Record> = p.records.iter().map(|(r, _)| r.clone()).collect();
-    recs[1].status = windhover::point::Status::Aborted("mode changed to LOITER: pilot has control".into());
+    recs[1].status =
+        windhover::point::Status::Aborted(windhover::status::AbortReason::PilotTookOver("LOITER".into()));
     recs[1].speed_mps = None;
     let mut second: Vec<Record> = recs.iter().take(2).cloned().collect();
     for (k, r) in second.iter_mut().enumerate() {

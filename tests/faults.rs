@@ -63,7 +63,7 @@ fn link_loss_mid_turn_aborts_and_keeps_partial_data() {
     // A new trigger after the link returns checks afresh and measures.
     p.deliver_from_gcs(user_1(0.0));
     assert!(p.run_until(120.0, |p| p.records.len() == 2));
-    assert_eq!(p.records[1].0.status, "ok");
+    assert_eq!(p.records[1].0.status, windhover::point::Status::Ok);
 }
 
 /// A radio's outage of a few seconds: nothing is sent meanwhile (the
@@ -80,7 +80,7 @@ fn a_short_link_outage_mid_turn_pauses_the_point() {
     p.deliver_from_gcs(user_1(0.0));
     assert!(p.run_until(200.0, |p| !p.records.is_empty()));
     let r = &p.records[0].0;
-    assert_eq!(r.status, "ok", "{}", r.status);
+    assert_eq!(r.status, windhover::point::Status::Ok, "{}", r.status);
     assert_eq!(r.steps.len(), 16);
     // Nothing but HEARTBEATs went out while the autopilot was silent
     // (from 3 s into the outage to its end).
@@ -123,8 +123,8 @@ fn esc_telemetry_off_falls_back_and_says_so() {
     let mut p = pair(4, RunMode::MeasureOnce, s);
     assert!(p.run_until(60.0, |p| !p.records.is_empty()));
     let r = &p.records[0].0;
-    assert_eq!(r.status, "ok");
-    assert_eq!(r.power_signal, "servo_pwm");
+    assert_eq!(r.status, windhover::point::Status::Ok);
+    assert_eq!(r.power_signal, windhover::point::PowerSignal::ServoPwm);
     assert!(
         r.power_fallback
             .as_deref()
@@ -141,8 +141,13 @@ fn constant_esc_current_like_ardupilot_sitl_falls_back_to_rpm() {
     let mut p = pair(4, RunMode::MeasureOnce, s);
     assert!(p.run_until(60.0, |p| !p.records.is_empty()));
     let r = &p.records[0].0;
-    assert_eq!(r.status, "ok");
-    assert_eq!(r.power_signal, "esc_rpm", "{:?}", r.power_fallback);
+    assert_eq!(r.status, windhover::point::Status::Ok);
+    assert_eq!(
+        r.power_signal,
+        windhover::point::PowerSignal::EscRpm,
+        "{:?}",
+        r.power_fallback
+    );
 }
 
 #[test]
@@ -175,7 +180,7 @@ fn a_gps_glitch_within_abort_drift_pauses_the_step_and_completes() {
     let mut p = Pair::new(&daemon_config(&text, CALIBRATED), RunMode::MeasureOnce, s);
     assert!(p.run_until(200.0, |p| !p.records.is_empty()));
     let r = &p.records[0].0;
-    assert_eq!(r.status, "ok");
+    assert_eq!(r.status, windhover::point::Status::Ok);
     assert_eq!(r.steps.len(), 16);
     let texts: Vec<String> = p
         .sent
@@ -222,7 +227,7 @@ fn nan_telemetry_is_rejected_per_message_and_counted() {
     });
     assert!(p.run_until(60.0, |p| !p.records.is_empty()));
     let r = &p.records[0].0;
-    assert_eq!(r.status, "ok");
+    assert_eq!(r.status, windhover::point::Status::Ok);
     assert!(r.rejected_messages > 10, "{}", r.rejected_messages);
     assert!(r.speed_mps.unwrap().is_finite());
 }

@@ -857,7 +857,7 @@ fn record_dataflash_fixture() {
     };
     let (r, err) = s.measure(16, "");
     let r = r.unwrap_or_else(|| panic!("{err}"));
-    assert_eq!(r.status, "ok");
+    assert_eq!(r.status, windhover::point::Status::Ok);
     // The log is complete once the firmware stops.
     let dir = s.dir.clone();
     drop(s);
@@ -914,7 +914,7 @@ fn record_ulog_fixture() {
     };
     let (r, err) = s.measure(16, "settle_s = 0.5\ndwell_s = 1.0");
     let r = r.unwrap_or_else(|| panic!("{err}"));
-    assert_eq!(r.status, "ok");
+    assert_eq!(r.status, windhover::point::Status::Ok);
     // Let the logger write the last seconds out.
     s.gcs().wait(Duration::from_secs(4), |_, _| false);
     let dir = s.dir.clone();
@@ -978,7 +978,7 @@ fn ok_within(
 ) -> (f64, f64) {
     let r = r.as_ref().unwrap_or_else(|| panic!("{what}: no record:\n{err}"));
     let (ds, df) = report(what, r, speed, from);
-    assert_eq!(r.status, "ok", "{what}:\n{err}");
+    assert_eq!(r.status, windhover::point::Status::Ok, "{what}:\n{err}");
     assert!(ds.abs() <= tol.0, "{what}: speed off by {ds:+.2} m/s");
     assert!(df.abs() <= tol.1, "{what}: direction off by {df:+.1} deg");
     (ds, df)
@@ -1048,7 +1048,7 @@ fn fly_ardupilot_calibration_turns() {
         let r = r.unwrap_or_else(|| panic!("no record:\n{err}"));
         report(&format!("calibration turn {i}"), &r, w, f);
         match &r.samples_file {
-            Some(csv) if r.status == "ok" => {
+            Some(csv) if r.status.is_ok() => {
                 let p = s.dir.join(format!("p{i}")).join(csv);
                 reference.push_str(&format!("{},{w},{f}\n", p.display()));
             }
@@ -1111,7 +1111,7 @@ fn record_ardupilot_turns() {
                         w,
                         from,
                     );
-                    let Some(csv) = r.samples_file.as_ref().filter(|_| r.status == "ok") else {
+                    let Some(csv) = r.samples_file.as_ref().filter(|_| r.status.is_ok()) else {
                         continue;
                     };
                     let p = s.dir.join(format!("p{}", s.points - 1)).join(csv);
@@ -1380,7 +1380,7 @@ fn px4_sih_sixteen_steps() {
     );
     let r = r.unwrap();
     assert_eq!(
-        r.heading_sd_source.as_deref(),
+        r.heading_sd_source.map(|s| s.to_string()).as_deref(),
         Some("ekf"),
         "PX4 reports its yaw variance"
     );
@@ -1506,7 +1506,10 @@ fn px4_sih_sixteen_steps() {
         truth2.map(|t| t.0),
         r2.duration_s
     );
-    assert_eq!(r2.heading_sd_source.as_deref(), Some("ekf+correction+gyro"));
+    assert_eq!(
+        r2.heading_sd_source.map(|s| s.to_string()).as_deref(),
+        Some("ekf+correction+gyro")
+    );
     assert_eq!(r2.heading_correction_deg, Some(bias));
     assert!(r2.duration_s < 62.0, "{:.1} s", r2.duration_s);
     // The bound: the direction error within the heading error the point
@@ -1670,7 +1673,7 @@ fn ardupilot_sitl_self_calibration_pattern_then_mission() {
         (0.3, 5.0),
     );
     let r = r.unwrap();
-    assert_eq!(r.turn_mode, "continuous");
+    assert_eq!(r.turn_mode, windhover::manoeuvre::TurnMode::Continuous);
     assert!(r.duration_s <= 25.0, "{:.1} s", r.duration_s);
     fly_mission(&mut s, false, (5.0, from0));
 }
@@ -1765,7 +1768,7 @@ fn fly_mission(s: &mut Session, px4: bool, truth: (f64, f64)) {
     );
     assert_eq!(recs.len(), 3, "{who}: {recs:?}");
     for (r, want) in recs.iter().zip([24.0, 28.0, 32.0]) {
-        assert_eq!(r.status, "ok", "{who}");
+        assert_eq!(r.status, windhover::point::Status::Ok, "{who}");
         assert!(
             (r.alt_m_rel - want).abs() < 2.0,
             "{who}: point at {} m, waypoint {want}",
@@ -1819,7 +1822,7 @@ fn px4_sih_self_calibration_pattern_then_mission() {
         (0.45, 180.0),
     );
     let r = r.unwrap();
-    assert_eq!(r.turn_mode, "continuous");
+    assert_eq!(r.turn_mode, windhover::manoeuvre::TurnMode::Continuous);
     assert!(r.duration_s <= 25.0, "{:.1} s", r.duration_s);
     fly_mission(&mut s, true, (speed, from));
 }
@@ -1952,7 +1955,11 @@ fn ardupilot_sitl_through_a_lossy_relay() {
         let relay = LossyRelay::start(&tcp, 10.0, seed);
         let (r, err) = s.measure_over(&relay.link(), 4, "settle_s = 0.5\ndwell_s = 1.0");
         let r = r.unwrap_or_else(|| panic!("10 % loss, pattern {seed}: no record:\n{err}"));
-        assert_eq!(r.status, "ok", "10 % loss, pattern {seed}:\n{err}");
+        assert_eq!(
+            r.status,
+            windhover::point::Status::Ok,
+            "10 % loss, pattern {seed}:\n{err}"
+        );
         eprintln!("10 % loss, pattern {seed}: lost {:?} %", relay.lost_pct());
     }
     let (clean, err) = s.measure(16, "");
@@ -2051,7 +2058,10 @@ fn ardupilot_sitl_gnss_heading_corrects_a_compass_error() {
     );
     let r = r.unwrap();
     assert_eq!(r.heading_source.as_str(), "gnss", "{:?}", r.heading_fallback);
-    assert_eq!(r.heading_sd_source.as_deref(), Some("gnss"));
+    assert_eq!(
+        r.heading_sd_source.map(|s| s.to_string()).as_deref(),
+        Some("gnss")
+    );
     let compass = r.compass_error_deg.expect("the compass error");
     eprintln!("compass error the GNSS heading saw: {compass:+.1} deg");
     assert!((compass.abs() - 10.0).abs() < 2.5, "{compass:+.1} deg");

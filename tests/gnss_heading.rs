@@ -56,9 +56,17 @@ fn with_the_compass_8_deg_off_the_direction_follows_the_gnss_heading_inside_its_
         for (i, from) in [20.0, 110.0, 200.0, 290.0, 340.0].into_iter().enumerate() {
             let p = measure_with(scenario(flavour, 6.0, from, 40 + i as u64, 8.0), CALIBRATED);
             let r = &p.records[0].0;
-            assert_eq!(r.status, "ok", "{flavour:?} {from}: {}", r.status);
+            assert_eq!(
+                r.status,
+                windhover::point::Status::Ok,
+                "{flavour:?} {from}: {}",
+                r.status
+            );
             assert_eq!(r.heading_source, HeadingSource::Gnss, "{:?}", r.heading_fallback);
-            assert_eq!(r.heading_sd_source.as_deref(), Some("gnss"));
+            assert_eq!(
+                r.heading_sd_source.map(|s| s.to_string()).as_deref(),
+                Some("gnss")
+            );
             let c = r.compass_error_deg.unwrap();
             assert!(
                 (c - 8.0).abs() < 1.5,
@@ -110,11 +118,14 @@ fn a_gnss_heading_that_drops_out_falls_back_to_the_autopilot_s_labelled() {
     s.sensors.gnss_rtk_fixed_after_s = 60.0;
     let p = measure_with(s, CALIBRATED);
     let r = &p.records[0].0;
-    assert_eq!(r.status, "ok", "{}", r.status);
+    assert_eq!(r.status, windhover::point::Status::Ok, "{}", r.status);
     assert_eq!(r.heading_source, HeadingSource::Autopilot);
     let why = r.heading_fallback.as_deref().unwrap_or("");
     assert!(why.contains("GNSS heading on"), "{why:?}");
-    assert_ne!(r.heading_sd_source.as_deref(), Some("gnss"));
+    assert_ne!(
+        r.heading_sd_source.map(|s| s.to_string()).as_deref(),
+        Some("gnss")
+    );
 
     // Never fixed, with the GNSS source required: "no GNSS heading".
     let mut s = scenario(Flavour::Ardupilot, 6.0, 200.0, 53, 8.0);

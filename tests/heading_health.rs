@@ -44,8 +44,8 @@ fn direction_error(pair: &Pair, r: &Record) -> f64 {
 #[test]
 fn px4_heading_error_shows_in_the_direction_and_the_reported_uncertainty_covers_it() {
     let (pair, r) = fly(Flavour::Px4, 5.0, 2.0, 3.0);
-    assert_eq!(r.status, "ok", "{r:?}");
-    assert_eq!(r.heading_sd_source.as_deref(), Some("ekf"));
+    assert_eq!(r.status, windhover::point::Status::Ok, "{r:?}");
+    assert_eq!(r.heading_sd_source.map(|s| s.to_string()).as_deref(), Some("ekf"));
     let h = r.heading_sd_deg.unwrap();
     assert!(
         (h - 3.0).abs() < 0.05,
@@ -70,8 +70,11 @@ fn px4_heading_error_shows_in_the_direction_and_the_reported_uncertainty_covers_
 #[test]
 fn ardupilot_reports_a_test_ratio_and_the_prior_is_used() {
     let (pair, r) = fly(Flavour::Ardupilot, 0.5, 0.0, 3.0);
-    assert_eq!(r.status, "ok", "{r:?}");
-    assert_eq!(r.heading_sd_source.as_deref(), Some("prior"));
+    assert_eq!(r.status, windhover::point::Status::Ok, "{r:?}");
+    assert_eq!(
+        r.heading_sd_source.map(|s| s.to_string()).as_deref(),
+        Some("prior")
+    );
     assert_eq!(r.heading_sd_deg, Some(3.0));
     let ratio = r
         .heading_test_ratio

@@ -1,10 +1,24 @@
 //! No import cycles between the modules of each crate (src/,
 //! core/src/, sitl/src/), and the core knows neither MAVLink nor tokio.
 //! A module's dependencies are the `crate::<module>` paths its files name
-//! (a folder module's files count as the module).
+//! (a folder module's files, at any depth, count as the module).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
+
+/// The Rust files under `dir`, at any depth.
+fn rust_files(dir: &Path) -> Vec<std::path::PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap().filter_map(Result::ok) {
+        let p = e.path();
+        if p.is_dir() {
+            out.extend(rust_files(&p));
+        } else if p.extension().is_some_and(|x| x == "rs") {
+            out.push(p);
+        }
+    }
+    out
+}
 
 /// Module -> the modules of the same crate it names.
 fn graph(src: &Path) -> BTreeMap<String, BTreeSet<String>> {
@@ -13,8 +27,9 @@ fn graph(src: &Path) -> BTreeMap<String, BTreeSet<String>> {
     for e in std::fs::read_dir(src).unwrap().filter_map(Result::ok) {
         let p = e.path();
         if p.is_dir() {
-            for f in std::fs::read_dir(&p).unwrap().filter_map(Result::ok) {
-                files.push((p.file_name().unwrap().to_string_lossy().into_owned(), f.path()));
+            let module = p.file_name().unwrap().to_string_lossy().into_owned();
+            for f in rust_files(&p) {
+                files.push((module.clone(), f));
             }
         } else if p.extension().is_some_and(|x| x == "rs") {
             files.push((p.file_stem().unwrap().to_string_lossy().into_owned(), p));

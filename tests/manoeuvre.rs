@@ -2,9 +2,11 @@
 //! sleeps, vehicle time only. The physics-level tests against the real
 //! simulator are in tests/sitl_*.rs; these pin the safety rules.
 
-use windhover::manoeuvre::{Command, Event, Manoeuvre, ManoeuvreConfig, PointStatus, Rejection, Trigger};
+use windhover::manoeuvre::{
+    AbortReason, Command, Event, Manoeuvre, ManoeuvreConfig, Rejection, Status, Trigger,
+};
 use windhover::telemetry::{
-    AckResult, Attitude, EscReading, Flavour, FlightMode, Heartbeat, Position, Telemetry,
+    AckResult, AckedCommand, Attitude, EscReading, Flavour, FlightMode, Heartbeat, Position, Telemetry,
 };
 
 const GUIDED: u32 = 4;
@@ -108,7 +110,7 @@ impl Fake {
                         m.handle_telemetry(
                             self.t,
                             &Telemetry::Ack {
-                                command: 115,
+                                command: AckedCommand::ConditionYaw,
                                 result: a,
                             },
                         );
@@ -121,7 +123,7 @@ impl Fake {
                     m.handle_telemetry(
                         self.t,
                         &Telemetry::Ack {
-                            command: 176,
+                            command: AckedCommand::SetMode,
                             result: AckResult::Accepted,
                         },
                     );
@@ -283,7 +285,7 @@ fn a_four_step_point_in_guided() {
     );
     let p = f.points();
     assert_eq!(p.len(), 1);
-    assert_eq!(p[0].status, PointStatus::Complete);
+    assert_eq!(p[0].status, Status::Ok);
     assert_eq!(p[0].steps.len(), 4);
     for (s, h) in p[0].steps.iter().zip([0.0, 90.0, 180.0, 270.0]) {
         assert!(windhover::estimator::circular::wrap_180(s.sample.heading_deg - h).abs() < 2.0);
@@ -306,7 +308,7 @@ fn a_dwell_thinned_by_the_link_goes_on_to_collect_its_samples_and_is_counted() {
     f.run(&mut m, 90_000);
     let p = f.points();
     assert_eq!(p.len(), 1);
-    assert_eq!(p[0].status, PointStatus::Complete);
+    assert_eq!(p[0].status, Status::Ok);
     let dwell = m.config().dwell_s;
     for s in &p[0].steps {
         // More than the nominal dwell brings at 10 Hz: it went on until it
@@ -328,7 +330,7 @@ fn a_dwell_thinned_by_the_link_goes_on_to_collect_its_samples_and_is_counted() {
     m.handle_trigger(f.t, Trigger::Measure).unwrap();
     f.drain(&mut m);
     f.run(&mut m, 90_000);
-    assert_eq!(f.points()[0].status, PointStatus::Complete);
+    assert_eq!(f.points()[0].status, Status::Ok);
     assert_eq!(m.thinned_steps(), 0);
     for s in &f.points()[0].steps {
         assert!(
@@ -368,7 +370,7 @@ fn take_control_then_restore_the_previous_mode() {
     assert_eq!(f.sent.first(), Some(&Command::SetMode(FlightMode(GUIDED))));
     assert_eq!(f.sent.last(), Some(&Command::SetMode(FlightMode(LOITER))));
     assert_eq!(f.mode, LOITER);
-    assert_eq!(f.points()[0].status, PointStatus::Complete);
+    assert_eq!(f.points()[0].status, Status::Ok);
 }
 
 #[test]
@@ -395,7 +397,7 @@ fn a_pilot_mode_change_stops_all_commanding_at_once() {
     let p = f.points();
     assert_eq!(p.len(), 1);
     match &p[0].status {
-        PointStatus::Aborted(r) => assert!(r.contains("LOITER"), "{r}"),
+        Status::Aborted(AbortReason::PilotTookOver(m)) => assert_eq!(m, "LOITER"),
         s => panic!("{s:?}"),
     }
     assert!(!p[0].steps.is_empty(), "partial samples kept");
@@ -416,7 +418,9 @@ fn a_denied_yaw_is_retried_then_aborted_with_the_reason() {
     let yaws = f.sent.iter().filter(|c| matches!(c, Command::Yaw { .. })).count();
     assert_eq!(yaws, 3);
     match &f.points()[0].status {
-        PointStatus::Aborted(r) => assert!(r.contains("denied after 3 attempts"), "{r}"),
+        Status::Aborted(AbortReason::Refused { why, attempts, .. }) => {
+            assert_eq!((why.as_str(), *attempts), ("denied", 3))
+        }
         s => panic!("{s:?}"),
     }
 }
@@ -441,7 +445,7 @@ fn an_unanswered_yaw_the_vehicle_ignores_is_resent_with_backoff_until_the_step_t
     assert!(gaps.windows(2).all(|g| g[1] >= g[0]), "backing off: {gaps:?}");
     assert!(gaps[0] >= 1_500 && *gaps.last().unwrap() <= 3_100, "{gaps:?}");
     match &f.points()[0].status {
-        PointStatus::Aborted(r) => assert!(r.contains("not reached") && !r.contains("no answer"), "{r}"),
+        Status::Aborted(AbortReason::HeadingNotReached { .. }) => {}
         s => panic!("{s:?}"),
     }
     assert_eq!(m.inferred_acks(), 1, "the first heading, already held");
@@ -467,7 +471,7 @@ fn a_heading_held_off_towards_the_next_step_is_not_taken_for_obeying() {
         .count();
     assert!(to_22 >= 4, "{:?}", f.sent);
     match &f.points()[0].status {
-        PointStatus::Aborted(r) => assert!(r.contains("22.5 not reached"), "{r}"),
+        Status::Aborted(AbortReason::HeadingNotReached { target_deg, .. }) => assert_eq!(*target_deg, 22.5),
         s => panic!("{s:?}"),
     }
 }
@@ -481,7 +485,7 @@ fn a_yaw_the_vehicle_obeys_counts_as_accepted_though_its_ack_is_lost() {
     f.run(&mut m, 60_000);
     let p = f.points();
     assert_eq!(p.len(), 1);
-    assert_eq!(p[0].status, PointStatus::Complete, "{:?}", p[0].status);
+    assert_eq!(p[0].status, Status::Ok, "{:?}", p[0].status);
     let yaws = f.sent.iter().filter(|c| matches!(c, Command::Yaw { .. })).count();
     assert_eq!(yaws, 4, "one each, none resent: {:?}", f.sent);
     assert_eq!(m.inferred_acks(), 4);
@@ -499,7 +503,7 @@ fn link_loss_stops_commanding_and_keeps_partial_data() {
     f.run(&mut m, 20_000);
     assert_eq!(f.sent.len(), n);
     let p = f.points();
-    assert!(matches!(&p[0].status, PointStatus::Aborted(r) if r.contains("link")));
+    assert!(matches!(&p[0].status, Status::Aborted(AbortReason::LinkLost)));
     assert!(!p[0].steps.is_empty());
 }
 
@@ -511,7 +515,10 @@ fn low_battery_aborts_and_hands_back() {
     f.run(&mut m, 10_000);
     f.battery = 10.0;
     f.run(&mut m, 3_000);
-    assert!(matches!(&f.points()[0].status, PointStatus::Aborted(r) if r.contains("battery")));
+    assert!(matches!(
+        &f.points()[0].status,
+        Status::Aborted(AbortReason::Battery(_))
+    ));
     assert_eq!(f.sent.last(), Some(&Command::SetMode(FlightMode(LOITER))));
 }
 
@@ -525,7 +532,7 @@ fn a_profile_climbs_to_each_height() {
     let p = f.points();
     assert_eq!(p.len(), 3);
     for (pt, alt) in p.iter().zip([10.0, 30.0, 50.0]) {
-        assert_eq!(pt.status, PointStatus::Complete);
+        assert_eq!(pt.status, Status::Ok);
         assert!((pt.alt_rel_m - alt).abs() < 0.1, "{} vs {alt}", pt.alt_rel_m);
     }
     let gotos = f
@@ -558,7 +565,9 @@ fn a_pilot_acting_during_take_control_is_not_overridden() {
     f.feed(&mut m, hb);
     f.run(&mut m, 20_000);
     assert_eq!(f.sent.len(), 1, "nothing after the pilot's choice: {:?}", f.sent);
-    assert!(matches!(&f.points()[0].status, PointStatus::Aborted(r) if r.contains("POSHOLD")));
+    assert!(
+        matches!(&f.points()[0].status, Status::Aborted(AbortReason::PilotTookOver(m)) if m == "POSHOLD")
+    );
 }
 
 #[test]
@@ -570,7 +579,7 @@ fn tilt_beyond_the_limit_aborts_and_hands_back() {
     f.roll = 35.0;
     f.run(&mut m, 2_000);
     assert!(
-        matches!(&f.points()[0].status, PointStatus::Aborted(r) if r.contains("tilt")),
+        matches!(&f.points()[0].status, Status::Aborted(AbortReason::Tilt(_))),
         "{:?}",
         f.points()
     );
@@ -586,7 +595,10 @@ fn height_outside_the_limits_aborts_and_hands_back() {
     f.alt = 1.0; // below min_alt_m (3 m) less its 1 m margin
     f.run(&mut m, 2_000);
     assert!(
-        matches!(&f.points()[0].status, PointStatus::Aborted(r) if r.contains("outside limits")),
+        matches!(
+            &f.points()[0].status,
+            Status::Aborted(AbortReason::HeightOutside(_))
+        ),
         "{:?}",
         f.points()
     );
@@ -615,7 +627,7 @@ fn a_steady_heading_offset_is_accepted_and_recorded() {
     f.run(&mut m, 60_000);
     let p = f.points();
     assert_eq!(p.len(), 1);
-    assert_eq!(p[0].status, PointStatus::Complete);
+    assert_eq!(p[0].status, Status::Ok);
     for s in &p[0].steps {
         assert!(
             (s.heading_offset_deg - 5.0).abs() < 1e-6,
@@ -637,7 +649,7 @@ fn a_heading_far_off_aborts_at_the_step_timeout() {
     f.run(&mut m, 2_000);
     let p = f.points();
     assert!(
-        matches!(&p[0].status, PointStatus::Aborted(r) if r.contains("not reached (off by +20.0")),
+        matches!(&p[0].status, Status::Aborted(AbortReason::HeadingNotReached { off_deg, .. }) if (off_deg - 20.0).abs() < 0.05),
         "{:?}",
         p[0].status
     );
@@ -662,7 +674,10 @@ fn a_heading_that_never_stops_aborts_at_the_step_timeout() {
     f.run(&mut m, 17_000);
     let p = f.points();
     assert!(
-        matches!(&p[0].status, PointStatus::Aborted(r) if r.contains("never steady")),
+        matches!(
+            &p[0].status,
+            Status::Aborted(AbortReason::HeadingNeverSteady { .. })
+        ),
         "{:?}",
         p[0].status
     );
@@ -684,7 +699,7 @@ fn drift_pauses_the_step_until_the_vehicle_is_back() {
     f.north_m = 0.0;
     f.run(&mut m, 60_000);
     let p = f.points();
-    assert_eq!(p[0].status, PointStatus::Complete);
+    assert_eq!(p[0].status, Status::Ok);
     assert_eq!(p[0].steps.len(), 4);
     assert!(p[0].steps.iter().all(|s| s.max_drift_m < 8.0));
     let t = status_texts(&f);
@@ -708,7 +723,7 @@ fn drift_that_stays_out_aborts_and_hands_back() {
     f.run(&mut m, 2_000);
     let p = f.points();
     assert!(
-        matches!(&p[0].status, PointStatus::Aborted(r) if r.contains("max_drift_m for 15 s")),
+        matches!(&p[0].status, Status::Aborted(AbortReason::DriftedTooLong { secs, .. }) if *secs == 15.0),
         "{:?}",
         p[0].status
     );
@@ -726,7 +741,7 @@ fn drift_beyond_abort_drift_m_aborts_at_once() {
     f.run(&mut m, 200);
     let p = f.points();
     assert!(
-        matches!(&p[0].status, PointStatus::Aborted(r) if r.contains("> abort_drift_m")),
+        matches!(&p[0].status, Status::Aborted(AbortReason::Drifted(_))),
         "{:?}",
         p[0].status
     );
@@ -745,11 +760,11 @@ fn patterns(f: &Fake) -> Vec<&windhover::pattern::PatternData> {
         .collect()
 }
 
-fn aborted_because(f: &Fake, what: &str) {
+fn aborted_because(f: &Fake, why: impl Fn(&AbortReason) -> bool) {
     let p = patterns(f);
     assert_eq!(p.len(), 1, "{:?}", status_texts(f));
     assert!(
-        matches!(&p[0].status, PointStatus::Aborted(r) if r.contains(what)),
+        matches!(&p[0].status, Status::Aborted(r) if why(r)),
         "{:?}",
         p[0].status
     );
@@ -774,7 +789,7 @@ fn a_self_calibration_aborted_before_its_first_leg_ends_as_a_pattern_with_its_re
     let p = patterns(&f);
     assert_eq!(p.len(), 1, "{:?}", status_texts(&f));
     match &p[0].status {
-        PointStatus::Aborted(r) => assert!(r.contains("battery"), "{r}"),
+        Status::Aborted(AbortReason::Battery(_)) => {}
         other => panic!("{other:?}"),
     }
     assert!(p[0].segments.is_empty());
@@ -792,7 +807,7 @@ fn the_pattern_is_flown_within_its_limits_and_hands_back() {
     f.run(&mut m, 200_000);
     let p = patterns(&f);
     assert_eq!(p.len(), 1, "{:?}", status_texts(&f));
-    assert_eq!(p[0].status, PointStatus::Complete, "{:?}", status_texts(&f));
+    assert_eq!(p[0].status, Status::Ok, "{:?}", status_texts(&f));
     assert_eq!(p[0].segments.len(), 14);
     // Every leg's mean ground velocity is the one planned.
     for (seg, leg) in p[0]
@@ -880,7 +895,7 @@ fn the_first_hover_s_wind_sets_how_fast_the_legs_go() {
     assert!((drag.air_speed(0.06) - 4.0).abs() < 0.1);
     let p = patterns(&f);
     assert_eq!(p.len(), 1, "{:?}", status_texts(&f));
-    assert_eq!(p[0].status, PointStatus::Complete, "{:?}", status_texts(&f));
+    assert_eq!(p[0].status, Status::Ok, "{:?}", status_texts(&f));
     // The wind as the first hover's averaged lean gives it, the speeds
     // from it, and those flown.
     let hover = &p[0].segments[0];
@@ -957,7 +972,12 @@ fn the_vehicle_never_leaves_max_radius() {
     m.handle_trigger(f.t, Trigger::SelfCalibrate).unwrap();
     f.drain(&mut m);
     f.run(&mut m, 200_000);
-    aborted_because(&f, "max_radius_m");
+    aborted_because(&f, |r| {
+        matches!(
+            r,
+            AbortReason::BeyondRadius(_) | AbortReason::WouldStopBeyondRadius(_)
+        )
+    });
     assert!(f.max_dist_m < m.config().pattern.max_radius_m, "{}", f.max_dist_m);
     assert_eq!(f.mode, LOITER);
 }
@@ -972,7 +992,7 @@ fn too_fast_over_the_ground_aborts() {
     m.handle_trigger(f.t, Trigger::SelfCalibrate).unwrap();
     f.drain(&mut m);
     f.run(&mut m, 200_000);
-    aborted_because(&f, "max_ground_speed_mps");
+    aborted_because(&f, |r| matches!(r, AbortReason::GroundSpeed(_)));
     assert_eq!(f.mode, LOITER);
 }
 
@@ -983,7 +1003,7 @@ fn height_not_held_aborts() {
     m.handle_trigger(f.t, Trigger::SelfCalibrate).unwrap();
     f.drain(&mut m);
     f.run(&mut m, 30_000);
-    aborted_because(&f, "max_height_error_m");
+    aborted_because(&f, |r| matches!(r, AbortReason::HeightError(_)));
     // Stopped first, then handed back.
     let n = f.sent.len();
     assert!(matches!(
@@ -1001,7 +1021,7 @@ fn tilt_aborts_the_pattern() {
     f.run(&mut m, 20_000);
     f.roll = 40.0;
     f.run(&mut m, 500);
-    aborted_because(&f, "max_tilt_deg");
+    aborted_because(&f, |r| matches!(r, AbortReason::Tilt(_)));
 }
 
 /// The velocity setpoints sent after the first `n` commands.
@@ -1054,7 +1074,7 @@ fn the_ramp_slows_near_the_tilt_limit() {
     f.run(&mut m, 200_000);
     let p = patterns(&f);
     assert_eq!(p.len(), 1, "{:?}", status_texts(&f));
-    assert_eq!(p[0].status, PointStatus::Complete, "{:?}", status_texts(&f));
+    assert_eq!(p[0].status, Status::Ok, "{:?}", status_texts(&f));
     assert!(p[0].max_tilt_deg > 24.0, "{}", p[0].max_tilt_deg);
     assert_eq!(f.mode, LOITER);
 }
@@ -1074,7 +1094,12 @@ fn a_lean_that_stays_is_still_bounded_by_max_radius() {
     m.handle_trigger(f.t, Trigger::SelfCalibrate).unwrap();
     f.drain(&mut m);
     f.run(&mut m, 250_000);
-    aborted_because(&f, "max_radius_m");
+    aborted_because(&f, |r| {
+        matches!(
+            r,
+            AbortReason::BeyondRadius(_) | AbortReason::WouldStopBeyondRadius(_)
+        )
+    });
     assert!(f.max_dist_m < m.config().pattern.max_radius_m, "{}", f.max_dist_m);
     assert_eq!(f.mode, LOITER);
 }
@@ -1092,7 +1117,7 @@ fn the_pilot_wins_during_the_pattern() {
     let hb = f.heartbeat();
     f.feed(&mut m, hb);
     f.run(&mut m, 30_000);
-    aborted_because(&f, "pilot has control");
+    aborted_because(&f, |r| matches!(r, AbortReason::PilotTookOver(_)));
     assert!(sent_since(&f, n).is_empty(), "{:?}", sent_since(&f, n));
 }
 
@@ -1108,7 +1133,7 @@ fn link_loss_stops_commanding_and_keeps_the_legs() {
     f.drain(&mut m);
     // Telemetry still trickles in (a one-way link): no command goes out.
     f.run(&mut m, 5_000);
-    aborted_because(&f, "link to the autopilot lost");
+    aborted_because(&f, |r| matches!(r, AbortReason::LinkLost));
     assert!(patterns(&f)[0].segments.len() >= 3);
     assert!(sent_since(&f, n).is_empty(), "{:?}", sent_since(&f, n));
 }
@@ -1219,7 +1244,7 @@ fn taking_control_gives_up_exactly_when_its_timer_is_due() {
     f.drain(&mut m);
     let p = f.points();
     assert!(
-        matches!(&p[0].status, PointStatus::Aborted(r) if r.contains("mode change not seen")),
+        matches!(&p[0].status, Status::Aborted(AbortReason::ModeNotSeen)),
         "{:?}",
         p[0].status
     );

@@ -86,7 +86,7 @@ fn three_height_mission_measures_at_each_waypoint_and_finishes() {
         let recs: Vec<_> = p.records.iter().map(|(r, _)| r).collect();
         assert_eq!(recs.len(), 3, "{flavour:?}: {texts:?}");
         for (r, want) in recs.iter().zip([10.0, 20.0, 30.0]) {
-            assert_eq!(r.status, "ok", "{flavour:?} at {want} m");
+            assert_eq!(r.status, windhover::point::Status::Ok, "{flavour:?} at {want} m");
             assert!(
                 (r.alt_m_rel - want).abs() < 2.0,
                 "{flavour:?}: point at {} m, waypoint at {want} m",
@@ -127,7 +127,7 @@ fn listed_items_only() {
         );
         assert_eq!(p.records.len(), 1, "{flavour:?}");
         let r = &p.records[0].0;
-        assert_eq!(r.status, "ok");
+        assert_eq!(r.status, windhover::point::Status::Ok);
         assert!((r.alt_m_rel - 20.0).abs() < 2.0, "{flavour:?}: {}", r.alt_m_rel);
     }
 }
@@ -219,7 +219,7 @@ fn do_items_and_the_last_navigation_item_get_no_point() {
             "{flavour:?}: {:?}",
             p.status_texts()
         );
-        assert!(p.records.iter().all(|(r, _)| r.status == "ok"));
+        assert!(p.records.iter().all(|(r, _)| r.status.is_ok()));
 
         let tail = wp(10.0) + &wp(20.0) + DO_ITEM;
         let mut p = pair(flavour, &tail, "mission = true\n", "");
@@ -315,7 +315,7 @@ fn mission_over_udp_with_the_daemon() {
         assert!(status.success(), "{flavour:?}: exit after SIGTERM: {status:?}");
         assert_eq!(recs.len(), 3, "{flavour:?}: {recs:?}");
         for (r, want) in recs.iter().zip([10.0, 20.0, 30.0]) {
-            assert_eq!(r.status, "ok", "{flavour:?}");
+            assert_eq!(r.status, windhover::point::Status::Ok, "{flavour:?}");
             assert!((r.alt_m_rel - want).abs() < 2.0, "{flavour:?}: {}", r.alt_m_rel);
         }
         assert!(landed, "{flavour:?}: the mission did not finish");

@@ -43,7 +43,12 @@ fn at_30_pct_loss_each_way_a_16_step_point_ends_ok_and_says_how_lossy_the_link_w
             .first()
             .unwrap_or_else(|| panic!("{flavour:?}: no record"))
             .0;
-        assert_eq!(r.status, "ok", "{flavour:?}: {}", r.status);
+        assert_eq!(
+            r.status,
+            windhover::point::Status::Ok,
+            "{flavour:?}: {}",
+            r.status
+        );
         let link = r.link.as_ref().expect("the link's figures");
         assert!(
             (22.0..38.0).contains(&link.loss_pct),
@@ -90,7 +95,11 @@ fn no_point_is_aborted_for_a_missing_ack_while_the_vehicle_obeys() {
             // In bursts a yaw can be lost on every send until its step
             // times out: the vehicle did not obey, and the reason says so.
             if loss < 20.0 {
-                assert_eq!(r.status, "ok", "{flavour:?} {loss} % in 2 s bursts");
+                assert_eq!(
+                    r.status,
+                    windhover::point::Status::Ok,
+                    "{flavour:?} {loss} % in 2 s bursts"
+                );
             } else if !r.status.is_ok() {
                 assert!(
                     status.contains("not reached") || status.contains("link to the autopilot lost"),
@@ -119,14 +128,19 @@ fn streams_whose_request_was_lost_are_asked_for_again() {
     p.drop_uplink = Box::new(|t| t < 3.0);
     assert!(p.run_until(300.0, |p| !p.records.is_empty()));
     let r = &p.records[0].0;
-    assert_eq!(r.status, "ok", "{}", r.status);
+    assert_eq!(r.status, windhover::point::Status::Ok, "{}", r.status);
     let link = r.link.as_ref().unwrap();
     assert!(
         link.streams_hz["ESC_TELEMETRY_1_TO_4"] > 5.0,
         "{:?}",
         link.streams_hz
     );
-    assert_eq!(r.power_signal, "esc_power", "{:?}", r.power_fallback);
+    assert_eq!(
+        r.power_signal,
+        windhover::point::PowerSignal::EscPower,
+        "{:?}",
+        r.power_fallback
+    );
     let esc_requests = p
         .sent
         .iter()
@@ -205,7 +219,7 @@ fn on_a_slow_serial_link_the_streams_fit_its_baud_rate_and_the_point_loses_littl
     };
     let serial = run("serial:/dev/ttyAMA0:38400");
     let r = &serial.records[0].0;
-    assert_eq!(r.status, "ok", "{}", r.status);
+    assert_eq!(r.status, windhover::point::Status::Ok, "{}", r.status);
     let rates: Vec<(u32, f32)> = asked_rates(&serial).into_iter().collect();
     let bytes = windhover::stream_budget::bytes_per_s(&rates, false);
     assert!(
@@ -255,7 +269,7 @@ fn a_radio_whose_buffer_fills_gets_fewer_streams_and_its_counters_reach_the_reco
     };
     let with = run(true);
     let r = &with.records[0].0;
-    assert_eq!(r.status, "ok", "{}", r.status);
+    assert_eq!(r.status, windhover::point::Status::Ok, "{}", r.status);
     let link = r.link.as_ref().unwrap();
     let radio = link.radio.as_ref().expect("the radio's counters");
     // The uplink's losses, counted by the radio (5 % of what we sent).
@@ -301,7 +315,7 @@ fn an_ack_addressed_to_another_system_is_not_taken_for_ours() {
     let theirs = run(Some(77));
     let acks = |p: &Pair| {
         let r = &p.records[0].0;
-        assert_eq!(r.status, "ok", "{}", r.status);
+        assert_eq!(r.status, windhover::point::Status::Ok, "{}", r.status);
         r.link.as_ref().unwrap().inferred_acks
     };
     // Four yaws and the stream requests' answers are ignored: at least the

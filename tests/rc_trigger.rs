@@ -55,7 +55,7 @@ fn up_down_up_measures_aborts_and_measures() {
             "aborted at {}",
             first.vehicle_time_s
         );
-        assert_eq!(second.status, "ok", "{flavour:?}");
+        assert_eq!(second.status, windhover::point::Status::Ok, "{flavour:?}");
         assert_eq!(second.steps.len(), 4);
         // Nothing is measured without the switch.
         p.run_for(40.0);
@@ -82,7 +82,7 @@ fn no_signal_and_a_switch_already_up_never_trigger() {
             &(switch(0.0, 1900) + &switch(8.0, 1100) + &switch(10.0, 1900)),
         );
         assert!(r.run_until(90.0, |p| !p.records.is_empty()), "{flavour:?}");
-        assert_eq!(r.records[0].0.status, "ok");
+        assert_eq!(r.records[0].0.status, windhover::point::Status::Ok);
     }
 }
 
@@ -113,6 +113,6 @@ fn rc_switch_over_udp_with_the_daemon() {
             "{flavour:?}: {}",
             recs[0].status
         );
-        assert_eq!(recs[1].status, "ok", "{flavour:?}");
+        assert_eq!(recs[1].status, windhover::point::Status::Ok, "{flavour:?}");
     }
 }

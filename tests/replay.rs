@@ -162,7 +162,7 @@ fn make_fixture() {
     let rec = record_one_point();
     assert_eq!(rec.records.len(), 1);
     let (r, _) = &rec.records[0];
-    assert_eq!(r.status, "ok");
+    assert_eq!(r.status, windhover::point::Status::Ok);
     std::fs::create_dir_all(root().join("tests/data")).unwrap();
     std::fs::write(fixture(), &rec.tlog).unwrap();
     let json = serde_json::to_string_pretty(r).unwrap();
@@ -185,7 +185,7 @@ fn the_fixture_replays_as_the_daemon_measured_it() {
     assert_eq!(out.records.len(), 1, "{:#?}", out.records);
     let r = &out.records[0];
     eprintln!("{}", serde_json::to_string_pretty(r).unwrap());
-    assert_eq!(r.status, "ok");
+    assert_eq!(r.status, windhover::point::Status::Ok);
     assert_eq!(r.steps.len(), 4);
     assert_eq!(r.steps_planned, 4);
     assert_eq!(out.samples[0].len(), 4);
@@ -208,7 +208,7 @@ fn without_markers_the_turn_is_found_from_headings() {
     let out = run_replay(&bytes).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(out.records.len(), 1, "{:#?}", out.records);
     let r = &out.records[0];
-    assert_eq!(r.status, "ok");
+    assert_eq!(r.status, windhover::point::Status::Ok);
     assert_eq!(r.steps.len(), 4);
     assert_close(r, &expected(), "headings only");
 }
@@ -337,7 +337,7 @@ fn a_two_height_profile_gives_two_records_in_time_order() {
         assert_eq!(out.records.len(), 2, "{label}: {:#?}", out.records);
         assert!(out.records[0].time_utc < out.records[1].time_utc);
         for (got, (want, _)) in out.records.iter().zip(&rec.records) {
-            assert_eq!(got.status, "ok", "{label}");
+            assert_eq!(got.status, windhover::point::Status::Ok, "{label}");
             assert_eq!(got.steps.len(), 4, "{label}");
             assert!(
                 (got.alt_m_rel - want.alt_m_rel).abs() < 1.5,
@@ -363,7 +363,7 @@ fn px4_sixteen_steps_from_another_heading() {
         c.is_finished() && n > 0
     });
     let (want, want_samples) = &rec.records[0];
-    assert_eq!(want.status, "ok");
+    assert_eq!(want.status, windhover::point::Status::Ok);
     for (label, bytes) in [
         ("px4 markers", rec.tlog.clone()),
         ("px4 headings", without_daemon(&rec.tlog)),
@@ -371,7 +371,7 @@ fn px4_sixteen_steps_from_another_heading() {
         let out = run_replay(&bytes).unwrap_or_else(|e| panic!("{label}: {e}"));
         assert_eq!(out.records.len(), 1, "{label}: {:#?}", out.records);
         let got = &out.records[0];
-        assert_eq!(got.status, "ok", "{label}");
+        assert_eq!(got.status, windhover::point::Status::Ok, "{label}");
         assert_eq!(got.steps.len(), 16, "{label}");
         assert_eq!(got.power_signal, want.power_signal, "{label}");
         for (g, w) in out.samples[0].iter().zip(want_samples) {
@@ -414,7 +414,7 @@ fn many_joined_logs_give_one_record_each() {
     let out = run_replay(&many).unwrap_or_else(|e| panic!("{e}"));
     eprintln!("{} bytes in {:?}", many.len(), t.elapsed());
     assert_eq!(out.records.len(), 20);
-    assert!(out.records.iter().all(|r| r.status == "ok"));
+    assert!(out.records.iter().all(|r| r.status.is_ok()));
     assert!(out
         .records
         .windows(2)
@@ -469,7 +469,7 @@ fn a_hand_flown_counter_clockwise_turn_at_default_rates() {
     assert_eq!(out.records.len(), 1, "{:#?}", out.records);
     let r = &out.records[0];
     eprintln!("{}", serde_json::to_string_pretty(r).unwrap());
-    assert_eq!(r.status, "ok");
+    assert_eq!(r.status, windhover::point::Status::Ok);
     assert_eq!(r.steps.len(), 8);
     let headings: Vec<f64> = out.samples[0].iter().map(|s| s.heading_deg).collect();
     for (k, h) in headings.iter().enumerate() {
@@ -496,7 +496,7 @@ fn rough_air_sixteen_steps() {
         c.is_finished() && n > 0
     });
     let (want, _) = &rec.records[0];
-    assert_eq!(want.status, "ok");
+    assert_eq!(want.status, windhover::point::Status::Ok);
     for (label, bytes) in [
         ("rough markers", rec.tlog.clone()),
         ("rough headings", without_daemon(&rec.tlog)),
@@ -504,7 +504,7 @@ fn rough_air_sixteen_steps() {
         let out = run_replay(&bytes).unwrap_or_else(|e| panic!("{label}: {e}"));
         assert_eq!(out.records.len(), 1, "{label}: {:#?}", out.records);
         let got = &out.records[0];
-        assert_eq!(got.status, "ok", "{label}");
+        assert_eq!(got.status, windhover::point::Status::Ok, "{label}");
         assert_eq!(got.steps.len(), 16, "{label}");
         assert_close(got, want, label);
     }

@@ -16,7 +16,7 @@ use mavlink::MavHeader;
 use windhover::airframe::Airframe;
 use windhover::config::DaemonConfig;
 use windhover::daemon::{Core, RunMode};
-use windhover::manoeuvre::PointStatus;
+use windhover::manoeuvre::Status;
 use windhover::pattern::PatternData;
 use windhover::samples::StepSample;
 use windhover::selfcal::{self_calibrate, SelfCalError, SelfCalSpec};
@@ -64,7 +64,7 @@ fn fly(spin: bool, scenario: Scenario) -> (PatternData, (f64, f64)) {
         pair.status_texts()
     );
     let c = pair.calibrations.remove(0);
-    assert_eq!(c.pattern.status, PointStatus::Complete, "{:?}", c.pattern.status);
+    assert_eq!(c.pattern.status, Status::Ok, "{:?}", c.pattern.status);
     let wind = pair.mean_true_wind(
         c.pattern.started_ms as f64 / 1000.0,
         c.pattern.ended_ms as f64 / 1000.0,
@@ -110,7 +110,7 @@ fn fly_logged(spin: bool, scenario: Scenario) -> (PatternData, Vec<u8>) {
             sim.handle_message(header, m);
         }
         if let Some(c) = core.poll_calibration() {
-            assert_eq!(c.pattern.status, PointStatus::Complete, "{:?}", c.pattern.status);
+            assert_eq!(c.pattern.status, Status::Ok, "{:?}", c.pattern.status);
             return (c.pattern, tlog);
         }
     }

@@ -9,7 +9,7 @@ use std::time::Duration;
 
 use common::*;
 use windhover::daemon::{CalibrationOutcome, RunMode};
-use windhover::manoeuvre::PointStatus;
+use windhover::manoeuvre::Status;
 use windhover_sitl::scenario::Flavour;
 use windhover_sitl::Scenario;
 
@@ -61,7 +61,7 @@ fn a_gcs_trigger_flies_the_pattern_on_ardupilot() {
         vec![MavResult::MAV_RESULT_ACCEPTED]
     );
     let c = pair.calibrations[0].clone();
-    assert_eq!(c.pattern.status, PointStatus::Complete);
+    assert_eq!(c.pattern.status, Status::Ok);
     assert_eq!(c.pattern.segments.len(), 14);
     // Each leg carries the baro's mean, so the fit reads the density as a
     // measured point does (`air_density = "samples"`: the sim's board runs
@@ -99,7 +99,7 @@ fn px4_flies_the_pattern_in_offboard_and_is_handed_back_to_hold() {
     );
     assert!(pair.run_until(260.0, |p| !p.calibrations.is_empty()));
     let c = pair.calibrations[0].clone();
-    assert_eq!(c.pattern.status, PointStatus::Complete, "{:?}", c.pattern.status);
+    assert_eq!(c.pattern.status, Status::Ok, "{:?}", c.pattern.status);
     check_wind(&pair, &c);
     pair.run_for(3.0);
     assert_eq!(pair.sim.truth().mode, "HOLD");
@@ -123,7 +123,7 @@ fn px4_holds_when_the_setpoints_stop() {
     assert!(pair.run_until(120.0, |p| !p.calibrations.is_empty()));
     let c = &pair.calibrations[0];
     assert!(
-        matches!(&c.pattern.status, PointStatus::Aborted(r) if r.contains("HOLD")),
+        matches!(&c.pattern.status, Status::Aborted(windhover::manoeuvre::AbortReason::PilotTookOver(m)) if m.contains("HOLD")),
         "{:?}",
         c.pattern.status
     );
@@ -316,7 +316,10 @@ fn a_compass_bias_found_in_flight_corrects_later_points() {
         .heading_correction_deg
         .expect("the record names the correction");
     assert!((c + 8.0).abs() < 4.0, "correction {c} for a compass 8 deg high");
-    assert_eq!(after.heading_sd_source.as_deref(), Some("ekf+correction+gyro"));
+    assert_eq!(
+        after.heading_sd_source.map(|s| s.to_string()).as_deref(),
+        Some("ekf+correction+gyro")
+    );
     assert!(after.heading_sd_deg.unwrap() > before.heading_sd_deg.unwrap());
     assert!(
         err_after.abs() < err_before.abs() - 2.0,
@@ -359,8 +362,14 @@ fn a_wandering_heading_is_followed_through_the_gyros() {
         followed.heading_drift_deg,
         stale.from_se_deg.unwrap()
     );
-    assert_eq!(followed.heading_sd_source.as_deref(), Some("ekf+correction+gyro"));
-    assert_eq!(stale.heading_sd_source.as_deref(), Some("ekf+correction"));
+    assert_eq!(
+        followed.heading_sd_source.map(|s| s.to_string()).as_deref(),
+        Some("ekf+correction+gyro")
+    );
+    assert_eq!(
+        stale.heading_sd_source.map(|s| s.to_string()).as_deref(),
+        Some("ekf+correction")
+    );
     assert_eq!(stale.heading_drift_deg, None);
     let drift = followed.heading_drift_deg.expect("the record names the drift");
     // The heading moved between the pattern's end and this point...

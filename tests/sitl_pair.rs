@@ -19,7 +19,7 @@ fn a_sixteen_step_point_in_memory() {
     let done = pair.run_until(300.0, |p| !p.records.is_empty());
     assert!(done, "no record after 300 s simulated");
     let (r, samples) = &pair.records[0];
-    assert_eq!(r.status, "ok");
+    assert_eq!(r.status, windhover::point::Status::Ok);
     assert_eq!(samples.len(), 16);
     let t_end = pair.sim.time_s();
     let (n, e) = pair.mean_true_wind(t_end - r.duration_s, t_end);
@@ -54,7 +54,7 @@ fn a_gcs_trigger_is_acknowledged_and_measured() {
         ]
     );
     assert!(pair.run_until(120.0, |p| !p.records.is_empty()));
-    assert_eq!(pair.records[0].0.status, "ok");
+    assert_eq!(pair.records[0].0.status, windhover::point::Status::Ok);
     // Unknown commands to our component are answered too.
     use mavlink::dialects::ardupilotmega as apm;
     pair.deliver_from_gcs(apm::MavMessage::COMMAND_LONG(apm::COMMAND_LONG_DATA {

@@ -56,7 +56,7 @@ fn check(pair: &Pair, r: &Record, what: &str) {
 }
 
 fn check_within(pair: &Pair, r: &Record, what: &str, speed_tol: f64) {
-    assert_eq!(r.status, "ok", "{what}: {r:?}");
+    assert_eq!(r.status, windhover::point::Status::Ok, "{what}: {r:?}");
     assert_eq!(r.steps.len(), 16, "{what}");
     let t_end = r.vehicle_time_s;
     let (n, e) = pair.mean_true_wind(t_end - r.duration_s, t_end);
@@ -137,7 +137,7 @@ fn strong_wind_over_udp_both_flavours() {
         let (code, r, err) = measure_over_udp(&sim, &dir);
         let r = r.unwrap_or_else(|| panic!("{what}: no record; stderr:\n{err}"));
         assert_eq!(code, Some(0), "{what}: {}\nstderr:\n{err}", r.status);
-        assert_eq!(r.status, "ok", "{what}");
+        assert_eq!(r.status, windhover::point::Status::Ok, "{what}");
         assert_eq!(r.steps.len(), 16, "{what}");
         let (ts, tf) = sim.mean_truth(r.vehicle_time_s - r.duration_s, r.vehicle_time_s);
         let (sp, f) = (r.speed_mps.unwrap(), r.from_deg.unwrap());

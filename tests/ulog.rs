@@ -150,7 +150,7 @@ fn damage_is_skipped_and_counted_and_the_turn_still_found() {
     let out = replay(&bytes, &af, opts).unwrap_or_else(|e| panic!("{e}"));
     assert!((1..=3).contains(&out.bad_frames), "{}", out.bad_frames);
     assert_eq!(out.records.len(), 1);
-    assert_eq!(out.records[0].status, "ok");
+    assert_eq!(out.records[0].status, windhover::point::Status::Ok);
     for cut in [0, 1, 7, 16, 17, 19, 500, good.len() / 3, good.len() / 2] {
         let _ = replay(&good[..cut], &af, opts);
     }

@@ -195,8 +195,8 @@ pub enum Telemetry {
     },
     /// An answer to a command.
     Ack {
-        /// MAV_CMD id.
-        command: u32,
+        /// The command it answers.
+        command: AckedCommand,
         /// The result.
         result: AckResult,
     },
@@ -245,6 +245,19 @@ pub struct HeadingHealth {
     /// ArduPilot EKF_STATUS_REPORT.compass_variance): |innovation| over the
     /// 3-sigma gate; below 0.5 is good, 0.8 and above is bad.
     pub test_ratio: Option<f64>,
+}
+
+/// Which of the manoeuvre's commands a COMMAND_ACK answers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AckedCommand {
+    /// A flight mode change (MAV_CMD_DO_SET_MODE).
+    SetMode,
+    /// A yaw to a heading (ArduPilot's MAV_CMD_CONDITION_YAW).
+    ConditionYaw,
+    /// A reposition (MAV_CMD_DO_REPOSITION: PX4's yaw and go-to).
+    Reposition,
+    /// Any command the manoeuvre does not send.
+    Other,
 }
 
 /// COMMAND_ACK result, as the manoeuvre cares about it.

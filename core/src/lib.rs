@@ -9,6 +9,7 @@
 //! - `manoeuvre`: the state machine that flies a point or a pattern;
 //! - `point`: a point's evaluation (power signal, estimator, uncertainty);
 //! - `estimator`: the speed and direction models and their statistics;
+//! - `status`: how a point ended, and why one stopped early;
 //! - `marker`: the STATUSTEXT markers' grammar, written and read;
 //! - `airframe`, `samples`, `pattern`, `selfcal`, `calibrate`: the
 //!   airframe model, step samples, the self-calibration pattern and fits;
@@ -18,6 +19,7 @@ pub mod airframe;
 pub mod calibrate;
 pub mod estimator;
 pub mod geo;
+pub mod heading_sd;
 pub mod input;
 pub mod manoeuvre;
 pub mod marker;
@@ -26,6 +28,7 @@ pub mod point;
 pub mod samples;
 pub mod segment;
 pub mod selfcal;
+pub mod status;
 pub mod steps;
 pub mod timeline;
 pub mod toml_error;

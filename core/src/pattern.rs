@@ -236,7 +236,7 @@ pub fn check(cfg: &PatternConfig) -> Result<(), String> {
 #[derive(Debug, Clone, PartialEq)]
 pub struct PatternData {
     /// Complete, or aborted with the reason.
-    pub status: crate::steps::PointStatus,
+    pub status: crate::status::Status,
     /// One segment per leg flown to its end, its heading referred to the
     /// pattern's end through the gyros (where tracked).
     pub segments: Vec<StepSample>,

@@ -11,7 +11,9 @@ use crate::airframe::{Airframe, HeadingSource, PowerSource};
 use crate::estimator::{self, Estimate, EstimateError, Options};
 use crate::manoeuvre::{PointData, TurnMode};
 use crate::samples::StepSample;
-use crate::steps::{CollectedStep, PointStatus};
+use crate::status::AbortReason;
+pub use crate::status::Status;
+use crate::steps::CollectedStep;
 use crate::yaw_track::YawDrift;
 
 mod heading;
@@ -21,7 +23,7 @@ mod record;
 use heading::{choose_heading, refer_headings, HeadingChoice};
 pub use heading::{GNSS_DEFAULT_SD_DEG, GNSS_MAX_ACC_DEG, GNSS_MIN_SHARE};
 pub use power::{choose_power, informative, samples_with_power};
-pub use record::{LinkSummary, PaperSummary, PowerSignal, RadioSummary, Record, Status};
+pub use record::{HeadingSd, HeadingSdSource, LinkSummary, PaperSummary, PowerSignal, RadioSummary, Record};
 
 /// Evaluate a point. `time_utc` is supplied by the caller (this module reads no clock).
 pub fn evaluate(
@@ -46,13 +48,10 @@ pub fn evaluate(
         point.heading_anchor,
         opts,
     );
-    let mut status = match &point.status {
-        PointStatus::Complete => Status::Ok,
-        PointStatus::Aborted(r) => Status::Aborted(r.clone()),
+    let status = match (&est, &point.status) {
+        (Err(e), Status::Ok) => Status::Aborted(AbortReason::NotEstimated(e.to_string())),
+        (_, s) => s.clone(),
     };
-    if let (Err(e), PointStatus::Complete) = (&est, &point.status) {
-        status = Status::Aborted(format!("cannot estimate: {e}"));
-    }
     let e = est.as_ref().ok();
     // A heading corrected by a fitted compass bias carries that fit's error
     // on every step as well as the autopilot's (kept: the correction takes
@@ -119,11 +118,14 @@ pub fn evaluate(
             .horizontal_variance()
         }),
         heading_sd_deg: Some(h_sd),
-        heading_sd_source: Some(match (gnss, corrected, referred.is_some()) {
-            (true, _, _) => "gnss".to_string(),
-            (false, true, true) => format!("{}+correction+gyro", point.heading_sd_source),
-            (false, true, false) => format!("{}+correction", point.heading_sd_source),
-            _ => point.heading_sd_source.to_string(),
+        heading_sd_source: Some(if gnss {
+            HeadingSdSource::plain(HeadingSd::Gnss)
+        } else {
+            HeadingSdSource {
+                source: point.heading_sd_source,
+                correction: corrected,
+                gyro: corrected && referred.is_some(),
+            }
         }),
         heading_source: heading.used,
         heading_fallback: heading.fallback,

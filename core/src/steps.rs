@@ -53,15 +53,6 @@ pub struct GnssStepHeading {
     pub samples: u32,
 }
 
-/// How a point ended.
-#[derive(Debug, Clone, PartialEq)]
-pub enum PointStatus {
-    /// All steps collected.
-    Complete,
-    /// Stopped early; the reason in words.
-    Aborted(String),
-}
-
 /// The running sums of one step.
 #[derive(Debug, Clone, Default)]
 pub struct StepAccumulator {

@@ -319,10 +319,7 @@ impl<'t> KeySpans<'t> {
 /// The `[` (or `[[`) of the header whose first name starts at `at`, or
 /// `at` itself when the key there is not in a header.
 fn opening(text: &str, at: usize) -> usize {
-    let before = text
-        .get(..at)
-        .unwrap_or_default()
-        .trim_end_matches([' ', '\t']);
+    let before = text.get(..at).unwrap_or_default().trim_end_matches([' ', '\t']);
     match before.strip_suffix('[') {
         Some(b) => b.strip_suffix('[').unwrap_or(b).len(),
         None => at,

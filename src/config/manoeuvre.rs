@@ -21,7 +21,7 @@ pub(super) struct ManoeuvreToml {
     settle_s: f64,
     dwell_s: f64,
     step_timeout_s: f64,
-    mode: String,
+    mode: TurnMode,
     turns: usize,
     alternate: bool,
     /// Left out: off.
@@ -43,7 +43,7 @@ impl Default for ManoeuvreToml {
             settle_s: d.settle_s,
             dwell_s: d.dwell_s,
             step_timeout_s: d.step_timeout_s,
-            mode: d.mode.as_str().to_string(),
+            mode: d.mode,
             turns: d.turns,
             alternate: d.alternate,
             target_speed_se_mps: d.target_speed_se_mps,
@@ -159,18 +159,7 @@ pub(super) fn check(c: &mut Check<'_>, m: &ManoeuvreToml, s: &SafetyToml, contro
         d.step_timeout_s,
         1.0..=300.0,
     );
-    let mode = match m.mode.as_str() {
-        "steps" => TurnMode::Steps,
-        "continuous" => TurnMode::Continuous,
-        other => {
-            c.at(
-                T,
-                &["mode"],
-                format!("mode = \"{other}\": \"steps\" or \"continuous\""),
-            );
-            d.mode
-        }
-    };
+    let mode = m.mode;
     let turns = match m.turns {
         t @ 1..=10 => t,
         t => {

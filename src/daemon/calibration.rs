@@ -42,12 +42,12 @@ impl Core {
 
     /// Fit the airframe to a flown pattern and say what came out.
     fn fit_pattern(&mut self, p: crate::pattern::PatternData) {
-        use crate::manoeuvre::PointStatus;
+        use crate::manoeuvre::Status;
         use crate::selfcal::{airframe_toml, fold_referral, select, SelfCalSpec};
         let mut selection = Vec::new();
         let fit = match &p.status {
-            PointStatus::Aborted(why) => Err(format!("pattern aborted: {why}")),
-            PointStatus::Complete => select(&self.cfg.airframe, &p.segments, &SelfCalSpec::default())
+            Status::Aborted(why) => Err(format!("pattern aborted: {why}")),
+            Status::Ok => select(&self.cfg.airframe, &p.segments, &SelfCalSpec::default())
                 .map(|(mut cal, sel)| {
                     selection =
                         crate::calibrate::selection_table(&sel.rows(), sel.chosen, &sel.reason, "leg");

@@ -97,7 +97,7 @@ impl Core {
             (self.manoeuvre.inferred_acks(), self.manoeuvre.thinned_steps()),
         ));
         if let (Some(speed), Some(from)) = (record.speed_mps, record.from_deg) {
-            if record.status == "ok" {
+            if record.status.is_ok() {
                 if self.cfg.output.publish_wind {
                     self.outbox.push_back(outbound::wind(from, speed));
                 }

@@ -303,9 +303,9 @@ impl Shell {
             match self.records.last() {
                 None if interrupted => return Err(DaemonError::Interrupted),
                 None => return Err(DaemonError::Interrupted),
-                Some(r) if r.status != "ok" => {
+                Some(r) if !r.status.is_ok() => {
                     return Err(DaemonError::Aborted {
-                        reason: r.status.reason().unwrap_or_default().to_string(),
+                        reason: r.status.reason().map(|r| r.to_string()).unwrap_or_default(),
                         record: Box::new(r.clone()),
                     })
                 }

@@ -503,7 +503,7 @@ pub fn replays_as_the_daemon_measured_it(f: &FirmwareFixture) -> windhover::poin
         r.autopilot_wind_speed_mps.unwrap_or(f64::NAN),
         r.autopilot_wind_from_deg.unwrap_or(f64::NAN)
     );
-    assert_eq!(r.status, "ok");
+    assert!(r.status.is_ok(), "{}", r.status);
     assert_eq!(r.steps.len(), 16);
     let (ts, tf, ta) = f.tol;
     assert!((r.speed_mps.unwrap() - want.speed_mps.unwrap()).abs() < ts);
@@ -516,7 +516,7 @@ pub fn replays_as_the_daemon_measured_it(f: &FirmwareFixture) -> windhover::poin
     );
     assert!((r.lat_deg - want.lat_deg).abs() < 1e-5 && (r.lon_deg - want.lon_deg).abs() < 1e-5);
     assert!((r.duration_s - want.duration_s).abs() < 1.0);
-    assert_eq!(r.power_signal, "esc_rpm");
+    assert_eq!(r.power_signal, windhover::point::PowerSignal::EscRpm);
     let (s, from) = (
         r.autopilot_wind_speed_mps.unwrap(),
         r.autopilot_wind_from_deg.unwrap(),

@@ -4,19 +4,9 @@
 //! Also the manoeuvre's timers, listed in one place (`Timer`,
 //! `Manoeuvre::timers`), so a reader sees every deadline together.
 
-use super::{Manoeuvre, Phase, Severity, Stage};
+use super::{AbortReason, Manoeuvre, Phase, Severity, Stage};
 use crate::estimator::circular::wrap_180;
-use crate::input::{AckResult, Flavour, FlightMode};
-
-/// MAV_CMD ids the manoeuvre matches acknowledgements against.
-pub mod cmd_id {
-    /// MAV_CMD_CONDITION_YAW.
-    pub const CONDITION_YAW: u32 = 115;
-    /// MAV_CMD_DO_SET_MODE.
-    pub const DO_SET_MODE: u32 = 176;
-    /// MAV_CMD_DO_REPOSITION.
-    pub const DO_REPOSITION: u32 = 192;
-}
+use crate::input::{AckResult, AckedCommand, Flavour, FlightMode};
 
 /// What the daemon asks of the autopilot; `flavour` encodes it.
 #[derive(Debug, Clone, PartialEq)]
@@ -58,15 +48,15 @@ pub enum Command {
 }
 
 impl Command {
-    /// The MAV_CMD whose COMMAND_ACK answers this command (None: no ACK
+    /// The command a COMMAND_ACK to this one names (None: no ACK
     /// comes, as for ArduPilot's SET_POSITION_TARGET_GLOBAL_INT).
-    pub fn ack_id(&self, f: Flavour) -> Option<u32> {
+    pub fn ack_id(&self, f: Flavour) -> Option<AckedCommand> {
         match (self, f) {
-            (Command::SetMode(_), _) => Some(cmd_id::DO_SET_MODE),
-            (Command::Yaw { .. }, Flavour::ArduPilot) => Some(cmd_id::CONDITION_YAW),
-            (Command::Yaw { .. }, Flavour::Px4) => Some(cmd_id::DO_REPOSITION),
+            (Command::SetMode(_), _) => Some(AckedCommand::SetMode),
+            (Command::Yaw { .. }, Flavour::ArduPilot) => Some(AckedCommand::ConditionYaw),
+            (Command::Yaw { .. }, Flavour::Px4) => Some(AckedCommand::Reposition),
             (Command::GoTo { .. }, Flavour::ArduPilot) => None,
-            (Command::GoTo { .. }, Flavour::Px4) => Some(cmd_id::DO_REPOSITION),
+            (Command::GoTo { .. }, Flavour::Px4) => Some(AckedCommand::Reposition),
             (Command::Velocity { .. }, _) => None,
         }
     }
@@ -76,7 +66,7 @@ impl Command {
 #[derive(Debug, Clone)]
 pub(super) struct Pending {
     pub(super) command: Command,
-    ack_id: Option<u32>,
+    ack_id: Option<AckedCommand>,
     pub(super) sent_at: u64,
     attempts: u32,
     pub(super) acked: bool,
@@ -183,7 +173,7 @@ impl Manoeuvre {
         self.pending.as_ref().is_none_or(|p| p.acked)
     }
 
-    pub(super) fn on_ack(&mut self, now: u64, command: u32, result: AckResult) {
+    pub(super) fn on_ack(&mut self, now: u64, command: AckedCommand, result: AckResult) {
         let Some(p) = &mut self.pending else { return };
         if p.ack_id != Some(command) {
             return;
@@ -205,9 +195,15 @@ impl Manoeuvre {
                         self.status(Severity::Warning, format!("windhover: restore mode {why}"));
                         return;
                     }
+                    let attempts = self.cfg.max_attempts;
+                    let why = why.to_string();
                     self.abort(
                         now,
-                        format!("{what} {why} after {} attempts", self.cfg.max_attempts),
+                        AbortReason::Refused {
+                            command: what,
+                            why,
+                            attempts,
+                        },
                         true,
                     );
                 } else {
@@ -297,7 +293,11 @@ impl Manoeuvre {
                 self.status(Severity::Warning, format!("windhover: no answer to {what}"));
                 return;
             }
-            self.abort(now, format!("no answer to {what} after {limit} attempts"), true);
+            let reason = AbortReason::NoAnswer {
+                command: what,
+                attempts: limit,
+            };
+            self.abort(now, reason, true);
             return;
         }
         p.attempts += 1;

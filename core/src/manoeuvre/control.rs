@@ -4,7 +4,9 @@
 //! vehicle back (restoring the mode that was found).
 
 use super::command::{ms, PRIMING_MS};
-use super::{Command, Event, Manoeuvre, Phase, Rejection, Severity, Stage, Trigger, POSITION_FRESH_MS};
+use super::{
+    AbortReason, Command, Event, Manoeuvre, Phase, Rejection, Severity, Stage, Trigger, POSITION_FRESH_MS,
+};
 use crate::geo::distance_m;
 use crate::input::{Flavour, FlightMode, Position};
 
@@ -111,7 +113,7 @@ impl Manoeuvre {
                 // The pilot (or a failsafe, or a GCS) took over: stop at once
                 // and never touch the vehicle again until a new trigger.
                 let name = self.mode_name(mode);
-                self.abort(now, format!("mode changed to {name}: pilot has control"), false);
+                self.abort(now, AbortReason::PilotTookOver(name), false);
             }
             _ => {}
         }
@@ -131,7 +133,7 @@ impl Manoeuvre {
 
     pub(super) fn tick_taking_control(&mut self, now: u64, since: u64) {
         if now.saturating_sub(since) > self.taking_control_ms() {
-            self.abort(now, "mode change not seen in HEARTBEAT".into(), true);
+            self.abort(now, AbortReason::ModeNotSeen, true);
         }
     }
 
@@ -150,9 +152,9 @@ impl Manoeuvre {
             self.status(Severity::Info, text);
         }
         if p.alt_rel_m < s.min_alt_m - 1.0 || p.alt_rel_m > s.max_alt_m + 1.0 {
-            self.abort(now, format!("height {:.1} m outside limits", p.alt_rel_m), true);
+            self.abort(now, AbortReason::HeightOutside(p.alt_rel_m), true);
         } else if in_turn && drift > s.abort_drift_m {
-            self.abort(now, format!("drifted {drift:.1} m > abort_drift_m"), true);
+            self.abort(now, AbortReason::Drifted(drift), true);
         } else if in_turn && drift > s.max_drift_m {
             self.on_drifted(now, drift);
         }
@@ -173,11 +175,7 @@ impl Manoeuvre {
             }
             Some(t) if now.saturating_sub(t) > ms(self.cfg.step_timeout_s) => {
                 let secs = self.cfg.step_timeout_s;
-                self.abort(
-                    now,
-                    format!("drifted {drift:.1} m > max_drift_m for {secs:.0} s"),
-                    true,
-                );
+                self.abort(now, AbortReason::DriftedTooLong { drift_m: drift, secs }, true);
                 return;
             }
             Some(_) => {}

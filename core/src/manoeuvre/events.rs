@@ -3,8 +3,10 @@
 //! reasons a trigger is refused, and the finished point handed to the
 //! estimator.
 
+use crate::heading_sd::HeadingSd;
 use crate::pattern::PatternData;
-use crate::steps::{CollectedStep, PointStatus};
+use crate::status::Status;
+use crate::steps::CollectedStep;
 use crate::yaw_track::YawDrift;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -19,7 +21,7 @@ pub enum Severity {
 #[derive(Debug, Clone, PartialEq)]
 pub struct PointData {
     /// How it ended.
-    pub status: PointStatus,
+    pub status: Status,
     /// Steps collected, in order.
     pub steps: Vec<CollectedStep>,
     /// Steps planned.
@@ -45,7 +47,7 @@ pub struct PointData {
     /// `heading_prior_sd_deg`.
     pub heading_sd_deg: f64,
     /// Where `heading_sd_deg` came from: "ekf" or "prior".
-    pub heading_sd_source: &'static str,
+    pub heading_sd_source: HeadingSd,
     /// The worst heading test ratio the autopilot reported during the turn.
     pub heading_test_ratio: Option<f64>,
     /// Flown as a continuous turn (its steps are heading bins).

@@ -33,8 +33,9 @@ mod spin;
 mod stepped;
 
 pub use crate::estimator::circular::heading_bin;
-pub use crate::steps::{CollectedStep, PointStatus};
-pub use command::{cmd_id, Command, Timer};
+pub use crate::status::{AbortReason, Status};
+pub use crate::steps::CollectedStep;
+pub use command::{Command, Timer};
 pub use config::{ConfigProblem, ManoeuvreConfig, Safety, TurnMode};
 pub use events::{Event, PointData, PrecisionCheck, PrecisionFn, Rejection, Severity, Trigger};
 
@@ -360,7 +361,7 @@ impl Manoeuvre {
     /// leaves it holding.
     pub fn handle_shutdown(&mut self, now: u64) {
         if self.job.is_some() {
-            self.abort(now, "daemon shutting down".into(), true);
+            self.abort(now, AbortReason::Shutdown, true);
         }
     }
 
@@ -368,7 +369,7 @@ impl Manoeuvre {
     /// once and hand the vehicle back as after a finished point.
     pub fn handle_cancel(&mut self, now: u64, reason: &str) {
         if self.job.is_some() {
-            self.abort(now, reason.to_string(), true);
+            self.abort(now, AbortReason::Cancelled(reason.to_string()), true);
         }
     }
 
@@ -380,7 +381,7 @@ impl Manoeuvre {
         self.restoring = None;
         if self.job.is_some() {
             // Nothing can be commanded; keep what was measured.
-            self.abort(now, "link to the autopilot lost".into(), false);
+            self.abort(now, AbortReason::LinkLost, false);
         }
     }
 
@@ -388,7 +389,7 @@ impl Manoeuvre {
     /// (HEARTBEATs still come): abort and hand back.
     pub fn handle_stale(&mut self, now: u64, what: &str) {
         if self.job.is_some() {
-            self.abort(now, format!("{what} stale"), true);
+            self.abort(now, AbortReason::Stale(what.to_string()), true);
         }
     }
 
@@ -417,7 +418,7 @@ impl Manoeuvre {
                     self.on_mode(now, h.mode);
                 }
                 if self.job.is_some() && !h.armed {
-                    self.abort(now, "vehicle disarmed".into(), false);
+                    self.abort(now, AbortReason::Disarmed, false);
                 }
             }
             Telemetry::Attitude(a) => {
@@ -441,7 +442,7 @@ impl Manoeuvre {
                         }
                     }
                     if tilt > self.cfg.safety.max_tilt_deg {
-                        self.abort(now, format!("tilt {tilt:.0} deg > max_tilt_deg"), true);
+                        self.abort(now, AbortReason::Tilt(tilt), true);
                     }
                 }
             }
@@ -479,11 +480,7 @@ impl Manoeuvre {
             Telemetry::Battery { remaining_pct } => {
                 self.vehicle.battery_pct = Some(*remaining_pct);
                 if self.job.is_some() && *remaining_pct < self.cfg.safety.min_battery_pct {
-                    self.abort(
-                        now,
-                        format!("battery {remaining_pct:.0}% < min_battery_pct"),
-                        true,
-                    );
+                    self.abort(now, AbortReason::Battery(*remaining_pct), true);
                 }
             }
             // The first receiver's fix is the vehicle's (the second may be a
@@ -548,7 +545,7 @@ impl Manoeuvre {
 
     /// Stop the job. `may_command`: whether a mode restore may still be
     /// sent (false when the pilot took over or the link is gone).
-    fn abort(&mut self, now: u64, reason: String, may_command: bool) {
+    fn abort(&mut self, now: u64, reason: AbortReason, may_command: bool) {
         let Some(job) = &self.job else { return };
         let is_pattern = job.is_pattern();
         // Whatever was queued is no longer wanted.
@@ -557,7 +554,7 @@ impl Manoeuvre {
         self.status(
             Severity::Warning,
             Marker::Aborted {
-                reason: reason.clone(),
+                reason: reason.to_string(),
             }
             .to_string(),
         );
@@ -565,7 +562,7 @@ impl Manoeuvre {
         // aborted while priming or taking control, it ends with its reason
         // and no legs, not as a measurement point.
         if is_pattern {
-            self.emit_pattern(now, PointStatus::Aborted(reason));
+            self.emit_pattern(now, Status::Aborted(reason));
             if may_command {
                 // Stop first: a velocity target would otherwise carry the
                 // vehicle on (ArduPilot keeps one for 3 s).
@@ -576,7 +573,7 @@ impl Manoeuvre {
             if let Phase::Spinning(sp) = std::mem::replace(&mut self.phase, Phase::Idle) {
                 self.bins_to_steps(now, &sp, false);
             }
-            self.emit_point(now, PointStatus::Aborted(reason));
+            self.emit_point(now, Status::Aborted(reason));
         }
         if may_command {
             self.hand_back(now);

@@ -5,7 +5,7 @@
 //! `PatternData` for the fit.
 
 use super::command::ms;
-use super::{Activity, Command, Event, Manoeuvre, Phase, PointStatus, Severity};
+use super::{AbortReason, Activity, Command, Event, Manoeuvre, Phase, Severity, Status};
 use crate::estimator::circular::wrap_360;
 use crate::estimator::direction::tilt_vector_ne;
 use crate::input::{Flavour, Position};
@@ -81,7 +81,7 @@ impl Manoeuvre {
 
     pub(super) fn start_pattern(&mut self, now: u64) {
         let Some((_, p)) = self.vehicle.position else {
-            self.abort(now, "no position to centre the pattern on".into(), true);
+            self.abort(now, AbortReason::NoPatternCentre, true);
             return;
         };
         let legs = pattern::plan(&self.cfg.pattern);
@@ -261,24 +261,16 @@ impl Manoeuvre {
         let speed = vel.0.hypot(vel.1);
         let stop_at = pattern::stopping_distance_m(off, vel);
         if p.alt_rel_m < s.min_alt_m - 1.0 || p.alt_rel_m > s.max_alt_m + 1.0 {
-            self.abort(now, format!("height {:.1} m outside limits", p.alt_rel_m), true);
+            self.abort(now, AbortReason::HeightOutside(p.alt_rel_m), true);
         } else if !flying {
         } else if r > lim.max_radius_m {
-            self.abort(now, format!("{r:.0} m from the start > max_radius_m"), true);
+            self.abort(now, AbortReason::BeyondRadius(r), true);
         } else if stop_at > lim.max_radius_m && stop_at > r {
-            self.abort(now, format!("would stop {stop_at:.0} m out > max_radius_m"), true);
+            self.abort(now, AbortReason::WouldStopBeyondRadius(stop_at), true);
         } else if speed > lim.max_ground_speed_mps + 2.0 {
-            self.abort(
-                now,
-                format!("ground speed {speed:.1} m/s > max_ground_speed_mps"),
-                true,
-            );
+            self.abort(now, AbortReason::GroundSpeed(speed), true);
         } else if height_err.abs() > lim.max_height_error_m {
-            self.abort(
-                now,
-                format!("height off by {height_err:+.1} m > max_height_error_m"),
-                true,
-            );
+            self.abort(now, AbortReason::HeightError(height_err), true);
         }
     }
 
@@ -298,11 +290,7 @@ impl Manoeuvre {
         }
         let spun = self.cfg.pattern.spin;
         let Some(seg) = acc.segment(now, n, spun) else {
-            let reason = format!(
-                "pattern leg {}: too little attitude or position to average",
-                leg + 1
-            );
-            self.abort(now, reason, true);
+            self.abort(now, AbortReason::LegTooThin(leg + 1), true);
             return;
         };
         // The first hover: its lean says how much wind there is, and so
@@ -379,7 +367,7 @@ impl Manoeuvre {
             );
         }
         self.stop_here();
-        self.emit_pattern(now, PointStatus::Complete);
+        self.emit_pattern(now, Status::Ok);
         self.hand_back(now);
     }
 
@@ -394,7 +382,7 @@ impl Manoeuvre {
         });
     }
 
-    pub(super) fn emit_pattern(&mut self, now: u64, status: PointStatus) {
+    pub(super) fn emit_pattern(&mut self, now: u64, status: Status) {
         let Some(job) = &mut self.job else { return };
         let Activity::Pattern(sc) = &mut job.activity else {
             return;

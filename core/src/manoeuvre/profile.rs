@@ -3,7 +3,8 @@
 //! then the next height or the hand-back.
 
 use super::command::ms;
-use super::{Activity, Command, Event, Manoeuvre, Phase, PointData, PointStatus, Severity, Trigger};
+use super::{AbortReason, Activity, Command, Event, Manoeuvre, Phase, PointData, Severity, Status, Trigger};
+use crate::heading_sd::HeadingSd;
 
 impl Manoeuvre {
     pub(super) fn start_point(&mut self, now: u64) {
@@ -50,11 +51,11 @@ impl Manoeuvre {
             self.pending = None;
             self.start_turn(now);
         } else if now.saturating_sub(since) > ms(self.cfg.climb_timeout_s) {
-            self.abort(now, format!("height {target_rel:.0} m not reached"), true);
+            self.abort(now, AbortReason::HeightNotReached(target_rel), true);
         }
     }
 
-    pub(super) fn emit_point(&mut self, now: u64, status: PointStatus) {
+    pub(super) fn emit_point(&mut self, now: u64, status: Status) {
         let planned = self.cfg.steps;
         let Some(job) = &mut self.job else { return };
         let steps = std::mem::take(&mut job.steps);
@@ -90,7 +91,11 @@ impl Manoeuvre {
             } else {
                 self.cfg.heading_prior_sd_deg
             },
-            heading_sd_source: if job.yaw_sd.1 > 0 { "ekf" } else { "prior" },
+            heading_sd_source: if job.yaw_sd.1 > 0 {
+                HeadingSd::Ekf
+            } else {
+                HeadingSd::Prior
+            },
             heading_test_ratio: job.test_ratio,
             continuous: matches!(job.activity, Activity::Spin),
             heading_anchor: self.heading_anchor,
@@ -99,7 +104,7 @@ impl Manoeuvre {
     }
 
     pub(super) fn finish_point(&mut self, now: u64) {
-        self.emit_point(now, PointStatus::Complete);
+        self.emit_point(now, Status::Ok);
         let more = match &mut self.job {
             Some(job) => {
                 job.point_index += 1;

@@ -3,7 +3,9 @@
 //! samples fall into heading bins, one per step of the stepped turn, so a
 //! point is evaluated the same way whichever turn flew it.
 
-use super::{heading_bin, Accumulator, CollectedStep, Command, Manoeuvre, Marker, Phase, Severity};
+use super::{
+    heading_bin, AbortReason, Accumulator, CollectedStep, Command, Manoeuvre, Marker, Phase, Severity,
+};
 use crate::estimator::circular::wrap_180;
 use crate::input::Attitude;
 
@@ -54,13 +56,11 @@ impl Manoeuvre {
 
     pub(super) fn tick_spin(&mut self, now: u64, sp: &Spin) {
         if now.saturating_sub(sp.since) > self.spin_limit_ms() && self.drifted_since.is_none() {
-            let r = self.cfg.yaw_rate_dps;
-            let swept = sp.swept_deg;
-            self.abort(
-                now,
-                format!("turn never steady at {r:.0} deg/s ({swept:.0} deg swept)"),
-                true,
-            );
+            let reason = AbortReason::SpinNeverSteady {
+                rate_dps: self.cfg.yaw_rate_dps,
+                swept_deg: sp.swept_deg,
+            };
+            self.abort(now, reason, true);
         }
     }
 

@@ -4,7 +4,9 @@
 //! hands a continuous turn to `spin`.
 
 use super::command::ms;
-use super::{Accumulator, Activity, CollectedStep, Command, Manoeuvre, Marker, Phase, Severity, Trigger};
+use super::{
+    AbortReason, Accumulator, Activity, CollectedStep, Command, Manoeuvre, Marker, Phase, Severity, Trigger,
+};
 use crate::estimator::circular::wrap_180;
 
 /// Where one step stands.
@@ -185,10 +187,16 @@ impl Manoeuvre {
     /// The step timed out: far off, or never stopped moving.
     fn abort_step(&mut self, now: u64, target: f64, off: f64, bound: f64) {
         let reason = if off.abs() > bound {
-            format!("heading {target:.1} not reached (off by {off:+.1} deg > heading_bound_deg)")
+            AbortReason::HeadingNotReached {
+                target_deg: target,
+                off_deg: off,
+            }
         } else {
-            let tol = self.cfg.heading_tolerance_deg;
-            format!("heading {target:.1} never steady within {tol:.1} deg (off by {off:+.1} deg)")
+            AbortReason::HeadingNeverSteady {
+                target_deg: target,
+                tolerance_deg: self.cfg.heading_tolerance_deg,
+                off_deg: off,
+            }
         };
         self.abort(now, reason, true);
     }

@@ -8,63 +8,8 @@ use crate::airframe::{DirectionMethod, HeadingSource, PowerSource, SpeedModel};
 use crate::estimator::StepResult;
 use crate::manoeuvre::TurnMode;
 
-/// How a point ended, written "ok" or "aborted: <reason>" in the results.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum Status {
-    /// Flown to the end and estimated.
-    Ok,
-    /// Not: why.
-    Aborted(String),
-}
-
-impl Status {
-    /// Flown and estimated.
-    pub fn is_ok(&self) -> bool {
-        matches!(self, Status::Ok)
-    }
-
-    /// Why it was aborted.
-    pub fn reason(&self) -> Option<&str> {
-        match self {
-            Status::Ok => None,
-            Status::Aborted(r) => Some(r),
-        }
-    }
-}
-
-impl std::fmt::Display for Status {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Status::Ok => f.write_str("ok"),
-            Status::Aborted(r) => write!(f, "aborted: {r}"),
-        }
-    }
-}
-
-impl std::str::FromStr for Status {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Status, String> {
-        if s == "ok" {
-            return Ok(Status::Ok);
-        }
-        s.strip_prefix("aborted: ")
-            .map(|r| Status::Aborted(r.to_string()))
-            .ok_or_else(|| format!("status {s:?} is neither \"ok\" nor \"aborted: ...\""))
-    }
-}
-
-impl Serialize for Status {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        s.collect_str(self)
-    }
-}
-
-impl<'de> Deserialize<'de> for Status {
-    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Status, D::Error> {
-        let s = String::deserialize(d)?;
-        s.parse().map_err(serde::de::Error::custom)
-    }
-}
+pub use crate::heading_sd::{HeadingSd, HeadingSdSource};
+pub use crate::status::Status;
 
 /// The power signal a point used: one of the airframe's sources, or none
 /// (tilt only). Written "esc_power", "esc_rpm", "servo_pwm" or "none".
@@ -104,24 +49,9 @@ impl From<Option<PowerSource>> for PowerSignal {
     }
 }
 
-/// The results' names compare with text (`record.status == "ok"`).
-impl PartialEq<&str> for Status {
-    fn eq(&self, other: &&str) -> bool {
-        match self {
-            Status::Ok => *other == "ok",
-            Status::Aborted(r) => other.strip_prefix("aborted: ") == Some(r.as_str()),
-        }
-    }
-}
-
-/// The enums written by name in the results: shown and compared by it.
+/// The enums written by name in the results: shown by it.
 macro_rules! by_name {
     ($($t:ty),*) => {$(
-        impl PartialEq<&str> for $t {
-            fn eq(&self, other: &&str) -> bool {
-                self.as_str() == *other
-            }
-        }
         impl std::fmt::Display for $t {
             fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
                 f.write_str(self.as_str())
@@ -227,7 +157,7 @@ pub struct Record {
     /// heading correction's own sd is folded in (and "+gyro" for the
     /// gyros' account since); "gnss" for a GNSS heading's accuracy.
     #[serde(default)]
-    pub heading_sd_source: Option<String>,
+    pub heading_sd_source: Option<HeadingSdSource>,
     /// Where the headings came from: "autopilot" (its heading, with the
     /// airframe's compass correction) or "gnss" (a dual-antenna receiver's).
     #[serde(default = "autopilot_heading")]

@@ -3,13 +3,14 @@
 
 use super::*;
 use crate::airframe::{DirectionMethod, SpeedModel};
+use crate::status::AbortReason;
 
 #[test]
 fn the_enums_are_written_as_the_results_always_were() {
     let cases: [(String, &str); 9] = [
         (serde_json::to_string(&Status::Ok).unwrap(), "\"ok\""),
         (
-            serde_json::to_string(&Status::Aborted("tilt 31 deg > max_tilt_deg".into())).unwrap(),
+            serde_json::to_string(&Status::Aborted(AbortReason::Tilt(31.0))).unwrap(),
             "\"aborted: tilt 31 deg > max_tilt_deg\"",
         ),
         (
@@ -26,7 +27,10 @@ fn the_enums_are_written_as_the_results_always_were() {
             serde_json::to_string(&TurnMode::Continuous).unwrap(),
             "\"continuous\"",
         ),
-        (Status::Aborted("x: y".into()).to_string(), "aborted: x: y"),
+        (
+            Status::Aborted(AbortReason::Logged("x: y".into())).to_string(),
+            "aborted: x: y",
+        ),
         (
             PowerSignal::from(Some(PowerSource::ServoPwm)).to_string(),
             "servo_pwm",
@@ -42,10 +46,14 @@ fn the_enums_are_written_as_the_results_always_were() {
     ] {
         let s: Status = serde_json::from_str(&format!("\"{text}\"")).unwrap();
         assert_eq!(s.to_string(), text);
-        assert!(s == text);
     }
     assert!(serde_json::from_str::<Status>("\"fine\"").is_err());
     assert!(serde_json::from_str::<PowerSignal>("\"esc_amps\"").is_err());
-    assert_eq!(Status::Aborted("why".into()).reason(), Some("why"));
-    assert!(Status::Ok.is_ok() && Status::Ok != "aborted: ok");
+    assert_eq!(
+        Status::Aborted(AbortReason::Logged("why".into()))
+            .reason()
+            .map(|r| r.to_string()),
+        Some("why".to_string())
+    );
+    assert!(Status::Ok.is_ok() && !Status::Aborted(AbortReason::Logged("ok".into())).is_ok());
 }

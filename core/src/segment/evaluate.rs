@@ -147,7 +147,7 @@ pub(super) fn evaluate_turn(
         rejected_messages: u32::try_from(rejected).unwrap_or(u32::MAX),
         // The log's own heading health is not read yet: the daemon's default.
         heading_sd_deg: crate::manoeuvre::ManoeuvreConfig::default().heading_prior_sd_deg,
-        heading_sd_source: "prior",
+        heading_sd_source: crate::heading_sd::HeadingSd::Prior,
         heading_test_ratio: None,
         // A replayed turn is recorded as stepped, a continuous one too.
         continuous: false,

@@ -7,7 +7,7 @@ use super::{anchor, within, MAX_DRIFT_M, MAX_TRANSITION_S, MIN_PLATEAU_S, SETTLE
 use crate::estimator::circular::wrap_180;
 use crate::geo::distance_m;
 use crate::marker::Marker;
-use crate::steps::PointStatus;
+use crate::status::{AbortReason, Status};
 use crate::timeline::Log;
 
 /// Inside a turn the daemon's markers delimit, a stop this long counts, s.
@@ -54,7 +54,7 @@ pub(super) struct Turn {
     pub(super) started: f64,
     pub(super) ended: f64,
     pub(super) planned: usize,
-    pub(super) status: PointStatus,
+    pub(super) status: Status,
 }
 
 fn median(mut v: Vec<f64>) -> Option<f64> {
@@ -180,7 +180,7 @@ pub(super) fn unmarked_turns(log: &Log, ps: &[Plateau]) -> Vec<Turn> {
                 started,
                 ended,
                 planned: n,
-                status: PointStatus::Complete,
+                status: Status::Ok,
             });
         }
         i = if found { i + offset + whole * n } else { i + 1 };
@@ -246,12 +246,12 @@ pub(super) fn marked_turns(log: &Log, ps: &[Plateau]) -> Vec<Turn> {
         let check = full_circle(&inside, n);
         let status = match (outcome, check) {
             // No WIND text also when the estimate failed; evaluate says so then.
-            (End::Wind | End::Missing(_), Ok(())) => PointStatus::Complete,
-            (End::Wind, Err(why)) => {
-                PointStatus::Aborted(format!("replay: markers say {n} steps, but {why}"))
-            }
-            (End::Missing(why), Err(_)) => PointStatus::Aborted(why.to_string()),
-            (End::Aborted(reason), _) => PointStatus::Aborted(reason),
+            (End::Wind | End::Missing(_), Ok(())) => Status::Ok,
+            (End::Wind, Err(why)) => Status::Aborted(AbortReason::Incomplete(format!(
+                "replay: markers say {n} steps, but {why}"
+            ))),
+            (End::Missing(why), Err(_)) => Status::Aborted(AbortReason::Incomplete(why.to_string())),
+            (End::Aborted(reason), _) => Status::Aborted(AbortReason::Logged(reason)),
         };
         turns.push(Turn {
             bins: None,
@@ -298,12 +298,12 @@ fn continuous_turn(log: &Log, start: f64, end: f64, n: usize, outcome: End) -> T
     }
     let empty = bins.iter().filter(|b| b.is_empty()).count();
     let status = match outcome {
-        End::Aborted(reason) => PointStatus::Aborted(reason),
-        _ if empty > 0 => PointStatus::Aborted(format!(
+        End::Aborted(reason) => Status::Aborted(AbortReason::Logged(reason)),
+        _ if empty > 0 => Status::Aborted(AbortReason::Incomplete(format!(
             "replay: continuous turn of {n} bins, {empty} never turned through"
-        )),
-        End::Wind => PointStatus::Complete,
-        End::Missing(why) => PointStatus::Aborted(why.to_string()),
+        ))),
+        End::Wind => Status::Ok,
+        End::Missing(why) => Status::Aborted(AbortReason::Incomplete(why.to_string())),
     };
     // The bins a turn never reached are left out, as the daemon does on an abort.
     bins.retain(|b| !b.is_empty());
