@@ -469,7 +469,7 @@ fn fly(cfg: &DaemonConfig, scenario: Scenario) -> Result<Flown, String> {
             let (n, e) = c.mean_truth(from_s, to_s)?;
             return Ok(Flown {
                 record,
-                samples,
+                samples: samples.steps,
                 truth: speed_from(n, e),
                 truth_ne: (n, e),
             });

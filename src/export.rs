@@ -17,6 +17,9 @@
 //!   need a NaN or a fill value, which the converter does not honour);
 //!   otherwise the variable is left out and the converter writes pressure
 //!   as missing;
+//! - `turbulent_kinetic_energy` (m2 s-2) and `eddy_dissipation_rate`
+//!   (m2/3 s-1) from the wind's time series (`turbulence`), on the same
+//!   rule as the pressure;
 //! - what we do not measure (temperature, humidity) is left out. The
 //!   barometer's temperature is the board's, not the air's, so it is never
 //!   written as air temperature.
@@ -275,6 +278,36 @@ fn columns(flight: &[(f64, &Record)]) -> Vec<Column> {
                 (
                     "long_name",
                     "static pressure, the barometer's mean over the point's steps",
+                ),
+            ]),
+        ));
+    }
+    // The turbulence, where every point has it (the converter cannot
+    // carry a hole). TKE with the vertical taken as the horizontal
+    // components' mean (a hovering multicopter does not measure it).
+    if let Some(v) = se(&|r| r.turbulence.as_ref().map(|t| t.tke.value)) {
+        out.push((
+            "turbulent_kinetic_energy",
+            v,
+            attrs(&[
+                ("units", "m2 s-2"),
+                (
+                    "long_name",
+                    "turbulent kinetic energy over the point, the vertical variance taken as the mean \
+                     of the horizontal two",
+                ),
+            ]),
+        ));
+    }
+    if let Some(v) = se(&|r| r.turbulence.as_ref().and_then(|t| t.edr)) {
+        out.push((
+            "eddy_dissipation_rate",
+            v,
+            attrs(&[
+                ("units", "m2/3 s-1"),
+                (
+                    "long_name",
+                    "cube root of the dissipation rate, from the wind's structure function over the point",
                 ),
             ]),
         ));

@@ -10,7 +10,7 @@
 // keep their paths.
 pub use windhover_core::{
     airframe, calibrate, estimator, geo, heading_sd, input, manoeuvre, marker, pattern, point, samples,
-    segment, selfcal, status, steps, timeline, toml_error, utc, yaw_track,
+    segment, selfcal, status, steps, timeline, toml_error, turbulence, utc, yaw_track,
 };
 
 pub mod config;

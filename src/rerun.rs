@@ -26,10 +26,10 @@ use crate::link::Frame;
 use crate::point::Record;
 use crate::replay::{read_tlog, Replay, ReplayError};
 use crate::results::rfc3339;
-use crate::samples::StepSample;
+use crate::samples::PointSamples;
 
 /// Re-run the core in `mode` over the log's received frames.
-fn run(bytes: &[u8], cfg: &DaemonConfig, mode: RunMode) -> (Vec<(Record, Vec<StepSample>)>, usize, usize) {
+fn run(bytes: &[u8], cfg: &DaemonConfig, mode: RunMode) -> (Vec<(Record, PointSamples)>, usize, usize) {
     let mut core = Core::new(cfg, mode);
     let mut reader = read_tlog(bytes);
     let mut out = Vec::new();
@@ -83,7 +83,7 @@ pub fn rerun(bytes: &[u8], cfg: &DaemonConfig) -> Result<Replay, ReplayError> {
     if points.is_empty() {
         points = run(bytes, cfg, RunMode::MeasureOnce).0;
     }
-    let (records, samples) = points.into_iter().unzip();
+    let (records, samples) = points.into_iter().map(|(r, s)| (r, s.steps)).unzip();
     Ok(Replay {
         records,
         samples,

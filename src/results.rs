@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use crate::point::Record;
-use crate::samples::{to_csv, StepSample};
+use crate::samples::{to_csv, wind_csv, PointSamples};
 
 /// Why a result could not be stored.
 #[derive(Debug, thiserror::Error)]
@@ -48,9 +48,10 @@ impl ResultsWriter {
         &self.path
     }
 
-    /// Write the samples CSV beside the results, then append the record
-    /// (with `samples_file` set) and fsync both.
-    pub fn write(&self, record: &mut Record, samples: &[StepSample]) -> Result<(), ResultsError> {
+    /// Write the samples CSV (and the wind's time series) beside the
+    /// results, then append the record (with `samples_file` and
+    /// `wind_file` set) and fsync them all.
+    pub fn write(&self, record: &mut Record, samples: &PointSamples) -> Result<(), ResultsError> {
         let io = |path: &Path| {
             let path = path.to_path_buf();
             move |source| ResultsError::Io { path, source }
@@ -84,6 +85,20 @@ impl ResultsWriter {
             }
             record.samples_file = Some(format!("{stem}-points/{name}"));
         }
+        if !samples.wind.is_empty() {
+            // The wind's time series beside the steps, as `...-wind.csv`.
+            let wind_name = name.replace(".csv", "-wind.csv");
+            let wind_path = points.join(&wind_name);
+            let written = fs::File::create(&wind_path).and_then(|mut f| {
+                f.write_all(wind_csv(&samples.wind).as_bytes())?;
+                f.sync_all()
+            });
+            if let Err(e) = written {
+                let _ = fs::remove_file(&wind_path);
+                return Err(io(&wind_path)(e));
+            }
+            record.wind_file = Some(format!("{stem}-points/{wind_name}"));
+        }
         let mut line = serde_json::to_string(record)?;
         line.push('\n');
         let mut f = OpenOptions::new()
@@ -102,6 +117,7 @@ impl ResultsWriter {
             // next record would be glued to it and both be lost.
             let _ = f.set_len(before);
             record.samples_file = None;
+            record.wind_file = None;
             return Err(io(&self.path)(e));
         }
         Ok(())
@@ -131,7 +147,7 @@ const PENDING_WITH_SAMPLES: usize = 64;
 #[derive(Debug)]
 pub struct ResultsStore {
     writer: ResultsWriter,
-    pending: std::collections::VecDeque<(Record, Vec<StepSample>)>,
+    pending: std::collections::VecDeque<(Record, PointSamples)>,
 }
 
 impl ResultsStore {
@@ -156,7 +172,7 @@ impl ResultsStore {
     /// Store a finished point: at once if nothing waits, else behind the
     /// waiting ones (written by [`ResultsStore::retry`]). Returns the
     /// record as it stands (with `samples_file` once written).
-    pub fn push(&mut self, mut record: Record, samples: Vec<StepSample>) -> Record {
+    pub fn push(&mut self, mut record: Record, samples: PointSamples) -> Record {
         if self.pending.is_empty() {
             match self.writer.write(&mut record, &samples) {
                 Ok(()) => return record,
@@ -174,7 +190,7 @@ impl ResultsStore {
                         "results still not writable: dropping the samples of point {}",
                         r.time_utc
                     );
-                    s.clear();
+                    *s = PointSamples::default();
                 }
             }
         }

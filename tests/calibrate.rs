@@ -34,7 +34,7 @@ fn fly(
     let (r, samples) = p.records.remove(0);
     assert_eq!(r.status, windhover::point::Status::Ok);
     let (n, e) = p.mean_true_wind(r.vehicle_time_s - r.duration_s, r.vehicle_time_s);
-    (r, samples, speed_from(n, e))
+    (r, samples.steps, speed_from(n, e))
 }
 
 #[test]

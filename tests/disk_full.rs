@@ -13,7 +13,6 @@ use common::*;
 use windhover::daemon::RunMode;
 use windhover::point::Record;
 use windhover::results::{read_records, ResultsStore, ResultsWriter};
-use windhover::samples::StepSample;
 
 struct Tmpfs(PathBuf);
 
@@ -51,7 +50,7 @@ fn fill(dir: &Path) -> PathBuf {
 }
 
 /// Two real points from the simulator, with their samples.
-fn points() -> Vec<(Record, Vec<StepSample>)> {
+fn points() -> Vec<(Record, windhover::samples::PointSamples)> {
     let mut p = Pair::new(
         &daemon_config(&base_config(4), GUESS_AIRFRAME),
         RunMode::Daemon,
@@ -126,7 +125,7 @@ fn a_line_cut_by_a_full_disk_is_taken_back() {
     let pts = points();
     let results = fs.0.join("results.jsonl");
     let mut store = ResultsStore::new(ResultsWriter::new(&results));
-    store.push(pts[0].0.clone(), Vec::new());
+    store.push(pts[0].0.clone(), Default::default());
     let filler = fill(&fs.0);
     // Free one page, and send a line longer than it.
     let len = std::fs::metadata(&filler).unwrap().len();
@@ -138,12 +137,12 @@ fn a_line_cut_by_a_full_disk_is_taken_back() {
         .unwrap();
     let mut long = pts[1].0.clone();
     long.status = windhover::point::Status::Aborted(windhover::status::AbortReason::Logged("x".repeat(9000)));
-    store.push(long.clone(), Vec::new());
+    store.push(long.clone(), Default::default());
     assert_eq!(store.pending(), 1);
     let (recs, torn) = on_disk(&results);
     assert_eq!((recs.len(), torn), (1, 0), "the cut line is gone");
     std::fs::remove_file(&filler).unwrap();
-    store.push(pts[1].0.clone(), Vec::new());
+    store.push(pts[1].0.clone(), Default::default());
     assert_eq!(store.pending(), 2, "a new point waits behind the old one");
     assert_eq!(store.retry(), 2);
     let (recs, torn) = on_disk(&results);

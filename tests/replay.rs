@@ -95,7 +95,7 @@ fn record(
             sim.handle_message(header, m);
         }
         while let Some(r) = core.poll_record() {
-            rec.records.push(r);
+            rec.records.push((r.0, r.1.steps));
         }
         if finished_at.is_none() && done(&core, rec.records.len()) {
             finished_at = Some(t);

@@ -12,8 +12,8 @@ use common::*;
 use windhover_sitl::scenario::Flavour;
 
 /// Every number in `got` within 1e-9 (relative) of `want`'s, every other
-/// value equal; `time_utc` and `samples_file` aside (the wall clock and
-/// the file the daemon wrote).
+/// value equal; `time_utc`, `samples_file` and `wind_file` aside (the wall clock and
+/// the files the daemon wrote).
 fn same(got: &serde_json::Value, want: &serde_json::Value, path: &str, diffs: &mut Vec<String>) {
     use serde_json::Value as V;
     match (got, want) {
@@ -25,7 +25,7 @@ fn same(got: &serde_json::Value, want: &serde_json::Value, path: &str, diffs: &m
         }
         (V::Object(a), V::Object(b)) => {
             for (k, bv) in b {
-                if path.is_empty() && (k == "time_utc" || k == "samples_file") {
+                if path.is_empty() && (k == "time_utc" || k == "samples_file" || k == "wind_file") {
                     continue;
                 }
                 match a.get(k) {

@@ -3,8 +3,6 @@
 //! correction and its gyro tracking entered. Written in the results as
 //! "ekf", "prior+correction", "ekf+correction+gyro" or "gnss".
 
-use serde::{Deserialize, Serialize};
-
 /// Where the autopilot's heading 1-sigma of a point came from, before
 /// any correction: the EKF's own figure, the configured prior, or the GNSS
 /// receiver's heading accuracy.
@@ -95,15 +93,4 @@ impl std::str::FromStr for HeadingSdSource {
     }
 }
 
-impl Serialize for HeadingSdSource {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        s.collect_str(self)
-    }
-}
-
-impl<'de> Deserialize<'de> for HeadingSdSource {
-    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<HeadingSdSource, D::Error> {
-        let s = String::deserialize(d)?;
-        s.parse().map_err(serde::de::Error::custom)
-    }
-}
+crate::serde_as_text!(HeadingSdSource);

@@ -15,6 +15,25 @@
 //!   airframe model, step samples, the self-calibration pattern and fits;
 //! - `yaw_track`: the autopilot's heading held against its own gyros.
 
+/// Serialises a type as its `Display` text and reads it back with its
+/// `FromStr`: the results file's spelling is the type's own.
+macro_rules! serde_as_text {
+    ($t:ty) => {
+        impl serde::Serialize for $t {
+            fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+                s.collect_str(self)
+            }
+        }
+        impl<'de> serde::Deserialize<'de> for $t {
+            fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<$t, D::Error> {
+                let s = <String as serde::Deserialize>::deserialize(d)?;
+                s.parse().map_err(serde::de::Error::custom)
+            }
+        }
+    };
+}
+pub(crate) use serde_as_text;
+
 pub mod airframe;
 pub mod calibrate;
 pub mod estimator;
@@ -32,5 +51,6 @@ pub mod status;
 pub mod steps;
 pub mod timeline;
 pub mod toml_error;
+pub mod turbulence;
 pub mod utc;
 pub mod yaw_track;

@@ -10,7 +10,7 @@
 use crate::airframe::{Airframe, HeadingSource, PowerSource};
 use crate::estimator::{self, Estimate, EstimateError, Options};
 use crate::manoeuvre::{PointData, TurnMode};
-use crate::samples::StepSample;
+use crate::samples::{PointSamples, StepSample};
 use crate::status::AbortReason;
 pub use crate::status::Status;
 use crate::steps::CollectedStep;
@@ -31,7 +31,7 @@ pub fn evaluate(
     point: &PointData,
     opts: Options,
     time_utc: String,
-) -> (Record, Vec<StepSample>) {
+) -> (Record, PointSamples) {
     let Estimated {
         source,
         power_fallback,
@@ -67,6 +67,23 @@ pub fn evaluate(
     if let Some((_, gyro_sd)) = referred {
         h_sd = h_sd.hypot(gyro_sd);
     }
+    // The wind's time series over the turn, for its turbulence: the
+    // point's mean density, the airframe as loaded (a heading's constant
+    // offset only turns the whole series).
+    let rho = {
+        let r: Vec<f64> = samples
+            .iter()
+            .map(|s| crate::estimator::density::density(airframe.air_density, s))
+            .filter(|r| r.is_finite() && *r > 0.0)
+            .collect();
+        r.iter().sum::<f64>() / r.len().max(1) as f64
+    };
+    let wind = if e.is_some() {
+        crate::turbulence::wind_series(airframe, &point.series, rho)
+    } else {
+        Vec::new()
+    };
+    let turbulence = crate::turbulence::turbulence(&wind);
     let record = Record {
         time_utc,
         lat_deg: point.lat_deg,
@@ -110,6 +127,7 @@ pub fn evaluate(
         status,
         point_index: point.index,
         samples_file: None,
+        wind_file: None,
         var_horiz: e.map(|e| {
             Estimate {
                 from_se_deg: e.from_se_deg.hypot(h_sd),
@@ -145,8 +163,9 @@ pub fn evaluate(
             TurnMode::Steps
         },
         link: None,
+        turbulence,
     };
-    (record, samples)
+    (record, PointSamples { steps: samples, wind })
 }
 
 /// A point's steps as the estimator reads them, and its estimate.

@@ -43,6 +43,46 @@ impl StepSample {
     }
 }
 
+/// The instantaneous horizontal wind during a point (`turbulence`): where
+/// the air moves to, m/s.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WindAt {
+    /// Vehicle time, s.
+    pub t_s: f64,
+    /// North, m/s.
+    pub north_mps: f64,
+    /// East, m/s.
+    pub east_mps: f64,
+}
+
+/// A point's samples: its steps (what the estimator read), and the wind's
+/// time series over its turn (what its turbulence was computed from).
+/// Reads as its steps where a slice of them is wanted.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PointSamples {
+    /// The steps, in order.
+    pub steps: Vec<StepSample>,
+    /// The wind at every attitude report of the turn.
+    pub wind: Vec<WindAt>,
+}
+
+impl std::ops::Deref for PointSamples {
+    type Target = [StepSample];
+    fn deref(&self) -> &[StepSample] {
+        &self.steps
+    }
+}
+
+/// The wind series as CSV: `t_s,wind_north_mps,wind_east_mps`, the air's
+/// velocity (where it moves to).
+pub fn wind_csv(wind: &[WindAt]) -> String {
+    let mut out = String::from("t_s,wind_north_mps,wind_east_mps\n");
+    for w in wind {
+        let _ = writeln!(out, "{:.3},{:.4},{:.4}", w.t_s, w.north_mps, w.east_mps);
+    }
+    out
+}
+
 /// A samples file that cannot be used.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum SamplesError {

@@ -8,7 +8,7 @@
 //!
 //! - [`scenario`]: the TOML scenario, validated with file/line errors
 //!   ([`layout`]: its motor layouts; [`modes`]: the autopilots' modes);
-//! - [`atmosphere`]: ISA air, wind profile, Dryden turbulence, gusts;
+//! - [`atmosphere`]: ISA air, wind profile, Dryden or von Kármán turbulence, gusts;
 //! - [`physics`]: rigid body, rotors, drag, power, battery, the cascade controller;
 //! - [`sensors`]: what the autopilot believes (noise, bias, glitches);
 //! - [`Sim`] (`sim/`: its state and step, `commands`, `telemetry`,
@@ -19,7 +19,8 @@
 //!   mission types;
 //! - [`mission`]: mission upload and flying a mission in AUTO / AUTO.MISSION;
 //! - [`server`]: the sockets (udpin, tcpin, udpout), signing, faults on the wire;
-//! - [`truth`]: ground truth for tests and the `--truth` file.
+//! - [`truth`]: ground truth for tests and the `--truth` file, and what the
+//!   vehicle met over a window ([`truth::realised_turbulence`]).
 
 pub mod atmosphere;
 pub mod layout;
@@ -36,4 +37,4 @@ pub mod truth;
 pub use scenario::{Scenario, ScenarioError};
 pub use server::{bind, RunSummary, Server, SitlError, StopReason};
 pub use sim::{LinkImpairmentStats, Sim, PHYSICS_HZ};
-pub use truth::{TruthEvent, TruthState};
+pub use truth::{realised_turbulence, RealisedTurbulence, TruthEvent, TruthState, TurbulenceTruth};

@@ -248,16 +248,37 @@ pub struct WindConfig {
     pub layers: Vec<WindLayer>,
     /// A power-law profile, speed = speed_mps * (alt / ref_alt_m)^exponent.
     pub power_law: Option<PowerLaw>,
-    /// Standard deviation of horizontal turbulence, m/s (0 = none).
+    /// Which turbulence model: Dryden (first-order shaping filters, no
+    /// inertial subrange) or von Kármán (a frozen field whose spectra fall
+    /// as k^-5/3).
+    pub turbulence_model: TurbulenceModel,
+    /// Standard deviation of horizontal turbulence, m/s (0 = none); with
+    /// von Kármán the sigma of all three components (isotropic).
     pub turbulence_sd_mps: f64,
-    /// Standard deviation of vertical turbulence, m/s (default: half the horizontal).
+    /// Standard deviation of vertical turbulence, m/s (default: half the
+    /// horizontal). Dryden only: von Kármán turbulence here is isotropic.
     pub turbulence_vertical_sd_mps: Option<f64>,
-    /// Dryden length scale of horizontal turbulence, m.
+    /// Length scale of horizontal turbulence, m: Dryden's horizontal L, or
+    /// von Kármán's integral length scale L of all three components.
     pub turbulence_length_m: f64,
-    /// Dryden length scale of vertical turbulence, m.
+    /// Dryden length scale of vertical turbulence, m (Dryden only).
     pub turbulence_vertical_length_m: f64,
     /// Discrete (1 - cosine) gusts.
     pub gusts: Vec<Gust>,
+}
+
+/// `wind.turbulence_model`.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum TurbulenceModel {
+    /// Dryden (MIL-F-8785C): first-order Gauss-Markov shaping filters, spectra
+    /// falling as f^-2, a structure function growing like r.
+    #[default]
+    Dryden,
+    /// Von Kármán (MIL-HDBK-1797, ESDU 74031): a frozen isotropic field with an
+    /// inertial subrange, spectra falling as k^-5/3 and a structure function
+    /// growing like r^(2/3).
+    VonKarman,
 }
 
 /// One `[[wind.layer]]`.
@@ -598,6 +619,7 @@ impl Default for WindConfig {
             from_deg: 240.0,
             layers: Vec::new(),
             power_law: None,
+            turbulence_model: TurbulenceModel::Dryden,
             turbulence_sd_mps: 0.3,
             turbulence_vertical_sd_mps: None,
             turbulence_length_m: 50.0,
@@ -816,6 +838,23 @@ impl Scenario {
             "wind.turbulence_vertical_length_m",
             w.turbulence_vertical_length_m,
         )?;
+        if w.turbulence_model == TurbulenceModel::VonKarman {
+            in_range("wind.turbulence_length_m", w.turbulence_length_m, 10.0, 1000.0)?;
+            if let Some(sd) = w.turbulence_vertical_sd_mps {
+                return Err(format!(
+                    "wind.turbulence_vertical_sd_mps = {sd} applies to turbulence_model = \"dryden\" only: von Kármán turbulence is isotropic (sigma_w = turbulence_sd_mps)"
+                ));
+            }
+            // A plain number with a default: only a value other than the
+            // default shows that it was given.
+            let default_vertical_length = WindConfig::default().turbulence_vertical_length_m;
+            if w.turbulence_vertical_length_m != default_vertical_length {
+                return Err(format!(
+                    "wind.turbulence_vertical_length_m = {} applies to turbulence_model = \"dryden\" only: von Kármán turbulence has one length scale, turbulence_length_m",
+                    w.turbulence_vertical_length_m
+                ));
+            }
+        }
         for (k, l) in w.layers.iter().enumerate() {
             finite(&format!("wind.layer[{k}].alt_m"), l.alt_m)?;
             non_negative(&format!("wind.layer[{k}].speed_mps"), l.speed_mps)?;
@@ -1267,6 +1306,48 @@ from_deg = 250
         let bad = "[[fault]]\nat_s = 5\nkind = \"gnss_heading_lost\"\nrate = 0.5\n";
         let err = Scenario::from_toml_str(bad, "g.toml").unwrap_err();
         assert!(err.to_string().contains("rate"), "{err}");
+    }
+
+    #[test]
+    fn turbulence_model_keys_parse_and_check_their_ranges() {
+        assert_eq!(WindConfig::default().turbulence_model, TurbulenceModel::Dryden);
+        let explicit = Scenario::from_toml_str("[wind]\nturbulence_model = \"dryden\"\n", "t.toml").unwrap();
+        assert_eq!(explicit, Scenario::default());
+        let text =
+            "[wind]\nturbulence_model = \"von_karman\"\nturbulence_sd_mps = 1.2\nturbulence_length_m = 150\n";
+        let s = Scenario::from_toml_str(text, "t.toml").unwrap();
+        assert_eq!(s.wind.turbulence_model, TurbulenceModel::VonKarman);
+        assert_eq!(s.wind.turbulence_length_m, 150.0);
+        // The edges are allowed.
+        for l in ["10", "1000"] {
+            let text = format!("[wind]\nturbulence_model = \"von_karman\"\nturbulence_length_m = {l}\n");
+            Scenario::from_toml_str(&text, "t.toml").unwrap();
+        }
+        for (line, key) in [
+            ("turbulence_length_m = 9.5", "wind.turbulence_length_m"),
+            ("turbulence_length_m = 1001", "wind.turbulence_length_m"),
+            ("turbulence_length_m = nan", "wind.turbulence_length_m"),
+            ("turbulence_sd_mps = -0.1", "wind.turbulence_sd_mps"),
+            (
+                "turbulence_vertical_sd_mps = 0.2",
+                "wind.turbulence_vertical_sd_mps",
+            ),
+            (
+                "turbulence_vertical_length_m = 30",
+                "wind.turbulence_vertical_length_m",
+            ),
+        ] {
+            let text = format!("[wind]\nturbulence_model = \"von_karman\"\n{line}\n");
+            let err = Scenario::from_toml_str(&text, "t.toml").unwrap_err();
+            assert!(matches!(err, ScenarioError::Invalid { .. }), "{line}: {err}");
+            assert!(err.to_string().starts_with("t.toml: "), "{line}: {err}");
+            assert!(err.to_string().contains(key), "{line}: {err}");
+        }
+        // Dryden keeps its own, wider, ranges and its vertical keys.
+        let dryden = "[wind]\nturbulence_length_m = 5\nturbulence_vertical_sd_mps = 0.2\nturbulence_vertical_length_m = 30\n";
+        Scenario::from_toml_str(dryden, "t.toml").unwrap();
+        let err = Scenario::from_toml_str("[wind]\nturbulence_model = \"karman\"\n", "t.toml").unwrap_err();
+        assert!(err.to_string().starts_with("t.toml:2:"), "{err}");
     }
 
     #[test]

@@ -299,6 +299,11 @@ impl Server {
             decode_errors: 0,
             truth_lines: 0,
         };
+        // The turbulence model's truth (von Kármán only) heads the file.
+        if let (Some(out), Some(turbulence)) = (truth_out.as_mut(), sim.turbulence_truth()) {
+            write_line(out, &TruthLine::Turbulence(&turbulence), truth_path.as_deref())?;
+            summary.truth_lines += 1;
+        }
         let dt = 1.0 / PHYSICS_HZ;
         let mut next_truth = sim.time_s();
         let start_sim = sim.time_s();

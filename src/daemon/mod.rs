@@ -145,7 +145,7 @@ pub struct Core {
     refused_since: Option<(Duration, String)>,
     finished: bool,
     outbox: VecDeque<MavMessage>,
-    records: VecDeque<(Record, Vec<crate::samples::StepSample>)>,
+    records: VecDeque<(Record, crate::samples::PointSamples)>,
     calibrations: VecDeque<CalibrationOutcome>,
     refused_triggers: u64,
     rc: RcSwitch,
@@ -279,7 +279,7 @@ impl Core {
 
     /// Next finished point, with its samples (to write beside the results).
     #[must_use]
-    pub fn poll_record(&mut self) -> Option<(Record, Vec<crate::samples::StepSample>)> {
+    pub fn poll_record(&mut self) -> Option<(Record, crate::samples::PointSamples)> {
         self.records.pop_front()
     }
 

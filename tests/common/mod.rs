@@ -12,7 +12,6 @@ use std::time::Duration;
 use windhover::config::DaemonConfig;
 use windhover::daemon::{Core, RunMode};
 use windhover::point::Record;
-use windhover::samples::StepSample;
 use windhover_sitl::{Scenario, Sim, TruthState};
 
 /// A daemon config from text, with the airframe given inline as text.
@@ -33,7 +32,7 @@ pub type Downlink = dyn FnMut(f64, &mut mavlink::dialects::ardupilotmega::MavMes
 pub struct Pair {
     pub core: Core,
     pub sim: Sim,
-    pub records: Vec<(Record, Vec<StepSample>)>,
+    pub records: Vec<(Record, windhover::samples::PointSamples)>,
     /// Truth sampled every 0.1 s of simulated time.
     pub truth: Vec<TruthState>,
     next_tick: f64,

@@ -7,6 +7,7 @@ use crate::heading_sd::HeadingSd;
 use crate::pattern::PatternData;
 use crate::status::Status;
 use crate::steps::CollectedStep;
+use crate::turbulence::Series;
 use crate::yaw_track::YawDrift;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -57,6 +58,9 @@ pub struct PointData {
     /// the point's evaluation takes out how far the autopilot's heading has
     /// moved against its gyros since (`yaw_track`).
     pub heading_anchor: Option<YawDrift>,
+    /// The turn's raw attitude and velocity reports, from its first
+    /// command to its end: the wind's time series and its turbulence.
+    pub series: Series,
 }
 
 /// Events for the driver.

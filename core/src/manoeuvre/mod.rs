@@ -21,6 +21,7 @@ use crate::input::{Attitude, Flavour, FlightMode, Position, Telemetry};
 use crate::marker::Marker;
 use crate::pattern::{self, LegAccumulator};
 use crate::steps::StepAccumulator as Accumulator;
+use crate::turbulence::{AttitudeAt, Series, VelocityAt};
 use crate::yaw_track::{YawDrift, YawTrack};
 
 mod command;
@@ -122,6 +123,8 @@ struct Job {
     yaw_sd: (f64, u32),
     /// Worst heading test ratio during the turn.
     test_ratio: Option<f64>,
+    /// The turn's raw attitude and velocity, for its turbulence.
+    series: Series,
 }
 
 impl Job {
@@ -335,6 +338,7 @@ impl Manoeuvre {
             rejected: 0,
             yaw_sd: (0.0, 0),
             test_ratio: None,
+            series: Series::default(),
         });
         self.restoring = None;
         self.drifted_since = None;
@@ -434,6 +438,14 @@ impl Manoeuvre {
                     acc.attitude(a);
                     acc.yaw_drift(drift);
                 }
+                if let Some(series) = self.turn_series() {
+                    series.attitude.push(AttitudeAt {
+                        t_s: now as f64 / 1000.0,
+                        roll_deg: a.roll_deg,
+                        pitch_deg: a.pitch_deg,
+                        heading_deg: a.yaw_deg,
+                    });
+                }
                 if self.job.is_some() {
                     let tilt = a.roll_deg.abs().max(a.pitch_deg.abs());
                     if let Some(run) = self.pattern_run_mut() {
@@ -448,6 +460,13 @@ impl Manoeuvre {
             }
             Telemetry::Position(p) => {
                 self.vehicle.position = Some((now, *p));
+                if let Some(series) = self.turn_series() {
+                    series.velocity.push(VelocityAt {
+                        t_s: now as f64 / 1000.0,
+                        vn_mps: p.vel_ned_mps[0],
+                        ve_mps: p.vel_ned_mps[1],
+                    });
+                }
                 if self.pattern_run().is_some() {
                     self.on_pattern_position(now, p);
                 } else {
@@ -595,6 +614,14 @@ impl Manoeuvre {
                 ..
             } => Some(acc),
             Phase::Spinning(sp) if sp.sampling && self.drifted_since.is_none() => sp.bins.get_mut(sp.bin),
+            _ => None,
+        }
+    }
+
+    /// The series a turn in progress records (stepped or continuous).
+    fn turn_series(&mut self) -> Option<&mut Series> {
+        match (&mut self.job, &self.phase) {
+            (Some(job), Phase::Turning { .. } | Phase::Spinning(_)) => Some(&mut job.series),
             _ => None,
         }
     }

@@ -99,6 +99,7 @@ impl Manoeuvre {
             heading_test_ratio: job.test_ratio,
             continuous: matches!(job.activity, Activity::Spin),
             heading_anchor: self.heading_anchor,
+            series: std::mem::take(&mut job.series),
         };
         self.events.push_back(Event::Point(Box::new(point)));
     }

@@ -44,6 +44,7 @@ impl Manoeuvre {
         if let Some(job) = &mut self.job {
             // The point's duration is the turn's: a climb before it is travel.
             job.point_started = now;
+            job.series = Default::default();
         }
         if let (Some(job), Some((_, p))) = (&mut self.job, self.vehicle.position) {
             // The point is where the turn starts.

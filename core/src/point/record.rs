@@ -145,6 +145,10 @@ pub struct Record {
     /// The per-step samples file beside the results (estimate format).
     #[serde(default)]
     pub samples_file: Option<String>,
+    /// The wind's time series over the turn, relative to the results file
+    /// (`t_s,wind_north_mps,wind_east_mps`), where one was written.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wind_file: Option<String>,
     /// Horizontal variance of the wind vector, m^2/s^2 (for WIND_COV).
     pub var_horiz: Option<f64>,
     /// The heading's 1-sigma folded into from_sd_deg, from_se_deg and
@@ -214,6 +218,10 @@ pub struct Record {
     /// daemon's; none in a replayed log).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub link: Option<LinkSummary>,
+    /// The turbulence of the wind's time series over the turn
+    /// (`turbulence`), where the point gives one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub turbulence: Option<crate::turbulence::Turbulence>,
 }
 
 /// What the link carried over a stretch (a point).

@@ -152,6 +152,25 @@ pub(super) fn evaluate_turn(
         // A replayed turn is recorded as stepped, a continuous one too.
         continuous: false,
         heading_anchor: None,
+        series: crate::turbulence::Series {
+            attitude: within(&log.att, |a| a.t, turn.started, turn.ended)
+                .iter()
+                .map(|a| crate::turbulence::AttitudeAt {
+                    t_s: a.t / 1000.0,
+                    roll_deg: a.roll,
+                    pitch_deg: a.pitch,
+                    heading_deg: a.yaw,
+                })
+                .collect(),
+            velocity: within(&log.pos, |p| p.t, turn.started, turn.ended)
+                .iter()
+                .map(|p| crate::turbulence::VelocityAt {
+                    t_s: p.t / 1000.0,
+                    vn_mps: p.vn,
+                    ve_mps: p.ve,
+                })
+                .collect(),
+        },
     };
     let us = tlog_us_at(log, turn.ended);
     let secs = i64::try_from(us / 1_000_000).unwrap_or(i64::MAX);
@@ -170,5 +189,5 @@ pub(super) fn evaluate_turn(
         record.autopilot_wind_speed_mps = Some(n.hypot(e));
         record.autopilot_wind_from_deg = Some(crate::estimator::from_of_vector(n, e));
     }
-    (record, samples)
+    (record, samples.steps)
 }

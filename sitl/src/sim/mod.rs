@@ -22,7 +22,7 @@ use mavlink::MavHeader;
 use nalgebra::Vector3;
 
 use self::link::LinkImpairment;
-use crate::atmosphere::{self, AirState, Dryden, WindProfile};
+use crate::atmosphere::{self, AirState, Turbulence, WindProfile};
 use crate::modes::{Behaviour, Mode};
 use crate::physics::airframe::Airframe;
 use crate::physics::control::{Controller, Estimate, Horizontal, Setpoint, Vertical, YawTuning};
@@ -31,7 +31,7 @@ use crate::physics::Body;
 use crate::scenario::{Fault, FaultKind, Flavour, Scenario, ScenarioError};
 use crate::sensors::{GnssHeading, ReportNoise, Sensors};
 use crate::telemetry::Streams;
-use crate::truth::{TruthEvent, TruthState};
+use crate::truth::{TruthEvent, TruthState, TurbulenceTruth};
 
 /// Physics rate, Hz.
 pub use crate::physics::PHYSICS_HZ;
@@ -235,7 +235,7 @@ pub struct Sim {
     pub(crate) battery: Battery,
     pub(crate) body: Body,
     profile: WindProfile,
-    turbulence: Dryden,
+    turbulence: Turbulence,
     pub(crate) sensors: Sensors,
     pub(crate) est: Estimate,
     ctrl: Controller,
@@ -325,7 +325,9 @@ impl Sim {
             flavour,
             power,
             battery: Battery::new(&scenario.vehicle),
-            turbulence: Dryden::new(&scenario.wind, sub_seed(seed, 1)),
+            // Dryden draws from process 1, the von Kármán field from process
+            // 8; only the chosen model is built, so neither shifts the other.
+            turbulence: Turbulence::new(&scenario.wind, sub_seed(seed, 1), sub_seed(seed, 8)),
             report_noise: ReportNoise::new(sub_seed(seed, 3)),
             // Streams of their own (processes 6 and 7: noise, dropouts), so
             // the GNSS heading never shifts the physics' draws.
@@ -457,7 +459,9 @@ impl Sim {
         // Air at the vehicle.
         let alt_rel = -self.body.pos.z;
         self.wind_mean_ned = self.profile.mean_at(alt_rel);
-        let turb = self.turbulence.step(dt, &self.wind_mean_ned);
+        let turb = self
+            .turbulence
+            .step(dt, &self.wind_mean_ned, &self.body.pos, &self.body.vel);
         // Turbulence dies out towards the ground, where the vehicle sits still.
         let ground_factor = (alt_rel / 2.0).clamp(0.0, 1.0);
         self.wind_ned =
@@ -945,6 +949,19 @@ impl Sim {
             battery_v: self.battery.voltage_v,
             battery_a: self.battery.current_a,
         }
+    }
+
+    /// The turbulence model's parameters and derived truths (sigmas, TKE,
+    /// epsilon, EDR); None for the Dryden model. Over a window, what the
+    /// vehicle actually met is [`crate::truth::realised_turbulence`].
+    pub fn turbulence_truth(&self) -> Option<TurbulenceTruth> {
+        self.turbulence.truth()
+    }
+
+    /// The turbulence generator (for tests and analysis: a von Kármán
+    /// field can be sampled anywhere, and says where it last was).
+    pub fn turbulence(&self) -> &Turbulence {
+        &self.turbulence
     }
 
     /// Local NED position to latitude and longitude (flat earth round home).
