@@ -67,9 +67,13 @@ fn line_count(p: &Path) -> usize {
     std::fs::read_to_string(p).map_or(0, |t| t.lines().count())
 }
 
-/// Step CSVs in the points folder.
+/// Step CSVs in the points folder (not the wind series beside them).
 fn csv_count(dir: &Path) -> usize {
-    std::fs::read_dir(dir.join("results-points")).map_or(0, |d| d.count())
+    std::fs::read_dir(dir.join("results-points")).map_or(0, |d| {
+        d.filter_map(Result::ok)
+            .filter(|e| !e.file_name().to_string_lossy().ends_with("-wind.csv"))
+            .count()
+    })
 }
 
 /// When to kill.

@@ -90,8 +90,16 @@ fn a_full_disk_keeps_points_and_writes_them_once_there_is_room() {
     assert_eq!(store.retry(), 0, "still full");
     let (recs, torn) = on_disk(&results);
     assert_eq!((recs.len(), torn), (1, 0), "only the first on disk, nothing torn");
-    let csvs = std::fs::read_dir(fs.0.join("results-points")).unwrap().count();
-    assert_eq!(csvs, 1, "no half-written samples file left behind");
+    let names: Vec<String> = std::fs::read_dir(fs.0.join("results-points"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    let winds = names.iter().filter(|n| n.ends_with("-wind.csv")).count();
+    assert_eq!(
+        (names.len() - winds, winds),
+        (1, 1),
+        "no half-written samples or wind file left behind: {names:?}"
+    );
 
     std::fs::remove_file(&filler).unwrap();
     assert_eq!(store.retry(), 2);

@@ -74,8 +74,15 @@ fn flights() -> Vec<Record> {
         r.speed_mps = Some(4.0 + k as f64);
     }
     second[1].pressure_pa = None;
+    second[1].turbulence = None;
     for (k, r) in recs.iter_mut().enumerate() {
         r.time_utc = format!("2026-12-16T15:0{k}:30.500Z");
+    }
+    // The first flight's points carry their turbulence; an EDR is set
+    // where the short points gave none, so that the column is written.
+    for (r, edr) in [(0, 0.12), (2, 0.2)] {
+        let t = recs[r].turbulence.as_mut().expect("a point's turbulence");
+        t.edr = t.edr.or(Some(edr));
     }
     recs.extend(second);
     recs
@@ -169,6 +176,12 @@ fn one_file_per_flight_that_libnetcdf_reads_back() {
         ("wind_direction", |r| r.from_deg.unwrap()),
         ("wind_speed_standard_error", |r| r.speed_se_mps.unwrap()),
         ("air_pressure", |r| r.pressure_pa.unwrap()),
+        ("turbulent_kinetic_energy", |r| {
+            r.turbulence.as_ref().unwrap().tke.value
+        }),
+        ("eddy_dissipation_rate", |r| {
+            r.turbulence.as_ref().unwrap().edr.unwrap()
+        }),
     ] {
         let got = col(name);
         for (g, r) in got.iter().zip(&first) {
@@ -199,6 +212,12 @@ fn one_file_per_flight_that_libnetcdf_reads_back() {
         back[1]["vars"]
     );
     assert_eq!(back[1]["nan_in"], serde_json::json!([]));
+    assert_eq!(f0["vars"]["turbulent_kinetic_energy"]["units"], "m2 s-2");
+    assert_eq!(f0["vars"]["eddy_dissipation_rate"]["units"], "m2/3 s-1");
+    // A point without turbulence: neither column, never a NaN.
+    for v in ["turbulent_kinetic_energy", "eddy_dissipation_rate"] {
+        assert!(back[1]["vars"].get(v).is_none(), "{v}: {}", back[1]["vars"]);
+    }
 }
 
 /// `--format csv` writes the spreadsheet CSV `report --csv` writes.

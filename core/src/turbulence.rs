@@ -143,7 +143,10 @@ fn velocity_at(v: &[VelocityAt], t: f64) -> Option<(f64, f64)> {
     let (a, b) = (v.get(i.checked_sub(1)?)?, v.get(i).unwrap_or(&v[v.len() - 1]));
     let span = b.t_s - a.t_s;
     let w = if span > 0.0 { (t - a.t_s) / span } else { 0.0 };
-    let out = (a.vn_mps + w * (b.vn_mps - a.vn_mps), a.ve_mps + w * (b.ve_mps - a.ve_mps));
+    let out = (
+        a.vn_mps + w * (b.vn_mps - a.vn_mps),
+        a.ve_mps + w * (b.ve_mps - a.ve_mps),
+    );
     (out.0.is_finite() && out.1.is_finite()).then_some(out)
 }
 
@@ -213,16 +216,32 @@ fn grid(wind: &[WindAt]) -> Option<(Grid, f64)> {
             j += 1;
         }
         let (a, b) = (wind[j], wind[(j + 1).min(wind.len() - 1)]);
-        let w = if b.t_s > a.t_s { (t - a.t_s) / (b.t_s - a.t_s) } else { 0.0 };
+        let w = if b.t_s > a.t_s {
+            (t - a.t_s) / (b.t_s - a.t_s)
+        } else {
+            0.0
+        };
         north.push(a.north_mps + w * (b.north_mps - a.north_mps));
         east.push(a.east_mps + w * (b.east_mps - a.east_mps));
     }
     let mn = mean(&north);
     let me = mean(&east);
     let speed = mn.hypot(me);
-    let (un, ue) = if speed > 0.0 { (mn / speed, me / speed) } else { (1.0, 0.0) };
-    let along = north.iter().zip(&east).map(|(n, e)| (n - mn) * un + (e - me) * ue).collect();
-    let cross = north.iter().zip(&east).map(|(n, e)| -(n - mn) * ue + (e - me) * un).collect();
+    let (un, ue) = if speed > 0.0 {
+        (mn / speed, me / speed)
+    } else {
+        (1.0, 0.0)
+    };
+    let along = north
+        .iter()
+        .zip(&east)
+        .map(|(n, e)| (n - mn) * un + (e - me) * ue)
+        .collect();
+    let cross = north
+        .iter()
+        .zip(&east)
+        .map(|(n, e)| -(n - mn) * ue + (e - me) * un)
+        .collect();
     Some((Grid { along, cross, dt }, speed))
 }
 
@@ -362,11 +381,17 @@ pub fn turbulence(wind: &[WindAt]) -> Option<Turbulence> {
         duration_s: duration,
     };
     out.edr_missing = if duration < MIN_EDR_DURATION_S {
-        Some(format!("{duration:.0} s of series, under {MIN_EDR_DURATION_S:.0} s"))
+        Some(format!(
+            "{duration:.0} s of series, under {MIN_EDR_DURATION_S:.0} s"
+        ))
     } else if speed < MIN_TAYLOR_WIND_MPS {
-        Some(format!("mean wind {speed:.1} m/s, too light for Taylor's hypothesis"))
+        Some(format!(
+            "mean wind {speed:.1} m/s, too light for Taylor's hypothesis"
+        ))
     } else if intensity > MAX_TAYLOR_INTENSITY {
-        Some(format!("turbulence intensity {intensity:.2}, too high for Taylor's hypothesis"))
+        Some(format!(
+            "turbulence intensity {intensity:.2}, too high for Taylor's hypothesis"
+        ))
     } else if whole.is_none() {
         Some("the structure function does not grow over the separations resolved".into())
     } else {
@@ -434,7 +459,11 @@ mod tests {
         let t = turbulence(&wind).unwrap();
         assert!(t.var_along.value.abs() < 1e-12 && t.var_cross.value.abs() < 1e-12);
         assert!(t.edr.is_none());
-        assert!(t.edr_missing.as_deref().unwrap().contains("under 30 s"), "{:?}", t.edr_missing);
+        assert!(
+            t.edr_missing.as_deref().unwrap().contains("under 30 s"),
+            "{:?}",
+            t.edr_missing
+        );
         assert!(turbulence(&wind[..100]).is_none(), "4 s is too short");
     }
 }
