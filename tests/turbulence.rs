@@ -1,7 +1,8 @@
 //! The turbulence of a point: the wind's time series from the calibrated
 //! airframe, its variances and EDR, against the simulator's true wind in
 //! a von Kármán field (the simulator's own model, which shares nothing
-//! with the estimator).
+//! with the estimator). The bench (`cargo bench --bench turbulence`)
+//! sweeps the matrix; these pin one moderate case and the refusals.
 
 mod common;
 
@@ -19,20 +20,74 @@ fn von_karman(speed: f64, sigma: f64, length_m: f64, seed: u64) -> Scenario {
 }
 
 #[test]
-fn a_point_in_von_karman_turbulence_reports_its_variances_and_edr() {
+fn a_sixteen_step_point_in_moderate_turbulence_reads_its_tke_and_edr() {
     let cfg = daemon_config(
         &base_config(16),
         include_str!("../config/airframes/sitl-quad.toml"),
     );
-    let sc = von_karman(6.0, 1.0, 100.0, 3);
-    let mut pair = Pair::new(&cfg, RunMode::MeasureOnce, sc);
-    let truth_model = pair.sim.turbulence_truth().unwrap();
+    let mut pair = Pair::new(&cfg, RunMode::MeasureOnce, von_karman(6.0, 1.0, 100.0, 3));
+    let field = pair.sim.turbulence_truth().expect("a von Karman field");
     assert!(pair.run_until(300.0, |p| !p.records.is_empty()));
     let (r, samples) = &pair.records[0];
-    let t = r.turbulence.as_ref().expect("a turbulence");
+    assert_eq!(r.status, windhover::point::Status::Ok);
+    let t = r.turbulence.as_ref().expect("a point's turbulence");
     let (t1, t0) = (r.vehicle_time_s, r.vehicle_time_s - r.duration_s);
-    let real = realised_turbulence(&pair.truth, t0, t1).unwrap();
-    eprintln!("{t:#?}\n{real:#?}\n{truth_model:#?}");
-    eprintln!("{} wind samples", samples.wind.len());
-    assert!(!samples.wind.is_empty());
+    let real = realised_turbulence(&pair.truth, t0, t1).expect("the truth over the point");
+    let real_tke = 0.5 * (real.var_u_m2_s2 + real.var_v_m2_s2);
+    eprintln!(
+        "horizontal TKE {:.3} +- {:.3} (met {real_tke:.3}); EDR {:?} x {:?} (field {:.3}); band {:?} Hz",
+        t.tke_horizontal.value, t.tke_horizontal.se, t.edr, t.edr_se_factor, field.edr_m23_s, t.band_hz
+    );
+    let rel = (t.tke_horizontal.value - real_tke) / real_tke;
+    assert!(rel.abs() < 0.3, "horizontal TKE off by {:+.0} %", 100.0 * rel);
+    assert!(t.tke_horizontal.se > 0.0 && t.tke.value > t.tke_horizontal.value);
+    let edr = t.edr.expect("an 86 s point in a 6 m/s wind gives an EDR");
+    let factor = edr / field.edr_m23_s;
+    assert!(
+        (1.0 / 1.5..=1.5).contains(&factor),
+        "EDR {edr:.3} against {:.3}",
+        field.edr_m23_s
+    );
+    assert!(t.edr_se_factor.is_some_and(|f| f > 1.0));
+    let [lo, hi] = t.edr_range_m.expect("the separations fitted");
+    assert!(lo > 0.0 && hi > lo);
+    // The series the statistics came from is the record's, at the
+    // attitude rate.
+    let per_s = samples.wind.len() as f64 / r.duration_s;
+    assert!(per_s >= 5.0, "{per_s:.1} wind samples per second");
+}
+
+#[test]
+fn a_point_too_short_for_an_edr_says_so() {
+    let text = base_config(16).replacen(
+        "[manoeuvre]\n",
+        "[manoeuvre]\nmode = \"continuous\"\nturns = 2\n",
+        1,
+    );
+    let cfg = daemon_config(&text, include_str!("../config/airframes/sitl-quad.toml"));
+    let mut pair = Pair::new(&cfg, RunMode::MeasureOnce, von_karman(6.0, 1.0, 100.0, 5));
+    assert!(pair.run_until(300.0, |p| !p.records.is_empty()));
+    let r = &pair.records[0].0;
+    let t = r.turbulence.as_ref().expect("the variances of a short point");
+    assert!(t.edr.is_none(), "{:?}", t.edr);
+    let why = t.edr_missing.as_deref().unwrap_or_default();
+    assert!(why.contains("under 30 s"), "{why}");
+}
+
+#[test]
+fn a_light_wind_gives_no_edr_and_says_why() {
+    let cfg = daemon_config(
+        &base_config(16),
+        include_str!("../config/airframes/sitl-quad.toml"),
+    );
+    let mut pair = Pair::new(&cfg, RunMode::MeasureOnce, von_karman(0.8, 0.3, 100.0, 7));
+    assert!(pair.run_until(300.0, |p| !p.records.is_empty()));
+    let t = pair.records[0]
+        .0
+        .turbulence
+        .clone()
+        .expect("a point's turbulence");
+    assert!(t.edr.is_none());
+    let why = t.edr_missing.unwrap_or_default();
+    assert!(why.contains("Taylor"), "{why}");
 }

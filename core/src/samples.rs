@@ -53,6 +53,8 @@ pub struct WindAt {
     pub north_mps: f64,
     /// East, m/s.
     pub east_mps: f64,
+    /// The vehicle's heading then, degrees (the windage it adds goes with it).
+    pub heading_deg: f64,
 }
 
 /// A point's samples: its steps (what the estimator read), and the wind's
@@ -73,12 +75,16 @@ impl std::ops::Deref for PointSamples {
     }
 }
 
-/// The wind series as CSV: `t_s,wind_north_mps,wind_east_mps`, the air's
-/// velocity (where it moves to).
+/// The wind series as CSV: `t_s,wind_north_mps,wind_east_mps,heading_deg`,
+/// the air's velocity (where it moves to) and the vehicle's heading.
 pub fn wind_csv(wind: &[WindAt]) -> String {
-    let mut out = String::from("t_s,wind_north_mps,wind_east_mps\n");
+    let mut out = String::from("t_s,wind_north_mps,wind_east_mps,heading_deg\n");
     for w in wind {
-        let _ = writeln!(out, "{:.3},{:.4},{:.4}", w.t_s, w.north_mps, w.east_mps);
+        let _ = writeln!(
+            out,
+            "{:.3},{:.4},{:.4},{:.2}",
+            w.t_s, w.north_mps, w.east_mps, w.heading_deg
+        );
     }
     out
 }

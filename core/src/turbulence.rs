@@ -14,6 +14,16 @@
 //! response is known exactly and bounds the trusted band. Sensor noise adds
 //! a white floor that the structure function's intercept measures and
 //! both the variances and the EDR take out.
+//!
+//! What limits it today (the turbulence bench, docs/src/validation.md):
+//! the tilt alone is no wind gauge in turbulence (the position loop leans
+//! the vehicle to hold its point, and a tilt-only series reads its
+//! corrections as gusts, twenty times a light turbulence's variance), and
+//! the acceleration that cancels them, differentiated from the reported
+//! velocity, leaves a residual of a few tenths of (m/s)^2 correlated over
+//! seconds, which the white-noise intercept does not take out: the EDR
+//! holds where the turbulence is moderate or strong, the variances of a
+//! light turbulence do not.
 
 use crate::airframe::Airframe;
 use crate::estimator::direction::tilt_vector_ne;
@@ -132,6 +142,7 @@ pub fn wind_series(airframe: &Airframe, series: &Series, rho: f64) -> Vec<WindAt
                 t_s: a.t_s,
                 north_mps: vn - air * un,
                 east_mps: ve - air * ue,
+                heading_deg: heading,
             })
         })
         .collect()
@@ -454,6 +465,7 @@ mod tests {
                 t_s: i as f64 * 0.04,
                 north_mps: -3.0,
                 east_mps: -4.0,
+                heading_deg: i as f64,
             })
             .collect();
         let t = turbulence(&wind).unwrap();

@@ -1,0 +1,345 @@
+//! The turbulence bench: `cargo bench --bench turbulence` (add `-- --quick`
+//! for one wind, one length scale and one sigma per airframe).
+//!
+//! Each point is flown by the daemon's core against the simulator in a von
+//! Kármán field (the simulator's own model: it shares nothing with the
+//! estimator), over sigma 0.3-2.0 m/s, length scales 30-300 m, mean winds
+//! 2-12 m/s, every zoo airframe with its calibration from
+//! `config/airframes/`, stepped and continuous turns. The point's
+//! horizontal TKE is judged against the variances the vehicle met over the
+//! point's window (the simulator's true wind at the vehicle), its EDR
+//! against the field's (from the spectrum's parameters); the reported
+//! standard errors against those errors.
+
+use std::path::Path;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use windhover::config::DaemonConfig;
+use windhover::daemon::{Core, RunMode};
+use windhover::point::Record;
+use windhover_sitl::scenario::TurbulenceModel;
+use windhover_sitl::{realised_turbulence, Scenario, Sim, TruthState};
+
+struct Zoo {
+    name: &'static str,
+    scenario: &'static str,
+    airframe: &'static str,
+}
+
+const ZOO: [Zoo; 4] = [
+    Zoo {
+        name: "quad-5inch",
+        scenario: include_str!("../sitl/scenarios/zoo/quad-5inch.toml"),
+        airframe: include_str!("../config/airframes/quad-5inch.toml"),
+    },
+    Zoo {
+        name: "x500-ardupilot",
+        scenario: include_str!("../sitl/scenarios/zoo/x500-ardupilot.toml"),
+        airframe: include_str!("../config/airframes/x500-ardupilot.toml"),
+    },
+    Zoo {
+        name: "x500-px4",
+        scenario: include_str!("../sitl/scenarios/zoo/x500-px4.toml"),
+        airframe: include_str!("../config/airframes/x500-px4.toml"),
+    },
+    Zoo {
+        name: "hexa-6kg",
+        scenario: include_str!("../sitl/scenarios/zoo/hexa-6kg.toml"),
+        airframe: include_str!("../config/airframes/hexa-6kg.toml"),
+    },
+];
+
+const SIGMAS: [f64; 3] = [0.3, 1.0, 2.0];
+const LENGTHS: [f64; 3] = [30.0, 100.0, 300.0];
+const WINDS: [f64; 3] = [2.0, 6.0, 12.0];
+const TURNS: [&str; 2] = ["steps", "continuous"];
+const POINT_LIMIT_S: f64 = 400.0;
+
+fn daemon_text(turn: &str) -> String {
+    let continuous = if turn == "continuous" {
+        "mode = \"continuous\"\nturns = 2\n"
+    } else {
+        ""
+    };
+    format!(
+        r#"
+[link]
+address = "udpout:127.0.0.1:14550"
+[airframe]
+file = "airframe.toml"
+[manoeuvre]
+steps = 16
+yaw_rate_dps = 45.0
+step_timeout_s = 15.0
+{continuous}
+[control]
+take_control = true
+allow_unsigned_take_control = true
+[output]
+results = "/nonexistent/never-written.jsonl"
+[safety]
+min_alt_m = 5.0
+max_alt_m = 120.0
+max_tilt_deg = 40.0
+max_drift_m = 12.0
+abort_drift_m = 24.0
+"#
+    )
+}
+
+#[derive(Clone)]
+struct Case {
+    zoo: usize,
+    turn: &'static str,
+    sigma: f64,
+    length: f64,
+    wind: f64,
+    seed: u64,
+}
+
+/// What one point gave, against its truth.
+struct Outcome {
+    case: Case,
+    /// (estimated horizontal TKE, its SE, realised horizontal TKE).
+    tke: Option<(f64, f64, f64)>,
+    /// (estimated EDR, its SE factor, the field's EDR).
+    edr: Option<(f64, Option<f64>, f64)>,
+    /// Why the point gave no EDR, or did not end.
+    note: Option<String>,
+    failed: bool,
+}
+
+fn fly(c: &Case) -> Outcome {
+    let z = &ZOO[c.zoo];
+    let cfg = DaemonConfig::from_text(
+        Path::new("bench-config.toml"),
+        &daemon_text(c.turn),
+        Path::new("."),
+        Some(z.airframe),
+    )
+    .unwrap_or_else(|e| panic!("daemon config: {e}"));
+    let mut s = Scenario::from_toml_str(z.scenario, z.name).expect("zoo scenario");
+    s.wind.speed_mps = c.wind;
+    s.wind.from_deg = 235.0;
+    s.wind.turbulence_model = TurbulenceModel::VonKarman;
+    s.wind.turbulence_sd_mps = c.sigma;
+    s.wind.turbulence_length_m = c.length;
+    s.run.seed = c.seed;
+    let failed = |why: String| Outcome {
+        case: c.clone(),
+        tke: None,
+        edr: None,
+        note: Some(why),
+        failed: true,
+    };
+    let mut sim = match Sim::new(s) {
+        Ok(sim) => sim,
+        Err(e) => return failed(e.to_string()),
+    };
+    let field = sim.turbulence_truth().expect("a von Karman field");
+    let mut core = Core::new(&cfg, RunMode::MeasureOnce);
+    let mut truth: Vec<TruthState> = Vec::new();
+    let mut next_tick = 0.0;
+    let record: Record = loop {
+        sim.step(0.01);
+        let t = sim.time_s();
+        truth.push(sim.truth());
+        let now = Duration::from_secs_f64(t);
+        while let Some((h, m)) = sim.poll_outgoing() {
+            core.handle_message(now, h, m);
+        }
+        if t >= next_tick {
+            core.handle_tick(now);
+            next_tick += 1.0;
+        }
+        let header = core.header();
+        while let Some(m) = core.poll_transmit() {
+            sim.handle_message(header, m);
+        }
+        if let Some((r, _)) = core.poll_record() {
+            break r;
+        }
+        if t > POINT_LIMIT_S {
+            return failed(format!("no record after {POINT_LIMIT_S} s"));
+        }
+    };
+    if !record.status.is_ok() {
+        return failed(record.status.to_string());
+    }
+    let Some(t) = record.turbulence.as_ref() else {
+        return failed("no turbulence".into());
+    };
+    let (t1, t0) = (record.vehicle_time_s, record.vehicle_time_s - record.duration_s);
+    let Some(real) = realised_turbulence(&truth, t0, t1) else {
+        return failed("no truth over the point".into());
+    };
+    Outcome {
+        case: c.clone(),
+        tke: Some((
+            t.tke_horizontal.value,
+            t.tke_horizontal.se,
+            0.5 * (real.var_u_m2_s2 + real.var_v_m2_s2),
+        )),
+        edr: t.edr.map(|e| (e, t.edr_se_factor, field.edr_m23_s)),
+        note: t.edr_missing.clone(),
+        failed: false,
+    }
+}
+
+/// Run `cases` on two threads, results in case order.
+fn run_parallel(cases: &[Case]) -> Vec<Outcome> {
+    let next = AtomicUsize::new(0);
+    let out: Mutex<Vec<Option<Outcome>>> = Mutex::new((0..cases.len()).map(|_| None).collect());
+    let threads = std::thread::available_parallelism().map_or(2, |n| n.get()).min(2);
+    std::thread::scope(|s| {
+        for _ in 0..threads {
+            s.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                if i >= cases.len() {
+                    break;
+                }
+                let o = fly(&cases[i]);
+                out.lock().unwrap()[i] = Some(o);
+            });
+        }
+    });
+    out.into_inner()
+        .unwrap()
+        .into_iter()
+        .map(|o| o.unwrap())
+        .collect()
+}
+
+/// One row: TKE's relative bias and RMSE, EDR's factor, coverage.
+fn row(label: &str, outs: &[&Outcome]) -> String {
+    let flown = outs.iter().filter(|o| !o.failed).count();
+    let tke: Vec<(f64, f64, f64)> = outs.iter().filter_map(|o| o.tke).filter(|t| t.2 > 0.0).collect();
+    let rel: Vec<f64> = tke.iter().map(|(e, _, t)| (e - t) / t).collect();
+    let n = rel.len().max(1) as f64;
+    let bias = rel.iter().sum::<f64>() / n;
+    let rmse = (rel.iter().map(|r| r * r).sum::<f64>() / n).sqrt();
+    let within = |k: f64| {
+        let c = tke.iter().filter(|(e, se, t)| (e - t).abs() <= k * se).count();
+        100.0 * c as f64 / tke.len().max(1) as f64
+    };
+    let edr: Vec<(f64, Option<f64>, f64)> = outs.iter().filter_map(|o| o.edr).collect();
+    let logs: Vec<f64> = edr.iter().map(|(e, _, t)| (e / t).ln()).collect();
+    let m = logs.len().max(1) as f64;
+    let factor_bias = (logs.iter().sum::<f64>() / m).exp();
+    let factor_rms = (logs.iter().map(|l| l * l).sum::<f64>() / m).sqrt().exp();
+    let in_15 = 100.0 * logs.iter().filter(|l| l.abs() <= 1.5f64.ln()).count() as f64 / m;
+    let edr_within = |k: f64| {
+        let c = edr
+            .iter()
+            .filter(|(e, se, t)| se.is_some_and(|f| (e / t).ln().abs() <= k * f.ln()))
+            .count();
+        100.0 * c as f64 / edr.len().max(1) as f64
+    };
+    format!(
+        "| {label} | {} | {flown} | {} | {:+.1} % | {:.1} % | {:.0} % | {:.0} % | {} | {:.2} | {:.2} | {:.0} % | {:.0} % | {:.0} % |",
+        outs.len(),
+        tke.len(),
+        100.0 * bias,
+        100.0 * rmse,
+        within(1.0),
+        within(2.0),
+        edr.len(),
+        factor_bias,
+        factor_rms,
+        in_15,
+        edr_within(1.0),
+        edr_within(2.0),
+    )
+}
+
+const HEADER: &str = "| {} | points | flown | with TKE | TKE bias | TKE RMSE | TKE within 1 se | within 2 se | with EDR | EDR factor (geo. mean) | EDR factor (RMS) | EDR within x1.5 | EDR within 1 se | within 2 se |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|";
+
+fn main() {
+    let quick = std::env::args().any(|a| a == "--quick");
+    let wall = Instant::now();
+    let (sigmas, lengths, winds): (&[f64], &[f64], &[f64]) = if quick {
+        (&[1.0], &[100.0], &[6.0])
+    } else {
+        (&SIGMAS, &LENGTHS, &WINDS)
+    };
+    let mut cases = Vec::new();
+    let mut seed = 1;
+    for zoo in 0..ZOO.len() {
+        for turn in TURNS {
+            for &sigma in sigmas {
+                for &length in lengths {
+                    for &wind in winds {
+                        cases.push(Case {
+                            zoo,
+                            turn,
+                            sigma,
+                            length,
+                            wind,
+                            seed,
+                        });
+                        seed += 1;
+                    }
+                }
+            }
+        }
+    }
+    println!(
+        "# windhover turbulence bench: `cargo bench --bench turbulence{}`",
+        if quick { " -- --quick" } else { "" }
+    );
+    println!(
+        "Daemon core + simulator in memory, von Kármán field (isotropic sigma, length scale L, advected by the \
+         mean wind from 235 deg). sigma {sigmas:?} m/s, L {lengths:?} m, mean wind {winds:?} m/s; 16-step and \
+         continuous (2 turns) points; zoo airframes with their calibrations. TKE: the horizontal TKE against the \
+         vehicle's true wind over the point; EDR: against the field's."
+    );
+    println!();
+    let outs = run_parallel(&cases);
+    println!("{}", HEADER.replace("{}", "airframe, turn"));
+    for (zi, z) in ZOO.iter().enumerate() {
+        for turn in TURNS {
+            let sel: Vec<&Outcome> = outs
+                .iter()
+                .filter(|o| o.case.zoo == zi && o.case.turn == turn)
+                .collect();
+            println!("{}", row(&format!("{}, {turn}", z.name), &sel));
+        }
+    }
+    println!("{}", row("all", &outs.iter().collect::<Vec<_>>()));
+    println!();
+    println!("{}", HEADER.replace("{}", "by sigma, L, wind"));
+    for &s in sigmas {
+        let sel: Vec<&Outcome> = outs.iter().filter(|o| o.case.sigma == s).collect();
+        println!("{}", row(&format!("sigma {s} m/s"), &sel));
+    }
+    for &l in lengths {
+        let sel: Vec<&Outcome> = outs.iter().filter(|o| o.case.length == l).collect();
+        println!("{}", row(&format!("L {l} m"), &sel));
+    }
+    for &w in winds {
+        let sel: Vec<&Outcome> = outs.iter().filter(|o| o.case.wind == w).collect();
+        println!("{}", row(&format!("wind {w} m/s"), &sel));
+    }
+    println!();
+    let mut reasons: std::collections::BTreeMap<String, usize> = std::collections::BTreeMap::new();
+    for o in &outs {
+        if let Some(n) = &o.note {
+            // The reason without its figures.
+            let key: String = n.chars().filter(|c| !c.is_ascii_digit() && *c != '.').collect();
+            *reasons
+                .entry(format!("{}: {key}", if o.failed { "failed" } else { "no EDR" }))
+                .or_default() += 1;
+        }
+    }
+    println!("Points without an EDR or a record, by reason:");
+    for (k, v) in reasons {
+        println!("- {v} x {k}");
+    }
+    println!(
+        "- {} points, {:.0} s wall here",
+        outs.len(),
+        wall.elapsed().as_secs_f64()
+    );
+}
