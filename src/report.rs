@@ -26,7 +26,7 @@ mod profile;
 
 use barbs::barb_panel;
 use polar::{polar_header, polar_panel};
-use profile::{direction_panel, height_range, speed_panel};
+use profile::{direction_panel, height_range, speed_panel, turbulence_panel};
 
 pub use self::csv::{load_samples, power_columns, to_csv, CSV_HEADER};
 pub use barbs::barb_parts;
@@ -63,6 +63,8 @@ const SPEED_BAR: RGBColor = RGBColor(0x14, 0x50, 0x8C);
 const DIRECTION: RGBColor = RGBColor(44, 160, 44);
 const DIRECTION_BAR: RGBColor = RGBColor(0x19, 0x6E, 0x19);
 const PAPER: RGBColor = RGBColor(230, 110, 0);
+const TURBULENCE: RGBColor = RGBColor(148, 103, 189);
+const TURBULENCE_BAR: RGBColor = RGBColor(0x5E, 0x3C, 0x85);
 const RIM: RGBColor = RGBColor(0x50, 0x50, 0x50);
 const POLAR_RIM: RGBColor = RGBColor(0x60, 0x60, 0x60);
 const GRID: RGBColor = RGBColor(215, 215, 215);
@@ -141,11 +143,16 @@ pub fn render_svg_with_samples(
             .map_err(plot_err)?;
 
         let (profile, rest) = rest.split_vertically(PROFILE_H);
-        let panels = profile.split_evenly((1, 3));
+        // The turbulence's panel where a point has one.
+        let turbulent = ok.iter().any(|(_, r)| r.turbulence.is_some());
+        let panels = profile.split_evenly((1, if turbulent { 4 } else { 3 }));
         let heights = height_range(&ok);
         speed_panel(&panels[0], &ok, heights)?;
         direction_panel(&panels[1], &ok, heights)?;
-        barb_panel(&panels[2], &ok, heights)?;
+        if turbulent {
+            turbulence_panel(&panels[2], &ok, heights)?;
+        }
+        barb_panel(&panels[panels.len() - 1], &ok, heights)?;
 
         let (note, rest) = rest.split_vertically(note_h);
         for (i, line) in notes.iter().enumerate() {

@@ -374,3 +374,49 @@ fn power_columns_counts_p_columns() {
     assert_eq!(power_columns("t_s,pressure_pa,p,px1\n"), 0);
     assert_eq!(power_columns(""), 0);
 }
+
+/// Points with a turbulence get a fourth panel: the horizontal TKE with
+/// its bar, and the EDR beside each point that has one.
+#[test]
+fn a_turbulence_panel_beside_the_wind_where_points_have_one() {
+    use windhover::turbulence::{Turbulence, WithSe};
+    let plain = render_svg(&profile()).expect("renders");
+    assert_eq!(
+        count(&plain, "\nTurbulence\n"),
+        0,
+        "no panel without a turbulence"
+    );
+    let mut recs = profile();
+    for (k, r) in recs.iter_mut().enumerate() {
+        let v = 0.2 + 0.1 * k as f64;
+        r.turbulence = Some(Turbulence {
+            var_along: WithSe { value: v, se: 0.05 },
+            var_cross: WithSe { value: v, se: 0.05 },
+            tke_horizontal: WithSe { value: v, se: 0.04 },
+            tke: WithSe {
+                value: 1.5 * v,
+                se: 0.06,
+            },
+            intensity: 0.1,
+            edr: (k % 2 == 0).then_some(0.15 + 0.01 * k as f64),
+            edr_se_factor: Some(1.1),
+            edr_missing: None,
+            band_hz: [0.01, 1.25],
+            edr_range_m: Some([2.0, 20.0]),
+            noise_var: 0.0,
+            duration_s: 86.0,
+        });
+    }
+    let svg = render_svg(&recs).expect("renders");
+    assert_eq!(count(&svg, "\nTurbulence\n"), 1, "the panel's caption");
+    assert!(svg.contains("horizontal TKE"));
+    let with_edr = recs
+        .iter()
+        .filter(|r| r.turbulence.as_ref().unwrap().edr.is_some())
+        .count();
+    assert_eq!(
+        count(&svg, "EDR 0."),
+        with_edr,
+        "one EDR label per point that has one"
+    );
+}

@@ -65,7 +65,7 @@ pub struct Series {
 pub use crate::samples::WindAt;
 
 /// Half the window of the central difference that gives the acceleration,
-/// s. Its response sin(2 pi f h) / (2 pi f h) is 0.9 at f = 0.126 / h.
+/// s. Its response sin(2 pi f h) / (2 pi f h) is 0.9 at f = 0.125 / h.
 pub const ACCEL_HALF_WINDOW_S: f64 = 0.1;
 
 /// The acceleration's response at the top of the trusted band.
@@ -432,7 +432,7 @@ pub fn turbulence(wind: &[WindAt]) -> Option<Turbulence> {
 }
 
 /// sin(x) / x = `TRUSTED_RESPONSE` at this x.
-const TRUSTED_RESPONSE_X: f64 = 0.7910;
+const TRUSTED_RESPONSE_X: f64 = 0.7867;
 
 #[cfg(test)]
 mod tests {

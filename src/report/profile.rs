@@ -1,6 +1,6 @@
-//! The vertical profile's panels: wind speed and wind direction against
-//! height above take-off, each point with its error bar and the paper's
-//! estimate beside it. Owns the shared height axis and the direction axis
+//! The vertical profile's panels: wind speed, wind direction and the
+//! turbulence against height above take-off, each point with its error bar
+//! and the paper's estimate beside it. Owns the shared height axis and the direction axis
 //! unwrapped around the circular mean.
 
 use plotters::coord::Shift;
@@ -9,7 +9,7 @@ use plotters::style::text_anchor::{HPos, VPos};
 
 use super::{
     fmt_height, plot_err, text_style, Numbered, ReportError, CAPTION, DESC, DIRECTION, DIRECTION_BAR, FONT,
-    GRID, INK, LABEL, PAPER, RIM, SPEED, SPEED_BAR,
+    GRID, INK, LABEL, PAPER, RIM, SPEED, SPEED_BAR, TURBULENCE, TURBULENCE_BAR,
 };
 use crate::estimator::circular::wrap_180;
 use crate::point::Record;
@@ -273,5 +273,70 @@ pub(super) fn direction_panel(
         .map_err(plot_err)?
         .label("paper, eq. 14 as written")
         .legend(|(x, y)| Cross::new((x + 10, y), 6, PAPER.stroke_width(2)));
+    draw_legend(&mut chart)
+}
+
+/// The turbulence against height: each point's horizontal TKE with its
+/// standard error as a bar, and its EDR written beside it where it has one.
+pub(super) fn turbulence_panel(
+    area: &DrawingArea<SVGBackend, Shift>,
+    ok: &[Numbered],
+    (ylo, yhi): (f64, f64),
+) -> Result<(), ReportError> {
+    let tke = |r: &Record| r.turbulence.as_ref().map(|t| t.tke_horizontal);
+    let xmax = ok
+        .iter()
+        .filter_map(|(_, r)| tke(r))
+        .map(|t| t.value + t.se)
+        .filter(|x| x.is_finite())
+        .fold(0.1, f64::max)
+        * 1.3;
+    let mut chart = ChartBuilder::on(area)
+        .caption("Turbulence", (FONT, CAPTION))
+        .margin(14)
+        .x_label_area_size(60)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..xmax, ylo..yhi)
+        .map_err(plot_err)?;
+    chart
+        .configure_mesh()
+        .x_desc("horizontal TKE (m²/s²)")
+        .y_desc("height above take-off (m)")
+        .y_label_formatter(&fmt_height)
+        .label_style((FONT, LABEL))
+        .axis_desc_style((FONT, DESC))
+        .light_line_style(WHITE)
+        .bold_line_style(GRID)
+        .draw()
+        .map_err(plot_err)?;
+    let cap = 0.012 * (yhi - ylo);
+    chart
+        .draw_series(ok.iter().filter_map(|(_, r)| {
+            let t = tke(r)?;
+            Some(PathElement::new(
+                hbar(t.value, t.se, r.alt_m_rel, cap),
+                TURBULENCE_BAR.stroke_width(2),
+            ))
+        }))
+        .map_err(plot_err)?;
+    chart
+        .draw_series(ok.iter().filter_map(|(_, r)| {
+            let t = tke(r)?;
+            Some(Circle::new((t.value, r.alt_m_rel), 5, TURBULENCE.filled()))
+        }))
+        .map_err(plot_err)?
+        .label("horizontal TKE, bar = ±1 SE")
+        .legend(|(x, y)| Circle::new((x + 10, y), 5, TURBULENCE.filled()));
+    chart
+        .draw_series(ok.iter().filter_map(|(_, r)| {
+            let t = r.turbulence.as_ref()?;
+            let edr = t.edr?;
+            Some(Text::new(
+                format!("EDR {edr:.2}"),
+                (t.tke_horizontal.value + t.tke_horizontal.se, r.alt_m_rel),
+                text_style(LABEL, HPos::Left, VPos::Center),
+            ))
+        }))
+        .map_err(plot_err)?;
     draw_legend(&mut chart)
 }

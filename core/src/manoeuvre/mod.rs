@@ -30,6 +30,7 @@ mod control;
 mod events;
 mod pattern_run;
 mod profile;
+mod routing;
 mod spin;
 mod stepped;
 
@@ -601,38 +602,6 @@ impl Manoeuvre {
             self.phase = Phase::Idle;
             self.restoring = None;
             self.events.push_back(Event::Finished);
-        }
-    }
-
-    /// Where samples go now: the dwell's accumulator, or the current
-    /// heading bin of a continuous turn while its rate is steady and the
-    /// vehicle within `max_drift_m`.
-    fn sampling(&mut self) -> Option<&mut Accumulator> {
-        match &mut self.phase {
-            Phase::Turning {
-                stage: Stage::Dwell { acc, .. },
-                ..
-            } => Some(acc),
-            Phase::Spinning(sp) if sp.sampling && self.drifted_since.is_none() => sp.bins.get_mut(sp.bin),
-            _ => None,
-        }
-    }
-
-    /// The series a turn in progress records (stepped or continuous).
-    fn turn_series(&mut self) -> Option<&mut Series> {
-        match (&mut self.job, &self.phase) {
-            (Some(job), Phase::Turning { .. } | Phase::Spinning(_)) => Some(&mut job.series),
-            _ => None,
-        }
-    }
-
-    /// The pattern leg's accumulator once the leg has settled (its
-    /// averaged part), the pattern's counterpart of [`Self::sampling`].
-    fn settled_leg(&mut self, now: u64) -> Option<&mut LegAccumulator> {
-        let settle = self.leg_settle_ms();
-        match &mut self.phase {
-            Phase::Pattern { since, acc, .. } if now.saturating_sub(*since) >= settle => Some(acc.as_mut()),
-            _ => None,
         }
     }
 }
