@@ -36,12 +36,15 @@
 //! [vehicle_time_s - duration_s, vehicle_time_s] on the simulator's clock,
 //! which is the vehicle clock the daemon timestamps with.
 
+#[path = "common/zoo.rs"]
+mod zoo;
+use zoo::{run_parallel, Zoo, ZOO};
+
 #[path = "common/recorded.rs"]
 mod recorded;
 
 use std::path::Path;
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::{Mutex, OnceLock};
+use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 use windhover::airframe::{Airframe, DirectionMethod, SpeedModel};
@@ -58,36 +61,6 @@ use windhover::point::Record;
 use windhover::samples::StepSample;
 use windhover::selfcal::SelfCalibration;
 use windhover_sitl::{Scenario, Sim};
-
-/// One airframe of the zoo: its simulator scenario and the user's guess.
-struct Zoo {
-    name: &'static str,
-    scenario: &'static str,
-    uncalibrated: &'static str,
-}
-
-const ZOO: [Zoo; 4] = [
-    Zoo {
-        name: "quad-5inch",
-        scenario: include_str!("../sitl/scenarios/zoo/quad-5inch.toml"),
-        uncalibrated: include_str!("../config/airframes/quad-5inch-uncalibrated.toml"),
-    },
-    Zoo {
-        name: "x500-ardupilot",
-        scenario: include_str!("../sitl/scenarios/zoo/x500-ardupilot.toml"),
-        uncalibrated: include_str!("../config/airframes/x500-ardupilot-uncalibrated.toml"),
-    },
-    Zoo {
-        name: "x500-px4",
-        scenario: include_str!("../sitl/scenarios/zoo/x500-px4.toml"),
-        uncalibrated: include_str!("../config/airframes/x500-px4-uncalibrated.toml"),
-    },
-    Zoo {
-        name: "hexa-6kg",
-        scenario: include_str!("../sitl/scenarios/zoo/hexa-6kg.toml"),
-        uncalibrated: include_str!("../config/airframes/hexa-6kg-uncalibrated.toml"),
-    },
-];
 
 /// Turbulence levels of the matrix: (name, horizontal sd in m/s).
 const TURBULENCE: [(&str, f64); 3] = [("none", 0.0), ("light", 0.3), ("moderate", 0.8)];
@@ -546,30 +519,6 @@ fn coverage(f: &Flown) -> Option<Coverage> {
         dir,
         horiz: (n - f.truth_ne.0).hypot(e - f.truth_ne.1) / horiz,
     })
-}
-
-/// Run `cases` on two threads; results in case order (deterministic).
-fn run_parallel<T: Send, C: Sync>(cases: &[C], work: impl Fn(&C) -> T + Sync) -> Vec<T> {
-    let next = AtomicUsize::new(0);
-    let out: Mutex<Vec<Option<T>>> = Mutex::new((0..cases.len()).map(|_| None).collect());
-    let threads = std::thread::available_parallelism().map_or(2, |n| n.get()).min(2);
-    std::thread::scope(|s| {
-        for _ in 0..threads {
-            s.spawn(|| loop {
-                let i = next.fetch_add(1, Ordering::Relaxed);
-                if i >= cases.len() {
-                    break;
-                }
-                let r = work(&cases[i]);
-                out.lock().unwrap()[i] = Some(r);
-            });
-        }
-    });
-    out.into_inner()
-        .unwrap()
-        .into_iter()
-        .map(|r| r.expect("every case ran"))
-        .collect()
 }
 
 #[derive(Default)]

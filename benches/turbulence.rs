@@ -12,8 +12,6 @@
 //! standard errors against those errors.
 
 use std::path::Path;
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use windhover::config::DaemonConfig;
@@ -22,34 +20,9 @@ use windhover::point::Record;
 use windhover_sitl::scenario::TurbulenceModel;
 use windhover_sitl::{realised_turbulence, Scenario, Sim, TruthState};
 
-struct Zoo {
-    name: &'static str,
-    scenario: &'static str,
-    airframe: &'static str,
-}
-
-const ZOO: [Zoo; 4] = [
-    Zoo {
-        name: "quad-5inch",
-        scenario: include_str!("../sitl/scenarios/zoo/quad-5inch.toml"),
-        airframe: include_str!("../config/airframes/quad-5inch.toml"),
-    },
-    Zoo {
-        name: "x500-ardupilot",
-        scenario: include_str!("../sitl/scenarios/zoo/x500-ardupilot.toml"),
-        airframe: include_str!("../config/airframes/x500-ardupilot.toml"),
-    },
-    Zoo {
-        name: "x500-px4",
-        scenario: include_str!("../sitl/scenarios/zoo/x500-px4.toml"),
-        airframe: include_str!("../config/airframes/x500-px4.toml"),
-    },
-    Zoo {
-        name: "hexa-6kg",
-        scenario: include_str!("../sitl/scenarios/zoo/hexa-6kg.toml"),
-        airframe: include_str!("../config/airframes/hexa-6kg.toml"),
-    },
-];
+#[path = "common/zoo.rs"]
+mod zoo;
+use zoo::{run_parallel, ZOO};
 
 const SIGMAS: [f64; 3] = [0.3, 1.0, 2.0];
 const LENGTHS: [f64; 3] = [30.0, 100.0, 300.0];
@@ -117,7 +90,7 @@ fn fly(c: &Case) -> Outcome {
         Path::new("bench-config.toml"),
         &daemon_text(c.turn),
         Path::new("."),
-        Some(z.airframe),
+        Some(z.calibrated),
     )
     .unwrap_or_else(|e| panic!("daemon config: {e}"));
     let mut s = Scenario::from_toml_str(z.scenario, z.name).expect("zoo scenario");
@@ -186,30 +159,6 @@ fn fly(c: &Case) -> Outcome {
         note: t.edr_missing.clone(),
         failed: false,
     }
-}
-
-/// Run `cases` on two threads, results in case order.
-fn run_parallel(cases: &[Case]) -> Vec<Outcome> {
-    let next = AtomicUsize::new(0);
-    let out: Mutex<Vec<Option<Outcome>>> = Mutex::new((0..cases.len()).map(|_| None).collect());
-    let threads = std::thread::available_parallelism().map_or(2, |n| n.get()).min(2);
-    std::thread::scope(|s| {
-        for _ in 0..threads {
-            s.spawn(|| loop {
-                let i = next.fetch_add(1, Ordering::Relaxed);
-                if i >= cases.len() {
-                    break;
-                }
-                let o = fly(&cases[i]);
-                out.lock().unwrap()[i] = Some(o);
-            });
-        }
-    });
-    out.into_inner()
-        .unwrap()
-        .into_iter()
-        .map(|o| o.unwrap())
-        .collect()
 }
 
 /// One row: TKE's relative bias and RMSE, EDR's factor, coverage.
@@ -296,7 +245,7 @@ fn main() {
          vehicle's true wind over the point; EDR: against the field's."
     );
     println!();
-    let outs = run_parallel(&cases);
+    let outs = run_parallel(&cases, fly);
     println!("{}", HEADER.replace("{}", "airframe, turn"));
     for (zi, z) in ZOO.iter().enumerate() {
         for turn in TURNS {

@@ -6,7 +6,8 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, VPos};
 
-use super::{fmt_height, plot_err, text_style, Numbered, ReportError, CAPTION, DESC, FONT, GRID, INK, LABEL};
+use super::profile::{height_chart, XAxis};
+use super::{plot_err, text_style, Numbered, ReportError, INK, LABEL};
 
 /// A wind barb's glyphs for a speed in m/s, rounded to the nearest 2.5 m/s:
 /// (pennants of 25 m/s, full barbs of 5 m/s, half barbs of 2.5 m/s). A
@@ -94,26 +95,14 @@ pub(super) fn barb_panel(
     ok: &[Numbered],
     (ylo, yhi): (f64, f64),
 ) -> Result<(), ReportError> {
-    let mut chart = ChartBuilder::on(area)
-        .caption("Wind barbs (north up)", (FONT, CAPTION))
-        .margin(14)
-        .x_label_area_size(60)
-        .y_label_area_size(70)
-        .build_cartesian_2d(0.0..1.0, ylo..yhi)
-        .map_err(plot_err)?;
-    chart
-        .configure_mesh()
-        .disable_x_mesh()
-        .x_labels(0)
-        .x_desc("half barb 2.5, full 5, pennant 25 m/s")
-        .y_desc("height above take-off (m)")
-        .y_label_formatter(&fmt_height)
-        .label_style((FONT, LABEL))
-        .axis_desc_style((FONT, DESC))
-        .light_line_style(WHITE)
-        .bold_line_style(GRID)
-        .draw()
-        .map_err(plot_err)?;
+    let chart = height_chart(
+        area,
+        "Wind barbs (north up)",
+        "half barb 2.5, full 5, pennant 25 m/s",
+        0.0..1.0,
+        (ylo, yhi),
+        XAxis::Bare,
+    )?;
     // Points closer than the glyph size in height go side by side.
     let px_per_m =
         (chart.backend_coord(&(0.5, ylo)).1 - chart.backend_coord(&(0.5, yhi)).1).abs() as f64 / (yhi - ylo);

@@ -3,6 +3,7 @@
 //! and the paper's estimate beside it. Owns the shared height axis and the direction axis
 //! unwrapped around the circular mean.
 
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, VPos};
@@ -28,6 +29,53 @@ where
         .border_style(RIM)
         .draw()
         .map_err(plot_err)
+}
+
+/// How a profile panel's x axis is drawn.
+#[derive(Clone, Copy, PartialEq)]
+pub(super) enum XAxis {
+    /// Ticks and grid lines as plotters spaces them.
+    Plain,
+    /// No tick labels: the panel draws its own.
+    OwnTicks,
+    /// Neither tick labels nor vertical grid lines.
+    Bare,
+}
+
+/// The chart every profile panel draws on: `caption` above, `x` along,
+/// the height above take-off up, and the mesh and label styles they share.
+pub(super) fn height_chart<'a, 'b>(
+    area: &'a DrawingArea<SVGBackend<'b>, Shift>,
+    caption: &str,
+    x_desc: &str,
+    x: std::ops::Range<f64>,
+    (ylo, yhi): (f64, f64),
+    axis: XAxis,
+) -> Result<ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>, ReportError> {
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, (FONT, CAPTION))
+        .margin(14)
+        .x_label_area_size(60)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x, ylo..yhi)
+        .map_err(plot_err)?;
+    let mut mesh = chart.configure_mesh();
+    if axis == XAxis::Bare {
+        mesh.disable_x_mesh();
+    }
+    if axis != XAxis::Plain {
+        mesh.x_labels(0);
+    }
+    mesh.x_desc(x_desc)
+        .y_desc("height above take-off (m)")
+        .y_label_formatter(&fmt_height)
+        .label_style((FONT, LABEL))
+        .axis_desc_style((FONT, DESC))
+        .light_line_style(WHITE)
+        .bold_line_style(GRID)
+        .draw()
+        .map_err(plot_err)?;
+    Ok(chart)
 }
 
 /// The height axis shared by the profile panels: from take-off (or below,
@@ -79,24 +127,14 @@ pub(super) fn speed_panel(
         }
     }
     let xmax = xmax * 1.15;
-    let mut chart = ChartBuilder::on(area)
-        .caption("Wind speed", (FONT, CAPTION))
-        .margin(14)
-        .x_label_area_size(60)
-        .y_label_area_size(70)
-        .build_cartesian_2d(0.0..xmax, ylo..yhi)
-        .map_err(plot_err)?;
-    chart
-        .configure_mesh()
-        .x_desc("wind speed (m/s)")
-        .y_desc("height above take-off (m)")
-        .y_label_formatter(&fmt_height)
-        .label_style((FONT, LABEL))
-        .axis_desc_style((FONT, DESC))
-        .light_line_style(WHITE)
-        .bold_line_style(GRID)
-        .draw()
-        .map_err(plot_err)?;
+    let mut chart = height_chart(
+        area,
+        "Wind speed",
+        "wind speed (m/s)",
+        0.0..xmax,
+        (ylo, yhi),
+        XAxis::Plain,
+    )?;
     let cap = 0.012 * (yhi - ylo);
     let mut line: Vec<(f64, f64)> = ok
         .iter()
@@ -196,27 +234,16 @@ pub(super) fn direction_panel(
 ) -> Result<(), ReportError> {
     let (centre, xlo, xhi) = direction_range(ok);
     let unwrap = |d: f64| centre + wrap_180(d - centre);
-    let mut chart = ChartBuilder::on(area)
-        .caption("Wind direction (from)", (FONT, CAPTION))
-        .margin(14)
-        .x_label_area_size(60)
-        .y_label_area_size(70)
-        .build_cartesian_2d(xlo..xhi, ylo..yhi)
-        .map_err(plot_err)?;
     // plotters would put ticks at 50s and 100s, which read badly mod 360:
     // these ticks are drawn here, at a step that divides 360.
-    chart
-        .configure_mesh()
-        .x_labels(0)
-        .x_desc("wind from (deg, clockwise from north)")
-        .y_desc("height above take-off (m)")
-        .y_label_formatter(&fmt_height)
-        .label_style((FONT, LABEL))
-        .axis_desc_style((FONT, DESC))
-        .light_line_style(WHITE)
-        .bold_line_style(GRID)
-        .draw()
-        .map_err(plot_err)?;
+    let mut chart = height_chart(
+        area,
+        "Wind direction (from)",
+        "wind from (deg, clockwise from north)",
+        xlo..xhi,
+        (ylo, yhi),
+        XAxis::OwnTicks,
+    )?;
     let base = area.get_base_pixel();
     for t in direction_ticks(xlo, xhi) {
         chart
@@ -291,24 +318,14 @@ pub(super) fn turbulence_panel(
         .filter(|x| x.is_finite())
         .fold(0.1, f64::max)
         * 1.3;
-    let mut chart = ChartBuilder::on(area)
-        .caption("Turbulence", (FONT, CAPTION))
-        .margin(14)
-        .x_label_area_size(60)
-        .y_label_area_size(70)
-        .build_cartesian_2d(0.0..xmax, ylo..yhi)
-        .map_err(plot_err)?;
-    chart
-        .configure_mesh()
-        .x_desc("horizontal TKE (m²/s²)")
-        .y_desc("height above take-off (m)")
-        .y_label_formatter(&fmt_height)
-        .label_style((FONT, LABEL))
-        .axis_desc_style((FONT, DESC))
-        .light_line_style(WHITE)
-        .bold_line_style(GRID)
-        .draw()
-        .map_err(plot_err)?;
+    let mut chart = height_chart(
+        area,
+        "Turbulence",
+        "horizontal TKE (m²/s²)",
+        0.0..xmax,
+        (ylo, yhi),
+        XAxis::Plain,
+    )?;
     let cap = 0.012 * (yhi - ylo);
     chart
         .draw_series(ok.iter().filter_map(|(_, r)| {
