@@ -771,16 +771,32 @@ fn ardupilot_boot_session(
         path
     };
     // 10x real time: the same answers as at 5x (README), in half the time.
-    let sim = Firmware::start(&script, &[frame, "10"], &dir, &[]);
-    let mut gcs = Gcs::connect("tcpout:127.0.0.1:5760", Duration::from_secs(30));
-    assert!(
-        gcs.wait(Duration::from_secs(60), |_, m| matches!(
-            m,
-            MavMessage::HEARTBEAT(_)
-        )),
-        "no HEARTBEAT from ArduCopter:\n{}",
-        sim.log_tail()
-    );
+    // Now and then ArduCopter SITL exits while it boots, after its GCS port
+    // is up and before its companion port is (its log stops there, with
+    // no message): start it again, at most three times.
+    let mut boot = 0;
+    let (sim, mut gcs) = loop {
+        boot += 1;
+        let sim = Firmware::start(&script, &[frame, "10"], &dir, &[]);
+        let mut gcs = Gcs::connect("tcpout:127.0.0.1:5760", Duration::from_secs(30));
+        if gcs.wait(Duration::from_secs(60), |_, m| {
+            matches!(m, MavMessage::HEARTBEAT(_))
+        }) {
+            break (sim, gcs);
+        }
+        assert!(
+            boot < 3,
+            "no HEARTBEAT from ArduCopter in {boot} boots:\n{}",
+            sim.log_tail()
+        );
+        eprintln!(
+            "no HEARTBEAT from ArduCopter (boot {boot}), starting it again:\n{}",
+            sim.log_tail()
+        );
+        drop(gcs);
+        drop(sim);
+        std::thread::sleep(Duration::from_secs(1));
+    };
     for (k, v) in [
         ("SIM_WIND_T", 1.0),
         ("SIM_WIND_TURB", 0.0),
