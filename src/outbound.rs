@@ -352,6 +352,8 @@ pub fn stream_requests(flavour: Flavour) -> Vec<(u32, f32)> {
         (apm::GPS_RAW_INT_DATA::ID, 5.0),
         (apm::GPS2_RAW_DATA::ID, 5.0),
         (apm::BATTERY_STATUS_DATA::ID, 1.0),
+        // The accelerometers: the wind's time series through a turn.
+        (apm::SCALED_IMU_DATA::ID, 25.0),
     ];
     match flavour {
         Flavour::ArduPilot => {
@@ -409,19 +411,29 @@ pub fn wind(from_deg: f64, speed_mps: f64) -> MavMessage {
     })
 }
 
-/// WIND_COV (231): the air's motion north/east, its variance and the
-/// altitude it was measured at.
-pub fn wind_cov(time_usec: u64, wind_n: f64, wind_e: f64, var_horiz: f64, alt_msl: f64) -> MavMessage {
+/// WIND_COV (231): the air's motion north/east, the wind's variability
+/// (`var_horiz`: despite the name a 1-sigma, m/s, of the wind's horizontal
+/// fluctuation; NaN where unknown), the estimate's 1-sigma
+/// (`horiz_accuracy`, m/s; 0 where unknown) and the altitude it was
+/// measured at.
+pub fn wind_cov(
+    time_usec: u64,
+    wind_n: f64,
+    wind_e: f64,
+    variability: f64,
+    accuracy: f64,
+    alt_msl: f64,
+) -> MavMessage {
     MavMessage::WIND_COV(apm::WIND_COV_DATA {
         time_usec,
         wind_x: wind_n as f32,
         wind_y: wind_e as f32,
         wind_z: 0.0,
-        var_horiz: var_horiz as f32,
+        var_horiz: variability as f32,
         var_vert: f32::NAN,
         wind_alt: alt_msl as f32,
-        horiz_accuracy: var_horiz.sqrt() as f32,
-        vert_accuracy: f32::NAN,
+        horiz_accuracy: accuracy as f32,
+        vert_accuracy: 0.0,
     })
 }
 

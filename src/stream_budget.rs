@@ -55,6 +55,9 @@ pub struct Role {
 pub fn role(id: u32) -> Role {
     let r = |need, rank, floor_hz| Role { need, rank, floor_hz };
     match id {
+        // The turbulence's series, not the mean wind: lowered with the
+        // context, and under 5 Hz the series falls back to the velocity.
+        apm::SCALED_IMU_DATA::ID => r(Need::Context, 1, 0.2),
         apm::SERVO_OUTPUT_RAW_DATA::ID => r(Need::Support, 10, 2.0),
         apm::SCALED_PRESSURE_DATA::ID => r(Need::Support, 11, 1.0),
         apm::GPS_RAW_INT_DATA::ID => r(Need::Support, 12, 1.0),
@@ -81,6 +84,7 @@ fn payload_bytes(id: u32) -> usize {
         apm::RC_CHANNELS_DATA::ID => apm::RC_CHANNELS_DATA::ENCODED_LEN,
         apm::SERVO_OUTPUT_RAW_DATA::ID => apm::SERVO_OUTPUT_RAW_DATA::ENCODED_LEN,
         apm::SCALED_PRESSURE_DATA::ID => apm::SCALED_PRESSURE_DATA::ENCODED_LEN,
+        apm::SCALED_IMU_DATA::ID => apm::SCALED_IMU_DATA::ENCODED_LEN,
         apm::GPS_RAW_INT_DATA::ID => apm::GPS_RAW_INT_DATA::ENCODED_LEN,
         apm::GPS2_RAW_DATA::ID => apm::GPS2_RAW_DATA::ENCODED_LEN,
         apm::ODOMETRY_DATA::ID => apm::ODOMETRY_DATA::ENCODED_LEN,

@@ -41,6 +41,7 @@ pub fn vehicle_time_ms(msg: &MavMessage) -> Option<u64> {
         MavMessage::ATTITUDE(m) => Some(u64::from(m.time_boot_ms)),
         MavMessage::GLOBAL_POSITION_INT(m) => Some(u64::from(m.time_boot_ms)),
         MavMessage::SCALED_PRESSURE(m) => Some(u64::from(m.time_boot_ms)),
+        MavMessage::SCALED_IMU(m) => Some(u64::from(m.time_boot_ms)),
         MavMessage::LOCAL_POSITION_NED(m) => Some(u64::from(m.time_boot_ms)),
         MavMessage::ESC_STATUS(m) => Some(m.time_usec / 1000),
         _ => None,
@@ -106,6 +107,17 @@ pub fn from_mavlink(msg: &MavMessage) -> Option<Telemetry> {
                 pressure_pa: p,
                 temperature_c: t,
             }
+        }
+        MavMessage::SCALED_IMU(m) => {
+            // All zero: an autopilot's placeholder for an IMU it lacks.
+            if m.xacc == 0 && m.yacc == 0 && m.zacc == 0 {
+                return None;
+            }
+            // Milli-g, body frame.
+            let g = windhover_core::estimator::speed::G / 1000.0;
+            T::Imu(SpecificForce {
+                body_mps2: [m.xacc, m.yacc, m.zacc].map(|a| f64::from(a) * g),
+            })
         }
         MavMessage::ESC_TELEMETRY_1_TO_4(e) => T::Esc(esc_block(0, &e.voltage, &e.current, &e.rpm)),
         MavMessage::ESC_TELEMETRY_5_TO_8(e) => T::Esc(esc_block(4, &e.voltage, &e.current, &e.rpm)),

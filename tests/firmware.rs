@@ -327,6 +327,20 @@ impl Gcs {
         self.send(&m);
     }
 
+    /// PARAM_SET once, not waiting for its PARAM_VALUE (a stream of them
+    /// over TCP, which loses none).
+    fn set_param_once(&mut self, name: &str, value: f32) {
+        let mut id = [0u8; 16];
+        id[..name.len()].copy_from_slice(name.as_bytes());
+        self.send(&MavMessage::PARAM_SET(apm::PARAM_SET_DATA {
+            target_system: self.target,
+            target_component: 1,
+            param_id: id.into(),
+            param_value: value,
+            param_type: apm::MavParamType::MAV_PARAM_TYPE_REAL32,
+        }));
+    }
+
     fn set_param(&mut self, name: &str, value: f32) {
         let mut id = [0u8; 16];
         id[..name.len()].copy_from_slice(name.as_bytes());
@@ -2119,4 +2133,142 @@ fn ardupilot_sitl_gnss_heading_corrects_a_compass_error() {
         assert!(c.abs() < 1.5, "{what}: the headings differ by {c:+.1} deg");
         assert!(!r.compass_off);
     }
+}
+
+/// What the gusts below gave ArduCopter SITL: (vehicle time s, speed m/s,
+/// from deg) from each PARAM_SET on.
+type Gusts = Vec<(f64, f64, f64)>;
+
+/// The wind SITL flies in at `t`: each commanded speed and direction
+/// through its own first-order lag (SITL_State.cpp: `wind_speed_active`
+/// and `wind_direction_active` follow SIM_WIND_SPD and SIM_WIND_DIR with
+/// `calc_lowpass_alpha_dt(dt, 1 / SIM_WIND_TC)`, every millisecond or
+/// so), as the air's velocity north and east, m/s, every `dt` s from
+/// `t0` to `t1`.
+fn sitl_wind(gusts: &Gusts, start: (f64, f64), tc: f64, t0: f64, t1: f64, dt: f64) -> Vec<[f64; 2]> {
+    let rc = tc.max(0.1) / std::f64::consts::TAU;
+    let (mut spd, mut dir) = start;
+    let (mut target, mut k) = (start, 0);
+    let mut out = Vec::new();
+    let first = gusts.first().map_or(t0, |g| g.0.min(t0));
+    let (mut t, mut next_out) = (first, t0);
+    let step = 0.001;
+    while t <= t1 {
+        while k < gusts.len() && gusts[k].0 <= t {
+            target = (gusts[k].1, gusts[k].2);
+            k += 1;
+        }
+        let alpha = step / (step + rc);
+        spd += (target.0 - spd) * alpha;
+        dir += windhover::estimator::circular::wrap_180(target.1 - dir) * alpha;
+        if t >= next_out {
+            next_out += dt;
+            // Where the air goes: opposite to where it comes from.
+            let r = dir.to_radians();
+            out.push([-spd * r.cos(), -spd * r.sin()]);
+        }
+        t += step;
+    }
+    out
+}
+
+/// Half the sum of the along- and cross-wind variances of `w`.
+fn horizontal_tke(w: &[[f64; 2]]) -> f64 {
+    let n = w.len().max(1) as f64;
+    let mn = w.iter().map(|v| v[0]).sum::<f64>() / n;
+    let me = w.iter().map(|v| v[1]).sum::<f64>() / n;
+    w.iter()
+        .map(|v| (v[0] - mn).powi(2) + (v[1] - me).powi(2))
+        .sum::<f64>()
+        / n
+        / 2.0
+}
+
+/// ArduCopter SITL's own wind made gusty: its SIM_WIND_TURB is white at
+/// the physics' rate and SIM_WIND_TURB_FREQ is not in this build, so a
+/// thread drives SIM_WIND_SPD and SIM_WIND_DIR every 0.2 s of the
+/// vehicle's clock from two Gauss-Markov processes (sigma 1 m/s along and
+/// across a 6 m/s wind from 230, 3 s), SIM_WIND_TC 0.5 s, while the daemon
+/// measures a 16-step point. The truth is the commanded series through
+/// SITL's own lag over the point's window. The point's horizontal TKE,
+/// from ArduCopter's accelerometers (SCALED_IMU), is within 25 % of it.
+#[test]
+fn ardupilot_sitl_turbulence_against_the_gusts_it_was_given() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let (mean, from, tc) = (6.0, 230.0, 0.5);
+    let Some(mut s) = ardupilot_session("fw-ap-gusts", mean, from, &[("SIM_WIND_TC", tc as f32)]) else {
+        return;
+    };
+    s.gcs();
+    let mut g = s.gcs.take().expect("the session's ground station");
+    let stop = Arc::new(AtomicBool::new(false));
+    let st = stop.clone();
+    let pump = std::thread::spawn(move || {
+        // xorshift64* and Box-Muller: a seeded, repeatable series.
+        let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+        let mut uniform = move || {
+            x ^= x >> 12;
+            x ^= x << 25;
+            x ^= x >> 27;
+            (x.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut normal =
+            move || (-2.0 * uniform().max(1e-300).ln()).sqrt() * (std::f64::consts::TAU * uniform()).cos();
+        let (sigma, tau, every) = (1.0f64, 3.0f64, 0.2f64);
+        let a = (-every / tau).exp();
+        let (mut u, mut v) = (0.0f64, 0.0f64);
+        let (un, ue) = {
+            let r = f64::to_radians(from);
+            (-r.cos(), -r.sin())
+        };
+        let mut gusts: Gusts = Vec::new();
+        let mut next = 0.0;
+        while !st.load(Ordering::Relaxed) {
+            let Some(MavMessage::GLOBAL_POSITION_INT(p)) = g.pump() else {
+                continue;
+            };
+            let t = f64::from(p.time_boot_ms) / 1000.0;
+            if t < next {
+                continue;
+            }
+            next = t + every;
+            u = a * u + sigma * (1.0 - a * a).sqrt() * normal();
+            v = a * v + sigma * (1.0 - a * a).sqrt() * normal();
+            // The air's velocity, along plus across the mean.
+            let (n, e) = ((mean + u) * un - v * ue, (mean + u) * ue + v * un);
+            let speed = n.hypot(e);
+            let from_deg = (-e).atan2(-n).to_degrees().rem_euclid(360.0);
+            g.set_param_once("SIM_WIND_SPD", speed as f32);
+            g.set_param_once("SIM_WIND_DIR", from_deg as f32);
+            gusts.push((t, speed, from_deg));
+        }
+        (g, gusts)
+    });
+    let d = s.dir.join("gusts");
+    std::fs::create_dir_all(&d).unwrap();
+    let (r, err) = measure(&d, &s.link, s.airframe, 16, "");
+    stop.store(true, Ordering::Relaxed);
+    let (g, gusts) = pump.join().unwrap();
+    s.gcs = Some(g);
+    let r = r.unwrap_or_else(|| panic!("no record:\n{err}"));
+    assert_eq!(r.status, windhover::point::Status::Ok, "{err}");
+    let t = r.turbulence.as_ref().expect("the point's turbulence");
+    assert_eq!(
+        t.drag_from,
+        Some(windhover::turbulence::DragFrom::Accelerometers),
+        "ArduCopter sends SCALED_IMU"
+    );
+    let (t1, t0) = (r.vehicle_time_s, r.vehicle_time_s - r.duration_s);
+    assert!(gusts.len() > 100, "{} gusts sent", gusts.len());
+    let truth = horizontal_tke(&sitl_wind(&gusts, (mean, from), tc, t0, t1, 0.1));
+    eprintln!(
+        "ArduCopter SITL gusts: horizontal TKE {:.3} +- {:.3} against the {truth:.3} it flew in ({} gusts, {:.0} s, noise {:.4})",
+        t.tke_horizontal.value,
+        t.tke_horizontal.se,
+        gusts.len(),
+        t.duration_s,
+        t.noise_var
+    );
+    let rel = (t.tke_horizontal.value - truth) / truth;
+    assert!(rel.abs() < 0.25, "horizontal TKE off by {:+.0} %", 100.0 * rel);
 }

@@ -32,7 +32,8 @@ for msg in m.parse_buffer(data) or []:
     elif t == 'WIND':
         out["wind"].append({"direction": msg.direction, "speed": msg.speed, "speed_z": msg.speed_z})
     elif t == 'WIND_COV':
-        out["wind_cov"].append({"wind_x": msg.wind_x, "wind_y": msg.wind_y, "var_horiz": msg.var_horiz, "wind_alt": msg.wind_alt})
+        nan = lambda x: None if x != x else x
+        out["wind_cov"].append({"wind_x": msg.wind_x, "wind_y": msg.wind_y, "var_horiz": nan(msg.var_horiz), "horiz_accuracy": msg.horiz_accuracy, "wind_alt": msg.wind_alt})
     elif t == 'STATUSTEXT':
         out["statustext"].append(msg.text)
 print(json.dumps(out))
@@ -115,7 +116,19 @@ fn pymavlink_decodes_our_wind() {
     let cov = &v["wind_cov"][0];
     assert!((cov["wind_x"].as_f64().unwrap() - r.wind_n_mps.unwrap()).abs() < 1e-4);
     assert!((cov["wind_y"].as_f64().unwrap() - r.wind_e_mps.unwrap()).abs() < 1e-4);
-    assert!(cov["var_horiz"].as_f64().unwrap() > 0.0);
+    // The estimate's 1-sigma, and the wind's own variability from the
+    // point's turbulence.
+    let accuracy = cov["horiz_accuracy"].as_f64().unwrap();
+    assert!(
+        (accuracy - r.var_horiz.unwrap().sqrt()).abs() < 1e-4,
+        "{accuracy}"
+    );
+    let t = r.turbulence.as_ref().expect("the point's turbulence");
+    let variability = cov["var_horiz"].as_f64().expect("a variability");
+    assert!(
+        (variability - (t.var_along.value + t.var_cross.value).sqrt()).abs() < 1e-4,
+        "{variability}"
+    );
     assert!((cov["wind_alt"].as_f64().unwrap() - r.alt_m_msl).abs() < 0.01);
     let texts: Vec<&str> = v["statustext"]
         .as_array()

@@ -402,6 +402,7 @@ fn a_turbulence_panel_beside_the_wind_where_points_have_one() {
             edr_se_factor: Some(1.1),
             edr_missing: None,
             band_hz: [0.01, 1.25],
+            drag_from: None,
             edr_range_m: Some([2.0, 20.0]),
             noise_var: 0.0,
             duration_s: 86.0,

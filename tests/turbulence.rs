@@ -8,6 +8,7 @@ mod common;
 
 use common::*;
 use windhover::daemon::RunMode;
+use windhover::turbulence::DragFrom;
 use windhover_sitl::scenario::{Flavour, TurbulenceModel};
 use windhover_sitl::{realised_turbulence, Scenario};
 
@@ -49,12 +50,42 @@ fn a_sixteen_step_point_in_moderate_turbulence_reads_its_tke_and_edr() {
         field.edr_m23_s
     );
     assert!(t.edr_se_factor.is_some_and(|f| f > 1.0));
+    assert_eq!(
+        t.drag_from,
+        Some(DragFrom::Accelerometers),
+        "the simulator sends SCALED_IMU"
+    );
     let [lo, hi] = t.edr_range_m.expect("the separations fitted");
     assert!(lo > 0.0 && hi > lo);
     // The series the statistics came from is the record's, at the
     // attitude rate.
     let per_s = samples.wind.len() as f64 / r.duration_s;
     assert!(per_s >= 5.0, "{per_s:.1} wind samples per second");
+}
+
+/// A light turbulence, under the accelerometers' white noise: its
+/// variance is what is left once the noise measured sample to sample is
+/// taken out.
+#[test]
+fn a_light_turbulence_reads_its_tke_under_the_accelerometers_noise() {
+    let cfg = daemon_config(
+        &base_config(16),
+        include_str!("../config/airframes/sitl-quad.toml"),
+    );
+    let mut pair = Pair::new(&cfg, RunMode::MeasureOnce, von_karman(6.0, 0.3, 100.0, 3));
+    assert!(pair.run_until(300.0, |p| !p.records.is_empty()));
+    let r = &pair.records[0].0;
+    let t = r.turbulence.as_ref().expect("a point's turbulence");
+    let (t1, t0) = (r.vehicle_time_s, r.vehicle_time_s - r.duration_s);
+    let real = realised_turbulence(&pair.truth, t0, t1).expect("the truth over the point");
+    let real_tke = 0.5 * (real.var_u_m2_s2 + real.var_v_m2_s2);
+    eprintln!(
+        "horizontal TKE {:.3} +- {:.3} (met {real_tke:.3}), noise {:.3}",
+        t.tke_horizontal.value, t.tke_horizontal.se, t.noise_var
+    );
+    assert!(t.noise_var > 5.0 * real_tke, "the noise outweighs the turbulence");
+    let rel = (t.tke_horizontal.value - real_tke) / real_tke;
+    assert!(rel.abs() < 0.3, "horizontal TKE off by {:+.0} %", 100.0 * rel);
 }
 
 #[test]

@@ -157,6 +157,15 @@ pub struct GnssHeading {
     pub accuracy_deg: Option<f64>,
 }
 
+/// The accelerometers' specific force (SCALED_IMU): the non-gravitational
+/// force per unit mass, in the body frame (x forward, y right, z down),
+/// m/s^2. Hovering level it reads (0, 0, -g).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SpecificForce {
+    /// Forward, right, down, m/s^2.
+    pub body_mps2: [f64; 3],
+}
+
 /// What the daemon learns from one message.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Telemetry {
@@ -166,6 +175,8 @@ pub enum Telemetry {
     Attitude(Attitude),
     /// Position and velocity.
     Position(Position),
+    /// The accelerometers, at vehicle time.
+    Imu(SpecificForce),
     /// Static pressure (Pa) and the barometer's temperature (degC).
     Pressure {
         /// Pa.

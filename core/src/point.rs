@@ -78,12 +78,12 @@ pub fn evaluate(
             .collect();
         r.iter().sum::<f64>() / r.len().max(1) as f64
     };
-    let wind = if e.is_some() {
-        crate::turbulence::wind_series(airframe, &point.series, rho)
-    } else {
-        Vec::new()
-    };
-    let turbulence = crate::turbulence::turbulence(&wind);
+    let series = e
+        .is_some()
+        .then(|| crate::turbulence::wind_series(airframe, &point.series, rho))
+        .flatten();
+    let turbulence = series.as_ref().and_then(crate::turbulence::turbulence);
+    let wind = series.map(|s| s.wind).unwrap_or_default();
     let record = Record {
         time_utc,
         lat_deg: point.lat_deg,

@@ -70,6 +70,14 @@ pub struct Servo {
     pub pwm: Vec<f64>,
 }
 
+/// The accelerometers' body-frame horizontal specific force, m/s^2.
+#[derive(Debug, Clone, Copy)]
+pub struct Imu {
+    pub t: f64,
+    pub forward: f64,
+    pub right: f64,
+}
+
 /// The autopilot's wind estimate: where the air goes, m/s north and east.
 #[derive(Debug, Clone, Copy)]
 pub struct Wind {
@@ -100,6 +108,8 @@ pub struct Mark {
 pub struct Log {
     pub att: Vec<Att>,
     pub pos: Vec<Pos>,
+    /// The accelerometers, where the log has them.
+    pub imu: Vec<Imu>,
     pub press: Vec<Press>,
     pub esc: Vec<Esc>,
     pub servo: Vec<Servo>,
@@ -133,6 +143,11 @@ impl Log {
                 alt_rel: p.alt_rel_m,
                 vn: p.vel_ned_mps[0],
                 ve: p.vel_ned_mps[1],
+            }),
+            Some(Telemetry::Imu(f)) => self.imu.push(Imu {
+                t,
+                forward: f.body_mps2[0],
+                right: f.body_mps2[1],
             }),
             Some(Telemetry::Pressure {
                 pressure_pa,
@@ -170,6 +185,7 @@ impl Log {
         let by_t = |a: f64, b: f64| a.total_cmp(&b);
         self.att.sort_by(|a, b| by_t(a.t, b.t));
         self.pos.sort_by(|a, b| by_t(a.t, b.t));
+        self.imu.sort_by(|a, b| by_t(a.t, b.t));
         self.press.sort_by(|a, b| by_t(a.t, b.t));
         self.esc.sort_by(|a, b| by_t(a.t, b.t));
         self.servo.sort_by(|a, b| by_t(a.t, b.t));

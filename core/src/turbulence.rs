@@ -1,29 +1,24 @@
 //! The wind's time series during a point and its turbulence statistics:
-//! every attitude sample's force balance inverted through the calibrated
-//! drag (the vehicle's acceleration and the heading-dependent windage
-//! taken out), then the along- and cross-wind variances, turbulence
-//! intensity, TKE and the eddy dissipation rate from the second-order
-//! structure function under Taylor's hypothesis, each with its standard
-//! error and the band it was computed over.
+//! the air's force on the vehicle at every accelerometer report (or,
+//! without them, every attitude report's force balance with the
+//! acceleration differentiated from the velocity), inverted through the
+//! calibrated drag with its heading harmonics; then the along- and
+//! cross-wind variances, turbulence intensity, TKE and the eddy dissipation
+//! rate from the second-order structure function under Taylor's
+//! hypothesis, each with its standard error and the band it covers.
 //!
-//! Why the plain inversion and no Kalman filter: the force balance
-//! m a = T_h + D holds at every instant, so with the measured acceleration
-//! in it the tilt needs no model of the attitude and position loops' lag;
-//! what filters the high frequencies is the acceleration's own smoothing
-//! (a central difference over `ACCEL_HALF_WINDOW_S` of the velocity), whose
-//! response is known exactly and bounds the trusted band. Sensor noise adds
-//! a white floor that the structure function's intercept measures and
-//! both the variances and the EDR take out.
+//! Why the accelerometers and no Kalman filter: their body-frame specific
+//! force is the air's force at that instant (the thrust acts along the
+//! body's z axis alone), so neither the attitude and position loops' lag
+//! nor the vehicle's acceleration needs a model. Their bias is taken out
+//! against the tilt over the turn, their white noise measured from
+//! successive samples. The differentiated velocity, the fallback, leaves a
+//! residual correlated over seconds, several times a light turbulence's
+//! variance (the turbulence bench, docs/src/validation.md).
 //!
-//! What limits it today (the turbulence bench, docs/src/validation.md):
-//! the tilt alone is no wind gauge in turbulence (the position loop leans
-//! the vehicle to hold its point, and a tilt-only series reads its
-//! corrections as gusts, twenty times a light turbulence's variance), and
-//! the acceleration that cancels them, differentiated from the reported
-//! velocity, leaves a residual of a few tenths of (m/s)^2 correlated over
-//! seconds, which the white-noise intercept does not take out: the EDR
-//! holds where the turbulence is moderate or strong, the variances of a
-//! light turbulence do not.
+//! What limits it (the same bench): the calibration's windage error, a
+//! wind error that goes with the heading, which one turn's statistics
+//! cannot tell from the air's own variance at the turn's period.
 
 use crate::airframe::Airframe;
 use crate::estimator::direction::tilt_vector_ne;
@@ -53,6 +48,18 @@ pub struct VelocityAt {
     pub ve_mps: f64,
 }
 
+/// One accelerometer report during a point (SCALED_IMU): the specific
+/// force's body-frame horizontal components.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SpecificForceAt {
+    /// Vehicle time, s.
+    pub t_s: f64,
+    /// Along the body's x axis (forward), m/s^2.
+    pub forward_mps2: f64,
+    /// Along the body's y axis (right), m/s^2.
+    pub right_mps2: f64,
+}
+
 /// The raw telemetry of a point, in time order.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Series {
@@ -60,9 +67,34 @@ pub struct Series {
     pub attitude: Vec<AttitudeAt>,
     /// Ground-velocity reports.
     pub velocity: Vec<VelocityAt>,
+    /// Accelerometer reports, where the autopilot sends them.
+    pub specific_force: Vec<SpecificForceAt>,
 }
 
 pub use crate::samples::WindAt;
+
+/// Where a wind series' drag comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DragFrom {
+    /// The accelerometers' body-frame specific force: the air's force on
+    /// the vehicle itself, the thrust (along the body's z axis) aside.
+    Accelerometers,
+    /// The tilt's horizontal thrust less the mass times the acceleration
+    /// differentiated from the reported ground velocity.
+    Velocity,
+}
+
+/// A point's wind series and what it is good for.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WindSeries {
+    /// The wind at each sample.
+    pub wind: Vec<WindAt>,
+    /// What the drag was read from.
+    pub drag_from: DragFrom,
+    /// The highest frequency the series is trusted to, Hz.
+    pub top_hz: f64,
+}
 
 /// Half the window of the central difference that gives the acceleration,
 /// s. Its response sin(2 pi f h) / (2 pi f h) is 0.9 at f = 0.125 / h.
@@ -72,8 +104,26 @@ pub const ACCEL_HALF_WINDOW_S: f64 = 0.1;
 #[cfg(test)]
 const TRUSTED_RESPONSE: f64 = 0.9;
 
+/// sin(x) / x = `TRUSTED_RESPONSE` at this x.
+const TRUSTED_RESPONSE_X: f64 = 0.7867;
+
 /// The rate the series is resampled to for its statistics, Hz.
 pub const GRID_HZ: f64 = 10.0;
+
+/// The accelerometers' series is trusted to a quarter of the grid's rate
+/// (or of their own, if lower): linear interpolation onto the grid passes
+/// 0.9 of the amplitude there.
+const ACCEL_TOP_SHARE: f64 = 0.25;
+
+/// The accelerometers serve the series when they cover this share of the
+/// attitude's span at this rate or more; else the differentiated velocity
+/// does (a link too slow for them brings them to a fraction of a hertz).
+const ACCEL_MIN_COVER: f64 = 0.9;
+const ACCEL_MIN_RATE_HZ: f64 = 5.0;
+
+/// Two attitude reports further apart than this, s, are not interpolated
+/// between (a gap in the link).
+const MAX_ATTITUDE_GAP_S: f64 = 0.5;
 
 /// Kolmogorov's constant of the longitudinal second-order structure
 /// function, D_LL(r) = C2 (eps r)^(2/3) (Pope, *Turbulent Flows*, 6.2);
@@ -95,57 +145,163 @@ const MAX_TAYLOR_INTENSITY: f64 = 0.5;
 /// hundreds of metres.
 const MAX_EDR_SEPARATION_M: f64 = 20.0;
 
-/// The instantaneous wind at every attitude report: the tilt's horizontal
-/// thrust less the vehicle's mass times its acceleration is the drag
-/// (m a = T_h + D), inverted through the calibrated drag area at that
-/// sample's flow angle (every harmonic: the windage the vehicle's heading
-/// adds), plus the ground velocity. `rho` is the point's air density.
-/// Empty without a drag calibration or with fewer than two velocities.
-pub fn wind_series(airframe: &Airframe, series: &Series, rho: f64) -> Vec<WindAt> {
-    let Some(d) = airframe.drag.as_ref() else {
-        return Vec::new();
-    };
+/// The instantaneous wind through the point: the drag at each sample,
+/// inverted through the calibrated drag area at that sample's flow angle
+/// (every harmonic: the windage the vehicle's heading adds), plus the
+/// ground velocity. The drag comes from the accelerometers where they
+/// cover the turn, else from the force balance m a = T_h + D with the
+/// acceleration differentiated from the velocity. `rho` is the point's air
+/// density. None without a drag calibration or with fewer than two
+/// velocities.
+pub fn wind_series(airframe: &Airframe, series: &Series, rho: f64) -> Option<WindSeries> {
+    let d = airframe.drag.as_ref()?;
     let v = &series.velocity;
     if v.len() < 2 || !(rho.is_finite() && rho > 0.0) {
-        return Vec::new();
+        return None;
     }
     let weight = airframe.mass_kg * G;
+    // The wind from the force toward where the air comes from (-D,
+    // north and east, N) at heading `heading` deg and time `t`.
+    let wind_at = |t: f64, heading: f64, fn_: f64, fe: f64| -> Option<WindAt> {
+        let (vn, ve) = velocity_at(v, t)?;
+        let force = fn_.hypot(fe);
+        if !force.is_finite() {
+            return None;
+        }
+        let (un, ue) = if force > 0.0 {
+            (fn_ / force, fe / force)
+        } else {
+            (0.0, 0.0)
+        };
+        let psi = (ue.atan2(un) - heading.to_radians()).rem_euclid(std::f64::consts::TAU);
+        let area = d.cd_area_at(psi) * d.tilt_factor(force / weight);
+        let air = invert_drag(force, rho, area, d.linear_coeff);
+        Some(WindAt {
+            t_s: t,
+            north_mps: vn - air * un,
+            east_mps: ve - air * ue,
+            heading_deg: heading,
+        })
+    };
     let (t0, t1) = (v[0].t_s, v[v.len() - 1].t_s);
+    if let Some(top_hz) = accelerometer_top_hz(series) {
+        let at: Vec<(&SpecificForceAt, (f64, f64, f64))> = series
+            .specific_force
+            .iter()
+            .filter(|f| f.t_s >= t0 && f.t_s <= t1)
+            .filter_map(|f| Some((f, attitude_at(&series.attitude, f.t_s)?)))
+            .collect();
+        // The accelerometers' bias, body frame: their mean over the turn
+        // less what the tilt says they read (-g in the body frame, the
+        // vehicle's acceleration averaging out over a turn that starts
+        // and ends at rest). Left in, a bias turns with the heading and
+        // reads as a wind that goes round with the vehicle; taken out,
+        // the accelerometers' drag has the tilt's mean, the steps' own.
+        let n = at.len().max(1) as f64;
+        let (bx, by) = at.iter().fold((0.0, 0.0), |(bx, by), (f, (roll, pitch, _))| {
+            let (sphi, _) = roll.to_radians().sin_cos();
+            let (sth, cth) = pitch.to_radians().sin_cos();
+            (
+                bx + (f.forward_mps2 - G * sth) / n,
+                by + (f.right_mps2 + G * cth * sphi) / n,
+            )
+        });
+        let wind = at
+            .iter()
+            .filter_map(|(f, (roll, pitch, yaw))| {
+                let heading = yaw + airframe.heading_correction_deg;
+                let [dn, de] = drag_ne(f.forward_mps2 - bx, f.right_mps2 - by, *roll, *pitch, heading);
+                wind_at(f.t_s, heading, -airframe.mass_kg * dn, -airframe.mass_kg * de)
+            })
+            .collect();
+        return Some(WindSeries {
+            wind,
+            drag_from: DragFrom::Accelerometers,
+            top_hz,
+        });
+    }
     let h = ACCEL_HALF_WINDOW_S;
-    series
+    let wind = series
         .attitude
         .iter()
         .filter(|a| a.t_s - h >= t0 && a.t_s + h <= t1)
         .filter_map(|a| {
             let heading = a.heading_deg + airframe.heading_correction_deg;
             let [tn, te] = tilt_vector_ne(a.roll_deg, a.pitch_deg, heading);
-            let (vn, ve) = velocity_at(v, a.t_s)?;
             let (n0, e0) = velocity_at(v, a.t_s - h)?;
             let (n1, e1) = velocity_at(v, a.t_s + h)?;
             let (an, ae) = ((n1 - n0) / (2.0 * h), (e1 - e0) / (2.0 * h));
-            // Toward where the air comes from, relative to the vehicle.
-            let fn_ = weight * tn - airframe.mass_kg * an;
-            let fe = weight * te - airframe.mass_kg * ae;
-            let force = fn_.hypot(fe);
-            if !force.is_finite() {
-                return None;
-            }
-            let (un, ue) = if force > 0.0 {
-                (fn_ / force, fe / force)
-            } else {
-                (0.0, 0.0)
-            };
-            let psi = (ue.atan2(un) - heading.to_radians()).rem_euclid(std::f64::consts::TAU);
-            let area = d.cd_area_at(psi) * d.tilt_factor(force / weight);
-            let air = invert_drag(force, rho, area, d.linear_coeff);
-            Some(WindAt {
-                t_s: a.t_s,
-                north_mps: vn - air * un,
-                east_mps: ve - air * ue,
-                heading_deg: heading,
-            })
+            wind_at(
+                a.t_s,
+                heading,
+                weight * tn - airframe.mass_kg * an,
+                weight * te - airframe.mass_kg * ae,
+            )
         })
-        .collect()
+        .collect();
+    Some(WindSeries {
+        wind,
+        drag_from: DragFrom::Velocity,
+        top_hz: TRUSTED_RESPONSE_X / (2.0 * std::f64::consts::PI * h),
+    })
+}
+
+/// The accelerometers' trusted top frequency, Hz, where they cover the
+/// attitude's span; None where they do not (then the velocity serves).
+fn accelerometer_top_hz(series: &Series) -> Option<f64> {
+    let (f, a) = (&series.specific_force, &series.attitude);
+    let (f0, f1) = (f.first()?, f.last()?);
+    let (a0, a1) = (a.first()?, a.last()?);
+    let span = a1.t_s - a0.t_s;
+    let cover = f1.t_s.min(a1.t_s) - f0.t_s.max(a0.t_s);
+    if f.len() < 2 || span <= 0.0 || cover < ACCEL_MIN_COVER * span {
+        return None;
+    }
+    let rate = (f.len() - 1) as f64 / (f1.t_s - f0.t_s);
+    (rate >= ACCEL_MIN_RATE_HZ).then(|| ACCEL_TOP_SHARE * rate.min(GRID_HZ))
+}
+
+/// The air's force on the vehicle per unit mass, north and east, m/s^2,
+/// from the accelerometers' body-frame horizontal specific force: the
+/// thrust acts along the body's z axis alone, so the body x and y
+/// components are the drag's, and with the drag horizontal, x_b . D = f_x
+/// and y_b . D = f_y (x_b, y_b the body axes in NED, ZYX Euler) solve for
+/// it; the determinant is cos(pitch) cos(roll). Hovering still, where the
+/// accelerometers read -g in the body frame, this is minus the weight's
+/// share of the tilt (`tilt_vector_ne`): the force balance's own drag.
+pub fn drag_ne(forward: f64, right: f64, roll_deg: f64, pitch_deg: f64, heading_deg: f64) -> [f64; 2] {
+    let (sphi, cphi) = roll_deg.to_radians().sin_cos();
+    let (sth, cth) = pitch_deg.to_radians().sin_cos();
+    let (spsi, cpsi) = heading_deg.to_radians().sin_cos();
+    let (xn, xe) = (cpsi * cth, spsi * cth);
+    let (yn, ye) = (cpsi * sth * sphi - spsi * cphi, spsi * sth * sphi + cpsi * cphi);
+    let det = xn * ye - xe * yn;
+    [
+        (forward * ye - right * xe) / det,
+        (xn * right - yn * forward) / det,
+    ]
+}
+
+/// Roll, pitch and heading (deg) at `t`, linearly between the reports on
+/// either side (the heading the short way round); None outside them or
+/// across a gap.
+fn attitude_at(a: &[AttitudeAt], t: f64) -> Option<(f64, f64, f64)> {
+    let i = a.partition_point(|s| s.t_s <= t);
+    let p = a.get(i.checked_sub(1)?)?;
+    let Some(q) = a.get(i) else {
+        return (p.t_s == t).then_some((p.roll_deg, p.pitch_deg, p.heading_deg));
+    };
+    let span = q.t_s - p.t_s;
+    if span > MAX_ATTITUDE_GAP_S {
+        return None;
+    }
+    let w = if span > 0.0 { (t - p.t_s) / span } else { 0.0 };
+    let dh = crate::estimator::circular::wrap_180(q.heading_deg - p.heading_deg);
+    Some((
+        p.roll_deg + w * (q.roll_deg - p.roll_deg),
+        p.pitch_deg + w * (q.pitch_deg - p.pitch_deg),
+        p.heading_deg + w * dh,
+    ))
 }
 
 /// The ground velocity at `t`, linearly between reports.
@@ -194,9 +350,11 @@ pub struct Turbulence {
     pub edr_se_factor: Option<f64>,
     /// Why there is no EDR.
     pub edr_missing: Option<String>,
-    /// The band the variances cover, Hz: from one over the window to where
-    /// the acceleration's response falls to 0.9.
+    /// The band the variances cover, Hz: from one over the window to the
+    /// series' trusted top ([`WindSeries::top_hz`]).
     pub band_hz: [f64; 2],
+    /// What the drag was read from.
+    pub drag_from: Option<DragFrom>,
     /// The separations the EDR was fitted over, m.
     pub edr_range_m: Option<[f64; 2]>,
     /// The noise floor taken out of each variance, (m/s)^2.
@@ -212,7 +370,9 @@ struct Grid {
     dt: f64,
 }
 
-fn grid(wind: &[WindAt]) -> Option<(Grid, f64)> {
+/// The grid, the mean wind speed and the mean wind's unit vector and
+/// components (north, east).
+fn grid(wind: &[WindAt]) -> Option<(Grid, f64, [f64; 4])> {
     let (first, last) = (wind.first()?, wind.last()?);
     let dt = 1.0 / GRID_HZ;
     let n = ((last.t_s - first.t_s) / dt).floor() as usize + 1;
@@ -253,7 +413,47 @@ fn grid(wind: &[WindAt]) -> Option<(Grid, f64)> {
         .zip(&east)
         .map(|(n, e)| -(n - mn) * ue + (e - me) * un)
         .collect();
-    Some((Grid { along, cross, dt }, speed))
+    Some((Grid { along, cross, dt }, speed, [un, ue, mn, me]))
+}
+
+/// The series at its own rate, along and across the mean wind, and its
+/// typical sample interval (the median), s.
+struct Native {
+    along: Vec<f64>,
+    cross: Vec<f64>,
+    dt: f64,
+}
+
+fn native(wind: &[WindAt], mean: [f64; 4]) -> Native {
+    let [un, ue, mn, me] = mean;
+    let (mut along, mut cross) = (Vec::with_capacity(wind.len()), Vec::with_capacity(wind.len()));
+    for w in wind {
+        let (n, e) = (w.north_mps - mn, w.east_mps - me);
+        along.push(n * un + e * ue);
+        cross.push(-n * ue + e * un);
+    }
+    let mut gaps: Vec<f64> = wind.windows(2).map(|p| p[1].t_s - p[0].t_s).collect();
+    gaps.sort_by(f64::total_cmp);
+    let dt = gaps.get(gaps.len() / 2).copied().unwrap_or(0.0);
+    Native { along, cross, dt }
+}
+
+/// The white noise each component of a series carries whose noise is
+/// white from sample to sample (the accelerometers'): half the mean square
+/// difference of successive samples, less what the turbulence itself adds
+/// over that lag (the structure function's, from `eps` where there is
+/// one). Interpolating such a series onto the grid would mix the noise of
+/// neighbouring samples, so it is measured, and its variances taken, at
+/// the series' own rate.
+fn white_noise(x: &Native, speed: f64, eps: Option<f64>) -> [f64; 2] {
+    let d1 = |v: &[f64]| {
+        v.windows(2).map(|p| (p[1] - p[0]).powi(2)).sum::<f64>() / v.len().saturating_sub(1).max(1) as f64
+    };
+    let d_ll = eps.map_or(0.0, |e| C2_LONGITUDINAL * (e * speed * x.dt).powf(2.0 / 3.0));
+    [
+        (0.5 * (d1(&x.along) - d_ll)).max(0.0),
+        (0.5 * (d1(&x.cross) - 4.0 / 3.0 * d_ll)).max(0.0),
+    ]
 }
 
 fn mean(x: &[f64]) -> f64 {
@@ -318,19 +518,58 @@ fn fit_two_thirds(points: &[(f64, f64)]) -> Option<(f64, f64)> {
     Some((my - b * mx, b))
 }
 
+/// Least squares of D = b r^(2/3) over `points` (r, D): b, for a
+/// structure function whose noise is known and taken out.
+fn fit_two_thirds_through_zero(points: &[(f64, f64)]) -> Option<f64> {
+    if points.len() < 3 {
+        return None;
+    }
+    let (sxy, sxx) = points.iter().fold((0.0, 0.0), |(sxy, sxx), (r, d)| {
+        let x = r.powf(2.0 / 3.0);
+        (sxy + x * d, sxx + x * x)
+    });
+    (sxx > 0.0).then(|| sxy / sxx)
+}
+
 /// Epsilon from the along- and cross-wind structure functions of one
-/// stretch of grid, fitted over lags whose separation U tau lies within
-/// `range_m`; and the fit's intercept (twice the noise variance).
-fn dissipation(along: &[f64], cross: &[f64], dt: f64, speed: f64, range_m: [f64; 2]) -> Option<(f64, f64)> {
+/// stretch of series at interval `dt`, fitted over lags whose separation
+/// U tau lies within `range_m`; and twice the noise variance: the fit's
+/// intercept, or, where each component's white `noise` is known, that,
+/// taken out before a fit through zero.
+fn dissipation(
+    along: &[f64],
+    cross: &[f64],
+    dt: f64,
+    speed: f64,
+    range_m: [f64; 2],
+    noise: Option<[f64; 2]>,
+) -> Option<(f64, f64)> {
+    if dt.is_nan() || dt <= 0.0 {
+        return None;
+    }
     let max_lag = (range_m[1] / (speed * dt)).floor() as usize;
-    let pick = |d: Vec<(usize, f64)>| -> Vec<(f64, f64)> {
+    let pick = |d: Vec<(usize, f64)>, floor: f64| -> Vec<(f64, f64)> {
         d.into_iter()
-            .map(|(k, v)| (k as f64 * dt * speed, v))
+            .map(|(k, v)| (k as f64 * dt * speed, v - floor))
             .filter(|(r, _)| *r >= range_m[0] && *r <= range_m[1])
             .collect()
     };
-    let (a_l, b_l) = fit_two_thirds(&pick(structure(along, max_lag)))?;
-    let (a_t, b_t) = fit_two_thirds(&pick(structure(cross, max_lag)))?;
+    let ((a_l, b_l), (a_t, b_t)) = match noise {
+        Some([na, nc]) => (
+            (
+                2.0 * na,
+                fit_two_thirds_through_zero(&pick(structure(along, max_lag), 2.0 * na))?,
+            ),
+            (
+                2.0 * nc,
+                fit_two_thirds_through_zero(&pick(structure(cross, max_lag), 2.0 * nc))?,
+            ),
+        ),
+        None => (
+            fit_two_thirds(&pick(structure(along, max_lag), 0.0))?,
+            fit_two_thirds(&pick(structure(cross, max_lag), 0.0))?,
+        ),
+    };
     if b_l <= 0.0 || b_t <= 0.0 {
         return None;
     }
@@ -340,23 +579,58 @@ fn dissipation(along: &[f64], cross: &[f64], dt: f64, speed: f64, range_m: [f64;
     Some(((eps_l * eps_t).sqrt(), 0.5 * (a_l + a_t)))
 }
 
-/// The turbulence of a point's wind series. None when it is too short to
-/// say anything (under 10 s, or no mean wind direction to resolve along).
-pub fn turbulence(wind: &[WindAt]) -> Option<Turbulence> {
-    let (g, speed) = grid(wind)?;
+/// The turbulence of a point's wind series, trusted up to its `top_hz`. None
+/// when it is too short to say anything (under 10 s, or no mean wind
+/// direction to resolve along).
+pub fn turbulence(series: &WindSeries) -> Option<Turbulence> {
+    let (wind, top_hz) = (&series.wind, series.top_hz);
+    let (g, speed, mean_ne) = grid(wind)?;
     let duration = g.along.len() as f64 * g.dt;
-    if duration < 10.0 {
+    if duration < 10.0 || top_hz.is_nan() || top_hz <= 0.0 {
         return None;
     }
-    let f_top = (TRUSTED_RESPONSE_X / (2.0 * std::f64::consts::PI * ACCEL_HALF_WINDOW_S)).min(0.5 / g.dt);
+    let f_top = top_hz.min(0.5 / g.dt);
     let band_hz = [1.0 / duration, f_top];
     let r_min = speed / (2.0 * f_top);
     let range_m = [r_min, MAX_EDR_SEPARATION_M.max(3.0 * r_min)];
-    let whole = dissipation(&g.along, &g.cross, g.dt, speed, range_m);
-    // The intercept is twice the noise variance the variances carry.
-    let noise_var = whole.map_or(0.0, |(_, a)| (0.5 * a).max(0.0));
-    let var_along = (variance(&g.along) - noise_var).max(0.0);
-    let var_cross = (variance(&g.cross) - noise_var).max(0.0);
+    // The series the EDR is fitted on, and the noise known in it.
+    let (fit_on, noise) = match series.drag_from {
+        // The accelerometers' noise is white at their own rate: measured
+        // there, from successive samples, their turbulence's share over
+        // that lag taken out with a first fit's EDR.
+        DragFrom::Accelerometers => {
+            let x = native(wind, mean_ne);
+            let first = dissipation(
+                &x.along,
+                &x.cross,
+                x.dt,
+                speed,
+                range_m,
+                Some(white_noise(&x, speed, None)),
+            );
+            let noise = white_noise(&x, speed, first.map(|w| w.0));
+            (x, Some(noise))
+        }
+        // The differentiated velocity's noise is correlated over the
+        // difference's window: the structure function's intercept on the
+        // grid, twice the noise variance, measures it.
+        DragFrom::Velocity => (
+            Native {
+                along: g.along.clone(),
+                cross: g.cross.clone(),
+                dt: g.dt,
+            },
+            None,
+        ),
+    };
+    let whole = dissipation(&fit_on.along, &fit_on.cross, fit_on.dt, speed, range_m, noise);
+    let [na, nc] = noise.unwrap_or_else(|| {
+        let n = whole.map_or(0.0, |(_, a)| (0.5 * a).max(0.0));
+        [n, n]
+    });
+    let var_along = (variance(&fit_on.along) - na).max(0.0);
+    let var_cross = (variance(&fit_on.cross) - nc).max(0.0);
+    let noise_var = 0.5 * (na + nc);
     let se_along = variance_se(var_along, duration, integral_time_s(&g.along, g.dt));
     let se_cross = variance_se(var_cross, duration, integral_time_s(&g.cross, g.dt));
     let sum_se = se_along.hypot(se_cross);
@@ -387,6 +661,7 @@ pub fn turbulence(wind: &[WindAt]) -> Option<Turbulence> {
         edr_se_factor: None,
         edr_missing: None,
         band_hz,
+        drag_from: Some(series.drag_from),
         edr_range_m: None,
         noise_var,
         duration_s: duration,
@@ -412,11 +687,18 @@ pub fn turbulence(wind: &[WindAt]) -> Option<Turbulence> {
         // The EDR's spread from four quarters of the window, each fitted
         // on its own: the structure function's lags overlap within a
         // stretch, so a formula for independent samples would understate it.
-        let q = g.along.len() / 4;
+        let q = fit_on.along.len() / 4;
         let logs: Vec<f64> = (0..4)
             .filter_map(|k| {
                 let r = k * q..(k + 1) * q;
-                dissipation(&g.along[r.clone()], &g.cross[r], g.dt, speed, range_m)
+                dissipation(
+                    &fit_on.along[r.clone()],
+                    &fit_on.cross[r],
+                    fit_on.dt,
+                    speed,
+                    range_m,
+                    noise,
+                )
             })
             .map(|(e, _)| e.ln() / 3.0)
             .collect();
@@ -430,9 +712,6 @@ pub fn turbulence(wind: &[WindAt]) -> Option<Turbulence> {
     }
     Some(out)
 }
-
-/// sin(x) / x = `TRUSTED_RESPONSE` at this x.
-const TRUSTED_RESPONSE_X: f64 = 0.7867;
 
 #[cfg(test)]
 mod tests {
@@ -468,7 +747,12 @@ mod tests {
                 heading_deg: i as f64,
             })
             .collect();
-        let t = turbulence(&wind).unwrap();
+        let series = |wind: &[WindAt]| WindSeries {
+            wind: wind.to_vec(),
+            drag_from: DragFrom::Velocity,
+            top_hz: 1.25,
+        };
+        let t = turbulence(&series(&wind)).unwrap();
         assert!(t.var_along.value.abs() < 1e-12 && t.var_cross.value.abs() < 1e-12);
         assert!(t.edr.is_none());
         assert!(
@@ -476,6 +760,128 @@ mod tests {
             "{:?}",
             t.edr_missing
         );
-        assert!(turbulence(&wind[..100]).is_none(), "4 s is too short");
+        assert!(turbulence(&series(&wind[..100])).is_none(), "4 s is too short");
+    }
+
+    /// Hovering still the accelerometers read -g in the body frame: the
+    /// drag they give is the force balance's, minus the weight's tilt.
+    #[test]
+    fn the_accelerometers_drag_at_rest_is_the_tilts() {
+        for (roll, pitch, heading) in [(3.0, -4.0, 0.0), (-8.0, 6.5, 130.0), (12.0, 9.0, 287.0)] {
+            let sphi = f64::to_radians(roll).sin();
+            let (sth, cth) = f64::to_radians(pitch).sin_cos();
+            let (fx, fy) = (G * sth, -G * cth * sphi);
+            let [dn, de] = drag_ne(fx, fy, roll, pitch, heading);
+            let [tn, te] = tilt_vector_ne(roll, pitch, heading);
+            assert!(
+                (dn + G * tn).abs() < 1e-9 && (de + G * te).abs() < 1e-9,
+                "{dn} {de} against {tn} {te}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_attitude_is_interpolated_the_short_way_round_and_not_across_gaps() {
+        let at = |t_s, heading_deg| AttitudeAt {
+            t_s,
+            roll_deg: 2.0 * t_s,
+            pitch_deg: 0.0,
+            heading_deg,
+        };
+        let a = [at(0.0, 350.0), at(0.1, 10.0), at(1.0, 20.0)];
+        let (roll, _, heading) = attitude_at(&a, 0.05).unwrap();
+        assert!(
+            (roll - 0.1).abs() < 1e-9 && (heading - 360.0).abs() < 1e-9,
+            "{roll} {heading}"
+        );
+        assert!(attitude_at(&a, 0.5).is_none(), "a 0.9 s gap");
+        assert!(attitude_at(&a, -0.1).is_none() && attitude_at(&a, 1.1).is_none());
+    }
+
+    /// A still vehicle hovering in a steady wind at `heading`, tilted as
+    /// its drag asks, for `secs` at 25 Hz: its attitude, its (zero)
+    /// velocity, and, with `accel_bias`, accelerometers biased by it.
+    fn hover(heading: f64, secs: f64, accel_bias: Option<[f64; 2]>) -> Series {
+        let n = (secs * 25.0) as usize;
+        let t = |i: usize| i as f64 / 25.0;
+        let (roll, pitch) = (2.0, -3.0);
+        let (sphi, sth, cth) = (
+            f64::to_radians(roll).sin(),
+            f64::to_radians(pitch).sin(),
+            f64::to_radians(pitch).cos(),
+        );
+        Series {
+            attitude: (0..n)
+                .map(|i| AttitudeAt {
+                    t_s: t(i),
+                    roll_deg: roll,
+                    pitch_deg: pitch,
+                    heading_deg: heading + 0.5 * i as f64,
+                })
+                .collect(),
+            velocity: (0..n / 2)
+                .map(|i| VelocityAt {
+                    t_s: t(2 * i),
+                    vn_mps: 0.0,
+                    ve_mps: 0.0,
+                })
+                .collect(),
+            specific_force: accel_bias
+                .map(|[bx, by]| {
+                    (0..n)
+                        .map(|i| SpecificForceAt {
+                            t_s: t(i),
+                            forward_mps2: G * sth + bx,
+                            right_mps2: -G * cth * sphi + by,
+                        })
+                        .collect()
+                })
+                .unwrap_or_default(),
+        }
+    }
+
+    #[test]
+    fn the_accelerometers_serve_where_they_cover_the_turn_and_the_velocity_elsewhere() {
+        let af = crate::airframe::test_quad("cd_area_m2 = 0.04");
+        let with = wind_series(&af, &hover(0.0, 40.0, Some([0.0, 0.0])), 1.2).unwrap();
+        assert_eq!(with.drag_from, DragFrom::Accelerometers);
+        assert!((with.top_hz - 2.5).abs() < 1e-9, "{}", with.top_hz);
+        let without = wind_series(&af, &hover(0.0, 40.0, None), 1.2).unwrap();
+        assert_eq!(without.drag_from, DragFrom::Velocity);
+        let mut part = hover(0.0, 40.0, Some([0.0, 0.0]));
+        part.specific_force.truncate(part.specific_force.len() / 2);
+        assert_eq!(
+            wind_series(&af, &part, 1.2).unwrap().drag_from,
+            DragFrom::Velocity
+        );
+        let mut slow = hover(0.0, 40.0, Some([0.0, 0.0]));
+        slow.specific_force = slow.specific_force.into_iter().step_by(10).collect();
+        let slow = wind_series(&af, &slow, 1.2).unwrap();
+        assert_eq!(slow.drag_from, DragFrom::Velocity, "2.5 Hz");
+        // Hovering still, both read the same wind.
+        let (a, b) = (
+            &with.wind[with.wind.len() / 2],
+            &without.wind[without.wind.len() / 2],
+        );
+        assert!(
+            (a.north_mps - b.north_mps).abs() < 1e-6 && (a.east_mps - b.east_mps).abs() < 1e-6,
+            "{a:?} {b:?}"
+        );
+    }
+
+    /// A bias turns with the heading: left in, it would read as a wind
+    /// going round with the vehicle.
+    #[test]
+    fn an_accelerometer_bias_does_not_turn_into_wind() {
+        let af = crate::airframe::test_quad("cd_area_m2 = 0.04");
+        let clean = wind_series(&af, &hover(10.0, 40.0, Some([0.0, 0.0])), 1.2).unwrap();
+        let biased = wind_series(&af, &hover(10.0, 40.0, Some([0.3, -0.2])), 1.2).unwrap();
+        assert_eq!(clean.wind.len(), biased.wind.len());
+        for (a, b) in clean.wind.iter().zip(&biased.wind) {
+            assert!(
+                (a.north_mps - b.north_mps).abs() < 1e-9 && (a.east_mps - b.east_mps).abs() < 1e-9,
+                "{a:?} {b:?}"
+            );
+        }
     }
 }

@@ -379,6 +379,12 @@ pub struct SensorConfig {
     pub gnss_heading_dropout_pct: f64,
     /// GNSS velocity noise, m/s, 1 sigma.
     pub gnss_velocity_noise_mps: f64,
+    /// Accelerometer noise on each SCALED_IMU, m/s^2, 1 sigma, white: what
+    /// the motors' vibration leaves after the autopilot's accelerometer
+    /// filter.
+    pub accel_noise_mps2: f64,
+    /// Accelerometer bias per axis, m/s^2, 1 sigma of the seeded draw.
+    pub accel_bias_mps2: f64,
     /// Barometer noise, Pa, 1 sigma.
     pub baro_noise_pa: f64,
     /// How much warmer the autopilot board (and its baro) is than the air, K.
@@ -655,6 +661,8 @@ impl Default for SensorConfig {
             gnss_rtk_fixed_after_s: 0.0,
             gnss_heading_dropout_pct: 0.0,
             gnss_velocity_noise_mps: 0.05,
+            accel_noise_mps2: 0.15,
+            accel_bias_mps2: 0.05,
             baro_noise_pa: 3.0,
             board_temperature_offset_c: 10.0,
             esc_current_noise_a: 0.05,
@@ -716,6 +724,8 @@ impl Scenario {
         z.heading_error_deg = 0.0;
         z.gnss_position_noise_m = 0.0;
         z.gnss_velocity_noise_mps = 0.0;
+        z.accel_noise_mps2 = 0.0;
+        z.accel_bias_mps2 = 0.0;
         self
     }
 
@@ -897,6 +907,8 @@ impl Scenario {
             ("sensors.attitude_bias_deg", s.attitude_bias_deg),
             ("sensors.gnss_position_noise_m", s.gnss_position_noise_m),
             ("sensors.gnss_velocity_noise_mps", s.gnss_velocity_noise_mps),
+            ("sensors.accel_noise_mps2", s.accel_noise_mps2),
+            ("sensors.accel_bias_mps2", s.accel_bias_mps2),
             ("sensors.baro_noise_pa", s.baro_noise_pa),
             ("sensors.esc_current_noise_a", s.esc_current_noise_a),
             ("sensors.esc_voltage_noise_v", s.esc_voltage_noise_v),

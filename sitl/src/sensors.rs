@@ -240,3 +240,35 @@ impl ReportNoise {
         sd * n
     }
 }
+
+/// The accelerometers' errors as a SCALED_IMU reports them: a bias per
+/// axis drawn once, and white noise on every report (what vibration leaves
+/// after the autopilot's accelerometer filter). On a stream of its own, so
+/// asking for SCALED_IMU changes no other draw of the run.
+#[derive(Debug, Clone)]
+pub struct AccelNoise {
+    rng: StdRng,
+    bias: Vector3<f64>,
+    sd: f64,
+}
+
+impl AccelNoise {
+    /// Seeded accelerometer errors of `cfg`.
+    pub fn new(cfg: &SensorConfig, seed: u64) -> Self {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let b = cfg.accel_bias_mps2;
+        let mut n = || -> f64 { StandardNormal.sample(&mut rng) };
+        let bias = Vector3::new(b * n(), b * n(), b * n());
+        Self {
+            rng,
+            bias,
+            sd: cfg.accel_noise_mps2,
+        }
+    }
+
+    /// The error of one report, body frame, m/s^2.
+    pub fn sample(&mut self) -> Vector3<f64> {
+        let mut n = || -> f64 { StandardNormal.sample(&mut self.rng) };
+        self.bias + Vector3::new(n(), n(), n()) * self.sd
+    }
+}

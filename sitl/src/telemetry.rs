@@ -14,6 +14,8 @@ pub mod id {
     pub const GPS_RAW_INT: u32 = 24;
     /// GPS2_RAW (only with a dual-antenna GNSS, `sensors.gnss_heading`).
     pub const GPS2_RAW: u32 = 124;
+    /// SCALED_IMU (off until asked for).
+    pub const SCALED_IMU: u32 = 26;
     /// SCALED_PRESSURE.
     pub const SCALED_PRESSURE: u32 = 29;
     /// ATTITUDE.
@@ -79,6 +81,7 @@ pub(crate) fn defaults(flavour: Flavour) -> &'static [(u32, f64)] {
             // when there is a second receiver.
             (GPS2_RAW, 1.0),
             (SCALED_PRESSURE, 1.0),
+            (SCALED_IMU, 0.0),
             (ATTITUDE, 4.0),
             (LOCAL_POSITION_NED, 2.0),
             (GLOBAL_POSITION_INT, 2.0),
@@ -100,6 +103,7 @@ pub(crate) fn defaults(flavour: Flavour) -> &'static [(u32, f64)] {
             // Sent only when there is a second receiver.
             (GPS2_RAW, 1.0),
             (SCALED_PRESSURE, 1.0),
+            (SCALED_IMU, 0.0),
             (ATTITUDE, 10.0),
             (LOCAL_POSITION_NED, 5.0),
             (GLOBAL_POSITION_INT, 5.0),

@@ -106,7 +106,13 @@ impl Core {
                         p.ended_ms * 1000,
                         record.wind_n_mps.unwrap_or(0.0),
                         record.wind_e_mps.unwrap_or(0.0),
-                        record.var_horiz.unwrap_or(f64::NAN),
+                        // The wind's own variability: the point's
+                        // turbulence, along and across together.
+                        record
+                            .turbulence
+                            .as_ref()
+                            .map_or(f64::NAN, |t| (t.var_along.value + t.var_cross.value).sqrt()),
+                        record.var_horiz.map_or(0.0, f64::sqrt),
                         record.alt_m_msl,
                     ));
                 }

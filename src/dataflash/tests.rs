@@ -192,3 +192,23 @@ fn the_sitl_log_s_gps_without_a_heading_gives_none() {
     assert!(!log.att.is_empty());
     assert!(log.gnss.is_empty(), "{} headings", log.gnss.len());
 }
+
+/// ArduPilot 4's IMU: every IMU's gyros and specific force, body frame.
+const IMU_FMT: &str = "FMT, 141, 54, IMU, QBffffffIIfBBHH, \
+    TimeUS,I,GyrX,GyrY,GyrZ,AccX,AccY,AccZ,EG,EA,T,GH,AH,GHz,AHz";
+
+#[test]
+fn the_first_imus_specific_force_and_no_other() {
+    let row = |t_us: u64, i: u8, ax: &str| {
+        format!("IMU, {t_us}, {i}, 0, 0, 0.1, {ax}, -0.75, -9.7, 0, 0, 31, 1, 1, 1000, 1000")
+    };
+    let log = text_log(&[
+        IMU_FMT.into(),
+        row(1_000_000, 0, "0.5"),
+        row(1_000_000, 1, "0.9"),
+        row(1_040_000, 0, "NaN"),
+        row(1_080_000, 0, "0.25"),
+    ]);
+    let got: Vec<(f64, f64, f64)> = log.imu.iter().map(|f| (f.t, f.forward, f.right)).collect();
+    assert_eq!(got, vec![(1000.0, 0.5, -0.75), (1080.0, 0.25, -0.75)]);
+}

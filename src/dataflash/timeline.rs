@@ -13,6 +13,7 @@ enum Kind {
     Xkf1,
     Xkf2,
     Baro,
+    Imu,
     Esc,
     Rcou,
     Gps,
@@ -46,6 +47,8 @@ impl Role {
             "XKF1" => (Kind::Xkf1, &["C", "VN", "VE"]),
             "XKF2" => (Kind::Xkf2, &["C", "VWN", "VWE"]),
             "BARO" => (Kind::Baro, &["I", "Press", "Temp"]),
+            // The first IMU's specific force, body frame, m/s^2.
+            "IMU" => (Kind::Imu, &["I", "AccX", "AccY"]),
             "ESC" => (Kind::Esc, &["Instance", "RPM", "Volt", "Curr"]),
             "RCOU" => (Kind::Rcou, &[]),
             // Before 3.3, GPS's time of week was TimeMS and its week Week.
@@ -111,7 +114,7 @@ const GPS_LEAP_S: f64 = 18.0;
 /// 3.3) from GPS, with the GPS's ground velocity. GNSS headings come from
 /// every receiver's GPS (its `Yaw`), with the accuracy of its GPA.
 pub fn to_log(bytes: &[u8]) -> crate::timeline::Log {
-    use crate::timeline::{Att, Esc, GnssHdg, Log, Mark, Pos, Press, Servo, Wind};
+    use crate::timeline::{Att, Esc, GnssHdg, Imu, Log, Mark, Pos, Press, Servo, Wind};
     let mut log = Log::default();
     let mut r = Reader::new(bytes);
     let mut roles: Vec<Option<Role>> = vec![None; 256];
@@ -216,6 +219,13 @@ pub fn to_log(bytes: &[u8]) -> crate::timeline::Log {
             Kind::Baro if num(1).unwrap_or(0.0) == 0.0 => {
                 if let (Some(p), Some(temp)) = (num(2), num(3)) {
                     log.press.push(Press { t, p, temp });
+                }
+            }
+            Kind::Imu if num(1).unwrap_or(0.0) == 0.0 => {
+                if let (Some(forward), Some(right)) = (num(2), num(3)) {
+                    if forward.is_finite() && right.is_finite() {
+                        log.imu.push(Imu { t, forward, right });
+                    }
                 }
             }
             Kind::Esc => {

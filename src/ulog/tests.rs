@@ -252,3 +252,33 @@ fn the_sih_log_s_gps_without_a_heading_gives_none() {
     assert!(!log.att.is_empty());
     assert!(log.gnss.is_empty(), "{} headings", log.gnss.len());
 }
+
+#[test]
+fn the_specific_force_is_read_from_sensor_combined() {
+    let fields = "uint64_t timestamp;float[3] gyro_rad;uint32_t gyro_integral_dt;int32_t accelerometer_timestamp_relative;float[3] accelerometer_m_s2;";
+    let sample = |t_us: u64, ax: f32, ay: f32| {
+        let mut d = t_us.to_le_bytes().to_vec();
+        for g in [0.0f32; 3] {
+            d.extend(g.to_le_bytes());
+        }
+        d.extend(4000u32.to_le_bytes());
+        d.extend(0i32.to_le_bytes());
+        for a in [ax, ay, -9.8] {
+            d.extend(a.to_le_bytes());
+        }
+        d
+    };
+    let b = ulog(
+        &[format!("sensor_combined:{fields}")],
+        &[(0, 1, "sensor_combined")],
+        &[
+            (1, sample(1_000_000, 0.5, -0.25)),
+            (1, sample(1_004_000, f32::NAN, 0.0)),
+            (1, sample(1_008_000, 0.75, 0.125)),
+        ],
+    );
+    let log = to_log(&b);
+    assert_eq!(log.bad_frames, 0);
+    let got: Vec<(f64, f64, f64)> = log.imu.iter().map(|f| (f.t, f.forward, f.right)).collect();
+    assert_eq!(got, vec![(1000.0, 0.5, -0.25), (1008.0, 0.75, 0.125)]);
+}

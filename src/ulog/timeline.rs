@@ -35,6 +35,7 @@ enum Topic {
     Global([Loc; 4]),
     Local([Loc; 3]),
     Air([Loc; 3]),
+    Accel([Loc; 3]),
     Esc(Box<EscLocs>),
     Outputs(Loc, Loc, Vec<Loc>),
     Wind([Loc; 3]),
@@ -73,6 +74,9 @@ fn topic(r: &Reader<'_>, msg_id: u16) -> Topic {
             all(&["timestamp", "lat", "lon", "alt"]).map(|v| Topic::Global([v[0], v[1], v[2], v[3]]))
         }
         "vehicle_local_position" => all(&["vx", "vy", "z"]).map(|v| Topic::Local([v[0], v[1], v[2]])),
+        // The specific force, body frame (FRD), m/s^2.
+        "sensor_combined" => all(&["timestamp", "accelerometer_m_s2[0]", "accelerometer_m_s2[1]"])
+            .map(|v| Topic::Accel([v[0], v[1], v[2]])),
         "vehicle_air_data" => all(&["timestamp", "baro_pressure_pa", "baro_temp_celcius"])
             .map(|v| Topic::Air([v[0], v[1], v[2]])),
         "esc_status" => {
@@ -115,7 +119,7 @@ fn topic(r: &Reader<'_>, msg_id: u16) -> Topic {
 /// A ULog file as the replay's time line: PX4's boot clock (ms), UTC from
 /// GPS time, else the file's `boot_time_utc_us`.
 pub(crate) fn to_log(bytes: &[u8]) -> crate::timeline::Log {
-    use crate::timeline::{Att, Esc, GnssHdg, Log, Mark, Pos, Press, Servo, Wind};
+    use crate::timeline::{Att, Esc, GnssHdg, Imu, Log, Mark, Pos, Press, Servo, Wind};
     let mut log = Log::default();
     let Some(mut r) = Reader::new(bytes) else {
         return log;
@@ -195,6 +199,13 @@ pub(crate) fn to_log(bytes: &[u8]) -> crate::timeline::Log {
                     vn,
                     ve,
                 });
+            }
+            Topic::Accel([ts, x, y]) => {
+                if let (Some(t), Some(forward), Some(right)) = (t_of(ts), x.get(p), y.get(p)) {
+                    if forward.is_finite() && right.is_finite() {
+                        log.imu.push(Imu { t, forward, right });
+                    }
+                }
             }
             Topic::Air([ts, pr, temp]) => {
                 if let (Some(t), Some(pr), Some(temp)) = (t_of(ts), pr.get(p), temp.get(p)) {

@@ -21,7 +21,7 @@ use crate::input::{Attitude, Flavour, FlightMode, Position, Telemetry};
 use crate::marker::Marker;
 use crate::pattern::{self, LegAccumulator};
 use crate::steps::StepAccumulator as Accumulator;
-use crate::turbulence::{AttitudeAt, Series, VelocityAt};
+use crate::turbulence::{AttitudeAt, Series, SpecificForceAt, VelocityAt};
 use crate::yaw_track::{YawDrift, YawTrack};
 
 mod command;
@@ -458,6 +458,20 @@ impl Manoeuvre {
                         self.abort(now, AbortReason::Tilt(tilt), true);
                     }
                 }
+            }
+            Telemetry::Imu(f) => {
+                if let Some(series) = self.turn_series() {
+                    series.specific_force.push(SpecificForceAt {
+                        t_s: now as f64 / 1000.0,
+                        forward_mps2: f.body_mps2[0],
+                        right_mps2: f.body_mps2[1],
+                    });
+                }
+                // An accelerometer report only feeds the series: the
+                // turn's timers advance on the messages they always did,
+                // so every step collects the same samples with or
+                // without SCALED_IMU.
+                return;
             }
             Telemetry::Position(p) => {
                 self.vehicle.position = Some((now, *p));

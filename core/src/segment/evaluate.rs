@@ -170,6 +170,14 @@ pub(super) fn evaluate_turn(
                     ve_mps: p.ve,
                 })
                 .collect(),
+            specific_force: within(&log.imu, |f| f.t, turn.started, turn.ended)
+                .iter()
+                .map(|f| crate::turbulence::SpecificForceAt {
+                    t_s: f.t / 1000.0,
+                    forward_mps2: f.forward,
+                    right_mps2: f.right,
+                })
+                .collect(),
         },
     };
     let us = tlog_us_at(log, turn.ended);

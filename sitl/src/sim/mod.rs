@@ -29,7 +29,7 @@ use crate::physics::control::{Controller, Estimate, Horizontal, Setpoint, Vertic
 use crate::physics::power::{Battery, PowerModel};
 use crate::physics::Body;
 use crate::scenario::{Fault, FaultKind, Flavour, Scenario, ScenarioError};
-use crate::sensors::{GnssHeading, ReportNoise, Sensors};
+use crate::sensors::{AccelNoise, GnssHeading, ReportNoise, Sensors};
 use crate::telemetry::Streams;
 use crate::truth::{TruthEvent, TruthState, TurbulenceTruth};
 
@@ -240,6 +240,8 @@ pub struct Sim {
     pub(crate) est: Estimate,
     ctrl: Controller,
     pub(crate) report_noise: ReportNoise,
+    /// The accelerometers' errors (SCALED_IMU), on stream 9.
+    pub(crate) accel_noise: AccelNoise,
     /// The dual-antenna GNSS heading (inert without `sensors.gnss_heading`).
     pub(crate) gnss_heading: GnssHeading,
     /// The RC receiver's channels, microseconds (the transmitter's sticks
@@ -329,6 +331,7 @@ impl Sim {
             // 8; only the chosen model is built, so neither shifts the other.
             turbulence: Turbulence::new(&scenario.wind, sub_seed(seed, 1), sub_seed(seed, 8)),
             report_noise: ReportNoise::new(sub_seed(seed, 3)),
+            accel_noise: AccelNoise::new(&scenario.sensors, sub_seed(seed, 9)),
             // Streams of their own (processes 6 and 7: noise, dropouts), so
             // the GNSS heading never shifts the physics' draws.
             gnss_heading: {

@@ -70,6 +70,7 @@ impl Sim {
             (_, GPS_RAW_INT) => vec![self.gps_raw_int()],
             (_, GPS2_RAW) => self.gps2_raw().into_iter().collect(),
             (_, SCALED_PRESSURE) => vec![self.scaled_pressure()],
+            (_, SCALED_IMU) => vec![self.scaled_imu()],
             (_, ATTITUDE) => vec![self.attitude()],
             (_, LOCAL_POSITION_NED) => vec![self.local_position_ned()],
             (_, GLOBAL_POSITION_INT) => vec![self.global_position_int()],
@@ -305,6 +306,21 @@ impl Sim {
             press_abs: (p / 100.0) as f32,
             press_diff: 0.0,
             temperature: sat_i16(board_c * 100.0),
+            ..Default::default()
+        })
+    }
+
+    /// The accelerometers: the body's true specific force (every force
+    /// but gravity, per unit mass) in the body frame, with their errors,
+    /// in milli-g.
+    fn scaled_imu(&mut self) -> MavMessage {
+        let f = self.body.att.inverse_transform_vector(&self.body.accel) + self.accel_noise.sample();
+        let mg = |a: f64| sat_i16(a / crate::atmosphere::G * 1000.0);
+        MavMessage::SCALED_IMU(SCALED_IMU_DATA {
+            time_boot_ms: self.time_boot_ms(),
+            xacc: mg(f.x),
+            yacc: mg(f.y),
+            zacc: mg(f.z),
             ..Default::default()
         })
     }
