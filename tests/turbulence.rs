@@ -20,21 +20,30 @@ fn von_karman(speed: f64, sigma: f64, length_m: f64, seed: u64) -> Scenario {
     s
 }
 
-#[test]
-fn a_sixteen_step_point_in_moderate_turbulence_reads_its_tke_and_edr() {
+/// One 16-step point of the calibrated simulator quad in a von Kármán
+/// field: the pair that flew it, and the horizontal TKE the vehicle met
+/// over the point's window.
+fn fly_point(speed: f64, sigma: f64, length_m: f64, seed: u64) -> (Pair, f64) {
     let cfg = daemon_config(
         &base_config(16),
         include_str!("../config/airframes/sitl-quad.toml"),
     );
-    let mut pair = Pair::new(&cfg, RunMode::MeasureOnce, von_karman(6.0, 1.0, 100.0, 3));
-    let field = pair.sim.turbulence_truth().expect("a von Karman field");
+    let mut pair = Pair::new(&cfg, RunMode::MeasureOnce, von_karman(speed, sigma, length_m, seed));
     assert!(pair.run_until(300.0, |p| !p.records.is_empty()));
-    let (r, samples) = &pair.records[0];
+    let r = &pair.records[0].0;
     assert_eq!(r.status, windhover::point::Status::Ok);
-    let t = r.turbulence.as_ref().expect("a point's turbulence");
     let (t1, t0) = (r.vehicle_time_s, r.vehicle_time_s - r.duration_s);
     let real = realised_turbulence(&pair.truth, t0, t1).expect("the truth over the point");
     let real_tke = 0.5 * (real.var_u_m2_s2 + real.var_v_m2_s2);
+    (pair, real_tke)
+}
+
+#[test]
+fn a_sixteen_step_point_in_moderate_turbulence_reads_its_tke_and_edr() {
+    let (pair, real_tke) = fly_point(6.0, 1.0, 100.0, 3);
+    let field = pair.sim.turbulence_truth().expect("a von Karman field");
+    let (r, samples) = &pair.records[0];
+    let t = r.turbulence.as_ref().expect("a point's turbulence");
     eprintln!(
         "horizontal TKE {:.3} +- {:.3} (met {real_tke:.3}); EDR {:?} x {:?} (field {:.3}); band {:?} Hz",
         t.tke_horizontal.value, t.tke_horizontal.se, t.edr, t.edr_se_factor, field.edr_m23_s, t.band_hz
@@ -68,17 +77,8 @@ fn a_sixteen_step_point_in_moderate_turbulence_reads_its_tke_and_edr() {
 /// taken out.
 #[test]
 fn a_light_turbulence_reads_its_tke_under_the_accelerometers_noise() {
-    let cfg = daemon_config(
-        &base_config(16),
-        include_str!("../config/airframes/sitl-quad.toml"),
-    );
-    let mut pair = Pair::new(&cfg, RunMode::MeasureOnce, von_karman(6.0, 0.3, 100.0, 3));
-    assert!(pair.run_until(300.0, |p| !p.records.is_empty()));
-    let r = &pair.records[0].0;
-    let t = r.turbulence.as_ref().expect("a point's turbulence");
-    let (t1, t0) = (r.vehicle_time_s, r.vehicle_time_s - r.duration_s);
-    let real = realised_turbulence(&pair.truth, t0, t1).expect("the truth over the point");
-    let real_tke = 0.5 * (real.var_u_m2_s2 + real.var_v_m2_s2);
+    let (pair, real_tke) = fly_point(6.0, 0.3, 100.0, 3);
+    let t = pair.records[0].0.turbulence.as_ref().expect("a point's turbulence");
     eprintln!(
         "horizontal TKE {:.3} +- {:.3} (met {real_tke:.3}), noise {:.3}",
         t.tke_horizontal.value, t.tke_horizontal.se, t.noise_var
