@@ -28,7 +28,11 @@ fn fly_point(speed: f64, sigma: f64, length_m: f64, seed: u64) -> (Pair, f64) {
         &base_config(16),
         include_str!("../config/airframes/sitl-quad.toml"),
     );
-    let mut pair = Pair::new(&cfg, RunMode::MeasureOnce, von_karman(speed, sigma, length_m, seed));
+    let mut pair = Pair::new(
+        &cfg,
+        RunMode::MeasureOnce,
+        von_karman(speed, sigma, length_m, seed),
+    );
     assert!(pair.run_until(300.0, |p| !p.records.is_empty()));
     let r = &pair.records[0].0;
     assert_eq!(r.status, windhover::point::Status::Ok);
@@ -78,7 +82,11 @@ fn a_sixteen_step_point_in_moderate_turbulence_reads_its_tke_and_edr() {
 #[test]
 fn a_light_turbulence_reads_its_tke_under_the_accelerometers_noise() {
     let (pair, real_tke) = fly_point(6.0, 0.3, 100.0, 3);
-    let t = pair.records[0].0.turbulence.as_ref().expect("a point's turbulence");
+    let t = pair.records[0]
+        .0
+        .turbulence
+        .as_ref()
+        .expect("a point's turbulence");
     eprintln!(
         "horizontal TKE {:.3} +- {:.3} (met {real_tke:.3}), noise {:.3}",
         t.tke_horizontal.value, t.tke_horizontal.se, t.noise_var
