@@ -1414,6 +1414,20 @@ fn px4_sih_sixteen_steps() {
         Some("ekf"),
         "PX4 reports its yaw variance"
     );
+    // PX4 answers SCALED_IMU at the rate asked: the turbulence's series
+    // is the accelerometers' (SIH's are noisy: several (m/s)^2 of white
+    // noise in the wind, which the statistics measure and take out).
+    let t = r.turbulence.as_ref().expect("the point's turbulence");
+    assert_eq!(
+        t.drag_from,
+        Some(windhover::turbulence::DragFrom::Accelerometers),
+        "{:?}",
+        r.link
+    );
+    eprintln!(
+        "turbulence from PX4's accelerometers: horizontal TKE {:.2} +- {:.2} (m/s)^2, noise {:.1} taken out",
+        t.tke_horizontal.value, t.tke_horizontal.se, t.noise_var
+    );
     // SIH simulates no GNSS heading: its absence is seen and said.
     assert_eq!(r.heading_source.as_str(), "autopilot");
     assert!(r.gnss_heading_offsets_deg.is_empty() && r.compass_error_deg.is_none());
