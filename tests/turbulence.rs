@@ -109,6 +109,12 @@ fn a_point_too_short_for_an_edr_says_so() {
     let r = &pair.records[0].0;
     let t = r.turbulence.as_ref().expect("the variances of a short point");
     assert!(t.edr.is_none(), "{:?}", t.edr);
+    // The part that went round with the heading came out first.
+    assert!(
+        t.heading_part_var.is_some_and(|v| v > 0.0),
+        "{:?}",
+        t.heading_part_var
+    );
     let why = t.edr_missing.as_deref().unwrap_or_default();
     assert!(why.contains("under 30 s"), "{why}");
 }

@@ -82,7 +82,20 @@ pub fn evaluate(
         .is_some()
         .then(|| crate::turbulence::wind_series(airframe, &point.series, rho))
         .flatten();
-    let turbulence = series.as_ref().and_then(crate::turbulence::turbulence);
+    // A continuous turn's windage error goes round with the vehicle:
+    // taken out with the heading's first four harmonics.
+    let mut series = series;
+    let heading_part = match series.as_mut() {
+        Some(s) if point.continuous => Some(crate::turbulence::remove_heading_harmonics(&mut s.wind, 4)),
+        _ => None,
+    };
+    let turbulence = series
+        .as_ref()
+        .and_then(crate::turbulence::turbulence)
+        .map(|t| match heading_part {
+            Some(v) => t.with_heading_part(v),
+            None => t,
+        });
     let wind = series.map(|s| s.wind).unwrap_or_default();
     let record = Record {
         time_utc,

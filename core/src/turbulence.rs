@@ -246,6 +246,59 @@ pub fn wind_series(airframe: &Airframe, series: &Series, rho: f64) -> Option<Win
     })
 }
 
+/// Take the part of a continuous turn's wind that goes with the heading
+/// out of it: `orders` harmonics of the heading (and a mean, which stays),
+/// fitted to each component by least squares. In a continuous turn the
+/// windage the calibration misses goes round with the vehicle once a turn,
+/// and reads as a variance of a few tenths of (m/s)^2; what comes out with
+/// it is the turbulence at the turn's harmonics, which cannot be told from
+/// it. Returns the horizontal TKE of what was taken out, (m/s)^2.
+pub fn remove_heading_harmonics(wind: &mut [WindAt], orders: usize) -> f64 {
+    use nalgebra::{DMatrix, DVector};
+    let cols = 1 + 2 * orders;
+    if wind.len() <= 4 * cols {
+        return 0.0;
+    }
+    let mut removed = 0.0;
+    let a = DMatrix::from_fn(wind.len(), cols, |i, j| {
+        let h = wind[i].heading_deg.to_radians();
+        match j {
+            0 => 1.0,
+            j => {
+                let k = j.div_ceil(2) as f64;
+                if j % 2 == 1 {
+                    (k * h).cos()
+                } else {
+                    (k * h).sin()
+                }
+            }
+        }
+    });
+    let svd = a.clone().svd(true, true);
+    for comp in 0..2 {
+        let b = DVector::from_iterator(
+            wind.len(),
+            wind.iter()
+                .map(|w| if comp == 0 { w.north_mps } else { w.east_mps }),
+        );
+        let Ok(x) = svd.solve(&b, 1e-9) else {
+            return removed;
+        };
+        // The mean stays: only the harmonics come out.
+        let mut fit = &a * &x;
+        fit.add_scalar_mut(-x[0]);
+        removed += 0.5 * fit.iter().map(|f| f * f).sum::<f64>() / wind.len() as f64;
+        for (w, f) in wind.iter_mut().zip(fit.iter()) {
+            if comp == 0 {
+                w.north_mps -= f;
+            } else {
+                w.east_mps -= f;
+            }
+        }
+    }
+    removed
+}
+
 /// The accelerometers' trusted top frequency, Hz, where they cover the
 /// attitude's span; None where they do not (then the velocity serves).
 fn accelerometer_top_hz(series: &Series) -> Option<f64> {
@@ -359,6 +412,11 @@ pub struct Turbulence {
     pub edr_range_m: Option<[f64; 2]>,
     /// The noise floor taken out of each variance, (m/s)^2.
     pub noise_var: f64,
+    /// A continuous turn's: the horizontal TKE of the part that went with
+    /// the heading, taken out before the statistics ([`remove_heading_harmonics`]),
+    /// (m/s)^2. Half of it widens the variances' and TKEs' standard errors.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub heading_part_var: Option<f64>,
     /// Seconds of series.
     pub duration_s: f64,
 }
@@ -368,6 +426,21 @@ struct Grid {
     along: Vec<f64>,
     cross: Vec<f64>,
     dt: f64,
+}
+
+impl Turbulence {
+    /// Note a heading-locked part of `var` (m/s)^2 taken out of the series
+    /// before: half of it, the share that may have been the air's, widens
+    /// every variance's standard error.
+    pub fn with_heading_part(mut self, var: f64) -> Self {
+        let w = 0.5 * var;
+        self.heading_part_var = Some(var);
+        for v in [&mut self.var_along, &mut self.var_cross, &mut self.tke_horizontal] {
+            v.se = v.se.hypot(w);
+        }
+        self.tke.se = self.tke.se.hypot(1.5 * w);
+        self
+    }
 }
 
 /// The grid, the mean wind speed and the mean wind's unit vector and
@@ -664,6 +737,7 @@ pub fn turbulence(series: &WindSeries) -> Option<Turbulence> {
         drag_from: Some(series.drag_from),
         edr_range_m: None,
         noise_var,
+        heading_part_var: None,
         duration_s: duration,
     };
     out.edr_missing = if duration < MIN_EDR_DURATION_S {
@@ -881,6 +955,33 @@ mod tests {
             assert!(
                 (a.north_mps - b.north_mps).abs() < 1e-9 && (a.east_mps - b.east_mps).abs() < 1e-9,
                 "{a:?} {b:?}"
+            );
+        }
+    }
+
+    /// A continuous turn's wind with a windage error that goes round with
+    /// the heading: taken out, the mean stays and the error's variance is
+    /// what is returned.
+    #[test]
+    fn a_heading_locked_error_comes_out_of_a_continuous_turn() {
+        let mut wind: Vec<WindAt> = (0..400)
+            .map(|i| {
+                let h = (i as f64 * 1.8).to_radians();
+                WindAt {
+                    t_s: i as f64 * 0.04,
+                    north_mps: -3.0 + 0.4 * (2.0 * h).cos(),
+                    east_mps: -4.0 + 0.3 * (4.0 * h + 1.0).sin(),
+                    heading_deg: i as f64 * 1.8,
+                }
+            })
+            .collect();
+        let removed = remove_heading_harmonics(&mut wind, 4);
+        let want = 0.5 * (0.4f64.powi(2) / 2.0 + 0.3f64.powi(2) / 2.0);
+        assert!((removed - want).abs() < 1e-9, "{removed} against {want}");
+        for w in &wind {
+            assert!(
+                (w.north_mps + 3.0).abs() < 1e-9 && (w.east_mps + 4.0).abs() < 1e-9,
+                "{w:?}"
             );
         }
     }
