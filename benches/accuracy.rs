@@ -45,7 +45,7 @@ mod recorded;
 
 use std::path::Path;
 use std::sync::OnceLock;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use windhover::airframe::{Airframe, DirectionMethod, SpeedModel};
 use windhover::calibrate::{
@@ -397,18 +397,7 @@ impl Coupled {
             self.truth.push((s.t_s, s.wind_n_mps, s.wind_e_mps));
             self.next_truth += 0.1;
         }
-        let now = Duration::from_secs_f64(t);
-        while let Some((h, m)) = sim.poll_outgoing() {
-            core.handle_message(now, h, m);
-        }
-        if t >= self.next_tick {
-            core.handle_tick(now);
-            self.next_tick += 1.0;
-        }
-        let header = core.header();
-        while let Some(m) = core.poll_transmit() {
-            sim.handle_message(header, m);
-        }
+        zoo::exchange(sim, core, t, &mut self.next_tick);
     }
 
     /// Mean true wind (north, east) over simulated times [from_s, to_s].

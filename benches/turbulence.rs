@@ -12,7 +12,7 @@
 //! standard errors against those errors.
 
 use std::path::Path;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use windhover::config::DaemonConfig;
 use windhover::daemon::{Core, RunMode};
@@ -119,18 +119,7 @@ fn fly(c: &Case) -> Outcome {
         sim.step(0.01);
         let t = sim.time_s();
         truth.push(sim.truth());
-        let now = Duration::from_secs_f64(t);
-        while let Some((h, m)) = sim.poll_outgoing() {
-            core.handle_message(now, h, m);
-        }
-        if t >= next_tick {
-            core.handle_tick(now);
-            next_tick += 1.0;
-        }
-        let header = core.header();
-        while let Some(m) = core.poll_transmit() {
-            sim.handle_message(header, m);
-        }
+        zoo::exchange(&mut sim, &mut core, t, &mut next_tick);
         if let Some((r, _)) = core.poll_record() {
             break r;
         }

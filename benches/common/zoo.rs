@@ -1,12 +1,17 @@
 //! The zoo: the simulator's four airframes (`sitl/scenarios/zoo/`), each
 //! with the user's tape-measure guess and the calibration shipped for it
-//! (`config/airframes/`); and the two-thread runner the benches fly their
-//! cases with. Shared by the accuracy and turbulence benches; each uses a
-//! part of it.
+//! (`config/airframes/`); the two-thread runner the benches fly their
+//! cases with; and one exchange of messages between the daemon's core and
+//! the simulator. Shared by the accuracy and turbulence benches; each uses
+//! a part of it.
 #![allow(dead_code)]
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
+use std::time::Duration;
+
+use windhover::daemon::Core;
+use windhover_sitl::Sim;
 
 /// One airframe of the zoo.
 pub struct Zoo {
@@ -70,4 +75,22 @@ pub fn run_parallel<T: Send, C: Sync>(cases: &[C], work: impl Fn(&C) -> T + Sync
         .into_iter()
         .map(|r| r.expect("every case ran"))
         .collect()
+}
+
+/// After a simulator step to `t` (s): what the simulator sent, to the
+/// core; the core's 1 Hz tick when `next_tick` (s) is due; what the core
+/// sends, to the simulator.
+pub fn exchange(sim: &mut Sim, core: &mut Core, t: f64, next_tick: &mut f64) {
+    let now = Duration::from_secs_f64(t);
+    while let Some((h, m)) = sim.poll_outgoing() {
+        core.handle_message(now, h, m);
+    }
+    if t >= *next_tick {
+        core.handle_tick(now);
+        *next_tick += 1.0;
+    }
+    let header = core.header();
+    while let Some(m) = core.poll_transmit() {
+        sim.handle_message(header, m);
+    }
 }

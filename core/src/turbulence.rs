@@ -666,43 +666,36 @@ pub fn turbulence(series: &WindSeries) -> Option<Turbulence> {
     let band_hz = [1.0 / duration, f_top];
     let r_min = speed / (2.0 * f_top);
     let range_m = [r_min, MAX_EDR_SEPARATION_M.max(3.0 * r_min)];
-    // The series the EDR is fitted on, and the noise known in it.
-    let (fit_on, noise) = match series.drag_from {
-        // The accelerometers' noise is white at their own rate: measured
-        // there, from successive samples, their turbulence's share over
-        // that lag taken out with a first fit's EDR.
-        DragFrom::Accelerometers => {
-            let x = native(wind, mean_ne);
-            let first = dissipation(
-                &x.along,
-                &x.cross,
-                x.dt,
-                speed,
-                range_m,
-                Some(white_noise(&x, speed, None)),
-            );
-            let noise = white_noise(&x, speed, first.map(|w| w.0));
-            (x, Some(noise))
-        }
-        // The differentiated velocity's noise is correlated over the
-        // difference's window: the structure function's intercept on the
-        // grid, twice the noise variance, measures it.
-        DragFrom::Velocity => (
-            Native {
-                along: g.along.clone(),
-                cross: g.cross.clone(),
-                dt: g.dt,
-            },
-            None,
-        ),
+    // The series the statistics are taken on, and the noise known in it.
+    // The accelerometers' noise is white at their own rate: the series is
+    // theirs, and the noise is measured from successive samples, their
+    // turbulence's share over that lag taken out with a first fit's EDR.
+    // The differentiated velocity's noise is correlated over the
+    // difference's window: there the grid serves, and the structure
+    // function's intercept, twice the noise variance, measures it.
+    let native = (series.drag_from == DragFrom::Accelerometers).then(|| native(wind, mean_ne));
+    let (along, cross, dt) = match &native {
+        Some(x) => (&x.along[..], &x.cross[..], x.dt),
+        None => (&g.along[..], &g.cross[..], g.dt),
     };
-    let whole = dissipation(&fit_on.along, &fit_on.cross, fit_on.dt, speed, range_m, noise);
+    let noise = native.as_ref().map(|x| {
+        let first = dissipation(
+            along,
+            cross,
+            dt,
+            speed,
+            range_m,
+            Some(white_noise(x, speed, None)),
+        );
+        white_noise(x, speed, first.map(|w| w.0))
+    });
+    let whole = dissipation(along, cross, dt, speed, range_m, noise);
     let [na, nc] = noise.unwrap_or_else(|| {
         let n = whole.map_or(0.0, |(_, a)| (0.5 * a).max(0.0));
         [n, n]
     });
-    let var_along = (variance(&fit_on.along) - na).max(0.0);
-    let var_cross = (variance(&fit_on.cross) - nc).max(0.0);
+    let var_along = (variance(along) - na).max(0.0);
+    let var_cross = (variance(cross) - nc).max(0.0);
     let noise_var = 0.5 * (na + nc);
     let se_along = variance_se(var_along, duration, integral_time_s(&g.along, g.dt));
     let se_cross = variance_se(var_cross, duration, integral_time_s(&g.cross, g.dt));
@@ -761,18 +754,11 @@ pub fn turbulence(series: &WindSeries) -> Option<Turbulence> {
         // The EDR's spread from four quarters of the window, each fitted
         // on its own: the structure function's lags overlap within a
         // stretch, so a formula for independent samples would understate it.
-        let q = fit_on.along.len() / 4;
+        let q = along.len() / 4;
         let logs: Vec<f64> = (0..4)
             .filter_map(|k| {
                 let r = k * q..(k + 1) * q;
-                dissipation(
-                    &fit_on.along[r.clone()],
-                    &fit_on.cross[r],
-                    fit_on.dt,
-                    speed,
-                    range_m,
-                    noise,
-                )
+                dissipation(&along[r.clone()], &cross[r], dt, speed, range_m, noise)
             })
             .map(|(e, _)| e.ln() / 3.0)
             .collect();
