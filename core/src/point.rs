@@ -78,13 +78,12 @@ pub fn evaluate(
             .collect();
         r.iter().sum::<f64>() / r.len().max(1) as f64
     };
-    let series = e
+    let mut series = e
         .is_some()
         .then(|| crate::turbulence::wind_series(airframe, &point.series, rho))
         .flatten();
     // A continuous turn's windage error goes round with the vehicle:
     // taken out with the heading's first four harmonics.
-    let mut series = series;
     let heading_part = match series.as_mut() {
         Some(s) if point.continuous => Some(crate::turbulence::remove_heading_harmonics(&mut s.wind, 4)),
         _ => None,
