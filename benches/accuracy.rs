@@ -2,6 +2,9 @@
 //!
 //! `cargo bench --bench accuracy` (add `-- --quick` for a short check;
 //! `-- --write-airframes DIR` also writes each calibrated airframe TOML;
+//! `-- --write-side-force DIR` writes each shipped calibration,
+//! `config/airframes/NAME.toml`, with the side force fitted against its
+//! drag on the calibration turns (`calibrate::fit_side`);
 //! `-- --self-cal-set K` flies the self-calibrations in other directions
 //! and turbulence seeds; `--held`, `--pattern-turbulence SD`, `--speeds`,
 //! `--calibration` and `--refit SPEC` fly or fit them otherwise:
@@ -49,7 +52,7 @@ use std::time::Instant;
 
 use windhover::airframe::{Airframe, DirectionMethod, SpeedModel};
 use windhover::calibrate::{
-    airframe_toml_with, calibrate_spec, default_orders, select, speed_rms, Calibration, FitSpec, RefTurn,
+    airframe_toml_with, calibrate_spec, default_orders, fit_side, select, speed_rms, Calibration, FitSpec, RefTurn,
     Selection, TiltTerm,
 };
 use windhover::config::DaemonConfig;
@@ -633,6 +636,8 @@ struct Calibrated {
     orders: Vec<u32>,
     text: String,
     base: Scenario,
+    /// The calibration turns.
+    turns: Vec<RefTurn>,
     /// Per SELF_CAL wind: the self-calibrated airframe and the fit, or why
     /// it was refused; and the true wind (speed, from).
     selfcal: SelfCals,
@@ -815,7 +820,31 @@ fn calibrate_zoo(z: &Zoo) -> Calibrated {
         orders,
         text,
         base,
+        turns,
     }
+}
+
+/// The shipped calibration of `z` with its side force fitted against its
+/// own drag on the calibration turns, its header kept.
+fn with_side_force(z: &Zoo, c: &Calibrated, command: &str) -> String {
+    let path = format!("{}.toml", z.name);
+    let shipped = Airframe::from_str(Path::new(&path), z.calibrated).unwrap_or_else(|e| panic!("{e}"));
+    let mut drag = shipped.drag.clone().expect("a calibrated drag");
+    let refs: Vec<&RefTurn> = c.turns.iter().collect();
+    let orders = default_orders(&c.uncal, &c.turns);
+    drag.side_harmonics = fit_side(&shipped, &refs, &drag, &orders);
+    let header: String = z
+        .calibrated
+        .lines()
+        .take_while(|l| l.starts_with('#'))
+        .filter(|l| !(l.contains("side_harmonics") || l.contains("fit_side")))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let body = airframe_toml_with(z.calibrated, &drag).unwrap_or_else(|e| panic!("{e}"));
+    format!(
+        "{header}# side_harmonics: fitted against this drag on the same turns by `{command}`\n\
+         # (windhover::calibrate::fit_side, orders {orders:?}).\n{body}"
+    )
 }
 
 /// A turn's timing: label, steps, mode, turns, yaw rate, settle, dwell.
@@ -1508,6 +1537,14 @@ fn main() {
                 c.text
             );
             std::fs::write(&path, text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        }
+    }
+    if let Some(dir) = value("--write-side-force") {
+        for (z, c) in ZOO.iter().zip(&zoo) {
+            let path = Path::new(dir).join(format!("{}.toml", z.name));
+            let command = format!("cargo bench --bench accuracy -- --write-side-force {dir}");
+            std::fs::write(&path, with_side_force(z, c, &command))
+                .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         }
     }
     println!();

@@ -193,6 +193,7 @@ fn context(part: &str, table: &str, t: &mut Toml) {
             t.set("motors[]", "azimuth_deg = 45.0");
         }
         ("airframe", "speed.drag.harmonics[]") => t.set("speed.drag.harmonics[]", "order = 2"),
+        ("airframe", "speed.drag.side_harmonics[]") => t.set("speed.drag.side_harmonics[]", "order = 2"),
         _ => {}
     }
 }

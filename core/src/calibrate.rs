@@ -28,7 +28,7 @@ pub use calibration::{
     too_few, MIN_DISTINCT_SPEEDS_MPS, MIN_SPEED_SPREAD_MPS, MIN_TURNS_TO_JUDGE,
 };
 pub use files::{airframe_toml_with, parse_reference};
-pub use fit::{fit, fit_orders, fit_spec, MIN_AIR_SPEED_MPS};
+pub use fit::{fit, fit_orders, fit_side, fit_spec, MIN_AIR_SPEED_MPS};
 pub use report::{selection_table, Row};
 pub use selection::{candidates, one_se_rule, rms_and_se, select, Criterion, Ranked, Score, Selection};
 

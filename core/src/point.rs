@@ -82,18 +82,24 @@ pub fn evaluate(
         .is_some()
         .then(|| crate::turbulence::wind_series(airframe, &point.series, rho))
         .flatten();
-    // A continuous turn's windage error goes round with the vehicle:
-    // taken out with the heading's first four harmonics.
-    let heading_part = match series.as_mut() {
-        Some(s) if point.continuous => Some(crate::turbulence::remove_heading_harmonics(&mut s.wind, 4)),
-        _ => None,
-    };
+    // What goes round with the vehicle is taken out of the series: the
+    // force fixed in the body frame (by `wind_series`) and, in a
+    // continuous turn, whose windage error turns with it once a turn, the
+    // heading's first four harmonics.
+    let heading_part = series.as_mut().map(|s| {
+        let harmonics = if point.continuous {
+            crate::turbulence::remove_heading_harmonics(&mut s.wind, 4)
+        } else {
+            0.0
+        };
+        s.heading_part_var + harmonics
+    });
     let turbulence = series
         .as_ref()
         .and_then(crate::turbulence::turbulence)
         .map(|t| match heading_part {
-            Some(v) => t.with_heading_part(v),
-            None => t,
+            Some(v) if v > 0.0 => t.with_heading_part(v),
+            _ => t,
         });
     let wind = series.map(|s| s.wind).unwrap_or_default();
     let record = Record {

@@ -94,6 +94,10 @@ pub struct WindSeries {
     pub drag_from: DragFrom,
     /// The highest frequency the series is trusted to, Hz.
     pub top_hz: f64,
+    /// The horizontal TKE of the part fixed in the body frame that was
+    /// taken out of the series (its wind went round with the heading),
+    /// (m/s)^2.
+    pub heading_part_var: f64,
 }
 
 /// Half the window of the central difference that gives the acceleration,
@@ -168,14 +172,37 @@ pub fn wind_series(airframe: &Airframe, series: &Series, rho: f64) -> Option<Win
         if !force.is_finite() {
             return None;
         }
-        let (un, ue) = if force > 0.0 {
-            (fn_ / force, fe / force)
-        } else {
-            (0.0, 0.0)
+        if force <= 0.0 {
+            return Some(WindAt {
+                t_s: t,
+                north_mps: vn,
+                east_mps: ve,
+                heading_deg: heading,
+            });
+        }
+        // Where the air comes from is the force's direction less the
+        // calibrated side force's lean, which depends on the flow angle
+        // and speed it gives: psi + lean(psi) = the force's angle, solved
+        // by Newton's method (the lean's slope kept above -0.8, where the
+        // force's direction hardly follows the flow's). Without side
+        // harmonics the lean is zero and the first step is the answer.
+        let toward = fe.atan2(fn_);
+        let tilt = d.tilt_factor(force / weight);
+        let psi_force = toward - heading.to_radians();
+        let speed_at = |psi: f64, lean: f64| {
+            invert_drag(force * lean.cos(), rho, d.cd_area_at(psi) * tilt, d.linear_coeff)
         };
-        let psi = (ue.atan2(un) - heading.to_radians()).rem_euclid(std::f64::consts::TAU);
-        let area = d.cd_area_at(psi) * d.tilt_factor(force / weight);
-        let air = invert_drag(force, rho, area, d.linear_coeff);
+        let mut psi = psi_force;
+        let mut air = speed_at(psi, 0.0);
+        if !d.side_harmonics.is_empty() {
+            for _ in 0..6 {
+                let lean = d.lean_rad(psi, air, rho, tilt);
+                let slope = (d.lean_rad(psi + 1e-4, air, rho, tilt) - lean) / 1e-4;
+                psi -= (psi + lean - psi_force) / (1.0 + slope.max(-0.8));
+                air = speed_at(psi, lean);
+            }
+        }
+        let (ue, un) = (psi + heading.to_radians()).sin_cos();
         Some(WindAt {
             t_s: t,
             north_mps: vn - air * un,
@@ -184,66 +211,188 @@ pub fn wind_series(airframe: &Airframe, series: &Series, rho: f64) -> Option<Win
         })
     };
     let (t0, t1) = (v[0].t_s, v[v.len() - 1].t_s);
-    if let Some(top_hz) = accelerometer_top_hz(series) {
-        let at: Vec<(&SpecificForceAt, (f64, f64, f64))> = series
-            .specific_force
-            .iter()
-            .filter(|f| f.t_s >= t0 && f.t_s <= t1)
-            .filter_map(|f| Some((f, attitude_at(&series.attitude, f.t_s)?)))
-            .collect();
-        // The accelerometers' bias, body frame: their mean over the turn
-        // less what the tilt says they read (-g in the body frame, the
-        // vehicle's acceleration averaging out over a turn that starts
-        // and ends at rest). Left in, a bias turns with the heading and
-        // reads as a wind that goes round with the vehicle; taken out,
-        // the accelerometers' drag has the tilt's mean, the steps' own.
-        let n = at.len().max(1) as f64;
-        let (bx, by) = at.iter().fold((0.0, 0.0), |(bx, by), (f, (roll, pitch, _))| {
-            let (sphi, _) = roll.to_radians().sin_cos();
-            let (sth, cth) = pitch.to_radians().sin_cos();
+    // The air's force at each sample, toward where the air comes from
+    // (north, east, N), and where the series' drag came from.
+    let (mut forces, drag_from, top_hz): (Vec<ForceAt>, DragFrom, f64) =
+        if let Some(top_hz) = accelerometer_top_hz(series) {
+            let at: Vec<(&SpecificForceAt, (f64, f64, f64))> = series
+                .specific_force
+                .iter()
+                .filter(|f| f.t_s >= t0 && f.t_s <= t1)
+                .filter_map(|f| Some((f, attitude_at(&series.attitude, f.t_s)?)))
+                .collect();
+            // The accelerometers' bias, body frame: their mean over the turn
+            // less what the tilt says they read (-g in the body frame, the
+            // vehicle's acceleration averaging out over a turn that starts
+            // and ends at rest). Left in, a bias turns with the heading and
+            // reads as a wind that goes round with the vehicle; taken out,
+            // the accelerometers' drag has the tilt's mean, the steps' own.
+            let n = at.len().max(1) as f64;
+            let (bx, by) = at.iter().fold((0.0, 0.0), |(bx, by), (f, (roll, pitch, _))| {
+                let (sphi, _) = roll.to_radians().sin_cos();
+                let (sth, cth) = pitch.to_radians().sin_cos();
+                (
+                    bx + (f.forward_mps2 - G * sth) / n,
+                    by + (f.right_mps2 + G * cth * sphi) / n,
+                )
+            });
+            let forces = at
+                .iter()
+                .map(|(f, (roll, pitch, yaw))| {
+                    let heading = yaw + airframe.heading_correction_deg;
+                    let [dn, de] = drag_ne(f.forward_mps2 - bx, f.right_mps2 - by, *roll, *pitch, heading);
+                    ForceAt {
+                        t_s: f.t_s,
+                        heading_deg: heading,
+                        north_n: -airframe.mass_kg * dn,
+                        east_n: -airframe.mass_kg * de,
+                    }
+                })
+                .collect();
+            (forces, DragFrom::Accelerometers, top_hz)
+        } else {
+            let h = ACCEL_HALF_WINDOW_S;
+            let forces = series
+                .attitude
+                .iter()
+                .filter(|a| a.t_s - h >= t0 && a.t_s + h <= t1)
+                .filter_map(|a| {
+                    let heading = a.heading_deg + airframe.heading_correction_deg;
+                    let [tn, te] = tilt_vector_ne(a.roll_deg, a.pitch_deg, heading);
+                    let (n0, e0) = velocity_at(v, a.t_s - h)?;
+                    let (n1, e1) = velocity_at(v, a.t_s + h)?;
+                    let (an, ae) = ((n1 - n0) / (2.0 * h), (e1 - e0) / (2.0 * h));
+                    Some(ForceAt {
+                        t_s: a.t_s,
+                        heading_deg: heading,
+                        north_n: weight * tn - airframe.mass_kg * an,
+                        east_n: weight * te - airframe.mass_kg * ae,
+                    })
+                })
+                .collect();
             (
-                bx + (f.forward_mps2 - G * sth) / n,
-                by + (f.right_mps2 + G * cth * sphi) / n,
+                forces,
+                DragFrom::Velocity,
+                TRUSTED_RESPONSE_X / (2.0 * std::f64::consts::PI * h),
             )
-        });
-        let wind = at
-            .iter()
-            .filter_map(|(f, (roll, pitch, yaw))| {
-                let heading = yaw + airframe.heading_correction_deg;
-                let [dn, de] = drag_ne(f.forward_mps2 - bx, f.right_mps2 - by, *roll, *pitch, heading);
-                wind_at(f.t_s, heading, -airframe.mass_kg * dn, -airframe.mass_kg * de)
-            })
-            .collect();
-        return Some(WindSeries {
-            wind,
-            drag_from: DragFrom::Accelerometers,
-            top_hz,
-        });
-    }
-    let h = ACCEL_HALF_WINDOW_S;
-    let wind = series
-        .attitude
+        };
+    let before: Vec<WindAt> = forces
         .iter()
-        .filter(|a| a.t_s - h >= t0 && a.t_s + h <= t1)
-        .filter_map(|a| {
-            let heading = a.heading_deg + airframe.heading_correction_deg;
-            let [tn, te] = tilt_vector_ne(a.roll_deg, a.pitch_deg, heading);
-            let (n0, e0) = velocity_at(v, a.t_s - h)?;
-            let (n1, e1) = velocity_at(v, a.t_s + h)?;
-            let (an, ae) = ((n1 - n0) / (2.0 * h), (e1 - e0) / (2.0 * h));
-            wind_at(
-                a.t_s,
-                heading,
-                weight * tn - airframe.mass_kg * an,
-                weight * te - airframe.mass_kg * ae,
-            )
-        })
+        .filter_map(|f| wind_at(f.t_s, f.heading_deg, f.north_n, f.east_n))
         .collect();
+    let wind: Vec<WindAt> = if remove_body_offset(&mut forces, BODY_OFFSET_PRIOR_MPS2 * airframe.mass_kg) {
+        forces
+            .iter()
+            .filter_map(|f| wind_at(f.t_s, f.heading_deg, f.north_n, f.east_n))
+            .collect()
+    } else {
+        before.clone()
+    };
+    let heading_part_var = if wind.len() == before.len() && !wind.is_empty() {
+        0.5 * wind
+            .iter()
+            .zip(&before)
+            .map(|(a, b)| (a.north_mps - b.north_mps).powi(2) + (a.east_mps - b.east_mps).powi(2))
+            .sum::<f64>()
+            / wind.len() as f64
+    } else {
+        0.0
+    };
     Some(WindSeries {
         wind,
-        drag_from: DragFrom::Velocity,
-        top_hz: TRUSTED_RESPONSE_X / (2.0 * std::f64::consts::PI * h),
+        drag_from,
+        top_hz,
+        heading_part_var,
     })
+}
+
+/// The air's force on the vehicle at one sample.
+#[derive(Debug, Clone, Copy)]
+struct ForceAt {
+    t_s: f64,
+    heading_deg: f64,
+    /// Toward where the air comes from, north and east, N.
+    north_n: f64,
+    east_n: f64,
+}
+
+/// The prior 1-sigma of a force per unit mass fixed in the body frame
+/// that no calibration or bias estimate sees, m/s^2: an attitude
+/// estimate's steady tilt error of 0.1-0.5 deg (g times it, 0.02-0.09)
+/// and what is left of an accelerometer's bias after its calibration.
+const BODY_OFFSET_PRIOR_MPS2: f64 = 0.05;
+
+/// Take out of the force series the part fixed in the body frame: a
+/// constant body-frame force b turned by each sample's heading, fitted
+/// with the mean force by least squares (D(t) = D0 + R(psi) b) and shrunk
+/// toward zero by what the series' own fluctuation could put into the fit
+/// (the posterior mean under a prior of `prior_n` per axis: b_ls
+/// prior^2 / (prior^2 + var(b_ls)), var(b_ls) from the residual's
+/// variance over its independent samples). An attitude estimate's tilt
+/// error, or an accelerometer bias the tilt took for the air's, is such a
+/// force: over a full turn it averages out of the mean wind, but in the
+/// series it goes round with the heading, a variance that a clean
+/// airframe in light air reads as several times the turbulence's. The
+/// turbulence's own share at the turn's period is what the shrinking
+/// keeps. Returns whether anything was taken out.
+fn remove_body_offset(forces: &mut [ForceAt], prior_n: f64) -> bool {
+    let n = forces.len();
+    if n < 8 {
+        return false;
+    }
+    // Normal equations of [D0n, D0e, bx, by]: rows n = D0n + bx c - by s,
+    // e = D0e + bx s + by c.
+    let mut ata = nalgebra::Matrix4::<f64>::zeros();
+    let mut atb = nalgebra::Vector4::<f64>::zeros();
+    for f in forces.iter() {
+        let (s, c) = f.heading_deg.to_radians().sin_cos();
+        let rn = nalgebra::Vector4::new(1.0, 0.0, c, -s);
+        let re = nalgebra::Vector4::new(0.0, 1.0, s, c);
+        ata += rn * rn.transpose() + re * re.transpose();
+        atb += rn * f.north_n + re * f.east_n;
+    }
+    let Some(inv) = ata.try_inverse() else {
+        return false;
+    };
+    let x = inv * atb;
+    if !x.iter().all(|v| v.is_finite()) {
+        return false;
+    }
+    let (bx, by) = (x[2], x[3]);
+    let residual = |f: &ForceAt| {
+        let (s, c) = f.heading_deg.to_radians().sin_cos();
+        (
+            f.north_n - x[0] - bx * c + by * s,
+            f.east_n - x[1] - bx * s - by * c,
+        )
+    };
+    let (rn, re): (Vec<f64>, Vec<f64>) = forces.iter().map(residual).unzip();
+    let span = forces[n - 1].t_s - forces[0].t_s;
+    if !(span > 0.0) {
+        return false;
+    }
+    let dt = span / (n - 1) as f64;
+    // b's variance: the residual's, per sample, through the normal
+    // equations' inverse, times the samples one independent sample spans
+    // (2 t_int / dt). Over a whole turn that is var 2 t_int / span; a
+    // turn that does not go round cannot tell b from the mean, and its
+    // inverse says so.
+    let per_sample = [&rn, &re]
+        .iter()
+        .map(|r| variance(r) * 2.0 * integral_time_s(r, dt) / dt)
+        .sum::<f64>()
+        / 2.0;
+    let var_b = per_sample * 0.5 * (inv[(2, 2)] + inv[(3, 3)]);
+    let k = prior_n * prior_n / (prior_n * prior_n + var_b);
+    if !(k.is_finite() && k > 0.0) {
+        return false;
+    }
+    for f in forces.iter_mut() {
+        let (s, c) = f.heading_deg.to_radians().sin_cos();
+        f.north_n -= k * (bx * c - by * s);
+        f.east_n -= k * (bx * s + by * c);
+    }
+    true
 }
 
 /// Take the part of a continuous turn's wind that goes with the heading
@@ -412,9 +561,11 @@ pub struct Turbulence {
     pub edr_range_m: Option<[f64; 2]>,
     /// The noise floor taken out of each variance, (m/s)^2.
     pub noise_var: f64,
-    /// A continuous turn's: the horizontal TKE of the part that went with
-    /// the heading, taken out before the statistics ([`remove_heading_harmonics`]),
-    /// (m/s)^2. Half of it widens the variances' and TKEs' standard errors.
+    /// The horizontal TKE of the part that went round with the heading,
+    /// taken out before the statistics, (m/s)^2: the force fixed in the
+    /// body frame ([`WindSeries::heading_part_var`]) and, in a continuous
+    /// turn, the heading's harmonics ([`remove_heading_harmonics`]). Half
+    /// of it widens the variances' and TKEs' standard errors.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub heading_part_var: Option<f64>,
     /// Seconds of series.
@@ -811,6 +962,7 @@ mod tests {
             wind: wind.to_vec(),
             drag_from: DragFrom::Velocity,
             top_hz: 1.25,
+            heading_part_var: 0.0,
         };
         let t = turbulence(&series(&wind)).unwrap();
         assert!(t.var_along.value.abs() < 1e-12 && t.var_cross.value.abs() < 1e-12);
@@ -861,22 +1013,28 @@ mod tests {
     /// A still vehicle hovering in a steady wind at `heading`, tilted as
     /// its drag asks, for `secs` at 25 Hz: its attitude, its (zero)
     /// velocity, and, with `accel_bias`, accelerometers biased by it.
-    fn hover(heading: f64, secs: f64, accel_bias: Option<[f64; 2]>) -> Series {
+    /// A vehicle hovering still in a steady wind (its tilt fixed in the
+    /// north-east frame) while it turns through 500 deg, at 25 Hz;
+    /// `attitude_bias` (roll, pitch, deg) is added to every attitude report.
+    fn hover_with(heading: f64, secs: f64, accel_bias: Option<[f64; 2]>, attitude_bias: [f64; 2]) -> Series {
         let n = (secs * 25.0) as usize;
         let t = |i: usize| i as f64 / 25.0;
-        let (roll, pitch) = (2.0, -3.0);
-        let (sphi, sth, cth) = (
-            f64::to_radians(roll).sin(),
-            f64::to_radians(pitch).sin(),
-            f64::to_radians(pitch).cos(),
-        );
+        let tilt = tilt_vector_ne(2.0, -3.0, heading);
+        let true_att = |i: usize| {
+            let h = heading + 0.5 * i as f64;
+            let (roll, pitch) = crate::estimator::direction::attitude_of_tilt(tilt[0], tilt[1], h);
+            (roll, pitch, h)
+        };
         Series {
             attitude: (0..n)
-                .map(|i| AttitudeAt {
-                    t_s: t(i),
-                    roll_deg: roll,
-                    pitch_deg: pitch,
-                    heading_deg: heading + 0.5 * i as f64,
+                .map(|i| {
+                    let (roll, pitch, h) = true_att(i);
+                    AttitudeAt {
+                        t_s: t(i),
+                        roll_deg: roll + attitude_bias[0],
+                        pitch_deg: pitch + attitude_bias[1],
+                        heading_deg: h,
+                    }
                 })
                 .collect(),
             velocity: (0..n / 2)
@@ -889,14 +1047,57 @@ mod tests {
             specific_force: accel_bias
                 .map(|[bx, by]| {
                     (0..n)
-                        .map(|i| SpecificForceAt {
-                            t_s: t(i),
-                            forward_mps2: G * sth + bx,
-                            right_mps2: -G * cth * sphi + by,
+                        .map(|i| {
+                            let (roll, pitch, _) = true_att(i);
+                            let sphi = roll.to_radians().sin();
+                            let (sth, cth) = pitch.to_radians().sin_cos();
+                            SpecificForceAt {
+                                t_s: t(i),
+                                forward_mps2: G * sth + bx,
+                                right_mps2: -G * cth * sphi + by,
+                            }
                         })
                         .collect()
                 })
                 .unwrap_or_default(),
+        }
+    }
+
+    fn hover(heading: f64, secs: f64, accel_bias: Option<[f64; 2]>) -> Series {
+        hover_with(heading, secs, accel_bias, [0.0, 0.0])
+    }
+
+    #[test]
+    fn an_attitude_error_fixed_in_the_body_comes_out_of_the_series() {
+        let af = crate::airframe::test_quad("cd_area_m2 = 0.04");
+        let truth = wind_series(&af, &hover(10.0, 40.0, Some([0.0, 0.0])), 1.2).unwrap();
+        // The wind itself stays: nothing turns with the body.
+        assert!(truth.heading_part_var < 1e-12, "{}", truth.heading_part_var);
+        let spread = |s: &WindSeries| {
+            let w = &s.wind;
+            let (mn, me) = (
+                w.iter().map(|w| w.north_mps).sum::<f64>() / w.len() as f64,
+                w.iter().map(|w| w.east_mps).sum::<f64>() / w.len() as f64,
+            );
+            let sd = (w
+                .iter()
+                .map(|w| (w.north_mps - mn).powi(2) + (w.east_mps - me).powi(2))
+                .sum::<f64>()
+                / w.len() as f64)
+                .sqrt();
+            (sd, mn, me)
+        };
+        let (sd0, n0, e0) = spread(&truth);
+        assert!(sd0 < 1e-6, "{sd0}");
+        // An attitude estimate 0.5 deg off in roll and pitch: the
+        // accelerometers' bias estimate takes it up and turns it with
+        // the heading; the body-fixed fit takes it back out.
+        for accel in [Some([0.0, 0.0]), None] {
+            let biased = wind_series(&af, &hover_with(10.0, 40.0, accel, [0.5, -0.5]), 1.2).unwrap();
+            let (sd, n, e) = spread(&biased);
+            assert!(biased.heading_part_var > 0.01, "{accel:?}: {}", biased.heading_part_var);
+            assert!(sd < 0.02, "{accel:?}: the series spreads {sd} m/s");
+            assert!((n - n0).abs() < 0.05 && (e - e0).abs() < 0.05, "{accel:?}: {n} {e} against {n0} {e0}");
         }
     }
 

@@ -48,6 +48,15 @@ pub struct DragParams {
     pub model_sd_mps: f64,
     /// Heading-dependent terms of CdA, relative to `cd_area_m2`.
     pub harmonics: Vec<Harmonic>,
+    /// The drag's side force, across the flow (positive clockwise of
+    /// where the air comes from, seen from above), as harmonics of the
+    /// flow angle relative to `cd_area_m2`: a body whose drag differs
+    /// along its axes, or slender arms that feel only the flow across
+    /// them, push the air's force off the flow's direction. The mean wind
+    /// does not need it (over a turn the lean averages out); the wind's
+    /// time series does, or the lean goes round with the heading as a
+    /// variance. Empty: the force lies along the flow.
+    pub side_harmonics: Vec<Harmonic>,
 }
 
 /// The tilt term both calibrations hold unless told otherwise:
@@ -122,16 +131,38 @@ impl DragParams {
 
     /// The drag area at flow angle `psi_rad` with every harmonic.
     pub fn cd_area_at(&self, psi_rad: f64) -> f64 {
-        let rel: f64 = self
-            .harmonics
-            .iter()
-            .map(|h| {
-                let n = f64::from(h.order);
-                h.cos * (n * psi_rad).cos() + h.sin * (n * psi_rad).sin()
-            })
-            .sum();
         // Harmonics are validated to sum below 1 in magnitude; the floor
         // only guards a sample far outside calibration.
-        self.cd_area_m2 * (1.0 + rel).max(0.05)
+        self.cd_area_m2 * (1.0 + harmonic_sum(&self.harmonics, psi_rad)).max(0.05)
     }
+
+    /// How far the air's force leans off the flow, radians, positive
+    /// clockwise, for air arriving from `psi_rad` at `speed` m/s, density
+    /// `rho`, and the tilt factor `tilt` ([`DragParams::tilt_factor`]):
+    /// atan(side / along), the side force quadratic in the speed like the
+    /// drag area's harmonics and the linear (rotor) drag along the flow.
+    pub fn lean_rad(&self, psi_rad: f64, speed: f64, rho: f64, tilt: f64) -> f64 {
+        if self.side_harmonics.is_empty() {
+            return 0.0;
+        }
+        let q = 0.5 * rho * speed * speed * tilt;
+        let side = q * self.cd_area_m2 * harmonic_sum(&self.side_harmonics, psi_rad);
+        let along = q * self.cd_area_at(psi_rad) + self.linear_coeff * speed;
+        if along > 0.0 {
+            side.atan2(along)
+        } else {
+            0.0
+        }
+    }
+}
+
+/// sum of cos cos(order psi) + sin sin(order psi).
+fn harmonic_sum(harmonics: &[Harmonic], psi_rad: f64) -> f64 {
+    harmonics
+        .iter()
+        .map(|h| {
+            let n = f64::from(h.order);
+            h.cos * (n * psi_rad).cos() + h.sin * (n * psi_rad).sin()
+        })
+        .sum()
 }

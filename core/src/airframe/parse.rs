@@ -35,6 +35,8 @@ struct DragRaw {
     model_sd_mps: Option<f64>,
     #[serde(default)]
     harmonics: Vec<Harmonic>,
+    #[serde(default)]
+    side_harmonics: Vec<Harmonic>,
 }
 
 #[derive(Debug, Clone, Default, Deserialize)]
@@ -408,20 +410,14 @@ fn drag_params(d: DragRaw, mass_kg: f64) -> Result<DragParams, (&'static str, St
             "cd_area_m2 = 0 needs a positive linear_coeff: the drag model would be zero".into(),
         ));
     }
-    for h in &harmonics {
-        if h.order == 0 || !h.cos.is_finite() || !h.sin.is_finite() {
-            return Err((
-                "harmonics",
-                "each harmonic needs order >= 1 and finite cos, sin".into(),
-            ));
+    for (key, set) in [("harmonics", &harmonics), ("side_harmonics", &d.side_harmonics)] {
+        if set.iter().any(|h| h.order == 0 || !h.cos.is_finite() || !h.sin.is_finite()) {
+            return Err((key, format!("each of {key} needs order >= 1 and finite cos, sin")));
         }
-    }
-    let total: f64 = harmonics.iter().map(|h| h.cos.hypot(h.sin)).sum();
-    if total >= 0.9 {
-        return Err((
-            "harmonics",
-            format!("harmonic amplitudes sum to {total:.2}; must stay below 0.9"),
-        ));
+        let total: f64 = set.iter().map(|h| h.cos.hypot(h.sin)).sum();
+        if total >= 0.9 {
+            return Err((key, format!("{key} amplitudes sum to {total:.2}; must stay below 0.9")));
+        }
     }
     let tilt_coeff = d.tilt_coeff.unwrap_or(0.0);
     // Above -1.4 the drag area stays positive up to 40 deg of tilt.
@@ -453,5 +449,6 @@ fn drag_params(d: DragRaw, mass_kg: f64) -> Result<DragParams, (&'static str, St
         tilt_judged_deg: d.tilt_judged_deg,
         model_sd_mps,
         harmonics,
+        side_harmonics: d.side_harmonics,
     })
 }

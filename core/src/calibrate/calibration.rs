@@ -56,8 +56,12 @@ pub fn calibrate(af: &Airframe, turns: &[RefTurn], orders: u32) -> Result<Calibr
 /// steps to tell it from the mean (more than twice the order: 16 steps
 /// resolve a quad's 4th harmonic, 5 do not).
 pub fn default_orders(af: &Airframe, turns: &[RefTurn]) -> Vec<u32> {
+    orders_for(af, turns.iter().map(|t| t.steps.len()).min().unwrap_or(0))
+}
+
+/// [`default_orders`] for turns of at least `min_steps` steps.
+pub(super) fn orders_for(af: &Airframe, min_steps: usize) -> Vec<u32> {
     let mut v = vec![1, 2];
-    let min_steps = turns.iter().map(|t| t.steps.len()).min().unwrap_or(0);
     let arms = u32::try_from(af.motors.len()).unwrap_or(0);
     for order in [4, arms] {
         if order >= 3 && min_steps > 2 * order as usize && !v.contains(&order) {

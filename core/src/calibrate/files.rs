@@ -58,19 +58,20 @@ pub fn airframe_toml_with(original: &str, drag: &DragParams) -> Result<String, S
     if let (Some(deg), true) = (drag.tilt_judged_deg, drag.tilt_coeff != 0.0) {
         d.insert("tilt_judged_deg".into(), toml::Value::Float(round(deg, 1)));
     }
-    let hs: Vec<toml::Value> = drag
-        .harmonics
-        .iter()
-        .map(|h| {
-            let mut t = toml::Table::new();
-            t.insert("order".into(), toml::Value::Integer(i64::from(h.order)));
-            t.insert("cos".into(), toml::Value::Float(round(h.cos, 5)));
-            t.insert("sin".into(), toml::Value::Float(round(h.sin, 5)));
-            toml::Value::Table(t)
-        })
-        .collect();
-    if !hs.is_empty() {
-        d.insert("harmonics".into(), toml::Value::Array(hs));
+    for (key, set) in [("harmonics", &drag.harmonics), ("side_harmonics", &drag.side_harmonics)] {
+        let hs: Vec<toml::Value> = set
+            .iter()
+            .map(|h| {
+                let mut t = toml::Table::new();
+                t.insert("order".into(), toml::Value::Integer(i64::from(h.order)));
+                t.insert("cos".into(), toml::Value::Float(round(h.cos, 5)));
+                t.insert("sin".into(), toml::Value::Float(round(h.sin, 5)));
+                toml::Value::Table(t)
+            })
+            .collect();
+        if !hs.is_empty() {
+            d.insert(key.into(), toml::Value::Array(hs));
+        }
     }
     let speed = doc
         .entry("speed")

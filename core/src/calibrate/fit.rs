@@ -20,8 +20,22 @@ pub const MIN_AIR_SPEED_MPS: f64 = 2.0;
 /// One equation per usable step: force along the flow = sum of terms.
 /// Columns: q, v, [q tan^2(alpha)], then q cos(n psi), q sin(n psi) per order; beside
 /// each row its density and reference air speed.
-/// The fit's equations: rows, right-hand sides, and (density, air speed) per row.
-type Equations = (Vec<Vec<f64>>, Vec<f64>, Vec<(f64, f64)>);
+/// The fit's equations: rows, right-hand sides, and what else each row
+/// knows ([`RowAt`]).
+type Equations = (Vec<Vec<f64>>, Vec<f64>, Vec<RowAt>);
+
+/// Beside each row: its density and reference air speed, its force across
+/// the flow (positive clockwise of upwind, N), its q (the dynamic
+/// pressure times the tilt term's factor where that is held) and its flow
+/// angle (rad): what the side force is fitted on.
+#[derive(Debug, Clone, Copy)]
+struct RowAt {
+    rho: f64,
+    v: f64,
+    side: f64,
+    q: f64,
+    psi: f64,
+}
 
 fn rows(af: &Airframe, turns: &[&RefTurn], spec: &FitSpec) -> Equations {
     let weight = af.mass_kg * G;
@@ -65,7 +79,13 @@ fn rows(af: &Airframe, turns: &[&RefTurn], spec: &FitSpec) -> Equations {
             }
             a.push(row);
             b.push(force);
-            rv.push((rho, v));
+            rv.push(RowAt {
+                rho,
+                v,
+                side: weight * (-tilt[0] * upwind[1] + tilt[1] * upwind[0]),
+                q,
+                psi,
+            });
         }
     }
     (a, b, rv)
@@ -140,9 +160,9 @@ pub fn fit_spec(af: &Airframe, turns: &[&RefTurn], spec: &FitSpec) -> Result<Dra
     let degenerate = || CalibrateError::Degenerate("no solution".into());
     let ones = vec![1.0; a.len()];
     let mut x = solve_physical(&a, &b, &ones, unknowns, &signed, &held).ok_or_else(degenerate)?;
-    let slope = |x: &[f64], (rho, v): (f64, f64)| rho * x[0] * v + x[1];
+    let slope = |x: &[f64], r: &RowAt| r.rho * x[0] * r.v + x[1];
     if x[0] > 0.0 {
-        let w: Vec<f64> = rv.iter().map(|&r| 1.0 / slope(&x, r).max(1e-3)).collect();
+        let w: Vec<f64> = rv.iter().map(|r| 1.0 / slope(&x, r).max(1e-3)).collect();
         x = solve_physical(&a, &b, &w, unknowns, &signed, &held).ok_or_else(degenerate)?;
     }
     let a0 = x[0];
@@ -176,10 +196,12 @@ pub fn fit_spec(af: &Airframe, turns: &[&RefTurn], spec: &FitSpec) -> Result<Dra
         tilt_judged_deg: None,
         model_sd_mps: 0.0,
         harmonics,
+        side_harmonics: Vec::new(),
     };
     if drag.tilt_coeff != 0.0 {
         drag.tilt_judged_deg = steepest_lean_deg(turns);
     }
+    drag.side_harmonics = fit_side(af, turns, &drag, &side_orders(af, turns));
     if spec.even_split && !spec.linear {
         // Half the force at the turns' speed from each term.
         let v0 = mean_speed(turns);
@@ -188,6 +210,65 @@ pub fn fit_spec(af: &Airframe, turns: &[&RefTurn], spec: &FitSpec) -> Result<Dra
         drag.linear_coeff = 0.5 * f0 / v0.max(0.1);
     }
     Ok(drag)
+}
+
+/// The orders the side force is fitted on: those [`super::default_orders`]
+/// gives the drag area, whatever form the drag's own fit took (its side
+/// force is the body's shape, not its drag's form).
+fn side_orders(af: &Airframe, turns: &[&RefTurn]) -> Vec<u32> {
+    let min_steps = turns.iter().map(|t| t.steps.len()).min().unwrap_or(0);
+    super::calibration::orders_for(af, min_steps)
+}
+
+/// The side force of `drag` from reference turns: every step's force
+/// across the flow (its tilt's, positive clockwise of upwind) against q
+/// cos(n psi), q sin(n psi) for each of `orders`, least squares weighted
+/// into speed as the drag's own fit is (by one over dF/dv), relative to
+/// `drag.cd_area_m2`. No mean term: a compass's steady error would feed
+/// it. Empty where the turns cannot tell it (no orders, too few steps, a
+/// fit whose amplitudes sum to 0.9 or more).
+pub fn fit_side(af: &Airframe, turns: &[&RefTurn], drag: &DragParams, orders: &[u32]) -> Vec<Harmonic> {
+    let spec = FitSpec::new(Vec::new(), TiltTerm::Held(drag.tilt_coeff));
+    let (_, _, rv) = rows(af, turns, &spec);
+    if orders.is_empty() || rv.len() < 2 * orders.len() + 2 || !(drag.cd_area_m2 > 0.0) {
+        return Vec::new();
+    }
+    let a: Vec<Vec<f64>> = rv
+        .iter()
+        .map(|r| {
+            orders
+                .iter()
+                .flat_map(|&n| {
+                    let n = f64::from(n);
+                    [r.q * (n * r.psi).cos(), r.q * (n * r.psi).sin()]
+                })
+                .collect()
+        })
+        .collect();
+    let side: Vec<f64> = rv.iter().map(|r| r.side).collect();
+    let w: Vec<f64> = rv
+        .iter()
+        .map(|r| 1.0 / (r.rho * drag.cd_area_m2 * r.v + drag.linear_coeff).max(1e-3))
+        .collect();
+    let cols: Vec<usize> = (0..2 * orders.len()).collect();
+    let Some(y) = solve(&a, &side, &cols, &w) else {
+        return Vec::new();
+    };
+    let hs: Vec<Harmonic> = orders
+        .iter()
+        .enumerate()
+        .map(|(k, &n)| Harmonic {
+            order: n,
+            cos: y[2 * k] / drag.cd_area_m2,
+            sin: y[2 * k + 1] / drag.cd_area_m2,
+        })
+        .collect();
+    let total: f64 = hs.iter().map(|h| h.cos.hypot(h.sin)).sum();
+    if total.is_finite() && total < 0.9 {
+        hs
+    } else {
+        Vec::new()
+    }
 }
 
 /// The steepest lean of any step of `turns`, degrees.

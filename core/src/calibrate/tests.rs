@@ -221,3 +221,115 @@ fn the_one_standard_error_rule_takes_the_simplest_within_the_best_ones_noise() {
     let (_, se) = rms_and_se(&[0.0, 0.2, 0.0, 0.2]).unwrap();
     assert!(se > 0.01, "{se}");
 }
+
+/// 16-step turns of a box-shaped body, whose drag along each body axis
+/// goes with that axis' own flow (F_x = 1/2 rho A_x V_x |V_x|, the same in
+/// y), and rotors whose drag k V lies along the flow: the force leans off
+/// the flow wherever the flow is off an axis.
+fn box_turns(af: &Airframe, area_x: f64, area_y: f64, k: f64) -> Vec<RefTurn> {
+    let weight = af.mass_kg * G;
+    [(4.0, 20.0), (7.0, 140.0), (10.0, 260.0), (12.0, 75.0)]
+        .iter()
+        .map(|&(v, from): &(f64, f64)| {
+            let steps = (0..16)
+                .map(|i| {
+                    let mut s = turns(af, 0.05, 0.0, 0.0)[0].steps[0].clone();
+                    s.t_s = f64::from(i);
+                    s.heading_deg = 22.5 * f64::from(i) + 5.0;
+                    let rho = density::density(af.air_density, &s);
+                    let psi = (from - s.heading_deg).to_radians();
+                    let (sp, cp) = psi.sin_cos();
+                    let q = 0.5 * rho * v * v / weight;
+                    // The tilt that answers the force, body frame.
+                    let lin = k * v / weight;
+                    let (fx, fy) = (
+                        q * area_x * cp * cp.abs() + lin * cp,
+                        q * area_y * sp * sp.abs() + lin * sp,
+                    );
+                    let (sh, ch) = s.heading_deg.to_radians().sin_cos();
+                    let (roll, pitch) = attitude_of_tilt(fx * ch - fy * sh, fx * sh + fy * ch, s.heading_deg);
+                    s.roll_deg = roll;
+                    s.pitch_deg = pitch;
+                    s
+                })
+                .collect();
+            RefTurn {
+                name: format!("{v}"),
+                steps,
+                speed_mps: v,
+                from_deg: from,
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn a_box_bodys_side_force_is_fitted_and_the_wind_series_leans_back_onto_the_flow() {
+    use crate::turbulence::{wind_series, AttitudeAt, Series, VelocityAt};
+    let af = crate::airframe::test_quad("cd_area_m2 = 0.04");
+    let set = box_turns(&af, 0.04, 0.055, 0.2);
+    let cal = calibrate_spec(&af, &set, &FitSpec::new(vec![2, 4], TiltTerm::Held(0.0))).unwrap();
+    let d = &cal.drag;
+    assert_eq!(
+        d.side_harmonics.iter().map(|h| h.order).collect::<Vec<_>>(),
+        vec![1, 2, 4]
+    );
+    // The lean the fit predicts against the box's own at every step.
+    let (mut worst, mut largest) = (0.0f64, 0.0f64);
+    for t in &set {
+        for s in &t.steps {
+            let psi = (t.from_deg - s.heading_deg).to_radians();
+            let (sp, cp) = psi.sin_cos();
+            let rho = density::density(af.air_density, s);
+            let (q, lin) = (0.5 * rho * t.speed_mps * t.speed_mps, 0.2 * t.speed_mps);
+            let (fx, fy) = (
+                q * 0.04 * cp * cp.abs() + lin * cp,
+                q * 0.055 * sp * sp.abs() + lin * sp,
+            );
+            let truth = (-fx * sp + fy * cp).atan2(fx * cp + fy * sp);
+            let lean = d.lean_rad(psi.rem_euclid(std::f64::consts::TAU), t.speed_mps, rho, 1.0);
+            worst = worst.max((lean - truth).abs());
+            largest = largest.max(truth.abs());
+        }
+    }
+    assert!(largest.to_degrees() > 5.0, "the box leans {:.1} deg", largest.to_degrees());
+    assert!(worst < 0.15 * largest, "lean off by {worst} of {largest} rad");
+    // A turn's wind series, from the steps' tilts at 5 Hz, with and
+    // without the side force: the lean goes round with the heading
+    // unless it is taken out.
+    let turn = &set[2];
+    let mut series = Series::default();
+    for (i, s) in turn.steps.iter().enumerate() {
+        for k in 0..10 {
+            let t_s = 2.0 * i as f64 + 0.2 * f64::from(k);
+            series.attitude.push(AttitudeAt {
+                t_s,
+                roll_deg: s.roll_deg,
+                pitch_deg: s.pitch_deg,
+                heading_deg: s.heading_deg,
+            });
+            series.velocity.push(VelocityAt {
+                t_s,
+                vn_mps: 0.0,
+                ve_mps: 0.0,
+            });
+        }
+    }
+    let rho = density::density(af.air_density, &turn.steps[0]);
+    let spread = |drag: &DragParams| {
+        let mut a = af.clone();
+        a.drag = Some(drag.clone());
+        let w = wind_series(&a, &series, rho).unwrap().wind;
+        let dirs: Vec<f64> = w.iter().map(|w| (-w.east_mps).atan2(-w.north_mps).to_degrees()).collect();
+        dirs.iter()
+            .map(|d| crate::estimator::circular::angle_diff(*d, turn.from_deg).abs())
+            .fold(0.0, f64::max)
+    };
+    let without = DragParams {
+        side_harmonics: Vec::new(),
+        ..d.clone()
+    };
+    let (with, without) = (spread(d), spread(&without));
+    assert!(without > 5.0, "without the side force {without} deg off");
+    assert!(with < 0.2 * without, "with it {with} deg off, without {without}");
+}

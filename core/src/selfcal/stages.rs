@@ -121,6 +121,9 @@ pub fn self_calibrate(
                 0.0
             },
             harmonics,
+            // The pattern fits the drag along the flow alone; its side
+            // force is `calibrate`'s, from turns in a reference wind.
+            side_harmonics: Vec::new(),
         },
         wind_n: Estimate {
             value: wn,
