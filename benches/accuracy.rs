@@ -52,8 +52,8 @@ use std::time::Instant;
 
 use windhover::airframe::{Airframe, DirectionMethod, SpeedModel};
 use windhover::calibrate::{
-    airframe_toml_with, calibrate_spec, default_orders, fit_side, select, speed_rms, Calibration, FitSpec, RefTurn,
-    Selection, TiltTerm,
+    airframe_toml_with, calibrate_spec, default_orders, fit_side, select, speed_rms, Calibration, FitSpec,
+    RefTurn, Selection, TiltTerm,
 };
 use windhover::config::DaemonConfig;
 use windhover::daemon::CalibrationOutcome;

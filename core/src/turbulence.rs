@@ -327,8 +327,9 @@ const BODY_OFFSET_PRIOR_MPS2: f64 = 0.05;
 /// with the mean force by least squares (D(t) = D0 + R(psi) b) and shrunk
 /// toward zero by what the series' own fluctuation could put into the fit
 /// (the posterior mean under a prior of `prior_n` per axis: b_ls
-/// prior^2 / (prior^2 + var(b_ls)), var(b_ls) from the residual's
-/// variance over its independent samples). An attitude estimate's tilt
+/// prior^2 / (prior^2 + var(b_ls)), var(b_ls) from the force's variance
+/// over its independent samples, or from the pattern that turns against
+/// the heading where that is larger). An attitude estimate's tilt
 /// error, or an accelerometer bias the tilt took for the air's, is such a
 /// force: over a full turn it averages out of the mean wind, but in the
 /// series it goes round with the heading, a variance that a clean
@@ -340,14 +341,17 @@ fn remove_body_offset(forces: &mut [ForceAt], prior_n: f64) -> bool {
     if n < 8 {
         return false;
     }
-    // Normal equations of [D0n, D0e, bx, by]: rows n = D0n + bx c - by s,
-    // e = D0e + bx s + by c.
-    let mut ata = nalgebra::Matrix4::<f64>::zeros();
-    let mut atb = nalgebra::Vector4::<f64>::zeros();
+    // Normal equations of [D0n, D0e, bx, by, cx, cy]: rows n = D0n + bx c
+    // - by s + cx c + cy s, e = D0e + bx s + by c - cx s + cy c. The c
+    // pattern turns against the heading: nothing fixed in the body or in
+    // the air makes it, but the turbulence fills it as it fills b's, at
+    // the same frequency, so it measures what the turbulence puts into b.
+    let mut ata = nalgebra::Matrix6::<f64>::zeros();
+    let mut atb = nalgebra::Vector6::<f64>::zeros();
     for f in forces.iter() {
         let (s, c) = f.heading_deg.to_radians().sin_cos();
-        let rn = nalgebra::Vector4::new(1.0, 0.0, c, -s);
-        let re = nalgebra::Vector4::new(0.0, 1.0, s, c);
+        let rn = nalgebra::Vector6::new(1.0, 0.0, c, -s, c, s);
+        let re = nalgebra::Vector6::new(0.0, 1.0, s, c, -s, c);
         ata += rn * rn.transpose() + re * re.transpose();
         atb += rn * f.north_n + re * f.east_n;
     }
@@ -358,15 +362,21 @@ fn remove_body_offset(forces: &mut [ForceAt], prior_n: f64) -> bool {
     if !x.iter().all(|v| v.is_finite()) {
         return false;
     }
-    let (bx, by) = (x[2], x[3]);
-    let residual = |f: &ForceAt| {
-        let (s, c) = f.heading_deg.to_radians().sin_cos();
-        (
-            f.north_n - x[0] - bx * c + by * s,
-            f.east_n - x[1] - bx * s - by * c,
-        )
-    };
-    let (rn, re): (Vec<f64>, Vec<f64>) = forces.iter().map(residual).unzip();
+    let (bx, by, cx, cy) = (x[2], x[3], x[4], x[5]);
+    // What b's variance is judged on: the force less its mean and b's
+    // pattern, the counter-turning one left in: taken out too, it would
+    // take with it the slow turbulence that fills b as much as it fills
+    // c (over one turn the slowest eddies are most of it).
+    let (rn, re): (Vec<f64>, Vec<f64>) = forces
+        .iter()
+        .map(|f| {
+            let (s, c) = f.heading_deg.to_radians().sin_cos();
+            (
+                f.north_n - x[0] - bx * c + by * s,
+                f.east_n - x[1] - bx * s - by * c,
+            )
+        })
+        .unzip();
     let span = forces[n - 1].t_s - forces[0].t_s;
     if !(span > 0.0) {
         return false;
@@ -376,13 +386,26 @@ fn remove_body_offset(forces: &mut [ForceAt], prior_n: f64) -> bool {
     // equations' inverse, times the samples one independent sample spans
     // (2 t_int / dt). Over a whole turn that is var 2 t_int / span; a
     // turn that does not go round cannot tell b from the mean, and its
-    // inverse says so.
+    // inverse says so. The residual's white noise (the accelerometers')
+    // would make its integral time that of the noise: the slow part, its
+    // one-second means, gives the turbulence's, and the noise adds its
+    // own variance over every sample.
+    let per = (1.0 / dt).round().max(1.0) as usize;
     let per_sample = [&rn, &re]
         .iter()
-        .map(|r| variance(r) * 2.0 * integral_time_s(r, dt) / dt)
+        .map(|r| {
+            let slow: Vec<f64> = r.chunks(per).map(mean).collect();
+            let var_slow = variance(&slow);
+            let white = (variance(r) - var_slow).max(0.0);
+            white + var_slow * 2.0 * integral_time_s(&slow, dt * per as f64) / dt
+        })
         .sum::<f64>()
         / 2.0;
-    let var_b = per_sample * 0.5 * (inv[(2, 2)] + inv[(3, 3)]);
+    // The formula's integral time is short-sighted over one turn (the
+    // mean and the turbulence's slowest part are one), so the
+    // counter-turning pattern's own size, its two components' mean
+    // square, stands in where it is the larger.
+    let var_b = (per_sample * 0.5 * (inv[(2, 2)] + inv[(3, 3)])).max(0.5 * (cx * cx + cy * cy));
     let k = prior_n * prior_n / (prior_n * prior_n + var_b);
     if !(k.is_finite() && k > 0.0) {
         return false;
@@ -845,11 +868,45 @@ pub fn turbulence(series: &WindSeries) -> Option<Turbulence> {
         let n = whole.map_or(0.0, |(_, a)| (0.5 * a).max(0.0));
         [n, n]
     });
-    let var_along = (variance(along) - na).max(0.0);
-    let var_cross = (variance(cross) - nc).max(0.0);
+    // The accelerometers' variances are taken on block means as long as
+    // half a period of the top of the band: the white noise in them falls
+    // by the block's length, and with it the error of taking it out,
+    // which in light air is most of the error. What the blocks average
+    // away of the turbulence itself is their mean variance within, from
+    // the structure function the EDR fit gives (a few per cent at most).
+    let eps = whole.map(|(e, _)| e);
+    let (var_along, var_cross, noise_se) = match &native {
+        Some(x) => {
+            let n = ((0.5 / (f_top * x.dt)).round() as usize).clamp(1, x.along.len().max(1));
+            let within = |c2: f64| {
+                eps.map_or(0.0, |e| {
+                    (1..n)
+                        .map(|k| (n - k) as f64 * c2 * (e * k as f64 * x.dt * speed).powf(2.0 / 3.0))
+                        .sum::<f64>()
+                        / (n * n) as f64
+                })
+            };
+            let blocks = |v: &[f64]| -> Vec<f64> { v.chunks_exact(n).map(mean).collect() };
+            let nb = n as f64;
+            // The white-noise estimate's own standard error, through the
+            // blocks: successive differences share a sample, so about
+            // sqrt(3 / N) of the noise variance.
+            let noise_se = |v: f64| v * (3.0 / along.len().max(1) as f64).sqrt() / nb;
+            (
+                (variance(&blocks(along)) - na / nb + within(C2_LONGITUDINAL)).max(0.0),
+                (variance(&blocks(cross)) - nc / nb + within(4.0 / 3.0 * C2_LONGITUDINAL)).max(0.0),
+                [noise_se(na), noise_se(nc)],
+            )
+        }
+        None => (
+            (variance(along) - na).max(0.0),
+            (variance(cross) - nc).max(0.0),
+            [0.0, 0.0],
+        ),
+    };
     let noise_var = 0.5 * (na + nc);
-    let se_along = variance_se(var_along, duration, integral_time_s(&g.along, g.dt));
-    let se_cross = variance_se(var_cross, duration, integral_time_s(&g.cross, g.dt));
+    let se_along = variance_se(var_along, duration, integral_time_s(&g.along, g.dt)).hypot(noise_se[0]);
+    let se_cross = variance_se(var_cross, duration, integral_time_s(&g.cross, g.dt)).hypot(noise_se[1]);
     let sum_se = se_along.hypot(se_cross);
     let intensity = if speed > 0.0 {
         (0.5 * (var_along + var_cross)).sqrt() / speed
@@ -1095,9 +1152,16 @@ mod tests {
         for accel in [Some([0.0, 0.0]), None] {
             let biased = wind_series(&af, &hover_with(10.0, 40.0, accel, [0.5, -0.5]), 1.2).unwrap();
             let (sd, n, e) = spread(&biased);
-            assert!(biased.heading_part_var > 0.01, "{accel:?}: {}", biased.heading_part_var);
+            assert!(
+                biased.heading_part_var > 0.01,
+                "{accel:?}: {}",
+                biased.heading_part_var
+            );
             assert!(sd < 0.02, "{accel:?}: the series spreads {sd} m/s");
-            assert!((n - n0).abs() < 0.05 && (e - e0).abs() < 0.05, "{accel:?}: {n} {e} against {n0} {e0}");
+            assert!(
+                (n - n0).abs() < 0.05 && (e - e0).abs() < 0.05,
+                "{accel:?}: {n} {e} against {n0} {e0}"
+            );
         }
     }
 

@@ -411,12 +411,18 @@ fn drag_params(d: DragRaw, mass_kg: f64) -> Result<DragParams, (&'static str, St
         ));
     }
     for (key, set) in [("harmonics", &harmonics), ("side_harmonics", &d.side_harmonics)] {
-        if set.iter().any(|h| h.order == 0 || !h.cos.is_finite() || !h.sin.is_finite()) {
+        if set
+            .iter()
+            .any(|h| h.order == 0 || !h.cos.is_finite() || !h.sin.is_finite())
+        {
             return Err((key, format!("each of {key} needs order >= 1 and finite cos, sin")));
         }
         let total: f64 = set.iter().map(|h| h.cos.hypot(h.sin)).sum();
         if total >= 0.9 {
-            return Err((key, format!("{key} amplitudes sum to {total:.2}; must stay below 0.9")));
+            return Err((
+                key,
+                format!("{key} amplitudes sum to {total:.2}; must stay below 0.9"),
+            ));
         }
     }
     let tilt_coeff = d.tilt_coeff.unwrap_or(0.0);

@@ -58,7 +58,10 @@ pub fn airframe_toml_with(original: &str, drag: &DragParams) -> Result<String, S
     if let (Some(deg), true) = (drag.tilt_judged_deg, drag.tilt_coeff != 0.0) {
         d.insert("tilt_judged_deg".into(), toml::Value::Float(round(deg, 1)));
     }
-    for (key, set) in [("harmonics", &drag.harmonics), ("side_harmonics", &drag.side_harmonics)] {
+    for (key, set) in [
+        ("harmonics", &drag.harmonics),
+        ("side_harmonics", &drag.side_harmonics),
+    ] {
         let hs: Vec<toml::Value> = set
             .iter()
             .map(|h| {

@@ -292,7 +292,11 @@ fn a_box_bodys_side_force_is_fitted_and_the_wind_series_leans_back_onto_the_flow
             largest = largest.max(truth.abs());
         }
     }
-    assert!(largest.to_degrees() > 5.0, "the box leans {:.1} deg", largest.to_degrees());
+    assert!(
+        largest.to_degrees() > 5.0,
+        "the box leans {:.1} deg",
+        largest.to_degrees()
+    );
     assert!(worst < 0.15 * largest, "lean off by {worst} of {largest} rad");
     // A turn's wind series, from the steps' tilts at 5 Hz, with and
     // without the side force: the lean goes round with the heading
@@ -320,7 +324,10 @@ fn a_box_bodys_side_force_is_fitted_and_the_wind_series_leans_back_onto_the_flow
         let mut a = af.clone();
         a.drag = Some(drag.clone());
         let w = wind_series(&a, &series, rho).unwrap().wind;
-        let dirs: Vec<f64> = w.iter().map(|w| (-w.east_mps).atan2(-w.north_mps).to_degrees()).collect();
+        let dirs: Vec<f64> = w
+            .iter()
+            .map(|w| (-w.east_mps).atan2(-w.north_mps).to_degrees())
+            .collect();
         dirs.iter()
             .map(|d| crate::estimator::circular::angle_diff(*d, turn.from_deg).abs())
             .fold(0.0, f64::max)
