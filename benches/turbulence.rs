@@ -9,7 +9,8 @@
 //! horizontal TKE is judged against the variances the vehicle met over the
 //! point's window (the simulator's true wind at the vehicle), its EDR
 //! against the field's (from the spectrum's parameters); the reported
-//! standard errors against those errors.
+//! standard errors against those errors. A last table flies the same
+//! points with no turbulence at all: what each reads there is its floor.
 
 use std::path::Path;
 use std::time::Instant;
@@ -111,7 +112,7 @@ fn fly(c: &Case) -> Outcome {
         Ok(sim) => sim,
         Err(e) => return failed(e.to_string()),
     };
-    let field = sim.turbulence_truth().expect("a von Karman field");
+    let field = sim.turbulence_truth();
     let mut core = Core::new(&cfg, RunMode::MeasureOnce);
     let mut truth: Vec<TruthState> = Vec::new();
     let mut next_tick = 0.0;
@@ -144,7 +145,7 @@ fn fly(c: &Case) -> Outcome {
             t.tke_horizontal.se,
             0.5 * (real.var_u_m2_s2 + real.var_v_m2_s2),
         )),
-        edr: t.edr.map(|e| (e, t.edr_se_factor, field.edr_m23_s)),
+        edr: t.edr.zip(field).map(|(e, f)| (e, t.edr_se_factor, f.edr_m23_s)),
         note: t.edr_missing.clone(),
         failed: false,
     }
@@ -271,6 +272,41 @@ fn main() {
                 .or_default() += 1;
         }
     }
+    // The floor: the same points in a steady wind.
+    let calm: Vec<Case> = (0..ZOO.len())
+        .flat_map(|zoo| {
+            TURNS.iter().flat_map(move |&turn| {
+                winds.iter().map(move |&wind| Case {
+                    zoo,
+                    turn,
+                    sigma: 0.0,
+                    length: 100.0,
+                    wind,
+                    seed: 1000 + zoo as u64,
+                })
+            })
+        })
+        .collect();
+    let floor = run_parallel(&calm, fly);
+    println!("No turbulence (the floor): the horizontal TKE each point reads in a steady wind, (m/s)^2, and its reported se");
+    println!();
+    let head: Vec<String> = winds.iter().map(|w| format!("{w} m/s")).collect();
+    println!("| airframe, turn | {} |", head.join(" | "));
+    println!("|---|{}", "---:|".repeat(winds.len()));
+    for (zi, z) in ZOO.iter().enumerate() {
+        for turn in TURNS {
+            let cells: Vec<String> = floor
+                .iter()
+                .filter(|o| o.case.zoo == zi && o.case.turn == turn)
+                .map(|o| match o.tke {
+                    Some((e, se, _)) => format!("{e:.3} +- {se:.3}"),
+                    None => format!("failed: {}", o.note.as_deref().unwrap_or("-")),
+                })
+                .collect();
+            println!("| {}, {turn} | {} |", z.name, cells.join(" | "));
+        }
+    }
+    println!();
     println!("Points without an EDR or a record, by reason:");
     for (k, v) in reasons {
         println!("- {v} x {k}");
