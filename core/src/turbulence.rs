@@ -378,7 +378,7 @@ fn remove_body_offset(forces: &mut [ForceAt], prior_n: f64) -> bool {
         })
         .unzip();
     let span = forces[n - 1].t_s - forces[0].t_s;
-    if !(span > 0.0) {
+    if span.is_nan() || span <= 0.0 {
         return false;
     }
     let dt = span / (n - 1) as f64;

@@ -230,7 +230,11 @@ fn side_orders(af: &Airframe, turns: &[&RefTurn]) -> Vec<u32> {
 pub fn fit_side(af: &Airframe, turns: &[&RefTurn], drag: &DragParams, orders: &[u32]) -> Vec<Harmonic> {
     let spec = FitSpec::new(Vec::new(), TiltTerm::Held(drag.tilt_coeff));
     let (_, _, rv) = rows(af, turns, &spec);
-    if orders.is_empty() || rv.len() < 2 * orders.len() + 2 || !(drag.cd_area_m2 > 0.0) {
+    if orders.is_empty()
+        || rv.len() < 2 * orders.len() + 2
+        || drag.cd_area_m2.is_nan()
+        || drag.cd_area_m2 <= 0.0
+    {
         return Vec::new();
     }
     let a: Vec<Vec<f64>> = rv
