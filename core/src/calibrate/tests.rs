@@ -9,55 +9,73 @@ use crate::estimator::density;
 use crate::estimator::direction::attitude_of_tilt;
 use crate::estimator::speed::G;
 
+/// 16-step turns in `winds` (speed m/s, from deg), each step's tilt (north,
+/// east, tan of the lean) from `tilt(step, speed, from)`, no noise.
+fn turns_with(
+    winds: &[(f64, f64)],
+    tilt: impl Fn(&StepSample, f64, f64) -> (f64, f64),
+    heading_offset_deg: f64,
+) -> Vec<RefTurn> {
+    winds
+        .iter()
+        .map(|&(v, from)| {
+            let steps = (0..16)
+                .map(|i| {
+                    let mut s = StepSample {
+                        t_s: f64::from(i),
+                        heading_deg: 22.5 * f64::from(i) + heading_offset_deg,
+                        roll_deg: 0.0,
+                        pitch_deg: 0.0,
+                        power: vec![f64::NAN; 4],
+                        pressure_pa: None,
+                        temperature_c: None,
+                        vn_mps: Some(0.0),
+                        ve_mps: Some(0.0),
+                        alt_m_msl: None,
+                    };
+                    let (n, e) = tilt(&s, v, from);
+                    let (roll, pitch) = attitude_of_tilt(n, e, s.heading_deg);
+                    s.roll_deg = roll;
+                    s.pitch_deg = pitch;
+                    s
+                })
+                .collect();
+            RefTurn {
+                name: format!("{v}"),
+                steps,
+                speed_mps: v,
+                from_deg: from,
+            }
+        })
+        .collect()
+}
+
 /// 16-step turns in winds of 3 to 12 m/s from a drag whose area falls
 /// with the tilt as the cross-flow term says (gamma = -1), no noise.
 fn turns(af: &Airframe, cda: f64, k: f64, gamma: f64) -> Vec<RefTurn> {
     let weight = af.mass_kg * G;
-    [
+    let winds = [
         (3.0, 20.0),
         (5.0, 140.0),
         (8.0, 260.0),
         (10.0, 75.0),
         (12.0, 300.0),
-    ]
-    .iter()
-    .map(|&(v, from): &(f64, f64)| {
-        let steps = (0..16)
-            .map(|i| {
-                let mut s = StepSample {
-                    t_s: f64::from(i),
-                    heading_deg: 22.5 * f64::from(i),
-                    roll_deg: 0.0,
-                    pitch_deg: 0.0,
-                    power: vec![f64::NAN; 4],
-                    pressure_pa: None,
-                    temperature_c: None,
-                    vn_mps: Some(0.0),
-                    ve_mps: Some(0.0),
-                    alt_m_msl: None,
-                };
-                let rho = density::density(af.air_density, &s);
-                // Solve m g tan(a) = 1/2 rho CdA (1 + gamma tan^2 a) V^2 + k V.
-                let mut t = 0.0;
-                for _ in 0..50 {
-                    t = (0.5 * rho * cda * tilt_factor(gamma, t) * v * v + k * v) / weight;
-                }
-                // The vehicle leans into the wind, towards where it comes from.
-                let f = from.to_radians();
-                let (roll, pitch) = attitude_of_tilt(t * f.cos(), t * f.sin(), s.heading_deg);
-                s.roll_deg = roll;
-                s.pitch_deg = pitch;
-                s
-            })
-            .collect();
-        RefTurn {
-            name: format!("{v}"),
-            steps,
-            speed_mps: v,
-            from_deg: from,
-        }
-    })
-    .collect()
+    ];
+    turns_with(
+        &winds,
+        |s, v, from| {
+            let rho = density::density(af.air_density, s);
+            // Solve m g tan(a) = 1/2 rho CdA (1 + gamma tan^2 a) V^2 + k V.
+            let mut t = 0.0;
+            for _ in 0..50 {
+                t = (0.5 * rho * cda * tilt_factor(gamma, t) * v * v + k * v) / weight;
+            }
+            // The vehicle leans into the wind, towards where it comes from.
+            let f = from.to_radians();
+            (t * f.cos(), t * f.sin())
+        },
+        0.0,
+    )
 }
 
 #[test]
@@ -228,39 +246,23 @@ fn the_one_standard_error_rule_takes_the_simplest_within_the_best_ones_noise() {
 /// the flow wherever the flow is off an axis.
 fn box_turns(af: &Airframe, area_x: f64, area_y: f64, k: f64) -> Vec<RefTurn> {
     let weight = af.mass_kg * G;
-    [(4.0, 20.0), (7.0, 140.0), (10.0, 260.0), (12.0, 75.0)]
-        .iter()
-        .map(|&(v, from): &(f64, f64)| {
-            let steps = (0..16)
-                .map(|i| {
-                    let mut s = turns(af, 0.05, 0.0, 0.0)[0].steps[0].clone();
-                    s.t_s = f64::from(i);
-                    s.heading_deg = 22.5 * f64::from(i) + 5.0;
-                    let rho = density::density(af.air_density, &s);
-                    let psi = (from - s.heading_deg).to_radians();
-                    let (sp, cp) = psi.sin_cos();
-                    let q = 0.5 * rho * v * v / weight;
-                    // The tilt that answers the force, body frame.
-                    let lin = k * v / weight;
-                    let (fx, fy) = (
-                        q * area_x * cp * cp.abs() + lin * cp,
-                        q * area_y * sp * sp.abs() + lin * sp,
-                    );
-                    let (sh, ch) = s.heading_deg.to_radians().sin_cos();
-                    let (roll, pitch) = attitude_of_tilt(fx * ch - fy * sh, fx * sh + fy * ch, s.heading_deg);
-                    s.roll_deg = roll;
-                    s.pitch_deg = pitch;
-                    s
-                })
-                .collect();
-            RefTurn {
-                name: format!("{v}"),
-                steps,
-                speed_mps: v,
-                from_deg: from,
-            }
-        })
-        .collect()
+    turns_with(
+        &[(4.0, 20.0), (7.0, 140.0), (10.0, 260.0), (12.0, 75.0)],
+        |s, v, from| {
+            let rho = density::density(af.air_density, s);
+            let psi = (from - s.heading_deg).to_radians();
+            let (sp, cp) = psi.sin_cos();
+            let (q, lin) = (0.5 * rho * v * v / weight, k * v / weight);
+            // The tilt that answers the force, body frame, then north-east.
+            let (fx, fy) = (
+                q * area_x * cp * cp.abs() + lin * cp,
+                q * area_y * sp * sp.abs() + lin * sp,
+            );
+            let (sh, ch) = s.heading_deg.to_radians().sin_cos();
+            (fx * ch - fy * sh, fx * sh + fy * ch)
+        },
+        5.0,
+    )
 }
 
 #[test]
