@@ -2,7 +2,8 @@
 //! the air's force on the vehicle at every accelerometer report (or,
 //! without them, every attitude report's force balance with the
 //! acceleration differentiated from the velocity), inverted through the
-//! calibrated drag with its heading harmonics; then the along- and
+//! calibrated drag with its heading harmonics and side force, the force
+//! fixed in the body frame taken out; then the along- and
 //! cross-wind variances, turbulence intensity, TKE and the eddy dissipation
 //! rate from the second-order structure function under Taylor's
 //! hypothesis, each with its standard error and the band it covers.
@@ -16,9 +17,11 @@
 //! residual correlated over seconds, several times a light turbulence's
 //! variance (the turbulence bench, docs/src/validation.md).
 //!
-//! What limits it (the same bench): the calibration's windage error, a
-//! wind error that goes with the heading, which one turn's statistics
-//! cannot tell from the air's own variance at the turn's period.
+//! What limits it (the same bench): in light air, the accelerometers'
+//! noise and what the calibration still misses of the windage, a wind
+//! error that goes with the heading, which one turn's statistics cannot
+//! tell from the air's own variance at the turn's period (its floor
+//! table: a few hundredths of (m/s)^2).
 
 use crate::airframe::Airframe;
 use crate::estimator::direction::tilt_vector_ne;
