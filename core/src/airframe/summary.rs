@@ -37,9 +37,11 @@ impl Airframe {
                 if d.tilt_coeff != 0.0 {
                     s.push_str(&format!(", tilt term {}", num(d.tilt_coeff, 3)));
                 }
-                if !d.harmonics.is_empty() {
-                    let orders: Vec<String> = d.harmonics.iter().map(|h| h.order.to_string()).collect();
-                    s.push_str(&format!(", harmonics of order {}", orders.join(", ")));
+                for (what, set) in [("harmonics", &d.harmonics), ("side force", &d.side_harmonics)] {
+                    if !set.is_empty() {
+                        let orders: Vec<String> = set.iter().map(|h| h.order.to_string()).collect();
+                        s.push_str(&format!(", {what} of order {}", orders.join(", ")));
+                    }
                 }
                 if d.model_sd_mps > 0.0 {
                     s.push_str(&format!(", model error {} m/s", num(d.model_sd_mps, 3)));
