@@ -279,28 +279,32 @@ pub fn wind_series(airframe: &Airframe, series: &Series, rho: f64) -> Option<Win
                 TRUSTED_RESPONSE_X / (2.0 * std::f64::consts::PI * h),
             )
         };
-    let before: Vec<WindAt> = forces
-        .iter()
-        .filter_map(|f| wind_at(f.t_s, f.heading_deg, f.north_n, f.east_n))
-        .collect();
-    let wind: Vec<WindAt> = if remove_body_offset(&mut forces, BODY_OFFSET_PRIOR_MPS2 * airframe.mass_kg) {
+    let winds = |forces: &[ForceAt]| -> Vec<WindAt> {
         forces
             .iter()
             .filter_map(|f| wind_at(f.t_s, f.heading_deg, f.north_n, f.east_n))
             .collect()
-    } else {
-        before.clone()
     };
-    let heading_part_var = if wind.len() == before.len() && !wind.is_empty() {
-        0.5 * wind
-            .iter()
-            .zip(&before)
-            .map(|(a, b)| (a.north_mps - b.north_mps).powi(2) + (a.east_mps - b.east_mps).powi(2))
-            .sum::<f64>()
-            / wind.len() as f64
-    } else {
-        0.0
-    };
+    let before = winds(&forces);
+    let (wind, heading_part_var) =
+        if remove_body_offset(&mut forces, BODY_OFFSET_PRIOR_MPS2 * airframe.mass_kg) {
+            let wind = winds(&forces);
+            // The horizontal TKE of what came out: the same samples
+            // invert (or not) with and without it.
+            let var = if wind.len() == before.len() && !wind.is_empty() {
+                0.5 * wind
+                    .iter()
+                    .zip(&before)
+                    .map(|(a, b)| (a.north_mps - b.north_mps).powi(2) + (a.east_mps - b.east_mps).powi(2))
+                    .sum::<f64>()
+                    / wind.len() as f64
+            } else {
+                0.0
+            };
+            (wind, var)
+        } else {
+            (before, 0.0)
+        };
     Some(WindSeries {
         wind,
         drag_from,
@@ -366,6 +370,11 @@ fn remove_body_offset(forces: &mut [ForceAt], prior_n: f64) -> bool {
         return false;
     }
     let (bx, by, cx, cy) = (x[2], x[3], x[4], x[5]);
+    // b turned to a sample's heading: its north and east parts.
+    let turned = |f: &ForceAt| {
+        let (s, c) = f.heading_deg.to_radians().sin_cos();
+        (bx * c - by * s, bx * s + by * c)
+    };
     // What b's variance is judged on: the force less its mean and b's
     // pattern, the counter-turning one left in: taken out too, it would
     // take with it the slow turbulence that fills b as much as it fills
@@ -373,11 +382,8 @@ fn remove_body_offset(forces: &mut [ForceAt], prior_n: f64) -> bool {
     let (rn, re): (Vec<f64>, Vec<f64>) = forces
         .iter()
         .map(|f| {
-            let (s, c) = f.heading_deg.to_radians().sin_cos();
-            (
-                f.north_n - x[0] - bx * c + by * s,
-                f.east_n - x[1] - bx * s - by * c,
-            )
+            let (n, e) = turned(f);
+            (f.north_n - x[0] - n, f.east_n - x[1] - e)
         })
         .unzip();
     let span = forces[n - 1].t_s - forces[0].t_s;
@@ -414,9 +420,9 @@ fn remove_body_offset(forces: &mut [ForceAt], prior_n: f64) -> bool {
         return false;
     }
     for f in forces.iter_mut() {
-        let (s, c) = f.heading_deg.to_radians().sin_cos();
-        f.north_n -= k * (bx * c - by * s);
-        f.east_n -= k * (bx * s + by * c);
+        let (n, e) = turned(f);
+        f.north_n -= k * n;
+        f.east_n -= k * e;
     }
     true
 }
@@ -1070,12 +1076,11 @@ mod tests {
         assert!(attitude_at(&a, -0.1).is_none() && attitude_at(&a, 1.1).is_none());
     }
 
-    /// A still vehicle hovering in a steady wind at `heading`, tilted as
-    /// its drag asks, for `secs` at 25 Hz: its attitude, its (zero)
-    /// velocity, and, with `accel_bias`, accelerometers biased by it.
     /// A vehicle hovering still in a steady wind (its tilt fixed in the
-    /// north-east frame) while it turns through 500 deg, at 25 Hz;
-    /// `attitude_bias` (roll, pitch, deg) is added to every attitude report.
+    /// north-east frame) while it turns from `heading` through 12.5 deg/s,
+    /// for `secs` at 25 Hz: its attitude, its (zero) velocity, and, with
+    /// `accel_bias`, accelerometers biased by it; `attitude_bias` (roll,
+    /// pitch, deg) is added to every attitude report.
     fn hover_with(heading: f64, secs: f64, accel_bias: Option<[f64; 2]>, attitude_bias: [f64; 2]) -> Series {
         let n = (secs * 25.0) as usize;
         let t = |i: usize| i as f64 / 25.0;

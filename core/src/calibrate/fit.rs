@@ -37,6 +37,14 @@ struct RowAt {
     psi: f64,
 }
 
+impl RowAt {
+    /// The weight that turns this row's force residual into speed: one
+    /// over dF/dv = rho CdA v + k for drag area `cda` and linear term `k`.
+    fn speed_weight(&self, cda: f64, k: f64) -> f64 {
+        1.0 / (self.rho * cda * self.v + k).max(1e-3)
+    }
+}
+
 fn rows(af: &Airframe, turns: &[&RefTurn], spec: &FitSpec) -> Equations {
     let weight = af.mass_kg * G;
     let (mut a, mut b, mut rv) = (Vec::new(), Vec::new(), Vec::new());
@@ -160,9 +168,8 @@ pub fn fit_spec(af: &Airframe, turns: &[&RefTurn], spec: &FitSpec) -> Result<Dra
     let degenerate = || CalibrateError::Degenerate("no solution".into());
     let ones = vec![1.0; a.len()];
     let mut x = solve_physical(&a, &b, &ones, unknowns, &signed, &held).ok_or_else(degenerate)?;
-    let slope = |x: &[f64], r: &RowAt| r.rho * x[0] * r.v + x[1];
     if x[0] > 0.0 {
-        let w: Vec<f64> = rv.iter().map(|r| 1.0 / slope(&x, r).max(1e-3)).collect();
+        let w: Vec<f64> = rv.iter().map(|r| r.speed_weight(x[0], x[1])).collect();
         x = solve_physical(&a, &b, &w, unknowns, &signed, &held).ok_or_else(degenerate)?;
     }
     let a0 = x[0];
@@ -252,7 +259,7 @@ pub fn fit_side(af: &Airframe, turns: &[&RefTurn], drag: &DragParams, orders: &[
     let side: Vec<f64> = rv.iter().map(|r| r.side).collect();
     let w: Vec<f64> = rv
         .iter()
-        .map(|r| 1.0 / (r.rho * drag.cd_area_m2 * r.v + drag.linear_coeff).max(1e-3))
+        .map(|r| r.speed_weight(drag.cd_area_m2, drag.linear_coeff))
         .collect();
     let cols: Vec<usize> = (0..2 * orders.len()).collect();
     let Some(y) = solve(&a, &side, &cols, &w) else {
