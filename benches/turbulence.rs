@@ -1,5 +1,8 @@
 //! The turbulence bench: `cargo bench --bench turbulence` (add `-- --quick`
-//! for one wind, one length scale and one sigma per airframe).
+//! for one wind, one length scale and one sigma per airframe, and
+//! `--points` for every point's figures as CSV before the tables;
+//! `--dump AIRFRAME,TURN,SIGMA,LENGTH,WIND,SEED` flies one point and prints
+//! its wind series beside the truth's).
 //!
 //! Each point is flown by the daemon's core against the simulator in a von
 //! Kármán field (the simulator's own model: it shares nothing with the
@@ -78,6 +81,10 @@ struct Outcome {
     case: Case,
     /// (estimated horizontal TKE, its SE, realised horizontal TKE).
     tke: Option<(f64, f64, f64)>,
+    /// (estimated along- and cross-wind variances, the realised ones,
+    /// the heading-locked part taken out and the turbulence's share put
+    /// back, the noise taken out), (m/s)^2.
+    parts: Option<[f64; 7]>,
     /// (estimated EDR, its SE factor, the field's EDR).
     edr: Option<(f64, Option<f64>, f64)>,
     /// Why the point gave no EDR, or did not end.
@@ -86,6 +93,11 @@ struct Outcome {
 }
 
 fn fly(c: &Case) -> Outcome {
+    fly_with(c, false)
+}
+
+/// Fly one case; with `dump`, print its wind series beside the truth.
+fn fly_with(c: &Case, dump: bool) -> Outcome {
     let z = &ZOO[c.zoo];
     let cfg = DaemonConfig::from_text(
         Path::new("bench-config.toml"),
@@ -104,6 +116,7 @@ fn fly(c: &Case) -> Outcome {
     let failed = |why: String| Outcome {
         case: c.clone(),
         tke: None,
+        parts: None,
         edr: None,
         note: Some(why),
         failed: true,
@@ -116,12 +129,12 @@ fn fly(c: &Case) -> Outcome {
     let mut core = Core::new(&cfg, RunMode::MeasureOnce);
     let mut truth: Vec<TruthState> = Vec::new();
     let mut next_tick = 0.0;
-    let record: Record = loop {
+    let (record, samples): (Record, _) = loop {
         sim.step(0.01);
         let t = sim.time_s();
         truth.push(sim.truth());
         zoo::exchange(&mut sim, &mut core, t, &mut next_tick);
-        if let Some((r, _)) = core.poll_record() {
+        if let Some(r) = core.poll_record() {
             break r;
         }
         if t > POINT_LIMIT_S {
@@ -135,6 +148,21 @@ fn fly(c: &Case) -> Outcome {
         return failed("no turbulence".into());
     };
     let (t1, t0) = (record.vehicle_time_s, record.vehicle_time_s - record.duration_s);
+    if dump {
+        println!("# truth window {t0:.2} .. {t1:.2} s");
+        println!("t_s,north,east,heading,true_north,true_east");
+        let mut j = 0;
+        for w in &samples.wind {
+            while j + 1 < truth.len() && truth[j + 1].t_s <= w.t_s {
+                j += 1;
+            }
+            let tr = &truth[j];
+            println!(
+                "{:.3},{:.4},{:.4},{:.1},{:.4},{:.4}",
+                w.t_s, w.north_mps, w.east_mps, w.heading_deg, tr.wind_n_mps, tr.wind_e_mps
+            );
+        }
+    }
     let Some(real) = realised_turbulence(&truth, t0, t1) else {
         return failed("no truth over the point".into());
     };
@@ -145,6 +173,15 @@ fn fly(c: &Case) -> Outcome {
             t.tke_horizontal.se,
             0.5 * (real.var_u_m2_s2 + real.var_v_m2_s2),
         )),
+        parts: Some([
+            t.var_along.value,
+            t.var_cross.value,
+            real.var_u_m2_s2,
+            real.var_v_m2_s2,
+            t.heading_part_var.unwrap_or(0.0),
+            t.heading_part_turbulence.unwrap_or(0.0),
+            t.noise_var,
+        ]),
         edr: t.edr.zip(field).map(|(e, f)| (e, t.edr_se_factor, f.edr_m23_s)),
         note: t.edr_missing.clone(),
         failed: false,
@@ -196,7 +233,35 @@ fn row(label: &str, outs: &[&Outcome]) -> String {
 const HEADER: &str = "| {} | points | flown | with TKE | TKE bias | TKE RMSE | TKE within 1 se | within 2 se | with EDR | EDR factor (geo. mean) | EDR factor (RMS) | EDR within x1.5 | EDR within 1 se | within 2 se |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|";
 
 fn main() {
-    let quick = std::env::args().any(|a| a == "--quick");
+    let args: Vec<String> = std::env::args().collect();
+    if let Some(i) = args.iter().position(|a| a == "--dump") {
+        // One case, `--dump AIRFRAME,TURN,SIGMA,LENGTH,WIND,SEED`: its
+        // wind series beside the truth's, as CSV.
+        let spec = args.get(i + 1).map(String::as_str).unwrap_or("");
+        let f: Vec<&str> = spec.split(',').collect();
+        let num = |k: usize| f.get(k).and_then(|v| v.parse::<f64>().ok());
+        let zoo = ZOO.iter().position(|z| Some(&z.name) == f.first());
+        let turn = TURNS.iter().find(|t| f.get(1) == Some(*t));
+        match (zoo, turn, num(2), num(3), num(4), num(5)) {
+            (Some(zoo), Some(turn), Some(sigma), Some(length), Some(wind), Some(seed)) => {
+                let o = fly_with(
+                    &Case {
+                        zoo,
+                        turn,
+                        sigma,
+                        length,
+                        wind,
+                        seed: seed as u64,
+                    },
+                    true,
+                );
+                println!("tke {:?} parts {:?} note {:?}", o.tke, o.parts, o.note);
+            }
+            _ => eprintln!("--dump AIRFRAME,TURN,SIGMA,LENGTH,WIND,SEED"),
+        }
+        return;
+    }
+    let quick = args.iter().any(|a| a == "--quick");
     let wall = Instant::now();
     let (sigmas, lengths, winds): (&[f64], &[f64], &[f64]) = if quick {
         (&[1.0], &[100.0], &[6.0])
@@ -236,6 +301,33 @@ fn main() {
     );
     println!();
     let outs = run_parallel(&cases, fly);
+    if args.iter().any(|a| a == "--points") {
+        // Every point, for a closer look: what the table rows sum up.
+        println!("airframe,turn,sigma,length,wind,seed,tke,tke_se,tke_true,var_along,var_cross,true_along,true_cross,heading_part,put_back,noise");
+        for o in &outs {
+            let c = &o.case;
+            let (Some((e, se, t)), Some(p)) = (o.tke, o.parts) else {
+                continue;
+            };
+            println!(
+                "{},{},{},{},{},{},{e:.5},{se:.5},{t:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5}",
+                ZOO[c.zoo].name,
+                c.turn,
+                c.sigma,
+                c.length,
+                c.wind,
+                c.seed,
+                p[0],
+                p[1],
+                p[2],
+                p[3],
+                p[4],
+                p[5],
+                p[6]
+            );
+        }
+        println!();
+    }
     println!("{}", HEADER.replace("{}", "airframe, turn"));
     for (zi, z) in ZOO.iter().enumerate() {
         for turn in TURNS {

@@ -406,6 +406,7 @@ fn a_turbulence_panel_beside_the_wind_where_points_have_one() {
             edr_range_m: Some([2.0, 20.0]),
             noise_var: 0.0,
             heading_part_var: None,
+            heading_part_turbulence: None,
             duration_s: 86.0,
         });
     }

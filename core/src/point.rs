@@ -86,21 +86,13 @@ pub fn evaluate(
     // force fixed in the body frame (by `wind_series`) and, in a
     // continuous turn, whose windage error turns with it once a turn, the
     // heading's first four harmonics.
-    let heading_part = series.as_mut().map(|s| {
-        let harmonics = if point.continuous {
-            crate::turbulence::remove_heading_harmonics(&mut s.wind, 4)
-        } else {
-            0.0
-        };
-        s.heading_part_var + harmonics
-    });
-    let turbulence = series
-        .as_ref()
-        .and_then(crate::turbulence::turbulence)
-        .map(|t| match heading_part {
-            Some(v) if v > 0.0 => t.with_heading_part(v),
-            _ => t,
-        });
+    if let Some(s) = series.as_mut() {
+        if point.continuous {
+            let part = crate::turbulence::remove_heading_harmonics(&mut s.wind, 4);
+            s.heading_part = std::mem::take(&mut s.heading_part).and(part);
+        }
+    }
+    let turbulence = series.as_ref().and_then(crate::turbulence::turbulence);
     let wind = series.map(|s| s.wind).unwrap_or_default();
     let record = Record {
         time_utc,

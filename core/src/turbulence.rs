@@ -97,10 +97,43 @@ pub struct WindSeries {
     pub drag_from: DragFrom,
     /// The highest frequency the series is trusted to, Hz.
     pub top_hz: f64,
-    /// The horizontal TKE of the part fixed in the body frame that was
-    /// taken out of the series (its wind went round with the heading),
-    /// (m/s)^2.
-    pub heading_part_var: f64,
+    /// What went round with the heading and was taken out of the series:
+    /// the force fixed in the body frame, and whatever its caller takes
+    /// out after ([`remove_heading_harmonics`]), added here.
+    pub heading_part: HeadingPart,
+}
+
+/// What went round with the heading and was taken out of a wind series,
+/// and where in the spectrum it took from. The air's own eddies fill any
+/// pattern a little, and what came out with the pattern is put back into
+/// the variances as its expectation (`turbulence`).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct HeadingPart {
+    /// The horizontal TKE of what came out, (m/s)^2.
+    pub removed: f64,
+    /// The patterns taken out: each took about `bins` frequency bins'
+    /// worth (1 / the series' span) of the series' spectrum at `hz`.
+    pub patterns: Vec<Pattern>,
+}
+
+/// One pattern taken out of a series, where it sits in the spectrum.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pattern {
+    /// Its frequency in time, Hz.
+    pub hz: f64,
+    /// The share of one frequency bin of both components it takes: a sine
+    /// and cosine pair fitted to each component takes one; a vector
+    /// turning one way, half.
+    pub bins: f64,
+}
+
+impl HeadingPart {
+    /// Both parts together.
+    pub fn and(mut self, other: HeadingPart) -> Self {
+        self.removed += other.removed;
+        self.patterns.extend(other.patterns);
+        self
+    }
 }
 
 /// Half the window of the central difference that gives the acceleration,
@@ -286,30 +319,45 @@ pub fn wind_series(airframe: &Airframe, series: &Series, rho: f64) -> Option<Win
             .collect()
     };
     let before = winds(&forces);
-    let (wind, heading_part_var) =
-        if remove_body_offset(&mut forces, BODY_OFFSET_PRIOR_MPS2 * airframe.mass_kg) {
-            let wind = winds(&forces);
-            // The horizontal TKE of what came out: the same samples
-            // invert (or not) with and without it.
-            let var = if wind.len() == before.len() && !wind.is_empty() {
-                0.5 * wind
-                    .iter()
-                    .zip(&before)
-                    .map(|(a, b)| (a.north_mps - b.north_mps).powi(2) + (a.east_mps - b.east_mps).powi(2))
-                    .sum::<f64>()
-                    / wind.len() as f64
-            } else {
-                0.0
-            };
-            (wind, var)
-        } else {
-            (before, 0.0)
+    let (wind, heading_part) =
+        match remove_body_offset(&mut forces, BODY_OFFSET_PRIOR_MPS2 * airframe.mass_kg) {
+            Some(k) => {
+                let wind = winds(&forces);
+                // The mean square wind of what came out: the same samples
+                // invert (or not) with and without it.
+                let square = if wind.len() == before.len() && !wind.is_empty() {
+                    wind.iter()
+                        .zip(&before)
+                        .map(|(a, b)| (a.north_mps - b.north_mps).powi(2) + (a.east_mps - b.east_mps).powi(2))
+                        .sum::<f64>()
+                        / wind.len() as f64
+                } else {
+                    0.0
+                };
+                // The body-fixed pattern turns once a turn: half a bin at the
+                // turn's rate, shrunk as it was taken out (the posterior's
+                // mean square of the turbulence's part of it is (1 - k)^2 b^2
+                // + k var_b: k var_b is what the series lost).
+                let span = forces.last().map_or(0.0, |f| f.t_s) - forces.first().map_or(0.0, |f| f.t_s);
+                let patterns = turn_rate_hz(&wind, span)
+                    .map(|hz| Pattern { hz, bins: 0.5 * k })
+                    .into_iter()
+                    .collect();
+                (
+                    wind,
+                    HeadingPart {
+                        removed: 0.5 * square,
+                        patterns,
+                    },
+                )
+            }
+            None => (before, HeadingPart::default()),
         };
     Some(WindSeries {
         wind,
         drag_from,
         top_hz,
-        heading_part_var,
+        heading_part,
     })
 }
 
@@ -342,11 +390,14 @@ const BODY_OFFSET_PRIOR_MPS2: f64 = 0.05;
 /// series it goes round with the heading, a variance that a clean
 /// airframe in light air reads as several times the turbulence's. The
 /// turbulence's own share at the turn's period is what the shrinking
-/// keeps. Returns whether anything was taken out.
-fn remove_body_offset(forces: &mut [ForceAt], prior_n: f64) -> bool {
+/// keeps: the posterior mean of the turbulence's part of the pattern is
+/// (1 - k) b, and its mean square (1 - k)^2 b^2 + k var(b_ls), so k
+/// var(b_ls) per axis is what the turbulence is expected to have lost.
+/// Returns k where anything was taken out.
+fn remove_body_offset(forces: &mut [ForceAt], prior_n: f64) -> Option<f64> {
     let n = forces.len();
     if n < 8 {
-        return false;
+        return None;
     }
     // Normal equations of [D0n, D0e, bx, by, cx, cy]: rows n = D0n + bx c
     // - by s + cx c + cy s, e = D0e + bx s + by c - cx s + cy c. The c
@@ -362,12 +413,10 @@ fn remove_body_offset(forces: &mut [ForceAt], prior_n: f64) -> bool {
         ata += rn * rn.transpose() + re * re.transpose();
         atb += rn * f.north_n + re * f.east_n;
     }
-    let Some(inv) = ata.try_inverse() else {
-        return false;
-    };
+    let inv = ata.try_inverse()?;
     let x = inv * atb;
     if !x.iter().all(|v| v.is_finite()) {
-        return false;
+        return None;
     }
     let (bx, by, cx, cy) = (x[2], x[3], x[4], x[5]);
     // b turned to a sample's heading: its north and east parts.
@@ -388,7 +437,7 @@ fn remove_body_offset(forces: &mut [ForceAt], prior_n: f64) -> bool {
         .unzip();
     let span = forces[n - 1].t_s - forces[0].t_s;
     if span.is_nan() || span <= 0.0 {
-        return false;
+        return None;
     }
     let dt = span / (n - 1) as f64;
     // b's variance: the residual's, per sample, through the normal
@@ -417,14 +466,24 @@ fn remove_body_offset(forces: &mut [ForceAt], prior_n: f64) -> bool {
     let var_b = (per_sample * 0.5 * (inv[(2, 2)] + inv[(3, 3)])).max(0.5 * (cx * cx + cy * cy));
     let k = prior_n * prior_n / (prior_n * prior_n + var_b);
     if !(k.is_finite() && k > 0.0) {
-        return false;
+        return None;
     }
     for f in forces.iter_mut() {
         let (n, e) = turned(f);
         f.north_n -= k * n;
         f.east_n -= k * e;
     }
-    true
+    Some(k)
+}
+
+/// How fast a series' heading turned, turns a second over `span` s (the
+/// way it went, out and back alike); None where it did not.
+fn turn_rate_hz(wind: &[WindAt], span: f64) -> Option<f64> {
+    let turned: f64 = wind
+        .windows(2)
+        .map(|p| ((p[1].heading_deg - p[0].heading_deg + 180.0).rem_euclid(360.0) - 180.0).abs())
+        .sum();
+    (span > 0.0 && turned > 0.0).then(|| turned / 360.0 / span)
 }
 
 /// Take the part of a continuous turn's wind that goes with the heading
@@ -433,12 +492,14 @@ fn remove_body_offset(forces: &mut [ForceAt], prior_n: f64) -> bool {
 /// windage the calibration misses goes round with the vehicle once a turn,
 /// and reads as a variance of a few tenths of (m/s)^2; what comes out with
 /// it is the turbulence at the turn's harmonics, which cannot be told from
-/// it. Returns the horizontal TKE of what was taken out, (m/s)^2.
-pub fn remove_heading_harmonics(wind: &mut [WindAt], orders: usize) -> f64 {
+/// it one by one. Returns the horizontal TKE of what came out, and where
+/// in the spectrum it came from, for [`turbulence`] to put the air's
+/// expected share of it back.
+pub fn remove_heading_harmonics(wind: &mut [WindAt], orders: usize) -> HeadingPart {
     use nalgebra::{DMatrix, DVector};
     let cols = 1 + 2 * orders;
     if wind.len() <= 4 * cols {
-        return 0.0;
+        return HeadingPart::default();
     }
     let mut removed = 0.0;
     let a = DMatrix::from_fn(wind.len(), cols, |i, j| {
@@ -463,7 +524,10 @@ pub fn remove_heading_harmonics(wind: &mut [WindAt], orders: usize) -> f64 {
                 .map(|w| if comp == 0 { w.north_mps } else { w.east_mps }),
         );
         let Ok(x) = svd.solve(&b, 1e-9) else {
-            return removed;
+            return HeadingPart {
+                removed,
+                patterns: Vec::new(),
+            };
         };
         // The mean stays: only the harmonics come out.
         let mut fit = &a * &x;
@@ -477,7 +541,21 @@ pub fn remove_heading_harmonics(wind: &mut [WindAt], orders: usize) -> f64 {
             }
         }
     }
-    removed
+    // The k-th harmonic of a turn at f turns a second is a pattern at k f
+    // in time (out and back, the sine's half spreads over the bins beside
+    // it): a pair on each component, a bin's worth each.
+    let span = wind[wind.len() - 1].t_s - wind[0].t_s;
+    let patterns = turn_rate_hz(wind, span)
+        .map(|rate| {
+            (1..=orders)
+                .map(|k| Pattern {
+                    hz: k as f64 * rate,
+                    bins: 1.0,
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    HeadingPart { removed, patterns }
 }
 
 /// The accelerometers' trusted top frequency, Hz, where they cover the
@@ -596,10 +674,15 @@ pub struct Turbulence {
     /// The horizontal TKE of the part that went round with the heading,
     /// taken out before the statistics, (m/s)^2: the force fixed in the
     /// body frame ([`WindSeries::heading_part_var`]) and, in a continuous
-    /// turn, the heading's harmonics ([`remove_heading_harmonics`]). Half
-    /// of it widens the variances' and TKEs' standard errors.
+    /// turn, the heading's harmonics ([`remove_heading_harmonics`]), as
+    /// the series carries it ([`WindSeries::heading_part`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub heading_part_var: Option<f64>,
+    /// The turbulence's expected share of `heading_part_var`, (m/s)^2,
+    /// put back into the variances (each gets it whole, and so the
+    /// horizontal TKE) and into their standard errors ([`HeadingPart`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub heading_part_turbulence: Option<f64>,
     /// Seconds of series.
     pub duration_s: f64,
 }
@@ -609,21 +692,6 @@ struct Grid {
     along: Vec<f64>,
     cross: Vec<f64>,
     dt: f64,
-}
-
-impl Turbulence {
-    /// Note a heading-locked part of `var` (m/s)^2 taken out of the series
-    /// before: half of it, the share that may have been the air's, widens
-    /// every variance's standard error.
-    pub fn with_heading_part(mut self, var: f64) -> Self {
-        let w = 0.5 * var;
-        self.heading_part_var = Some(var);
-        for v in [&mut self.var_along, &mut self.var_cross, &mut self.tke_horizontal] {
-            v.se = v.se.hypot(w);
-        }
-        self.tke.se = self.tke.se.hypot(1.5 * w);
-        self
-    }
 }
 
 /// The grid, the mean wind speed and the mean wind's unit vector and
@@ -902,20 +970,47 @@ pub fn turbulence(series: &WindSeries) -> Option<Turbulence> {
             // sqrt(3 / N) of the noise variance.
             let noise_se = |v: f64| v * (3.0 / along.len().max(1) as f64).sqrt() / nb;
             (
-                (variance(&blocks(along)) - na / nb + within(C2_LONGITUDINAL)).max(0.0),
-                (variance(&blocks(cross)) - nc / nb + within(4.0 / 3.0 * C2_LONGITUDINAL)).max(0.0),
+                variance(&blocks(along)) - na / nb + within(C2_LONGITUDINAL),
+                variance(&blocks(cross)) - nc / nb + within(4.0 / 3.0 * C2_LONGITUDINAL),
                 [noise_se(na), noise_se(nc)],
             )
         }
-        None => (
-            (variance(along) - na).max(0.0),
-            (variance(cross) - nc).max(0.0),
-            [0.0, 0.0],
-        ),
+        None => (variance(along) - na, variance(cross) - nc, [0.0, 0.0]),
     };
     let noise_var = 0.5 * (na + nc);
-    let se_along = variance_se(var_along, duration, integral_time_s(&g.along, g.dt)).hypot(noise_se[0]);
-    let se_cross = variance_se(var_cross, duration, integral_time_s(&g.cross, g.dt)).hypot(noise_se[1]);
+    // What went round with the heading and came out before took the
+    // turbulence's share at its frequencies with it, and the noise's: it
+    // goes back into both variances (a pattern that turns with the vehicle
+    // has no direction of its own), and widens their standard errors by
+    // its own size (it stands for the air's share of a pattern of a few
+    // degrees of freedom, whose spread is about its mean). The
+    // turbulence's share is the patterns' part of a von Karman spectrum at
+    // the series' integral time over the band's bins; the noise's, its
+    // white level over the patterns' bins.
+    let part = &series.heading_part;
+    let back = if part.patterns.is_empty() {
+        0.0
+    } else {
+        let t_int = 0.5 * (integral_time_s(&g.along, g.dt) + integral_time_s(&g.cross, g.dt));
+        let shape = |f: f64| (1.0 + 70.8 * (f * t_int).powi(2)).powf(-5.0 / 6.0);
+        let band: f64 = (1..=((f_top * duration).floor() as usize).max(1))
+            .map(|j| shape(j as f64 / duration))
+            .sum();
+        let taken: f64 = part.patterns.iter().map(|p| p.bins * shape(p.hz)).sum();
+        let bins: f64 = part.patterns.iter().map(|p| p.bins).sum();
+        let share = (taken / band).clamp(0.0, 0.5);
+        let tke_after = (0.5 * (var_along + var_cross)).max(0.0);
+        share / (1.0 - share) * tke_after + bins * 2.0 * noise_var / along.len().max(1) as f64
+    };
+    // Held non-negative only now: the noise taken out of a light air's
+    // variance, and the share put back, each err either way.
+    let (var_along, var_cross) = ((var_along + back).max(0.0), (var_cross + back).max(0.0));
+    let se_along = variance_se(var_along, duration, integral_time_s(&g.along, g.dt))
+        .hypot(noise_se[0])
+        .hypot(back);
+    let se_cross = variance_se(var_cross, duration, integral_time_s(&g.cross, g.dt))
+        .hypot(noise_se[1])
+        .hypot(back);
     let sum_se = se_along.hypot(se_cross);
     let intensity = if speed > 0.0 {
         (0.5 * (var_along + var_cross)).sqrt() / speed
@@ -947,7 +1042,8 @@ pub fn turbulence(series: &WindSeries) -> Option<Turbulence> {
         drag_from: Some(series.drag_from),
         edr_range_m: None,
         noise_var,
-        heading_part_var: None,
+        heading_part_var: (part.removed > 0.0).then_some(part.removed),
+        heading_part_turbulence: (part.removed > 0.0).then_some(back),
         duration_s: duration,
     };
     out.edr_missing = if duration < MIN_EDR_DURATION_S {
@@ -1028,7 +1124,7 @@ mod tests {
             wind: wind.to_vec(),
             drag_from: DragFrom::Velocity,
             top_hz: 1.25,
-            heading_part_var: 0.0,
+            heading_part: HeadingPart::default(),
         };
         let t = turbulence(&series(&wind)).unwrap();
         assert!(t.var_along.value.abs() < 1e-12 && t.var_cross.value.abs() < 1e-12);
@@ -1137,7 +1233,7 @@ mod tests {
         let af = crate::airframe::test_quad("cd_area_m2 = 0.04");
         let truth = wind_series(&af, &hover(10.0, 40.0, Some([0.0, 0.0])), 1.2).unwrap();
         // The wind itself stays: nothing turns with the body.
-        assert!(truth.heading_part_var < 1e-12, "{}", truth.heading_part_var);
+        assert!(truth.heading_part.removed < 1e-12, "{:?}", truth.heading_part);
         let spread = |s: &WindSeries| {
             let w = &s.wind;
             let (mn, me) = (
@@ -1161,9 +1257,9 @@ mod tests {
             let biased = wind_series(&af, &hover_with(10.0, 40.0, accel, [0.5, -0.5]), 1.2).unwrap();
             let (sd, n, e) = spread(&biased);
             assert!(
-                biased.heading_part_var > 0.01,
-                "{accel:?}: {}",
-                biased.heading_part_var
+                biased.heading_part.removed > 0.01,
+                "{accel:?}: {:?}",
+                biased.heading_part
             );
             assert!(sd < 0.02, "{accel:?}: the series spreads {sd} m/s");
             assert!(
@@ -1218,6 +1314,85 @@ mod tests {
         }
     }
 
+    /// A continuous turn, out and back (8 s a turn), through a wind that
+    /// knows nothing of the heading: a first-order Gauss-Markov process of
+    /// 1 m/s and 3 s on each component, 25 samples a second, drawn by a
+    /// small generator of its own. The heading's harmonics take part of
+    /// the window's variance with them; put back as its expectation, the
+    /// mean over many windows is the window's own, where without it it
+    /// falls well short.
+    #[test]
+    fn the_turbulence_a_continuous_turns_harmonics_take_goes_back_in_expectation() {
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        let mut normal = || {
+            // xorshift64 and Box-Muller.
+            let mut uniform = || {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                ((state >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+            };
+            let (u, v) = (uniform(), uniform());
+            (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
+        };
+        let (dt, tau, n): (f64, f64, usize) = (0.04, 3.0, 400);
+        let a = (-dt / tau).exp();
+        let (mut with, mut without, mut truth) = (0.0, 0.0, 0.0);
+        let windows = 200;
+        for _ in 0..windows {
+            let (mut x, mut y) = (normal(), normal());
+            let mut wind: Vec<WindAt> = (0..n)
+                .map(|i| {
+                    x = a * x + (1.0 - a * a).sqrt() * normal();
+                    y = a * y + (1.0 - a * a).sqrt() * normal();
+                    // 360 deg out in the first half, back in the second.
+                    let turned = if i < n / 2 { i } else { n - i } as f64 * 360.0 / (n / 2) as f64;
+                    WindAt {
+                        t_s: i as f64 * dt,
+                        north_mps: 3.0 + x,
+                        east_mps: 4.0 + y,
+                        heading_deg: turned.rem_euclid(360.0),
+                    }
+                })
+                .collect();
+            let tke = |w: &[WindAt]| {
+                let m = w.len() as f64;
+                let (mn, me) = (
+                    w.iter().map(|w| w.north_mps).sum::<f64>() / m,
+                    w.iter().map(|w| w.east_mps).sum::<f64>() / m,
+                );
+                0.5 * w
+                    .iter()
+                    .map(|w| (w.north_mps - mn).powi(2) + (w.east_mps - me).powi(2))
+                    .sum::<f64>()
+                    / m
+            };
+            truth += tke(&wind);
+            let part = remove_heading_harmonics(&mut wind, 4);
+            assert_eq!(part.patterns.len(), 4);
+            assert!(
+                (part.patterns[0].hz - 0.125).abs() < 0.002,
+                "{:?}",
+                part.patterns[0]
+            );
+            let mut series = WindSeries {
+                wind,
+                drag_from: DragFrom::Accelerometers,
+                top_hz: 2.5,
+                heading_part: part,
+            };
+            with += turbulence(&series).unwrap().tke_horizontal.value;
+            series.heading_part.patterns.clear();
+            without += turbulence(&series).unwrap().tke_horizontal.value;
+        }
+        let (with, without) = (with / truth, without / truth);
+        assert!(
+            (with - 1.0).abs() < 0.12,
+            "put back: {with} of the windows' TKE ({without} left out)"
+        );
+        assert!(without < 0.85, "left out: {without} of the windows' TKE");
+    }
+
     /// A continuous turn's wind with a windage error that goes round with
     /// the heading: taken out, the mean stays and the error's variance is
     /// what is returned.
@@ -1234,7 +1409,7 @@ mod tests {
                 }
             })
             .collect();
-        let removed = remove_heading_harmonics(&mut wind, 4);
+        let removed = remove_heading_harmonics(&mut wind, 4).removed;
         let want = 0.5 * (0.4f64.powi(2) / 2.0 + 0.3f64.powi(2) / 2.0);
         assert!((removed - want).abs() < 1e-9, "{removed} against {want}");
         for w in &wind {
