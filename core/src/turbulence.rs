@@ -180,6 +180,11 @@ const MIN_EDR_DURATION_S: f64 = 30.0;
 const MIN_TAYLOR_WIND_MPS: f64 = 1.5;
 const MAX_TAYLOR_INTENSITY: f64 = 0.5;
 
+/// Student's t at the normal's one-sigma quantile (0.8413), two and three
+/// degrees of freedom: the EDR's spread from three or four quarters.
+const T_ONE_SIGMA_2_DOF: f64 = 1.3213;
+const T_ONE_SIGMA_3_DOF: f64 = 1.1966;
+
 /// The largest separation the EDR's fit uses, m: well inside the
 /// inertial subrange of a boundary layer whose integral scales are tens to
 /// hundreds of metres.
@@ -1077,10 +1082,14 @@ pub fn turbulence(series: &WindSeries) -> Option<Turbulence> {
             .collect();
         out.edr = Some(eps.cbrt());
         out.edr_range_m = Some(range_m);
+        // The spread of three or four is itself uncertain: Student's t
+        // at its degrees of freedom makes the factor cover 68 % as a
+        // normal's one sigma would.
         out.edr_se_factor = (logs.len() >= 3).then(|| {
             let m = mean(&logs);
             let sd = (logs.iter().map(|l| (l - m) * (l - m)).sum::<f64>() / (logs.len() - 1) as f64).sqrt();
-            (sd / (logs.len() as f64).sqrt()).exp()
+            let t = if logs.len() == 3 { T_ONE_SIGMA_2_DOF } else { T_ONE_SIGMA_3_DOF };
+            (t * sd / (logs.len() as f64).sqrt()).exp()
         });
     }
     Some(out)
