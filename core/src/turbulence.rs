@@ -185,6 +185,14 @@ const MAX_TAYLOR_INTENSITY: f64 = 0.5;
 const T_ONE_SIGMA_2_DOF: f64 = 1.3213;
 const T_ONE_SIGMA_3_DOF: f64 = 1.1966;
 
+/// How well the turbulence within a block is known, relative: the 2/3
+/// law at the band's top (a few metres, near the vehicle's own size) and
+/// the EDR it takes (within a factor of 1.5 on the turbulence bench).
+const WITHIN_UNCERTAINTY: f64 = 0.5;
+
+/// The fewest blocks a longer block leaves the variances.
+const MIN_BLOCKS: usize = 16;
+
 /// The largest separation the EDR's fit uses, m: well inside the
 /// inertial subrange of a boundary layer whose integral scales are tens to
 /// hundreds of metres.
@@ -950,17 +958,20 @@ pub fn turbulence(series: &WindSeries) -> Option<Turbulence> {
         let n = whole.map_or(0.0, |(_, a)| (0.5 * a).max(0.0));
         [n, n]
     });
-    // The accelerometers' variances are taken on block means as long as
-    // half a period of the top of the band: the white noise in them falls
-    // by the block's length, and with it the error of taking it out,
-    // which in light air is most of the error. What the blocks average
-    // away of the turbulence itself is their mean variance within, from
-    // the structure function the EDR fit gives (a few per cent at most).
+    // The accelerometers' variances are taken on block means: the white
+    // noise in them falls by the block's length, and with it the error of
+    // taking it out, which in light air is most of the error. What the
+    // blocks average away of the turbulence itself is their mean variance
+    // within, from the structure function the EDR fit gives, known to
+    // about half (`WITHIN_UNCERTAINTY`). The block is as long as half a
+    // period of the band's top, or 2, 5 or 10 times that where the noise
+    // it saves outweighs what the within term's error costs (light air),
+    // with 16 blocks at least.
     let eps = whole.map(|(e, _)| e);
     let (var_along, var_cross, noise_se) = match &native {
         Some(x) => {
-            let n = ((0.5 / (f_top * x.dt)).round() as usize).clamp(1, x.along.len().max(1));
-            let within = |c2: f64| {
+            let total = x.along.len().max(1);
+            let within = |n: usize, c2: f64| {
                 eps.map_or(0.0, |e| {
                     (1..n)
                         .map(|k| (n - k) as f64 * c2 * (e * k as f64 * x.dt * speed).powf(2.0 / 3.0))
@@ -968,19 +979,48 @@ pub fn turbulence(series: &WindSeries) -> Option<Turbulence> {
                         / (n * n) as f64
                 })
             };
+            // The noise's two errors, through the blocks: its estimate's
+            // (successive differences share a sample, so about sqrt(3 / N)
+            // of the noise variance), and what the blocks' own noise
+            // happened to be (a variance over M blocks: sqrt(2 / M) of
+            // it). Successive differences are mostly within a block, the
+            // blocks' variance is of their means: the two are all but
+            // independent. In light air the second is most of the error.
+            let noise_se = |n: usize, v: f64| {
+                let m = (total / n).max(1) as f64;
+                v / n as f64 * (3.0 / total as f64 + 2.0 / m).sqrt()
+            };
+            let errors = |n: usize| {
+                [
+                    noise_se(n, na).hypot(WITHIN_UNCERTAINTY * within(n, C2_LONGITUDINAL)),
+                    noise_se(n, nc).hypot(WITHIN_UNCERTAINTY * within(n, 4.0 / 3.0 * C2_LONGITUDINAL)),
+                ]
+            };
+            let n0 = ((0.5 / (f_top * x.dt)).round() as usize).clamp(1, total);
+            let n = [1, 2, 5, 10]
+                .into_iter()
+                .map(|k| k * n0)
+                .filter(|&n| n == n0 || total / n >= MIN_BLOCKS)
+                .min_by(|&a, &b| {
+                    let (ea, eb) = (errors(a), errors(b));
+                    ea[0].hypot(ea[1]).total_cmp(&eb[0].hypot(eb[1]))
+                })
+                .unwrap_or(n0);
             let blocks = |v: &[f64]| -> Vec<f64> { v.chunks_exact(n).map(mean).collect() };
             let nb = n as f64;
-            // The white-noise estimate's own standard error, through the
-            // blocks: successive differences share a sample, so about
-            // sqrt(3 / N) of the noise variance.
-            let noise_se = |v: f64| v * (3.0 / along.len().max(1) as f64).sqrt() / nb;
             (
-                variance(&blocks(along)) - na / nb + within(C2_LONGITUDINAL),
-                variance(&blocks(cross)) - nc / nb + within(4.0 / 3.0 * C2_LONGITUDINAL),
-                [noise_se(na), noise_se(nc)],
+                variance(&blocks(along)) - na / nb + within(n, C2_LONGITUDINAL),
+                variance(&blocks(cross)) - nc / nb + within(n, 4.0 / 3.0 * C2_LONGITUDINAL),
+                errors(n),
             )
         }
-        None => (variance(along) - na, variance(cross) - nc, [0.0, 0.0]),
+        // The differentiated velocity's noise is correlated over the
+        // difference's window: M windows' worth of it over the series.
+        None => {
+            let m = (duration / (2.0 * ACCEL_HALF_WINDOW_S)).max(1.0);
+            let real = |v: f64| v * (2.0 / m).sqrt();
+            (variance(along) - na, variance(cross) - nc, [real(na), real(nc)])
+        }
     };
     let noise_var = 0.5 * (na + nc);
     // What went round with the heading and came out before took the
