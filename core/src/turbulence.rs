@@ -1008,10 +1008,27 @@ pub fn turbulence(series: &WindSeries) -> Option<Turbulence> {
                 .unwrap_or(n0);
             let blocks = |v: &[f64]| -> Vec<f64> { v.chunks_exact(n).map(mean).collect() };
             let nb = n as f64;
+            let (ba, bc) = (blocks(along), blocks(cross));
+            // Noise that is not white (correlated over a few samples, as
+            // an airframe's own buffeting is) is more in the blocks than
+            // the successive samples say. Successive blocks say how much
+            // more, less what the turbulence puts between them (the
+            // structure function at a block's separation): what they see
+            // beyond the white noise widens the standard errors.
+            let excess = |b: &[f64], white: f64, c2: f64| {
+                let d = b.windows(2).map(|p| (p[1] - p[0]).powi(2)).sum::<f64>()
+                    / b.len().saturating_sub(1).max(1) as f64;
+                let turb = eps.map_or(0.0, |e| c2 * (e * nb * x.dt * speed).powf(2.0 / 3.0));
+                (0.5 * (d - turb) - white / nb).max(0.0)
+            };
+            let [ea, ec] = errors(n);
             (
-                variance(&blocks(along)) - na / nb + within(n, C2_LONGITUDINAL),
-                variance(&blocks(cross)) - nc / nb + within(n, 4.0 / 3.0 * C2_LONGITUDINAL),
-                errors(n),
+                variance(&ba) - na / nb + within(n, C2_LONGITUDINAL),
+                variance(&bc) - nc / nb + within(n, 4.0 / 3.0 * C2_LONGITUDINAL),
+                [
+                    ea.hypot(excess(&ba, na, C2_LONGITUDINAL)),
+                    ec.hypot(excess(&bc, nc, 4.0 / 3.0 * C2_LONGITUDINAL)),
+                ],
             )
         }
         // The differentiated velocity's noise is correlated over the
@@ -1128,7 +1145,11 @@ pub fn turbulence(series: &WindSeries) -> Option<Turbulence> {
         out.edr_se_factor = (logs.len() >= 3).then(|| {
             let m = mean(&logs);
             let sd = (logs.iter().map(|l| (l - m) * (l - m)).sum::<f64>() / (logs.len() - 1) as f64).sqrt();
-            let t = if logs.len() == 3 { T_ONE_SIGMA_2_DOF } else { T_ONE_SIGMA_3_DOF };
+            let t = if logs.len() == 3 {
+                T_ONE_SIGMA_2_DOF
+            } else {
+                T_ONE_SIGMA_3_DOF
+            };
             (t * sd / (logs.len() as f64).sqrt()).exp()
         });
     }
