@@ -686,9 +686,9 @@ pub struct Turbulence {
     pub noise_var: f64,
     /// The horizontal TKE of the part that went round with the heading,
     /// taken out before the statistics, (m/s)^2: the force fixed in the
-    /// body frame ([`WindSeries::heading_part_var`]) and, in a continuous
-    /// turn, the heading's harmonics ([`remove_heading_harmonics`]), as
-    /// the series carries it ([`WindSeries::heading_part`]).
+    /// body frame and, in a continuous turn, the heading's harmonics
+    /// ([`remove_heading_harmonics`]), as the series carries it
+    /// ([`WindSeries::heading_part`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub heading_part_var: Option<f64>,
     /// The turbulence's expected share of `heading_part_var`, (m/s)^2,
