@@ -315,7 +315,7 @@ impl LinkQuality {
     }
 
     /// The streams to ask for again now: those asked for that arrived at
-    /// less than [`SHORT_RATE`] of the rate asked over their last window
+    /// less than `SHORT_RATE` of the rate asked over their last window
     /// (2 s, doubling to 30 s while a stream stays short, back to 2 s once
     /// it comes). A request or the autopilot's answer may be lost on a
     /// lossy link; asking once would leave the measurement without the

@@ -35,7 +35,7 @@
 //!    hover came before and after it, so they are cut to the median length
 //!    of the turn's other plateaus (the first keeps its end, the last its
 //!    start). Then each plateau's first [`SETTLE_S`] is dropped and the rest
-//!    averaged into a [`CollectedStep`]: roll and pitch arithmetically,
+//!    averaged into a [`CollectedStep`](windhover_core::steps::CollectedStep): roll and pitch arithmetically,
 //!    heading circularly, ESC power (V*I per motor, from ESC_TELEMETRY_x_TO_y
 //!    or ESC_STATUS), rpm, SERVO_OUTPUT_RAW pwm, SCALED_PRESSURE pressure
 //!    and temperature, GLOBAL_POSITION_INT velocity and altitude; NaN or
@@ -62,7 +62,7 @@
 //!
 //! Each turn becomes a `PointData` (lat/lon where the turn started,
 //! altitudes averaged over the steps' windows) evaluated by
-//! [`point::evaluate`], exactly as the daemon evaluates its points: the
+//! [`point::evaluate`](windhover_core::point::evaluate), exactly as the daemon evaluates its points: the
 //! same power-signal choice, estimator and record. `time_utc` is the tlog
 //! timestamp of the turn's end; `vehicle_time_s` and `duration_s` are on
 //! the time line above; `point_index` counts the turns in the log from 0;

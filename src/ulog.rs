@@ -3,7 +3,7 @@
 //!
 //! A 16-byte header ("ULog", 0x01 0x12 0x35, version, start time), then
 //! messages of `u16 size, u8 type, payload`. The definitions come first:
-//! `F` formats ("name:type field;type[n] field;..." with nested formats),
+//! `F` formats (`"name:type field;type[n] field;..."` with nested formats),
 //! `I` information (boot time in UTC among them), parameters. Then the
 //! data: `A` subscribes a message id to a format, `D` carries one sample
 //! of it (`u16 id` then the packed fields, trailing padding left out), `L`
@@ -157,7 +157,7 @@ impl Formats {
         })
     }
 
-    /// Where field `path` ("q[2]", "esc[3].esc_rpm", "lat") of format
+    /// Where field `path` (`"q[2]"`, `"esc[3].esc_rpm"`, `"lat"`) of format
     /// `format` lies: its type and byte offset.
     pub fn locate(&self, format: &str, path: &str) -> Option<(Prim, usize)> {
         let mut ty = format.to_string();

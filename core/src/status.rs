@@ -1,5 +1,5 @@
-//! How a point or a pattern ended: `Status`, written "ok" or "aborted:
-//! <reason>" in the results, and why it stopped early, one `AbortReason`
+//! How a point or a pattern ended: `Status`, written `"ok"` or
+//! `"aborted: <reason>"` in the results, and why it stopped early, one `AbortReason`
 //! variant per rule the manoeuvre enforces, so code and tests match the
 //! cause; its `Display` is the text the status texts and results carry. A
 //! reason read back from a log or a results file is kept as its text

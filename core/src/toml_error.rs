@@ -36,7 +36,7 @@ pub enum ConfigError {
 /// A place in a file: path and, when known, 1-based line and column.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Location {
-    /// The file (or a name such as "<inline>").
+    /// The file (or a name such as `"<inline>"`).
     pub path: PathBuf,
     /// 1-based line and column, when the error has a span.
     pub line_col: Option<(usize, usize)>,

@@ -33,7 +33,7 @@ pub struct Score {
     /// Leave-one-turn-out speed RMS error, m/s, and its standard error.
     pub cv: Option<(f64, f64)>,
     /// The same of the turns left out flown as 4-step turns
-    /// ([`sub_turn_errors`]): what the harmonics are judged by.
+    /// (`sub_turn_errors`): what the harmonics are judged by.
     pub cv4: Option<(f64, f64)>,
     /// Leave-one-turn-out direction RMS error, degrees.
     pub cv_dir_deg: Option<f64>,
@@ -109,7 +109,7 @@ fn paired_gain(c: &Ranked, base: &Ranked) -> Option<(f64, f64)> {
 /// parameters; of those the first listed (the plainer: the tilt term at 0
 /// before -1) unless a later one is better on the data it was fitted to
 /// and, turn by turn, on what was left out by more than one standard
-/// error of that gain ([`paired_gain`]). So a richer model must earn its
+/// error of that gain (`paired_gain`). So a richer model must earn its
 /// terms by more than the noise of the score that ranks it, and a form as
 /// rich as the plainer must read the left-out turns better by more than
 /// chance: on ArduCopter SITL, five turns read 0.056 m/s left out with the

@@ -221,7 +221,7 @@ impl Manoeuvre {
     }
 
     /// Steps whose dwell the link thinned, since the start: each went on
-    /// to collect its samples (see [`THIN_SHARE`]).
+    /// to collect its samples (see `stepped::THIN_SHARE`).
     pub fn thinned_steps(&self) -> u64 {
         self.thinned_steps
     }
