@@ -24,6 +24,7 @@
 //! table: a few hundredths of (m/s)^2).
 
 use crate::airframe::Airframe;
+use crate::estimator::circular::angle_diff;
 use crate::estimator::direction::tilt_vector_ne;
 use crate::estimator::speed::{invert_drag, G};
 
@@ -169,6 +170,7 @@ const MAX_ATTITUDE_GAP_S: f64 = 0.5;
 /// function, D_LL(r) = C2 (eps r)^(2/3) (Pope, *Turbulent Flows*, 6.2);
 /// the transverse one is 4/3 of it.
 const C2_LONGITUDINAL: f64 = 2.0;
+const C2_TRANSVERSE: f64 = C2_LONGITUDINAL * 4.0 / 3.0;
 
 /// Shortest point that gives an EDR, s: the structure function needs lags
 /// up to a few seconds and enough of them to average.
@@ -351,8 +353,7 @@ pub fn wind_series(airframe: &Airframe, series: &Series, rho: f64) -> Option<Win
                 // turn's rate, shrunk as it was taken out (the posterior's
                 // mean square of the turbulence's part of it is (1 - k)^2 b^2
                 // + k var_b: k var_b is what the series lost).
-                let span = forces.last().map_or(0.0, |f| f.t_s) - forces.first().map_or(0.0, |f| f.t_s);
-                let patterns = turn_rate_hz(&wind, span)
+                let patterns = turn_rate_hz(&wind)
                     .map(|hz| Pattern { hz, bins: 0.5 * k })
                     .into_iter()
                     .collect();
@@ -489,12 +490,13 @@ fn remove_body_offset(forces: &mut [ForceAt], prior_n: f64) -> Option<f64> {
     Some(k)
 }
 
-/// How fast a series' heading turned, turns a second over `span` s (the
+/// How fast a series' heading turned, turns a second over its span (the
 /// way it went, out and back alike); None where it did not.
-fn turn_rate_hz(wind: &[WindAt], span: f64) -> Option<f64> {
+fn turn_rate_hz(wind: &[WindAt]) -> Option<f64> {
+    let span = wind.last()?.t_s - wind.first()?.t_s;
     let turned: f64 = wind
         .windows(2)
-        .map(|p| ((p[1].heading_deg - p[0].heading_deg + 180.0).rem_euclid(360.0) - 180.0).abs())
+        .map(|p| angle_diff(p[1].heading_deg, p[0].heading_deg).abs())
         .sum();
     (span > 0.0 && turned > 0.0).then(|| turned / 360.0 / span)
 }
@@ -557,8 +559,7 @@ pub fn remove_heading_harmonics(wind: &mut [WindAt], orders: usize) -> HeadingPa
     // The k-th harmonic of a turn at f turns a second is a pattern at k f
     // in time (out and back, the sine's half spreads over the bins beside
     // it): a pair on each component, a bin's worth each.
-    let span = wind[wind.len() - 1].t_s - wind[0].t_s;
-    let patterns = turn_rate_hz(wind, span)
+    let patterns = turn_rate_hz(wind)
         .map(|rate| {
             (1..=orders)
                 .map(|k| Pattern {
@@ -775,6 +776,11 @@ fn native(wind: &[WindAt], mean: [f64; 4]) -> Native {
     Native { along, cross, dt }
 }
 
+/// The mean square difference of successive samples.
+fn step_square(v: &[f64]) -> f64 {
+    v.windows(2).map(|p| (p[1] - p[0]).powi(2)).sum::<f64>() / v.len().saturating_sub(1).max(1) as f64
+}
+
 /// The white noise each component of a series carries whose noise is
 /// white from sample to sample (the accelerometers'): half the mean square
 /// difference of successive samples, less what the turbulence itself adds
@@ -783,13 +789,10 @@ fn native(wind: &[WindAt], mean: [f64; 4]) -> Native {
 /// neighbouring samples, so it is measured, and its variances taken, at
 /// the series' own rate.
 fn white_noise(x: &Native, speed: f64, eps: Option<f64>) -> [f64; 2] {
-    let d1 = |v: &[f64]| {
-        v.windows(2).map(|p| (p[1] - p[0]).powi(2)).sum::<f64>() / v.len().saturating_sub(1).max(1) as f64
-    };
     let d_ll = eps.map_or(0.0, |e| C2_LONGITUDINAL * (e * speed * x.dt).powf(2.0 / 3.0));
     [
-        (0.5 * (d1(&x.along) - d_ll)).max(0.0),
-        (0.5 * (d1(&x.cross) - 4.0 / 3.0 * d_ll)).max(0.0),
+        (0.5 * (step_square(&x.along) - d_ll)).max(0.0),
+        (0.5 * (step_square(&x.cross) - 4.0 / 3.0 * d_ll)).max(0.0),
     ]
 }
 
@@ -912,7 +915,7 @@ fn dissipation(
     }
     // D_LL = C2 eps^(2/3) r^(2/3), D_NN = 4/3 of it.
     let eps_l = (b_l / C2_LONGITUDINAL).powf(1.5);
-    let eps_t = (b_t / (C2_LONGITUDINAL * 4.0 / 3.0)).powf(1.5);
+    let eps_t = (b_t / C2_TRANSVERSE).powf(1.5);
     Some(((eps_l * eps_t).sqrt(), 0.5 * (a_l + a_t)))
 }
 
@@ -993,7 +996,7 @@ pub fn turbulence(series: &WindSeries) -> Option<Turbulence> {
             let errors = |n: usize| {
                 [
                     noise_se(n, na).hypot(WITHIN_UNCERTAINTY * within(n, C2_LONGITUDINAL)),
-                    noise_se(n, nc).hypot(WITHIN_UNCERTAINTY * within(n, 4.0 / 3.0 * C2_LONGITUDINAL)),
+                    noise_se(n, nc).hypot(WITHIN_UNCERTAINTY * within(n, C2_TRANSVERSE)),
                 ]
             };
             let n0 = ((0.5 / (f_top * x.dt)).round() as usize).clamp(1, total);
@@ -1016,18 +1019,17 @@ pub fn turbulence(series: &WindSeries) -> Option<Turbulence> {
             // structure function at a block's separation): what they see
             // beyond the white noise widens the standard errors.
             let excess = |b: &[f64], white: f64, c2: f64| {
-                let d = b.windows(2).map(|p| (p[1] - p[0]).powi(2)).sum::<f64>()
-                    / b.len().saturating_sub(1).max(1) as f64;
+                let d = step_square(b);
                 let turb = eps.map_or(0.0, |e| c2 * (e * nb * x.dt * speed).powf(2.0 / 3.0));
                 (0.5 * (d - turb) - white / nb).max(0.0)
             };
             let [ea, ec] = errors(n);
             (
                 variance(&ba) - na / nb + within(n, C2_LONGITUDINAL),
-                variance(&bc) - nc / nb + within(n, 4.0 / 3.0 * C2_LONGITUDINAL),
+                variance(&bc) - nc / nb + within(n, C2_TRANSVERSE),
                 [
                     ea.hypot(excess(&ba, na, C2_LONGITUDINAL)),
-                    ec.hypot(excess(&bc, nc, 4.0 / 3.0 * C2_LONGITUDINAL)),
+                    ec.hypot(excess(&bc, nc, C2_TRANSVERSE)),
                 ],
             )
         }
