@@ -195,6 +195,9 @@ const WITHIN_UNCERTAINTY: f64 = 0.5;
 /// The fewest blocks a longer block leaves the variances.
 const MIN_BLOCKS: usize = 16;
 
+/// The means the air's integral time is taken on, s.
+const SLOW_BLOCK_S: f64 = 0.5;
+
 /// The largest separation the EDR's fit uses, m: well inside the
 /// inertial subrange of a boundary layer whose integral scales are tens to
 /// hundreds of metres.
@@ -469,7 +472,9 @@ fn remove_body_offset(forces: &mut [ForceAt], prior_n: f64) -> Option<f64> {
             let slow: Vec<f64> = r.chunks(per).map(mean).collect();
             let var_slow = variance(&slow);
             let white = (variance(r) - var_slow).max(0.0);
-            white + var_slow * 2.0 * integral_time_s(&slow, dt * per as f64) / dt
+            // What of the white noise is left in a one-second mean.
+            let white_slow = white / (per as f64 - 1.0).max(1.0);
+            white + var_slow * 2.0 * integral_time_s(&slow, dt * per as f64, white_slow) / dt
         })
         .sum::<f64>()
         / 2.0;
@@ -806,8 +811,13 @@ fn variance(x: &[f64]) -> f64 {
 }
 
 /// The integral time scale: the autocorrelation summed to its first zero.
-fn integral_time_s(x: &[f64], dt: f64) -> f64 {
-    let var = variance(x);
+/// `noise` is the variance of a noise white from sample to sample in `x`:
+/// it is in the lag-zero term alone, so the correlations are taken against
+/// the variance without it. Counted against the whole variance, a series
+/// that is mostly noise (light air) would have the noise's integral time,
+/// one sample, whatever the air's.
+fn integral_time_s(x: &[f64], dt: f64, noise: f64) -> f64 {
+    let var = variance(x) - noise;
     if var <= 0.0 {
         return dt;
     }
@@ -820,6 +830,21 @@ fn integral_time_s(x: &[f64], dt: f64) -> f64 {
         sum += r;
     }
     sum * dt
+}
+
+/// The integral time of the air in a series at interval `dt` whose noise
+/// has variance `noise` and is correlated over `noise_s` (one sample for
+/// the accelerometers', the difference's window for the velocity's): taken
+/// on half-second means, over which the noise is all but white and a
+/// fraction of its own.
+fn air_integral_time_s(x: &[f64], dt: f64, noise: f64, noise_s: f64) -> f64 {
+    let per = ((SLOW_BLOCK_S / dt).round() as usize).max(1);
+    let block = per as f64 * dt;
+    let slow: Vec<f64> = x.chunks_exact(per).map(mean).collect();
+    if slow.len() < 4 {
+        return integral_time_s(x, dt, 0.0);
+    }
+    integral_time_s(&slow, block, noise * (noise_s.max(dt) / block).min(1.0))
 }
 
 /// A variance's standard error over a window of `duration_s` with
@@ -1042,6 +1067,15 @@ pub fn turbulence(series: &WindSeries) -> Option<Turbulence> {
         }
     };
     let noise_var = 0.5 * (na + nc);
+    // The air's integral times, which the share below and the variances'
+    // standard errors both want: the noise's own would be a sample's.
+    let noise_s = if native.is_some() {
+        dt
+    } else {
+        2.0 * ACCEL_HALF_WINDOW_S
+    };
+    let t_along = air_integral_time_s(along, dt, na, noise_s);
+    let t_cross = air_integral_time_s(cross, dt, nc, noise_s);
     // What went round with the heading and came out before took the
     // turbulence's share at its frequencies with it, and the noise's: it
     // goes back into both variances (a pattern that turns with the vehicle
@@ -1055,7 +1089,7 @@ pub fn turbulence(series: &WindSeries) -> Option<Turbulence> {
     let back = if part.patterns.is_empty() {
         0.0
     } else {
-        let t_int = 0.5 * (integral_time_s(&g.along, g.dt) + integral_time_s(&g.cross, g.dt));
+        let t_int = 0.5 * (t_along + t_cross);
         let shape = |f: f64| (1.0 + 70.8 * (f * t_int).powi(2)).powf(-5.0 / 6.0);
         let band: f64 = (1..=((f_top * duration).floor() as usize).max(1))
             .map(|j| shape(j as f64 / duration))
@@ -1069,10 +1103,10 @@ pub fn turbulence(series: &WindSeries) -> Option<Turbulence> {
     // Held non-negative only now: the noise taken out of a light air's
     // variance, and the share put back, each err either way.
     let (var_along, var_cross) = ((var_along + back).max(0.0), (var_cross + back).max(0.0));
-    let se_along = variance_se(var_along, duration, integral_time_s(&g.along, g.dt))
+    let se_along = variance_se(var_along, duration, t_along)
         .hypot(noise_se[0])
         .hypot(back);
-    let se_cross = variance_se(var_cross, duration, integral_time_s(&g.cross, g.dt))
+    let se_cross = variance_se(var_cross, duration, t_cross)
         .hypot(noise_se[1])
         .hypot(back);
     let sum_se = se_along.hypot(se_cross);
@@ -1393,11 +1427,9 @@ mod tests {
     /// the window's variance with them; put back as its expectation, the
     /// mean over many windows is the window's own, where without it it
     /// falls well short.
-    #[test]
-    fn the_turbulence_a_continuous_turns_harmonics_take_goes_back_in_expectation() {
-        let mut state = 0x2545_f491_4f6c_dd1d_u64;
-        let mut normal = || {
-            // xorshift64 and Box-Muller.
+    /// Standard normal draws from a seed: xorshift64 and Box-Muller.
+    fn normals(mut state: u64) -> impl FnMut() -> f64 {
+        move || {
             let mut uniform = || {
                 state ^= state << 13;
                 state ^= state >> 7;
@@ -1406,7 +1438,37 @@ mod tests {
             };
             let (u, v) = (uniform(), uniform());
             (-2.0 * u.ln()).sqrt() * (2.0 * std::f64::consts::PI * v).cos()
-        };
+        }
+    }
+
+    #[test]
+    fn the_airs_integral_time_is_read_through_a_noise_many_times_its_variance() {
+        // A Gauss-Markov air of 3 s and 0.1 (m/s)^2 under a white noise
+        // of 1 (m/s)^2 at 25 Hz: light air through the accelerometers.
+        let mut normal = normals(0x9e37_79b9_7f4a_7c15);
+        let (dt, tau, n): (f64, f64, usize) = (0.04, 3.0, 25 * 600);
+        let a = (-dt / tau).exp();
+        let (air_var, noise): (f64, f64) = (0.1, 1.0);
+        let mut air = 0.0;
+        let mut x: Vec<f64> = (0..n)
+            .map(|_| {
+                air = a * air + (1.0 - a * a).sqrt() * normal();
+                air * air_var.sqrt() + noise.sqrt() * normal()
+            })
+            .collect();
+        let m = mean(&x);
+        x.iter_mut().for_each(|v| *v -= m);
+        let t = air_integral_time_s(&x, dt, noise, dt);
+        assert!((t / tau - 1.0).abs() < 0.35, "{t} s against {tau}");
+        // Against the whole variance, the air's correlations shrink by
+        // the noise's share: a tenth of the time.
+        let naive = integral_time_s(&x, dt, 0.0);
+        assert!(naive < tau / 6.0, "{naive} s");
+    }
+
+    #[test]
+    fn the_turbulence_a_continuous_turns_harmonics_take_goes_back_in_expectation() {
+        let mut normal = normals(0x2545_f491_4f6c_dd1d);
         let (dt, tau, n): (f64, f64, usize) = (0.04, 3.0, 400);
         let a = (-dt / tau).exp();
         let (mut with, mut without, mut truth) = (0.0, 0.0, 0.0);
