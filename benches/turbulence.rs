@@ -2,7 +2,8 @@
 //! for one wind, one length scale and one sigma per airframe, and
 //! `--points` for every point's figures as CSV before the tables;
 //! `--dump AIRFRAME,TURN,SIGMA,LENGTH,WIND,SEED` flies one point and prints
-//! its wind series beside the truth's).
+//! its wind series beside the truth's; `--vertical SHARE` makes the vertical
+//! sigma that share of the horizontal, where isotropy is the default).
 //!
 //! Each point is flown by the daemon's core against the simulator in a von
 //! Kármán field (the simulator's own model: it shares nothing with the
@@ -74,6 +75,8 @@ struct Case {
     length: f64,
     wind: f64,
     seed: u64,
+    /// The vertical sigma as a share of the horizontal (1: isotropic).
+    vertical: f64,
 }
 
 /// What one point gave, against its truth.
@@ -112,6 +115,9 @@ fn fly_with(c: &Case, dump: bool) -> Outcome {
     s.wind.turbulence_model = TurbulenceModel::VonKarman;
     s.wind.turbulence_sd_mps = c.sigma;
     s.wind.turbulence_length_m = c.length;
+    if c.vertical != 1.0 {
+        s.wind.turbulence_vertical_sd_mps = Some(c.vertical * c.sigma);
+    }
     s.run.seed = c.seed;
     let failed = |why: String| Outcome {
         case: c.clone(),
@@ -234,6 +240,18 @@ const HEADER: &str = "| {} | points | flown | with TKE | TKE bias | TKE RMSE | T
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
+    // `--vertical SHARE`: the vertical sigma as a share of the horizontal
+    // (the surface layer's is about half); isotropic without it.
+    let vertical = match args.iter().position(|a| a == "--vertical") {
+        Some(i) => match args.get(i + 1).and_then(|v| v.parse::<f64>().ok()) {
+            Some(v) if v.is_finite() && v >= 0.0 => v,
+            _ => {
+                eprintln!("--vertical SHARE: a share of the horizontal sigma, 0 or more");
+                std::process::exit(2);
+            }
+        },
+        None => 1.0,
+    };
     if let Some(i) = args.iter().position(|a| a == "--dump") {
         // One case, `--dump AIRFRAME,TURN,SIGMA,LENGTH,WIND,SEED`: its
         // wind series beside the truth's, as CSV.
@@ -252,6 +270,7 @@ fn main() {
                         length,
                         wind,
                         seed: seed as u64,
+                        vertical,
                     },
                     true,
                 );
@@ -282,6 +301,7 @@ fn main() {
                             length,
                             wind,
                             seed,
+                            vertical,
                         });
                         seed += 1;
                     }
@@ -289,12 +309,28 @@ fn main() {
             }
         }
     }
+    let flags: String = [
+        quick.then(|| " --quick".to_owned()),
+        (vertical != 1.0).then(|| format!(" --vertical {vertical}")),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
     println!(
         "# windhover turbulence bench: `cargo bench --bench turbulence{}`",
-        if quick { " -- --quick" } else { "" }
+        if flags.is_empty() {
+            String::new()
+        } else {
+            format!(" --{flags}")
+        }
     );
+    let field = if vertical == 1.0 {
+        "isotropic sigma".to_owned()
+    } else {
+        format!("sigma_w {vertical} of the horizontal sigma")
+    };
     println!(
-        "Daemon core + simulator in memory, von Kármán field (isotropic sigma, length scale L, advected by the \
+        "Daemon core + simulator in memory, von Kármán field ({field}, length scale L, advected by the \
          mean wind from 235 deg). sigma {sigmas:?} m/s, L {lengths:?} m, mean wind {winds:?} m/s; 16-step and \
          continuous (2 turns) points; zoo airframes with their calibrations. TKE: the horizontal TKE against the \
          vehicle's true wind over the point; EDR: against the field's."
@@ -375,6 +411,7 @@ fn main() {
                     length: 100.0,
                     wind,
                     seed: 1000 + zoo as u64,
+                    vertical: 1.0,
                 })
             })
         })

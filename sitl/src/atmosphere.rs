@@ -326,9 +326,15 @@ struct FourierMode {
 /// distributions truncated there). Each component has its own modes, so
 /// their one-point cross-correlations vanish, as isotropy requires; the
 /// field is not made divergence-free.
+///
+/// Near the ground the vertical component is weaker than the horizontal
+/// two (sigma_w about half of sigma_u in the surface layer; Panofsky and
+/// Dutton, *Atmospheric Turbulence*, 1984, ch. 7): `turbulence_vertical_sd_mps`
+/// scales w's modes to it, leaving u and v (and their draws) as they are.
 #[derive(Debug, Clone)]
 pub struct VonKarman {
     sigma: f64,
+    sigma_w: f64,
     length_m: f64,
     k_min: f64,
     k_max: f64,
@@ -350,11 +356,15 @@ impl VonKarman {
         let length_m = cfg.turbulence_length_m;
         let k_min = VON_KARMAN_K_MIN_PER_L / length_m;
         let k_max = VON_KARMAN_K_MAX_RAD_M;
+        let sigma_w = cfg.turbulence_vertical_sd_mps.unwrap_or(sigma);
         let mut modes: [Vec<FourierMode>; 3] = Default::default();
         if sigma > 0.0 {
             let mut rng = StdRng::seed_from_u64(seed);
             for (axis, m) in modes.iter_mut().enumerate() {
                 *m = draw_modes(axis, sigma, length_m, k_min, k_max, &mut rng);
+            }
+            for mode in &mut modes[2] {
+                mode.amp *= sigma_w / sigma;
             }
         }
         // Until the first step, the field is carried along the configured
@@ -362,6 +372,7 @@ impl VonKarman {
         let to = wind_vector(1.0, cfg.from_deg);
         Self {
             sigma,
+            sigma_w,
             length_m,
             k_min,
             k_max,
@@ -433,8 +444,8 @@ impl VonKarman {
             length_m: self.length_m,
             sigma_u_mps: self.sigma,
             sigma_v_mps: self.sigma,
-            sigma_w_mps: self.sigma,
-            tke_m2_s2: 1.5 * self.sigma * self.sigma,
+            sigma_w_mps: self.sigma_w,
+            tke_m2_s2: self.sigma * self.sigma + 0.5 * self.sigma_w * self.sigma_w,
             epsilon_m2_s3: epsilon,
             edr_m23_s: epsilon.cbrt(),
             kolmogorov_c: KOLMOGOROV_C,

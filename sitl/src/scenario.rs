@@ -255,8 +255,8 @@ pub struct WindConfig {
     /// Standard deviation of horizontal turbulence, m/s (0 = none); with
     /// von Kármán the sigma of all three components (isotropic).
     pub turbulence_sd_mps: f64,
-    /// Standard deviation of vertical turbulence, m/s (default: half the
-    /// horizontal). Dryden only: von Kármán turbulence here is isotropic.
+    /// Standard deviation of vertical turbulence, m/s. Default: Dryden,
+    /// half the horizontal; von Kármán, the horizontal's (isotropic).
     pub turbulence_vertical_sd_mps: Option<f64>,
     /// Length scale of horizontal turbulence, m: Dryden's horizontal L, or
     /// von Kármán's integral length scale L of all three components.
@@ -850,11 +850,6 @@ impl Scenario {
         )?;
         if w.turbulence_model == TurbulenceModel::VonKarman {
             in_range("wind.turbulence_length_m", w.turbulence_length_m, 10.0, 1000.0)?;
-            if let Some(sd) = w.turbulence_vertical_sd_mps {
-                return Err(format!(
-                    "wind.turbulence_vertical_sd_mps = {sd} applies to turbulence_model = \"dryden\" only: von Kármán turbulence is isotropic (sigma_w = turbulence_sd_mps)"
-                ));
-            }
             // A plain number with a default: only a value other than the
             // default shows that it was given.
             let default_vertical_length = WindConfig::default().turbulence_vertical_length_m;
@@ -1308,6 +1303,10 @@ from_deg = 250
             assert!(matches!(err, ScenarioError::Invalid { .. }), "{line}: {err}");
             assert!(err.to_string().contains(key), "{line}: {err}");
         }
+        // A vertical sigma of its own (the surface layer's is about half).
+        let text = "[wind]\nturbulence_model = \"von_karman\"\nturbulence_vertical_sd_mps = 0.2\n";
+        let s = Scenario::from_toml_str(text, "t.toml").unwrap();
+        assert_eq!(s.wind.turbulence_vertical_sd_mps, Some(0.2));
         // The edges are allowed.
         let edges = "[sensors]\ngnss_baseline_m = 10\ngnss_heading_mount_deg = 180\n";
         Scenario::from_toml_str(edges, "g.toml").unwrap();
@@ -1341,7 +1340,7 @@ from_deg = 250
             ("turbulence_length_m = nan", "wind.turbulence_length_m"),
             ("turbulence_sd_mps = -0.1", "wind.turbulence_sd_mps"),
             (
-                "turbulence_vertical_sd_mps = 0.2",
+                "turbulence_vertical_sd_mps = -0.2",
                 "wind.turbulence_vertical_sd_mps",
             ),
             (

@@ -72,6 +72,32 @@ fn the_realised_sigma_over_a_long_stretch_is_the_keys() {
     assert!((t.tke_m2_s2 - 1.5 * sigma * sigma).abs() < 1e-12);
 }
 
+/// A vertical sigma of its own scales w and only w: u and v are the same
+/// draws as the isotropic field's, and the truth's sigma_w and TKE follow.
+#[test]
+fn a_vertical_sigma_scales_the_vertical_component_alone() {
+    let (sigma, l, sigma_w) = (1.2, 100.0, 0.6);
+    let iso = VonKarman::new(&von_karman(sigma, l), 11);
+    let cfg = WindConfig {
+        turbulence_vertical_sd_mps: Some(sigma_w),
+        ..von_karman(sigma, l)
+    };
+    let low = VonKarman::new(&cfg, 11);
+    for i in 0..200 {
+        let (s, y, z) = (i as f64 * 3.7, i as f64 * 0.3, -(i as f64) * 0.1);
+        let (a, b) = (iso.sample(s, y, z), low.sample(s, y, z));
+        assert_eq!((a.x, a.y), (b.x, b.y), "u and v at {s} m");
+        assert!((b.z - a.z * sigma_w / sigma).abs() < 1e-12, "w at {s} m");
+    }
+    let t = low.truth();
+    assert_eq!(
+        (t.sigma_u_mps, t.sigma_v_mps, t.sigma_w_mps),
+        (sigma, sigma, sigma_w)
+    );
+    assert!((t.tke_m2_s2 - (sigma * sigma + 0.5 * sigma_w * sigma_w)).abs() < 1e-12);
+    assert!((t.resolved_sigma_w_mps / t.resolved_sigma_u_mps - sigma_w / sigma).abs() < 0.05);
+}
+
 /// In the inertial subrange (0.5 m << r << L) the second-order structure
 /// function grows as r^(2/3) (fitted slope 0.67 +- 0.1), and its level,
 /// D_LL(r) = C2 (epsilon r)^(2/3) with C2 = 2.0 for u along the wind and
