@@ -339,14 +339,23 @@ fn main() {
     let outs = run_parallel(&cases, fly);
     if args.iter().any(|a| a == "--points") {
         // Every point, for a closer look: what the table rows sum up.
-        println!("airframe,turn,sigma,length,wind,seed,tke,tke_se,tke_true,var_along,var_cross,true_along,true_cross,heading_part,put_back,noise");
+        println!("airframe,turn,sigma,length,wind,seed,tke,tke_se,tke_true,var_along,var_cross,true_along,true_cross,heading_part,put_back,noise,edr,edr_se_factor,edr_true");
         for o in &outs {
             let c = &o.case;
             let (Some((e, se, t)), Some(p)) = (o.tke, o.parts) else {
                 continue;
             };
+            // The EDR's columns are empty where the point gave none.
+            let (edr, edr_se, edr_true) = match o.edr {
+                Some((e, f, t)) => (
+                    format!("{e:.5}"),
+                    f.map_or(String::new(), |f| format!("{f:.4}")),
+                    format!("{t:.5}"),
+                ),
+                None => Default::default(),
+            };
             println!(
-                "{},{},{},{},{},{},{e:.5},{se:.5},{t:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5}",
+                "{},{},{},{},{},{},{e:.5},{se:.5},{t:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5},{edr},{edr_se},{edr_true}",
                 ZOO[c.zoo].name,
                 c.turn,
                 c.sigma,

@@ -182,8 +182,10 @@ const MIN_EDR_DURATION_S: f64 = 30.0;
 const MIN_TAYLOR_WIND_MPS: f64 = 1.5;
 const MAX_TAYLOR_INTENSITY: f64 = 0.5;
 
-/// Student's t at the normal's one-sigma quantile (0.8413), two and three
-/// degrees of freedom: the EDR's spread from three or four quarters.
+/// Student's t at the normal's one-sigma quantile (0.8413), one, two and
+/// three degrees of freedom: the EDR's spread from two halves, or three
+/// or four quarters.
+const T_ONE_SIGMA_1_DOF: f64 = 1.8373;
 const T_ONE_SIGMA_2_DOF: f64 = 1.3213;
 const T_ONE_SIGMA_3_DOF: f64 = 1.1966;
 
@@ -1165,29 +1167,68 @@ pub fn turbulence(series: &WindSeries) -> Option<Turbulence> {
         // The EDR's spread from four quarters of the window, each fitted
         // on its own: the structure function's lags overlap within a
         // stretch, so a formula for independent samples would understate it.
-        let q = along.len() / 4;
-        let logs: Vec<f64> = (0..4)
-            .filter_map(|k| {
-                let r = k * q..(k + 1) * q;
-                dissipation(&along[r.clone()], &cross[r], dt, speed, range_m, noise)
-            })
-            .map(|(e, _)| e.ln() / 3.0)
-            .collect();
-        out.edr = Some(eps.cbrt());
-        out.edr_range_m = Some(range_m);
-        // The spread of three or four is itself uncertain: Student's t
-        // at its degrees of freedom makes the factor cover 68 % as a
+        // Where fewer than three quarters give a fit (their structure
+        // function does not grow), the two halves serve.
+        let stretches = |k: usize| -> Vec<f64> {
+            let q = along.len() / k;
+            (0..k)
+                .filter_map(|i| {
+                    let r = i * q..(i + 1) * q;
+                    dissipation(&along[r.clone()], &cross[r], dt, speed, range_m, noise)
+                })
+                .map(|(e, _)| e.ln() / 3.0)
+                .collect()
+        };
+        let mut logs = stretches(4);
+        if logs.len() < 3 {
+            logs = stretches(2);
+        }
+        // The spread of two, three or four is itself uncertain: Student's
+        // t at its degrees of freedom makes the factor cover 68 % as a
         // normal's one sigma would.
-        out.edr_se_factor = (logs.len() >= 3).then(|| {
+        let t = match logs.len() {
+            2 => T_ONE_SIGMA_1_DOF,
+            3 => T_ONE_SIGMA_2_DOF,
+            _ => T_ONE_SIGMA_3_DOF,
+        };
+        let spread = (logs.len() >= 2).then(|| {
             let m = mean(&logs);
             let sd = (logs.iter().map(|l| (l - m) * (l - m)).sum::<f64>() / (logs.len() - 1) as f64).sqrt();
-            let t = if logs.len() == 3 {
-                T_ONE_SIGMA_2_DOF
-            } else {
-                T_ONE_SIGMA_3_DOF
-            };
-            (t * sd / (logs.len() as f64).sqrt()).exp()
+            t * sd / (logs.len() as f64).sqrt()
         });
+        // What every stretch shares, and so no spread shows: the white
+        // noise's estimate, taken out of the structure function at every
+        // lag. Its error (about sqrt(3 / n) of the noise, as in the
+        // variances) moves the fit's slope b by 2 dn sum(x) / sum(x^2), x
+        // = r^(2/3) over the fit's lags; with EDR = (b_l b_t)^(1/4) / C,
+        // its log moves by a quarter of each relative error.
+        let common = noise.map_or(0.0, |[na, nc]| {
+            let xs: Vec<f64> = (1..)
+                .map(|k| k as f64 * dt * speed)
+                .take_while(|r| *r <= range_m[1])
+                .filter(|r| *r >= range_m[0])
+                .map(|r| r.powf(2.0 / 3.0))
+                .collect();
+            let (sx, sxx) = (xs.iter().sum::<f64>(), xs.iter().map(|x| x * x).sum::<f64>());
+            if sxx <= 0.0 {
+                return 0.0;
+            }
+            let n = along.len().max(1) as f64;
+            let slope_error =
+                |noise: f64, c2: f64| 2.0 * noise * (3.0 / n).sqrt() * sx / sxx / (c2 * eps.powf(2.0 / 3.0));
+            0.25 * slope_error(na, C2_LONGITUDINAL).hypot(slope_error(nc, C2_TRANSVERSE))
+        });
+        match spread {
+            Some(spread) => {
+                out.edr = Some(eps.cbrt());
+                out.edr_range_m = Some(range_m);
+                out.edr_se_factor = Some(spread.hypot(common).exp());
+            }
+            None => out.edr_missing = Some(
+                "the structure function grows in too few stretches of the window to say how sure the EDR is"
+                    .into(),
+            ),
+        }
     }
     Some(out)
 }
@@ -1464,6 +1505,52 @@ mod tests {
         // the noise's share: a tenth of the time.
         let naive = integral_time_s(&x, dt, 0.0);
         assert!(naive < tau / 6.0, "{naive} s");
+    }
+
+    #[test]
+    fn an_edr_read_through_a_heavy_noise_says_how_unsure_the_noise_makes_it() {
+        // Windows of a Gauss-Markov air under a white noise seven times its
+        // variance: each window's EDR against the same air's without the
+        // noise. The noise's estimate is shared by the window's quarters,
+        // so their spread alone does not show its error (it covers 90 %
+        // of these within two); the factor must.
+        let mut normal = normals(0x1234_5678_9abc_def1);
+        let (dt, tau, n, air, noise): (f64, f64, usize, f64, f64) = (0.04, 2.0, 2500, 0.3, 2.0);
+        let a = (-dt / tau).exp();
+        let series = |wind: Vec<WindAt>| WindSeries {
+            wind,
+            drag_from: DragFrom::Accelerometers,
+            top_hz: 6.25,
+            heading_part: HeadingPart::default(),
+        };
+        let (mut covered, mut judged) = (0, 0);
+        for _ in 0..40 {
+            let (mut x, mut y) = (normal(), normal());
+            let (mut clean, mut noisy) = (Vec::with_capacity(n), Vec::with_capacity(n));
+            for i in 0..n {
+                x = a * x + (1.0 - a * a).sqrt() * normal();
+                y = a * y + (1.0 - a * a).sqrt() * normal();
+                let at = |dn: f64, de: f64| WindAt {
+                    t_s: i as f64 * dt,
+                    north_mps: 6.0 + air.sqrt() * x + dn,
+                    east_mps: air.sqrt() * y + de,
+                    heading_deg: 0.0,
+                };
+                clean.push(at(0.0, 0.0));
+                noisy.push(at(noise.sqrt() * normal(), noise.sqrt() * normal()));
+            }
+            let (Some(c), Some(t)) = (turbulence(&series(clean)), turbulence(&series(noisy))) else {
+                panic!("a 100 s window gives its turbulence");
+            };
+            let (Some(e0), Some(e), Some(f)) = (c.edr, t.edr, t.edr_se_factor) else {
+                continue;
+            };
+            judged += 1;
+            covered += usize::from((e / e0).ln().abs() <= 2.0 * f.ln());
+        }
+        assert!(judged >= 30, "{judged} of 40 windows gave an EDR");
+        let share = covered as f64 / judged as f64;
+        assert!(share >= 0.95, "{covered} of {judged} within two standard errors");
     }
 
     #[test]
