@@ -115,6 +115,11 @@ pub struct HeadingPart {
     /// The patterns taken out: each took about `bins` frequency bins'
     /// worth (1 / the series' span) of the series' spectrum at `hz`.
     pub patterns: Vec<Pattern>,
+    /// The part of `removed` that the prior of what turns with the body
+    /// cannot explain, (m/s)^2: the turbulence's, or a body-fixed force
+    /// larger than the prior's; one point cannot tell which, so it widens
+    /// the variances' standard errors and stays out of their values.
+    pub unexplained: f64,
 }
 
 /// One pattern taken out of a series, where it sits in the spectrum.
@@ -132,6 +137,7 @@ impl HeadingPart {
     /// Both parts together.
     pub fn and(mut self, other: HeadingPart) -> Self {
         self.removed += other.removed;
+        self.unexplained += other.unexplained;
         self.patterns.extend(other.patterns);
         self
     }
@@ -341,7 +347,7 @@ pub fn wind_series(airframe: &Airframe, series: &Series, rho: f64) -> Option<Win
     let before = winds(&forces);
     let (wind, heading_part) =
         match remove_body_offset(&mut forces, BODY_OFFSET_PRIOR_MPS2 * airframe.mass_kg) {
-            Some(k) => {
+            Some((k, unexplained)) => {
                 let wind = winds(&forces);
                 // The mean square wind of what came out: the same samples
                 // invert (or not) with and without it.
@@ -367,6 +373,7 @@ pub fn wind_series(airframe: &Airframe, series: &Series, rho: f64) -> Option<Win
                     HeadingPart {
                         removed: 0.5 * square,
                         patterns,
+                        unexplained: 0.5 * square * unexplained,
                     },
                 )
             }
@@ -412,8 +419,12 @@ const BODY_OFFSET_PRIOR_MPS2: f64 = 0.05;
 /// keeps: the posterior mean of the turbulence's part of the pattern is
 /// (1 - k) b, and its mean square (1 - k)^2 b^2 + k var(b_ls), so k
 /// var(b_ls) per axis is what the turbulence is expected to have lost.
-/// Returns k where anything was taken out.
-fn remove_body_offset(forces: &mut [ForceAt], prior_n: f64) -> Option<f64> {
+/// Returns k where anything was taken out, and the share of b's mean
+/// square beyond what the prior and var(b_ls) expect of it (prior^2 +
+/// var(b_ls) per axis): a slow eddy that went round with the turn, which
+/// the integral time seen inside one turn underrates, or a larger
+/// body-fixed force than the prior's.
+fn remove_body_offset(forces: &mut [ForceAt], prior_n: f64) -> Option<(f64, f64)> {
     let n = forces.len();
     if n < 8 {
         return None;
@@ -494,7 +505,13 @@ fn remove_body_offset(forces: &mut [ForceAt], prior_n: f64) -> Option<f64> {
         f.north_n -= k * n;
         f.east_n -= k * e;
     }
-    Some(k)
+    let b_square = 0.5 * (bx * bx + by * by);
+    let unexplained = if b_square > 0.0 {
+        (1.0 - (prior_n * prior_n + var_b) / b_square).max(0.0)
+    } else {
+        0.0
+    };
+    Some((k, unexplained))
 }
 
 /// How fast a series' heading turned, turns a second over its span (the
@@ -549,6 +566,7 @@ pub fn remove_heading_harmonics(wind: &mut [WindAt], orders: usize) -> HeadingPa
             return HeadingPart {
                 removed,
                 patterns: Vec::new(),
+                unexplained: 0.0,
             };
         };
         // The mean stays: only the harmonics come out.
@@ -576,7 +594,11 @@ pub fn remove_heading_harmonics(wind: &mut [WindAt], orders: usize) -> HeadingPa
                 .collect()
         })
         .unwrap_or_default();
-    HeadingPart { removed, patterns }
+    HeadingPart {
+        removed,
+        patterns,
+        unexplained: 0.0,
+    }
 }
 
 /// The accelerometers' trusted top frequency, Hz, where they cover the
@@ -1105,12 +1127,19 @@ pub fn turbulence(series: &WindSeries) -> Option<Turbulence> {
     // Held non-negative only now: the noise taken out of a light air's
     // variance, and the share put back, each err either way.
     let (var_along, var_cross) = ((var_along + back).max(0.0), (var_cross + back).max(0.0));
+    // What the body-fixed fit took beyond its prior's expectation may be
+    // the air's: the TKE may be short by all of it, each variance by as
+    // much (sqrt 2 of it in each makes the TKE's standard error carry it
+    // whole).
+    let unexplained = std::f64::consts::SQRT_2 * part.unexplained;
     let se_along = variance_se(var_along, duration, t_along)
         .hypot(noise_se[0])
-        .hypot(back);
+        .hypot(back)
+        .hypot(unexplained);
     let se_cross = variance_se(var_cross, duration, t_cross)
         .hypot(noise_se[1])
-        .hypot(back);
+        .hypot(back)
+        .hypot(unexplained);
     let sum_se = se_along.hypot(se_cross);
     let intensity = if speed > 0.0 {
         (0.5 * (var_along + var_cross)).sqrt() / speed
@@ -1414,6 +1443,35 @@ mod tests {
                 "{accel:?}: {n} {e} against {n0} {e0}"
             );
         }
+    }
+
+    #[test]
+    fn a_body_fixed_force_beyond_its_prior_widens_the_standard_error_not_the_value() {
+        let af = crate::airframe::test_quad("cd_area_m2 = 0.04");
+        let series = |bias: f64| {
+            wind_series(&af, &hover_with(10.0, 40.0, Some([0.0, 0.0]), [bias, -bias]), 1.2).unwrap()
+        };
+        // A tenth of the prior's size: all of it is the prior's to explain.
+        assert_eq!(series(0.05).heading_part.unexplained, 0.0);
+        // 0.5 deg, nearly twice the prior's 1-sigma on each axis: one
+        // point cannot tell it from a slow eddy that went round with the
+        // turn, so the TKE's standard error carries what the prior does
+        // not explain, and its value does not.
+        let large = series(0.5);
+        let part = &large.heading_part;
+        assert!(part.unexplained > 0.3 * part.removed, "{part:?}");
+        let t = turbulence(&large).unwrap();
+        let mut told = large.clone();
+        told.heading_part.unexplained = 0.0;
+        let t0 = turbulence(&told).unwrap();
+        assert_eq!(t.tke_horizontal.value, t0.tke_horizontal.value);
+        assert!(
+            t.tke_horizontal.se >= 0.99 * part.unexplained && t.tke_horizontal.se > t0.tke_horizontal.se,
+            "{} against {}, unexplained {}",
+            t.tke_horizontal.se,
+            t0.tke_horizontal.se,
+            part.unexplained
+        );
     }
 
     #[test]
