@@ -1232,10 +1232,11 @@ pub fn turbulence(series: &WindSeries) -> Option<Turbulence> {
         // = r^(2/3) over the fit's lags; with EDR = (b_l b_t)^(1/4) / C,
         // its log moves by a quarter of each relative error.
         let common = noise.map_or(0.0, |[na, nc]| {
-            let xs: Vec<f64> = (1..)
+            // The lags `dissipation` fits over.
+            let max_lag = (range_m[1] / (speed * dt)).floor() as usize;
+            let xs: Vec<f64> = (1..=max_lag)
                 .map(|k| k as f64 * dt * speed)
-                .take_while(|r| *r <= range_m[1])
-                .filter(|r| *r >= range_m[0])
+                .filter(|r| *r >= range_m[0] && *r <= range_m[1])
                 .map(|r| r.powf(2.0 / 3.0))
                 .collect();
             let (sx, sxx) = (xs.iter().sum::<f64>(), xs.iter().map(|x| x * x).sum::<f64>());
