@@ -1520,13 +1520,6 @@ mod tests {
         }
     }
 
-    /// A continuous turn, out and back (8 s a turn), through a wind that
-    /// knows nothing of the heading: a first-order Gauss-Markov process of
-    /// 1 m/s and 3 s on each component, 25 samples a second, drawn by a
-    /// small generator of its own. The heading's harmonics take part of
-    /// the window's variance with them; put back as its expectation, the
-    /// mean over many windows is the window's own, where without it it
-    /// falls well short.
     /// Standard normal draws from a seed: xorshift64 and Box-Muller.
     fn normals(mut state: u64) -> impl FnMut() -> f64 {
         move || {
@@ -1612,6 +1605,13 @@ mod tests {
         assert!(share >= 0.95, "{covered} of {judged} within two standard errors");
     }
 
+    /// A continuous turn, out and back (8 s a turn), through a wind that
+    /// knows nothing of the heading: a first-order Gauss-Markov process of
+    /// 1 m/s and 3 s on each component, 25 samples a second, drawn by a
+    /// small generator of its own. The heading's harmonics take part of
+    /// the window's variance with them; put back as its expectation, the
+    /// mean over many windows is the window's own, where without it it
+    /// falls well short.
     #[test]
     fn the_turbulence_a_continuous_turns_harmonics_take_goes_back_in_expectation() {
         let mut normal = normals(0x2545_f491_4f6c_dd1d);
