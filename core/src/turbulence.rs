@@ -221,6 +221,38 @@ const MAX_EDR_SEPARATION_M: f64 = 20.0;
 /// velocities.
 pub fn wind_series(airframe: &Airframe, series: &Series, rho: f64) -> Option<WindSeries> {
     let d = airframe.drag.as_ref()?;
+    // A report that carries a NaN or an infinity (an autopilot's glitch, a
+    // log's corrupt record) is dropped here: interpolated between, it would
+    // spoil the samples either side, and in the accelerometers' bias, a mean
+    // over the turn, every sample.
+    let series = &Series {
+        attitude: series
+            .attitude
+            .iter()
+            .filter(|a| {
+                [a.t_s, a.roll_deg, a.pitch_deg, a.heading_deg]
+                    .iter()
+                    .all(|x| x.is_finite())
+            })
+            .copied()
+            .collect(),
+        velocity: series
+            .velocity
+            .iter()
+            .filter(|v| [v.t_s, v.vn_mps, v.ve_mps].iter().all(|x| x.is_finite()))
+            .copied()
+            .collect(),
+        specific_force: series
+            .specific_force
+            .iter()
+            .filter(|f| {
+                [f.t_s, f.forward_mps2, f.right_mps2]
+                    .iter()
+                    .all(|x| x.is_finite())
+            })
+            .copied()
+            .collect(),
+    };
     let v = &series.velocity;
     if v.len() < 2 || !(rho.is_finite() && rho > 0.0) {
         return None;
@@ -1442,6 +1474,42 @@ mod tests {
             assert!(
                 (n - n0).abs() < 0.05 && (e - e0).abs() < 0.05,
                 "{accel:?}: {n} {e} against {n0} {e0}"
+            );
+        }
+    }
+
+    /// A report that carries a NaN (an autopilot's glitch, a log's
+    /// corrupt record) costs the series that one sample, not the point:
+    /// left in, it would reach the accelerometers' bias, their mean over
+    /// the turn, and every sample after it.
+    #[test]
+    fn a_nan_in_one_report_costs_one_sample_not_the_series() {
+        let af = crate::airframe::test_quad("cd_area_m2 = 0.04");
+        let clean = hover(10.0, 40.0, Some([0.02, -0.01]));
+        let whole = wind_series(&af, &clean, 1.2).unwrap();
+        let mut bad = [clean.clone(), clean.clone(), clean.clone(), clean];
+        bad[0].attitude[300].roll_deg = f64::NAN;
+        bad[1].attitude[400].heading_deg = f64::NAN;
+        bad[2].specific_force[500].forward_mps2 = f64::NAN;
+        bad[3].velocity[200].vn_mps = f64::INFINITY;
+        for (i, series) in bad.iter().enumerate() {
+            let got = wind_series(&af, series, 1.2).unwrap_or_else(|| panic!("case {i}: no series"));
+            assert!(
+                got.wind.len() + 3 >= whole.wind.len(),
+                "case {i}: {} samples against {}",
+                got.wind.len(),
+                whole.wind.len()
+            );
+            assert!(
+                got.wind
+                    .iter()
+                    .all(|w| w.north_mps.is_finite() && w.east_mps.is_finite() && w.heading_deg.is_finite()),
+                "case {i}: a non-finite wind"
+            );
+            let t = turbulence(&got).unwrap_or_else(|| panic!("case {i}: no statistics"));
+            assert!(
+                t.tke_horizontal.value.is_finite() && t.tke_horizontal.se.is_finite(),
+                "case {i}: {t:?}"
             );
         }
     }
