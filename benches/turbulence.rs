@@ -2,8 +2,9 @@
 //! for one wind, one length scale and one sigma per airframe, and
 //! `--points` for every point's figures as CSV before the tables;
 //! `--dump AIRFRAME,TURN,SIGMA,LENGTH,WIND,SEED` flies one point and prints
-//! its wind series beside the truth's; `--vertical SHARE` makes the vertical
-//! sigma that share of the horizontal, where isotropy is the default).
+//! its wind series beside the truth's, the true updraft too; `--vertical
+//! SHARE` makes the vertical sigma that share of the horizontal, where
+//! isotropy is the default).
 //!
 //! Each point is flown by the daemon's core against the simulator in a von
 //! Kármán field (the simulator's own model: it shares nothing with the
@@ -13,8 +14,10 @@
 //! horizontal TKE is judged against the variances the vehicle met over the
 //! point's window (the simulator's true wind at the vehicle), its EDR
 //! against the field's (from the spectrum's parameters); the reported
-//! standard errors against those errors. A last table flies the same
-//! points with no turbulence at all: what each reads there is its floor.
+//! standard errors against those errors. A table regresses each series'
+//! along-wind error on the true updraft at the vehicle; a last one flies
+//! the same points with no turbulence at all: what each reads there is its
+//! floor.
 
 use std::path::Path;
 use std::time::Instant;
@@ -93,6 +96,78 @@ struct Outcome {
     /// Why the point gave no EDR, or did not end.
     note: Option<String>,
     failed: bool,
+    /// What the series' along-wind error goes with (`gust_regression`).
+    gust: Option<Gust>,
+}
+
+/// The along-wind error of a point's series (estimate less truth, along
+/// the mean wind), in one-second means, regressed on the true vertical
+/// wind at the vehicle (up positive): its slope (m/s per m/s), their
+/// correlation, and the correlation of the true vertical wind with the
+/// rotors' mean speed (what on board would see it).
+#[derive(Clone, Copy)]
+struct Gust {
+    slope: f64,
+    corr: f64,
+    rpm_corr: f64,
+}
+
+/// One-second means of the series' along-wind error, the true updraft and
+/// the rotors' mean speed, and their regression.
+fn gust_regression(wind: &[windhover::turbulence::WindAt], truth: &[TruthState]) -> Option<Gust> {
+    let mut j = 0;
+    let mut rows: Vec<[f64; 5]> = Vec::with_capacity(wind.len());
+    for w in wind {
+        while j + 1 < truth.len() && truth[j + 1].t_s <= w.t_s {
+            j += 1;
+        }
+        let tr = truth.get(j)?;
+        let rpm = tr.motor_rpm.iter().sum::<f64>() / tr.motor_rpm.len().max(1) as f64;
+        rows.push([
+            w.t_s,
+            w.north_mps - tr.wind_n_mps,
+            w.east_mps - tr.wind_e_mps,
+            -tr.wind_d_mps,
+            rpm,
+        ]);
+    }
+    // The mean wind's direction, where the air goes, from the truth.
+    let n = truth.len().max(1) as f64;
+    let (mn, me) = truth.iter().fold((0.0, 0.0), |(a, b), t| {
+        (a + t.wind_n_mps / n, b + t.wind_e_mps / n)
+    });
+    let speed = mn.hypot(me);
+    if speed <= 0.0 || rows.len() < 50 {
+        return None;
+    }
+    let (un, ue) = (mn / speed, me / speed);
+    let span = rows[rows.len() - 1][0] - rows[0][0];
+    let per = ((rows.len() - 1) as f64 / span).round().max(1.0) as usize;
+    let means: Vec<[f64; 3]> = rows
+        .chunks_exact(per)
+        .map(|c| {
+            let k = c.len() as f64;
+            c.iter().fold([0.0; 3], |m, r| {
+                [
+                    m[0] + (r[1] * un + r[2] * ue) / k,
+                    m[1] + r[3] / k,
+                    m[2] + r[4] / k,
+                ]
+            })
+        })
+        .collect();
+    let centred = |i: usize| -> Vec<f64> {
+        let m = means.iter().map(|r| r[i]).sum::<f64>() / means.len() as f64;
+        means.iter().map(|r| r[i] - m).collect()
+    };
+    let (e, w, r) = (centred(0), centred(1), centred(2));
+    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+    let (ww, ee, rr) = (dot(&w, &w), dot(&e, &e), dot(&r, &r));
+    (ww > 0.0 && ee > 0.0 && rr > 0.0).then(|| Gust {
+        slope: dot(&e, &w) / ww,
+        corr: dot(&e, &w) / (ee * ww).sqrt(),
+        rpm_corr: dot(&r, &w) / (rr * ww).sqrt(),
+    })
 }
 
 fn fly(c: &Case) -> Outcome {
@@ -126,6 +201,7 @@ fn fly_with(c: &Case, dump: bool) -> Outcome {
         edr: None,
         note: Some(why),
         failed: true,
+        gust: None,
     };
     let mut sim = match Sim::new(s) {
         Ok(sim) => sim,
@@ -156,7 +232,7 @@ fn fly_with(c: &Case, dump: bool) -> Outcome {
     let (t1, t0) = (record.vehicle_time_s, record.vehicle_time_s - record.duration_s);
     if dump {
         println!("# truth window {t0:.2} .. {t1:.2} s");
-        println!("t_s,north,east,heading,true_north,true_east");
+        println!("t_s,north,east,heading,true_north,true_east,true_up");
         let mut j = 0;
         for w in &samples.wind {
             while j + 1 < truth.len() && truth[j + 1].t_s <= w.t_s {
@@ -164,8 +240,8 @@ fn fly_with(c: &Case, dump: bool) -> Outcome {
             }
             let tr = &truth[j];
             println!(
-                "{:.3},{:.4},{:.4},{:.1},{:.4},{:.4}",
-                w.t_s, w.north_mps, w.east_mps, w.heading_deg, tr.wind_n_mps, tr.wind_e_mps
+                "{:.3},{:.4},{:.4},{:.1},{:.4},{:.4},{:.4}",
+                w.t_s, w.north_mps, w.east_mps, w.heading_deg, tr.wind_n_mps, tr.wind_e_mps, -tr.wind_d_mps
             );
         }
     }
@@ -191,6 +267,7 @@ fn fly_with(c: &Case, dump: bool) -> Outcome {
         edr: t.edr.zip(field).map(|(e, f)| (e, t.edr_se_factor, f.edr_m23_s)),
         note: t.edr_missing.clone(),
         failed: false,
+        gust: gust_regression(&samples.wind, &truth),
     }
 }
 
@@ -409,6 +486,33 @@ fn main() {
                 .or_default() += 1;
         }
     }
+    // What the along-wind error goes with: the vertical gusts, where the
+    // turbulence is strong enough to tell them from the noise.
+    println!(
+        "The series' along-wind error (one-second means) against the true updraft at the vehicle, sigma 1 and 2 m/s: \
+         its slope, m/s per m/s, their correlation, and the updraft's correlation with the rotors' mean speed (means over the points)"
+    );
+    println!();
+    println!("| turn, wind | points | slope | correlation | updraft with rotor speed |");
+    println!("|---|---:|---:|---:|---:|");
+    for turn in TURNS {
+        for &w in winds {
+            let g: Vec<Gust> = outs
+                .iter()
+                .filter(|o| o.case.turn == turn && o.case.wind == w && o.case.sigma >= 1.0)
+                .filter_map(|o| o.gust)
+                .collect();
+            let m = |f: fn(&Gust) -> f64| g.iter().map(f).sum::<f64>() / g.len().max(1) as f64;
+            println!(
+                "| {turn}, {w} m/s | {} | {:+.2} | {:+.2} | {:+.2} |",
+                g.len(),
+                m(|g| g.slope),
+                m(|g| g.corr),
+                m(|g| g.rpm_corr)
+            );
+        }
+    }
+    println!();
     // The floor: the same points in a steady wind.
     let calm: Vec<Case> = (0..ZOO.len())
         .flat_map(|zoo| {
