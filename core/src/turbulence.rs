@@ -1280,11 +1280,27 @@ pub fn turbulence(series: &WindSeries) -> Option<Turbulence> {
                 |noise: f64, c2: f64| 2.0 * noise * (3.0 / n).sqrt() * sx / sxx / (c2 * eps.powf(2.0 / 3.0));
             0.25 * slope_error(na, C2_LONGITUDINAL).hypot(slope_error(nc, C2_TRANSVERSE))
         });
+        // What the 2/3 law misses over the separations fitted, which every
+        // stretch misses alike: where the integral scale is not much
+        // longer than the range, the structure function bends over inside
+        // it and the fit, which the far separations weigh most, reads low.
+        // The near half's fit (to the range's geometric middle) and the
+        // far half's disagree by about as much: their difference in log
+        // EDR is taken as that error's 1-sigma.
+        let model = {
+            let mid = (range_m[0] * range_m[1]).sqrt();
+            let near = dissipation(along, cross, dt, speed, [range_m[0], mid], noise);
+            let far = dissipation(along, cross, dt, speed, [mid, range_m[1]], noise);
+            match (near, far) {
+                (Some((a, _)), Some((b, _))) => (a.ln() - b.ln()).abs() / 3.0,
+                _ => 0.0,
+            }
+        };
         match spread {
             Some(spread) => {
                 out.edr = Some(eps.cbrt());
                 out.edr_range_m = Some(range_m);
-                out.edr_se_factor = Some(spread.hypot(common).exp());
+                out.edr_se_factor = Some(spread.hypot(common).hypot(model).exp());
             }
             None => out.edr_missing = Some(
                 "the structure function grows in too few stretches of the window to say how sure the EDR is"
@@ -1669,6 +1685,86 @@ mod tests {
             covered += usize::from((e / e0).ln().abs() <= 2.0 * f.ln());
         }
         assert!(judged >= 30, "{judged} of 40 windows gave an EDR");
+        let share = covered as f64 / judged as f64;
+        assert!(share >= 0.95, "{covered} of {judged} within two standard errors");
+    }
+
+    /// A frozen von Kármán field (Hoblit's longitudinal and transverse
+    /// spectra, a sum of 240 cosines with random phases) carried past at 6
+    /// m/s, its length scale 8 m: its inertial range ends inside the
+    /// separations the EDR is fitted over (to 20 m), where the 2/3 law the
+    /// fit assumes bends over. The field's EDR is its spectrum's inertial
+    /// limit. The quarters of a window all bend alike and do not show it;
+    /// the factor must, from how the fit's near and far separations
+    /// disagree.
+    #[test]
+    fn an_edr_fitted_where_the_inertial_range_bends_says_how_unsure_that_makes_it() {
+        let mut normal = normals(0x5851_f42d_4c95_7f2d);
+        let (dt, speed, n, sigma, length): (f64, f64, usize, f64, f64) = (0.04, 6.0, 2500, 1.0, 8.0);
+        let a = 1.339 * length;
+        // One-sided spectra over wavenumber (rad/m); each integrates to sigma^2.
+        let f_u = |k: f64| {
+            sigma * sigma * 2.0 * length / std::f64::consts::PI / (1.0 + (a * k).powi(2)).powf(5.0 / 6.0)
+        };
+        let f_v = |k: f64| {
+            sigma * sigma * length / std::f64::consts::PI * (1.0 + 8.0 / 3.0 * (a * k).powi(2))
+                / (1.0 + (a * k).powi(2)).powf(11.0 / 6.0)
+        };
+        // F_11 -> C1 eps^(2/3) k^(-5/3), C1 = C2 / 4.018 for D_LL = C2 (eps r)^(2/3).
+        let c1 = C2_LONGITUDINAL / 4.0184;
+        let eps = (sigma * sigma * 2.0 * length / std::f64::consts::PI * a.powf(-5.0 / 3.0) / c1).powf(1.5);
+        let edr_true = eps.cbrt();
+        let modes = 240;
+        let (k_lo, k_hi) = (0.1 / (n as f64 * dt * speed), std::f64::consts::PI / (dt * speed));
+        let step = (k_hi / k_lo).ln() / modes as f64;
+        let ks: Vec<(f64, f64, f64)> = (0..modes)
+            .map(|j| {
+                let k = k_lo * ((j as f64 + 0.5) * step).exp();
+                let dk = k * step;
+                (k, (2.0 * f_u(k) * dk).sqrt(), (2.0 * f_v(k) * dk).sqrt())
+            })
+            .collect();
+        let uniform_phase = |normal: &mut dyn FnMut() -> f64| normal().atan2(normal());
+        let (mut covered, mut judged, mut bent) = (0, 0, 0);
+        for _ in 0..40 {
+            let phases: Vec<(f64, f64)> = ks
+                .iter()
+                .map(|_| (uniform_phase(&mut normal), uniform_phase(&mut normal)))
+                .collect();
+            let wind: Vec<WindAt> = (0..n)
+                .map(|i| {
+                    let x = i as f64 * dt * speed;
+                    let (u, v) =
+                        ks.iter()
+                            .zip(&phases)
+                            .fold((0.0, 0.0), |(u, v), ((k, au, av), (pu, pv))| {
+                                (u + au * (k * x + pu).cos(), v + av * (k * x + pv).cos())
+                            });
+                    WindAt {
+                        t_s: i as f64 * dt,
+                        north_mps: speed + u + 0.2 * normal(),
+                        east_mps: v + 0.2 * normal(),
+                        heading_deg: 0.0,
+                    }
+                })
+                .collect();
+            let t = turbulence(&WindSeries {
+                wind,
+                drag_from: DragFrom::Accelerometers,
+                top_hz: 2.5,
+                heading_part: HeadingPart::default(),
+            })
+            .expect("a 100 s window gives its turbulence");
+            let (Some(e), Some(f)) = (t.edr, t.edr_se_factor) else {
+                continue;
+            };
+            judged += 1;
+            bent += usize::from((e / edr_true).ln().abs() > 0.1);
+            covered += usize::from((e / edr_true).ln().abs() <= 2.0 * f.ln());
+        }
+        assert!(judged >= 30, "{judged} of 40 windows gave an EDR");
+        // The fit does read the bend: most windows are off by over 10 %.
+        assert!(bent * 2 > judged, "{bent} of {judged} off by over 10 %");
         let share = covered as f64 / judged as f64;
         assert!(share >= 0.95, "{covered} of {judged} within two standard errors");
     }
