@@ -4,7 +4,8 @@
 //! `--dump AIRFRAME,TURN,SIGMA,LENGTH,WIND,SEED` flies one point and prints
 //! its wind series beside the truth's, the true updraft too; `--vertical
 //! SHARE` makes the vertical sigma that share of the horizontal, where
-//! isotropy is the default).
+//! isotropy is the default; `--turns N` flies the continuous points with
+//! N turns, six without it).
 //!
 //! Each point is flown by the daemon's core against the simulator in a von
 //! Kármán field (the simulator's own model: it shares nothing with the
@@ -38,11 +39,17 @@ const WINDS: [f64; 3] = [2.0, 6.0, 12.0];
 const TURNS: [&str; 2] = ["steps", "continuous"];
 const POINT_LIMIT_S: f64 = 400.0;
 
-fn daemon_text(turn: &str) -> String {
+/// How many turns a continuous point flies unless `--turns` says: six
+/// (48 s at 45 deg/s, about as long as the 16 steps), the configuration
+/// for turbulence (`docs/src/validation.md`); the daemon's default of two
+/// serves the mean wind.
+const CONTINUOUS_TURNS: usize = 6;
+
+fn daemon_text(turn: &str, turns: usize) -> String {
     let continuous = if turn == "continuous" {
-        "mode = \"continuous\"\nturns = 2\n"
+        format!("mode = \"continuous\"\nturns = {turns}\n")
     } else {
-        ""
+        String::new()
     };
     format!(
         r#"
@@ -80,6 +87,8 @@ struct Case {
     seed: u64,
     /// The vertical sigma as a share of the horizontal (1: isotropic).
     vertical: f64,
+    /// A continuous point's turns.
+    turns: usize,
 }
 
 /// What one point gave, against its truth.
@@ -179,7 +188,7 @@ fn fly_with(c: &Case, dump: bool) -> Outcome {
     let z = &ZOO[c.zoo];
     let cfg = DaemonConfig::from_text(
         Path::new("bench-config.toml"),
-        &daemon_text(c.turn),
+        &daemon_text(c.turn, c.turns),
         Path::new("."),
         Some(z.calibrated),
     )
@@ -329,6 +338,17 @@ fn main() {
         },
         None => 1.0,
     };
+    // `--turns N`: a continuous point's turns.
+    let turns = match args.iter().position(|a| a == "--turns") {
+        Some(i) => match args.get(i + 1).and_then(|v| v.parse::<usize>().ok()) {
+            Some(n) if (1..=10).contains(&n) => n,
+            _ => {
+                eprintln!("--turns N: a continuous point's full turns, 1 to 10");
+                std::process::exit(2);
+            }
+        },
+        None => CONTINUOUS_TURNS,
+    };
     if let Some(i) = args.iter().position(|a| a == "--dump") {
         // One case, `--dump AIRFRAME,TURN,SIGMA,LENGTH,WIND,SEED`: its
         // wind series beside the truth's, as CSV.
@@ -348,6 +368,7 @@ fn main() {
                         wind,
                         seed: seed as u64,
                         vertical,
+                        turns,
                     },
                     true,
                 );
@@ -379,6 +400,7 @@ fn main() {
                             wind,
                             seed,
                             vertical,
+                            turns,
                         });
                         seed += 1;
                     }
@@ -389,6 +411,7 @@ fn main() {
     let flags: String = [
         quick.then(|| " --quick".to_owned()),
         (vertical != 1.0).then(|| format!(" --vertical {vertical}")),
+        (turns != CONTINUOUS_TURNS).then(|| format!(" --turns {turns}")),
     ]
     .into_iter()
     .flatten()
@@ -409,7 +432,7 @@ fn main() {
     println!(
         "Daemon core + simulator in memory, von Kármán field ({field}, length scale L, advected by the \
          mean wind from 235 deg). sigma {sigmas:?} m/s, L {lengths:?} m, mean wind {winds:?} m/s; 16-step and \
-         continuous (2 turns) points; zoo airframes with their calibrations. TKE: the horizontal TKE against the \
+         continuous ({turns} turns) points; zoo airframes with their calibrations. TKE: the horizontal TKE against the \
          vehicle's true wind over the point; EDR: against the field's."
     );
     println!();
@@ -502,9 +525,16 @@ fn main() {
                 .filter(|o| o.case.turn == turn && o.case.wind == w && o.case.sigma >= 1.0)
                 .filter_map(|o| o.gust)
                 .collect();
-            let m = |f: fn(&Gust) -> f64| g.iter().map(f).sum::<f64>() / g.len().max(1) as f64;
+            // Without an updraft (`--vertical 0`) there is nothing to regress on.
+            let m = |f: fn(&Gust) -> f64| {
+                if g.is_empty() {
+                    "-".to_owned()
+                } else {
+                    format!("{:+.2}", g.iter().map(f).sum::<f64>() / g.len() as f64)
+                }
+            };
             println!(
-                "| {turn}, {w} m/s | {} | {:+.2} | {:+.2} | {:+.2} |",
+                "| {turn}, {w} m/s | {} | {} | {} | {} |",
                 g.len(),
                 m(|g| g.slope),
                 m(|g| g.corr),
@@ -525,6 +555,7 @@ fn main() {
                     wind,
                     seed: 1000 + zoo as u64,
                     vertical: 1.0,
+                    turns,
                 })
             })
         })
