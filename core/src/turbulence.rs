@@ -850,10 +850,12 @@ fn step_square(v: &[f64]) -> f64 {
 /// neighbouring samples, so it is measured, and its variances taken, at
 /// the series' own rate.
 fn white_noise(x: &Native, speed: f64, eps: Option<f64>) -> [f64; 2] {
-    let d_ll = eps.map_or(0.0, |e| C2_LONGITUDINAL * (e * speed * x.dt).powf(2.0 / 3.0));
+    // The turbulence's share of one sample's step: the structure
+    // functions at that separation.
+    let d = |c2: f64| eps.map_or(0.0, |e| c2 * (e * speed * x.dt).powf(2.0 / 3.0));
     [
-        (0.5 * (step_square(&x.along) - d_ll)).max(0.0),
-        (0.5 * (step_square(&x.cross) - 4.0 / 3.0 * d_ll)).max(0.0),
+        (0.5 * (step_square(&x.along) - d(C2_LONGITUDINAL))).max(0.0),
+        (0.5 * (step_square(&x.cross) - d(C2_TRANSVERSE))).max(0.0),
     ]
 }
 
@@ -952,6 +954,17 @@ fn fit_two_thirds_through_zero(points: &[(f64, f64)]) -> Option<f64> {
     (sxx > 0.0).then(|| sxy / sxx)
 }
 
+/// The lags (in samples at `dt`) whose separation U tau lies within
+/// `range_m`, the ones [`dissipation`] fits over, with their separations;
+/// none beyond a series of `len` samples (in a calm the range is
+/// thousands of samples long).
+fn fitted_lags(dt: f64, speed: f64, range_m: [f64; 2], len: usize) -> impl Iterator<Item = (usize, f64)> {
+    let max_lag = ((range_m[1] / (speed * dt)).floor() as usize).min(len.saturating_sub(1));
+    (1..=max_lag)
+        .map(move |k| (k, k as f64 * dt * speed))
+        .filter(move |(_, r)| *r >= range_m[0] && *r <= range_m[1])
+}
+
 /// Epsilon from the along- and cross-wind structure functions of one
 /// stretch of series at interval `dt`, fitted over lags whose separation
 /// U tau lies within `range_m`; and twice the noise variance: the fit's
@@ -968,11 +981,12 @@ fn dissipation(
     if dt.is_nan() || dt <= 0.0 {
         return None;
     }
-    let max_lag = (range_m[1] / (speed * dt)).floor() as usize;
+    let lags: Vec<(usize, f64)> = fitted_lags(dt, speed, range_m, along.len().min(cross.len())).collect();
+    let max_lag = lags.last().map_or(0, |l| l.0);
+    // `structure` gives lags 1..=max_lag in order: lag k is its (k-1)-th.
     let pick = |d: Vec<(usize, f64)>, floor: f64| -> Vec<(f64, f64)> {
-        d.into_iter()
-            .map(|(k, v)| (k as f64 * dt * speed, v - floor))
-            .filter(|(r, _)| *r >= range_m[0] && *r <= range_m[1])
+        lags.iter()
+            .filter_map(|(k, r)| d.get(k - 1).map(|(_, v)| (*r, v - floor)))
             .collect()
     };
     let ((a_l, b_l), (a_t, b_t)) = match noise {
@@ -1264,12 +1278,8 @@ pub fn turbulence(series: &WindSeries) -> Option<Turbulence> {
         // = r^(2/3) over the fit's lags; with EDR = (b_l b_t)^(1/4) / C,
         // its log moves by a quarter of each relative error.
         let common = noise.map_or(0.0, |[na, nc]| {
-            // The lags `dissipation` fits over.
-            let max_lag = (range_m[1] / (speed * dt)).floor() as usize;
-            let xs: Vec<f64> = (1..=max_lag)
-                .map(|k| k as f64 * dt * speed)
-                .filter(|r| *r >= range_m[0] && *r <= range_m[1])
-                .map(|r| r.powf(2.0 / 3.0))
+            let xs: Vec<f64> = fitted_lags(dt, speed, range_m, along.len())
+                .map(|(_, r)| r.powf(2.0 / 3.0))
                 .collect();
             let (sx, sxx) = (xs.iter().sum::<f64>(), xs.iter().map(|x| x * x).sum::<f64>());
             if sxx <= 0.0 {
