@@ -15,8 +15,8 @@
 //! - `air_pressure` (Pa) from the barometer, mean over the point's steps,
 //!   where every point of the flight has one (a column with a hole would
 //!   need a NaN or a fill value, which the converter does not honour);
-//!   otherwise the variable is left out and the converter writes pressure
-//!   as missing;
+//!   otherwise the variable is left out (and `export` says so) and the
+//!   converter writes pressure as missing;
 //! - `turbulent_kinetic_energy` (m2 s-2) and `eddy_dissipation_rate`
 //!   (m2/3 s-1) from the wind's time series (`turbulence`), on the same
 //!   rule as the pressure;
@@ -203,8 +203,9 @@ pub fn file_name(ids: &UasdcIds, t0: f64) -> String {
 /// One column of a flight: name, values, and its text attributes.
 type Column = (&'static str, Vec<f64>, Vec<(&'static str, String)>);
 
-/// A flight's columns, all of one length.
-fn columns(flight: &[(f64, &Record)]) -> Vec<Column> {
+/// A flight's columns, all of one length, and a note for each column
+/// that some of its points have and others do not, left out.
+fn columns(flight: &[(f64, &Record)]) -> (Vec<Column>, Vec<String>) {
     let n = flight.len();
     let col = |f: &dyn Fn(&Record) -> f64| flight.iter().map(|(_, r)| f(r)).collect::<Vec<f64>>();
     let attrs =
@@ -249,92 +250,100 @@ fn columns(flight: &[(f64, &Record)]) -> Vec<Column> {
             attrs(&[("units", "degree"), ("standard_name", "wind_from_direction")]),
         ),
     ];
-    // The uncertainties and the pressure, where every point has one.
-    let se = |f: &dyn Fn(&Record) -> Option<f64>| {
-        let v: Vec<f64> = flight
-            .iter()
-            .filter_map(|(_, r)| f(r))
-            .filter(|x| x.is_finite())
-            .collect();
-        (v.len() == n).then_some(v)
-    };
-    if let Some(v) = se(&|r| r.speed_se_mps) {
-        out.push((
+    // The uncertainties, the pressure and the turbulence, where every point
+    // has one: the converter cannot carry a hole. A column some points
+    // have and some do not is left out, and the note says so. TKE with
+    // the vertical taken as the horizontal components' mean (a hovering
+    // multicopter does not measure it).
+    type Get = fn(&Record) -> Option<f64>;
+    let optional: [(&'static str, Get, &[(&'static str, &str)]); 5] = [
+        (
             "wind_speed_standard_error",
-            v,
-            attrs(&[
+            |r| r.speed_se_mps,
+            &[
                 ("units", "m s-1"),
                 ("long_name", "standard error of the point's wind speed"),
-            ]),
-        ));
-    }
-    if let Some(v) = se(&|r| r.pressure_pa) {
-        out.push((
+            ],
+        ),
+        (
             "air_pressure",
-            v,
-            attrs(&[
+            |r| r.pressure_pa,
+            &[
                 ("units", "Pa"),
                 ("standard_name", "air_pressure"),
                 (
                     "long_name",
                     "static pressure, the barometer's mean over the point's steps",
                 ),
-            ]),
-        ));
-    }
-    // The turbulence, where every point has it (the converter cannot
-    // carry a hole). TKE with the vertical taken as the horizontal
-    // components' mean (a hovering multicopter does not measure it).
-    if let Some(v) = se(&|r| r.turbulence.as_ref().map(|t| t.tke.value)) {
-        out.push((
+            ],
+        ),
+        (
             "turbulent_kinetic_energy",
-            v,
-            attrs(&[
+            |r| r.turbulence.as_ref().map(|t| t.tke.value),
+            &[
                 ("units", "m2 s-2"),
                 (
                     "long_name",
                     "turbulent kinetic energy over the point, the vertical variance taken as the mean \
                      of the horizontal two",
                 ),
-            ]),
-        ));
-    }
-    if let Some(v) = se(&|r| r.turbulence.as_ref().and_then(|t| t.edr)) {
-        out.push((
+            ],
+        ),
+        (
             "eddy_dissipation_rate",
-            v,
-            attrs(&[
+            |r| r.turbulence.as_ref().and_then(|t| t.edr),
+            &[
                 ("units", "m2/3 s-1"),
                 (
                     "long_name",
                     "cube root of the dissipation rate, from the wind's structure function over the point",
                 ),
-            ]),
-        ));
-    }
-    if let Some(v) = se(&|r| r.from_se_deg) {
-        out.push((
+            ],
+        ),
+        (
             "wind_direction_standard_error",
-            v,
-            attrs(&[
+            |r| r.from_se_deg,
+            &[
                 ("units", "degree"),
                 (
                     "long_name",
                     "standard error of the point's wind direction (includes the heading's)",
                 ),
-            ]),
-        ));
+            ],
+        ),
+    ];
+    let mut notes = Vec::new();
+    for (name, get, a) in optional {
+        let v: Vec<f64> = flight
+            .iter()
+            .filter_map(|(_, r)| get(r))
+            .filter(|x| x.is_finite())
+            .collect();
+        if v.len() == n {
+            out.push((name, v, attrs(a)));
+        } else if !v.is_empty() {
+            notes.push(format!(
+                "{name} left out: {} of the flight's {n} points without one, and the WMO converter cannot \
+                 carry a hole",
+                n - v.len()
+            ));
+        }
     }
-    out
+    (out, notes)
 }
 
-/// Write one flight as a netCDF classic file at `path`.
-pub fn write_flight(path: &Path, ids: &UasdcIds, flight: &[(f64, &Record)]) -> Result<(), ExportError> {
+/// Write one flight as a netCDF classic file at `path`; what was left out
+/// of it, in words (a column some points have and others do not).
+pub fn write_flight(
+    path: &Path,
+    ids: &UasdcIds,
+    flight: &[(f64, &Record)],
+) -> Result<Vec<String>, ExportError> {
     let err = |why: String| ExportError::Netcdf {
         path: path.to_path_buf(),
         why,
     };
-    let cols = columns(flight);
+    let (cols, notes) = columns(flight);
     let t0 = flight.first().map_or(0.0, |(t, _)| *t);
     let ground = flight.first().map_or(0.0, |(_, r)| r.alt_m_msl - r.alt_m_rel);
     let flight_id = file_name(ids, t0).trim_end_matches(".nc").to_string();
@@ -376,7 +385,8 @@ pub fn write_flight(path: &Path, ids: &UasdcIds, flight: &[(f64, &Record)]) -> R
     for (name, data, _) in &cols {
         w.write_var_f64(name, data).map_err(|e| err(write_error(&e)))?;
     }
-    w.close().map_err(|e| err(write_error(&e)))
+    w.close().map_err(|e| err(write_error(&e)))?;
+    Ok(notes)
 }
 
 /// What the netcdf3 crate's definition error means, in words: its own
@@ -443,8 +453,18 @@ fn write_error(e: &WriteError) -> String {
     }
 }
 
-/// Write one file per flight into `dir`; their paths.
-pub fn export_uasdc(records: &[Record], ids: &UasdcIds, dir: &Path) -> Result<Vec<PathBuf>, ExportError> {
+/// One flight's file and what was left out of it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Written {
+    /// Where the file is.
+    pub path: PathBuf,
+    /// The columns left out because some of the flight's points have them
+    /// and others do not, in words.
+    pub left_out: Vec<String>,
+}
+
+/// Write one file per flight into `dir`; their paths and what each left out.
+pub fn export_uasdc(records: &[Record], ids: &UasdcIds, dir: &Path) -> Result<Vec<Written>, ExportError> {
     std::fs::create_dir_all(dir).map_err(|source| ExportError::Io {
         path: dir.to_path_buf(),
         source,
@@ -452,8 +472,8 @@ pub fn export_uasdc(records: &[Record], ids: &UasdcIds, dir: &Path) -> Result<Ve
     let mut written = Vec::new();
     for f in flights(records)? {
         let path = dir.join(file_name(ids, f[0].0));
-        write_flight(&path, ids, &f)?;
-        written.push(path);
+        let left_out = write_flight(&path, ids, &f)?;
+        written.push(Written { path, left_out });
     }
     Ok(written)
 }

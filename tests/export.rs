@@ -125,6 +125,18 @@ fn one_file_per_flight_that_libnetcdf_reads_back() {
         ],
         "a file per flight, named by its first point"
     );
+    // What the second flight could not carry is said, and nothing of the
+    // first's, whose points all have every column.
+    let said = String::from_utf8_lossy(&run.stderr);
+    for v in ["air_pressure", "turbulent_kinetic_energy"] {
+        assert!(
+            said.contains(&format!(
+                "UASDC_007_wh1_20261216160000Z.nc: {v} left out: 1 of the flight's 2 points without one"
+            )),
+            "{v}: {said}"
+        );
+    }
+    assert!(!said.contains("20261216150030Z"), "{said}");
     if !have_netcdf4() {
         return;
     }

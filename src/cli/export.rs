@@ -126,7 +126,10 @@ fn write_uasdc(args: ExportArgs) -> anyhow::Result<ExitCode> {
         anyhow::bail!("{}: no point with a wind to export", results.display());
     }
     for f in &files {
-        println!("{}", f.display());
+        println!("{}", f.path.display());
+        for note in &f.left_out {
+            eprintln!("{}: {note}", f.path.display());
+        }
     }
     Ok(ExitCode::SUCCESS)
 }
