@@ -256,7 +256,8 @@ fn columns(flight: &[(f64, &Record)]) -> (Vec<Column>, Vec<String>) {
     // the vertical taken as the horizontal components' mean (a hovering
     // multicopter does not measure it).
     type Get = fn(&Record) -> Option<f64>;
-    let optional: [(&'static str, Get, &[(&'static str, &str)]); 5] = [
+    type Optional = (&'static str, Get, &'static [(&'static str, &'static str)]);
+    let optional: [Optional; 5] = [
         (
             "wind_speed_standard_error",
             |r| r.speed_se_mps,
