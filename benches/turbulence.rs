@@ -5,7 +5,8 @@
 //! its wind series beside the truth's, the true updraft too; `--vertical
 //! SHARE` makes the vertical sigma that share of the horizontal, where
 //! isotropy is the default; `--turns N` flies the continuous points with
-//! N turns, six without it).
+//! N turns, six without it; `--dwell S` the stepped points with S s at
+//! each step, the daemon's default without it).
 //!
 //! Each point is flown by the daemon's core against the simulator in a von
 //! Kármán field (the simulator's own model: it shares nothing with the
@@ -40,16 +41,16 @@ const TURNS: [&str; 2] = ["steps", "continuous"];
 const POINT_LIMIT_S: f64 = 400.0;
 
 /// How many turns a continuous point flies unless `--turns` says: six
-/// (48 s at 45 deg/s, about as long as the 16 steps), the configuration
-/// for turbulence (`docs/src/validation.md`); the daemon's default of two
-/// serves the mean wind.
+/// (about 54 s at 45 deg/s, a little longer than the 16 steps' 43 s),
+/// the configuration for turbulence (`docs/src/validation.md`); the
+/// daemon's default of two serves the mean wind.
 const CONTINUOUS_TURNS: usize = 6;
 
-fn daemon_text(turn: &str, turns: usize) -> String {
+fn daemon_text(turn: &str, turns: usize, dwell_s: Option<f64>) -> String {
     let continuous = if turn == "continuous" {
         format!("mode = \"continuous\"\nturns = {turns}\n")
     } else {
-        String::new()
+        dwell_s.map_or(String::new(), |d| format!("dwell_s = {d}\n"))
     };
     format!(
         r#"
@@ -89,6 +90,9 @@ struct Case {
     vertical: f64,
     /// A continuous point's turns.
     turns: usize,
+    /// A stepped point's dwell at each step, s (the daemon's default
+    /// without it).
+    dwell_s: Option<f64>,
 }
 
 /// What one point gave, against its truth.
@@ -188,7 +192,7 @@ fn fly_with(c: &Case, dump: bool) -> Outcome {
     let z = &ZOO[c.zoo];
     let cfg = DaemonConfig::from_text(
         Path::new("bench-config.toml"),
-        &daemon_text(c.turn, c.turns),
+        &daemon_text(c.turn, c.turns, c.dwell_s),
         Path::new("."),
         Some(z.calibrated),
     )
@@ -349,6 +353,17 @@ fn main() {
         },
         None => CONTINUOUS_TURNS,
     };
+    // `--dwell S`: a stepped point's dwell at each step, s.
+    let dwell_s = match args.iter().position(|a| a == "--dwell") {
+        Some(i) => match args.get(i + 1).and_then(|v| v.parse::<f64>().ok()) {
+            Some(d) if (0.2..=120.0).contains(&d) => Some(d),
+            _ => {
+                eprintln!("--dwell S: a stepped point's dwell at each step, 0.2 to 120 s");
+                std::process::exit(2);
+            }
+        },
+        None => None,
+    };
     if let Some(i) = args.iter().position(|a| a == "--dump") {
         // One case, `--dump AIRFRAME,TURN,SIGMA,LENGTH,WIND,SEED`: its
         // wind series beside the truth's, as CSV.
@@ -369,6 +384,7 @@ fn main() {
                         seed: seed as u64,
                         vertical,
                         turns,
+                        dwell_s,
                     },
                     true,
                 );
@@ -401,6 +417,7 @@ fn main() {
                             seed,
                             vertical,
                             turns,
+                            dwell_s,
                         });
                         seed += 1;
                     }
@@ -412,6 +429,7 @@ fn main() {
         quick.then(|| " --quick".to_owned()),
         (vertical != 1.0).then(|| format!(" --vertical {vertical}")),
         (turns != CONTINUOUS_TURNS).then(|| format!(" --turns {turns}")),
+        dwell_s.map(|d| format!(" --dwell {d}")),
     ]
     .into_iter()
     .flatten()
@@ -556,6 +574,7 @@ fn main() {
                     seed: 1000 + zoo as u64,
                     vertical: 1.0,
                     turns,
+                    dwell_s,
                 })
             })
         })
