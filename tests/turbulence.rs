@@ -96,6 +96,58 @@ fn a_light_turbulence_reads_its_tke_under_the_accelerometers_noise() {
     assert!(rel.abs() < 0.3, "horizontal TKE off by {:+.0} %", 100.0 * rel);
 }
 
+/// The point to fly for turbulence: a continuous turn of six turns. Its
+/// window is long enough for an EDR, and what goes round with the heading
+/// sits far above the window's slowest eddies.
+#[test]
+fn a_six_turn_continuous_point_reads_its_tke_and_edr() {
+    let text = base_config(16).replacen(
+        "[manoeuvre]\n",
+        "[manoeuvre]\nmode = \"continuous\"\nturns = 6\n",
+        1,
+    );
+    let cfg = daemon_config(&text, include_str!("../config/airframes/sitl-quad.toml"));
+    let mut pair = Pair::new(&cfg, RunMode::MeasureOnce, von_karman(6.0, 1.0, 100.0, 3));
+    assert!(pair.run_until(400.0, |p| !p.records.is_empty()));
+    let r = &pair.records[0].0;
+    assert_eq!(r.status, windhover::point::Status::Ok);
+    let (t1, t0) = (r.vehicle_time_s, r.vehicle_time_s - r.duration_s);
+    let real = realised_turbulence(&pair.truth, t0, t1).expect("the truth over the point");
+    let real_tke = 0.5 * (real.var_u_m2_s2 + real.var_v_m2_s2);
+    let field = pair.sim.turbulence_truth().expect("a von Karman field");
+    let t = r.turbulence.as_ref().expect("a point's turbulence");
+    eprintln!(
+        "{:.0} s: horizontal TKE {:.3} +- {:.3} (met {real_tke:.3}); EDR {:?} x {:?} (field {:.3})",
+        r.duration_s, t.tke_horizontal.value, t.tke_horizontal.se, t.edr, t.edr_se_factor, field.edr_m23_s
+    );
+    assert!(
+        r.duration_s > 45.0,
+        "six turns at 45 deg/s: {:.0} s",
+        r.duration_s
+    );
+    // One point against the air it met: within its own two standard
+    // errors, and within half (seeds 1 to 7 read -13 to +40 %).
+    let err = t.tke_horizontal.value - real_tke;
+    assert!(
+        err.abs() <= 2.0 * t.tke_horizontal.se,
+        "TKE off by {err:+.3}, se {:.3}",
+        t.tke_horizontal.se
+    );
+    assert!(
+        (err / real_tke).abs() < 0.5,
+        "horizontal TKE off by {:+.0} %",
+        100.0 * err / real_tke
+    );
+    let edr = t.edr.unwrap_or_else(|| panic!("no EDR: {:?}", t.edr_missing));
+    let factor = edr / field.edr_m23_s;
+    assert!(
+        (1.0 / 1.5..=1.5).contains(&factor),
+        "EDR {edr:.3} against {:.3}",
+        field.edr_m23_s
+    );
+    assert!(t.edr_se_factor.is_some_and(|f| f > 1.0));
+}
+
 #[test]
 fn a_point_too_short_for_an_edr_says_so() {
     let text = base_config(16).replacen(
