@@ -713,6 +713,32 @@ fn check_config_warns_about_numbers_that_are_not_this_vehicle_s() {
             .any(|w| w.contains("harmonic 4 lands in the mean") && w.contains("5 steps avoid it")),
         "{four:?}"
     );
+    // The WMO export set up, and points too short for an EDR: a continuous
+    // point of two turns (24 s at 30 deg/s) is; six turns and the 16
+    // steps are not.
+    let export = "\n[export]\noperator_id = \"123\"\nairframe_id = \"WH1\"\n";
+    let continuous = |turns: usize| {
+        edit(
+            "steps = 16",
+            &format!("steps = 16\nmode = \"continuous\"\nturns = {turns}"),
+        ) + export
+    };
+    let short = warnings("warn-edr", &continuous(2), &calibrated);
+    assert!(
+        short
+            .iter()
+            .any(|w| w.contains("about 24 s, under the 30 s an EDR needs")
+                && w.contains("turns = 6 gives one")),
+        "{short:?}"
+    );
+    assert_eq!(
+        warnings("warn-edr-six", &continuous(6), &calibrated),
+        Vec::<String>::new()
+    );
+    assert_eq!(
+        warnings("warn-edr-steps", &(GOOD.to_string() + export), &calibrated),
+        Vec::<String>::new()
+    );
     let silent = warnings(
         "warn-silent",
         &edit("mavlink_command = true", "mavlink_command = false"),

@@ -180,7 +180,7 @@ const C2_TRANSVERSE: f64 = C2_LONGITUDINAL * 4.0 / 3.0;
 
 /// Shortest point that gives an EDR, s: the structure function needs lags
 /// up to a few seconds and enough of them to average.
-const MIN_EDR_DURATION_S: f64 = 30.0;
+pub const MIN_EDR_DURATION_S: f64 = 30.0;
 
 /// Lightest mean wind for Taylor's hypothesis, m/s, and the largest
 /// turbulence intensity it stands (beyond it eddies pass the vehicle at

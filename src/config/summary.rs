@@ -153,7 +153,8 @@ impl DaemonConfig {
 
     /// What `check-config` warns about in a config that loads: airframe
     /// numbers not known to be this vehicle's, a turn whose step count
-    /// samples the frame's arms at one phase, no trigger at all. None of
+    /// samples the frame's arms at one phase, points too short for the
+    /// EDR the WMO export was set up for, no trigger at all. None of
     /// these stops the daemon; each can make its results wrong or absent.
     pub fn warnings(&self) -> Vec<String> {
         let mut out: Vec<String> = self.airframe.calibration_warning().into_iter().collect();
@@ -164,6 +165,26 @@ impl DaemonConfig {
                  (harmonic {k} lands in the mean); {} steps avoid it (a quad's short turn: steps = 5, \
                  dwell_s = 4.0)",
                 steps + 1
+            ));
+        }
+        // The WMO export carries an EDR only where every point of a flight
+        // has one, and a point shorter than the EDR's minimum has none.
+        let m = &self.manoeuvre;
+        let point_s = match m.mode {
+            TurnMode::Continuous => m.turns as f64 * 360.0 / m.yaw_rate_dps,
+            TurnMode::Steps => {
+                m.steps as f64 * (m.settle_s + m.dwell_s + 360.0 / m.steps.max(1) as f64 / m.yaw_rate_dps)
+            }
+        };
+        let edr_s = crate::turbulence::MIN_EDR_DURATION_S;
+        if self.export.is_some() && point_s < edr_s {
+            let longer = match m.mode {
+                TurnMode::Continuous => "turns = 6 gives one, and the turbulence to go with it",
+                TurnMode::Steps => "a longer dwell_s gives one",
+            };
+            out.push(format!(
+                "export: a point here takes about {point_s:.0} s, under the {edr_s:.0} s an EDR needs, so \
+                 the WMO export will carry no eddy_dissipation_rate ({longer}; docs/src/method.md)"
             ));
         }
         let t = &self.trigger;
