@@ -24,10 +24,13 @@ fn von_karman(speed: f64, sigma: f64, length_m: f64, seed: u64) -> Scenario {
 /// field: the pair that flew it, and the horizontal TKE the vehicle met
 /// over the point's window.
 fn fly_point(speed: f64, sigma: f64, length_m: f64, seed: u64) -> (Pair, f64) {
-    let cfg = daemon_config(
-        &base_config(16),
-        include_str!("../config/airframes/sitl-quad.toml"),
-    );
+    fly_point_with("", speed, sigma, length_m, seed)
+}
+
+/// The same with `manoeuvre` (keys of `[manoeuvre]`) added to the turn's.
+fn fly_point_with(manoeuvre: &str, speed: f64, sigma: f64, length_m: f64, seed: u64) -> (Pair, f64) {
+    let text = base_config(16).replacen("[manoeuvre]\n", &format!("[manoeuvre]\n{manoeuvre}"), 1);
+    let cfg = daemon_config(&text, include_str!("../config/airframes/sitl-quad.toml"));
     let mut pair = Pair::new(
         &cfg,
         RunMode::MeasureOnce,
@@ -40,6 +43,17 @@ fn fly_point(speed: f64, sigma: f64, length_m: f64, seed: u64) -> (Pair, f64) {
     let real = realised_turbulence(&pair.truth, t0, t1).expect("the truth over the point");
     let real_tke = 0.5 * (real.var_u_m2_s2 + real.var_v_m2_s2);
     (pair, real_tke)
+}
+
+/// The point gave an EDR, within a factor of 1.5 of the field's, and says
+/// how sure it is.
+fn an_edr_within_one_and_a_half_of(t: &windhover::turbulence::Turbulence, field: f64) {
+    let edr = t.edr.unwrap_or_else(|| panic!("no EDR: {:?}", t.edr_missing));
+    assert!(
+        (1.0 / 1.5..=1.5).contains(&(edr / field)),
+        "EDR {edr:.3} against {field:.3}"
+    );
+    assert!(t.edr_se_factor.is_some_and(|f| f > 1.0));
 }
 
 #[test]
@@ -55,14 +69,7 @@ fn a_sixteen_step_point_in_moderate_turbulence_reads_its_tke_and_edr() {
     let rel = (t.tke_horizontal.value - real_tke) / real_tke;
     assert!(rel.abs() < 0.3, "horizontal TKE off by {:+.0} %", 100.0 * rel);
     assert!(t.tke_horizontal.se > 0.0 && t.tke.value > t.tke_horizontal.value);
-    let edr = t.edr.expect("an 86 s point in a 6 m/s wind gives an EDR");
-    let factor = edr / field.edr_m23_s;
-    assert!(
-        (1.0 / 1.5..=1.5).contains(&factor),
-        "EDR {edr:.3} against {:.3}",
-        field.edr_m23_s
-    );
-    assert!(t.edr_se_factor.is_some_and(|f| f > 1.0));
+    an_edr_within_one_and_a_half_of(t, field.edr_m23_s);
     assert_eq!(
         t.drag_from,
         Some(DragFrom::Accelerometers),
@@ -101,19 +108,8 @@ fn a_light_turbulence_reads_its_tke_under_the_accelerometers_noise() {
 /// sits far above the window's slowest eddies.
 #[test]
 fn a_six_turn_continuous_point_reads_its_tke_and_edr() {
-    let text = base_config(16).replacen(
-        "[manoeuvre]\n",
-        "[manoeuvre]\nmode = \"continuous\"\nturns = 6\n",
-        1,
-    );
-    let cfg = daemon_config(&text, include_str!("../config/airframes/sitl-quad.toml"));
-    let mut pair = Pair::new(&cfg, RunMode::MeasureOnce, von_karman(6.0, 1.0, 100.0, 3));
-    assert!(pair.run_until(400.0, |p| !p.records.is_empty()));
+    let (pair, real_tke) = fly_point_with("mode = \"continuous\"\nturns = 6\n", 6.0, 1.0, 100.0, 3);
     let r = &pair.records[0].0;
-    assert_eq!(r.status, windhover::point::Status::Ok);
-    let (t1, t0) = (r.vehicle_time_s, r.vehicle_time_s - r.duration_s);
-    let real = realised_turbulence(&pair.truth, t0, t1).expect("the truth over the point");
-    let real_tke = 0.5 * (real.var_u_m2_s2 + real.var_v_m2_s2);
     let field = pair.sim.turbulence_truth().expect("a von Karman field");
     let t = r.turbulence.as_ref().expect("a point's turbulence");
     eprintln!(
@@ -138,26 +134,12 @@ fn a_six_turn_continuous_point_reads_its_tke_and_edr() {
         "horizontal TKE off by {:+.0} %",
         100.0 * err / real_tke
     );
-    let edr = t.edr.unwrap_or_else(|| panic!("no EDR: {:?}", t.edr_missing));
-    let factor = edr / field.edr_m23_s;
-    assert!(
-        (1.0 / 1.5..=1.5).contains(&factor),
-        "EDR {edr:.3} against {:.3}",
-        field.edr_m23_s
-    );
-    assert!(t.edr_se_factor.is_some_and(|f| f > 1.0));
+    an_edr_within_one_and_a_half_of(t, field.edr_m23_s);
 }
 
 #[test]
 fn a_point_too_short_for_an_edr_says_so() {
-    let text = base_config(16).replacen(
-        "[manoeuvre]\n",
-        "[manoeuvre]\nmode = \"continuous\"\nturns = 2\n",
-        1,
-    );
-    let cfg = daemon_config(&text, include_str!("../config/airframes/sitl-quad.toml"));
-    let mut pair = Pair::new(&cfg, RunMode::MeasureOnce, von_karman(6.0, 1.0, 100.0, 5));
-    assert!(pair.run_until(300.0, |p| !p.records.is_empty()));
+    let (pair, _) = fly_point_with("mode = \"continuous\"\nturns = 2\n", 6.0, 1.0, 100.0, 5);
     let r = &pair.records[0].0;
     let t = r.turbulence.as_ref().expect("the variances of a short point");
     assert!(t.edr.is_none(), "{:?}", t.edr);
