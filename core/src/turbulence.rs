@@ -225,33 +225,18 @@ pub fn wind_series(airframe: &Airframe, series: &Series, rho: f64) -> Option<Win
     // log's corrupt record) is dropped here: interpolated between, it would
     // spoil the samples either side, and in the accelerometers' bias, a mean
     // over the turn, every sample.
+    fn finite<T: Copy, const N: usize>(v: &[T], fields: impl Fn(&T) -> [f64; N]) -> Vec<T> {
+        v.iter()
+            .filter(|s| fields(s).iter().all(|x| x.is_finite()))
+            .copied()
+            .collect()
+    }
     let series = &Series {
-        attitude: series
-            .attitude
-            .iter()
-            .filter(|a| {
-                [a.t_s, a.roll_deg, a.pitch_deg, a.heading_deg]
-                    .iter()
-                    .all(|x| x.is_finite())
-            })
-            .copied()
-            .collect(),
-        velocity: series
-            .velocity
-            .iter()
-            .filter(|v| [v.t_s, v.vn_mps, v.ve_mps].iter().all(|x| x.is_finite()))
-            .copied()
-            .collect(),
-        specific_force: series
-            .specific_force
-            .iter()
-            .filter(|f| {
-                [f.t_s, f.forward_mps2, f.right_mps2]
-                    .iter()
-                    .all(|x| x.is_finite())
-            })
-            .copied()
-            .collect(),
+        attitude: finite(&series.attitude, |a| {
+            [a.t_s, a.roll_deg, a.pitch_deg, a.heading_deg]
+        }),
+        velocity: finite(&series.velocity, |v| [v.t_s, v.vn_mps, v.ve_mps]),
+        specific_force: finite(&series.specific_force, |f| [f.t_s, f.forward_mps2, f.right_mps2]),
     };
     let v = &series.velocity;
     if v.len() < 2 || !(rho.is_finite() && rho > 0.0) {
