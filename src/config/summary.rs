@@ -170,12 +170,7 @@ impl DaemonConfig {
         // The WMO export carries an EDR only where every point of a flight
         // has one, and a point shorter than the EDR's minimum has none.
         let m = &self.manoeuvre;
-        let point_s = match m.mode {
-            TurnMode::Continuous => m.turns as f64 * 360.0 / m.yaw_rate_dps,
-            TurnMode::Steps => {
-                m.steps as f64 * (m.settle_s + m.dwell_s + 360.0 / m.steps.max(1) as f64 / m.yaw_rate_dps)
-            }
-        };
+        let point_s = m.nominal_turn_s();
         let edr_s = crate::turbulence::MIN_EDR_DURATION_S;
         if self.export.is_some() && point_s < edr_s {
             let longer = match m.mode {

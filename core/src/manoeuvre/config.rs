@@ -184,6 +184,20 @@ pub enum ConfigProblem {
 }
 
 impl ManoeuvreConfig {
+    /// How long a point's turn takes at the least, s, from the values
+    /// alone: a continuous point's turns at the yaw rate; a stepped one's
+    /// settle, dwell and yaw between steps (the autopilot's own
+    /// acceleration and settling add to either).
+    pub fn nominal_turn_s(&self) -> f64 {
+        match self.mode {
+            TurnMode::Continuous => self.turns as f64 * 360.0 / self.yaw_rate_dps,
+            TurnMode::Steps => {
+                let yaw_s = 360.0 / self.steps.max(1) as f64 / self.yaw_rate_dps;
+                self.steps as f64 * (self.settle_s + self.dwell_s + yaw_s)
+            }
+        }
+    }
+
     /// Whether these values can be flown: every count and duration the
     /// state machine divides by or waits on is positive and finite.
     pub fn check(&self) -> Result<(), ConfigProblem> {
