@@ -125,16 +125,25 @@ struct Gust {
     rpm_corr: f64,
 }
 
+/// The simulator's state at each wind sample: the last one at or before
+/// it (the truth runs at the physics step, in time order).
+fn truth_at<'a>(wind: &[windhover::turbulence::WindAt], truth: &'a [TruthState]) -> Vec<&'a TruthState> {
+    let mut j = 0;
+    wind.iter()
+        .filter_map(|w| {
+            while j + 1 < truth.len() && truth[j + 1].t_s <= w.t_s {
+                j += 1;
+            }
+            truth.get(j)
+        })
+        .collect()
+}
+
 /// One-second means of the series' along-wind error, the true updraft and
 /// the rotors' mean speed, and their regression.
 fn gust_regression(wind: &[windhover::turbulence::WindAt], truth: &[TruthState]) -> Option<Gust> {
-    let mut j = 0;
     let mut rows: Vec<[f64; 5]> = Vec::with_capacity(wind.len());
-    for w in wind {
-        while j + 1 < truth.len() && truth[j + 1].t_s <= w.t_s {
-            j += 1;
-        }
-        let tr = truth.get(j)?;
+    for (w, tr) in wind.iter().zip(truth_at(wind, truth)) {
         let rpm = tr.motor_rpm.iter().sum::<f64>() / tr.motor_rpm.len().max(1) as f64;
         rows.push([
             w.t_s,
@@ -246,12 +255,7 @@ fn fly_with(c: &Case, dump: bool) -> Outcome {
     if dump {
         println!("# truth window {t0:.2} .. {t1:.2} s");
         println!("t_s,north,east,heading,true_north,true_east,true_up");
-        let mut j = 0;
-        for w in &samples.wind {
-            while j + 1 < truth.len() && truth[j + 1].t_s <= w.t_s {
-                j += 1;
-            }
-            let tr = &truth[j];
+        for (w, tr) in samples.wind.iter().zip(truth_at(&samples.wind, &truth)) {
             println!(
                 "{:.3},{:.4},{:.4},{:.1},{:.4},{:.4},{:.4}",
                 w.t_s, w.north_mps, w.east_mps, w.heading_deg, tr.wind_n_mps, tr.wind_e_mps, -tr.wind_d_mps
@@ -328,42 +332,52 @@ fn row(label: &str, outs: &[&Outcome]) -> String {
 
 const HEADER: &str = "| {} | points | flown | with TKE | TKE bias | TKE RMSE | TKE within 1 se | within 2 se | with EDR | EDR factor (geo. mean) | EDR factor (RMS) | EDR within x1.5 | EDR within 1 se | within 2 se |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|";
 
+/// The value after a flag (`usage` is the flag and its value's name), if
+/// the flag is given; a value that does not parse or `ok` refuses exits
+/// with 2 and says what is wanted.
+fn flag<T: std::str::FromStr>(
+    args: &[String],
+    usage: &str,
+    wanted: &str,
+    ok: impl Fn(&T) -> bool,
+) -> Option<T> {
+    let name = usage.split(' ').next().unwrap_or(usage);
+    let i = args.iter().position(|a| a == name)?;
+    match args.get(i + 1).and_then(|v| v.parse::<T>().ok()) {
+        Some(v) if ok(&v) => Some(v),
+        _ => {
+            eprintln!("{usage}: {wanted}");
+            std::process::exit(2);
+        }
+    }
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     // `--vertical SHARE`: the vertical sigma as a share of the horizontal
     // (the surface layer's is about half); isotropic without it.
-    let vertical = match args.iter().position(|a| a == "--vertical") {
-        Some(i) => match args.get(i + 1).and_then(|v| v.parse::<f64>().ok()) {
-            Some(v) if v.is_finite() && v >= 0.0 => v,
-            _ => {
-                eprintln!("--vertical SHARE: a share of the horizontal sigma, 0 or more");
-                std::process::exit(2);
-            }
-        },
-        None => 1.0,
-    };
+    let vertical = flag(
+        &args,
+        "--vertical SHARE",
+        "a share of the horizontal sigma, 0 or more",
+        |v: &f64| v.is_finite() && *v >= 0.0,
+    )
+    .unwrap_or(1.0);
     // `--turns N`: a continuous point's turns.
-    let turns = match args.iter().position(|a| a == "--turns") {
-        Some(i) => match args.get(i + 1).and_then(|v| v.parse::<usize>().ok()) {
-            Some(n) if (1..=10).contains(&n) => n,
-            _ => {
-                eprintln!("--turns N: a continuous point's full turns, 1 to 10");
-                std::process::exit(2);
-            }
-        },
-        None => CONTINUOUS_TURNS,
-    };
+    let turns = flag(
+        &args,
+        "--turns N",
+        "a continuous point's full turns, 1 to 10",
+        |n: &usize| (1..=10).contains(n),
+    )
+    .unwrap_or(CONTINUOUS_TURNS);
     // `--dwell S`: a stepped point's dwell at each step, s.
-    let dwell_s = match args.iter().position(|a| a == "--dwell") {
-        Some(i) => match args.get(i + 1).and_then(|v| v.parse::<f64>().ok()) {
-            Some(d) if (0.2..=120.0).contains(&d) => Some(d),
-            _ => {
-                eprintln!("--dwell S: a stepped point's dwell at each step, 0.2 to 120 s");
-                std::process::exit(2);
-            }
-        },
-        None => None,
-    };
+    let dwell_s = flag(
+        &args,
+        "--dwell S",
+        "a stepped point's dwell at each step, 0.2 to 120 s",
+        |d: &f64| (0.2..=120.0).contains(d),
+    );
     if let Some(i) = args.iter().position(|a| a == "--dump") {
         // One case, `--dump AIRFRAME,TURN,SIGMA,LENGTH,WIND,SEED`: its
         // wind series beside the truth's, as CSV.
