@@ -296,6 +296,9 @@ fn row(label: &str, outs: &[&Outcome]) -> String {
     let n = rel.len().max(1) as f64;
     let bias = rel.iter().sum::<f64>() / n;
     let rmse = (rel.iter().map(|r| r * r).sum::<f64>() / n).sqrt();
+    // The same error in (m/s)^2: in light air a relative one is of a
+    // truth of a few hundredths.
+    let rmse_abs = (tke.iter().map(|(e, _, t)| (e - t).powi(2)).sum::<f64>() / n).sqrt();
     let within = |k: f64| {
         let c = tke.iter().filter(|(e, se, t)| (e - t).abs() <= k * se).count();
         100.0 * c as f64 / tke.len().max(1) as f64
@@ -314,11 +317,12 @@ fn row(label: &str, outs: &[&Outcome]) -> String {
         100.0 * c as f64 / edr.len().max(1) as f64
     };
     format!(
-        "| {label} | {} | {flown} | {} | {:+.1} % | {:.1} % | {:.0} % | {:.0} % | {} | {:.2} | {:.2} | {:.0} % | {:.0} % | {:.0} % |",
+        "| {label} | {} | {flown} | {} | {:+.1} % | {:.1} % | {:.3} | {:.0} % | {:.0} % | {} | {:.2} | {:.2} | {:.0} % | {:.0} % | {:.0} % |",
         outs.len(),
         tke.len(),
         100.0 * bias,
         100.0 * rmse,
+        rmse_abs,
         within(1.0),
         within(2.0),
         edr.len(),
@@ -330,7 +334,10 @@ fn row(label: &str, outs: &[&Outcome]) -> String {
     )
 }
 
-const HEADER: &str = "| {} | points | flown | with TKE | TKE bias | TKE RMSE | TKE within 1 se | within 2 se | with EDR | EDR factor (geo. mean) | EDR factor (RMS) | EDR within x1.5 | EDR within 1 se | within 2 se |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|";
+/// The bands of the reported TKE the tables break the points into, (m/s)^2.
+const REPORTED_TKE_BANDS: [(f64, f64); 4] = [(0.0, 0.05), (0.05, 0.2), (0.2, 1.0), (1.0, f64::INFINITY)];
+
+const HEADER: &str = "| {} | points | flown | with TKE | TKE bias | TKE RMSE | TKE RMSE, (m/s)^2 | TKE within 1 se | within 2 se | with EDR | EDR factor (geo. mean) | EDR factor (RMS) | EDR within x1.5 | EDR within 1 se | within 2 se |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|";
 
 /// The value after a flag (`usage` is the flag and its value's name), if
 /// the flag is given; a value that does not parse or `ok` refuses exits
@@ -529,6 +536,20 @@ fn main() {
     for &w in winds {
         let sel: Vec<&Outcome> = outs.iter().filter(|o| o.case.wind == w).collect();
         println!("{}", row(&format!("wind {w} m/s"), &sel));
+    }
+    // What a TKE as read is worth: the points by the value they reported,
+    // the one figure a user has.
+    for (lo, hi) in REPORTED_TKE_BANDS {
+        let sel: Vec<&Outcome> = outs
+            .iter()
+            .filter(|o| o.tke.is_some_and(|(e, _, _)| e >= lo && e < hi))
+            .collect();
+        let label = if hi.is_finite() {
+            format!("read {lo}-{hi} (m/s)^2")
+        } else {
+            format!("read {lo} (m/s)^2 or more")
+        };
+        println!("{}", row(&label, &sel));
     }
     println!();
     let mut reasons: std::collections::BTreeMap<String, usize> = std::collections::BTreeMap::new();
