@@ -397,7 +397,7 @@ fn a_turbulence_panel_beside_the_wind_where_points_have_one() {
                 value: 1.5 * v,
                 se: 0.06,
             },
-            intensity: 0.1,
+            intensity: Some(0.1),
             edr: (k % 2 == 0).then_some(0.15 + 0.01 * k as f64),
             edr_se_factor: Some(1.1),
             edr_missing: None,

@@ -35,6 +35,14 @@ pub(super) const ACCEL_MIN_RATE_HZ: f64 = 5.0;
 /// between (a gap in the link).
 pub(super) const MAX_ATTITUDE_GAP_S: f64 = 0.5;
 
+/// The largest roll or pitch, ground speed and body-frame specific force a
+/// report may carry, degrees, m/s and m/s^2: beyond them no hovering
+/// multicopter is, and a value there is a glitch (16 g is the full scale
+/// of the IMUs flight controllers carry).
+pub(super) const MAX_TILT_DEG: f64 = 80.0;
+pub(super) const MAX_VELOCITY_MPS: f64 = 100.0;
+pub(super) const MAX_SPECIFIC_FORCE_MPS2: f64 = 16.0 * G;
+
 /// The instantaneous wind through the point: the drag at each sample,
 /// inverted through the calibrated drag area at that sample's flow angle
 /// (every harmonic: the windage the vehicle's heading adds), plus the
@@ -45,22 +53,60 @@ pub(super) const MAX_ATTITUDE_GAP_S: f64 = 0.5;
 /// velocities.
 pub fn wind_series(airframe: &Airframe, series: &Series, rho: f64) -> Option<WindSeries> {
     let d = airframe.drag.as_ref()?;
-    // A report that carries a NaN or an infinity (an autopilot's glitch, a
-    // log's corrupt record) is dropped here: interpolated between, it would
-    // spoil the samples either side, and in the accelerometers' bias, a mean
-    // over the turn, every sample.
-    fn finite<T: Copy, const N: usize>(v: &[T], fields: impl Fn(&T) -> [f64; N]) -> Vec<T> {
-        v.iter()
-            .filter(|s| fields(s).iter().all(|x| x.is_finite()))
+    // A report that carries a NaN, an infinity or a value no hovering
+    // multicopter reports (an autopilot's glitch, a log's corrupt record)
+    // is dropped here: interpolated between, it would spoil the samples
+    // either side, and in the accelerometers' bias, a mean over the turn,
+    // every sample. What is left is put in time order (a log's records
+    // need not be), the interpolations below assume it.
+    fn plausible<T: Copy, const N: usize>(
+        v: &[T],
+        fields: impl Fn(&T) -> [(f64, f64); N],
+        t: impl Fn(&T) -> f64,
+    ) -> Vec<T> {
+        let mut kept: Vec<T> = v
+            .iter()
+            .filter(|s| fields(s).iter().all(|(x, max)| x.is_finite() && x.abs() <= *max))
             .copied()
-            .collect()
+            .collect();
+        kept.sort_by(|a, b| t(a).total_cmp(&t(b)));
+        kept
     }
     let series = &Series {
-        attitude: finite(&series.attitude, |a| {
-            [a.t_s, a.roll_deg, a.pitch_deg, a.heading_deg]
-        }),
-        velocity: finite(&series.velocity, |v| [v.t_s, v.vn_mps, v.ve_mps]),
-        specific_force: finite(&series.specific_force, |f| [f.t_s, f.forward_mps2, f.right_mps2]),
+        attitude: plausible(
+            &series.attitude,
+            |a| {
+                [
+                    (a.t_s, f64::MAX),
+                    (a.roll_deg, MAX_TILT_DEG),
+                    (a.pitch_deg, MAX_TILT_DEG),
+                    (a.heading_deg, f64::MAX),
+                ]
+            },
+            |a| a.t_s,
+        ),
+        velocity: plausible(
+            &series.velocity,
+            |v| {
+                [
+                    (v.t_s, f64::MAX),
+                    (v.vn_mps, MAX_VELOCITY_MPS),
+                    (v.ve_mps, MAX_VELOCITY_MPS),
+                ]
+            },
+            |v| v.t_s,
+        ),
+        specific_force: plausible(
+            &series.specific_force,
+            |f| {
+                [
+                    (f.t_s, f64::MAX),
+                    (f.forward_mps2, MAX_SPECIFIC_FORCE_MPS2),
+                    (f.right_mps2, MAX_SPECIFIC_FORCE_MPS2),
+                ]
+            },
+            |f| f.t_s,
+        ),
     };
     let v = &series.velocity;
     if v.len() < 2 || !(rho.is_finite() && rho > 0.0) {

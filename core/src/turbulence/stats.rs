@@ -68,8 +68,9 @@ pub struct Turbulence {
     /// 3/4 (var_along + var_cross), (m/s)^2.
     pub tke: WithSe,
     /// Turbulence intensity: sqrt of the mean horizontal variance over the
-    /// mean wind speed.
-    pub intensity: f64,
+    /// mean wind speed; none where the mean wind is nil.
+    #[serde(default)]
+    pub intensity: Option<f64>,
     /// The eddy dissipation rate eps^(1/3), m^(2/3) s^-1, where the point
     /// gives one.
     pub edr: Option<f64>,
@@ -445,11 +446,7 @@ pub fn turbulence(series: &WindSeries) -> Option<Turbulence> {
         .hypot(back)
         .hypot(unexplained);
     let sum_se = se_along.hypot(se_cross);
-    let intensity = if speed > 0.0 {
-        (0.5 * (var_along + var_cross)).sqrt() / speed
-    } else {
-        f64::INFINITY
-    };
+    let intensity = (speed > 0.0).then(|| (0.5 * (var_along + var_cross)).sqrt() / speed);
     let mut out = Turbulence {
         var_along: WithSe {
             value: var_along,
@@ -487,7 +484,7 @@ pub fn turbulence(series: &WindSeries) -> Option<Turbulence> {
         Some(format!(
             "mean wind {speed:.1} m/s, too light for Taylor's hypothesis"
         ))
-    } else if intensity > MAX_TAYLOR_INTENSITY {
+    } else if let Some(intensity) = intensity.filter(|i| *i > MAX_TAYLOR_INTENSITY) {
         Some(format!(
             "turbulence intensity {intensity:.2}, too high for Taylor's hypothesis"
         ))
@@ -509,7 +506,33 @@ pub fn turbulence(series: &WindSeries) -> Option<Turbulence> {
             ),
         }
     }
-    Some(out)
+    // A value that is not finite (arithmetic on a series no check above
+    // caught) would make the results file's line unreadable, JSON having
+    // no NaN: no statistics rather than those.
+    out.is_finite().then_some(out)
+}
+
+impl Turbulence {
+    /// Every figure finite.
+    fn is_finite(&self) -> bool {
+        let with_se = [self.var_along, self.var_cross, self.tke_horizontal, self.tke];
+        let optional = [
+            self.intensity,
+            self.edr,
+            self.edr_se_factor,
+            self.heading_part_var,
+            self.heading_part_turbulence,
+        ];
+        with_se.iter().all(|w| w.value.is_finite() && w.se.is_finite())
+            && optional.iter().flatten().all(|v| v.is_finite())
+            && self
+                .band_hz
+                .iter()
+                .chain(self.edr_range_m.iter().flatten())
+                .all(|v| v.is_finite())
+            && self.noise_var.is_finite()
+            && self.duration_s.is_finite()
+    }
 }
 
 /// The accelerometers' variances are taken on block means: the white

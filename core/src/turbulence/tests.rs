@@ -551,3 +551,161 @@ fn a_heading_locked_error_comes_out_of_a_continuous_turn() {
         );
     }
 }
+
+/// What a log or a glitching autopilot can hand the series: a report with
+/// a NaN, an infinity or an absurd value in any field, a time stamp out of
+/// order or repeated, reports missing, a density of zero or NaN.
+#[derive(Debug, Clone, Copy)]
+enum Glitch {
+    RollNan(usize),
+    HeadingInfinite(usize),
+    VelocityHuge(usize),
+    ForceInfinite(usize),
+    TimeNan(usize),
+    TimeRepeated(usize),
+    TimeShifted(usize, f64),
+    Dropped(usize),
+}
+
+fn glitch() -> impl proptest::strategy::Strategy<Value = Glitch> {
+    use proptest::prelude::*;
+    let i = 0usize..1500;
+    prop_oneof![
+        i.clone().prop_map(Glitch::RollNan),
+        i.clone().prop_map(Glitch::HeadingInfinite),
+        i.clone().prop_map(Glitch::VelocityHuge),
+        i.clone().prop_map(Glitch::ForceInfinite),
+        i.clone().prop_map(Glitch::TimeNan),
+        i.clone().prop_map(Glitch::TimeRepeated),
+        (i.clone(), -3.0..3.0f64).prop_map(|(i, dt)| Glitch::TimeShifted(i, dt)),
+        i.prop_map(Glitch::Dropped),
+    ]
+}
+
+fn apply(series: &mut Series, g: Glitch) {
+    let n = series.attitude.len().max(1);
+    match g {
+        Glitch::RollNan(i) => {
+            if let Some(a) = series.attitude.get_mut(i % n) {
+                a.roll_deg = f64::NAN;
+            }
+        }
+        Glitch::HeadingInfinite(i) => {
+            if let Some(a) = series.attitude.get_mut(i % n) {
+                a.heading_deg = f64::INFINITY;
+            }
+        }
+        Glitch::VelocityHuge(i) => {
+            let m = series.velocity.len().max(1);
+            if let Some(v) = series.velocity.get_mut(i % m) {
+                v.vn_mps = 1e300;
+            }
+        }
+        Glitch::ForceInfinite(i) => {
+            let m = series.specific_force.len().max(1);
+            if let Some(f) = series.specific_force.get_mut(i % m) {
+                f.forward_mps2 = f64::NEG_INFINITY;
+            }
+        }
+        Glitch::TimeNan(i) => {
+            if let Some(a) = series.attitude.get_mut(i % n) {
+                a.t_s = f64::NAN;
+            }
+        }
+        Glitch::TimeRepeated(i) => {
+            let i = i % n;
+            if i > 0 && i < series.attitude.len() {
+                series.attitude[i].t_s = series.attitude[i - 1].t_s;
+            }
+        }
+        Glitch::TimeShifted(i, dt) => {
+            let m = series.specific_force.len().max(1);
+            if let Some(f) = series.specific_force.get_mut(i % m) {
+                f.t_s += dt;
+            }
+            if let Some(a) = series.attitude.get_mut(i % n) {
+                a.t_s += dt;
+            }
+        }
+        Glitch::Dropped(i) => {
+            if i % n < series.attitude.len() {
+                series.attitude.remove(i % n);
+            }
+        }
+    }
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(256))]
+
+    /// Whatever the telemetry, the series and its statistics come out or
+    /// do not, without a panic, and what comes out is finite and goes into
+    /// the results file and back (JSON has no NaN and no infinity: one
+    /// there would make the whole line unreadable).
+    #[test]
+    fn any_telemetry_gives_statistics_that_survive_the_results_file(
+        heading in 0.0..360.0f64,
+        secs in 0.0..50.0f64,
+        accelerometers in proptest::bool::ANY,
+        continuous in proptest::bool::ANY,
+        glitches in proptest::collection::vec(glitch(), 0..12),
+        rho in proptest::prop_oneof![
+            proptest::strategy::Just(0.0),
+            proptest::strategy::Just(f64::NAN),
+            proptest::strategy::Just(-1.0),
+            0.3..1.5f64,
+        ],
+    ) {
+        let af = crate::airframe::test_quad("cd_area_m2 = 0.04");
+        let mut series = hover(heading, secs, accelerometers.then_some([0.05, -0.03]));
+        for g in glitches {
+            apply(&mut series, g);
+        }
+        if let Some(mut s) = wind_series(&af, &series, rho) {
+            for w in &s.wind {
+                proptest::prop_assert!(
+                    w.t_s.is_finite() && w.north_mps.is_finite() && w.east_mps.is_finite(),
+                    "{w:?}"
+                );
+            }
+            if continuous {
+                let part = remove_heading_harmonics(&mut s.wind, 4);
+                s.heading_part = std::mem::take(&mut s.heading_part).and(part);
+            }
+            if let Some(t) = turbulence(&s) {
+                let line = serde_json::to_string(&t).expect("serialises");
+                let back: Result<Turbulence, _> = serde_json::from_str(&line);
+                proptest::prop_assert!(back.is_ok(), "{line}: {back:?}");
+            }
+        }
+    }
+}
+
+/// Gusts about a mean wind of exactly nothing: the statistics have no
+/// mean wind to divide by (no intensity, no Taylor's hypothesis), and
+/// what they give still reads back from the results file.
+#[test]
+fn gusts_about_no_mean_wind_give_statistics_that_read_back() {
+    let wind: Vec<WindAt> = (0..1500)
+        .map(|i| {
+            let g = if (i / 50) % 2 == 0 { 1.0 } else { -1.0 };
+            WindAt {
+                t_s: i as f64 * 0.04,
+                north_mps: g,
+                east_mps: -g,
+                heading_deg: i as f64 * 0.5,
+            }
+        })
+        .collect();
+    let t = turbulence(&WindSeries {
+        wind,
+        drag_from: DragFrom::Velocity,
+        top_hz: 1.25,
+        heading_part: HeadingPart::default(),
+    })
+    .expect("statistics");
+    assert!(t.var_along.value + t.var_cross.value > 1.0, "{t:?}");
+    let line = serde_json::to_string(&t).unwrap();
+    let back: Turbulence = serde_json::from_str(&line).unwrap_or_else(|e| panic!("{line}: {e}"));
+    assert!(back.edr.is_none() && back.edr_missing.is_some(), "{line}");
+}
