@@ -296,7 +296,7 @@ pub(super) fn fit_two_thirds_through_zero(points: &[(f64, f64)]) -> Option<f64> 
 }
 
 /// The lags (in samples at `dt`) whose separation U tau lies within
-/// `range_m`, the ones [`dissipation`] fits over, with their separations;
+/// `range_m`, the ones [`Fit::dissipation`] fits over, with their separations;
 /// none beyond a series of `len` samples (in a calm the range is
 /// thousands of samples long).
 pub(super) fn fitted_lags(
@@ -311,53 +311,90 @@ pub(super) fn fitted_lags(
         .filter(move |(_, r)| *r >= range_m[0] && *r <= range_m[1])
 }
 
-/// Epsilon from the along- and cross-wind structure functions of one
-/// stretch of series at interval `dt`, fitted over lags whose separation
-/// U tau lies within `range_m`; and twice the noise variance: the fit's
-/// intercept, or, where each component's white `noise` is known, that,
-/// taken out before a fit through zero.
-pub(super) fn dissipation(
-    along: &[f64],
-    cross: &[f64],
+/// A stretch of series as the EDR's fit sees it: its along- and
+/// cross-wind components at interval `dt`, the mean wind `speed` that
+/// turns their lags into separations (Taylor's hypothesis), the
+/// separations fitted over, m, and the white noise known in each
+/// component, (m/s)^2.
+#[derive(Debug, Clone, Copy)]
+struct Fit<'a> {
+    along: &'a [f64],
+    cross: &'a [f64],
     dt: f64,
     speed: f64,
     range_m: [f64; 2],
     noise: Option<[f64; 2]>,
-) -> Option<(f64, f64)> {
-    if dt.is_nan() || dt <= 0.0 {
-        return None;
+}
+
+impl Fit<'_> {
+    /// The same fit with this noise known.
+    fn knowing(self, noise: Option<[f64; 2]>) -> Self {
+        Fit { noise, ..self }
     }
-    let lags: Vec<(usize, f64)> = fitted_lags(dt, speed, range_m, along.len().min(cross.len())).collect();
-    let max_lag = lags.last().map_or(0, |l| l.0);
-    // `structure` gives lags 1..=max_lag in order: lag k is its (k-1)-th.
-    let pick = |d: Vec<(usize, f64)>, floor: f64| -> Vec<(f64, f64)> {
-        lags.iter()
-            .filter_map(|(k, r)| d.get(k - 1).map(|(_, v)| (*r, v - floor)))
-            .collect()
-    };
-    let ((a_l, b_l), (a_t, b_t)) = match noise {
-        Some([na, nc]) => (
-            (
-                2.0 * na,
-                fit_two_thirds_through_zero(&pick(structure(along, max_lag), 2.0 * na))?,
-            ),
-            (
-                2.0 * nc,
-                fit_two_thirds_through_zero(&pick(structure(cross, max_lag), 2.0 * nc))?,
-            ),
-        ),
-        None => (
-            fit_two_thirds(&pick(structure(along, max_lag), 0.0))?,
-            fit_two_thirds(&pick(structure(cross, max_lag), 0.0))?,
-        ),
-    };
-    if b_l <= 0.0 || b_t <= 0.0 {
-        return None;
+
+    /// The same fit over these separations, m.
+    fn over(self, range_m: [f64; 2]) -> Self {
+        Fit { range_m, ..self }
     }
-    // D_LL = C2 eps^(2/3) r^(2/3), D_NN = 4/3 of it.
-    let eps_l = (b_l / C2_LONGITUDINAL).powf(1.5);
-    let eps_t = (b_t / C2_TRANSVERSE).powf(1.5);
-    Some(((eps_l * eps_t).sqrt(), 0.5 * (a_l + a_t)))
+
+    /// The same fit over these samples of the series.
+    fn stretch(self, r: std::ops::Range<usize>) -> Self {
+        Fit {
+            along: &self.along[r.clone()],
+            cross: &self.cross[r],
+            ..self
+        }
+    }
+
+    /// Epsilon from the along- and cross-wind structure functions, fitted
+    /// over lags whose separation U tau lies within `range_m`; and twice
+    /// the noise variance: the fit's intercept, or, where each
+    /// component's white `noise` is known, that, taken out before a fit
+    /// through zero.
+    fn dissipation(&self) -> Option<(f64, f64)> {
+        let Fit {
+            along,
+            cross,
+            dt,
+            speed,
+            range_m,
+            noise,
+        } = *self;
+        if dt.is_nan() || dt <= 0.0 {
+            return None;
+        }
+        let lags: Vec<(usize, f64)> = fitted_lags(dt, speed, range_m, along.len().min(cross.len())).collect();
+        let max_lag = lags.last().map_or(0, |l| l.0);
+        // `structure` gives lags 1..=max_lag in order: lag k is its (k-1)-th.
+        let pick = |d: Vec<(usize, f64)>, floor: f64| -> Vec<(f64, f64)> {
+            lags.iter()
+                .filter_map(|(k, r)| d.get(k - 1).map(|(_, v)| (*r, v - floor)))
+                .collect()
+        };
+        let ((a_l, b_l), (a_t, b_t)) = match noise {
+            Some([na, nc]) => (
+                (
+                    2.0 * na,
+                    fit_two_thirds_through_zero(&pick(structure(along, max_lag), 2.0 * na))?,
+                ),
+                (
+                    2.0 * nc,
+                    fit_two_thirds_through_zero(&pick(structure(cross, max_lag), 2.0 * nc))?,
+                ),
+            ),
+            None => (
+                fit_two_thirds(&pick(structure(along, max_lag), 0.0))?,
+                fit_two_thirds(&pick(structure(cross, max_lag), 0.0))?,
+            ),
+        };
+        if b_l <= 0.0 || b_t <= 0.0 {
+            return None;
+        }
+        // D_LL = C2 eps^(2/3) r^(2/3), D_NN = 4/3 of it.
+        let eps_l = (b_l / C2_LONGITUDINAL).powf(1.5);
+        let eps_t = (b_t / C2_TRANSVERSE).powf(1.5);
+        Some(((eps_l * eps_t).sqrt(), 0.5 * (a_l + a_t)))
+    }
 }
 
 /// The turbulence of a point's wind series, trusted up to its `top_hz`. None
@@ -386,18 +423,20 @@ pub fn turbulence(series: &WindSeries) -> Option<Turbulence> {
         Some(x) => (&x.along[..], &x.cross[..], x.dt),
         None => (&g.along[..], &g.cross[..], g.dt),
     };
+    let fit = Fit {
+        along,
+        cross,
+        dt,
+        speed,
+        range_m,
+        noise: None,
+    };
     let noise = native.as_ref().map(|x| {
-        let first = dissipation(
-            along,
-            cross,
-            dt,
-            speed,
-            range_m,
-            Some(white_noise(x, speed, None)),
-        );
+        let first = fit.knowing(Some(white_noise(x, speed, None))).dissipation();
         white_noise(x, speed, first.map(|w| w.0))
     });
-    let whole = dissipation(along, cross, dt, speed, range_m, noise);
+    let fit = fit.knowing(noise);
+    let whole = fit.dissipation();
     let [na, nc] = noise.unwrap_or_else(|| {
         let n = whole.map_or(0.0, |(_, a)| (0.5 * a).max(0.0));
         [n, n]
@@ -494,7 +533,7 @@ pub fn turbulence(series: &WindSeries) -> Option<Turbulence> {
         None
     };
     if let (None, Some((eps, _))) = (&out.edr_missing, whole) {
-        match edr_se_factor(along, cross, dt, speed, range_m, noise, eps) {
+        match edr_se_factor(&fit, eps) {
             Some(factor) => {
                 out.edr = Some(eps.cbrt());
                 out.edr_range_m = Some(range_m);
@@ -668,15 +707,15 @@ fn heading_share(
 /// window's quarters (or halves), with what every stretch shares (the
 /// white noise's estimate) and what the 2/3 law misses over the
 /// separations fitted. None where too few stretches give a fit.
-fn edr_se_factor(
-    along: &[f64],
-    cross: &[f64],
-    dt: f64,
-    speed: f64,
-    range_m: [f64; 2],
-    noise: Option<[f64; 2]>,
-    eps: f64,
-) -> Option<f64> {
+fn edr_se_factor(fit: &Fit, eps: f64) -> Option<f64> {
+    let Fit {
+        along,
+        dt,
+        speed,
+        range_m,
+        noise,
+        ..
+    } = *fit;
     // The EDR's spread from four quarters of the window, each fitted
     // on its own: the structure function's lags overlap within a
     // stretch, so a formula for independent samples would understate it.
@@ -685,10 +724,7 @@ fn edr_se_factor(
     let stretches = |k: usize| -> Vec<f64> {
         let q = along.len() / k;
         (0..k)
-            .filter_map(|i| {
-                let r = i * q..(i + 1) * q;
-                dissipation(&along[r.clone()], &cross[r], dt, speed, range_m, noise)
-            })
+            .filter_map(|i| fit.stretch(i * q..(i + 1) * q).dissipation())
             .map(|(e, _)| e.ln() / 3.0)
             .collect()
     };
@@ -737,8 +773,8 @@ fn edr_se_factor(
     // EDR is taken as that error's 1-sigma.
     let model = {
         let mid = (range_m[0] * range_m[1]).sqrt();
-        let near = dissipation(along, cross, dt, speed, [range_m[0], mid], noise);
-        let far = dissipation(along, cross, dt, speed, [mid, range_m[1]], noise);
+        let near = fit.over([range_m[0], mid]).dissipation();
+        let far = fit.over([mid, range_m[1]]).dissipation();
         match (near, far) {
             (Some((a, _)), Some((b, _))) => (a.ln() - b.ln()).abs() / 3.0,
             _ => 0.0,
