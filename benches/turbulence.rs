@@ -6,7 +6,8 @@
 //! SHARE` makes the vertical sigma that share of the horizontal, where
 //! isotropy is the default; `--turns N` flies the continuous points with
 //! N turns, six without it; `--dwell S` the stepped points with S s at
-//! each step, the daemon's default without it).
+//! each step, the daemon's default without it; `--accel-noise SD` gives
+//! the accelerometers SD m/s^2 of white noise, the zoo's 0.15 without it).
 //!
 //! Each point is flown by the daemon's core against the simulator in a von
 //! Kármán field (the simulator's own model: it shares nothing with the
@@ -93,6 +94,9 @@ struct Case {
     /// A stepped point's dwell at each step, s (the daemon's default
     /// without it).
     dwell_s: Option<f64>,
+    /// The accelerometers' white noise, m/s^2 per axis (the zoo
+    /// scenario's without it).
+    accel_noise: Option<f64>,
 }
 
 /// What one point gave, against its truth.
@@ -214,6 +218,9 @@ fn fly_with(c: &Case, dump: bool) -> Outcome {
     s.wind.turbulence_length_m = c.length;
     if c.vertical != 1.0 {
         s.wind.turbulence_vertical_sd_mps = Some(c.vertical * c.sigma);
+    }
+    if let Some(sd) = c.accel_noise {
+        s.sensors.accel_noise_mps2 = sd;
     }
     s.run.seed = c.seed;
     let failed = |why: String| Outcome {
@@ -385,6 +392,14 @@ fn main() {
         "a stepped point's dwell at each step, 0.2 to 120 s",
         |d: &f64| (0.2..=120.0).contains(d),
     );
+    // `--accel-noise SD`: the accelerometers' white noise, m/s^2 (an
+    // airframe's vibration after the autopilot's filter).
+    let accel_noise = flag(
+        &args,
+        "--accel-noise SD",
+        "the accelerometers' white noise, 0 to 5 m/s^2",
+        |n: &f64| (0.0..=5.0).contains(n),
+    );
     if let Some(i) = args.iter().position(|a| a == "--dump") {
         // One case, `--dump AIRFRAME,TURN,SIGMA,LENGTH,WIND,SEED`: its
         // wind series beside the truth's, as CSV.
@@ -406,6 +421,7 @@ fn main() {
                         vertical,
                         turns,
                         dwell_s,
+                        accel_noise,
                     },
                     true,
                 );
@@ -439,6 +455,7 @@ fn main() {
                             vertical,
                             turns,
                             dwell_s,
+                            accel_noise,
                         });
                         seed += 1;
                     }
@@ -451,6 +468,7 @@ fn main() {
         (vertical != 1.0).then(|| format!(" --vertical {vertical}")),
         (turns != CONTINUOUS_TURNS).then(|| format!(" --turns {turns}")),
         dwell_s.map(|d| format!(" --dwell {d}")),
+        accel_noise.map(|n| format!(" --accel-noise {n}")),
     ]
     .into_iter()
     .flatten()
@@ -610,6 +628,7 @@ fn main() {
                     vertical: 1.0,
                     turns,
                     dwell_s,
+                    accel_noise,
                 })
             })
         })
