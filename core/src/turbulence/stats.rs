@@ -159,9 +159,9 @@ pub(super) fn grid(wind: &[WindAt]) -> Option<(Grid, f64, [f64; 4])> {
 /// The series at its own rate, along and across the mean wind, and its
 /// typical sample interval (the median), s.
 pub(super) struct Native {
-    along: Vec<f64>,
-    cross: Vec<f64>,
-    dt: f64,
+    pub(super) along: Vec<f64>,
+    pub(super) cross: Vec<f64>,
+    pub(super) dt: f64,
 }
 
 pub(super) fn native(wind: &[WindAt], mean: [f64; 4]) -> Native {
@@ -443,7 +443,15 @@ pub fn turbulence(series: &WindSeries) -> Option<Turbulence> {
     });
     let eps = whole.map(|(e, _)| e);
     let ([var_along, var_cross], noise_se) = match &native {
-        Some(x) => block_variances(x, eps, speed, f_top, [na, nc]),
+        Some(x) => {
+            // How well the noise lets the EDR's fit know the within term:
+            // the relative error of eps^(2/3), half the slopes' in
+            // quadrature.
+            let within_rel = eps
+                .and_then(|e| noise_slope_errors(&fit, e))
+                .map_or(0.0, |[l, t]| 0.5 * l.hypot(t));
+            block_variances(x, eps.map(|e| (e, within_rel)), speed, f_top, [na, nc])
+        }
         None => velocity_variances(along, cross, duration, [na, nc]),
     };
     let noise_var = 0.5 * (na + nc);
@@ -579,28 +587,37 @@ impl Turbulence {
 /// taking it out, which in light air is most of the error. What the
 /// blocks average away of the turbulence itself is their mean variance
 /// within, from the structure function the EDR fit gives, known to
-/// about half (`WITHIN_UNCERTAINTY`). The block is as long as half a
-/// period of the band's top, or 2, 5 or 10 times that where the noise
-/// it saves outweighs what the within term's error costs (light air),
-/// with 16 blocks at least.
+/// about half (`WITHIN_UNCERTAINTY`). Where the noise leaves the fit's
+/// slope unsure (`eps` carries eps and that relative error r of
+/// eps^(2/3)), the term is shrunk by 1 / (1 + r^2) and its error widened
+/// by r: a fit through a noise tens of times the air's reads eps as high
+/// as the noise's error lets it, and the within term, always added,
+/// would carry that into every variance (on the turbulence bench with
+/// 0.6 m/s^2 of accelerometer noise, light air read +117 % without the
+/// shrinking, +87 % with it). The block is as long as half a period of
+/// the band's top, or 2, 5 or 10 times that where the noise it saves
+/// outweighs what the within term's error costs (light air), with 16
+/// blocks at least.
 ///
 /// Returns the two variances and their noise's standard errors, (m/s)^2.
-fn block_variances(
+pub(super) fn block_variances(
     x: &Native,
-    eps: Option<f64>,
+    eps: Option<(f64, f64)>,
     speed: f64,
     f_top: f64,
     [na, nc]: [f64; 2],
 ) -> ([f64; 2], [f64; 2]) {
     let total = x.along.len().max(1);
     let within = |n: usize, c2: f64| {
-        eps.map_or(0.0, |e| {
-            (1..n)
+        eps.map_or(0.0, |(e, rel)| {
+            let w = (1..n)
                 .map(|k| (n - k) as f64 * c2 * (e * k as f64 * x.dt * speed).powf(2.0 / 3.0))
                 .sum::<f64>()
-                / (n * n) as f64
+                / (n * n) as f64;
+            w / (1.0 + rel * rel)
         })
     };
+    let within_u = eps.map_or(WITHIN_UNCERTAINTY, |(_, rel)| WITHIN_UNCERTAINTY.hypot(rel));
     // The noise's two errors, through the blocks: its estimate's
     // (successive differences share a sample, so about sqrt(3 / N)
     // of the noise variance), and what the blocks' own noise
@@ -614,8 +631,8 @@ fn block_variances(
     };
     let errors = |n: usize| {
         [
-            noise_se(n, na).hypot(WITHIN_UNCERTAINTY * within(n, C2_LONGITUDINAL)),
-            noise_se(n, nc).hypot(WITHIN_UNCERTAINTY * within(n, C2_TRANSVERSE)),
+            noise_se(n, na).hypot(within_u * within(n, C2_LONGITUDINAL)),
+            noise_se(n, nc).hypot(within_u * within(n, C2_TRANSVERSE)),
         ]
     };
     let n0 = ((0.5 / (f_top * x.dt)).round() as usize).clamp(1, total);
@@ -639,7 +656,7 @@ fn block_variances(
     // beyond the white noise widens the standard errors.
     let excess = |b: &[f64], white: f64, c2: f64| {
         let d = step_square(b);
-        let turb = eps.map_or(0.0, |e| c2 * (e * nb * x.dt * speed).powf(2.0 / 3.0));
+        let turb = eps.map_or(0.0, |(e, _)| c2 * (e * nb * x.dt * speed).powf(2.0 / 3.0));
         (0.5 * (d - turb) - white / nb).max(0.0)
     };
     let [ea, ec] = errors(n);
@@ -708,14 +725,7 @@ fn heading_share(
 /// white noise's estimate) and what the 2/3 law misses over the
 /// separations fitted. None where too few stretches give a fit.
 fn edr_se_factor(fit: &Fit, eps: f64) -> Option<f64> {
-    let Fit {
-        along,
-        dt,
-        speed,
-        range_m,
-        noise,
-        ..
-    } = *fit;
+    let Fit { along, range_m, .. } = *fit;
     // The EDR's spread from four quarters of the window, each fitted
     // on its own: the structure function's lags overlap within a
     // stretch, so a formula for independent samples would understate it.
@@ -746,24 +756,10 @@ fn edr_se_factor(fit: &Fit, eps: f64) -> Option<f64> {
         t * sd / (logs.len() as f64).sqrt()
     });
     // What every stretch shares, and so no spread shows: the white
-    // noise's estimate, taken out of the structure function at every
-    // lag. Its error (about sqrt(3 / n) of the noise, as in the
-    // variances) moves the fit's slope b by 2 dn sum(x) / sum(x^2), x
-    // = r^(2/3) over the fit's lags; with EDR = (b_l b_t)^(1/4) / C,
-    // its log moves by a quarter of each relative error.
-    let common = noise.map_or(0.0, |[na, nc]| {
-        let xs: Vec<f64> = fitted_lags(dt, speed, range_m, along.len())
-            .map(|(_, r)| r.powf(2.0 / 3.0))
-            .collect();
-        let (sx, sxx) = (xs.iter().sum::<f64>(), xs.iter().map(|x| x * x).sum::<f64>());
-        if sxx <= 0.0 {
-            return 0.0;
-        }
-        let n = along.len().max(1) as f64;
-        let slope_error =
-            |noise: f64, c2: f64| 2.0 * noise * (3.0 / n).sqrt() * sx / sxx / (c2 * eps.powf(2.0 / 3.0));
-        0.25 * slope_error(na, C2_LONGITUDINAL).hypot(slope_error(nc, C2_TRANSVERSE))
-    });
+    // noise's estimate, whose error moves both slopes
+    // (`noise_slope_errors`); with EDR = (b_l b_t)^(1/4) / C, its log
+    // moves by a quarter of each relative error.
+    let common = noise_slope_errors(fit, eps).map_or(0.0, |[l, t]| 0.25 * l.hypot(t));
     // What the 2/3 law misses over the separations fitted, which every
     // stretch misses alike: where the integral scale is not much
     // longer than the range, the structure function bends over inside
@@ -781,4 +777,26 @@ fn edr_se_factor(fit: &Fit, eps: f64) -> Option<f64> {
         }
     };
     spread.map(|spread| spread.hypot(common).hypot(model).exp())
+}
+
+/// The relative errors of the along- and cross-wind structure functions'
+/// fitted slopes that the white noise's estimate brings, where it is
+/// known: taken out of the structure function at every lag, its error
+/// (about sqrt(3 / n) of the noise, as in the variances) moves a slope b
+/// by 2 dn sum(x) / sum(x^2), x = r^(2/3) over the fit's lags, against b =
+/// C2 eps^(2/3). Every stretch of the series shares it, so no spread
+/// between stretches shows it.
+fn noise_slope_errors(fit: &Fit, eps: f64) -> Option<[f64; 2]> {
+    let [na, nc] = fit.noise?;
+    let xs: Vec<f64> = fitted_lags(fit.dt, fit.speed, fit.range_m, fit.along.len())
+        .map(|(_, r)| r.powf(2.0 / 3.0))
+        .collect();
+    let (sx, sxx) = (xs.iter().sum::<f64>(), xs.iter().map(|x| x * x).sum::<f64>());
+    if sxx <= 0.0 {
+        return None;
+    }
+    let n = fit.along.len().max(1) as f64;
+    let slope_error =
+        |noise: f64, c2: f64| 2.0 * noise * (3.0 / n).sqrt() * sx / sxx / (c2 * eps.powf(2.0 / 3.0));
+    Some([slope_error(na, C2_LONGITUDINAL), slope_error(nc, C2_TRANSVERSE)])
 }

@@ -709,3 +709,34 @@ fn gusts_about_no_mean_wind_give_statistics_that_read_back() {
     let back: Turbulence = serde_json::from_str(&line).unwrap_or_else(|e| panic!("{line}: {e}"));
     assert!(back.edr.is_none() && back.edr_missing.is_some(), "{line}");
 }
+
+/// A fit through a noise many times the air's reads eps as high as the
+/// noise's error lets it. The variance the blocks average away, which
+/// that eps sizes, is shrunk by how unsure the fit says it is: taken
+/// whole, its error would keep the blocks short, and a window of noise
+/// alone would be read through blocks that leave several times the
+/// noise in it.
+#[test]
+fn a_window_of_noise_alone_reads_nil_through_long_blocks_however_high_the_edr_reads() {
+    let mut normal = normals(0x0bad_cafe_f00d_d00d);
+    let (n, noise): (usize, f64) = (1350, 10.0);
+    let (mut read, mut se) = (0.0, 0.0);
+    for _ in 0..20 {
+        let x = Native {
+            along: (0..n).map(|_| noise.sqrt() * normal()).collect(),
+            cross: (0..n).map(|_| noise.sqrt() * normal()).collect(),
+            dt: 0.04,
+        };
+        // eps 0.03 read where the noise leaves eps^(2/3) unsure by five
+        // times itself; the air has none.
+        let ([along, cross], errors) = block_variances(&x, Some((0.03, 5.0)), 6.0, 6.25, [noise, noise]);
+        read += 0.5 * (along + cross) / 20.0;
+        se += 0.5 * errors[0].hypot(errors[1]) / 20.0;
+    }
+    // Blocks of 0.8 s (ten times the shortest) leave the noise's
+    // estimate an error of noise / 20 * sqrt(3 / N + 2 / M), 0.09 here.
+    assert!(
+        read.abs() < 0.5 * se && se < 0.1,
+        "noise alone read {read:.3} (m/s)^2 with a se of {se:.3}"
+    );
+}
