@@ -232,14 +232,16 @@ fn one_file_per_flight_that_libnetcdf_reads_back() {
     }
 }
 
-/// `--format csv` writes the spreadsheet CSV `report --csv` writes.
+/// `--format csv` writes the spreadsheet CSV `report --csv` writes, and
+/// says how many lines of the results it could not read (here a torn
+/// last line).
 #[test]
 fn csv_is_the_report_csv() {
     let dir = temp_dir("export-csv");
     let recs = flights();
     let results = dir.join("results.jsonl");
     let lines: Vec<String> = recs.iter().map(|r| serde_json::to_string(r).unwrap()).collect();
-    std::fs::write(&results, lines.join("\n") + "\n").unwrap();
+    std::fs::write(&results, lines.join("\n") + "\n{\"time_utc\": \"2026-").unwrap();
     let out = dir.join("points.csv");
     let run = Command::new(env!("CARGO_BIN_EXE_windhover"))
         .args(["export", "--format", "csv", "-o"])
@@ -247,7 +249,9 @@ fn csv_is_the_report_csv() {
         .arg(&results)
         .output()
         .unwrap();
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{stderr}");
+    assert!(stderr.contains("1 unreadable lines skipped"), "{stderr}");
     // The same records as the file holds them (JSON's last digits).
     let (back, _) = windhover::results::read_records(&std::fs::read_to_string(&results).unwrap());
     assert_eq!(back.len(), recs.len());

@@ -62,10 +62,20 @@ pub(super) fn execute(args: ExportArgs) -> anyhow::Result<ExitCode> {
     }
 }
 
+/// The results file's records; a line that does not read (a torn last
+/// line) is skipped and counted on stderr, for either format.
+fn read_results(results: &Path) -> anyhow::Result<Vec<windhover::point::Record>> {
+    let text = std::fs::read_to_string(results).with_context(|| format!("reading {}", results.display()))?;
+    let (records, torn) = windhover::results::read_records(&text);
+    if torn > 0 {
+        eprintln!("{}: {torn} unreadable lines skipped", results.display());
+    }
+    Ok(records)
+}
+
 /// `--format csv`: the spreadsheet CSV into the file given, else stdout.
 fn write_csv(results: &Path, output: Option<PathBuf>) -> anyhow::Result<ExitCode> {
-    let text = std::fs::read_to_string(results).with_context(|| format!("reading {}", results.display()))?;
-    let (records, _) = windhover::results::read_records(&text);
+    let records = read_results(results)?;
     let csv = windhover::report::to_csv(&records);
     match output {
         Some(output) => {
@@ -116,11 +126,7 @@ fn write_uasdc(args: ExportArgs) -> anyhow::Result<ExitCode> {
     };
     let level = from_config.as_ref().map_or("c1", |i| i.processing_level.as_str());
     let ids = windhover::export::UasdcIds::new(&operator, &airframe)?.with_level(level)?;
-    let text = std::fs::read_to_string(&results).with_context(|| format!("reading {}", results.display()))?;
-    let (records, torn) = windhover::results::read_records(&text);
-    if torn > 0 {
-        eprintln!("{}: {torn} unreadable lines skipped", results.display());
-    }
+    let records = read_results(&results)?;
     let files = windhover::export::export_uasdc(&records, &ids, &output)?;
     if files.is_empty() {
         anyhow::bail!("{}: no point with a wind to export", results.display());
