@@ -162,3 +162,14 @@ pub(super) fn print_selfcal(cal: &windhover::selfcal::SelfCalibration) {
         cal.normalised_rms
     );
 }
+
+/// The results file's records; a line that does not read (a torn last
+/// line) is skipped and counted on stderr, for every command that reads them.
+pub(super) fn read_results(results: &std::path::Path) -> anyhow::Result<Vec<windhover::point::Record>> {
+    let text = std::fs::read_to_string(results).with_context(|| format!("reading {}", results.display()))?;
+    let (records, torn) = windhover::results::read_records(&text);
+    if torn > 0 {
+        eprintln!("{}: {torn} unreadable lines skipped", results.display());
+    }
+    Ok(records)
+}

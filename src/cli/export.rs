@@ -8,7 +8,7 @@ use std::process::ExitCode;
 use anyhow::Context as _;
 use clap::{Args, ValueEnum};
 
-use super::common::{deprecated, load_config};
+use super::common::{deprecated, load_config, read_results};
 
 /// Export the results for a weather service: one netCDF file per flight
 /// in the WMO UAS Demonstration Campaign convention (`--format uasdc`).
@@ -60,17 +60,6 @@ pub(super) fn execute(args: ExportArgs) -> anyhow::Result<ExitCode> {
         ExportFormat::Csv => write_csv(&args.results, args.output),
         ExportFormat::Uasdc => write_uasdc(args),
     }
-}
-
-/// The results file's records; a line that does not read (a torn last
-/// line) is skipped and counted on stderr, for either format.
-fn read_results(results: &Path) -> anyhow::Result<Vec<windhover::point::Record>> {
-    let text = std::fs::read_to_string(results).with_context(|| format!("reading {}", results.display()))?;
-    let (records, torn) = windhover::results::read_records(&text);
-    if torn > 0 {
-        eprintln!("{}: {torn} unreadable lines skipped", results.display());
-    }
-    Ok(records)
 }
 
 /// `--format csv`: the spreadsheet CSV into the file given, else stdout.

@@ -29,11 +29,7 @@ pub(super) struct ReportArgs {
 /// Writes the picture or the CSV to the file given, else stdout.
 pub(super) fn execute(args: ReportArgs) -> anyhow::Result<ExitCode> {
     let ReportArgs { results, output, csv } = args;
-    let text = std::fs::read_to_string(&results).with_context(|| format!("reading {}", results.display()))?;
-    let (records, bad) = windhover::results::read_records(&text);
-    if bad > 0 {
-        tracing::warn!("{}: {bad} unreadable line(s) skipped", results.display());
-    }
+    let records = super::common::read_results(&results)?;
     let body = if csv {
         windhover::report::to_csv(&records)
     } else {
