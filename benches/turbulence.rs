@@ -6,8 +6,10 @@
 //! SHARE` makes the vertical sigma that share of the horizontal, where
 //! isotropy is the default; `--turns N` flies the continuous points with
 //! N turns, six without it; `--dwell S` the stepped points with S s at
-//! each step, the daemon's default without it; `--accel-noise SD` gives
-//! the accelerometers SD m/s^2 of white noise, the zoo's 0.15 without it).
+//! each step, the daemon's default without it; `--passes P` the stepped
+//! points in P passes, one (the paper's order) without it; `--accel-noise
+//! SD` gives the accelerometers SD m/s^2 of white noise, the zoo's 0.15
+//! without it).
 //!
 //! Each point is flown by the daemon's core against the simulator in a von
 //! Kármán field (the simulator's own model: it shares nothing with the
@@ -47,11 +49,11 @@ const POINT_LIMIT_S: f64 = 400.0;
 /// daemon's default of two serves the mean wind.
 const CONTINUOUS_TURNS: usize = 6;
 
-fn daemon_text(turn: &str, turns: usize, dwell_s: Option<f64>) -> String {
+fn daemon_text(turn: &str, turns: usize, dwell_s: Option<f64>, passes: usize) -> String {
     let continuous = if turn == "continuous" {
         format!("mode = \"continuous\"\nturns = {turns}\n")
     } else {
-        dwell_s.map_or(String::new(), |d| format!("dwell_s = {d}\n"))
+        dwell_s.map_or(String::new(), |d| format!("dwell_s = {d}\n")) + &format!("passes = {passes}\n")
     };
     format!(
         r#"
@@ -94,6 +96,8 @@ struct Case {
     /// A stepped point's dwell at each step, s (the daemon's default
     /// without it).
     dwell_s: Option<f64>,
+    /// A stepped point's passes round the compass.
+    passes: usize,
     /// The accelerometers' white noise, m/s^2 per axis (the zoo
     /// scenario's without it).
     accel_noise: Option<f64>,
@@ -205,7 +209,7 @@ fn fly_with(c: &Case, dump: bool) -> Outcome {
     let z = &ZOO[c.zoo];
     let cfg = DaemonConfig::from_text(
         Path::new("bench-config.toml"),
-        &daemon_text(c.turn, c.turns, c.dwell_s),
+        &daemon_text(c.turn, c.turns, c.dwell_s, c.passes),
         Path::new("."),
         Some(z.calibrated),
     )
@@ -392,6 +396,14 @@ fn main() {
         "a stepped point's dwell at each step, 0.2 to 120 s",
         |d: &f64| (0.2..=120.0).contains(d),
     );
+    // `--passes P`: a stepped point's passes round the compass.
+    let passes = flag(
+        &args,
+        "--passes P",
+        "a stepped point's passes round its 16 headings: 1, 2, 4 or 8",
+        |p: &usize| windhover::manoeuvre::passes_fit(*p, 16),
+    )
+    .unwrap_or(1);
     // `--accel-noise SD`: the accelerometers' white noise, m/s^2 (an
     // airframe's vibration after the autopilot's filter).
     let accel_noise = flag(
@@ -421,6 +433,7 @@ fn main() {
                         vertical,
                         turns,
                         dwell_s,
+                        passes,
                         accel_noise,
                     },
                     true,
@@ -455,6 +468,7 @@ fn main() {
                             vertical,
                             turns,
                             dwell_s,
+                            passes,
                             accel_noise,
                         });
                         seed += 1;
@@ -468,6 +482,7 @@ fn main() {
         (vertical != 1.0).then(|| format!(" --vertical {vertical}")),
         (turns != CONTINUOUS_TURNS).then(|| format!(" --turns {turns}")),
         dwell_s.map(|d| format!(" --dwell {d}")),
+        (passes != 1).then(|| format!(" --passes {passes}")),
         accel_noise.map(|n| format!(" --accel-noise {n}")),
     ]
     .into_iter()
@@ -488,9 +503,14 @@ fn main() {
     };
     println!(
         "Daemon core + simulator in memory, von Kármán field ({field}, length scale L, advected by the \
-         mean wind from 235 deg). sigma {sigmas:?} m/s, L {lengths:?} m, mean wind {winds:?} m/s; 16-step and \
+         mean wind from 235 deg). sigma {sigmas:?} m/s, L {lengths:?} m, mean wind {winds:?} m/s; 16-step ({}) and \
          continuous ({turns} turns) points; zoo airframes with their calibrations. TKE: the horizontal TKE against the \
-         vehicle's true wind over the point; EDR: against the field's."
+         vehicle's true wind over the point; EDR: against the field's.",
+        if passes == 1 {
+            "one pass".to_owned()
+        } else {
+            format!("{passes} passes")
+        }
     );
     println!();
     let outs = run_parallel(&cases, fly);
@@ -628,6 +648,7 @@ fn main() {
                     vertical: 1.0,
                     turns,
                     dwell_s,
+                    passes,
                     accel_noise,
                 })
             })

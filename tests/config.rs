@@ -233,6 +233,19 @@ fn out_of_range_values_name_the_line_and_the_limits() {
     );
     let want = "heading_bound_deg = 90 is outside 1..45";
     assert_error("heading-bound", &text, "heading_bound_deg", &[want]);
+    // Passes must share the steps out evenly, two headings or more each.
+    for passes in [3, 16, 0] {
+        let text = edit("steps = 16", &format!("steps = 16\npasses = {passes}"));
+        let want = format!("passes = {passes}: need a count that divides steps = 16");
+        assert_error(&format!("passes-{passes}"), &text, "passes", &[&want]);
+    }
+    let text = edit("steps = 16", "steps = 16\npasses = 4");
+    let (_, r) = load("passes-4", &text);
+    assert_eq!(
+        r.map(|c| c.manoeuvre.passes).ok(),
+        Some(4),
+        "4 passes of 16 steps load"
+    );
 }
 
 #[test]

@@ -298,6 +298,56 @@ fn a_four_step_point_in_guided() {
     assert!(m.is_idle());
 }
 
+/// Eight steps in two passes: every other heading on the first, the ones
+/// between them on the second, each once, each yawed to clockwise; the
+/// steps carry the headings they stopped at, in the order flown.
+#[test]
+fn an_eight_step_point_in_two_passes_stops_at_every_other_heading_then_between() {
+    let c = ManoeuvreConfig {
+        passes: 2,
+        ..cfg(8, false)
+    };
+    let order = [0.0, 90.0, 180.0, 270.0, 45.0, 135.0, 225.0, 315.0];
+    for (k, h) in order.iter().enumerate() {
+        assert_eq!(c.step_heading_deg(k), *h, "step {k}");
+    }
+    // Its nominal length: the same stops and twice the yaw of one pass
+    // in order (a step's 45 deg to the first heading, then 3 x 90, 135
+    // and 3 x 90 deg: 720 deg against 360).
+    let one = cfg(8, false);
+    let yaw_extra_s = (45.0 + 6.0 * 90.0 + 135.0 - 360.0) / c.yaw_rate_dps;
+    assert!((c.nominal_turn_s() - one.nominal_turn_s() - yaw_extra_s).abs() < 1e-9);
+    let (mut f, mut m) = ready(GUIDED, c);
+    m.handle_trigger(f.t, Trigger::Measure).unwrap();
+    f.drain(&mut m);
+    f.run(&mut m, 90_000);
+    let yaws: Vec<(f64, bool)> = f
+        .sent
+        .iter()
+        .filter_map(|c| match c {
+            Command::Yaw {
+                heading_deg,
+                clockwise,
+                ..
+            } => Some((*heading_deg, *clockwise)),
+            _ => None,
+        })
+        .collect();
+    let want: Vec<(f64, bool)> = order.iter().enumerate().map(|(k, h)| (*h, k > 0)).collect();
+    assert_eq!(yaws, want);
+    let p = f.points();
+    assert_eq!(p.len(), 1);
+    assert_eq!(p[0].status, Status::Ok);
+    assert_eq!(p[0].steps.len(), 8);
+    for (s, h) in p[0].steps.iter().zip(order) {
+        assert!(
+            windhover::estimator::circular::wrap_180(s.sample.heading_deg - h).abs() < 2.0,
+            "{} against {h}",
+            s.sample.heading_deg
+        );
+    }
+}
+
 #[test]
 fn a_dwell_thinned_by_the_link_goes_on_to_collect_its_samples_and_is_counted() {
     // ATTITUDE at 10 Hz where 25 were asked (60 % of it lost).
@@ -1216,6 +1266,26 @@ fn a_configuration_that_cannot_be_flown_is_refused_at_the_trigger() {
         Err(windhover::manoeuvre::ConfigProblem::NotPositive { key: "dwell_s", .. })
     ));
     assert_eq!(cfg(4, false).check(), Ok(()));
+    // Passes must share the headings out evenly, two or more a pass.
+    for (steps, passes, ok) in [
+        (16, 4, true),
+        (16, 8, true),
+        (16, 3, false),
+        (16, 16, false),
+        (5, 1, true),
+        (4, 0, false),
+    ] {
+        let c = ManoeuvreConfig {
+            passes,
+            ..cfg(steps, false)
+        };
+        assert_eq!(
+            c.check().is_ok(),
+            ok,
+            "{steps} steps in {passes} passes: {:?}",
+            c.check()
+        );
+    }
 }
 
 /// The timers list says when each deadline falls due, and the manoeuvre

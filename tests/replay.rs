@@ -509,3 +509,32 @@ fn rough_air_sixteen_steps() {
         assert_close(got, want, label);
     }
 }
+
+/// A stepped turn in passes stops at its headings out of order; the
+/// daemon's markers delimit it, so its log replays as the daemon measured
+/// it, each heading once.
+#[test]
+fn a_turn_in_passes_replays_from_its_markers() {
+    let text = base_config(8).replacen("[manoeuvre]\n", "[manoeuvre]\npasses = 2\n", 1);
+    let rec = record(&text, Scenario::default(), RunMode::MeasureOnce, 400.0, |c, n| {
+        c.is_finished() && n > 0
+    });
+    let (want, want_samples) = &rec.records[0];
+    assert_eq!(want.status, windhover::point::Status::Ok);
+    let out = run_replay(&rec.tlog).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(out.records.len(), 1, "{:#?}", out.records);
+    let got = &out.records[0];
+    assert_eq!(got.status, windhover::point::Status::Ok, "{:?}", got.status);
+    assert_eq!(got.steps.len(), 8);
+    assert_eq!(out.samples[0].len(), want_samples.len());
+    for (g, w) in out.samples[0].iter().zip(want_samples) {
+        assert!(
+            angle_diff(g.heading_deg, w.heading_deg).abs() < 1.0,
+            "{g:?} vs {w:?}"
+        );
+    }
+    // The second step is a quarter turn on: the order flown, not the
+    // compass's.
+    assert!(angle_diff(want_samples[1].heading_deg, want_samples[0].heading_deg + 90.0).abs() < 3.0);
+    assert_close(got, want, "passes");
+}

@@ -6,7 +6,7 @@
 use serde::Deserialize;
 
 use super::Check;
-use crate::manoeuvre::{ManoeuvreConfig, Safety, TurnMode};
+use crate::manoeuvre::{passes_fit, ManoeuvreConfig, Safety, TurnMode};
 
 /// `[manoeuvre]` as written; a key left out is the core's default.
 #[derive(Debug, Deserialize)]
@@ -14,6 +14,7 @@ use crate::manoeuvre::{ManoeuvreConfig, Safety, TurnMode};
 pub(super) struct ManoeuvreToml {
     steps: usize,
     first_heading_deg: f64,
+    passes: usize,
     yaw_rate_dps: f64,
     heading_tolerance_deg: f64,
     heading_bound_deg: f64,
@@ -36,6 +37,7 @@ impl Default for ManoeuvreToml {
         ManoeuvreToml {
             steps: d.steps,
             first_heading_deg: d.first_heading_deg,
+            passes: d.passes,
             yaw_rate_dps: d.yaw_rate_dps,
             heading_tolerance_deg: d.heading_tolerance_deg,
             heading_bound_deg: d.heading_bound_deg,
@@ -128,6 +130,21 @@ pub(super) fn check(c: &mut Check<'_>, m: &ManoeuvreToml, s: &SafetyToml, contro
         d.first_heading_deg,
         0.0..=360.0,
     );
+    // Judged against `steps` only when that is in range itself; a
+    // continuous turn flies no passes.
+    let passes = if m.mode == TurnMode::Steps && m.steps == steps && !passes_fit(m.passes, steps) {
+        c.at(
+            T,
+            &["passes"],
+            format!(
+                "passes = {}: need a count that divides steps = {steps} into passes of 2 headings or more",
+                m.passes
+            ),
+        );
+        d.passes
+    } else {
+        m.passes
+    };
     let yaw_rate_dps = c.range(T, "yaw_rate_dps", m.yaw_rate_dps, d.yaw_rate_dps, 1.0..=180.0);
     let heading_tolerance_deg = c.range(
         T,
@@ -185,6 +202,7 @@ pub(super) fn check(c: &mut Check<'_>, m: &ManoeuvreToml, s: &SafetyToml, contro
     let config = ManoeuvreConfig {
         steps,
         first_heading_deg,
+        passes,
         yaw_rate_dps,
         heading_tolerance_deg,
         heading_prior_sd_deg,

@@ -89,10 +89,19 @@ impl DaemonConfig {
         let m = &self.manoeuvre;
         out.push(match m.mode {
             TurnMode::Steps => format!(
-                "turn: {} steps of {} deg from {} deg, settle {} s, dwell {} s",
+                "turn: {} steps of {} deg from {} deg{}, settle {} s, dwell {} s",
                 m.steps,
                 num(360.0 / m.steps as f64, 1),
                 num(m.first_heading_deg, 1),
+                if m.passes > 1 {
+                    format!(
+                        " in {} passes of {} deg",
+                        m.passes,
+                        num(360.0 * m.passes as f64 / m.steps as f64, 1)
+                    )
+                } else {
+                    String::new()
+                },
                 num(m.settle_s, 2),
                 num(m.dwell_s, 2)
             ),

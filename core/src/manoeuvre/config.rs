@@ -45,6 +45,14 @@ pub struct ManoeuvreConfig {
     pub steps: usize,
     /// Heading of the first step, degrees.
     pub first_heading_deg: f64,
+    /// Stepped: how many times the turn goes round the compass. One pass
+    /// stops at the headings in order (the paper's turn); P passes stop at
+    /// every P-th heading on each, the next pass at the ones after them
+    /// (16 steps in 4 passes: 0, 90, 180, 270, 22.5, 112.5, ... deg). The
+    /// headings are the same; what goes round with the vehicle, a force
+    /// fixed in its body, then turns P times over the point, where a slow
+    /// eddy of the point's own length does not (`step_heading_deg`).
+    pub passes: usize,
     /// Yaw rate to ask for, deg/s.
     pub yaw_rate_dps: f64,
     /// A heading counts as stopped when it stays within this of where it
@@ -123,6 +131,7 @@ impl Default for ManoeuvreConfig {
         ManoeuvreConfig {
             steps: 16,
             first_heading_deg: 0.0,
+            passes: 1,
             // A 16-step point in under a minute of flight (the accuracy bench).
             yaw_rate_dps: 45.0,
             heading_tolerance_deg: 2.0,
@@ -181,6 +190,15 @@ pub enum ConfigProblem {
     /// No send of a command at all.
     #[error("max_attempts = 0: a command must be sent at least once")]
     NoAttempts,
+    /// Passes that do not share a stepped turn's headings out evenly, two
+    /// or more to a pass.
+    #[error("passes = {passes} does not divide steps = {steps} into passes of 2 headings or more")]
+    Passes {
+        /// The passes asked for.
+        passes: usize,
+        /// The turn's steps.
+        steps: usize,
+    },
 }
 
 impl ManoeuvreConfig {
@@ -192,10 +210,38 @@ impl ManoeuvreConfig {
         match self.mode {
             TurnMode::Continuous => self.turns as f64 * 360.0 / self.yaw_rate_dps,
             TurnMode::Steps => {
-                let yaw_s = 360.0 / self.steps.max(1) as f64 / self.yaw_rate_dps;
-                self.steps as f64 * (self.settle_s + self.dwell_s + yaw_s)
+                // A step's worth of yaw to the first heading, then each
+                // step's clockwise turn to the next.
+                let n = self.steps.max(1);
+                let yaw_deg = 360.0 / n as f64
+                    + (1..n)
+                        .map(|k| (self.step_heading_deg(k) - self.step_heading_deg(k - 1)).rem_euclid(360.0))
+                        .sum::<f64>();
+                n as f64 * (self.settle_s + self.dwell_s) + yaw_deg / self.yaw_rate_dps
             }
         }
+    }
+
+    /// A stepped turn's heading at `step` (0-based, in the order flown),
+    /// degrees: in `passes` passes, pass p stops at headings p, p + P, p +
+    /// 2P, ... of the turn's `steps` (P the passes). Over one pass a force
+    /// fixed in the body turns once in the point's whole length, as a
+    /// slow eddy's trend does, and the body-fixed fit of the turbulence
+    /// series takes much of the one for the other (a linear trend has 61 %
+    /// of its variance in one turn's first harmonic); over 4 passes the
+    /// force turns four times and a trend shares 4 % with it (the
+    /// turbulence bench, docs/src/validation.md). Passes that do not
+    /// divide the steps fall back to one.
+    pub fn step_heading_deg(&self, step: usize) -> f64 {
+        let n = self.steps.max(1);
+        let p = self.passes.max(1);
+        let k = if n % p == 0 {
+            let per = n / p;
+            (step % per) * p + step / per
+        } else {
+            step
+        };
+        (self.first_heading_deg + k as f64 * 360.0 / n as f64).rem_euclid(360.0)
     }
 
     /// Whether these values can be flown: every count and duration the
@@ -209,6 +255,12 @@ impl ManoeuvreConfig {
         }
         if self.max_attempts == 0 {
             return Err(ConfigProblem::NoAttempts);
+        }
+        if self.mode == TurnMode::Steps && !passes_fit(self.passes, self.steps) {
+            return Err(ConfigProblem::Passes {
+                passes: self.passes,
+                steps: self.steps,
+            });
         }
         let positive = [
             ("yaw_rate_dps", self.yaw_rate_dps),
@@ -232,4 +284,10 @@ impl ManoeuvreConfig {
         }
         Ok(())
     }
+}
+
+/// Whether `passes` shares `steps` headings out evenly, two or more to a
+/// pass (one pass always does).
+pub fn passes_fit(passes: usize, steps: usize) -> bool {
+    passes == 1 || (passes >= 1 && steps % passes == 0 && steps / passes >= 2)
 }

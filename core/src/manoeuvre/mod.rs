@@ -38,7 +38,7 @@ pub use crate::estimator::circular::heading_bin;
 pub use crate::status::{AbortReason, Status};
 pub use crate::steps::CollectedStep;
 pub use command::{Command, Timer};
-pub use config::{ConfigProblem, ManoeuvreConfig, Safety, TurnMode};
+pub use config::{passes_fit, ConfigProblem, ManoeuvreConfig, Safety, TurnMode};
 pub use events::{Event, PointData, PrecisionCheck, PrecisionFn, Rejection, Severity, Trigger};
 
 use command::Pending;

@@ -66,7 +66,7 @@ impl Manoeuvre {
     }
 
     pub(super) fn heading_of(&self, step: usize) -> f64 {
-        (self.cfg.first_heading_deg + step as f64 * 360.0 / self.cfg.steps as f64).rem_euclid(360.0)
+        self.cfg.step_heading_deg(step)
     }
 
     fn command_step(&mut self, now: u64, step: usize) {
@@ -74,7 +74,10 @@ impl Manoeuvre {
         let cmd = Command::Yaw {
             heading_deg: heading,
             rate_dps: self.cfg.yaw_rate_dps,
-            // The paper turns clockwise; the first heading goes the short way.
+            // The paper turns clockwise, and so does every pass after the
+            // first (a pass's last heading to the next pass's first is
+            // one pass's step and one step of the turn, clockwise); the
+            // first heading goes the short way.
             clockwise: step > 0,
         };
         self.send(now, cmd);

@@ -42,6 +42,33 @@ fn full_circle(ps: &[Plateau], n: usize) -> Result<(), String> {
     Ok(())
 }
 
+/// Do these plateaus stop once at each of `n` equally spaced headings, in
+/// whatever order? The daemon's turn in passes (`passes` in
+/// `[manoeuvre]`) visits them interleaved; its markers delimit the turn,
+/// so the order need not find it.
+fn each_heading_once(ps: &[Plateau], n: usize) -> Result<(), String> {
+    if ps.len() != n {
+        return Err(format!("{} heading plateaus, not {n}", ps.len()));
+    }
+    let step = 360.0 / n as f64;
+    let mut seen = vec![false; n];
+    for p in ps {
+        let from_first = (p.heading - ps[0].heading).rem_euclid(360.0);
+        let k = (from_first / step).round() as usize % n;
+        let off = wrap_180(from_first - k as f64 * step);
+        if off.abs() > step_tol(step) {
+            return Err(format!(
+                "a stop at {:.1} deg is {off:.1} deg off the turn's {n} headings",
+                p.heading
+            ));
+        }
+        if std::mem::replace(&mut seen[k], true) {
+            return Err(format!("two stops at {:.1} deg", p.heading));
+        }
+    }
+    Ok(())
+}
+
 /// A turn: its plateaus and their averaging windows (ms).
 #[derive(Debug, Clone)]
 pub(super) struct Turn {
@@ -243,7 +270,9 @@ pub(super) fn marked_turns(log: &Log, ps: &[Plateau]) -> Vec<Turn> {
             .iter()
             .map(|p| (p.t0 + (SETTLE_S * 1000.0).min(0.5 * (p.t1 - p.t0)), p.t1))
             .collect();
-        let check = full_circle(&inside, n);
+        // In order, as the paper turns; else each heading once, as a turn
+        // in passes does (the in-order check's finding is the one told).
+        let check = full_circle(&inside, n).or_else(|why| each_heading_once(&inside, n).map_err(|_| why));
         let status = match (outcome, check) {
             // No WIND text also when the estimate failed; evaluate says so then.
             (End::Wind | End::Missing(_), Ok(())) => Status::Ok,

@@ -740,3 +740,95 @@ fn a_window_of_noise_alone_reads_nil_through_long_blocks_however_high_the_edr_re
         "noise alone read {read:.3} (m/s)^2 with a se of {se:.3}"
     );
 }
+
+/// A vehicle holding still at 16 headings, 2.5 s each at 25 Hz, visited
+/// in `order` (indices of 22.5 deg steps), in a wind whose north part
+/// climbs by 2 m/s over the point (a slow eddy's trend) about 4 m/s from
+/// the north-west; no accelerometers, no velocity, no body-fixed force.
+/// The series, and the trend's own horizontal TKE, (m/s)^2.
+fn stepped_in_a_trend(order: &[usize]) -> (WindSeries, f64) {
+    let af = crate::airframe::test_quad("cd_area_m2 = 0.04");
+    let d = af.drag.as_ref().unwrap();
+    let (rho, weight) = (1.2, af.mass_kg * G);
+    let per_step = 2.5 * 25.0;
+    let n = order.len() * per_step as usize;
+    let span = n as f64 / 25.0;
+    let wind = |t: f64| [2.8 + 2.0 * (t / span - 0.5), -2.8];
+    let attitude = (0..n)
+        .map(|i| {
+            let t = i as f64 / 25.0;
+            let heading = order[i / per_step as usize] as f64 * 22.5;
+            let [wn, we] = wind(t);
+            let v = wn.hypot(we);
+            // Held still: the thrust leans into the wind by the drag.
+            let drag = 0.5 * rho * d.cd_area_m2 * v * v + d.linear_coeff * v;
+            let (tn, te) = (-wn / v * drag / weight, -we / v * drag / weight);
+            let (roll_deg, pitch_deg) = crate::estimator::direction::attitude_of_tilt(tn, te, heading);
+            AttitudeAt {
+                t_s: t,
+                roll_deg,
+                pitch_deg,
+                heading_deg: heading,
+            }
+        })
+        .collect();
+    let velocity = (0..n / 5)
+        .map(|i| VelocityAt {
+            t_s: (5 * i) as f64 / 25.0,
+            vn_mps: 0.0,
+            ve_mps: 0.0,
+        })
+        .collect();
+    let series = Series {
+        attitude,
+        velocity,
+        specific_force: Vec::new(),
+    };
+    // A ramp of 2 m/s has a variance of 2^2 / 12 in its component.
+    (wind_series(&af, &series, rho).unwrap(), 0.5 * 4.0 / 12.0)
+}
+
+/// Over one pass in order, a force fixed in the body turns once in the
+/// point's length, as a slow eddy's trend does, and the body-fixed fit
+/// takes a large share of the trend for it; over four passes the force
+/// turns four times and the trend stays in the series. Without the
+/// passes (`ManoeuvreConfig::step_heading_deg`) the second case is the
+/// first.
+#[test]
+fn a_slow_eddy_stays_in_the_series_of_a_turn_in_four_passes() {
+    let c = crate::manoeuvre::ManoeuvreConfig {
+        passes: 4,
+        ..Default::default()
+    };
+    let in_order: Vec<usize> = (0..16).collect();
+    let passes: Vec<usize> = (0..16)
+        .map(|k| (c.step_heading_deg(k) / 22.5).round() as usize)
+        .collect();
+    assert_eq!(&passes[..5], &[0, 4, 8, 12, 1]);
+    let kept = |s: &WindSeries| {
+        let w = &s.wind;
+        let m = w.len() as f64;
+        let (mn, me) = (
+            w.iter().map(|w| w.north_mps).sum::<f64>() / m,
+            w.iter().map(|w| w.east_mps).sum::<f64>() / m,
+        );
+        0.5 * w
+            .iter()
+            .map(|w| (w.north_mps - mn).powi(2) + (w.east_mps - me).powi(2))
+            .sum::<f64>()
+            / m
+    };
+    let (one, trend) = stepped_in_a_trend(&in_order);
+    let (four, _) = stepped_in_a_trend(&passes);
+    let (k1, k4) = (kept(&one) / trend, kept(&four) / trend);
+    // What the series lost of the trend: a share over one pass, a few
+    // hundredths over four.
+    assert!(k1 < 0.9, "one pass keeps {k1:.3} of the trend");
+    assert!(k4 > 0.95, "four passes keep {k4:.3} of the trend");
+    assert!(
+        four.heading_part.removed < 0.2 * one.heading_part.removed,
+        "{:?} against {:?}",
+        four.heading_part,
+        one.heading_part
+    );
+}
