@@ -8,8 +8,10 @@
 //! `-- --self-cal-set K` flies the self-calibrations in other directions
 //! and turbulence seeds; `--held`, `--pattern-turbulence SD`, `--speeds`,
 //! `--calibration` and `--refit SPEC` fly or fit them otherwise:
-//! `SelfCalArgs`; `-- --recorded-only` prints only the tables of the
-//! calibrations on recorded ArduPilot SITL turns, `recorded_tables`).
+//! `SelfCalArgs`; `-- --passes P` flies every 16-step turn, the
+//! calibration's too, in P passes (`manoeuvre.passes`); `-- --recorded-only`
+//! prints only the tables of the calibrations on recorded ArduPilot SITL
+//! turns, `recorded_tables`).
 //!
 //! The daemon's sans-IO core (`windhover::daemon::Core`) flies against the
 //! simulator's vehicle (`windhover_sitl::Sim`) in memory, on simulated time,
@@ -157,6 +159,8 @@ struct SelfCalArgs {
     /// `--self-cal-set K`: which set of flights (each wind from 37 K deg
     /// on, with other turbulence seeds).
     set: usize,
+    /// `--passes P`: the 16-step turns in P passes (one without it).
+    passes: Option<usize>,
     /// `--held`: the legs held at their headings (`spin = false`).
     held: bool,
     /// `--pattern-turbulence SD`: the patterns' turbulence, m/s (light, 0.3,
@@ -320,6 +324,10 @@ fn daemon_text(steps: usize) -> String {
         .as_ref()
         .map_or(String::new(), |v| v.replace(';', "\n"));
     let dwell = dwell_for(steps);
+    let passes = self_cal_args()
+        .passes
+        .filter(|&p| windhover::manoeuvre::passes_fit(p, steps) && steps == 16)
+        .map_or(String::new(), |p| format!("passes = {p}\n"));
     format!(
         r#"
 [link]
@@ -334,7 +342,7 @@ heading_tolerance_deg = 2.0
 settle_s = 1.0
 dwell_s = {dwell}
 step_timeout_s = 15.0
-[control]
+{passes}[control]
 take_control = true
 allow_unsigned_take_control = true
 restore_mode = true
@@ -1442,6 +1450,7 @@ fn main() {
     SELF_CAL_ARGS
         .set(SelfCalArgs {
             set: value("--self-cal-set").and_then(|k| k.parse().ok()).unwrap_or(0),
+            passes: value("--passes").and_then(|p| p.parse().ok()),
             held: args.iter().any(|a| a == "--held"),
             turbulence: value("--pattern-turbulence").and_then(|v| v.parse().ok()),
             refit: value("--refit").cloned(),
@@ -1457,7 +1466,12 @@ fn main() {
         .collect();
     println!(
         "# windhover accuracy bench: `cargo bench --bench accuracy{}`",
-        if quick { " -- --quick" } else { "" }
+        match (quick, self_cal_args().passes) {
+            (false, None) => String::new(),
+            (true, None) => " -- --quick".to_owned(),
+            (false, Some(p)) => format!(" -- --passes {p}"),
+            (true, Some(p)) => format!(" -- --quick --passes {p}"),
+        }
     );
     println!(
         "Daemon core + simulator in memory on simulated time (deterministic). Manoeuvre: yaw_rate 45 deg/s, \

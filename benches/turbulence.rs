@@ -119,6 +119,8 @@ struct Outcome {
     failed: bool,
     /// What the series' along-wind error goes with (`gust_regression`).
     gust: Option<Gust>,
+    /// How long the point took, s.
+    duration_s: Option<f64>,
 }
 
 /// The along-wind error of a point's series (estimate less truth, along
@@ -235,6 +237,7 @@ fn fly_with(c: &Case, dump: bool) -> Outcome {
         note: Some(why),
         failed: true,
         gust: None,
+        duration_s: None,
     };
     let mut sim = match Sim::new(s) {
         Ok(sim) => sim,
@@ -296,6 +299,7 @@ fn fly_with(c: &Case, dump: bool) -> Outcome {
         note: t.edr_missing.clone(),
         failed: false,
         gust: gust_regression(&samples.wind, &truth),
+        duration_s: Some(record.duration_s),
     }
 }
 
@@ -575,6 +579,26 @@ fn main() {
         let sel: Vec<&Outcome> = outs.iter().filter(|o| o.case.wind == w).collect();
         println!("{}", row(&format!("wind {w} m/s"), &sel));
     }
+    println!();
+    // The turns apart: a stepped point's passes and a continuous point's
+    // turns change these rows alone.
+    println!("{}", HEADER.replace("{}", "by turn, sigma, wind"));
+    for turn in TURNS {
+        let of_turn: Vec<&Outcome> = outs.iter().filter(|o| o.case.turn == turn).collect();
+        let length: Vec<f64> = of_turn.iter().filter_map(|o| o.duration_s).collect();
+        let mean_s = length.iter().sum::<f64>() / length.len().max(1) as f64;
+        println!("{}", row(&format!("{turn} (a point {mean_s:.0} s)"), &of_turn));
+        for &s in sigmas {
+            let sel: Vec<&Outcome> = of_turn.iter().copied().filter(|o| o.case.sigma == s).collect();
+            println!("{}", row(&format!("{turn}, sigma {s} m/s"), &sel));
+        }
+        for &w in winds {
+            let sel: Vec<&Outcome> = of_turn.iter().copied().filter(|o| o.case.wind == w).collect();
+            println!("{}", row(&format!("{turn}, wind {w} m/s"), &sel));
+        }
+    }
+    println!();
+    println!("{}", HEADER.replace("{}", "by the TKE read"));
     // What a TKE as read is worth: the points by the value they reported,
     // the one figure a user has.
     for (lo, hi) in REPORTED_TKE_BANDS {
