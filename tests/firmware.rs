@@ -2208,9 +2208,23 @@ fn horizontal_tke(w: &[[f64; 2]]) -> f64 {
 /// from ArduCopter's accelerometers (SCALED_IMU), is within 25 % of it.
 #[test]
 fn ardupilot_sitl_turbulence_against_the_gusts_it_was_given() {
+    gusts_point("fw-ap-gusts", "");
+}
+
+/// The same gusts and point flown in four passes (0, 90, 180, 270, 22.5,
+/// ... deg): ArduCopter yaws a quarter turn and more between stops, and
+/// the point's TKE is within 25 % of what it flew in.
+#[test]
+fn ardupilot_sitl_turbulence_in_four_passes_against_the_gusts_it_was_given() {
+    gusts_point("fw-ap-gusts-passes", "passes = 4\n");
+}
+
+/// One 16-step point (`extra`: keys of `[manoeuvre]`) in the gusts above;
+/// its TKE within 25 % of the truth.
+fn gusts_point(name: &str, extra: &str) {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let (mean, from, tc) = (6.0, 230.0, 0.5);
-    let Some(mut s) = ardupilot_session("fw-ap-gusts", mean, from, &[("SIM_WIND_TC", tc as f32)]) else {
+    let Some(mut s) = ardupilot_session(name, mean, from, &[("SIM_WIND_TC", tc as f32)]) else {
         return;
     };
     s.gcs();
@@ -2260,7 +2274,7 @@ fn ardupilot_sitl_turbulence_against_the_gusts_it_was_given() {
     });
     let d = s.dir.join("gusts");
     std::fs::create_dir_all(&d).unwrap();
-    let (r, err) = measure(&d, &s.link, s.airframe, 16, "");
+    let (r, err) = measure(&d, &s.link, s.airframe, 16, extra);
     stop.store(true, Ordering::Relaxed);
     let (g, gusts) = pump.join().unwrap();
     s.gcs = Some(g);
@@ -2272,11 +2286,20 @@ fn ardupilot_sitl_turbulence_against_the_gusts_it_was_given() {
         Some(windhover::turbulence::DragFrom::Accelerometers),
         "ArduCopter sends SCALED_IMU"
     );
+    if !extra.is_empty() {
+        // The order flown: the second stop a quarter turn on.
+        let h: Vec<f64> = r.steps.iter().map(|s| s.heading_deg).collect();
+        assert!(
+            h.len() == 16 && windhover::estimator::circular::angle_diff(h[1], h[0] + 90.0).abs() < 10.0,
+            "headings {h:?}"
+        );
+    }
     let (t1, t0) = (r.vehicle_time_s, r.vehicle_time_s - r.duration_s);
     assert!(gusts.len() > 100, "{} gusts sent", gusts.len());
     let truth = horizontal_tke(&sitl_wind(&gusts, (mean, from), tc, t0, t1, 0.1));
     eprintln!(
-        "ArduCopter SITL gusts: horizontal TKE {:.3} +- {:.3} against the {truth:.3} it flew in ({} gusts, {:.0} s, noise {:.4})",
+        "ArduCopter SITL gusts{}: horizontal TKE {:.3} +- {:.3} against the {truth:.3} it flew in ({} gusts, {:.0} s, noise {:.4})",
+        if extra.is_empty() { "" } else { ", in passes" },
         t.tke_horizontal.value,
         t.tke_horizontal.se,
         gusts.len(),
