@@ -617,8 +617,17 @@ fn main() {
     let mut reasons: std::collections::BTreeMap<String, usize> = std::collections::BTreeMap::new();
     for o in &outs {
         if let Some(n) = &o.note {
-            // The reason without its figures.
-            let key: String = n.chars().filter(|c| !c.is_ascii_digit() && *c != '.').collect();
+            // The reason with its figures as "x".
+            let (mut key, mut in_figure) = (String::new(), false);
+            for c in n.chars() {
+                let figure = c.is_ascii_digit() || c == '.';
+                if !figure {
+                    key.push(c);
+                } else if !in_figure {
+                    key.push('x');
+                }
+                in_figure = figure;
+            }
             *reasons
                 .entry(format!("{}: {key}", if o.failed { "failed" } else { "no EDR" }))
                 .or_default() += 1;

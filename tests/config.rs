@@ -881,6 +881,15 @@ fn the_summary_says_in_words_what_the_config_will_do() {
     for want in ["RC switch off", "mission off", "no [export] ids"] {
         assert!(all.contains(want), "`{want}` is not in:\n{all}");
     }
+    assert!(!all.contains("passes"), "{all}");
+    let text = add_to("manoeuvre", "passes = 4");
+    let (_, r) = check_all_with("summary-passes", &text, &shipped_airframe("sitl-quad.toml"));
+    let all = r
+        .unwrap_or_else(|e| panic!("{}", messages(&e).join("\n")))
+        .summary()
+        .join("\n");
+    let want = "turn: 16 steps of 22.5 deg from 0 deg in 4 passes of 90 deg";
+    assert!(all.contains(want), "`{want}` is not in:\n{all}");
 }
 
 /// The command itself: every error on stderr with exit 2; the summary and

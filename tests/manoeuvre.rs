@@ -311,6 +311,19 @@ fn an_eight_step_point_in_two_passes_stops_at_every_other_heading_then_between()
     for (k, h) in order.iter().enumerate() {
         assert_eq!(c.step_heading_deg(k), *h, "step {k}");
     }
+    // Sixteen in four passes, from 10 deg: every fourth heading, then
+    // the ones after them.
+    let sixteen = ManoeuvreConfig {
+        passes: 4,
+        first_heading_deg: 10.0,
+        ..cfg(16, false)
+    };
+    let got: Vec<f64> = (0..16).map(|k| sixteen.step_heading_deg(k)).collect();
+    let want: Vec<f64> = [0, 4, 8, 12, 1, 5, 9, 13, 2, 6, 10, 14, 3, 7, 11, 15]
+        .iter()
+        .map(|&i| 10.0 + 22.5 * i as f64)
+        .collect();
+    assert_eq!(got, want);
     // Its nominal length: the same stops and twice the yaw of one pass
     // in order (a step's 45 deg to the first heading, then 3 x 90, 135
     // and 3 x 90 deg: 720 deg against 360).

@@ -791,20 +791,14 @@ fn stepped_in_a_trend(order: &[usize]) -> (WindSeries, f64) {
 /// Over one pass in order, a force fixed in the body turns once in the
 /// point's length, as a slow eddy's trend does, and the body-fixed fit
 /// takes a large share of the trend for it; over four passes the force
-/// turns four times and the trend stays in the series. Without the
-/// passes (`ManoeuvreConfig::step_heading_deg`) the second case is the
-/// first.
+/// turns four times and the trend stays in the series.
 #[test]
 fn a_slow_eddy_stays_in_the_series_of_a_turn_in_four_passes() {
-    let c = crate::manoeuvre::ManoeuvreConfig {
-        passes: 4,
-        ..Default::default()
-    };
     let in_order: Vec<usize> = (0..16).collect();
-    let passes: Vec<usize> = (0..16)
-        .map(|k| (c.step_heading_deg(k) / 22.5).round() as usize)
-        .collect();
-    assert_eq!(&passes[..5], &[0, 4, 8, 12, 1]);
+    // 0, 90, 180, 270 deg, then 22.5, 112.5, ...: the order
+    // `ManoeuvreConfig::step_heading_deg` flies in four passes (the
+    // manoeuvre's tests pin it there).
+    let passes: Vec<usize> = (0..16).map(|k| (k % 4) * 4 + k / 4).collect();
     let kept = |s: &WindSeries| {
         let w = &s.wind;
         let m = w.len() as f64;
