@@ -487,19 +487,7 @@ fn the_turbulence_a_continuous_turns_harmonics_take_goes_back_in_expectation() {
                 }
             })
             .collect();
-        let tke = |w: &[WindAt]| {
-            let m = w.len() as f64;
-            let (mn, me) = (
-                w.iter().map(|w| w.north_mps).sum::<f64>() / m,
-                w.iter().map(|w| w.east_mps).sum::<f64>() / m,
-            );
-            0.5 * w
-                .iter()
-                .map(|w| (w.north_mps - mn).powi(2) + (w.east_mps - me).powi(2))
-                .sum::<f64>()
-                / m
-        };
-        truth += tke(&wind);
+        truth += horizontal_tke(&wind);
         let part = remove_heading_harmonics(&mut wind, 4);
         assert_eq!(part.patterns.len(), 4);
         assert!(
@@ -799,19 +787,7 @@ fn a_slow_eddy_stays_in_the_series_of_a_turn_in_four_passes() {
     // `ManoeuvreConfig::step_heading_deg` flies in four passes (the
     // manoeuvre's tests pin it there).
     let passes: Vec<usize> = (0..16).map(|k| (k % 4) * 4 + k / 4).collect();
-    let kept = |s: &WindSeries| {
-        let w = &s.wind;
-        let m = w.len() as f64;
-        let (mn, me) = (
-            w.iter().map(|w| w.north_mps).sum::<f64>() / m,
-            w.iter().map(|w| w.east_mps).sum::<f64>() / m,
-        );
-        0.5 * w
-            .iter()
-            .map(|w| (w.north_mps - mn).powi(2) + (w.east_mps - me).powi(2))
-            .sum::<f64>()
-            / m
-    };
+    let kept = |s: &WindSeries| horizontal_tke(&s.wind);
     let (one, trend) = stepped_in_a_trend(&in_order);
     let (four, _) = stepped_in_a_trend(&passes);
     let (k1, k4) = (kept(&one) / trend, kept(&four) / trend);
@@ -825,4 +801,19 @@ fn a_slow_eddy_stays_in_the_series_of_a_turn_in_four_passes() {
         four.heading_part,
         one.heading_part
     );
+}
+
+/// Half the summed variances of a series' north and east winds about
+/// their means, (m/s)^2.
+fn horizontal_tke(w: &[WindAt]) -> f64 {
+    let m = w.len() as f64;
+    let (mn, me) = (
+        w.iter().map(|w| w.north_mps).sum::<f64>() / m,
+        w.iter().map(|w| w.east_mps).sum::<f64>() / m,
+    );
+    0.5 * w
+        .iter()
+        .map(|w| (w.north_mps - mn).powi(2) + (w.east_mps - me).powi(2))
+        .sum::<f64>()
+        / m
 }
