@@ -731,8 +731,9 @@ fn a_window_of_noise_alone_reads_nil_through_long_blocks_however_high_the_edr_re
 
 /// A vehicle holding still at 16 headings, 2.5 s each at 25 Hz, visited
 /// in `order` (indices of 22.5 deg steps), in a wind whose north part
-/// climbs by 2 m/s over the point (a slow eddy's trend) about 4 m/s from
-/// the north-west; no accelerometers, no velocity, no body-fixed force.
+/// climbs by 2 m/s over the point (a slow eddy's trend) in about 4 m/s
+/// from the south-east; no accelerometers, no velocity, no body-fixed
+/// force.
 /// The series, and the trend's own horizontal TKE, (m/s)^2.
 fn stepped_in_a_trend(order: &[usize]) -> (WindSeries, f64) {
     let af = crate::airframe::test_quad("cd_area_m2 = 0.04");
