@@ -1,7 +1,9 @@
 //! How a measurement is flown: the turn, its timing, the command retries and
-//! the safety limits. `ManoeuvreConfig::check` is the one place a
-//! configuration's values are judged, by the config parser and again when a
-//! job starts, so a manoeuvre never runs on values it cannot fly.
+//! the safety limits. `ManoeuvreConfig::check` judges a configuration's
+//! values when a job starts, so a manoeuvre never runs on values it cannot
+//! fly, however it was built; a config file's values are judged before that
+//! by its parser's ranges (`src/config/manoeuvre.rs`), which share this
+//! file's rule for the passes (`passes_fit`).
 
 use crate::pattern::PatternConfig;
 
