@@ -268,11 +268,24 @@ fn fly_with(c: &Case, dump: bool) -> Outcome {
     let (t1, t0) = (record.vehicle_time_s, record.vehicle_time_s - record.duration_s);
     if dump {
         println!("# truth window {t0:.2} .. {t1:.2} s");
-        println!("t_s,north,east,heading,true_north,true_east,true_up");
+        println!("t_s,north,east,heading,true_north,true_east,true_up,thrust_n,rpm,tilt_deg,vn,ve,vd");
         for (w, tr) in samples.wind.iter().zip(truth_at(&samples.wind, &truth)) {
+            let rpm = tr.motor_rpm.iter().sum::<f64>() / tr.motor_rpm.len().max(1) as f64;
             println!(
-                "{:.3},{:.4},{:.4},{:.1},{:.4},{:.4},{:.4}",
-                w.t_s, w.north_mps, w.east_mps, w.heading_deg, tr.wind_n_mps, tr.wind_e_mps, -tr.wind_d_mps
+                "{:.3},{:.4},{:.4},{:.1},{:.4},{:.4},{:.4},{:.3},{:.1},{:.3},{:.4},{:.4},{:.4}",
+                w.t_s,
+                w.north_mps,
+                w.east_mps,
+                w.heading_deg,
+                tr.wind_n_mps,
+                tr.wind_e_mps,
+                -tr.wind_d_mps,
+                tr.motor_thrust_n.iter().sum::<f64>(),
+                rpm,
+                tr.tilt_deg,
+                tr.vn_mps,
+                tr.ve_mps,
+                tr.vd_mps
             );
         }
     }

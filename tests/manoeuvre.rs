@@ -298,37 +298,61 @@ fn a_four_step_point_in_guided() {
     assert!(m.is_idle());
 }
 
-/// Eight steps in two passes: every other heading on the first, the ones
-/// between them on the second, each once, each yawed to clockwise; the
-/// steps carry the headings they stopped at, in the order flown.
+/// Eight steps in two passes: every other heading clockwise on the
+/// first, the ones between them back the other way on the second, each
+/// once; the steps carry the headings they stopped at, in the order flown.
 #[test]
-fn an_eight_step_point_in_two_passes_stops_at_every_other_heading_then_between() {
+fn an_eight_step_point_in_two_passes_stops_at_every_other_heading_then_back_between() {
     let c = ManoeuvreConfig {
         passes: 2,
         ..cfg(8, false)
     };
-    let order = [0.0, 90.0, 180.0, 270.0, 45.0, 135.0, 225.0, 315.0];
+    let order = [0.0, 90.0, 180.0, 270.0, 315.0, 225.0, 135.0, 45.0];
     for (k, h) in order.iter().enumerate() {
         assert_eq!(c.step_heading_deg(k), *h, "step {k}");
     }
+    // Clockwise to each heading of the first pass and on to the second's
+    // first; back, 90 deg at a time, over the second.
+    let turns: Vec<f64> = (1..8).map(|k| c.step_yaw_deg(k)).collect();
+    assert_eq!(turns, [90.0, 90.0, 90.0, 45.0, -90.0, -90.0, -90.0]);
     // Sixteen in four passes, from 10 deg: every fourth heading, then
-    // the ones after them.
+    // the ones after them, every other pass reversed.
     let sixteen = ManoeuvreConfig {
         passes: 4,
         first_heading_deg: 10.0,
         ..cfg(16, false)
     };
     let got: Vec<f64> = (0..16).map(|k| sixteen.step_heading_deg(k)).collect();
-    let want: Vec<f64> = [0, 4, 8, 12, 1, 5, 9, 13, 2, 6, 10, 14, 3, 7, 11, 15]
+    let want: Vec<f64> = [0, 4, 8, 12, 13, 9, 5, 1, 2, 6, 10, 14, 15, 11, 7, 3]
         .iter()
         .map(|&i| 10.0 + 22.5 * i as f64)
         .collect();
     assert_eq!(got, want);
-    // Its nominal length: the same stops and twice the yaw of one pass
-    // in order (a step's 45 deg to the first heading, then 3 x 90, 135
-    // and 3 x 90 deg: 720 deg against 360).
+    // Sixteen in eight: two headings a pass, half a turn apart; the half
+    // turns go clockwise, as does each step between passes.
+    let eight = ManoeuvreConfig {
+        passes: 8,
+        ..cfg(16, false)
+    };
+    let got: Vec<f64> = (0..16).map(|k| eight.step_heading_deg(k)).collect();
+    let want: Vec<f64> = [0, 8, 9, 1, 2, 10, 11, 3, 4, 12, 13, 5, 6, 14, 15, 7]
+        .iter()
+        .map(|&i| 22.5 * i as f64)
+        .collect();
+    assert_eq!(got, want);
+    for k in 1..16 {
+        let want = if k % 2 == 1 { 180.0 } else { 22.5 };
+        assert!(
+            (eight.step_yaw_deg(k) - want).abs() < 1e-9,
+            "step {k}: {}",
+            eight.step_yaw_deg(k)
+        );
+    }
+    // The nominal length: the same stops and the yaw flown (a step's 45
+    // deg to the first heading, then 3 x 90, 45 and 3 x 90 deg: 630 deg
+    // against one pass's 360).
     let one = cfg(8, false);
-    let yaw_extra_s = (45.0 + 6.0 * 90.0 + 135.0 - 360.0) / c.yaw_rate_dps;
+    let yaw_extra_s = (45.0 + 6.0 * 90.0 + 45.0 - 360.0) / c.yaw_rate_dps;
     assert!((c.nominal_turn_s() - one.nominal_turn_s() - yaw_extra_s).abs() < 1e-9);
     let (mut f, mut m) = ready(GUIDED, c);
     m.handle_trigger(f.t, Trigger::Measure).unwrap();
@@ -346,7 +370,13 @@ fn an_eight_step_point_in_two_passes_stops_at_every_other_heading_then_between()
             _ => None,
         })
         .collect();
-    let want: Vec<(f64, bool)> = order.iter().enumerate().map(|(k, h)| (*h, k > 0)).collect();
+    // Clockwise where the step turns clockwise; the short way (back) over
+    // the reversed pass, and to the first heading.
+    let want: Vec<(f64, bool)> = order
+        .iter()
+        .enumerate()
+        .map(|(k, h)| (*h, (1..=4).contains(&k)))
+        .collect();
     assert_eq!(yaws, want);
     let p = f.points();
     assert_eq!(p.len(), 1);

@@ -49,11 +49,13 @@ pub struct ManoeuvreConfig {
     pub first_heading_deg: f64,
     /// Stepped: how many times the turn goes round the compass. One pass
     /// stops at the headings in order (the paper's turn); P passes stop at
-    /// every P-th heading on each, the next pass at the ones after them
-    /// (16 steps in 4 passes: 0, 90, 180, 270, 22.5, 112.5, ... deg). The
-    /// headings are the same; what goes round with the vehicle, a force
-    /// fixed in its body, then turns P times over the point, where a slow
-    /// eddy of the point's own length does not (`step_heading_deg`).
+    /// every P-th heading on each, the next pass at the ones after them,
+    /// every other pass the other way round (16 steps in 4 passes: 0, 90,
+    /// 180, 270 deg clockwise, 292.5, 202.5, 112.5, 22.5 back, then 45,
+    /// 135, ...). The headings are the same; what goes round with the
+    /// vehicle, a force fixed in its body, then turns P times over the
+    /// point, where a slow eddy of the point's own length does not
+    /// (`step_heading_deg`).
     pub passes: usize,
     /// Yaw rate to ask for, deg/s.
     pub yaw_rate_dps: f64,
@@ -213,12 +215,9 @@ impl ManoeuvreConfig {
             TurnMode::Continuous => self.turns as f64 * 360.0 / self.yaw_rate_dps,
             TurnMode::Steps => {
                 // A step's worth of yaw to the first heading, then each
-                // step's clockwise turn to the next.
+                // step's turn to the next.
                 let n = self.steps.max(1);
-                let yaw_deg = 360.0 / n as f64
-                    + (1..n)
-                        .map(|k| (self.step_heading_deg(k) - self.step_heading_deg(k - 1)).rem_euclid(360.0))
-                        .sum::<f64>();
+                let yaw_deg = 360.0 / n as f64 + (1..n).map(|k| self.step_yaw_deg(k).abs()).sum::<f64>();
                 n as f64 * (self.settle_s + self.dwell_s) + yaw_deg / self.yaw_rate_dps
             }
         }
@@ -226,24 +225,51 @@ impl ManoeuvreConfig {
 
     /// A stepped turn's heading at `step` (0-based, in the order flown),
     /// degrees: in `passes` passes, pass p stops at headings p, p + P, p +
-    /// 2P, ... of the turn's `steps` (P the passes). Over one pass a force
-    /// fixed in the body turns once in the point's whole length, as a
-    /// slow eddy's trend does, and the body-fixed fit of the turbulence
-    /// series takes much of the one for the other (a linear trend has 61 %
-    /// of its variance in one turn's first harmonic); over 4 passes the
-    /// force turns four times and a trend shares 4 % with it (the
-    /// turbulence bench, docs/src/validation.md). Passes that do not
-    /// divide the steps fall back to one.
+    /// 2P, ... of the turn's `steps` (P the passes), every other pass in
+    /// the reverse order. Over one pass a force fixed in the body turns
+    /// once in the point's whole length, as a slow eddy's trend does, and
+    /// the body-fixed fit of the turbulence series takes much of the one
+    /// for the other (a linear trend has 61 % of its variance in one
+    /// turn's first harmonic); over 4 passes the force turns four times and
+    /// a trend shares 0.2 % with it, 4 % if every pass went clockwise (the
+    /// turbulence bench, docs/src/validation.md). The reversed passes start one step on from
+    /// where the pass before ended: a pass's last heading to the next
+    /// pass's first is one step of the turn, where every pass flown the
+    /// same way round would yaw a pass's step and one more (in 8 passes of
+    /// 16 steps, 22.5 deg against 202.5, a point's yaw 1,598 deg against
+    /// 2,858). Passes that do not divide the steps fall back to one.
     pub fn step_heading_deg(&self, step: usize) -> f64 {
         let n = self.steps.max(1);
         let p = self.passes.max(1);
         let k = if n % p == 0 {
             let per = n / p;
-            (step % per) * p + step / per
+            let (pass, at) = (step / per, step % per);
+            let at = if pass % 2 == 1 { per - 1 - at } else { at };
+            at * p + pass
         } else {
             step
         };
         (self.first_heading_deg + k as f64 * 360.0 / n as f64).rem_euclid(360.0)
+    }
+
+    /// The yaw from step `step - 1`'s heading to step `step`'s, degrees,
+    /// clockwise positive: the short way round, clockwise where both ways
+    /// are a half turn (two headings to a pass). One pass, or a pass flown
+    /// clockwise, turns clockwise at every step, as the paper's turn does;
+    /// a reversed pass turns back. Zero for the first step, whose yaw
+    /// depends on where the vehicle points.
+    pub fn step_yaw_deg(&self, step: usize) -> f64 {
+        if step == 0 {
+            return 0.0;
+        }
+        let d = (self.step_heading_deg(step) - self.step_heading_deg(step - 1)).rem_euclid(360.0);
+        // Headings are sums of a step in floating point: a half turn may
+        // come out a hair over 180.
+        if d <= 180.0 + 1e-6 {
+            d
+        } else {
+            d - 360.0
+        }
     }
 
     /// Whether these values can be flown: every count and duration the

@@ -74,11 +74,11 @@ impl Manoeuvre {
         let cmd = Command::Yaw {
             heading_deg: heading,
             rate_dps: self.cfg.yaw_rate_dps,
-            // The paper turns clockwise, and so does every pass after the
-            // first (a pass's last heading to the next pass's first is
-            // one pass's step and one step of the turn, clockwise); the
-            // first heading goes the short way.
-            clockwise: step > 0,
+            // The paper turns clockwise, and so does a pass flown that way
+            // round, and each step from one pass to the next; a reversed
+            // pass turns back, the short way. The first heading goes the
+            // short way too.
+            clockwise: step > 0 && self.cfg.step_yaw_deg(step) > 0.0,
         };
         self.send(now, cmd);
         self.phase = Phase::Turning {

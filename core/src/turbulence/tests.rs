@@ -784,10 +784,10 @@ fn stepped_in_a_trend(order: &[usize]) -> (WindSeries, f64) {
 #[test]
 fn a_slow_eddy_stays_in_the_series_of_a_turn_in_four_passes() {
     let in_order: Vec<usize> = (0..16).collect();
-    // 0, 90, 180, 270 deg, then 22.5, 112.5, ...: the order
-    // `ManoeuvreConfig::step_heading_deg` flies in four passes (the
-    // manoeuvre's tests pin it there).
-    let passes: Vec<usize> = (0..16).map(|k| (k % 4) * 4 + k / 4).collect();
+    // 0, 90, 180, 270 deg, then back from 292.5 to 22.5, on from 45:
+    // the order `ManoeuvreConfig::step_heading_deg` flies in four passes
+    // (the manoeuvre's tests pin it there).
+    let passes = [0, 4, 8, 12, 13, 9, 5, 1, 2, 6, 10, 14, 15, 11, 7, 3];
     let kept = |s: &WindSeries| horizontal_tke(&s.wind);
     let (one, trend) = stepped_in_a_trend(&in_order);
     let (four, _) = stepped_in_a_trend(&passes);
