@@ -2211,12 +2211,20 @@ fn ardupilot_sitl_turbulence_against_the_gusts_it_was_given() {
     gusts_point("fw-ap-gusts", "");
 }
 
-/// The same gusts and point flown in four passes (0, 90, 180, 270, 22.5,
-/// ... deg): ArduCopter yaws a quarter turn and more between stops, and
-/// the point's TKE is within 25 % of what it flew in.
+/// The same gusts and point flown in four passes (0, 90, 180, 270 deg
+/// clockwise, then back from 292.5 to 22.5, ...): ArduCopter yaws a
+/// quarter turn the short way back as well as clockwise, and the point's
+/// TKE is within 25 % of what it flew in.
 #[test]
 fn ardupilot_sitl_turbulence_in_four_passes_against_the_gusts_it_was_given() {
     gusts_point("fw-ap-gusts-passes", "passes = 4\n");
+}
+
+/// And in eight (0, 180, 202.5, 22.5, 45, ... deg): half turns clockwise,
+/// the configuration for turbulence.
+#[test]
+fn ardupilot_sitl_turbulence_in_eight_passes_against_the_gusts_it_was_given() {
+    gusts_point("fw-ap-gusts-eight", "passes = 8\n");
 }
 
 /// One 16-step point (`extra`: keys of `[manoeuvre]`) in the gusts above;
@@ -2286,20 +2294,27 @@ fn gusts_point(name: &str, extra: &str) {
         Some(windhover::turbulence::DragFrom::Accelerometers),
         "ArduCopter sends SCALED_IMU"
     );
-    if !extra.is_empty() {
-        // The order flown: the second stop a quarter turn on.
+    if let Some(passes) = extra.strip_prefix("passes = ").and_then(|p| p.trim().parse::<usize>().ok()) {
+        // The order flown: each stop a pass's step on over the first pass,
+        // one step of the turn on to the second's first, and the second
+        // back a pass's step at a time.
         let h: Vec<f64> = r.steps.iter().map(|s| s.heading_deg).collect();
-        assert!(
-            h.len() == 16 && windhover::estimator::circular::angle_diff(h[1], h[0] + 90.0).abs() < 10.0,
-            "headings {h:?}"
-        );
+        let per = 16 / passes;
+        let pass_step = 360.0 / per as f64;
+        let turned = |k: usize| windhover::estimator::circular::angle_diff(h[k], h[k - 1]);
+        assert!(h.len() == 16, "headings {h:?}");
+        assert!((turned(1).abs() - pass_step).abs() < 10.0, "headings {h:?}");
+        assert!((turned(per) - 22.5).abs() < 10.0, "headings {h:?}");
+        if per > 2 {
+            assert!((turned(per + 1) + pass_step).abs() < 10.0, "headings {h:?}");
+        }
     }
     let (t1, t0) = (r.vehicle_time_s, r.vehicle_time_s - r.duration_s);
     assert!(gusts.len() > 100, "{} gusts sent", gusts.len());
     let truth = horizontal_tke(&sitl_wind(&gusts, (mean, from), tc, t0, t1, 0.1));
     eprintln!(
         "ArduCopter SITL gusts{}: horizontal TKE {:.3} +- {:.3} against the {truth:.3} it flew in ({} gusts, {:.0} s, noise {:.4})",
-        if extra.is_empty() { "" } else { ", in passes" },
+        if extra.is_empty() { String::new() } else { format!(", {}", extra.trim()) },
         t.tke_horizontal.value,
         t.tke_horizontal.se,
         gusts.len(),
