@@ -2294,7 +2294,10 @@ fn gusts_point(name: &str, extra: &str) {
         Some(windhover::turbulence::DragFrom::Accelerometers),
         "ArduCopter sends SCALED_IMU"
     );
-    if let Some(passes) = extra.strip_prefix("passes = ").and_then(|p| p.trim().parse::<usize>().ok()) {
+    if let Some(passes) = extra
+        .strip_prefix("passes = ")
+        .and_then(|p| p.trim().parse::<usize>().ok())
+    {
         // The order flown: each stop a pass's step on over the first pass,
         // one step of the turn on to the second's first, and the second
         // back a pass's step at a time.

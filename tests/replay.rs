@@ -512,9 +512,10 @@ fn rough_air_sixteen_steps() {
 
 /// A stepped turn in passes stops at its headings out of order; the
 /// daemon's markers delimit it, so its log replays as the daemon measured
-/// it, each heading once.
+/// it, each heading once; without them the daemon's order finds it, not
+/// each pass as a turn of its own.
 #[test]
-fn a_turn_in_passes_replays_from_its_markers() {
+fn a_turn_in_passes_replays_from_its_markers_or_its_headings() {
     let text = base_config(8).replacen("[manoeuvre]\n", "[manoeuvre]\npasses = 2\n", 1);
     let rec = record(&text, Scenario::default(), RunMode::MeasureOnce, 400.0, |c, n| {
         c.is_finished() && n > 0
@@ -537,4 +538,32 @@ fn a_turn_in_passes_replays_from_its_markers() {
     // compass's.
     assert!(angle_diff(want_samples[1].heading_deg, want_samples[0].heading_deg + 90.0).abs() < 3.0);
     assert_close(got, want, "passes");
+    let out = run_replay(&without_daemon(&rec.tlog)).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(out.records.len(), 1, "{:#?}", out.records);
+    let got = &out.records[0];
+    assert_eq!(got.status, windhover::point::Status::Ok, "{:?}", got.status);
+    assert_eq!(got.steps.len(), 8);
+    for (g, w) in out.samples[0].iter().zip(want_samples) {
+        assert!(
+            angle_diff(g.heading_deg, w.heading_deg).abs() < 1.0,
+            "{g:?} vs {w:?}"
+        );
+    }
+    assert_close(got, want, "passes, headings only");
+}
+
+/// Sixteen steps in four passes, without the daemon's messages: one turn
+/// of 16, where each pass alone steps round a circle of four.
+#[test]
+fn sixteen_steps_in_four_passes_replay_from_their_headings() {
+    let text = base_config(16).replacen("[manoeuvre]\n", "[manoeuvre]\npasses = 4\n", 1);
+    let rec = record(&text, Scenario::default(), RunMode::MeasureOnce, 600.0, |c, n| {
+        c.is_finished() && n > 0
+    });
+    let (want, _) = &rec.records[0];
+    assert_eq!(want.status, windhover::point::Status::Ok);
+    let out = run_replay(&without_daemon(&rec.tlog)).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(out.records.len(), 1, "{:#?}", out.records);
+    assert_eq!(out.records[0].steps.len(), 16);
+    assert_close(&out.records[0], want, "four passes, headings only");
 }

@@ -1,11 +1,14 @@
 //! Turns in a log, and how each ended. Unmarked, they are heading plateaus
-//! stepping round a full circle in equal steps with the vehicle held in
-//! place; marked, the daemon's markers delimit them, stepped or continuous.
+//! stepping round a full circle in equal steps, or stopping at each of
+//! its headings in the daemon's order in passes, with the vehicle held in
+//! place; marked, the daemon's markers delimit them, stepped or
+//! continuous.
 
 use super::plateaus::{plateaus, Plateau};
 use super::{anchor, within, MAX_DRIFT_M, MAX_TRANSITION_S, MIN_PLATEAU_S, SETTLE_S, STEPS_RANGE};
 use crate::estimator::circular::wrap_180;
 use crate::geo::distance_m;
+use crate::manoeuvre::{passes_fit, ManoeuvreConfig};
 use crate::marker::Marker;
 use crate::status::{AbortReason, Status};
 use crate::timeline::Log;
@@ -134,8 +137,24 @@ fn held_position(log: &Log, started: f64, ended: f64) -> bool {
         .all(|p| distance_m((a.lat, a.lon), (p.lat, p.lon)) <= MAX_DRIFT_M)
 }
 
-/// Turns found by headings alone.
+/// Turns found by headings alone: turns in passes first (each of their
+/// passes would otherwise read as a turn in order of its own), then turns
+/// in order among the plateaus they left.
 pub(super) fn unmarked_turns(log: &Log, ps: &[Plateau]) -> Vec<Turn> {
+    let mut turns = turns_in_passes(log, ps);
+    let taken = |p: &Plateau| turns.iter().any(|t| p.t1 >= t.started && p.t0 <= t.ended);
+    let free: Vec<&[Plateau]> = ps.split(taken).filter(|run| !run.is_empty()).collect();
+    let in_order: Vec<Turn> = free
+        .into_iter()
+        .flat_map(|run| turns_in_order(log, run))
+        .collect();
+    turns.extend(in_order);
+    turns.sort_by(|a, b| a.started.total_cmp(&b.started));
+    turns
+}
+
+/// Turns whose plateaus step round a full circle in order.
+fn turns_in_order(log: &Log, ps: &[Plateau]) -> Vec<Turn> {
     let mut turns = Vec::new();
     let min_step = 360.0 / *STEPS_RANGE.end() as f64;
     let max_step = 360.0 / *STEPS_RANGE.start() as f64;
@@ -211,6 +230,64 @@ pub(super) fn unmarked_turns(log: &Log, ps: &[Plateau]) -> Vec<Turn> {
             });
         }
         i = if found { i + offset + whole * n } else { i + 1 };
+    }
+    turns
+}
+
+/// Turns in passes found by headings alone: `n` successive plateaus
+/// whose headings from the first are the daemon's
+/// order in P passes (`ManoeuvreConfig::step_heading_deg`, P > 1), each
+/// within a step's tolerance, the vehicle held in place. Only that order
+/// is looked for: any order of N headings would let a pilot's few yaws in
+/// a hover pass for a turn. The most steps that fit are taken.
+fn turns_in_passes(log: &Log, ps: &[Plateau]) -> Vec<Turn> {
+    let gap_ok = |w: &[Plateau]| w[1].t0 - w[0].t1 <= MAX_TRANSITION_S * 1000.0;
+    let mut turns = Vec::new();
+    let mut i = 0;
+    'start: while i < ps.len() {
+        for n in STEPS_RANGE.rev() {
+            let Some(slice) = ps.get(i..i + n) else {
+                continue;
+            };
+            if !slice.windows(2).all(gap_ok) {
+                continue;
+            }
+            let tol = step_tol(360.0 / n as f64);
+            for passes in (2..=n / 2).filter(|&p| passes_fit(p, n)) {
+                let order = ManoeuvreConfig {
+                    steps: n,
+                    passes,
+                    first_heading_deg: 0.0,
+                    ..ManoeuvreConfig::default()
+                };
+                let in_order = slice.iter().enumerate().all(|(k, p)| {
+                    wrap_180(p.heading - slice[0].heading - order.step_heading_deg(k)).abs() <= tol
+                });
+                if !in_order {
+                    continue;
+                }
+                let windows = unmarked_windows(slice);
+                let (started, ended) = (
+                    slice[0].t0.max(windows[0].0 - SETTLE_S * 1000.0),
+                    windows[n - 1].1,
+                );
+                if !held_position(log, started, ended) {
+                    continue;
+                }
+                turns.push(Turn {
+                    bins: None,
+                    plateaus: slice.to_vec(),
+                    windows,
+                    started,
+                    ended,
+                    planned: n,
+                    status: Status::Ok,
+                });
+                i += n;
+                continue 'start;
+            }
+        }
+        i += 1;
     }
     turns
 }
