@@ -41,6 +41,9 @@
 //! [vehicle_time_s - duration_s, vehicle_time_s] on the simulator's clock,
 //! which is the vehicle clock the daemon timestamps with.
 
+#[path = "common/args.rs"]
+mod args;
+use args::flag;
 #[path = "common/zoo.rs"]
 mod zoo;
 use zoo::{run_parallel, Zoo, ZOO};
@@ -1449,10 +1452,26 @@ fn main() {
     let value = |name: &str| args.iter().position(|a| a == name).and_then(|i| args.get(i + 1));
     SELF_CAL_ARGS
         .set(SelfCalArgs {
-            set: value("--self-cal-set").and_then(|k| k.parse().ok()).unwrap_or(0),
-            passes: value("--passes").and_then(|p| p.parse().ok()),
+            set: flag(
+                &args,
+                "--self-cal-set K",
+                "a pattern set, 0 or more",
+                |_: &usize| true,
+            )
+            .unwrap_or(0),
+            passes: flag(
+                &args,
+                "--passes P",
+                "a 16-step turn's passes round its headings: 1, 2, 4 or 8",
+                |p: &usize| windhover::manoeuvre::passes_fit(*p, 16),
+            ),
             held: args.iter().any(|a| a == "--held"),
-            turbulence: value("--pattern-turbulence").and_then(|v| v.parse().ok()),
+            turbulence: flag(
+                &args,
+                "--pattern-turbulence SD",
+                "the pattern's turbulence sigma, 0 m/s or more",
+                |v: &f64| v.is_finite() && *v >= 0.0,
+            ),
             refit: value("--refit").cloned(),
             speeds: value("--speeds").cloned(),
             calibration: value("--calibration").cloned(),

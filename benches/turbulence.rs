@@ -33,6 +33,9 @@ use windhover::point::Record;
 use windhover_sitl::scenario::TurbulenceModel;
 use windhover_sitl::{realised_turbulence, Scenario, Sim, TruthState};
 
+#[path = "common/args.rs"]
+mod args;
+use args::flag;
 #[path = "common/zoo.rs"]
 mod zoo;
 use zoo::{run_parallel, ZOO};
@@ -366,26 +369,6 @@ fn row(label: &str, outs: &[&Outcome]) -> String {
 const REPORTED_TKE_BANDS: [(f64, f64); 4] = [(0.0, 0.05), (0.05, 0.2), (0.2, 1.0), (1.0, f64::INFINITY)];
 
 const HEADER: &str = "| {} | points | flown | with TKE | TKE bias | TKE RMSE | TKE RMSE, (m/s)^2 | TKE within 1 se | within 2 se | with EDR | EDR factor (geo. mean) | EDR factor (RMS) | EDR within x1.5 | EDR within 1 se | within 2 se |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|";
-
-/// The value after a flag (`usage` is the flag and its value's name), if
-/// the flag is given; a value that does not parse or `ok` refuses exits
-/// with 2 and says what is wanted.
-fn flag<T: std::str::FromStr>(
-    args: &[String],
-    usage: &str,
-    wanted: &str,
-    ok: impl Fn(&T) -> bool,
-) -> Option<T> {
-    let name = usage.split(' ').next().unwrap_or(usage);
-    let i = args.iter().position(|a| a == name)?;
-    match args.get(i + 1).and_then(|v| v.parse::<T>().ok()) {
-        Some(v) if ok(&v) => Some(v),
-        _ => {
-            eprintln!("{usage}: {wanted}");
-            std::process::exit(2);
-        }
-    }
-}
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
