@@ -137,6 +137,23 @@ fn held_position(log: &Log, started: f64, ended: f64) -> bool {
         .all(|p| distance_m((a.lat, a.lon), (p.lat, p.lon)) <= MAX_DRIFT_M)
 }
 
+/// An unmarked turn of these plateaus, its windows cut as
+/// `unmarked_windows` cuts them, if the vehicle held its place over it.
+fn held_turn(log: &Log, slice: &[Plateau]) -> Option<Turn> {
+    let windows = unmarked_windows(slice);
+    let (first, last) = (windows.first()?, windows.last()?);
+    let (started, ended) = (slice[0].t0.max(first.0 - SETTLE_S * 1000.0), last.1);
+    held_position(log, started, ended).then(|| Turn {
+        bins: None,
+        plateaus: slice.to_vec(),
+        windows,
+        started,
+        ended,
+        planned: slice.len(),
+        status: Status::Ok,
+    })
+}
+
 /// Turns found by headings alone: turns in passes first (each of their
 /// passes would otherwise read as a turn in order of its own), then turns
 /// in order among the plateaus they left.
@@ -210,24 +227,11 @@ fn turns_in_order(log: &Log, ps: &[Plateau]) -> Vec<Turn> {
             if full_circle(slice, n).is_err() {
                 continue;
             }
-            let windows = unmarked_windows(slice);
-            let (started, ended) = (
-                slice[0].t0.max(windows[0].0 - SETTLE_S * 1000.0),
-                windows[n - 1].1,
-            );
-            if !held_position(log, started, ended) {
+            let Some(turn) = held_turn(log, slice) else {
                 continue;
-            }
+            };
             found = true;
-            turns.push(Turn {
-                bins: None,
-                plateaus: slice.to_vec(),
-                windows,
-                started,
-                ended,
-                planned: n,
-                status: Status::Ok,
-            });
+            turns.push(turn);
         }
         i = if found { i + offset + whole * n } else { i + 1 };
     }
@@ -266,23 +270,10 @@ fn turns_in_passes(log: &Log, ps: &[Plateau]) -> Vec<Turn> {
                 if !in_order {
                     continue;
                 }
-                let windows = unmarked_windows(slice);
-                let (started, ended) = (
-                    slice[0].t0.max(windows[0].0 - SETTLE_S * 1000.0),
-                    windows[n - 1].1,
-                );
-                if !held_position(log, started, ended) {
+                let Some(turn) = held_turn(log, slice) else {
                     continue;
-                }
-                turns.push(Turn {
-                    bins: None,
-                    plateaus: slice.to_vec(),
-                    windows,
-                    started,
-                    ended,
-                    planned: n,
-                    status: Status::Ok,
-                });
+                };
+                turns.push(turn);
                 i += n;
                 continue 'start;
             }
