@@ -232,12 +232,13 @@ impl ManoeuvreConfig {
     /// for the other (a linear trend has 61 % of its variance in one
     /// turn's first harmonic); over 4 passes the force turns four times and
     /// a trend shares 0.2 % with it, 4 % if every pass went clockwise (the
-    /// turbulence bench, docs/src/validation.md). The reversed passes start one step on from
-    /// where the pass before ended: a pass's last heading to the next
-    /// pass's first is one step of the turn, where every pass flown the
-    /// same way round would yaw a pass's step and one more (in 8 passes of
-    /// 16 steps, 22.5 deg against 202.5, a point's yaw 1,598 deg against
-    /// 2,858). Passes that do not divide the steps fall back to one.
+    /// turbulence bench, docs/src/validation.md). The reversed passes start
+    /// one step on from where the pass before ended: a pass's last heading
+    /// to the next pass's first is one step of the turn, where every pass
+    /// flown the same way round would yaw a pass's step and one more (in 8
+    /// passes of 16 steps, 22.5 deg against 202.5, a point's yaw 1,598 deg
+    /// against 2,858). Passes that do not divide the steps fall back to
+    /// one.
     pub fn step_heading_deg(&self, step: usize) -> f64 {
         let n = self.steps.max(1);
         let p = self.passes.max(1);

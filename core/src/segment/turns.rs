@@ -238,12 +238,12 @@ fn turns_in_order(log: &Log, ps: &[Plateau]) -> Vec<Turn> {
     turns
 }
 
-/// Turns in passes found by headings alone: `n` successive plateaus
-/// whose headings from the first are the daemon's
-/// order in P passes (`ManoeuvreConfig::step_heading_deg`, P > 1), each
-/// within a step's tolerance, the vehicle held in place. Only that order
-/// is looked for: any order of N headings would let a pilot's few yaws in
-/// a hover pass for a turn. The most steps that fit are taken.
+/// Turns in passes found by headings alone: `n` successive plateaus whose
+/// headings from the first are the daemon's order in P passes
+/// (`ManoeuvreConfig::step_heading_deg`, P > 1), each within a step's
+/// tolerance, the vehicle held in place. Only that order is looked for:
+/// any order of N headings would let a pilot's few yaws in a hover pass
+/// for a turn. The most steps that fit are taken.
 fn turns_in_passes(log: &Log, ps: &[Plateau]) -> Vec<Turn> {
     let gap_ok = |w: &[Plateau]| w[1].t0 - w[0].t1 <= MAX_TRANSITION_S * 1000.0;
     let mut turns = Vec::new();
@@ -264,10 +264,10 @@ fn turns_in_passes(log: &Log, ps: &[Plateau]) -> Vec<Turn> {
                     first_heading_deg: 0.0,
                     ..ManoeuvreConfig::default()
                 };
-                let in_order = slice.iter().enumerate().all(|(k, p)| {
+                let flown_so = slice.iter().enumerate().all(|(k, p)| {
                     wrap_180(p.heading - slice[0].heading - order.step_heading_deg(k)).abs() <= tol
                 });
-                if !in_order {
+                if !flown_so {
                     continue;
                 }
                 let Some(turn) = held_turn(log, slice) else {
