@@ -2,7 +2,8 @@
 //! for one wind, one length scale and one sigma per airframe, and
 //! `--points` for every point's figures as CSV before the tables;
 //! `--dump AIRFRAME,TURN,SIGMA,LENGTH,WIND,SEED` flies one point and prints
-//! its wind series beside the truth's, the true updraft too; `--vertical
+//! its wind series beside the truth's, with the true updraft, the rotors'
+//! summed thrust and mean speed, the tilt and the ground velocity; `--vertical
 //! SHARE` makes the vertical sigma that share of the horizontal, where
 //! isotropy is the default; `--turns N` flies the continuous points with
 //! N turns, six without it; `--dwell S` the stepped points with S s at
