@@ -748,8 +748,19 @@ fn check_config_warns_about_numbers_that_are_not_this_vehicle_s() {
         warnings("warn-edr-six", &continuous(6), &calibrated),
         Vec::<String>::new()
     );
+    // The 16 steps have an EDR; in one pass their TKE reads low in a
+    // light wind, in eight it does not.
+    let one_pass = warnings("warn-edr-steps", &(GOOD.to_string() + export), &calibrated);
+    assert!(
+        one_pass.len() == 1 && one_pass[0].contains("in one pass") && one_pass[0].contains("passes = 8"),
+        "{one_pass:?}"
+    );
     assert_eq!(
-        warnings("warn-edr-steps", &(GOOD.to_string() + export), &calibrated),
+        warnings(
+            "warn-edr-passes",
+            &(edit("steps = 16", "steps = 16\npasses = 8") + export),
+            &calibrated
+        ),
         Vec::<String>::new()
     );
     let silent = warnings(

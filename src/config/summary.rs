@@ -4,7 +4,7 @@
 
 use super::{DaemonConfig, MissionTrigger};
 use crate::airframe::num;
-use crate::manoeuvre::TurnMode;
+use crate::manoeuvre::{passes_fit, TurnMode};
 
 impl DaemonConfig {
     /// One sentence for `check-config`: who may command the daemon, and what
@@ -189,6 +189,17 @@ impl DaemonConfig {
             out.push(format!(
                 "export: a point here takes about {point_s:.0} s, under the {edr_s:.0} s an EDR needs, so \
                  the WMO export will carry no eddy_dissipation_rate ({longer}; docs/src/method.md)"
+            ));
+        }
+        // A stepped turn in one pass turns what is fixed in the body once
+        // over the point, as a slow eddy's trend does, and the TKE the
+        // export carries reads low in a light wind.
+        let passes = (2..=m.steps / 2).rev().find(|&p| passes_fit(p, m.steps));
+        if let (true, TurnMode::Steps, 1, Some(p)) = (self.export.is_some(), m.mode, m.passes, passes) {
+            out.push(format!(
+                "export: a stepped turn in one pass reads the turbulent_kinetic_energy low in a light wind \
+                 (-28 % at 2 m/s on the turbulence bench); passes = {p} keeps a slow eddy out of what \
+                 turns with the vehicle (docs/src/method.md)"
             ));
         }
         let t = &self.trigger;
