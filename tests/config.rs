@@ -899,7 +899,7 @@ fn the_summary_says_in_words_what_the_config_will_do() {
         .unwrap_or_else(|e| panic!("{}", messages(&e).join("\n")))
         .summary()
         .join("\n");
-    let want = "turn: 16 steps of 22.5 deg from 0 deg in 4 passes of 90 deg";
+    let want = "turn: 16 steps of 22.5 deg from 0 deg in 4 passes of 90 deg, every other one flown back";
     assert!(all.contains(want), "`{want}` is not in:\n{all}");
 }
 

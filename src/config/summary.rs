@@ -95,7 +95,7 @@ impl DaemonConfig {
                 num(m.first_heading_deg, 1),
                 if m.passes > 1 {
                     format!(
-                        " in {} passes of {} deg",
+                        " in {} passes of {} deg, every other one flown back",
                         m.passes,
                         num(360.0 * m.passes as f64 / m.steps as f64, 1)
                     )
