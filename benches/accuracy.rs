@@ -329,7 +329,8 @@ fn daemon_text(steps: usize) -> String {
     let dwell = dwell_for(steps);
     let passes = self_cal_args()
         .passes
-        .filter(|&p| windhover::manoeuvre::passes_fit(p, steps) && steps == 16)
+        // `--passes` is checked against 16 steps where it is read.
+        .filter(|_| steps == 16)
         .map_or(String::new(), |p| format!("passes = {p}\n"));
     format!(
         r#"
